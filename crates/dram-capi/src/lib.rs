@@ -1,0 +1,1 @@
+//! C ABI of the dram streaming forecaster for game engines.

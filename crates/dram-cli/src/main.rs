@@ -1,0 +1,3 @@
+//! The `dram` command-line tool.
+
+fn main() {}

@@ -1,0 +1,1 @@
+//! Dilated causal 1-D convolution: batch forward, backward, and allocation-free streaming step.

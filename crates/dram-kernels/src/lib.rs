@@ -1,0 +1,154 @@
+//! SIMD f32 kernels with run-time dispatch, and their naive scalar references.
+//!
+//! This is the bottom layer of dram: the numeric primitives the layer crates
+//! (`dram-conv`, `dram-lstm`, `dram-attention`, `dram-loss`) are built from,
+//! on plain `f32` slices:
+//!
+//! | kernel | what |
+//! |---|---|
+//! | [`Kernels::dot`] | `sum a b` |
+//! | [`Kernels::axpy`] | `y += alpha x` |
+//! | [`Kernels::gemv`] | `y = A x + beta y` (the per-frame path) |
+//! | [`Kernels::gemm`] | `C = alpha A B + beta C` on strided views (`matrixmultiply`) |
+//! | [`Kernels::exp`], [`Kernels::sigmoid`], [`Kernels::tanh`], [`Kernels::relu`] | in place, with stated error bounds |
+//! | `*_backward` | `dx += dy * f'(x)` from the forward output |
+//! | [`Kernels::lstm_cell_forward`] | the fused pointwise LSTM cell |
+//!
+//! Every kernel has a naive reference generic over [`Real`] (`f32`/`f64`) in
+//! [`reference`]; tests compare every tier with it.
+//!
+//! # Dispatch
+//!
+//! [`kernels()`] returns the process-wide [`Kernels`], whose tier is chosen
+//! once from the CPU (AVX-512 > AVX2+FMA > portable `wide`) or forced with
+//! `DRAM_SIMD=scalar|portable|avx2|avx512` (see [`tier`]). A plain
+//! `cargo build --release` runs the AVX2/AVX-512 bodies on a CPU that has
+//! them: the bodies are written once over an internal `Isa` trait and entered
+//! through `#[target_feature]` trampolines. [`Kernels::for_tier`] builds a
+//! `Kernels` for any tier the CPU supports, so tests cover every tier in one
+//! process.
+//!
+//! Results differ between tiers in the last bits (summation order, FMA,
+//! approximations); within one tier they are deterministic.
+//!
+//! # Errors
+//!
+//! Kernels validate slice lengths against their dims and return a
+//! [`ShapeError`] naming the operation and argument; they never panic on bad
+//! sizes.
+//!
+//! This crate must not depend on any other dram crate, and on nothing beyond
+//! `wide`, `matrixmultiply` and `bytemuck` (the embeddable runtime is built on it).
+
+mod axpy;
+mod dot;
+mod error;
+pub mod exp;
+mod gemm;
+mod gemv;
+mod isa;
+mod lstm_cell;
+mod real;
+mod relu;
+pub mod sigmoid;
+pub mod tanh;
+pub mod tier;
+
+pub use error::ShapeError;
+pub use gemm::{MatMut, MatRef};
+pub use gemv::GemvDims;
+pub use real::Real;
+pub use tier::{Selection, TIER_ENV, Tier, supported_tiers};
+
+/// The naive scalar references of every kernel, generic over [`Real`].
+pub mod reference {
+    pub use crate::axpy::axpy_ref as axpy;
+    pub use crate::dot::dot_ref as dot;
+    pub use crate::exp::exp_ref as exp;
+    pub use crate::gemm::gemm_ref as gemm;
+    pub use crate::gemv::gemv_ref as gemv;
+    pub use crate::lstm_cell::lstm_cell_forward_ref as lstm_cell_forward;
+    pub use crate::relu::{relu_backward_ref as relu_backward, relu_ref as relu};
+    pub use crate::sigmoid::{sigmoid_backward_ref as sigmoid_backward, sigmoid_ref as sigmoid};
+    pub use crate::tanh::{tanh_backward_ref as tanh_backward, tanh_ref as tanh};
+}
+
+use isa::SimdOp;
+
+/// The kernels of one instruction-set tier. Holding a `Kernels` proves the CPU
+/// supports its tier; it is `Copy` and free to pass around.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Kernels {
+    tier: Tier,
+}
+
+impl Kernels {
+    /// The kernels of `tier`, or `None` if this CPU does not support it.
+    pub fn for_tier(tier: Tier) -> Option<Kernels> {
+        tier.is_supported().then_some(Kernels { tier })
+    }
+
+    /// The kernels of every tier this CPU supports, slowest first.
+    pub fn all_supported() -> Vec<Kernels> {
+        supported_tiers().into_iter().map(|tier| Kernels { tier }).collect()
+    }
+
+    /// The tier these kernels run.
+    pub fn tier(&self) -> Tier {
+        self.tier
+    }
+
+    /// Runs a SIMD body on this tier (the scalar tier is handled by callers,
+    /// which run the reference; here it falls back to the portable body).
+    #[inline]
+    fn simd<Op: SimdOp>(&self, op: Op) -> Op::Output {
+        match self.tier {
+            Tier::Scalar | Tier::Portable => isa::run_portable(op),
+            #[cfg(target_arch = "x86_64")]
+            // Safety: a `Kernels` of this tier exists only if `is_supported`
+            // detected AVX2 and FMA on this CPU.
+            Tier::Avx2 => unsafe { isa::run_avx2(op) },
+            #[cfg(target_arch = "x86_64")]
+            // Safety: as above, with AVX-512F detected as well.
+            Tier::Avx512 => unsafe { isa::run_avx512(op) },
+            #[cfg(not(target_arch = "x86_64"))]
+            Tier::Avx2 | Tier::Avx512 => isa::run_portable(op),
+        }
+    }
+}
+
+/// The process-wide kernels: the tier of [`tier::selection`], chosen once.
+pub fn kernels() -> &'static Kernels {
+    static K: std::sync::OnceLock<Kernels> = std::sync::OnceLock::new();
+    K.get_or_init(|| Kernels {
+        tier: tier::selection().tier,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn for_tier_refuses_unsupported_tiers() {
+        for t in Tier::ALL {
+            assert_eq!(Kernels::for_tier(t).is_some(), t.is_supported());
+        }
+        let all = Kernels::all_supported();
+        assert_eq!(all.len(), supported_tiers().len());
+        assert!(all.contains(kernels()));
+    }
+
+    /// On a CPU with AVX2 and FMA, a default build must select at least AVX2
+    /// unless a tier was forced.
+    #[test]
+    fn default_selection_uses_the_best_tier() {
+        if std::env::var(TIER_ENV).is_err() {
+            assert_eq!(kernels().tier(), tier::best_tier());
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                assert!(kernels().tier() >= Tier::Avx2);
+            }
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! LSTM layers with PyTorch semantics: cell step, sequence forward, hand-written BPTT, streaming step.

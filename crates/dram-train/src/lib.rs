@@ -1,0 +1,1 @@
+//! Training of DRAM models from feature sessions: minibatches, Adam, clipping, early stopping, checkpoints.

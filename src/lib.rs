@@ -1,0 +1,1 @@
+//! Workspace-level integration tests and criterion benchmarks of dram; no code of its own.
