@@ -1,7 +1,115 @@
-//! kernels benchmarks (placeholder until written).
-use criterion::{Criterion, criterion_group, criterion_main};
+//! Kernel benchmarks at the shapes the paper preset runs, on every tier the
+//! host supports (the scalar tier is the naive reference, for the ratio).
+//!
+//! - gemv 512x201 and 512x256: the LSTM gate products of the dyadic network
+//!   (4H = 512 rows; input 73 + H 128 = 201 columns, or 2H = 256).
+//! - gemv 64x192: one TCN conv tap set per frame (64 channels, K 3).
+//! - sgemm 8192x192x64: one TCN conv over a batch of 32 x 256 frames.
+//! - tanh / sigmoid / lstm cell over 512 elements.
 
-fn placeholder(_c: &mut Criterion) {}
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use dram_kernels::{GemvDims, Kernels, MatMut, MatRef, Tier};
+use std::hint::black_box;
+use std::time::Duration;
 
-criterion_group!(benches, placeholder);
+fn data(n: usize, seed: u32) -> Vec<f32> {
+    (0..n).map(|i| (((i as u32).wrapping_mul(2654435761).wrapping_add(seed) >> 8) as f32 / 16777216.0) - 0.5).collect()
+}
+
+fn gemv(c: &mut Criterion) {
+    let mut g = c.benchmark_group("gemv");
+    for (rows, cols) in [(512usize, 201usize), (512, 256), (64, 192)] {
+        let a = data(rows * cols, 1);
+        let x = data(cols, 2);
+        let mut y = vec![0.0f32; rows];
+        g.throughput(Throughput::Elements((2 * rows * cols) as u64));
+        for k in Kernels::all_supported() {
+            g.bench_with_input(BenchmarkId::new(format!("{rows}x{cols}"), k.tier()), &k, |b, k| {
+                b.iter(|| {
+                    k.gemv(0.0, black_box(&mut y), black_box(&a), black_box(&x), GemvDims::new(rows, cols)).unwrap()
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+fn sgemm(c: &mut Criterion) {
+    let mut g = c.benchmark_group("sgemm");
+    g.sample_size(20).measurement_time(Duration::from_secs(3));
+    let (m, k, n) = (8192usize, 192usize, 64usize);
+    let a = data(m * k, 3);
+    let b = data(k * n, 4);
+    let mut cbuf = vec![0.0f32; m * n];
+    g.throughput(Throughput::Elements((2 * m * k * n) as u64));
+    for kern in Kernels::all_supported() {
+        if kern.tier() == Tier::Scalar {
+            continue; // the naive triple loop takes seconds here; its ratio is measured on gemv
+        }
+        g.bench_with_input(BenchmarkId::new("8192x192x64", kern.tier()), &kern, |bch, kern| {
+            bch.iter(|| {
+                kern.gemm(
+                    1.0,
+                    MatRef::new(&a, m, k).unwrap(),
+                    MatRef::new(&b, k, n).unwrap(),
+                    0.0,
+                    MatMut::new(&mut cbuf, m, n).unwrap(),
+                )
+                .unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+fn activations(c: &mut Criterion) {
+    let mut g = c.benchmark_group("activation");
+    let n = 512;
+    let x = data(n, 5);
+    g.throughput(Throughput::Elements(n as u64));
+    for k in Kernels::all_supported() {
+        let mut y = x.clone();
+        g.bench_with_input(BenchmarkId::new("tanh512", k.tier()), &k, |b, k| {
+            b.iter(|| {
+                y.copy_from_slice(&x);
+                k.tanh(black_box(&mut y))
+            })
+        });
+        g.bench_with_input(BenchmarkId::new("sigmoid512", k.tier()), &k, |b, k| {
+            b.iter(|| {
+                y.copy_from_slice(&x);
+                k.sigmoid(black_box(&mut y))
+            })
+        });
+        let gates0 = data(512, 6);
+        let cp = data(128, 7);
+        let (mut gates, mut cc, mut h) = (gates0.clone(), vec![0.0f32; 128], vec![0.0f32; 128]);
+        g.bench_with_input(BenchmarkId::new("lstm_cell_h128", k.tier()), &k, |b, k| {
+            b.iter(|| {
+                gates.copy_from_slice(&gates0);
+                k.lstm_cell_forward(black_box(&mut gates), &cp, &mut cc, &mut h).unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+fn dot(c: &mut Criterion) {
+    let mut g = c.benchmark_group("dot");
+    let n = 4096;
+    let (a, b) = (data(n, 8), data(n, 9));
+    g.throughput(Throughput::Elements((2 * n) as u64));
+    for k in Kernels::all_supported() {
+        g.bench_with_input(BenchmarkId::new("4096", k.tier()), &k, |bch, k| {
+            bch.iter(|| k.dot(black_box(&a), black_box(&b)).unwrap())
+        });
+    }
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    targets = gemv, sgemm, activations, dot
+}
 criterion_main!(benches);

@@ -64,11 +64,7 @@ impl Kernels {
     /// `sum_i a[i] b[i]`; `a` and `b` have the same length (`0` gives `0`).
     pub fn dot(&self, a: &[f32], b: &[f32]) -> Result<f32, ShapeError> {
         ShapeError::check_len("dot", "b", a.len(), b.len())?;
-        Ok(if self.tier() == Tier::Scalar {
-            dot_ref(a, b)
-        } else {
-            self.simd(DotOp { a, b })
-        })
+        Ok(if self.tier() == Tier::Scalar { dot_ref(a, b) } else { self.simd(DotOp { a, b }) })
     }
 }
 

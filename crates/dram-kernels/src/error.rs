@@ -54,57 +54,27 @@ pub enum ShapeError {
 impl ShapeError {
     /// Checks `got == expected` for argument `arg` of `op`.
     #[inline]
-    pub fn check_len(
-        op: &'static str,
-        arg: &'static str,
-        expected: usize,
-        got: usize,
-    ) -> Result<(), ShapeError> {
-        if expected == got {
-            Ok(())
-        } else {
-            Err(ShapeError::Len {
-                op,
-                arg,
-                expected,
-                got,
-            })
-        }
+    pub fn check_len(op: &'static str, arg: &'static str, expected: usize, got: usize) -> Result<(), ShapeError> {
+        if expected == got { Ok(()) } else { Err(ShapeError::Len { op, arg, expected, got }) }
     }
 
     /// Multiplies dimensions, reporting overflow as an error on `arg` of `op`.
     #[inline]
     pub fn product(op: &'static str, arg: &'static str, dims: &[usize]) -> Result<usize, ShapeError> {
-        dims.iter()
-            .try_fold(1usize, |acc, &d| acc.checked_mul(d))
-            .ok_or(ShapeError::Overflow { op, arg })
+        dims.iter().try_fold(1usize, |acc, &d| acc.checked_mul(d)).ok_or(ShapeError::Overflow { op, arg })
     }
 }
 
 impl fmt::Display for ShapeError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            ShapeError::Len {
-                op,
-                arg,
-                expected,
-                got,
-            } => write!(
-                f,
-                "{op}: argument `{arg}` has {got} elements, expected {expected}"
-            ),
-            ShapeError::Dim {
-                op,
-                arg,
-                value,
-                requirement,
-            } => write!(f, "{op}: `{arg}` = {value}, but it must be {requirement}"),
-            ShapeError::Mismatch {
-                op,
-                what,
-                left,
-                right,
-            } => write!(f, "{op}: {what} ({left} vs {right})"),
+            ShapeError::Len { op, arg, expected, got } => {
+                write!(f, "{op}: argument `{arg}` has {got} elements, expected {expected}")
+            }
+            ShapeError::Dim { op, arg, value, requirement } => {
+                write!(f, "{op}: `{arg}` = {value}, but it must be {requirement}")
+            }
+            ShapeError::Mismatch { op, what, left, right } => write!(f, "{op}: {what} ({left} vs {right})"),
             ShapeError::Overflow { op, arg } => {
                 write!(f, "{op}: the size of `{arg}` overflows usize")
             }
@@ -121,19 +91,13 @@ mod tests {
     #[test]
     fn messages_name_op_argument_and_sizes() {
         let e = ShapeError::check_len("gemv", "x", 12, 11).unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            "gemv: argument `x` has 11 elements, expected 12"
-        );
+        assert_eq!(e.to_string(), "gemv: argument `x` has 11 elements, expected 12");
         assert!(ShapeError::check_len("gemv", "x", 3, 3).is_ok());
     }
 
     #[test]
     fn product_reports_overflow() {
         assert_eq!(ShapeError::product("op", "w", &[2, 3, 4]), Ok(24));
-        assert_eq!(
-            ShapeError::product("op", "w", &[usize::MAX, 2]),
-            Err(ShapeError::Overflow { op: "op", arg: "w" })
-        );
+        assert_eq!(ShapeError::product("op", "w", &[usize::MAX, 2]), Err(ShapeError::Overflow { op: "op", arg: "w" }));
     }
 }

@@ -11,7 +11,7 @@
 //! the result is `e^-87` (about `1.6e-38`) for `x < -87` and `e^88` (about
 //! `1.65e38`) for `x > 88`. NaN gives NaN.
 
-use crate::isa::{Isa, SimdOp, map_inplace};
+use crate::isa::{Isa, SimdOp, lanes_of};
 use crate::real::Real;
 use crate::{Kernels, Tier};
 
@@ -63,7 +63,7 @@ impl SimdOp for ExpOp<'_> {
     type Output = ();
     #[inline(always)]
     fn run<I: Isa>(self, isa: I) {
-        map_inplace(isa, self.x, |v| exp_v(isa, v));
+        map_inplace!(isa, self.x, |v| exp_v(isa, v));
     }
 }
 
@@ -71,11 +71,7 @@ impl Kernels {
     /// `x[i] = e^x[i]` in place. Error bound: see [`EXP_MAX_REL_ERR`] and the
     /// module doc of `exp` (the scalar tier uses `f32::exp`).
     pub fn exp(&self, x: &mut [f32]) {
-        if self.tier() == Tier::Scalar {
-            exp_ref(x)
-        } else {
-            self.simd(ExpOp { x })
-        }
+        if self.tier() == Tier::Scalar { exp_ref(x) } else { self.simd(ExpOp { x }) }
     }
 }
 
@@ -85,9 +81,7 @@ mod tests {
     use crate::tier::supported_tiers;
 
     fn grid(lo: f32, hi: f32, n: usize) -> Vec<f32> {
-        (0..n)
-            .map(|i| lo + (hi - lo) * (i as f32) / ((n - 1) as f32))
-            .collect()
+        (0..n).map(|i| lo + (hi - lo) * (i as f32) / ((n - 1) as f32)).collect()
     }
 
     /// The stated bound holds on a dense grid over the whole range, on every tier.
@@ -104,10 +98,7 @@ mod tests {
                 let want = (x as f64).exp();
                 worst = worst.max(((y as f64) - want).abs() / want);
             }
-            assert!(
-                worst <= EXP_MAX_REL_ERR,
-                "{tier}: max relative error {worst:e} > {EXP_MAX_REL_ERR:e}"
-            );
+            assert!(worst <= EXP_MAX_REL_ERR, "{tier}: max relative error {worst:e} > {EXP_MAX_REL_ERR:e}");
         }
     }
 

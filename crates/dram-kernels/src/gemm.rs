@@ -13,7 +13,14 @@ use crate::real::Real;
 use crate::{Kernels, Tier};
 
 /// The largest index a `rows x cols` view with strides `rs, cs` touches, plus one.
-fn extent(op: &'static str, arg: &'static str, rows: usize, cols: usize, rs: usize, cs: usize) -> Result<usize, ShapeError> {
+fn extent(
+    op: &'static str,
+    arg: &'static str,
+    rows: usize,
+    cols: usize,
+    rs: usize,
+    cs: usize,
+) -> Result<usize, ShapeError> {
     if rows == 0 || cols == 0 {
         return Ok(0);
     }
@@ -108,7 +115,12 @@ impl<'a, T: Copy> MatMut<'a, T> {
             let row_major = cs >= 1 && rs >= cols.saturating_mul(cs);
             let col_major = rs >= 1 && cs >= rows.saturating_mul(rs);
             if !row_major && !col_major {
-                return Err(ShapeError::Dim { op, arg: "rs/cs", value: rs, requirement: "a stride layout in which no two elements overlap" });
+                return Err(ShapeError::Dim {
+                    op,
+                    arg: "rs/cs",
+                    value: rs,
+                    requirement: "a stride layout in which no two elements overlap",
+                });
             }
         } else if rows > 1 && rs == 0 {
             return Err(ShapeError::Dim { op, arg: "rs", value: 0, requirement: ">= 1 when rows > 1" });
@@ -145,7 +157,13 @@ fn check_product<T>(a: &MatRef<'_, T>, b: &MatRef<'_, T>, c: &MatMut<'_, T>) -> 
 
 /// Reference: `C = alpha A B + beta C`, sums in index order; `beta == 0`
 /// overwrites `C` without reading it.
-pub fn gemm_ref<T: Real>(alpha: T, a: MatRef<'_, T>, b: MatRef<'_, T>, beta: T, c: MatMut<'_, T>) -> Result<(), ShapeError> {
+pub fn gemm_ref<T: Real>(
+    alpha: T,
+    a: MatRef<'_, T>,
+    b: MatRef<'_, T>,
+    beta: T,
+    c: MatMut<'_, T>,
+) -> Result<(), ShapeError> {
     check_product(&a, &b, &c)?;
     for i in 0..c.rows {
         for j in 0..c.cols {
@@ -227,9 +245,23 @@ mod tests {
                         let c0: Vec<f32> = rng.ints(m * n, -4, 4).iter().map(|&v| v as f32).collect();
                         for (alpha, beta) in [(1.0f32, 0.0f32), (2.0, 1.0), (-1.0, 3.0)] {
                             let mut want = c0.clone();
-                            gemm_ref(alpha, MatRef::new(&a, m, k).unwrap(), MatRef::new(&b, k, n).unwrap(), beta, MatMut::new(&mut want, m, n).unwrap()).unwrap();
+                            gemm_ref(
+                                alpha,
+                                MatRef::new(&a, m, k).unwrap(),
+                                MatRef::new(&b, k, n).unwrap(),
+                                beta,
+                                MatMut::new(&mut want, m, n).unwrap(),
+                            )
+                            .unwrap();
                             let mut got = if beta == 0.0 { vec![f32::NAN; m * n] } else { c0.clone() };
-                            kern.gemm(alpha, MatRef::new(&a, m, k).unwrap(), MatRef::new(&b, k, n).unwrap(), beta, MatMut::new(&mut got, m, n).unwrap()).unwrap();
+                            kern.gemm(
+                                alpha,
+                                MatRef::new(&a, m, k).unwrap(),
+                                MatRef::new(&b, k, n).unwrap(),
+                                beta,
+                                MatMut::new(&mut got, m, n).unwrap(),
+                            )
+                            .unwrap();
                             assert_eq!(got, want, "{tier} m={m} k={k} n={n} alpha={alpha} beta={beta}");
                         }
                     }

@@ -90,13 +90,19 @@ impl SimdOp for GemvOp<'_> {
                     }
                 }
             }
-            for r in 0..4 {
-                let mut s = isa.hsum(isa.add(acc0[r], acc1[r]));
-                let row = &self.a[(i + r) * cols..(i + r + 1) * cols];
-                for k in body..cols {
-                    s += row[k] * self.x[k];
+            if body < cols {
+                // Safety: the last cols - body < l values of x and of each row
+                // are in bounds; load_partial reads nothing past them.
+                unsafe {
+                    let rest = cols - body;
+                    let xt = isa.load_partial(px.add(body), rest);
+                    for r in 0..4 {
+                        acc1[r] = isa.fma(isa.load_partial(pa.add((i + r) * cols + body), rest), xt, acc1[r]);
+                    }
                 }
-                sums[r] = s;
+            }
+            for r in 0..4 {
+                sums[r] = isa.hsum(isa.add(acc0[r], acc1[r]));
             }
             for r in 0..4 {
                 let y = &mut self.y[i + r];
@@ -117,14 +123,7 @@ impl SimdOp for GemvOp<'_> {
 impl Kernels {
     /// `y = A x + beta y` with `A[rows, cols]` row-major, `x[cols]`, `y[rows]`.
     /// `beta == 0` overwrites `y` without reading it (NaN in `y` is harmless).
-    pub fn gemv(
-        &self,
-        beta: f32,
-        y: &mut [f32],
-        a: &[f32],
-        x: &[f32],
-        dims: GemvDims,
-    ) -> Result<(), ShapeError> {
+    pub fn gemv(&self, beta: f32, y: &mut [f32], a: &[f32], x: &[f32], dims: GemvDims) -> Result<(), ShapeError> {
         dims.check("gemv", y.len(), a.len(), x.len())?;
         if self.tier() == Tier::Scalar {
             gemv_ref(beta, y, a, x, dims)

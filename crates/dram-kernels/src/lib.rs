@@ -40,13 +40,14 @@
 //! This crate must not depend on any other dram crate, and on nothing beyond
 //! `wide`, `matrixmultiply` and `bytemuck` (the embeddable runtime is built on it).
 
+#[macro_use]
+mod isa;
 mod axpy;
 mod dot;
 mod error;
 pub mod exp;
 mod gemm;
 mod gemv;
-mod isa;
 mod lstm_cell;
 mod real;
 mod relu;
@@ -120,9 +121,7 @@ impl Kernels {
 /// The process-wide kernels: the tier of [`tier::selection`], chosen once.
 pub fn kernels() -> &'static Kernels {
     static K: std::sync::OnceLock<Kernels> = std::sync::OnceLock::new();
-    K.get_or_init(|| Kernels {
-        tier: tier::selection().tier,
-    })
+    K.get_or_init(|| Kernels { tier: tier::selection().tier })
 }
 
 #[cfg(test)]

@@ -80,7 +80,14 @@ impl SimdOp for LstmCellOp<'_> {
             // Safety: j + l <= body <= hs, and gates has 4 hs elements, c_prev,
             // c, h have hs (checked by the caller).
             unsafe {
-                cell_vec(isa, pg.add(j), hs, self.c_prev.as_ptr().add(j), self.c.as_mut_ptr().add(j), self.h.as_mut_ptr().add(j));
+                cell_vec(
+                    isa,
+                    pg.add(j),
+                    hs,
+                    self.c_prev.as_ptr().add(j),
+                    self.c.as_mut_ptr().add(j),
+                    self.h.as_mut_ptr().add(j),
+                );
             }
             j += l;
         }
@@ -112,7 +119,13 @@ impl Kernels {
     /// The fused pointwise LSTM cell (see the module doc): `gates[4H]` holds
     /// the pre-activations `i | f | g | o` and receives the activations;
     /// `c_prev[H]` is read; `c[H]` and `h[H]` are written. `H = c.len()`.
-    pub fn lstm_cell_forward(&self, gates: &mut [f32], c_prev: &[f32], c: &mut [f32], h: &mut [f32]) -> Result<(), ShapeError> {
+    pub fn lstm_cell_forward(
+        &self,
+        gates: &mut [f32],
+        c_prev: &[f32],
+        c: &mut [f32],
+        h: &mut [f32],
+    ) -> Result<(), ShapeError> {
         let op = "lstm_cell_forward";
         let hs = c.len();
         ShapeError::check_len(op, "gates", 4 * hs, gates.len())?;

@@ -3,7 +3,7 @@
 //! NaN stays NaN (so a diverging network is seen, not masked); `relu(-0) = -0`.
 
 use crate::error::ShapeError;
-use crate::isa::{Isa, SimdOp, map_inplace, zip3_inplace};
+use crate::isa::{Isa, SimdOp, lanes_of};
 use crate::real::Real;
 use crate::{Kernels, Tier};
 
@@ -34,7 +34,7 @@ impl SimdOp for ReluOp<'_> {
     #[inline(always)]
     fn run<I: Isa>(self, isa: I) {
         let z = isa.zero();
-        map_inplace(isa, self.x, |v| isa.select_lt(v, z, z, v));
+        map_inplace!(isa, self.x, |v| isa.select_lt(v, z, z, v));
     }
 }
 
@@ -49,20 +49,14 @@ impl SimdOp for ReluBackwardOp<'_> {
     #[inline(always)]
     fn run<I: Isa>(self, isa: I) {
         let z = isa.zero();
-        zip3_inplace(isa, self.dx, self.y, self.dy, |d, y, g| {
-            isa.add(d, isa.select_gt(y, z, g, z))
-        });
+        zip3_inplace!(isa, self.dx, self.y, self.dy, |d, y, g| isa.add(d, isa.select_gt(y, z, g, z)));
     }
 }
 
 impl Kernels {
     /// `x[i] = max(x[i], 0)` in place.
     pub fn relu(&self, x: &mut [f32]) {
-        if self.tier() == Tier::Scalar {
-            relu_ref(x)
-        } else {
-            self.simd(ReluOp { x })
-        }
+        if self.tier() == Tier::Scalar { relu_ref(x) } else { self.simd(ReluOp { x }) }
     }
 
     /// Backward of [`Kernels::relu`] given its output `y`:

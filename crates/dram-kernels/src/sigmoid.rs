@@ -6,7 +6,7 @@
 
 use crate::error::ShapeError;
 use crate::exp::exp_v;
-use crate::isa::{Isa, SimdOp, map_inplace, zip3_inplace};
+use crate::isa::{Isa, SimdOp, lanes_of};
 use crate::real::Real;
 use crate::{Kernels, Tier};
 
@@ -43,7 +43,7 @@ impl SimdOp for SigmoidOp<'_> {
     type Output = ();
     #[inline(always)]
     fn run<I: Isa>(self, isa: I) {
-        map_inplace(isa, self.x, |v| sigmoid_v(isa, v));
+        map_inplace!(isa, self.x, |v| sigmoid_v(isa, v));
     }
 }
 
@@ -58,20 +58,14 @@ impl SimdOp for SigmoidBackwardOp<'_> {
     #[inline(always)]
     fn run<I: Isa>(self, isa: I) {
         let one = isa.splat(1.0);
-        zip3_inplace(isa, self.dx, self.y, self.dy, |d, y, g| {
-            isa.fma(isa.mul(g, y), isa.sub(one, y), d)
-        });
+        zip3_inplace!(isa, self.dx, self.y, self.dy, |d, y, g| isa.fma(isa.mul(g, y), isa.sub(one, y), d));
     }
 }
 
 impl Kernels {
     /// `x[i] = 1 / (1 + e^-x[i])` in place (bound: [`SIGMOID_MAX_REL_ERR`]).
     pub fn sigmoid(&self, x: &mut [f32]) {
-        if self.tier() == Tier::Scalar {
-            sigmoid_ref(x)
-        } else {
-            self.simd(SigmoidOp { x })
-        }
+        if self.tier() == Tier::Scalar { sigmoid_ref(x) } else { self.simd(SigmoidOp { x }) }
     }
 
     /// Backward of [`Kernels::sigmoid`] given its output `y`:

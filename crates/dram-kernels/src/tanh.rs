@@ -12,7 +12,7 @@
 
 use crate::error::ShapeError;
 use crate::exp::exp_v;
-use crate::isa::{Isa, SimdOp, map_inplace, zip3_inplace};
+use crate::isa::{Isa, SimdOp, lanes_of};
 use crate::real::Real;
 use crate::{Kernels, Tier};
 
@@ -68,7 +68,7 @@ impl SimdOp for TanhOp<'_> {
     type Output = ();
     #[inline(always)]
     fn run<I: Isa>(self, isa: I) {
-        map_inplace(isa, self.x, |v| tanh_v(isa, v));
+        map_inplace!(isa, self.x, |v| tanh_v(isa, v));
     }
 }
 
@@ -83,21 +83,15 @@ impl SimdOp for TanhBackwardOp<'_> {
     #[inline(always)]
     fn run<I: Isa>(self, isa: I) {
         let one = isa.splat(1.0);
-        zip3_inplace(isa, self.dx, self.y, self.dy, |d, y, g| {
-            // d + g * (1 - y*y) = d + g - g*y*y
-            isa.fma(g, isa.sub(one, isa.mul(y, y)), d)
-        });
+        // d + g * (1 - y*y)
+        zip3_inplace!(isa, self.dx, self.y, self.dy, |d, y, g| isa.fma(g, isa.sub(one, isa.mul(y, y)), d));
     }
 }
 
 impl Kernels {
     /// `x[i] = tanh(x[i])` in place (bounds: [`TANH_MAX_ABS_ERR`], [`TANH_MAX_REL_ERR`]).
     pub fn tanh(&self, x: &mut [f32]) {
-        if self.tier() == Tier::Scalar {
-            tanh_ref(x)
-        } else {
-            self.simd(TanhOp { x })
-        }
+        if self.tier() == Tier::Scalar { tanh_ref(x) } else { self.simd(TanhOp { x }) }
     }
 
     /// Backward of [`Kernels::tanh`] given its output `y`:

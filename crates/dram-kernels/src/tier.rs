@@ -99,11 +99,7 @@ pub fn supported_tiers() -> Vec<Tier> {
 
 /// The best tier this CPU supports.
 pub fn best_tier() -> Tier {
-    Tier::ALL
-        .into_iter()
-        .rev()
-        .find(|t| t.is_supported())
-        .unwrap_or(Tier::Scalar)
+    Tier::ALL.into_iter().rev().find(|t| t.is_supported()).unwrap_or(Tier::Scalar)
 }
 
 /// The outcome of the one-time tier choice.
@@ -121,11 +117,7 @@ pub struct Selection {
 pub fn choose(requested: Option<&str>) -> Selection {
     let best = best_tier();
     let Some(req) = requested.filter(|r| !r.trim().is_empty()) else {
-        return Selection {
-            tier: best,
-            requested: None,
-            note: None,
-        };
+        return Selection { tier: best, requested: None, note: None };
     };
     match Tier::from_name(req) {
         None => Selection {
@@ -135,23 +127,13 @@ pub fn choose(requested: Option<&str>) -> Selection {
                 "{TIER_ENV}={req:?} is not a tier (expected one of scalar, portable, avx2, avx512); using {best}"
             )),
         },
-        Some(t) if t.is_supported() => Selection {
-            tier: t,
-            requested: Some(req.to_string()),
-            note: None,
-        },
+        Some(t) if t.is_supported() => Selection { tier: t, requested: Some(req.to_string()), note: None },
         Some(t) => {
-            let fallback = Tier::ALL
-                .into_iter()
-                .rev()
-                .find(|c| *c < t && c.is_supported())
-                .unwrap_or(Tier::Scalar);
+            let fallback = Tier::ALL.into_iter().rev().find(|c| *c < t && c.is_supported()).unwrap_or(Tier::Scalar);
             Selection {
                 tier: fallback,
                 requested: Some(req.to_string()),
-                note: Some(format!(
-                    "{TIER_ENV}={req:?}: this CPU does not support {t}; using {fallback}"
-                )),
+                note: Some(format!("{TIER_ENV}={req:?}: this CPU does not support {t}; using {fallback}")),
             }
         }
     }
@@ -211,12 +193,8 @@ mod tests {
     #[test]
     fn forced_tier_is_the_tier_used() {
         if let Ok(req) = std::env::var(TIER_ENV) {
-            let want = Tier::from_name(&req)
-                .unwrap_or_else(|| panic!("{TIER_ENV}={req:?} is not a tier name"));
-            assert!(
-                want.is_supported(),
-                "{TIER_ENV}={req}: this CPU does not support it; do not force it here"
-            );
+            let want = Tier::from_name(&req).unwrap_or_else(|| panic!("{TIER_ENV}={req:?} is not a tier name"));
+            assert!(want.is_supported(), "{TIER_ENV}={req}: this CPU does not support it; do not force it here");
             assert_eq!(selection().tier, want, "forced tier was not the tier used");
             assert_eq!(crate::kernels().tier(), want);
         }

@@ -53,16 +53,12 @@ impl Rng {
 
     /// `n` values uniform in `[lo, hi)`, as f32.
     pub fn vec_f32(&mut self, n: usize, lo: f32, hi: f32) -> Vec<f32> {
-        (0..n)
-            .map(|_| self.uniform(lo as f64, hi as f64) as f32)
-            .collect()
+        (0..n).map(|_| self.uniform(lo as f64, hi as f64) as f32).collect()
     }
 
     /// `n` small integers in `lo..=hi`, as f64 (for exactly representable hand cases).
     pub fn ints(&mut self, n: usize, lo: i64, hi: i64) -> Vec<f64> {
-        (0..n)
-            .map(|_| (lo + (self.next_u64() % ((hi - lo + 1) as u64)) as i64) as f64)
-            .collect()
+        (0..n).map(|_| (lo + (self.next_u64() % ((hi - lo + 1) as u64)) as i64) as f64).collect()
     }
 }
 
@@ -76,18 +72,14 @@ pub fn check_close<A: Copy + Into<f64>, B: Copy + Into<f64>>(
     rtol: f64,
 ) -> Result<(), String> {
     if got.len() != want.len() {
-        return Err(format!(
-            "{what}: length {} but reference has {}",
-            got.len(),
-            want.len()
-        ));
+        return Err(format!("{what}: length {} but reference has {}", got.len(), want.len()));
     }
     let mut worst: Option<(usize, f64, f64, f64)> = None;
     for (i, (&g, &w)) in got.iter().zip(want.iter()).enumerate() {
         let (g, w): (f64, f64) = (g.into(), w.into());
         let tol = atol + rtol * w.abs();
         let err = (g - w).abs();
-        let bad = !(err <= tol) || g.is_nan() != w.is_nan();
+        let bad = err.is_nan() || err > tol || g.is_nan() != w.is_nan();
         if bad {
             let excess = if err.is_nan() { f64::INFINITY } else { err / tol };
             if worst.is_none_or(|(_, _, _, e)| excess > e) {
@@ -130,12 +122,7 @@ pub const FD_ATOL: f64 = 1e-5;
 pub const FD_RTOL: f64 = 1e-3;
 
 /// Checks an analytic gradient against central differences of `f` at `x`.
-pub fn check_gradient(
-    what: &str,
-    f: impl FnMut(&[f64]) -> f64,
-    x: &[f64],
-    analytic: &[f64],
-) -> Result<(), String> {
+pub fn check_gradient(what: &str, f: impl FnMut(&[f64]) -> f64, x: &[f64], analytic: &[f64]) -> Result<(), String> {
     let numeric = central_diff(f, x, FD_EPS);
     check_close(what, analytic, &numeric, FD_ATOL, FD_RTOL)
 }

@@ -36,6 +36,16 @@ unsafe impl Isa for Avx2 {
         unsafe { _mm256_loadu_ps(p) }
     }
     #[inline(always)]
+    unsafe fn load_partial(self, p: *const f32, n: usize) -> __m256 {
+        // Safety: AVX2 is present; maskload reads only the lanes whose mask
+        // is set (the first n), which the caller guarantees are readable.
+        unsafe {
+            let idx = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+            let mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), idx);
+            _mm256_maskload_ps(p, mask)
+        }
+    }
+    #[inline(always)]
     unsafe fn store(self, p: *mut f32, v: __m256) {
         // Safety: the caller guarantees 8 writable values; AVX is present.
         unsafe { _mm256_storeu_ps(p, v) }

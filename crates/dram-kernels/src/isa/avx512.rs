@@ -36,6 +36,12 @@ unsafe impl Isa for Avx512 {
         unsafe { _mm512_loadu_ps(p) }
     }
     #[inline(always)]
+    unsafe fn load_partial(self, p: *const f32, n: usize) -> __m512 {
+        // Safety: AVX-512F is present; the masked load touches only the first
+        // n lanes (n < 16), which the caller guarantees are readable.
+        unsafe { _mm512_maskz_loadu_ps(((1u32 << n) - 1) as u16, p) }
+    }
+    #[inline(always)]
     unsafe fn store(self, p: *mut f32, v: __m512) {
         // Safety: the caller guarantees 16 writable values; AVX-512F is present.
         unsafe { _mm512_storeu_ps(p, v) }

@@ -11,11 +11,11 @@
 //! only be built by `unsafe fn new_unchecked`, which the dispatcher calls only
 //! after run-time detection succeeded.
 
-pub(crate) mod portable;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx2;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx512;
+pub(crate) mod portable;
 
 /// Vector operations on f32 lanes.
 ///
@@ -37,6 +37,12 @@ pub(crate) unsafe trait Isa: Copy {
     ///
     /// `p` must be valid for reading `LANES` f32 values (no alignment needed).
     unsafe fn load(self, p: *const f32) -> Self::V;
+    /// Loads `n < LANES` values from `p`, the other lanes 0.
+    ///
+    /// # Safety
+    ///
+    /// `p` must be valid for reading `n` f32 values; nothing past them is read.
+    unsafe fn load_partial(self, p: *const f32, n: usize) -> Self::V;
     /// Stores `LANES` values to `p`.
     ///
     /// # Safety
@@ -116,73 +122,81 @@ pub(crate) unsafe fn run_avx512<Op: SimdOp>(op: Op) -> Op::Output {
     op.run(unsafe { avx512::Avx512::new_unchecked() })
 }
 
-/// Applies `f` to `x` in vectors of `I::LANES`, the tail through a
-/// zero-padded stack buffer, so `f` always sees whole vectors.
-#[inline(always)]
-pub(crate) fn map_inplace<I: Isa>(isa: I, x: &mut [f32], f: impl Fn(I::V) -> I::V) {
-    let n = x.len();
-    let lanes = I::LANES;
-    let body = n - n % lanes;
-    let p = x.as_mut_ptr();
-    let mut i = 0;
-    while i < body {
-        // Safety: i + lanes <= body <= n, so the lanes at p+i are in bounds.
-        unsafe {
-            let v = isa.load(p.add(i));
-            isa.store(p.add(i), f(v));
+/// Applies `|v| body` to the slice `x` in vectors of `LANES`, the tail through
+/// a zero-padded stack buffer, so the body always sees whole vectors.
+///
+/// A macro rather than a function taking a closure: a closure is compiled as
+/// its own function, without the trampoline's target features, and the
+/// intrinsics inside it would not be inlined (measured: 15x slower).
+macro_rules! map_inplace {
+    ($isa:expr, $x:expr, |$v:ident| $body:expr) => {{
+        let isa = $isa;
+        let x: &mut [f32] = $x;
+        let n = x.len();
+        let body_end = n - n % lanes_of(&isa);
+        let p = x.as_mut_ptr();
+        let mut i = 0;
+        while i < body_end {
+            // Safety: i + LANES <= body_end <= n, so the lanes at p+i are in bounds.
+            unsafe {
+                let $v = isa.load(p.add(i));
+                isa.store(p.add(i), $body);
+            }
+            i += lanes_of(&isa);
         }
-        i += lanes;
-    }
-    if body < n {
-        let mut buf = [0.0f32; 16];
-        let rest = n - body;
-        buf[..rest].copy_from_slice(&x[body..]);
-        // Safety: buf holds 16 >= LANES values.
-        unsafe {
-            let v = isa.load(buf.as_ptr());
-            isa.store(buf.as_mut_ptr(), f(v));
+        if body_end < n {
+            let mut buf = [0.0f32; 16];
+            let rest = n - body_end;
+            buf[..rest].copy_from_slice(&x[body_end..]);
+            // Safety: buf holds 16 >= LANES values.
+            unsafe {
+                let $v = isa.load(buf.as_ptr());
+                isa.store(buf.as_mut_ptr(), $body);
+            }
+            x[body_end..].copy_from_slice(&buf[..rest]);
         }
-        x[body..].copy_from_slice(&buf[..rest]);
-    }
+    }};
 }
 
-/// Like [`map_inplace`] over three equal-length slices: `out[i] = f(out[i], a[i], b[i])`.
-///
-/// The caller guarantees `a.len() == b.len() == out.len()`.
+/// `out[i] = body(out[i], a[i], b[i])` over three slices of the caller-checked
+/// equal length, in vectors; see [`map_inplace!`] for why this is a macro.
+macro_rules! zip3_inplace {
+    ($isa:expr, $out:expr, $a:expr, $b:expr, |$vo:ident, $va:ident, $vb:ident| $body:expr) => {{
+        let isa = $isa;
+        let out: &mut [f32] = $out;
+        let a: &[f32] = $a;
+        let b: &[f32] = $b;
+        let n = out.len().min(a.len()).min(b.len());
+        let lanes = lanes_of(&isa);
+        let body_end = n - n % lanes;
+        let (po, pa, pb) = (out.as_mut_ptr(), a.as_ptr(), b.as_ptr());
+        let mut i = 0;
+        while i < body_end {
+            // Safety: i + LANES <= body_end <= n <= the length of every slice.
+            unsafe {
+                let ($vo, $va, $vb) = (isa.load(po.add(i)), isa.load(pa.add(i)), isa.load(pb.add(i)));
+                isa.store(po.add(i), $body);
+            }
+            i += lanes;
+        }
+        if body_end < n {
+            let rest = n - body_end;
+            let (mut bo, mut ba, mut bb) = ([0.0f32; 16], [0.0f32; 16], [0.0f32; 16]);
+            bo[..rest].copy_from_slice(&out[body_end..n]);
+            ba[..rest].copy_from_slice(&a[body_end..n]);
+            bb[..rest].copy_from_slice(&b[body_end..n]);
+            // Safety: the buffers hold 16 >= LANES values.
+            unsafe {
+                let ($vo, $va, $vb) = (isa.load(bo.as_ptr()), isa.load(ba.as_ptr()), isa.load(bb.as_ptr()));
+                isa.store(bo.as_mut_ptr(), $body);
+            }
+            out[body_end..n].copy_from_slice(&bo[..rest]);
+        }
+    }};
+}
+
+/// The lane count of an ISA value (for the macros above).
 #[inline(always)]
-pub(crate) fn zip3_inplace<I: Isa>(
-    isa: I,
-    out: &mut [f32],
-    a: &[f32],
-    b: &[f32],
-    f: impl Fn(I::V, I::V, I::V) -> I::V,
-) {
-    let n = out.len();
-    debug_assert!(a.len() == n && b.len() == n);
-    let n = n.min(a.len()).min(b.len());
-    let lanes = I::LANES;
-    let body = n - n % lanes;
-    let (po, pa, pb) = (out.as_mut_ptr(), a.as_ptr(), b.as_ptr());
-    let mut i = 0;
-    while i < body {
-        // Safety: i + lanes <= body <= n <= the length of every slice.
-        unsafe {
-            let r = f(isa.load(po.add(i)), isa.load(pa.add(i)), isa.load(pb.add(i)));
-            isa.store(po.add(i), r);
-        }
-        i += lanes;
-    }
-    if body < n {
-        let rest = n - body;
-        let (mut bo, mut ba, mut bb) = ([0.0f32; 16], [0.0f32; 16], [0.0f32; 16]);
-        bo[..rest].copy_from_slice(&out[body..n]);
-        ba[..rest].copy_from_slice(&a[body..n]);
-        bb[..rest].copy_from_slice(&b[body..n]);
-        // Safety: the buffers hold 16 >= LANES values.
-        unsafe {
-            let r = f(isa.load(bo.as_ptr()), isa.load(ba.as_ptr()), isa.load(bb.as_ptr()));
-            isa.store(bo.as_mut_ptr(), r);
-        }
-        out[body..n].copy_from_slice(&bo[..rest]);
-    }
+pub(crate) fn lanes_of<I: Isa>(_: &I) -> usize {
+    I::LANES
 }

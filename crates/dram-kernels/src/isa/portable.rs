@@ -23,6 +23,13 @@ unsafe impl Isa for Portable {
         f32x8::new(unsafe { core::ptr::read_unaligned(p as *const [f32; 8]) })
     }
     #[inline(always)]
+    unsafe fn load_partial(self, p: *const f32, n: usize) -> f32x8 {
+        let mut buf = [0.0f32; 8];
+        // Safety: the caller guarantees n readable values at `p`; n < 8.
+        unsafe { core::ptr::copy_nonoverlapping(p, buf.as_mut_ptr(), n.min(8)) };
+        f32x8::new(buf)
+    }
+    #[inline(always)]
     unsafe fn store(self, p: *mut f32, v: f32x8) {
         // Safety: the caller guarantees 8 writable values at `p`.
         unsafe { core::ptr::write_unaligned(p as *mut [f32; 8], v.to_array()) }

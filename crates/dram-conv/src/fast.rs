@@ -1,0 +1,324 @@
+//! The optimised f32 convolution over a batch of sequences (training and
+//! whole-sequence inference), built on the dispatched GEMM.
+//!
+//! Forward: the `K` taps of every frame are gathered into one row of an
+//! im2col matrix `col[B*T, K*in]` (tap-major: `col[r, j*in + i]`), the weight
+//! is packed once per call into `wp[K*in, out]`, and one GEMM computes
+//! `y = col wp + bias`. A 1x1 convolution (`K = 1`) multiplies `x` directly.
+//! Backward rebuilds `col` from `x` (nothing is cached between the passes):
+//! `dW_j += dy^T col_j` tap by tap straight into the PyTorch-layout gradient
+//! (a strided view), `dcol = dy wp^T`, then `dcol` is scattered back onto `dx`.
+
+use crate::dims::{ConvDims, ConvGrads, ConvParams, SeqDims};
+use crate::reference::check_io;
+use dram_kernels::{Kernels, MatMut, MatRef, ShapeError};
+
+/// Scratch buffers reused across calls (they grow to the largest shape seen).
+#[derive(Debug, Default, Clone)]
+pub struct ConvWorkspace {
+    col: Vec<f32>,
+    wp: Vec<f32>,
+    dcol: Vec<f32>,
+}
+
+impl ConvWorkspace {
+    /// An empty workspace.
+    pub fn new() -> ConvWorkspace {
+        ConvWorkspace::default()
+    }
+}
+
+fn resize(buf: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if buf.len() < n {
+        buf.resize(n, 0.0);
+    }
+    &mut buf[..n]
+}
+
+/// `col[(b*T + t), j*in + i] = x[b, t - (K-1-j) d, i]`, or 0 before the start.
+fn im2col(dims: &ConvDims, seq: &SeqDims, x: &[f32], col: &mut [f32]) {
+    let ConvDims { in_ch, kernel, dilation, .. } = *dims;
+    let row = kernel * in_ch;
+    for b in 0..seq.batch {
+        for t in 0..seq.time {
+            let r = b * seq.time + t;
+            let dst = &mut col[r * row..(r + 1) * row];
+            for j in 0..kernel {
+                let shift = (kernel - 1 - j) * dilation;
+                let d = &mut dst[j * in_ch..(j + 1) * in_ch];
+                if t >= shift {
+                    let s = (r - shift) * in_ch;
+                    d.copy_from_slice(&x[s..s + in_ch]);
+                } else {
+                    d.fill(0.0);
+                }
+            }
+        }
+    }
+}
+
+/// `wp[(j*in + i), o] = W[o, i, j]`.
+fn pack_weight(dims: &ConvDims, w: &[f32], wp: &mut [f32]) {
+    let ConvDims { in_ch, out_ch, kernel, .. } = *dims;
+    for o in 0..out_ch {
+        for i in 0..in_ch {
+            for j in 0..kernel {
+                wp[(j * in_ch + i) * out_ch + o] = w[(o * in_ch + i) * kernel + j];
+            }
+        }
+    }
+}
+
+fn fill_bias(y: &mut [f32], bias: &[f32]) {
+    if bias.is_empty() {
+        return;
+    }
+    for row in y.chunks_exact_mut(bias.len()) {
+        row.copy_from_slice(bias);
+    }
+}
+
+/// Forward over `x[B,T,in]`, overwriting `y[B,T,out]` (see the module doc).
+pub fn conv1d_forward(
+    k: &Kernels,
+    dims: ConvDims,
+    seq: SeqDims,
+    params: ConvParams<'_>,
+    x: &[f32],
+    y: &mut [f32],
+    ws: &mut ConvWorkspace,
+) -> Result<(), ShapeError> {
+    let op = "conv1d_forward";
+    check_io(op, &dims, &seq, params.weight.len(), params.bias.len(), x.len(), "y", y.len())?;
+    let frames = seq.frames(op)?;
+    let ConvDims { in_ch, out_ch, kernel, .. } = dims;
+    if frames == 0 || out_ch == 0 {
+        return Ok(());
+    }
+    fill_bias(y, params.bias);
+    let yv = MatMut::new(y, frames, out_ch)?;
+    if kernel == 1 {
+        let w = MatRef::new(params.weight, out_ch, in_ch)?;
+        return k.gemm(1.0, MatRef::new(x, frames, in_ch)?, w.t(), 1.0, yv);
+    }
+    let row = kernel * in_ch;
+    let col = resize(&mut ws.col, frames * row);
+    im2col(&dims, &seq, x, col);
+    let wp = resize(&mut ws.wp, row * out_ch);
+    pack_weight(&dims, params.weight, wp);
+    k.gemm(1.0, MatRef::new(col, frames, row)?, MatRef::new(wp, row, out_ch)?, 1.0, yv)
+}
+
+/// Backward: from `dy[B,T,out]` and the forward input `x[B,T,in]`,
+/// accumulates `dweight`, `dbias` and (if given) `dx[B,T,in]` with `+=`.
+pub fn conv1d_backward(
+    k: &Kernels,
+    dims: ConvDims,
+    seq: SeqDims,
+    params: ConvParams<'_>,
+    x: &[f32],
+    dy: &[f32],
+    grads: ConvGrads<'_>,
+    dx: Option<&mut [f32]>,
+    ws: &mut ConvWorkspace,
+) -> Result<(), ShapeError> {
+    let op = "conv1d_backward";
+    check_io(op, &dims, &seq, params.weight.len(), params.bias.len(), x.len(), "dy", dy.len())?;
+    dims.check_params(op, grads.dweight.len(), grads.dbias.len())?;
+    if let Some(dx) = &dx {
+        ShapeError::check_len(op, "dx", x.len(), dx.len())?;
+    }
+    let frames = seq.frames(op)?;
+    let ConvDims { in_ch, out_ch, kernel, dilation } = dims;
+    if frames == 0 || out_ch == 0 {
+        return Ok(());
+    }
+    #[cfg(test)]
+    if crate::mutation::active(crate::mutation::Mutation::FastBiasOverwrite) {
+        grads.dbias.fill(0.0);
+    }
+    for row in dy.chunks_exact(out_ch) {
+        k.axpy(1.0, row, grads.dbias)?;
+    }
+    let dyv = MatRef::new(dy, frames, out_ch)?;
+    if kernel == 1 {
+        k.gemm(1.0, dyv.t(), MatRef::new(x, frames, in_ch)?, 1.0, MatMut::new(grads.dweight, out_ch, in_ch)?)?;
+        if let Some(dx) = dx {
+            k.gemm(1.0, dyv, MatRef::new(params.weight, out_ch, in_ch)?, 1.0, MatMut::new(dx, frames, in_ch)?)?;
+        }
+        return Ok(());
+    }
+    let row = kernel * in_ch;
+    let col = resize(&mut ws.col, frames * row);
+    im2col(&dims, &seq, x, col);
+    if in_ch > 0 {
+        for j in 0..kernel {
+            #[cfg(test)]
+            if j == 0 && crate::mutation::active(crate::mutation::Mutation::FastWeightOldestTap) {
+                continue;
+            }
+            let col_j = MatRef::strided(&col[j * in_ch..], frames, in_ch, row, 1)?;
+            let dw_j = MatMut::strided(&mut grads.dweight[j..], out_ch, in_ch, in_ch * kernel, kernel)?;
+            k.gemm(1.0, dyv.t(), col_j, 1.0, dw_j)?;
+        }
+    }
+    let Some(dx) = dx else { return Ok(()) };
+    let wp = resize(&mut ws.wp, row * out_ch);
+    pack_weight(&dims, params.weight, wp);
+    let dcol = resize(&mut ws.dcol, frames * row);
+    k.gemm(1.0, dyv, MatRef::new(wp, row, out_ch)?.t(), 0.0, MatMut::new(dcol, frames, row)?)?;
+    for b in 0..seq.batch {
+        for t in 0..seq.time {
+            let r = b * seq.time + t;
+            for j in 0..kernel {
+                #[cfg(test)]
+                if j == kernel - 1 && crate::mutation::active(crate::mutation::Mutation::FastInputCurrentTap) {
+                    continue;
+                }
+                let shift = (kernel - 1 - j) * dilation;
+                if t >= shift {
+                    let s = (r - shift) * in_ch;
+                    let src = &dcol[r * row + j * in_ch..r * row + (j + 1) * in_ch];
+                    k.axpy(1.0, src, &mut dx[s..s + in_ch])?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mutation::{self, Mutation};
+    use crate::reference::{conv1d_backward_ref, conv1d_forward_ref};
+    use dram_testing::{Rng, check_close};
+    use proptest::prelude::*;
+
+    fn to32(v: &[f64]) -> Vec<f32> {
+        v.iter().map(|&x| x as f32).collect()
+    }
+
+    fn to64(v: &[f32]) -> Vec<f64> {
+        v.iter().map(|&x| x as f64).collect()
+    }
+
+    /// The fast path on kernels `k` against the f64 reference (inputs rounded to f32 first).
+    fn compare(k: &Kernels, dims: ConvDims, seq: SeqDims, rng: &mut Rng) -> Result<(), String> {
+        let w = to32(&rng.vec(dims.weight_len(), -1.0, 1.0));
+        let bias = to32(&rng.vec(dims.out_ch, -1.0, 1.0));
+        let x = to32(&rng.vec(seq.batch * seq.time * dims.in_ch, -1.0, 1.0));
+        let dy = to32(&rng.vec(seq.batch * seq.time * dims.out_ch, -1.0, 1.0));
+        let (w64, b64, x64, dy64) = (to64(&w), to64(&bias), to64(&x), to64(&dy));
+        let ny = dy.len();
+        let mut ws = ConvWorkspace::new();
+        let mut y = vec![f32::NAN; ny];
+        conv1d_forward(k, dims, seq, ConvParams { weight: &w, bias: &bias }, &x, &mut y, &mut ws)
+            .map_err(|e| e.to_string())?;
+        let mut y64 = vec![0.0; ny];
+        conv1d_forward_ref(dims, seq, ConvParams { weight: &w64, bias: &b64 }, &x64, &mut y64).unwrap();
+        let scale = (dims.in_ch * dims.kernel) as f64 + 1.0;
+        check_close("y", &y, &y64, 1e-6 * scale, 1e-5)?;
+        // Gradients accumulate onto non-zero buffers.
+        let (dw0, db0, dx0) =
+            (rng.vec(w.len(), -1.0, 1.0), rng.vec(bias.len(), -1.0, 1.0), rng.vec(x.len(), -1.0, 1.0));
+        let (mut dw, mut db, mut dx) = (to32(&dw0), to32(&db0), to32(&dx0));
+        conv1d_backward(
+            k,
+            dims,
+            seq,
+            ConvParams { weight: &w, bias: &bias },
+            &x,
+            &dy,
+            ConvGrads { dweight: &mut dw, dbias: &mut db },
+            Some(&mut dx),
+            &mut ws,
+        )
+        .map_err(|e| e.to_string())?;
+        let (mut dw64, mut db64, mut dx64) = (to64(&to32(&dw0)), to64(&to32(&db0)), to64(&to32(&dx0)));
+        conv1d_backward_ref(
+            dims,
+            seq,
+            ConvParams { weight: &w64, bias: &b64 },
+            &x64,
+            &dy64,
+            ConvGrads { dweight: &mut dw64, dbias: &mut db64 },
+            Some(&mut dx64),
+        )
+        .unwrap();
+        let frames = (seq.batch * seq.time) as f64 + 1.0;
+        check_close("dweight", &dw, &dw64, 1e-6 * frames, 1e-5)?;
+        check_close("dbias", &db, &db64, 1e-6 * frames, 1e-5)?;
+        check_close("dx", &dx, &dx64, 1e-6 * (dims.out_ch * dims.kernel) as f64 + 1e-6, 1e-5)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// The optimised f32 path matches the reference on every tier.
+        #[test]
+        fn fast_path_matches_reference_on_every_tier(
+            in_ch in 0usize..=9, out_ch in 0usize..=9, kernel in 1usize..=4, dilation in 1usize..=8,
+            batch in 0usize..=3, time in 0usize..=40, seed in any::<u64>(),
+        ) {
+            let dims = ConvDims::new(in_ch, out_ch, kernel, dilation).unwrap();
+            for k in Kernels::all_supported() {
+                compare(&k, dims, SeqDims::new(batch, time), &mut Rng::new(seed))
+                    .map_err(|e| TestCaseError::fail(format!("{}: {e}", k.tier())))?;
+            }
+        }
+    }
+
+    #[test]
+    fn paper_shapes_match_reference() {
+        // The paper preset's blocks: 64 channels, K 3, dilations 1..32; first block 73 -> 64.
+        let mut rng = Rng::new(3);
+        for (in_ch, d) in [(73usize, 1usize), (64, 4), (64, 32)] {
+            let dims = ConvDims::new(in_ch, 64, 3, d).unwrap();
+            compare(dram_kernels::kernels(), dims, SeqDims::new(2, 70), &mut rng).unwrap();
+        }
+    }
+
+    #[test]
+    fn comparison_rejects_each_fast_mutation() {
+        let dims = ConvDims::new(3, 2, 3, 2).unwrap();
+        let seq = SeqDims::new(2, 9);
+        let k = dram_kernels::kernels();
+        assert!(compare(k, dims, seq, &mut Rng::new(1)).is_ok());
+        for (m, tensor) in [
+            (Mutation::FastWeightOldestTap, "dweight"),
+            (Mutation::FastInputCurrentTap, "dx"),
+            (Mutation::FastBiasOverwrite, "dbias"),
+        ] {
+            let err =
+                mutation::with(m, || compare(k, dims, seq, &mut Rng::new(1))).expect_err(&format!("{m:?} not caught"));
+            assert!(err.starts_with(tensor), "{m:?}: {err}");
+        }
+    }
+
+    #[test]
+    fn shape_errors_name_the_argument() {
+        let k = dram_kernels::kernels();
+        let dims = ConvDims::new(2, 3, 2, 1).unwrap();
+        let p = ConvParams { weight: &[0.0; 12], bias: &[0.0; 3] };
+        let mut ws = ConvWorkspace::new();
+        let e = conv1d_forward(k, dims, SeqDims::new(1, 4), p, &[0.0; 8], &mut [0.0; 11], &mut ws).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "conv1d_forward", arg: "y", expected: 12, got: 11 });
+        let bad = ConvParams { weight: &[0.0; 11], bias: &[0.0; 3] };
+        let e = conv1d_forward(k, dims, SeqDims::new(1, 4), bad, &[0.0; 8], &mut [0.0; 12], &mut ws).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "conv1d_forward", arg: "weight", expected: 12, got: 11 });
+        let (mut dw, mut db) = ([0.0; 12], [0.0; 3]);
+        let e = conv1d_backward(
+            k,
+            dims,
+            SeqDims::new(1, 4),
+            p,
+            &[0.0; 8],
+            &[0.0; 12],
+            ConvGrads { dweight: &mut dw, dbias: &mut db },
+            Some(&mut [0.0; 7]),
+            &mut ws,
+        )
+        .unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "conv1d_backward", arg: "dx", expected: 8, got: 7 });
+    }
+}

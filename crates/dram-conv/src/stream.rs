@@ -1,0 +1,164 @@
+//! Streaming: one frame in, one frame out, with the causal history in a ring
+//! buffer of `(K-1)*d` frames (zero-filled at start: it *is* the left padding).
+//!
+//! The state lives apart from the parameters: many streams share one weight.
+//! A step gathers the `K` taps into a column ordered like a row of the
+//! PyTorch weight (`col[i*K + j]`), so the product is one `gemv` with
+//! `W[out, in*K]` as stored. Nothing is allocated after [`ConvStream::new`].
+
+use crate::dims::{ConvDims, ConvParams};
+use dram_kernels::{GemvDims, Kernels, ShapeError};
+
+/// The per-stream state of one convolution.
+#[derive(Debug, Clone)]
+pub struct ConvStream {
+    dims: ConvDims,
+    /// `history` frames of `in_ch`; slot `pos` is the oldest (next to be overwritten).
+    ring: Vec<f32>,
+    pos: usize,
+    col: Vec<f32>,
+}
+
+impl ConvStream {
+    /// A stream at the start of a sequence (all history zero).
+    pub fn new(dims: ConvDims) -> ConvStream {
+        ConvStream {
+            dims,
+            ring: vec![0.0; dims.history() * dims.in_ch],
+            pos: 0,
+            col: vec![0.0; dims.kernel * dims.in_ch],
+        }
+    }
+
+    /// The dims this stream was made for.
+    pub fn dims(&self) -> ConvDims {
+        self.dims
+    }
+
+    /// Back to the start of a sequence.
+    pub fn reset(&mut self) {
+        self.ring.fill(0.0);
+        self.pos = 0;
+    }
+
+    /// Consumes frame `x_t[in]` and writes `y_t[out]`; equal to frame `t` of
+    /// the batch forward over the frames pushed since the last reset.
+    /// On error nothing changes.
+    pub fn step(
+        &mut self,
+        k: &Kernels,
+        params: ConvParams<'_>,
+        x_t: &[f32],
+        y_t: &mut [f32],
+    ) -> Result<(), ShapeError> {
+        let op = "ConvStream::step";
+        let ConvDims { in_ch, out_ch, kernel, dilation } = self.dims;
+        self.dims.check_params(op, params.weight.len(), params.bias.len())?;
+        ShapeError::check_len(op, "x_t", in_ch, x_t.len())?;
+        ShapeError::check_len(op, "y_t", out_ch, y_t.len())?;
+        let hist = self.dims.history();
+        for j in 0..kernel {
+            let shift = (kernel - 1 - j) * dilation;
+            let frame = if shift == 0 {
+                x_t
+            } else {
+                let slot = (self.pos + hist - shift) % hist;
+                &self.ring[slot * in_ch..(slot + 1) * in_ch]
+            };
+            for (i, &v) in frame.iter().enumerate() {
+                self.col[i * kernel + j] = v;
+            }
+        }
+        y_t.copy_from_slice(params.bias);
+        k.gemv(1.0, y_t, params.weight, &self.col, GemvDims::new(out_ch, in_ch * kernel))?;
+        if hist > 0 {
+            self.ring[self.pos * in_ch..(self.pos + 1) * in_ch].copy_from_slice(x_t);
+            self.pos = (self.pos + 1) % hist;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dims::SeqDims;
+    use crate::fast::{ConvWorkspace, conv1d_forward};
+    use dram_testing::{Rng, check_close};
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// Streaming equals batch. The batch runs on the sequence followed by
+        /// NaN frames: causal outputs before them must stay finite and equal.
+        #[test]
+        fn streaming_equals_batch_with_nan_poisoned_tail(
+            in_ch in 1usize..=9, out_ch in 1usize..=9, kernel in 1usize..=4, dilation in 1usize..=8,
+            time in 0usize..=40, pad in 1usize..=5, seed in any::<u64>(),
+        ) {
+            let mut rng = Rng::new(seed);
+            let dims = ConvDims::new(in_ch, out_ch, kernel, dilation).unwrap();
+            let w = rng.vec_f32(dims.weight_len(), -1.0, 1.0);
+            let b = rng.vec_f32(out_ch, -1.0, 1.0);
+            let p = ConvParams { weight: &w, bias: &b };
+            let mut x = rng.vec_f32(time * in_ch, -1.0, 1.0);
+            x.extend(std::iter::repeat_n(f32::NAN, pad * in_ch));
+            for k in Kernels::all_supported() {
+                let mut y = vec![0.0f32; (time + pad) * out_ch];
+                conv1d_forward(&k, dims, SeqDims::new(1, time + pad), p, &x, &mut y, &mut ConvWorkspace::new()).unwrap();
+                prop_assert!(y[..time * out_ch].iter().all(|v| v.is_finite()), "{}: NaN leaked backwards in time", k.tier());
+                let mut s = ConvStream::new(dims);
+                let mut ys = vec![f32::NAN; time * out_ch];
+                for t in 0..time {
+                    s.step(&k, p, &x[t * in_ch..(t + 1) * in_ch], &mut ys[t * out_ch..(t + 1) * out_ch]).unwrap();
+                }
+                check_close(&format!("{}", k.tier()), &ys, &y[..time * out_ch], 1e-5, 1e-5).map_err(TestCaseError::fail)?;
+            }
+        }
+    }
+
+    #[test]
+    fn reset_and_clone_snapshot_the_history() {
+        let k = dram_kernels::kernels();
+        let dims = ConvDims::new(2, 3, 3, 2).unwrap();
+        let mut rng = Rng::new(8);
+        let w = rng.vec_f32(dims.weight_len(), -1.0, 1.0);
+        let b = rng.vec_f32(3, -1.0, 1.0);
+        let p = ConvParams { weight: &w, bias: &b };
+        let frames: Vec<Vec<f32>> = (0..10).map(|_| rng.vec_f32(2, -1.0, 1.0)).collect();
+        let run = |s: &mut ConvStream, fs: &[Vec<f32>]| -> Vec<f32> {
+            let mut out = vec![0.0; 3];
+            for f in fs {
+                s.step(k, p, f, &mut out).unwrap();
+            }
+            out
+        };
+        let mut s = ConvStream::new(dims);
+        run(&mut s, &frames[..4]);
+        let mut snap = s.clone();
+        let a = run(&mut s, &frames[4..]);
+        let b2 = run(&mut snap, &frames[4..]);
+        assert_eq!(a, b2, "a clone continues exactly like the original");
+        s.reset();
+        let mut fresh = ConvStream::new(dims);
+        assert_eq!(run(&mut s, &frames), run(&mut fresh, &frames));
+    }
+
+    #[test]
+    fn wrong_lengths_are_errors_and_leave_the_state_unchanged() {
+        let k = dram_kernels::kernels();
+        let dims = ConvDims::new(2, 1, 2, 1).unwrap();
+        let w = [1.0f32, 0.0, 1.0, 0.0]; // y = x[t-1][0] + x[t-1][1]... taps: W[0,i,0] old, W[0,i,1] current
+        let b = [0.0f32];
+        let p = ConvParams { weight: &w, bias: &b };
+        let mut s = ConvStream::new(dims);
+        let mut y = [0.0f32];
+        s.step(k, p, &[1.0, 2.0], &mut y).unwrap();
+        assert_eq!(y, [0.0]);
+        let e = s.step(k, p, &[1.0], &mut y).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "ConvStream::step", arg: "x_t", expected: 2, got: 1 });
+        assert!(s.step(k, ConvParams { weight: &w[..3], bias: &b }, &[1.0, 2.0], &mut y).is_err());
+        s.step(k, p, &[5.0, 6.0], &mut y).unwrap();
+        assert_eq!(y, [3.0], "history still holds the first frame");
+    }
+}
