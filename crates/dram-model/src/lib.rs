@@ -1,1 +1,34 @@
-//! DRAM-TCN and DRAM-LSTM: the seven model kinds, flat parameters, safetensors model files, streaming forecaster.
+//! DRAM-TCN and DRAM-LSTM: the seven model kinds of MODEL.md in both
+//! variants, assembled from the layer crates; one flat parameter buffer with
+//! named (PyTorch `state_dict`) views; teacher-forced forward and backward
+//! over batches; safetensors model files; the streaming forecaster.
+//!
+//! This crate is the embeddable runtime: it depends only on the dram kernel
+//! and layer crates (and through them on `wide`, `matrixmultiply`,
+//! `bytemuck`); no serde, no rayon, no C library. It must not depend on the
+//! data, audio, training or CLI crates.
+
+pub mod config;
+mod error;
+mod file;
+mod forecast;
+pub mod json;
+pub mod layout;
+mod lstm_net;
+mod model;
+pub mod norm;
+pub mod rng;
+pub mod safetensors;
+mod stream;
+mod tcn;
+
+pub use config::{Kind, LstmSize, ModelConfig, NetSize, Preset, TcnSize, Variant};
+pub use dram_conv::SeqDims;
+pub use dram_kernels::{Kernels, kernels};
+pub use error::ModelError;
+pub use file::{CONFIG_KEY, LoadedModel, atomic_write};
+pub use forecast::{Forecast, ForecastMode, SessionBatch, SessionStreams};
+pub use layout::{ParamLayout, TensorSpec};
+pub use model::{Inputs, Model, Workspace};
+pub use norm::{Normalization, Stats, StatsAccumulator};
+pub use stream::{ForecastState, StepOutput};

@@ -1,0 +1,415 @@
+//! Model configuration: the kind (which streams feed which network), the
+//! temporal-network variant and its sizes, and the stream dimensions. This is
+//! the `dram.config` object of MODEL.md's weight file.
+
+use crate::error::ModelError;
+use crate::json::Json;
+
+/// The seven model kinds of MODEL.md (the paper's Table 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Kind {
+    /// `net([x])`: the avatar's own audio only.
+    AvatarAudio,
+    /// `net([x; y])`: the avatar's audio and pose history.
+    AvatarMonadic,
+    /// `net([xh])`: the interlocutor's audio only.
+    HumanAudio,
+    /// `net([xh; yh])`: the interlocutor's audio and pose.
+    HumanMonadic,
+    /// `net([xh; yh; x; y])`: all four streams, one network.
+    EarlyFusion,
+    /// Monadic and dyadic networks, output `zd` (no attention).
+    DramNoAttention,
+    /// DRAM: `y = (1 - delta) zm + delta zd`, `delta = tanh|zd - zm|`.
+    Dram,
+}
+
+impl Kind {
+    /// All kinds, in the order of the paper's Table 1.
+    pub const ALL: [Kind; 7] = [
+        Kind::HumanAudio,
+        Kind::HumanMonadic,
+        Kind::AvatarAudio,
+        Kind::AvatarMonadic,
+        Kind::EarlyFusion,
+        Kind::DramNoAttention,
+        Kind::Dram,
+    ];
+
+    /// The MODEL.md name, e.g. `"dram_no_attention"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::AvatarAudio => "avatar_audio",
+            Kind::AvatarMonadic => "avatar_monadic",
+            Kind::HumanAudio => "human_audio",
+            Kind::HumanMonadic => "human_monadic",
+            Kind::EarlyFusion => "early_fusion",
+            Kind::DramNoAttention => "dram_no_attention",
+            Kind::Dram => "dram",
+        }
+    }
+
+    /// Parses a MODEL.md name.
+    pub fn from_name(s: &str) -> Option<Kind> {
+        Kind::ALL.into_iter().find(|k| k.name() == s)
+    }
+
+    /// Whether the kind has the two DRAM networks (`monadic`, `dyadic`).
+    pub fn is_dyadic_pair(self) -> bool {
+        matches!(self, Kind::Dram | Kind::DramNoAttention)
+    }
+
+    /// A human-readable label, as in the paper's table.
+    pub fn label(self) -> &'static str {
+        match self {
+            Kind::AvatarAudio => "Avatar audio",
+            Kind::AvatarMonadic => "Avatar monadic",
+            Kind::HumanAudio => "Human audio",
+            Kind::HumanMonadic => "Human monadic",
+            Kind::EarlyFusion => "Early fusion",
+            Kind::DramNoAttention => "DRAM w/o attention",
+            Kind::Dram => "DRAM",
+        }
+    }
+}
+
+impl std::fmt::Display for Kind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The temporal network variant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Variant {
+    /// Dilated causal TCN (Bai et al. 2018, without weight norm).
+    Tcn,
+    /// Stacked LSTM (PyTorch semantics).
+    Lstm,
+}
+
+impl Variant {
+    /// `"tcn"` or `"lstm"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Tcn => "tcn",
+            Variant::Lstm => "lstm",
+        }
+    }
+
+    /// Parses `"tcn"` / `"lstm"`.
+    pub fn from_name(s: &str) -> Option<Variant> {
+        match s {
+            "tcn" => Some(Variant::Tcn),
+            "lstm" => Some(Variant::Lstm),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Variant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// TCN sizes: `channels` C, `kernel` K, `levels` L (block `b` has dilation `2^b`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TcnSize {
+    /// Channels `C`.
+    pub channels: usize,
+    /// Kernel size `K`.
+    pub kernel: usize,
+    /// Residual blocks `L`.
+    pub levels: usize,
+}
+
+impl TcnSize {
+    /// Receptive field `1 + 2 (K-1)(2^L - 1)` frames.
+    pub fn receptive_field(&self) -> usize {
+        1 + 2 * (self.kernel - 1) * ((1usize << self.levels) - 1)
+    }
+}
+
+/// LSTM sizes: `hidden` H, `layers`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LstmSize {
+    /// Hidden size `H`.
+    pub hidden: usize,
+    /// Stacked layers.
+    pub layers: usize,
+}
+
+/// Named size presets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Preset {
+    /// MODEL.md's reference sizes: TCN C 64, K 3, L 6; LSTM H 128, 2 layers.
+    Paper,
+    /// A quarter of the work: TCN C 32, K 3, L 5; LSTM H 64, 1 layer.
+    Small,
+    /// For tests and smoke runs: TCN C 8, K 2, L 2; LSTM H 8, 1 layer.
+    Tiny,
+}
+
+impl Preset {
+    /// Parses `"paper"`, `"small"`, `"tiny"`.
+    pub fn from_name(s: &str) -> Option<Preset> {
+        match s {
+            "paper" => Some(Preset::Paper),
+            "small" => Some(Preset::Small),
+            "tiny" => Some(Preset::Tiny),
+            _ => None,
+        }
+    }
+
+    /// The TCN sizes of the preset.
+    pub fn tcn(self) -> TcnSize {
+        match self {
+            Preset::Paper => TcnSize { channels: 64, kernel: 3, levels: 6 },
+            Preset::Small => TcnSize { channels: 32, kernel: 3, levels: 5 },
+            Preset::Tiny => TcnSize { channels: 8, kernel: 2, levels: 2 },
+        }
+    }
+
+    /// The LSTM sizes of the preset.
+    pub fn lstm(self) -> LstmSize {
+        match self {
+            Preset::Paper => LstmSize { hidden: 128, layers: 2 },
+            Preset::Small => LstmSize { hidden: 64, layers: 1 },
+            Preset::Tiny => LstmSize { hidden: 8, layers: 1 },
+        }
+    }
+}
+
+/// The sizes of the chosen variant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NetSize {
+    /// TCN sizes.
+    Tcn(TcnSize),
+    /// LSTM sizes.
+    Lstm(LstmSize),
+}
+
+/// Everything that fixes a model's shape, and the metadata MODEL.md requires.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelConfig {
+    /// The model kind.
+    pub kind: Kind,
+    /// Network sizes (and so the variant).
+    pub size: NetSize,
+    /// Audio feature dimension `a` (25 eGeMAPS LLDs in the paper).
+    pub a: usize,
+    /// Pose dimension `p = 4 J`.
+    pub p: usize,
+    /// Frames per second of the data the model was trained on.
+    pub fps: f64,
+    /// The `J = p / 4` joint names in pose order.
+    pub joints: Vec<String>,
+}
+
+/// Upper bounds that keep a hostile config from asking for absurd sizes
+/// (each is far beyond any useful model).
+const MAX_DIM: usize = 1 << 16;
+const MAX_LEVELS: usize = 24;
+const MAX_LAYERS: usize = 64;
+const MAX_KERNEL: usize = 64;
+
+impl ModelConfig {
+    /// A config of `kind`, `variant` and preset sizes for `a`-dim audio and the named joints.
+    pub fn new(
+        kind: Kind,
+        variant: Variant,
+        preset: Preset,
+        a: usize,
+        joints: Vec<String>,
+        fps: f64,
+    ) -> Result<ModelConfig, ModelError> {
+        let size = match variant {
+            Variant::Tcn => NetSize::Tcn(preset.tcn()),
+            Variant::Lstm => NetSize::Lstm(preset.lstm()),
+        };
+        let c = ModelConfig { kind, size, a, p: 4 * joints.len(), fps, joints };
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// The variant.
+    pub fn variant(&self) -> Variant {
+        match self.size {
+            NetSize::Tcn(_) => Variant::Tcn,
+            NetSize::Lstm(_) => Variant::Lstm,
+        }
+    }
+
+    /// Number of joints `J = p / 4`.
+    pub fn joint_count(&self) -> usize {
+        self.p / 4
+    }
+
+    /// Checks every field; the error names the field and what was expected.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |field: &str, msg: String| Err(ModelError::Config { field: field.to_string(), message: msg });
+        if self.a == 0 || self.a > MAX_DIM {
+            return bad("a", format!("{} is not an audio dimension in 1..={MAX_DIM}", self.a));
+        }
+        if self.p == 0 || !self.p.is_multiple_of(4) || self.p > MAX_DIM {
+            return bad("p", format!("{} is not a pose dimension (a positive multiple of 4 up to {MAX_DIM})", self.p));
+        }
+        if self.joints.len() * 4 != self.p {
+            return bad("joints", format!("{} names, but p = {} needs {}", self.joints.len(), self.p, self.p / 4));
+        }
+        if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 10_000.0) {
+            return bad("fps", format!("{} is not a frame rate in (0, 10000]", self.fps));
+        }
+        match self.size {
+            NetSize::Tcn(t) => {
+                if t.channels == 0 || t.channels > MAX_DIM {
+                    return bad("C", format!("{} channels; expected 1..={MAX_DIM}", t.channels));
+                }
+                if t.kernel == 0 || t.kernel > MAX_KERNEL {
+                    return bad("K", format!("kernel {}; expected 1..={MAX_KERNEL}", t.kernel));
+                }
+                if t.levels == 0 || t.levels > MAX_LEVELS {
+                    return bad("L", format!("{} levels; expected 1..={MAX_LEVELS}", t.levels));
+                }
+            }
+            NetSize::Lstm(l) => {
+                if l.hidden == 0 || l.hidden > MAX_DIM {
+                    return bad("H", format!("hidden size {}; expected 1..={MAX_DIM}", l.hidden));
+                }
+                if l.layers == 0 || l.layers > MAX_LAYERS {
+                    return bad("layers", format!("{} layers; expected 1..={MAX_LAYERS}", l.layers));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The network names and input widths of the kind, in parameter order.
+    pub fn networks(&self) -> Vec<(&'static str, usize)> {
+        let (a, p) = (self.a, self.p);
+        match self.kind {
+            Kind::AvatarAudio | Kind::HumanAudio => vec![("net", a)],
+            Kind::AvatarMonadic | Kind::HumanMonadic => vec![("net", a + p)],
+            Kind::EarlyFusion => vec![("net", 2 * (a + p))],
+            Kind::Dram | Kind::DramNoAttention => vec![("monadic", a + p), ("dyadic", a + 2 * p)],
+        }
+    }
+
+    /// The `dram.config` JSON object.
+    pub fn to_json(&self) -> Json {
+        let n = |v: usize| Json::Num(v as f64);
+        let mut m = vec![
+            ("kind".to_string(), Json::Str(self.kind.name().to_string())),
+            ("variant".to_string(), Json::Str(self.variant().name().to_string())),
+            ("a".to_string(), n(self.a)),
+            ("p".to_string(), n(self.p)),
+        ];
+        match self.size {
+            NetSize::Tcn(t) => {
+                m.push(("C".to_string(), n(t.channels)));
+                m.push(("K".to_string(), n(t.kernel)));
+                m.push(("L".to_string(), n(t.levels)));
+            }
+            NetSize::Lstm(l) => {
+                m.push(("H".to_string(), n(l.hidden)));
+                m.push(("layers".to_string(), n(l.layers)));
+            }
+        }
+        m.push(("fps".to_string(), Json::Num(self.fps)));
+        m.push(("joints".to_string(), Json::Arr(self.joints.iter().map(|j| Json::Str(j.clone())).collect())));
+        Json::Obj(m)
+    }
+
+    /// Reads a `dram.config` object (unknown keys are ignored).
+    pub fn from_json(v: &Json) -> Result<ModelConfig, ModelError> {
+        let field_err =
+            |field: &str, msg: &str| ModelError::Config { field: field.to_string(), message: msg.to_string() };
+        if !matches!(v, Json::Obj(_)) {
+            return Err(field_err("dram.config", "is not a JSON object"));
+        }
+        let s = |key: &str| v.get(key).and_then(Json::as_str).ok_or_else(|| field_err(key, "missing or not a string"));
+        let u = |key: &str| {
+            v.get(key).and_then(Json::as_usize).ok_or_else(|| field_err(key, "missing or not a non-negative integer"))
+        };
+        let kind_s = s("kind")?;
+        let kind = Kind::from_name(kind_s).ok_or_else(|| {
+            field_err(
+                "kind",
+                &format!("unknown kind {kind_s:?}; expected one of {}", Kind::ALL.map(|k| k.name()).join(", ")),
+            )
+        })?;
+        let variant_s = s("variant")?;
+        let variant = Variant::from_name(variant_s)
+            .ok_or_else(|| field_err("variant", &format!("unknown variant {variant_s:?}; expected tcn or lstm")))?;
+        let size = match variant {
+            Variant::Tcn => NetSize::Tcn(TcnSize { channels: u("C")?, kernel: u("K")?, levels: u("L")? }),
+            Variant::Lstm => NetSize::Lstm(LstmSize { hidden: u("H")?, layers: u("layers")? }),
+        };
+        let fps = v.get("fps").and_then(Json::as_f64).ok_or_else(|| field_err("fps", "missing or not a number"))?;
+        let joints = match v.get("joints") {
+            Some(Json::Arr(a)) => a
+                .iter()
+                .map(|j| j.as_str().map(str::to_string).ok_or_else(|| field_err("joints", "contains a non-string")))
+                .collect::<Result<Vec<_>, _>>()?,
+            _ => return Err(field_err("joints", "missing or not an array of strings")),
+        };
+        let c = ModelConfig { kind, size, a: u("a")?, p: u("p")?, fps, joints };
+        c.validate()?;
+        Ok(c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn joints(n: usize) -> Vec<String> {
+        (0..n).map(|i| format!("j{i}")).collect()
+    }
+
+    #[test]
+    fn paper_preset_sizes_and_receptive_field() {
+        assert_eq!(Preset::Paper.tcn().receptive_field(), 253);
+        let c = ModelConfig::new(Kind::Dram, Variant::Tcn, Preset::Paper, 25, joints(12), 90.0).unwrap();
+        assert_eq!(c.p, 48);
+        assert_eq!(c.networks(), vec![("monadic", 73), ("dyadic", 121)]);
+    }
+
+    #[test]
+    fn json_round_trip_for_every_kind_and_variant() {
+        for kind in Kind::ALL {
+            for variant in [Variant::Tcn, Variant::Lstm] {
+                let c = ModelConfig::new(kind, variant, Preset::Small, 25, joints(12), 90.0).unwrap();
+                let j = c.to_json();
+                let text = j.to_string_compact();
+                assert_eq!(ModelConfig::from_json(&Json::parse(&text).unwrap()).unwrap(), c, "{text}");
+            }
+        }
+    }
+
+    #[test]
+    fn bad_configs_name_the_field() {
+        let base = ModelConfig::new(Kind::Dram, Variant::Tcn, Preset::Tiny, 25, joints(12), 90.0).unwrap().to_json();
+        let with = |key: &str, val: Json| {
+            let Json::Obj(mut m) = base.clone() else { unreachable!() };
+            m.retain(|(k, _)| k != key);
+            m.push((key.to_string(), val));
+            ModelConfig::from_json(&Json::Obj(m))
+        };
+        let field = |r: Result<ModelConfig, ModelError>| match r {
+            Err(ModelError::Config { field, .. }) => field,
+            other => panic!("expected a config error, got {other:?}"),
+        };
+        assert_eq!(field(with("kind", Json::Str("dramm".into()))), "kind");
+        assert_eq!(field(with("p", Json::Num(47.0))), "p");
+        assert_eq!(field(with("p", Json::Num(44.0))), "joints");
+        assert_eq!(field(with("C", Json::Num(1e9))), "C");
+        assert_eq!(field(with("fps", Json::Num(-1.0))), "fps");
+        assert_eq!(field(with("L", Json::Str("6".into()))), "L");
+        assert_eq!(field(with("variant", Json::Str("gru".into()))), "variant");
+        assert_eq!(field(ModelConfig::from_json(&Json::Arr(vec![]))), "dram.config");
+        // Unknown keys are ignored.
+        assert!(with("comment", Json::Str("hello".into())).is_ok());
+    }
+}

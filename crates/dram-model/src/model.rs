@@ -1,0 +1,841 @@
+//! A model: its config, networks, the flat parameter buffer with named views,
+//! and the normalisation statistics; forward and backward over a batch of
+//! sequences with teacher forcing.
+//!
+//! Sequences are in normalised space and laid out `[B, T, dim]`. Step `t` of
+//! a sequence reads the four streams of frame `t-1` ([`Inputs`]) and predicts
+//! frame `t`; the caller shifts (see MODEL.md "The models").
+
+use crate::config::{Kind, ModelConfig, NetSize};
+use crate::error::{ModelError, check_finite};
+use crate::layout::ParamLayout;
+use crate::lstm_net::{LstmNet, LstmNetStream};
+use crate::norm::Normalization;
+use crate::rng::Rng;
+use crate::tcn::{TcnBackWorkspace, TcnCache, TcnNet, TcnStream};
+use dram_conv::{ConvWorkspace, SeqDims};
+use dram_kernels::{Kernels, ShapeError};
+use dram_lstm::LstmStack;
+
+/// The network of a model slot.
+#[derive(Debug, Clone)]
+pub(crate) enum Net {
+    Tcn(TcnNet),
+    Lstm(LstmNet),
+}
+
+impl Net {
+    fn param_len(&self) -> usize {
+        match self {
+            Net::Tcn(n) => n.param_len(),
+            Net::Lstm(n) => n.param_len(),
+        }
+    }
+
+    fn flops_per_frame(&self) -> usize {
+        match self {
+            Net::Tcn(n) => n.flops_per_frame(),
+            Net::Lstm(n) => n.flops_per_frame(),
+        }
+    }
+
+    pub(crate) fn stream(&self) -> NetStream {
+        match self {
+            Net::Tcn(n) => NetStream::Tcn(n.stream()),
+            Net::Lstm(n) => NetStream::Lstm(n.stream()),
+        }
+    }
+
+    pub(crate) fn step(
+        &self,
+        k: &Kernels,
+        flat: &[f32],
+        x_t: &[f32],
+        s: &mut NetStream,
+        out: &mut [f32],
+    ) -> Result<(), ShapeError> {
+        match (self, s) {
+            (Net::Tcn(n), NetStream::Tcn(s)) => n.step(k, flat, x_t, s, out),
+            (Net::Lstm(n), NetStream::Lstm(s)) => n.step(k, flat, x_t, s, out),
+            _ => Err(ShapeError::Mismatch {
+                op: "net_step",
+                what: "streaming state of another variant",
+                left: 0,
+                right: 1,
+            }),
+        }
+    }
+}
+
+/// Streaming state of one network.
+#[derive(Debug, Clone)]
+pub(crate) enum NetStream {
+    Tcn(TcnStream),
+    Lstm(LstmNetStream),
+}
+
+impl NetStream {
+    pub(crate) fn reset(&mut self) {
+        match self {
+            NetStream::Tcn(s) => s.reset(),
+            NetStream::Lstm(s) => s.reset(),
+        }
+    }
+}
+
+/// A piece of a network's input frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Part {
+    /// Avatar audio `x`.
+    X,
+    /// Avatar pose `y`.
+    Y,
+    /// Human audio `xh`.
+    Xh,
+    /// Human pose `yh`.
+    Yh,
+    /// The monadic network's output `zm` (dyadic network only).
+    Zm,
+}
+
+/// The input parts of network `slot` of `kind`, in MODEL.md's order.
+pub(crate) fn parts(kind: Kind, slot: usize) -> &'static [Part] {
+    use Part::*;
+    match (kind, slot) {
+        (Kind::AvatarAudio, _) => &[X],
+        (Kind::AvatarMonadic, _) => &[X, Y],
+        (Kind::HumanAudio, _) => &[Xh],
+        (Kind::HumanMonadic, _) => &[Xh, Yh],
+        (Kind::EarlyFusion, _) => &[Xh, Yh, X, Y],
+        (Kind::Dram | Kind::DramNoAttention, 0) => &[X, Y],
+        (Kind::Dram | Kind::DramNoAttention, _) => &[Xh, Yh, Zm],
+    }
+}
+
+/// The four input streams of a batch, normalised, `[B, T, dim]`: entry `t`
+/// holds frame `t-1` of the session (the caller shifts). Streams the kind
+/// does not read may be empty.
+#[derive(Debug, Clone, Copy)]
+pub struct Inputs<'a> {
+    /// Avatar audio `[B, T, a]`.
+    pub avatar_audio: &'a [f32],
+    /// Avatar pose `[B, T, p]` (recorded, or the model's own output).
+    pub avatar_pose: &'a [f32],
+    /// Human audio `[B, T, a]`.
+    pub human_audio: &'a [f32],
+    /// Human pose `[B, T, p]`.
+    pub human_pose: &'a [f32],
+}
+
+impl<'a> Inputs<'a> {
+    fn part(&self, p: Part) -> &'a [f32] {
+        match p {
+            Part::X => self.avatar_audio,
+            Part::Y => self.avatar_pose,
+            Part::Xh => self.human_audio,
+            Part::Yh => self.human_pose,
+            Part::Zm => &[],
+        }
+    }
+}
+
+fn part_name(p: Part) -> &'static str {
+    match p {
+        Part::X => "avatar_audio",
+        Part::Y => "avatar_pose",
+        Part::Xh => "human_audio",
+        Part::Yh => "human_pose",
+        Part::Zm => "zm",
+    }
+}
+
+/// Per-call scratch and the forward pass's caches, reused across calls.
+#[derive(Debug, Default)]
+pub struct Workspace {
+    net_in: [Vec<f32>; 2],
+    outs: [Vec<f32>; 2],
+    tcn: [TcnCache; 2],
+    lstm: [Option<LstmStack>; 2],
+    delta: Vec<f32>,
+    conv: ConvWorkspace,
+    tcn_back: TcnBackWorkspace,
+    dh: Vec<f32>,
+    dnet_in: Vec<f32>,
+    dz: [Vec<f32>; 2],
+    seq: Option<SeqDims>,
+}
+
+impl Workspace {
+    /// An empty workspace.
+    pub fn new() -> Workspace {
+        Workspace::default()
+    }
+
+    /// `delta [B, T, p]` of the last DRAM forward pass (empty for other kinds).
+    pub fn delta(&self) -> &[f32] {
+        &self.delta
+    }
+
+    /// The relu on/off pattern of every TCN activation of the last forward
+    /// (tests use it to keep finite differences away from relu kinks).
+    #[cfg(test)]
+    pub(crate) fn relu_pattern(&self) -> Vec<bool> {
+        self.tcn.iter().flat_map(|c| c.relu_pattern()).collect()
+    }
+
+    /// The monadic forecast `zm [B, T, p]` of the last forward of a DRAM kind.
+    pub fn zm(&self) -> &[f32] {
+        &self.outs[0]
+    }
+}
+
+/// A DRAM model or baseline of one kind and variant.
+#[derive(Debug, Clone)]
+pub struct Model {
+    config: ModelConfig,
+    layout: ParamLayout,
+    nets: Vec<Net>,
+    offsets: Vec<usize>,
+    params: Vec<f32>,
+    norm: Normalization,
+}
+
+fn resized(buf: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if buf.len() != n {
+        buf.resize(n, 0.0);
+    }
+    &mut buf[..]
+}
+
+impl Model {
+    /// A model of `config` with zero parameters and identity normalisation.
+    pub fn zeros(config: ModelConfig) -> Result<Model, ModelError> {
+        config.validate()?;
+        let mut layout = ParamLayout::new();
+        let mut nets = Vec::new();
+        let mut offsets = Vec::new();
+        for (name, d_in) in config.networks() {
+            offsets.push(layout.len());
+            let net = match config.size {
+                NetSize::Tcn(t) => Net::Tcn(TcnNet::new(name, d_in, config.p, t, &mut layout)?),
+                NetSize::Lstm(l) => Net::Lstm(LstmNet::new(name, d_in, config.p, l, &mut layout)?),
+            };
+            nets.push(net);
+        }
+        let params = vec![0.0; layout.len()];
+        let norm = Normalization::identity(config.a, config.p);
+        Ok(Model { config, layout, nets, offsets, params, norm })
+    }
+
+    /// A freshly initialised model: TCN convolution and head weights
+    /// `N(0, 0.01)` (Bai et al.), biases `U(+-1/sqrt(fan_in))` (PyTorch's
+    /// default); LSTM tensors `U(+-1/sqrt(H))` (PyTorch's `nn.LSTM`), LSTM
+    /// head `U(+-1/sqrt(H))` (PyTorch's `nn.Linear`). Deterministic in `seed`.
+    pub fn init(config: ModelConfig, seed: u64) -> Result<Model, ModelError> {
+        let mut m = Model::zeros(config)?;
+        let mut rng = Rng::new(seed);
+        let lstm = matches!(m.config.size, NetSize::Lstm(_));
+        for t in m.layout.tensors() {
+            let fan_in: usize = t.shape.iter().skip(1).product::<usize>().max(1);
+            let is_bias = t.shape.len() == 1;
+            let dst = &mut m.params[t.range()];
+            if t.name.contains(".lstm.") {
+                let NetSize::Lstm(l) = m.config.size else { unreachable!() };
+                let b = 1.0 / (l.hidden as f64).sqrt();
+                dst.iter_mut().for_each(|v| *v = rng.uniform(-b, b) as f32);
+            } else if is_bias || lstm {
+                // Biases: PyTorch's default bound uses the fan-in of the weight.
+                let fan = if is_bias {
+                    m.layout
+                        .get(&t.name.replace(".bias", ".weight"))
+                        .map_or(1, |w| w.shape.iter().skip(1).product::<usize>().max(1))
+                } else {
+                    fan_in
+                };
+                let b = 1.0 / (fan as f64).sqrt();
+                dst.iter_mut().for_each(|v| *v = rng.uniform(-b, b) as f32);
+            } else {
+                dst.iter_mut().for_each(|v| *v = (0.01 * rng.normal()) as f32);
+            }
+        }
+        Ok(m)
+    }
+
+    /// A model from its parts (e.g. a file): checks the parameter count,
+    /// finiteness and the normalisation statistics.
+    pub fn from_parts(config: ModelConfig, params: Vec<f32>, norm: Normalization) -> Result<Model, ModelError> {
+        let mut m = Model::zeros(config)?;
+        ShapeError::check_len("Model::from_parts", "params", m.params.len(), params.len())?;
+        if let Some(i) = params.iter().position(|v| !v.is_finite()) {
+            let name = m.layout.tensors().iter().find(|t| t.range().contains(&i)).map_or("?", |t| t.name.as_str());
+            return Err(ModelError::Incompatible(format!("parameter tensor `{name}` has a non-finite value")));
+        }
+        norm.validate(m.config.a, m.config.p)?;
+        m.params = params;
+        m.norm = norm;
+        Ok(m)
+    }
+
+    /// The config.
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// The named tensors of the flat parameter buffer.
+    pub fn layout(&self) -> &ParamLayout {
+        &self.layout
+    }
+
+    /// The flat parameter buffer.
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+
+    /// The flat parameter buffer, for an optimiser.
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
+
+    /// The normalisation statistics.
+    pub fn norm(&self) -> &Normalization {
+        &self.norm
+    }
+
+    /// Replaces the normalisation statistics (checked against `a` and `p`).
+    pub fn set_norm(&mut self, norm: Normalization) -> Result<(), ModelError> {
+        norm.validate(self.config.a, self.config.p)?;
+        self.norm = norm;
+        Ok(())
+    }
+
+    /// Forward multiply-adds x2 per frame (all networks).
+    pub fn flops_per_frame(&self) -> usize {
+        self.nets.iter().map(Net::flops_per_frame).sum()
+    }
+
+    pub(crate) fn nets(&self) -> &[Net] {
+        &self.nets
+    }
+
+    pub(crate) fn net_params(&self, slot: usize) -> &[f32] {
+        let off = self.offsets[slot];
+        &self.params[off..off + self.nets[slot].param_len()]
+    }
+
+    /// The input width of network `slot`.
+    pub(crate) fn net_input_dim(&self, slot: usize) -> usize {
+        self.config.networks()[slot].1
+    }
+
+    fn part_dim(&self, p: Part) -> usize {
+        match p {
+            Part::X | Part::Xh => self.config.a,
+            Part::Y | Part::Yh | Part::Zm => self.config.p,
+        }
+    }
+
+    fn check_inputs(&self, op: &'static str, seq: SeqDims, inputs: &Inputs<'_>) -> Result<(), ModelError> {
+        for slot in 0..self.nets.len() {
+            for &p in parts(self.config.kind, slot) {
+                if p == Part::Zm {
+                    continue;
+                }
+                let want = seq.len(op, part_name(p), self.part_dim(p))?;
+                ShapeError::check_len(op, part_name(p), want, inputs.part(p).len())?;
+                check_finite(part_name(p), inputs.part(p))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Concatenates the parts of network `slot`'s input frame by frame.
+    fn assemble(&self, slot: usize, frames: usize, inputs: &Inputs<'_>, zm: &[f32], out: &mut [f32]) {
+        let ps = parts(self.config.kind, slot);
+        let width = self.net_input_dim(slot);
+        for f in 0..frames {
+            let mut col = 0;
+            for &p in ps {
+                let d = self.part_dim(p);
+                let src = if p == Part::Zm { zm } else { inputs.part(p) };
+                out[f * width + col..f * width + col + d].copy_from_slice(&src[f * d..(f + 1) * d]);
+                col += d;
+            }
+        }
+    }
+
+    fn net_forward(&self, k: &Kernels, slot: usize, seq: SeqDims, ws: &mut Workspace) -> Result<(), ShapeError> {
+        let n_out = seq.len("model_forward", "out", self.config.p)?;
+        let Workspace { net_in, outs, tcn, lstm, conv, .. } = ws;
+        let out = resized(&mut outs[slot], n_out);
+        match &self.nets[slot] {
+            Net::Tcn(n) => n.forward(k, self.net_params(slot), seq, &net_in[slot], out, &mut tcn[slot], conv),
+            Net::Lstm(n) => n.forward(k, self.net_params(slot), seq, &net_in[slot], out, &mut lstm[slot], conv),
+        }
+    }
+
+    /// Teacher-forced forward over a batch: writes the prediction `out [B, T, p]`
+    /// (normalised); for DRAM, `ws.delta()` then holds `delta [B, T, p]`.
+    pub fn forward(
+        &self,
+        k: &Kernels,
+        seq: SeqDims,
+        inputs: &Inputs<'_>,
+        ws: &mut Workspace,
+        out: &mut [f32],
+    ) -> Result<(), ModelError> {
+        let op = "model_forward";
+        self.check_inputs(op, seq, inputs)?;
+        let frames = seq.frames(op)?;
+        let n_out = seq.len(op, "out", self.config.p)?;
+        ShapeError::check_len(op, "out", n_out, out.len())?;
+        ws.seq = None;
+        let w0 = self.net_input_dim(0);
+        let mut buf = std::mem::take(&mut ws.net_in[0]);
+        self.assemble(0, frames, inputs, &[], resized(&mut buf, frames * w0));
+        ws.net_in[0] = buf;
+        self.net_forward(k, 0, seq, ws)?;
+        if self.nets.len() == 1 {
+            out.copy_from_slice(&ws.outs[0]);
+        } else {
+            let w1 = self.net_input_dim(1);
+            let mut buf = std::mem::take(&mut ws.net_in[1]);
+            self.assemble(1, frames, inputs, &ws.outs[0], resized(&mut buf, frames * w1));
+            ws.net_in[1] = buf;
+            self.net_forward(k, 1, seq, ws)?;
+            if self.config.kind == Kind::Dram {
+                let delta = resized(&mut ws.delta, n_out);
+                dram_attention::attention_forward(k, &ws.outs[0], &ws.outs[1], delta, out)?;
+            } else {
+                out.copy_from_slice(&ws.outs[1]);
+            }
+        }
+        if self.config.kind != Kind::Dram {
+            ws.delta.clear();
+        }
+        ws.seq = Some(seq);
+        Ok(())
+    }
+
+    /// Backward of the last [`Model::forward`] in `ws` (which keeps the
+    /// assembled inputs and caches; `seq` must match): from `dout [B, T, p]`, accumulates the parameter gradient
+    /// `dparams` (the layout of [`Model::params`]) and, if given, the gradient
+    /// of the avatar-pose input `davatar_pose [B, T, p]` (the stream a
+    /// free-running forecast feeds back).
+    pub fn backward(
+        &self,
+        k: &Kernels,
+        seq: SeqDims,
+        ws: &mut Workspace,
+        dout: &[f32],
+        dparams: &mut [f32],
+        davatar_pose: Option<&mut [f32]>,
+    ) -> Result<(), ModelError> {
+        let op = "model_backward";
+        if ws.seq != Some(seq) {
+            return Err(ModelError::Incompatible(
+                "model_backward: the workspace does not hold a forward pass of this batch shape".into(),
+            ));
+        }
+        let n_out = seq.len(op, "dout", self.config.p)?;
+        ShapeError::check_len(op, "dout", n_out, dout.len())?;
+        ShapeError::check_len(op, "dparams", self.params.len(), dparams.len())?;
+        if let Some(d) = &davatar_pose {
+            ShapeError::check_len(op, "davatar_pose", n_out, d.len())?;
+        }
+        let frames = seq.frames(op)?;
+        let p = self.config.p;
+        // Gradient at each network's output.
+        let mut dz0 = std::mem::take(&mut ws.dz[0]);
+        resized(&mut dz0, n_out).fill(0.0);
+        if self.nets.len() == 2 {
+            let mut dz1 = std::mem::take(&mut ws.dz[1]);
+            resized(&mut dz1, n_out).fill(0.0);
+            if self.config.kind == Kind::Dram {
+                dram_attention::attention_backward(
+                    &ws.outs[0],
+                    &ws.outs[1],
+                    &ws.delta,
+                    dout,
+                    None,
+                    &mut dz0,
+                    &mut dz1,
+                )?;
+            } else {
+                dz1.copy_from_slice(dout);
+            }
+            // Dyadic network; its input gradient carries zm's share back.
+            let w1 = self.net_input_dim(1);
+            let mut dnet = std::mem::take(&mut ws.dnet_in);
+            resized(&mut dnet, frames * w1).fill(0.0);
+            self.net_backward(k, 1, seq, ws, &dz1, dparams, Some(&mut dnet))?;
+            let zm_col = w1 - p;
+            #[cfg(test)]
+            let frames = if mutation::drop_zm_path() { 0 } else { frames };
+            for f in 0..frames {
+                for i in 0..p {
+                    dz0[f * p + i] += dnet[f * w1 + zm_col + i];
+                }
+            }
+            ws.dnet_in = dnet;
+            ws.dz[1] = dz1;
+        } else {
+            dz0.copy_from_slice(dout);
+        }
+        let wants_dx = davatar_pose.is_some() && parts(self.config.kind, 0).contains(&Part::Y);
+        let w0 = self.net_input_dim(0);
+        let mut dnet = std::mem::take(&mut ws.dnet_in);
+        if wants_dx {
+            resized(&mut dnet, frames * w0).fill(0.0);
+        }
+        let r = self.net_backward(k, 0, seq, ws, &dz0, dparams, if wants_dx { Some(&mut dnet) } else { None });
+        ws.dz[0] = dz0;
+        r?;
+        if let (true, Some(dy)) = (wants_dx, davatar_pose) {
+            let mut col = 0;
+            for &part in parts(self.config.kind, 0) {
+                let d = self.part_dim(part);
+                if part == Part::Y {
+                    for f in 0..frames {
+                        for i in 0..d {
+                            dy[f * d + i] += dnet[f * w0 + col + i];
+                        }
+                    }
+                }
+                col += d;
+            }
+        }
+        ws.dnet_in = dnet;
+        Ok(())
+    }
+
+    fn net_backward(
+        &self,
+        k: &Kernels,
+        slot: usize,
+        seq: SeqDims,
+        ws: &mut Workspace,
+        dz: &[f32],
+        dparams: &mut [f32],
+        dx: Option<&mut [f32]>,
+    ) -> Result<(), ShapeError> {
+        let off = self.offsets[slot];
+        let len = self.nets[slot].param_len();
+        let dflat = &mut dparams[off..off + len];
+        let Workspace { net_in, tcn, lstm, conv, tcn_back, dh, .. } = ws;
+        match &self.nets[slot] {
+            Net::Tcn(n) => {
+                n.backward(k, self.net_params(slot), seq, &net_in[slot], &tcn[slot], dz, dflat, dx, tcn_back)
+            }
+            Net::Lstm(n) => {
+                n.backward(k, self.net_params(slot), seq, &net_in[slot], &mut lstm[slot], dz, dflat, dx, conv, dh)
+            }
+        }
+    }
+}
+
+/// A test-only switch that drops the gradient path from the dyadic network's
+/// input back into `zm` (MODEL.md: "gradients flow ... through `zm_t` into
+/// `f_d`"), to show the whole-model gradient check rejects it.
+#[cfg(test)]
+pub(crate) mod mutation {
+    use std::cell::Cell;
+    thread_local!(static ON: Cell<bool> = const { Cell::new(false) });
+    pub(crate) fn drop_zm_path() -> bool {
+        ON.with(|c| c.get())
+    }
+    pub(crate) fn with<R>(f: impl FnOnce() -> R) -> R {
+        ON.with(|c| c.set(true));
+        let r = f();
+        ON.with(|c| c.set(false));
+        r
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod testutil {
+    use super::*;
+    use crate::config::{LstmSize, NetSize, TcnSize, Variant};
+    use crate::norm::Stats;
+    use dram_testing::Rng;
+
+    /// A small config: a = 3, two joints (p = 8); TCN C 4, K 2, L 2 (so both
+    /// a downsample and an identity residual occur); LSTM H 4, 2 layers.
+    pub(crate) fn tiny(kind: Kind, variant: Variant) -> ModelConfig {
+        let size = match variant {
+            Variant::Tcn => NetSize::Tcn(TcnSize { channels: 4, kernel: 2, levels: 2 }),
+            Variant::Lstm => NetSize::Lstm(LstmSize { hidden: 4, layers: 2 }),
+        };
+        ModelConfig { kind, size, a: 3, p: 8, fps: 30.0, joints: vec!["a".into(), "b".into()] }
+    }
+
+    /// A model with parameters large enough that every path matters, and
+    /// non-trivial normalisation statistics.
+    pub(crate) fn random_model(kind: Kind, variant: Variant, seed: u64) -> Model {
+        scaled_model(kind, variant, seed, 0.4)
+    }
+
+    /// As [`random_model`] with parameters `N(0, scale^2)`.
+    pub(crate) fn scaled_model(kind: Kind, variant: Variant, seed: u64, scale: f64) -> Model {
+        let mut m = Model::init(tiny(kind, variant), seed).unwrap();
+        let mut rng = Rng::new(seed ^ 77);
+        for v in m.params_mut() {
+            *v = (rng.normal() * scale) as f32;
+        }
+        let mut stats = |d: usize| Stats { mean: rng.vec_f32(d, -0.5, 0.5), std: rng.vec_f32(d, 0.5, 2.0) };
+        let norm = Normalization {
+            avatar_audio: stats(3),
+            avatar_pose: stats(8),
+            human_audio: stats(3),
+            human_pose: stats(8),
+        };
+        m.set_norm(norm).unwrap();
+        m
+    }
+
+    /// Random normalised inputs and targets `[B, T, dim]`.
+    pub(crate) struct Batch {
+        pub(crate) seq: SeqDims,
+        pub(crate) x: Vec<f32>,
+        pub(crate) y: Vec<f32>,
+        pub(crate) xh: Vec<f32>,
+        pub(crate) yh: Vec<f32>,
+        pub(crate) target: Vec<f32>,
+    }
+
+    impl Batch {
+        pub(crate) fn random(batch: usize, time: usize, seed: u64) -> Batch {
+            let mut rng = Rng::new(seed);
+            let n = batch * time;
+            Batch {
+                seq: SeqDims::new(batch, time),
+                x: rng.vec_f32(n * 3, -1.0, 1.0),
+                y: rng.vec_f32(n * 8, -1.0, 1.0),
+                xh: rng.vec_f32(n * 3, -1.0, 1.0),
+                yh: rng.vec_f32(n * 8, -1.0, 1.0),
+                target: rng.vec_f32(n * 8, -1.0, 1.0),
+            }
+        }
+
+        pub(crate) fn inputs(&self) -> Inputs<'_> {
+            Inputs { avatar_audio: &self.x, avatar_pose: &self.y, human_audio: &self.xh, human_pose: &self.yh }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::testutil::*;
+    use super::*;
+    use crate::config::Variant;
+    use dram_loss::{LossDims, mse_backward, mse_forward};
+    use dram_testing::Rng;
+
+    fn loss(m: &Model, b: &Batch, ws: &mut Workspace) -> f64 {
+        let mut out = vec![0.0f32; b.target.len()];
+        m.forward(dram_kernels::kernels(), b.seq, &b.inputs(), ws, &mut out).unwrap();
+        mse_forward(LossDims::new(b.seq.batch, b.seq.time, 8), &out, &b.target, None).unwrap()
+    }
+
+    /// Analytic gradient of the MSE loss (parameters, and the avatar-pose input).
+    fn grads(m: &Model, b: &Batch) -> (Vec<f32>, Vec<f32>) {
+        let k = dram_kernels::kernels();
+        let mut ws = Workspace::new();
+        let mut out = vec![0.0f32; b.target.len()];
+        m.forward(k, b.seq, &b.inputs(), &mut ws, &mut out).unwrap();
+        let dims = LossDims::new(b.seq.batch, b.seq.time, 8);
+        let mut dout = vec![0.0f32; out.len()];
+        mse_backward(dims, &out, &b.target, None, 1.0, &mut dout, None).unwrap();
+        let mut g = vec![0.0f32; m.params().len()];
+        let mut dy = vec![0.0f32; b.y.len()];
+        m.backward(k, b.seq, &mut ws, &dout, &mut g, Some(&mut dy)).unwrap();
+        (g, dy)
+    }
+
+    /// Directional central differences along random unit directions supported
+    /// on one tensor at a time (f32 model, loss in f64): each tensor's
+    /// gradient must agree to `1e-2` relative (the f32 forward's rounding
+    /// noise is ~1e-4 at eps 1e-3).
+    fn check_model(m: &Model, b: &Batch, seed: u64) -> Result<(), String> {
+        let (g, dy) = grads(m, b);
+        let mut rng = Rng::new(seed);
+        let mut ws = Workspace::new();
+        let eps = 1e-3;
+        let mut probe = m.clone();
+        for t in m.layout().tensors() {
+            let base = m.params()[t.range()].to_vec();
+            let mut checked = 0;
+            for _attempt in 0..40 {
+                let mut v: Vec<f64> = (0..t.len()).map(|_| rng.normal()).collect();
+                let nv = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                v.iter_mut().for_each(|x| *x /= nv);
+                let an: f64 = v.iter().zip(&g[t.range()]).map(|(a, b)| a * *b as f64).sum();
+                let set = |probe: &mut Model, sign: f64| {
+                    for (i, o) in t.range().enumerate() {
+                        probe.params_mut()[o] = (base[i] as f64 + sign * eps * v[i]) as f32;
+                    }
+                };
+                set(&mut probe, 1.0);
+                let lp = loss(&probe, b, &mut ws);
+                let pattern_plus = ws.relu_pattern();
+                set(&mut probe, -1.0);
+                let lm = loss(&probe, b, &mut ws);
+                let pattern_minus = ws.relu_pattern();
+                probe.params_mut()[t.range()].copy_from_slice(&base);
+                if pattern_plus != pattern_minus {
+                    continue; // the segment crosses a relu kink: pick another direction
+                }
+                let fd = (lp - lm) / (2.0 * eps);
+                if (fd - an).abs() > 1e-2 * fd.abs().max(an.abs()) + 3e-4 {
+                    return Err(format!("{}: analytic {an:e} vs finite difference {fd:e}", t.name));
+                }
+                checked += 1;
+                if checked == 2 {
+                    break;
+                }
+            }
+            if checked == 0 {
+                return Err(format!("{}: every probe direction crossed a relu kink", t.name));
+            }
+        }
+        // The avatar-pose input (what a free-running forecast feeds back).
+        let mut v: Vec<f64> = (0..b.y.len()).map(|_| rng.normal()).collect();
+        let nv = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        v.iter_mut().for_each(|x| *x /= nv);
+        let an: f64 = v.iter().zip(&dy).map(|(a, b)| a * *b as f64).sum();
+        let shifted = |sign: f64| {
+            let mut bb = Batch {
+                seq: b.seq,
+                x: b.x.clone(),
+                y: b.y.clone(),
+                xh: b.xh.clone(),
+                yh: b.yh.clone(),
+                target: b.target.clone(),
+            };
+            for (y, d) in bb.y.iter_mut().zip(&v) {
+                *y = (*y as f64 + sign * eps * d) as f32;
+            }
+            bb
+        };
+        let fd = (loss(m, &shifted(1.0), &mut ws) - loss(m, &shifted(-1.0), &mut ws)) / (2.0 * eps);
+        if (fd - an).abs() > 1e-2 * fd.abs().max(an.abs()) + 3e-4 {
+            return Err(format!("avatar_pose input: analytic {an:e} vs finite difference {fd:e}"));
+        }
+        Ok(())
+    }
+
+    /// Whole-model gradient property: every kind, both variants, several
+    /// seeds and batch shapes.
+    #[test]
+    fn whole_model_gradients_match_finite_differences() {
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            for kind in Kind::ALL {
+                for (seed, batch, time) in [(1u64, 1usize, 9usize), (2, 2, 6), (3, 3, 4)] {
+                    let m = random_model(kind, variant, seed);
+                    let b = Batch::random(batch, time, seed + 100);
+                    check_model(&m, &b, seed + 200).unwrap_or_else(|e| panic!("{kind} {variant} seed {seed}: {e}"));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn gradient_check_rejects_a_dropped_zm_path() {
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            for kind in [Kind::Dram, Kind::DramNoAttention] {
+                let m = random_model(kind, variant, 5);
+                let b = Batch::random(2, 6, 6);
+                assert!(check_model(&m, &b, 7).is_ok());
+                let err = mutation::with(|| check_model(&m, &b, 7)).expect_err("dropped zm path not caught");
+                assert!(err.starts_with("monadic."), "{kind} {variant}: {err}");
+            }
+        }
+    }
+
+    #[test]
+    fn backward_is_repeatable_and_accumulates() {
+        let m = random_model(Kind::Dram, Variant::Tcn, 9);
+        let b = Batch::random(2, 7, 10);
+        let (g1, _) = grads(&m, &b);
+        let (g2, _) = grads(&m, &b);
+        assert_eq!(g1, g2, "repeated backward passes must agree exactly");
+        // Accumulation: backward into a buffer holding g1 gives 2 g1.
+        let k = dram_kernels::kernels();
+        let mut ws = Workspace::new();
+        let mut out = vec![0.0f32; b.target.len()];
+        m.forward(k, b.seq, &b.inputs(), &mut ws, &mut out).unwrap();
+        let dims = LossDims::new(2, 7, 8);
+        let mut dout = vec![0.0f32; out.len()];
+        mse_backward(dims, &out, &b.target, None, 1.0, &mut dout, None).unwrap();
+        let mut g = g1.clone();
+        m.backward(k, b.seq, &mut ws, &dout, &mut g, None).unwrap();
+        for (a, b) in g.iter().zip(&g1) {
+            assert!((a - 2.0 * b).abs() <= 1e-6 * b.abs() + 1e-9, "{a} vs 2 x {b}");
+        }
+    }
+
+    #[test]
+    fn shape_and_value_errors_name_the_stream() {
+        let m = random_model(Kind::EarlyFusion, Variant::Tcn, 1);
+        let b = Batch::random(1, 5, 2);
+        let k = dram_kernels::kernels();
+        let mut ws = Workspace::new();
+        let mut out = vec![0.0f32; 40];
+        let mut bad = b.inputs();
+        bad.human_pose = &b.yh[..39];
+        let e = m.forward(k, b.seq, &bad, &mut ws, &mut out).unwrap_err().to_string();
+        assert!(e.contains("human_pose") && e.contains("39"), "{e}");
+        let mut nan = b.xh.clone();
+        nan[4] = f32::NAN;
+        let mut bad = b.inputs();
+        bad.human_audio = &nan;
+        let e = m.forward(k, b.seq, &bad, &mut ws, &mut out).unwrap_err().to_string();
+        assert!(e.contains("human_audio") && e.contains("index 4"), "{e}");
+        // Backward without a matching forward.
+        let mut g = vec![0.0f32; m.params().len()];
+        assert!(m.backward(k, SeqDims::new(2, 5), &mut Workspace::new(), &out, &mut g, None).is_err());
+        // Kinds that do not read a stream accept it empty.
+        let m = random_model(Kind::AvatarAudio, Variant::Lstm, 1);
+        let only = Inputs { avatar_audio: &b.x, avatar_pose: &[], human_audio: &[], human_pose: &[] };
+        m.forward(k, b.seq, &only, &mut ws, &mut out).unwrap();
+    }
+
+    #[test]
+    fn parameter_names_follow_the_state_dict() {
+        let m = Model::zeros(tiny(Kind::Dram, Variant::Tcn)).unwrap();
+        let names: Vec<&str> = m.layout().tensors().iter().map(|t| t.name.as_str()).collect();
+        assert_eq!(
+            &names[..6],
+            &[
+                "monadic.blocks.0.conv1.weight",
+                "monadic.blocks.0.conv1.bias",
+                "monadic.blocks.0.conv2.weight",
+                "monadic.blocks.0.conv2.bias",
+                "monadic.blocks.0.downsample.weight",
+                "monadic.blocks.0.downsample.bias",
+            ]
+        );
+        assert_eq!(m.layout().get("monadic.blocks.0.conv1.weight").unwrap().shape, vec![4, 11, 2]);
+        assert!(m.layout().get("monadic.blocks.1.downsample.weight").is_none(), "C -> C blocks have no downsample");
+        assert_eq!(m.layout().get("dyadic.blocks.0.conv1.weight").unwrap().shape, vec![4, 3 + 8 + 8, 2]);
+        assert_eq!(m.layout().get("dyadic.head.weight").unwrap().shape, vec![8, 4]);
+        let m = Model::zeros(tiny(Kind::HumanMonadic, Variant::Lstm)).unwrap();
+        let names: Vec<&str> = m.layout().tensors().iter().map(|t| t.name.as_str()).collect();
+        assert_eq!(
+            names,
+            vec![
+                "net.lstm.weight_ih_l0",
+                "net.lstm.weight_hh_l0",
+                "net.lstm.bias_ih_l0",
+                "net.lstm.bias_hh_l0",
+                "net.lstm.weight_ih_l1",
+                "net.lstm.weight_hh_l1",
+                "net.lstm.bias_ih_l1",
+                "net.lstm.bias_hh_l1",
+                "net.head.weight",
+                "net.head.bias",
+            ]
+        );
+        assert_eq!(m.layout().get("net.lstm.weight_ih_l0").unwrap().shape, vec![16, 11]);
+        assert_eq!(m.layout().get("net.lstm.weight_ih_l1").unwrap().shape, vec![16, 4]);
+    }
+}

@@ -1,0 +1,380 @@
+//! The streaming forecaster: per-avatar state apart from the shared,
+//! immutable [`Model`]. One call advances one frame and allocates nothing.
+//!
+//! Step `t` takes the avatar's audio, the interlocutor's audio and pose of
+//! frame `t-1` (the latest ones available) and returns the forecast of the
+//! avatar's pose at frame `t`. The avatar's own pose at `t-1` is the state's
+//! previous output ([`Model::step`], free running) or a recorded pose
+//! ([`Model::step_observed`], for seeding). Values in and out are raw
+//! (not normalised); the model's statistics are applied inside.
+//!
+//! The state holds, per network, a ring buffer of `(K-1) d` frames per
+//! dilated convolution (TCN) or `(h, c)` per layer (LSTM), and the previous
+//! output. Before the first output it holds the mean avatar pose of the
+//! training data (normalised zero), or the pose given to
+//! [`ForecastState::reset_with_pose`].
+
+use crate::config::{Kind, ModelConfig};
+use crate::error::{ModelError, check_finite};
+use crate::model::{Model, NetStream, Part, parts};
+use dram_kernels::{Kernels, ShapeError};
+
+/// The streaming state of one avatar. `Clone` is a cheap snapshot.
+#[derive(Debug, Clone)]
+pub struct ForecastState {
+    shape: (Kind, crate::config::NetSize, usize, usize),
+    nets: Vec<NetStream>,
+    net_in: [Vec<f32>; 2],
+    outs: [Vec<f32>; 2],
+    /// Normalised inputs of the current step.
+    x: Vec<f32>,
+    xh: Vec<f32>,
+    yh: Vec<f32>,
+    /// Normalised `y_{t-1}`.
+    y_prev: Vec<f32>,
+    /// Normalised prediction, raw prediction, and delta of the last step.
+    y_norm: Vec<f32>,
+    pose: Vec<f32>,
+    delta: Vec<f32>,
+    frames: u64,
+    renormalize: bool,
+}
+
+/// What one step returns (borrowed from the state until the next call).
+#[derive(Debug, Clone, Copy)]
+pub struct StepOutput<'a> {
+    /// The forecast avatar pose `[p]`, raw (quaternions as the model outputs
+    /// them; normalise before forward kinematics).
+    pub pose: &'a [f32],
+    /// DRAM's dyadic residual vector `[p]` of this step; `None` for other kinds.
+    pub delta: Option<&'a [f32]>,
+}
+
+fn shape_of(c: &ModelConfig) -> (Kind, crate::config::NetSize, usize, usize) {
+    (c.kind, c.size, c.a, c.p)
+}
+
+impl ForecastState {
+    /// Frames consumed since the last reset.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    /// Back to the start of a sequence, the previous pose set to the mean
+    /// avatar pose of the training data.
+    pub fn reset(&mut self) {
+        for n in &mut self.nets {
+            n.reset();
+        }
+        self.y_prev.fill(0.0);
+        self.frames = 0;
+    }
+
+    /// [`ForecastState::reset`], then the previous pose set to `pose` (raw `[p]`).
+    pub fn reset_with_pose(&mut self, model: &Model, pose: &[f32]) -> Result<(), ModelError> {
+        self.check_model(model)?;
+        ShapeError::check_len("reset_with_pose", "pose", model.config().p, pose.len())?;
+        check_finite("pose", pose)?;
+        self.reset();
+        model.norm().avatar_pose.normalize(pose, &mut self.y_prev);
+        Ok(())
+    }
+
+    /// Whether fed-back poses are renormalised to unit quaternions (raw
+    /// space) before they re-enter the model; off by default (MODEL.md).
+    pub fn set_renormalize_feedback(&mut self, on: bool) {
+        self.renormalize = on;
+    }
+
+    /// The last forecast (raw `[p]`), or zeros before the first step.
+    pub fn last_pose(&self) -> &[f32] {
+        &self.pose
+    }
+
+    fn check_model(&self, model: &Model) -> Result<(), ModelError> {
+        if self.shape != shape_of(model.config()) {
+            return Err(ModelError::Incompatible(format!(
+                "this forecast state belongs to a {} model of other sizes, not to this {} {} model",
+                self.shape.0,
+                model.config().variant(),
+                model.config().kind
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl Model {
+    /// A fresh streaming state for this model.
+    pub fn new_state(&self) -> ForecastState {
+        let c = self.config();
+        let (a, p) = (c.a, c.p);
+        ForecastState {
+            shape: shape_of(c),
+            nets: self.nets().iter().map(|n| n.stream()).collect(),
+            net_in: [
+                vec![0.0; self.net_input_dim(0)],
+                vec![0.0; if self.nets().len() > 1 { self.net_input_dim(1) } else { 0 }],
+            ],
+            outs: [vec![0.0; p], vec![0.0; p]],
+            x: vec![0.0; a],
+            xh: vec![0.0; a],
+            yh: vec![0.0; p],
+            y_prev: vec![0.0; p],
+            y_norm: vec![0.0; p],
+            pose: vec![0.0; p],
+            delta: vec![0.0; p],
+            frames: 0,
+            renormalize: false,
+        }
+    }
+
+    /// One free-running step: frame `t-1`'s avatar audio `[a]`, human audio
+    /// `[a]` and human pose `[p]` (raw) in, the forecast of frame `t` out;
+    /// the avatar's pose at `t-1` is the previous output. On error (wrong
+    /// length, non-finite value, another model's state) the state is unchanged.
+    pub fn step<'s>(
+        &self,
+        k: &Kernels,
+        state: &'s mut ForecastState,
+        avatar_audio: &[f32],
+        human_audio: &[f32],
+        human_pose: &[f32],
+    ) -> Result<StepOutput<'s>, ModelError> {
+        self.step_inner(k, state, avatar_audio, None, human_audio, human_pose)
+    }
+
+    /// One step with the avatar's recorded pose of frame `t-1` (`[p]`, raw)
+    /// instead of the previous output: how a forecast is seeded.
+    pub fn step_observed<'s>(
+        &self,
+        k: &Kernels,
+        state: &'s mut ForecastState,
+        avatar_audio: &[f32],
+        avatar_pose: &[f32],
+        human_audio: &[f32],
+        human_pose: &[f32],
+    ) -> Result<StepOutput<'s>, ModelError> {
+        self.step_inner(k, state, avatar_audio, Some(avatar_pose), human_audio, human_pose)
+    }
+
+    fn step_inner<'s>(
+        &self,
+        k: &Kernels,
+        s: &'s mut ForecastState,
+        avatar_audio: &[f32],
+        avatar_pose: Option<&[f32]>,
+        human_audio: &[f32],
+        human_pose: &[f32],
+    ) -> Result<StepOutput<'s>, ModelError> {
+        let op = "Model::step";
+        s.check_model(self)?;
+        let (a, p) = (self.config().a, self.config().p);
+        ShapeError::check_len(op, "avatar_audio", a, avatar_audio.len())?;
+        ShapeError::check_len(op, "human_audio", a, human_audio.len())?;
+        ShapeError::check_len(op, "human_pose", p, human_pose.len())?;
+        check_finite("avatar_audio", avatar_audio)?;
+        check_finite("human_audio", human_audio)?;
+        check_finite("human_pose", human_pose)?;
+        if let Some(y) = avatar_pose {
+            ShapeError::check_len(op, "avatar_pose", p, y.len())?;
+            check_finite("avatar_pose", y)?;
+        }
+        let norm = self.norm();
+        norm.avatar_audio.normalize(avatar_audio, &mut s.x);
+        norm.human_audio.normalize(human_audio, &mut s.xh);
+        norm.human_pose.normalize(human_pose, &mut s.yh);
+        if let Some(y) = avatar_pose {
+            norm.avatar_pose.normalize(y, &mut s.y_prev);
+        }
+        let kind = self.config().kind;
+        for slot in 0..self.nets().len() {
+            let mut col = 0;
+            for &part in parts(kind, slot) {
+                let src: &[f32] = match part {
+                    Part::X => &s.x,
+                    Part::Y => &s.y_prev,
+                    Part::Xh => &s.xh,
+                    Part::Yh => &s.yh,
+                    Part::Zm => &s.outs[0],
+                };
+                s.net_in[slot][col..col + src.len()].copy_from_slice(src);
+                col += src.len();
+            }
+            let (o0, o1) = s.outs.split_at_mut(1);
+            let out = if slot == 0 { &mut o0[0] } else { &mut o1[0] };
+            self.nets()[slot].step(k, self.net_params(slot), &s.net_in[slot], &mut s.nets[slot], out)?;
+        }
+        match kind {
+            Kind::Dram => dram_attention::attention_forward(k, &s.outs[0], &s.outs[1], &mut s.delta, &mut s.y_norm)?,
+            Kind::DramNoAttention => s.y_norm.copy_from_slice(&s.outs[1]),
+            _ => s.y_norm.copy_from_slice(&s.outs[0]),
+        }
+        norm.avatar_pose.denormalize(&s.y_norm, &mut s.pose);
+        // The fed-back pose for the next step.
+        if s.renormalize {
+            let mut q = [0.0f32; 4];
+            for j in 0..p / 4 {
+                q.copy_from_slice(&s.pose[4 * j..4 * j + 4]);
+                let n = (q.iter().map(|v| v * v).sum::<f32>()).sqrt();
+                if n > 1e-12 {
+                    q.iter_mut().for_each(|v| *v /= n);
+                }
+                norm.avatar_pose.normalize_dims(&q, 4 * j, &mut s.y_prev[4 * j..4 * j + 4]);
+            }
+        } else {
+            s.y_prev.copy_from_slice(&s.y_norm);
+        }
+        s.frames += 1;
+        Ok(StepOutput { pose: &s.pose, delta: (kind == Kind::Dram).then_some(&s.delta[..]) })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::config::{Kind, Variant};
+    use crate::forecast::{ForecastMode, SessionStreams};
+    use crate::model::testutil::{random_model, scaled_model};
+    use crate::model::{Inputs, Workspace};
+    use dram_conv::SeqDims;
+    use dram_testing::{Rng, check_close};
+    use proptest::prelude::*;
+
+    struct Session {
+        t: usize,
+        x: Vec<f32>,
+        y: Vec<f32>,
+        xh: Vec<f32>,
+        yh: Vec<f32>,
+    }
+
+    impl Session {
+        fn random(t: usize, pad: usize, seed: u64) -> Session {
+            let mut rng = Rng::new(seed);
+            let mut s = Session {
+                t,
+                x: rng.vec_f32(t * 3, -1.0, 1.0),
+                y: rng.vec_f32(t * 8, -1.0, 1.0),
+                xh: rng.vec_f32(t * 3, -1.0, 1.0),
+                yh: rng.vec_f32(t * 8, -1.0, 1.0),
+            };
+            // Frames past the end are NaN: a read beyond the current frame poisons the result.
+            for (v, d) in [(&mut s.x, 3), (&mut s.y, 8), (&mut s.xh, 3), (&mut s.yh, 8)] {
+                v.extend(std::iter::repeat_n(f32::NAN, pad * d));
+            }
+            s
+        }
+
+        fn streams(&self) -> SessionStreams<'_> {
+            SessionStreams {
+                frames: self.t,
+                avatar_audio: &self.x[..self.t * 3],
+                avatar_pose: &self.y[..self.t * 8],
+                human_audio: &self.xh[..self.t * 3],
+                human_pose: &self.yh[..self.t * 8],
+            }
+        }
+    }
+
+    /// The batch forward over the whole session with the given raw pose
+    /// inputs, de-normalised: row t (t >= 1) is the prediction of frame t.
+    fn batch_predictions(m: &crate::Model, s: &Session, pose_in: &[f32]) -> Vec<f32> {
+        let n = s.t - 1;
+        let norm = m.norm();
+        let mut x = vec![0.0; n * 3];
+        let mut y = vec![0.0; n * 8];
+        let mut xh = vec![0.0; n * 3];
+        let mut yh = vec![0.0; n * 8];
+        norm.avatar_audio.normalize(&s.x[..n * 3], &mut x);
+        norm.avatar_pose.normalize(&pose_in[..n * 8], &mut y);
+        norm.human_audio.normalize(&s.xh[..n * 3], &mut xh);
+        norm.human_pose.normalize(&s.yh[..n * 8], &mut yh);
+        let mut out = vec![0.0f32; n * 8];
+        let inputs = Inputs { avatar_audio: &x, avatar_pose: &y, human_audio: &xh, human_pose: &yh };
+        m.forward(dram_kernels::kernels(), SeqDims::new(1, n), &inputs, &mut Workspace::new(), &mut out).unwrap();
+        let mut raw = vec![0.0f32; n * 8];
+        norm.avatar_pose.denormalize(&out, &mut raw);
+        raw
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(12))]
+        /// Streaming equals the full-sequence computation, every kind and
+        /// variant: teacher-forced, and autoregressive (the batch forward fed
+        /// the streamed forecast must reproduce it: the forecast is its fixed point).
+        #[test]
+        fn streaming_equals_batch(t in 2usize..40, seed_frames in 1usize..10, seed in any::<u64>()) {
+            for variant in [Variant::Tcn, Variant::Lstm] {
+                for kind in Kind::ALL {
+                    // Weights small enough that free running stays bounded (as a
+                    // trained model's does), so 1e-5 relative is meaningful.
+                    let m = scaled_model(kind, variant, seed % 1000, 0.2);
+                    let s = Session::random(t, 3, seed);
+                    let k = dram_kernels::kernels();
+                    let tf = m.forecast(k, &s.streams(), ForecastMode::TeacherForced).unwrap();
+                    let want = batch_predictions(&m, &s, &s.y);
+                    check_close(&format!("{kind} {variant} teacher-forced"), &tf.pose[8..], &want, 1e-5, 1e-5).map_err(TestCaseError::fail)?;
+                    prop_assert_eq!(&tf.pose[..8], &s.y[..8]);
+                    let sf = seed_frames.min(t);
+                    let ar = m.forecast(k, &s.streams(), ForecastMode::Autoregressive { seed_frames: sf }).unwrap();
+                    prop_assert_eq!(&ar.pose[..sf * 8], &s.y[..sf * 8]);
+                    let want = batch_predictions(&m, &s, &ar.pose);
+                    if sf < t {
+                        check_close(&format!("{kind} {variant} autoregressive"), &ar.pose[sf * 8..], &want[(sf - 1) * 8..], 1e-5, 1e-5).map_err(TestCaseError::fail)?;
+                    }
+                    prop_assert_eq!(ar.delta.is_some(), kind == Kind::Dram);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_inputs_leave_the_state_unchanged() {
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            let m = random_model(Kind::Dram, variant, 3);
+            let k = dram_kernels::kernels();
+            let mut st = m.new_state();
+            let (x, xh, yh) = (vec![0.1f32; 3], vec![0.2f32; 3], vec![0.3f32; 8]);
+            m.step(k, &mut st, &x, &xh, &yh).unwrap();
+            let snapshot = st.clone();
+            let e = m.step(k, &mut st, &x[..2], &xh, &yh).unwrap_err().to_string();
+            assert!(e.contains("avatar_audio") && e.contains("expected 3"), "{e}");
+            let mut nan = yh.clone();
+            nan[5] = f32::INFINITY;
+            let e = m.step(k, &mut st, &x, &xh, &nan).unwrap_err().to_string();
+            assert!(e.contains("human_pose") && e.contains("index 5"), "{e}");
+            // Same continuation as an untouched snapshot.
+            let mut snap = snapshot.clone();
+            let a = m.step(k, &mut st, &x, &xh, &yh).unwrap().pose.to_vec();
+            let b = m.step(k, &mut snap, &x, &xh, &yh).unwrap().pose.to_vec();
+            assert_eq!(a, b);
+            assert_eq!(st.frames(), 2);
+            // A state of another model is refused.
+            let other = random_model(Kind::AvatarMonadic, variant, 3);
+            assert!(other.step(k, &mut st, &x, &xh, &yh).is_err());
+            // reset gives the fresh-state forecast.
+            st.reset();
+            let mut fresh = m.new_state();
+            assert_eq!(
+                m.step(k, &mut st, &x, &xh, &yh).unwrap().pose,
+                m.step(k, &mut fresh, &x, &xh, &yh).unwrap().pose
+            );
+        }
+    }
+
+    #[test]
+    fn renormalised_feedback_feeds_unit_quaternions() {
+        let m = random_model(Kind::AvatarMonadic, Variant::Tcn, 4);
+        let k = dram_kernels::kernels();
+        let mut a = m.new_state();
+        let mut b = m.new_state();
+        b.set_renormalize_feedback(true);
+        let (x, xh, yh) = (vec![0.1f32; 3], vec![0.2f32; 3], vec![0.3f32; 8]);
+        let pa = m.step(k, &mut a, &x, &xh, &yh).unwrap().pose.to_vec();
+        let pb = m.step(k, &mut b, &x, &xh, &yh).unwrap().pose.to_vec();
+        assert_eq!(pa, pb, "the first output does not depend on feedback");
+        let qa = m.step(k, &mut a, &x, &xh, &yh).unwrap().pose.to_vec();
+        let qb = m.step(k, &mut b, &x, &xh, &yh).unwrap().pose.to_vec();
+        assert_ne!(qa, qb, "the second does");
+    }
+}

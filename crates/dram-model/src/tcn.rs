@@ -1,0 +1,383 @@
+//! The TCN temporal network of MODEL.md: `L` residual blocks (block `b` has
+//! dilation `2^b`), then a per-frame linear head `C -> p`.
+//!
+//! ```text
+//! h1  = relu(conv1(x))    h2 = relu(conv2(h1))
+//! res = x if d_in == C else downsample(x)       (1x1 conv)
+//! out = relu(h2 + res)
+//! ```
+//!
+//! Parameters of one network are a contiguous slice of the model's flat
+//! buffer: per block `conv1.weight [C, d_in, K]`, `conv1.bias`, `conv2.weight
+//! [C, C, K]`, `conv2.bias`, then `downsample.weight [C, d_in, 1]` and
+//! `.bias` where `d_in != C`; then `head.weight [p, C]`, `head.bias [p]`.
+//!
+//! The forward pass keeps, per block, `h1`, `h2` and the block output (all
+//! after their relu; the relu masks are read from them in backward). The
+//! block input is the previous block's output, or the caller's `x`.
+
+use crate::config::TcnSize;
+use crate::layout::ParamLayout;
+use dram_conv::{ConvDims, ConvGrads, ConvParams, ConvStream, ConvWorkspace, SeqDims, conv1d_backward, conv1d_forward};
+use dram_kernels::{Kernels, ShapeError};
+
+#[derive(Debug, Clone)]
+struct Block {
+    conv1: ConvDims,
+    conv2: ConvDims,
+    down: Option<ConvDims>,
+    /// Offsets (within the network's slice) of `[weight; bias]` of each conv.
+    off1: usize,
+    off2: usize,
+    off_down: usize,
+}
+
+/// A TCN network's shape and where its tensors lie.
+#[derive(Debug, Clone)]
+pub(crate) struct TcnNet {
+    d_in: usize,
+    channels: usize,
+    p: usize,
+    blocks: Vec<Block>,
+    head: ConvDims,
+    off_head: usize,
+    len: usize,
+}
+
+fn params<'a>(flat: &'a [f32], off: usize, d: &ConvDims) -> ConvParams<'a> {
+    let (w, rest) = flat[off..].split_at(d.weight_len());
+    ConvParams { weight: w, bias: &rest[..d.out_ch] }
+}
+
+fn grads<'a>(flat: &'a mut [f32], off: usize, d: &ConvDims) -> ConvGrads<'a> {
+    let (w, rest) = flat[off..].split_at_mut(d.weight_len());
+    ConvGrads { dweight: w, dbias: &mut rest[..d.out_ch] }
+}
+
+impl TcnNet {
+    /// Builds the network `d_in -> p` and appends its tensors, named
+    /// `{prefix}.blocks.{i}...` and `{prefix}.head...`, to `layout`.
+    pub(crate) fn new(
+        prefix: &str,
+        d_in: usize,
+        p: usize,
+        size: TcnSize,
+        layout: &mut ParamLayout,
+    ) -> Result<TcnNet, ShapeError> {
+        let base = layout.len();
+        let c = size.channels;
+        let mut blocks = Vec::with_capacity(size.levels);
+        let mut din = d_in;
+        for b in 0..size.levels {
+            let dil = 1usize << b;
+            let conv1 = ConvDims::new(din, c, size.kernel, dil)?;
+            let conv2 = ConvDims::new(c, c, size.kernel, dil)?;
+            let pre = format!("{prefix}.blocks.{b}");
+            let off1 = layout.push(format!("{pre}.conv1.weight"), vec![c, din, size.kernel]) - base;
+            layout.push(format!("{pre}.conv1.bias"), vec![c]);
+            let off2 = layout.push(format!("{pre}.conv2.weight"), vec![c, c, size.kernel]) - base;
+            layout.push(format!("{pre}.conv2.bias"), vec![c]);
+            let (down, off_down) = if din != c {
+                let off = layout.push(format!("{pre}.downsample.weight"), vec![c, din, 1]) - base;
+                layout.push(format!("{pre}.downsample.bias"), vec![c]);
+                (Some(ConvDims::pointwise(din, c)?), off)
+            } else {
+                (None, 0)
+            };
+            blocks.push(Block { conv1, conv2, down, off1, off2, off_down });
+            din = c;
+        }
+        let head = ConvDims::pointwise(c, p)?;
+        let off_head = layout.push(format!("{prefix}.head.weight"), vec![p, c]) - base;
+        layout.push(format!("{prefix}.head.bias"), vec![p]);
+        Ok(TcnNet { d_in, channels: c, p, blocks, head, off_head, len: layout.len() - base })
+    }
+
+    /// Parameters of this network.
+    pub(crate) fn param_len(&self) -> usize {
+        self.len
+    }
+
+    /// Multiply-adds x2 per frame (forward).
+    pub(crate) fn flops_per_frame(&self) -> usize {
+        let mut f = 2 * self.head.weight_len();
+        for b in &self.blocks {
+            f += 2 * (b.conv1.weight_len() + b.conv2.weight_len() + b.down.map_or(0, |d| d.weight_len()));
+        }
+        f
+    }
+
+    /// Forward over `x[B,T,d_in]`, writing `out[B,T,p]`, keeping what backward needs in `cache`.
+    pub(crate) fn forward(
+        &self,
+        k: &Kernels,
+        flat: &[f32],
+        seq: SeqDims,
+        x: &[f32],
+        out: &mut [f32],
+        cache: &mut TcnCache,
+        ws: &mut ConvWorkspace,
+    ) -> Result<(), ShapeError> {
+        let op = "tcn_forward";
+        ShapeError::check_len(op, "params", self.len, flat.len())?;
+        ShapeError::check_len(op, "x", seq.len(op, "x", self.d_in)?, x.len())?;
+        ShapeError::check_len(op, "out", seq.len(op, "out", self.p)?, out.len())?;
+        let n = seq.len(op, "activations", self.channels)?;
+        cache.prepare(self.blocks.len(), n);
+        for (bi, b) in self.blocks.iter().enumerate() {
+            let (done, rest) = cache.blocks.split_at_mut(bi);
+            let input: &[f32] = if bi == 0 { x } else { &done[bi - 1].out };
+            let cb = &mut rest[0];
+            conv1d_forward(k, b.conv1, seq, params(flat, b.off1, &b.conv1), input, &mut cb.h1, ws)?;
+            k.relu(&mut cb.h1);
+            conv1d_forward(k, b.conv2, seq, params(flat, b.off2, &b.conv2), &cb.h1, &mut cb.h2, ws)?;
+            k.relu(&mut cb.h2);
+            match &b.down {
+                Some(d) => conv1d_forward(k, *d, seq, params(flat, b.off_down, d), input, &mut cb.out, ws)?,
+                None => cb.out.copy_from_slice(input),
+            }
+            for (o, h) in cb.out.iter_mut().zip(&cb.h2) {
+                *o += *h;
+            }
+            k.relu(&mut cb.out);
+        }
+        let last: &[f32] = match cache.blocks.last() {
+            Some(cb) => &cb.out,
+            None => x,
+        };
+        conv1d_forward(k, self.head, seq, params(flat, self.off_head, &self.head), last, out, ws)
+    }
+
+    /// Backward from `dout[B,T,p]`: accumulates `dflat` (this network's
+    /// gradient slice) and, if given, `dx[B,T,d_in]`. `x` and `cache` are the
+    /// forward's.
+    pub(crate) fn backward(
+        &self,
+        k: &Kernels,
+        flat: &[f32],
+        seq: SeqDims,
+        x: &[f32],
+        cache: &TcnCache,
+        dout: &[f32],
+        dflat: &mut [f32],
+        dx: Option<&mut [f32]>,
+        ws: &mut TcnBackWorkspace,
+    ) -> Result<(), ShapeError> {
+        let op = "tcn_backward";
+        ShapeError::check_len(op, "params", self.len, flat.len())?;
+        ShapeError::check_len(op, "dparams", self.len, dflat.len())?;
+        ShapeError::check_len(op, "dout", seq.len(op, "dout", self.p)?, dout.len())?;
+        ShapeError::check_len(op, "x", seq.len(op, "x", self.d_in)?, x.len())?;
+        if let Some(dx) = &dx {
+            ShapeError::check_len(op, "dx", x.len(), dx.len())?;
+        }
+        let n = seq.len(op, "activations", self.channels)?;
+        if cache.blocks.len() != self.blocks.len() || cache.blocks.first().is_some_and(|b| b.h1.len() != n) {
+            return Err(ShapeError::Mismatch {
+                op,
+                what: "cache does not hold this network's forward",
+                left: cache.blocks.len(),
+                right: self.blocks.len(),
+            });
+        }
+        let nx = x.len();
+        let TcnBackWorkspace { conv, d_cur, d_prev, d_a, d_b } = ws;
+        let last: &[f32] = cache.blocks.last().map_or(x, |cb| &cb.out);
+        let top = if self.blocks.is_empty() { nx } else { n };
+        zeroed(d_cur, top);
+        conv1d_backward(
+            k,
+            self.head,
+            seq,
+            params(flat, self.off_head, &self.head),
+            last,
+            dout,
+            grads(dflat, self.off_head, &self.head),
+            Some(&mut d_cur[..top]),
+            conv,
+        )?;
+        for (bi, b) in self.blocks.iter().enumerate().rev() {
+            let cb = &cache.blocks[bi];
+            let input: &[f32] = if bi == 0 { x } else { &cache.blocks[bi - 1].out };
+            let nin = input.len();
+            // dpre = d_cur * (out > 0): the gradient at h2 + res.
+            let dpre = zeroed(d_a, n);
+            k.relu_backward(dpre, &cb.out, &d_cur[..n])?;
+            // Through relu(h2).
+            let dh2 = zeroed(d_b, n);
+            k.relu_backward(dh2, &cb.h2, dpre)?;
+            let dprev = zeroed(d_prev, nin);
+            // Residual path.
+            match &b.down {
+                Some(d) => conv1d_backward(
+                    k,
+                    *d,
+                    seq,
+                    params(flat, b.off_down, d),
+                    input,
+                    dpre,
+                    grads(dflat, b.off_down, d),
+                    Some(dprev),
+                    conv,
+                )?,
+                None => dprev.copy_from_slice(dpre),
+            }
+            // conv2: gradient into h1, reusing d_a (dpre is no longer needed).
+            let dh1 = zeroed(d_a, n);
+            conv1d_backward(
+                k,
+                b.conv2,
+                seq,
+                params(flat, b.off2, &b.conv2),
+                &cb.h1,
+                &d_b[..n],
+                grads(dflat, b.off2, &b.conv2),
+                Some(dh1),
+                conv,
+            )?;
+            let dh1pre = zeroed(d_b, n);
+            k.relu_backward(dh1pre, &cb.h1, &d_a[..n])?;
+            conv1d_backward(
+                k,
+                b.conv1,
+                seq,
+                params(flat, b.off1, &b.conv1),
+                input,
+                &d_b[..n],
+                grads(dflat, b.off1, &b.conv1),
+                Some(&mut d_prev[..nin]),
+                conv,
+            )?;
+            std::mem::swap(d_cur, d_prev);
+        }
+        if let Some(dx) = dx {
+            k.axpy(1.0, &d_cur[..nx], dx)?;
+        }
+        Ok(())
+    }
+
+    /// A fresh streaming state for this network.
+    pub(crate) fn stream(&self) -> TcnStream {
+        let c = self.channels;
+        TcnStream {
+            blocks: self
+                .blocks
+                .iter()
+                .map(|b| (ConvStream::new(b.conv1), ConvStream::new(b.conv2), b.down.map(ConvStream::new)))
+                .collect(),
+            h1: vec![0.0; c],
+            h2: vec![0.0; c],
+            cur: vec![0.0; c.max(self.d_in)],
+            next: vec![0.0; c.max(self.d_in)],
+            head: ConvStream::new(self.head),
+        }
+    }
+
+    /// One frame: `x_t[d_in]` in, `out_t[p]` out; allocation-free.
+    pub(crate) fn step(
+        &self,
+        k: &Kernels,
+        flat: &[f32],
+        x_t: &[f32],
+        s: &mut TcnStream,
+        out_t: &mut [f32],
+    ) -> Result<(), ShapeError> {
+        let op = "tcn_step";
+        ShapeError::check_len(op, "x_t", self.d_in, x_t.len())?;
+        ShapeError::check_len(op, "out_t", self.p, out_t.len())?;
+        let c = self.channels;
+        s.cur[..self.d_in].copy_from_slice(x_t);
+        let mut width = self.d_in;
+        for (b, (s1, s2, sd)) in self.blocks.iter().zip(s.blocks.iter_mut()) {
+            let input = &s.cur[..width];
+            s1.step(k, params(flat, b.off1, &b.conv1), input, &mut s.h1)?;
+            k.relu(&mut s.h1);
+            s2.step(k, params(flat, b.off2, &b.conv2), &s.h1, &mut s.h2)?;
+            k.relu(&mut s.h2);
+            let next = &mut s.next[..c];
+            match (&b.down, sd) {
+                (Some(d), Some(sd)) => sd.step(k, params(flat, b.off_down, d), input, next)?,
+                _ => next.copy_from_slice(input),
+            }
+            for (o, h) in next.iter_mut().zip(&s.h2) {
+                *o += *h;
+            }
+            k.relu(next);
+            std::mem::swap(&mut s.cur, &mut s.next);
+            width = c;
+        }
+        s.head.step(k, params(flat, self.off_head, &self.head), &s.cur[..width], out_t)
+    }
+}
+
+fn zeroed(buf: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if buf.len() < n {
+        buf.resize(n, 0.0);
+    }
+    let s = &mut buf[..n];
+    s.fill(0.0);
+    s
+}
+
+/// What the forward pass keeps for backward, per block.
+#[derive(Debug, Default, Clone)]
+pub(crate) struct TcnCache {
+    blocks: Vec<BlockCache>,
+}
+
+#[derive(Debug, Default, Clone)]
+struct BlockCache {
+    h1: Vec<f32>,
+    h2: Vec<f32>,
+    out: Vec<f32>,
+}
+
+impl TcnCache {
+    #[cfg(test)]
+    pub(crate) fn relu_pattern(&self) -> impl Iterator<Item = bool> + '_ {
+        self.blocks.iter().flat_map(|b| b.h1.iter().chain(&b.h2).chain(&b.out)).map(|v| *v > 0.0)
+    }
+
+    fn prepare(&mut self, blocks: usize, n: usize) {
+        self.blocks.resize_with(blocks, BlockCache::default);
+        for b in &mut self.blocks {
+            for v in [&mut b.h1, &mut b.h2, &mut b.out] {
+                v.resize(n, 0.0);
+            }
+        }
+    }
+}
+
+/// Scratch of the backward pass, reused across calls.
+#[derive(Debug, Default, Clone)]
+pub(crate) struct TcnBackWorkspace {
+    conv: ConvWorkspace,
+    d_cur: Vec<f32>,
+    d_prev: Vec<f32>,
+    d_a: Vec<f32>,
+    d_b: Vec<f32>,
+}
+
+/// Streaming state of one TCN network (ring buffers live in the conv streams).
+#[derive(Debug, Clone)]
+pub(crate) struct TcnStream {
+    blocks: Vec<(ConvStream, ConvStream, Option<ConvStream>)>,
+    h1: Vec<f32>,
+    h2: Vec<f32>,
+    cur: Vec<f32>,
+    next: Vec<f32>,
+    head: ConvStream,
+}
+
+impl TcnStream {
+    /// Back to the start of a sequence.
+    pub(crate) fn reset(&mut self) {
+        for (a, b, d) in &mut self.blocks {
+            a.reset();
+            b.reset();
+            if let Some(d) = d {
+                d.reset();
+            }
+        }
+    }
+}

@@ -1,0 +1,62 @@
+//! The per-frame path allocates nothing: a counting global allocator watches
+//! `Model::step` and `Model::step_observed` for every kind, both variants, at
+//! the paper preset's sizes.
+
+use dram_model::{Kind, Model, ModelConfig, Preset, Variant, kernels};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+// Safety: delegates to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        // Safety: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // Safety: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        // Safety: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn steps_allocate_nothing() {
+    let joints: Vec<String> = (0..12).map(|i| format!("j{i}")).collect();
+    let k = kernels();
+    for variant in [Variant::Tcn, Variant::Lstm] {
+        for kind in Kind::ALL {
+            let cfg = ModelConfig::new(kind, variant, Preset::Paper, 25, joints.clone(), 90.0).unwrap();
+            let m = Model::init(cfg, 1).unwrap();
+            let mut st = m.new_state();
+            let (x, y, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 48], vec![0.3f32; 25], vec![0.4f32; 48]);
+            // Warm up: the kernel tier is chosen at the first call.
+            m.step(k, &mut st, &x, &xh, &yh).unwrap();
+            ALLOCS.store(0, Ordering::SeqCst);
+            COUNTING.store(true, Ordering::SeqCst);
+            for _ in 0..300 {
+                m.step_observed(k, &mut st, &x, &y, &xh, &yh).unwrap();
+                let out = m.step(k, &mut st, &x, &xh, &yh).unwrap();
+                std::hint::black_box(out.pose[0]);
+            }
+            COUNTING.store(false, Ordering::SeqCst);
+            assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "{kind} {variant}: the per-frame path allocated");
+        }
+    }
+}
