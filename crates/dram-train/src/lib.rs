@@ -1,1 +1,20 @@
-//! Training of DRAM models from feature sessions: minibatches, Adam, clipping, early stopping, checkpoints.
+//! Training of DRAM models from feature sessions (MODEL.md's recipe):
+//! minibatches of random windows, teacher forcing, the L2 loss in normalised
+//! space, Adam, global-norm clipping, exponential learning-rate decay,
+//! validation by session, early stopping with the best weights restored, an
+//! optional length curriculum, data parallelism over cores with fixed-order
+//! reductions, and atomic checkpoints that a run resumes from exactly.
+//!
+//! Depends on `dram-model` (and through it the layer crates) and `rayon`;
+//! it must not depend on the data, audio or CLI crates: sessions come in as
+//! [`TrainSession`] views over the caller's arrays.
+
+pub mod adam;
+mod checkpoint;
+mod data;
+mod error;
+mod trainer;
+
+pub use data::{TrainSession, compute_normalization};
+pub use error::TrainError;
+pub use trainer::{EpochReport, Progress, Quiet, StopReason, TrainConfig, TrainSummary, train};

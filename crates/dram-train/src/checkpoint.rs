@@ -1,0 +1,165 @@
+//! Checkpoints: everything a run needs to continue exactly where it stopped
+//! (parameters, Adam moments and step, the best parameters, the early-stopping
+//! and curriculum state, the history), one safetensors file written
+//! atomically. A fingerprint of the settings and data refuses a resume under
+//! other settings.
+
+use crate::adam::Adam;
+use crate::error::TrainError;
+use dram_model::json::Json;
+use dram_model::safetensors::{self, TensorRef};
+use dram_model::{Model, Normalization, Stats, atomic_write};
+use std::path::Path;
+
+/// The resumable state of a run after a completed epoch.
+#[derive(Debug, Clone)]
+pub(crate) struct RunState {
+    pub(crate) next_epoch: usize,
+    pub(crate) adam: Adam,
+    pub(crate) best_params: Vec<f32>,
+    pub(crate) best_val: f64,
+    pub(crate) best_epoch: usize,
+    pub(crate) bad_epochs: usize,
+    pub(crate) stage: usize,
+    pub(crate) history: Vec<(f64, f64)>,
+    pub(crate) frames_seen: u64,
+    pub(crate) done: bool,
+}
+
+fn num(v: f64) -> Json {
+    Json::Str(format!("{:016x}", v.to_bits()))
+}
+
+fn read_num(j: &Json, key: &str) -> Option<f64> {
+    j.get(key).and_then(Json::as_str).and_then(|s| u64::from_str_radix(s, 16).ok()).map(f64::from_bits)
+}
+
+pub(crate) fn save(path: &Path, model: &Model, st: &RunState, fingerprint: &str) -> Result<(), TrainError> {
+    let n = model.params().len();
+    let shape = [n];
+    let norm = model.norm();
+    let mut tensors = vec![
+        TensorRef { name: "params", shape: &shape, data: model.params() },
+        TensorRef { name: "adam.m", shape: &shape, data: &st.adam.m },
+        TensorRef { name: "adam.v", shape: &shape, data: &st.adam.v },
+        TensorRef { name: "best_params", shape: &shape, data: &st.best_params },
+    ];
+    let names: Vec<(String, String, &Stats)> =
+        norm.streams().iter().map(|(k, s)| (format!("norm.{k}.mean"), format!("norm.{k}.std"), *s)).collect();
+    let dims: Vec<[usize; 1]> = names.iter().map(|(_, _, s)| [s.dim()]).collect();
+    for ((m, s, st), d) in names.iter().zip(&dims) {
+        tensors.push(TensorRef { name: m, shape: d, data: &st.mean });
+        tensors.push(TensorRef { name: s, shape: d, data: &st.std });
+    }
+    let hist = Json::Arr(st.history.iter().map(|(a, b)| Json::Arr(vec![num(*a), num(*b)])).collect());
+    let state = Json::Obj(vec![
+        ("next_epoch".into(), Json::Num(st.next_epoch as f64)),
+        ("adam_t".into(), Json::Str(st.adam.t.to_string())),
+        ("best_val".into(), num(st.best_val)),
+        ("best_epoch".into(), Json::Num(st.best_epoch as f64)),
+        ("bad_epochs".into(), Json::Num(st.bad_epochs as f64)),
+        ("stage".into(), Json::Num(st.stage as f64)),
+        ("frames_seen".into(), Json::Str(st.frames_seen.to_string())),
+        ("done".into(), Json::Bool(st.done)),
+        ("history".into(), hist),
+    ]);
+    let meta = vec![
+        ("dram.config".to_string(), model.config().to_json().to_string_compact()),
+        ("dram.checkpoint".to_string(), state.to_string_compact()),
+        ("dram.fingerprint".to_string(), fingerprint.to_string()),
+    ];
+    let bytes = safetensors::serialize(&tensors, &meta).map_err(TrainError::Config)?;
+    atomic_write(path, &bytes)?;
+    Ok(())
+}
+
+pub(crate) fn load(
+    path: &Path,
+    model: &mut Model,
+    fingerprint: &str,
+    adam_cfg: crate::adam::AdamConfig,
+) -> Result<RunState, TrainError> {
+    let p = path.display().to_string();
+    let bad = |m: String| TrainError::Checkpoint { path: p.clone(), message: m };
+    let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+    let parsed = safetensors::parse(&bytes).map_err(bad)?;
+    let cfg = parsed.meta("dram.config").ok_or_else(|| bad("not a dram checkpoint (no dram.config)".into()))?;
+    if Json::parse(cfg).ok() != Some(model.config().to_json()) {
+        return Err(bad("it was written for a model of another kind or size".into()));
+    }
+    let fp = parsed.meta("dram.fingerprint").ok_or_else(|| bad("no fingerprint".into()))?;
+    if fp != fingerprint {
+        let (a, b) = (Json::parse(fp).ok(), Json::parse(fingerprint).ok());
+        let diff = match (a, b) {
+            (Some(Json::Obj(x)), Some(Json::Obj(y))) => x
+                .iter()
+                .find(|(k, v)| y.iter().find(|(k2, _)| k2 == k).map(|(_, v2)| v2) != Some(v))
+                .map(|(k, _)| k.clone()),
+            _ => None,
+        };
+        return Err(bad(format!(
+            "it belongs to a run with other settings or data (first difference: {}); resume with the same settings and sessions, or start a new run",
+            diff.unwrap_or_else(|| "?".into())
+        )));
+    }
+    let n = model.params().len();
+    let get = |name: &str, len: usize| -> Result<Vec<f32>, TrainError> {
+        let e = parsed.entry(name).ok_or_else(|| bad(format!("missing tensor {name:?}")))?;
+        let v = safetensors::f32_values(&bytes, e).map_err(bad)?;
+        if v.len() != len {
+            return Err(bad(format!("tensor {name:?} has {} values, expected {len}", v.len())));
+        }
+        Ok(v)
+    };
+    let state = parsed.meta("dram.checkpoint").ok_or_else(|| bad("no run state".into()))?;
+    let s = Json::parse(state).map_err(|e| bad(format!("run state: {e}")))?;
+    let u = |k: &str| s.get(k).and_then(Json::as_usize).ok_or_else(|| bad(format!("run state field {k:?}")));
+    let f = |k: &str| read_num(&s, k).ok_or_else(|| bad(format!("run state field {k:?}")));
+    let big = |k: &str| {
+        s.get(k)
+            .and_then(Json::as_str)
+            .and_then(|v| v.parse::<u64>().ok())
+            .ok_or_else(|| bad(format!("run state field {k:?}")))
+    };
+    let history = match s.get("history") {
+        Some(Json::Arr(h)) => h
+            .iter()
+            .map(|e| match e {
+                Json::Arr(pair) if pair.len() == 2 => {
+                    let w = Json::Obj(vec![("a".into(), pair[0].clone()), ("b".into(), pair[1].clone())]);
+                    Ok((read_num(&w, "a").unwrap_or(f64::NAN), read_num(&w, "b").unwrap_or(f64::NAN)))
+                }
+                _ => Err(bad("run state field \"history\"".into())),
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+        _ => return Err(bad("run state field \"history\"".into())),
+    };
+    let (a, pd) = (model.config().a, model.config().p);
+    let stats = |k: &str, d: usize| -> Result<Stats, TrainError> {
+        Ok(Stats { mean: get(&format!("norm.{k}.mean"), d)?, std: get(&format!("norm.{k}.std"), d)? })
+    };
+    let norm = Normalization {
+        avatar_audio: stats("avatar_audio", a)?,
+        avatar_pose: stats("avatar_pose", pd)?,
+        human_audio: stats("human_audio", a)?,
+        human_pose: stats("human_pose", pd)?,
+    };
+    model.set_norm(norm)?;
+    model.params_mut().copy_from_slice(&get("params", n)?);
+    let mut adam = Adam::new(n, adam_cfg);
+    adam.m = get("adam.m", n)?;
+    adam.v = get("adam.v", n)?;
+    adam.t = big("adam_t")?;
+    Ok(RunState {
+        next_epoch: u("next_epoch")?,
+        adam,
+        best_params: get("best_params", n)?,
+        best_val: f("best_val")?,
+        best_epoch: u("best_epoch")?,
+        bad_epochs: u("bad_epochs")?,
+        stage: u("stage")?,
+        history,
+        frames_seen: big("frames_seen")?,
+        done: matches!(s.get("done"), Some(Json::Bool(true))),
+    })
+}

@@ -1,0 +1,683 @@
+//! The training loop.
+//!
+//! Each epoch draws `steps_per_epoch` minibatches of `batch` random windows
+//! (from the epoch's own random stream, `seed` forked by the epoch number),
+//! computes the teacher-forced MSE gradient data-parallel over a fixed
+//! number of shards (each shard on its own worker, the shard gradients summed
+//! in shard order), clips the global norm, and takes an Adam step at the
+//! epoch's learning rate `lr * decay^epoch`. After each epoch the
+//! teacher-forced validation loss is computed over whole validation
+//! sessions; the best parameters are kept; training stops after `patience`
+//! epochs without improvement (with the curriculum: moves to the next window
+//! length instead, and stops at the last) and ends with the best parameters.
+//!
+//! Determinism: the shards are fixed (they do not depend on the thread
+//! count) and reduced in a fixed order, and every random draw comes from the
+//! seed and the epoch number, so the same seed, data and settings give
+//! bit-identical weights with any thread count, on the same SIMD tier
+//! (`DRAM_SIMD`; tiers differ in the last bits of their sums).
+
+use crate::adam::{Adam, AdamConfig, clip_global_norm};
+use crate::checkpoint::{self, RunState};
+use crate::data::{BatchBuf, NormSession, TrainSession, Window, compute_normalization, sample_windows, validate};
+use crate::error::TrainError;
+use dram_kernels::Kernels;
+use dram_loss::{LossDims, mse_backward, mse_forward};
+use dram_model::json::Json;
+use dram_model::rng::Rng;
+use dram_model::{Model, SeqDims, Workspace};
+use rayon::prelude::*;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Training settings. [`TrainConfig::default`] gives MODEL.md's recipe:
+/// Adam lr 1e-3, decay 0.99 per epoch, early stop after 3 epochs without
+/// improvement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainConfig {
+    /// Maximum epochs.
+    pub epochs: usize,
+    /// Windows per minibatch.
+    pub batch: usize,
+    /// Steps per window (the full window length).
+    pub window: usize,
+    /// Minibatches per epoch; 0 = enough to visit the training frames about once
+    /// (at most 200).
+    pub steps_per_epoch: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Learning-rate decay per epoch.
+    pub lr_decay: f64,
+    /// Global gradient-norm clip (0 = off).
+    pub clip: f64,
+    /// Epochs without validation improvement before stopping.
+    pub patience: usize,
+    /// The length curriculum: windows of 2, 4, 8, ... steps up to `window`,
+    /// moving on each time validation stops improving.
+    pub curriculum: bool,
+    /// The seed of initialisation-independent randomness (window sampling).
+    pub seed: u64,
+    /// Worker threads (0 = all cores). Does not change the result.
+    pub threads: usize,
+    /// Data-parallel shards per minibatch (fixed, so the result does not
+    /// depend on the thread count).
+    pub shards: usize,
+    /// Where to write checkpoints (atomically), if anywhere.
+    pub checkpoint: Option<PathBuf>,
+    /// Write a checkpoint every this many epochs.
+    pub checkpoint_every: usize,
+    /// Stop after this much wall time (makes the run depend on the machine).
+    pub time_limit: Option<Duration>,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            epochs: 100,
+            batch: 32,
+            window: 256,
+            steps_per_epoch: 0,
+            lr: 1e-3,
+            lr_decay: 0.99,
+            clip: 1.0,
+            patience: 3,
+            curriculum: false,
+            seed: 0,
+            threads: 0,
+            shards: 8,
+            checkpoint: None,
+            checkpoint_every: 1,
+            time_limit: None,
+        }
+    }
+}
+
+impl TrainConfig {
+    fn validate(&self) -> Result<(), TrainError> {
+        let bad = |m: &str| Err(TrainError::Config(m.to_string()));
+        if self.batch == 0 {
+            return bad("batch must be >= 1");
+        }
+        if self.window < 1 {
+            return bad("window must be >= 1 step");
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad("lr must be a positive number");
+        }
+        if !(self.lr_decay.is_finite() && self.lr_decay > 0.0 && self.lr_decay <= 1.0) {
+            return bad("lr decay must be in (0, 1]");
+        }
+        if !(self.clip.is_finite() && self.clip >= 0.0) {
+            return bad("clip must be >= 0");
+        }
+        if self.shards == 0 {
+            return bad("shards must be >= 1");
+        }
+        if self.checkpoint_every == 0 {
+            return bad("checkpoint_every must be >= 1");
+        }
+        Ok(())
+    }
+
+    /// The window lengths of the curriculum (just `[window]` without it).
+    pub fn stages(&self) -> Vec<usize> {
+        if !self.curriculum {
+            return vec![self.window];
+        }
+        let mut v = Vec::new();
+        let mut w = 2usize.min(self.window);
+        while w < self.window {
+            v.push(w);
+            w *= 2;
+        }
+        v.push(self.window);
+        v
+    }
+}
+
+/// One epoch's figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpochReport {
+    /// Epoch number (0-based).
+    pub epoch: usize,
+    /// Mean training loss over the epoch's minibatches.
+    pub train_loss: f64,
+    /// Teacher-forced validation loss (normalised MSE).
+    pub val_loss: f64,
+    /// Best validation loss so far.
+    pub best_val: f64,
+    /// Learning rate of the epoch.
+    pub lr: f64,
+    /// Window length of the epoch.
+    pub window: usize,
+    /// Training frames per second of the epoch.
+    pub frames_per_sec: f64,
+}
+
+/// Why training ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// `epochs` reached.
+    MaxEpochs,
+    /// `patience` epochs without improvement (at the last curriculum stage).
+    EarlyStop,
+    /// The time limit.
+    TimeLimit,
+    /// [`Progress::should_stop`] asked to stop.
+    Interrupted,
+}
+
+/// The result of a run.
+#[derive(Debug, Clone)]
+pub struct TrainSummary {
+    /// Epochs completed (including any before a resume).
+    pub epochs: usize,
+    /// The epoch of the best validation loss (its weights are the result).
+    pub best_epoch: usize,
+    /// The best validation loss.
+    pub best_val_loss: f64,
+    /// The validation loss of "repeat the last pose" (normalised MSE).
+    pub hold_pose_val_loss: f64,
+    /// Why it stopped.
+    pub stop: StopReason,
+    /// Training frames processed in this process.
+    pub frames: u64,
+    /// Wall time of this process's training.
+    pub elapsed: Duration,
+    /// `frames / elapsed`.
+    pub frames_per_sec: f64,
+    /// Train and validation loss per epoch (including any before a resume).
+    pub history: Vec<(f64, f64)>,
+}
+
+/// Receives progress; the CLI draws bars from it.
+pub trait Progress {
+    /// After each minibatch.
+    fn step(&mut self, _epoch: usize, _step: usize, _steps: usize, _loss: f64) {}
+    /// After each epoch.
+    fn epoch(&mut self, _report: &EpochReport) {}
+    /// Asked after each epoch (and its checkpoint): `true` interrupts the run,
+    /// which can be resumed from the checkpoint later.
+    fn should_stop(&mut self) -> bool {
+        false
+    }
+}
+
+/// A [`Progress`] that ignores everything.
+#[derive(Debug, Default)]
+pub struct Quiet;
+impl Progress for Quiet {}
+
+struct Worker {
+    ws: Workspace,
+    buf: BatchBuf,
+    grads: Vec<f32>,
+    out: Vec<f32>,
+    dout: Vec<f32>,
+    loss: f64,
+}
+
+/// A one-line JSON description of everything that must match for a resume.
+fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val: &[TrainSession<'_>]) -> String {
+    let list = |s: &[TrainSession<'_>]| {
+        Json::Arr(
+            s.iter().map(|x| Json::Arr(vec![Json::Str(x.name.into()), Json::Num(x.streams.frames as f64)])).collect(),
+        )
+    };
+    Json::Obj(vec![
+        ("config".into(), model.config().to_json()),
+        ("epochs".into(), Json::Num(cfg.epochs as f64)),
+        ("batch".into(), Json::Num(cfg.batch as f64)),
+        ("window".into(), Json::Num(cfg.window as f64)),
+        ("steps_per_epoch".into(), Json::Num(cfg.steps_per_epoch as f64)),
+        ("lr".into(), Json::Str(format!("{:?}", cfg.lr))),
+        ("lr_decay".into(), Json::Str(format!("{:?}", cfg.lr_decay))),
+        ("clip".into(), Json::Str(format!("{:?}", cfg.clip))),
+        ("patience".into(), Json::Num(cfg.patience as f64)),
+        ("curriculum".into(), Json::Bool(cfg.curriculum)),
+        ("seed".into(), Json::Str(cfg.seed.to_string())),
+        ("shards".into(), Json::Num(cfg.shards as f64)),
+        ("train".into(), list(train)),
+        ("val".into(), list(val)),
+    ])
+    .to_string_compact()
+}
+
+/// Sum of squared errors and element count of the teacher-forced prediction
+/// of a whole session (normalised).
+fn session_sse(k: &Kernels, model: &Model, s: &NormSession) -> Result<(f64, f64), TrainError> {
+    let (a, p) = (model.config().a, model.config().p);
+    let n = s.steps();
+    let mut buf = BatchBuf::default();
+    buf.fill(std::slice::from_ref(s), &[Window { session: 0, start: 0, len: n }], n, a, p);
+    let mut out = vec![0.0f32; n * p];
+    model.forward(k, SeqDims::new(1, n), &buf.inputs(), &mut Workspace::new(), &mut out)?;
+    let mse = mse_forward(LossDims::new(1, n, p), &out, &buf.target, None)?;
+    Ok((mse * (n * p) as f64, (n * p) as f64))
+}
+
+fn hold_pose_sse(s: &NormSession, p: usize) -> (f64, f64) {
+    let n = s.steps();
+    let sse: f64 = (0..n * p).map(|i| (s.y[i + p] - s.y[i]) as f64).map(|d| d * d).sum();
+    (sse, (n * p) as f64)
+}
+
+fn mean_loss(parts: &[(f64, f64)]) -> f64 {
+    let (s, c) = parts.iter().fold((0.0, 0.0), |(s, c), (a, b)| (s + a, c + b));
+    if c > 0.0 { s / c } else { 0.0 }
+}
+
+/// Trains `model` on `train`, validating on `val` (which must not be empty).
+///
+/// Without `resume`, the normalisation statistics are computed on `train`
+/// and stored in the model, and the model's current parameters are the
+/// starting point. With `resume` (a checkpoint of this same run) the model's
+/// parameters, statistics and optimiser state come from the checkpoint and
+/// the run continues after its last completed epoch.
+pub fn train(
+    model: &mut Model,
+    train: &[TrainSession<'_>],
+    val: &[TrainSession<'_>],
+    cfg: &TrainConfig,
+    resume: bool,
+    progress: &mut dyn Progress,
+) -> Result<TrainSummary, TrainError> {
+    cfg.validate()?;
+    if train.is_empty() {
+        return Err(TrainError::Data("no training sessions".into()));
+    }
+    if val.is_empty() {
+        return Err(TrainError::Data("no validation sessions (early stopping needs at least one)".into()));
+    }
+    validate(model, train, "training")?;
+    validate(model, val, "validation")?;
+    let k = dram_kernels::kernels();
+    let (a, p) = (model.config().a, model.config().p);
+    let fp = fingerprint(model, cfg, train, val);
+    let adam_cfg = AdamConfig::default();
+    let n_params = model.params().len();
+    let mut state = match (&cfg.checkpoint, resume) {
+        (Some(path), true) if path.exists() => checkpoint::load(path, model, &fp, adam_cfg)?,
+        (None, true) => return Err(TrainError::Config("resume needs a checkpoint path".into())),
+        _ => {
+            model.set_norm(compute_normalization(train, a, p))?;
+            RunState {
+                next_epoch: 0,
+                adam: Adam::new(n_params, adam_cfg),
+                best_params: model.params().to_vec(),
+                best_val: f64::INFINITY,
+                best_epoch: 0,
+                bad_epochs: 0,
+                stage: 0,
+                history: Vec::new(),
+                frames_seen: 0,
+                done: false,
+            }
+        }
+    };
+    let tr: Vec<NormSession> = train.iter().map(|s| NormSession::new(model, &s.streams)).collect();
+    let va: Vec<NormSession> = val.iter().map(|s| NormSession::new(model, &s.streams)).collect();
+    let hold = mean_loss(&va.iter().map(|s| hold_pose_sse(s, p)).collect::<Vec<_>>());
+    let threads =
+        if cfg.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { cfg.threads };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| TrainError::Config(format!("thread pool: {e}")))?;
+    let stages = cfg.stages();
+    let train_steps: usize = tr.iter().map(NormSession::steps).sum();
+    let steps = if cfg.steps_per_epoch > 0 {
+        cfg.steps_per_epoch
+    } else {
+        train_steps.div_ceil(cfg.batch * cfg.window).clamp(1, 200)
+    };
+    let shards = cfg.shards.min(cfg.batch);
+    let mut workers: Vec<Worker> = (0..shards)
+        .map(|_| Worker {
+            ws: Workspace::new(),
+            buf: BatchBuf::default(),
+            grads: vec![0.0; n_params],
+            out: Vec::new(),
+            dout: Vec::new(),
+            loss: 0.0,
+        })
+        .collect();
+    let mut grad = vec![0.0f32; n_params];
+    let t0 = Instant::now();
+    let mut frames: u64 = 0;
+    let mut stop = StopReason::MaxEpochs;
+    let mut epoch = state.next_epoch;
+    while epoch < cfg.epochs && !state.done {
+        if cfg.time_limit.is_some_and(|l| t0.elapsed() >= l) {
+            stop = StopReason::TimeLimit;
+            break;
+        }
+        let te = Instant::now();
+        let w = stages[state.stage.min(stages.len() - 1)];
+        let lr = cfg.lr * cfg.lr_decay.powi(epoch as i32);
+        let mut rng = Rng::new(cfg.seed).fork(epoch as u64);
+        let mut train_loss = 0.0;
+        let mut epoch_frames = 0u64;
+        for step in 0..steps {
+            let windows = sample_windows(&mut rng, &tr, cfg.batch, w);
+            let total_mask: f64 = windows.iter().map(|x| x.len.min(w) as f64).sum();
+            let per = cfg.batch.div_ceil(shards);
+            let params: &Model = model;
+            let result: Result<(), TrainError> = pool.install(|| {
+                workers.par_iter_mut().enumerate().try_for_each(|(i, wk)| {
+                    let mine = &windows[(i * per).min(windows.len())..((i + 1) * per).min(windows.len())];
+                    wk.grads.fill(0.0);
+                    wk.loss = 0.0;
+                    if mine.is_empty() {
+                        return Ok(());
+                    }
+                    wk.buf.fill(&tr, mine, w, a, p);
+                    let seq = SeqDims::new(mine.len(), w);
+                    let n = mine.len() * w * p;
+                    wk.out.resize(n, 0.0);
+                    wk.dout.clear();
+                    wk.dout.resize(n, 0.0);
+                    params.forward(k, seq, &wk.buf.inputs(), &mut wk.ws, &mut wk.out)?;
+                    let dims = LossDims::new(mine.len(), w, p);
+                    let m: f64 = wk.buf.mask.iter().map(|&v| v as f64).sum();
+                    let share = m / total_mask;
+                    wk.loss = mse_forward(dims, &wk.out, &wk.buf.target, Some(&wk.buf.mask))? * share;
+                    mse_backward(dims, &wk.out, &wk.buf.target, Some(&wk.buf.mask), share, &mut wk.dout, None)?;
+                    params.backward(k, seq, &mut wk.ws, &wk.dout, &mut wk.grads, None)?;
+                    Ok(())
+                })
+            });
+            result?;
+            grad.copy_from_slice(&workers[0].grads);
+            let mut loss = workers[0].loss;
+            for wk in &workers[1..] {
+                for (g, v) in grad.iter_mut().zip(&wk.grads) {
+                    *g += v;
+                }
+                loss += wk.loss;
+            }
+            if !loss.is_finite() {
+                return Err(TrainError::NonFinite { epoch, step, what: "loss" });
+            }
+            let norm =
+                if cfg.clip > 0.0 { clip_global_norm(&mut grad, cfg.clip) } else { crate::adam::global_norm(&grad) };
+            if !norm.is_finite() {
+                return Err(TrainError::NonFinite { epoch, step, what: "gradient" });
+            }
+            state.adam.step(model.params_mut(), &grad, lr);
+            train_loss += loss;
+            epoch_frames += total_mask as u64;
+            progress.step(epoch, step, steps, loss);
+        }
+        frames += epoch_frames;
+        state.frames_seen += epoch_frames;
+        let epoch_secs = te.elapsed().as_secs_f64();
+        let val_parts: Vec<(f64, f64)> = {
+            let m: &Model = model;
+            pool.install(|| va.par_iter().map(|s| session_sse(k, m, s)).collect::<Result<Vec<_>, _>>())?
+        };
+        let val_loss = mean_loss(&val_parts);
+        if !val_loss.is_finite() {
+            return Err(TrainError::NonFinite { epoch, step: steps, what: "loss" });
+        }
+        let train_loss = train_loss / steps as f64;
+        state.history.push((train_loss, val_loss));
+        if val_loss < state.best_val {
+            state.best_val = val_loss;
+            state.best_epoch = epoch;
+            state.best_params.copy_from_slice(model.params());
+            state.bad_epochs = 0;
+        } else {
+            state.bad_epochs += 1;
+            if state.bad_epochs >= cfg.patience.max(1) {
+                if state.stage + 1 < stages.len() {
+                    state.stage += 1;
+                    state.bad_epochs = 0;
+                } else {
+                    state.done = true;
+                }
+            }
+        }
+        progress.epoch(&EpochReport {
+            epoch,
+            train_loss,
+            val_loss,
+            best_val: state.best_val,
+            lr,
+            window: w,
+            frames_per_sec: epoch_frames as f64 / epoch_secs.max(1e-9),
+        });
+        epoch += 1;
+        state.next_epoch = epoch;
+        if let Some(path) = &cfg.checkpoint
+            && (epoch % cfg.checkpoint_every == 0 || state.done || epoch == cfg.epochs)
+        {
+            checkpoint::save(path, model, &state, &fp)?;
+        }
+        if !state.done && progress.should_stop() {
+            stop = StopReason::Interrupted;
+            break;
+        }
+    }
+    if state.done {
+        stop = StopReason::EarlyStop;
+    }
+    model.params_mut().copy_from_slice(&state.best_params);
+    let elapsed = t0.elapsed();
+    Ok(TrainSummary {
+        epochs: state.next_epoch,
+        best_epoch: state.best_epoch,
+        best_val_loss: state.best_val,
+        hold_pose_val_loss: hold,
+        stop,
+        frames,
+        elapsed,
+        frames_per_sec: frames as f64 / elapsed.as_secs_f64().max(1e-9),
+        history: state.history,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dram_model::{Kind, ModelConfig, Preset, SessionStreams, Variant};
+
+    /// A conversation-like toy: the avatar's two joints rotate with smooth
+    /// oscillations whose speed follows its audio; the interlocutor's pose
+    /// is a delayed copy.
+    pub(crate) struct Toy {
+        pub(crate) frames: usize,
+        pub(crate) x: Vec<f32>,
+        pub(crate) y: Vec<f32>,
+        pub(crate) xh: Vec<f32>,
+        pub(crate) yh: Vec<f32>,
+    }
+
+    impl Toy {
+        pub(crate) fn new(frames: usize, seed: u64) -> Toy {
+            let mut rng = Rng::new(seed);
+            let (a, p) = (3, 8);
+            let (mut x, mut y, mut xh, mut yh) =
+                (vec![0.0; frames * a], vec![0.0; frames * p], vec![0.0; frames * a], vec![0.0; frames * p]);
+            let mut phase = rng.uniform(0.0, 6.0);
+            for t in 0..frames {
+                let loud = 0.5 + 0.5 * ((t as f64) * 0.05 + seed as f64).sin();
+                phase += 0.08 + 0.12 * loud;
+                x[t * a] = loud as f32;
+                x[t * a + 1] = (rng.normal() * 0.1) as f32;
+                x[t * a + 2] = (phase.cos() * 0.3) as f32;
+                for j in 0..2 {
+                    let ang = 0.4 * (phase + j as f64).sin();
+                    y[t * p + 4 * j] = (ang / 2.0).cos() as f32;
+                    y[t * p + 4 * j + 1] = (ang / 2.0).sin() as f32;
+                }
+                let d = t.saturating_sub(5);
+                for i in 0..p {
+                    yh[t * p + i] = y[d * p + i];
+                }
+                xh[t * a] = (rng.normal() * 0.2) as f32;
+            }
+            Toy { frames, x, y, xh, yh }
+        }
+
+        pub(crate) fn session<'a>(&'a self, name: &'a str) -> TrainSession<'a> {
+            TrainSession {
+                name,
+                fps: 30.0,
+                streams: SessionStreams {
+                    frames: self.frames,
+                    avatar_audio: &self.x,
+                    avatar_pose: &self.y,
+                    human_audio: &self.xh,
+                    human_pose: &self.yh,
+                },
+            }
+        }
+    }
+
+    fn model(kind: Kind, variant: Variant, seed: u64) -> Model {
+        let cfg = ModelConfig::new(kind, variant, Preset::Tiny, 3, vec!["a".into(), "b".into()], 30.0).unwrap();
+        Model::init(cfg, seed).unwrap()
+    }
+
+    fn quick() -> TrainConfig {
+        TrainConfig {
+            epochs: 4,
+            batch: 8,
+            window: 32,
+            steps_per_epoch: 15,
+            lr: 5e-3,
+            seed: 7,
+            ..TrainConfig::default()
+        }
+    }
+
+    #[test]
+    fn validation_loss_falls_well_below_holding_the_last_pose() {
+        let data: Vec<Toy> = (0..4).map(|i| Toy::new(600, i)).collect();
+        let names = ["s0", "s1", "s2", "s3"];
+        let sessions: Vec<TrainSession<'_>> = data.iter().zip(names).map(|(d, n)| d.session(n)).collect();
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            let mut m = model(Kind::AvatarMonadic, variant, 1);
+            let cfg = TrainConfig { epochs: 12, steps_per_epoch: 40, ..quick() };
+            let s = train(&mut m, &sessions[..3], &sessions[3..], &cfg, false, &mut Quiet).unwrap();
+            assert!(
+                s.best_val_loss < 0.5 * s.hold_pose_val_loss,
+                "{variant}: best validation loss {} vs hold-the-last-pose {}",
+                s.best_val_loss,
+                s.hold_pose_val_loss
+            );
+            assert!(s.frames_per_sec > 0.0 && s.frames > 0);
+        }
+    }
+
+    #[test]
+    fn same_seed_gives_bit_identical_weights_with_any_thread_count() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(200, i)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let run = |threads: usize| {
+            let mut m = model(Kind::Dram, Variant::Tcn, 3);
+            train(&mut m, &s[..2], &s[2..], &TrainConfig { threads, ..quick() }, false, &mut Quiet).unwrap();
+            m.params().to_vec()
+        };
+        let one = run(1);
+        assert_eq!(one, run(1), "same seed, same threads");
+        assert_eq!(one, run(2), "the shards, not the threads, fix the summation order");
+        let mut m = model(Kind::Dram, Variant::Tcn, 3);
+        train(&mut m, &s[..2], &s[2..], &TrainConfig { seed: 8, ..quick() }, false, &mut Quiet).unwrap();
+        assert_ne!(one, m.params(), "another seed samples other windows");
+    }
+
+    struct StopAfter(usize, usize);
+    impl Progress for StopAfter {
+        fn epoch(&mut self, _: &EpochReport) {
+            self.1 += 1;
+        }
+        fn should_stop(&mut self) -> bool {
+            self.1 >= self.0
+        }
+    }
+
+    #[test]
+    fn an_interrupted_run_resumes_to_exactly_the_uninterrupted_weights() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(200, i + 10)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let dir = std::env::temp_dir().join(format!("dram-train-resume-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            let ck = dir.join(format!("{variant}.ckpt"));
+            let cfg = TrainConfig {
+                epochs: 5,
+                curriculum: true,
+                window: 16,
+                patience: 1,
+                checkpoint: Some(ck.clone()),
+                ..quick()
+            };
+            let mut whole = model(Kind::Dram, variant, 5);
+            let full = train(
+                &mut whole,
+                &s[..2],
+                &s[2..],
+                &TrainConfig { checkpoint: None, ..cfg.clone() },
+                false,
+                &mut Quiet,
+            )
+            .unwrap();
+            let mut part = model(Kind::Dram, variant, 5);
+            let first = train(&mut part, &s[..2], &s[2..], &cfg, false, &mut StopAfter(2, 0)).unwrap();
+            assert_eq!(first.stop, StopReason::Interrupted);
+            // A fresh process: a new model object, resumed from the file.
+            let mut resumed = model(Kind::Dram, variant, 99);
+            let rest = train(&mut resumed, &s[..2], &s[2..], &cfg, true, &mut Quiet).unwrap();
+            assert_eq!(resumed.params(), whole.params(), "{variant}: resumed weights differ");
+            assert_eq!(rest.history, full.history);
+            assert_eq!(rest.best_epoch, full.best_epoch);
+            // Resuming under other settings is refused, naming the difference.
+            let other = TrainConfig { seed: 1, ..cfg.clone() };
+            let e = train(&mut model(Kind::Dram, variant, 5), &s[..2], &s[2..], &other, true, &mut Quiet)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("seed"), "{e}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn curriculum_stages_double_up_to_the_window() {
+        let c = TrainConfig { curriculum: true, window: 20, ..TrainConfig::default() };
+        assert_eq!(c.stages(), vec![2, 4, 8, 16, 20]);
+        assert_eq!(TrainConfig { window: 20, ..TrainConfig::default() }.stages(), vec![20]);
+    }
+
+    #[test]
+    fn bad_data_and_settings_are_named() {
+        let d = Toy::new(50, 1);
+        let s = [d.session("only")];
+        let mut m = model(Kind::AvatarMonadic, Variant::Tcn, 1);
+        let e = train(&mut m, &s, &[], &quick(), false, &mut Quiet).unwrap_err().to_string();
+        assert!(e.contains("validation"), "{e}");
+        let mut wrong_fps = s[0];
+        wrong_fps.fps = 90.0;
+        let e = train(&mut m, &s, &[wrong_fps], &quick(), false, &mut Quiet).unwrap_err().to_string();
+        assert!(e.contains("90 fps") && e.contains("only"), "{e}");
+        let e = train(&mut m, &s, &s, &TrainConfig { lr: -1.0, ..quick() }, false, &mut Quiet).unwrap_err().to_string();
+        assert!(e.contains("lr"), "{e}");
+        let mut nan = Toy::new(50, 2);
+        nan.xh[17] = f32::NAN;
+        let e = train(&mut m, &[nan.session("bad")], &s, &quick(), false, &mut Quiet).unwrap_err().to_string();
+        assert!(e.contains("bad") && e.contains("human_audio") && e.contains("17"), "{e}");
+    }
+
+    #[test]
+    fn a_diverging_run_stops_with_a_clear_message() {
+        let data: Vec<Toy> = (0..2).map(|i| Toy::new(100, i)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b"]).map(|(d, n)| d.session(n)).collect();
+        let mut m = model(Kind::AvatarMonadic, Variant::Lstm, 1);
+        let cfg = TrainConfig { lr: 1e30, clip: 0.0, ..quick() };
+        match train(&mut m, &s[..1], &s[1..], &cfg, false, &mut Quiet) {
+            Err(TrainError::NonFinite { .. }) => {}
+            other => panic!("expected a non-finite stop, got {other:?}"),
+        }
+    }
+}
