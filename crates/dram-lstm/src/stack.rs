@@ -1,0 +1,363 @@
+//! A stack of LSTM layers over a batch of sequences ([`LstmStack`]): forward
+//! and BPTT through every layer, with every buffer owned and reused.
+//!
+//! Layer 0 reads `x [B, T, d_in]`, layer `l > 0` reads layer `l-1`'s output
+//! `[B, T, H]`; the stack's output is the top layer's. Parameters and
+//! gradients are one flat buffer each ([`StackDims::param_len`], layer 0
+//! first, see [`crate::dims`]); initial and final states are `[layers, B, H]`
+//! (PyTorch's `(h_n, c_n)` layout).
+
+use crate::backward::{LstmWorkspace, backward};
+use crate::cache::{LstmCache, resize};
+use crate::dims::{SeqDims, Sizes, StackDims};
+use crate::forward::forward;
+use crate::views::{InitState, InputGrads, LstmGrads, LstmParams, OutputGrads};
+use core::ops::Range;
+use dram_kernels::{Kernels, Real, ShapeError};
+
+/// Element range `l*n .. (l+1)*n` of an optional `[layers, ...]` buffer
+/// (its length was validated).
+pub(crate) fn sub<T>(v: Option<&[T]>, l: usize, n: usize) -> Option<&[T]> {
+    v.map(|v| &v[l * n..(l + 1) * n])
+}
+
+/// Mutable [`sub`].
+pub(crate) fn sub_mut<T>(v: Option<&mut [T]>, l: usize, n: usize) -> Option<&mut [T]> {
+    v.map(|v| &mut v[l * n..(l + 1) * n])
+}
+
+/// Layer `l`'s parameter view of the flat `params`, and its range.
+pub(crate) fn layer_params<T>(
+    dims: StackDims,
+    params: &[T],
+    l: usize,
+) -> Result<(LstmParams<'_, T>, Range<usize>), ShapeError> {
+    let (Some(d), Some(at)) = (dims.layer(l), dims.layer_offset(l)) else {
+        return Err(ShapeError::Dim { op: "lstm_stack", arg: "layer", value: l, requirement: "< layers" });
+    };
+    let range = at..at + d.param_len();
+    let flat = params.get(range.clone()).ok_or(ShapeError::Len {
+        op: "lstm_stack",
+        arg: "params",
+        expected: dims.param_len(),
+        got: params.len(),
+    })?;
+    Ok((LstmParams::from_flat(d, flat)?, range))
+}
+
+/// Layer 0's sizes, and the `[layers, B, H]` state length.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct StackSizes {
+    /// `B T d_in`.
+    pub(crate) x: usize,
+    /// `B T H`.
+    pub(crate) out: usize,
+    /// `B H`: one layer's share of a `[layers, B, H]` state.
+    pub(crate) state: usize,
+    /// `layers B H`.
+    pub(crate) states: usize,
+}
+
+fn stack_sizes(op: &'static str, dims: StackDims, seq: SeqDims) -> Result<StackSizes, ShapeError> {
+    let d0 = dims.layer(0).ok_or(ShapeError::Dim { op, arg: "layers", value: 0, requirement: ">= 1" })?;
+    let s: Sizes = Sizes::new(op, d0, seq)?;
+    let states = ShapeError::product(op, "h0", &[dims.layers(), s.state])?;
+    Ok(StackSizes { x: s.x, out: s.out, state: s.state, states })
+}
+
+/// Validates the arguments of a stack forward pass.
+pub(crate) fn check_stack_forward<T>(
+    op: &'static str,
+    dims: StackDims,
+    params: usize,
+    x: usize,
+    init: &InitState<'_, T>,
+    seq: SeqDims,
+) -> Result<StackSizes, ShapeError> {
+    let n = stack_sizes(op, dims, seq)?;
+    ShapeError::check_len(op, "params", dims.param_len(), params)?;
+    ShapeError::check_len(op, "x", n.x, x)?;
+    if let Some(v) = init.h0 {
+        ShapeError::check_len(op, "h0", n.states, v.len())?;
+    }
+    if let Some(v) = init.c0 {
+        ShapeError::check_len(op, "c0", n.states, v.len())?;
+    }
+    Ok(n)
+}
+
+/// Validates the arguments of a stack backward pass.
+pub(crate) fn check_stack_backward<T>(
+    op: &'static str,
+    dims: StackDims,
+    seq: SeqDims,
+    grads: usize,
+    dinput: &InputGrads<'_, T>,
+    dout: &OutputGrads<'_, T>,
+    x: usize,
+    params: usize,
+) -> Result<StackSizes, ShapeError> {
+    let n = stack_sizes(op, dims, seq)?;
+    ShapeError::check_len(op, "params", dims.param_len(), params)?;
+    ShapeError::check_len(op, "grads", dims.param_len(), grads)?;
+    ShapeError::check_len(op, "x", n.x, x)?;
+    ShapeError::check_len(op, "dh_out", n.out, dout.dh_out.len())?;
+    for (arg, v) in [("dh_last", dout.dh_last), ("dc_last", dout.dc_last)] {
+        if let Some(v) = v {
+            ShapeError::check_len(op, arg, n.states, v.len())?;
+        }
+    }
+    if let Some(v) = dinput.dx.as_deref() {
+        ShapeError::check_len(op, "dx", n.x, v.len())?;
+    }
+    for (arg, v) in [("dh0", dinput.dh0.as_deref()), ("dc0", dinput.dc0.as_deref())] {
+        if let Some(v) = v {
+            ShapeError::check_len(op, arg, n.states, v.len())?;
+        }
+    }
+    Ok(n)
+}
+
+/// Copies every layer's final state into `h_n`, `c_n` `[layers, B, H]`.
+pub(crate) fn final_state<T: Real>(
+    dims: StackDims,
+    seq: SeqDims,
+    caches: &[LstmCache<T>],
+    outputs: &[Vec<T>],
+    h_n: &mut [T],
+    c_n: &mut [T],
+) -> Result<(), ShapeError> {
+    let op = "lstm_stack_final_state";
+    let n = stack_sizes(op, dims, seq)?;
+    ShapeError::check_len(op, "h_n", n.states, h_n.len())?;
+    ShapeError::check_len(op, "c_n", n.states, c_n.len())?;
+    for (l, (cache, out)) in caches.iter().zip(outputs).enumerate() {
+        let r = l * n.state..(l + 1) * n.state;
+        cache.final_state(out, &mut h_n[r.clone()], &mut c_n[r])?;
+    }
+    Ok(())
+}
+
+/// A stack of LSTM layers with its caches, layer outputs and backward
+/// scratch. Reuse one stack across calls: after the first pass at the
+/// largest batch shape, forward and backward allocate nothing.
+#[derive(Debug, Clone)]
+pub struct LstmStack {
+    dims: StackDims,
+    seq: SeqDims,
+    filled: bool,
+    outputs: Vec<Vec<f32>>,
+    caches: Vec<LstmCache>,
+    ws: LstmWorkspace,
+    dcur: Vec<f32>,
+    dnext: Vec<f32>,
+}
+
+impl LstmStack {
+    /// An empty stack of `dims` (parameters are the caller's).
+    pub fn new(dims: StackDims) -> LstmStack {
+        LstmStack {
+            dims,
+            seq: SeqDims::default(),
+            filled: false,
+            outputs: vec![Vec::new(); dims.layers()],
+            caches: vec![LstmCache::new(); dims.layers()],
+            ws: LstmWorkspace::new(),
+            dcur: Vec::new(),
+            dnext: Vec::new(),
+        }
+    }
+
+    /// The stack's dims.
+    pub fn dims(&self) -> StackDims {
+        self.dims
+    }
+
+    /// The batch shape of the last forward pass.
+    pub fn seq(&self) -> SeqDims {
+        self.seq
+    }
+
+    /// Runs `x [B, T, d_in]` through every layer with the flat `params`
+    /// (`dims.param_len()`) and the optional initial state (`h0`, `c0`
+    /// `[layers, B, H]`); returns the top layer's output `[B, T, H]`.
+    pub fn forward(
+        &mut self,
+        k: &Kernels,
+        x: &[f32],
+        init: InitState<'_>,
+        params: &[f32],
+        seq: SeqDims,
+    ) -> Result<&[f32], ShapeError> {
+        let n = check_stack_forward("lstm_stack_forward", self.dims, params.len(), x.len(), &init, seq)?;
+        self.filled = false;
+        self.seq = seq;
+        for l in 0..self.dims.layers() {
+            let (p, _) = layer_params(self.dims, params, l)?;
+            let (below, rest) = self.outputs.split_at_mut(l);
+            let out = &mut rest[0];
+            resize(out, n.out);
+            let input: &[f32] = if l == 0 { x } else { &below[l - 1] };
+            let li = InitState { h0: sub(init.h0, l, n.state), c0: sub(init.c0, l, n.state) };
+            forward(k, out, &mut self.caches[l], input, li, p, seq)?;
+        }
+        self.filled = true;
+        Ok(self.output())
+    }
+
+    /// The top layer's output `[B, T, H]` of the last forward pass.
+    pub fn output(&self) -> &[f32] {
+        self.outputs.last().map(Vec::as_slice).unwrap_or(&[])
+    }
+
+    /// Layer `l`'s output `[B, T, H]` of the last forward pass.
+    pub fn layer_output(&self, l: usize) -> Option<&[f32]> {
+        self.outputs.get(l).map(Vec::as_slice)
+    }
+
+    /// Layer `l`'s cache of the last forward pass.
+    pub fn cache(&self, l: usize) -> Option<&LstmCache> {
+        self.caches.get(l)
+    }
+
+    /// Copies the final state `(h_n, c_n)` `[layers, B, H]` of the last
+    /// forward pass.
+    pub fn final_state(&self, h_n: &mut [f32], c_n: &mut [f32]) -> Result<(), ShapeError> {
+        final_state(self.dims, self.seq, &self.caches, &self.outputs, h_n, c_n)
+    }
+
+    /// BPTT through every layer of the last forward pass, whose input was
+    /// `x` (pass it back) and parameters `params`. Accumulates (`+=`) into the
+    /// flat `grads` (`dims.param_len()`) and the requested input gradients:
+    /// `dx [B, T, d_in]`, `dh0`/`dc0` `[layers, B, H]`. `dout.dh_out` is the
+    /// gradient of the output `[B, T, H]`; `dh_last`/`dc_last` `[layers, B, H]`
+    /// those of the final state.
+    pub fn backward(
+        &mut self,
+        k: &Kernels,
+        grads: &mut [f32],
+        mut dinput: InputGrads<'_>,
+        dout: OutputGrads<'_>,
+        x: &[f32],
+        params: &[f32],
+    ) -> Result<(), ShapeError> {
+        let op = "lstm_stack_backward";
+        if !self.filled {
+            return Err(ShapeError::Mismatch {
+                op,
+                what: "the stack holds no forward pass (run forward first); layers vs filled layers",
+                left: self.dims.layers(),
+                right: 0,
+            });
+        }
+        let n = check_stack_backward(op, self.dims, self.seq, grads.len(), &dinput, &dout, x.len(), params.len())?;
+        let LstmStack { dims, outputs, caches, ws, dcur, dnext, .. } = self;
+        let top = dims.layers() - 1;
+        for l in (0..dims.layers()).rev() {
+            let (p, range) = layer_params(*dims, params, l)?;
+            let mut g = LstmGrads::from_flat(p.dims, &mut grads[range])?;
+            let input: &[f32] = if l == 0 { x } else { &outputs[l - 1] };
+            if l > 0 {
+                resize(dnext, n.out);
+                dnext.fill(0.0);
+            }
+            let dh_out: &[f32] = if l == top { dout.dh_out } else { dcur };
+            let dx = if l == 0 { dinput.dx.as_deref_mut() } else { Some(dnext.as_mut_slice()) };
+            let di = InputGrads {
+                dx,
+                dh0: sub_mut(dinput.dh0.as_deref_mut(), l, n.state),
+                dc0: sub_mut(dinput.dc0.as_deref_mut(), l, n.state),
+            };
+            let dl =
+                OutputGrads { dh_out, dh_last: sub(dout.dh_last, l, n.state), dc_last: sub(dout.dc_last, l, n.state) };
+            backward(k, &mut g, di, ws, dl, input, &outputs[l], &caches[l], p)?;
+            core::mem::swap(dcur, dnext);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testcase::{Case, opt_vs_ref};
+    use proptest::prelude::*;
+
+    #[test]
+    fn stack_errors_name_the_argument() {
+        let k = dram_kernels::kernels();
+        let dims = StackDims::new(3, 4, 2).unwrap();
+        let mut st = LstmStack::new(dims);
+        let p = vec![0.1f32; dims.param_len()];
+        let seq = SeqDims::new(2, 3);
+        let x = vec![0.0f32; 18];
+        let e = st.forward(k, &x, InitState::zero(), &p[1..], seq).unwrap_err();
+        assert!(e.to_string().contains("`params`"), "{e}");
+        let h0 = vec![0.0f32; 8];
+        let e = st.forward(k, &x, InitState::new(&h0, &h0), &p, seq).unwrap_err();
+        assert!(e.to_string().contains("`h0` has 8 elements, expected 16"), "{e}");
+        let mut g = vec![0.0f32; dims.param_len()];
+        let dh = vec![0.0f32; 24];
+        let e = st.backward(k, &mut g, InputGrads::none(), OutputGrads::new(&dh), &x, &p).unwrap_err();
+        assert!(e.to_string().contains("run forward first"), "{e}");
+        st.forward(k, &x, InitState::zero(), &p, seq).unwrap();
+        let e = st.backward(k, &mut g, InputGrads::none(), OutputGrads::new(&dh[1..]), &x, &p).unwrap_err();
+        assert!(e.to_string().contains("`dh_out`"), "{e}");
+        let mut hn = vec![0.0f32; 16];
+        let mut cn = vec![0.0f32; 15];
+        assert!(st.final_state(&mut hn, &mut cn).unwrap_err().to_string().contains("`c_n`"));
+    }
+
+    #[test]
+    fn final_state_is_the_last_frame_of_every_layer() {
+        let k = dram_kernels::kernels();
+        let dims = StackDims::new(2, 3, 2).unwrap();
+        let mut st = LstmStack::new(dims);
+        let c = Case::random(5, 2, 3, 2, 2, 4, false);
+        let p: Vec<f32> = c.params.iter().map(|&v| v as f32).collect();
+        let x: Vec<f32> = c.x.iter().map(|&v| v as f32).collect();
+        st.forward(k, &x, InitState::zero(), &p, SeqDims::new(2, 4)).unwrap();
+        let (mut hn, mut cn) = (vec![0.0f32; 12], vec![0.0f32; 12]);
+        st.final_state(&mut hn, &mut cn).unwrap();
+        for l in 0..2 {
+            let out = st.layer_output(l).unwrap();
+            let cc = st.cache(l).unwrap().c();
+            for b in 0..2 {
+                let last = (b * 4 + 3) * 3;
+                assert_eq!(&hn[(l * 2 + b) * 3..][..3], &out[last..last + 3]);
+                assert_eq!(&cn[(l * 2 + b) * 3..][..3], &cc[last..last + 3]);
+            }
+        }
+        assert_eq!(st.output(), st.layer_output(1).unwrap());
+    }
+
+    /// The paper's dyadic shape (d_in = 121, H = 128, 2 layers) with
+    /// PyTorch's initialisation scale, a few frames: the gemm blocking paths
+    /// of the real sizes, forward and backward, on every tier.
+    #[test]
+    fn paper_sized_stack_matches_the_reference_on_every_tier() {
+        let mut c = Case::random(31, 121, 128, 2, 2, 6, true);
+        let scale = 1.0 / (128f64.sqrt() * 0.6);
+        c.params.iter_mut().for_each(|v| *v *= scale);
+        for k in Kernels::all_supported() {
+            opt_vs_ref(&c, &k).unwrap();
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+        /// The optimised f32 stack (forward: output and final state;
+        /// backward: every parameter gradient, dx, dh0, dc0) against the f64
+        /// reference, on every tier the CPU supports.
+        #[test]
+        fn stack_matches_f64_reference_on_every_tier(
+            din in 1usize..12, hs in 1usize..19, layers in 1usize..4, b in 0usize..4, t in 0usize..10,
+            given in any::<bool>(), seed in any::<u64>(),
+        ) {
+            let c = Case::random(seed, din, hs, layers, b, t, given);
+            for k in Kernels::all_supported() {
+                opt_vs_ref(&c, &k).map_err(TestCaseError::fail)?;
+            }
+        }
+    }
+}
