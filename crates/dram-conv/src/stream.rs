@@ -52,10 +52,28 @@ impl ConvStream {
         y_t: &mut [f32],
     ) -> Result<(), ShapeError> {
         let op = "ConvStream::step";
-        let ConvDims { in_ch, out_ch, kernel, dilation } = self.dims;
+        let ConvDims { in_ch, out_ch, kernel, .. } = self.dims;
         self.dims.check_params(op, params.weight.len(), params.bias.len())?;
         ShapeError::check_len(op, "x_t", in_ch, x_t.len())?;
         ShapeError::check_len(op, "y_t", out_ch, y_t.len())?;
+        let mut col = std::mem::take(&mut self.col);
+        self.gather(x_t, &mut col);
+        self.col = col;
+        y_t.copy_from_slice(params.bias);
+        k.gemv(1.0, y_t, params.weight, &self.col, GemvDims::new(out_ch, in_ch * kernel))?;
+        self.push(x_t);
+        Ok(())
+    }
+
+    /// Writes the `K` taps of the current frame `x_t[in]` into `col[in*K]`
+    /// in the weight's row order (`col[i*K + j]`), for batched steps: a
+    /// caller stacks the columns of many streams into a matrix, multiplies it
+    /// with `W[out, in*K]^T` once, then calls [`ConvStream::push`] on each.
+    /// Lengths are the caller's responsibility (checked in debug builds; a
+    /// wrong length writes a truncated column).
+    pub fn gather(&self, x_t: &[f32], col: &mut [f32]) {
+        let ConvDims { in_ch, kernel, dilation, .. } = self.dims;
+        debug_assert!(x_t.len() == in_ch && col.len() == in_ch * kernel);
         let hist = self.dims.history();
         for j in 0..kernel {
             let shift = (kernel - 1 - j) * dilation;
@@ -65,17 +83,22 @@ impl ConvStream {
                 let slot = (self.pos + hist - shift) % hist;
                 &self.ring[slot * in_ch..(slot + 1) * in_ch]
             };
-            for (i, &v) in frame.iter().enumerate() {
-                self.col[i * kernel + j] = v;
+            for (i, &v) in frame.iter().enumerate().take(in_ch) {
+                if let Some(c) = col.get_mut(i * kernel + j) {
+                    *c = v;
+                }
             }
         }
-        y_t.copy_from_slice(params.bias);
-        k.gemv(1.0, y_t, params.weight, &self.col, GemvDims::new(out_ch, in_ch * kernel))?;
-        if hist > 0 {
+    }
+
+    /// Appends the current frame `x_t[in]` to the history (after [`ConvStream::gather`]).
+    pub fn push(&mut self, x_t: &[f32]) {
+        let in_ch = self.dims.in_ch;
+        let hist = self.dims.history();
+        if hist > 0 && x_t.len() == in_ch {
             self.ring[self.pos * in_ch..(self.pos + 1) * in_ch].copy_from_slice(x_t);
             self.pos = (self.pos + 1) % hist;
         }
-        Ok(())
     }
 }
 

@@ -20,6 +20,7 @@ pub mod norm;
 pub mod rng;
 pub mod safetensors;
 mod stream;
+mod stream_batch;
 mod tcn;
 
 pub use config::{Kind, LstmSize, ModelConfig, NetSize, Preset, TcnSize, Variant};
@@ -32,3 +33,4 @@ pub use layout::{ParamLayout, TensorSpec};
 pub use model::{Inputs, Model, Workspace};
 pub use norm::{Normalization, Stats, StatsAccumulator};
 pub use stream::{ForecastState, StepOutput};
+pub use stream_batch::{BatchInputs, BatchStepper};

@@ -145,6 +145,100 @@ impl LstmNet {
         )
     }
 
+    /// One frame of `n` streams at once: `x[n, d_in]` in, `out[n, p]` out.
+    /// Each layer multiplies the stacked inputs and hidden states by `W_ih`
+    /// and `W_hh` once for all streams, then runs the fused cell per stream.
+    pub(crate) fn step_batch(
+        &self,
+        k: &Kernels,
+        flat: &[f32],
+        x: &[f32],
+        states: &mut [&mut crate::stream::ForecastState],
+        slot: usize,
+        out: &mut [f32],
+        sc: &mut LstmBatchScratch,
+    ) -> Result<(), ShapeError> {
+        let op = "lstm_step_batch";
+        let n = states.len();
+
+        ShapeError::check_len(op, "x", n * self.d_in, x.len())?;
+        ShapeError::check_len(op, "out", n * self.p, out.len())?;
+        if n == 0 {
+            return Ok(());
+        }
+        let hs = self.stack.hidden();
+        let sl = self.stack.state_len();
+        let g = 4 * hs;
+        sc.h.resize(n * sl, 0.0);
+        sc.c.resize(n * sl, 0.0);
+        sc.hprev.resize(n * hs, 0.0);
+        sc.gates.resize(n * g, 0.0);
+        sc.c_new.resize(n * hs, 0.0);
+        sc.h_new.resize(n * hs, 0.0);
+        for i in 0..n {
+            let st = &lstm_of(states, i, slot)?.state;
+            sc.h[i * sl..(i + 1) * sl].copy_from_slice(st.h());
+            sc.c[i * sl..(i + 1) * sl].copy_from_slice(st.c());
+        }
+        let mut input_w = self.d_in;
+        for l in 0..self.stack.layers() {
+            let (Some(ld), Some(off)) = (self.stack.layer(l), self.stack.layer_offset(l)) else {
+                return Err(ShapeError::Mismatch {
+                    op,
+                    what: "layer index out of range",
+                    left: l,
+                    right: self.stack.layers(),
+                });
+            };
+            let lp = &flat[off..off + ld.param_len()];
+            let (w_ih, w_hh) = (&lp[ld.w_ih_offset()..ld.w_hh_offset()], &lp[ld.w_hh_offset()..ld.b_ih_offset()]);
+            let (b_ih, b_hh) = (&lp[ld.b_ih_offset()..ld.b_hh_offset()], &lp[ld.b_hh_offset()..ld.param_len()]);
+            for r in sc.gates.chunks_exact_mut(g) {
+                for ((v, &a), &b) in r.iter_mut().zip(b_ih).zip(b_hh) {
+                    *v = a + b;
+                }
+            }
+            for i in 0..n {
+                sc.hprev[i * hs..(i + 1) * hs].copy_from_slice(&sc.h[i * sl + l * hs..i * sl + (l + 1) * hs]);
+            }
+            let xin: &[f32] = if l == 0 { x } else { &sc.h_new };
+            let gates = dram_kernels::MatMut::new(&mut sc.gates[..], n, g)?;
+            k.gemm(
+                1.0,
+                dram_kernels::MatRef::new(&xin[..n * input_w], n, input_w)?,
+                dram_kernels::MatRef::new(w_ih, g, input_w)?.t(),
+                1.0,
+                gates,
+            )?;
+            let gates = dram_kernels::MatMut::new(&mut sc.gates[..], n, g)?;
+            k.gemm(
+                1.0,
+                dram_kernels::MatRef::new(&sc.hprev, n, hs)?,
+                dram_kernels::MatRef::new(w_hh, g, hs)?.t(),
+                1.0,
+                gates,
+            )?;
+            for i in 0..n {
+                let cp = &sc.c[i * sl + l * hs..i * sl + (l + 1) * hs];
+                k.lstm_cell_forward(
+                    &mut sc.gates[i * g..(i + 1) * g],
+                    cp,
+                    &mut sc.c_new[i * hs..(i + 1) * hs],
+                    &mut sc.h_new[i * hs..(i + 1) * hs],
+                )?;
+            }
+            for i in 0..n {
+                sc.h[i * sl + l * hs..i * sl + (l + 1) * hs].copy_from_slice(&sc.h_new[i * hs..(i + 1) * hs]);
+                sc.c[i * sl + l * hs..i * sl + (l + 1) * hs].copy_from_slice(&sc.c_new[i * hs..(i + 1) * hs]);
+            }
+            input_w = hs;
+        }
+        for i in 0..n {
+            lstm_of(states, i, slot)?.state.set(&sc.h[i * sl..(i + 1) * sl], &sc.c[i * sl..(i + 1) * sl])?;
+        }
+        crate::tcn::batched_product(k, self.head_params(flat), &sc.h_new, n, hs, out)
+    }
+
     pub(crate) fn stream(&self) -> LstmNetStream {
         LstmNetStream {
             state: LstmState::new(self.stack),
@@ -167,6 +261,17 @@ impl LstmNet {
     }
 }
 
+/// Scratch of batched steps, reused across frames.
+#[derive(Debug, Default, Clone)]
+pub(crate) struct LstmBatchScratch {
+    h: Vec<f32>,
+    c: Vec<f32>,
+    hprev: Vec<f32>,
+    gates: Vec<f32>,
+    c_new: Vec<f32>,
+    h_new: Vec<f32>,
+}
+
 /// Streaming state of one LSTM network: `(h, c)` per layer.
 #[derive(Debug, Clone)]
 pub(crate) struct LstmNetStream {
@@ -178,5 +283,22 @@ pub(crate) struct LstmNetStream {
 impl LstmNetStream {
     pub(crate) fn reset(&mut self) {
         self.state.reset();
+    }
+}
+
+/// Stream `slot` of state `i` as a Lstm network's stream.
+fn lstm_of<'a>(
+    states: &'a mut [&mut crate::stream::ForecastState],
+    i: usize,
+    slot: usize,
+) -> Result<&'a mut LstmNetStream, ShapeError> {
+    match states[i].net_stream(slot) {
+        crate::model::NetStream::Lstm(s) => Ok(s),
+        _ => Err(ShapeError::Mismatch {
+            op: "step_batch",
+            what: "streaming state of another variant",
+            left: i,
+            right: slot,
+        }),
     }
 }

@@ -17,6 +17,7 @@
 use crate::config::{Kind, ModelConfig};
 use crate::error::{ModelError, check_finite};
 use crate::model::{Model, NetStream, Part, parts};
+use crate::norm::Normalization;
 use dram_kernels::{Kernels, ShapeError};
 
 /// The streaming state of one avatar. `Clone` is a cheap snapshot.
@@ -91,7 +92,75 @@ impl ForecastState {
         &self.pose
     }
 
-    fn check_model(&self, model: &Model) -> Result<(), ModelError> {
+    /// The DRAM residual vector of the last step (zeros for other kinds).
+    pub fn last_delta(&self) -> &[f32] {
+        &self.delta
+    }
+
+    /// Normalises one frame of inputs into the state's buffers; an observed
+    /// pose replaces the fed-back one. Inputs are checked by the caller.
+    pub(crate) fn load_inputs(
+        &mut self,
+        norm: &Normalization,
+        avatar_audio: &[f32],
+        human_audio: &[f32],
+        human_pose: &[f32],
+        avatar_pose: Option<&[f32]>,
+    ) {
+        norm.avatar_audio.normalize(avatar_audio, &mut self.x);
+        norm.human_audio.normalize(human_audio, &mut self.xh);
+        norm.human_pose.normalize(human_pose, &mut self.yh);
+        if let Some(y) = avatar_pose {
+            norm.avatar_pose.normalize(y, &mut self.y_prev);
+        }
+    }
+
+    /// The normalised input part of the current step.
+    pub(crate) fn input_part(&self, part: Part) -> &[f32] {
+        match part {
+            Part::X => &self.x,
+            Part::Y => &self.y_prev,
+            Part::Xh => &self.xh,
+            Part::Yh => &self.yh,
+            Part::Zm => &self.outs[0],
+        }
+    }
+
+    /// The streaming state of network `slot`.
+    pub(crate) fn net_stream(&mut self, slot: usize) -> &mut NetStream {
+        &mut self.nets[slot]
+    }
+
+    /// Records the step's normalised prediction (and delta): de-normalises
+    /// it into the output and feeds it back as the next step's pose.
+    pub(crate) fn finish_step(&mut self, norm: &Normalization, y_norm: &[f32], delta: Option<&[f32]>) {
+        self.y_norm.copy_from_slice(y_norm);
+        if let Some(d) = delta {
+            self.delta.copy_from_slice(d);
+        }
+        self.finish_step_in_place(norm);
+    }
+
+    /// [`ForecastState::finish_step`] with the prediction already in `y_norm`.
+    fn finish_step_in_place(&mut self, norm: &Normalization) {
+        norm.avatar_pose.denormalize(&self.y_norm, &mut self.pose);
+        if self.renormalize {
+            let mut q = [0.0f32; 4];
+            for j in 0..self.pose.len() / 4 {
+                q.copy_from_slice(&self.pose[4 * j..4 * j + 4]);
+                let n = (q.iter().map(|v| v * v).sum::<f32>()).sqrt();
+                if n > 1e-12 {
+                    q.iter_mut().for_each(|v| *v /= n);
+                }
+                norm.avatar_pose.normalize_dims(&q, 4 * j, &mut self.y_prev[4 * j..4 * j + 4]);
+            }
+        } else {
+            self.y_prev.copy_from_slice(&self.y_norm);
+        }
+        self.frames += 1;
+    }
+
+    pub(crate) fn check_model(&self, model: &Model) -> Result<(), ModelError> {
         if self.shape != shape_of(model.config()) {
             return Err(ModelError::Incompatible(format!(
                 "this forecast state belongs to a {} model of other sizes, not to this {} {} model",
@@ -181,51 +250,39 @@ impl Model {
             check_finite("avatar_pose", y)?;
         }
         let norm = self.norm();
-        norm.avatar_audio.normalize(avatar_audio, &mut s.x);
-        norm.human_audio.normalize(human_audio, &mut s.xh);
-        norm.human_pose.normalize(human_pose, &mut s.yh);
-        if let Some(y) = avatar_pose {
-            norm.avatar_pose.normalize(y, &mut s.y_prev);
-        }
+        s.load_inputs(norm, avatar_audio, human_audio, human_pose, avatar_pose);
         let kind = self.config().kind;
         for slot in 0..self.nets().len() {
             let mut col = 0;
             for &part in parts(kind, slot) {
-                let src: &[f32] = match part {
-                    Part::X => &s.x,
-                    Part::Y => &s.y_prev,
-                    Part::Xh => &s.xh,
-                    Part::Yh => &s.yh,
-                    Part::Zm => &s.outs[0],
-                };
-                s.net_in[slot][col..col + src.len()].copy_from_slice(src);
-                col += src.len();
+                let w = if part == Part::Zm { s.outs[0].len() } else { s.input_part(part).len() };
+                let (net_in, src) = (
+                    &mut s.net_in[slot],
+                    match part {
+                        Part::X => &s.x,
+                        Part::Y => &s.y_prev,
+                        Part::Xh => &s.xh,
+                        Part::Yh => &s.yh,
+                        Part::Zm => &s.outs[0],
+                    },
+                );
+                net_in[col..col + w].copy_from_slice(src);
+                col += w;
             }
             let (o0, o1) = s.outs.split_at_mut(1);
             let out = if slot == 0 { &mut o0[0] } else { &mut o1[0] };
             self.nets()[slot].step(k, self.net_params(slot), &s.net_in[slot], &mut s.nets[slot], out)?;
         }
+        let mut y = std::mem::take(&mut s.y_norm);
+        let mut delta = std::mem::take(&mut s.delta);
         match kind {
-            Kind::Dram => dram_attention::attention_forward(k, &s.outs[0], &s.outs[1], &mut s.delta, &mut s.y_norm)?,
-            Kind::DramNoAttention => s.y_norm.copy_from_slice(&s.outs[1]),
-            _ => s.y_norm.copy_from_slice(&s.outs[0]),
+            Kind::Dram => dram_attention::attention_forward(k, &s.outs[0], &s.outs[1], &mut delta, &mut y)?,
+            Kind::DramNoAttention => y.copy_from_slice(&s.outs[1]),
+            _ => y.copy_from_slice(&s.outs[0]),
         }
-        norm.avatar_pose.denormalize(&s.y_norm, &mut s.pose);
-        // The fed-back pose for the next step.
-        if s.renormalize {
-            let mut q = [0.0f32; 4];
-            for j in 0..p / 4 {
-                q.copy_from_slice(&s.pose[4 * j..4 * j + 4]);
-                let n = (q.iter().map(|v| v * v).sum::<f32>()).sqrt();
-                if n > 1e-12 {
-                    q.iter_mut().for_each(|v| *v /= n);
-                }
-                norm.avatar_pose.normalize_dims(&q, 4 * j, &mut s.y_prev[4 * j..4 * j + 4]);
-            }
-        } else {
-            s.y_prev.copy_from_slice(&s.y_norm);
-        }
-        s.frames += 1;
+        s.delta = delta;
+        s.y_norm = y;
+        s.finish_step_in_place(norm);
         Ok(StepOutput { pose: &s.pose, delta: (kind == Kind::Dram).then_some(&s.delta[..]) })
     }
 }

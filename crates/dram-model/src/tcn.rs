@@ -273,6 +273,80 @@ impl TcnNet {
         }
     }
 
+    /// One frame of `n` streams at once: `x[n, d_in]` in, `out[n, p]` out.
+    /// Each layer stacks the streams' tap columns into one matrix and
+    /// multiplies it by the weight once (matrix-matrix instead of `n`
+    /// matrix-vector products). `stream(i)` gives stream `i`'s state.
+    pub(crate) fn step_batch(
+        &self,
+        k: &Kernels,
+        flat: &[f32],
+        x: &[f32],
+        states: &mut [&mut crate::stream::ForecastState],
+        slot: usize,
+        out: &mut [f32],
+        sc: &mut TcnBatchScratch,
+    ) -> Result<(), ShapeError> {
+        let op = "tcn_step_batch";
+        let n = states.len();
+
+        ShapeError::check_len(op, "x", n * self.d_in, x.len())?;
+        ShapeError::check_len(op, "out", n * self.p, out.len())?;
+        if n == 0 {
+            return Ok(());
+        }
+        let c = self.channels;
+        let wmax = c.max(self.d_in);
+        for v in [&mut sc.cur, &mut sc.next] {
+            v.resize(n * wmax, 0.0);
+        }
+        sc.h1.resize(n * c, 0.0);
+        sc.h2.resize(n * c, 0.0);
+        sc.cur[..n * self.d_in].copy_from_slice(x);
+        let mut width = self.d_in;
+        let kmax = self.blocks.first().map_or(1, |b| b.conv1.kernel);
+        sc.col.resize(n * wmax * kmax, 0.0);
+        for (bi, b) in self.blocks.iter().enumerate() {
+            // conv1 over the block input.
+            let row = b.conv1.in_ch * b.conv1.kernel;
+            for i in 0..n {
+                tcn_of(states, i, slot)?.blocks[bi]
+                    .0
+                    .gather(&sc.cur[i * width..(i + 1) * width], &mut sc.col[i * row..(i + 1) * row]);
+            }
+            batched_product(k, params(flat, b.off1, &b.conv1), &sc.col[..n * row], n, row, &mut sc.h1)?;
+            for i in 0..n {
+                tcn_of(states, i, slot)?.blocks[bi].0.push(&sc.cur[i * width..(i + 1) * width]);
+            }
+            k.relu(&mut sc.h1);
+            // conv2 over h1.
+            let row2 = b.conv2.in_ch * b.conv2.kernel;
+            for i in 0..n {
+                tcn_of(states, i, slot)?.blocks[bi]
+                    .1
+                    .gather(&sc.h1[i * c..(i + 1) * c], &mut sc.col[i * row2..(i + 1) * row2]);
+            }
+            batched_product(k, params(flat, b.off2, &b.conv2), &sc.col[..n * row2], n, row2, &mut sc.h2)?;
+            for i in 0..n {
+                tcn_of(states, i, slot)?.blocks[bi].1.push(&sc.h1[i * c..(i + 1) * c]);
+            }
+            k.relu(&mut sc.h2);
+            // Residual, sum, relu.
+            let next = &mut sc.next[..n * c];
+            match &b.down {
+                Some(d) => batched_product(k, params(flat, b.off_down, d), &sc.cur[..n * width], n, width, next)?,
+                None => next.copy_from_slice(&sc.cur[..n * c]),
+            }
+            for (o, h) in next.iter_mut().zip(&sc.h2) {
+                *o += *h;
+            }
+            k.relu(next);
+            std::mem::swap(&mut sc.cur, &mut sc.next);
+            width = c;
+        }
+        batched_product(k, params(flat, self.off_head, &self.head), &sc.cur[..n * width], n, width, out)
+    }
+
     /// One frame: `x_t[d_in]` in, `out_t[p]` out; allocation-free.
     pub(crate) fn step(
         &self,
@@ -308,6 +382,34 @@ impl TcnNet {
         }
         s.head.step(k, params(flat, self.off_head, &self.head), &s.cur[..width], out_t)
     }
+}
+
+/// `y[n, out] = bias + col[n, in*K] . W[out, in*K]^T`: one layer of a batched step.
+pub(crate) fn batched_product(
+    k: &Kernels,
+    p: ConvParams<'_>,
+    col: &[f32],
+    n: usize,
+    row: usize,
+    y: &mut [f32],
+) -> Result<(), ShapeError> {
+    let out = p.bias.len();
+    let y = &mut y[..n * out];
+    for r in y.chunks_exact_mut(out.max(1)) {
+        r.copy_from_slice(p.bias);
+    }
+    let w = dram_kernels::MatRef::new(p.weight, out, row)?;
+    k.gemm(1.0, dram_kernels::MatRef::new(col, n, row)?, w.t(), 1.0, dram_kernels::MatMut::new(y, n, out)?)
+}
+
+/// Scratch of batched steps, reused across frames.
+#[derive(Debug, Default, Clone)]
+pub(crate) struct TcnBatchScratch {
+    cur: Vec<f32>,
+    next: Vec<f32>,
+    h1: Vec<f32>,
+    h2: Vec<f32>,
+    col: Vec<f32>,
 }
 
 fn zeroed(buf: &mut Vec<f32>, n: usize) -> &mut [f32] {
@@ -379,5 +481,22 @@ impl TcnStream {
                 d.reset();
             }
         }
+    }
+}
+
+/// Stream `slot` of state `i` as a Tcn network's stream.
+fn tcn_of<'a>(
+    states: &'a mut [&mut crate::stream::ForecastState],
+    i: usize,
+    slot: usize,
+) -> Result<&'a mut TcnStream, ShapeError> {
+    match states[i].net_stream(slot) {
+        crate::model::NetStream::Tcn(s) => Ok(s),
+        _ => Err(ShapeError::Mismatch {
+            op: "step_batch",
+            what: "streaming state of another variant",
+            left: i,
+            right: slot,
+        }),
     }
 }

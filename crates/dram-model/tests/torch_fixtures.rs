@@ -68,9 +68,7 @@ fn rust_matches_pytorch_for_every_kind_and_variant() {
             let ours = m.to_safetensors(&[]).unwrap();
             let (mine, _) = tensors(&ours);
             let (theirs, _) = tensors(&model_bytes);
-            let shapes = |t: &Tensors| {
-                t.iter().map(|(k, v)| (k.clone(), v.0.clone())).collect::<Vec<_>>()
-            };
+            let shapes = |t: &Tensors| t.iter().map(|(k, v)| (k.clone(), v.0.clone())).collect::<Vec<_>>();
             assert_eq!(shapes(&mine), shapes(&theirs), "{stem}: tensor names and shapes differ from the state_dict");
             for (name, (_, v)) in &theirs {
                 assert_eq!(&mine[name].1, v, "{stem}: {name} changed on a load/save round trip");

@@ -1,0 +1,73 @@
+//! Whole-model benchmarks at the paper preset (MODEL.md: a 25, p 48; TCN C 64,
+//! K 3, L 6; LSTM H 128, 2 layers), DRAM kind:
+//!
+//! - `stream_step`: one streaming step of one avatar (1 thread), both variants.
+//! - `train_step`: one training step (forward + backward + Adam) on a batch of
+//!   32 windows of 256 frames, both variants, 1 and 2 threads; throughput in
+//!   frames (8192 per step).
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use dram_model::{Kind, Model, ModelConfig, Preset, SessionStreams, Variant, kernels};
+use dram_train::{TrainConfig, TrainSession, train};
+use std::hint::black_box;
+use std::time::Duration;
+
+fn paper(kind: Kind, variant: Variant) -> Model {
+    let joints: Vec<String> = (0..12).map(|i| format!("j{i}")).collect();
+    Model::init(ModelConfig::new(kind, variant, Preset::Paper, 25, joints, 90.0).unwrap(), 1).unwrap()
+}
+
+fn stream_step(c: &mut Criterion) {
+    let mut g = c.benchmark_group("stream_step");
+    let k = kernels();
+    for variant in [Variant::Tcn, Variant::Lstm] {
+        let m = paper(Kind::Dram, variant);
+        let mut st = m.new_state();
+        let (x, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 25], vec![0.3f32; 48]);
+        g.throughput(Throughput::Elements(m.flops_per_frame() as u64));
+        g.bench_function(BenchmarkId::new("dram", variant.name()), |b| {
+            b.iter(|| {
+                let out = m.step(k, &mut st, black_box(&x), black_box(&xh), black_box(&yh)).unwrap();
+                black_box(out.pose[0]);
+            })
+        });
+    }
+    g.finish();
+}
+
+/// A synthetic session of `frames` frames (smooth signals; content is irrelevant to speed).
+fn session(frames: usize) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+    let f = |d: usize, s: f32| (0..frames * d).map(|i| ((i as f32) * 0.001 * s).sin()).collect::<Vec<f32>>();
+    (f(25, 1.0), f(48, 1.3), f(25, 0.7), f(48, 0.9))
+}
+
+fn train_step(c: &mut Criterion) {
+    let mut g = c.benchmark_group("train_step");
+    g.sample_size(10).measurement_time(Duration::from_secs(20)).warm_up_time(Duration::from_secs(2));
+    let (x, y, xh, yh) = session(4000);
+    let streams = SessionStreams { frames: 4000, avatar_audio: &x, avatar_pose: &y, human_audio: &xh, human_pose: &yh };
+    let tr = [TrainSession { name: "t", fps: 90.0, streams }];
+    let (vx, vy, vxh, vyh) = session(300);
+    let vs = SessionStreams { frames: 300, avatar_audio: &vx, avatar_pose: &vy, human_audio: &vxh, human_pose: &vyh };
+    let va = [TrainSession { name: "v", fps: 90.0, streams: vs }];
+    for variant in [Variant::Tcn, Variant::Lstm] {
+        for threads in [1usize, 2] {
+            let mut m = paper(Kind::Dram, variant);
+            // One epoch of 4 steps per iteration; the validation pass over 300
+            // frames adds < 1% of the work.
+            let cfg = TrainConfig { epochs: 1, steps_per_epoch: 4, threads, ..TrainConfig::default() };
+            g.throughput(Throughput::Elements(4 * 32 * 256));
+            g.bench_function(BenchmarkId::new(format!("dram_{}_b32_t256", variant.name()), format!("{threads}threads")), |b| {
+                b.iter(|| train(&mut m, &tr, &va, &cfg, false, &mut dram_train::Quiet).unwrap())
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(3));
+    targets = stream_step, train_step
+}
+criterion_main!(benches);
