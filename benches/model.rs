@@ -21,16 +21,20 @@ fn stream_step(c: &mut Criterion) {
     let mut g = c.benchmark_group("stream_step");
     let k = kernels();
     for variant in [Variant::Tcn, Variant::Lstm] {
-        let m = paper(Kind::Dram, variant);
-        let mut st = m.new_state();
-        let (x, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 25], vec![0.3f32; 48]);
-        g.throughput(Throughput::Elements(m.flops_per_frame() as u64));
-        g.bench_function(BenchmarkId::new("dram", variant.name()), |b| {
-            b.iter(|| {
-                let out = m.step(k, &mut st, black_box(&x), black_box(&xh), black_box(&yh)).unwrap();
-                black_box(out.pose[0]);
-            })
-        });
+        for half in [false, true] {
+            let mut m = paper(Kind::Dram, variant);
+            m.set_half_precision_weights(half);
+            let mut st = m.new_state();
+            let (x, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 25], vec![0.3f32; 48]);
+            g.throughput(Throughput::Elements(m.flops_per_frame() as u64));
+            let name = format!("dram_{}{}", variant.name(), if half { "_f16" } else { "" });
+            g.bench_function(BenchmarkId::new(name, "1avatar"), |b| {
+                b.iter(|| {
+                    let out = m.step(k, &mut st, black_box(&x), black_box(&xh), black_box(&yh)).unwrap();
+                    black_box(out.pose[0]);
+                })
+            });
+        }
     }
     g.finish();
 }

@@ -91,6 +91,26 @@ impl ConvStream {
         }
     }
 
+    /// Like [`ConvStream::gather`] but tap-major: `col[j*in + i]`, so each tap
+    /// is one contiguous copy; for a weight packed as `[out, K, in]`.
+    pub fn gather_taps(&self, x_t: &[f32], col: &mut [f32]) {
+        let ConvDims { in_ch, kernel, dilation, .. } = self.dims;
+        let hist = self.dims.history();
+        if x_t.len() != in_ch || col.len() != in_ch * kernel {
+            debug_assert!(false, "gather_taps: wrong lengths");
+            return;
+        }
+        for (j, dst) in col.chunks_exact_mut(in_ch.max(1)).enumerate().take(kernel) {
+            let shift = (kernel - 1 - j) * dilation;
+            if shift == 0 {
+                dst.copy_from_slice(x_t);
+            } else {
+                let slot = (self.pos + hist - shift) % hist;
+                dst.copy_from_slice(&self.ring[slot * in_ch..(slot + 1) * in_ch]);
+            }
+        }
+    }
+
     /// Appends the current frame `x_t[in]` to the history (after [`ConvStream::gather`]).
     pub fn push(&mut self, x_t: &[f32]) {
         let in_ch = self.dims.in_ch;
@@ -137,6 +157,25 @@ mod tests {
                 }
                 check_close(&format!("{}", k.tier()), &ys, &y[..time * out_ch], 1e-5, 1e-5).map_err(TestCaseError::fail)?;
             }
+        }
+    }
+
+    #[test]
+    fn tap_major_gather_is_a_permutation_of_the_weight_order_gather() {
+        let dims = ConvDims::new(3, 2, 3, 2).unwrap();
+        let mut s = ConvStream::new(dims);
+        let mut rng = Rng::new(4);
+        for _ in 0..5 {
+            let x = rng.vec_f32(3, -1.0, 1.0);
+            let (mut a, mut b) = (vec![0.0; 9], vec![0.0; 9]);
+            s.gather(&x, &mut a);
+            s.gather_taps(&x, &mut b);
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert_eq!(a[i * 3 + j], b[j * 3 + i]);
+                }
+            }
+            s.push(&x);
         }
     }
 

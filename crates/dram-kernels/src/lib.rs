@@ -9,6 +9,7 @@
 //! | [`Kernels::dot`] | `sum a b` |
 //! | [`Kernels::axpy`] | `y += alpha x` |
 //! | [`Kernels::gemv`] | `y = A x + beta y` (the per-frame path) |
+//! | [`Kernels::gemv_f16`] | the same with half-precision weights ([`half`]) |
 //! | [`Kernels::gemm`] | `C = alpha A B + beta C` on strided views (`matrixmultiply`) |
 //! | [`Kernels::exp`], [`Kernels::sigmoid`], [`Kernels::tanh`], [`Kernels::relu`] | in place, with stated error bounds |
 //! | `*_backward` | `dx += dy * f'(x)` from the forward output |
@@ -48,6 +49,7 @@ mod error;
 pub mod exp;
 mod gemm;
 mod gemv;
+pub mod half;
 mod lstm_cell;
 mod real;
 mod relu;
@@ -68,6 +70,7 @@ pub mod reference {
     pub use crate::exp::exp_ref as exp;
     pub use crate::gemm::gemm_ref as gemm;
     pub use crate::gemv::gemv_ref as gemv;
+    pub use crate::half::gemv_f16_ref as gemv_f16;
     pub use crate::lstm_cell::lstm_cell_forward_ref as lstm_cell_forward;
     pub use crate::relu::{relu_backward_ref as relu_backward, relu_ref as relu};
     pub use crate::sigmoid::{sigmoid_backward_ref as sigmoid_backward, sigmoid_ref as sigmoid};

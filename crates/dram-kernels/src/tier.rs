@@ -20,7 +20,7 @@ pub enum Tier {
     /// `wide` vectors as compiled for the target (SSE2 on x86-64, NEON on
     /// aarch64); GEMM by `matrixmultiply`.
     Portable,
-    /// AVX2 + FMA, 8 lanes, entered through `#[target_feature]`.
+    /// AVX2 + FMA (+ F16C), 8 lanes, entered through `#[target_feature]`.
     Avx2,
     /// AVX-512F (+ AVX2, FMA), 16 lanes, entered through `#[target_feature]`.
     Avx512,
@@ -74,7 +74,9 @@ impl core::fmt::Display for Tier {
 
 #[cfg(target_arch = "x86_64")]
 fn detect_avx2() -> bool {
-    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+        && std::arch::is_x86_feature_detected!("f16c")
 }
 
 #[cfg(not(target_arch = "x86_64"))]

@@ -17,6 +17,7 @@ pub mod layout;
 mod lstm_net;
 mod model;
 pub mod norm;
+mod packed;
 pub mod rng;
 pub mod safetensors;
 mod stream;

@@ -8,9 +8,11 @@
 
 use crate::config::LstmSize;
 use crate::layout::ParamLayout;
-use dram_conv::{ConvDims, ConvGrads, ConvParams, ConvStream, ConvWorkspace, SeqDims, conv1d_backward, conv1d_forward};
+use crate::packed::{PLinear, PMat};
+use dram_conv::{ConvDims, ConvGrads, ConvParams, ConvWorkspace, SeqDims, conv1d_backward, conv1d_forward};
+use dram_kernels::GemvDims;
 use dram_kernels::{Kernels, ShapeError};
-use dram_lstm::{InitState, InputGrads, LstmStack, LstmState, OutputGrads, StackDims};
+use dram_lstm::{InitState, InputGrads, LstmStack, OutputGrads, StackDims};
 
 /// An LSTM network's shape and where its tensors lie.
 #[derive(Debug, Clone)]
@@ -176,9 +178,9 @@ impl LstmNet {
         sc.c_new.resize(n * hs, 0.0);
         sc.h_new.resize(n * hs, 0.0);
         for i in 0..n {
-            let st = &lstm_of(states, i, slot)?.state;
-            sc.h[i * sl..(i + 1) * sl].copy_from_slice(st.h());
-            sc.c[i * sl..(i + 1) * sl].copy_from_slice(st.c());
+            let st = lstm_of(states, i, slot)?;
+            sc.h[i * sl..(i + 1) * sl].copy_from_slice(&st.h);
+            sc.c[i * sl..(i + 1) * sl].copy_from_slice(&st.c);
         }
         let mut input_w = self.d_in;
         for l in 0..self.stack.layers() {
@@ -234,30 +236,76 @@ impl LstmNet {
             input_w = hs;
         }
         for i in 0..n {
-            lstm_of(states, i, slot)?.state.set(&sc.h[i * sl..(i + 1) * sl], &sc.c[i * sl..(i + 1) * sl])?;
+            let st = lstm_of(states, i, slot)?;
+            st.h.copy_from_slice(&sc.h[i * sl..(i + 1) * sl]);
+            st.c.copy_from_slice(&sc.c[i * sl..(i + 1) * sl]);
         }
         crate::tcn::batched_product(k, self.head_params(flat), &sc.h_new, n, hs, out)
     }
 
-    pub(crate) fn stream(&self) -> LstmNetStream {
-        LstmNetStream {
-            state: LstmState::new(self.stack),
-            h: vec![0.0; self.stack.hidden()],
-            head: ConvStream::new(self.head),
-        }
+    /// The weights of the per-frame path: `W_ih`, `W_hh` and `b_ih + b_hh`
+    /// per layer, and the head.
+    pub(crate) fn pack(&self, flat: &[f32], half: bool) -> LstmPacked {
+        let layers = (0..self.stack.layers())
+            .filter_map(|l| Some((self.stack.layer(l)?, self.stack.layer_offset(l)?)))
+            .map(|(ld, off)| {
+                let lp = &flat[off..off + ld.param_len()];
+                let (b_ih, b_hh) = (&lp[ld.b_ih_offset()..ld.b_hh_offset()], &lp[ld.b_hh_offset()..ld.param_len()]);
+                let bias: Vec<f32> = b_ih.iter().zip(b_hh).map(|(a, b)| a + b).collect();
+                let w_ih = PLinear {
+                    w: PMat::new(lp[ld.w_ih_offset()..ld.w_hh_offset()].to_vec(), half),
+                    bias,
+                    cols: ld.input(),
+                };
+                let w_hh = PMat::new(lp[ld.w_hh_offset()..ld.b_ih_offset()].to_vec(), half);
+                (w_ih, w_hh)
+            })
+            .collect();
+        let hp = self.head_params(flat);
+        LstmPacked { layers, head: PLinear::from_conv(hp.weight, hp.bias, self.stack.hidden(), 1, half) }
     }
 
+    pub(crate) fn stream(&self) -> LstmNetStream {
+        let (hs, n) = (self.stack.hidden(), self.stack.state_len());
+        LstmNetStream { h: vec![0.0; n], c: vec![0.0; n], gates: vec![0.0; 4 * hs], c_new: vec![0.0; hs] }
+    }
+
+    /// One frame with the packed weights; allocation-free.
     pub(crate) fn step(
         &self,
         k: &Kernels,
-        flat: &[f32],
+        w: &LstmPacked,
         x_t: &[f32],
         s: &mut LstmNetStream,
         out_t: &mut [f32],
     ) -> Result<(), ShapeError> {
         ShapeError::check_len("lstm_net_step", "x_t", self.d_in, x_t.len())?;
-        dram_lstm::step(k, &mut s.h, x_t, &mut s.state, &flat[..self.stack.param_len()])?;
-        s.head.step(k, self.head_params(flat), &s.h, out_t)
+        let hs = self.stack.hidden();
+        for (l, (w_ih, w_hh)) in w.layers.iter().enumerate() {
+            let (below, rest) = s.h.split_at_mut(l * hs);
+            let h_l = &mut rest[..hs];
+            let input: &[f32] = if l == 0 { x_t } else { &below[(l - 1) * hs..] };
+            w_ih.apply(k, input, &mut s.gates)?;
+            w_hh.gemv(k, 1.0, &mut s.gates, h_l, GemvDims::new(4 * hs, hs))?;
+            let c_l = &mut s.c[l * hs..(l + 1) * hs];
+            k.lstm_cell_forward(&mut s.gates, c_l, &mut s.c_new, h_l)?;
+            c_l.copy_from_slice(&s.c_new);
+        }
+        let top = &s.h[(self.stack.layers() - 1) * hs..];
+        w.head.apply(k, top, out_t)
+    }
+}
+
+/// The packed per-frame weights of an LSTM network.
+#[derive(Debug, Clone)]
+pub(crate) struct LstmPacked {
+    layers: Vec<(PLinear, PMat)>,
+    head: PLinear,
+}
+
+impl LstmPacked {
+    pub(crate) fn bytes(&self) -> usize {
+        self.layers.iter().map(|(a, b)| a.bytes() + b.bytes()).sum::<usize>() + self.head.bytes()
     }
 }
 
@@ -272,17 +320,19 @@ pub(crate) struct LstmBatchScratch {
     h_new: Vec<f32>,
 }
 
-/// Streaming state of one LSTM network: `(h, c)` per layer.
+/// Streaming state of one LSTM network: `(h, c)` per layer, `[layers * H]`.
 #[derive(Debug, Clone)]
 pub(crate) struct LstmNetStream {
-    state: LstmState,
     h: Vec<f32>,
-    head: ConvStream,
+    c: Vec<f32>,
+    gates: Vec<f32>,
+    c_new: Vec<f32>,
 }
 
 impl LstmNetStream {
     pub(crate) fn reset(&mut self) {
-        self.state.reset();
+        self.h.fill(0.0);
+        self.c.fill(0.0);
     }
 }
 

@@ -11,6 +11,7 @@ use crate::error::{ModelError, check_finite};
 use crate::layout::ParamLayout;
 use crate::lstm_net::{LstmNet, LstmNetStream};
 use crate::norm::Normalization;
+use crate::packed::{NetPacked, Packed};
 use crate::rng::Rng;
 use crate::tcn::{TcnBackWorkspace, TcnCache, TcnNet, TcnStream};
 use dram_conv::{ConvWorkspace, SeqDims};
@@ -49,14 +50,14 @@ impl Net {
     pub(crate) fn step(
         &self,
         k: &Kernels,
-        flat: &[f32],
+        w: &NetPacked,
         x_t: &[f32],
         s: &mut NetStream,
         out: &mut [f32],
     ) -> Result<(), ShapeError> {
-        match (self, s) {
-            (Net::Tcn(n), NetStream::Tcn(s)) => n.step(k, flat, x_t, s, out),
-            (Net::Lstm(n), NetStream::Lstm(s)) => n.step(k, flat, x_t, s, out),
+        match (self, w, s) {
+            (Net::Tcn(n), NetPacked::Tcn(w), NetStream::Tcn(s)) => n.step(k, w, x_t, s, out),
+            (Net::Lstm(n), NetPacked::Lstm(w), NetStream::Lstm(s)) => n.step(k, w, x_t, s, out),
             _ => Err(ShapeError::Mismatch {
                 op: "net_step",
                 what: "streaming state of another variant",
@@ -198,6 +199,8 @@ pub struct Model {
     offsets: Vec<usize>,
     params: Vec<f32>,
     norm: Normalization,
+    half: bool,
+    packed: std::sync::OnceLock<Packed>,
 }
 
 fn resized(buf: &mut Vec<f32>, n: usize) -> &mut [f32] {
@@ -224,7 +227,7 @@ impl Model {
         }
         let params = vec![0.0; layout.len()];
         let norm = Normalization::identity(config.a, config.p);
-        Ok(Model { config, layout, nets, offsets, params, norm })
+        Ok(Model { config, layout, nets, offsets, params, norm, half: false, packed: std::sync::OnceLock::new() })
     }
 
     /// A freshly initialised model: TCN convolution and head weights
@@ -291,9 +294,36 @@ impl Model {
         &self.params
     }
 
-    /// The flat parameter buffer, for an optimiser.
+    /// The flat parameter buffer, for an optimiser. (The per-frame weights
+    /// are repacked from it at the next streaming step or state.)
     pub fn params_mut(&mut self) -> &mut [f32] {
+        self.packed = std::sync::OnceLock::new();
         &mut self.params
+    }
+
+    /// Whether streaming steps read half-precision weights.
+    pub fn half_precision_weights(&self) -> bool {
+        self.half
+    }
+
+    /// Opt-in half-precision (IEEE binary16) weights for the per-frame path:
+    /// half the bytes per step, each weight rounded to 11 significant bits.
+    /// Training, batch forward passes and batched steps stay f32.
+    pub fn set_half_precision_weights(&mut self, on: bool) {
+        if on != self.half {
+            self.half = on;
+            self.packed = std::sync::OnceLock::new();
+        }
+    }
+
+    /// Bytes of weights one streaming step reads.
+    pub fn stream_weight_bytes(&self) -> usize {
+        self.packed().bytes()
+    }
+
+    /// The packed per-frame weights, built on first use.
+    pub(crate) fn packed(&self) -> &Packed {
+        self.packed.get_or_init(|| Packed::build(self, self.half))
     }
 
     /// The normalisation statistics.

@@ -174,8 +174,10 @@ impl ForecastState {
 }
 
 impl Model {
-    /// A fresh streaming state for this model.
+    /// A fresh streaming state for this model (and, on first use, the
+    /// model's packed per-frame weights, so that steps allocate nothing).
     pub fn new_state(&self) -> ForecastState {
+        self.packed();
         let c = self.config();
         let (a, p) = (c.a, c.p);
         ForecastState {
@@ -271,7 +273,7 @@ impl Model {
             }
             let (o0, o1) = s.outs.split_at_mut(1);
             let out = if slot == 0 { &mut o0[0] } else { &mut o1[0] };
-            self.nets()[slot].step(k, self.net_params(slot), &s.net_in[slot], &mut s.nets[slot], out)?;
+            self.nets()[slot].step(k, &self.packed().nets[slot], &s.net_in[slot], &mut s.nets[slot], out)?;
         }
         let mut y = std::mem::take(&mut s.y_norm);
         let mut delta = std::mem::take(&mut s.delta);

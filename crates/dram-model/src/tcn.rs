@@ -18,6 +18,7 @@
 
 use crate::config::TcnSize;
 use crate::layout::ParamLayout;
+use crate::packed::PLinear;
 use dram_conv::{ConvDims, ConvGrads, ConvParams, ConvStream, ConvWorkspace, SeqDims, conv1d_backward, conv1d_forward};
 use dram_kernels::{Kernels, ShapeError};
 
@@ -256,6 +257,22 @@ impl TcnNet {
         Ok(())
     }
 
+    /// The weights of the per-frame path (see [`crate::packed`]).
+    pub(crate) fn pack(&self, flat: &[f32], half: bool) -> TcnPacked {
+        let lin = |off: usize, d: &ConvDims| {
+            let p = params(flat, off, d);
+            PLinear::from_conv(p.weight, p.bias, d.in_ch, d.kernel, half)
+        };
+        TcnPacked {
+            blocks: self
+                .blocks
+                .iter()
+                .map(|b| (lin(b.off1, &b.conv1), lin(b.off2, &b.conv2), b.down.map(|d| lin(b.off_down, &d))))
+                .collect(),
+            head: lin(self.off_head, &self.head),
+        }
+    }
+
     /// A fresh streaming state for this network.
     pub(crate) fn stream(&self) -> TcnStream {
         let c = self.channels;
@@ -269,7 +286,7 @@ impl TcnNet {
             h2: vec![0.0; c],
             cur: vec![0.0; c.max(self.d_in)],
             next: vec![0.0; c.max(self.d_in)],
-            head: ConvStream::new(self.head),
+            col: vec![0.0; c.max(self.d_in) * self.blocks.first().map_or(1, |b| b.conv1.kernel)],
         }
     }
 
@@ -347,11 +364,12 @@ impl TcnNet {
         batched_product(k, params(flat, self.off_head, &self.head), &sc.cur[..n * width], n, width, out)
     }
 
-    /// One frame: `x_t[d_in]` in, `out_t[p]` out; allocation-free.
+    /// One frame: `x_t[d_in]` in, `out_t[p]` out, with the packed weights;
+    /// allocation-free.
     pub(crate) fn step(
         &self,
         k: &Kernels,
-        flat: &[f32],
+        w: &TcnPacked,
         x_t: &[f32],
         s: &mut TcnStream,
         out_t: &mut [f32],
@@ -362,16 +380,22 @@ impl TcnNet {
         let c = self.channels;
         s.cur[..self.d_in].copy_from_slice(x_t);
         let mut width = self.d_in;
-        for (b, (s1, s2, sd)) in self.blocks.iter().zip(s.blocks.iter_mut()) {
+        for ((b, (s1, s2, _)), (w1, w2, wd)) in self.blocks.iter().zip(s.blocks.iter_mut()).zip(&w.blocks) {
             let input = &s.cur[..width];
-            s1.step(k, params(flat, b.off1, &b.conv1), input, &mut s.h1)?;
+            let n1 = b.conv1.in_ch * b.conv1.kernel;
+            s1.gather_taps(input, &mut s.col[..n1]);
+            s1.push(input);
+            w1.apply(k, &s.col[..n1], &mut s.h1)?;
             k.relu(&mut s.h1);
-            s2.step(k, params(flat, b.off2, &b.conv2), &s.h1, &mut s.h2)?;
+            let n2 = b.conv2.in_ch * b.conv2.kernel;
+            s2.gather_taps(&s.h1, &mut s.col[..n2]);
+            s2.push(&s.h1);
+            w2.apply(k, &s.col[..n2], &mut s.h2)?;
             k.relu(&mut s.h2);
             let next = &mut s.next[..c];
-            match (&b.down, sd) {
-                (Some(d), Some(sd)) => sd.step(k, params(flat, b.off_down, d), input, next)?,
-                _ => next.copy_from_slice(input),
+            match wd {
+                Some(d) => d.apply(k, input, next)?,
+                None => next.copy_from_slice(input),
             }
             for (o, h) in next.iter_mut().zip(&s.h2) {
                 *o += *h;
@@ -380,7 +404,21 @@ impl TcnNet {
             std::mem::swap(&mut s.cur, &mut s.next);
             width = c;
         }
-        s.head.step(k, params(flat, self.off_head, &self.head), &s.cur[..width], out_t)
+        w.head.apply(k, &s.cur[..width], out_t)
+    }
+}
+
+/// The packed per-frame weights of a TCN network.
+#[derive(Debug, Clone)]
+pub(crate) struct TcnPacked {
+    blocks: Vec<(PLinear, PLinear, Option<PLinear>)>,
+    head: PLinear,
+}
+
+impl TcnPacked {
+    pub(crate) fn bytes(&self) -> usize {
+        self.blocks.iter().map(|(a, b, d)| a.bytes() + b.bytes() + d.as_ref().map_or(0, PLinear::bytes)).sum::<usize>()
+            + self.head.bytes()
     }
 }
 
@@ -468,7 +506,7 @@ pub(crate) struct TcnStream {
     h2: Vec<f32>,
     cur: Vec<f32>,
     next: Vec<f32>,
-    head: ConvStream,
+    col: Vec<f32>,
 }
 
 impl TcnStream {

@@ -3,7 +3,7 @@
 use super::Isa;
 use core::arch::x86_64::*;
 
-/// Proof that the CPU supports AVX2 and FMA.
+/// Proof that the CPU supports AVX2, FMA and F16C.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Avx2 {
     _private: (),
@@ -12,7 +12,7 @@ pub(crate) struct Avx2 {
 impl Avx2 {
     /// # Safety
     ///
-    /// The CPU must support AVX2 and FMA.
+    /// The CPU must support AVX2, FMA and F16C.
     #[inline(always)]
     pub(crate) unsafe fn new_unchecked() -> Self {
         Avx2 { _private: () }
@@ -20,7 +20,7 @@ impl Avx2 {
 }
 
 // Safety: `Avx2` is only built by `new_unchecked`, whose callers guarantee the
-// features; every method below uses AVX, AVX2 or FMA instructions only.
+// features; every method below uses AVX, AVX2, FMA or F16C instructions only.
 unsafe impl Isa for Avx2 {
     type V = __m256;
     const LANES: usize = 8;
@@ -44,6 +44,11 @@ unsafe impl Isa for Avx2 {
             let mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), idx);
             _mm256_maskload_ps(p, mask)
         }
+    }
+    #[inline(always)]
+    unsafe fn load_f16(self, p: *const u16) -> __m256 {
+        // Safety: the caller guarantees 8 readable u16 values; F16C is present.
+        unsafe { _mm256_cvtph_ps(_mm_loadu_si128(p as *const __m128i)) }
     }
     #[inline(always)]
     unsafe fn store(self, p: *mut f32, v: __m256) {

@@ -42,6 +42,11 @@ unsafe impl Isa for Avx512 {
         unsafe { _mm512_maskz_loadu_ps(((1u32 << n) - 1) as u16, p) }
     }
     #[inline(always)]
+    unsafe fn load_f16(self, p: *const u16) -> __m512 {
+        // Safety: the caller guarantees 16 readable u16 values; AVX-512F is present.
+        unsafe { _mm512_cvtph_ps(_mm256_loadu_si256(p as *const __m256i)) }
+    }
+    #[inline(always)]
     unsafe fn store(self, p: *mut f32, v: __m512) {
         // Safety: the caller guarantees 16 writable values; AVX-512F is present.
         unsafe { _mm512_storeu_ps(p, v) }

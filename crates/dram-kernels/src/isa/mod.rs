@@ -43,6 +43,24 @@ pub(crate) unsafe trait Isa: Copy {
     ///
     /// `p` must be valid for reading `n` f32 values; nothing past them is read.
     unsafe fn load_partial(self, p: *const f32, n: usize) -> Self::V;
+    /// Loads `LANES` IEEE half-precision values from `p`, widened to f32.
+    ///
+    /// # Safety
+    ///
+    /// `p` must be valid for reading `LANES` u16 values.
+    unsafe fn load_f16(self, p: *const u16) -> Self::V;
+    /// Loads `n < LANES` half-precision values from `p`, the other lanes 0.
+    ///
+    /// # Safety
+    ///
+    /// `p` must be valid for reading `n` u16 values; nothing past them is read.
+    unsafe fn load_f16_partial(self, p: *const u16, n: usize) -> Self::V {
+        let mut buf = [0u16; 16];
+        // Safety: the caller guarantees n readable values; n < LANES <= 16.
+        unsafe { core::ptr::copy_nonoverlapping(p, buf.as_mut_ptr(), n.min(16)) };
+        // Safety: buf holds 16 >= LANES values.
+        unsafe { self.load_f16(buf.as_ptr()) }
+    }
     /// Stores `LANES` values to `p`.
     ///
     /// # Safety
@@ -98,15 +116,15 @@ pub(crate) fn run_portable<Op: SimdOp>(op: Op) -> Op::Output {
     op.run(portable::Portable)
 }
 
-/// Runs `op` with AVX2 and FMA.
+/// Runs `op` with AVX2, FMA and F16C.
 ///
 /// # Safety
 ///
-/// The CPU must support AVX2 and FMA.
+/// The CPU must support AVX2, FMA and F16C.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,f16c")]
 pub(crate) unsafe fn run_avx2<Op: SimdOp>(op: Op) -> Op::Output {
-    // Safety: the caller guarantees AVX2 and FMA.
+    // Safety: the caller guarantees AVX2, FMA and F16C.
     op.run(unsafe { avx2::Avx2::new_unchecked() })
 }
 
@@ -114,11 +132,11 @@ pub(crate) unsafe fn run_avx2<Op: SimdOp>(op: Op) -> Op::Output {
 ///
 /// # Safety
 ///
-/// The CPU must support AVX-512F, AVX2 and FMA.
+/// The CPU must support AVX-512F, AVX2, FMA and F16C.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,f16c")]
 pub(crate) unsafe fn run_avx512<Op: SimdOp>(op: Op) -> Op::Output {
-    // Safety: the caller guarantees AVX-512F, AVX2 and FMA.
+    // Safety: the caller guarantees AVX-512F, AVX2, FMA and F16C.
     op.run(unsafe { avx512::Avx512::new_unchecked() })
 }
 

@@ -30,6 +30,12 @@ unsafe impl Isa for Portable {
         f32x8::new(buf)
     }
     #[inline(always)]
+    unsafe fn load_f16(self, p: *const u16) -> f32x8 {
+        // Safety: the caller guarantees 8 readable values at `p`.
+        let h = unsafe { core::ptr::read_unaligned(p as *const [u16; 8]) };
+        f32x8::new(h.map(crate::half::f16_to_f32))
+    }
+    #[inline(always)]
     unsafe fn store(self, p: *mut f32, v: f32x8) {
         // Safety: the caller guarantees 8 writable values at `p`.
         unsafe { core::ptr::write_unaligned(p as *mut [f32; 8], v.to_array()) }

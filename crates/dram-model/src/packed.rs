@@ -1,0 +1,167 @@
+//! Weights packed for the per-frame path, built once from the flat
+//! parameters (and rebuilt when they change):
+//!
+//! - TCN convolutions as `[out, K*in]` tap-major (`W[o, i, j]` at
+//!   `o*K*in + j*in + i`), so a step gathers each tap with one contiguous copy
+//!   from the ring buffer and runs one matrix-vector product;
+//! - LSTM layers with `b_ih + b_hh` folded into one bias;
+//! - optionally in IEEE half precision ([`Model::set_half_precision_weights`]):
+//!   half the bytes per frame, so a paper-preset model's weights stay in L2.
+//!   Sums, activations and states stay f32.
+
+use crate::model::Model;
+use dram_kernels::half::to_f16;
+use dram_kernels::{GemvDims, Kernels, ShapeError};
+
+/// A matrix `[rows, cols]` row-major, in f32 or f16.
+#[derive(Debug, Clone)]
+pub(crate) enum PMat {
+    F32(Vec<f32>),
+    F16(Vec<u16>),
+}
+
+impl PMat {
+    pub(crate) fn new(w: Vec<f32>, half: bool) -> PMat {
+        if half { PMat::F16(to_f16(&w)) } else { PMat::F32(w) }
+    }
+
+    /// `y = W x + beta y`.
+    pub(crate) fn gemv(
+        &self,
+        k: &Kernels,
+        beta: f32,
+        y: &mut [f32],
+        x: &[f32],
+        dims: GemvDims,
+    ) -> Result<(), ShapeError> {
+        match self {
+            PMat::F32(w) => k.gemv(beta, y, w, x, dims),
+            PMat::F16(w) => k.gemv_f16(beta, y, w, x, dims),
+        }
+    }
+
+    pub(crate) fn bytes(&self) -> usize {
+        match self {
+            PMat::F32(w) => 4 * w.len(),
+            PMat::F16(w) => 2 * w.len(),
+        }
+    }
+}
+
+/// `y = bias + W x` with `W [rows, cols]`.
+#[derive(Debug, Clone)]
+pub(crate) struct PLinear {
+    pub(crate) w: PMat,
+    pub(crate) bias: Vec<f32>,
+    pub(crate) cols: usize,
+}
+
+impl PLinear {
+    pub(crate) fn apply(&self, k: &Kernels, x: &[f32], y: &mut [f32]) -> Result<(), ShapeError> {
+        ShapeError::check_len("packed_linear", "y", self.bias.len(), y.len())?;
+        y.copy_from_slice(&self.bias);
+        self.w.gemv(k, 1.0, y, x, GemvDims::new(self.bias.len(), self.cols))
+    }
+
+    /// A linear layer from a PyTorch-layout conv weight `[out, in, K]`
+    /// (tap-major repack) or a `[out, in]` matrix (`kernel = 1`).
+    pub(crate) fn from_conv(weight: &[f32], bias: &[f32], in_ch: usize, kernel: usize, half: bool) -> PLinear {
+        let out = bias.len();
+        let mut w = vec![0.0f32; out * in_ch * kernel];
+        for o in 0..out {
+            for i in 0..in_ch {
+                for j in 0..kernel {
+                    w[o * kernel * in_ch + j * in_ch + i] = weight[(o * in_ch + i) * kernel + j];
+                }
+            }
+        }
+        PLinear { w: PMat::new(w, half), bias: bias.to_vec(), cols: in_ch * kernel }
+    }
+
+    pub(crate) fn bytes(&self) -> usize {
+        self.w.bytes() + 4 * self.bias.len()
+    }
+}
+
+/// The packed weights of every network of a model.
+#[derive(Debug, Clone)]
+pub(crate) struct Packed {
+    pub(crate) nets: Vec<NetPacked>,
+}
+
+#[derive(Debug, Clone)]
+pub(crate) enum NetPacked {
+    Tcn(crate::tcn::TcnPacked),
+    Lstm(crate::lstm_net::LstmPacked),
+}
+
+impl Packed {
+    pub(crate) fn build(model: &Model, half: bool) -> Packed {
+        let nets = model
+            .nets()
+            .iter()
+            .enumerate()
+            .map(|(slot, n)| match n {
+                crate::model::Net::Tcn(t) => NetPacked::Tcn(t.pack(model.net_params(slot), half)),
+                crate::model::Net::Lstm(l) => NetPacked::Lstm(l.pack(model.net_params(slot), half)),
+            })
+            .collect();
+        Packed { nets }
+    }
+
+    /// Bytes of weights a step reads.
+    pub(crate) fn bytes(&self) -> usize {
+        self.nets
+            .iter()
+            .map(|n| match n {
+                NetPacked::Tcn(t) => t.bytes(),
+                NetPacked::Lstm(l) => l.bytes(),
+            })
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::config::{Kind, Variant};
+    use crate::model::testutil::scaled_model;
+    use dram_testing::Rng;
+
+    /// Half-precision weights change a teacher-forced forecast by at most
+    /// 0.5% of the output range (f16 rounds each weight to 2^-11 relative).
+    #[test]
+    fn half_precision_weights_stay_close_to_f32() {
+        let k = dram_kernels::kernels();
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            for kind in Kind::ALL {
+                let full = scaled_model(kind, variant, 31, 0.25);
+                let mut half = full.clone();
+                half.set_half_precision_weights(true);
+                assert!(half.half_precision_weights());
+                assert!(
+                    2 * half.stream_weight_bytes() < full.stream_weight_bytes() + 4096,
+                    "f16 halves the weight bytes"
+                );
+                let (mut a, mut b) = (full.new_state(), half.new_state());
+                let mut rng = Rng::new(3);
+                let (mut worst, mut range) = (0.0f32, 0.0f32);
+                for _ in 0..200 {
+                    let (x, y, xh, yh) = (
+                        rng.vec_f32(3, -1.0, 1.0),
+                        rng.vec_f32(8, -1.0, 1.0),
+                        rng.vec_f32(3, -1.0, 1.0),
+                        rng.vec_f32(8, -1.0, 1.0),
+                    );
+                    let pa = full.step_observed(k, &mut a, &x, &y, &xh, &yh).unwrap().pose.to_vec();
+                    let pb = half.step_observed(k, &mut b, &x, &y, &xh, &yh).unwrap().pose.to_vec();
+                    for (u, v) in pa.iter().zip(&pb) {
+                        worst = worst.max((u - v).abs());
+                        range = range.max(u.abs());
+                    }
+                }
+                assert!(worst > 0.0, "{kind} {variant}: half precision must actually be used");
+                assert!(worst <= 5e-3 * range, "{kind} {variant}: f16 deviation {worst} over output range {range}");
+            }
+        }
+    }
+}
