@@ -11,6 +11,7 @@
 //! | [`Kernels::gemv`] | `y = A x + beta y` (the per-frame path) |
 //! | [`Kernels::gemv_f16`] | the same with half-precision weights ([`half`]) |
 //! | [`Kernels::gemm`] | `C = alpha A B + beta C` on strided views (`matrixmultiply`) |
+//! | [`Kernels::gemm_packed`] | `C = A B + beta C`, contiguous, allocation-free (batched per-frame path) |
 //! | [`Kernels::exp`], [`Kernels::sigmoid`], [`Kernels::tanh`], [`Kernels::relu`] | in place, with stated error bounds |
 //! | `*_backward` | `dx += dy * f'(x)` from the forward output |
 //! | [`Kernels::lstm_cell_forward`] | the fused pointwise LSTM cell |
@@ -48,6 +49,7 @@ mod dot;
 mod error;
 pub mod exp;
 mod gemm;
+mod gemm_packed;
 mod gemv;
 pub mod half;
 mod lstm_cell;
@@ -59,6 +61,7 @@ pub mod tier;
 
 pub use error::ShapeError;
 pub use gemm::{MatMut, MatRef};
+pub use gemm_packed::PackedDims;
 pub use gemv::GemvDims;
 pub use real::Real;
 pub use tier::{Selection, TIER_ENV, Tier, supported_tiers};
@@ -69,6 +72,7 @@ pub mod reference {
     pub use crate::dot::dot_ref as dot;
     pub use crate::exp::exp_ref as exp;
     pub use crate::gemm::gemm_ref as gemm;
+    pub use crate::gemm_packed::gemm_packed_ref as gemm_packed;
     pub use crate::gemv::gemv_ref as gemv;
     pub use crate::half::gemv_f16_ref as gemv_f16;
     pub use crate::lstm_cell::lstm_cell_forward_ref as lstm_cell_forward;

@@ -8,7 +8,7 @@
 
 use crate::config::LstmSize;
 use crate::layout::ParamLayout;
-use crate::packed::{PLinear, PMat};
+use crate::packed::PLinear;
 use dram_conv::{ConvDims, ConvGrads, ConvParams, ConvWorkspace, SeqDims, conv1d_backward, conv1d_forward};
 use dram_kernels::GemvDims;
 use dram_kernels::{Kernels, ShapeError};
@@ -153,7 +153,7 @@ impl LstmNet {
     pub(crate) fn step_batch(
         &self,
         k: &Kernels,
-        flat: &[f32],
+        w: &LstmPacked,
         x: &[f32],
         states: &mut [&mut crate::stream::ForecastState],
         slot: usize,
@@ -162,7 +162,6 @@ impl LstmNet {
     ) -> Result<(), ShapeError> {
         let op = "lstm_step_batch";
         let n = states.len();
-
         ShapeError::check_len(op, "x", n * self.d_in, x.len())?;
         ShapeError::check_len(op, "out", n * self.p, out.len())?;
         if n == 0 {
@@ -171,55 +170,28 @@ impl LstmNet {
         let hs = self.stack.hidden();
         let sl = self.stack.state_len();
         let g = 4 * hs;
-        sc.h.resize(n * sl, 0.0);
-        sc.c.resize(n * sl, 0.0);
-        sc.hprev.resize(n * hs, 0.0);
-        sc.gates.resize(n * g, 0.0);
-        sc.c_new.resize(n * hs, 0.0);
-        sc.h_new.resize(n * hs, 0.0);
+        for (v, len) in [
+            (&mut sc.h, n * sl),
+            (&mut sc.c, n * sl),
+            (&mut sc.hprev, n * hs),
+            (&mut sc.gates, n * g),
+            (&mut sc.c_new, n * hs),
+            (&mut sc.h_new, n * hs),
+        ] {
+            v.resize(len, 0.0);
+        }
         for i in 0..n {
             let st = lstm_of(states, i, slot)?;
             sc.h[i * sl..(i + 1) * sl].copy_from_slice(&st.h);
             sc.c[i * sl..(i + 1) * sl].copy_from_slice(&st.c);
         }
-        let mut input_w = self.d_in;
-        for l in 0..self.stack.layers() {
-            let (Some(ld), Some(off)) = (self.stack.layer(l), self.stack.layer_offset(l)) else {
-                return Err(ShapeError::Mismatch {
-                    op,
-                    what: "layer index out of range",
-                    left: l,
-                    right: self.stack.layers(),
-                });
-            };
-            let lp = &flat[off..off + ld.param_len()];
-            let (w_ih, w_hh) = (&lp[ld.w_ih_offset()..ld.w_hh_offset()], &lp[ld.w_hh_offset()..ld.b_ih_offset()]);
-            let (b_ih, b_hh) = (&lp[ld.b_ih_offset()..ld.b_hh_offset()], &lp[ld.b_hh_offset()..ld.param_len()]);
-            for r in sc.gates.chunks_exact_mut(g) {
-                for ((v, &a), &b) in r.iter_mut().zip(b_ih).zip(b_hh) {
-                    *v = a + b;
-                }
-            }
+        for (l, (w_ih, w_hh)) in w.layers.iter().enumerate() {
             for i in 0..n {
                 sc.hprev[i * hs..(i + 1) * hs].copy_from_slice(&sc.h[i * sl + l * hs..i * sl + (l + 1) * hs]);
             }
             let xin: &[f32] = if l == 0 { x } else { &sc.h_new };
-            let gates = dram_kernels::MatMut::new(&mut sc.gates[..], n, g)?;
-            k.gemm(
-                1.0,
-                dram_kernels::MatRef::new(&xin[..n * input_w], n, input_w)?,
-                dram_kernels::MatRef::new(w_ih, g, input_w)?.t(),
-                1.0,
-                gates,
-            )?;
-            let gates = dram_kernels::MatMut::new(&mut sc.gates[..], n, g)?;
-            k.gemm(
-                1.0,
-                dram_kernels::MatRef::new(&sc.hprev, n, hs)?,
-                dram_kernels::MatRef::new(w_hh, g, hs)?.t(),
-                1.0,
-                gates,
-            )?;
+            w_ih.apply_batch(k, xin, n, &mut sc.gates)?;
+            k.gemm_packed(1.0, &mut sc.gates, &sc.hprev, &w_hh.wt, dram_kernels::PackedDims { n, k: hs, m: g })?;
             for i in 0..n {
                 let cp = &sc.c[i * sl + l * hs..i * sl + (l + 1) * hs];
                 k.lstm_cell_forward(
@@ -233,14 +205,13 @@ impl LstmNet {
                 sc.h[i * sl + l * hs..i * sl + (l + 1) * hs].copy_from_slice(&sc.h_new[i * hs..(i + 1) * hs]);
                 sc.c[i * sl + l * hs..i * sl + (l + 1) * hs].copy_from_slice(&sc.c_new[i * hs..(i + 1) * hs]);
             }
-            input_w = hs;
         }
         for i in 0..n {
             let st = lstm_of(states, i, slot)?;
             st.h.copy_from_slice(&sc.h[i * sl..(i + 1) * sl]);
             st.c.copy_from_slice(&sc.c[i * sl..(i + 1) * sl]);
         }
-        crate::tcn::batched_product(k, self.head_params(flat), &sc.h_new, n, hs, out)
+        w.head.apply_batch(k, &sc.h_new, n, out)
     }
 
     /// The weights of the per-frame path: `W_ih`, `W_hh` and `b_ih + b_hh`
@@ -252,12 +223,13 @@ impl LstmNet {
                 let lp = &flat[off..off + ld.param_len()];
                 let (b_ih, b_hh) = (&lp[ld.b_ih_offset()..ld.b_hh_offset()], &lp[ld.b_hh_offset()..ld.param_len()]);
                 let bias: Vec<f32> = b_ih.iter().zip(b_hh).map(|(a, b)| a + b).collect();
-                let w_ih = PLinear {
-                    w: PMat::new(lp[ld.w_ih_offset()..ld.w_hh_offset()].to_vec(), half),
-                    bias,
-                    cols: ld.input(),
-                };
-                let w_hh = PMat::new(lp[ld.w_hh_offset()..ld.b_ih_offset()].to_vec(), half);
+                let w_ih = PLinear::new(lp[ld.w_ih_offset()..ld.w_hh_offset()].to_vec(), bias, ld.input(), half);
+                let w_hh = PLinear::new(
+                    lp[ld.w_hh_offset()..ld.b_ih_offset()].to_vec(),
+                    vec![0.0; 4 * ld.hidden()],
+                    ld.hidden(),
+                    half,
+                );
                 (w_ih, w_hh)
             })
             .collect();
@@ -286,7 +258,7 @@ impl LstmNet {
             let h_l = &mut rest[..hs];
             let input: &[f32] = if l == 0 { x_t } else { &below[(l - 1) * hs..] };
             w_ih.apply(k, input, &mut s.gates)?;
-            w_hh.gemv(k, 1.0, &mut s.gates, h_l, GemvDims::new(4 * hs, hs))?;
+            w_hh.w.gemv(k, 1.0, &mut s.gates, h_l, GemvDims::new(4 * hs, hs))?;
             let c_l = &mut s.c[l * hs..(l + 1) * hs];
             k.lstm_cell_forward(&mut s.gates, c_l, &mut s.c_new, h_l)?;
             c_l.copy_from_slice(&s.c_new);
@@ -299,13 +271,13 @@ impl LstmNet {
 /// The packed per-frame weights of an LSTM network.
 #[derive(Debug, Clone)]
 pub(crate) struct LstmPacked {
-    layers: Vec<(PLinear, PMat)>,
+    layers: Vec<(PLinear, PLinear)>,
     head: PLinear,
 }
 
 impl LstmPacked {
     pub(crate) fn bytes(&self) -> usize {
-        self.layers.iter().map(|(a, b)| a.bytes() + b.bytes()).sum::<usize>() + self.head.bytes()
+        self.layers.iter().map(|(a, b)| a.bytes() + b.w.bytes()).sum::<usize>() + self.head.bytes()
     }
 }
 

@@ -197,6 +197,7 @@ pub struct Model {
     layout: ParamLayout,
     nets: Vec<Net>,
     offsets: Vec<usize>,
+    in_dims: Vec<usize>,
     params: Vec<f32>,
     norm: Normalization,
     half: bool,
@@ -227,7 +228,18 @@ impl Model {
         }
         let params = vec![0.0; layout.len()];
         let norm = Normalization::identity(config.a, config.p);
-        Ok(Model { config, layout, nets, offsets, params, norm, half: false, packed: std::sync::OnceLock::new() })
+        let in_dims = config.networks().iter().map(|n| n.1).collect();
+        Ok(Model {
+            config,
+            layout,
+            nets,
+            offsets,
+            in_dims,
+            params,
+            norm,
+            half: false,
+            packed: std::sync::OnceLock::new(),
+        })
     }
 
     /// A freshly initialised model: TCN convolution and head weights
@@ -354,7 +366,7 @@ impl Model {
 
     /// The input width of network `slot`.
     pub(crate) fn net_input_dim(&self, slot: usize) -> usize {
-        self.config.networks()[slot].1
+        self.in_dims[slot]
     }
 
     fn part_dim(&self, p: Part) -> usize {

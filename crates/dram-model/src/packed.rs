@@ -48,15 +48,44 @@ impl PMat {
     }
 }
 
-/// `y = bias + W x` with `W [rows, cols]`.
+/// `y = bias + W x` with `W [rows, cols]`; `wt = W^T [cols, rows]` (f32)
+/// serves batched steps (`Y[n, rows] = bias + X[n, cols] W^T`).
 #[derive(Debug, Clone)]
 pub(crate) struct PLinear {
     pub(crate) w: PMat,
+    pub(crate) wt: Vec<f32>,
     pub(crate) bias: Vec<f32>,
     pub(crate) cols: usize,
 }
 
 impl PLinear {
+    /// From `W [rows, cols]` (f32, row-major) and the bias `[rows]`.
+    pub(crate) fn new(w: Vec<f32>, bias: Vec<f32>, cols: usize, half: bool) -> PLinear {
+        let rows = bias.len();
+        let mut wt = vec![0.0f32; w.len()];
+        for r in 0..rows {
+            for c in 0..cols {
+                wt[c * rows + r] = w[r * cols + c];
+            }
+        }
+        PLinear { w: PMat::new(w, half), wt, bias, cols }
+    }
+
+    /// `y[n, rows] = bias + x[n, cols] W^T` for `n` stacked inputs; allocation-free.
+    pub(crate) fn apply_batch(&self, k: &Kernels, x: &[f32], n: usize, y: &mut [f32]) -> Result<(), ShapeError> {
+        let rows = self.bias.len();
+        let y = y.get_mut(..n * rows).ok_or(ShapeError::Len {
+            op: "packed_linear_batch",
+            arg: "y",
+            expected: n * rows,
+            got: 0,
+        })?;
+        for r in y.chunks_exact_mut(rows.max(1)) {
+            r.copy_from_slice(&self.bias);
+        }
+        k.gemm_packed(1.0, y, x, &self.wt, dram_kernels::PackedDims { n, k: self.cols, m: rows })
+    }
+
     pub(crate) fn apply(&self, k: &Kernels, x: &[f32], y: &mut [f32]) -> Result<(), ShapeError> {
         ShapeError::check_len("packed_linear", "y", self.bias.len(), y.len())?;
         y.copy_from_slice(&self.bias);
@@ -75,9 +104,10 @@ impl PLinear {
                 }
             }
         }
-        PLinear { w: PMat::new(w, half), bias: bias.to_vec(), cols: in_ch * kernel }
+        PLinear::new(w, bias.to_vec(), in_ch * kernel, half)
     }
 
+    /// Bytes a single-stream step reads.
     pub(crate) fn bytes(&self) -> usize {
         self.w.bytes() + 4 * self.bias.len()
     }

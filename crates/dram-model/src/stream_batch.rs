@@ -7,12 +7,16 @@
 //! passing another set of states. With the `parallel` feature,
 //! [`BatchStepper::with_threads`] splits the avatars across rayon workers.
 //! The result equals stepping each avatar alone up to summation order
-//! (tested to 1e-5).
+//! (tested to 1e-5). The single-threaded path allocates nothing once the
+//! stepper has seen the largest `N` (tested with a counting allocator); the
+//! parallel one hands chunks to rayon's pool and waits for them, so it is
+//! for servers stepping hundreds of avatars, not for a game's frame thread.
 
 use crate::config::Kind;
 use crate::error::{ModelError, check_finite};
 use crate::lstm_net::LstmBatchScratch;
 use crate::model::{Model, Net, Part, parts};
+use crate::packed::NetPacked;
 use crate::stream::ForecastState;
 use crate::tcn::TcnBatchScratch;
 use dram_kernels::{Kernels, ShapeError};
@@ -117,12 +121,12 @@ impl Model {
             use rayon::prelude::*;
             let chunk = n.div_ceil(stepper.workers.len());
             let has_delta = !out_delta.is_empty();
-            let results: Vec<Result<(), ModelError>> = states
+            states
                 .par_chunks_mut(chunk)
                 .zip(out_pose.par_chunks_mut(chunk * p))
                 .zip(stepper.workers.par_iter_mut())
                 .enumerate()
-                .map(|(ci, ((st, op_), sc))| {
+                .try_for_each(|(ci, ((st, op_), sc))| {
                     let r0 = ci * chunk;
                     let m = st.len();
                     let sub = BatchInputs {
@@ -132,11 +136,7 @@ impl Model {
                         avatar_pose: inputs.avatar_pose.map(|y| &y[r0 * p..(r0 + m) * p]),
                     };
                     self.step_chunk(k, sc, st, &sub, op_, None)
-                })
-                .collect();
-            for r in results {
-                r?;
-            }
+                })?;
             if has_delta && self.config().kind == Kind::Dram {
                 for (i, s) in states.iter().enumerate() {
                     out_delta[i * p..(i + 1) * p].copy_from_slice(s.last_delta());
@@ -191,10 +191,14 @@ impl Model {
             }
             let (o0, o1) = sc.outs.split_at_mut(1);
             let out = if slot == 0 { &mut o0[0] } else { &mut o1[0] };
-            let flat = self.net_params(slot);
-            match &self.nets()[slot] {
-                Net::Tcn(net) => net.step_batch(k, flat, &sc.net_in[slot], states, slot, out, &mut sc.tcn)?,
-                Net::Lstm(net) => net.step_batch(k, flat, &sc.net_in[slot], states, slot, out, &mut sc.lstm)?,
+            match (&self.nets()[slot], &self.packed().nets[slot]) {
+                (Net::Tcn(net), NetPacked::Tcn(w)) => {
+                    net.step_batch(k, w, &sc.net_in[slot], states, slot, out, &mut sc.tcn)?
+                }
+                (Net::Lstm(net), NetPacked::Lstm(w)) => {
+                    net.step_batch(k, w, &sc.net_in[slot], states, slot, out, &mut sc.lstm)?
+                }
+                _ => return Err(ModelError::Incompatible("packed weights of another variant".into())),
             }
         }
         sc.y.resize(n * p, 0.0);

@@ -297,7 +297,7 @@ impl TcnNet {
     pub(crate) fn step_batch(
         &self,
         k: &Kernels,
-        flat: &[f32],
+        w: &TcnPacked,
         x: &[f32],
         states: &mut [&mut crate::stream::ForecastState],
         slot: usize,
@@ -306,7 +306,6 @@ impl TcnNet {
     ) -> Result<(), ShapeError> {
         let op = "tcn_step_batch";
         let n = states.len();
-
         ShapeError::check_len(op, "x", n * self.d_in, x.len())?;
         ShapeError::check_len(op, "out", n * self.p, out.len())?;
         if n == 0 {
@@ -323,35 +322,26 @@ impl TcnNet {
         let mut width = self.d_in;
         let kmax = self.blocks.first().map_or(1, |b| b.conv1.kernel);
         sc.col.resize(n * wmax * kmax, 0.0);
-        for (bi, b) in self.blocks.iter().enumerate() {
-            // conv1 over the block input.
+        for (bi, (b, (w1, w2, wd))) in self.blocks.iter().zip(&w.blocks).enumerate() {
             let row = b.conv1.in_ch * b.conv1.kernel;
             for i in 0..n {
-                tcn_of(states, i, slot)?.blocks[bi]
-                    .0
-                    .gather(&sc.cur[i * width..(i + 1) * width], &mut sc.col[i * row..(i + 1) * row]);
+                let st = &mut tcn_of(states, i, slot)?.blocks[bi].0;
+                st.gather_taps(&sc.cur[i * width..(i + 1) * width], &mut sc.col[i * row..(i + 1) * row]);
+                st.push(&sc.cur[i * width..(i + 1) * width]);
             }
-            batched_product(k, params(flat, b.off1, &b.conv1), &sc.col[..n * row], n, row, &mut sc.h1)?;
-            for i in 0..n {
-                tcn_of(states, i, slot)?.blocks[bi].0.push(&sc.cur[i * width..(i + 1) * width]);
-            }
+            w1.apply_batch(k, &sc.col[..n * row], n, &mut sc.h1)?;
             k.relu(&mut sc.h1);
-            // conv2 over h1.
             let row2 = b.conv2.in_ch * b.conv2.kernel;
             for i in 0..n {
-                tcn_of(states, i, slot)?.blocks[bi]
-                    .1
-                    .gather(&sc.h1[i * c..(i + 1) * c], &mut sc.col[i * row2..(i + 1) * row2]);
+                let st = &mut tcn_of(states, i, slot)?.blocks[bi].1;
+                st.gather_taps(&sc.h1[i * c..(i + 1) * c], &mut sc.col[i * row2..(i + 1) * row2]);
+                st.push(&sc.h1[i * c..(i + 1) * c]);
             }
-            batched_product(k, params(flat, b.off2, &b.conv2), &sc.col[..n * row2], n, row2, &mut sc.h2)?;
-            for i in 0..n {
-                tcn_of(states, i, slot)?.blocks[bi].1.push(&sc.h1[i * c..(i + 1) * c]);
-            }
+            w2.apply_batch(k, &sc.col[..n * row2], n, &mut sc.h2)?;
             k.relu(&mut sc.h2);
-            // Residual, sum, relu.
             let next = &mut sc.next[..n * c];
-            match &b.down {
-                Some(d) => batched_product(k, params(flat, b.off_down, d), &sc.cur[..n * width], n, width, next)?,
+            match wd {
+                Some(d) => d.apply_batch(k, &sc.cur[..n * width], n, next)?,
                 None => next.copy_from_slice(&sc.cur[..n * c]),
             }
             for (o, h) in next.iter_mut().zip(&sc.h2) {
@@ -361,7 +351,7 @@ impl TcnNet {
             std::mem::swap(&mut sc.cur, &mut sc.next);
             width = c;
         }
-        batched_product(k, params(flat, self.off_head, &self.head), &sc.cur[..n * width], n, width, out)
+        w.head.apply_batch(k, &sc.cur[..n * width], n, out)
     }
 
     /// One frame: `x_t[d_in]` in, `out_t[p]` out, with the packed weights;
@@ -420,24 +410,6 @@ impl TcnPacked {
         self.blocks.iter().map(|(a, b, d)| a.bytes() + b.bytes() + d.as_ref().map_or(0, PLinear::bytes)).sum::<usize>()
             + self.head.bytes()
     }
-}
-
-/// `y[n, out] = bias + col[n, in*K] . W[out, in*K]^T`: one layer of a batched step.
-pub(crate) fn batched_product(
-    k: &Kernels,
-    p: ConvParams<'_>,
-    col: &[f32],
-    n: usize,
-    row: usize,
-    y: &mut [f32],
-) -> Result<(), ShapeError> {
-    let out = p.bias.len();
-    let y = &mut y[..n * out];
-    for r in y.chunks_exact_mut(out.max(1)) {
-        r.copy_from_slice(p.bias);
-    }
-    let w = dram_kernels::MatRef::new(p.weight, out, row)?;
-    k.gemm(1.0, dram_kernels::MatRef::new(col, n, row)?, w.t(), 1.0, dram_kernels::MatMut::new(y, n, out)?)
 }
 
 /// Scratch of batched steps, reused across frames.

@@ -36,8 +36,12 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// The counter is global: the tests of this file take turns.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn steps_allocate_nothing() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let joints: Vec<String> = (0..12).map(|i| format!("j{i}")).collect();
     let k = kernels();
     for variant in [Variant::Tcn, Variant::Lstm] {
@@ -57,6 +61,43 @@ fn steps_allocate_nothing() {
             }
             COUNTING.store(false, Ordering::SeqCst);
             assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "{kind} {variant}: the per-frame path allocated");
+        }
+    }
+}
+
+#[test]
+fn batched_steps_allocate_nothing_after_warm_up() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    use dram_model::{BatchInputs, BatchStepper};
+    let joints: Vec<String> = (0..12).map(|i| format!("j{i}")).collect();
+    let k = kernels();
+    for variant in [Variant::Tcn, Variant::Lstm] {
+        for kind in [Kind::Dram, Kind::EarlyFusion] {
+            let cfg = ModelConfig::new(kind, variant, Preset::Paper, 25, joints.clone(), 90.0).unwrap();
+            let m = Model::init(cfg, 2).unwrap();
+            let n = 16;
+            let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
+            let mut stepper = BatchStepper::new();
+            // The opt-in parallel stepper hands chunks to rayon's pool (whose
+            // bookkeeping may allocate, and the caller waits for it); only the
+            // single-threaded path is held to "allocates nothing".
+            let mut parallel = BatchStepper::with_threads(2);
+            let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
+            let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
+            let mut out = vec![0.0f32; n * 48];
+            let mut delta = vec![0.0f32; n * 48];
+            let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
+            for _ in 0..3 {
+                m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, Some(&mut delta)).unwrap();
+                m.step_batch(k, &mut parallel, &mut refs, &inputs, &mut out, Some(&mut delta)).unwrap();
+            }
+            ALLOCS.store(0, Ordering::SeqCst);
+            COUNTING.store(true, Ordering::SeqCst);
+            for _ in 0..50 {
+                m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, Some(&mut delta)).unwrap();
+            }
+            COUNTING.store(false, Ordering::SeqCst);
+            assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "{kind} {variant}: the batched per-frame path allocated");
         }
     }
 }

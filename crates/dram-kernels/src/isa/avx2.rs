@@ -56,6 +56,16 @@ unsafe impl Isa for Avx2 {
         unsafe { _mm256_storeu_ps(p, v) }
     }
     #[inline(always)]
+    unsafe fn store_partial(self, p: *mut f32, v: __m256, n: usize) {
+        // Safety: AVX2 is present; maskstore writes only the first n lanes,
+        // which the caller guarantees are writable.
+        unsafe {
+            let idx = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+            let mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), idx);
+            _mm256_maskstore_ps(p, mask, v)
+        }
+    }
+    #[inline(always)]
     fn add(self, a: __m256, b: __m256) -> __m256 {
         // Safety: AVX is present.
         unsafe { _mm256_add_ps(a, b) }

@@ -52,6 +52,12 @@ unsafe impl Isa for Avx512 {
         unsafe { _mm512_storeu_ps(p, v) }
     }
     #[inline(always)]
+    unsafe fn store_partial(self, p: *mut f32, v: __m512, n: usize) {
+        // Safety: AVX-512F is present; the masked store writes only the first
+        // n lanes (n < 16), which the caller guarantees are writable.
+        unsafe { _mm512_mask_storeu_ps(p, ((1u32 << n) - 1) as u16, v) }
+    }
+    #[inline(always)]
     fn add(self, a: __m512, b: __m512) -> __m512 {
         // Safety: AVX-512F is present.
         unsafe { _mm512_add_ps(a, b) }

@@ -67,6 +67,18 @@ pub(crate) unsafe trait Isa: Copy {
     ///
     /// `p` must be valid for writing `LANES` f32 values (no alignment needed).
     unsafe fn store(self, p: *mut f32, v: Self::V);
+    /// Stores the first `n < LANES` lanes of `v` to `p`.
+    ///
+    /// # Safety
+    ///
+    /// `p` must be valid for writing `n` f32 values; nothing past them is written.
+    unsafe fn store_partial(self, p: *mut f32, v: Self::V, n: usize) {
+        let mut buf = [0.0f32; 16];
+        // Safety: buf holds 16 >= LANES values.
+        unsafe { self.store(buf.as_mut_ptr(), v) };
+        // Safety: the caller guarantees n writable values; n < LANES <= 16.
+        unsafe { core::ptr::copy_nonoverlapping(buf.as_ptr(), p, n.min(16)) };
+    }
     /// `a + b`.
     fn add(self, a: Self::V, b: Self::V) -> Self::V;
     /// `a - b`.

@@ -1,0 +1,200 @@
+//! A small allocation-free matrix product for the per-frame batched path:
+//! `C[n, m] = A[n, k] B[k, m] + beta C`, all row-major and contiguous, `B`
+//! typically a weight packed once as `W^T`.
+//!
+//! `matrixmultiply` allocates its packing buffers in every call, which the
+//! per-frame path must not do; here `B` is already in the layout the
+//! microkernel streams (rows of `B` are contiguous), so no packing is needed.
+//! Microkernel: 4 rows of `A` x 2 vectors of `B` columns, 8 accumulators;
+//! each `B` vector is loaded once per 4 rows. Tails use partial loads and
+//! stores, so nothing outside the slices is touched.
+
+use crate::error::ShapeError;
+use crate::isa::{Isa, SimdOp};
+use crate::real::Real;
+use crate::{Kernels, Tier};
+
+/// The shape of [`Kernels::gemm_packed`]: `A[n, k]`, `B[k, m]`, `C[n, m]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PackedDims {
+    /// Rows of `A` and `C`.
+    pub n: usize,
+    /// Columns of `A`, rows of `B`.
+    pub k: usize,
+    /// Columns of `B` and `C`.
+    pub m: usize,
+}
+
+impl PackedDims {
+    fn check(&self, c: usize, a: usize, b: usize) -> Result<(), ShapeError> {
+        let op = "gemm_packed";
+        ShapeError::check_len(op, "a", ShapeError::product(op, "a", &[self.n, self.k])?, a)?;
+        ShapeError::check_len(op, "b", ShapeError::product(op, "b", &[self.k, self.m])?, b)?;
+        ShapeError::check_len(op, "c", ShapeError::product(op, "c", &[self.n, self.m])?, c)
+    }
+}
+
+/// Reference: `C = A B + beta C` (`beta == 0` overwrites `C`).
+pub fn gemm_packed_ref<T: Real>(beta: T, c: &mut [T], a: &[T], b: &[T], d: PackedDims) {
+    for i in 0..d.n {
+        for j in 0..d.m {
+            let mut s = T::ZERO;
+            for p in 0..d.k {
+                s += a[i * d.k + p] * b[p * d.m + j];
+            }
+            let dst = &mut c[i * d.m + j];
+            *dst = if beta == T::ZERO { s } else { s + beta * *dst };
+        }
+    }
+}
+
+struct GemmPackedOp<'a> {
+    beta: f32,
+    c: &'a mut [f32],
+    a: &'a [f32],
+    b: &'a [f32],
+    d: PackedDims,
+}
+
+impl SimdOp for GemmPackedOp<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<I: Isa>(self, isa: I) {
+        let PackedDims { n, k, m } = self.d;
+        let l = I::LANES;
+        let (pa, pb, pc) = (self.a.as_ptr(), self.b.as_ptr(), self.c.as_mut_ptr());
+        let beta = isa.splat(self.beta);
+        let mut i = 0;
+        while i < n {
+            let nr = (n - i).min(4);
+            let mut j = 0;
+            while j < m {
+                let w0 = (m - j).min(l);
+                let w1 = (m - j).saturating_sub(l).min(l);
+                let mut acc = [[isa.zero(); 2]; 4];
+                for p in 0..k {
+                    // Safety: row p of B has m values from p*m; lanes j..j+w0
+                    // and j+l..j+l+w1 are inside it (w0, w1 count the valid ones).
+                    let (b0, b1) = unsafe {
+                        let row = pb.add(p * m + j);
+                        let b0 = if w0 == l { isa.load(row) } else { isa.load_partial(row, w0) };
+                        let b1 = if w1 == l {
+                            isa.load(row.add(l))
+                        } else if w1 > 0 {
+                            isa.load_partial(row.add(l), w1)
+                        } else {
+                            isa.zero()
+                        };
+                        (b0, b1)
+                    };
+                    for r in 0..nr {
+                        // Safety: i + r < n and p < k: inside A[n, k].
+                        let av = isa.splat(unsafe { *pa.add((i + r) * k + p) });
+                        acc[r][0] = isa.fma(av, b0, acc[r][0]);
+                        acc[r][1] = isa.fma(av, b1, acc[r][1]);
+                    }
+                }
+                for r in 0..nr {
+                    // Safety: row i + r of C has m values; the same lane
+                    // counts as the loads of B bound the stores.
+                    unsafe {
+                        let row = pc.add((i + r) * m + j);
+                        for (h, w) in [(0usize, w0), (1, w1)] {
+                            if w == 0 {
+                                continue;
+                            }
+                            let dst = row.add(h * l);
+                            let mut v = acc[r][h];
+                            if self.beta != 0.0 {
+                                let old = if w == l { isa.load(dst) } else { isa.load_partial(dst, w) };
+                                v = isa.fma(beta, old, v);
+                            }
+                            if w == l { isa.store(dst, v) } else { isa.store_partial(dst, v, w) }
+                        }
+                    }
+                }
+                j += 2 * l;
+            }
+            i += nr;
+        }
+    }
+}
+
+impl Kernels {
+    /// `C[n, m] = A[n, k] B[k, m] + beta C`, row-major contiguous, no
+    /// allocation (see the module doc); `beta == 0` overwrites `C`.
+    pub fn gemm_packed(
+        &self,
+        beta: f32,
+        c: &mut [f32],
+        a: &[f32],
+        b: &[f32],
+        dims: PackedDims,
+    ) -> Result<(), ShapeError> {
+        dims.check(c.len(), a.len(), b.len())?;
+        if self.tier() == Tier::Scalar {
+            gemm_packed_ref(beta, c, a, b, dims)
+        } else {
+            self.simd(GemmPackedOp { beta, c, a, b, d: dims })
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tier::supported_tiers;
+    use dram_testing::{Rng, check_close};
+    use proptest::prelude::*;
+
+    #[test]
+    fn integer_cases_are_exact_for_all_small_shapes() {
+        let mut rng = Rng::new(6);
+        for tier in supported_tiers() {
+            let kern = Kernels::for_tier(tier).unwrap();
+            for n in 0..7 {
+                for k in [0usize, 1, 3, 8] {
+                    for m in [0usize, 1, 5, 8, 15, 16, 17, 31, 32, 33, 48, 64] {
+                        let d = PackedDims { n, k, m };
+                        let a: Vec<f32> = rng.ints(n * k, -3, 3).iter().map(|&v| v as f32).collect();
+                        let b: Vec<f32> = rng.ints(k * m, -3, 3).iter().map(|&v| v as f32).collect();
+                        let c0: Vec<f32> = rng.ints(n * m, -3, 3).iter().map(|&v| v as f32).collect();
+                        for beta in [0.0f32, 1.0, -2.0] {
+                            let mut want = c0.clone();
+                            gemm_packed_ref(beta, &mut want, &a, &b, d);
+                            let mut got = if beta == 0.0 { vec![f32::NAN; n * m] } else { c0.clone() };
+                            kern.gemm_packed(beta, &mut got, &a, &b, d).unwrap();
+                            assert_eq!(got, want, "{tier} n={n} k={k} m={m} beta={beta}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lengths_are_checked() {
+        let e = crate::kernels()
+            .gemm_packed(0.0, &mut [0.0; 6], &[0.0; 6], &[0.0; 5], PackedDims { n: 2, k: 3, m: 2 })
+            .unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemm_packed", arg: "b", expected: 6, got: 5 });
+    }
+
+    proptest! {
+        #[test]
+        fn matches_f64_reference_on_every_tier(n in 0usize..12, k in 0usize..80, m in 0usize..80, seed in any::<u64>()) {
+            let mut rng = Rng::new(seed);
+            let d = PackedDims { n, k, m };
+            let (a, b) = (rng.vec_f32(n * k, -1.0, 1.0), rng.vec_f32(k * m, -1.0, 1.0));
+            let (a64, b64): (Vec<f64>, Vec<f64>) = (a.iter().map(|&v| v as f64).collect(), b.iter().map(|&v| v as f64).collect());
+            let mut want = vec![0.0f64; n * m];
+            gemm_packed_ref(0.0, &mut want, &a64, &b64, d);
+            for tier in supported_tiers() {
+                let mut got = vec![f32::NAN; n * m];
+                Kernels::for_tier(tier).unwrap().gemm_packed(0.0, &mut got, &a, &b, d).unwrap();
+                check_close(&format!("{tier}"), &got, &want, 2e-7 * (k as f64 + 1.0), 1e-6).map_err(TestCaseError::fail)?;
+            }
+        }
+    }
+}
