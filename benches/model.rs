@@ -7,7 +7,7 @@
 //!   frames (8192 per step).
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use dram_model::{Kind, Model, ModelConfig, Preset, SessionStreams, Variant, kernels};
+use dram_model::{BatchInputs, BatchStepper, Kind, Model, ModelConfig, Preset, SessionStreams, Variant, kernels};
 use dram_train::{TrainConfig, TrainSession, train};
 use std::hint::black_box;
 use std::time::Duration;
@@ -33,6 +33,28 @@ fn stream_step(c: &mut Criterion) {
                     let out = m.step(k, &mut st, black_box(&x), black_box(&xh), black_box(&yh)).unwrap();
                     black_box(out.pose[0]);
                 })
+            });
+        }
+    }
+    g.finish();
+}
+
+fn batch_step(c: &mut Criterion) {
+    let mut g = c.benchmark_group("batch_step");
+    let k = kernels();
+    let n = 256;
+    for variant in [Variant::Tcn, Variant::Lstm] {
+        let m = paper(Kind::Dram, variant);
+        let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
+        let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
+        let mut out = vec![0.0f32; n * 48];
+        for threads in [1usize, 2] {
+            let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
+            let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
+            let mut stepper = BatchStepper::with_threads(threads);
+            g.throughput(Throughput::Elements(n as u64));
+            g.bench_function(BenchmarkId::new(format!("dram_{}_256avatars", variant.name()), format!("{threads}threads")), |b| {
+                b.iter(|| m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, None).unwrap())
             });
         }
     }
@@ -72,6 +94,6 @@ fn train_step(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(3));
-    targets = stream_step, train_step
+    targets = stream_step, batch_step, train_step
 }
 criterion_main!(benches);
