@@ -1,0 +1,355 @@
+//! Import: a dataset of takes (BVH + WAV per person) becomes feature sessions.
+//!
+//! For each take: both BVH files are read and mapped onto the 12 model joints
+//! ([`crate::jointmap`]), converted to sign-continuous quaternions and
+//! resampled with slerp to the model frame rate; the WAV headers are read;
+//! then the strict checks run, each error naming the files:
+//!
+//! - a person's BVH and WAV must last the same time within
+//!   `length_tolerance` seconds;
+//! - the two people's BVH files must last the same time within the same
+//!   tolerance;
+//! - every model joint must be found (missing joints name the candidates
+//!   tried), values must be finite (the BVH reader rejects NaN with its line).
+//!
+//! The session length is `T = min` over the two resampled pose sequences and
+//! the two WAV durations times `fps` (rounded down), so all four streams
+//! cover the same time. The audio features come from the given
+//! [`AudioFeaturizer`] with `T` frames.
+//!
+//! Output (built in a staging directory and renamed into place, so a failed
+//! import leaves nothing behind and never half a session):
+//! `<out>/sessions/<take>/...` (see [`crate::session`]), `<out>/split.json`,
+//! `<out>/skeleton.json` (the first session's avatar skeleton) and
+//! `<out>/import.json` (the report). With `skip_bad_takes`, a take that fails
+//! is left out and listed in the report instead of failing the import.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::{Value, json};
+
+use crate::atomic::StagingDir;
+use crate::bvh::{self, Bvh};
+use crate::error::DataError;
+use crate::events;
+use crate::featurize::AudioFeaturizer;
+use crate::jointmap::{MapChoice, ResolvedMap, resolve};
+use crate::manifest::{Take, discover, read_manifest};
+use crate::npy::Array2;
+use crate::resample::resample_poses;
+use crate::session::{AudioFeatureInfo, FeatureSession, SessionMeta, write_files};
+use crate::skeleton::MODEL_JOINTS;
+use crate::split::{Split, SplitConfig, make_split, write_split};
+use crate::wav::read_info;
+
+/// Where the takes are.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ImportSource {
+    /// A directory in the GENEA layout (see [`crate::manifest`]).
+    Directory(PathBuf),
+    /// A manifest JSON file.
+    Manifest(PathBuf),
+}
+
+/// Import options.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImportOptions {
+    /// The dataset.
+    pub source: ImportSource,
+    /// The output directory (must not exist or be empty, unless `overwrite`).
+    pub output: PathBuf,
+    /// Model frame rate (90 in the paper).
+    pub fps: f64,
+    /// Joint map for both people's BVH files.
+    pub joint_map: MapChoice,
+    /// Centimetres per BVH length unit (1 for cm, 100 for m, 2.54 for inches).
+    pub cm_per_unit: f64,
+    /// Allowed length difference between streams, seconds.
+    pub length_tolerance: f64,
+    /// The train / validation / test split.
+    pub split: SplitConfig,
+    /// Replace an existing output directory.
+    pub overwrite: bool,
+    /// Leave out takes that fail (listed in the report) instead of failing.
+    pub skip_bad_takes: bool,
+}
+
+impl ImportOptions {
+    /// Defaults: 90 fps, automatic joint map, centimetres, 0.25 s tolerance,
+    /// split 80/10/10 with seed 0, strict.
+    pub fn new(source: ImportSource, output: impl Into<PathBuf>) -> Self {
+        ImportOptions {
+            source,
+            output: output.into(),
+            fps: 90.0,
+            joint_map: MapChoice::Auto,
+            cm_per_unit: 1.0,
+            length_tolerance: 0.25,
+            split: SplitConfig::default(),
+            overwrite: false,
+            skip_bad_takes: false,
+        }
+    }
+
+    fn check(&self) -> Result<(), DataError> {
+        if !(self.fps.is_finite() && self.fps > 0.0) {
+            return Err(DataError::config(format!("fps {} must be a positive number", self.fps)));
+        }
+        if !(self.length_tolerance.is_finite() && self.length_tolerance >= 0.0) {
+            return Err(DataError::config(format!(
+                "length tolerance {} must be a non-negative number",
+                self.length_tolerance
+            )));
+        }
+        if !(self.cm_per_unit.is_finite() && self.cm_per_unit > 0.0) {
+            return Err(DataError::config(format!("cm_per_unit {} must be a positive number", self.cm_per_unit)));
+        }
+        Ok(())
+    }
+}
+
+/// What was imported for one take.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionSummary {
+    /// The take's name.
+    pub name: String,
+    /// Frames `T`.
+    pub frames: usize,
+    /// `T / fps` seconds.
+    pub seconds: f64,
+    /// Joint map used for the avatar's BVH.
+    pub avatar_map: String,
+    /// Joint map used for the interlocutor's BVH.
+    pub human_map: String,
+    /// Number of ground-truth events (0 without an events file).
+    pub events: usize,
+}
+
+/// The result of an import.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImportReport {
+    /// The output directory.
+    pub output: PathBuf,
+    /// Imported sessions, in name order.
+    pub sessions: Vec<SessionSummary>,
+    /// Takes left out with `skip_bad_takes`, with their errors.
+    pub skipped: Vec<(String, String)>,
+    /// The split written to `split.json`.
+    pub split: Split,
+    /// The audio features of every session.
+    pub audio_features: AudioFeatureInfo,
+}
+
+/// One person's motion on the model clock.
+struct Person {
+    bvh_path: PathBuf,
+    wav_path: PathBuf,
+    map: ResolvedMap,
+    poses: Vec<f32>,
+    bvh_fps: f64,
+    bvh_seconds: f64,
+    wav_seconds: f64,
+}
+
+fn load_person(bvh_path: &Path, wav_path: &Path, opts: &ImportOptions) -> Result<Person, DataError> {
+    let b: Bvh = bvh::read(bvh_path)?;
+    let map = resolve(&b, &opts.joint_map, opts.cm_per_unit).map_err(|e| e.at(bvh_path))?;
+    let raw = map.model_poses(&b).map_err(|e| e.at(bvh_path))?;
+    let poses = resample_poses(&raw, 12, b.fps(), opts.fps).map_err(|e| e.at(bvh_path))?;
+    let info = read_info(wav_path)?;
+    let p = Person {
+        bvh_path: bvh_path.to_path_buf(),
+        wav_path: wav_path.to_path_buf(),
+        map,
+        poses,
+        bvh_fps: b.fps(),
+        bvh_seconds: b.duration(),
+        wav_seconds: info.duration(),
+    };
+    if (p.bvh_seconds - p.wav_seconds).abs() > opts.length_tolerance {
+        return Err(DataError::invalid_at(
+            bvh_path,
+            format!(
+                "lasts {:.3} s but its WAV {} lasts {:.3} s (tolerance {} s)",
+                p.bvh_seconds,
+                wav_path.display(),
+                p.wav_seconds,
+                opts.length_tolerance
+            ),
+        ));
+    }
+    Ok(p)
+}
+
+fn features(f: &dyn AudioFeaturizer, wav: &Path, fps: f64, frames: usize) -> Result<Array2, DataError> {
+    let dim = f.dim();
+    let v = f.features(wav, fps, frames)?;
+    if v.len() != frames * dim {
+        return Err(DataError::invalid_at(
+            wav,
+            format!("featurizer '{}' returned {} values, expected {frames} frames x {dim}", f.name(), v.len()),
+        ));
+    }
+    if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+        return Err(DataError::invalid_at(
+            wav,
+            format!("featurizer '{}': frame {}, feature {} is not finite", f.name(), k / dim, k % dim),
+        ));
+    }
+    Array2::new(frames, dim, v)
+}
+
+fn path_str(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// Imports one take into a feature session in memory.
+pub fn import_take(
+    take: &Take,
+    opts: &ImportOptions,
+    featurizer: &dyn AudioFeaturizer,
+) -> Result<FeatureSession, DataError> {
+    opts.check()?;
+    let a = load_person(&take.avatar_bvh, &take.avatar_wav, opts)?;
+    let h = load_person(&take.human_bvh, &take.human_wav, opts)?;
+    if (a.bvh_seconds - h.bvh_seconds).abs() > opts.length_tolerance {
+        return Err(DataError::invalid_at(
+            &take.avatar_bvh,
+            format!(
+                "lasts {:.3} s but the interlocutor's {} lasts {:.3} s: the two people must be recorded together (tolerance {} s)",
+                a.bvh_seconds,
+                take.human_bvh.display(),
+                h.bvh_seconds,
+                opts.length_tolerance
+            ),
+        ));
+    }
+    let wav_frames = |s: f64| (s * opts.fps + 1e-6).floor() as usize;
+    let t = (a.poses.len() / 48).min(h.poses.len() / 48).min(wav_frames(a.wav_seconds)).min(wav_frames(h.wav_seconds));
+    if t < 2 {
+        return Err(DataError::invalid_at(
+            &take.avatar_bvh,
+            format!("take '{}' is {t} frames long at {} fps; a session needs at least 2", take.name, opts.fps),
+        ));
+    }
+    let avatar_audio = features(featurizer, &take.avatar_wav, opts.fps, t)?;
+    let human_audio = features(featurizer, &take.human_wav, opts.fps, t)?;
+    let events = match &take.events {
+        Some(p) => Some(events::read(p)?),
+        None => None,
+    };
+    let mut meta = SessionMeta::new(opts.fps, MODEL_JOINTS.iter().map(|s| s.to_string()).collect());
+    meta.take = Some(take.name.clone());
+    meta.skeleton = Some(a.map.skeleton.clone());
+    meta.human_skeleton = Some(h.map.skeleton.clone());
+    meta.audio_features = Some(AudioFeatureInfo {
+        name: featurizer.name().to_string(),
+        dim: featurizer.dim(),
+        names: featurizer.feature_names(),
+    });
+    let person_json = |p: &Person| -> Value {
+        json!({
+            "bvh": path_str(&p.bvh_path),
+            "wav": path_str(&p.wav_path),
+            "joint_map": p.map.map_name,
+            "source_joints": p.map.source_names,
+            "bvh_fps": p.bvh_fps,
+            "bvh_seconds": p.bvh_seconds,
+            "wav_seconds": p.wav_seconds,
+        })
+    };
+    meta.extra.insert(
+        "source".into(),
+        json!({
+            "avatar": person_json(&a),
+            "human": person_json(&h),
+            "events": take.events.as_deref().map(path_str),
+            "cm_per_unit": opts.cm_per_unit,
+        }),
+    );
+    let s = FeatureSession {
+        avatar_pose: Array2::new(t, 48, a.poses[..t * 48].to_vec())?,
+        human_pose: Array2::new(t, 48, h.poses[..t * 48].to_vec())?,
+        avatar_audio,
+        human_audio,
+        meta,
+        events,
+    };
+    s.validate(None).map_err(|e| e.at(&take.avatar_bvh))?;
+    Ok(s)
+}
+
+/// Imports a whole dataset (see the module documentation).
+pub fn import_dataset(opts: &ImportOptions, featurizer: &dyn AudioFeaturizer) -> Result<ImportReport, DataError> {
+    opts.check()?;
+    if featurizer.dim() == 0 {
+        return Err(DataError::config(format!("featurizer '{}' has dimension 0", featurizer.name())));
+    }
+    let takes = match &opts.source {
+        ImportSource::Directory(d) => discover(d)?,
+        ImportSource::Manifest(m) => read_manifest(m)?,
+    };
+    let staging = StagingDir::new(&opts.output, opts.overwrite)?;
+    let sessions_dir = staging.path().join("sessions");
+    std::fs::create_dir(&sessions_dir).map_err(|e| DataError::io(&sessions_dir, e))?;
+    let mut summaries = Vec::new();
+    let mut skipped = Vec::new();
+    let mut first_skeleton = None;
+    for take in &takes {
+        match import_take(take, opts, featurizer) {
+            Ok(s) => {
+                let dir = sessions_dir.join(&take.name);
+                std::fs::create_dir(&dir).map_err(|e| DataError::io(&dir, e))?;
+                write_files(&dir, &s)?;
+                if first_skeleton.is_none() {
+                    first_skeleton = s.meta.skeleton.clone();
+                }
+                let src = s.meta.extra.get("source");
+                let map_of = |who: &str| src.and_then(|v| v[who]["joint_map"].as_str()).unwrap_or("").to_string();
+                summaries.push(SessionSummary {
+                    name: take.name.clone(),
+                    frames: s.frames(),
+                    seconds: s.frames() as f64 / opts.fps,
+                    avatar_map: map_of("avatar"),
+                    human_map: map_of("human"),
+                    events: s.events.as_ref().map(|e| e.events.len()).unwrap_or(0),
+                });
+            }
+            Err(e) if opts.skip_bad_takes => skipped.push((take.name.clone(), e.to_string())),
+            Err(e) => return Err(e),
+        }
+    }
+    if summaries.is_empty() {
+        return Err(DataError::invalid(format!(
+            "no take could be imported ({})",
+            skipped.iter().map(|(n, e)| format!("{n}: {e}")).collect::<Vec<_>>().join("; ")
+        )));
+    }
+    let names: Vec<String> = summaries.iter().map(|s| s.name.clone()).collect();
+    let split = make_split(&names, &opts.split)?;
+    write_split(&staging.path().join("split.json"), &split)?;
+    if let Some(sk) = &first_skeleton {
+        let text = serde_json::to_vec_pretty(sk).map_err(|e| DataError::invalid(e.to_string()))?;
+        std::fs::write(staging.path().join("skeleton.json"), text)
+            .map_err(|e| DataError::io(&staging.path().join("skeleton.json"), e))?;
+    }
+    let audio_features = AudioFeatureInfo {
+        name: featurizer.name().to_string(),
+        dim: featurizer.dim(),
+        names: featurizer.feature_names(),
+    };
+    let report_json = json!({
+        "fps": opts.fps,
+        "audio_features": audio_features,
+        "sessions": summaries.iter().map(|s| json!({
+            "name": s.name, "frames": s.frames, "seconds": s.seconds,
+            "avatar_map": s.avatar_map, "human_map": s.human_map, "events": s.events,
+        })).collect::<Vec<_>>(),
+        "skipped": skipped.iter().map(|(n, e)| json!({"name": n, "error": e})).collect::<Vec<_>>(),
+    });
+    let text = serde_json::to_vec_pretty(&report_json).map_err(|e| DataError::invalid(e.to_string()))?;
+    std::fs::write(staging.path().join("import.json"), text)
+        .map_err(|e| DataError::io(&staging.path().join("import.json"), e))?;
+    staging.commit(opts.overwrite)?;
+    Ok(ImportReport { output: opts.output.clone(), sessions: summaries, skipped, split, audio_features })
+}

@@ -1,0 +1,290 @@
+//! APE and PCK on forward-kinematics positions, as the paper defines them.
+//!
+//! Both compare predicted and true poses `[T, 4J]` (quaternions normalised
+//! before FK) through the reported points of [`crate::fk`], in centimetres.
+//!
+//! **APE** (eq. 10): for joint `j`, `APE_j = (1/T) sum_t |p^_tj - p_tj|`, the
+//! mean Euclidean distance. A group's APE is the mean over its joints (all
+//! groups of the reference skeleton have equal frame counts, so this is also
+//! the mean over its joints and frames); the overall APE is the mean over all
+//! joints.
+//!
+//! **PCK(sigma)** (eq. 11): the fraction of (frame, joint) pairs whose
+//! predicted point lies within `sigma * max(h, w)` of the true one, where `h`
+//! and `w` are the height and width of the axis-aligned bounding box of the
+//! *true* pose's reported points in that frame. Our reading for 3-D: `h` is
+//! the extent along Y (up) and `w` the larger of the extents along X and Z,
+//! so the threshold does not depend on which way the person faces. Per group
+//! the fraction is taken over the group's joints.
+//!
+//! The functions work for forecasts of any kind (teacher-forced or
+//! autoregressive): pass the predicted frames and the true frames they
+//! predict, aligned.
+
+use crate::error::DataError;
+use crate::fk::Fk;
+use crate::quat::{norm3, sub3};
+use crate::skeleton::{Group, Skeleton};
+
+/// The sigmas of a default PCK curve: 0.01 to 0.5.
+pub const DEFAULT_SIGMAS: [f64; 10] = [0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5];
+
+/// APE results (cm).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ApeReport {
+    /// Frames compared.
+    pub frames: usize,
+    /// APE of each joint, in skeleton order.
+    pub per_joint: Vec<f64>,
+    /// APE of each Table-1 group present.
+    pub per_group: Vec<(Group, f64)>,
+    /// Mean over all joints.
+    pub mean: f64,
+}
+
+/// A PCK curve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PckReport {
+    /// Frames compared.
+    pub frames: usize,
+    /// The thresholds sigma.
+    pub sigmas: Vec<f64>,
+    /// PCK over all joints, one value per sigma.
+    pub overall: Vec<f64>,
+    /// PCK per group, one value per sigma.
+    pub per_group: Vec<(Group, Vec<f64>)>,
+}
+
+/// `max(h, w)` of a set of points (see the module documentation).
+pub fn bbox_scale(points: &[[f64; 3]]) -> f64 {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    if points.is_empty() {
+        return 0.0;
+    }
+    let h = hi[1] - lo[1];
+    let w = (hi[0] - lo[0]).max(hi[2] - lo[2]);
+    h.max(w)
+}
+
+/// Accumulates APE and PCK over any number of sequences (frame-weighted).
+#[derive(Debug, Clone)]
+pub struct MetricAccumulator {
+    skel: Skeleton,
+    sigmas: Vec<f64>,
+    frames: usize,
+    dist_sum: Vec<f64>,
+    /// `[sigma][joint]` counts of hits.
+    hits: Vec<Vec<u64>>,
+}
+
+impl MetricAccumulator {
+    /// An accumulator for `skel` and the PCK thresholds `sigmas`.
+    pub fn new(skel: &Skeleton, sigmas: &[f64]) -> Result<Self, DataError> {
+        skel.validate()?;
+        if let Some(s) = sigmas.iter().find(|s| !(s.is_finite() && **s >= 0.0)) {
+            return Err(DataError::config(format!("PCK sigma {s} must be a non-negative number")));
+        }
+        let j = skel.num_joints();
+        Ok(MetricAccumulator {
+            skel: skel.clone(),
+            sigmas: sigmas.to_vec(),
+            frames: 0,
+            dist_sum: vec![0.0; j],
+            hits: vec![vec![0; j]; sigmas.len()],
+        })
+    }
+
+    /// Adds aligned predicted and true poses `[T, 4J]`.
+    pub fn add(&mut self, pred: &[f32], truth: &[f32]) -> Result<(), DataError> {
+        let p = self.skel.pose_dim();
+        if pred.len() != truth.len() || !pred.len().is_multiple_of(p) {
+            return Err(DataError::invalid(format!(
+                "predicted ({} values) and true ({} values) poses must be the same whole number of {p}-value frames",
+                pred.len(),
+                truth.len()
+            )));
+        }
+        let j = self.skel.num_joints();
+        let frames = pred.len() / p;
+        let mut fk_p = Fk::new(&self.skel)?;
+        let mut fk_t = Fk::new(&self.skel)?;
+        let mut pp = vec![[0.0; 3]; j];
+        let mut pt = vec![[0.0; 3]; j];
+        for t in 0..frames {
+            fk_p.frame(&pred[t * p..(t + 1) * p], t, &mut pp)
+                .map_err(|e| DataError::invalid(format!("predicted poses: {e}")))?;
+            fk_t.frame(&truth[t * p..(t + 1) * p], t, &mut pt)
+                .map_err(|e| DataError::invalid(format!("true poses: {e}")))?;
+            let scale = bbox_scale(&pt);
+            for k in 0..j {
+                let d = norm3(sub3(pp[k], pt[k]));
+                self.dist_sum[k] += d;
+                for (s, sigma) in self.sigmas.iter().enumerate() {
+                    if d <= sigma * scale {
+                        self.hits[s][k] += 1;
+                    }
+                }
+            }
+        }
+        self.frames += frames;
+        Ok(())
+    }
+
+    /// Frames added so far.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// The APE over everything added (zeros before any frame).
+    pub fn ape(&self) -> ApeReport {
+        let n = self.frames.max(1) as f64;
+        let per_joint: Vec<f64> = self.dist_sum.iter().map(|s| s / n).collect();
+        let per_group = self
+            .skel
+            .groups()
+            .into_iter()
+            .map(|(g, m)| (g, m.iter().map(|&k| per_joint[k]).sum::<f64>() / m.len() as f64))
+            .collect();
+        let mean = per_joint.iter().sum::<f64>() / per_joint.len().max(1) as f64;
+        ApeReport { frames: self.frames, per_joint, per_group, mean }
+    }
+
+    /// The PCK curve over everything added (zeros before any frame).
+    pub fn pck(&self) -> PckReport {
+        let n = self.frames.max(1) as f64;
+        let j = self.skel.num_joints();
+        let overall = self.hits.iter().map(|h| h.iter().sum::<u64>() as f64 / (n * j as f64)).collect();
+        let per_group = self
+            .skel
+            .groups()
+            .into_iter()
+            .map(|(g, m)| {
+                let v = self
+                    .hits
+                    .iter()
+                    .map(|h| m.iter().map(|&k| h[k]).sum::<u64>() as f64 / (n * m.len() as f64))
+                    .collect();
+                (g, v)
+            })
+            .collect();
+        PckReport { frames: self.frames, sigmas: self.sigmas.clone(), overall, per_group }
+    }
+}
+
+/// APE of aligned predicted and true poses `[T, 4J]`.
+pub fn ape(skel: &Skeleton, pred: &[f32], truth: &[f32]) -> Result<ApeReport, DataError> {
+    let mut acc = MetricAccumulator::new(skel, &[])?;
+    acc.add(pred, truth)?;
+    Ok(acc.ape())
+}
+
+/// PCK curve of aligned predicted and true poses `[T, 4J]`.
+pub fn pck(skel: &Skeleton, pred: &[f32], truth: &[f32], sigmas: &[f64]) -> Result<PckReport, DataError> {
+    let mut acc = MetricAccumulator::new(skel, sigmas)?;
+    acc.add(pred, truth)?;
+    Ok(acc.pck())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fk::positions;
+    use crate::quat::{Axis, Quat};
+
+    fn identity(frames: usize) -> Vec<f32> {
+        (0..frames * 12).flat_map(|_| [1.0f32, 0.0, 0.0, 0.0]).collect()
+    }
+
+    #[test]
+    fn identical_poses_have_zero_ape_and_full_pck() {
+        let s = Skeleton::reference();
+        let p = identity(3);
+        let a = ape(&s, &p, &p).unwrap();
+        assert_eq!(a.mean, 0.0);
+        assert_eq!(a.frames, 3);
+        let c = pck(&s, &p, &p, &[0.0, 0.1]).unwrap();
+        assert_eq!(c.overall, vec![1.0, 1.0]);
+    }
+
+    #[test]
+    fn head_rotation_gives_the_chord_length() {
+        // Rotating the head by theta about X moves only the head's tip, by the
+        // chord 2 r sin(theta / 2), r = |tip| = |(0, 18, 5)|.
+        let s = Skeleton::reference();
+        let truth = identity(2);
+        let mut pred = truth.clone();
+        let theta = 0.4f64;
+        let q = Quat::about(Axis::X, theta).to_f32();
+        pred[12..16].copy_from_slice(&q);
+        pred[48 + 12..48 + 16].copy_from_slice(&q);
+        let a = ape(&s, &pred, &truth).unwrap();
+        let r = (18.0f64 * 18.0 + 25.0).sqrt();
+        let chord = 2.0 * r * (theta / 2.0).sin();
+        assert!((a.per_joint[3] - chord).abs() < 1e-5, "{} vs {chord}", a.per_joint[3]);
+        for j in [0, 1, 2, 4, 7, 11] {
+            assert!(a.per_joint[j] < 1e-9);
+        }
+        assert!((a.mean - chord / 12.0).abs() < 1e-6);
+        let head = a.per_group.iter().find(|(g, _)| *g == Group::Head).unwrap().1;
+        assert!((head - chord).abs() < 1e-5);
+        let torso = a.per_group.iter().find(|(g, _)| *g == Group::Torso).unwrap().1;
+        assert!(torso < 1e-9);
+    }
+
+    #[test]
+    fn pck_threshold_uses_the_true_bounding_box() {
+        let s = Skeleton::reference();
+        let truth = identity(1);
+        let pts = positions(&s, &truth).unwrap();
+        let scale = bbox_scale(&pts);
+        // T-pose: width = hand to hand = 2 * 81 = 162 cm (larger than the height).
+        assert!((scale - 162.0).abs() < 1e-9, "{scale}");
+        let mut pred = truth.clone();
+        let theta = 0.4f64;
+        pred[12..16].copy_from_slice(&Quat::about(Axis::X, theta).to_f32());
+        let r = (18.0f64 * 18.0 + 25.0).sqrt();
+        let d = 2.0 * r * (theta / 2.0).sin();
+        let just_below = d / scale * 0.999;
+        let just_above = d / scale * 1.001;
+        let c = pck(&s, &pred, &truth, &[just_below, just_above]).unwrap();
+        assert!((c.overall[0] - 11.0 / 12.0).abs() < 1e-12);
+        assert!((c.overall[1] - 1.0).abs() < 1e-12);
+        let head = &c.per_group.iter().find(|(g, _)| *g == Group::Head).unwrap().1;
+        assert_eq!(head, &vec![0.0, 1.0]);
+    }
+
+    #[test]
+    fn bbox_reading() {
+        let pts = [[0.0, 0.0, 0.0], [10.0, 40.0, 0.0], [0.0, 5.0, 60.0]];
+        assert_eq!(bbox_scale(&pts), 60.0);
+        assert_eq!(bbox_scale(&pts[..2]), 40.0);
+        assert_eq!(bbox_scale(&[]), 0.0);
+    }
+
+    #[test]
+    fn accumulator_weights_frames_and_checks_inputs() {
+        let s = Skeleton::reference();
+        let mut acc = MetricAccumulator::new(&s, &DEFAULT_SIGMAS).unwrap();
+        let t = identity(3);
+        let mut p = t.clone();
+        p[12..16].copy_from_slice(&Quat::about(Axis::X, 0.4).to_f32());
+        acc.add(&p[..48], &t[..48]).unwrap();
+        acc.add(&t[48..], &t[48..]).unwrap();
+        assert_eq!(acc.frames(), 3);
+        let one = ape(&s, &p[..48], &t[..48]).unwrap().per_joint[3];
+        assert!((acc.ape().per_joint[3] - one / 3.0).abs() < 1e-9);
+        assert!(acc.add(&t[..47], &t[..47]).is_err());
+        assert!(acc.add(&t[..48], &t[..96]).is_err());
+        let mut nan = t.clone();
+        nan[0] = f32::NAN;
+        assert!(acc.add(&nan, &t).unwrap_err().to_string().contains("predicted"));
+        assert!(MetricAccumulator::new(&s, &[-0.1]).is_err());
+    }
+}

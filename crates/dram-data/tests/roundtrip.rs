@@ -1,0 +1,277 @@
+//! End-to-end: generate synthetic conversations, import them into feature
+//! sessions, check the planted behaviour is in the imported data, write
+//! forecasts back to BVH and re-import them, and check the strict errors.
+
+use std::path::{Path, PathBuf};
+
+use dram_data::bvh;
+use dram_data::events::{EventType, Role};
+use dram_data::featurize::{AudioFeaturizer, LogEnergy, OpenSmileCsv};
+use dram_data::fk::positions;
+use dram_data::import::{ImportOptions, ImportSource, import_dataset};
+use dram_data::manifest::{Take, manifest_json};
+use dram_data::quat::{norm3, sub3};
+use dram_data::retarget::{ModelBvhOptions, model_bvh};
+use dram_data::session::read_session;
+use dram_data::split::read_split;
+use dram_data::synth::{SynthConfig, generate};
+
+fn synth(dir: &Path, sessions: usize, minutes: f64, seed: u64) -> PathBuf {
+    let out = dir.join(format!("synth-{seed}-{sessions}"));
+    let cfg = SynthConfig { seed, sessions, minutes, ..SynthConfig::default() };
+    let r = generate(&cfg, &out).unwrap();
+    assert_eq!(r.takes.len(), sessions);
+    out
+}
+
+fn import(
+    src: ImportSource,
+    out: &Path,
+    f: &dyn AudioFeaturizer,
+) -> Result<dram_data::import::ImportReport, dram_data::DataError> {
+    let opts = ImportOptions::new(src, out);
+    import_dataset(&opts, f)
+}
+
+/// Head pitch (degrees, forward positive) of frame `t` from FK points.
+fn head_pitch(pts: &[[f64; 3]], t: usize) -> f64 {
+    let (h, n) = (pts[t * 12 + 3], pts[t * 12 + 2]);
+    (h[2] - n[2]).atan2(h[1] - n[1]).to_degrees()
+}
+
+#[test]
+fn generated_data_imports_and_keeps_its_ground_truth() {
+    let d = tempfile::tempdir().unwrap();
+    let data = synth(d.path(), 3, 1.0, 11);
+    let out = d.path().join("sessions-out");
+    let report = import(ImportSource::Directory(data.clone()), &out, &LogEnergy).unwrap();
+    assert_eq!(report.sessions.len(), 3);
+    assert!(report.skipped.is_empty());
+    let split = read_split(&out.join("split.json")).unwrap();
+    assert_eq!(split.train.len() + split.validation.len() + split.test.len(), 3);
+    assert!(out.join("skeleton.json").exists() && out.join("import.json").exists());
+
+    let s = read_session(&out.join("sessions/synth_000")).unwrap();
+    assert_eq!(s.frames(), 5400);
+    assert_eq!(s.avatar_audio.cols, 2);
+    assert_eq!(s.meta.fps, 90.0);
+    assert_eq!(report.sessions[0].avatar_map, "dram");
+    let skel = s.meta.skeleton.clone().unwrap();
+
+    // Model FK equals the full BVH skeleton's own kinematics (an independent
+    // code path): every reported point is a BVH joint origin or end site.
+    let b = bvh::read(&data.join("synth_000_main-agent.bvh")).unwrap();
+    let pts = positions(&skel, &s.avatar_pose.data).unwrap();
+    for t in [0usize, 1234, 5399] {
+        let (g, o) = b.global_pose(t).unwrap();
+        let origin = o[1]; // the spine joint
+        // spine's point is chest's origin (BVH joint 2); r_elbow's the wrist (joint 8).
+        for (model, bvh_joint) in [(0usize, 2usize), (1, 3), (2, 4), (4, 6), (5, 7), (6, 8), (10, 12)] {
+            let e = norm3(sub3(sub3(o[bvh_joint], origin), pts[t * 12 + model]));
+            assert!(e < 0.01, "frame {t}, joint {model}: {e} cm");
+        }
+        let head_end = b.joints[4].end_site.unwrap();
+        let tip = sub3(dram_data::quat::add3(o[4], g[4].rotate(head_end)), origin);
+        assert!(norm3(sub3(tip, pts[t * 12 + 3])) < 0.01);
+    }
+
+    // The avatar's nods are visible: head pitch rises by >= 8 degrees within
+    // each nod, after the interlocutor's phrase-final accent.
+    let ev = s.events.clone().unwrap();
+    let nods: Vec<_> = ev.of(Role::MainAgent, EventType::Nod).collect();
+    assert!(nods.len() > 5, "{} nods", nods.len());
+    for n in &nods {
+        let lag = n.time - n.cause_time.unwrap();
+        assert!((0.2..=0.6).contains(&lag));
+        let t0 = (n.time * 90.0) as usize;
+        let t1 = ((n.end.unwrap() * 90.0) as usize).min(s.frames() - 1);
+        let base = head_pitch(&pts, t0);
+        let peak = (t0..=t1).map(|t| head_pitch(&pts, t)).fold(f64::NEG_INFINITY, f64::max);
+        assert!(peak - base > 8.0, "nod at {} pitched the head by {}", n.time, peak - base);
+    }
+    // Mirrored posture shifts move the avatar's torso visibly.
+    let mirrors: Vec<_> = ev.of(Role::MainAgent, EventType::PostureShift).filter(|e| e.cause_time.is_some()).collect();
+    for m in &mirrors {
+        let t0 = (m.time * 90.0) as usize;
+        let t1 = ((m.end.unwrap() * 90.0) as usize).min(s.frames() - 1);
+        let chest_move = norm3(sub3(pts[t1 * 12 + 1], pts[t0 * 12 + 1]));
+        assert!(chest_move > 1.5, "mirror at {} moved the neck base by {chest_move} cm", m.time);
+    }
+
+    // The avatar's audio features follow its speech: louder in its phrases
+    // than in the silences where neither person speaks.
+    let phrases: Vec<_> = ev.of(Role::MainAgent, EventType::Phrase).collect();
+    let others: Vec<_> =
+        ev.events.iter().filter(|e| matches!(e.kind, EventType::Phrase | EventType::Backchannel)).collect();
+    let (mut inside, mut silent) = (Vec::new(), Vec::new());
+    for t in 0..s.frames() {
+        let x = t as f64 / 90.0;
+        let db = s.avatar_audio.data[2 * t] as f64;
+        if phrases.iter().any(|p| p.time + 0.2 < x && x < p.end.unwrap() - 0.2) {
+            inside.push(db);
+        } else if !others.iter().any(|p| p.time - 0.3 < x && x < p.end.unwrap() + 0.3) {
+            silent.push(db);
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!(mean(&inside) > mean(&silent) + 20.0, "{} dB vs {} dB", mean(&inside), mean(&silent));
+
+    // Forecasts go back to BVH on the person's skeleton and re-import the same.
+    let fc = model_bvh(&skel, &s.avatar_pose.data, 90.0, &ModelBvhOptions::default()).unwrap();
+    let hc = model_bvh(s.meta.human_skeleton.as_ref().unwrap(), &s.human_pose.data, 90.0, &ModelBvhOptions::default())
+        .unwrap();
+    let again = d.path().join("again");
+    std::fs::create_dir(&again).unwrap();
+    bvh::write(&again.join("a.bvh"), &fc, 6).unwrap();
+    bvh::write(&again.join("h.bvh"), &hc, 6).unwrap();
+    let take = Take {
+        name: "again".into(),
+        avatar_bvh: again.join("a.bvh"),
+        avatar_wav: data.join("synth_000_main-agent.wav"),
+        human_bvh: again.join("h.bvh"),
+        human_wav: data.join("synth_000_interloctr.wav"),
+        events: None,
+    };
+    std::fs::write(again.join("manifest.json"), manifest_json(&[take], &again).unwrap()).unwrap();
+    let out2 = d.path().join("out2");
+    import(ImportSource::Manifest(again.join("manifest.json")), &out2, &LogEnergy).unwrap();
+    let s2 = read_session(&out2.join("sessions/again")).unwrap();
+    assert_eq!(s2.frames(), s.frames());
+    let pts2 = positions(&skel, &s2.avatar_pose.data).unwrap();
+    let worst = pts.iter().zip(&pts2).map(|(a, b)| norm3(sub3(*a, *b))).fold(0.0, f64::max);
+    assert!(worst < 1e-3, "{worst} cm");
+    assert_eq!(s2.avatar_audio, s.avatar_audio);
+
+    // The generator's manifest imports too.
+    let out3 = d.path().join("out3");
+    let r3 = import(ImportSource::Manifest(data.join("manifest.json")), &out3, &LogEnergy).unwrap();
+    assert_eq!(r3.sessions.len(), 3);
+}
+
+#[test]
+fn generation_is_bit_identical_for_a_seed() {
+    let d = tempfile::tempdir().unwrap();
+    let a = synth(&d.path().join("a"), 1, 0.2, 5);
+    let b = synth(&d.path().join("b"), 1, 0.2, 5);
+    let c = synth(&d.path().join("c"), 1, 0.2, 6);
+    for f in ["synth_000_main-agent.bvh", "synth_000_interloctr.wav", "synth_000_events.json", "persons.json"] {
+        assert_eq!(std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap(), "{f}");
+    }
+    assert_ne!(
+        std::fs::read(a.join("synth_000_main-agent.wav")).unwrap(),
+        std::fs::read(c.join("synth_000_main-agent.wav")).unwrap()
+    );
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+}
+
+#[test]
+fn strict_errors_name_the_files_and_leave_nothing_behind() {
+    let d = tempfile::tempdir().unwrap();
+    let data = synth(d.path(), 2, 0.2, 3);
+    let case = |name: &str, edit: &dyn Fn(&Path)| -> String {
+        let dir = d.path().join(name);
+        copy_dir(&data, &dir);
+        edit(&dir);
+        let out = d.path().join(format!("{name}-out"));
+        let e = import(ImportSource::Directory(dir), &out, &LogEnergy).unwrap_err().to_string();
+        assert!(!out.exists(), "{name}: output left behind");
+        e
+    };
+    // A WAV shorter than its BVH.
+    let e = case("short-wav", &|dir| {
+        let p = dir.join("synth_001_interloctr.wav");
+        let w = dram_data::wav::read_mono(&p).unwrap();
+        dram_data::wav::write_mono_i16(&p, w.sample_rate, &w.samples[..w.samples.len() / 2]).unwrap();
+    });
+    assert!(e.contains("synth_001_interloctr.bvh") && e.contains("synth_001_interloctr.wav"), "{e}");
+    // The two people of different lengths.
+    let e = case("lengths", &|dir| {
+        let p = dir.join("synth_000_main-agent.bvh");
+        let mut b = bvh::read(&p).unwrap();
+        let c = b.channel_count();
+        b.frames -= 90;
+        b.motion.truncate(b.frames * c);
+        bvh::write(&p, &b, 4).unwrap();
+        let w = dir.join("synth_000_main-agent.wav");
+        let s = dram_data::wav::read_mono(&w).unwrap();
+        let keep = s.samples.len() - 16000;
+        dram_data::wav::write_mono_i16(&w, 16000, &s.samples[..keep]).unwrap();
+    });
+    assert!(e.contains("two people") && e.contains("synth_000_interloctr.bvh"), "{e}");
+    // A missing joint.
+    let e = case("joint", &|dir| {
+        let p = dir.join("synth_000_interloctr.bvh");
+        let text = std::fs::read_to_string(&p).unwrap().replace("JOINT l_elbow", "JOINT l_knee");
+        std::fs::write(&p, text).unwrap();
+    });
+    assert!(e.contains("synth_000_interloctr.bvh") && e.contains("l_elbow"), "{e}");
+    // NaN in a BVH: the error names the line.
+    let e = case("nan", &|dir| {
+        let p = dir.join("synth_001_main-agent.bvh");
+        let text = std::fs::read_to_string(&p).unwrap();
+        let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+        let n = lines.len();
+        lines[n - 3] = lines[n - 3].replacen("0.", "nan ", 1);
+        std::fs::write(&p, lines.join("\n")).unwrap();
+    });
+    assert!(e.contains("synth_001_main-agent.bvh") && e.contains("line"), "{e}");
+    // A missing file of a take.
+    let e = case("missing", &|dir| std::fs::remove_file(dir.join("synth_001_main-agent.wav")).unwrap());
+    assert!(e.contains("synth_001_main-agent.wav"), "{e}");
+    // CSV features that do not exist.
+    let out = d.path().join("csv-out");
+    let e = import(ImportSource::Directory(data.clone()), &out, &OpenSmileCsv::egemaps_lld()).unwrap_err().to_string();
+    assert!(e.contains("synth_000_main-agent.csv"), "{e}");
+    assert!(!out.exists());
+    // skip_bad_takes imports the good take and reports the bad one.
+    let dir = d.path().join("skip");
+    copy_dir(&data, &dir);
+    std::fs::write(dir.join("synth_001_main-agent.bvh"), b"HIERARCHY\nROOT x\n").unwrap();
+    let mut opts = ImportOptions::new(ImportSource::Directory(dir), d.path().join("skip-out"));
+    opts.skip_bad_takes = true;
+    let r = import_dataset(&opts, &LogEnergy).unwrap();
+    assert_eq!(r.sessions.len(), 1);
+    assert_eq!(r.skipped.len(), 1);
+    assert!(r.skipped[0].1.contains("synth_001_main-agent.bvh"));
+    // The output directory may not be overwritten by accident.
+    assert!(import_dataset(&opts, &LogEnergy).unwrap_err().to_string().contains("already exists"));
+}
+
+#[test]
+fn opensmile_csv_features_import() {
+    let d = tempfile::tempdir().unwrap();
+    let data = synth(d.path(), 1, 0.2, 8);
+    // Write SMILExtract-style CSVs (10 ms hop) beside the WAVs.
+    for (who, sep) in [("main-agent", ';'), ("interloctr", ',')] {
+        let mut text = if sep == ';' {
+            String::from("name;frameTime;Loudness_sma3;alphaRatio_sma3\n")
+        } else {
+            String::from("file,start,end,Loudness_sma3,alphaRatio_sma3\n")
+        };
+        for i in 0..1200 {
+            let t = i as f64 * 0.01;
+            if sep == ';' {
+                text.push_str(&format!("'unknown';{t:.6};{};{}\n", i as f64, -(i as f64)));
+            } else {
+                text.push_str(&format!("x.wav,{t},{},{},{}\n", t + 0.02, i as f64, -(i as f64)));
+            }
+        }
+        std::fs::write(data.join(format!("synth_000_{who}.csv")), text).unwrap();
+    }
+    let f = OpenSmileCsv::with_columns(vec!["Loudness_sma3".into(), "alphaRatio_sma3".into()]).unwrap();
+    let out = d.path().join("out");
+    import(ImportSource::Directory(data), &out, &f).unwrap();
+    let s = read_session(&out.join("sessions/synth_000")).unwrap();
+    assert_eq!(s.frames(), 1080);
+    // Pose frame 9 covers [0.1, 0.111): the rows at 0.10 and 0.11 s, averaged.
+    assert_eq!(s.avatar_audio.row(9).unwrap(), &[10.5, -10.5]);
+    assert_eq!(s.human_audio.row(9).unwrap(), &[10.5, -10.5]);
+    assert_eq!(s.meta.audio_features.as_ref().unwrap().names.as_ref().unwrap()[1], "alphaRatio_sma3");
+}
