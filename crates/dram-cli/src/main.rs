@@ -1,3 +1,194 @@
-//! The `dram` command-line tool.
+//! The `dram` command-line tool: synthetic data, import, audio features,
+//! training, forecasting, evaluation, the paper's table, and a player.
+//!
+//! Each sub-command is a thin layer over the library crates; see
+//! `dram <command> --help` for an example of each.
 
-fn main() {}
+mod cmd_forecast;
+mod cmd_train;
+mod progress;
+mod sessions;
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "dram", version, about = "Dyadic Residual-Attention Model: train and run avatar pose forecasting on a CPU", long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Train one model on feature sessions.
+    #[command(after_help = "Example:\n  dram train --sessions data/imported --kind dram --variant tcn --out dram-tcn.safetensors --epochs 30")]
+    Train(TrainArgs),
+    /// Forecast a session with a model (autoregressive or teacher-forced).
+    #[command(after_help = "Example:\n  dram forecast --model dram-tcn.safetensors --session data/imported/sessions/take03 --out forecast/ --seed-frames 90 --bvh forecast.bvh")]
+    Forecast(ForecastArgs),
+    /// The teacher-forced loss of a session and the gradient of every parameter.
+    #[command(after_help = "Example:\n  dram grad --model dram-tcn.safetensors --session data/imported/sessions/take03 --out grads.safetensors")]
+    Grad(GradArgs),
+}
+
+/// A model kind (MODEL.md name).
+#[derive(Clone, Copy, Debug)]
+struct KindArg(dram_model::Kind);
+
+impl std::str::FromStr for KindArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        dram_model::Kind::from_name(s)
+            .map(KindArg)
+            .ok_or_else(|| format!("unknown kind {s:?}; expected one of {}", dram_model::Kind::ALL.map(|k| k.name()).join(", ")))
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct VariantArg(dram_model::Variant);
+
+impl std::str::FromStr for VariantArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        dram_model::Variant::from_name(s).map(VariantArg).ok_or_else(|| format!("unknown variant {s:?}; expected tcn or lstm"))
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct PresetArg(dram_model::Preset);
+
+impl std::str::FromStr for PresetArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        dram_model::Preset::from_name(s).map(PresetArg).ok_or_else(|| format!("unknown preset {s:?}; expected paper, small or tiny"))
+    }
+}
+
+#[derive(Args, Debug)]
+struct TrainArgs {
+    /// Session directories or dataset directories (the output of `dram import`).
+    #[arg(long, num_args = 1.., required = true)]
+    sessions: Vec<PathBuf>,
+    /// Validation sessions (default: the dataset's split.json, else ~15% of the sessions).
+    #[arg(long, num_args = 1..)]
+    val: Option<Vec<PathBuf>>,
+    /// Model kind: avatar_audio, avatar_monadic, human_audio, human_monadic, early_fusion, dram_no_attention, dram.
+    #[arg(long)]
+    kind: KindArg,
+    /// Temporal network: tcn or lstm.
+    #[arg(long, default_value = "tcn")]
+    variant: VariantArg,
+    /// Network sizes: paper (MODEL.md's), small or tiny.
+    #[arg(long, default_value = "paper")]
+    preset: PresetArg,
+    /// Where to write the model (safetensors, written atomically).
+    #[arg(long)]
+    out: PathBuf,
+    /// Maximum epochs (training stops earlier when validation stops improving).
+    #[arg(long, default_value_t = 100)]
+    epochs: usize,
+    /// Seed of initialisation and window sampling.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (0 = all cores); the result does not depend on it.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Resume from this checkpoint (written during a run with the same settings).
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Where to write checkpoints (default: OUT with extension .ckpt).
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Windows per minibatch.
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    /// Frames per training window.
+    #[arg(long, default_value_t = 256)]
+    window: usize,
+    /// Minibatches per epoch (0 = about one pass over the training frames, at most 200).
+    #[arg(long, default_value_t = 0)]
+    steps_per_epoch: usize,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    lr: f64,
+    /// Learning-rate decay per epoch.
+    #[arg(long, default_value_t = 0.99)]
+    lr_decay: f64,
+    /// Global gradient-norm clip (0 = off).
+    #[arg(long, default_value_t = 1.0)]
+    clip: f64,
+    /// Epochs without validation improvement before stopping.
+    #[arg(long, default_value_t = 3)]
+    patience: usize,
+    /// Length curriculum: windows of 2, 4, 8, ... frames, moving on when validation stops improving.
+    #[arg(long)]
+    curriculum: bool,
+    /// Stop after this many seconds (the result then depends on the machine's speed).
+    #[arg(long)]
+    time_limit: Option<f64>,
+    /// Store the model's per-frame weights in half precision when it is used for streaming.
+    #[arg(long)]
+    half: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+    /// No progress bars.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct ForecastArgs {
+    /// The model file.
+    #[arg(long)]
+    model: PathBuf,
+    /// The feature session to forecast.
+    #[arg(long)]
+    session: PathBuf,
+    /// Output directory (avatar_pose.npy, and delta.npy for DRAM).
+    #[arg(long)]
+    out: PathBuf,
+    /// One-step predictions from the recorded poses instead of free running.
+    #[arg(long, conflicts_with = "seed_frames")]
+    teacher_forced: bool,
+    /// Recorded frames before the model runs freely.
+    #[arg(long, default_value_t = 90)]
+    seed_frames: usize,
+    /// Also write the forecast as a BVH on the session's skeleton.
+    #[arg(long)]
+    bvh: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct GradArgs {
+    /// The model file.
+    #[arg(long)]
+    model: PathBuf,
+    /// The feature session.
+    #[arg(long)]
+    session: PathBuf,
+    /// Where to write the gradients (safetensors, one tensor per parameter).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match &cli.cmd {
+        Cmd::Train(a) => cmd_train::main(a),
+        Cmd::Forecast(a) => cmd_forecast::main(a),
+        Cmd::Grad(a) => cmd_forecast::grad(a),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("dram: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

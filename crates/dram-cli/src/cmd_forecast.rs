@@ -1,0 +1,110 @@
+//! `dram forecast` and `dram grad`.
+
+use crate::sessions::load;
+use dram_data::npy::{self, Array2};
+use dram_model::{ForecastMode, Model};
+use std::path::Path;
+
+pub(crate) fn load_model(path: &Path) -> Result<Model, String> {
+    Ok(Model::load(path).map_err(|e| e.to_string())?.model)
+}
+
+/// Checks that a session fits a model: audio dimension, joints, frame rate.
+pub(crate) fn check_fit(model: &Model, s: &crate::sessions::Loaded, model_path: &Path) -> Result<(), String> {
+    let c = model.config();
+    if s.audio_dim() != c.a {
+        return Err(format!(
+            "{}: audio features have {} dimensions, but the model {} reads {}",
+            s.dir.display(),
+            s.audio_dim(),
+            model_path.display(),
+            c.a
+        ));
+    }
+    if s.s.meta.joints != c.joints {
+        return Err(format!("{}: its joints are not the joints the model {} was trained on", s.dir.display(), model_path.display()));
+    }
+    if (s.fps() - c.fps).abs() > 1e-6 * c.fps {
+        return Err(format!(
+            "{}: the session is at {} fps, the model {} at {} fps; re-import it with --fps {}",
+            s.dir.display(),
+            s.fps(),
+            model_path.display(),
+            c.fps,
+            c.fps
+        ));
+    }
+    Ok(())
+}
+
+pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
+    let model = load_model(&a.model)?;
+    let s = load(&a.session)?;
+    check_fit(&model, &s, &a.model)?;
+    let mode = if a.teacher_forced { ForecastMode::TeacherForced } else { ForecastMode::Autoregressive { seed_frames: a.seed_frames } };
+    if let ForecastMode::Autoregressive { seed_frames } = mode
+        && seed_frames >= s.s.frames()
+    {
+        return Err(format!("{}: the session has {} frames, fewer than --seed-frames {seed_frames}", s.dir.display(), s.s.frames()));
+    }
+    let f = model.forecast(dram_model::kernels(), &s.streams(), mode).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let (t, p) = (s.s.frames(), model.config().p);
+    let arr = |v: Vec<f32>| Array2::new(t, p, v).map_err(|e| e.to_string());
+    npy::write(&a.out.join("avatar_pose.npy"), &arr(f.pose.clone())?).map_err(|e| e.to_string())?;
+    if let Some(d) = f.delta.clone() {
+        npy::write(&a.out.join("delta.npy"), &arr(d)?).map_err(|e| e.to_string())?;
+    }
+    if let Some(bvh) = &a.bvh {
+        write_bvh(&s, &f.pose, bvh)?;
+    }
+    let summary = serde_json::json!({
+        "frames": t, "first_forecast": f.first_forecast, "mode": if a.teacher_forced { "teacher_forced" } else { "autoregressive" },
+        "avatar_pose": a.out.join("avatar_pose.npy"), "delta": f.delta.as_ref().map(|_| a.out.join("delta.npy")),
+        "bvh": a.bvh,
+    });
+    if a.json {
+        println!("{summary}");
+    } else {
+        println!(
+            "forecast {} frames of {} (first forecast at frame {}): {}{}",
+            t,
+            s.name,
+            f.first_forecast,
+            a.out.join("avatar_pose.npy").display(),
+            if f.delta.is_some() { format!(", {}", a.out.join("delta.npy").display()) } else { String::new() }
+        );
+    }
+    Ok(())
+}
+
+/// `dram grad`: the teacher-forced loss of a session and every parameter's gradient.
+pub(crate) fn grad(a: &crate::GradArgs) -> Result<(), String> {
+    let model = load_model(&a.model)?;
+    let s = load(&a.session)?;
+    check_fit(&model, &s, &a.model)?;
+    let (loss, grads) = model.session_loss_and_grad(dram_model::kernels(), &s.streams()).map_err(|e| e.to_string())?;
+    let tensors: Vec<dram_model::safetensors::TensorRef<'_>> = model
+        .layout()
+        .tensors()
+        .iter()
+        .map(|t| dram_model::safetensors::TensorRef { name: &t.name, shape: &t.shape, data: &grads[t.range()] })
+        .collect();
+    let meta = vec![("loss".to_string(), format!("{loss:?}"))];
+    let bytes = dram_model::safetensors::serialize(&tensors, &meta)?;
+    dram_model::atomic_write(&a.out, &bytes).map_err(|e| e.to_string())?;
+    println!("{}", serde_json::json!({ "loss": loss }));
+    Ok(())
+}
+
+/// Writes poses `[T, p]` as a BVH on the session's skeleton (from its
+/// `meta.json`), which Blender and game engines import.
+pub(crate) fn write_bvh(s: &crate::sessions::Loaded, poses: &[f32], path: &Path) -> Result<(), String> {
+    let skel = s.s.meta.skeleton.as_ref().ok_or_else(|| {
+        format!("{}: meta.json has no skeleton, so there is nothing to write a BVH on (import the session with `dram import`)", s.dir.display())
+    })?;
+    let mut q = poses.to_vec();
+    dram_data::fk::normalize_poses(&mut q);
+    let bvh = dram_data::retarget::model_bvh(skel, &q, s.fps(), &dram_data::retarget::ModelBvhOptions::default()).map_err(|e| e.to_string())?;
+    dram_data::bvh::write(path, &bvh, 4).map_err(|e| e.to_string())
+}

@@ -1,0 +1,181 @@
+//! `dram train`: trains one model on feature sessions.
+
+use crate::progress::TrainBar;
+use crate::sessions::{Loaded, check_consistent, load_all};
+use dram_model::{Kind, Model, ModelConfig, Preset, Variant};
+use dram_train::{TrainConfig, TrainSession, TrainSummary, train};
+use std::path::{Path, PathBuf};
+
+/// Settings of one training run (shared by `train`, `table` and `demo`).
+#[derive(Debug, Clone)]
+pub(crate) struct RunSpec {
+    pub(crate) kind: Kind,
+    pub(crate) variant: Variant,
+    pub(crate) preset: Preset,
+    pub(crate) cfg: TrainConfig,
+    pub(crate) model_seed: u64,
+    pub(crate) half: bool,
+}
+
+/// Splits sessions into training and validation: explicit `--val` sessions,
+/// else the datasets' `split.json`, else the last ~15% of the sessions (by a
+/// seeded shuffle), at least one each.
+pub(crate) fn split<'a>(all: &'a [Loaded], val_names: Option<&[String]>, seed: u64) -> Result<(Vec<&'a Loaded>, Vec<&'a Loaded>), String> {
+    let (mut tr, mut va) = (Vec::new(), Vec::new());
+    match val_names {
+        Some(v) => {
+            for s in all {
+                if v.contains(&s.name) { va.push(s) } else { tr.push(s) }
+            }
+        }
+        None => {
+            if all.len() < 2 {
+                return Err(format!(
+                    "only {} session; training needs at least one more for validation (pass --val DIR, or import more takes)",
+                    all.len()
+                ));
+            }
+            let mut idx: Vec<usize> = (0..all.len()).collect();
+            let mut rng = dram_model::rng::Rng::new(seed ^ 0x5EED);
+            for i in (1..idx.len()).rev() {
+                idx.swap(i, rng.below(i as u64 + 1) as usize);
+            }
+            let n_val = ((all.len() as f64 * 0.15).round() as usize).clamp(1, all.len() - 1);
+            for (r, &i) in idx.iter().enumerate() {
+                if r < n_val { va.push(&all[i]) } else { tr.push(&all[i]) }
+            }
+            tr.sort_by(|a, b| a.name.cmp(&b.name));
+            va.sort_by(|a, b| a.name.cmp(&b.name));
+        }
+    }
+    if tr.is_empty() {
+        return Err("no training sessions left after the validation split".into());
+    }
+    if va.is_empty() {
+        return Err("no validation sessions".into());
+    }
+    Ok((tr, va))
+}
+
+/// Trains a model of `spec` and saves it atomically at `out`.
+pub(crate) fn run(spec: &RunSpec, tr: &[&Loaded], va: &[&Loaded], out: &Path, resume: bool, quiet: bool, label: &str) -> Result<(Model, TrainSummary), String> {
+    let first = tr.first().ok_or("no training sessions")?;
+    let joints = first.s.meta.joints.clone();
+    let cfg = ModelConfig::new(spec.kind, spec.variant, spec.preset, first.audio_dim(), joints, first.fps()).map_err(|e| e.to_string())?;
+    let mut model = Model::init(cfg, spec.model_seed).map_err(|e| e.to_string())?;
+    let ts: Vec<TrainSession<'_>> = tr.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: s.streams() }).collect();
+    let vs: Vec<TrainSession<'_>> = va.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: s.streams() }).collect();
+    let mut bar = TrainBar::new(label, quiet);
+    let summary = train(&mut model, &ts, &vs, &spec.cfg, resume, &mut bar).map_err(|e| e.to_string())?;
+    bar.finish();
+    model.set_half_precision_weights(spec.half);
+    let meta = vec![
+        ("dram.train".to_string(), summary_json(&summary, spec).to_string()),
+        ("dram.sessions".to_string(), serde_json::json!({"train": tr.iter().map(|s| &s.name).collect::<Vec<_>>(), "validation": va.iter().map(|s| &s.name).collect::<Vec<_>>()}).to_string()),
+    ];
+    model.save(out, &meta).map_err(|e| e.to_string())?;
+    Ok((model, summary))
+}
+
+pub(crate) fn summary_json(s: &TrainSummary, spec: &RunSpec) -> serde_json::Value {
+    serde_json::json!({
+        "kind": spec.kind.name(),
+        "variant": spec.variant.name(),
+        "epochs": s.epochs,
+        "best_epoch": s.best_epoch,
+        "best_val_loss": s.best_val_loss,
+        "hold_pose_val_loss": s.hold_pose_val_loss,
+        "stop": format!("{:?}", s.stop),
+        "frames": s.frames,
+        "seconds": s.elapsed.as_secs_f64(),
+        "frames_per_sec": s.frames_per_sec,
+        "seed": spec.cfg.seed,
+        "history": s.history,
+    })
+}
+
+/// `dram train`.
+pub(crate) fn main(a: &crate::TrainArgs) -> Result<(), String> {
+    let (all, split_file) = load_all(&a.sessions)?;
+    let mut all = all;
+    if let Some(v) = &a.val {
+        let (extra, _) = load_all(v)?;
+        let names: Vec<String> = extra.iter().map(|s| s.name.clone()).collect();
+        all.retain(|s| !names.contains(&s.name));
+        all.extend(extra);
+        check_consistent(&all)?;
+        return finish(a, &all, Some(&names));
+    }
+    check_consistent(&all)?;
+    match split_file {
+        Some(sp) if !sp.validation.is_empty() => {
+            // Use the dataset's split; its test sessions are left out of training.
+            all.retain(|s| !sp.test.contains(&s.name));
+            finish(a, &all, Some(&sp.validation))
+        }
+        _ => finish(a, &all, None),
+    }
+}
+
+fn finish(a: &crate::TrainArgs, all: &[Loaded], val: Option<&[String]>) -> Result<(), String> {
+    let (tr, va) = split(all, val, a.seed)?;
+    let checkpoint = a.resume.clone().or_else(|| a.checkpoint.clone()).unwrap_or_else(|| checkpoint_path(&a.out));
+    let spec = RunSpec {
+        kind: a.kind.0,
+        variant: a.variant.0,
+        preset: a.preset.0,
+        cfg: TrainConfig {
+            epochs: a.epochs,
+            batch: a.batch,
+            window: a.window,
+            steps_per_epoch: a.steps_per_epoch,
+            lr: a.lr,
+            lr_decay: a.lr_decay,
+            clip: a.clip,
+            patience: a.patience,
+            curriculum: a.curriculum,
+            seed: a.seed,
+            threads: a.threads,
+            checkpoint: Some(checkpoint.clone()),
+            time_limit: a.time_limit.map(std::time::Duration::from_secs_f64),
+            ..TrainConfig::default()
+        },
+        model_seed: a.seed,
+        half: a.half,
+    };
+    if !a.quiet {
+        eprintln!(
+            "training {} {} on {} sessions ({} frames), validating on {}; checkpoints at {}",
+            spec.variant,
+            spec.kind,
+            tr.len(),
+            tr.iter().map(|s| s.s.frames()).sum::<usize>(),
+            va.len(),
+            checkpoint.display()
+        );
+    }
+    let (_, s) = run(&spec, &tr, &va, &a.out, a.resume.is_some(), a.quiet, "train")?;
+    if a.json {
+        println!("{}", summary_json(&s, &spec));
+    } else {
+        println!(
+            "trained {} {}: {} epochs (best {} ), best validation loss {:.5} (holding the last pose: {:.5}), {:.1} s, {:.0} frames/s, stopped: {:?}\nmodel: {}",
+            spec.variant,
+            spec.kind,
+            s.epochs,
+            s.best_epoch,
+            s.best_val_loss,
+            s.hold_pose_val_loss,
+            s.elapsed.as_secs_f64(),
+            s.frames_per_sec,
+            s.stop,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// `MODEL.safetensors` -> `MODEL.ckpt`.
+pub(crate) fn checkpoint_path(out: &Path) -> PathBuf {
+    out.with_extension("ckpt")
+}

@@ -1,0 +1,121 @@
+//! Finding and loading feature sessions named on the command line.
+//!
+//! A path may be a session directory (it holds `meta.json` and the four
+//! `.npy` arrays), or a dataset directory: the output of `dram import` (its
+//! `sessions/` sub-directory and `split.json`) or any directory whose
+//! sub-directories are sessions.
+
+use dram_data::session::{FeatureSession, read_session};
+use dram_data::split::{Split, read_split};
+use dram_model::SessionStreams;
+use std::path::{Path, PathBuf};
+
+/// A session loaded from disk.
+pub(crate) struct Loaded {
+    pub(crate) name: String,
+    pub(crate) dir: PathBuf,
+    pub(crate) s: FeatureSession,
+}
+
+impl Loaded {
+    pub(crate) fn streams(&self) -> SessionStreams<'_> {
+        SessionStreams {
+            frames: self.s.frames(),
+            avatar_audio: &self.s.avatar_audio.data,
+            avatar_pose: &self.s.avatar_pose.data,
+            human_audio: &self.s.human_audio.data,
+            human_pose: &self.s.human_pose.data,
+        }
+    }
+
+    pub(crate) fn fps(&self) -> f64 {
+        self.s.meta.fps
+    }
+
+    pub(crate) fn audio_dim(&self) -> usize {
+        self.s.avatar_audio.cols
+    }
+}
+
+fn is_session(dir: &Path) -> bool {
+    dir.join("meta.json").is_file() && dir.join("avatar_pose.npy").is_file()
+}
+
+/// The session directories under `path`, sorted by name, and the dataset's
+/// split file if it has one.
+pub(crate) fn find(path: &Path) -> Result<(Vec<PathBuf>, Option<Split>), String> {
+    if !path.exists() {
+        return Err(format!("{}: no such file or directory", path.display()));
+    }
+    if is_session(path) {
+        return Ok((vec![path.to_path_buf()], None));
+    }
+    let split = if path.join("split.json").is_file() { Some(read_split(&path.join("split.json")).map_err(|e| e.to_string())?) } else { None };
+    let root = if path.join("sessions").is_dir() { path.join("sessions") } else { path.to_path_buf() };
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(&root)
+        .map_err(|e| format!("{}: {e}", root.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| is_session(p))
+        .collect();
+    dirs.sort();
+    if dirs.is_empty() {
+        return Err(format!(
+            "{}: no feature sessions here (a session directory holds meta.json and avatar_pose.npy; run `dram import` to make them)",
+            path.display()
+        ));
+    }
+    Ok((dirs, split))
+}
+
+pub(crate) fn load(dir: &Path) -> Result<Loaded, String> {
+    let s = read_session(dir).map_err(|e| e.to_string())?;
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| dir.display().to_string());
+    Ok(Loaded { name, dir: dir.to_path_buf(), s })
+}
+
+/// Loads every session named by `paths` (each a session or a dataset).
+/// Returns the sessions and the union of the datasets' splits.
+pub(crate) fn load_all(paths: &[PathBuf]) -> Result<(Vec<Loaded>, Option<Split>), String> {
+    let mut out = Vec::new();
+    let mut split: Option<Split> = None;
+    for p in paths {
+        let (dirs, sp) = find(p)?;
+        for d in dirs {
+            out.push(load(&d)?);
+        }
+        if let Some(sp) = sp {
+            split = Some(match split {
+                None => sp,
+                Some(mut a) => {
+                    a.train.extend(sp.train);
+                    a.validation.extend(sp.validation);
+                    a.test.extend(sp.test);
+                    a
+                }
+            });
+        }
+    }
+    let mut names: Vec<&str> = out.iter().map(|l| l.name.as_str()).collect();
+    names.sort();
+    if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+        return Err(format!("two sessions are named {:?}; session names must be unique", w[0]));
+    }
+    Ok((out, split))
+}
+
+/// Checks that every session has the same audio dimension, joints and frame rate.
+pub(crate) fn check_consistent(sessions: &[Loaded]) -> Result<(), String> {
+    let Some(first) = sessions.first() else { return Err("no sessions".into()) };
+    for s in &sessions[1..] {
+        if s.audio_dim() != first.audio_dim() {
+            return Err(format!("{}: audio features have {} dimensions, but {} has {}", s.dir.display(), s.audio_dim(), first.name, first.audio_dim()));
+        }
+        if s.s.meta.joints != first.s.meta.joints {
+            return Err(format!("{}: its joints differ from those of {}", s.dir.display(), first.name));
+        }
+        if (s.fps() - first.fps()).abs() > 1e-9 {
+            return Err(format!("{}: {} fps, but {} is at {} fps", s.dir.display(), s.fps(), first.name, first.fps()));
+        }
+    }
+    Ok(())
+}

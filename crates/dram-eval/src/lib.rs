@@ -1,0 +1,1 @@
+//! Evaluation of DRAM models (under construction).

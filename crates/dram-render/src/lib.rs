@@ -1,0 +1,1 @@
+//! Rendering of conversations and forecasts (under construction).
