@@ -59,6 +59,11 @@ impl Kind {
         matches!(self, Kind::Dram | Kind::DramNoAttention)
     }
 
+    /// Whether the kind reads the avatar's previous pose `y_{t-1}`.
+    pub fn reads_avatar_pose(self) -> bool {
+        matches!(self, Kind::AvatarMonadic | Kind::EarlyFusion | Kind::DramNoAttention | Kind::Dram)
+    }
+
     /// A human-readable label, as in the paper's table.
     pub fn label(self) -> &'static str {
         match self {
@@ -205,6 +210,12 @@ pub struct ModelConfig {
     pub fps: f64,
     /// The `J = p / 4` joint names in pose order.
     pub joints: Vec<String>,
+    /// Residual output (an extension of MODEL.md, key `"residual"`, written
+    /// only when true): every network predicts the change from the previous
+    /// pose, `o_t = y_{t-1} + g(u)_t` in normalised space, so holding the
+    /// last pose is the starting point rather than something to learn. Only
+    /// for kinds that read the avatar's pose.
+    pub residual: bool,
 }
 
 /// Upper bounds that keep a hostile config from asking for absurd sizes
@@ -228,7 +239,7 @@ impl ModelConfig {
             Variant::Tcn => NetSize::Tcn(preset.tcn()),
             Variant::Lstm => NetSize::Lstm(preset.lstm()),
         };
-        let c = ModelConfig { kind, size, a, p: 4 * joints.len(), fps, joints };
+        let c = ModelConfig { kind, size, a, p: 4 * joints.len(), fps, joints, residual: false };
         c.validate()?;
         Ok(c)
     }
@@ -260,6 +271,9 @@ impl ModelConfig {
         }
         if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 10_000.0) {
             return bad("fps", format!("{} is not a frame rate in (0, 10000]", self.fps));
+        }
+        if self.residual && !self.kind.reads_avatar_pose() {
+            return bad("residual", format!("is only for kinds that read the avatar's pose, not {}", self.kind));
         }
         match self.size {
             NetSize::Tcn(t) => {
@@ -318,6 +332,9 @@ impl ModelConfig {
         }
         m.push(("fps".to_string(), Json::Num(self.fps)));
         m.push(("joints".to_string(), Json::Arr(self.joints.iter().map(|j| Json::Str(j.clone())).collect())));
+        if self.residual {
+            m.push(("residual".to_string(), Json::Bool(true)));
+        }
         Json::Obj(m)
     }
 
@@ -354,7 +371,12 @@ impl ModelConfig {
                 .collect::<Result<Vec<_>, _>>()?,
             _ => return Err(field_err("joints", "missing or not an array of strings")),
         };
-        let c = ModelConfig { kind, size, a: u("a")?, p: u("p")?, fps, joints };
+        let residual = match v.get("residual") {
+            None | Some(Json::Bool(false)) => false,
+            Some(Json::Bool(true)) => true,
+            Some(_) => return Err(field_err("residual", "is not a boolean")),
+        };
+        let c = ModelConfig { kind, size, a: u("a")?, p: u("p")?, fps, joints, residual };
         c.validate()?;
         Ok(c)
     }
@@ -408,6 +430,13 @@ mod tests {
         assert_eq!(field(with("fps", Json::Num(-1.0))), "fps");
         assert_eq!(field(with("L", Json::Str("6".into()))), "L");
         assert_eq!(field(with("variant", Json::Str("gru".into()))), "variant");
+        assert_eq!(field(with("residual", Json::Num(1.0))), "residual");
+        let r = with("residual", Json::Bool(true)).unwrap();
+        assert!(r.residual);
+        assert_eq!(ModelConfig::from_json(&r.to_json()).unwrap(), r);
+        let mut audio_only = r.clone();
+        audio_only.kind = Kind::HumanAudio;
+        assert!(matches!(audio_only.validate(), Err(ModelError::Config { field, .. }) if field == "residual"));
         assert_eq!(field(ModelConfig::from_json(&Json::Arr(vec![]))), "dram.config");
         // Unknown keys are ignored.
         assert!(with("comment", Json::Str("hello".into())).is_ok());

@@ -204,6 +204,13 @@ pub struct Model {
     packed: std::sync::OnceLock<Packed>,
 }
 
+/// `acc += v`, elementwise (lengths checked by the callers).
+pub(crate) fn add_into(acc: &mut [f32], v: &[f32]) {
+    for (a, b) in acc.iter_mut().zip(v) {
+        *a += *b;
+    }
+}
+
 fn resized(buf: &mut Vec<f32>, n: usize) -> &mut [f32] {
     if buf.len() != n {
         buf.resize(n, 0.0);
@@ -436,6 +443,9 @@ impl Model {
         self.assemble(0, frames, inputs, &[], resized(&mut buf, frames * w0));
         ws.net_in[0] = buf;
         self.net_forward(k, 0, seq, ws)?;
+        if self.config.residual {
+            add_into(&mut ws.outs[0], inputs.avatar_pose);
+        }
         if self.nets.len() == 1 {
             out.copy_from_slice(&ws.outs[0]);
         } else {
@@ -444,6 +454,9 @@ impl Model {
             self.assemble(1, frames, inputs, &ws.outs[0], resized(&mut buf, frames * w1));
             ws.net_in[1] = buf;
             self.net_forward(k, 1, seq, ws)?;
+            if self.config.residual {
+                add_into(&mut ws.outs[1], inputs.avatar_pose);
+            }
             if self.config.kind == Kind::Dram {
                 let delta = resized(&mut ws.delta, n_out);
                 dram_attention::attention_forward(k, &ws.outs[0], &ws.outs[1], delta, out)?;
@@ -470,7 +483,7 @@ impl Model {
         ws: &mut Workspace,
         dout: &[f32],
         dparams: &mut [f32],
-        davatar_pose: Option<&mut [f32]>,
+        mut davatar_pose: Option<&mut [f32]>,
     ) -> Result<(), ModelError> {
         let op = "model_backward";
         if ws.seq != Some(seq) {
@@ -519,9 +532,19 @@ impl Model {
                 }
             }
             ws.dnet_in = dnet;
+            if self.config.residual
+                && let Some(dy) = davatar_pose.as_deref_mut()
+            {
+                add_into(dy, &dz1);
+            }
             ws.dz[1] = dz1;
         } else {
             dz0.copy_from_slice(dout);
+        }
+        if self.config.residual
+            && let Some(dy) = davatar_pose.as_deref_mut()
+        {
+            add_into(dy, &dz0);
         }
         let wants_dx = davatar_pose.is_some() && parts(self.config.kind, 0).contains(&Part::Y);
         let w0 = self.net_input_dim(0);
@@ -607,7 +630,7 @@ pub(crate) mod testutil {
             Variant::Tcn => NetSize::Tcn(TcnSize { channels: 4, kernel: 2, levels: 2 }),
             Variant::Lstm => NetSize::Lstm(LstmSize { hidden: 4, layers: 2 }),
         };
-        ModelConfig { kind, size, a: 3, p: 8, fps: 30.0, joints: vec!["a".into(), "b".into()] }
+        ModelConfig { kind, size, a: 3, p: 8, fps: 30.0, joints: vec!["a".into(), "b".into()], residual: false }
     }
 
     /// A model with parameters large enough that every path matters, and
@@ -618,7 +641,28 @@ pub(crate) mod testutil {
 
     /// As [`random_model`] with parameters `N(0, scale^2)`.
     pub(crate) fn scaled_model(kind: Kind, variant: Variant, seed: u64, scale: f64) -> Model {
-        let mut m = Model::init(tiny(kind, variant), seed).unwrap();
+        model_of(tiny(kind, variant), seed, scale)
+    }
+
+    /// Every model the tests cover: 7 kinds x 2 variants, plus the residual
+    /// form of the 4 kinds that read the avatar's pose.
+    pub(crate) fn all_models(seed: u64, scale: f64) -> Vec<Model> {
+        let mut v = Vec::new();
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            for kind in Kind::ALL {
+                v.push(scaled_model(kind, variant, seed, scale));
+                if kind.reads_avatar_pose() {
+                    let mut c = tiny(kind, variant);
+                    c.residual = true;
+                    v.push(model_of(c, seed, scale));
+                }
+            }
+        }
+        v
+    }
+
+    pub(crate) fn model_of(config: ModelConfig, seed: u64, scale: f64) -> Model {
+        let mut m = Model::init(config, seed).unwrap();
         let mut rng = Rng::new(seed ^ 77);
         for v in m.params_mut() {
             *v = (rng.normal() * scale) as f32;
@@ -769,13 +813,12 @@ mod tests {
     /// seeds and batch shapes.
     #[test]
     fn whole_model_gradients_match_finite_differences() {
-        for variant in [Variant::Tcn, Variant::Lstm] {
-            for kind in Kind::ALL {
-                for (seed, batch, time) in [(1u64, 1usize, 9usize), (2, 2, 6), (3, 3, 4)] {
-                    let m = random_model(kind, variant, seed);
-                    let b = Batch::random(batch, time, seed + 100);
-                    check_model(&m, &b, seed + 200).unwrap_or_else(|e| panic!("{kind} {variant} seed {seed}: {e}"));
-                }
+        for (seed, batch, time) in [(1u64, 1usize, 9usize), (2, 2, 6), (3, 3, 4)] {
+            for m in all_models(seed, 0.4) {
+                let b = Batch::random(batch, time, seed + 100);
+                let c = m.config();
+                check_model(&m, &b, seed + 200)
+                    .unwrap_or_else(|e| panic!("{} {} residual {} seed {seed}: {e}", c.kind, c.variant(), c.residual));
             }
         }
     }

@@ -274,6 +274,9 @@ impl Model {
             let (o0, o1) = s.outs.split_at_mut(1);
             let out = if slot == 0 { &mut o0[0] } else { &mut o1[0] };
             self.nets()[slot].step(k, &self.packed().nets[slot], &s.net_in[slot], &mut s.nets[slot], out)?;
+            if self.config().residual {
+                crate::model::add_into(out, &s.y_prev);
+            }
         }
         let mut y = std::mem::take(&mut s.y_norm);
         let mut delta = std::mem::take(&mut s.delta);
@@ -293,7 +296,7 @@ impl Model {
 mod tests {
     use crate::config::{Kind, Variant};
     use crate::forecast::{ForecastMode, SessionStreams};
-    use crate::model::testutil::{random_model, scaled_model};
+    use crate::model::testutil::{all_models, random_model};
     use crate::model::{Inputs, Workspace};
     use dram_conv::SeqDims;
     use dram_testing::{Rng, check_close};
@@ -363,11 +366,11 @@ mod tests {
         /// the streamed forecast must reproduce it: the forecast is its fixed point).
         #[test]
         fn streaming_equals_batch(t in 2usize..40, seed_frames in 1usize..10, seed in any::<u64>()) {
-            for variant in [Variant::Tcn, Variant::Lstm] {
-                for kind in Kind::ALL {
-                    // Weights small enough that free running stays bounded (as a
-                    // trained model's does), so 1e-5 relative is meaningful.
-                    let m = scaled_model(kind, variant, seed % 1000, 0.2);
+            // Weights small enough that free running stays bounded (as a
+            // trained model's does), so 1e-5 relative is meaningful.
+            for m in all_models(seed % 1000, 0.2) {
+                let (kind, variant) = (m.config().kind, m.config().variant());
+                {
                     let s = Session::random(t, 3, seed);
                     let k = dram_kernels::kernels();
                     let tf = m.forecast(k, &s.streams(), ForecastMode::TeacherForced).unwrap();

@@ -200,6 +200,11 @@ impl Model {
                 }
                 _ => return Err(ModelError::Incompatible("packed weights of another variant".into())),
             }
+            if self.config().residual {
+                for (i, st) in states.iter().enumerate() {
+                    crate::model::add_into(&mut out[i * p..(i + 1) * p], st.input_part(Part::Y));
+                }
+            }
         }
         sc.y.resize(n * p, 0.0);
         match kind {
@@ -235,9 +240,9 @@ mod tests {
     #[test]
     fn batched_steps_equal_single_steps() {
         let k = dram_kernels::kernels();
-        for variant in [Variant::Tcn, Variant::Lstm] {
-            for kind in Kind::ALL {
-                let m = scaled_model(kind, variant, 21, 0.25);
+        for m in crate::model::testutil::all_models(21, 0.25) {
+            let (kind, variant) = (m.config().kind, m.config().variant());
+            {
                 for threads in [1usize, 3] {
                     let mut rng = Rng::new(5);
                     let total = 7;
@@ -277,7 +282,10 @@ mod tests {
                             avatar_pose: observed.as_deref(),
                         };
                         m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut got, Some(&mut got_d)).unwrap();
-                        check_close(&format!("{kind} {variant} threads {threads} frame {t}"), &got, &want, 1e-5, 1e-5)
+                        // A residual model integrates its outputs, so the two
+                        // summation orders drift apart like a random walk.
+                        let tol = if m.config().residual { 1e-4 } else { 1e-5 };
+                        check_close(&format!("{kind} {variant} threads {threads} frame {t}"), &got, &want, tol, tol)
                             .unwrap();
                         if kind == Kind::Dram {
                             check_close(&format!("{kind} {variant} delta frame {t}"), &got_d, &want_d, 1e-5, 1e-5)
