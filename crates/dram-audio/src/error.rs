@@ -121,10 +121,7 @@ pub enum AudioError {
 impl AudioError {
     /// Wraps `self` as an error of the file `path`.
     pub(crate) fn in_file(self, path: impl Into<PathBuf>) -> AudioError {
-        AudioError::File {
-            path: path.into(),
-            source: Box::new(self),
-        }
+        AudioError::File { path: path.into(), source: Box::new(self) }
     }
 }
 
@@ -136,55 +133,31 @@ impl fmt::Display for AudioError {
             AudioError::NotWav { found } => {
                 write!(f, "not a RIFF/WAVE file: expected \"RIFF....WAVE\", found {found}")
             }
-            AudioError::Truncated {
-                what,
-                offset,
-                needed,
-                available,
-            } => write!(
-                f,
-                "truncated {what} at byte {offset}: needs {needed} bytes, only {available} present"
-            ),
+            AudioError::Truncated { what, offset, needed, available } => {
+                write!(f, "truncated {what} at byte {offset}: needs {needed} bytes, only {available} present")
+            }
             AudioError::MissingChunk { chunk } => write!(f, "no \"{chunk}\" chunk"),
-            AudioError::BadField {
-                field,
-                value,
-                expected,
-            } => write!(f, "{field} is {value}, expected {expected}"),
-            AudioError::UnsupportedEncoding {
-                format_tag,
-                bits_per_sample,
-            } => write!(
+            AudioError::BadField { field, value, expected } => write!(f, "{field} is {value}, expected {expected}"),
+            AudioError::UnsupportedEncoding { format_tag, bits_per_sample } => write!(
                 f,
                 "unsupported encoding: format tag 0x{format_tag:04x} with {bits_per_sample} bits \
                  per sample (supported: PCM 8/16/24/32 bit, IEEE float 32/64 bit, also as \
                  WAVE_FORMAT_EXTENSIBLE)"
             ),
-            AudioError::ChannelOutOfRange { channel, channels } => write!(
-                f,
-                "channel {channel} asked for, the file has {channels} (channels count from 0)"
-            ),
+            AudioError::ChannelOutOfRange { channel, channels } => {
+                write!(f, "channel {channel} asked for, the file has {channels} (channels count from 0)")
+            }
             AudioError::SampleRateOutOfRange { rate, min, max } => {
                 write!(f, "sample rate {rate} Hz, expected {min}..={max} Hz")
             }
-            AudioError::InvalidConfig {
-                field,
-                value,
-                expected,
-            } => write!(f, "config.{field} is {value}, expected {expected}"),
+            AudioError::InvalidConfig { field, value, expected } => {
+                write!(f, "config.{field} is {value}, expected {expected}")
+            }
             AudioError::InvalidFps { fps } => {
                 write!(f, "frame rate {fps}, expected a finite number in (0, 1000]")
             }
-            AudioError::BadShape {
-                what,
-                len,
-                expected,
-            } => write!(f, "{what} has {len} values, expected {expected}"),
-            AudioError::StreamOverflow {
-                pending,
-                incoming,
-                capacity,
-            } => write!(
+            AudioError::BadShape { what, len, expected } => write!(f, "{what} has {len} values, expected {expected}"),
+            AudioError::StreamOverflow { pending, incoming, capacity } => write!(
                 f,
                 "streaming queue overflow: {pending} frames pending + up to {incoming} from this \
                  push exceed the capacity of {capacity}; pop frames or push smaller chunks"
@@ -218,11 +191,7 @@ mod tests {
 
     #[test]
     fn unsupported_encoding_lists_what_is_supported() {
-        let s = AudioError::UnsupportedEncoding {
-            format_tag: 6,
-            bits_per_sample: 8,
-        }
-        .to_string();
+        let s = AudioError::UnsupportedEncoding { format_tag: 6, bits_per_sample: 8 }.to_string();
         assert!(s.contains("0x0006") && s.contains("PCM 8/16/24/32"), "{s}");
     }
 }

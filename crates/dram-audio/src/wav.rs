@@ -1,0 +1,612 @@
+//! A strict RIFF/WAVE reader.
+//!
+//! Reads PCM (8-bit unsigned, 16/24/32-bit signed), IEEE float (32/64 bit),
+//! both also wrapped as `WAVE_FORMAT_EXTENSIBLE`, with any number of
+//! channels, of which one is chosen. Samples are kept in their encoded form
+//! (the file's `data` bytes, nothing more) and decoded to `f32` in
+//! `[-1, 1)` on demand, so reading never allocates more than the file's size
+//! and never sizes anything from a header field.
+//!
+//! # How a header that lies is read
+//!
+//! - The RIFF size field is not trusted: chunks are scanned up to the real
+//!   end of the bytes, and scanning stops once both `fmt ` and `data` are
+//!   found, or when a chunk header does not fit.
+//! - A `data` chunk that claims more bytes than the file holds (including the
+//!   `0xFFFFFFFF` "unknown length" of streaming writers) is read up to the end
+//!   of the file; [`Wav::data_truncated`] then says so and
+//!   [`Wav::declared_data_bytes`] keeps the claim.
+//! - A trailing partial sample frame (fewer bytes than `block_align`) is
+//!   dropped.
+//! - A `fmt ` chunk that does not fit is [`AudioError::Truncated`]; fields
+//!   that contradict each other are [`AudioError::BadField`]; encodings
+//!   outside the list above are [`AudioError::UnsupportedEncoding`].
+//! - Non-finite float samples (NaN, ±inf) decode as `0.0` (silence);
+//!   [`Wav::count_nonfinite`] counts them.
+
+use std::path::Path;
+
+use crate::error::AudioError;
+
+/// The encoding of one sample in the file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SampleFormat {
+    /// 8-bit unsigned PCM (128 is zero).
+    U8,
+    /// 16-bit signed little-endian PCM.
+    I16,
+    /// 24-bit signed little-endian PCM (3-byte container).
+    I24,
+    /// 32-bit signed little-endian PCM.
+    I32,
+    /// 32-bit IEEE float.
+    F32,
+    /// 64-bit IEEE float.
+    F64,
+}
+
+impl SampleFormat {
+    /// Bytes per sample in the container.
+    pub fn bytes(self) -> usize {
+        match self {
+            SampleFormat::U8 => 1,
+            SampleFormat::I16 => 2,
+            SampleFormat::I24 => 3,
+            SampleFormat::I32 | SampleFormat::F32 => 4,
+            SampleFormat::F64 => 8,
+        }
+    }
+}
+
+/// One channel of a WAVE file (or of samples made in memory).
+#[derive(Debug, Clone)]
+pub struct Wav {
+    sample_rate: u32,
+    channels: u16,
+    channel: u16,
+    format: SampleFormat,
+    valid_bits: u16,
+    /// The data chunk's whole sample frames, interleaved, as in the file.
+    data: Vec<u8>,
+    declared_data_bytes: u64,
+    data_truncated: bool,
+}
+
+const PCM: u16 = 0x0001;
+const IEEE_FLOAT: u16 = 0x0003;
+const EXTENSIBLE: u16 = 0xFFFE;
+/// Bytes 2..16 of the KSDATAFORMAT_SUBTYPE_* GUIDs for PCM and IEEE float.
+const GUID_TAIL: [u8; 14] = [0x00, 0x00, 0x00, 0x00, 0x10, 0x00, 0x80, 0x00, 0x00, 0xAA, 0x00, 0x38, 0x9B, 0x71];
+
+/// Where the samples are in a WAVE byte buffer, and how they are encoded.
+#[derive(Debug, Clone)]
+struct Header {
+    sample_rate: u32,
+    channels: u16,
+    format: SampleFormat,
+    valid_bits: u16,
+    data_offset: usize,
+    data_len: usize,
+    declared_data_bytes: u64,
+    data_truncated: bool,
+}
+
+fn u16_at(b: &[u8], at: usize) -> u16 {
+    match b.get(at..at + 2) {
+        Some(s) => u16::from_le_bytes([s[0], s[1]]),
+        None => 0,
+    }
+}
+
+fn u32_at(b: &[u8], at: usize) -> u32 {
+    match b.get(at..at + 4) {
+        Some(s) => u32::from_le_bytes([s[0], s[1], s[2], s[3]]),
+        None => 0,
+    }
+}
+
+fn describe_start(bytes: &[u8]) -> String {
+    if bytes.is_empty() {
+        return "an empty file".to_string();
+    }
+    if bytes.len() < 12 {
+        return format!("only {} bytes", bytes.len());
+    }
+    let show = |s: &[u8]| -> String {
+        s.iter().map(|&c| if c.is_ascii_graphic() || c == b' ' { c as char } else { '.' }).collect()
+    };
+    format!("\"{}....{}\"", show(&bytes[0..4]), show(&bytes[8..12]))
+}
+
+/// Parses the `fmt ` chunk body.
+fn parse_fmt(body: &[u8], offset: usize) -> Result<(u16, u32, SampleFormat, u16), AudioError> {
+    if body.len() < 16 {
+        return Err(AudioError::BadField {
+            field: "fmt chunk size",
+            value: body.len() as u64,
+            expected: "at least 16".to_string(),
+        });
+    }
+    let mut tag = u16_at(body, 0);
+    let channels = u16_at(body, 2);
+    let sample_rate = u32_at(body, 4);
+    let block_align = u16_at(body, 12);
+    let bits = u16_at(body, 14);
+    let mut valid_bits = bits;
+    if tag == EXTENSIBLE {
+        if body.len() < 40 {
+            return Err(AudioError::Truncated {
+                what: "WAVE_FORMAT_EXTENSIBLE fmt chunk",
+                offset,
+                needed: 40,
+                available: body.len(),
+            });
+        }
+        let cb_size = u16_at(body, 16);
+        if cb_size < 22 {
+            return Err(AudioError::BadField {
+                field: "fmt.cbSize",
+                value: cb_size as u64,
+                expected: "at least 22 for WAVE_FORMAT_EXTENSIBLE".to_string(),
+            });
+        }
+        valid_bits = u16_at(body, 18);
+        let sub = u16_at(body, 24);
+        if body[26..40] != GUID_TAIL {
+            return Err(AudioError::UnsupportedEncoding { format_tag: sub, bits_per_sample: bits });
+        }
+        tag = sub;
+        if valid_bits == 0 || valid_bits > bits {
+            return Err(AudioError::BadField {
+                field: "fmt.wValidBitsPerSample",
+                value: valid_bits as u64,
+                expected: format!("1..={bits}"),
+            });
+        }
+    }
+    let format = match (tag, bits) {
+        (PCM, 8) => SampleFormat::U8,
+        (PCM, 16) => SampleFormat::I16,
+        (PCM, 24) => SampleFormat::I24,
+        (PCM, 32) => SampleFormat::I32,
+        (IEEE_FLOAT, 32) => SampleFormat::F32,
+        (IEEE_FLOAT, 64) => SampleFormat::F64,
+        _ => {
+            return Err(AudioError::UnsupportedEncoding { format_tag: tag, bits_per_sample: bits });
+        }
+    };
+    if channels == 0 {
+        return Err(AudioError::BadField { field: "fmt.channels", value: 0, expected: "at least 1".to_string() });
+    }
+    if sample_rate == 0 {
+        return Err(AudioError::BadField {
+            field: "fmt.sample_rate",
+            value: 0,
+            expected: "a positive rate in Hz".to_string(),
+        });
+    }
+    let want_align = channels as u64 * format.bytes() as u64;
+    if block_align as u64 != want_align {
+        return Err(AudioError::BadField {
+            field: "fmt.block_align",
+            value: block_align as u64,
+            expected: format!("{want_align} ({channels} channels x {} bytes)", format.bytes()),
+        });
+    }
+    Ok((channels, sample_rate, format, valid_bits))
+}
+
+/// Finds the `fmt ` and `data` chunks of a WAVE byte buffer.
+fn parse_header(bytes: &[u8]) -> Result<Header, AudioError> {
+    if bytes.len() < 12 || &bytes[0..4] != b"RIFF" || &bytes[8..12] != b"WAVE" {
+        return Err(AudioError::NotWav { found: describe_start(bytes) });
+    }
+    let mut fmt: Option<(u16, u32, SampleFormat, u16)> = None;
+    let mut data: Option<(usize, usize, u64, bool)> = None;
+    let mut pos = 12usize;
+    while pos.saturating_add(8) <= bytes.len() && (fmt.is_none() || data.is_none()) {
+        let id = &bytes[pos..pos + 4];
+        let size = u32_at(bytes, pos + 4) as usize;
+        let body = pos + 8;
+        let available = bytes.len() - body;
+        if id == b"fmt " {
+            if size > available {
+                return Err(AudioError::Truncated { what: "fmt chunk", offset: pos, needed: size, available });
+            }
+            if fmt.is_none() {
+                fmt = Some(parse_fmt(&bytes[body..body + size], pos)?);
+            }
+        } else if id == b"data" && data.is_none() {
+            if size > available {
+                data = Some((body, available, size as u64, true));
+            } else {
+                data = Some((body, size, size as u64, false));
+            }
+        }
+        if size > available {
+            break;
+        }
+        pos = body + size + (size & 1);
+    }
+    let (channels, sample_rate, format, valid_bits) = fmt.ok_or(AudioError::MissingChunk { chunk: "fmt " })?;
+    let (data_offset, len, declared, truncated) = data.ok_or(AudioError::MissingChunk { chunk: "data" })?;
+    let align = channels as usize * format.bytes();
+    let data_len = len - len % align;
+    Ok(Header {
+        sample_rate,
+        channels,
+        format,
+        valid_bits,
+        data_offset,
+        data_len,
+        declared_data_bytes: declared,
+        data_truncated: truncated,
+    })
+}
+
+fn check_channel(h: &Header, channel: u16) -> Result<(), AudioError> {
+    if channel >= h.channels {
+        return Err(AudioError::ChannelOutOfRange { channel, channels: h.channels });
+    }
+    Ok(())
+}
+
+/// Parses a WAVE file held in memory and selects `channel` (0-based).
+///
+/// Copies only the `data` chunk's whole frames (at most `bytes.len()`).
+pub fn parse_wav(bytes: &[u8], channel: u16) -> Result<Wav, AudioError> {
+    let h = parse_header(bytes)?;
+    check_channel(&h, channel)?;
+    let data = bytes[h.data_offset..h.data_offset + h.data_len].to_vec();
+    Ok(Wav::from_header(&h, channel, data))
+}
+
+/// Reads the WAVE file at `path` and selects `channel` (0-based).
+///
+/// The file is read once into a buffer of its size, which is then cut down
+/// in place to the samples; errors name the file.
+pub fn read_wav(path: impl AsRef<Path>, channel: u16) -> Result<Wav, AudioError> {
+    let path = path.as_ref();
+    let mut bytes = std::fs::read(path).map_err(|source| AudioError::Io { path: path.to_path_buf(), source })?;
+    let h = parse_header(&bytes).map_err(|e| e.in_file(path))?;
+    check_channel(&h, channel).map_err(|e| e.in_file(path))?;
+    bytes.truncate(h.data_offset + h.data_len);
+    bytes.drain(..h.data_offset);
+    Ok(Wav::from_header(&h, channel, bytes))
+}
+
+impl Wav {
+    fn from_header(h: &Header, channel: u16, data: Vec<u8>) -> Wav {
+        Wav {
+            sample_rate: h.sample_rate,
+            channels: h.channels,
+            channel,
+            format: h.format,
+            valid_bits: h.valid_bits,
+            data,
+            declared_data_bytes: h.declared_data_bytes,
+            data_truncated: h.data_truncated,
+        }
+    }
+
+    /// Mono 32-bit float samples made in memory (for synthetic signals and
+    /// for audio that did not come from a file).
+    pub fn from_samples(sample_rate: u32, samples: &[f32]) -> Wav {
+        let mut data = Vec::with_capacity(samples.len() * 4);
+        for s in samples {
+            data.extend_from_slice(&s.to_le_bytes());
+        }
+        Wav {
+            sample_rate,
+            channels: 1,
+            channel: 0,
+            format: SampleFormat::F32,
+            valid_bits: 32,
+            declared_data_bytes: data.len() as u64,
+            data,
+            data_truncated: false,
+        }
+    }
+
+    /// Sample rate in Hz.
+    pub fn sample_rate(&self) -> u32 {
+        self.sample_rate
+    }
+
+    /// Channels in the file.
+    pub fn channels(&self) -> u16 {
+        self.channels
+    }
+
+    /// The selected channel (0-based).
+    pub fn channel(&self) -> u16 {
+        self.channel
+    }
+
+    /// Sample encoding.
+    pub fn format(&self) -> SampleFormat {
+        self.format
+    }
+
+    /// Valid bits per sample (less than the container for some
+    /// `WAVE_FORMAT_EXTENSIBLE` files; informative only, since samples are
+    /// left-justified and decode the same).
+    pub fn valid_bits(&self) -> u16 {
+        self.valid_bits
+    }
+
+    /// Number of sample frames (samples of the selected channel).
+    pub fn frames(&self) -> usize {
+        self.data.len() / (self.channels as usize * self.format.bytes())
+    }
+
+    /// Duration in seconds.
+    pub fn duration_seconds(&self) -> f64 {
+        self.frames() as f64 / self.sample_rate as f64
+    }
+
+    /// Byte count the `data` chunk header declared.
+    pub fn declared_data_bytes(&self) -> u64 {
+        self.declared_data_bytes
+    }
+
+    /// True when the `data` chunk claimed more bytes than the file holds (the
+    /// samples present were read).
+    pub fn data_truncated(&self) -> bool {
+        self.data_truncated
+    }
+
+    /// Decodes samples `start..` of the selected channel into `out`, as `f32`
+    /// in `[-1, 1)` for PCM (floats as stored, non-finite ones as `0.0`).
+    /// Returns how many were written (`min(out.len(), frames - start)`).
+    pub fn decode_into(&self, start: usize, out: &mut [f32]) -> usize {
+        let frames = self.frames();
+        if start >= frames {
+            return 0;
+        }
+        let n = out.len().min(frames - start);
+        let bps = self.format.bytes();
+        let stride = self.channels as usize * bps;
+        let base = start * stride + self.channel as usize * bps;
+        let d = &self.data;
+        let out = &mut out[..n];
+        match self.format {
+            SampleFormat::U8 => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = (d[base + i * stride] as f32 - 128.0) * (1.0 / 128.0);
+                }
+            }
+            SampleFormat::I16 => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    let p = base + i * stride;
+                    *o = i16::from_le_bytes([d[p], d[p + 1]]) as f32 * (1.0 / 32768.0);
+                }
+            }
+            SampleFormat::I24 => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    let p = base + i * stride;
+                    let v = i32::from_le_bytes([0, d[p], d[p + 1], d[p + 2]]) >> 8;
+                    *o = v as f32 * (1.0 / 8_388_608.0);
+                }
+            }
+            SampleFormat::I32 => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    let p = base + i * stride;
+                    let v = i32::from_le_bytes([d[p], d[p + 1], d[p + 2], d[p + 3]]);
+                    *o = (v as f64 * (1.0 / 2_147_483_648.0)) as f32;
+                }
+            }
+            SampleFormat::F32 => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    let p = base + i * stride;
+                    let v = f32::from_le_bytes([d[p], d[p + 1], d[p + 2], d[p + 3]]);
+                    *o = if v.is_finite() { v } else { 0.0 };
+                }
+            }
+            SampleFormat::F64 => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    let p = base + i * stride;
+                    let mut b = [0u8; 8];
+                    b.copy_from_slice(&d[p..p + 8]);
+                    let v = f64::from_le_bytes(b) as f32;
+                    *o = if v.is_finite() { v } else { 0.0 };
+                }
+            }
+        }
+        n
+    }
+
+    /// All samples of the selected channel as `f32` (allocates 4 bytes per
+    /// sample).
+    pub fn to_f32(&self) -> Vec<f32> {
+        let mut v = vec![0.0; self.frames()];
+        self.decode_into(0, &mut v);
+        v
+    }
+
+    /// Number of non-finite samples (NaN, ±inf) of the selected channel;
+    /// they decode as `0.0`. Always 0 for PCM.
+    pub fn count_nonfinite(&self) -> usize {
+        let bps = self.format.bytes();
+        let stride = self.channels as usize * bps;
+        let base = self.channel as usize * bps;
+        let d = &self.data;
+        let frames = self.frames();
+        match self.format {
+            SampleFormat::F32 => (0..frames)
+                .filter(|i| {
+                    let p = base + i * stride;
+                    !f32::from_le_bytes([d[p], d[p + 1], d[p + 2], d[p + 3]]).is_finite()
+                })
+                .count(),
+            SampleFormat::F64 => (0..frames)
+                .filter(|i| {
+                    let p = base + i * stride;
+                    let mut b = [0u8; 8];
+                    b.copy_from_slice(&d[p..p + 8]);
+                    !(f64::from_le_bytes(b) as f32).is_finite()
+                })
+                .count(),
+            _ => 0,
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// A WAVE file in memory: `fmt_body` is the whole fmt chunk body.
+    pub(crate) fn wav_bytes(fmt_body: &[u8], data: &[u8], declared: Option<u32>) -> Vec<u8> {
+        let mut v = Vec::new();
+        v.extend_from_slice(b"RIFF");
+        v.extend_from_slice(&(4 + 8 + fmt_body.len() as u32 + 8 + data.len() as u32).to_le_bytes());
+        v.extend_from_slice(b"WAVE");
+        v.extend_from_slice(b"fmt ");
+        v.extend_from_slice(&(fmt_body.len() as u32).to_le_bytes());
+        v.extend_from_slice(fmt_body);
+        v.extend_from_slice(b"data");
+        v.extend_from_slice(&declared.unwrap_or(data.len() as u32).to_le_bytes());
+        v.extend_from_slice(data);
+        v
+    }
+
+    pub(crate) fn fmt_body(tag: u16, channels: u16, rate: u32, bits: u16) -> Vec<u8> {
+        let align = channels * bits / 8;
+        let mut f = Vec::new();
+        f.extend_from_slice(&tag.to_le_bytes());
+        f.extend_from_slice(&channels.to_le_bytes());
+        f.extend_from_slice(&rate.to_le_bytes());
+        f.extend_from_slice(&(rate * align as u32).to_le_bytes());
+        f.extend_from_slice(&align.to_le_bytes());
+        f.extend_from_slice(&bits.to_le_bytes());
+        f
+    }
+
+    fn extensible_body(sub: u16, channels: u16, rate: u32, bits: u16, valid: u16) -> Vec<u8> {
+        let mut f = fmt_body(EXTENSIBLE, channels, rate, bits);
+        f.extend_from_slice(&22u16.to_le_bytes());
+        f.extend_from_slice(&valid.to_le_bytes());
+        f.extend_from_slice(&0u32.to_le_bytes());
+        f.extend_from_slice(&sub.to_le_bytes());
+        f.extend_from_slice(&GUID_TAIL);
+        f
+    }
+
+    #[test]
+    fn decodes_every_pcm_width_to_the_same_values() {
+        let want = [0.0f32, 0.5, -0.5, -1.0];
+        let cases: Vec<(u16, u16, Vec<u8>)> = vec![
+            (PCM, 8, vec![128, 192, 64, 0]),
+            (PCM, 16, [0i16, 16384, -16384, -32768].iter().flat_map(|v| v.to_le_bytes()).collect()),
+            (
+                PCM,
+                24,
+                [0i32, 4_194_304, -4_194_304, -8_388_608].iter().flat_map(|v| v.to_le_bytes()[..3].to_vec()).collect(),
+            ),
+            (PCM, 32, [0i32, 1 << 30, -(1 << 30), i32::MIN].iter().flat_map(|v| v.to_le_bytes()).collect()),
+            (IEEE_FLOAT, 32, want.iter().flat_map(|v| v.to_le_bytes()).collect()),
+            (IEEE_FLOAT, 64, want.iter().flat_map(|v| (*v as f64).to_le_bytes()).collect()),
+        ];
+        for (tag, bits, data) in cases {
+            let b = wav_bytes(&fmt_body(tag, 1, 16000, bits), &data, None);
+            let w = parse_wav(&b, 0).unwrap();
+            assert_eq!(w.to_f32(), want, "tag {tag} bits {bits}");
+            assert_eq!(w.frames(), 4);
+            assert!(!w.data_truncated());
+        }
+    }
+
+    #[test]
+    fn extensible_pcm_and_float_and_channel_selection() {
+        // Two channels, 24-bit in a 32-bit container, left-justified.
+        let data: Vec<u8> = [1i32 << 30, -(1 << 30), 0, 1 << 29].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let b = wav_bytes(&extensible_body(PCM, 2, 48000, 32, 24), &data, None);
+        let w = parse_wav(&b, 1).unwrap();
+        assert_eq!(w.to_f32(), vec![-0.5, 0.25]);
+        assert_eq!(w.valid_bits(), 24);
+        assert_eq!(w.sample_rate(), 48000);
+        let f: Vec<u8> = [0.25f32, 0.75].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let b = wav_bytes(&extensible_body(IEEE_FLOAT, 1, 8000, 32, 32), &f, None);
+        assert_eq!(parse_wav(&b, 0).unwrap().to_f32(), vec![0.25, 0.75]);
+        assert!(matches!(parse_wav(&b, 1), Err(AudioError::ChannelOutOfRange { channel: 1, channels: 1 })));
+    }
+
+    #[test]
+    fn lying_data_size_reads_what_is_there() {
+        let data: Vec<u8> = [1000i16, 2000, 3000].iter().flat_map(|v| v.to_le_bytes()).collect();
+        for declared in [1_000_000u32, u32::MAX] {
+            let b = wav_bytes(&fmt_body(PCM, 1, 16000, 16), &data, Some(declared));
+            let w = parse_wav(&b, 0).unwrap();
+            assert_eq!(w.frames(), 3);
+            assert!(w.data_truncated());
+            assert_eq!(w.declared_data_bytes(), declared as u64);
+        }
+        // A partial trailing frame is dropped.
+        let mut b = wav_bytes(&fmt_body(PCM, 1, 16000, 16), &data, None);
+        b.push(7);
+        let n = b.len();
+        b[n - 11..n - 7].copy_from_slice(&7u32.to_le_bytes());
+        let w = parse_wav(&b, 0).unwrap();
+        assert_eq!(w.frames(), 3);
+    }
+
+    #[test]
+    fn named_errors_for_bad_headers() {
+        assert!(matches!(parse_wav(&[], 0), Err(AudioError::NotWav { .. })));
+        assert!(matches!(parse_wav(b"RIFX\0\0\0\0WAVE", 0), Err(AudioError::NotWav { .. })));
+        let alaw = wav_bytes(&fmt_body(6, 1, 8000, 8), &[1, 2], None);
+        assert!(matches!(parse_wav(&alaw, 0), Err(AudioError::UnsupportedEncoding { format_tag: 6, .. })));
+        let pcm12 = wav_bytes(&fmt_body(PCM, 1, 8000, 12), &[1, 2], None);
+        assert!(matches!(parse_wav(&pcm12, 0), Err(AudioError::UnsupportedEncoding { .. })));
+        let mut bad_align = fmt_body(PCM, 2, 8000, 16);
+        bad_align[12] = 3;
+        let b = wav_bytes(&bad_align, &[0; 12], None);
+        assert!(matches!(parse_wav(&b, 0), Err(AudioError::BadField { field: "fmt.block_align", .. })));
+        let zero_ch = wav_bytes(&fmt_body(PCM, 0, 8000, 16), &[], None);
+        assert!(parse_wav(&zero_ch, 0).is_err());
+        // Header only, fmt chunk cut short.
+        let b = wav_bytes(&fmt_body(PCM, 1, 8000, 16), &[], None);
+        assert!(matches!(parse_wav(&b[..30], 0), Err(AudioError::Truncated { .. })));
+        // No data chunk.
+        assert!(matches!(parse_wav(&b[..36], 0), Err(AudioError::MissingChunk { chunk: "data" })));
+    }
+
+    #[test]
+    fn nonfinite_floats_decode_as_zero_and_are_counted() {
+        let f: Vec<u8> = [f32::NAN, 0.5, f32::INFINITY].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let b = wav_bytes(&fmt_body(IEEE_FLOAT, 1, 16000, 32), &f, None);
+        let w = parse_wav(&b, 0).unwrap();
+        assert_eq!(w.to_f32(), vec![0.0, 0.5, 0.0]);
+        assert_eq!(w.count_nonfinite(), 2);
+    }
+
+    #[test]
+    fn skips_unknown_and_odd_sized_chunks() {
+        let mut v = Vec::new();
+        v.extend_from_slice(b"RIFF\0\0\0\0WAVE");
+        v.extend_from_slice(b"LIST");
+        v.extend_from_slice(&3u32.to_le_bytes());
+        v.extend_from_slice(&[1, 2, 3, 0]); // odd size + pad byte
+        let f = fmt_body(PCM, 1, 22050, 16);
+        v.extend_from_slice(b"fmt ");
+        v.extend_from_slice(&(f.len() as u32).to_le_bytes());
+        v.extend_from_slice(&f);
+        v.extend_from_slice(b"data");
+        v.extend_from_slice(&2u32.to_le_bytes());
+        v.extend_from_slice(&16384i16.to_le_bytes());
+        let w = parse_wav(&v, 0).unwrap();
+        assert_eq!(w.to_f32(), vec![0.5]);
+        assert_eq!(w.sample_rate(), 22050);
+    }
+
+    #[test]
+    fn decode_into_respects_start_and_length() {
+        let w = Wav::from_samples(16000, &[0.1, 0.2, 0.3, 0.4]);
+        let mut out = [9.0f32; 3];
+        assert_eq!(w.decode_into(2, &mut out), 2);
+        assert_eq!(&out[..2], &[0.3, 0.4]);
+        assert_eq!(w.decode_into(4, &mut out), 0);
+        assert_eq!(w.decode_into(100, &mut out), 0);
+    }
+}
