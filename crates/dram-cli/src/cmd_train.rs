@@ -15,6 +15,7 @@ pub(crate) struct RunSpec {
     pub(crate) cfg: TrainConfig,
     pub(crate) model_seed: u64,
     pub(crate) half: bool,
+    pub(crate) residual: bool,
 }
 
 /// Splits sessions into training and validation: explicit `--val` sessions,
@@ -61,7 +62,9 @@ pub(crate) fn split<'a>(all: &'a [Loaded], val_names: Option<&[String]>, seed: u
 pub(crate) fn run(spec: &RunSpec, tr: &[&Loaded], va: &[&Loaded], out: &Path, resume: bool, quiet: bool, label: &str) -> Result<(Model, TrainSummary), String> {
     let first = tr.first().ok_or("no training sessions")?;
     let joints = first.s.meta.joints.clone();
-    let cfg = ModelConfig::new(spec.kind, spec.variant, spec.preset, first.audio_dim(), joints, first.fps()).map_err(|e| e.to_string())?;
+    let mut cfg = ModelConfig::new(spec.kind, spec.variant, spec.preset, first.audio_dim(), joints, first.fps()).map_err(|e| e.to_string())?;
+    cfg.residual = spec.residual;
+    cfg.validate().map_err(|e| e.to_string())?;
     let mut model = Model::init(cfg, spec.model_seed).map_err(|e| e.to_string())?;
     let ts: Vec<TrainSession<'_>> = tr.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: s.streams() }).collect();
     let vs: Vec<TrainSession<'_>> = va.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: s.streams() }).collect();
@@ -142,6 +145,7 @@ fn finish(a: &crate::TrainArgs, all: &[Loaded], val: Option<&[String]>) -> Resul
         },
         model_seed: a.seed,
         half: a.half,
+        residual: a.residual,
     };
     if !a.quiet {
         eprintln!(

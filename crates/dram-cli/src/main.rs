@@ -4,6 +4,7 @@
 //! Each sub-command is a thin layer over the library crates; see
 //! `dram <command> --help` for an example of each.
 
+mod cmd_data;
 mod cmd_forecast;
 mod cmd_train;
 mod progress;
@@ -28,6 +29,15 @@ enum Cmd {
     /// Forecast a session with a model (autoregressive or teacher-forced).
     #[command(after_help = "Example:\n  dram forecast --model dram-tcn.safetensors --session data/imported/sessions/take03 --out forecast/ --seed-frames 90 --bvh forecast.bvh")]
     Forecast(ForecastArgs),
+    /// Generate synthetic dyadic conversations (BVH + WAV per person, ground-truth events).
+    #[command(after_help = "Example:\n  dram synth --out data/synth --sessions 8 --minutes 2 --seed 1")]
+    Synth(SynthArgs),
+    /// Import a dataset (BVH + WAV per person per take) into feature sessions.
+    #[command(after_help = "Example:\n  dram import data/synth --out data/imported --fps 90")]
+    Import(ImportArgs),
+    /// The 25 eGeMAPS low-level descriptors of a WAV file at the pose frame rate.
+    #[command(after_help = "Example:\n  dram features --wav talk.wav --out talk.npy --fps 90 --csv talk.csv")]
+    Features(FeaturesArgs),
     /// The teacher-forced loss of a session and the gradient of every parameter.
     #[command(after_help = "Example:\n  dram grad --model dram-tcn.safetensors --session data/imported/sessions/take03 --out grads.safetensors")]
     Grad(GradArgs),
@@ -131,6 +141,9 @@ struct TrainArgs {
     /// Store the model's per-frame weights in half precision when it is used for streaming.
     #[arg(long)]
     half: bool,
+    /// Residual output: predict the change from the previous pose (kinds that read the avatar's pose).
+    #[arg(long)]
+    residual: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -177,12 +190,98 @@ struct GradArgs {
     out: PathBuf,
 }
 
+#[derive(Args, Debug)]
+struct SynthArgs {
+    /// Output directory (GENEA layout: <take>_main-agent.bvh/.wav, <take>_interloctr.bvh/.wav, <take>_events.json).
+    #[arg(long)]
+    out: PathBuf,
+    /// Conversations.
+    #[arg(long, default_value_t = 8)]
+    sessions: usize,
+    /// Minutes per conversation.
+    #[arg(long, default_value_t = 2.0)]
+    minutes: f64,
+    /// Distinct interlocutors (the avatar is the same person throughout).
+    #[arg(long, default_value_t = 4)]
+    interlocutors: usize,
+    /// Motion frame rate.
+    #[arg(long, default_value_t = 90.0)]
+    fps: f64,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Replace an existing output directory.
+    #[arg(long)]
+    overwrite: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct ImportArgs {
+    /// The dataset directory, or a manifest JSON naming each take's files.
+    input: PathBuf,
+    /// Output directory (sessions/<take>/, split.json, skeleton.json).
+    #[arg(long)]
+    out: PathBuf,
+    /// Model frame rate.
+    #[arg(long, default_value_t = 90.0)]
+    fps: f64,
+    /// Audio features: egemaps (ours, from the WAVs), opensmile-csv (CSV files beside the WAVs) or log-energy.
+    #[arg(long, default_value = "egemaps")]
+    features: String,
+    /// Joint map: a built-in name (synthetic, genea, mixamo, cmu) or a JSON map file (default: the first that fits).
+    #[arg(long)]
+    joint_map: Option<String>,
+    /// Centimetres per BVH unit (1 for cm, 100 for m, 2.54 for inches).
+    #[arg(long, default_value_t = 1.0)]
+    cm_per_unit: f64,
+    /// Seed of the train/validation/test split.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Replace an existing output directory.
+    #[arg(long)]
+    overwrite: bool,
+    /// Leave out takes that fail (they are listed) instead of stopping.
+    #[arg(long)]
+    skip_bad_takes: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct FeaturesArgs {
+    /// The WAV file (8-32-bit PCM or float, 8-48 kHz).
+    #[arg(long)]
+    wav: PathBuf,
+    /// Where to write the [T, 25] matrix (.npy).
+    #[arg(long)]
+    out: PathBuf,
+    /// Frame rate of the output (100 = the native 10 ms hop).
+    #[arg(long, default_value_t = 90.0)]
+    fps: f64,
+    /// Also write a CSV with the LLD names as header.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// The channel of a multi-channel file.
+    #[arg(long, default_value_t = 0)]
+    channel: u16,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match &cli.cmd {
         Cmd::Train(a) => cmd_train::main(a),
         Cmd::Forecast(a) => cmd_forecast::main(a),
         Cmd::Grad(a) => cmd_forecast::grad(a),
+        Cmd::Synth(a) => cmd_data::synth(a),
+        Cmd::Import(a) => cmd_data::import(a),
+        Cmd::Features(a) => cmd_data::features(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,138 @@
+//! `dram synth`, `dram import` and `dram features`.
+
+use dram_data::featurize::{AudioFeaturizer, LogEnergy, OpenSmileCsv};
+use dram_data::import::{ImportOptions, ImportSource, import_dataset};
+use dram_data::jointmap::{JointMap, MapChoice};
+use dram_data::synth::{SynthConfig, generate};
+use dram_data::{DataError, npy};
+use std::path::Path;
+
+/// The eGeMAPS LLDs of `dram-audio`, as an import featurizer: the 25
+/// descriptors resampled onto the pose clock, padded (last row repeated) or
+/// cut to the session's frame count.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Egemaps;
+
+impl AudioFeaturizer for Egemaps {
+    fn name(&self) -> &str {
+        "egemaps_lld_v02"
+    }
+
+    fn dim(&self) -> usize {
+        dram_audio::NUM_LLD
+    }
+
+    fn feature_names(&self) -> Option<Vec<String>> {
+        Some(dram_audio::LLD_NAMES.iter().map(|s| s.to_string()).collect())
+    }
+
+    fn features(&self, wav: &Path, fps: f64, frames: usize) -> Result<Vec<f32>, DataError> {
+        let bad = |e: dram_audio::AudioError| DataError::Invalid { path: Some(wav.to_path_buf()), message: e.to_string() };
+        let w = dram_audio::read_wav(wav, 0).map_err(bad)?;
+        let f = dram_audio::extract(&w, fps).map_err(bad)?;
+        let d = dram_audio::NUM_LLD;
+        if f.frames == 0 {
+            return Err(DataError::Invalid { path: Some(wav.to_path_buf()), message: "the audio is too short for one feature frame".into() });
+        }
+        // A shortfall beyond 0.25 s means the WAV does not cover the motion.
+        let short = frames.saturating_sub(f.frames);
+        if short as f64 / fps > 0.25 {
+            return Err(DataError::Invalid {
+                path: Some(wav.to_path_buf()),
+                message: format!("the audio gives {} feature frames at {fps} fps, but the motion has {frames}", f.frames),
+            });
+        }
+        let mut out = Vec::with_capacity(frames * d);
+        for t in 0..frames {
+            let r = t.min(f.frames - 1);
+            out.extend_from_slice(&f.data[r * d..(r + 1) * d]);
+        }
+        Ok(out)
+    }
+}
+
+/// The featurizer named on the command line.
+pub(crate) fn featurizer(name: &str) -> Result<Box<dyn AudioFeaturizer>, String> {
+    match name {
+        "egemaps" => Ok(Box::new(Egemaps)),
+        "opensmile-csv" => Ok(Box::new(OpenSmileCsv::egemaps_lld())),
+        "log-energy" => Ok(Box::new(LogEnergy)),
+        other => Err(format!("unknown audio features {other:?}; expected egemaps (our own eGeMAPS LLDs), opensmile-csv (CSV files beside the WAVs) or log-energy")),
+    }
+}
+
+pub(crate) fn synth(a: &crate::SynthArgs) -> Result<(), String> {
+    let cfg = SynthConfig { seed: a.seed, sessions: a.sessions, minutes: a.minutes, interlocutors: a.interlocutors, fps: a.fps, overwrite: a.overwrite, ..SynthConfig::default() };
+    let t = std::time::Instant::now();
+    let r = generate(&cfg, &a.out).map_err(|e| e.to_string())?;
+    if a.json {
+        println!("{}", serde_json::json!({"output": r.output, "takes": r.takes, "seconds": r.seconds, "events": r.events, "elapsed": t.elapsed().as_secs_f64()}));
+    } else {
+        println!(
+            "generated {} conversations ({:.1} min in all) in {:.1} s: {}\nevents: {}",
+            r.takes.len(),
+            r.seconds / 60.0,
+            t.elapsed().as_secs_f64(),
+            r.output.display(),
+            r.events.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
+        );
+    }
+    Ok(())
+}
+
+pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
+    let source = if a.input.is_file() { ImportSource::Manifest(a.input.clone()) } else { ImportSource::Directory(a.input.clone()) };
+    let mut opts = ImportOptions::new(source, &a.out);
+    opts.fps = a.fps;
+    opts.overwrite = a.overwrite;
+    opts.skip_bad_takes = a.skip_bad_takes;
+    opts.cm_per_unit = a.cm_per_unit;
+    opts.split.seed = a.seed;
+    if let Some(m) = &a.joint_map {
+        opts.joint_map = if Path::new(m).is_file() { MapChoice::Custom(JointMap::read(Path::new(m)).map_err(|e| e.to_string())?) } else { MapChoice::Named(m.clone()) };
+    }
+    let f = featurizer(&a.features)?;
+    let t = std::time::Instant::now();
+    let r = import_dataset(&opts, f.as_ref()).map_err(|e| e.to_string())?;
+    if a.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "output": r.output, "features": r.audio_features.name, "a": r.audio_features.dim,
+                "sessions": r.sessions.iter().map(|s| serde_json::json!({"name": s.name, "frames": s.frames, "seconds": s.seconds, "events": s.events})).collect::<Vec<_>>(),
+                "skipped": r.skipped, "train": r.split.train, "validation": r.split.validation, "test": r.split.test,
+            })
+        );
+    } else {
+        println!(
+            "imported {} sessions ({} features, a = {}) in {:.1} s into {}; split {} train / {} validation / {} test{}",
+            r.sessions.len(),
+            r.audio_features.name,
+            r.audio_features.dim,
+            t.elapsed().as_secs_f64(),
+            r.output.display(),
+            r.split.train.len(),
+            r.split.validation.len(),
+            r.split.test.len(),
+            if r.skipped.is_empty() { String::new() } else { format!("; skipped {}: {:?}", r.skipped.len(), r.skipped) }
+        );
+    }
+    Ok(())
+}
+
+pub(crate) fn features(a: &crate::FeaturesArgs) -> Result<(), String> {
+    let w = dram_audio::read_wav(&a.wav, a.channel).map_err(|e| e.to_string())?;
+    let f = dram_audio::extract(&w, a.fps).map_err(|e| e.to_string())?;
+    let arr = npy::Array2::new(f.frames, dram_audio::NUM_LLD, f.data.clone()).map_err(|e| e.to_string())?;
+    npy::write(&a.out, &arr).map_err(|e| e.to_string())?;
+    if let Some(csv) = &a.csv {
+        f.write_csv(csv).map_err(|e| e.to_string())?;
+    }
+    let json = serde_json::json!({"wav": a.wav, "out": a.out, "csv": a.csv, "frames": f.frames, "fps": f.fps, "dims": dram_audio::NUM_LLD, "seconds": w.duration_seconds()});
+    if a.json {
+        println!("{json}");
+    } else {
+        println!("{} frames x {} LLDs at {} fps ({:.1} s of audio) -> {}", f.frames, dram_audio::NUM_LLD, f.fps, w.duration_seconds(), a.out.display());
+    }
+    Ok(())
+}
