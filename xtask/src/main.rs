@@ -5,6 +5,10 @@
 //!   kernel and layer tests again under every SIMD tier this CPU supports
 //!   (`DRAM_SIMD=<tier>`, failing if the forced tier was not the one used),
 //!   and `cargo bench --no-run`.
+//!   Then the lean-runtime check (`dram-model` and `dram-capi` build with
+//!   `--no-default-features` and depend on no third-party crate beyond
+//!   `wide`, `bytemuck`, `matrixmultiply` and theirs), and the C ABI example
+//!   built with the system C compiler.
 //! - `cargo xtask test`: the test suite and the forced-tier runs only.
 //! - `cargo xtask tiers`: the tiers this CPU supports.
 //!
@@ -14,7 +18,14 @@ use std::process::{Command, ExitCode};
 use std::time::Instant;
 
 /// The crates whose tests are repeated under every forced tier.
-const TIER_CRATES: &[&str] = &["dram-kernels", "dram-conv", "dram-lstm", "dram-attention", "dram-loss"];
+const TIER_CRATES: &[&str] = &["dram-kernels", "dram-conv", "dram-lstm", "dram-attention", "dram-loss", "dram-model"];
+
+/// The third-party crates the embeddable runtime may depend on: the design
+/// card's small crates and what they need.
+const LEAN_ALLOWED: &[&str] = &["wide", "bytemuck", "matrixmultiply", "rawpointer", "safe_arch"];
+
+/// The crates that make up the embeddable runtime (checked with `--no-default-features`).
+const LEAN_CRATES: &[&str] = &["dram-model", "dram-capi"];
 
 fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string()))
@@ -72,6 +83,50 @@ fn tests() -> Result<(), String> {
     Ok(())
 }
 
+/// The runtime crates build with `--no-default-features` and depend on no
+/// third-party crate beyond [`LEAN_ALLOWED`].
+fn lean_runtime() -> Result<(), String> {
+    for krate in LEAN_CRATES {
+        let mut c = cargo();
+        c.args(["build", "--quiet", "--release", "--no-default-features", "-p", krate]);
+        run(&format!("lean build of {krate}"), c)?;
+        let out = cargo()
+            .args(["tree", "--quiet", "-p", krate, "--no-default-features", "-e", "normal", "--prefix", "none"])
+            .output()
+            .map_err(|e| format!("cargo tree: {e}"))?;
+        if !out.status.success() {
+            return Err(format!("cargo tree -p {krate} failed: {}", String::from_utf8_lossy(&out.stderr)));
+        }
+        let text = String::from_utf8_lossy(&out.stdout);
+        let mut bad = Vec::new();
+        for line in text.lines() {
+            let name = line.split_whitespace().next().unwrap_or("");
+            if name.is_empty() || name.starts_with("dram-") || LEAN_ALLOWED.contains(&name) {
+                continue;
+            }
+            bad.push(name.to_string());
+        }
+        bad.sort();
+        bad.dedup();
+        if !bad.is_empty() {
+            return Err(format!("the lean runtime {krate} depends on {bad:?}; only {LEAN_ALLOWED:?} are allowed"));
+        }
+        eprintln!("    {krate} --no-default-features: dram crates + {:?} only", LEAN_ALLOWED);
+    }
+    Ok(())
+}
+
+/// The C example of the C ABI, built with the system C compiler and run.
+fn c_example() -> Result<(), String> {
+    let script = std::path::Path::new("crates/dram-capi/run-c-example.sh");
+    if !script.exists() {
+        return Err(format!("{} is missing", script.display()));
+    }
+    let mut c = Command::new("bash");
+    c.arg(script);
+    run("C ABI example (cc)", c)
+}
+
 fn bench_build() -> Result<(), String> {
     let mut c = cargo();
     c.args(["bench", "--workspace", "--no-run"]);
@@ -82,7 +137,13 @@ fn main() -> ExitCode {
     let task = std::env::args().nth(1).unwrap_or_default();
     let t = Instant::now();
     let r = match task.as_str() {
-        "ci" => fmt_check().and_then(|_| clippy()).and_then(|_| tests()).and_then(|_| bench_build()),
+        "ci" => fmt_check()
+            .and_then(|_| clippy())
+            .and_then(|_| tests())
+            .and_then(|_| lean_runtime())
+            .and_then(|_| c_example())
+            .and_then(|_| bench_build()),
+        "lean" => lean_runtime(),
         "test" => tests(),
         "tiers" => {
             println!("{}", supported_tiers().join(" "));

@@ -13,8 +13,10 @@ pub mod adam;
 mod checkpoint;
 mod data;
 mod error;
+mod objective;
 mod trainer;
 
 pub use data::{TrainSession, compute_normalization};
 pub use error::TrainError;
+pub use objective::Objective;
 pub use trainer::{EpochReport, Progress, Quiet, StopReason, TrainConfig, TrainSummary, train};

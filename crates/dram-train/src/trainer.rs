@@ -21,8 +21,9 @@ use crate::adam::{Adam, AdamConfig, clip_global_norm};
 use crate::checkpoint::{self, RunState};
 use crate::data::{BatchBuf, NormSession, TrainSession, Window, compute_normalization, sample_windows, validate};
 use crate::error::TrainError;
+use crate::objective::{ObjBuf, Objective, loss_and_grad};
 use dram_kernels::Kernels;
-use dram_loss::{LossDims, mse_backward, mse_forward};
+use dram_loss::{LossDims, mse_forward};
 use dram_model::json::Json;
 use dram_model::rng::Rng;
 use dram_model::{Model, SeqDims, Workspace};
@@ -68,6 +69,8 @@ pub struct TrainConfig {
     pub checkpoint_every: usize,
     /// Stop after this much wall time (makes the run depend on the machine).
     pub time_limit: Option<Duration>,
+    /// The training objective (teacher forcing by default).
+    pub objective: Objective,
 }
 
 impl Default for TrainConfig {
@@ -88,6 +91,7 @@ impl Default for TrainConfig {
             checkpoint: None,
             checkpoint_every: 1,
             time_limit: None,
+            objective: Objective::TeacherForced,
         }
     }
 }
@@ -116,6 +120,7 @@ impl TrainConfig {
         if self.checkpoint_every == 0 {
             return bad("checkpoint_every must be >= 1");
         }
+        self.objective.validate()?;
         Ok(())
     }
 
@@ -209,12 +214,11 @@ pub struct Quiet;
 impl Progress for Quiet {}
 
 struct Worker {
-    ws: Workspace,
+    ob: ObjBuf,
     buf: BatchBuf,
     grads: Vec<f32>,
-    out: Vec<f32>,
-    dout: Vec<f32>,
     loss: f64,
+    count: f64,
 }
 
 /// A one-line JSON description of everything that must match for a resume.
@@ -237,6 +241,7 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
         ("curriculum".into(), Json::Bool(cfg.curriculum)),
         ("seed".into(), Json::Str(cfg.seed.to_string())),
         ("shards".into(), Json::Num(cfg.shards as f64)),
+        ("objective".into(), Json::Str(cfg.objective.describe())),
         ("train".into(), list(train)),
         ("val".into(), list(val)),
     ])
@@ -334,12 +339,11 @@ pub fn train(
     let shards = cfg.shards.min(cfg.batch);
     let mut workers: Vec<Worker> = (0..shards)
         .map(|_| Worker {
-            ws: Workspace::new(),
+            ob: ObjBuf::default(),
             buf: BatchBuf::default(),
             grads: vec![0.0; n_params],
-            out: Vec::new(),
-            dout: Vec::new(),
             loss: 0.0,
+            count: 0.0,
         })
         .collect();
     let mut grad = vec![0.0f32; n_params];
@@ -360,42 +364,45 @@ pub fn train(
         let mut epoch_frames = 0u64;
         for step in 0..steps {
             let windows = sample_windows(&mut rng, &tr, cfg.batch, w);
-            let total_mask: f64 = windows.iter().map(|x| x.len.min(w) as f64).sum();
             let per = cfg.batch.div_ceil(shards);
+            let stage = cfg.objective.stage(epoch);
             let params: &Model = model;
             let result: Result<(), TrainError> = pool.install(|| {
                 workers.par_iter_mut().enumerate().try_for_each(|(i, wk)| {
                     let mine = &windows[(i * per).min(windows.len())..((i + 1) * per).min(windows.len())];
                     wk.grads.fill(0.0);
                     wk.loss = 0.0;
+                    wk.count = 0.0;
                     if mine.is_empty() {
                         return Ok(());
                     }
                     wk.buf.fill(&tr, mine, w, a, p);
-                    let seq = SeqDims::new(mine.len(), w);
-                    let n = mine.len() * w * p;
-                    wk.out.resize(n, 0.0);
-                    wk.dout.clear();
-                    wk.dout.resize(n, 0.0);
-                    params.forward(k, seq, &wk.buf.inputs(), &mut wk.ws, &mut wk.out)?;
-                    let dims = LossDims::new(mine.len(), w, p);
-                    let m: f64 = wk.buf.mask.iter().map(|&v| v as f64).sum();
-                    let share = m / total_mask;
-                    wk.loss = mse_forward(dims, &wk.out, &wk.buf.target, Some(&wk.buf.mask))? * share;
-                    mse_backward(dims, &wk.out, &wk.buf.target, Some(&wk.buf.mask), share, &mut wk.dout, None)?;
-                    params.backward(k, seq, &mut wk.ws, &wk.dout, &mut wk.grads, None)?;
+                    // Sampling draws depend on the seed, epoch, step and shard only.
+                    let mut srng = Rng::new(cfg.seed).fork(epoch as u64).fork((step * 4096 + i) as u64 + 1);
+                    let (l, c) =
+                        loss_and_grad(k, params, stage, &wk.buf, mine, w, &mut srng, &mut wk.ob, &mut wk.grads)?;
+                    wk.loss = l;
+                    wk.count = c;
                     Ok(())
                 })
             });
             result?;
-            grad.copy_from_slice(&workers[0].grads);
-            let mut loss = workers[0].loss;
-            for wk in &workers[1..] {
-                for (g, v) in grad.iter_mut().zip(&wk.grads) {
-                    *g += v;
+            // Each shard's gradient is that of its own mean; weight them by
+            // their element counts, summed in shard order.
+            let total: f64 = workers.iter().map(|wk| wk.count).sum();
+            grad.fill(0.0);
+            let mut loss = 0.0;
+            for wk in &workers {
+                if wk.count == 0.0 {
+                    continue;
                 }
-                loss += wk.loss;
+                let share = (wk.count / total) as f32;
+                for (g, v) in grad.iter_mut().zip(&wk.grads) {
+                    *g += share * v;
+                }
+                loss += wk.loss * wk.count / total;
             }
+            let window_frames: u64 = windows.iter().map(|x| x.len.min(w) as u64).sum();
             if !loss.is_finite() {
                 return Err(TrainError::NonFinite { epoch, step, what: "loss" });
             }
@@ -406,7 +413,7 @@ pub fn train(
             }
             state.adam.step(model.params_mut(), &grad, lr);
             train_loss += loss;
-            epoch_frames += total_mask as u64;
+            epoch_frames += window_frames;
             progress.step(epoch, step, steps, loss);
         }
         frames += epoch_frames;

@@ -1,0 +1,466 @@
+//! Training objectives: teacher forcing (MODEL.md), scheduled sampling and a
+//! multi-step rollout loss (issue 9: a model trained only with the recorded
+//! previous pose learns that a motion that has started continues, and barely
+//! learns to react or to stay stable when it runs on its own outputs).
+//!
+//! - **Teacher forcing**: every step reads the recorded `y_{t-1}`.
+//! - **Scheduled sampling** with probability `e`: a first, teacher-forced
+//!   pass predicts every frame; the second pass reads, at each step
+//!   independently with probability `e`, the first pass's prediction of
+//!   `y_{t-1}` instead of the recording, and is the one trained (no gradient
+//!   through the first pass). Both passes are parallel over time.
+//! - **Rollout** of `k` steps: the last `k` steps of each window run freely
+//!   (each reads the model's own previous output), after the recorded
+//!   context; the loss is the MSE of those `k` steps, and the gradient flows
+//!   back through every fed-back output. Computed with `k` parallel passes:
+//!   pass `i` reads pass `i-1`'s outputs, so after pass `i` the first `i+1`
+//!   free steps are exact free-running values; backward runs through the
+//!   passes in reverse, passing each pass's pose-input gradient to the
+//!   previous pass's outputs. Cost: `k` forward and backward passes.
+//!
+//! `e` and `k` grow linearly over `ramp_epochs` epochs.
+
+use crate::data::{BatchBuf, Window};
+use crate::error::TrainError;
+use dram_kernels::Kernels;
+use dram_loss::{LossDims, mse_backward, mse_forward};
+use dram_model::rng::Rng;
+use dram_model::{Inputs, Model, SeqDims, Workspace};
+
+/// A training objective (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Objective {
+    /// MODEL.md's one-step loss on recorded inputs.
+    TeacherForced,
+    /// Scheduled sampling up to probability `max_prob`.
+    ScheduledSampling {
+        /// The final probability of reading the model's own prediction.
+        max_prob: f64,
+        /// Epochs over which the probability grows from 0.
+        ramp_epochs: usize,
+    },
+    /// Free-running rollout of up to `max_steps` steps at the end of each window.
+    Rollout {
+        /// The final rollout length.
+        max_steps: usize,
+        /// Epochs over which the length grows from 1.
+        ramp_epochs: usize,
+    },
+}
+
+/// What an objective does in one epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Stage {
+    Teacher,
+    Sampled(f64),
+    Rollout(usize),
+}
+
+impl Objective {
+    pub(crate) fn stage(&self, epoch: usize) -> Stage {
+        let ramp = |r: usize| if r == 0 { 1.0 } else { ((epoch + 1) as f64 / r as f64).min(1.0) };
+        match *self {
+            Objective::TeacherForced => Stage::Teacher,
+            Objective::ScheduledSampling { max_prob, ramp_epochs } => Stage::Sampled(max_prob * ramp(ramp_epochs)),
+            Objective::Rollout { max_steps, ramp_epochs } => {
+                Stage::Rollout(((max_steps as f64 * ramp(ramp_epochs)).round() as usize).max(1))
+            }
+        }
+    }
+
+    /// A short name (for reports and the checkpoint fingerprint).
+    pub fn describe(&self) -> String {
+        match self {
+            Objective::TeacherForced => "teacher_forced".into(),
+            Objective::ScheduledSampling { max_prob, ramp_epochs } => {
+                format!("scheduled_sampling(p={max_prob},ramp={ramp_epochs})")
+            }
+            Objective::Rollout { max_steps, ramp_epochs } => format!("rollout(k={max_steps},ramp={ramp_epochs})"),
+        }
+    }
+
+    pub(crate) fn validate(&self) -> Result<(), TrainError> {
+        match *self {
+            Objective::ScheduledSampling { max_prob, .. } if !(0.0..=1.0).contains(&max_prob) => {
+                Err(TrainError::Config(format!("scheduled sampling probability {max_prob} must be in [0, 1]")))
+            }
+            Objective::Rollout { max_steps: 0, .. } => Err(TrainError::Config("rollout steps must be >= 1".into())),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The per-worker buffers of the objectives (reused across steps).
+#[derive(Debug, Default)]
+pub(crate) struct ObjBuf {
+    wss: Vec<Workspace>,
+    pose: Vec<Vec<f32>>,
+    outs: Vec<Vec<f32>>,
+    dout: Vec<f32>,
+    dpose: Vec<f32>,
+    mask: Vec<f32>,
+}
+
+fn sized(v: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
+    v.clear();
+    v.resize(n, 0.0);
+    v
+}
+
+fn inputs<'a>(b: &'a BatchBuf, pose: &'a [f32]) -> Inputs<'a> {
+    Inputs { avatar_audio: &b.x, avatar_pose: pose, human_audio: &b.xh, human_pose: &b.yh }
+}
+
+/// Scheduled sampling's pose input: the recording, with each step's `y_{t-1}`
+/// replaced by the first pass's prediction of it with probability `prob`.
+pub(crate) fn mix_poses(
+    pose: &mut Vec<f32>,
+    recorded: &[f32],
+    first: &[f32],
+    windows: &[Window],
+    w: usize,
+    p: usize,
+    prob: f64,
+    rng: &mut Rng,
+) {
+    pose.clear();
+    pose.extend_from_slice(recorded);
+    for (bi, win) in windows.iter().enumerate() {
+        for j in 1..win.len.min(w) {
+            if rng.unit() < prob {
+                let (dst, src) = ((bi * w + j) * p, (bi * w + j - 1) * p);
+                pose[dst..dst + p].copy_from_slice(&first[src..src + p]);
+            }
+        }
+    }
+}
+
+/// The loss of one shard (mean over its counted elements) and its gradient
+/// accumulated into `grads`; returns `(loss, counted frames)`.
+pub(crate) fn loss_and_grad(
+    k: &Kernels,
+    model: &Model,
+    stage: Stage,
+    buf: &BatchBuf,
+    windows: &[Window],
+    w: usize,
+    rng: &mut Rng,
+    ob: &mut ObjBuf,
+    grads: &mut [f32],
+) -> Result<(f64, f64), TrainError> {
+    let p = model.config().p;
+    let b = windows.len();
+    let seq = SeqDims::new(b, w);
+    let n = b * w * p;
+    let dims = LossDims::new(b, w, p);
+    let passes = match stage {
+        Stage::Teacher => 1,
+        Stage::Sampled(_) => 2,
+        Stage::Rollout(kk) => kk.min(w).max(1),
+    };
+    while ob.wss.len() < passes {
+        ob.wss.push(Workspace::new());
+    }
+    ob.pose.resize_with(passes, Vec::new);
+    ob.outs.resize_with(passes, Vec::new);
+    for i in 0..passes {
+        sized(&mut ob.outs[i], n);
+    }
+    ob.pose[0].clear();
+    ob.pose[0].extend_from_slice(&buf.y);
+    model.forward(k, seq, &inputs(buf, &ob.pose[0]), &mut ob.wss[0], &mut ob.outs[0])?;
+    // The loss mask: every valid step, or only the free steps of a rollout.
+    let mask = sized(&mut ob.mask, b * w);
+    mask.copy_from_slice(&buf.mask);
+    match stage {
+        Stage::Teacher => {}
+        Stage::Sampled(prob) => {
+            // Second pass: each step reads the first pass's prediction with probability `prob`.
+            let mut pose = std::mem::take(&mut ob.pose[1]);
+            mix_poses(&mut pose, &buf.y, &ob.outs[0], windows, w, p, prob, rng);
+            ob.pose[1] = pose;
+            let (o0, o1) = ob.outs.split_at_mut(1);
+            let _ = o0;
+            model.forward(k, seq, &inputs(buf, &ob.pose[1]), &mut ob.wss[1], &mut o1[0])?;
+        }
+        Stage::Rollout(kk) => {
+            let kk = kk.min(w);
+            for (bi, win) in windows.iter().enumerate() {
+                let len = win.len.min(w);
+                let free = len.saturating_sub(kk);
+                for j in 0..free {
+                    mask[bi * w + j] = 0.0;
+                }
+            }
+            for i in 1..passes {
+                let mut pose = std::mem::take(&mut ob.pose[i]);
+                pose.clear();
+                pose.extend_from_slice(&buf.y);
+                for (bi, win) in windows.iter().enumerate() {
+                    let len = win.len.min(w);
+                    let free = len.saturating_sub(kk);
+                    for j in free + 1..len {
+                        let (dst, src) = ((bi * w + j) * p, (bi * w + j - 1) * p);
+                        pose[dst..dst + p].copy_from_slice(&ob.outs[i - 1][src..src + p]);
+                    }
+                }
+                ob.pose[i] = pose;
+                let (before, rest) = ob.outs.split_at_mut(i);
+                let _ = before;
+                model.forward(k, seq, &inputs(buf, &ob.pose[i]), &mut ob.wss[i], &mut rest[0])?;
+            }
+        }
+    }
+    let last = passes - 1;
+    let count: f64 = ob.mask.iter().map(|&v| v as f64).sum();
+    if count == 0.0 {
+        return Ok((0.0, 0.0));
+    }
+    let loss = mse_forward(dims, &ob.outs[last], &buf.target, Some(&ob.mask))?;
+    let dout = sized(&mut ob.dout, n);
+    mse_backward(dims, &ob.outs[last], &buf.target, Some(&ob.mask), 1.0, dout, None)?;
+    match stage {
+        Stage::Teacher | Stage::Sampled(_) => {
+            model.backward(k, seq, &mut ob.wss[last], &ob.dout, grads, None)?;
+        }
+        Stage::Rollout(kk) => {
+            let kk = kk.min(w);
+            for i in (0..passes).rev() {
+                let need_dpose = i > 0;
+                sized(&mut ob.dpose, if need_dpose { n } else { 0 });
+                let dp = if need_dpose { Some(&mut ob.dpose[..]) } else { None };
+                model.backward(k, seq, &mut ob.wss[i], &ob.dout, grads, dp)?;
+                if i == 0 {
+                    break;
+                }
+                // The gradient of pass i's fed-back poses is that of pass i-1's outputs.
+                let dout = sized(&mut ob.dout, n);
+                for (bi, win) in windows.iter().enumerate() {
+                    let len = win.len.min(w);
+                    let free = len.saturating_sub(kk);
+                    for j in free + 1..len {
+                        let (dst, src) = ((bi * w + j - 1) * p, (bi * w + j) * p);
+                        dout[dst..dst + p].copy_from_slice(&ob.dpose[src..src + p]);
+                    }
+                }
+            }
+        }
+    }
+    Ok((loss, count))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::{NormSession, sample_windows};
+    use dram_model::{Kind, ModelConfig, Preset, SessionStreams, Variant};
+
+    /// The exact free-running rollout loss, computed frame by frame with the
+    /// streaming forecaster (an independent path): the reference for the
+    /// parallel-pass rollout and its gradient.
+    fn streamed_rollout_loss(model: &Model, buf: &BatchBuf, windows: &[Window], w: usize, kk: usize) -> f64 {
+        let k = dram_kernels::kernels();
+        let (a, p) = (model.config().a, model.config().p);
+        let norm = model.norm();
+        let (mut sse, mut count) = (0.0f64, 0.0f64);
+        for (bi, win) in windows.iter().enumerate() {
+            let len = win.len.min(w);
+            let free = len.saturating_sub(kk);
+            let mut st = model.new_state();
+            let raw = |st: &dram_model::Stats, v: &[f32]| {
+                let mut o = vec![0.0f32; v.len()];
+                st.denormalize(v, &mut o);
+                o
+            };
+            for j in 0..len {
+                let r = bi * w + j;
+                let (x, xh, yh) = (
+                    raw(&norm.avatar_audio, &buf.x[r * a..(r + 1) * a]),
+                    raw(&norm.human_audio, &buf.xh[r * a..(r + 1) * a]),
+                    raw(&norm.human_pose, &buf.yh[r * p..(r + 1) * p]),
+                );
+                let out = if j <= free {
+                    let y = raw(&norm.avatar_pose, &buf.y[r * p..(r + 1) * p]);
+                    model.step_observed(k, &mut st, &x, &y, &xh, &yh).unwrap().pose.to_vec()
+                } else {
+                    model.step(k, &mut st, &x, &xh, &yh).unwrap().pose.to_vec()
+                };
+                if j >= free {
+                    let mut z = vec![0.0f32; p];
+                    norm.avatar_pose.normalize(&out, &mut z);
+                    for i in 0..p {
+                        sse += ((z[i] - buf.target[r * p + i]) as f64).powi(2);
+                    }
+                    count += p as f64;
+                }
+            }
+        }
+        sse / count
+    }
+
+    fn setup(kind: Kind, variant: Variant) -> (Model, Vec<NormSession>) {
+        let cfg = ModelConfig::new(kind, variant, Preset::Tiny, 3, vec!["a".into(), "b".into()], 30.0).unwrap();
+        let mut m = Model::init(cfg, 4).unwrap();
+        let mut rng = Rng::new(9);
+        for v in m.params_mut() {
+            *v = (rng.normal() * 0.3) as f32;
+        }
+        let t = 40;
+        let mk = |rng: &mut Rng, d: usize| (0..t * d).map(|_| rng.uniform(-1.0, 1.0) as f32).collect::<Vec<f32>>();
+        let (x, y, xh, yh) = (mk(&mut rng, 3), mk(&mut rng, 8), mk(&mut rng, 3), mk(&mut rng, 8));
+        let s = SessionStreams { frames: t, avatar_audio: &x, avatar_pose: &y, human_audio: &xh, human_pose: &yh };
+        (m.clone(), vec![NormSession::new(&m, &s)])
+    }
+
+    fn run(m: &Model, stage: Stage, sess: &[NormSession], windows: &[Window], w: usize) -> (f64, Vec<f32>) {
+        let (a, p) = (m.config().a, m.config().p);
+        let mut buf = BatchBuf::default();
+        buf.fill(sess, windows, w, a, p);
+        let mut g = vec![0.0f32; m.params().len()];
+        let (loss, _) = loss_and_grad(
+            dram_kernels::kernels(),
+            m,
+            stage,
+            &buf,
+            windows,
+            w,
+            &mut Rng::new(1),
+            &mut ObjBuf::default(),
+            &mut g,
+        )
+        .unwrap();
+        (loss, g)
+    }
+
+    #[test]
+    fn parallel_rollout_equals_streamed_free_running() {
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            for kind in [Kind::AvatarMonadic, Kind::Dram] {
+                let (m, sess) = setup(kind, variant);
+                let windows = sample_windows(&mut Rng::new(2), &sess, 3, 12);
+                let (a, p) = (m.config().a, m.config().p);
+                let mut buf = BatchBuf::default();
+                buf.fill(&sess, &windows, 12, a, p);
+                for kk in [1usize, 3, 6] {
+                    let (loss, _) = run(&m, Stage::Rollout(kk), &sess, &windows, 12);
+                    let want = streamed_rollout_loss(&m, &buf, &windows, 12, kk);
+                    assert!(
+                        (loss - want).abs() <= 1e-5 * want.abs(),
+                        "{kind} {variant} k={kk}: {loss} vs streamed {want}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Directional finite differences of the rollout loss (and of scheduled
+    /// sampling with a fixed sample) against the analytic gradient.
+    #[test]
+    fn objective_gradients_match_finite_differences() {
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            for kind in [Kind::AvatarMonadic, Kind::Dram] {
+                let (m, sess) = setup(kind, variant);
+                let windows = sample_windows(&mut Rng::new(3), &sess, 2, 10);
+                for stage in [Stage::Rollout(4), Stage::Teacher] {
+                    let (_, g) = run(&m, stage, &sess, &windows, 10);
+                    let mut rng = Rng::new(5);
+                    let mut checked = 0;
+                    for _ in 0..30 {
+                        let v: Vec<f64> = (0..g.len()).map(|_| rng.normal()).collect();
+                        let nv = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                        let an: f64 = v.iter().zip(&g).map(|(a, b)| a * *b as f64 / nv).sum();
+                        let eps = 1e-3;
+                        let shifted = |sign: f64| {
+                            let mut mm = m.clone();
+                            for (p, d) in mm.params_mut().iter_mut().zip(&v) {
+                                *p = (*p as f64 + sign * eps * d / nv) as f32;
+                            }
+                            run(&mm, stage, &sess, &windows, 10).0
+                        };
+                        let fd = (shifted(1.0) - shifted(-1.0)) / (2.0 * eps);
+                        // TCN relus may sit on a kink along a random direction; those are skipped
+                        // by requiring the two one-sided slopes to agree.
+                        let (lp, l0, lm) = (shifted(1.0), run(&m, stage, &sess, &windows, 10).0, shifted(-1.0));
+                        let (s1, s2) = ((lp - l0) / eps, (l0 - lm) / eps);
+                        if (s1 - s2).abs() > 0.05 * s1.abs().max(s2.abs()) + 1e-3 {
+                            continue;
+                        }
+                        assert!(
+                            (fd - an).abs() <= 2e-2 * fd.abs().max(an.abs()) + 5e-4,
+                            "{kind} {variant} {stage:?}: analytic {an} vs fd {fd}"
+                        );
+                        checked += 1;
+                        if checked == 3 {
+                            break;
+                        }
+                    }
+                    assert!(checked > 0, "{kind} {variant} {stage:?}: no smooth direction found");
+                }
+            }
+        }
+    }
+
+    /// Scheduled sampling trains the second pass only: its gradient is the
+    /// finite-difference gradient of the teacher-forced loss with the sampled
+    /// poses held fixed.
+    #[test]
+    fn scheduled_sampling_gradient_is_the_frozen_sample_gradient() {
+        let k = dram_kernels::kernels();
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            let (m, sess) = setup(Kind::Dram, variant);
+            let windows = sample_windows(&mut Rng::new(3), &sess, 2, 10);
+            let (a, p) = (m.config().a, m.config().p);
+            let mut buf = BatchBuf::default();
+            buf.fill(&sess, &windows, 10, a, p);
+            let (_, g) = run(&m, Stage::Sampled(0.6), &sess, &windows, 10);
+            // The same sample as `run` draws (Rng::new(1)).
+            let seq = SeqDims::new(2, 10);
+            let mut first = vec![0.0f32; 2 * 10 * p];
+            m.forward(k, seq, &inputs(&buf, &buf.y), &mut Workspace::new(), &mut first).unwrap();
+            let mut mixed = Vec::new();
+            mix_poses(&mut mixed, &buf.y, &first, &windows, 10, p, 0.6, &mut Rng::new(1));
+            assert_ne!(mixed, buf.y, "some poses must be sampled");
+            let frozen = BatchBuf { y: mixed, ..buf_clone(&buf) };
+            let (_, gt) = {
+                let mut g2 = vec![0.0f32; m.params().len()];
+                let r = loss_and_grad(
+                    k,
+                    &m,
+                    Stage::Teacher,
+                    &frozen,
+                    &windows,
+                    10,
+                    &mut Rng::new(1),
+                    &mut ObjBuf::default(),
+                    &mut g2,
+                )
+                .unwrap();
+                (r, g2)
+            };
+            dram_testing::check_close("scheduled sampling gradient", &g, &gt, 1e-6, 1e-5).unwrap();
+        }
+    }
+
+    fn buf_clone(b: &BatchBuf) -> BatchBuf {
+        BatchBuf {
+            x: b.x.clone(),
+            y: b.y.clone(),
+            xh: b.xh.clone(),
+            yh: b.yh.clone(),
+            target: b.target.clone(),
+            mask: b.mask.clone(),
+        }
+    }
+
+    #[test]
+    fn schedules_ramp_up() {
+        let o = Objective::Rollout { max_steps: 16, ramp_epochs: 4 };
+        assert_eq!(o.stage(0), Stage::Rollout(4));
+        assert_eq!(o.stage(3), Stage::Rollout(16));
+        assert_eq!(o.stage(10), Stage::Rollout(16));
+        let s = Objective::ScheduledSampling { max_prob: 0.5, ramp_epochs: 2 };
+        assert_eq!(s.stage(0), Stage::Sampled(0.25));
+        assert_eq!(s.stage(5), Stage::Sampled(0.5));
+        assert!(Objective::Rollout { max_steps: 0, ramp_epochs: 1 }.validate().is_err());
+    }
+}
