@@ -27,19 +27,26 @@ impl AudioFeaturizer for Egemaps {
     }
 
     fn features(&self, wav: &Path, fps: f64, frames: usize) -> Result<Vec<f32>, DataError> {
-        let bad = |e: dram_audio::AudioError| DataError::Invalid { path: Some(wav.to_path_buf()), message: e.to_string() };
+        let bad =
+            |e: dram_audio::AudioError| DataError::Invalid { path: Some(wav.to_path_buf()), message: e.to_string() };
         let w = dram_audio::read_wav(wav, 0).map_err(bad)?;
         let f = dram_audio::extract(&w, fps).map_err(bad)?;
         let d = dram_audio::NUM_LLD;
         if f.frames == 0 {
-            return Err(DataError::Invalid { path: Some(wav.to_path_buf()), message: "the audio is too short for one feature frame".into() });
+            return Err(DataError::Invalid {
+                path: Some(wav.to_path_buf()),
+                message: "the audio is too short for one feature frame".into(),
+            });
         }
         // A shortfall beyond 0.25 s means the WAV does not cover the motion.
         let short = frames.saturating_sub(f.frames);
         if short as f64 / fps > 0.25 {
             return Err(DataError::Invalid {
                 path: Some(wav.to_path_buf()),
-                message: format!("the audio gives {} feature frames at {fps} fps, but the motion has {frames}", f.frames),
+                message: format!(
+                    "the audio gives {} feature frames at {fps} fps, but the motion has {frames}",
+                    f.frames
+                ),
             });
         }
         let mut out = Vec::with_capacity(frames * d);
@@ -57,16 +64,29 @@ pub(crate) fn featurizer(name: &str) -> Result<Box<dyn AudioFeaturizer>, String>
         "egemaps" => Ok(Box::new(Egemaps)),
         "opensmile-csv" => Ok(Box::new(OpenSmileCsv::egemaps_lld())),
         "log-energy" => Ok(Box::new(LogEnergy)),
-        other => Err(format!("unknown audio features {other:?}; expected egemaps (our own eGeMAPS LLDs), opensmile-csv (CSV files beside the WAVs) or log-energy")),
+        other => Err(format!(
+            "unknown audio features {other:?}; expected egemaps (our own eGeMAPS LLDs), opensmile-csv (CSV files beside the WAVs) or log-energy"
+        )),
     }
 }
 
 pub(crate) fn synth(a: &crate::SynthArgs) -> Result<(), String> {
-    let cfg = SynthConfig { seed: a.seed, sessions: a.sessions, minutes: a.minutes, interlocutors: a.interlocutors, fps: a.fps, overwrite: a.overwrite, ..SynthConfig::default() };
+    let cfg = SynthConfig {
+        seed: a.seed,
+        sessions: a.sessions,
+        minutes: a.minutes,
+        interlocutors: a.interlocutors,
+        fps: a.fps,
+        overwrite: a.overwrite,
+        ..SynthConfig::default()
+    };
     let t = std::time::Instant::now();
     let r = generate(&cfg, &a.out).map_err(|e| e.to_string())?;
     if a.json {
-        println!("{}", serde_json::json!({"output": r.output, "takes": r.takes, "seconds": r.seconds, "events": r.events, "elapsed": t.elapsed().as_secs_f64()}));
+        println!(
+            "{}",
+            serde_json::json!({"output": r.output, "takes": r.takes, "seconds": r.seconds, "events": r.events, "elapsed": t.elapsed().as_secs_f64()})
+        );
     } else {
         println!(
             "generated {} conversations ({:.1} min in all) in {:.1} s: {}\nevents: {}",
@@ -81,7 +101,11 @@ pub(crate) fn synth(a: &crate::SynthArgs) -> Result<(), String> {
 }
 
 pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
-    let source = if a.input.is_file() { ImportSource::Manifest(a.input.clone()) } else { ImportSource::Directory(a.input.clone()) };
+    let source = if a.input.is_file() {
+        ImportSource::Manifest(a.input.clone())
+    } else {
+        ImportSource::Directory(a.input.clone())
+    };
     let mut opts = ImportOptions::new(source, &a.out);
     opts.fps = a.fps;
     opts.overwrite = a.overwrite;
@@ -89,7 +113,11 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     opts.cm_per_unit = a.cm_per_unit;
     opts.split.seed = a.seed;
     if let Some(m) = &a.joint_map {
-        opts.joint_map = if Path::new(m).is_file() { MapChoice::Custom(JointMap::read(Path::new(m)).map_err(|e| e.to_string())?) } else { MapChoice::Named(m.clone()) };
+        opts.joint_map = if Path::new(m).is_file() {
+            MapChoice::Custom(JointMap::read(Path::new(m)).map_err(|e| e.to_string())?)
+        } else {
+            MapChoice::Named(m.clone())
+        };
     }
     let f = featurizer(&a.features)?;
     let t = std::time::Instant::now();
@@ -114,7 +142,11 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
             r.split.train.len(),
             r.split.validation.len(),
             r.split.test.len(),
-            if r.skipped.is_empty() { String::new() } else { format!("; skipped {}: {:?}", r.skipped.len(), r.skipped) }
+            if r.skipped.is_empty() {
+                String::new()
+            } else {
+                format!("; skipped {}: {:?}", r.skipped.len(), r.skipped)
+            }
         );
     }
     Ok(())
@@ -132,7 +164,14 @@ pub(crate) fn features(a: &crate::FeaturesArgs) -> Result<(), String> {
     if a.json {
         println!("{json}");
     } else {
-        println!("{} frames x {} LLDs at {} fps ({:.1} s of audio) -> {}", f.frames, dram_audio::NUM_LLD, f.fps, w.duration_seconds(), a.out.display());
+        println!(
+            "{} frames x {} LLDs at {} fps ({:.1} s of audio) -> {}",
+            f.frames,
+            dram_audio::NUM_LLD,
+            f.fps,
+            w.duration_seconds(),
+            a.out.display()
+        );
     }
     Ok(())
 }

@@ -22,7 +22,11 @@ pub(crate) fn check_fit(model: &Model, s: &crate::sessions::Loaded, model_path: 
         ));
     }
     if s.s.meta.joints != c.joints {
-        return Err(format!("{}: its joints are not the joints the model {} was trained on", s.dir.display(), model_path.display()));
+        return Err(format!(
+            "{}: its joints are not the joints the model {} was trained on",
+            s.dir.display(),
+            model_path.display()
+        ));
     }
     if (s.fps() - c.fps).abs() > 1e-6 * c.fps {
         return Err(format!(
@@ -41,11 +45,19 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
     let model = load_model(&a.model)?;
     let s = load(&a.session)?;
     check_fit(&model, &s, &a.model)?;
-    let mode = if a.teacher_forced { ForecastMode::TeacherForced } else { ForecastMode::Autoregressive { seed_frames: a.seed_frames } };
+    let mode = if a.teacher_forced {
+        ForecastMode::TeacherForced
+    } else {
+        ForecastMode::Autoregressive { seed_frames: a.seed_frames }
+    };
     if let ForecastMode::Autoregressive { seed_frames } = mode
         && seed_frames >= s.s.frames()
     {
-        return Err(format!("{}: the session has {} frames, fewer than --seed-frames {seed_frames}", s.dir.display(), s.s.frames()));
+        return Err(format!(
+            "{}: the session has {} frames, fewer than --seed-frames {seed_frames}",
+            s.dir.display(),
+            s.s.frames()
+        ));
     }
     let f = model.forecast(dram_model::kernels(), &s.streams(), mode).map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
@@ -105,6 +117,7 @@ pub(crate) fn write_bvh(s: &crate::sessions::Loaded, poses: &[f32], path: &Path)
     })?;
     let mut q = poses.to_vec();
     dram_data::fk::normalize_poses(&mut q);
-    let bvh = dram_data::retarget::model_bvh(skel, &q, s.fps(), &dram_data::retarget::ModelBvhOptions::default()).map_err(|e| e.to_string())?;
+    let bvh = dram_data::retarget::model_bvh(skel, &q, s.fps(), &dram_data::retarget::ModelBvhOptions::default())
+        .map_err(|e| e.to_string())?;
     dram_data::bvh::write(path, &bvh, 4).map_err(|e| e.to_string())
 }

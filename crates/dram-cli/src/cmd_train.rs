@@ -21,7 +21,11 @@ pub(crate) struct RunSpec {
 /// Splits sessions into training and validation: explicit `--val` sessions,
 /// else the datasets' `split.json`, else the last ~15% of the sessions (by a
 /// seeded shuffle), at least one each.
-pub(crate) fn split<'a>(all: &'a [Loaded], val_names: Option<&[String]>, seed: u64) -> Result<(Vec<&'a Loaded>, Vec<&'a Loaded>), String> {
+pub(crate) fn split<'a>(
+    all: &'a [Loaded],
+    val_names: Option<&[String]>,
+    seed: u64,
+) -> Result<(Vec<&'a Loaded>, Vec<&'a Loaded>), String> {
     let (mut tr, mut va) = (Vec::new(), Vec::new());
     match val_names {
         Some(v) => {
@@ -59,15 +63,26 @@ pub(crate) fn split<'a>(all: &'a [Loaded], val_names: Option<&[String]>, seed: u
 }
 
 /// Trains a model of `spec` and saves it atomically at `out`.
-pub(crate) fn run(spec: &RunSpec, tr: &[&Loaded], va: &[&Loaded], out: &Path, resume: bool, quiet: bool, label: &str) -> Result<(Model, TrainSummary), String> {
+pub(crate) fn run(
+    spec: &RunSpec,
+    tr: &[&Loaded],
+    va: &[&Loaded],
+    out: &Path,
+    resume: bool,
+    quiet: bool,
+    label: &str,
+) -> Result<(Model, TrainSummary), String> {
     let first = tr.first().ok_or("no training sessions")?;
     let joints = first.s.meta.joints.clone();
-    let mut cfg = ModelConfig::new(spec.kind, spec.variant, spec.preset, first.audio_dim(), joints, first.fps()).map_err(|e| e.to_string())?;
+    let mut cfg = ModelConfig::new(spec.kind, spec.variant, spec.preset, first.audio_dim(), joints, first.fps())
+        .map_err(|e| e.to_string())?;
     cfg.residual = spec.residual;
     cfg.validate().map_err(|e| e.to_string())?;
     let mut model = Model::init(cfg, spec.model_seed).map_err(|e| e.to_string())?;
-    let ts: Vec<TrainSession<'_>> = tr.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: s.streams() }).collect();
-    let vs: Vec<TrainSession<'_>> = va.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: s.streams() }).collect();
+    let ts: Vec<TrainSession<'_>> =
+        tr.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: s.streams() }).collect();
+    let vs: Vec<TrainSession<'_>> =
+        va.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: s.streams() }).collect();
     let mut bar = TrainBar::new(label, quiet);
     let summary = train(&mut model, &ts, &vs, &spec.cfg, resume, &mut bar).map_err(|e| e.to_string())?;
     bar.finish();
@@ -141,6 +156,7 @@ fn finish(a: &crate::TrainArgs, all: &[Loaded], val: Option<&[String]>) -> Resul
             threads: a.threads,
             checkpoint: Some(checkpoint.clone()),
             time_limit: a.time_limit.map(std::time::Duration::from_secs_f64),
+            objective: objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
             ..TrainConfig::default()
         },
         model_seed: a.seed,
@@ -182,4 +198,16 @@ fn finish(a: &crate::TrainArgs, all: &[Loaded], val: Option<&[String]>) -> Resul
 /// `MODEL.safetensors` -> `MODEL.ckpt`.
 pub(crate) fn checkpoint_path(out: &Path) -> PathBuf {
     out.with_extension("ckpt")
+}
+
+/// The objective named on the command line.
+pub(crate) fn objective(name: &str, prob: f64, steps: usize, ramp: usize) -> Result<dram_train::Objective, String> {
+    match name {
+        "teacher" | "teacher-forced" => Ok(dram_train::Objective::TeacherForced),
+        "scheduled" | "scheduled-sampling" => {
+            Ok(dram_train::Objective::ScheduledSampling { max_prob: prob, ramp_epochs: ramp })
+        }
+        "rollout" => Ok(dram_train::Objective::Rollout { max_steps: steps, ramp_epochs: ramp }),
+        other => Err(format!("unknown objective {other:?}; expected teacher, scheduled or rollout")),
+    }
 }

@@ -24,10 +24,14 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Train one model on feature sessions.
-    #[command(after_help = "Example:\n  dram train --sessions data/imported --kind dram --variant tcn --out dram-tcn.safetensors --epochs 30")]
+    #[command(
+        after_help = "Example:\n  dram train --sessions data/imported --kind dram --variant tcn --out dram-tcn.safetensors --epochs 30"
+    )]
     Train(TrainArgs),
     /// Forecast a session with a model (autoregressive or teacher-forced).
-    #[command(after_help = "Example:\n  dram forecast --model dram-tcn.safetensors --session data/imported/sessions/take03 --out forecast/ --seed-frames 90 --bvh forecast.bvh")]
+    #[command(
+        after_help = "Example:\n  dram forecast --model dram-tcn.safetensors --session data/imported/sessions/take03 --out forecast/ --seed-frames 90 --bvh forecast.bvh"
+    )]
     Forecast(ForecastArgs),
     /// Generate synthetic dyadic conversations (BVH + WAV per person, ground-truth events).
     #[command(after_help = "Example:\n  dram synth --out data/synth --sessions 8 --minutes 2 --seed 1")]
@@ -39,7 +43,9 @@ enum Cmd {
     #[command(after_help = "Example:\n  dram features --wav talk.wav --out talk.npy --fps 90 --csv talk.csv")]
     Features(FeaturesArgs),
     /// The teacher-forced loss of a session and the gradient of every parameter.
-    #[command(after_help = "Example:\n  dram grad --model dram-tcn.safetensors --session data/imported/sessions/take03 --out grads.safetensors")]
+    #[command(
+        after_help = "Example:\n  dram grad --model dram-tcn.safetensors --session data/imported/sessions/take03 --out grads.safetensors"
+    )]
     Grad(GradArgs),
 }
 
@@ -50,9 +56,9 @@ struct KindArg(dram_model::Kind);
 impl std::str::FromStr for KindArg {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        dram_model::Kind::from_name(s)
-            .map(KindArg)
-            .ok_or_else(|| format!("unknown kind {s:?}; expected one of {}", dram_model::Kind::ALL.map(|k| k.name()).join(", ")))
+        dram_model::Kind::from_name(s).map(KindArg).ok_or_else(|| {
+            format!("unknown kind {s:?}; expected one of {}", dram_model::Kind::ALL.map(|k| k.name()).join(", "))
+        })
     }
 }
 
@@ -62,7 +68,9 @@ struct VariantArg(dram_model::Variant);
 impl std::str::FromStr for VariantArg {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        dram_model::Variant::from_name(s).map(VariantArg).ok_or_else(|| format!("unknown variant {s:?}; expected tcn or lstm"))
+        dram_model::Variant::from_name(s)
+            .map(VariantArg)
+            .ok_or_else(|| format!("unknown variant {s:?}; expected tcn or lstm"))
     }
 }
 
@@ -72,7 +80,9 @@ struct PresetArg(dram_model::Preset);
 impl std::str::FromStr for PresetArg {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        dram_model::Preset::from_name(s).map(PresetArg).ok_or_else(|| format!("unknown preset {s:?}; expected paper, small or tiny"))
+        dram_model::Preset::from_name(s)
+            .map(PresetArg)
+            .ok_or_else(|| format!("unknown preset {s:?}; expected paper, small or tiny"))
     }
 }
 
@@ -144,6 +154,18 @@ struct TrainArgs {
     /// Residual output: predict the change from the previous pose (kinds that read the avatar's pose).
     #[arg(long)]
     residual: bool,
+    /// Training objective: teacher (MODEL.md's one-step loss), scheduled (scheduled sampling) or rollout (free-running steps).
+    #[arg(long, default_value = "teacher")]
+    objective: String,
+    /// Scheduled sampling: final probability of feeding back the model's own prediction.
+    #[arg(long, default_value_t = 0.5)]
+    sampling_prob: f64,
+    /// Rollout: final number of free-running steps at the end of each window.
+    #[arg(long, default_value_t = 16)]
+    rollout_steps: usize,
+    /// Epochs over which the sampling probability or rollout length grows.
+    #[arg(long, default_value_t = 5)]
+    ramp_epochs: usize,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,

@@ -42,10 +42,16 @@ impl Progress for TrainBar {
 
     fn epoch(&mut self, r: &EpochReport) {
         if !self.quiet {
-            self.bar.println(format!(
+            // println on a hidden bar (not a terminal) prints nothing: use stderr then.
+            let line = format!(
                 "{} epoch {:>3}: train {:.5}  val {:.5}  best {:.5}  lr {:.2e}  window {}  {:.0} frames/s",
                 self.label, r.epoch, r.train_loss, r.val_loss, r.best_val, r.lr, r.window, r.frames_per_sec
-            ));
+            );
+            if self.bar.is_hidden() {
+                eprintln!("{line}");
+            } else {
+                self.bar.println(line);
+            }
         }
     }
 }

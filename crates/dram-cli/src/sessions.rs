@@ -50,7 +50,11 @@ pub(crate) fn find(path: &Path) -> Result<(Vec<PathBuf>, Option<Split>), String>
     if is_session(path) {
         return Ok((vec![path.to_path_buf()], None));
     }
-    let split = if path.join("split.json").is_file() { Some(read_split(&path.join("split.json")).map_err(|e| e.to_string())?) } else { None };
+    let split = if path.join("split.json").is_file() {
+        Some(read_split(&path.join("split.json")).map_err(|e| e.to_string())?)
+    } else {
+        None
+    };
     let root = if path.join("sessions").is_dir() { path.join("sessions") } else { path.to_path_buf() };
     let mut dirs: Vec<PathBuf> = std::fs::read_dir(&root)
         .map_err(|e| format!("{}: {e}", root.display()))?
@@ -108,7 +112,13 @@ pub(crate) fn check_consistent(sessions: &[Loaded]) -> Result<(), String> {
     let Some(first) = sessions.first() else { return Err("no sessions".into()) };
     for s in &sessions[1..] {
         if s.audio_dim() != first.audio_dim() {
-            return Err(format!("{}: audio features have {} dimensions, but {} has {}", s.dir.display(), s.audio_dim(), first.name, first.audio_dim()));
+            return Err(format!(
+                "{}: audio features have {} dimensions, but {} has {}",
+                s.dir.display(),
+                s.audio_dim(),
+                first.name,
+                first.audio_dim()
+            ));
         }
         if s.s.meta.joints != first.s.meta.joints {
             return Err(format!("{}: its joints differ from those of {}", s.dir.display(), first.name));
