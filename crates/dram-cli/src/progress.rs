@@ -55,17 +55,3 @@ impl Progress for TrainBar {
         }
     }
 }
-
-/// A bar over `n` items.
-pub(crate) fn items(label: &str, n: u64, quiet: bool) -> ProgressBar {
-    let bar = ProgressBar::new(n);
-    if quiet {
-        bar.set_draw_target(ProgressDrawTarget::hidden());
-    }
-    bar.set_style(
-        ProgressStyle::with_template("{prefix} {bar:30.cyan/blue} {pos}/{len} {msg} [{elapsed_precise}<{eta_precise}]")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar.set_prefix(label.to_string());
-    bar
-}

@@ -1,0 +1,121 @@
+//! Crash-safe training: a `dram train` process is killed (SIGKILL) at random
+//! points, many times, and restarted with `--resume` each time. Checked:
+//! (a) after every kill the checkpoint (if any) is complete and parses, and
+//! no model file is half-written; (b) no completed epoch is lost: the
+//! checkpoint never goes back, so at most the epoch in progress (one
+//! checkpoint interval) is redone; (c) the final weights are bit-identical to
+//! those of an uninterrupted run.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn dram() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_dram"))
+}
+
+fn ok(cmd: &mut Command) {
+    let out = cmd.output().expect("run dram");
+    assert!(out.status.success(), "{:?} failed:\n{}", cmd, String::from_utf8_lossy(&out.stderr));
+}
+
+/// `next_epoch` of a checkpoint, after checking that the file parses.
+fn checkpoint_epoch(path: &Path) -> Option<usize> {
+    let bytes = std::fs::read(path).ok()?;
+    let parsed = dram_model::safetensors::parse(&bytes)
+        .unwrap_or_else(|e| panic!("checkpoint {} is corrupt: {e}", path.display()));
+    let state = parsed.meta("dram.checkpoint").expect("checkpoint has its run state");
+    let j = dram_model::json::Json::parse(state).expect("run state is JSON");
+    Some(j.get("next_epoch").and_then(|v| v.as_usize()).expect("next_epoch"))
+}
+
+fn params(path: &Path) -> Vec<f32> {
+    let l = dram_model::Model::load(path).unwrap_or_else(|e| panic!("model {} does not load: {e}", path.display()));
+    l.model.params().to_vec()
+}
+
+#[test]
+fn killed_and_resumed_training_ends_with_the_uninterrupted_weights() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    ok(dram().args(["synth", "--out"]).arg(d.join("synth")).args([
+        "--sessions",
+        "3",
+        "--minutes",
+        "0.3",
+        "--seed",
+        "4",
+    ]));
+    ok(dram().arg("import").arg(d.join("synth")).arg("--out").arg(d.join("data")).args(["--features", "log-energy"]));
+    let train = |out: &PathBuf, resume: bool| {
+        let mut c = dram();
+        c.args(["train", "--sessions"]).arg(d.join("data")).args([
+            "--kind",
+            "dram",
+            "--variant",
+            "lstm",
+            "--preset",
+            "tiny",
+            "--epochs",
+            "60",
+            "--steps-per-epoch",
+            "12",
+            "--window",
+            "48",
+            "--batch",
+            "8",
+            "--seed",
+            "3",
+            "--threads",
+            "1",
+            "--quiet",
+        ]);
+        c.arg("--out").arg(out);
+        if resume {
+            c.arg("--resume").arg(out.with_extension("ckpt"));
+        }
+        c
+    };
+    let whole = d.join("whole.safetensors");
+    ok(&mut train(&whole, false));
+    let want = params(&whole);
+
+    let out = d.join("killed.safetensors");
+    let ckpt = out.with_extension("ckpt");
+    let mut rng = 0x9E37_79B9_7F4A_7C15u64;
+    let mut kills = 0;
+    let mut last_epoch = 0usize;
+    loop {
+        let mut child = train(&out, true).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        let wait = Duration::from_millis(20 + rng % 180);
+        std::thread::sleep(wait);
+        match child.try_wait().unwrap() {
+            Some(status) => {
+                assert!(status.success(), "a resumed run failed");
+                break;
+            }
+            None => {
+                child.kill().unwrap(); // SIGKILL
+                child.wait().unwrap();
+                kills += 1;
+            }
+        }
+        // (a) whatever the kill interrupted, the files on disk are whole.
+        if let Some(e) = checkpoint_epoch(&ckpt) {
+            // (b) completed epochs are never lost.
+            assert!(e >= last_epoch, "the checkpoint went back from epoch {last_epoch} to {e}");
+            last_epoch = e;
+        }
+        if out.exists() {
+            params(&out);
+        }
+        assert!(kills < 400, "training never finished between kills");
+    }
+    assert!(kills >= 10, "only {kills} kills landed; the test did not exercise resuming");
+    // (c) bit-identical to the uninterrupted run.
+    assert_eq!(params(&out), want, "after {kills} kills the weights differ from the uninterrupted run");
+    eprintln!("{kills} kills, resumed each time; final weights identical");
+}
