@@ -4,17 +4,29 @@
 
 use dram_model::{Kind, Model, ModelConfig, Preset, Variant, kernels};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 
-static COUNTING: AtomicBool = AtomicBool::new(false);
+// Only the measuring thread counts: the test harness's own threads (which
+// print results) allocate whenever they like.
+thread_local! {
+    static COUNTING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+fn counting(on: bool) {
+    COUNTING.with(|c| c.set(on));
+}
+
+fn is_counting() -> bool {
+    COUNTING.try_with(|c| c.get()).unwrap_or(false)
+}
 
 // Safety: delegates to the system allocator; only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if is_counting() {
             ALLOCS.fetch_add(1, Ordering::Relaxed);
         }
         // Safety: forwarded unchanged to the system allocator.
@@ -25,7 +37,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if is_counting() {
             ALLOCS.fetch_add(1, Ordering::Relaxed);
         }
         // Safety: forwarded unchanged to the system allocator.
@@ -53,13 +65,13 @@ fn steps_allocate_nothing() {
             // Warm up: the kernel tier is chosen at the first call.
             m.step(k, &mut st, &x, &xh, &yh).unwrap();
             ALLOCS.store(0, Ordering::SeqCst);
-            COUNTING.store(true, Ordering::SeqCst);
+            counting(true);
             for _ in 0..300 {
                 m.step_observed(k, &mut st, &x, &y, &xh, &yh).unwrap();
                 let out = m.step(k, &mut st, &x, &xh, &yh).unwrap();
                 std::hint::black_box(out.pose[0]);
             }
-            COUNTING.store(false, Ordering::SeqCst);
+            counting(false);
             assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "{kind} {variant}: the per-frame path allocated");
         }
     }
@@ -92,11 +104,11 @@ fn batched_steps_allocate_nothing_after_warm_up() {
                 m.step_batch(k, &mut parallel, &mut refs, &inputs, &mut out, Some(&mut delta)).unwrap();
             }
             ALLOCS.store(0, Ordering::SeqCst);
-            COUNTING.store(true, Ordering::SeqCst);
+            counting(true);
             for _ in 0..50 {
                 m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, Some(&mut delta)).unwrap();
             }
-            COUNTING.store(false, Ordering::SeqCst);
+            counting(false);
             assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "{kind} {variant}: the batched per-frame path allocated");
         }
     }
