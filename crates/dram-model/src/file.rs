@@ -74,6 +74,18 @@ impl Model {
         let cfg_json =
             Json::parse(cfg_text).map_err(|e| file_err(origin, format!("`{CONFIG_KEY}` is not valid JSON: {e}")))?;
         let config = ModelConfig::from_json(&cfg_json).map_err(|e| file_err(origin, e.to_string()))?;
+        // Check the size the config implies before allocating anything for it.
+        let need = Model::layout_of(&config)?.len().saturating_mul(4);
+        let have: usize = parsed.entries.iter().map(|e| e.bytes.len()).sum();
+        if need > have {
+            return Err(file_err(
+                origin,
+                format!(
+                    "its dram.config describes {} parameters ({need} bytes), but the file holds only {have} bytes of tensors",
+                    need / 4
+                ),
+            ));
+        }
         let mut model = Model::zeros(config)?;
         let mut expected: Vec<(String, Vec<usize>)> =
             model.layout().tensors().iter().map(|t| (t.name.clone(), t.shape.clone())).collect();
@@ -229,6 +241,17 @@ mod tests {
         assert!(err(b"hello world").contains("m.safetensors"));
         let e = Model::load(Path::new("/nonexistent/model.safetensors")).unwrap_err().to_string();
         assert!(e.contains("/nonexistent/model.safetensors"), "{e}");
+    }
+
+    #[test]
+    fn a_hostile_config_cannot_make_the_loader_allocate() {
+        let m = random_model(Kind::Dram, Variant::Tcn, 3);
+        // Claim enormous sizes in the config of a small file.
+        let bytes = rewrite(&m.to_safetensors(&[]).unwrap(), |_, meta| {
+            meta[0].1 = meta[0].1.replace("\"C\":4", "\"C\":65536").replace("\"L\":2", "\"L\":24");
+        });
+        let e = Model::from_safetensors(&bytes, "big").unwrap_err().to_string();
+        assert!(e.contains("parameters") && e.contains("holds only"), "{e}");
     }
 
     #[test]

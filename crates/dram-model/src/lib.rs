@@ -12,6 +12,8 @@ pub mod config;
 mod error;
 mod file;
 mod forecast;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod json;
 pub mod layout;
 mod lstm_net;

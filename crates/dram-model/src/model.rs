@@ -219,6 +219,24 @@ fn resized(buf: &mut Vec<f32>, n: usize) -> &mut [f32] {
 }
 
 impl Model {
+    /// The parameter layout of `config`, without allocating the parameters
+    /// (loaders check a file's size against it before allocating).
+    pub fn layout_of(config: &ModelConfig) -> Result<ParamLayout, ModelError> {
+        config.validate()?;
+        let mut layout = ParamLayout::new();
+        for (name, d_in) in config.networks() {
+            match config.size {
+                NetSize::Tcn(t) => {
+                    TcnNet::new(name, d_in, config.p, t, &mut layout)?;
+                }
+                NetSize::Lstm(l) => {
+                    LstmNet::new(name, d_in, config.p, l, &mut layout)?;
+                }
+            }
+        }
+        Ok(layout)
+    }
+
     /// A model of `config` with zero parameters and identity normalisation.
     pub fn zeros(config: ModelConfig) -> Result<Model, ModelError> {
         config.validate()?;
