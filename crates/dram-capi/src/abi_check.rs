@@ -1,0 +1,502 @@
+//! Checks that the committed header `include/dram.h` declares exactly the
+//! functions this crate exports, with the same parameter types, names and
+//! order and the same return types, the same status values, and the same
+//! ABI version; and that every exported function runs under the panic guard
+//! with its own name (each is then made to panic at entry, and must return
+//! `DRAM_STATUS_PANIC`).
+//!
+//! Both sides are parsed from text: the header's prototypes, and each
+//! `#[unsafe(no_mangle)] pub [unsafe] extern "C" fn` of `src/*.rs`, whose
+//! Rust types are mapped to C (`*const f32` is `const float *`, `usize` is
+//! `size_t`, ...). Types are compared in a canonical form (`const T *` is
+//! `T const *`).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A function: return type and `(type, name)` parameters, types canonical.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Signature {
+    ret: String,
+    params: Vec<(String, String)>,
+}
+
+/// The declarations of one side.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Abi {
+    functions: BTreeMap<String, Signature>,
+    statuses: Vec<(String, i64)>,
+    version: u32,
+}
+
+fn crate_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn header_path() -> PathBuf {
+    crate_dir().join("../../include/dram.h")
+}
+
+/// `/* */` and `//` comments replaced by a space (string literals are not
+/// special: neither side has comment markers inside strings that matter).
+fn strip_comments(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    let b = s.as_bytes();
+    let mut i = 0;
+    let mut in_str = false;
+    while i < b.len() {
+        if in_str {
+            if b[i] == b'\\' && i + 1 < b.len() {
+                out.push(b[i] as char);
+                out.push(b[i + 1] as char);
+                i += 2;
+                continue;
+            }
+            in_str = b[i] != b'"';
+            out.push(b[i] as char);
+            i += 1;
+        } else if b[i..].starts_with(b"/*") {
+            let end = s[i + 2..].find("*/").map_or(b.len(), |e| i + 2 + e + 2);
+            out.push(' ');
+            i = end;
+        } else if b[i..].starts_with(b"//") {
+            let end = s[i..].find('\n').map_or(b.len(), |e| i + e);
+            out.push(' ');
+            i = end;
+        } else {
+            in_str = b[i] == b'"';
+            out.push(b[i] as char);
+            i += 1;
+        }
+    }
+    out
+}
+
+fn is_ident(c: char) -> bool {
+    c.is_ascii_alphanumeric() || c == '_'
+}
+
+/// A C type in canonical form: identifiers and `*`, a leading `const`
+/// moved after the base type, single spaces.
+fn canonical_c(t: &str) -> String {
+    let mut toks: Vec<String> = Vec::new();
+    let mut cur = String::new();
+    for c in t.chars() {
+        if is_ident(c) {
+            cur.push(c);
+        } else {
+            if !cur.is_empty() {
+                toks.push(std::mem::take(&mut cur));
+            }
+            if c == '*' {
+                toks.push("*".into());
+            }
+        }
+    }
+    if !cur.is_empty() {
+        toks.push(cur);
+    }
+    if toks.first().map(String::as_str) == Some("const") && toks.len() > 1 {
+        toks.remove(0);
+        toks.insert(1, "const".into());
+    }
+    toks.join(" ")
+}
+
+/// The canonical C type of a Rust FFI type.
+fn rust_to_c(t: &str) -> Result<String, String> {
+    let t = t.trim();
+    if let Some(rest) = t.strip_prefix("*const ") {
+        return Ok(format!("{} const *", rust_to_c(rest)?));
+    }
+    if let Some(rest) = t.strip_prefix("*mut ") {
+        return Ok(format!("{} *", rust_to_c(rest)?));
+    }
+    let base = match t {
+        "f32" => "float",
+        "f64" => "double",
+        "u8" => "uint8_t",
+        "i32" => "int32_t",
+        "u32" => "uint32_t",
+        "u64" => "uint64_t",
+        "usize" => "size_t",
+        "c_char" => "char",
+        "DramModel" | "DramSession" | "DramStatus" => t,
+        _ => return Err(format!("no C type for the Rust type `{t}`")),
+    };
+    Ok(base.to_string())
+}
+
+/// The text from `open` (an opening parenthesis) to its matching `)`, exclusive.
+fn parenthesized(s: &str, open: usize) -> Result<(&str, usize), String> {
+    let mut depth = 0;
+    for (i, c) in s[open..].char_indices() {
+        match c {
+            '(' => depth += 1,
+            ')' => {
+                depth -= 1;
+                if depth == 0 {
+                    return Ok((&s[open + 1..open + i], open + i + 1));
+                }
+            }
+            _ => {}
+        }
+    }
+    Err("unbalanced parentheses".into())
+}
+
+fn parse_header(text: &str) -> Result<Abi, String> {
+    let text = strip_comments(text);
+    let mut version = None;
+    let mut body = String::new();
+    for line in text.lines() {
+        let l = line.trim();
+        if let Some(v) = l.strip_prefix("#define DRAM_ABI_VERSION") {
+            version = Some(v.trim().parse::<u32>().map_err(|e| format!("DRAM_ABI_VERSION {v:?}: {e}"))?);
+        }
+        if !l.starts_with('#') {
+            body.push_str(line);
+            body.push('\n');
+        }
+    }
+    let version = version.ok_or("no `#define DRAM_ABI_VERSION`")?;
+    // The status enum.
+    let start = body.find("typedef enum DramStatus {").ok_or("no `typedef enum DramStatus {`")?;
+    let end = start + body[start..].find("} DramStatus;").ok_or("no `} DramStatus;`")?;
+    let mut statuses = Vec::new();
+    for item in body[start + "typedef enum DramStatus {".len()..end].split(',') {
+        let item = item.trim();
+        if item.is_empty() {
+            continue;
+        }
+        let (name, value) = item.split_once('=').ok_or_else(|| format!("enumerator without a value: {item:?}"))?;
+        let value = value.trim().parse::<i64>().map_err(|e| format!("{item:?}: {e}"))?;
+        statuses.push((name.trim().to_string(), value));
+    }
+    for t in ["DramModel", "DramSession"] {
+        if !body.contains(&format!("typedef struct {t} {t};")) {
+            return Err(format!("no opaque `typedef struct {t} {t};`"));
+        }
+    }
+    // The prototypes: every `dram_...(`, its return type back to the previous `;`, `{` or `}`.
+    let mut functions = BTreeMap::new();
+    let mut at = 0;
+    while let Some(off) = body[at..].find("dram_") {
+        let name_start = at + off;
+        let name_len = body[name_start..].find(|c: char| !is_ident(c)).unwrap_or(body.len() - name_start);
+        let name = &body[name_start..name_start + name_len];
+        let after = body[name_start + name_len..].trim_start();
+        if name_start > 0 && body[..name_start].ends_with(is_ident) || !after.starts_with('(') {
+            at = name_start + name_len;
+            continue;
+        }
+        let open = body.len() - after.len();
+        let (params, close) = parenthesized(&body, open)?;
+        if !body[close..].trim_start().starts_with(';') {
+            return Err(format!("`{name}(...)` is not followed by `;`"));
+        }
+        let ret_start = body[..name_start].rfind([';', '{', '}']).map_or(0, |i| i + 1);
+        let ret = canonical_c(&body[ret_start..name_start]);
+        let mut ps = Vec::new();
+        if params.trim() != "void" {
+            for p in params.split(',') {
+                let p = p.trim();
+                let name_at = p.rfind(|c: char| !is_ident(c)).map_or(0, |i| i + 1);
+                ps.push((canonical_c(&p[..name_at]), p[name_at..].to_string()));
+            }
+        }
+        if functions.insert(name.to_string(), Signature { ret, params: ps }).is_some() {
+            return Err(format!("`{name}` is declared twice"));
+        }
+        at = close;
+    }
+    Ok(Abi { functions, statuses, version })
+}
+
+/// The exported functions of the Rust sources `(file name, text)`, and the
+/// `DramStatus` variants; each function must enter the guard under its own name.
+fn parse_rust(files: &[(String, String)]) -> Result<Abi, String> {
+    let mut functions = BTreeMap::new();
+    let mut statuses = Vec::new();
+    for (file, text) in files {
+        let text = strip_comments(text);
+        let mut at = 0;
+        while let Some(off) = text[at..].find("extern \"C\" fn ") {
+            let kw = at + off;
+            let before = text[..kw].trim_end();
+            let before = before.strip_suffix("unsafe").unwrap_or(before).trim_end();
+            let before = before.strip_suffix("pub").ok_or(format!("{file}: an extern fn that is not `pub`"))?;
+            if !before.trim_end().ends_with("#[unsafe(no_mangle)]") {
+                return Err(format!("{file}: an extern \"C\" fn without `#[unsafe(no_mangle)]`"));
+            }
+            let name_start = kw + "extern \"C\" fn ".len();
+            let open = name_start + text[name_start..].find('(').ok_or("no `(`")?;
+            let name = text[name_start..open].trim().to_string();
+            let (params, close) = parenthesized(&text, open)?;
+            let brace = close + text[close..].find('{').ok_or("no body")?;
+            let ret = match text[close..brace].trim().strip_prefix("->") {
+                Some(r) => rust_to_c(r)?,
+                None => "void".into(),
+            };
+            let mut ps = Vec::new();
+            for p in params.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+                let (n, t) = p.split_once(':').ok_or_else(|| format!("{file}: `{name}` parameter {p:?}"))?;
+                ps.push((rust_to_c(t).map_err(|e| format!("{file}: `{name}`: {e}"))?, n.trim().to_string()));
+            }
+            let guard_at = brace + text[brace..].find("guard::").ok_or(format!("{file}: `{name}` has no guard"))?;
+            let g = &text[guard_at..];
+            let own = ["call", "call_quiet", "value"].iter().any(|k| g.starts_with(&format!("guard::{k}(\"{name}\"")));
+            if !own {
+                return Err(format!("{file}: `{name}` does not enter the guard first, under its own name"));
+            }
+            if functions.insert(name.clone(), Signature { ret, params: ps }).is_some() {
+                return Err(format!("`{name}` is defined twice"));
+            }
+            at = brace;
+        }
+        if let Some(start) = text.find("pub enum DramStatus {") {
+            let body_start = start + "pub enum DramStatus {".len();
+            let end = body_start + text[body_start..].find('}').ok_or("unclosed enum")?;
+            for item in text[body_start..end].split(',').map(str::trim).filter(|i| !i.is_empty()) {
+                let (n, v) = item.split_once('=').ok_or_else(|| format!("variant without a value: {item:?}"))?;
+                statuses.push((n.trim().to_string(), v.trim().parse::<i64>().map_err(|e| format!("{item:?}: {e}"))?));
+            }
+        }
+    }
+    // C names of the variants (checked against `c_name` below).
+    let statuses = statuses
+        .into_iter()
+        .map(|(n, v)| {
+            let s = crate::DramStatus::from_value(v as i32)
+                .ok_or_else(|| format!("{n} = {v} is not in DramStatus::ALL"))?;
+            if format!("{s:?}") != n {
+                return Err(format!("variant {n} = {v}, but DramStatus::ALL has {s:?} there"));
+            }
+            Ok((s.c_name().to_string(), v))
+        })
+        .collect::<Result<Vec<_>, String>>()?;
+    if statuses.len() != crate::DramStatus::ALL.len() {
+        return Err(format!("DramStatus has {} variants, ALL lists {}", statuses.len(), crate::DramStatus::ALL.len()));
+    }
+    Ok(Abi { functions, statuses, version: crate::DRAM_ABI_VERSION })
+}
+
+fn rust_sources() -> Vec<(String, String)> {
+    let dir = crate_dir().join("src");
+    let mut files: Vec<(String, String)> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "rs"))
+        // The checker itself holds the patterns it looks for, as strings.
+        .filter(|p| file_name(p) != "abi_check.rs")
+        .map(|p: PathBuf| (file_name(&p), std::fs::read_to_string(&p).unwrap()))
+        .collect();
+    files.sort();
+    files
+}
+
+fn file_name(p: &Path) -> String {
+    p.file_name().unwrap().to_string_lossy().into_owned()
+}
+
+/// Every difference between the header and the code, one per line.
+fn differences(header: &Abi, code: &Abi) -> Vec<String> {
+    let mut d = Vec::new();
+    if header.version != code.version {
+        d.push(format!("DRAM_ABI_VERSION is {} in dram.h, {} in the code", header.version, code.version));
+    }
+    if header.statuses != code.statuses {
+        d.push(format!("status values differ:\n  dram.h: {:?}\n  code:   {:?}", header.statuses, code.statuses));
+    }
+    for (name, sig) in &code.functions {
+        match header.functions.get(name) {
+            None => d.push(format!("`{name}` is exported but not declared in dram.h")),
+            Some(h) if h != sig => d.push(format!("`{name}` differs:\n  dram.h: {h:?}\n  code:   {sig:?}")),
+            Some(_) => {}
+        }
+    }
+    for name in header.functions.keys() {
+        if !code.functions.contains_key(name) {
+            d.push(format!("`{name}` is declared in dram.h but not exported"));
+        }
+    }
+    d
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::guard::hooks;
+    use crate::*;
+    use std::ptr::{null, null_mut};
+
+    fn header_text() -> String {
+        std::fs::read_to_string(header_path()).unwrap_or_else(|e| panic!("{}: {e}", header_path().display()))
+    }
+
+    #[test]
+    fn header_matches_the_code() {
+        let header = parse_header(&header_text()).unwrap();
+        let code = parse_rust(&rust_sources()).unwrap();
+        assert!(code.functions.len() >= 20, "found only {:?}", code.functions.keys());
+        let d = differences(&header, &code);
+        assert!(d.is_empty(), "include/dram.h does not match crates/dram-capi/src:\n{}", d.join("\n"));
+        assert_eq!(header.version, dram_abi_version());
+        // Spot checks of the parse itself.
+        let step = &code.functions["dram_session_step_batch"];
+        assert_eq!(step.params[1], ("DramSession * const *".to_string(), "sessions".to_string()));
+        assert_eq!(step.params[3], ("float const *".to_string(), "avatar_audio".to_string()));
+        assert_eq!(code.functions["dram_abi_version"], Signature { ret: "uint32_t".into(), params: vec![] });
+    }
+
+    /// The check fails when either side drifts.
+    #[test]
+    fn drift_is_detected() {
+        let text = header_text();
+        let code = parse_rust(&rust_sources()).unwrap();
+        let mutations: [(&str, &str); 7] = [
+            ("size_t pose_out_len);", "int pose_out_len);"),
+            ("float *pose_out, size_t pose_out_len);", "size_t pose_out_len, float *pose_out);"),
+            ("DramStatus dram_session_frames(const DramSession *session, uint64_t *frames);", ""),
+            ("DRAM_STATUS_POISONED = 11", "DRAM_STATUS_POISONED = 12"),
+            ("#define DRAM_ABI_VERSION 1", "#define DRAM_ABI_VERSION 2"),
+            ("const DramModel *model, double *fps", "DramModel *model, double *fps"),
+            ("DramSession *const *sessions", "DramSession **sessions"),
+        ];
+        for (from, to) in mutations {
+            assert!(text.contains(from), "{from:?} is not in the header any more");
+            let h = parse_header(&text.replacen(from, to, 1)).unwrap();
+            assert!(!differences(&h, &code).is_empty(), "replacing {from:?} by {to:?} went unnoticed");
+        }
+        // An extra declaration, and code-side drift.
+        let h =
+            parse_header(&text.replace("#ifdef __cplusplus\n}", "DramStatus dram_extra(void);\n#ifdef __cplusplus\n}"))
+                .unwrap();
+        assert!(differences(&h, &code).iter().any(|d| d.contains("dram_extra")));
+        let header = parse_header(&text).unwrap();
+        let mut files = rust_sources();
+        let (_, session) = files.iter_mut().find(|(n, _)| n == "session.rs").unwrap();
+        *session = session.replacen("frames: *mut u64)", "frames: *mut usize)", 1);
+        assert!(!differences(&header, &parse_rust(&files).unwrap()).is_empty());
+        let mut files = rust_sources();
+        let (_, model) = files.iter_mut().find(|(n, _)| n == "model.rs").unwrap();
+        *model = model.replacen("guard::call(\"dram_model_fps\"", "guard::call(\"dram_model_kind\"", 1);
+        assert!(parse_rust(&files).unwrap_err().contains("dram_model_fps"));
+    }
+
+    #[test]
+    fn canonical_types() {
+        assert_eq!(canonical_c("const float *"), "float const *");
+        assert_eq!(canonical_c("float const*"), "float const *");
+        assert_eq!(canonical_c("DramSession *const *"), "DramSession * const *");
+        assert_eq!(rust_to_c("*const *mut DramSession").unwrap(), "DramSession * const *");
+        assert_eq!(rust_to_c("*mut *mut DramModel").unwrap(), "DramModel * *");
+        assert_eq!(canonical_c("DramModel **"), "DramModel * *");
+        assert!(rust_to_c("String").is_err());
+    }
+
+    /// Every exported function, made to panic at its entry, returns
+    /// `DRAM_STATUS_PANIC` (or its fallback value) instead of aborting the
+    /// process; the table covers every function the source exports.
+    #[test]
+    fn every_entry_point_catches_a_panic() {
+        let code = parse_rust(&rust_sources()).unwrap();
+        type Call = fn() -> DramStatus;
+        macro_rules! entry {
+            ($name:literal, $call:expr) => {
+                (
+                    $name,
+                    (|| {
+                        // Safety: the armed hook panics at the guard's entry,
+                        // before any argument (all NULL or 0 here) is read.
+                        unsafe { $call }
+                    }) as Call,
+                )
+            };
+        }
+        let table: Vec<(&str, Call)> = vec![
+            ("dram_abi_version", || {
+                if dram_abi_version() == DRAM_ABI_VERSION { DramStatus::Panic } else { DramStatus::Ok }
+            }),
+            (
+                "dram_last_error_length",
+                || if dram_last_error_length() == 0 { DramStatus::Panic } else { DramStatus::Ok },
+            ),
+            entry!("dram_last_error", dram_last_error(null_mut(), 0, null_mut())),
+            entry!("dram_status_name", dram_status_name(0, null_mut(), 0, null_mut())),
+            entry!("dram_simd_tier", dram_simd_tier(null_mut(), 0, null_mut())),
+            entry!("dram_model_load", dram_model_load(null(), null_mut())),
+            entry!("dram_model_load_from_memory", dram_model_load_from_memory(null(), 0, null_mut())),
+            entry!("dram_model_free", dram_model_free(null_mut())),
+            entry!("dram_model_dims", dram_model_dims(null(), null_mut(), null_mut(), null_mut())),
+            entry!("dram_model_fps", dram_model_fps(null(), null_mut())),
+            entry!("dram_model_kind", dram_model_kind(null(), null_mut(), 0, null_mut())),
+            entry!("dram_model_variant", dram_model_variant(null(), null_mut(), 0, null_mut())),
+            entry!("dram_model_joint_name", dram_model_joint_name(null(), 0, null_mut(), 0, null_mut())),
+            entry!("dram_session_new", dram_session_new(null(), null_mut())),
+            entry!("dram_session_clone", dram_session_clone(null(), null_mut())),
+            entry!("dram_session_free", dram_session_free(null_mut())),
+            entry!("dram_session_reset", dram_session_reset(null(), null_mut(), null(), 0)),
+            entry!(
+                "dram_session_step",
+                dram_session_step(null(), null_mut(), null(), 0, null(), 0, null(), 0, null_mut(), 0)
+            ),
+            entry!(
+                "dram_session_step_observed",
+                dram_session_step_observed(
+                    null(),
+                    null_mut(),
+                    null(),
+                    0,
+                    null(),
+                    0,
+                    null(),
+                    0,
+                    null(),
+                    0,
+                    null_mut(),
+                    0,
+                )
+            ),
+            entry!(
+                "dram_session_step_batch",
+                dram_session_step_batch(
+                    null(),
+                    null(),
+                    0,
+                    null(),
+                    0,
+                    null(),
+                    0,
+                    null(),
+                    0,
+                    null(),
+                    0,
+                    null(),
+                    0,
+                    null_mut(),
+                    0,
+                )
+            ),
+            entry!("dram_session_frames", dram_session_frames(null(), null_mut())),
+            entry!("dram_session_delta", dram_session_delta(null(), null(), null_mut(), 0)),
+        ];
+        let names: Vec<&str> = table.iter().map(|(n, _)| *n).collect();
+        let exported: Vec<&str> = code.functions.keys().map(String::as_str).collect();
+        let mut sorted = names.clone();
+        sorted.sort();
+        assert_eq!(sorted, exported, "the table must list every exported function");
+        for (name, call) in table {
+            // Something in the last error, so that the length fallback (0) is distinguishable.
+            crate::last_error::set("before", "x");
+            hooks::panic_at(name);
+            assert_eq!(call(), DramStatus::Panic, "{name}");
+            assert!(!hooks::armed(), "{name} did not pass through its guard");
+            let quiet = ["dram_last_error", "dram_status_name", "dram_last_error_length", "dram_abi_version"];
+            if !quiet.contains(&name) {
+                let e = crate::testing::last_error();
+                assert!(e.starts_with(&format!("{name}: panic inside dram")) && e.contains("forced panic"), "{e}");
+            }
+        }
+    }
+}
