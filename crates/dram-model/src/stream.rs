@@ -68,6 +68,8 @@ impl ForecastState {
             n.reset();
         }
         self.y_prev.fill(0.0);
+        self.delta.fill(0.0);
+        self.pose.fill(0.0);
         self.frames = 0;
     }
 
