@@ -53,9 +53,10 @@ fn batch_step(c: &mut Criterion) {
             let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
             let mut stepper = BatchStepper::with_threads(threads);
             g.throughput(Throughput::Elements(n as u64));
-            g.bench_function(BenchmarkId::new(format!("dram_{}_256avatars", variant.name()), format!("{threads}threads")), |b| {
-                b.iter(|| m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, None).unwrap())
-            });
+            g.bench_function(
+                BenchmarkId::new(format!("dram_{}_256avatars", variant.name()), format!("{threads}threads")),
+                |b| b.iter(|| m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, None).unwrap()),
+            );
         }
     }
     g.finish();
@@ -83,9 +84,10 @@ fn train_step(c: &mut Criterion) {
             // frames adds < 1% of the work.
             let cfg = TrainConfig { epochs: 1, steps_per_epoch: 4, threads, ..TrainConfig::default() };
             g.throughput(Throughput::Elements(4 * 32 * 256));
-            g.bench_function(BenchmarkId::new(format!("dram_{}_b32_t256", variant.name()), format!("{threads}threads")), |b| {
-                b.iter(|| train(&mut m, &tr, &va, &cfg, false, &mut dram_train::Quiet).unwrap())
-            });
+            g.bench_function(
+                BenchmarkId::new(format!("dram_{}_b32_t256", variant.name()), format!("{threads}threads")),
+                |b| b.iter(|| train(&mut m, &tr, &va, &cfg, false, &mut dram_train::Quiet).unwrap()),
+            );
         }
     }
     g.finish();
