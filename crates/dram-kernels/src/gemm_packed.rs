@@ -51,7 +51,9 @@ pub fn gemm_packed_ref<T: Real>(beta: T, c: &mut [T], a: &[T], b: &[T], d: Packe
 struct GemmPackedOp<'a> {
     beta: f32,
     c: &'a mut [f32],
+    ldc: usize,
     a: &'a [f32],
+    lda: usize,
     b: &'a [f32],
     d: PackedDims,
 }
@@ -88,17 +90,17 @@ impl SimdOp for GemmPackedOp<'_> {
                         (b0, b1)
                     };
                     for r in 0..nr {
-                        // Safety: i + r < n and p < k: inside A[n, k].
-                        let av = isa.splat(unsafe { *pa.add((i + r) * k + p) });
+                        // Safety: i + r < n and p < k: inside A (rows at stride lda >= k).
+                        let av = isa.splat(unsafe { *pa.add((i + r) * self.lda + p) });
                         acc[r][0] = isa.fma(av, b0, acc[r][0]);
                         acc[r][1] = isa.fma(av, b1, acc[r][1]);
                     }
                 }
                 for r in 0..nr {
-                    // Safety: row i + r of C has m values; the same lane
+                    // Safety: row i + r of C (stride ldc >= m) has m values; the same lane
                     // counts as the loads of B bound the stores.
                     unsafe {
-                        let row = pc.add((i + r) * m + j);
+                        let row = pc.add((i + r) * self.ldc + j);
                         for (h, w) in [(0usize, w0), (1, w1)] {
                             if w == 0 {
                                 continue;
@@ -132,10 +134,55 @@ impl Kernels {
         dims: PackedDims,
     ) -> Result<(), ShapeError> {
         dims.check(c.len(), a.len(), b.len())?;
+        self.gemm_packed_strided(beta, c, dims.m, a, dims.k, b, dims)
+    }
+
+    /// [`Kernels::gemm_packed`] with the rows of `A` at stride `lda >= k`
+    /// and the rows of `C` at stride `ldc >= m` (e.g. one time step of
+    /// `[B, T, F]` sequences); `B` is contiguous `[k, m]`. Elements between
+    /// the rows are neither read nor written.
+    pub fn gemm_packed_strided(
+        &self,
+        beta: f32,
+        c: &mut [f32],
+        ldc: usize,
+        a: &[f32],
+        lda: usize,
+        b: &[f32],
+        dims: PackedDims,
+    ) -> Result<(), ShapeError> {
+        let op = "gemm_packed_strided";
+        let PackedDims { n, k, m } = dims;
+        if lda < k {
+            return Err(ShapeError::Mismatch { op, what: "lda < k", left: lda, right: k });
+        }
+        if ldc < m {
+            return Err(ShapeError::Mismatch { op, what: "ldc < m", left: ldc, right: m });
+        }
+        ShapeError::check_len(op, "b", ShapeError::product(op, "b", &[k, m])?, b.len())?;
+        let extent = |rows: usize, ld: usize, w: usize, arg: &'static str| -> Result<usize, ShapeError> {
+            if rows == 0 || w == 0 {
+                return Ok(0);
+            }
+            (rows - 1).checked_mul(ld).and_then(|v| v.checked_add(w)).ok_or(ShapeError::Overflow { op, arg })
+        };
+        let (na, nc) = (extent(n, lda, k, "a")?, extent(n, ldc, m, "c")?);
+        if a.len() < na {
+            return Err(ShapeError::Len { op, arg: "a", expected: na, got: a.len() });
+        }
+        if c.len() < nc {
+            return Err(ShapeError::Len { op, arg: "c", expected: nc, got: c.len() });
+        }
+        if n == 0 || m == 0 {
+            return Ok(());
+        }
         if self.tier() == Tier::Scalar {
-            gemm_packed_ref(beta, c, a, b, dims)
+            for i in 0..n {
+                let ci = &mut c[i * ldc..i * ldc + m];
+                gemm_packed_ref(beta, ci, &a[i * lda..i * lda + k], b, PackedDims { n: 1, k, m });
+            }
         } else {
-            self.simd(GemmPackedOp { beta, c, a, b, d: dims })
+            self.simd(GemmPackedOp { beta, c, ldc, a, lda, b, d: dims })
         }
         Ok(())
     }
@@ -171,6 +218,37 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn strided_rows_match_contiguous_and_leave_gaps_alone() {
+        let mut rng = Rng::new(8);
+        let (n, k, m, lda, ldc) = (5usize, 19usize, 37usize, 23usize, 41usize);
+        let a = rng.vec_f32((n - 1) * lda + k, -1.0, 1.0);
+        let b = rng.vec_f32(k * m, -1.0, 1.0);
+        let ac: Vec<f32> = (0..n).flat_map(|i| a[i * lda..i * lda + k].to_vec()).collect();
+        for tier in supported_tiers() {
+            let kern = Kernels::for_tier(tier).unwrap();
+            let mut want = vec![0.5f32; n * m];
+            kern.gemm_packed(1.0, &mut want, &ac, &b, PackedDims { n, k, m }).unwrap();
+            let mut c = vec![0.5f32; (n - 1) * ldc + m];
+            kern.gemm_packed_strided(1.0, &mut c, ldc, &a, lda, &b, PackedDims { n, k, m }).unwrap();
+            for i in 0..n {
+                assert_eq!(&c[i * ldc..i * ldc + m], &want[i * m..(i + 1) * m], "{tier} row {i}");
+                if i + 1 < n {
+                    assert!(c[i * ldc + m..(i + 1) * ldc].iter().all(|&v| v == 0.5), "{tier}: a gap was written");
+                }
+            }
+        }
+        let k0 = crate::kernels();
+        assert!(
+            k0.gemm_packed_strided(0.0, &mut [0.0; 10], 1, &[0.0; 10], 3, &[0.0; 6], PackedDims { n: 2, k: 3, m: 2 })
+                .is_err()
+        );
+        assert!(
+            k0.gemm_packed_strided(0.0, &mut [0.0; 3], 2, &[0.0; 10], 3, &[0.0; 6], PackedDims { n: 2, k: 3, m: 2 })
+                .is_err()
+        );
     }
 
     #[test]

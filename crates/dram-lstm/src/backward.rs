@@ -23,7 +23,7 @@
 use crate::cache::{LstmCache, check_backward, resize};
 use crate::mutation::{Mutation, on};
 use crate::views::{InputGrads, LstmGrads, LstmParams, OutputGrads};
-use dram_kernels::{Kernels, MatMut, MatRef, ShapeError};
+use dram_kernels::{Kernels, MatMut, MatRef, PackedDims, ShapeError};
 
 /// Scratch of [`backward`], reused across calls: after the first call at
 /// the largest shape, backward passes allocate nothing.
@@ -95,7 +95,7 @@ pub fn backward(
     if !on(Mutation::CellTanhDerivative) {
         k.tanh(tc);
     }
-    let w_hh = MatRef::new(params.w_hh, g4, hs)?;
+    MatRef::new(params.w_hh, g4, hs)?; // shape check of W_hh
     for t in (0..tt).rev() {
         for b in 0..nb {
             let f = b * tt + t;
@@ -115,15 +115,16 @@ pub fn backward(
                 keep_f,
             );
         }
-        let da_t = MatRef::strided(&dgates[t * g4..], nb, g4, tt * g4, 1)?;
+        // dh = da_t . W_hh, reading this step's gate-gradient rows in place.
+        let dims = PackedDims { n: nb, k: g4, m: hs };
         if t > 0 {
             if on(Mutation::NoRecurrentDh) {
                 dh.fill(0.0);
             } else {
-                k.gemm(1.0, da_t, w_hh, 0.0, MatMut::new(dh, nb, hs)?)?;
+                k.gemm_packed_strided(0.0, dh, hs, &dgates[t * g4..], tt * g4, params.w_hh, dims)?;
             }
         } else if let Some(dh0) = dinput.dh0.as_deref_mut() {
-            k.gemm(1.0, da_t, w_hh, 1.0, MatMut::new(dh0, nb, hs)?)?;
+            k.gemm_packed_strided(1.0, dh0, hs, &dgates[t * g4..], tt * g4, params.w_hh, dims)?;
             if on(Mutation::Dh0IgnoresOGate) {
                 let da_o = MatRef::strided(&dgates[3 * hs..], nb, hs, tt * g4, 1)?;
                 let w_o = MatRef::new(&params.w_hh[3 * hs * hs..], hs, hs)?;

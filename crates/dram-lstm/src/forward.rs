@@ -17,7 +17,7 @@
 use crate::cache::{LstmCache, check_forward};
 use crate::dims::SeqDims;
 use crate::views::{InitState, LstmParams};
-use dram_kernels::{Kernels, MatMut, MatRef, ShapeError};
+use dram_kernels::{Kernels, MatMut, MatRef, PackedDims, ShapeError};
 
 /// Runs one layer over `B` sequences: reads `x [B, T, d_in]` and the
 /// optional initial state (`h0`, `c0` `[B, H]`, zeros if `None`), writes
@@ -53,21 +53,21 @@ pub fn forward(
         1.0,
         MatMut::new(gates, s.bt, g4)?,
     )?;
-    // W_hh^T [H, 4H] row-major: the per-step gemm then packs its large
-    // operand by contiguous copies.
+    // W_hh^T [H, 4H] row-major, the layout the packed kernel streams.
     for (r, row) in params.w_hh.chunks_exact(hs).enumerate() {
         for (j, &w) in row.iter().enumerate() {
             w_hh_t[j * g4 + r] = w;
         }
     }
-    let w_hh_t = MatRef::new(w_hh_t, hs, g4)?;
+    // The recurrent product of each step reads the previous step's rows in
+    // place (row stride T*H) and adds into this step's gate rows (stride
+    // T*4H) with the packed, allocation-free kernel: no per-step packing.
+    let dims = PackedDims { n: s.b, k: hs, m: g4 };
     for t in 0..tt {
-        let g_t = MatMut::strided(&mut gates[t * g4..], s.b, g4, tt * g4, 1)?;
         if t > 0 {
-            let h_prev = MatRef::strided(&h_out[(t - 1) * hs..], s.b, hs, tt * hs, 1)?;
-            k.gemm(1.0, h_prev, w_hh_t, 1.0, g_t)?;
+            k.gemm_packed_strided(1.0, &mut gates[t * g4..], tt * g4, &h_out[(t - 1) * hs..], tt * hs, w_hh_t, dims)?;
         } else if *h0_given {
-            k.gemm(1.0, MatRef::new(h0, s.b, hs)?, w_hh_t, 1.0, g_t)?;
+            k.gemm_packed_strided(1.0, &mut gates[..], tt * g4, h0, hs, w_hh_t, dims)?;
         }
         for b in 0..s.b {
             let f = b * tt + t;
