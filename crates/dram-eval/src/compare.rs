@@ -1,0 +1,168 @@
+//! Paired comparison of two models' evaluations on the same sessions.
+//!
+//! **Pairing unit (our choice): blocks of 5 s of forecast frames.** The
+//! paper pairs "per test sample". A per-frame pairing treats the ~90
+//! strongly autocorrelated frames of every second as independent and makes
+//! every difference "significant"; a per-session pairing leaves a handful of
+//! pairs (one or two test sessions in the default data). We cut each
+//! session's forecast frames `first_forecast..T` into consecutive blocks of
+//! `round(5 s * fps)` frames (a last, shorter block counts when it holds at
+//! least half a block), take each model's mean APE (over joints and the
+//! block's frames, cm) per block, and pair the blocks; both models must have
+//! been evaluated on the same sessions with the same seed. [`PairingUnit`]
+//! selects the other units.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::EvalError;
+use crate::eval::ModeReport;
+use crate::ttest::{TTest, paired_t_test};
+
+/// What one pair of the paired t-test is.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PairingUnit {
+    /// Every forecast frame (autocorrelated: p-values far too small).
+    Frame,
+    /// Consecutive blocks of this many seconds (the default, 5 s).
+    Block {
+        /// Block length, seconds.
+        seconds: f64,
+    },
+    /// One pair per session (its mean APE).
+    Session,
+}
+
+impl Default for PairingUnit {
+    fn default() -> Self {
+        PairingUnit::Block { seconds: 5.0 }
+    }
+}
+
+impl PairingUnit {
+    /// A short label, e.g. `5 s blocks`.
+    pub fn label(&self) -> String {
+        match self {
+            PairingUnit::Frame => "frames".into(),
+            PairingUnit::Block { seconds } => format!("{seconds} s blocks"),
+            PairingUnit::Session => "sessions".into(),
+        }
+    }
+}
+
+/// The samples of the two reports, paired by `unit` (see the module documentation).
+pub fn paired_samples(a: &ModeReport, b: &ModeReport, unit: PairingUnit) -> Result<(Vec<f64>, Vec<f64>), EvalError> {
+    if a.mode != b.mode {
+        return Err(EvalError::Mismatch(format!(
+            "cannot pair a {} evaluation with a {} one",
+            a.mode.name(),
+            b.mode.name()
+        )));
+    }
+    if a.sessions.len() != b.sessions.len() {
+        return Err(EvalError::Mismatch(format!(
+            "the evaluations cover {} and {} sessions; pair evaluations of the same sessions",
+            a.sessions.len(),
+            b.sessions.len()
+        )));
+    }
+    if let PairingUnit::Block { seconds } = unit
+        && !(seconds.is_finite() && seconds > 0.0)
+    {
+        return Err(EvalError::options("pairing.block.seconds", format!("{seconds} is not a positive duration")));
+    }
+    let (mut xa, mut xb) = (Vec::new(), Vec::new());
+    for (sa, sb) in a.sessions.iter().zip(&b.sessions) {
+        if sa.session != sb.session || sa.frames != sb.frames || sa.first_forecast != sb.first_forecast {
+            return Err(EvalError::Mismatch(format!(
+                "session `{}` ({} frames from {}) does not match session `{}` ({} frames from {}); evaluate both models on the same sessions with the same seed",
+                sa.session, sa.frames, sa.first_forecast, sb.session, sb.frames, sb.first_forecast
+            )));
+        }
+        if unit == PairingUnit::Session {
+            xa.push(sa.metrics.ape.avg_cm);
+            xb.push(sb.metrics.ape.avg_cm);
+            continue;
+        }
+        let Some(n) = sa.frames.checked_sub(sa.first_forecast) else {
+            return Err(EvalError::Mismatch(format!(
+                "session `{}`: first forecast frame {} is past its {} frames",
+                sa.session, sa.first_forecast, sa.frames
+            )));
+        };
+        if sa.frame_ape_cm.len() != n || sb.frame_ape_cm.len() != n {
+            return Err(EvalError::Mismatch(format!(
+                "session `{}`: the per-frame errors were not kept (evaluate with keep_frames, or pair per session)",
+                sa.session
+            )));
+        }
+        let block = match unit {
+            PairingUnit::Block { seconds } => ((seconds * sa.fps).round() as usize).max(1),
+            _ => 1,
+        };
+        let mut k = 0;
+        while k < n {
+            let end = (k + block).min(n);
+            if 2 * (end - k) >= block {
+                let m = |v: &[f32]| v[k..end].iter().map(|&x| x as f64).sum::<f64>() / (end - k) as f64;
+                xa.push(m(&sa.frame_ape_cm));
+                xb.push(m(&sb.frame_ape_cm));
+            }
+            k = end;
+        }
+    }
+    Ok((xa, xb))
+}
+
+/// The paired two-tailed t-test of `a`'s APE against `b`'s, paired by `unit`.
+pub fn compare(a: &ModeReport, b: &ModeReport, unit: PairingUnit) -> Result<TTest, EvalError> {
+    let (xa, xb) = paired_samples(a, b, unit)?;
+    paired_t_test(&xa, &xb)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::{EvalMode, EvalOptions, evaluate};
+    use crate::forecaster::{HoldLastPose, Recording};
+    use crate::session::SessionRef;
+    use crate::session::testutil::nod_session;
+
+    #[test]
+    fn blocks_pair_and_the_test_sees_the_difference() {
+        let a = nod_session(20.0, 10.0, &[2.0, 5.0, 9.0, 13.0, 17.0], 0.3, 0.8, 0.4, "a");
+        let ss = [SessionRef::new("a", &a)];
+        let opts = EvalOptions { modes: vec![EvalMode::Autoregressive], ..EvalOptions::default() };
+        let hold = evaluate(&HoldLastPose, &ss, &opts).unwrap();
+        let rec = evaluate(&Recording, &ss, &opts).unwrap();
+        let (h, r) = (&hold.modes[0], &rec.modes[0]);
+        // 190 forecast frames at 10 fps: blocks of 50 -> 50, 50, 50, 40 (>= 25 kept).
+        let (xa, xb) = paired_samples(h, r, PairingUnit::default()).unwrap();
+        assert_eq!(xa.len(), 4);
+        assert!(xb.iter().all(|&v| v == 0.0));
+        let fr = &h.sessions[0].frame_ape_cm;
+        let first: f64 = fr[..50].iter().map(|&v| v as f64).sum::<f64>() / 50.0;
+        assert!((xa[0] - first).abs() < 1e-12);
+        let t = compare(h, r, PairingUnit::default()).unwrap();
+        assert!(t.mean_diff > 0.0 && t.p_value < 0.05, "{t:?}");
+        assert_eq!(paired_samples(h, r, PairingUnit::Frame).unwrap().0.len(), 190);
+        assert_eq!(paired_samples(h, r, PairingUnit::Session).unwrap().0.len(), 1);
+        assert!(compare(h, r, PairingUnit::Session).unwrap_err().to_string().contains("at least 2"));
+        assert!(paired_samples(h, r, PairingUnit::Block { seconds: 0.0 }).is_err());
+        let mut stripped = hold.clone();
+        stripped.strip_frames();
+        let e = paired_samples(&stripped.modes[0], r, PairingUnit::Frame).unwrap_err().to_string();
+        assert!(e.contains("keep_frames"), "{e}");
+    }
+
+    #[test]
+    fn other_sessions_do_not_pair() {
+        let a = nod_session(5.0, 10.0, &[2.0], 0.3, 0.8, 0.4, "a");
+        let b = nod_session(6.0, 10.0, &[2.0], 0.3, 0.8, 0.4, "b");
+        let opts = EvalOptions { modes: vec![EvalMode::Autoregressive], ..EvalOptions::default() };
+        let ra = evaluate(&HoldLastPose, &[SessionRef::new("a", &a)], &opts).unwrap();
+        let rb = evaluate(&HoldLastPose, &[SessionRef::new("b", &b)], &opts).unwrap();
+        let e = paired_samples(&ra.modes[0], &rb.modes[0], PairingUnit::Frame).unwrap_err().to_string();
+        assert!(e.contains("`a`") && e.contains("`b`"), "{e}");
+    }
+}

@@ -1,0 +1,659 @@
+//! Forecast evaluation of one forecaster on a set of sessions (`dram eval`):
+//! autoregressive (the paper's setting, seeded with `seed_s` seconds of
+//! recorded pose) and teacher-forced; per session and pooled: APE per joint,
+//! per Table-1 group and overall (cm), the PCK curve, the mean joint-angle
+//! error; statistics of `mean(delta)` for DRAM; the ROC AUC of `mean(delta)`
+//! for the planted reaction windows; APE inside those windows; and the
+//! per-frame errors that paired tests across models need.
+//!
+//! APE and PCK per session come from `dram_data::metrics::MetricAccumulator`
+//! over the forecast frames `first_forecast..T`; pooled values are the
+//! frame-weighted means of the sessions' values (which is what one
+//! accumulator over all sessions' frames gives: sums of distances and hits
+//! over total frames).
+
+use dram_data::events::EventType;
+use dram_data::metrics::{ApeReport, DEFAULT_SIGMAS, MetricAccumulator, PckReport};
+use dram_data::skeleton::{Group, Skeleton};
+use dram_model::ForecastMode;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::auc::{Auc, roc_auc};
+use crate::error::EvalError;
+use crate::forecaster::{Forecaster, ForecasterInfo};
+use crate::pose::frame_errors;
+use crate::session::{SessionRef, window_labels};
+use crate::stats::{Summary, mean};
+
+/// How the avatar's previous pose reaches the model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EvalMode {
+    /// Free running after a seed of recorded frames (the paper's setting).
+    Autoregressive,
+    /// The recorded previous pose at every step (one-step forecasts).
+    TeacherForced,
+}
+
+impl EvalMode {
+    /// `autoregressive` / `teacher_forced`.
+    pub fn name(self) -> &'static str {
+        match self {
+            EvalMode::Autoregressive => "autoregressive",
+            EvalMode::TeacherForced => "teacher_forced",
+        }
+    }
+}
+
+/// Options of [`evaluate`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalOptions {
+    /// Seconds of recorded pose before free running (autoregressive);
+    /// `max(1, round(seed_s fps))` frames. Default 1.
+    pub seed_s: f64,
+    /// The modes to evaluate, in report order. Default both, autoregressive first.
+    pub modes: Vec<EvalMode>,
+    /// PCK thresholds sigma. Default `dram_data::metrics::DEFAULT_SIGMAS`.
+    pub sigmas: Vec<f64>,
+    /// Avatar event types whose interlocutor-caused instances are the
+    /// reaction windows (AUC of `mean(delta)`, APE inside windows). Default
+    /// `nod`, `posture_shift`.
+    pub reaction_types: Vec<EventType>,
+    /// A skeleton for FK instead of each session's `meta.json` skeleton.
+    pub skeleton: Option<Skeleton>,
+    /// Keep the per-frame errors (needed for paired tests). Default true.
+    pub keep_frames: bool,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions {
+            seed_s: 1.0,
+            modes: vec![EvalMode::Autoregressive, EvalMode::TeacherForced],
+            sigmas: DEFAULT_SIGMAS.to_vec(),
+            reaction_types: vec![EventType::Nod, EventType::PostureShift],
+            skeleton: None,
+            keep_frames: true,
+        }
+    }
+}
+
+impl EvalOptions {
+    fn check(&self) -> Result<(), EvalError> {
+        if !(self.seed_s.is_finite() && self.seed_s >= 0.0) {
+            return Err(EvalError::options(
+                "seed_s",
+                format!("{} is not a non-negative number of seconds", self.seed_s),
+            ));
+        }
+        if self.modes.is_empty() {
+            return Err(EvalError::options("modes", "is empty; name autoregressive, teacher_forced or both"));
+        }
+        if let Some(s) = self.sigmas.iter().find(|s| !(s.is_finite() && **s >= 0.0)) {
+            return Err(EvalError::options("sigmas", format!("{s} is not a non-negative PCK threshold")));
+        }
+        Ok(())
+    }
+}
+
+/// Seed frames for `seed_s` at `fps`: `max(1, round(seed_s fps))`.
+pub(crate) fn seed_frames(seed_s: f64, fps: f64) -> usize {
+    ((seed_s * fps).round() as usize).max(1)
+}
+
+/// A value of one Table-1 group.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroupValue {
+    /// The group.
+    pub group: Group,
+    /// The value.
+    pub value: f64,
+}
+
+/// A value of one joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointValue {
+    /// The joint's name.
+    pub joint: String,
+    /// The value.
+    pub value: f64,
+}
+
+/// APE (cm) overall, per group and per joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ApeSummary {
+    /// Frames compared.
+    pub frames: usize,
+    /// Mean over all joints (the table's `Avg`).
+    pub avg_cm: f64,
+    /// Per Table-1 group (mean over the group's joints), in column order.
+    pub groups: Vec<GroupValue>,
+    /// Per joint, in pose order.
+    pub joints: Vec<JointValue>,
+}
+
+impl ApeSummary {
+    /// The APE of `group`, if the skeleton has it.
+    pub fn group(&self, group: Group) -> Option<f64> {
+        self.groups.iter().find(|g| g.group == group).map(|g| g.value)
+    }
+
+    fn from_report(r: &ApeReport, joints: &[String]) -> ApeSummary {
+        ApeSummary {
+            frames: r.frames,
+            avg_cm: r.mean,
+            groups: r.per_group.iter().map(|&(group, value)| GroupValue { group, value }).collect(),
+            joints: joints.iter().zip(&r.per_joint).map(|(j, &v)| JointValue { joint: j.clone(), value: v }).collect(),
+        }
+    }
+
+    /// The frame-weighted mean of several summaries (groups and joints
+    /// matched by name; those missing from some are averaged over the rest).
+    pub fn pool(items: &[&ApeSummary]) -> ApeSummary {
+        let frames: usize = items.iter().map(|s| s.frames).sum();
+        let w = |s: &ApeSummary| s.frames as f64 / frames.max(1) as f64;
+        let avg_cm = items.iter().map(|s| w(s) * s.avg_cm).sum();
+        let mut groups: Vec<GroupValue> = Vec::new();
+        for g in Group::ALL {
+            let have: Vec<(f64, f64)> = items.iter().filter_map(|s| s.group(g).map(|v| (s.frames as f64, v))).collect();
+            let tw: f64 = have.iter().map(|x| x.0).sum();
+            if !have.is_empty() && tw > 0.0 {
+                groups.push(GroupValue { group: g, value: have.iter().map(|(f, v)| f * v).sum::<f64>() / tw });
+            }
+        }
+        let mut joints: Vec<JointValue> = Vec::new();
+        for s in items {
+            for j in &s.joints {
+                if !joints.iter().any(|x| x.joint == j.joint) {
+                    let have: Vec<(f64, f64)> = items
+                        .iter()
+                        .filter_map(|t| {
+                            t.joints.iter().find(|x| x.joint == j.joint).map(|x| (t.frames as f64, x.value))
+                        })
+                        .collect();
+                    let tw: f64 = have.iter().map(|x| x.0).sum();
+                    let v = if tw > 0.0 { have.iter().map(|(f, v)| f * v).sum::<f64>() / tw } else { 0.0 };
+                    joints.push(JointValue { joint: j.joint.clone(), value: v });
+                }
+            }
+        }
+        ApeSummary { frames, avg_cm, groups, joints }
+    }
+}
+
+/// A PCK curve of one group.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroupCurve {
+    /// The group.
+    pub group: Group,
+    /// PCK per sigma.
+    pub values: Vec<f64>,
+}
+
+/// The PCK curve (fractions in `[0, 1]`) over the thresholds sigma.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PckCurve {
+    /// Frames compared.
+    pub frames: usize,
+    /// The thresholds.
+    pub sigmas: Vec<f64>,
+    /// Over all joints ("average PCK", the paper's Figure 6).
+    pub overall: Vec<f64>,
+    /// Per group.
+    pub groups: Vec<GroupCurve>,
+}
+
+impl PckCurve {
+    fn from_report(r: &PckReport) -> PckCurve {
+        PckCurve {
+            frames: r.frames,
+            sigmas: r.sigmas.clone(),
+            overall: r.overall.clone(),
+            groups: r.per_group.iter().map(|(g, v)| GroupCurve { group: *g, values: v.clone() }).collect(),
+        }
+    }
+
+    /// The frame-weighted mean of curves over the same sigmas.
+    pub fn pool(items: &[&PckCurve]) -> PckCurve {
+        let frames: usize = items.iter().map(|c| c.frames).sum();
+        let sigmas = items.first().map(|c| c.sigmas.clone()).unwrap_or_default();
+        let wmean = |vals: &[(f64, &Vec<f64>)]| -> Vec<f64> {
+            let tw: f64 = vals.iter().map(|v| v.0).sum();
+            (0..sigmas.len())
+                .map(|k| {
+                    if tw > 0.0 {
+                        vals.iter().map(|(w, v)| w * v.get(k).copied().unwrap_or(0.0)).sum::<f64>() / tw
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        };
+        let overall = wmean(&items.iter().map(|c| (c.frames as f64, &c.overall)).collect::<Vec<_>>());
+        let mut groups = Vec::new();
+        for g in Group::ALL {
+            let have: Vec<(f64, &Vec<f64>)> = items
+                .iter()
+                .filter_map(|c| c.groups.iter().find(|x| x.group == g).map(|x| (c.frames as f64, &x.values)))
+                .collect();
+            if !have.is_empty() {
+                groups.push(GroupCurve { group: g, values: wmean(&have) });
+            }
+        }
+        PckCurve { frames, sigmas, overall, groups }
+    }
+}
+
+/// The pose errors of a set of frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metrics {
+    /// Frames compared.
+    pub frames: usize,
+    /// APE, cm.
+    pub ape: ApeSummary,
+    /// PCK curve.
+    pub pck: PckCurve,
+    /// Mean joint-angle error, degrees (see [`crate::pose`]).
+    pub angle_deg: f64,
+}
+
+/// One session's evaluation in one mode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionEval {
+    /// The session's name.
+    pub session: String,
+    /// Frames `T` of the session.
+    pub frames: usize,
+    /// The session's frame rate.
+    pub fps: f64,
+    /// The first forecast frame (errors cover `first_forecast..T`).
+    pub first_forecast: usize,
+    /// The errors of the forecast frames.
+    pub metrics: Metrics,
+    /// APE inside the session's reaction windows (when it has events and
+    /// forecast frames fall inside windows).
+    pub reaction_windows: Option<ApeSummary>,
+    /// Statistics of the per-frame `mean(delta)` (DRAM only).
+    pub delta: Option<Summary>,
+    /// Per forecast frame: APE over all joints, cm (empty without `keep_frames`).
+    pub frame_ape_cm: Vec<f32>,
+    /// Per forecast frame: mean joint-angle error, degrees (empty without `keep_frames`).
+    pub frame_angle_deg: Vec<f32>,
+}
+
+/// Statistics of `mean(delta)` over all forecast frames of all sessions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DeltaReport {
+    /// Of the per-frame mean over the `p` dimensions.
+    pub pooled: Summary,
+    /// Mean of `delta` over frames and the joint's 4 dimensions, per joint.
+    pub per_joint: Vec<JointValue>,
+}
+
+/// The ROC AUC of per-frame `mean(delta)` for one kind of reaction window.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EventAuc {
+    /// The event type; `None` for all reaction types together.
+    pub event_type: Option<EventType>,
+    /// The AUC with its class sizes.
+    pub auc: Auc,
+}
+
+/// All sessions in one mode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModeReport {
+    /// The mode.
+    pub mode: EvalMode,
+    /// Seed seconds (autoregressive).
+    pub seed_s: Option<f64>,
+    /// Pooled over all sessions' forecast frames.
+    pub pooled: Metrics,
+    /// APE inside reaction windows, pooled (when any session has them).
+    pub reaction_windows: Option<ApeSummary>,
+    /// `mean(delta)` statistics (DRAM only).
+    pub delta: Option<DeltaReport>,
+    /// AUC of `mean(delta)` per reaction type and for all (DRAM on sessions with events).
+    pub event_auc: Vec<EventAuc>,
+    /// Per session, in input order.
+    pub sessions: Vec<SessionEval>,
+}
+
+impl ModeReport {
+    /// The AUC entry of `event_type` (`None`: all types).
+    pub fn auc(&self, event_type: Option<EventType>) -> Option<&EventAuc> {
+        self.event_auc.iter().find(|a| a.event_type == event_type)
+    }
+}
+
+/// The evaluation of one forecaster.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// What was evaluated.
+    pub forecaster: ForecasterInfo,
+    /// The options used.
+    pub options: EvalOptions,
+    /// One report per mode, in the order of `options.modes`.
+    pub modes: Vec<ModeReport>,
+}
+
+impl EvalReport {
+    /// The report of `mode`, if evaluated.
+    pub fn mode(&self, mode: EvalMode) -> Option<&ModeReport> {
+        self.modes.iter().find(|m| m.mode == mode)
+    }
+
+    /// Drops the per-frame series (for a compact JSON file; paired tests
+    /// then can only pair per session).
+    pub fn strip_frames(&mut self) {
+        for m in &mut self.modes {
+            for s in &mut m.sessions {
+                s.frame_ape_cm = Vec::new();
+                s.frame_angle_deg = Vec::new();
+            }
+        }
+    }
+}
+
+/// What one session contributes besides its [`SessionEval`].
+struct SessionExtra {
+    /// Per forecast frame `mean(delta)`.
+    delta_frames: Vec<f64>,
+    /// Sum of delta per joint over forecast frames.
+    delta_joint_sums: Vec<f64>,
+    /// Reaction-window label per forecast frame (when the session has events).
+    labels: Option<Vec<Option<EventType>>>,
+}
+
+fn eval_session(
+    f: &dyn Forecaster,
+    s: &SessionRef<'_>,
+    mode: EvalMode,
+    opts: &EvalOptions,
+) -> Result<(SessionEval, SessionExtra), EvalError> {
+    let skel = s.skeleton(opts.skeleton.as_ref())?;
+    let t_all = s.frames();
+    let p = s.p();
+    let fm = match mode {
+        EvalMode::TeacherForced => ForecastMode::TeacherForced,
+        EvalMode::Autoregressive => {
+            let seed = seed_frames(opts.seed_s, s.fps());
+            if t_all <= seed {
+                return Err(EvalError::session(
+                    s.name,
+                    "avatar_pose",
+                    format!("{t_all} frames; an autoregressive evaluation seeded with {seed} frames needs more"),
+                ));
+            }
+            ForecastMode::Autoregressive { seed_frames: seed }
+        }
+    };
+    let fc = f.forecast(&s.streams(0, t_all), fm).map_err(|e| EvalError::model(s.name, e))?;
+    if fc.pose.len() != t_all * p || fc.first_forecast >= t_all {
+        return Err(EvalError::session(
+            s.name,
+            "forecast",
+            format!(
+                "{} values from row {}; expected {t_all} x {p} values with forecasts before row {t_all}",
+                fc.pose.len(),
+                fc.first_forecast
+            ),
+        ));
+    }
+    let first = fc.first_forecast;
+    let pred = &fc.pose[first * p..];
+    let truth = s.pose_rows(first, t_all);
+    let mut acc = MetricAccumulator::new(skel, &opts.sigmas).map_err(|e| EvalError::data(s.name, "metrics", e))?;
+    acc.add(pred, truth).map_err(|e| EvalError::data(s.name, "APE and PCK", e))?;
+    let fe = frame_errors(s.name, skel, pred, truth)?;
+    let n = t_all - first;
+    let metrics = Metrics {
+        frames: n,
+        ape: ApeSummary::from_report(&acc.ape(), &s.data.meta.joints),
+        pck: PckCurve::from_report(&acc.pck()),
+        angle_deg: mean(&fe.angle_deg),
+    };
+    // Reaction windows: labels per forecast frame, APE inside windows.
+    let has_events = s.data.events.is_some();
+    let labels = has_events.then(|| {
+        let w = s.reaction_windows(&opts.reaction_types);
+        window_labels(&w, t_all)[first..].to_vec()
+    });
+    let mut reaction_windows = None;
+    if let Some(lab) = &labels {
+        let mut wacc = MetricAccumulator::new(skel, &[]).map_err(|e| EvalError::data(s.name, "metrics", e))?;
+        let mut k = 0;
+        while k < n {
+            if lab[k].is_none() {
+                k += 1;
+                continue;
+            }
+            let start = k;
+            while k < n && lab[k].is_some() {
+                k += 1;
+            }
+            wacc.add(&pred[start * p..k * p], &truth[start * p..k * p])
+                .map_err(|e| EvalError::data(s.name, "APE in reaction windows", e))?;
+        }
+        if wacc.frames() > 0 {
+            reaction_windows = Some(ApeSummary::from_report(&wacc.ape(), &s.data.meta.joints));
+        }
+    }
+    // mean(delta).
+    let j = p / 4;
+    let (delta_frames, delta_joint_sums) = match &fc.delta {
+        Some(d) if d.len() == t_all * p => {
+            let rows = &d[first * p..];
+            let frames: Vec<f64> =
+                rows.chunks_exact(p).map(|r| r.iter().map(|&v| v as f64).sum::<f64>() / p as f64).collect();
+            let mut sums = vec![0.0; j];
+            for r in rows.chunks_exact(p) {
+                for (jj, q) in r.chunks_exact(4).enumerate() {
+                    sums[jj] += q.iter().map(|&v| v as f64).sum::<f64>();
+                }
+            }
+            (frames, sums)
+        }
+        Some(d) => {
+            return Err(EvalError::session(
+                s.name,
+                "forecast delta",
+                format!("{} values, expected {}", d.len(), t_all * p),
+            ));
+        }
+        None => (Vec::new(), Vec::new()),
+    };
+    let delta = fc.delta.is_some().then(|| Summary::of(&delta_frames));
+    let (frame_ape_cm, frame_angle_deg) = if opts.keep_frames {
+        (fe.ape_cm.iter().map(|&v| v as f32).collect(), fe.angle_deg.iter().map(|&v| v as f32).collect())
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    let ev = SessionEval {
+        session: s.name.to_string(),
+        frames: t_all,
+        fps: s.fps(),
+        first_forecast: first,
+        metrics,
+        reaction_windows,
+        delta,
+        frame_ape_cm,
+        frame_angle_deg,
+    };
+    Ok((ev, SessionExtra { delta_frames, delta_joint_sums, labels }))
+}
+
+/// The AUC of `mean(delta)` per reaction type (positives: frames in windows
+/// of that type; negatives: frames in no reaction window) and for all types
+/// (`event_type: None`; positives: frames in any window).
+pub(crate) fn delta_aucs(
+    types: &[EventType],
+    scores: &[f64],
+    labels: &[Option<EventType>],
+) -> Result<Vec<EventAuc>, EvalError> {
+    let mut out = Vec::new();
+    for &ty in types {
+        let (sc, lab): (Vec<f64>, Vec<bool>) = scores
+            .iter()
+            .zip(labels)
+            .filter(|(_, l)| l.is_none() || **l == Some(ty))
+            .map(|(s, l)| (*s, l.is_some()))
+            .unzip();
+        out.push(EventAuc { event_type: Some(ty), auc: roc_auc(&sc, &lab)? });
+    }
+    let lab: Vec<bool> = labels.iter().map(|l| l.is_some()).collect();
+    out.push(EventAuc { event_type: None, auc: roc_auc(scores, &lab)? });
+    Ok(out)
+}
+
+/// Evaluates `forecaster` on `sessions` (see the module documentation).
+/// Sessions run in parallel; results keep the input order.
+pub fn evaluate(
+    forecaster: &dyn Forecaster,
+    sessions: &[SessionRef<'_>],
+    opts: &EvalOptions,
+) -> Result<EvalReport, EvalError> {
+    opts.check()?;
+    if sessions.is_empty() {
+        return Err(EvalError::Mismatch("no sessions to evaluate".into()));
+    }
+    for s in sessions {
+        s.check_shapes()?;
+        forecaster.check(s)?;
+        s.skeleton(opts.skeleton.as_ref())?;
+    }
+    // Every (mode, session) pair in parallel, collected in that order.
+    let jobs: Vec<(EvalMode, &SessionRef<'_>)> =
+        opts.modes.iter().flat_map(|&m| sessions.iter().map(move |s| (m, s))).collect();
+    let all: Vec<(SessionEval, SessionExtra)> =
+        jobs.par_iter().map(|&(m, s)| eval_session(forecaster, s, m, opts)).collect::<Result<_, _>>()?;
+    let mut all = all.into_iter();
+    let mut modes = Vec::new();
+    for &mode in &opts.modes {
+        let results: Vec<(SessionEval, SessionExtra)> = all.by_ref().take(sessions.len()).collect();
+        let metrics: Vec<&Metrics> = results.iter().map(|r| &r.0.metrics).collect();
+        let frames: usize = metrics.iter().map(|m| m.frames).sum();
+        let angle = metrics.iter().map(|m| m.angle_deg * m.frames as f64).sum::<f64>() / frames.max(1) as f64;
+        let pooled = Metrics {
+            frames,
+            ape: ApeSummary::pool(&metrics.iter().map(|m| &m.ape).collect::<Vec<_>>()),
+            pck: PckCurve::pool(&metrics.iter().map(|m| &m.pck).collect::<Vec<_>>()),
+            angle_deg: angle,
+        };
+        let rw: Vec<&ApeSummary> = results.iter().filter_map(|r| r.0.reaction_windows.as_ref()).collect();
+        let reaction_windows = (!rw.is_empty()).then(|| ApeSummary::pool(&rw));
+        let has_delta = results.iter().all(|r| r.0.delta.is_some());
+        let (delta, event_auc) = if has_delta {
+            let all: Vec<f64> = results.iter().flat_map(|r| r.1.delta_frames.iter().copied()).collect();
+            let joints = &sessions[0].data.meta.joints;
+            let mut per_joint = Vec::new();
+            for (k, name) in joints.iter().enumerate() {
+                let s: f64 = results.iter().map(|r| r.1.delta_joint_sums.get(k).copied().unwrap_or(0.0)).sum();
+                per_joint.push(JointValue { joint: name.clone(), value: s / (4.0 * all.len().max(1) as f64) });
+            }
+            let mut scores = Vec::new();
+            let mut labels = Vec::new();
+            for r in &results {
+                if let Some(l) = &r.1.labels {
+                    scores.extend_from_slice(&r.1.delta_frames);
+                    labels.extend_from_slice(l);
+                }
+            }
+            let aucs = if labels.is_empty() { Vec::new() } else { delta_aucs(&opts.reaction_types, &scores, &labels)? };
+            (Some(DeltaReport { pooled: Summary::of(&all), per_joint }), aucs)
+        } else {
+            (None, Vec::new())
+        };
+        modes.push(ModeReport {
+            mode,
+            seed_s: (mode == EvalMode::Autoregressive).then_some(opts.seed_s),
+            pooled,
+            reaction_windows,
+            delta,
+            event_auc,
+            sessions: results.into_iter().map(|r| r.0).collect(),
+        });
+    }
+    Ok(EvalReport { forecaster: forecaster.info(), options: opts.clone(), modes })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::forecaster::{HoldLastPose, Recording};
+    use crate::session::testutil::nod_session;
+    use dram_data::metrics::ape;
+
+    #[test]
+    fn recording_is_perfect_and_hold_matches_the_metrics_crate() {
+        let a = nod_session(8.0, 30.0, &[2.0, 5.0], 0.3, 0.6, 0.3, "a");
+        let b = nod_session(6.0, 30.0, &[1.5], 0.3, 0.6, 0.3, "b");
+        let ss = [SessionRef::new("a", &a), SessionRef::new("b", &b)];
+        let opts = EvalOptions::default();
+        let rec = evaluate(&Recording, &ss, &opts).unwrap();
+        let ar = rec.mode(EvalMode::Autoregressive).unwrap();
+        assert_eq!(ar.pooled.ape.avg_cm, 0.0);
+        assert!(ar.pooled.pck.overall.iter().all(|&v| v == 1.0));
+        assert_eq!(ar.sessions[0].first_forecast, 30);
+        assert_eq!(ar.pooled.frames, (240 - 30) + (180 - 30));
+
+        let hold = evaluate(&HoldLastPose, &ss, &opts).unwrap();
+        let ar = hold.mode(EvalMode::Autoregressive).unwrap();
+        // Session a, by hand: frames 30.. against row 29 held.
+        let held: Vec<f32> = (30..240).flat_map(|_| a.avatar_pose.data[29 * 48..30 * 48].to_vec()).collect();
+        let want = ape(&dram_data::skeleton::Skeleton::reference(), &held, &a.avatar_pose.data[30 * 48..]).unwrap();
+        assert!((ar.sessions[0].metrics.ape.avg_cm - want.mean).abs() < 1e-12);
+        let head = ar.sessions[0].metrics.ape.group(Group::Head).unwrap();
+        assert!((head - want.per_group.iter().find(|g| g.0 == Group::Head).unwrap().1).abs() < 1e-12);
+        assert!(head > 0.1, "the nods move the head: {head}");
+        assert_eq!(ar.sessions[0].metrics.ape.group(Group::Torso), Some(0.0));
+        // Frame series average to the session APE; pooled = frame-weighted mean.
+        let s0 = &ar.sessions[0];
+        let m: f64 = s0.frame_ape_cm.iter().map(|&v| v as f64).sum::<f64>() / s0.frame_ape_cm.len() as f64;
+        assert!((m - s0.metrics.ape.avg_cm).abs() < 1e-5);
+        let (f0, f1) = (ar.sessions[0].metrics.frames as f64, ar.sessions[1].metrics.frames as f64);
+        let pooled = (f0 * ar.sessions[0].metrics.ape.avg_cm + f1 * ar.sessions[1].metrics.ape.avg_cm) / (f0 + f1);
+        assert!((ar.pooled.ape.avg_cm - pooled).abs() < 1e-12);
+        // Nod frames only: APE inside the reaction windows is above the overall.
+        let rw = ar.reaction_windows.as_ref().unwrap();
+        assert!(rw.avg_cm > ar.pooled.ape.avg_cm);
+        // Teacher-forced hold (zero velocity) is much better than holding one pose.
+        let tf = hold.mode(EvalMode::TeacherForced).unwrap();
+        assert!(tf.pooled.ape.avg_cm < ar.pooled.ape.avg_cm);
+        assert!(ar.delta.is_none() && ar.event_auc.is_empty());
+        // JSON round trip (serde_json's default float parsing may move the last bit).
+        let text = serde_json::to_string(&hold).unwrap();
+        let back: EvalReport = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.modes.len(), 2);
+        assert_eq!(back.modes[0].sessions[0].frame_ape_cm, hold.modes[0].sessions[0].frame_ape_cm);
+        assert!((back.modes[0].pooled.angle_deg - hold.modes[0].pooled.angle_deg).abs() < 1e-12);
+        assert_eq!(back.options, hold.options);
+    }
+
+    #[test]
+    fn errors_name_the_session() {
+        let a = nod_session(0.5, 30.0, &[], 0.3, 0.6, 0.3, "a");
+        let ss = [SessionRef::new("short", &a)];
+        let opts = EvalOptions { seed_s: 1.0, ..EvalOptions::default() };
+        let e = evaluate(&HoldLastPose, &ss, &opts).unwrap_err().to_string();
+        assert!(e.contains("short") && e.contains("15 frames"), "{e}");
+        let bad = EvalOptions { sigmas: vec![-1.0], ..EvalOptions::default() };
+        assert!(evaluate(&HoldLastPose, &ss, &bad).unwrap_err().to_string().contains("sigmas"));
+        assert!(evaluate(&HoldLastPose, &[], &EvalOptions::default()).is_err());
+    }
+
+    #[test]
+    fn delta_auc_labels() {
+        let scores = [0.9, 0.8, 0.1, 0.2, 0.5, 0.3];
+        let n = Some(EventType::Nod);
+        let ps = Some(EventType::PostureShift);
+        let labels = [n, n, None, None, ps, None];
+        let a = delta_aucs(&[EventType::Nod, EventType::PostureShift], &scores, &labels).unwrap();
+        assert_eq!(a[0].auc.auc, Some(1.0));
+        assert_eq!((a[0].auc.positives, a[0].auc.negatives), (2, 3));
+        assert_eq!(a[1].auc.auc, Some(1.0));
+        assert_eq!(a[2].event_type, None);
+        assert_eq!(a[2].auc.positives, 3);
+        assert_eq!(a[2].auc.auc, Some(1.0));
+    }
+}

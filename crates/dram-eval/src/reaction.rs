@@ -1,0 +1,1056 @@
+//! The reaction score (issue 9, item 3): probes through planted
+//! interlocutor-caused reactions and through quiet control times, REACT, the
+//! swap test, and the ROC AUC of `mean(delta)` on probes.
+//!
+//! Everything is computed from a session's events file (the synthetic
+//! generator's ground truth, or any annotation in that schema). Times are
+//! turned into frames by `round(seconds * fps)`. See the crate documentation
+//! for the formulas; in short:
+//!
+//! **Responses.** Every avatar event of a type in `response_types` (default
+//! `nod`, `posture_shift`) whose `cause` is the interlocutor is a response
+//! `e`, with its cause frame `c` (of `cause_time`; the onset when it has
+//! none), its joints `J_e` (the event's `joints`), and its template window
+//! `W_e = [c, w)`, `w = floor(end fps) + 1 + round(tail_s fps)` (clamped to
+//! the session). Its cause type is the type of the interlocutor's event at
+//! `cause_time` (within half a frame).
+//!
+//! **Probes.** A probe of `e` is a clip of the session from
+//! `c - L_lead - L_seed` to the end of its last window (`L_lead =
+//! round(lead_s fps)`, default 0.5 s; `L_seed = round(seed_s fps)`, default
+//! 3 s), forecast autoregressively with the recorded pose up to `c - L_lead`
+//! and free running after, so the model forecasts through the cause on its
+//! own. Responses too close to the session's start or end are skipped (and
+//! listed).
+//!
+//! **Motion and match.** The motion of a pose sequence in `W_e` is, per frame
+//! `t` in `W_e` and joint `j` in `J_e`, the rotation vector of
+//! `q_j(c)^-1 q_j(t)` (radians; relative to the sequence's own pose at `c`,
+//! so an offset of a drifting forecast does not count). `T_e` is the
+//! recording's motion (the planted response), `F_e` the forecast's. The
+//! match of a forecast with the response is the projection
+//! `<F_e, T_e> / <T_e, T_e>`: 1 for the recording, 0 for a still pose, the
+//! amplitude fraction for a correctly timed response at reduced amplitude,
+//! less for a mistimed one.
+//!
+//! **Controls.** Each probe gets a control time `c'` (same session if
+//! possible, else the next sessions in order), chosen uniformly with our
+//! seeded PRNG among the frames on a 0.1 s grid where nothing happens: no
+//! avatar event moving a joint of `J_e` overlaps `[c' - L_lead, c' + |W_e|)`
+//! and no causing event of the interlocutor (an event of a type found as a
+//! cause anywhere in the data, or a known `cause_time`) lies in
+//! `[c' - |W_e|, c' + |W_e|)`. The control clip is run like a probe clip,
+//! and `G_e` is its forecast's motion over `[c', c' + |W_e|)` relative to
+//! `c'`, projected on the same template.
+//!
+//! **REACT** over a set of probes with controls:
+//! `REACT = sum_e (<F_e, T_e> - <G_e, T_e>) / sum_e <T_e, T_e>`
+//! (energy-weighted: probes with larger planted responses weigh more).
+//! `react_cause` is the first term alone over all probes.
+//!
+//! **Swap test.** A probe of `e` in session A gets a donor response `d` of
+//! the same type in another session B (the next sessions in order, the
+//! first fitting one): B's interlocutor streams replace A's in the clip,
+//! shifted so that `d`'s cause falls at `c2 = w + round(gap_s fps)` (after
+//! `e`'s window, default gap 0.25 s), with the new window `W2 = [c2, c2 +
+//! |W_d|)`; the donor must be quiet (no causing event) over the part of B
+//! that lands on `[c - |W_e|, w)`. The avatar's own streams and seed stay
+//! A's. With `O` the original clip's forecast and `S` the swapped one,
+//! `T_d` B's recorded response to `d` and motions taken as above:
+//! `SWAP = 1/2 [ sum (<O_e - S_e, T_e>) / sum <T_e, T_e>
+//!             + sum (<S_d - O_d, T_d>) / sum <T_d, T_d> ]`:
+//! the response the forecast loses where the cause was taken away plus the
+//! one it gains where the new cause was put. A forecaster that ignores the
+//! interlocutor gives `S = O` bit for bit, so `SWAP = 0` exactly; one that
+//! reproduces the planted responses scores about 1.
+//!
+//! **AUC on probes.** For forecasters with `delta` (DRAM): every free-running
+//! frame of every probe and control clip is scored by its `mean(delta)` and
+//! labelled by the session's reaction windows (see
+//! [`crate::session::ReactionWindow`]); per type, positives are the frames
+//! in windows of that type and negatives those in no window; overall,
+//! positives are frames in any window.
+
+use dram_data::events::{EventType, Role};
+use dram_model::{ForecastMode, SessionStreams};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::auc::Auc;
+use crate::error::EvalError;
+use crate::eval::{EventAuc, delta_aucs};
+use crate::forecaster::{Forecaster, ForecasterInfo};
+use crate::pose::{dot, joint_motion};
+use crate::rng::SplitMix64;
+use crate::session::{SessionRef, event_frames, window_labels};
+
+/// Options of the probes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReactionOptions {
+    /// Avatar event types that are responses. Default `nod`, `posture_shift`.
+    pub response_types: Vec<EventType>,
+    /// Seconds of recorded pose that seed each clip. Default 3.
+    pub seed_s: f64,
+    /// Seconds of free running before the cause. Default 0.5.
+    pub lead_s: f64,
+    /// Seconds of the template window after the response's end. Default 0.3.
+    pub tail_s: f64,
+    /// Seconds between a probe's window and the swapped-in cause. Default 0.25.
+    pub gap_s: f64,
+    /// Seed of the control-time choice. Default 0.
+    pub control_seed: u64,
+    /// Plan the swap test. Default true.
+    pub swap: bool,
+}
+
+impl Default for ReactionOptions {
+    fn default() -> Self {
+        ReactionOptions {
+            response_types: vec![EventType::Nod, EventType::PostureShift],
+            seed_s: 3.0,
+            lead_s: 0.5,
+            tail_s: 0.3,
+            gap_s: 0.25,
+            control_seed: 0,
+            swap: true,
+        }
+    }
+}
+
+impl ReactionOptions {
+    fn check(&self) -> Result<(), EvalError> {
+        for (name, v, min) in [
+            ("seed_s", self.seed_s, 0.0),
+            ("lead_s", self.lead_s, 0.0),
+            ("tail_s", self.tail_s, 0.0),
+            ("gap_s", self.gap_s, 0.0),
+        ] {
+            if !(v.is_finite() && v >= min) {
+                return Err(EvalError::options(name, format!("{v} is not a non-negative number of seconds")));
+            }
+        }
+        if self.response_types.is_empty() {
+            return Err(EvalError::options("response_types", "is empty; name at least one avatar event type"));
+        }
+        Ok(())
+    }
+}
+
+/// A control time of a probe.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControlPlan {
+    /// Index of the session in the input list.
+    pub session: usize,
+    /// Its name.
+    pub session_name: String,
+    /// The control time `c'` as a frame.
+    pub frame: usize,
+}
+
+/// The swap of a probe.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SwapPlan {
+    /// Index of the donor session B.
+    pub donor_session: usize,
+    /// Its name.
+    pub donor_name: String,
+    /// The donor response's cause frame in B.
+    pub donor_cause_frame: usize,
+    /// The donor's template window end in B (exclusive).
+    pub donor_window_end: usize,
+    /// The donor response's joints (pose indices).
+    pub donor_joints: Vec<usize>,
+    /// B's frame = A's frame + `offset`.
+    pub offset: i64,
+    /// The new cause frame `c2` in A's frames.
+    pub new_cause_frame: usize,
+}
+
+/// One probe.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Probe {
+    /// Index of the session in the input list.
+    pub session: usize,
+    /// Its name.
+    pub session_name: String,
+    /// The response's type.
+    pub response_type: EventType,
+    /// The type of the interlocutor's causing event, when found.
+    pub cause_type: Option<EventType>,
+    /// The cause time, seconds.
+    pub cause_time: f64,
+    /// The cause frame `c`.
+    pub cause_frame: usize,
+    /// End of the template window `w` (exclusive).
+    pub window_end: usize,
+    /// The response's joints (pose indices).
+    pub joints: Vec<usize>,
+    /// First frame of the clip.
+    pub clip_start: usize,
+    /// First free-running frame of the clip, `c - L_lead`.
+    pub free_start: usize,
+    /// End of the clip (exclusive).
+    pub clip_end: usize,
+    /// The control time, if one was found.
+    pub control: Option<ControlPlan>,
+    /// The swap, if a donor was found.
+    pub swap: Option<SwapPlan>,
+}
+
+/// A response without a probe, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkippedResponse {
+    /// The session.
+    pub session: String,
+    /// The response's onset, seconds.
+    pub time: f64,
+    /// Its type.
+    pub response_type: EventType,
+    /// Why it has no probe.
+    pub reason: String,
+}
+
+/// The probes of a set of sessions: computed once, applied to every model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProbePlan {
+    /// The options.
+    pub options: ReactionOptions,
+    /// The sessions' names and frame counts (checked when scoring).
+    pub sessions: Vec<(String, usize)>,
+    /// The probes.
+    pub probes: Vec<Probe>,
+    /// Responses left out.
+    pub skipped: Vec<SkippedResponse>,
+}
+
+/// Per-session lookups for choosing quiet times.
+struct Busy {
+    /// Per joint, prefix counts of frames covered by avatar events moving it.
+    joint: Vec<Vec<u32>>,
+    /// Prefix counts of frames holding a causing event of the interlocutor.
+    cause: Vec<u32>,
+}
+
+impl Busy {
+    fn joints_free(&self, joints: &[usize], a: usize, b: usize) -> bool {
+        joints.iter().all(|&j| self.joint.get(j).is_some_and(|v| v[b.min(v.len() - 1)] == v[a.min(v.len() - 1)]))
+    }
+
+    fn causes_free(&self, a: usize, b: usize) -> bool {
+        let n = self.cause.len() - 1;
+        self.cause[b.min(n)] == self.cause[a.min(n)]
+    }
+}
+
+fn prefix(marks: &[u32]) -> Vec<u32> {
+    let mut out = Vec::with_capacity(marks.len() + 1);
+    out.push(0);
+    let mut s = 0;
+    for &m in marks {
+        s += m;
+        out.push(s);
+    }
+    out
+}
+
+/// The preference among interlocutor events at a cause time.
+const CAUSE_PREFERENCE: [EventType; 5] = [
+    EventType::Exclamation,
+    EventType::PhraseFinalAccent,
+    EventType::PostureShift,
+    EventType::Nod,
+    EventType::Backchannel,
+];
+
+fn cause_type_of(s: &SessionRef<'_>, cause_time: f64) -> Option<EventType> {
+    let ev = s.data.events.as_ref()?;
+    let tol = 0.5 / s.fps();
+    let at: Vec<EventType> = ev
+        .events
+        .iter()
+        .filter(|e| e.person == Role::Interlocutor && (e.time - cause_time).abs() <= tol)
+        .map(|e| e.kind)
+        .collect();
+    CAUSE_PREFERENCE.iter().find(|t| at.contains(t)).copied().or_else(|| at.first().copied())
+}
+
+/// A response before its probe is placed.
+struct Base {
+    session: usize,
+    kind: EventType,
+    cause_type: Option<EventType>,
+    cause_time: f64,
+    c: usize,
+    w: usize,
+    joints: Vec<usize>,
+}
+
+/// Plans the probes, controls and swaps of `sessions` (see the module
+/// documentation). Deterministic in the sessions and `opts`.
+pub fn plan_probes(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan, EvalError> {
+    opts.check()?;
+    for s in sessions {
+        s.check_shapes()?;
+    }
+    let mut skipped = Vec::new();
+    let mut bases: Vec<Base> = Vec::new();
+    for (si, s) in sessions.iter().enumerate() {
+        let fps = s.fps();
+        let t = s.frames();
+        let (seed, lead, tail) = (
+            ((opts.seed_s * fps).round() as usize).max(1),
+            (opts.lead_s * fps).round() as usize,
+            (opts.tail_s * fps).round() as usize,
+        );
+        for w in s.reaction_windows(&opts.response_types) {
+            let skip = |reason: String| SkippedResponse {
+                session: s.name.to_string(),
+                time: w.time,
+                response_type: w.kind,
+                reason,
+            };
+            let joints: Vec<usize> =
+                w.joints.iter().filter_map(|j| s.data.meta.joints.iter().position(|x| x == j)).collect();
+            if joints.is_empty() {
+                skipped.push(skip(format!("moves none of the session's joints ({:?})", w.joints)));
+                continue;
+            }
+            let cause_time = w.cause_time.unwrap_or(w.time);
+            let c = s.frame_of(cause_time);
+            let w_end = (w.end + tail).min(t);
+            if w.end_time * fps >= t as f64 || w_end <= c + 1 {
+                skipped.push(skip(format!(
+                    "its response (cause frame {c}, end {:.3} s) does not end inside the session's {t} frames",
+                    w.end_time
+                )));
+                continue;
+            }
+            if c < seed + lead {
+                skipped.push(skip(format!(
+                    "its cause at frame {c} leaves no room for {} seed and lead frames",
+                    seed + lead
+                )));
+                continue;
+            }
+            bases.push(Base {
+                session: si,
+                kind: w.kind,
+                cause_type: w.cause_time.and_then(|ct| cause_type_of(s, ct)),
+                cause_time,
+                c,
+                w: w_end,
+                joints,
+            });
+        }
+    }
+    // Causing event types of the interlocutor found anywhere.
+    let mut cause_types: Vec<EventType> = bases.iter().filter_map(|b| b.cause_type).collect();
+    cause_types.sort();
+    cause_types.dedup();
+    let busy: Vec<Busy> = sessions
+        .iter()
+        .map(|s| {
+            let t = s.frames();
+            let fps = s.fps();
+            let jn = s.data.meta.joints.len();
+            let mut joint = vec![vec![0u32; t]; jn];
+            let mut cause = vec![0u32; t];
+            if let Some(ev) = &s.data.events {
+                for e in &ev.events {
+                    match e.person {
+                        Role::MainAgent => {
+                            let (a, b) = event_frames(e.time, e.end.unwrap_or(e.time), fps, t);
+                            for name in &e.joints {
+                                if let Some(j) = s.data.meta.joints.iter().position(|x| x == name) {
+                                    joint[j][a..b].iter_mut().for_each(|v| *v = 1);
+                                }
+                            }
+                            if let Some(ct) = e.cause_time
+                                && e.cause == dram_data::events::Cause::Interlocutor
+                            {
+                                let f = s.frame_of(ct);
+                                if f < t {
+                                    cause[f] = 1;
+                                }
+                            }
+                        }
+                        Role::Interlocutor => {
+                            if cause_types.contains(&e.kind) {
+                                let f = s.frame_of(e.time);
+                                if f < t {
+                                    cause[f] = 1;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            Busy { joint: joint.iter().map(|v| prefix(v)).collect(), cause: prefix(&cause) }
+        })
+        .collect();
+    let mut probes = Vec::new();
+    for (i, b) in bases.iter().enumerate() {
+        let s = &sessions[b.session];
+        let fps = s.fps();
+        let (seed, lead, gap) = (
+            ((opts.seed_s * fps).round() as usize).max(1),
+            (opts.lead_s * fps).round() as usize,
+            (opts.gap_s * fps).round() as usize,
+        );
+        let len = b.w - b.c;
+        let free_start = b.c - lead;
+        let clip_start = free_start - seed;
+        // Control: same session first, then the others in order.
+        let mut control = None;
+        for k in 0..sessions.len() {
+            let ci = (b.session + k) % sessions.len();
+            let cs = &sessions[ci];
+            if cs.data.events.is_none() || (cs.fps() - fps).abs() > 1e-9 * fps {
+                continue;
+            }
+            let step = ((0.1 * fps).round() as usize).max(1);
+            let lo = seed + lead;
+            let hi = cs.frames().saturating_sub(len);
+            let cands: Vec<usize> = (lo..=hi)
+                .step_by(step)
+                .filter(|&c| {
+                    busy[ci].joints_free(&b.joints, c - lead, c + len)
+                        && busy[ci].causes_free(c.saturating_sub(len), c + len)
+                })
+                .collect();
+            if !cands.is_empty() {
+                let mut g = SplitMix64::stream(opts.control_seed, i as u64);
+                control = Some(ControlPlan {
+                    session: ci,
+                    session_name: cs.name.to_string(),
+                    frame: cands[g.below(cands.len())],
+                });
+                break;
+            }
+        }
+        // Swap: a donor response of the same type in another session.
+        let mut swap = None;
+        if opts.swap {
+            let c2 = b.w + gap;
+            'outer: for k in 1..sessions.len() {
+                let di = (b.session + k) % sessions.len();
+                let ds = &sessions[di];
+                if (ds.fps() - fps).abs() > 1e-9 * fps {
+                    continue;
+                }
+                let cands: Vec<&Base> = bases.iter().filter(|d| d.session == di && d.kind == b.kind).collect();
+                if cands.is_empty() {
+                    continue;
+                }
+                for r in 0..cands.len() {
+                    let d = cands[(i + r) % cands.len()];
+                    let new_end = c2 + (d.w - d.c);
+                    if new_end > s.frames() {
+                        continue;
+                    }
+                    let off = d.c as i64 - c2 as i64;
+                    let (lo, hi) = (clip_start as i64 + off, new_end as i64 + off);
+                    if lo < 0 || hi > ds.frames() as i64 {
+                        continue;
+                    }
+                    let quiet_a = (b.c as i64 - len as i64 + off).max(0) as usize;
+                    let quiet_b = (b.w as i64 + off) as usize;
+                    if !busy[di].causes_free(quiet_a, quiet_b) {
+                        continue;
+                    }
+                    swap = Some(SwapPlan {
+                        donor_session: di,
+                        donor_name: ds.name.to_string(),
+                        donor_cause_frame: d.c,
+                        donor_window_end: d.w,
+                        donor_joints: d.joints.clone(),
+                        offset: off,
+                        new_cause_frame: c2,
+                    });
+                    break 'outer;
+                }
+            }
+        }
+        let clip_end = match &swap {
+            Some(sw) => sw.new_cause_frame + (sw.donor_window_end - sw.donor_cause_frame),
+            None => b.w,
+        };
+        probes.push(Probe {
+            session: b.session,
+            session_name: s.name.to_string(),
+            response_type: b.kind,
+            cause_type: b.cause_type,
+            cause_time: b.cause_time,
+            cause_frame: b.c,
+            window_end: b.w,
+            joints: b.joints.clone(),
+            clip_start,
+            free_start,
+            clip_end,
+            control,
+            swap,
+        });
+    }
+    Ok(ProbePlan {
+        options: opts.clone(),
+        sessions: sessions.iter().map(|s| (s.name.to_string(), s.frames())).collect(),
+        probes,
+        skipped,
+    })
+}
+
+/// One probe's scores.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProbeResult {
+    /// The session.
+    pub session: String,
+    /// The response type.
+    pub response_type: EventType,
+    /// The cause type, when known.
+    pub cause_type: Option<EventType>,
+    /// The cause time, seconds.
+    pub cause_time: f64,
+    /// `<T_e, T_e>`, rad^2.
+    pub energy: f64,
+    /// `<F_e, T_e> / <T_e, T_e>`.
+    pub cause: f64,
+    /// `<G_e, T_e> / <T_e, T_e>` (with a control).
+    pub control: Option<f64>,
+    /// `<O_e - S_e, T_e> / <T_e, T_e>` (with a swap).
+    pub swap_lost: Option<f64>,
+    /// `<S_d - O_d, T_d> / <T_d, T_d>` (with a swap).
+    pub swap_gained: Option<f64>,
+    /// `<T_d, T_d>` (with a swap).
+    pub swap_energy: Option<f64>,
+}
+
+/// Scores over a set of probes (see the module documentation).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReactScores {
+    /// Probes in the set.
+    pub probes: usize,
+    /// Probes with a control.
+    pub with_control: usize,
+    /// Probes with a swap.
+    pub with_swap: usize,
+    /// `sum <F, T> / sum <T, T>` over all probes.
+    pub react_cause: Option<f64>,
+    /// `sum <G, T> / sum <T, T>` over probes with a control.
+    pub react_control: Option<f64>,
+    /// REACT over probes with a control.
+    pub react: Option<f64>,
+    /// The swap difference over probes with a swap.
+    pub swap: Option<f64>,
+    /// ROC AUC of `mean(delta)` on probes (per response type and overall).
+    pub auc: Option<Auc>,
+}
+
+/// Scores of one response type (and cause type).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TypedScores {
+    /// The response type.
+    pub response_type: EventType,
+    /// The cause type (`None` in the per-response-type list).
+    pub cause_type: Option<EventType>,
+    /// The scores.
+    pub scores: ReactScores,
+}
+
+/// The reaction report of one forecaster.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReactionReport {
+    /// What was evaluated.
+    pub forecaster: ForecasterInfo,
+    /// The options of the plan.
+    pub options: ReactionOptions,
+    /// Over all probes.
+    pub overall: ReactScores,
+    /// Per response type.
+    pub by_response: Vec<TypedScores>,
+    /// Per response type and cause type.
+    pub by_cause: Vec<TypedScores>,
+    /// Every probe.
+    pub probes: Vec<ProbeResult>,
+    /// Responses without a probe.
+    pub skipped: Vec<SkippedResponse>,
+}
+
+impl ReactionReport {
+    /// The scores of `response_type`.
+    pub fn response(&self, response_type: EventType) -> Option<&ReactScores> {
+        self.by_response.iter().find(|t| t.response_type == response_type).map(|t| &t.scores)
+    }
+}
+
+/// Delta scores and labels of one probe's free-running frames.
+type DeltaFrames = (Vec<f64>, Vec<Option<EventType>>);
+
+fn clip_delta(delta: &Option<Vec<f32>>, p: usize, from: usize, labels: &[Option<EventType>], out: &mut DeltaFrames) {
+    if let Some(d) = delta {
+        for (r, row) in d.chunks_exact(p).enumerate().skip(from) {
+            out.0.push(row.iter().map(|&v| v as f64).sum::<f64>() / p as f64);
+            out.1.push(labels.get(r).copied().flatten());
+        }
+    }
+}
+
+/// The scores of one probe and its delta frames.
+fn score_probe(
+    f: &dyn Forecaster,
+    sessions: &[SessionRef<'_>],
+    labels: &[Vec<Option<EventType>>],
+    pr: &Probe,
+) -> Result<(ProbeResult, DeltaFrames), EvalError> {
+    let a = &sessions[pr.session];
+    let p = a.p();
+    let seed = pr.free_start - pr.clip_start;
+    let mode = ForecastMode::Autoregressive { seed_frames: seed };
+    let clip = a.streams(pr.clip_start, pr.clip_end);
+    let orig = f.forecast(&clip, mode).map_err(|e| EvalError::model(a.name, e))?;
+    let n = pr.clip_end - pr.clip_start;
+    let check = |name: &str, v: &[f32], rows: usize| -> Result<(), EvalError> {
+        if v.len() == rows * p {
+            Ok(())
+        } else {
+            Err(EvalError::session(a.name, name, format!("{} values, expected {rows} x {p}", v.len())))
+        }
+    };
+    check("probe forecast", &orig.pose, n)?;
+    let rec = &a.data.avatar_pose.data;
+    let rel = |x: usize| x - pr.clip_start;
+    let t_old = joint_motion(rec, p, pr.cause_frame, pr.cause_frame, pr.window_end, &pr.joints);
+    let o_old = joint_motion(&orig.pose, p, rel(pr.cause_frame), rel(pr.cause_frame), rel(pr.window_end), &pr.joints);
+    let energy = dot(&t_old, &t_old);
+    let ratio = |num: f64, e: f64| if e > 0.0 { num / e } else { 0.0 };
+    let cause = ratio(dot(&o_old, &t_old), energy);
+    let mut delta = (Vec::new(), Vec::new());
+    clip_delta(&orig.delta, p, seed, &labels[pr.session][pr.clip_start..pr.clip_end], &mut delta);
+    // Control.
+    let control = match &pr.control {
+        Some(cp) => {
+            let cs = &sessions[cp.session];
+            let len = pr.window_end - pr.cause_frame;
+            let lead = pr.cause_frame - pr.free_start;
+            let start = cp.frame - lead - seed;
+            let fc = f.forecast(&cs.streams(start, cp.frame + len), mode).map_err(|e| EvalError::model(cs.name, e))?;
+            check("control forecast", &fc.pose, cp.frame + len - start)?;
+            let g = joint_motion(&fc.pose, p, lead + seed, lead + seed, lead + seed + len, &pr.joints);
+            clip_delta(&fc.delta, p, seed, &labels[cp.session][start..cp.frame + len], &mut delta);
+            Some(ratio(dot(&g, &t_old), energy))
+        }
+        None => None,
+    };
+    // Swap.
+    let (mut swap_lost, mut swap_gained, mut swap_energy) = (None, None, None);
+    if let Some(sw) = &pr.swap {
+        let b = &sessions[sw.donor_session];
+        let bs = (pr.clip_start as i64 + sw.offset) as usize;
+        let be = (pr.clip_end as i64 + sw.offset) as usize;
+        let human = b.streams(bs, be);
+        let swapped = SessionStreams {
+            frames: n,
+            avatar_audio: clip.avatar_audio,
+            avatar_pose: clip.avatar_pose,
+            human_audio: human.human_audio,
+            human_pose: human.human_pose,
+        };
+        if human.frames != n {
+            return Err(EvalError::session(
+                b.name,
+                "human streams",
+                format!("{} frames for a swap of {n}", human.frames),
+            ));
+        }
+        let sf = f.forecast(&swapped, mode).map_err(|e| EvalError::model(a.name, e))?;
+        check("swapped forecast", &sf.pose, n)?;
+        let s_old = joint_motion(&sf.pose, p, rel(pr.cause_frame), rel(pr.cause_frame), rel(pr.window_end), &pr.joints);
+        let lost: Vec<f64> = o_old.iter().zip(&s_old).map(|(o, s)| o - s).collect();
+        let t_new = joint_motion(
+            &b.data.avatar_pose.data,
+            p,
+            sw.donor_cause_frame,
+            sw.donor_cause_frame,
+            sw.donor_window_end,
+            &sw.donor_joints,
+        );
+        let (c2, e2) = (rel(sw.new_cause_frame), rel(pr.clip_end));
+        let o_new = joint_motion(&orig.pose, p, c2, c2, e2, &sw.donor_joints);
+        let s_new = joint_motion(&sf.pose, p, c2, c2, e2, &sw.donor_joints);
+        let gained: Vec<f64> = s_new.iter().zip(&o_new).map(|(s, o)| s - o).collect();
+        let e_new = dot(&t_new, &t_new);
+        swap_lost = Some(ratio(dot(&lost, &t_old), energy));
+        swap_gained = Some(ratio(dot(&gained, &t_new), e_new));
+        swap_energy = Some(e_new);
+    }
+    Ok((
+        ProbeResult {
+            session: a.name.to_string(),
+            response_type: pr.response_type,
+            cause_type: pr.cause_type,
+            cause_time: pr.cause_time,
+            energy,
+            cause,
+            control,
+            swap_lost,
+            swap_gained,
+            swap_energy,
+        },
+        delta,
+    ))
+}
+
+fn aggregate(results: &[&ProbeResult], auc: Option<Auc>) -> ReactScores {
+    let wsum = |it: &mut dyn Iterator<Item = (f64, f64)>| -> Option<f64> {
+        let (mut num, mut den) = (0.0, 0.0);
+        for (v, e) in it {
+            num += v * e;
+            den += e;
+        }
+        (den > 0.0).then(|| num / den)
+    };
+    let react_cause = wsum(&mut results.iter().map(|r| (r.cause, r.energy)));
+    let with_c: Vec<&&ProbeResult> = results.iter().filter(|r| r.control.is_some()).collect();
+    let react_control = wsum(&mut with_c.iter().map(|r| (r.control.unwrap_or(0.0), r.energy)));
+    let react = wsum(&mut with_c.iter().map(|r| (r.cause - r.control.unwrap_or(0.0), r.energy)));
+    let with_s: Vec<&&ProbeResult> = results.iter().filter(|r| r.swap_lost.is_some()).collect();
+    let lost = wsum(&mut with_s.iter().map(|r| (r.swap_lost.unwrap_or(0.0), r.energy)));
+    let gained = wsum(&mut with_s.iter().map(|r| (r.swap_gained.unwrap_or(0.0), r.swap_energy.unwrap_or(0.0))));
+    let swap = match (lost, gained) {
+        (Some(l), Some(g)) => Some(0.5 * (l + g)),
+        _ => None,
+    };
+    ReactScores {
+        probes: results.len(),
+        with_control: with_c.len(),
+        with_swap: with_s.len(),
+        react_cause,
+        react_control,
+        react,
+        swap,
+        auc,
+    }
+}
+
+/// Checks every index of a plan (which may come from a JSON file) against the sessions.
+fn validate_plan(plan: &ProbePlan, sessions: &[SessionRef<'_>]) -> Result<(), EvalError> {
+    for (i, pr) in plan.probes.iter().enumerate() {
+        let bad = |m: &str| Err(EvalError::Mismatch(format!("probe {i} of the plan: {m}")));
+        let Some(a) = sessions.get(pr.session) else { return bad("its session index is out of range") };
+        let (t, j) = (a.frames(), a.data.meta.joints.len());
+        if !(pr.clip_start < pr.free_start
+            && pr.free_start <= pr.cause_frame
+            && pr.cause_frame < pr.window_end
+            && pr.window_end <= pr.clip_end
+            && pr.clip_end <= t)
+        {
+            return bad("its frames are not ordered clip_start < free_start <= cause < window_end <= clip_end <= T");
+        }
+        if pr.joints.iter().any(|&k| k >= j) {
+            return bad("a joint index is out of range");
+        }
+        let (lead_seed, len) = (pr.cause_frame - pr.clip_start, pr.window_end - pr.cause_frame);
+        if let Some(c) = &pr.control {
+            let Some(cs) = sessions.get(c.session) else { return bad("its control session is out of range") };
+            if c.frame < lead_seed || c.frame + len > cs.frames() || cs.p() != a.p() {
+                return bad("its control window does not fit the control session");
+            }
+        }
+        if let Some(sw) = &pr.swap {
+            let Some(b) = sessions.get(sw.donor_session) else { return bad("its donor session is out of range") };
+            let lo = pr.clip_start as i64 + sw.offset;
+            let hi = pr.clip_end as i64 + sw.offset;
+            let ok = lo >= 0
+                && hi <= b.frames() as i64
+                && b.p() == a.p()
+                && b.data.avatar_audio.cols == a.data.avatar_audio.cols
+                && sw.donor_cause_frame < sw.donor_window_end
+                && sw.donor_window_end <= b.frames()
+                && sw.new_cause_frame >= pr.window_end
+                && sw.new_cause_frame + (sw.donor_window_end - sw.donor_cause_frame) == pr.clip_end
+                && sw.donor_joints.iter().all(|&k| k < j);
+            if !ok {
+                return bad("its swap does not fit the donor session");
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Scores `forecaster` on the probes of `plan` (made by [`plan_probes`] from
+/// the same `sessions`). Probes run in parallel; results keep the plan's order.
+pub fn reaction_score(
+    forecaster: &dyn Forecaster,
+    sessions: &[SessionRef<'_>],
+    plan: &ProbePlan,
+) -> Result<ReactionReport, EvalError> {
+    let names: Vec<(String, usize)> = sessions.iter().map(|s| (s.name.to_string(), s.frames())).collect();
+    if names != plan.sessions {
+        return Err(EvalError::Mismatch(format!(
+            "the probe plan was made for sessions {:?}, not {:?}",
+            plan.sessions.iter().map(|s| &s.0).collect::<Vec<_>>(),
+            names.iter().map(|s| &s.0).collect::<Vec<_>>()
+        )));
+    }
+    for s in sessions {
+        s.check_shapes()?;
+        forecaster.check(s)?;
+    }
+    validate_plan(plan, sessions)?;
+    let labels: Vec<Vec<Option<EventType>>> =
+        sessions.iter().map(|s| window_labels(&s.reaction_windows(&plan.options.response_types), s.frames())).collect();
+    let results: Vec<(ProbeResult, DeltaFrames)> =
+        plan.probes.par_iter().map(|pr| score_probe(forecaster, sessions, &labels, pr)).collect::<Result<_, _>>()?;
+    let has_delta = results.iter().any(|r| !r.1.0.is_empty());
+    let aucs: Vec<EventAuc> = if has_delta {
+        let scores: Vec<f64> = results.iter().flat_map(|r| r.1.0.iter().copied()).collect();
+        let lab: Vec<Option<EventType>> = results.iter().flat_map(|r| r.1.1.iter().copied()).collect();
+        delta_aucs(&plan.options.response_types, &scores, &lab)?
+    } else {
+        Vec::new()
+    };
+    let auc_of = |t: Option<EventType>| aucs.iter().find(|a| a.event_type == t).map(|a| a.auc.clone());
+    let all: Vec<&ProbeResult> = results.iter().map(|r| &r.0).collect();
+    let overall = aggregate(&all, auc_of(None));
+    let mut by_response = Vec::new();
+    let mut by_cause = Vec::new();
+    for &ty in &plan.options.response_types {
+        let these: Vec<&ProbeResult> = all.iter().copied().filter(|r| r.response_type == ty).collect();
+        if these.is_empty() {
+            continue;
+        }
+        by_response.push(TypedScores {
+            response_type: ty,
+            cause_type: None,
+            scores: aggregate(&these, auc_of(Some(ty))),
+        });
+        let mut causes: Vec<Option<EventType>> = these.iter().map(|r| r.cause_type).collect();
+        causes.sort();
+        causes.dedup();
+        for c in causes {
+            let sub: Vec<&ProbeResult> = these.iter().copied().filter(|r| r.cause_type == c).collect();
+            by_cause.push(TypedScores { response_type: ty, cause_type: c, scores: aggregate(&sub, None) });
+        }
+    }
+    // Sanity: every delta frame was labelled.
+    if results.iter().any(|r| r.1.0.len() != r.1.1.len()) {
+        return Err(EvalError::Mismatch("internal: delta frames and labels differ in number".into()));
+    }
+    Ok(ReactionReport {
+        forecaster: forecaster.info(),
+        options: plan.options.clone(),
+        overall,
+        by_response,
+        by_cause,
+        probes: all.into_iter().cloned().collect(),
+        skipped: plan.skipped.clone(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::forecaster::{HoldLastPose, ModelForecaster, Recording};
+    use crate::session::testutil::{nod_profile, nod_session};
+    use dram_data::quat::{Axis, Quat};
+    use dram_model::{Forecast, Kind, Model, ModelConfig, ModelError, Preset, Variant};
+
+    const FPS: f64 = 30.0;
+    const LAG: f64 = 0.3;
+    const DUR: f64 = 0.6;
+    const AMP: f64 = 0.3;
+
+    /// Nods `LAG` s after every spike of the interlocutor's audio it has
+    /// seen, on top of the last seed pose: the ideal reactive avatar of the
+    /// hand sessions.
+    struct Reactive;
+
+    impl Forecaster for Reactive {
+        fn info(&self) -> ForecasterInfo {
+            ForecasterInfo { name: "reactive".into(), kind: None, variant: None, fps: None, renormalize_feedback: None }
+        }
+
+        fn forecast(&self, s: &SessionStreams<'_>, mode: ForecastMode) -> Result<Forecast, ModelError> {
+            let ForecastMode::Autoregressive { seed_frames } = mode else {
+                return Err(ModelError::Incompatible("autoregressive only".into()));
+            };
+            let n = s.frames;
+            let mut pose = s.avatar_pose.to_vec();
+            let held = s.avatar_pose[(seed_frames - 1) * 48..seed_frames * 48].to_vec();
+            for t in seed_frames..n {
+                // Inputs up to row t - 1 are visible.
+                let spikes: Vec<usize> = (0..t).filter(|&r| s.human_audio[2 * r] > 0.5).collect();
+                let pitch: f64 = spikes.iter().map(|&r| nod_profile((t - r) as f64 / FPS - LAG, DUR, AMP)).sum::<f64>();
+                let row = &mut pose[t * 48..(t + 1) * 48];
+                row.copy_from_slice(&held);
+                if pitch != 0.0 {
+                    row[12..16].copy_from_slice(&Quat::about(Axis::X, pitch).to_f32());
+                }
+            }
+            Ok(Forecast { pose, delta: None, first_forecast: seed_frames })
+        }
+    }
+
+    fn hand_sessions() -> Vec<dram_data::session::FeatureSession> {
+        vec![
+            nod_session(30.0, FPS, &[5.0, 12.0, 20.0], LAG, DUR, AMP, "a"),
+            nod_session(30.0, FPS, &[6.0, 15.0, 24.0], LAG, DUR, AMP, "b"),
+        ]
+    }
+
+    fn refs(v: &[dram_data::session::FeatureSession]) -> Vec<SessionRef<'_>> {
+        v.iter().zip(["a", "b"]).map(|(s, n)| SessionRef::new(n, s)).collect()
+    }
+
+    #[test]
+    fn plan_places_probes_controls_and_swaps() {
+        let data = hand_sessions();
+        let ss = refs(&data);
+        let plan = plan_probes(&ss, &ReactionOptions::default()).unwrap();
+        assert_eq!(plan.probes.len(), 6);
+        assert!(plan.skipped.is_empty());
+        let p0 = &plan.probes[0];
+        // Cause 5 s -> frame 150; nod [5.3, 5.9] s -> frames 159..=177; tail 9 frames.
+        assert_eq!((p0.cause_frame, p0.window_end, p0.free_start, p0.clip_start), (150, 187, 135, 45));
+        assert_eq!(p0.cause_type, Some(EventType::PhraseFinalAccent));
+        assert_eq!(p0.joints, vec![2, 3]);
+        for pr in &plan.probes {
+            let c = pr.control.as_ref().unwrap();
+            let cs = &ss[c.session];
+            let len = pr.window_end - pr.cause_frame;
+            // No cause within a window length of the control, no nod overlapping it.
+            for ev in &cs.data.events.as_ref().unwrap().events {
+                let f = (ev.time * FPS).round() as usize;
+                if ev.person == Role::Interlocutor {
+                    assert!(f + len <= c.frame || f >= c.frame + len, "cause {f} vs control {}", c.frame);
+                } else {
+                    let e = (ev.end.unwrap() * FPS + 1e-6).floor() as usize + 1;
+                    assert!(e <= c.frame - 15 || f >= c.frame + len, "nod {f}..{e} vs control {}", c.frame);
+                }
+            }
+            let sw = pr.swap.as_ref().unwrap();
+            assert_ne!(sw.donor_session, pr.session);
+            assert_eq!(sw.new_cause_frame, pr.window_end + 8);
+            assert_eq!((sw.donor_cause_frame as i64 - sw.offset) as usize, sw.new_cause_frame);
+        }
+        // Deterministic.
+        assert_eq!(plan, plan_probes(&ss, &ReactionOptions::default()).unwrap());
+        let other = plan_probes(&ss, &ReactionOptions { control_seed: 9, ..ReactionOptions::default() }).unwrap();
+        assert_ne!(
+            plan.probes.iter().map(|p| p.control.as_ref().unwrap().frame).collect::<Vec<_>>(),
+            other.probes.iter().map(|p| p.control.as_ref().unwrap().frame).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn recording_scores_one_and_a_still_pose_zero() {
+        let data = hand_sessions();
+        let ss = refs(&data);
+        let plan = plan_probes(&ss, &ReactionOptions::default()).unwrap();
+        let rec = reaction_score(&Recording, &ss, &plan).unwrap();
+        assert_eq!(rec.overall.probes, 6);
+        assert_eq!(rec.overall.react_cause, Some(1.0));
+        assert_eq!(rec.overall.react_control, Some(0.0));
+        assert_eq!(rec.overall.react, Some(1.0));
+        // The recording does not read the interlocutor: no swap difference.
+        assert_eq!(rec.overall.swap, Some(0.0));
+        let still = reaction_score(&HoldLastPose, &ss, &plan).unwrap();
+        assert_eq!(still.overall.react, Some(0.0));
+        assert_eq!(still.overall.react_cause, Some(0.0));
+        assert_eq!(still.overall.swap, Some(0.0));
+        assert!(still.overall.auc.is_none());
+        assert_eq!(rec.by_response.len(), 1);
+        assert_eq!(rec.by_cause[0].cause_type, Some(EventType::PhraseFinalAccent));
+    }
+
+    #[test]
+    fn a_reactive_forecaster_follows_the_swap() {
+        let data = hand_sessions();
+        let ss = refs(&data);
+        let plan = plan_probes(&ss, &ReactionOptions::default()).unwrap();
+        let r = reaction_score(&Reactive, &ss, &plan).unwrap();
+        let o = &r.overall;
+        assert!((o.react_cause.unwrap() - 1.0).abs() < 1e-6, "{o:?}");
+        assert!((o.react.unwrap() - 1.0).abs() < 1e-6, "{o:?}");
+        assert_eq!(o.with_swap, 6);
+        assert!((o.swap.unwrap() - 1.0).abs() < 1e-6, "{o:?}");
+        for pr in &r.probes {
+            assert!((pr.swap_lost.unwrap() - 1.0).abs() < 1e-6 && (pr.swap_gained.unwrap() - 1.0).abs() < 1e-6);
+        }
+        // Half the amplitude, right timing: REACT and swap of one half.
+        struct Half;
+        impl Forecaster for Half {
+            fn info(&self) -> ForecasterInfo {
+                Reactive.info()
+            }
+            fn forecast(&self, s: &SessionStreams<'_>, mode: ForecastMode) -> Result<Forecast, ModelError> {
+                let mut f = Reactive.forecast(s, mode)?;
+                for row in f.pose.chunks_exact_mut(48).skip(f.first_forecast) {
+                    let q = Quat::from_f32(&[row[12], row[13], row[14], row[15]]);
+                    let v = q.to_rotvec();
+                    row[12..16].copy_from_slice(&Quat::from_rotvec([0.5 * v[0], 0.5 * v[1], 0.5 * v[2]]).to_f32());
+                }
+                Ok(f)
+            }
+        }
+        let h = reaction_score(&Half, &ss, &plan).unwrap();
+        assert!((h.overall.react.unwrap() - 0.5).abs() < 1e-3, "{:?}", h.overall);
+        assert!((h.overall.swap.unwrap() - 0.5).abs() < 1e-3, "{:?}", h.overall);
+    }
+
+    #[test]
+    fn a_model_that_ignores_the_interlocutor_has_swap_zero() {
+        let data = hand_sessions();
+        let ss = refs(&data);
+        let plan = plan_probes(&ss, &ReactionOptions::default()).unwrap();
+        let joints: Vec<String> = dram_data::skeleton::MODEL_JOINTS.iter().map(|s| s.to_string()).collect();
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            let mk =
+                |kind| Model::init(ModelConfig::new(kind, variant, Preset::Tiny, 2, joints.clone(), FPS).unwrap(), 5);
+            let mono = mk(Kind::AvatarMonadic).unwrap();
+            let r = reaction_score(&ModelForecaster::new(&mono, true), &ss, &plan).unwrap();
+            assert_eq!(r.overall.swap, Some(0.0), "{variant}");
+            assert!(r.probes.iter().all(|p| p.swap_lost == Some(0.0) && p.swap_gained == Some(0.0)));
+            let dram = mk(Kind::Dram).unwrap();
+            let r = reaction_score(&ModelForecaster::new(&dram, true), &ss, &plan).unwrap();
+            // The hand sessions' interlocutor is a one-frame audio spike 9
+            // frames before the template starts: beyond the tiny TCN's
+            // receptive field (7 frames), so only the LSTM's state carries
+            // it into the window (the end-to-end test checks TCNs on
+            // continuously varying interlocutors).
+            if variant == Variant::Lstm {
+                assert!(r.overall.swap.unwrap() != 0.0, "{variant}: DRAM reads the interlocutor");
+            }
+            let auc = r.overall.auc.clone().unwrap();
+            assert!(auc.positives > 0 && auc.negatives > auc.positives);
+            assert!(auc.auc.is_some_and(|a| (0.0..=1.0).contains(&a)));
+            assert_eq!(r.by_response[0].scores.auc.as_ref().unwrap().positives, auc.positives);
+        }
+    }
+
+    #[test]
+    fn skipped_responses_and_mismatched_plans() {
+        // A cause at 1 s leaves no room for the 3.5 s seed and lead.
+        let data = [nod_session(12.0, FPS, &[1.0, 6.0], LAG, DUR, AMP, "a")];
+        let ss = vec![SessionRef::new("a", &data[0])];
+        let plan = plan_probes(&ss, &ReactionOptions::default()).unwrap();
+        assert_eq!(plan.probes.len(), 1);
+        assert_eq!(plan.skipped.len(), 1);
+        assert!(plan.skipped[0].reason.contains("seed"), "{}", plan.skipped[0].reason);
+        // One session: no donor for a swap.
+        assert!(plan.probes[0].swap.is_none());
+        let r = reaction_score(&Recording, &ss, &plan).unwrap();
+        assert_eq!((r.overall.with_swap, r.overall.swap), (0, None));
+        let other = hand_sessions();
+        let e = reaction_score(&Recording, &refs(&other), &plan).unwrap_err().to_string();
+        assert!(e.contains("probe plan"), "{e}");
+        // A plan edited out of shape is refused, not a panic.
+        let mut broken = plan.clone();
+        broken.probes[0].clip_end = 10_000;
+        let e = reaction_score(&Recording, &ss, &broken).unwrap_err().to_string();
+        assert!(e.contains("probe 0"), "{e}");
+        let mut broken = plan.clone();
+        broken.probes[0].joints.push(40);
+        assert!(reaction_score(&Recording, &ss, &broken).is_err());
+        assert!(plan_probes(&ss, &ReactionOptions { lead_s: -1.0, ..ReactionOptions::default() }).is_err());
+    }
+}

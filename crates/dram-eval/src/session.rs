@@ -1,0 +1,346 @@
+//! Sessions as the evaluation sees them: a name and a borrowed
+//! [`FeatureSession`], row ranges of its streams as model inputs, its
+//! skeleton for forward kinematics and its reaction windows.
+
+use dram_data::events::{Cause, EventType, Role};
+use dram_data::session::FeatureSession;
+use dram_data::skeleton::Skeleton;
+use dram_model::SessionStreams;
+
+use crate::error::EvalError;
+
+/// A named session (the name labels reports and errors).
+#[derive(Debug, Clone, Copy)]
+pub struct SessionRef<'a> {
+    /// The session's name, e.g. its directory name.
+    pub name: &'a str,
+    /// The session.
+    pub data: &'a FeatureSession,
+}
+
+impl<'a> SessionRef<'a> {
+    /// A named session.
+    pub fn new(name: &'a str, data: &'a FeatureSession) -> SessionRef<'a> {
+        SessionRef { name, data }
+    }
+
+    /// Frames `T`.
+    pub fn frames(&self) -> usize {
+        self.data.avatar_pose.rows
+    }
+
+    /// Frames per second.
+    pub fn fps(&self) -> f64 {
+        self.data.meta.fps
+    }
+
+    /// Pose width `p`.
+    pub fn p(&self) -> usize {
+        self.data.avatar_pose.cols
+    }
+
+    /// Checks the array shapes agree (the reader validates sessions; this
+    /// guards sessions built in memory).
+    pub(crate) fn check_shapes(&self) -> Result<(), EvalError> {
+        let s = self.data;
+        let t = s.avatar_pose.rows;
+        let p = 4 * s.meta.joints.len();
+        let a = s.avatar_audio.cols;
+        for (name, arr, cols) in [
+            ("avatar_audio", &s.avatar_audio, a),
+            ("avatar_pose", &s.avatar_pose, p),
+            ("human_audio", &s.human_audio, a),
+            ("human_pose", &s.human_pose, p),
+        ] {
+            if arr.rows != t || arr.cols != cols || arr.data.len() != arr.rows * arr.cols {
+                return Err(EvalError::session(
+                    self.name,
+                    name,
+                    format!(
+                        "shape [{}, {}] with {} values; expected [{t}, {cols}] ({} joints, {a} audio features)",
+                        arr.rows,
+                        arr.cols,
+                        arr.data.len(),
+                        s.meta.joints.len()
+                    ),
+                ));
+            }
+        }
+        if !(s.meta.fps.is_finite() && s.meta.fps > 0.0) {
+            return Err(EvalError::session(self.name, "meta.json: fps", format!("{} is not a frame rate", s.meta.fps)));
+        }
+        Ok(())
+    }
+
+    /// Rows `start..end` of the four streams as model inputs.
+    pub(crate) fn streams(&self, start: usize, end: usize) -> SessionStreams<'a> {
+        let s = self.data;
+        let (a, p) = (s.avatar_audio.cols, s.avatar_pose.cols);
+        let end = end.min(self.frames());
+        let start = start.min(end);
+        SessionStreams {
+            frames: end - start,
+            avatar_audio: &s.avatar_audio.data[start * a..end * a],
+            avatar_pose: &s.avatar_pose.data[start * p..end * p],
+            human_audio: &s.human_audio.data[start * a..end * a],
+            human_pose: &s.human_pose.data[start * p..end * p],
+        }
+    }
+
+    /// The recorded avatar pose rows `start..end`.
+    pub(crate) fn pose_rows(&self, start: usize, end: usize) -> &'a [f32] {
+        let p = self.p();
+        let end = end.min(self.frames());
+        &self.data.avatar_pose.data[start.min(end) * p..end * p]
+    }
+
+    /// The skeleton for FK: `override_skel` if given, else the session's.
+    pub(crate) fn skeleton<'s>(&'s self, override_skel: Option<&'s Skeleton>) -> Result<&'s Skeleton, EvalError> {
+        let sk = match override_skel {
+            Some(s) => s,
+            None => self.data.meta.skeleton.as_ref().ok_or_else(|| {
+                EvalError::session(
+                    self.name,
+                    "meta.json: skeleton",
+                    "missing; forward kinematics needs the avatar's skeleton (import the session with `dram import`, or pass a skeleton)",
+                )
+            })?,
+        };
+        if sk.joints != self.data.meta.joints {
+            return Err(EvalError::session(
+                self.name,
+                "meta.json: joints",
+                format!("{:?} differ from the skeleton's joints {:?}", self.data.meta.joints, sk.joints),
+            ));
+        }
+        Ok(sk)
+    }
+
+    /// Seconds to a frame index: `round(seconds * fps)`, clamped to `0..=T`.
+    pub(crate) fn frame_of(&self, seconds: f64) -> usize {
+        let f = (seconds * self.fps()).round();
+        if f <= 0.0 { 0 } else { (f as usize).min(self.frames()) }
+    }
+
+    /// The reaction windows of the avatar (see [`ReactionWindow`]) of the
+    /// given types, sorted by start; empty without events.
+    pub fn reaction_windows(&self, types: &[EventType]) -> Vec<ReactionWindow> {
+        let Some(ev) = &self.data.events else { return Vec::new() };
+        let fps = self.fps();
+        let t = self.frames();
+        let mut out: Vec<ReactionWindow> = ev
+            .events
+            .iter()
+            .filter(|e| e.person == Role::MainAgent && e.cause == Cause::Interlocutor && types.contains(&e.kind))
+            .filter_map(|e| {
+                let end_s = e.end.unwrap_or(e.time);
+                let (start, end) = event_frames(e.time, end_s, fps, t);
+                (start < end).then(|| ReactionWindow {
+                    kind: e.kind,
+                    start,
+                    end,
+                    cause_time: e.cause_time,
+                    time: e.time,
+                    end_time: end_s,
+                    joints: e.joints.clone(),
+                })
+            })
+            .collect();
+        out.sort_by(|a, b| a.start.cmp(&b.start).then(a.kind.cmp(&b.kind)));
+        out
+    }
+}
+
+/// The frames `[start, end)` of an event from `time` to `end_s` seconds:
+/// those whose time `t / fps` lies in `[time, end_s]`, allowing `1e-6` of a
+/// frame for times written in decimal seconds; clamped to `0..=frames`.
+pub(crate) fn event_frames(time: f64, end_s: f64, fps: f64, frames: usize) -> (usize, usize) {
+    const EPS: f64 = 1e-6;
+    let start = (time * fps - EPS).ceil().max(0.0);
+    let last = (end_s * fps + EPS).floor();
+    let start = if start.is_finite() { (start as usize).min(frames) } else { frames };
+    let end = if last.is_finite() && last >= 0.0 { ((last as usize).saturating_add(1)).min(frames) } else { 0 };
+    (start, end.max(start))
+}
+
+/// One planted reaction of the avatar: an event of the avatar
+/// (`main-agent`) whose cause is the interlocutor. Its frames are those whose
+/// time `t / fps` lies in `[time, end]` (`end = time` for an event without
+/// one): `start = ceil(time fps)`, `end = floor(end fps) + 1` (exclusive),
+/// with `1e-6` of a frame of slack for decimal times.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReactionWindow {
+    /// The event type.
+    pub kind: EventType,
+    /// First frame.
+    pub start: usize,
+    /// One past the last frame.
+    pub end: usize,
+    /// The time of the interlocutor's causing event, when known.
+    pub cause_time: Option<f64>,
+    /// The event's onset, seconds.
+    pub time: f64,
+    /// The event's end, seconds.
+    pub end_time: f64,
+    /// The joints the event moves.
+    pub joints: Vec<String>,
+}
+
+/// Frame labels of `frames` frames from `windows`: `Some(kind)` inside a
+/// window (the first one listed wins where windows overlap), else `None`.
+pub(crate) fn window_labels(windows: &[ReactionWindow], frames: usize) -> Vec<Option<EventType>> {
+    let mut lab = vec![None; frames];
+    for w in windows {
+        for l in lab.iter_mut().take(w.end.min(frames)).skip(w.start) {
+            if l.is_none() {
+                *l = Some(w.kind);
+            }
+        }
+    }
+    lab
+}
+
+#[cfg(test)]
+pub(crate) mod testutil {
+    //! Hand-made sessions for the unit tests.
+    use dram_data::events::{Cause, Event, EventType, EventsFile, Persons, Role};
+    use dram_data::npy::Array2;
+    use dram_data::quat::{Axis, Quat};
+    use dram_data::session::{FeatureSession, SessionMeta};
+    use dram_data::skeleton::{MODEL_JOINTS, Skeleton};
+
+    /// An event of `person`.
+    pub(crate) fn event(
+        person: Role,
+        kind: EventType,
+        cause: Cause,
+        time: f64,
+        end: Option<f64>,
+        cause_time: Option<f64>,
+        joints: &[&str],
+    ) -> Event {
+        Event {
+            time,
+            end,
+            person,
+            kind,
+            cause,
+            cause_time,
+            joints: joints.iter().map(|s| s.to_string()).collect(),
+            magnitude: None,
+        }
+    }
+
+    /// The head-pitch profile of a hand nod of `dur` seconds and `amp` radians at `s` seconds after onset.
+    pub(crate) fn nod_profile(s: f64, dur: f64, amp: f64) -> f64 {
+        if !(0.0..dur).contains(&s) { 0.0 } else { amp * (std::f64::consts::PI * s / dur).sin().powi(2) }
+    }
+
+    /// A still 12-joint session of `seconds` at `fps`: identity pose except a
+    /// small constant arm posture; the interlocutor's audio dimension 0 is 1
+    /// at each cause frame (else 0); the avatar nods `lag` seconds after each
+    /// cause for `dur` seconds (head pitch up to `amp` rad), and the events
+    /// file lists the causes (`phrase_final_accent`) and nods.
+    pub(crate) fn nod_session(
+        seconds: f64,
+        fps: f64,
+        causes: &[f64],
+        lag: f64,
+        dur: f64,
+        amp: f64,
+        take: &str,
+    ) -> FeatureSession {
+        let t = (seconds * fps).round() as usize;
+        let joints: Vec<String> = MODEL_JOINTS.iter().map(|s| s.to_string()).collect();
+        let mut pose = vec![0.0f32; t * 48];
+        let arm = Quat::about(Axis::Z, 1.2).to_f32();
+        for f in 0..t {
+            for j in 0..12 {
+                let q = if j == 5 { arm } else { [1.0, 0.0, 0.0, 0.0] };
+                pose[f * 48 + 4 * j..f * 48 + 4 * j + 4].copy_from_slice(&q);
+            }
+            let time = f as f64 / fps;
+            let pitch: f64 = causes.iter().map(|c| nod_profile(time - c - lag, dur, amp)).sum();
+            pose[f * 48 + 12..f * 48 + 16].copy_from_slice(&Quat::about(Axis::X, pitch).to_f32());
+        }
+        let mut human_audio = vec![0.0f32; t * 2];
+        for c in causes {
+            let f = (c * fps).round() as usize;
+            if f < t {
+                human_audio[2 * f] = 1.0;
+            }
+        }
+        let mut events = Vec::new();
+        for &c in causes {
+            events.push(event(Role::Interlocutor, EventType::PhraseFinalAccent, Cause::Own, c, None, None, &[]));
+            events.push(event(
+                Role::MainAgent,
+                EventType::Nod,
+                Cause::Interlocutor,
+                c + lag,
+                Some(c + lag + dur),
+                Some(c),
+                &["neck", "head"],
+            ));
+        }
+        events.sort_by(|a, b| a.time.total_cmp(&b.time));
+        let mut meta = SessionMeta::new(fps, joints);
+        meta.skeleton = Some(Skeleton::reference());
+        meta.take = Some(take.to_string());
+        let identity: Vec<f32> = (0..t * 12).flat_map(|_| [1.0f32, 0.0, 0.0, 0.0]).collect();
+        FeatureSession {
+            avatar_audio: Array2::new(t, 2, vec![0.0; t * 2]).unwrap(),
+            avatar_pose: Array2::new(t, 48, pose).unwrap(),
+            human_audio: Array2::new(t, 2, human_audio).unwrap(),
+            human_pose: Array2::new(t, 48, identity).unwrap(),
+            meta,
+            events: Some(EventsFile {
+                version: 1,
+                take: take.into(),
+                duration: seconds,
+                persons: Persons { main_agent: "a".into(), interlocutor: "b".into() },
+                events,
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::testutil::nod_session;
+    use super::*;
+
+    #[test]
+    fn windows_frames_and_labels() {
+        let s = nod_session(10.0, 10.0, &[2.0, 5.0], 0.3, 0.5, 0.2, "t");
+        let r = SessionRef::new("t", &s);
+        let w = r.reaction_windows(&[EventType::Nod]);
+        assert_eq!(w.len(), 2);
+        // [2.3, 2.8] s at 10 fps: frames 23..=28.
+        assert_eq!((w[0].start, w[0].end), (23, 29));
+        assert_eq!(w[0].cause_time, Some(2.0));
+        assert!(r.reaction_windows(&[EventType::PostureShift]).is_empty());
+        let lab = window_labels(&w, 100);
+        assert_eq!(lab.iter().filter(|l| l.is_some()).count(), 12);
+        assert_eq!(lab[23], Some(EventType::Nod));
+        assert_eq!(lab[29], None);
+        let st = r.streams(10, 20);
+        assert_eq!((st.frames, st.avatar_pose.len(), st.human_audio.len()), (10, 480, 20));
+        assert_eq!(r.frame_of(2.04), 20);
+        assert_eq!(r.frame_of(-1.0), 0);
+    }
+
+    #[test]
+    fn missing_skeleton_and_bad_shapes_name_the_field() {
+        let mut s = nod_session(2.0, 10.0, &[], 0.3, 0.5, 0.2, "t");
+        s.meta.skeleton = None;
+        let r = SessionRef::new("sess7", &s);
+        let e = r.skeleton(None).unwrap_err().to_string();
+        assert!(e.contains("sess7") && e.contains("meta.json: skeleton"), "{e}");
+        let sk = Skeleton::reference();
+        assert!(r.skeleton(Some(&sk)).is_ok());
+        s.human_pose.cols = 44;
+        let e = SessionRef::new("sess7", &s).check_shapes().unwrap_err().to_string();
+        assert!(e.contains("human_pose") && e.contains("expected [20, 48]"), "{e}");
+    }
+}

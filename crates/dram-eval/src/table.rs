@@ -1,0 +1,741 @@
+//! Table assembly for `dram table`: the paper's Table 1 (APE per group, with
+//! the paired t-test of each TCN model against DRAM-TCN), a second table of
+//! reaction and stability scores, and the data and SVG of Figure 6 (average
+//! PCK against sigma for Early Fusion, DRAM w/o attention and DRAM).
+//!
+//! Rows follow the paper's grouping: *Interpersonal* (human_audio,
+//! human_monadic), *Intrapersonal* (avatar_audio, avatar_monadic), *Both*
+//! (early_fusion, dram_no_attention), *Adaptive* (dram); within a kind the
+//! TCN row comes before the LSTM row. Models that were not given are left
+//! out. Significance markers: `*` for `p < alpha`, `**` for `p < alpha / 5`
+//! (0.05 and 0.01 by default); the best (lowest) value of each column is in
+//! bold.
+
+use dram_data::events::EventType;
+use dram_data::skeleton::Group;
+use dram_model::{Kind, Variant};
+use serde::{Deserialize, Serialize};
+
+use crate::compare::{PairingUnit, paired_samples};
+use crate::drift::DriftReport;
+use crate::error::EvalError;
+use crate::eval::{EvalMode, EvalReport, ModeReport};
+use crate::reaction::ReactionReport;
+use crate::svg::{LinePlot, Series};
+use crate::ttest::{TTest, paired_t_test};
+
+/// The APE columns of Table 1.
+pub const COLUMNS: [&str; 8] = ["Avg", "Torso", "Head", "Neck", "RArm", "LArm", "RWrist", "LWrist"];
+
+/// The row sections of Table 1 and their kinds.
+pub const SECTIONS: [(&str, &[Kind]); 4] = [
+    ("Interpersonal", &[Kind::HumanAudio, Kind::HumanMonadic]),
+    ("Intrapersonal", &[Kind::AvatarAudio, Kind::AvatarMonadic]),
+    ("Both", &[Kind::EarlyFusion, Kind::DramNoAttention]),
+    ("Adaptive", &[Kind::Dram]),
+];
+
+/// The kinds of Figure 6.
+pub const FIGURE6_KINDS: [Kind; 3] = [Kind::EarlyFusion, Kind::DramNoAttention, Kind::Dram];
+
+/// The evaluations of one model.
+#[derive(Debug, Clone, Copy)]
+pub struct TableEntry<'a> {
+    /// The kind.
+    pub kind: Kind,
+    /// The variant.
+    pub variant: Variant,
+    /// Its forecast evaluation.
+    pub eval: &'a EvalReport,
+    /// Its reaction score, if computed.
+    pub reaction: Option<&'a ReactionReport>,
+    /// Its drift, if computed.
+    pub drift: Option<&'a DriftReport>,
+}
+
+/// Options of the tables.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableOptions {
+    /// Which evaluation mode the tables show. Default autoregressive (the paper's).
+    pub mode: EvalMode,
+    /// The pairing of the t-test. Default 5 s blocks.
+    pub pairing: PairingUnit,
+    /// Significance level. Default 0.05.
+    pub alpha: f64,
+    /// Decimals of the printed values. Default 2.
+    pub decimals: usize,
+    /// The drift horizon shown in the reaction table, seconds. Default 60.
+    pub drift_horizon_s: f64,
+}
+
+impl Default for TableOptions {
+    fn default() -> Self {
+        TableOptions {
+            mode: EvalMode::Autoregressive,
+            pairing: PairingUnit::default(),
+            alpha: 0.05,
+            decimals: 2,
+            drift_horizon_s: 60.0,
+        }
+    }
+}
+
+/// A row label as in the paper: `DRAM (TCN)`.
+pub fn row_label(kind: Kind, variant: Variant) -> String {
+    format!("{} ({})", kind.label(), variant.name().to_uppercase())
+}
+
+/// One row of Table 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableRow {
+    /// MODEL.md kind name.
+    pub kind: String,
+    /// `tcn` / `lstm`.
+    pub variant: String,
+    /// The printed label.
+    pub label: String,
+    /// APE per column of [`COLUMNS`], cm (`None` where the skeleton lacks the group).
+    pub ape_cm: Vec<Option<f64>>,
+    /// The t-test against the reference (TCN rows other than the reference).
+    pub t_test: Option<TTest>,
+    /// Its p-value.
+    pub p_value: Option<f64>,
+    /// The marker: `*`, `**` or empty.
+    pub marker: String,
+}
+
+/// A section of Table 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableSection {
+    /// `Interpersonal`, `Intrapersonal`, `Both` or `Adaptive`.
+    pub name: String,
+    /// Its rows.
+    pub rows: Vec<TableRow>,
+}
+
+/// The paper's Table 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Table1 {
+    /// The options.
+    pub options: TableOptions,
+    /// The column names.
+    pub columns: Vec<String>,
+    /// The reference of the t-tests (`DRAM (TCN)`), when present.
+    pub reference: Option<String>,
+    /// The sections in order (empty ones left out).
+    pub sections: Vec<TableSection>,
+    /// Remarks (e.g. tests that could not be made).
+    pub notes: Vec<String>,
+    /// Seed seconds of the autoregressive evaluations.
+    pub seed_s: Option<f64>,
+}
+
+fn mode_of<'a>(e: &TableEntry<'a>, mode: EvalMode) -> Result<&'a ModeReport, EvalError> {
+    e.eval.mode(mode).ok_or_else(|| {
+        EvalError::Mismatch(format!(
+            "{} has no {} evaluation; evaluate every model in that mode",
+            row_label(e.kind, e.variant),
+            mode.name()
+        ))
+    })
+}
+
+fn check_entries(entries: &[TableEntry<'_>]) -> Result<(), EvalError> {
+    for (i, e) in entries.iter().enumerate() {
+        if entries[..i].iter().any(|x| x.kind == e.kind && x.variant == e.variant) {
+            return Err(EvalError::Mismatch(format!("{} is listed twice", row_label(e.kind, e.variant))));
+        }
+        if let Some(k) = &e.eval.forecaster.kind
+            && k != e.kind.name()
+        {
+            return Err(EvalError::Mismatch(format!(
+                "the entry for {} holds the evaluation of a {k} model",
+                row_label(e.kind, e.variant)
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The entries in table order: section by section, TCN before LSTM.
+fn ordered<'e, 'a>(entries: &'e [TableEntry<'a>]) -> Vec<(&'static str, &'e TableEntry<'a>)> {
+    let mut out = Vec::new();
+    for (name, kinds) in SECTIONS {
+        for k in kinds {
+            for v in [Variant::Tcn, Variant::Lstm] {
+                if let Some(e) = entries.iter().find(|e| e.kind == *k && e.variant == v) {
+                    out.push((name, e));
+                }
+            }
+        }
+    }
+    out
+}
+
+fn fmt(v: Option<f64>, d: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => {
+            let t = format!("{x:.d$}");
+            // A small negative value rounds to zero: print it without a sign.
+            if t.starts_with('-') && t[1..].chars().all(|c| c == '0' || c == '.') { t[1..].to_string() } else { t }
+        }
+        _ => "—".into(),
+    }
+}
+
+fn fmt_p(p: f64) -> String {
+    if p < 1e-4 { format!("{p:.1e}") } else { format!("{p:.4}") }
+}
+
+/// Builds Table 1 from the models' evaluations.
+pub fn table1(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result<Table1, EvalError> {
+    check_entries(entries)?;
+    if !(opts.alpha > 0.0 && opts.alpha < 1.0) {
+        return Err(EvalError::options("alpha", format!("{} is not a significance level in (0, 1)", opts.alpha)));
+    }
+    let reference = entries.iter().find(|e| e.kind == Kind::Dram && e.variant == Variant::Tcn);
+    let ref_mode = reference.map(|r| mode_of(r, opts.mode)).transpose()?;
+    let mut notes = Vec::new();
+    if reference.is_none() {
+        notes.push("no DRAM (TCN) evaluation: no t-tests".to_string());
+    }
+    let mut sections: Vec<TableSection> = Vec::new();
+    let mut seed_s = None;
+    for (name, e) in ordered(entries) {
+        let m = mode_of(e, opts.mode)?;
+        seed_s = seed_s.or(m.seed_s);
+        let ape = &m.pooled.ape;
+        let mut cols = vec![Some(ape.avg_cm)];
+        cols.extend(Group::ALL.iter().map(|&g| ape.group(g)));
+        let mut t_test = None;
+        if let Some(r) = ref_mode
+            && e.variant == Variant::Tcn
+            && e.kind != Kind::Dram
+        {
+            let (a, b) = paired_samples(m, r, opts.pairing)?;
+            if a.len() < 2 {
+                notes.push(format!(
+                    "{}: only {} pair(s) of {}; no t-test",
+                    row_label(e.kind, e.variant),
+                    a.len(),
+                    opts.pairing.label()
+                ));
+            } else {
+                t_test = Some(paired_t_test(&a, &b)?);
+            }
+        }
+        let p_value = t_test.as_ref().map(|t| t.p_value);
+        let marker = match p_value {
+            Some(p) if p < opts.alpha / 5.0 => "**",
+            Some(p) if p < opts.alpha => "*",
+            _ => "",
+        }
+        .to_string();
+        let row = TableRow {
+            kind: e.kind.name().into(),
+            variant: e.variant.name().into(),
+            label: row_label(e.kind, e.variant),
+            ape_cm: cols,
+            t_test,
+            p_value,
+            marker,
+        };
+        match sections.last_mut() {
+            Some(s) if s.name == name => s.rows.push(row),
+            _ => sections.push(TableSection { name: name.into(), rows: vec![row] }),
+        }
+    }
+    Ok(Table1 {
+        options: opts.clone(),
+        columns: COLUMNS.iter().map(|s| s.to_string()).collect(),
+        reference: reference.map(|r| row_label(r.kind, r.variant)),
+        sections,
+        notes,
+        seed_s,
+    })
+}
+
+impl Table1 {
+    /// The table as Markdown (a caption line, the table, the notes).
+    pub fn to_markdown(&self) -> String {
+        let d = self.options.decimals;
+        let rows: Vec<&TableRow> = self.sections.iter().flat_map(|s| s.rows.iter()).collect();
+        let best: Vec<Option<f64>> = (0..self.columns.len())
+            .map(|c| rows.iter().filter_map(|r| r.ape_cm.get(c).copied().flatten()).min_by(f64::total_cmp))
+            .collect();
+        let mode = match self.options.mode {
+            EvalMode::Autoregressive => match self.seed_s {
+                Some(s) => format!("autoregressive forecasts seeded with {s} s of recorded pose"),
+                None => "autoregressive forecasts".to_string(),
+            },
+            EvalMode::TeacherForced => "teacher-forced one-step forecasts".to_string(),
+        };
+        let mut s = format!("**Table 1.** APE (cm, lower is better) of {mode}.");
+        if let Some(r) = &self.reference {
+            s.push_str(&format!(
+                " p: paired two-tailed t-test of each TCN model against {r} over {}; * p < {}, ** p < {}.",
+                self.options.pairing.label(),
+                self.options.alpha,
+                self.options.alpha / 5.0
+            ));
+        }
+        s.push_str("\n\n| Group | Model | ");
+        s.push_str(&self.columns.join(" | "));
+        let ptitle = self.reference.as_ref().map(|r| format!("p vs {r}"));
+        if let Some(p) = &ptitle {
+            s.push_str(&format!(" | {p}"));
+        }
+        s.push_str(" |\n|---|---|");
+        s.push_str(&"---:|".repeat(self.columns.len() + usize::from(ptitle.is_some())));
+        s.push('\n');
+        for sec in &self.sections {
+            for (i, r) in sec.rows.iter().enumerate() {
+                let group = if i == 0 { sec.name.as_str() } else { "" };
+                s.push_str(&format!("| {group} | {} |", r.label));
+                for (c, v) in r.ape_cm.iter().enumerate() {
+                    let text = fmt(*v, d);
+                    let is_best = v.is_some() && best.get(c).copied().flatten() == *v;
+                    if is_best {
+                        s.push_str(&format!(" **{text}** |"));
+                    } else {
+                        s.push_str(&format!(" {text} |"));
+                    }
+                }
+                if ptitle.is_some() {
+                    match r.p_value {
+                        Some(p) => s.push_str(&format!(" {}{} |", fmt_p(p), r.marker)),
+                        None => s.push_str(" |"),
+                    }
+                }
+                s.push('\n');
+            }
+        }
+        for n in &self.notes {
+            s.push_str(&format!("\n- {n}"));
+        }
+        if !self.notes.is_empty() {
+            s.push('\n');
+        }
+        s
+    }
+
+    /// The table as a JSON value (the serde form of [`Table1`]).
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
+    }
+}
+
+/// One row of the reaction and stability table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReactionRow {
+    /// The printed label.
+    pub label: String,
+    /// MODEL.md kind name (`None` for the hold baseline).
+    pub kind: Option<String>,
+    /// `tcn` / `lstm`.
+    pub variant: Option<String>,
+    /// REACT per response type (in the table's `response_types` order).
+    pub react: Vec<Option<f64>>,
+    /// Swap difference per response type.
+    pub swap: Vec<Option<f64>>,
+    /// ROC AUC of `mean(delta)` on probes, all response types.
+    pub auc_probes: Option<f64>,
+    /// ROC AUC of `mean(delta)` on the evaluated sessions, all reaction types.
+    pub auc_sessions: Option<f64>,
+    /// Head-group APE inside reaction windows, cm.
+    pub head_ape_in_reactions_cm: Option<f64>,
+    /// Mean joint-angle error over the drift horizon, degrees.
+    pub drift_deg: Option<f64>,
+    /// APE over the drift horizon, cm.
+    pub drift_cm: Option<f64>,
+}
+
+/// The reaction and stability table (issue 9 next to Table 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReactionTable {
+    /// The response types of the REACT and swap columns.
+    pub response_types: Vec<EventType>,
+    /// The drift horizon asked for and the longest one covered, seconds.
+    pub drift_horizon_s: f64,
+    /// The longest free run the drift reports covered, seconds.
+    pub drift_covered_s: Option<f64>,
+    /// Rows in Table-1 order, then "Hold last pose".
+    pub rows: Vec<ReactionRow>,
+    /// Decimals.
+    pub decimals: usize,
+}
+
+fn type_name(t: EventType) -> String {
+    serde_json::to_value(t).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_else(|| format!("{t:?}"))
+}
+
+/// Builds the reaction and stability table.
+pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result<ReactionTable, EvalError> {
+    check_entries(entries)?;
+    let mut types: Vec<EventType> = Vec::new();
+    for e in entries {
+        if let Some(r) = e.reaction {
+            for t in &r.by_response {
+                if !types.contains(&t.response_type) {
+                    types.push(t.response_type);
+                }
+            }
+        }
+    }
+    let mut rows = Vec::new();
+    let mut covered: Option<f64> = None;
+    let mut hold: Option<(f64, f64)> = None;
+    for (_, e) in ordered(entries) {
+        let m = mode_of(e, opts.mode)?;
+        let (react, swap) = match e.reaction {
+            Some(r) => (
+                types.iter().map(|&t| r.response(t).and_then(|s| s.react)).collect(),
+                types.iter().map(|&t| r.response(t).and_then(|s| s.swap)).collect(),
+            ),
+            None => (vec![None; types.len()], vec![None; types.len()]),
+        };
+        let dh = e.drift.and_then(|d| d.horizon(opts.drift_horizon_s));
+        if let Some(h) = dh {
+            covered = Some(covered.map_or(h.covered_s, |c: f64| c.max(h.covered_s)));
+            hold = hold.or(Some((h.hold.mean_angle_deg, h.hold.mean_ape_cm)));
+        }
+        rows.push(ReactionRow {
+            label: row_label(e.kind, e.variant),
+            kind: Some(e.kind.name().into()),
+            variant: Some(e.variant.name().into()),
+            react,
+            swap,
+            auc_probes: e.reaction.and_then(|r| r.overall.auc.as_ref()).and_then(|a| a.auc),
+            auc_sessions: m.auc(None).and_then(|a| a.auc.auc),
+            head_ape_in_reactions_cm: m.reaction_windows.as_ref().and_then(|a| a.group(Group::Head)),
+            drift_deg: dh.map(|h| h.model.mean_angle_deg),
+            drift_cm: dh.map(|h| h.model.mean_ape_cm),
+        });
+    }
+    // A still pose scores 0 by construction (see `crate::reaction`), in the
+    // columns some model has a value for.
+    let col = |k: usize, swap: bool| {
+        rows.iter().any(|r: &ReactionRow| if swap { r.swap[k].is_some() } else { r.react[k].is_some() }).then_some(0.0)
+    };
+    let (react, swap): (Vec<Option<f64>>, Vec<Option<f64>>) =
+        (0..types.len()).map(|k| (col(k, false), col(k, true))).unzip();
+    rows.push(ReactionRow {
+        label: "Hold last pose".into(),
+        kind: None,
+        variant: None,
+        react,
+        swap,
+        auc_probes: None,
+        auc_sessions: None,
+        head_ape_in_reactions_cm: None,
+        drift_deg: hold.map(|h| h.0),
+        drift_cm: hold.map(|h| h.1),
+    });
+    Ok(ReactionTable {
+        response_types: types,
+        drift_horizon_s: opts.drift_horizon_s,
+        drift_covered_s: covered,
+        rows,
+        decimals: opts.decimals,
+    })
+}
+
+impl ReactionTable {
+    /// The table as Markdown.
+    pub fn to_markdown(&self) -> String {
+        let d = self.decimals;
+        let horizon = match self.drift_covered_s {
+            Some(c) if c + 1e-9 < self.drift_horizon_s => format!("{} s (covered {c:.1} s)", self.drift_horizon_s),
+            _ => format!("{} s", self.drift_horizon_s),
+        };
+        let mut s = String::from(
+            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). AUC: ROC AUC of mean(delta) for reaction windows. ",
+        );
+        s.push_str(&format!(
+            "Drift: mean joint-angle error (deg) and APE (cm) of free-running forecasts over {horizon}.\n\n| Model |"
+        ));
+        let mut ncols = 0;
+        for t in &self.response_types {
+            s.push_str(&format!(" REACT {} | Swap {} |", type_name(*t), type_name(*t)));
+            ncols += 2;
+        }
+        s.push_str(" AUC probes | AUC sessions | Head APE in reactions (cm) | Drift (deg) | Drift (cm) |\n|---|");
+        ncols += 5;
+        s.push_str(&"---:|".repeat(ncols));
+        s.push('\n');
+        for r in &self.rows {
+            s.push_str(&format!("| {} |", r.label));
+            for (a, b) in r.react.iter().zip(&r.swap) {
+                s.push_str(&format!(" {} | {} |", fmt(*a, d), fmt(*b, d)));
+            }
+            s.push_str(&format!(
+                " {} | {} | {} | {} | {} |\n",
+                fmt(r.auc_probes, d),
+                fmt(r.auc_sessions, d),
+                fmt(r.head_ape_in_reactions_cm, d),
+                fmt(r.drift_deg, d),
+                fmt(r.drift_cm, d)
+            ));
+        }
+        s
+    }
+
+    /// The table as a JSON value.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
+    }
+}
+
+/// One line of Figure 6.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PckSeries {
+    /// MODEL.md kind name.
+    pub kind: String,
+    /// The legend label.
+    pub label: String,
+    /// Average PCK per sigma.
+    pub pck: Vec<f64>,
+}
+
+/// Figure 6: average PCK against sigma.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Figure6 {
+    /// The variant shown.
+    pub variant: String,
+    /// The evaluation mode.
+    pub mode: EvalMode,
+    /// The thresholds.
+    pub sigmas: Vec<f64>,
+    /// One line per kind of [`FIGURE6_KINDS`] present.
+    pub series: Vec<PckSeries>,
+}
+
+/// Figure 6 from the evaluations of Early Fusion, DRAM w/o attention and DRAM of `variant`.
+pub fn figure6(entries: &[TableEntry<'_>], variant: Variant, mode: EvalMode) -> Result<Figure6, EvalError> {
+    check_entries(entries)?;
+    let mut sigmas: Option<Vec<f64>> = None;
+    let mut series = Vec::new();
+    for k in FIGURE6_KINDS {
+        let Some(e) = entries.iter().find(|e| e.kind == k && e.variant == variant) else { continue };
+        let m = mode_of(e, mode)?;
+        let c = &m.pooled.pck;
+        match &sigmas {
+            None => sigmas = Some(c.sigmas.clone()),
+            Some(s) if *s != c.sigmas => {
+                return Err(EvalError::Mismatch(format!(
+                    "{} was evaluated at other PCK thresholds ({:?} vs {:?})",
+                    row_label(e.kind, e.variant),
+                    c.sigmas,
+                    s
+                )));
+            }
+            _ => {}
+        }
+        series.push(PckSeries { kind: k.name().into(), label: k.label().into(), pck: c.overall.clone() });
+    }
+    Ok(Figure6 { variant: variant.name().into(), mode, sigmas: sigmas.unwrap_or_default(), series })
+}
+
+impl Figure6 {
+    /// The plot (x: sigma, y: PCK in `[0, 1]`).
+    pub fn plot(&self) -> LinePlot {
+        let mut p = LinePlot::new(
+            &format!("Average PCK ({}, {})", self.variant.to_uppercase(), self.mode.name().replace('_', "-")),
+            "threshold sigma (fraction of max(h, w))",
+            "average PCK",
+        );
+        p.y_range = Some((0.0, 1.0));
+        if let (Some(lo), Some(hi)) = (self.sigmas.first(), self.sigmas.last())
+            && hi > lo
+        {
+            p.x_range = Some((lo.min(0.0), *hi));
+        }
+        p.series = self
+            .series
+            .iter()
+            .map(|s| Series {
+                label: s.label.clone(),
+                points: self.sigmas.iter().copied().zip(s.pck.iter().copied()).collect(),
+            })
+            .collect();
+        p
+    }
+
+    /// `pck.svg`.
+    pub fn to_svg(&self) -> String {
+        self.plot().to_svg()
+    }
+
+    /// The figure's data as a JSON value.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::auc::Auc;
+    use crate::eval::EvalOptions;
+    use crate::eval::{ApeSummary, EventAuc, GroupValue, Metrics, PckCurve, SessionEval};
+    use crate::forecaster::ForecasterInfo;
+
+    /// A fabricated evaluation: APE `base + group index / 10` per group, 40
+    /// blocks of 5 s at 10 fps whose per-frame APE is `base + noise(block)`,
+    /// the noise a permutation pattern of the block index.
+    fn report(kind: Kind, variant: Variant, base: f64, noise: f64, pattern: usize) -> EvalReport {
+        let groups: Vec<GroupValue> = Group::ALL
+            .iter()
+            .enumerate()
+            .map(|(i, &g)| GroupValue { group: g, value: base + i as f64 / 10.0 })
+            .collect();
+        let ape = ApeSummary { frames: 2000, avg_cm: base, groups, joints: Vec::new() };
+        let pck = PckCurve {
+            frames: 2000,
+            sigmas: vec![0.0, 0.1, 0.2],
+            overall: vec![0.0, 1.0 / base, 2.0 / base],
+            groups: Vec::new(),
+        };
+        let metrics = Metrics { frames: 2000, ape: ape.clone(), pck, angle_deg: base };
+        let frame_ape_cm: Vec<f32> =
+            (0..2000).map(|f| (base + noise * (((f / 50) * pattern % 13) as f64 / 13.0 - 0.5)) as f32).collect();
+        let s = SessionEval {
+            session: "s".into(),
+            frames: 2010,
+            fps: 10.0,
+            first_forecast: 10,
+            metrics: metrics.clone(),
+            reaction_windows: Some(ape.clone()),
+            delta: None,
+            frame_ape_cm,
+            frame_angle_deg: Vec::new(),
+        };
+        let mode = ModeReport {
+            mode: EvalMode::Autoregressive,
+            seed_s: Some(1.0),
+            pooled: metrics,
+            reaction_windows: Some(ape),
+            delta: None,
+            event_auc: vec![EventAuc { event_type: None, auc: Auc { positives: 3, negatives: 5, auc: Some(0.7) } }],
+            sessions: vec![s],
+        };
+        EvalReport {
+            forecaster: ForecasterInfo {
+                name: format!("{kind} {variant}"),
+                kind: Some(kind.name().into()),
+                variant: Some(variant.name().into()),
+                fps: Some(10.0),
+                renormalize_feedback: Some(true),
+            },
+            options: EvalOptions::default(),
+            modes: vec![mode],
+        }
+    }
+
+    #[test]
+    fn table1_layout_tests_and_markers() {
+        let mut reports = Vec::new();
+        for (i, k) in Kind::ALL.iter().enumerate() {
+            for v in [Variant::Tcn, Variant::Lstm] {
+                // DRAM-TCN best (3.0); early fusion TCN almost equal and noisy.
+                let base = if *k == Kind::Dram { 3.0 } else { 4.0 + i as f64 * 0.1 };
+                let ef = *k == Kind::EarlyFusion && v == Variant::Tcn;
+                let base = if ef { 3.0005 } else { base };
+                reports.push((*k, v, report(*k, v, base, 1.0, if ef { 31 } else { 7919 })));
+            }
+        }
+        let entries: Vec<TableEntry<'_>> = reports
+            .iter()
+            .map(|(k, v, r)| TableEntry { kind: *k, variant: *v, eval: r, reaction: None, drift: None })
+            .collect();
+        let t = table1(&entries, &TableOptions::default()).unwrap();
+        assert_eq!(
+            t.sections.iter().map(|s| s.name.as_str()).collect::<Vec<_>>(),
+            ["Interpersonal", "Intrapersonal", "Both", "Adaptive"]
+        );
+        assert_eq!(t.sections[0].rows[0].label, "Human audio (TCN)");
+        assert_eq!(t.sections[0].rows[1].label, "Human audio (LSTM)");
+        assert_eq!(t.sections.iter().map(|s| s.rows.len()).sum::<usize>(), 14);
+        let row = |label: &str| t.sections.iter().flat_map(|s| &s.rows).find(|r| r.label == label).unwrap();
+        // The APE columns in order: Avg, then the groups.
+        assert_eq!(row("DRAM (TCN)").ape_cm[0], Some(3.0));
+        assert_eq!(row("DRAM (TCN)").ape_cm[3], Some(3.2));
+        // t-tests only for TCN rows other than DRAM (TCN).
+        assert!(row("DRAM (TCN)").p_value.is_none() && row("Human audio (LSTM)").p_value.is_none());
+        // Same noise pattern, +1 cm everywhere: highly significant.
+        assert!(row("Human audio (TCN)").p_value.unwrap() < 1e-10);
+        assert_eq!(row("Human audio (TCN)").marker, "**");
+        // Early fusion: 0.0005 cm worse on average with another noise
+        // pattern: not significant. The pairs are the 40 block means, so the
+        // mean difference is the difference of the frame means.
+        let ef = row("Early fusion (TCN)");
+        let tt = ef.t_test.as_ref().unwrap();
+        assert_eq!(tt.n, 40);
+        let fm = |r: &EvalReport| r.modes[0].sessions[0].frame_ape_cm.iter().map(|&v| v as f64).sum::<f64>() / 2000.0;
+        let find = |k: Kind| &reports.iter().find(|x| x.0 == k && x.1 == Variant::Tcn).unwrap().2;
+        assert!((tt.mean_diff - (fm(find(Kind::EarlyFusion)) - fm(find(Kind::Dram)))).abs() < 1e-9);
+        assert!(ef.p_value.unwrap() > 0.05 && ef.marker.is_empty(), "{tt:?}");
+        let md = t.to_markdown();
+        assert!(md.contains(
+            "| Group | Model | Avg | Torso | Head | Neck | RArm | LArm | RWrist | LWrist | p vs DRAM (TCN) |"
+        ));
+        assert!(md.contains("| Adaptive | DRAM (TCN) | **3.00** |"), "{md}");
+        assert!(md.contains("| Interpersonal | Human audio (TCN) |"));
+        assert!(md.contains("e-") && md.contains("**"), "{md}");
+        let j = t.to_json();
+        assert_eq!(j["sections"][3]["rows"][0]["label"], "DRAM (TCN)");
+        assert_eq!(j["columns"][7], "LWrist");
+        // Duplicates and wrong entries are refused; a missing reference is a note.
+        let dup = [entries[0], entries[0]];
+        assert!(table1(&dup, &TableOptions::default()).unwrap_err().to_string().contains("twice"));
+        let wrong = [TableEntry { kind: Kind::Dram, ..entries[0] }];
+        assert!(table1(&wrong, &TableOptions::default()).is_err());
+        let few = table1(&entries[..4], &TableOptions::default()).unwrap();
+        assert_eq!(few.reference, None);
+        assert!(few.notes[0].contains("no t-tests"));
+        assert!(!few.to_markdown().contains("p vs"));
+    }
+
+    #[test]
+    fn numbers_print_without_negative_zero() {
+        assert_eq!(fmt(Some(-0.001), 2), "0.00");
+        assert_eq!(fmt(Some(-0.01), 2), "-0.01");
+        assert_eq!(fmt(Some(1.005), 1), "1.0");
+        assert_eq!(fmt(None, 2), "—");
+        assert_eq!(fmt(Some(f64::NAN), 2), "—");
+        assert_eq!(fmt_p(0.012345), "0.0123");
+        assert_eq!(fmt_p(2.2e-5), "2.2e-5");
+    }
+
+    #[test]
+    fn figure6_and_reaction_table() {
+        let reps: Vec<(Kind, EvalReport)> = [Kind::EarlyFusion, Kind::DramNoAttention, Kind::Dram, Kind::HumanAudio]
+            .iter()
+            .map(|&k| (k, report(k, Variant::Tcn, 2.0 + k as u8 as f64, 0.1, 7919)))
+            .collect();
+        let entries: Vec<TableEntry<'_>> = reps
+            .iter()
+            .map(|(k, r)| TableEntry { kind: *k, variant: Variant::Tcn, eval: r, reaction: None, drift: None })
+            .collect();
+        let f = figure6(&entries, Variant::Tcn, EvalMode::Autoregressive).unwrap();
+        assert_eq!(f.series.len(), 3);
+        assert_eq!(
+            f.series.iter().map(|s| s.kind.as_str()).collect::<Vec<_>>(),
+            ["early_fusion", "dram_no_attention", "dram"]
+        );
+        assert_eq!(f.sigmas, vec![0.0, 0.1, 0.2]);
+        let svg = f.to_svg();
+        assert_eq!(svg.matches("<polyline").count(), 3);
+        assert!(svg.contains(">DRAM w/o attention</text>"));
+        assert!(figure6(&entries, Variant::Lstm, EvalMode::Autoregressive).unwrap().series.is_empty());
+        let rt = reaction_table(&entries, &TableOptions::default()).unwrap();
+        assert_eq!(rt.rows.len(), 5);
+        assert_eq!(rt.rows[4].label, "Hold last pose");
+        assert_eq!(rt.rows[0].label, "Human audio (TCN)");
+        assert_eq!(rt.rows[0].auc_sessions, Some(0.7));
+        assert_eq!(rt.rows[0].head_ape_in_reactions_cm, Some(2.0 + Kind::HumanAudio as u8 as f64 + 0.1));
+        let md = rt.to_markdown();
+        assert!(md.contains("| Hold last pose |"), "{md}");
+        assert_eq!(md.lines().filter(|l| l.starts_with('|')).count(), 7);
+    }
+}
