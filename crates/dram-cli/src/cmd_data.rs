@@ -112,6 +112,8 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     opts.skip_bad_takes = a.skip_bad_takes;
     opts.cm_per_unit = a.cm_per_unit;
     opts.split.seed = a.seed;
+    opts.split.test_fraction = a.test_fraction;
+    opts.split.validation_fraction = a.val_fraction;
     if let Some(m) = &a.joint_map {
         opts.joint_map = if Path::new(m).is_file() {
             MapChoice::Custom(JointMap::read(Path::new(m)).map_err(|e| e.to_string())?)

@@ -59,7 +59,8 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
             s.s.frames()
         ));
     }
-    let f = model.forecast(dram_model::kernels(), &s.streams(), mode).map_err(|e| e.to_string())?;
+    let f =
+        model.forecast_with(dram_model::kernels(), &s.streams(), mode, !a.raw_feedback).map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let (t, p) = (s.s.frames(), model.config().p);
     let arr = |v: Vec<f32>| Array2::new(t, p, v).map_err(|e| e.to_string());

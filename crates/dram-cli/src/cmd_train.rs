@@ -157,6 +157,7 @@ fn finish(a: &crate::TrainArgs, all: &[Loaded], val: Option<&[String]>) -> Resul
             checkpoint: Some(checkpoint.clone()),
             time_limit: a.time_limit.map(std::time::Duration::from_secs_f64),
             objective: objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
+            input_noise: a.input_noise,
             ..TrainConfig::default()
         },
         model_seed: a.seed,

@@ -5,7 +5,11 @@
 //! `dram <command> --help` for an example of each.
 
 mod cmd_data;
+mod cmd_demo;
+mod cmd_eval;
 mod cmd_forecast;
+mod cmd_render;
+mod cmd_table;
 mod cmd_train;
 mod progress;
 mod sessions;
@@ -23,6 +27,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// The whole pipeline on synthetic conversations: generate, import, train DRAM and baselines, evaluate, render.
+    #[command(
+        after_help = "Example:\n  dram demo --out dram-demo          # about 5 minutes on 2 cores\n  dram demo --out dram-demo --quick  # under a minute"
+    )]
+    Demo(DemoArgs),
     /// Train one model on feature sessions.
     #[command(
         after_help = "Example:\n  dram train --sessions data/imported --kind dram --variant tcn --out dram-tcn.safetensors --epochs 30"
@@ -42,6 +51,21 @@ enum Cmd {
     /// The 25 eGeMAPS low-level descriptors of a WAV file at the pose frame rate.
     #[command(after_help = "Example:\n  dram features --wav talk.wav --out talk.npy --fps 90 --csv talk.csv")]
     Features(FeaturesArgs),
+    /// Evaluate a model on held-out sessions: APE per joint group, PCK, mean(delta), drift, reaction score.
+    #[command(
+        after_help = "Example:\n  dram eval --model dram-tcn.safetensors --sessions data/imported --out dram-tcn.eval.json"
+    )]
+    Eval(EvalArgs),
+    /// The paper's experiment: train the 14 models, write Table 1, Figure 6 and the reaction table.
+    #[command(
+        after_help = "Example:\n  dram synth --out data/synth && dram import data/synth --out data/imported\n  dram table --data data/imported --out table/"
+    )]
+    Table(TableArgs),
+    /// A self-contained HTML player of a forecast (and optionally a GIF and an SVG strip).
+    #[command(
+        after_help = "Example:\n  dram render --model dram-tcn.safetensors --session data/imported/sessions/synth_007 --out player.html --gif clip.gif --svg strip.svg"
+    )]
+    Render(RenderArgs),
     /// The teacher-forced loss of a session and the gradient of every parameter.
     #[command(
         after_help = "Example:\n  dram grad --model dram-tcn.safetensors --session data/imported/sessions/take03 --out grads.safetensors"
@@ -166,12 +190,157 @@ struct TrainArgs {
     /// Epochs over which the sampling probability or rollout length grows.
     #[arg(long, default_value_t = 5)]
     ramp_epochs: usize,
+    /// Gaussian noise (normalised units) on the recorded previous poses in training.
+    #[arg(long, default_value_t = 0.0)]
+    input_noise: f64,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
     /// No progress bars.
     #[arg(long, short)]
     quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct DemoArgs {
+    /// Output directory (must not exist or be empty, unless --force).
+    #[arg(long, default_value = "dram-demo")]
+    out: PathBuf,
+    /// Fewer and shorter conversations and smaller models: under a minute.
+    #[arg(long)]
+    quick: bool,
+    /// Replace an existing output directory.
+    #[arg(long)]
+    force: bool,
+    /// Seed of the conversations, the split and training.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Train with MODEL.md's recipe exactly (recorded previous poses); by default they get a little noise, which keeps free-running forecasts stable.
+    #[arg(long)]
+    paper_recipe: bool,
+    /// No progress output.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct EvalArgs {
+    /// The model file.
+    #[arg(long)]
+    model: PathBuf,
+    /// Sessions or datasets (a dataset's test split is used unless --all).
+    #[arg(long, num_args = 1.., required = true)]
+    sessions: Vec<PathBuf>,
+    /// Where to write the report (JSON).
+    #[arg(long)]
+    out: PathBuf,
+    /// Evaluate every session, not only the test split.
+    #[arg(long)]
+    all: bool,
+    /// Seconds of recorded pose before free running.
+    #[arg(long, default_value_t = 1.0)]
+    seed_seconds: f64,
+    /// Feed back the raw outputs (default: renormalised unit quaternions).
+    #[arg(long)]
+    raw_feedback: bool,
+    /// Skip the 60 s / 10 min drift runs.
+    #[arg(long)]
+    no_drift: bool,
+    /// Skip the reaction probes.
+    #[arg(long)]
+    no_reaction: bool,
+    /// Keep the per-frame errors in the report.
+    #[arg(long)]
+    frames: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct TableArgs {
+    /// A dataset written by `dram import` (with its split.json).
+    #[arg(long)]
+    data: PathBuf,
+    /// Output directory (reused: models and evaluations already there are kept).
+    #[arg(long)]
+    out: PathBuf,
+    /// Training minibatches per model (the same for all 14).
+    #[arg(long, default_value_t = 600)]
+    budget: usize,
+    /// Minibatches per epoch (early stopping is checked after each epoch).
+    #[arg(long, default_value_t = 50)]
+    steps_per_epoch: usize,
+    /// Network sizes.
+    #[arg(long, default_value = "paper")]
+    preset: PresetArg,
+    /// Variants to train.
+    #[arg(long, num_args = 1.., default_values = ["tcn", "lstm"])]
+    variants: Vec<VariantArg>,
+    /// Seed of every model.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Residual output for the kinds that read the avatar's pose.
+    #[arg(long)]
+    residual: bool,
+    /// Training objective: teacher, scheduled or rollout.
+    #[arg(long, default_value = "teacher")]
+    objective: String,
+    /// Scheduled sampling: final probability.
+    #[arg(long, default_value_t = 0.5)]
+    sampling_prob: f64,
+    /// Rollout: final free-running steps.
+    #[arg(long, default_value_t = 16)]
+    rollout_steps: usize,
+    /// Epochs of the sampling / rollout ramp.
+    #[arg(long, default_value_t = 5)]
+    ramp_epochs: usize,
+    /// Gaussian noise (normalised units) on the recorded previous poses in training.
+    #[arg(long, default_value_t = 0.0)]
+    input_noise: f64,
+    /// Frames per training window.
+    #[arg(long, default_value_t = 256)]
+    window: usize,
+    /// Windows per minibatch.
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Print table.json instead of the Markdown.
+    #[arg(long)]
+    json: bool,
+    /// No progress output.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct RenderArgs {
+    /// The session to show.
+    #[arg(long)]
+    session: PathBuf,
+    /// A model to forecast it with...
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// ... or the output directory of `dram forecast`.
+    #[arg(long, conflicts_with = "model")]
+    forecast: Option<PathBuf>,
+    /// Where to write the player (HTML).
+    #[arg(long)]
+    out: PathBuf,
+    /// Seconds of recorded pose before free running (with --model).
+    #[arg(long, default_value_t = 1.0)]
+    seed_seconds: f64,
+    /// Also write a 30 fps GIF of the first 20 s.
+    #[arg(long)]
+    gif: Option<PathBuf>,
+    /// Also write an SVG strip of key frames.
+    #[arg(long)]
+    svg: Option<PathBuf>,
+    /// Do not embed the voices.
+    #[arg(long)]
+    no_audio: bool,
 }
 
 #[derive(Args, Debug)]
@@ -194,6 +363,9 @@ struct ForecastArgs {
     /// Also write the forecast as a BVH on the session's skeleton.
     #[arg(long)]
     bvh: Option<PathBuf>,
+    /// Feed back the raw outputs, as MODEL.md does (default: renormalised unit quaternions).
+    #[arg(long)]
+    raw_feedback: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -262,6 +434,12 @@ struct ImportArgs {
     /// Seed of the train/validation/test split.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Fraction of the takes held out for testing.
+    #[arg(long, default_value_t = 0.2)]
+    test_fraction: f64,
+    /// Fraction of the takes used for validation (early stopping).
+    #[arg(long, default_value_t = 0.1)]
+    val_fraction: f64,
     /// Replace an existing output directory.
     #[arg(long)]
     overwrite: bool,
@@ -298,6 +476,10 @@ struct FeaturesArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match &cli.cmd {
+        Cmd::Demo(a) => cmd_demo::main(a),
+        Cmd::Eval(a) => cmd_eval::main(a),
+        Cmd::Table(a) => cmd_table::main(a),
+        Cmd::Render(a) => cmd_render::main(a),
         Cmd::Train(a) => cmd_train::main(a),
         Cmd::Forecast(a) => cmd_forecast::main(a),
         Cmd::Grad(a) => cmd_forecast::grad(a),

@@ -70,6 +70,19 @@ impl Model {
     /// = S`: rows `0..S` are recorded; row `t >= S` is predicted from the
     /// model's own rows `S..t` and the recorded rows `< S`.
     pub fn forecast(&self, k: &Kernels, s: &SessionStreams<'_>, mode: ForecastMode) -> Result<Forecast, ModelError> {
+        self.forecast_with(k, s, mode, false)
+    }
+
+    /// [`Model::forecast`], optionally renormalising every fed-back pose to
+    /// unit quaternions before it re-enters the model (MODEL.md feeds the raw
+    /// output back; renormalising keeps long free runs on the unit sphere).
+    pub fn forecast_with(
+        &self,
+        k: &Kernels,
+        s: &SessionStreams<'_>,
+        mode: ForecastMode,
+        renormalize_feedback: bool,
+    ) -> Result<Forecast, ModelError> {
         let (a, p) = (self.config().a, self.config().p);
         s.validate(a, p)?;
         let t_all = s.frames;
@@ -88,6 +101,7 @@ impl Model {
         let mut pose = s.avatar_pose.to_vec();
         let mut delta = dram.then(|| vec![0.0f32; t_all * p]);
         let mut st = self.new_state();
+        st.set_renormalize_feedback(renormalize_feedback);
         let row = |v: &[f32], t: usize, d: usize| v[t * d..(t + 1) * d].to_vec();
         for t in 1..t_all {
             let (xa, xh, yh) =

@@ -34,6 +34,6 @@ pub use file::{CONFIG_KEY, LoadedModel, atomic_write};
 pub use forecast::{Forecast, ForecastMode, SessionBatch, SessionStreams};
 pub use layout::{ParamLayout, TensorSpec};
 pub use model::{Inputs, Model, Workspace};
-pub use norm::{Normalization, Stats, StatsAccumulator};
+pub use norm::{Normalization, POSE_STD_FLOOR, Stats, StatsAccumulator};
 pub use stream::{ForecastState, StepOutput};
 pub use stream_batch::{BatchInputs, BatchStepper};

@@ -9,6 +9,10 @@ use crate::error::ModelError;
 /// The floor below which a training std is replaced by 1.
 pub const STD_FLOOR: f64 = 1e-6;
 
+/// The least std of a quaternion component used for normalisation
+/// (about 1 degree of rotation); see [`StatsAccumulator::finish_with_floor`].
+pub const POSE_STD_FLOOR: f64 = 0.01;
+
 /// Mean and standard deviation per dimension of one stream.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stats {
@@ -130,12 +134,21 @@ impl StatsAccumulator {
 
     /// The statistics (population std; below [`STD_FLOOR`] stored as 1).
     pub fn finish(&self) -> Stats {
+        self.finish_with_floor(0.0)
+    }
+
+    /// [`StatsAccumulator::finish`], with every std that is not replaced by 1
+    /// raised to at least `floor`. For quaternion streams ([`POSE_STD_FLOOR`]):
+    /// a component that barely moves in training (std 1e-5, say) would
+    /// otherwise turn any small error of a fed-back pose into tens of
+    /// standard deviations at the next input.
+    pub fn finish_with_floor(&self, floor: f64) -> Stats {
         let std = self
             .m2
             .iter()
             .map(|&m2| {
                 let s = if self.n > 0.0 { (m2 / self.n).sqrt() } else { 0.0 };
-                if s < STD_FLOOR { 1.0 } else { s as f32 }
+                if s < STD_FLOOR { 1.0 } else { s.max(floor) as f32 }
             })
             .collect();
         Stats { mean: self.mean.iter().map(|&m| m as f32).collect(), std }
@@ -228,6 +241,12 @@ mod tests {
         s.denormalize(&n, &mut back);
         assert!((back[1] - 2.5).abs() < 1e-6);
         assert!(s.validate("x", 2).is_ok());
+        // A barely moving component is floored; an exactly constant one still gets 1.
+        let mut acc = StatsAccumulator::new(2);
+        acc.add(&[0.5, 1.0, 0.50001, 1.0, 0.49999, 1.0]);
+        let f = acc.finish_with_floor(POSE_STD_FLOOR);
+        assert_eq!(f.std, vec![0.01, 1.0]);
+        assert!(acc.finish().std[0] < 1e-4);
         assert!(Stats { mean: vec![0.0], std: vec![0.0] }.validate("x", 1).unwrap_err().contains("x.std[0]"));
     }
 }

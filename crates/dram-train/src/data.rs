@@ -38,7 +38,9 @@ pub(crate) fn validate(model: &Model, sessions: &[TrainSession<'_>], role: &str)
 }
 
 /// Per-dimension statistics of the four streams over all frames of `sessions`
-/// (merged in session order, so the result is deterministic).
+/// (merged in session order, so the result is deterministic). MODEL.md's rule
+/// (a std below 1e-6 is stored as 1) holds; in addition the pose streams'
+/// stds are floored at [`dram_model::POSE_STD_FLOOR`] (see there why).
 pub fn compute_normalization(sessions: &[TrainSession<'_>], a: usize, p: usize) -> Normalization {
     let mut acc =
         [StatsAccumulator::new(a), StatsAccumulator::new(p), StatsAccumulator::new(a), StatsAccumulator::new(p)];
@@ -56,9 +58,9 @@ pub fn compute_normalization(sessions: &[TrainSession<'_>], a: usize, p: usize) 
     }
     Normalization {
         avatar_audio: acc[0].finish(),
-        avatar_pose: acc[1].finish(),
+        avatar_pose: acc[1].finish_with_floor(dram_model::POSE_STD_FLOOR),
         human_audio: acc[2].finish(),
-        human_pose: acc[3].finish(),
+        human_pose: acc[3].finish_with_floor(dram_model::POSE_STD_FLOOR),
     }
 }
 

@@ -141,6 +141,7 @@ pub(crate) fn loss_and_grad(
     k: &Kernels,
     model: &Model,
     stage: Stage,
+    input_noise: f64,
     buf: &BatchBuf,
     windows: &[Window],
     w: usize,
@@ -168,6 +169,15 @@ pub(crate) fn loss_and_grad(
     }
     ob.pose[0].clear();
     ob.pose[0].extend_from_slice(&buf.y);
+    if input_noise > 0.0 {
+        // Denoising: the recorded previous poses arrive perturbed, so the
+        // model learns to pull a slightly wrong history back rather than
+        // extrapolate it (a free run feeds it its own, never exact, output).
+        for v in ob.pose[0].iter_mut() {
+            *v += (input_noise * rng.normal()) as f32;
+        }
+    }
+    let recorded = ob.pose[0].clone();
     model.forward(k, seq, &inputs(buf, &ob.pose[0]), &mut ob.wss[0], &mut ob.outs[0])?;
     // The loss mask: every valid step, or only the free steps of a rollout.
     let mask = sized(&mut ob.mask, b * w);
@@ -177,7 +187,7 @@ pub(crate) fn loss_and_grad(
         Stage::Sampled(prob) => {
             // Second pass: each step reads the first pass's prediction with probability `prob`.
             let mut pose = std::mem::take(&mut ob.pose[1]);
-            mix_poses(&mut pose, &buf.y, &ob.outs[0], windows, w, p, prob, rng);
+            mix_poses(&mut pose, &recorded, &ob.outs[0], windows, w, p, prob, rng);
             ob.pose[1] = pose;
             let (o0, o1) = ob.outs.split_at_mut(1);
             let _ = o0;
@@ -195,7 +205,7 @@ pub(crate) fn loss_and_grad(
             for i in 1..passes {
                 let mut pose = std::mem::take(&mut ob.pose[i]);
                 pose.clear();
-                pose.extend_from_slice(&buf.y);
+                pose.extend_from_slice(&recorded);
                 for (bi, win) in windows.iter().enumerate() {
                     let len = win.len.min(w);
                     let free = len.saturating_sub(kk);
@@ -321,6 +331,7 @@ mod tests {
             dram_kernels::kernels(),
             m,
             stage,
+            0.0,
             &buf,
             windows,
             w,
@@ -427,6 +438,7 @@ mod tests {
                     k,
                     &m,
                     Stage::Teacher,
+                    0.0,
                     &frozen,
                     &windows,
                     10,

@@ -71,6 +71,9 @@ pub struct TrainConfig {
     pub time_limit: Option<Duration>,
     /// The training objective (teacher forcing by default).
     pub objective: Objective,
+    /// Standard deviation (normalised units) of Gaussian noise added to the
+    /// recorded previous poses the model reads in training (0 = none).
+    pub input_noise: f64,
 }
 
 impl Default for TrainConfig {
@@ -92,6 +95,7 @@ impl Default for TrainConfig {
             checkpoint_every: 1,
             time_limit: None,
             objective: Objective::TeacherForced,
+            input_noise: 0.0,
         }
     }
 }
@@ -121,6 +125,9 @@ impl TrainConfig {
             return bad("checkpoint_every must be >= 1");
         }
         self.objective.validate()?;
+        if !(self.input_noise.is_finite() && self.input_noise >= 0.0) {
+            return bad("input noise must be >= 0");
+        }
         Ok(())
     }
 
@@ -242,6 +249,7 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
         ("seed".into(), Json::Str(cfg.seed.to_string())),
         ("shards".into(), Json::Num(cfg.shards as f64)),
         ("objective".into(), Json::Str(cfg.objective.describe())),
+        ("input_noise".into(), Json::Str(format!("{:?}", cfg.input_noise))),
         ("train".into(), list(train)),
         ("val".into(), list(val)),
     ])
@@ -379,8 +387,18 @@ pub fn train(
                     wk.buf.fill(&tr, mine, w, a, p);
                     // Sampling draws depend on the seed, epoch, step and shard only.
                     let mut srng = Rng::new(cfg.seed).fork(epoch as u64).fork((step * 4096 + i) as u64 + 1);
-                    let (l, c) =
-                        loss_and_grad(k, params, stage, &wk.buf, mine, w, &mut srng, &mut wk.ob, &mut wk.grads)?;
+                    let (l, c) = loss_and_grad(
+                        k,
+                        params,
+                        stage,
+                        cfg.input_noise,
+                        &wk.buf,
+                        mine,
+                        w,
+                        &mut srng,
+                        &mut wk.ob,
+                        &mut wk.grads,
+                    )?;
                     wk.loss = l;
                     wk.count = c;
                     Ok(())
@@ -648,6 +666,25 @@ mod tests {
             assert!(e.contains("seed"), "{e}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn input_noise_is_deterministic_and_changes_the_run() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let run = |noise: f64, threads: usize| {
+            let mut m = model(Kind::Dram, Variant::Tcn, 3);
+            train(&mut m, &s[..2], &s[2..], &TrainConfig { input_noise: noise, threads, ..quick() }, false, &mut Quiet)
+                .unwrap();
+            m.params().to_vec()
+        };
+        let a = run(0.3, 1);
+        assert_eq!(a, run(0.3, 2), "noise draws depend on the seed, epoch, step and shard only");
+        assert_ne!(a, run(0.0, 1));
+        let mut m = model(Kind::Dram, Variant::Tcn, 3);
+        assert!(
+            train(&mut m, &s[..2], &s[2..], &TrainConfig { input_noise: -1.0, ..quick() }, false, &mut Quiet).is_err()
+        );
     }
 
     #[test]

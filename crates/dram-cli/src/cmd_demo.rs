@@ -1,0 +1,133 @@
+//! `dram demo`: the whole pipeline on synthetic conversations, in minutes.
+//!
+//! Generates conversations (BVH + WAV per person, ground-truth events),
+//! imports them (WAV -> eGeMAPS features, BVH -> quaternions), trains
+//! DRAM-TCN and the key baselines, evaluates them autoregressively on the
+//! held-out sessions, renders a player, and prints a short table and the
+//! paths of what it wrote.
+
+use crate::cmd_table::{TableSpec, run_all, write_tables};
+use crate::sessions::{Loaded, load_all};
+use dram_data::import::{ImportOptions, ImportSource, import_dataset};
+use dram_data::synth::{SynthConfig, generate};
+use dram_eval::EvalMode;
+use dram_model::{Kind, Preset, Variant};
+use std::path::Path;
+
+pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
+    let out = &a.out;
+    if out.exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true) {
+        if !a.force {
+            return Err(format!(
+                "{} exists and is not empty; choose another directory with --out, or pass --force to replace it",
+                out.display()
+            ));
+        }
+        std::fs::remove_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    }
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let t0 = std::time::Instant::now();
+    let say = |m: &str| {
+        if !a.quiet {
+            eprintln!("[{:>5.1} s] {m}", t0.elapsed().as_secs_f64());
+        }
+    };
+    // 1. Conversations.
+    let (sessions, minutes) = if a.quick { (4, 1.0) } else { (8, 2.0) };
+    let synth_dir = out.join("synth");
+    let cfg = SynthConfig { seed: a.seed, sessions, minutes, ..SynthConfig::default() };
+    say(&format!(
+        "generating {sessions} conversations of {minutes} min (one avatar, {} interlocutors)",
+        cfg.interlocutors
+    ));
+    let sr = generate(&cfg, &synth_dir).map_err(|e| e.to_string())?;
+    // 2. Import.
+    let data = out.join("data");
+    say("importing: WAV -> 25 eGeMAPS descriptors, BVH -> 12 joint quaternions at 90 fps");
+    let mut io = ImportOptions::new(ImportSource::Directory(synth_dir.clone()), &data);
+    io.split.seed = a.seed;
+    // Two held-out sessions, so the swap test has another take's interlocutor.
+    io.split.test_fraction = 0.25;
+    let ir = import_dataset(&io, &crate::cmd_data::Egemaps).map_err(|e| e.to_string())?;
+    let (all, split) = load_all(std::slice::from_ref(&data))?;
+    let split = split.ok_or("import wrote no split")?;
+    let (test, rest): (Vec<Loaded>, Vec<Loaded>) = all.into_iter().partition(|s| split.test.contains(&s.name));
+    say(&format!(
+        "{} sessions: {} train, {} validation, {} test",
+        ir.sessions.len(),
+        split.train.len(),
+        split.validation.len(),
+        split.test.len()
+    ));
+    // 3-4. Train and evaluate DRAM-TCN and the key baselines.
+    let kinds = vec![Kind::HumanMonadic, Kind::AvatarMonadic, Kind::EarlyFusion, Kind::DramNoAttention, Kind::Dram];
+    let spec = TableSpec {
+        preset: if a.quick { Preset::Tiny } else { Preset::Small },
+        steps: if a.quick { 40 } else { 240 },
+        steps_per_epoch: if a.quick { 10 } else { 30 },
+        seed: a.seed,
+        residual: false,
+        objective: dram_train::Objective::TeacherForced,
+        input_noise: if a.paper_recipe { 0.0 } else { 0.3 },
+        threads: 0,
+        kinds,
+        variants: vec![Variant::Tcn],
+        window: if a.quick { 96 } else { 192 },
+        batch: if a.quick { 16 } else { 32 },
+    };
+    say(&format!(
+        "training {} TCN models ({:?} sizes, {} steps each{}), then evaluating them on the test sessions",
+        spec.kinds.len(),
+        spec.preset,
+        spec.steps,
+        if spec.input_noise > 0.0 { ", noise on the recorded previous pose" } else { ", MODEL.md's recipe" }
+    ));
+    let tref: Vec<&Loaded> = test.iter().collect();
+    let done = run_all(&spec, &rest, Some(&split.validation), &tref, out, a.quiet)?;
+    let md = write_tables(&done, out)?;
+    // 5. The player of the first test session, forecast by DRAM.
+    let dram = done.iter().find(|d| d.kind == Kind::Dram).ok_or("DRAM was not trained")?;
+    let model = dram_model::Model::load(&dram.path).map_err(|e| e.to_string())?.model;
+    let player = out.join("player.html");
+    let seed = model.config().fps.round() as usize;
+    crate::cmd_render::render(&model, &test[0], seed, &player, None, Some(&out.join("strip.svg")), true)?;
+    say("done");
+    // 6. The short table.
+    println!(
+        "\nAutoregressive forecasts of {} held-out session(s), {} min in all (the paper's setting):\n",
+        test.len(),
+        test.iter().map(|s| s.s.frames()).sum::<usize>() as f64 / 90.0 / 60.0
+    );
+    println!("| model | APE avg (cm) | head APE (cm) | REACT swap | AUC mean(delta) |");
+    println!("|---|---|---|---|---|");
+    for d in &done {
+        let m = d.eval.eval.mode(EvalMode::Autoregressive);
+        let ape = m.map_or(f64::NAN, |m| m.pooled.ape.avg_cm);
+        let head = m.and_then(|m| m.pooled.ape.group(dram_data::skeleton::Group::Head)).unwrap_or(f64::NAN);
+        let r = d.eval.reaction.as_ref();
+        let swap = r.and_then(|r| r.overall.swap).map_or("-".into(), |v| format!("{v:.2}"));
+        let auc = r.and_then(|r| r.overall.auc.as_ref()).and_then(|a| a.auc).map_or("-".into(), |v| format!("{v:.2}"));
+        println!("| {} | {ape:.2} | {head:.2} | {swap} | {auc} |", d.kind.label());
+    }
+    let _ = md;
+    println!("\nwrote:");
+    for (what, p) in [
+        ("synthetic conversations", synth_dir.as_path()),
+        ("feature sessions", data.as_path()),
+        ("trained models", &out.join("models")),
+        ("Table 1 (Markdown, JSON)", &out.join("table.md")),
+        ("Figure 6", &out.join("pck.svg")),
+        ("player (open in a browser)", player.as_path()),
+        ("key frames", &out.join("strip.svg")),
+    ] {
+        println!("  {:<28} {}", what, p.display());
+    }
+    println!(
+        "({:.0} s in all; {} takes, {:.0} min of conversation)",
+        t0.elapsed().as_secs_f64(),
+        sr.takes.len(),
+        sr.seconds / 60.0
+    );
+    let _ = Path::new("");
+    Ok(())
+}

@@ -1,0 +1,151 @@
+//! `dram eval`: a model's forecasts against held-out sessions: APE per joint
+//! group and PCK (autoregressive, the paper's setting, and teacher-forced),
+//! `mean(delta)` statistics, drift against holding the last pose, and the
+//! reaction score on sessions with ground-truth events.
+
+use crate::cmd_forecast::{check_fit, load_model};
+use crate::sessions::{Loaded, load_all};
+use dram_eval::{
+    DriftOptions, DriftReport, EvalMode, EvalOptions, EvalReport, ModelForecaster, ReactionOptions, ReactionReport,
+    SessionRef, drift, evaluate, plan_probes, reaction_score,
+};
+use dram_model::Model;
+use std::path::Path;
+
+/// Everything `dram eval` measures for one model.
+pub(crate) struct FullEval {
+    pub(crate) eval: EvalReport,
+    pub(crate) drift: Option<DriftReport>,
+    pub(crate) reaction: Option<ReactionReport>,
+}
+
+/// The sessions to evaluate on: the datasets' test split when there is one
+/// (`--all` for every session), else all of them.
+pub(crate) fn eval_sessions(paths: &[std::path::PathBuf], all: bool) -> Result<Vec<Loaded>, String> {
+    let (mut s, split) = load_all(paths)?;
+    if !all
+        && let Some(sp) = split
+        && !sp.test.is_empty()
+    {
+        s.retain(|l| sp.test.contains(&l.name));
+    }
+    if s.is_empty() {
+        return Err("no sessions to evaluate".into());
+    }
+    Ok(s)
+}
+
+pub(crate) fn run(
+    model: &Model,
+    sessions: &[&Loaded],
+    seed_s: f64,
+    renormalize: bool,
+    with_drift: bool,
+    with_reaction: bool,
+) -> Result<FullEval, String> {
+    let refs: Vec<SessionRef<'_>> = sessions.iter().map(|l| SessionRef::new(&l.name, &l.s)).collect();
+    let f = ModelForecaster::new(model, renormalize);
+    let eval = evaluate(&f, &refs, &EvalOptions { seed_s, ..EvalOptions::default() }).map_err(|e| e.to_string())?;
+    let drift = if with_drift {
+        Some(drift(&f, &refs, &DriftOptions { seed_s, ..DriftOptions::default() }).map_err(|e| e.to_string())?)
+    } else {
+        None
+    };
+    let has_events = sessions.iter().any(|l| l.s.events.is_some());
+    let reaction = if with_reaction && has_events {
+        let plan = plan_probes(&refs, &ReactionOptions::default()).map_err(|e| e.to_string())?;
+        Some(reaction_score(&f, &refs, &plan).map_err(|e| e.to_string())?)
+    } else {
+        None
+    };
+    Ok(FullEval { eval, drift, reaction })
+}
+
+pub(crate) fn to_json(r: &FullEval, keep_frames: bool) -> serde_json::Value {
+    let mut eval = r.eval.clone();
+    if !keep_frames {
+        eval.strip_frames();
+    }
+    serde_json::json!({ "eval": eval, "drift": r.drift, "reaction": r.reaction })
+}
+
+fn fmt(v: Option<f64>) -> String {
+    v.map_or("-".into(), |x| format!("{x:.3}"))
+}
+
+/// A short human-readable summary.
+pub(crate) fn summary(r: &FullEval) -> String {
+    let mut out = String::new();
+    for m in &r.eval.modes {
+        let a = &m.pooled.ape;
+        let groups: Vec<String> = a.groups.iter().map(|g| format!("{:?} {:.2}", g.group, g.value)).collect();
+        out += &format!(
+            "{:<15} APE {:.2} cm ({}), angle {:.2} deg, {} frames\n",
+            match m.mode {
+                EvalMode::Autoregressive => "autoregressive",
+                EvalMode::TeacherForced => "teacher-forced",
+            },
+            a.avg_cm,
+            groups.join(", "),
+            m.pooled.angle_deg,
+            a.frames
+        );
+        if let Some(d) = &m.delta {
+            out += &format!(
+                "                mean(delta) {:.3} +- {:.3} (min {:.3}, max {:.3})\n",
+                d.pooled.mean, d.pooled.std, d.pooled.min, d.pooled.max
+            );
+        }
+    }
+    if let Some(d) = &r.drift {
+        for h in &d.horizons {
+            out += &format!(
+                "drift {:>4.0} s     model {:.2} deg / {:.2} cm; hold the last pose {:.2} deg / {:.2} cm ({:.0} s covered)\n",
+                h.horizon_s,
+                h.model.mean_angle_deg,
+                h.model.mean_ape_cm,
+                h.hold.mean_angle_deg,
+                h.hold.mean_ape_cm,
+                h.covered_s
+            );
+        }
+    }
+    if let Some(rr) = &r.reaction {
+        let o = &rr.overall;
+        out += &format!(
+            "reaction        REACT {} (cause {} - control {}), swap difference {}, AUC of mean(delta) {} ({} probes)\n",
+            fmt(o.react),
+            fmt(o.react_cause),
+            fmt(o.react_control),
+            fmt(o.swap),
+            fmt(o.auc.as_ref().and_then(|a| a.auc)),
+            o.probes
+        );
+    }
+    out
+}
+
+pub(crate) fn main(a: &crate::EvalArgs) -> Result<(), String> {
+    let model = load_model(&a.model)?;
+    let sessions = eval_sessions(&a.sessions, a.all)?;
+    for s in &sessions {
+        check_fit(&model, s, &a.model)?;
+    }
+    let refs: Vec<&Loaded> = sessions.iter().collect();
+    let r = run(&model, &refs, a.seed_seconds, !a.raw_feedback, !a.no_drift, !a.no_reaction)?;
+    let json = to_json(&r, a.frames);
+    write_json(&a.out, &json)?;
+    if a.json {
+        println!("{json}");
+    } else {
+        print!("{}", summary(&r));
+        println!("report: {}", a.out.display());
+    }
+    Ok(())
+}
+
+/// Writes a JSON value atomically.
+pub(crate) fn write_json(path: &Path, v: &serde_json::Value) -> Result<(), String> {
+    let text = serde_json::to_string_pretty(v).map_err(|e| e.to_string())?;
+    dram_model::atomic_write(path, text.as_bytes()).map_err(|e| e.to_string())
+}

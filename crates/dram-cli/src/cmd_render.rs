@@ -1,0 +1,126 @@
+//! `dram render`: a self-contained HTML player (and optionally a GIF and an
+//! SVG strip) of a forecast next to the interlocutor.
+
+use crate::cmd_forecast::{check_fit, load_model};
+use crate::sessions::{Loaded, load};
+use dram_model::{ForecastMode, Model};
+use dram_render::{GifOptions, HtmlOptions, Scene, StripOptions, write_gif, write_html, write_svg_strip};
+use std::path::{Path, PathBuf};
+
+/// Finds a WAV named in a session's `meta.json` source: as written, or
+/// relative to the session directory and its ancestors (import records
+/// paths as given on its command line).
+fn resolve(dir: &Path, p: &str) -> Option<PathBuf> {
+    let path = Path::new(p);
+    if path.is_absolute() || path.exists() {
+        return path.exists().then(|| path.to_path_buf());
+    }
+    dir.ancestors().map(|a| a.join(path)).find(|c| c.exists())
+}
+
+fn source_wav(s: &Loaded, who: &str) -> Option<PathBuf> {
+    let w = s.s.meta.extra.get("source")?.get(who)?.get("wav")?.as_str()?;
+    resolve(&s.dir, w)
+}
+
+/// The scene of a forecast of `s` (`pose [T, p]`, `delta [T, p]` or none).
+pub(crate) fn scene(
+    s: &Loaded,
+    pose: Vec<f32>,
+    delta: Option<&[f32]>,
+    first_forecast: usize,
+    audio: bool,
+) -> Result<Scene, String> {
+    let mut sc = Scene::from_session(&s.s, pose).map_err(|e| e.to_string())?;
+    let p = s.s.avatar_pose.cols;
+    if let Some(d) = delta {
+        sc.delta = Some(
+            d.chunks_exact(p)
+                .enumerate()
+                .map(|(t, row)| if t < first_forecast { f32::NAN } else { row.iter().sum::<f32>() / p as f32 })
+                .collect(),
+        );
+    }
+    sc.seed_frames = first_forecast;
+    if audio {
+        sc.avatar_audio = source_wav(s, "avatar");
+        sc.human_audio = source_wav(s, "human");
+    }
+    Ok(sc)
+}
+
+/// Forecasts `s` with `model` and writes the player (and the extras).
+pub(crate) fn render(
+    model: &Model,
+    s: &Loaded,
+    seed_frames: usize,
+    out: &Path,
+    gif: Option<&Path>,
+    svg: Option<&Path>,
+    audio: bool,
+) -> Result<(), String> {
+    let f = model
+        .forecast_with(dram_model::kernels(), &s.streams(), ForecastMode::Autoregressive { seed_frames }, true)
+        .map_err(|e| e.to_string())?;
+    let mut sc = scene(s, f.pose, f.delta.as_deref(), f.first_forecast, audio)?;
+    sc.subtitle = format!(
+        "{} {} model, free-running after {:.1} s of recorded pose",
+        model.config().variant(),
+        model.config().kind.label(),
+        seed_frames as f64 / model.config().fps
+    );
+    write_html(&sc, &HtmlOptions::default(), out).map_err(|e| e.to_string())?;
+    if let Some(g) = gif {
+        write_gif(&sc, &GifOptions { duration: Some(20.0), ..GifOptions::default() }, g).map_err(|e| e.to_string())?;
+    }
+    if let Some(v) = svg {
+        write_svg_strip(&sc, &StripOptions::default(), v).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+pub(crate) fn main(a: &crate::RenderArgs) -> Result<(), String> {
+    let s = load(&a.session)?;
+    let model = match &a.model {
+        Some(m) => {
+            let model = load_model(m)?;
+            check_fit(&model, &s, m)?;
+            Some(model)
+        }
+        None => None,
+    };
+    match (&model, &a.forecast) {
+        (Some(m), None) => {
+            let seed = (a.seed_seconds * m.config().fps).round().max(1.0) as usize;
+            render(m, &s, seed, &a.out, a.gif.as_deref(), a.svg.as_deref(), !a.no_audio)?;
+        }
+        (None, Some(dir)) => {
+            // A forecast written by `dram forecast`.
+            let pose = dram_data::npy::read(&dir.join("avatar_pose.npy")).map_err(|e| e.to_string())?;
+            let delta = dir.join("delta.npy");
+            let delta =
+                if delta.exists() { Some(dram_data::npy::read(&delta).map_err(|e| e.to_string())?.data) } else { None };
+            let first = delta
+                .as_ref()
+                .and_then(|d| d.chunks_exact(pose.cols.max(1)).position(|r| r.iter().any(|v| *v != 0.0)))
+                .unwrap_or(0);
+            let sc = scene(&s, pose.data, delta.as_deref(), first, !a.no_audio)?;
+            write_html(&sc, &HtmlOptions::default(), &a.out).map_err(|e| e.to_string())?;
+            if let Some(g) = &a.gif {
+                write_gif(&sc, &GifOptions { duration: Some(20.0), ..GifOptions::default() }, g)
+                    .map_err(|e| e.to_string())?;
+            }
+            if let Some(v) = &a.svg {
+                write_svg_strip(&sc, &StripOptions::default(), v).map_err(|e| e.to_string())?;
+            }
+        }
+        _ => return Err("give either --model (forecast now) or --forecast DIR (a `dram forecast` output)".into()),
+    }
+    println!(
+        "player: {}{}{}",
+        a.out.display(),
+        a.gif.as_ref().map_or(String::new(), |g| format!(", gif: {}", g.display())),
+        a.svg.as_ref().map_or(String::new(), |g| format!(", strip: {}", g.display()))
+    );
+    Ok(())
+}

@@ -1,0 +1,263 @@
+//! `dram table`: the paper's experiment. Trains the 14 models (7 kinds x
+//! TCN/LSTM) with the same budget and seed, evaluates them autoregressively
+//! on the held-out (test) sessions, and writes Table 1 (`table.md`,
+//! `table.json`, with paired t-tests against DRAM-TCN), Figure 6 (`pck.svg`)
+//! and the reaction table (REACT, swap difference, AUC of `mean(delta)`).
+//! Models and evaluations already in the output directory are reused, so an
+//! interrupted run resumes where it stopped.
+
+use crate::cmd_eval::{FullEval, run as eval_run, write_json};
+use crate::cmd_train::{RunSpec, run as train_run, split};
+use crate::sessions::{Loaded, check_consistent, load_all};
+use dram_eval::{
+    DriftReport, EvalMode, EvalReport, ReactionReport, TableEntry, TableOptions, figure6, reaction_table, table1,
+};
+use dram_model::{Kind, Model, Preset, Variant};
+use dram_train::TrainConfig;
+use std::path::{Path, PathBuf};
+
+/// The settings every model of a table shares.
+#[derive(Debug, Clone)]
+pub(crate) struct TableSpec {
+    pub(crate) preset: Preset,
+    pub(crate) steps: usize,
+    pub(crate) steps_per_epoch: usize,
+    pub(crate) seed: u64,
+    pub(crate) residual: bool,
+    pub(crate) objective: dram_train::Objective,
+    pub(crate) input_noise: f64,
+    pub(crate) threads: usize,
+    pub(crate) kinds: Vec<Kind>,
+    pub(crate) variants: Vec<Variant>,
+    pub(crate) window: usize,
+    pub(crate) batch: usize,
+}
+
+impl TableSpec {
+    fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "preset": format!("{:?}", self.preset), "steps": self.steps, "steps_per_epoch": self.steps_per_epoch, "seed": self.seed,
+            "residual": self.residual, "objective": self.objective.describe(), "input_noise": self.input_noise, "window": self.window, "batch": self.batch,
+        })
+    }
+
+    fn run_spec(&self, kind: Kind, variant: Variant, checkpoint: PathBuf) -> RunSpec {
+        let per = self.steps_per_epoch.max(1);
+        RunSpec {
+            kind,
+            variant,
+            preset: self.preset,
+            cfg: TrainConfig {
+                epochs: self.steps.div_ceil(per).max(1),
+                steps_per_epoch: per,
+                batch: self.batch,
+                window: self.window,
+                seed: self.seed,
+                threads: self.threads,
+                checkpoint: Some(checkpoint),
+                objective: self.objective,
+                input_noise: self.input_noise,
+                ..TrainConfig::default()
+            },
+            model_seed: self.seed,
+            half: false,
+            residual: self.residual && kind.reads_avatar_pose(),
+        }
+    }
+}
+
+/// One trained and evaluated model of the table.
+pub(crate) struct Done {
+    pub(crate) kind: Kind,
+    pub(crate) variant: Variant,
+    pub(crate) path: PathBuf,
+    pub(crate) eval: FullEval,
+    pub(crate) train: serde_json::Value,
+}
+
+fn name(kind: Kind, variant: Variant) -> String {
+    format!("{}_{}", kind.name(), variant.name())
+}
+
+/// Trains (or reuses) and evaluates every model of `spec`.
+pub(crate) fn run_all(
+    spec: &TableSpec,
+    all: &[Loaded],
+    val: Option<&[String]>,
+    test: &[&Loaded],
+    out: &Path,
+    quiet: bool,
+) -> Result<Vec<Done>, String> {
+    let models = out.join("models");
+    let evals = out.join("evals");
+    for d in [&models, &evals] {
+        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+    }
+    let settings = out.join("settings.json");
+    let want = spec.json();
+    if settings.exists() {
+        let have: serde_json::Value = serde_json::from_slice(&std::fs::read(&settings).map_err(|e| e.to_string())?)
+            .map_err(|e| format!("{}: {e}", settings.display()))?;
+        if have != want {
+            return Err(format!(
+                "{} holds a table made with other settings ({have}); use another --out, or delete it to start over",
+                out.display()
+            ));
+        }
+    } else {
+        write_json(&settings, &want)?;
+    }
+    let (tr, va) = split(all, val, spec.seed)?;
+    let jobs: Vec<(Kind, Variant)> =
+        spec.variants.iter().flat_map(|&v| spec.kinds.iter().map(move |&k| (k, v))).collect();
+    let t0 = std::time::Instant::now();
+    let mut done = Vec::new();
+    for (i, &(kind, variant)) in jobs.iter().enumerate() {
+        let stem = name(kind, variant);
+        let path = models.join(format!("{stem}.safetensors"));
+        let eval_path = evals.join(format!("{stem}.json"));
+        let label = format!("[{}/{}] {variant} {kind}", i + 1, jobs.len());
+        let (model, train_info) = if path.exists() {
+            let l = Model::load(&path).map_err(|e| e.to_string())?;
+            let info = l
+                .metadata
+                .iter()
+                .find(|(k, _)| k == "dram.train")
+                .and_then(|(_, v)| serde_json::from_str(v).ok())
+                .unwrap_or(serde_json::Value::Null);
+            if !quiet {
+                eprintln!("{label}: reusing {}", path.display());
+            }
+            (l.model, info)
+        } else {
+            let rs = spec.run_spec(kind, variant, models.join(format!("{stem}.ckpt")));
+            let (m, s) = train_run(&rs, &tr, &va, &path, true, quiet, &label)?;
+            let _ = std::fs::remove_file(models.join(format!("{stem}.ckpt")));
+            (m, crate::cmd_train::summary_json(&s, &rs))
+        };
+        let eval = if eval_path.exists() {
+            let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&eval_path).map_err(|e| e.to_string())?)
+                .map_err(|e| format!("{}: {e}", eval_path.display()))?;
+            let parse = |key: &str| v.get(key).cloned().unwrap_or(serde_json::Value::Null);
+            FullEval {
+                eval: serde_json::from_value::<EvalReport>(parse("eval"))
+                    .map_err(|e| format!("{}: {e}", eval_path.display()))?,
+                drift: serde_json::from_value::<Option<DriftReport>>(parse("drift"))
+                    .map_err(|e| format!("{}: {e}", eval_path.display()))?,
+                reaction: serde_json::from_value::<Option<ReactionReport>>(parse("reaction"))
+                    .map_err(|e| format!("{}: {e}", eval_path.display()))?,
+            }
+        } else {
+            let e = eval_run(&model, test, 1.0, true, true, true)?;
+            write_json(&eval_path, &crate::cmd_eval::to_json(&e, true))?;
+            e
+        };
+        if !quiet {
+            let ar = eval.eval.mode(EvalMode::Autoregressive).map(|m| m.pooled.ape.avg_cm).unwrap_or(f64::NAN);
+            eprintln!("{label}: autoregressive APE {ar:.2} cm ({:.0} s so far)", t0.elapsed().as_secs_f64());
+        }
+        done.push(Done { kind, variant, path, eval, train: train_info });
+    }
+    Ok(done)
+}
+
+/// Writes Table 1, Figure 6 and the reaction table; returns the Markdown.
+pub(crate) fn write_tables(done: &[Done], out: &Path) -> Result<String, String> {
+    let entries: Vec<TableEntry<'_>> = done
+        .iter()
+        .map(|d| TableEntry {
+            kind: d.kind,
+            variant: d.variant,
+            eval: &d.eval.eval,
+            reaction: d.eval.reaction.as_ref(),
+            drift: d.eval.drift.as_ref(),
+        })
+        .collect();
+    let opts = TableOptions::default();
+    let t1 = table1(&entries, &opts).map_err(|e| e.to_string())?;
+    let rt = reaction_table(&entries, &opts).map_err(|e| e.to_string())?;
+    let mut md = String::from("# Table 1: average position error (cm), autoregressive, held-out sessions\n\n");
+    md += &t1.to_markdown();
+    md += "\n\n# Reactions, drift and the dyadic attention\n\n";
+    md += &rt.to_markdown();
+    md += "\n";
+    dram_model::atomic_write(&out.join("table.md"), md.as_bytes()).map_err(|e| e.to_string())?;
+    let mut fig = None;
+    for v in [Variant::Tcn, Variant::Lstm] {
+        if done
+            .iter()
+            .any(|d| d.variant == v && matches!(d.kind, Kind::EarlyFusion | Kind::DramNoAttention | Kind::Dram))
+        {
+            let f = figure6(&entries, v, EvalMode::Autoregressive).map_err(|e| e.to_string())?;
+            let file = if v == Variant::Tcn { "pck.svg".to_string() } else { format!("pck_{}.svg", v.name()) };
+            dram_model::atomic_write(&out.join(&file), f.to_svg().as_bytes()).map_err(|e| e.to_string())?;
+            if v == Variant::Tcn || fig.is_none() {
+                fig = Some(f.to_json());
+            }
+        }
+    }
+    let json = serde_json::json!({
+        "table1": t1.to_json(),
+        "reactions": rt.to_json(),
+        "figure6": fig,
+        "models": done.iter().map(|d| serde_json::json!({"kind": d.kind.name(), "variant": d.variant.name(), "model": d.path, "train": d.train})).collect::<Vec<_>>(),
+    });
+    write_json(&out.join("table.json"), &json)?;
+    Ok(md)
+}
+
+pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
+    let (mut all, split_file) = load_all(std::slice::from_ref(&a.data))?;
+    check_consistent(&all)?;
+    let (val, test_names) = match &split_file {
+        Some(sp) if !sp.validation.is_empty() && !sp.test.is_empty() => (Some(sp.validation.clone()), sp.test.clone()),
+        _ => {
+            return Err(format!(
+                "{}: `dram table` needs a dataset with a train/validation/test split (split.json, written by `dram import`)",
+                a.data.display()
+            ));
+        }
+    };
+    let test: Vec<Loaded> = {
+        let mut t = Vec::new();
+        let mut rest = Vec::new();
+        for s in all.drain(..) {
+            if test_names.contains(&s.name) { t.push(s) } else { rest.push(s) }
+        }
+        all = rest;
+        t
+    };
+    let spec = TableSpec {
+        preset: a.preset.0,
+        steps: a.budget,
+        steps_per_epoch: a.steps_per_epoch,
+        seed: a.seed,
+        residual: a.residual,
+        objective: crate::cmd_train::objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
+        input_noise: a.input_noise,
+        threads: a.threads,
+        kinds: Kind::ALL.to_vec(),
+        variants: a.variants.iter().map(|v| v.0).collect(),
+        window: a.window,
+        batch: a.batch,
+    };
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let t = std::time::Instant::now();
+    let tref: Vec<&Loaded> = test.iter().collect();
+    let done = run_all(&spec, &all, val.as_deref(), &tref, &a.out, a.quiet)?;
+    let md = write_tables(&done, &a.out)?;
+    if a.json {
+        println!("{}", std::fs::read_to_string(a.out.join("table.json")).map_err(|e| e.to_string())?);
+    } else {
+        println!("{md}");
+        println!(
+            "{} models in {:.0} s; wrote {}, {}, {}",
+            done.len(),
+            t.elapsed().as_secs_f64(),
+            a.out.join("table.md").display(),
+            a.out.join("table.json").display(),
+            a.out.join("pck.svg").display()
+        );
+    }
+    Ok(())
+}
