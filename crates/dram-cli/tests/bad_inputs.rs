@@ -1,0 +1,1205 @@
+//! The catalogue of bad inputs a user can meet: one row per case, across the
+//! `dram` tool, the libraries and the C ABI. Each row asserts the exact kind
+//! of error (exit code and message for the tool, error variant for the
+//! libraries, status for the C ABI) and that the message names the culprit
+//! (the file, tensor, field, stream or argument).
+//!
+//! `DRAM_PRINT_CATALOGUE=1 cargo test -p dram-cli --release --test bad_inputs -- --nocapture`
+//! prints the catalogue as a Markdown table (the README's troubleshooting
+//! section lists it).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+/// What a row observed: a kind and a message.
+struct Seen {
+    kind: String,
+    message: String,
+}
+
+struct Row {
+    area: &'static str,
+    input: &'static str,
+    kind: &'static str,
+    culprit: String,
+    run: Box<dyn Fn(&Fixture) -> Seen>,
+}
+
+/// A small dataset and models built once for all rows.
+struct Fixture {
+    dir: PathBuf,
+    data: PathBuf,
+    data30: PathBuf,
+    model: PathBuf,
+    model_bytes: Vec<u8>,
+    session: PathBuf,
+}
+
+fn dram() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_dram"))
+}
+
+fn ok(cmd: &mut Command) {
+    let out = cmd.output().unwrap();
+    assert!(out.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap().keep();
+        ok(dram().args(["synth", "--out"]).arg(dir.join("synth")).args([
+            "--sessions",
+            "3",
+            "--minutes",
+            "0.2",
+            "--seed",
+            "5",
+        ]));
+        ok(dram()
+            .arg("import")
+            .arg(dir.join("synth"))
+            .arg("--out")
+            .arg(dir.join("data"))
+            .args(["--features", "log-energy"]));
+        ok(dram().arg("import").arg(dir.join("synth")).arg("--out").arg(dir.join("data30")).args([
+            "--features",
+            "log-energy",
+            "--fps",
+            "30",
+        ]));
+        let model = dir.join("m.safetensors");
+        ok(dram()
+            .args(["train", "--sessions"])
+            .arg(dir.join("data"))
+            .args([
+                "--kind",
+                "dram",
+                "--preset",
+                "tiny",
+                "--epochs",
+                "1",
+                "--steps-per-epoch",
+                "2",
+                "--window",
+                "32",
+                "--batch",
+                "4",
+                "--quiet",
+                "--out",
+            ])
+            .arg(&model));
+        let session = std::fs::read_dir(dir.join("data/sessions")).unwrap().map(|e| e.unwrap().path()).min().unwrap();
+        Fixture {
+            model_bytes: std::fs::read(&model).unwrap(),
+            data: dir.join("data"),
+            data30: dir.join("data30"),
+            model,
+            session,
+            dir,
+        }
+    })
+}
+
+/// Runs `dram` with `args`; the kind is `exit N`.
+fn cli(args: Vec<String>) -> Seen {
+    let out = dram().args(&args).output().unwrap();
+    Seen {
+        kind: format!("exit {}", out.status.code().unwrap_or(-1)),
+        message: String::from_utf8_lossy(&out.stderr).into_owned(),
+    }
+}
+
+fn s(v: &[&str]) -> Vec<String> {
+    v.iter().map(|x| x.to_string()).collect()
+}
+
+fn p(path: &Path) -> String {
+    path.display().to_string()
+}
+
+/// A copy of the fixture's first session with one file replaced.
+fn session_with(f: &Fixture, name: &str, file: &str, bytes: &[u8]) -> PathBuf {
+    let d = f.dir.join("bad").join(name);
+    std::fs::create_dir_all(&d).unwrap();
+    for e in std::fs::read_dir(&f.session).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), d.join(e.file_name())).unwrap();
+    }
+    std::fs::write(d.join(file), bytes).unwrap();
+    d
+}
+
+fn npy_f32(rows: usize, cols: usize, data: &[f32]) -> Vec<u8> {
+    dram_data::npy::to_bytes(&dram_data::npy::Array2::new(rows, cols, data.to_vec()).unwrap())
+}
+
+fn model_err(r: Result<dram_model::LoadedModel, dram_model::ModelError>) -> Seen {
+    match r {
+        Ok(_) => Seen { kind: "ok".into(), message: String::new() },
+        Err(e) => Seen { kind: model_kind(&e).into(), message: e.to_string() },
+    }
+}
+
+fn model_kind(e: &dram_model::ModelError) -> &'static str {
+    use dram_model::ModelError::*;
+    match e {
+        Shape(_) => "ModelError::Shape",
+        Config { .. } => "ModelError::Config",
+        File { .. } => "ModelError::File",
+        NonFinite { .. } => "ModelError::NonFinite",
+        Io { .. } => "ModelError::Io",
+        Incompatible(_) => "ModelError::Incompatible",
+    }
+}
+
+/// The fixture's model file rewritten by `f` (tensors and metadata).
+fn rewritten(
+    bytes: &[u8],
+    f: impl Fn(&mut Vec<(String, Vec<usize>, Vec<f32>, String)>, &mut Vec<(String, String)>),
+) -> Vec<u8> {
+    use dram_model::safetensors::{TensorRef, f32_values, parse, serialize};
+    let parsed = parse(bytes).unwrap();
+    let mut ts: Vec<(String, Vec<usize>, Vec<f32>, String)> = parsed
+        .entries
+        .iter()
+        .map(|e| (e.name.clone(), e.shape.clone(), f32_values(bytes, e).unwrap(), "F32".to_string()))
+        .collect();
+    let mut meta = parsed.metadata.clone();
+    f(&mut ts, &mut meta);
+    let refs: Vec<TensorRef<'_>> = ts.iter().map(|(n, sh, d, _)| TensorRef { name: n, shape: sh, data: d }).collect();
+    let mut out = serialize(&refs, &meta).unwrap();
+    // A dtype change is patched into the header text, keeping its length:
+    // the tensor was written as F32 [n/2], it becomes F16 [n] (same bytes).
+    let hlen = u64::from_le_bytes(out[..8].try_into().unwrap()) as usize;
+    for (n, sh, _, dt) in &ts {
+        if dt != "F32" {
+            let needle = format!("\"{n}\":{{\"dtype\":\"F32\",\"shape\":[{}]", sh[0]);
+            let with = format!("\"{n}\":{{\"dtype\":\"{dt}\",\"shape\":[{}]", sh[0] * 2);
+            assert_eq!(needle.len(), with.len(), "the patch must keep the header length");
+            let header = String::from_utf8(out[8..8 + hlen].to_vec()).unwrap().replacen(&needle, &with, 1);
+            out[8..8 + hlen].copy_from_slice(header.as_bytes());
+        }
+    }
+    out
+}
+
+fn capi(f: &Fixture, case: &str) -> Seen {
+    use dram_capi::*;
+    use std::ptr::{null, null_mut};
+    let mut model: *mut DramModel = null_mut();
+    let mut other: *mut DramModel = null_mut();
+    let mut sess: *mut DramSession = null_mut();
+    let (a, pdim) = (2usize, 48usize);
+    let (x, yh, mut out) = (vec![0.1f32; a], vec![0.2f32; pdim], vec![0.0f32; pdim]);
+    // Safety: every pointer passed below is either valid for its length or
+    // deliberately NULL (the case under test); the handles come from the
+    // library and are freed at the end.
+    let st = unsafe {
+        match case {
+            "load-junk" => dram_model_load_from_memory(b"not a model".as_ptr(), 11, &mut model),
+            "load-missing" => {
+                let path = std::ffi::CString::new("/nonexistent/dram/model.safetensors").unwrap();
+                dram_model_load(path.as_ptr(), &mut model)
+            }
+            _ => {
+                assert_eq!(
+                    dram_model_load_from_memory(f.model_bytes.as_ptr(), f.model_bytes.len(), &mut model),
+                    DramStatus::Ok
+                );
+                assert_eq!(dram_session_new(model, &mut sess), DramStatus::Ok);
+                match case {
+                    "null-model" => dram_session_step(
+                        null(),
+                        sess,
+                        x.as_ptr(),
+                        a,
+                        x.as_ptr(),
+                        a,
+                        yh.as_ptr(),
+                        pdim,
+                        out.as_mut_ptr(),
+                        pdim,
+                    ),
+                    "short-pose" => dram_session_step(
+                        model,
+                        sess,
+                        x.as_ptr(),
+                        a,
+                        x.as_ptr(),
+                        a,
+                        yh.as_ptr(),
+                        pdim - 1,
+                        out.as_mut_ptr(),
+                        pdim,
+                    ),
+                    "nan" => {
+                        let bad = vec![f32::NAN; a];
+                        dram_session_step(
+                            model,
+                            sess,
+                            bad.as_ptr(),
+                            a,
+                            x.as_ptr(),
+                            a,
+                            yh.as_ptr(),
+                            pdim,
+                            out.as_mut_ptr(),
+                            pdim,
+                        )
+                    }
+                    "other-model" => {
+                        assert_eq!(
+                            dram_model_load_from_memory(f.model_bytes.as_ptr(), f.model_bytes.len(), &mut other),
+                            DramStatus::Ok
+                        );
+                        dram_session_step(
+                            other,
+                            sess,
+                            x.as_ptr(),
+                            a,
+                            x.as_ptr(),
+                            a,
+                            yh.as_ptr(),
+                            pdim,
+                            out.as_mut_ptr(),
+                            pdim,
+                        )
+                    }
+                    "null-out" => dram_session_step(
+                        model,
+                        sess,
+                        x.as_ptr(),
+                        a,
+                        x.as_ptr(),
+                        a,
+                        yh.as_ptr(),
+                        pdim,
+                        null_mut(),
+                        pdim,
+                    ),
+                    other => panic!("unknown C case {other}"),
+                }
+            }
+        }
+    };
+    let mut buf = vec![0u8; 1024];
+    let mut len = 0usize;
+    // Safety: buf is writable for its length; len is a valid out-pointer.
+    unsafe {
+        let _ = dram_last_error(buf.as_mut_ptr() as *mut std::os::raw::c_char, buf.len(), &mut len);
+        let _ = dram_session_free(sess);
+        let _ = dram_model_free(model);
+        let _ = dram_model_free(other);
+    }
+    let message = String::from_utf8_lossy(&buf[..len.min(buf.len())]).trim_end_matches('\0').to_string();
+    Seen { kind: format!("{st:?}"), message }
+}
+
+fn rows() -> Vec<Row> {
+    let mut v: Vec<Row> = Vec::new();
+    let mut add = |area: &'static str,
+                   input: &'static str,
+                   kind: &'static str,
+                   culprit: &str,
+                   run: Box<dyn Fn(&Fixture) -> Seen>| {
+        v.push(Row { area, input, kind, culprit: culprit.to_string(), run })
+    };
+    // ---- the dram tool ----
+    add(
+        "cli train",
+        "sessions directory missing",
+        "exit 1",
+        "/nonexistent/sessions",
+        Box::new(|_| {
+            cli(s(&["train", "--sessions", "/nonexistent/sessions", "--kind", "dram", "--out", "/tmp/x.safetensors"]))
+        }),
+    );
+    add(
+        "cli train",
+        "directory without sessions",
+        "exit 1",
+        "no feature sessions",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.dir.join("synth")),
+                "--kind".into(),
+                "dram".into(),
+                "--out".into(),
+                p(&f.dir.join("x.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "unknown kind",
+        "exit 2",
+        "unknown kind \"dramm\"",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dramm".into(),
+                "--out".into(),
+                "x".into(),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "unknown variant",
+        "exit 2",
+        "unknown variant \"gru\"",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--variant".into(),
+                "gru".into(),
+                "--out".into(),
+                "x".into(),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "a single session, no validation",
+        "exit 1",
+        "at least one more for validation",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.session),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--out".into(),
+                p(&f.dir.join("y.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "NaN in a stream",
+        "exit 1",
+        "human_audio",
+        Box::new(|f| {
+            let a = dram_data::npy::read(&f.session.join("human_audio.npy")).unwrap();
+            let mut d = a.data.clone();
+            d[7] = f32::NAN;
+            let bad = session_with(f, "nan", "human_audio.npy", &npy_f32(a.rows, a.cols, &d));
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&bad),
+                "--val".into(),
+                p(&f.session),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--out".into(),
+                p(&f.dir.join("z.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "truncated npy",
+        "exit 1",
+        "avatar_pose.npy",
+        Box::new(|f| {
+            let bytes = std::fs::read(f.session.join("avatar_pose.npy")).unwrap();
+            let bad = session_with(f, "trunc", "avatar_pose.npy", &bytes[..bytes.len() / 2]);
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&bad),
+                "--kind".into(),
+                "dram".into(),
+                "--out".into(),
+                "x".into(),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "streams of different lengths",
+        "exit 1",
+        "avatar_audio.npy",
+        Box::new(|f| {
+            let a = dram_data::npy::read(&f.session.join("avatar_audio.npy")).unwrap();
+            let bad = session_with(
+                f,
+                "short",
+                "avatar_audio.npy",
+                &npy_f32(a.rows - 5, a.cols, &a.data[..(a.rows - 5) * a.cols]),
+            );
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&bad),
+                "--kind".into(),
+                "dram".into(),
+                "--out".into(),
+                "x".into(),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "wrong dtype in npy (int32)",
+        "exit 1",
+        "human_pose.npy",
+        Box::new(|f| {
+            let mut bytes = std::fs::read(f.session.join("human_pose.npy")).unwrap();
+            let at = bytes.windows(3).position(|w| w == b"<f4").unwrap();
+            bytes[at + 1] = b'i';
+            let bad = session_with(f, "dtype", "human_pose.npy", &bytes);
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&bad),
+                "--kind".into(),
+                "dram".into(),
+                "--out".into(),
+                "x".into(),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "sessions at different frame rates",
+        "exit 1",
+        "fps",
+        Box::new(|f| {
+            let s30 = std::fs::read_dir(f.data30.join("sessions")).unwrap().map(|e| e.unwrap().path()).max().unwrap();
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.session),
+                p(&s30),
+                "--kind".into(),
+                "dram".into(),
+                "--out".into(),
+                "x".into(),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "negative learning rate",
+        "exit 1",
+        "lr",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--lr=-1".into(),
+                "--out".into(),
+                p(&f.dir.join("q.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "residual for a kind without the avatar's pose",
+        "exit 1",
+        "residual",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "human_audio".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--residual".into(),
+                "--out".into(),
+                p(&f.dir.join("r.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "resume with other settings",
+        "exit 1",
+        "seed",
+        Box::new(|f| {
+            let out = f.dir.join("res.safetensors");
+            let base = |seed: &str| {
+                vec![
+                    "train".into(),
+                    "--sessions".into(),
+                    p(&f.data),
+                    "--kind".into(),
+                    "dram".into(),
+                    "--preset".into(),
+                    "tiny".into(),
+                    "--epochs".into(),
+                    "1".into(),
+                    "--steps-per-epoch".into(),
+                    "1".into(),
+                    "--window".into(),
+                    "16".into(),
+                    "--batch".into(),
+                    "2".into(),
+                    "--seed".into(),
+                    seed.to_string(),
+                    "--quiet".into(),
+                    "--out".into(),
+                    p(&out),
+                ]
+            };
+            let first = cli(base("1"));
+            assert_eq!(first.kind, "exit 0", "{}", first.message);
+            let mut second = base("2");
+            second.extend(["--resume".to_string(), p(&out.with_extension("ckpt"))]);
+            cli(second)
+        }),
+    );
+    add(
+        "cli forecast",
+        "model file missing",
+        "exit 1",
+        "/nonexistent/model.safetensors",
+        Box::new(|f| {
+            cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                "/nonexistent/model.safetensors".into(),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("fc")),
+            ])
+        }),
+    );
+    add(
+        "cli forecast",
+        "model file is not a model",
+        "exit 1",
+        "junk.safetensors",
+        Box::new(|f| {
+            let j = f.dir.join("junk.safetensors");
+            std::fs::write(&j, b"hello, I am not a safetensors file").unwrap();
+            cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&j),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("fc")),
+            ])
+        }),
+    );
+    add(
+        "cli forecast",
+        "session at another frame rate",
+        "exit 1",
+        "--fps 90",
+        Box::new(|f| {
+            let s30 = std::fs::read_dir(f.data30.join("sessions")).unwrap().map(|e| e.unwrap().path()).min().unwrap();
+            cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&s30),
+                "--out".into(),
+                p(&f.dir.join("fc")),
+            ])
+        }),
+    );
+    add(
+        "cli forecast",
+        "model of other audio features",
+        "exit 1",
+        "audio features have 2 dimensions",
+        Box::new(|f| {
+            let joints: Vec<String> = dram_data::skeleton::MODEL_JOINTS.iter().map(|s| s.to_string()).collect();
+            let m = dram_model::Model::init(
+                dram_model::ModelConfig::new(
+                    dram_model::Kind::Dram,
+                    dram_model::Variant::Tcn,
+                    dram_model::Preset::Tiny,
+                    25,
+                    joints,
+                    90.0,
+                )
+                .unwrap(),
+                1,
+            )
+            .unwrap();
+            let path = f.dir.join("a25.safetensors");
+            m.save(&path, &[]).unwrap();
+            cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&path),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("fc")),
+            ])
+        }),
+    );
+    add(
+        "cli forecast",
+        "session shorter than the seed",
+        "exit 1",
+        "--seed-frames 100000",
+        Box::new(|f| {
+            cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("fc")),
+                "--seed-frames".into(),
+                "100000".into(),
+            ])
+        }),
+    );
+    add(
+        "cli forecast",
+        "BVH for a session without a skeleton",
+        "exit 1",
+        "no skeleton",
+        Box::new(|f| {
+            let meta = std::fs::read_to_string(f.session.join("meta.json")).unwrap();
+            let mut j: serde_json::Value = serde_json::from_str(&meta).unwrap();
+            j.as_object_mut().unwrap().remove("skeleton");
+            let bad = session_with(f, "noskel", "meta.json", j.to_string().as_bytes());
+            cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&bad),
+                "--out".into(),
+                p(&f.dir.join("fc")),
+                "--bvh".into(),
+                p(&f.dir.join("x.bvh")),
+            ])
+        }),
+    );
+    add(
+        "cli import",
+        "output directory exists",
+        "exit 1",
+        "data",
+        Box::new(|f| {
+            cli(vec![
+                "import".into(),
+                p(&f.dir.join("synth")),
+                "--out".into(),
+                p(&f.data),
+                "--features".into(),
+                "log-energy".into(),
+            ])
+        }),
+    );
+    add(
+        "cli import",
+        "a take's WAV missing",
+        "exit 1",
+        "_interloctr.wav",
+        Box::new(|f| {
+            let d = f.dir.join("bad/nowav");
+            std::fs::create_dir_all(&d).unwrap();
+            for e in std::fs::read_dir(f.dir.join("synth")).unwrap() {
+                let e = e.unwrap();
+                let n = e.file_name().to_string_lossy().into_owned();
+                if n.starts_with("synth_000") && !n.ends_with("_interloctr.wav") {
+                    std::fs::copy(e.path(), d.join(&n)).unwrap();
+                }
+            }
+            cli(vec![
+                "import".into(),
+                p(&d),
+                "--out".into(),
+                p(&f.dir.join("bad/nowav-out")),
+                "--features".into(),
+                "log-energy".into(),
+            ])
+        }),
+    );
+    add(
+        "cli import",
+        "truncated BVH",
+        "exit 1",
+        "line",
+        Box::new(|f| {
+            let d = f.dir.join("bad/trunc-bvh");
+            std::fs::create_dir_all(&d).unwrap();
+            for e in std::fs::read_dir(f.dir.join("synth")).unwrap() {
+                let e = e.unwrap();
+                let n = e.file_name().to_string_lossy().into_owned();
+                if n.starts_with("synth_000") {
+                    std::fs::copy(e.path(), d.join(&n)).unwrap();
+                }
+            }
+            let b = d.join("synth_000_main-agent.bvh");
+            let text = std::fs::read_to_string(&b).unwrap();
+            std::fs::write(&b, &text[..text.find("MOTION").unwrap() - 10]).unwrap();
+            cli(vec![
+                "import".into(),
+                p(&d),
+                "--out".into(),
+                p(&f.dir.join("bad/trunc-out")),
+                "--features".into(),
+                "log-energy".into(),
+            ])
+        }),
+    );
+    add(
+        "cli import",
+        "unknown audio features",
+        "exit 1",
+        "unknown audio features \"mfcc\"",
+        Box::new(|f| {
+            cli(vec![
+                "import".into(),
+                p(&f.dir.join("synth")),
+                "--out".into(),
+                p(&f.dir.join("nf")),
+                "--features".into(),
+                "mfcc".into(),
+            ])
+        }),
+    );
+    add(
+        "cli features",
+        "empty WAV file",
+        "exit 1",
+        "empty.wav",
+        Box::new(|f| {
+            let w = f.dir.join("empty.wav");
+            std::fs::write(&w, b"").unwrap();
+            cli(vec!["features".into(), "--wav".into(), p(&w), "--out".into(), p(&f.dir.join("e.npy"))])
+        }),
+    );
+    add(
+        "cli features",
+        "not a WAV",
+        "exit 1",
+        "text.wav",
+        Box::new(|f| {
+            let w = f.dir.join("text.wav");
+            std::fs::write(&w, b"RIFX this is not audio at all, just text pretending").unwrap();
+            cli(vec!["features".into(), "--wav".into(), p(&w), "--out".into(), p(&f.dir.join("t.npy"))])
+        }),
+    );
+    add(
+        "cli features",
+        "channel out of range",
+        "exit 1",
+        "channel",
+        Box::new(|f| {
+            let w = std::fs::read_dir(f.dir.join("synth"))
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .find(|p| p.extension().is_some_and(|e| e == "wav"))
+                .unwrap();
+            cli(vec![
+                "features".into(),
+                "--wav".into(),
+                p(&w),
+                "--out".into(),
+                p(&f.dir.join("c.npy")),
+                "--channel".into(),
+                "3".into(),
+            ])
+        }),
+    );
+    add(
+        "cli synth",
+        "negative minutes",
+        "exit 1",
+        "minutes",
+        Box::new(|f| cli(vec!["synth".into(), "--out".into(), p(&f.dir.join("s2")), "--minutes=-1".into()])),
+    );
+    add(
+        "cli demo",
+        "output directory exists",
+        "exit 1",
+        "--force",
+        Box::new(|f| cli(vec!["demo".into(), "--out".into(), p(&f.data), "--quick".into()])),
+    );
+    add(
+        "cli table",
+        "dataset without a split",
+        "exit 1",
+        "split.json",
+        Box::new(|f| cli(vec!["table".into(), "--data".into(), p(&f.session), "--out".into(), p(&f.dir.join("tab"))])),
+    );
+    // ---- the libraries ----
+    add(
+        "model file",
+        "truncated",
+        "ModelError::File",
+        "m.st",
+        Box::new(|f| model_err(dram_model::Model::from_safetensors(&f.model_bytes[..f.model_bytes.len() - 9], "m.st"))),
+    );
+    add(
+        "model file",
+        "hostile header length",
+        "ModelError::File",
+        "header length",
+        Box::new(|f| {
+            let mut b = f.model_bytes.clone();
+            b[..8].copy_from_slice(&u64::MAX.to_le_bytes());
+            model_err(dram_model::Model::from_safetensors(&b, "m.st"))
+        }),
+    );
+    add(
+        "model file",
+        "tensor of another dtype (F16)",
+        "ModelError::File",
+        "expected F32",
+        Box::new(|f| {
+            let b = rewritten(&f.model_bytes, |ts, _| {
+                let t = ts.iter_mut().find(|t| t.0 == "dyadic.head.bias").unwrap();
+                t.3 = "F16".into();
+                let n = t.2.len();
+                t.2.truncate(n / 2);
+                t.1 = vec![n / 2];
+            });
+            model_err(dram_model::Model::from_safetensors(&b, "m.st"))
+        }),
+    );
+    add(
+        "model file",
+        "tensor of the wrong shape",
+        "ModelError::File",
+        "monadic.head.weight",
+        Box::new(|f| {
+            let b = rewritten(&f.model_bytes, |ts, _| {
+                let t = ts.iter_mut().find(|t| t.0 == "monadic.head.weight").unwrap();
+                t.1 = vec![t.1[1], t.1[0]];
+            });
+            model_err(dram_model::Model::from_safetensors(&b, "m.st"))
+        }),
+    );
+    add(
+        "model file",
+        "missing tensor",
+        "ModelError::File",
+        "dyadic.head.bias",
+        Box::new(|f| {
+            model_err(dram_model::Model::from_safetensors(
+                &rewritten(&f.model_bytes, |ts, _| ts.retain(|t| t.0 != "dyadic.head.bias")),
+                "m.st",
+            ))
+        }),
+    );
+    add(
+        "model file",
+        "NaN in a weight",
+        "ModelError::File",
+        "non-finite",
+        Box::new(|f| {
+            model_err(dram_model::Model::from_safetensors(
+                &rewritten(&f.model_bytes, |ts, _| ts[2].2[0] = f32::NAN),
+                "m.st",
+            ))
+        }),
+    );
+    add(
+        "model file",
+        "infinite std in the normalisation",
+        "ModelError::File",
+        "norm.human_pose.std",
+        Box::new(|f| {
+            model_err(dram_model::Model::from_safetensors(
+                &rewritten(&f.model_bytes, |ts, _| {
+                    ts.iter_mut().find(|t| t.0 == "norm.human_pose.std").unwrap().2[0] = f32::INFINITY
+                }),
+                "m.st",
+            ))
+        }),
+    );
+    add(
+        "model file",
+        "unknown kind in dram.config",
+        "ModelError::File",
+        "kind",
+        Box::new(|f| {
+            model_err(dram_model::Model::from_safetensors(
+                &rewritten(&f.model_bytes, |_, m| m[0].1 = m[0].1.replace("\"dram\"", "\"drum\"")),
+                "m.st",
+            ))
+        }),
+    );
+    add(
+        "model file",
+        "hostile sizes in dram.config",
+        "ModelError::File",
+        "holds only",
+        Box::new(|f| {
+            model_err(dram_model::Model::from_safetensors(
+                &rewritten(&f.model_bytes, |_, m| m[0].1 = m[0].1.replace("\"C\":8", "\"C\":65536")),
+                "m.st",
+            ))
+        }),
+    );
+    add(
+        "model file",
+        "no dram.config",
+        "ModelError::File",
+        "dram.config",
+        Box::new(|f| {
+            model_err(dram_model::Model::from_safetensors(
+                &rewritten(&f.model_bytes, |_, m| m.retain(|(k, _)| k != "dram.config")),
+                "m.st",
+            ))
+        }),
+    );
+    add(
+        "model step",
+        "NaN input",
+        "ModelError::NonFinite",
+        "human_pose",
+        Box::new(|f| {
+            let m = dram_model::Model::load(&f.model).unwrap().model;
+            let mut st = m.new_state();
+            let mut yh = vec![0.0f32; 48];
+            yh[3] = f32::NAN;
+            match m.step(dram_model::kernels(), &mut st, &[0.0; 2], &[0.0; 2], &yh) {
+                Err(e) => Seen { kind: model_kind(&e).into(), message: e.to_string() },
+                Ok(_) => Seen { kind: "ok".into(), message: String::new() },
+            }
+        }),
+    );
+    add(
+        "model step",
+        "wrong length",
+        "ModelError::Shape",
+        "avatar_audio",
+        Box::new(|f| {
+            let m = dram_model::Model::load(&f.model).unwrap().model;
+            let mut st = m.new_state();
+            match m.step(dram_model::kernels(), &mut st, &[0.0; 3], &[0.0; 2], &[0.0; 48]) {
+                Err(e) => Seen { kind: model_kind(&e).into(), message: e.to_string() },
+                Ok(_) => Seen { kind: "ok".into(), message: String::new() },
+            }
+        }),
+    );
+    add(
+        "model step",
+        "state of another model",
+        "ModelError::Incompatible",
+        "forecast state",
+        Box::new(|f| {
+            let m = dram_model::Model::load(&f.model).unwrap().model;
+            let joints: Vec<String> = dram_data::skeleton::MODEL_JOINTS.iter().map(|s| s.to_string()).collect();
+            let other = dram_model::Model::init(
+                dram_model::ModelConfig::new(
+                    dram_model::Kind::AvatarAudio,
+                    dram_model::Variant::Lstm,
+                    dram_model::Preset::Tiny,
+                    2,
+                    joints,
+                    90.0,
+                )
+                .unwrap(),
+                1,
+            )
+            .unwrap();
+            let mut st = other.new_state();
+            match m.step(dram_model::kernels(), &mut st, &[0.0; 2], &[0.0; 2], &[0.0; 48]) {
+                Err(e) => Seen { kind: model_kind(&e).into(), message: e.to_string() },
+                Ok(_) => Seen { kind: "ok".into(), message: String::new() },
+            }
+        }),
+    );
+    add(
+        "data npy",
+        "hostile shape header",
+        "DataError::Format",
+        "shape",
+        Box::new(|_| {
+            let mut h = b"\x93NUMPY\x01\x00".to_vec();
+            let dict = "{'descr': '<f4', 'fortran_order': False, 'shape': (4294967296, 4294967296), }";
+            let mut dict = dict.to_string();
+            while (10 + dict.len() + 1) % 64 != 0 {
+                dict.push(' ');
+            }
+            dict.push('\n');
+            h.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+            h.extend_from_slice(dict.as_bytes());
+            match dram_data::npy::parse(&h) {
+                Err(e) => Seen { kind: data_kind(&e).into(), message: e.to_string() },
+                Ok(_) => Seen { kind: "ok".into(), message: String::new() },
+            }
+        }),
+    );
+    add(
+        "data BVH",
+        "NaN in the motion",
+        "DataError::Format",
+        "line",
+        Box::new(|f| {
+            let b = std::fs::read_dir(f.dir.join("synth"))
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .find(|p| p.extension().is_some_and(|e| e == "bvh"))
+                .unwrap();
+            let text = std::fs::read_to_string(b).unwrap();
+            let i = text.find("Frame Time").unwrap();
+            let j = i + text[i..].find('\n').unwrap() + 1;
+            let bad = format!("{}nan{}", &text[..j], &text[j + text[j..].find(' ').unwrap()..]);
+            match dram_data::bvh::parse(bad.as_bytes()) {
+                Err(e) => Seen { kind: data_kind(&e).into(), message: e.to_string() },
+                Ok(_) => Seen { kind: "ok".into(), message: String::new() },
+            }
+        }),
+    );
+    add(
+        "data events",
+        "malformed events file",
+        "DataError::Format",
+        "line",
+        Box::new(|_| match dram_data::events::parse(b"{\"version\": 1,\n \"events\": [}") {
+            Err(e) => Seen { kind: data_kind(&e).into(), message: e.to_string() },
+            Ok(_) => Seen { kind: "ok".into(), message: String::new() },
+        }),
+    );
+    add(
+        "audio WAV",
+        "unsupported encoding (format 0x55)",
+        "AudioError::UnsupportedEncoding",
+        "format",
+        Box::new(|_| {
+            let mut w = b"RIFF\x24\x00\x00\x00WAVEfmt \x10\x00\x00\x00\x55\x00\x01\x00\x80\x3e\x00\x00\x00\x7d\x00\x00\x02\x00\x10\x00data\x00\x00\x00\x00".to_vec();
+            w.truncate(44);
+            match dram_audio::parse_wav(&w, 0) {
+                Err(e) => Seen {
+                    kind: format!("AudioError::{}", format!("{e:?}").split([' ', '{', '(']).next().unwrap_or("")),
+                    message: e.to_string(),
+                },
+                Ok(_) => Seen { kind: "ok".into(), message: String::new() },
+            }
+        }),
+    );
+    add(
+        "train",
+        "no validation sessions",
+        "TrainError::Data",
+        "validation",
+        Box::new(|f| {
+            let l = dram_data::session::read_session(&f.session).unwrap();
+            let s = [dram_train::TrainSession {
+                name: "s",
+                fps: 90.0,
+                streams: dram_model::SessionStreams {
+                    frames: l.frames(),
+                    avatar_audio: &l.avatar_audio.data,
+                    avatar_pose: &l.avatar_pose.data,
+                    human_audio: &l.human_audio.data,
+                    human_pose: &l.human_pose.data,
+                },
+            }];
+            let mut m = dram_model::Model::load(&f.model).unwrap().model;
+            match dram_train::train(&mut m, &s, &[], &dram_train::TrainConfig::default(), false, &mut dram_train::Quiet)
+            {
+                Err(e @ dram_train::TrainError::Data(_)) => {
+                    Seen { kind: "TrainError::Data".into(), message: e.to_string() }
+                }
+                Err(e) => Seen { kind: "other".into(), message: e.to_string() },
+                Ok(_) => Seen { kind: "ok".into(), message: String::new() },
+            }
+        }),
+    );
+    // ---- the C ABI ----
+    add("C ABI", "NULL model handle", "NullPointer", "model", Box::new(|f| capi(f, "null-model")));
+    add("C ABI", "pose buffer one value short", "BadLength", "human_pose", Box::new(|f| capi(f, "short-pose")));
+    add("C ABI", "NaN audio", "NonFinite", "avatar_audio", Box::new(|f| capi(f, "nan")));
+    add("C ABI", "session of another model", "WrongModel", "session", Box::new(|f| capi(f, "other-model")));
+    add("C ABI", "NULL output buffer", "NullPointer", "pose_out", Box::new(|f| capi(f, "null-out")));
+    add("C ABI", "model bytes that are not a model", "BadModelFile", "memory", Box::new(|f| capi(f, "load-junk")));
+    add(
+        "C ABI",
+        "model path missing",
+        "Io",
+        "/nonexistent/dram/model.safetensors",
+        Box::new(|f| capi(f, "load-missing")),
+    );
+    v
+}
+
+fn data_kind(e: &dram_data::DataError) -> &'static str {
+    match e {
+        dram_data::DataError::Io { .. } => "DataError::Io",
+        dram_data::DataError::Format { .. } => "DataError::Format",
+        dram_data::DataError::Invalid { .. } => "DataError::Invalid",
+        dram_data::DataError::Config { .. } => "DataError::Config",
+        _ => "DataError::(other)",
+    }
+}
+
+#[test]
+fn every_bad_input_gets_its_own_error_naming_the_culprit() {
+    let f = fixture();
+    let rows = rows();
+    assert!(rows.len() >= 40, "the catalogue has {} rows", rows.len());
+    let print = std::env::var_os("DRAM_PRINT_CATALOGUE").is_some();
+    if print {
+        println!("| # | where | bad input | error | names |\n|---|---|---|---|---|");
+    }
+    let mut failures = Vec::new();
+    for (i, r) in rows.iter().enumerate() {
+        let seen = (r.run)(f);
+        let first_line = seen
+            .message
+            .lines()
+            .find(|l| l.contains("error"))
+            .or_else(|| seen.message.lines().find(|l| !l.trim().is_empty()))
+            .unwrap_or("")
+            .to_string();
+        if print {
+            println!("| {} | {} | {} | `{}` | {} |", i + 1, r.area, r.input, r.kind, first_line.replace('|', "\\|"));
+        }
+        if seen.kind != r.kind {
+            failures.push(format!(
+                "row {} ({}: {}): kind {} (want {}): {}",
+                i + 1,
+                r.area,
+                r.input,
+                seen.kind,
+                r.kind,
+                seen.message.trim()
+            ));
+        } else if !seen.message.contains(&r.culprit) {
+            failures.push(format!(
+                "row {} ({}: {}): message does not name {:?}: {}",
+                i + 1,
+                r.area,
+                r.input,
+                r.culprit,
+                seen.message.trim()
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{} of {} rows failed:\n{}", failures.len(), rows.len(), failures.join("\n"));
+}
