@@ -20,6 +20,7 @@ fn gemv(c: &mut Criterion) {
     let mut g = c.benchmark_group("gemv");
     for (rows, cols) in [(512usize, 201usize), (512, 256), (64, 192)] {
         let a = data(rows * cols, 1);
+        let a16 = dram_kernels::half::to_f16(&a);
         let x = data(cols, 2);
         let mut y = vec![0.0f32; rows];
         g.throughput(Throughput::Elements((2 * rows * cols) as u64));
@@ -29,6 +30,14 @@ fn gemv(c: &mut Criterion) {
                     k.gemv(0.0, black_box(&mut y), black_box(&a), black_box(&x), GemvDims::new(rows, cols)).unwrap()
                 })
             });
+            if k.tier() != Tier::Scalar {
+                g.bench_with_input(BenchmarkId::new(format!("{rows}x{cols}_f16"), k.tier()), &k, |b, k| {
+                    b.iter(|| {
+                        k.gemv_f16(0.0, black_box(&mut y), black_box(&a16), black_box(&x), GemvDims::new(rows, cols))
+                            .unwrap()
+                    })
+                });
+            }
         }
     }
     g.finish();

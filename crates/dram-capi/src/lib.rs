@@ -28,6 +28,8 @@
 //! and none of the data, audio, training or CLI crates.
 
 mod batch;
+#[doc(hidden)]
+pub mod fuzzing;
 mod guard;
 mod last_error;
 mod model;

@@ -5,8 +5,8 @@
 //! `matrixmultiply` allocates its packing buffers in every call, which the
 //! per-frame path must not do; here `B` is already in the layout the
 //! microkernel streams (rows of `B` are contiguous), so no packing is needed.
-//! Microkernel: 4 rows of `A` x 2 vectors of `B` columns, 8 accumulators;
-//! each `B` vector is loaded once per 4 rows. Tails use partial loads and
+//! Microkernel: 6 rows of `A` x 2 vectors of `B` columns, 12 accumulators;
+//! each `B` vector is loaded once per 6 rows. Tails use partial loads and
 //! stores, so nothing outside the slices is touched.
 
 use crate::error::ShapeError;
@@ -48,6 +48,11 @@ pub fn gemm_packed_ref<T: Real>(beta: T, c: &mut [T], a: &[T], b: &[T], d: Packe
     }
 }
 
+/// Rows of `A` per microkernel block: 6 rows x 2 vectors = 12 accumulators
+/// (fits AVX2's 16 registers with the two `B` vectors and a broadcast), each
+/// `B` vector reused by 6 rows.
+const MR: usize = 6;
+
 struct GemmPackedOp<'a> {
     beta: f32,
     c: &'a mut [f32],
@@ -68,12 +73,12 @@ impl SimdOp for GemmPackedOp<'_> {
         let beta = isa.splat(self.beta);
         let mut i = 0;
         while i < n {
-            let nr = (n - i).min(4);
+            let nr = (n - i).min(MR);
             let mut j = 0;
             while j < m {
                 let w0 = (m - j).min(l);
                 let w1 = (m - j).saturating_sub(l).min(l);
-                let mut acc = [[isa.zero(); 2]; 4];
+                let mut acc = [[isa.zero(); 2]; MR];
                 for p in 0..k {
                     // Safety: row p of B has m values from p*m; lanes j..j+w0
                     // and j+l..j+l+w1 are inside it (w0, w1 count the valid ones).

@@ -108,18 +108,32 @@ impl SimdOp for GemvF16Op<'_> {
         let mut i = 0;
         while i < rows {
             let nr = (rows - i).min(4);
-            let mut acc = [isa.zero(); 4];
+            // Four rows, two vectors per row per step: 8 independent FMA chains.
+            let mut acc0 = [isa.zero(); 4];
+            let mut acc1 = [isa.zero(); 4];
             let mut j = 0;
-            while j < body {
-                // Safety: j + l <= body <= cols; rows i..i+nr < rows; the
+            while j + 2 * l <= body {
+                // Safety: j + 2l <= body <= cols; rows i..i+nr < rows; the
                 // caller checked a[rows*cols] and x[cols].
                 unsafe {
-                    let xv = isa.load(px.add(j));
+                    let x0 = isa.load(px.add(j));
+                    let x1 = isa.load(px.add(j + l));
                     for r in 0..nr {
-                        acc[r] = isa.fma(isa.load_f16(pa.add((i + r) * cols + j)), xv, acc[r]);
+                        let row = pa.add((i + r) * cols + j);
+                        acc0[r] = isa.fma(isa.load_f16(row), x0, acc0[r]);
+                        acc1[r] = isa.fma(isa.load_f16(row.add(l)), x1, acc1[r]);
                     }
                 }
-                j += l;
+                j += 2 * l;
+            }
+            if j < body {
+                // Safety: j + l <= body <= cols, rows in range as above.
+                unsafe {
+                    let x0 = isa.load(px.add(j));
+                    for r in 0..nr {
+                        acc0[r] = isa.fma(isa.load_f16(pa.add((i + r) * cols + j)), x0, acc0[r]);
+                    }
+                }
             }
             if body < cols {
                 let rest = cols - body;
@@ -127,12 +141,12 @@ impl SimdOp for GemvF16Op<'_> {
                 unsafe {
                     let xv = isa.load_partial(px.add(body), rest);
                     for r in 0..nr {
-                        acc[r] = isa.fma(isa.load_f16_partial(pa.add((i + r) * cols + body), rest), xv, acc[r]);
+                        acc1[r] = isa.fma(isa.load_f16_partial(pa.add((i + r) * cols + body), rest), xv, acc1[r]);
                     }
                 }
             }
             for r in 0..nr {
-                let s = isa.hsum(acc[r]);
+                let s = isa.hsum(isa.add(acc0[r], acc1[r]));
                 let y = &mut self.y[i + r];
                 *y = if self.beta == 0.0 { s } else { self.beta.mul_add(*y, s) };
             }

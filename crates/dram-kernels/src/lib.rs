@@ -10,6 +10,7 @@
 //! | [`Kernels::axpy`] | `y += alpha x` |
 //! | [`Kernels::gemv`] | `y = A x + beta y` (the per-frame path) |
 //! | [`Kernels::gemv_f16`] | the same with half-precision weights ([`half`]) |
+//! | [`Kernels::gemv_t`], [`Kernels::gemv_t_f16`] | `y = x Bt + beta y` with a transposed weight, no horizontal sums |
 //! | [`Kernels::gemm`] | `C = alpha A B + beta C` on strided views (`matrixmultiply`) |
 //! | [`Kernels::gemm_packed`] | `C = A B + beta C`, contiguous, allocation-free (batched per-frame path) |
 //! | [`Kernels::exp`], [`Kernels::sigmoid`], [`Kernels::tanh`], [`Kernels::relu`] | in place, with stated error bounds |
@@ -51,6 +52,7 @@ pub mod exp;
 mod gemm;
 mod gemm_packed;
 mod gemv;
+mod gemv_t;
 pub mod half;
 mod lstm_cell;
 mod real;
@@ -63,6 +65,7 @@ pub use error::ShapeError;
 pub use gemm::{MatMut, MatRef};
 pub use gemm_packed::PackedDims;
 pub use gemv::GemvDims;
+pub use gemv_t::GemvTDims;
 pub use real::Real;
 pub use tier::{Selection, TIER_ENV, Tier, supported_tiers};
 
@@ -74,6 +77,7 @@ pub mod reference {
     pub use crate::gemm::gemm_ref as gemm;
     pub use crate::gemm_packed::gemm_packed_ref as gemm_packed;
     pub use crate::gemv::gemv_ref as gemv;
+    pub use crate::gemv_t::{gemv_t_f16_ref as gemv_t_f16, gemv_t_ref as gemv_t};
     pub use crate::half::gemv_f16_ref as gemv_f16;
     pub use crate::lstm_cell::lstm_cell_forward_ref as lstm_cell_forward;
     pub use crate::relu::{relu_backward_ref as relu_backward, relu_ref as relu};

@@ -10,7 +10,6 @@ use crate::config::LstmSize;
 use crate::layout::ParamLayout;
 use crate::packed::PLinear;
 use dram_conv::{ConvDims, ConvGrads, ConvParams, ConvWorkspace, SeqDims, conv1d_backward, conv1d_forward};
-use dram_kernels::GemvDims;
 use dram_kernels::{Kernels, ShapeError};
 use dram_lstm::{InitState, InputGrads, LstmStack, OutputGrads, StackDims};
 
@@ -258,7 +257,7 @@ impl LstmNet {
             let h_l = &mut rest[..hs];
             let input: &[f32] = if l == 0 { x_t } else { &below[(l - 1) * hs..] };
             w_ih.apply(k, input, &mut s.gates)?;
-            w_hh.w.gemv(k, 1.0, &mut s.gates, h_l, GemvDims::new(4 * hs, hs))?;
+            w_hh.mul(k, 1.0, h_l, &mut s.gates)?;
             let c_l = &mut s.c[l * hs..(l + 1) * hs];
             k.lstm_cell_forward(&mut s.gates, c_l, &mut s.c_new, h_l)?;
             c_l.copy_from_slice(&s.c_new);
@@ -277,7 +276,7 @@ pub(crate) struct LstmPacked {
 
 impl LstmPacked {
     pub(crate) fn bytes(&self) -> usize {
-        self.layers.iter().map(|(a, b)| a.bytes() + b.w.bytes()).sum::<usize>() + self.head.bytes()
+        self.layers.iter().map(|(a, b)| a.bytes() + b.bytes() - 4 * b.bias.len()).sum::<usize>() + self.head.bytes()
     }
 }
 

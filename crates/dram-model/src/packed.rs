@@ -11,49 +11,17 @@
 
 use crate::model::Model;
 use dram_kernels::half::to_f16;
-use dram_kernels::{GemvDims, Kernels, ShapeError};
+use dram_kernels::{GemvTDims, Kernels, ShapeError};
 
-/// A matrix `[rows, cols]` row-major, in f32 or f16.
-#[derive(Debug, Clone)]
-pub(crate) enum PMat {
-    F32(Vec<f32>),
-    F16(Vec<u16>),
-}
-
-impl PMat {
-    pub(crate) fn new(w: Vec<f32>, half: bool) -> PMat {
-        if half { PMat::F16(to_f16(&w)) } else { PMat::F32(w) }
-    }
-
-    /// `y = W x + beta y`.
-    pub(crate) fn gemv(
-        &self,
-        k: &Kernels,
-        beta: f32,
-        y: &mut [f32],
-        x: &[f32],
-        dims: GemvDims,
-    ) -> Result<(), ShapeError> {
-        match self {
-            PMat::F32(w) => k.gemv(beta, y, w, x, dims),
-            PMat::F16(w) => k.gemv_f16(beta, y, w, x, dims),
-        }
-    }
-
-    pub(crate) fn bytes(&self) -> usize {
-        match self {
-            PMat::F32(w) => 4 * w.len(),
-            PMat::F16(w) => 2 * w.len(),
-        }
-    }
-}
-
-/// `y = bias + W x` with `W [rows, cols]`; `wt = W^T [cols, rows]` (f32)
-/// serves batched steps (`Y[n, rows] = bias + X[n, cols] W^T`).
+/// `y = bias + W x` with `W [rows, cols]`, stored transposed (input-major):
+/// `wt = W^T [cols, rows]` in f32 (batched steps, and single steps by
+/// default) and, with half precision on, `wt16` in f16 (single steps).
+/// The transposed layout lets a step keep its outputs in registers and
+/// read each weight once (`Kernels::gemv_t`).
 #[derive(Debug, Clone)]
 pub(crate) struct PLinear {
-    pub(crate) w: PMat,
     pub(crate) wt: Vec<f32>,
+    pub(crate) wt16: Option<Vec<u16>>,
     pub(crate) bias: Vec<f32>,
     pub(crate) cols: usize,
 }
@@ -68,7 +36,24 @@ impl PLinear {
                 wt[c * rows + r] = w[r * cols + c];
             }
         }
-        PLinear { w: PMat::new(w, half), wt, bias, cols }
+        let wt16 = half.then(|| to_f16(&wt));
+        PLinear { wt, wt16, bias, cols }
+    }
+
+    /// `y = W x + beta y` (the bias not included).
+    pub(crate) fn mul(&self, k: &Kernels, beta: f32, x: &[f32], y: &mut [f32]) -> Result<(), ShapeError> {
+        let d = GemvTDims { k: self.cols, m: self.bias.len() };
+        match &self.wt16 {
+            Some(w) => k.gemv_t_f16(beta, y, w, x, d),
+            None => k.gemv_t(beta, y, &self.wt, x, d),
+        }
+    }
+
+    /// `y = bias + W x`.
+    pub(crate) fn apply(&self, k: &Kernels, x: &[f32], y: &mut [f32]) -> Result<(), ShapeError> {
+        ShapeError::check_len("packed_linear", "y", self.bias.len(), y.len())?;
+        y.copy_from_slice(&self.bias);
+        self.mul(k, 1.0, x, y)
     }
 
     /// `y[n, rows] = bias + x[n, cols] W^T` for `n` stacked inputs; allocation-free.
@@ -84,12 +69,6 @@ impl PLinear {
             r.copy_from_slice(&self.bias);
         }
         k.gemm_packed(1.0, y, x, &self.wt, dram_kernels::PackedDims { n, k: self.cols, m: rows })
-    }
-
-    pub(crate) fn apply(&self, k: &Kernels, x: &[f32], y: &mut [f32]) -> Result<(), ShapeError> {
-        ShapeError::check_len("packed_linear", "y", self.bias.len(), y.len())?;
-        y.copy_from_slice(&self.bias);
-        self.w.gemv(k, 1.0, y, x, GemvDims::new(self.bias.len(), self.cols))
     }
 
     /// A linear layer from a PyTorch-layout conv weight `[out, in, K]`
@@ -109,7 +88,7 @@ impl PLinear {
 
     /// Bytes a single-stream step reads.
     pub(crate) fn bytes(&self) -> usize {
-        self.w.bytes() + 4 * self.bias.len()
+        self.wt16.as_ref().map_or(4 * self.wt.len(), |w| 2 * w.len()) + 4 * self.bias.len()
     }
 }
 
