@@ -1042,7 +1042,7 @@ fn rows() -> Vec<Row> {
             let mut h = b"\x93NUMPY\x01\x00".to_vec();
             let dict = "{'descr': '<f4', 'fortran_order': False, 'shape': (4294967296, 4294967296), }";
             let mut dict = dict.to_string();
-            while (10 + dict.len() + 1) % 64 != 0 {
+            while !(10 + dict.len() + 1).is_multiple_of(64) {
                 dict.push(' ');
             }
             dict.push('\n');
