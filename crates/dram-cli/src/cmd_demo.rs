@@ -7,7 +7,7 @@
 //! paths of what it wrote.
 
 use crate::cmd_table::{TableSpec, run_all, write_tables};
-use crate::sessions::{Loaded, load_all};
+use crate::sessions::{Loaded, load, open_all};
 use dram_data::import::{ImportOptions, ImportSource, import_dataset};
 use dram_data::synth::{SynthConfig, generate};
 use dram_eval::EvalMode;
@@ -49,9 +49,10 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     // Two held-out sessions, so the swap test has another take's interlocutor.
     io.split.test_fraction = 0.25;
     let ir = import_dataset(&io, &crate::cmd_data::Egemaps).map_err(|e| e.to_string())?;
-    let (all, split) = load_all(std::slice::from_ref(&data))?;
+    let (all, split) = open_all(std::slice::from_ref(&data))?;
     let split = split.ok_or("import wrote no split")?;
-    let (test, rest): (Vec<Loaded>, Vec<Loaded>) = all.into_iter().partition(|s| split.test.contains(&s.name));
+    let (test, rest): (Vec<_>, Vec<_>) = all.into_iter().partition(|s| split.test.contains(&s.name));
+    let test: Vec<Loaded> = test.iter().map(|s| load(&s.dir)).collect::<Result<_, _>>()?;
     say(&format!(
         "{} sessions: {} train, {} validation, {} test",
         ir.sessions.len(),

@@ -8,7 +8,7 @@
 
 use crate::cmd_eval::{FullEval, run as eval_run, write_json};
 use crate::cmd_train::{RunSpec, run as train_run, split};
-use crate::sessions::{Loaded, check_consistent, load_all};
+use crate::sessions::{Loaded, Opened, check_consistent, load, open_all};
 use dram_eval::{
     DriftReport, EvalMode, EvalReport, ReactionReport, TableEntry, TableOptions, figure6, reaction_table, table1,
 };
@@ -82,7 +82,7 @@ fn name(kind: Kind, variant: Variant) -> String {
 /// Trains (or reuses) and evaluates every model of `spec`.
 pub(crate) fn run_all(
     spec: &TableSpec,
-    all: &[Loaded],
+    all: &[Opened],
     val: Option<&[String]>,
     test: &[&Loaded],
     out: &Path,
@@ -207,7 +207,9 @@ pub(crate) fn write_tables(done: &[Done], out: &Path) -> Result<String, String> 
 }
 
 pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
-    let (mut all, split_file) = load_all(std::slice::from_ref(&a.data))?;
+    // Training and validation sessions are streamed from their files; the
+    // test sessions are read whole for the evaluation.
+    let (mut all, split_file) = open_all(std::slice::from_ref(&a.data))?;
     check_consistent(&all)?;
     let (val, test_names) = match &split_file {
         Some(sp) if !sp.validation.is_empty() && !sp.test.is_empty() => (Some(sp.validation.clone()), sp.test.clone()),
@@ -222,7 +224,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         let mut t = Vec::new();
         let mut rest = Vec::new();
         for s in all.drain(..) {
-            if test_names.contains(&s.name) { t.push(s) } else { rest.push(s) }
+            if test_names.contains(&s.name) { t.push(load(&s.dir)?) } else { rest.push(s) }
         }
         all = rest;
         t

@@ -1,9 +1,9 @@
 //! `dram train`: trains one model on feature sessions.
 
 use crate::progress::TrainBar;
-use crate::sessions::{Loaded, check_consistent, load_all};
+use crate::sessions::{Opened, Session, check_consistent, open_all};
 use dram_model::{Kind, Model, ModelConfig, Preset, Variant};
-use dram_train::{TrainConfig, TrainSession, TrainSummary, train};
+use dram_train::{SessionData, TrainConfig, TrainSession, TrainSummary, train};
 use std::path::{Path, PathBuf};
 
 /// Settings of one training run (shared by `train`, `table` and `demo`).
@@ -21,16 +21,16 @@ pub(crate) struct RunSpec {
 /// Splits sessions into training and validation: explicit `--val` sessions,
 /// else the datasets' `split.json`, else the last ~15% of the sessions (by a
 /// seeded shuffle), at least one each.
-pub(crate) fn split<'a>(
-    all: &'a [Loaded],
+pub(crate) fn split<'a, T: Session>(
+    all: &'a [T],
     val_names: Option<&[String]>,
     seed: u64,
-) -> Result<(Vec<&'a Loaded>, Vec<&'a Loaded>), String> {
+) -> Result<(Vec<&'a T>, Vec<&'a T>), String> {
     let (mut tr, mut va) = (Vec::new(), Vec::new());
     match val_names {
         Some(v) => {
             for s in all {
-                if v.contains(&s.name) { va.push(s) } else { tr.push(s) }
+                if v.iter().any(|n| n == s.name()) { va.push(s) } else { tr.push(s) }
             }
         }
         None => {
@@ -49,8 +49,8 @@ pub(crate) fn split<'a>(
             for (r, &i) in idx.iter().enumerate() {
                 if r < n_val { va.push(&all[i]) } else { tr.push(&all[i]) }
             }
-            tr.sort_by(|a, b| a.name.cmp(&b.name));
-            va.sort_by(|a, b| a.name.cmp(&b.name));
+            tr.sort_by(|a, b| a.name().cmp(b.name()));
+            va.sort_by(|a, b| a.name().cmp(b.name()));
         }
     }
     if tr.is_empty() {
@@ -65,24 +65,24 @@ pub(crate) fn split<'a>(
 /// Trains a model of `spec` and saves it atomically at `out`.
 pub(crate) fn run(
     spec: &RunSpec,
-    tr: &[&Loaded],
-    va: &[&Loaded],
+    tr: &[&Opened],
+    va: &[&Opened],
     out: &Path,
     resume: bool,
     quiet: bool,
     label: &str,
 ) -> Result<(Model, TrainSummary), String> {
     let first = tr.first().ok_or("no training sessions")?;
-    let joints = first.s.meta.joints.clone();
+    let joints = first.joints().to_vec();
     let mut cfg = ModelConfig::new(spec.kind, spec.variant, spec.preset, first.audio_dim(), joints, first.fps())
         .map_err(|e| e.to_string())?;
     cfg.residual = spec.residual;
     cfg.validate().map_err(|e| e.to_string())?;
     let mut model = Model::init(cfg, spec.model_seed).map_err(|e| e.to_string())?;
     let ts: Vec<TrainSession<'_>> =
-        tr.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: s.streams() }).collect();
+        tr.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: SessionData::Source(*s) }).collect();
     let vs: Vec<TrainSession<'_>> =
-        va.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: s.streams() }).collect();
+        va.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: SessionData::Source(*s) }).collect();
     let mut bar = TrainBar::new(label, quiet);
     let summary = train(&mut model, &ts, &vs, &spec.cfg, resume, &mut bar).map_err(|e| e.to_string())?;
     bar.finish();
@@ -114,10 +114,10 @@ pub(crate) fn summary_json(s: &TrainSummary, spec: &RunSpec) -> serde_json::Valu
 
 /// `dram train`.
 pub(crate) fn main(a: &crate::TrainArgs) -> Result<(), String> {
-    let (all, split_file) = load_all(&a.sessions)?;
+    let (all, split_file) = open_all(&a.sessions)?;
     let mut all = all;
     if let Some(v) = &a.val {
-        let (extra, _) = load_all(v)?;
+        let (extra, _) = open_all(v)?;
         let names: Vec<String> = extra.iter().map(|s| s.name.clone()).collect();
         all.retain(|s| !names.contains(&s.name));
         all.extend(extra);
@@ -135,7 +135,7 @@ pub(crate) fn main(a: &crate::TrainArgs) -> Result<(), String> {
     }
 }
 
-fn finish(a: &crate::TrainArgs, all: &[Loaded], val: Option<&[String]>) -> Result<(), String> {
+fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Result<(), String> {
     let (tr, va) = split(all, val, a.seed)?;
     let checkpoint = a.resume.clone().or_else(|| a.checkpoint.clone()).unwrap_or_else(|| checkpoint_path(&a.out));
     let spec = RunSpec {
@@ -170,7 +170,7 @@ fn finish(a: &crate::TrainArgs, all: &[Loaded], val: Option<&[String]>) -> Resul
             spec.variant,
             spec.kind,
             tr.len(),
-            tr.iter().map(|s| s.s.frames()).sum::<usize>(),
+            tr.iter().map(|s| s.f.frames()).sum::<usize>(),
             va.len(),
             checkpoint.display()
         );

@@ -5,7 +5,7 @@
 //! `sessions/` sub-directory and `split.json`) or any directory whose
 //! sub-directories are sessions.
 
-use dram_data::session::{FeatureSession, read_session};
+use dram_data::session::{FeatureSession, SessionFiles, read_session};
 use dram_data::split::{Split, read_split};
 use dram_model::SessionStreams;
 use std::path::{Path, PathBuf};
@@ -35,6 +35,94 @@ impl Loaded {
     pub(crate) fn audio_dim(&self) -> usize {
         self.s.avatar_audio.cols
     }
+}
+
+/// A session opened for streaming: its metadata and array headers are read,
+/// its frames are read on demand (training reads its windows this way, so
+/// memory does not grow with the corpus).
+pub(crate) struct Opened {
+    pub(crate) name: String,
+    pub(crate) dir: PathBuf,
+    pub(crate) f: SessionFiles,
+}
+
+impl dram_train::FrameSource for Opened {
+    fn frames(&self) -> usize {
+        self.f.frames()
+    }
+
+    fn dim(&self, stream: dram_train::Stream) -> usize {
+        self.f.cols(stream_index(stream))
+    }
+
+    fn read(&self, stream: dram_train::Stream, start: usize, n: usize, out: &mut [f32]) -> Result<(), String> {
+        self.f.read_rows(stream_index(stream), start, n, out).map_err(|e| e.to_string())
+    }
+}
+
+fn stream_index(s: dram_train::Stream) -> usize {
+    match s {
+        dram_train::Stream::AvatarAudio => 0,
+        dram_train::Stream::AvatarPose => 1,
+        dram_train::Stream::HumanAudio => 2,
+        dram_train::Stream::HumanPose => 3,
+    }
+}
+
+/// What `split` and `check_consistent` need of a session.
+pub(crate) trait Session {
+    fn name(&self) -> &str;
+    fn dir(&self) -> &Path;
+    fn fps(&self) -> f64;
+    fn audio_dim(&self) -> usize;
+    fn joints(&self) -> &[String];
+}
+
+impl Session for Loaded {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn dir(&self) -> &Path {
+        &self.dir
+    }
+    fn fps(&self) -> f64 {
+        self.s.meta.fps
+    }
+    fn audio_dim(&self) -> usize {
+        self.s.avatar_audio.cols
+    }
+    fn joints(&self) -> &[String] {
+        &self.s.meta.joints
+    }
+}
+
+impl Session for Opened {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn dir(&self) -> &Path {
+        &self.dir
+    }
+    fn fps(&self) -> f64 {
+        self.f.meta.fps
+    }
+    fn audio_dim(&self) -> usize {
+        self.f.cols(0)
+    }
+    fn joints(&self) -> &[String] {
+        &self.f.meta.joints
+    }
+}
+
+fn session_name(dir: &Path) -> String {
+    dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| dir.display().to_string())
+}
+
+/// Opens a session for streaming and checks every value (one bounded pass).
+pub(crate) fn open(dir: &Path) -> Result<Opened, String> {
+    let f = SessionFiles::open(dir).map_err(|e| e.to_string())?;
+    f.validate_values().map_err(|e| e.to_string())?;
+    Ok(Opened { name: session_name(dir), dir: dir.to_path_buf(), f })
 }
 
 fn is_session(dir: &Path) -> bool {
@@ -73,19 +161,30 @@ pub(crate) fn find(path: &Path) -> Result<(Vec<PathBuf>, Option<Split>), String>
 
 pub(crate) fn load(dir: &Path) -> Result<Loaded, String> {
     let s = read_session(dir).map_err(|e| e.to_string())?;
-    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| dir.display().to_string());
-    Ok(Loaded { name, dir: dir.to_path_buf(), s })
+    Ok(Loaded { name: session_name(dir), dir: dir.to_path_buf(), s })
 }
 
 /// Loads every session named by `paths` (each a session or a dataset).
 /// Returns the sessions and the union of the datasets' splits.
 pub(crate) fn load_all(paths: &[PathBuf]) -> Result<(Vec<Loaded>, Option<Split>), String> {
+    gather(paths, load)
+}
+
+/// Opens every session named by `paths` for streaming (see [`Opened`]).
+pub(crate) fn open_all(paths: &[PathBuf]) -> Result<(Vec<Opened>, Option<Split>), String> {
+    gather(paths, open)
+}
+
+fn gather<T: Session>(
+    paths: &[PathBuf],
+    mut get: impl FnMut(&Path) -> Result<T, String>,
+) -> Result<(Vec<T>, Option<Split>), String> {
     let mut out = Vec::new();
     let mut split: Option<Split> = None;
     for p in paths {
         let (dirs, sp) = find(p)?;
         for d in dirs {
-            out.push(load(&d)?);
+            out.push(get(&d)?);
         }
         if let Some(sp) = sp {
             split = Some(match split {
@@ -99,7 +198,7 @@ pub(crate) fn load_all(paths: &[PathBuf]) -> Result<(Vec<Loaded>, Option<Split>)
             });
         }
     }
-    let mut names: Vec<&str> = out.iter().map(|l| l.name.as_str()).collect();
+    let mut names: Vec<&str> = out.iter().map(|l| l.name()).collect();
     names.sort();
     if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
         return Err(format!("two sessions are named {:?}; session names must be unique", w[0]));
@@ -108,23 +207,29 @@ pub(crate) fn load_all(paths: &[PathBuf]) -> Result<(Vec<Loaded>, Option<Split>)
 }
 
 /// Checks that every session has the same audio dimension, joints and frame rate.
-pub(crate) fn check_consistent(sessions: &[Loaded]) -> Result<(), String> {
+pub(crate) fn check_consistent<T: Session>(sessions: &[T]) -> Result<(), String> {
     let Some(first) = sessions.first() else { return Err("no sessions".into()) };
     for s in &sessions[1..] {
         if s.audio_dim() != first.audio_dim() {
             return Err(format!(
                 "{}: audio features have {} dimensions, but {} has {}",
-                s.dir.display(),
+                s.dir().display(),
                 s.audio_dim(),
-                first.name,
+                first.name(),
                 first.audio_dim()
             ));
         }
-        if s.s.meta.joints != first.s.meta.joints {
-            return Err(format!("{}: its joints differ from those of {}", s.dir.display(), first.name));
+        if s.joints() != first.joints() {
+            return Err(format!("{}: its joints differ from those of {}", s.dir().display(), first.name()));
         }
         if (s.fps() - first.fps()).abs() > 1e-9 {
-            return Err(format!("{}: {} fps, but {} is at {} fps", s.dir.display(), s.fps(), first.name, first.fps()));
+            return Err(format!(
+                "{}: {} fps, but {} is at {} fps",
+                s.dir().display(),
+                s.fps(),
+                first.name(),
+                first.fps()
+            ));
         }
     }
     Ok(())

@@ -1118,7 +1118,8 @@ fn rows() -> Vec<Row> {
                     avatar_pose: &l.avatar_pose.data,
                     human_audio: &l.human_audio.data,
                     human_pose: &l.human_pose.data,
-                },
+                }
+                .into(),
             }];
             let mut m = dram_model::Model::load(&f.model).unwrap().model;
             match dram_train::train(&mut m, &s, &[], &dram_train::TrainConfig::default(), false, &mut dram_train::Quiet)

@@ -157,8 +157,44 @@ impl<'a> DictParser<'a> {
     }
 }
 
-/// Parses the bytes of a `.npy` file.
-pub fn parse(bytes: &[u8]) -> Result<Array2, DataError> {
+/// What the header of a `.npy` file says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Header {
+    rows: usize,
+    cols: usize,
+    itemsize: usize,
+    data_start: usize,
+}
+
+impl Header {
+    /// Bytes of data the shape needs (`None` past `u64`).
+    fn data_len(&self) -> Option<usize> {
+        self.rows.checked_mul(self.cols).and_then(|n| n.checked_mul(self.itemsize))
+    }
+
+    fn descr(&self) -> &'static str {
+        if self.itemsize == 4 { "<f4" } else { "<f8" }
+    }
+
+    fn check_len(&self, have: usize) -> Result<(), DataError> {
+        if self.data_len() != Some(have) {
+            return Err(bad(format!(
+                "shape ({}, {}) of {} needs {} data bytes, the file holds {have}",
+                self.rows,
+                self.cols,
+                self.descr(),
+                self.data_len().map(|e| e.to_string()).unwrap_or_else(|| "more than 2^64".into()),
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Bytes needed to know a header's length (magic, version, length field).
+const PREFIX: usize = 12;
+
+/// The header length and where it starts, from the first bytes of a file.
+fn header_extent(bytes: &[u8]) -> Result<(usize, usize), DataError> {
     if bytes.len() < 10 || &bytes[..6] != MAGIC {
         return Err(bad("not an npy file (missing the \\x93NUMPY magic)"));
     }
@@ -176,6 +212,13 @@ pub fn parse(bytes: &[u8]) -> Result<Array2, DataError> {
     if minor != 0 {
         return Err(bad(format!("unsupported format version {major}.{minor} (expected 1.0, 2.0 or 3.0)")));
     }
+    Ok((header_len, start))
+}
+
+/// Parses the header at the start of `bytes` (which must hold all of it).
+fn parse_header(bytes: &[u8]) -> Result<Header, DataError> {
+    let (header_len, start) = header_extent(bytes)?;
+    let major = bytes[6];
     let data_start = start.checked_add(header_len).filter(|&e| e <= bytes.len()).ok_or_else(|| {
         bad(format!("header of {header_len} bytes runs past the end of the file ({} bytes)", bytes.len()))
     })?;
@@ -232,17 +275,17 @@ pub fn parse(bytes: &[u8]) -> Result<Array2, DataError> {
     if shape.len() != 2 {
         return Err(bad(format!("expected a 2-D array, found shape {shape:?}")));
     }
-    let data = &bytes[data_start..];
     let rows = usize::try_from(shape[0]).map_err(|_| bad("shape too large"))?;
     let cols = usize::try_from(shape[1]).map_err(|_| bad("shape too large"))?;
-    let expected = rows.checked_mul(cols).and_then(|n| n.checked_mul(itemsize));
-    if expected != Some(data.len()) {
-        return Err(bad(format!(
-            "shape ({rows}, {cols}) of {descr} needs {} data bytes, the file holds {}",
-            expected.map(|e| e.to_string()).unwrap_or_else(|| "more than 2^64".into()),
-            data.len()
-        )));
-    }
+    Ok(Header { rows, cols, itemsize, data_start })
+}
+
+/// Parses the bytes of a `.npy` file.
+pub fn parse(bytes: &[u8]) -> Result<Array2, DataError> {
+    let h = parse_header(bytes)?;
+    let data = &bytes[h.data_start..];
+    h.check_len(data.len())?;
+    let (rows, cols, itemsize) = (h.rows, h.cols, h.itemsize);
     let values: Vec<f32> = if itemsize == 4 {
         data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
     } else {
@@ -257,6 +300,128 @@ pub fn parse(bytes: &[u8]) -> Result<Array2, DataError> {
 pub fn read(path: &Path) -> Result<Array2, DataError> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
     parse(&bytes).map_err(|e| e.at(path))
+}
+
+/// The largest header [`NpyFile::open`] reads (numpy writes under 100 bytes;
+/// a hostile length must not make us allocate).
+const MAX_HEADER: usize = 1 << 20;
+
+/// An `.npy` file opened for reading rows on demand: only the header is read
+/// at open, and [`NpyFile::read_rows`] reads a range of rows with one
+/// positioned read, so memory does not grow with the file. The file's length
+/// is checked against the header's shape at open; the values are not read
+/// (and so not checked) until asked for.
+#[derive(Debug)]
+pub struct NpyFile {
+    path: std::path::PathBuf,
+    file: std::fs::File,
+    header: Header,
+}
+
+impl NpyFile {
+    /// Opens `path` and reads its header.
+    pub fn open(path: &Path) -> Result<NpyFile, DataError> {
+        use std::io::Read;
+        let mut file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+        let len = file.metadata().map_err(|e| DataError::io(path, e))?.len();
+        let mut prefix = Vec::with_capacity(PREFIX);
+        (&mut file).take(PREFIX as u64).read_to_end(&mut prefix).map_err(|e| DataError::io(path, e))?;
+        let (header_len, start) = header_extent(&prefix).map_err(|e| e.at(path))?;
+        if header_len > MAX_HEADER || (start + header_len) as u64 > len {
+            return Err(
+                bad(format!("header of {header_len} bytes runs past the end of the file ({len} bytes)")).at(path)
+            );
+        }
+        let mut bytes = prefix;
+        bytes.truncate(start);
+        let mut head = vec![0u8; start + header_len];
+        head[..start].copy_from_slice(&bytes);
+        read_at(&file, &mut head[start..], start as u64).map_err(|e| DataError::io(path, e))?;
+        let header = parse_header(&head).map_err(|e| e.at(path))?;
+        let have = usize::try_from(len - header.data_start as u64).unwrap_or(usize::MAX);
+        header.check_len(have).map_err(|e| e.at(path))?;
+        Ok(NpyFile { path: path.to_path_buf(), file, header })
+    }
+
+    /// Rows (the first dimension).
+    pub fn rows(&self) -> usize {
+        self.header.rows
+    }
+
+    /// Columns (the second dimension).
+    pub fn cols(&self) -> usize {
+        self.header.cols
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Reads rows `start..start + n` into `out[..n * cols]` (f64 files are
+    /// converted). Errors name the file.
+    pub fn read_rows(&self, start: usize, n: usize, out: &mut [f32]) -> Result<(), DataError> {
+        let (rows, cols, item) = (self.header.rows, self.header.cols, self.header.itemsize);
+        start.checked_add(n).filter(|&e| e <= rows).ok_or_else(|| {
+            DataError::invalid_at(
+                &self.path,
+                format!("rows {start}..{} asked for, the file has {rows}", start.saturating_add(n)),
+            )
+        })?;
+        let have = out.len();
+        let out = out.get_mut(..n * cols).ok_or_else(|| {
+            DataError::invalid_at(&self.path, format!("a buffer of {have} values for {n} rows of {cols}"))
+        })?;
+        let mut bytes = vec![0u8; n * cols * item];
+        let off = (self.header.data_start + start * cols * item) as u64;
+        read_at(&self.file, &mut bytes, off).map_err(|e| DataError::io(&self.path, e))?;
+        if item == 4 {
+            for (o, c) in out.iter_mut().zip(bytes.chunks_exact(4)) {
+                *o = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+            }
+        } else {
+            for (o, c) in out.iter_mut().zip(bytes.chunks_exact(8)) {
+                *o = f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Fills `buf` from `file` at byte `off` without moving a shared cursor, so
+/// several threads can read one file at once.
+#[cfg(unix)]
+fn read_at(file: &std::fs::File, buf: &mut [u8], off: u64) -> std::io::Result<()> {
+    std::os::unix::fs::FileExt::read_exact_at(file, buf, off)
+}
+
+#[cfg(windows)]
+fn read_at(file: &std::fs::File, mut buf: &mut [u8], mut off: u64) -> std::io::Result<()> {
+    use std::os::windows::fs::FileExt;
+    while !buf.is_empty() {
+        match file.seek_read(buf, off) {
+            Ok(0) => return Err(std::io::ErrorKind::UnexpectedEof.into()),
+            Ok(n) => {
+                buf = &mut buf[n..];
+                off += n as u64;
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(())
+}
+
+#[cfg(not(any(unix, windows)))]
+fn read_at(file: &std::fs::File, buf: &mut [u8], off: u64) -> std::io::Result<()> {
+    use std::io::{Read, Seek, SeekFrom};
+    // No positioned reads here: a cloned handle shares the cursor, so the
+    // seek and the read must not interleave with another thread's.
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _g = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    let mut f = file.try_clone()?;
+    f.seek(SeekFrom::Start(off))?;
+    f.read_exact(buf)
 }
 
 /// The bytes of `a` as a version-1.0 `<f4` file.
@@ -313,6 +478,60 @@ mod tests {
         v.extend_from_slice(dict.as_bytes());
         v.extend_from_slice(data);
         v
+    }
+
+    #[test]
+    fn row_reads_from_an_open_file_equal_the_whole_array() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = Array2::new(7, 3, (0..21).map(|x| x as f32 * 0.5 - 3.0).collect()).unwrap();
+        let p = dir.path().join("a.npy");
+        write(&p, &a).unwrap();
+        let f = NpyFile::open(&p).unwrap();
+        assert_eq!((f.rows(), f.cols()), (7, 3));
+        let mut out = vec![f32::NAN; 12];
+        f.read_rows(2, 4, &mut out).unwrap();
+        assert_eq!(out, a.data[6..18]);
+        f.read_rows(7, 0, &mut out).unwrap();
+        let e = f.read_rows(5, 3, &mut out).unwrap_err().to_string();
+        assert!(e.contains("a.npy") && e.contains("rows 5..8") && e.contains("has 7"), "{e}");
+        // f8 files are converted like `parse` converts them.
+        let data: Vec<u8> = (0..6).flat_map(|x| (x as f64 * 1.5).to_le_bytes()).collect();
+        let p8 = dir.path().join("b.npy");
+        std::fs::write(&p8, with_header(1, "{'descr': '<f8', 'fortran_order': False, 'shape': (3, 2), }", &data))
+            .unwrap();
+        let f = NpyFile::open(&p8).unwrap();
+        f.read_rows(1, 2, &mut out).unwrap();
+        assert_eq!(&out[..4], &parse(&std::fs::read(&p8).unwrap()).unwrap().data[2..6]);
+    }
+
+    #[test]
+    fn opening_checks_the_header_and_length_without_reading_the_data() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("t.npy");
+        let mut bytes = numpy_f4();
+        bytes.truncate(bytes.len() - 1);
+        std::fs::write(&p, &bytes).unwrap();
+        let e = NpyFile::open(&p).unwrap_err().to_string();
+        assert!(e.contains("t.npy") && e.contains("needs 24 data bytes, the file holds 23"), "{e}");
+        // A hostile header length is refused before anything is allocated.
+        let mut h = MAGIC.to_vec();
+        h.extend_from_slice(&[2, 0]);
+        h.extend_from_slice(&u32::MAX.to_le_bytes());
+        std::fs::write(&p, &h).unwrap();
+        let e = NpyFile::open(&p).unwrap_err().to_string();
+        assert!(e.contains("runs past the end"), "{e}");
+        std::fs::write(&p, b"\x93NUM").unwrap();
+        assert!(NpyFile::open(&p).unwrap_err().to_string().contains("not an npy file"));
+        // The same verdicts as `parse` on the fuzz-style cases.
+        for dict in [
+            "{'descr': '>f4', 'fortran_order': False, 'shape': (2, 3), }",
+            "{'descr': '<f4', 'fortran_order': True, 'shape': (2, 3), }",
+        ] {
+            std::fs::write(&p, with_header(1, dict, &[0u8; 24])).unwrap();
+            let want = parse(&std::fs::read(&p).unwrap()).unwrap_err().to_string();
+            let e = NpyFile::open(&p).unwrap_err().to_string();
+            assert!(e.contains(&want) || want.contains(e.split(": ").last().unwrap_or("")), "{e} vs {want}");
+        }
     }
 
     #[test]

@@ -116,79 +116,194 @@ impl FeatureSession {
     /// Checks the rules of the module documentation; errors name the file
     /// inside `dir` (when given), and the frame and joint or dimension.
     pub fn validate(&self, dir: Option<&Path>) -> Result<(), DataError> {
-        let file = |name: &str| -> Option<PathBuf> { dir.map(|d| d.join(name)) };
-        let fail = |name: &str, m: String| DataError::Invalid { path: file(name), message: m };
-        let meta = &self.meta;
-        if !(meta.fps.is_finite() && meta.fps > 0.0) {
-            return Err(fail("meta.json", format!("fps {} must be a positive number", meta.fps)));
-        }
-        if meta.joints.is_empty() {
-            return Err(fail("meta.json", "joints is empty".into()));
-        }
-        for (i, j) in meta.joints.iter().enumerate() {
-            if meta.joints[..i].contains(j) {
-                return Err(fail("meta.json", format!("joint '{j}' is listed twice")));
-            }
-        }
-        for (key, sk) in [("skeleton", &meta.skeleton), ("human_skeleton", &meta.human_skeleton)] {
-            if let Some(s) = sk {
-                s.validate().map_err(|e| fail("meta.json", format!("{key}: {e}")))?;
-                if s.joints != meta.joints {
-                    return Err(fail("meta.json", format!("{key} joints differ from joints")));
-                }
-            }
-        }
-        let t = self.avatar_pose.rows;
-        if t < 2 {
-            return Err(fail(ARRAY_FILES[1], format!("{t} frames; a session needs at least 2")));
-        }
-        let p = 4 * meta.joints.len();
-        let a = self.avatar_audio.cols;
-        if let Some(info) = &meta.audio_features
-            && info.dim != a
-        {
-            return Err(fail("meta.json", format!("audio_features.dim {} but avatar_audio has {a} columns", info.dim)));
-        }
+        let dims = self.arrays().map(|(name, arr)| (name, arr.rows, arr.cols));
+        check_layout(&self.meta, dims, dir)?;
         for (name, arr) in self.arrays() {
-            let want_cols = if name.contains("pose") { p } else { a };
-            if arr.rows != t {
-                return Err(fail(name, format!("{} frames, avatar_pose.npy has {t}", arr.rows)));
-            }
-            if arr.cols != want_cols {
-                let why = if name.contains("pose") {
-                    format!("4 x {} joints", meta.joints.len())
-                } else {
-                    "the width of avatar_audio.npy".to_string()
-                };
-                return Err(fail(name, format!("{} columns, expected {want_cols} ({why})", arr.cols)));
-            }
             if arr.data.len() != arr.rows * arr.cols {
-                return Err(fail(name, "data does not match the shape".into()));
+                return Err(DataError::Invalid {
+                    path: dir.map(|d| d.join(name)),
+                    message: "data does not match the shape".into(),
+                });
             }
-            if let Some(k) = arr.data.iter().position(|v| !v.is_finite()) {
-                return Err(fail(
-                    name,
-                    format!("frame {}, column {}: value {} is not finite", k / arr.cols, k % arr.cols, arr.data[k]),
-                ));
-            }
-            if name.contains("pose") {
-                for (k, q) in arr.data.chunks_exact(4).enumerate() {
-                    let n = q.iter().map(|v| (*v as f64) * (*v as f64)).sum::<f64>().sqrt();
-                    if (n - 1.0).abs() > 1e-3 {
-                        let (frame, joint) = (k / meta.joints.len(), k % meta.joints.len());
-                        return Err(fail(
-                            name,
-                            format!(
-                                "frame {frame}, joint '{}': quaternion norm {n:.6}, expected 1",
-                                meta.joints[joint]
-                            ),
-                        ));
-                    }
-                }
-            }
+            check_values(&self.meta, name, 0, arr.cols, &arr.data, dir)?;
         }
         if let Some(ev) = &self.events {
-            ev.validate().map_err(|e| e.at(&file("events.json").unwrap_or_else(|| "events.json".into())))?;
+            let file = dir.map(|d| d.join("events.json")).unwrap_or_else(|| "events.json".into());
+            ev.validate().map_err(|e| e.at(&file))?;
+        }
+        Ok(())
+    }
+}
+
+/// The metadata rules and the arrays' shapes (`dims`: file name, rows,
+/// columns, in MODEL.md order).
+fn check_layout(
+    meta: &SessionMeta,
+    dims: [(&'static str, usize, usize); 4],
+    dir: Option<&Path>,
+) -> Result<(), DataError> {
+    let fail = |name: &str, m: String| DataError::Invalid { path: dir.map(|d| d.join(name)), message: m };
+    if !(meta.fps.is_finite() && meta.fps > 0.0) {
+        return Err(fail("meta.json", format!("fps {} must be a positive number", meta.fps)));
+    }
+    if meta.joints.is_empty() {
+        return Err(fail("meta.json", "joints is empty".into()));
+    }
+    for (i, j) in meta.joints.iter().enumerate() {
+        if meta.joints[..i].contains(j) {
+            return Err(fail("meta.json", format!("joint '{j}' is listed twice")));
+        }
+    }
+    for (key, sk) in [("skeleton", &meta.skeleton), ("human_skeleton", &meta.human_skeleton)] {
+        if let Some(s) = sk {
+            s.validate().map_err(|e| fail("meta.json", format!("{key}: {e}")))?;
+            if s.joints != meta.joints {
+                return Err(fail("meta.json", format!("{key} joints differ from joints")));
+            }
+        }
+    }
+    let t = dims[1].1;
+    if t < 2 {
+        return Err(fail(ARRAY_FILES[1], format!("{t} frames; a session needs at least 2")));
+    }
+    let p = 4 * meta.joints.len();
+    let a = dims[0].2;
+    if let Some(info) = &meta.audio_features
+        && info.dim != a
+    {
+        return Err(fail("meta.json", format!("audio_features.dim {} but avatar_audio has {a} columns", info.dim)));
+    }
+    for (name, rows, cols) in dims {
+        let want_cols = if name.contains("pose") { p } else { a };
+        if rows != t {
+            return Err(fail(name, format!("{rows} frames, avatar_pose.npy has {t}")));
+        }
+        if cols != want_cols {
+            let why = if name.contains("pose") {
+                format!("4 x {} joints", meta.joints.len())
+            } else {
+                "the width of avatar_audio.npy".to_string()
+            };
+            return Err(fail(name, format!("{cols} columns, expected {want_cols} ({why})")));
+        }
+    }
+    Ok(())
+}
+
+/// The value rules (finite; unit quaternions in the pose files) on the rows
+/// `data [n, cols]` of the file `name`, the first of which is frame `first`.
+fn check_values(
+    meta: &SessionMeta,
+    name: &str,
+    first: usize,
+    cols: usize,
+    data: &[f32],
+    dir: Option<&Path>,
+) -> Result<(), DataError> {
+    let fail = |m: String| DataError::Invalid { path: dir.map(|d| d.join(name)), message: m };
+    if let Some(k) = data.iter().position(|v| !v.is_finite()) {
+        return Err(fail(format!(
+            "frame {}, column {}: value {} is not finite",
+            first + k / cols.max(1),
+            k % cols.max(1),
+            data[k]
+        )));
+    }
+    if name.contains("pose") {
+        for (k, q) in data.chunks_exact(4).enumerate() {
+            let n = q.iter().map(|v| (*v as f64) * (*v as f64)).sum::<f64>().sqrt();
+            if (n - 1.0).abs() > 1e-3 {
+                let (frame, joint) = (first + k / meta.joints.len(), k % meta.joints.len());
+                return Err(fail(format!(
+                    "frame {frame}, joint '{}': quaternion norm {n:.6}, expected 1",
+                    meta.joints[joint]
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn read_meta(dir: &Path) -> Result<SessionMeta, DataError> {
+    let meta_path = dir.join("meta.json");
+    let bytes = std::fs::read(&meta_path).map_err(|e| DataError::io(&meta_path, e))?;
+    serde_json::from_slice(&bytes).map_err(|e| DataError::Format {
+        kind: FileKind::Json,
+        path: Some(meta_path.clone()),
+        line: Some(e.line()),
+        message: e.to_string(),
+    })
+}
+
+/// A session directory opened for reading frames on demand: `meta.json` is
+/// read and the four arrays' headers are checked at open, the frames are read
+/// by [`SessionFiles::read_rows`], so memory does not grow with the session
+/// (training streams its windows this way). [`SessionFiles::validate_values`]
+/// checks every value in one bounded pass, with the same messages as
+/// [`read_session`].
+#[derive(Debug)]
+pub struct SessionFiles {
+    /// `meta.json`.
+    pub meta: SessionMeta,
+    dir: PathBuf,
+    arrays: [crate::npy::NpyFile; 4],
+}
+
+/// Rows read at a time by [`SessionFiles::validate_values`].
+const CHECK_ROWS: usize = 8192;
+
+impl SessionFiles {
+    /// Opens `dir`: reads `meta.json` and the arrays' headers, checks the
+    /// metadata rules and the shapes (and `events.json`, when present).
+    pub fn open(dir: &Path) -> Result<SessionFiles, DataError> {
+        let meta = read_meta(dir)?;
+        let open = |i: usize| crate::npy::NpyFile::open(&dir.join(ARRAY_FILES[i]));
+        let arrays = [open(0)?, open(1)?, open(2)?, open(3)?];
+        let dims: [(&'static str, usize, usize); 4] =
+            std::array::from_fn(|i| (ARRAY_FILES[i], arrays[i].rows(), arrays[i].cols()));
+        check_layout(&meta, dims, Some(dir))?;
+        let ev_path = dir.join("events.json");
+        if ev_path.exists() {
+            events::read(&ev_path)?.validate().map_err(|e| e.at(&ev_path))?;
+        }
+        Ok(SessionFiles { meta, dir: dir.to_path_buf(), arrays })
+    }
+
+    /// The directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Frames `T`.
+    pub fn frames(&self) -> usize {
+        self.arrays[1].rows()
+    }
+
+    /// Columns of array `i` (MODEL.md order: avatar audio, avatar pose, human
+    /// audio, human pose).
+    pub fn cols(&self, i: usize) -> usize {
+        self.arrays.get(i).map_or(0, |a| a.cols())
+    }
+
+    /// Reads rows `start..start + n` of array `i` into `out [n, cols(i)]`.
+    pub fn read_rows(&self, i: usize, start: usize, n: usize, out: &mut [f32]) -> Result<(), DataError> {
+        let a = self.arrays.get(i).ok_or_else(|| DataError::invalid(format!("array {i} of 4 asked for")))?;
+        a.read_rows(start, n, out)
+    }
+
+    /// Checks every value as [`read_session`] does, reading a bounded number
+    /// of rows at a time.
+    pub fn validate_values(&self) -> Result<(), DataError> {
+        let mut buf = Vec::new();
+        for (i, a) in self.arrays.iter().enumerate() {
+            let mut r = 0;
+            while r < a.rows() {
+                let n = CHECK_ROWS.min(a.rows() - r);
+                buf.resize(n * a.cols(), 0.0);
+                a.read_rows(r, n, &mut buf)?;
+                check_values(&self.meta, ARRAY_FILES[i], r, a.cols(), &buf, Some(&self.dir))?;
+                r += n;
+            }
         }
         Ok(())
     }
@@ -196,14 +311,7 @@ impl FeatureSession {
 
 /// Reads and validates a session directory.
 pub fn read_session(dir: &Path) -> Result<FeatureSession, DataError> {
-    let meta_path = dir.join("meta.json");
-    let bytes = std::fs::read(&meta_path).map_err(|e| DataError::io(&meta_path, e))?;
-    let meta: SessionMeta = serde_json::from_slice(&bytes).map_err(|e| DataError::Format {
-        kind: FileKind::Json,
-        path: Some(meta_path.clone()),
-        line: Some(e.line()),
-        message: e.to_string(),
-    })?;
+    let meta = read_meta(dir)?;
     let arr = |i: usize| npy::read(&dir.join(ARRAY_FILES[i]));
     let ev_path = dir.join("events.json");
     let events = if ev_path.exists() { Some(events::read(&ev_path)?) } else { None };
@@ -337,5 +445,36 @@ mod tests {
         assert!(!target.exists());
         let left: Vec<_> = std::fs::read_dir(d.path()).unwrap().collect();
         assert_eq!(left.len(), 1);
+    }
+
+    #[test]
+    fn opened_files_read_the_same_frames_and_find_the_same_faults() {
+        let d = tempfile::tempdir().unwrap();
+        let dir = d.path().join("s");
+        let s = sample(CHECK_ROWS + 10, 3);
+        write_session(&dir, &s, false).unwrap();
+        let f = SessionFiles::open(&dir).unwrap();
+        assert_eq!((f.frames(), f.cols(0), f.cols(1)), (CHECK_ROWS + 10, 3, 48));
+        f.validate_values().unwrap();
+        let mut out = vec![0.0f32; 5 * 3];
+        f.read_rows(2, CHECK_ROWS + 2, 5, &mut out).unwrap();
+        assert_eq!(out, s.human_audio.data[(CHECK_ROWS + 2) * 3..(CHECK_ROWS + 7) * 3]);
+        // A fault in the second chunk: the same message as reading it whole.
+        for (file, patch) in [("avatar_audio.npy", 0usize), ("human_pose.npy", 3)] {
+            let mut bad = s.clone();
+            let arr = if patch == 0 { &mut bad.avatar_audio } else { &mut bad.human_pose };
+            let k = (CHECK_ROWS + 4) * arr.cols + 1 + patch;
+            arr.data[k] = if patch == 0 { f32::INFINITY } else { 0.5 };
+            crate::npy::write(&dir.join(file), arr).unwrap();
+            let want = read_session(&dir).unwrap_err().to_string();
+            let got = SessionFiles::open(&dir).unwrap().validate_values().unwrap_err().to_string();
+            assert_eq!(got, want);
+            assert!(got.contains(file) && got.contains(&format!("frame {}", CHECK_ROWS + 4)), "{got}");
+            crate::npy::write(&dir.join(file), if patch == 0 { &s.avatar_audio } else { &s.human_pose }).unwrap();
+        }
+        // Shape faults are found at open.
+        crate::npy::write(&dir.join("human_audio.npy"), &Array2::zeros(4, 3)).unwrap();
+        let e = SessionFiles::open(&dir).unwrap_err().to_string();
+        assert!(e.contains("human_audio.npy") && e.contains("4 frames"), "{e}");
     }
 }

@@ -226,6 +226,18 @@ const MAX_LAYERS: usize = 64;
 const MAX_KERNEL: usize = 64;
 
 impl ModelConfig {
+    /// Frames of input an output depends on, counting the current one: the
+    /// TCN's receptive field, twice over less one for the DRAM pair (`f_d`
+    /// reads `zm`, itself a window of the past). `None` for an LSTM, whose
+    /// state reaches back to the first frame.
+    pub fn history(&self) -> Option<usize> {
+        match self.size {
+            NetSize::Tcn(t) if self.kind.is_dyadic_pair() => Some(2 * t.receptive_field() - 1),
+            NetSize::Tcn(t) => Some(t.receptive_field()),
+            NetSize::Lstm(_) => None,
+        }
+    }
+
     /// A config of `kind`, `variant` and preset sizes for `a`-dim audio and the named joints.
     pub fn new(
         kind: Kind,
@@ -396,6 +408,11 @@ mod tests {
         let c = ModelConfig::new(Kind::Dram, Variant::Tcn, Preset::Paper, 25, joints(12), 90.0).unwrap();
         assert_eq!(c.p, 48);
         assert_eq!(c.networks(), vec![("monadic", 73), ("dyadic", 121)]);
+        assert_eq!(c.history(), Some(505));
+        let c = ModelConfig::new(Kind::EarlyFusion, Variant::Tcn, Preset::Paper, 25, joints(12), 90.0).unwrap();
+        assert_eq!(c.history(), Some(253));
+        let c = ModelConfig::new(Kind::Dram, Variant::Lstm, Preset::Paper, 25, joints(12), 90.0).unwrap();
+        assert_eq!(c.history(), None);
     }
 
     #[test]

@@ -46,6 +46,19 @@ impl Stats {
         }
     }
 
+    /// `v = (v - mean) / std` in place, frame by frame over `[frames, dim]`.
+    pub fn normalize_in_place(&self, v: &mut [f32]) {
+        let d = self.dim();
+        if d == 0 {
+            return;
+        }
+        for row in v.chunks_exact_mut(d) {
+            for i in 0..d {
+                row[i] = (row[i] - self.mean[i]) / self.std[i];
+            }
+        }
+    }
+
     /// Normalises the dimensions `offset..offset + raw.len()` of one frame.
     pub fn normalize_dims(&self, raw: &[f32], offset: usize, out: &mut [f32]) {
         for (i, (o, r)) in out.iter_mut().zip(raw).enumerate() {

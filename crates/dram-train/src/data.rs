@@ -1,8 +1,105 @@
-//! Training data in memory: sessions normalised once with the model's
-//! statistics, the statistics themselves, and windows cut into batches.
+//! Training data: sessions in memory or behind a [`FrameSource`] (e.g. npy
+//! files read window by window, so memory does not grow with the corpus),
+//! the normalisation statistics, and windows cut into normalised batches.
 
 use crate::error::TrainError;
 use dram_model::{Model, Normalization, SessionStreams, StatsAccumulator};
+
+/// One of the four streams of a session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stream {
+    /// `avatar_audio [T, a]`.
+    AvatarAudio,
+    /// `avatar_pose [T, p]`.
+    AvatarPose,
+    /// `human_audio [T, a]`.
+    HumanAudio,
+    /// `human_pose [T, p]`.
+    HumanPose,
+}
+
+impl Stream {
+    /// All four, in MODEL.md's order.
+    pub const ALL: [Stream; 4] = [Stream::AvatarAudio, Stream::AvatarPose, Stream::HumanAudio, Stream::HumanPose];
+
+    /// The MODEL.md name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stream::AvatarAudio => "avatar_audio",
+            Stream::AvatarPose => "avatar_pose",
+            Stream::HumanAudio => "human_audio",
+            Stream::HumanPose => "human_pose",
+        }
+    }
+
+    fn is_pose(self) -> bool {
+        matches!(self, Stream::AvatarPose | Stream::HumanPose)
+    }
+}
+
+/// A session's raw frames, read on demand (e.g. from its npy files).
+pub trait FrameSource: Sync {
+    /// Frames `T`.
+    fn frames(&self) -> usize;
+    /// The dimension of `stream` (`a` or `p`).
+    fn dim(&self, stream: Stream) -> usize;
+    /// Copies the raw rows `start..start + n` of `stream` into `out [n, dim]`.
+    /// The error says what went wrong (it is reported with the session's name).
+    fn read(&self, stream: Stream, start: usize, n: usize, out: &mut [f32]) -> Result<(), String>;
+}
+
+/// A session's data: arrays in memory, or a [`FrameSource`].
+#[derive(Clone, Copy)]
+pub enum SessionData<'a> {
+    /// The four arrays.
+    Memory(SessionStreams<'a>),
+    /// Read on demand.
+    Source(&'a dyn FrameSource),
+}
+
+impl std::fmt::Debug for SessionData<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SessionData::Memory(s) => write!(f, "Memory({} frames)", s.frames),
+            SessionData::Source(s) => write!(f, "Source({} frames)", s.frames()),
+        }
+    }
+}
+
+impl<'a> From<SessionStreams<'a>> for SessionData<'a> {
+    fn from(s: SessionStreams<'a>) -> Self {
+        SessionData::Memory(s)
+    }
+}
+
+impl SessionData<'_> {
+    pub(crate) fn frames(&self) -> usize {
+        match self {
+            SessionData::Memory(s) => s.frames,
+            SessionData::Source(s) => s.frames(),
+        }
+    }
+
+    pub(crate) fn read(&self, stream: Stream, start: usize, n: usize, out: &mut [f32]) -> Result<(), String> {
+        match self {
+            SessionData::Memory(s) => {
+                let v = match stream {
+                    Stream::AvatarAudio => s.avatar_audio,
+                    Stream::AvatarPose => s.avatar_pose,
+                    Stream::HumanAudio => s.human_audio,
+                    Stream::HumanPose => s.human_pose,
+                };
+                let d = v.len().checked_div(s.frames).unwrap_or(0);
+                let src = v
+                    .get(start * d..(start + n) * d)
+                    .ok_or_else(|| format!("{}: rows {start}..{} out of range", stream.name(), start + n))?;
+                out.get_mut(..n * d).ok_or("output buffer too short")?.copy_from_slice(src);
+                Ok(())
+            }
+            SessionData::Source(s) => s.read(stream, start, n, out),
+        }
+    }
+}
 
 /// One session for training or validation: a name (for errors and the
 /// checkpoint fingerprint), its frame rate and its raw streams.
@@ -13,25 +110,83 @@ pub struct TrainSession<'a> {
     /// Frames per second.
     pub fps: f64,
     /// The raw streams.
-    pub streams: SessionStreams<'a>,
+    pub streams: SessionData<'a>,
 }
 
-/// Checks every session against the model's `a`, `p` and `fps`.
+/// Rows read at a time when scanning a session.
+const SCAN_ROWS: usize = 4096;
+
+/// Calls `f(stream, first_row, rows [n, dim])` over every stream in chunks.
+fn scan(
+    s: &TrainSession<'_>,
+    a: usize,
+    p: usize,
+    mut f: impl FnMut(Stream, usize, &[f32]) -> Result<(), TrainError>,
+) -> Result<(), TrainError> {
+    let t = s.streams.frames();
+    let mut buf = Vec::new();
+    for st in Stream::ALL {
+        let d = if st.is_pose() { p } else { a };
+        let mut r = 0;
+        while r < t {
+            let n = SCAN_ROWS.min(t - r);
+            buf.resize(n * d, 0.0);
+            s.streams.read(st, r, n, &mut buf).map_err(|e| TrainError::Data(format!("session {}: {e}", s.name)))?;
+            f(st, r, &buf)?;
+            r += n;
+        }
+    }
+    Ok(())
+}
+
+/// Checks every session against the model's `a`, `p` and `fps`, and every
+/// value for finiteness (one pass over a source's rows).
 pub(crate) fn validate(model: &Model, sessions: &[TrainSession<'_>], role: &str) -> Result<(), TrainError> {
     let c = model.config();
     for s in sessions {
-        s.streams.validate(c.a, c.p).map_err(|e| TrainError::Data(format!("{role} session {}: {e}", s.name)))?;
         if (s.fps - c.fps).abs() > 1e-6 * c.fps {
             return Err(TrainError::Data(format!(
                 "{role} session {} is at {} fps, but the model is configured for {} fps",
                 s.name, s.fps, c.fps
             )));
         }
-        if s.streams.frames < 2 {
+        if s.streams.frames() < 2 {
             return Err(TrainError::Data(format!(
                 "{role} session {} has {} frame(s); at least 2 are needed",
-                s.name, s.streams.frames
+                s.name,
+                s.streams.frames()
             )));
+        }
+        match s.streams {
+            SessionData::Memory(m) => {
+                m.validate(c.a, c.p).map_err(|e| TrainError::Data(format!("{role} session {}: {e}", s.name)))?
+            }
+            SessionData::Source(src) => {
+                for st in Stream::ALL {
+                    let want = if st.is_pose() { c.p } else { c.a };
+                    if src.dim(st) != want {
+                        return Err(TrainError::Data(format!(
+                            "{role} session {}: `{}` has {} columns, the model needs {want}",
+                            s.name,
+                            st.name(),
+                            src.dim(st)
+                        )));
+                    }
+                }
+                scan(s, c.a, c.p, |st, r0, rows| {
+                    let d = if st.is_pose() { c.p } else { c.a };
+                    match rows.iter().position(|v| !v.is_finite()) {
+                        Some(i) => Err(TrainError::Data(format!(
+                            "{role} session {}: `{}` has a non-finite value at frame {}, column {}",
+                            s.name,
+                            st.name(),
+                            r0 + i / d.max(1),
+                            i % d.max(1)
+                        ))),
+                        None => Ok(()),
+                    }
+                })?;
+            }
         }
     }
     Ok(())
@@ -41,54 +196,39 @@ pub(crate) fn validate(model: &Model, sessions: &[TrainSession<'_>], role: &str)
 /// (merged in session order, so the result is deterministic). MODEL.md's rule
 /// (a std below 1e-6 is stored as 1) holds; in addition the pose streams'
 /// stds are floored at [`dram_model::POSE_STD_FLOOR`] (see there why).
-pub fn compute_normalization(sessions: &[TrainSession<'_>], a: usize, p: usize) -> Normalization {
-    let mut acc =
-        [StatsAccumulator::new(a), StatsAccumulator::new(p), StatsAccumulator::new(a), StatsAccumulator::new(p)];
+pub fn compute_normalization(sessions: &[TrainSession<'_>], a: usize, p: usize) -> Result<Normalization, TrainError> {
+    let new =
+        || [StatsAccumulator::new(a), StatsAccumulator::new(p), StatsAccumulator::new(a), StatsAccumulator::new(p)];
+    let mut acc = new();
     for s in sessions {
-        let st = &s.streams;
-        let mut one =
-            [StatsAccumulator::new(a), StatsAccumulator::new(p), StatsAccumulator::new(a), StatsAccumulator::new(p)];
-        one[0].add(st.avatar_audio);
-        one[1].add(st.avatar_pose);
-        one[2].add(st.human_audio);
-        one[3].add(st.human_pose);
+        let mut one = new();
+        scan(s, a, p, |st, _, rows| {
+            one[Stream::ALL.iter().position(|x| *x == st).unwrap_or(0)].add(rows);
+            Ok(())
+        })?;
         for (t, o) in acc.iter_mut().zip(&one) {
             t.merge(o);
         }
     }
-    Normalization {
+    Ok(Normalization {
         avatar_audio: acc[0].finish(),
         avatar_pose: acc[1].finish_with_floor(dram_model::POSE_STD_FLOOR),
         human_audio: acc[2].finish(),
         human_pose: acc[3].finish_with_floor(dram_model::POSE_STD_FLOOR),
-    }
+    })
 }
 
-/// A session normalised with the model's statistics, `[T, dim]`.
-#[derive(Debug, Clone)]
-pub(crate) struct NormSession {
+/// A session as the trainer sees it: its data and its step count.
+#[derive(Clone, Copy)]
+pub(crate) struct Src<'a> {
+    pub(crate) name: &'a str,
+    pub(crate) data: SessionData<'a>,
     pub(crate) frames: usize,
-    pub(crate) x: Vec<f32>,
-    pub(crate) y: Vec<f32>,
-    pub(crate) xh: Vec<f32>,
-    pub(crate) yh: Vec<f32>,
 }
 
-impl NormSession {
-    pub(crate) fn new(model: &Model, s: &SessionStreams<'_>) -> NormSession {
-        let n = model.norm();
-        let norm = |st: &dram_model::Stats, raw: &[f32]| {
-            let mut v = vec![0.0f32; raw.len()];
-            st.normalize(raw, &mut v);
-            v
-        };
-        NormSession {
-            frames: s.frames,
-            x: norm(&n.avatar_audio, s.avatar_audio),
-            y: norm(&n.avatar_pose, s.avatar_pose),
-            xh: norm(&n.human_audio, s.human_audio),
-            yh: norm(&n.human_pose, s.human_pose),
-        }
+impl<'a> Src<'a> {
+    pub(crate) fn new(s: &TrainSession<'a>) -> Src<'a> {
+        Src { name: s.name, data: s.streams, frames: s.streams.frames() }
     }
 
     /// Prediction steps in the session (`T - 1`).
@@ -118,8 +258,16 @@ pub(crate) struct BatchBuf {
 }
 
 impl BatchBuf {
-    /// Fills the buffers with `windows`, each padded to `w` steps (mask 0 on padding).
-    pub(crate) fn fill(&mut self, sessions: &[NormSession], windows: &[Window], w: usize, a: usize, p: usize) {
+    /// Fills the buffers with `windows` of `sessions`, each padded to `w`
+    /// steps (mask 0 on padding), normalised with `norm`.
+    pub(crate) fn fill(
+        &mut self,
+        sessions: &[Src<'_>],
+        windows: &[Window],
+        w: usize,
+        norm: &Normalization,
+    ) -> Result<(), TrainError> {
+        let (a, p) = (norm.avatar_audio.dim(), norm.avatar_pose.dim());
         let b = windows.len();
         for (v, d) in [(&mut self.x, a), (&mut self.y, p), (&mut self.xh, a), (&mut self.yh, p), (&mut self.target, p)]
         {
@@ -131,15 +279,34 @@ impl BatchBuf {
         for (i, win) in windows.iter().enumerate() {
             let s = &sessions[win.session];
             let n = win.len.min(w);
-            let (r0, r1) = (win.start, win.start + n);
             let dst = i * w;
-            self.x[dst * a..(dst + n) * a].copy_from_slice(&s.x[r0 * a..r1 * a]);
-            self.y[dst * p..(dst + n) * p].copy_from_slice(&s.y[r0 * p..r1 * p]);
-            self.xh[dst * a..(dst + n) * a].copy_from_slice(&s.xh[r0 * a..r1 * a]);
-            self.yh[dst * p..(dst + n) * p].copy_from_slice(&s.yh[r0 * p..r1 * p]);
-            self.target[dst * p..(dst + n) * p].copy_from_slice(&s.y[(r0 + 1) * p..(r1 + 1) * p]);
+            let err = |e: String| TrainError::Data(format!("session {}: {e}", s.name));
+            s.data.read(Stream::AvatarAudio, win.start, n, &mut self.x[dst * a..(dst + n) * a]).map_err(err)?;
+            s.data.read(Stream::AvatarPose, win.start, n, &mut self.y[dst * p..(dst + n) * p]).map_err(err)?;
+            s.data.read(Stream::HumanAudio, win.start, n, &mut self.xh[dst * a..(dst + n) * a]).map_err(err)?;
+            s.data.read(Stream::HumanPose, win.start, n, &mut self.yh[dst * p..(dst + n) * p]).map_err(err)?;
+            s.data.read(Stream::AvatarPose, win.start + 1, n, &mut self.target[dst * p..(dst + n) * p]).map_err(err)?;
             self.mask[dst..dst + n].fill(1.0);
         }
+        for (v, st) in [
+            (&mut self.x, &norm.avatar_audio),
+            (&mut self.y, &norm.avatar_pose),
+            (&mut self.xh, &norm.human_audio),
+            (&mut self.yh, &norm.human_pose),
+            (&mut self.target, &norm.avatar_pose),
+        ] {
+            st.normalize_in_place(v);
+        }
+        // Padding stays 0 in normalised space (it is masked out).
+        for (i, win) in windows.iter().enumerate() {
+            let n = win.len.min(w);
+            for (v, d) in
+                [(&mut self.x, a), (&mut self.y, p), (&mut self.xh, a), (&mut self.yh, p), (&mut self.target, p)]
+            {
+                v[(i * w + n) * d..(i + 1) * w * d].fill(0.0);
+            }
+        }
+        Ok(())
     }
 
     pub(crate) fn inputs(&self) -> dram_model::Inputs<'_> {
@@ -150,12 +317,7 @@ impl BatchBuf {
 /// Samples `n` windows of up to `w` steps: a session with probability
 /// proportional to its steps, a start uniform over the positions where a full
 /// window fits (a session shorter than `w` gives one padded window from 0).
-pub(crate) fn sample_windows(
-    rng: &mut dram_model::rng::Rng,
-    sessions: &[NormSession],
-    n: usize,
-    w: usize,
-) -> Vec<Window> {
+pub(crate) fn sample_windows(rng: &mut dram_model::rng::Rng, sessions: &[Src<'_>], n: usize, w: usize) -> Vec<Window> {
     let total: u64 = sessions.iter().map(|s| s.steps() as u64).sum();
     (0..n)
         .map(|_| {
@@ -184,8 +346,16 @@ mod tests {
     use super::*;
     use dram_model::rng::Rng;
 
-    fn sess(frames: usize, base: f32) -> NormSession {
-        NormSession {
+    struct Owned {
+        frames: usize,
+        x: Vec<f32>,
+        y: Vec<f32>,
+        xh: Vec<f32>,
+        yh: Vec<f32>,
+    }
+
+    fn owned(frames: usize, base: f32) -> Owned {
+        Owned {
             frames,
             x: (0..frames).map(|i| base + i as f32).collect(),
             y: (0..frames * 2).map(|i| base + (i / 2) as f32).collect(),
@@ -194,9 +364,25 @@ mod tests {
         }
     }
 
+    fn src(o: &Owned) -> Src<'_> {
+        let s = SessionStreams {
+            frames: o.frames,
+            avatar_audio: &o.x,
+            avatar_pose: &o.y,
+            human_audio: &o.xh,
+            human_pose: &o.yh,
+        };
+        Src { name: "s", data: SessionData::Memory(s), frames: o.frames }
+    }
+
+    fn identity(a: usize, p: usize) -> Normalization {
+        Normalization::identity(a, p)
+    }
+
     #[test]
     fn windows_stay_inside_their_session_and_follow_lengths() {
-        let s = vec![sess(10, 0.0), sess(300, 100.0)];
+        let (o1, o2) = (owned(10, 0.0), owned(300, 100.0));
+        let s = vec![src(&o1), src(&o2)];
         let mut rng = Rng::new(3);
         let ws = sample_windows(&mut rng, &s, 2000, 8);
         let mut counts = [0usize; 2];
@@ -213,11 +399,18 @@ mod tests {
 
     #[test]
     fn batches_shift_targets_by_one_frame_and_mask_padding() {
-        let s = vec![sess(6, 0.0)];
+        let o = owned(6, 0.0);
+        let s = vec![src(&o)];
         let mut b = BatchBuf::default();
-        b.fill(&s, &[Window { session: 0, start: 1, len: 3 }], 5, 1, 2);
+        b.fill(&s, &[Window { session: 0, start: 1, len: 3 }], 5, &identity(1, 2)).unwrap();
         assert_eq!(b.x, vec![1.0, 2.0, 3.0, 0.0, 0.0]);
         assert_eq!(&b.target[..6], &[2.0, 2.0, 3.0, 3.0, 4.0, 4.0]);
         assert_eq!(b.mask, vec![1.0, 1.0, 1.0, 0.0, 0.0]);
+        // Normalisation applies to the rows read, padding stays 0.
+        let mut n = identity(1, 2);
+        n.avatar_audio.mean = vec![1.0];
+        n.avatar_audio.std = vec![2.0];
+        b.fill(&s, &[Window { session: 0, start: 1, len: 3 }], 5, &n).unwrap();
+        assert_eq!(b.x, vec![0.0, 0.5, 1.0, 0.0, 0.0]);
     }
 }

@@ -16,7 +16,7 @@ mod error;
 mod objective;
 mod trainer;
 
-pub use data::{TrainSession, compute_normalization};
+pub use data::{FrameSource, SessionData, Stream, TrainSession, compute_normalization};
 pub use error::TrainError;
 pub use objective::Objective;
 pub use trainer::{EpochReport, Progress, Quiet, StopReason, TrainConfig, TrainSummary, train};

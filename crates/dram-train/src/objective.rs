@@ -262,7 +262,7 @@ pub(crate) fn loss_and_grad(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::{NormSession, sample_windows};
+    use crate::data::{SessionData, Src, sample_windows};
     use dram_model::{Kind, ModelConfig, Preset, SessionStreams, Variant};
 
     /// The exact free-running rollout loss, computed frame by frame with the
@@ -308,7 +308,7 @@ mod tests {
         sse / count
     }
 
-    fn setup(kind: Kind, variant: Variant) -> (Model, Vec<NormSession>) {
+    fn setup(kind: Kind, variant: Variant) -> (Model, Vec<Src<'static>>) {
         let cfg = ModelConfig::new(kind, variant, Preset::Tiny, 3, vec!["a".into(), "b".into()], 30.0).unwrap();
         let mut m = Model::init(cfg, 4).unwrap();
         let mut rng = Rng::new(9);
@@ -316,16 +316,18 @@ mod tests {
             *v = (rng.normal() * 0.3) as f32;
         }
         let t = 40;
-        let mk = |rng: &mut Rng, d: usize| (0..t * d).map(|_| rng.uniform(-1.0, 1.0) as f32).collect::<Vec<f32>>();
+        // Leaked so the session can be 'static (a few hundred floats per test).
+        let mk = |rng: &mut Rng, d: usize| -> &'static [f32] {
+            Vec::leak((0..t * d).map(|_| rng.uniform(-1.0, 1.0) as f32).collect::<Vec<f32>>())
+        };
         let (x, y, xh, yh) = (mk(&mut rng, 3), mk(&mut rng, 8), mk(&mut rng, 3), mk(&mut rng, 8));
-        let s = SessionStreams { frames: t, avatar_audio: &x, avatar_pose: &y, human_audio: &xh, human_pose: &yh };
-        (m.clone(), vec![NormSession::new(&m, &s)])
+        let s = SessionStreams { frames: t, avatar_audio: x, avatar_pose: y, human_audio: xh, human_pose: yh };
+        (m, vec![Src { name: "s", data: SessionData::Memory(s), frames: t }])
     }
 
-    fn run(m: &Model, stage: Stage, sess: &[NormSession], windows: &[Window], w: usize) -> (f64, Vec<f32>) {
-        let (a, p) = (m.config().a, m.config().p);
+    fn run(m: &Model, stage: Stage, sess: &[Src<'_>], windows: &[Window], w: usize) -> (f64, Vec<f32>) {
         let mut buf = BatchBuf::default();
-        buf.fill(sess, windows, w, a, p);
+        buf.fill(sess, windows, w, m.norm()).unwrap();
         let mut g = vec![0.0f32; m.params().len()];
         let (loss, _) = loss_and_grad(
             dram_kernels::kernels(),
@@ -349,9 +351,8 @@ mod tests {
             for kind in [Kind::AvatarMonadic, Kind::Dram] {
                 let (m, sess) = setup(kind, variant);
                 let windows = sample_windows(&mut Rng::new(2), &sess, 3, 12);
-                let (a, p) = (m.config().a, m.config().p);
                 let mut buf = BatchBuf::default();
-                buf.fill(&sess, &windows, 12, a, p);
+                buf.fill(&sess, &windows, 12, m.norm()).unwrap();
                 for kk in [1usize, 3, 6] {
                     let (loss, _) = run(&m, Stage::Rollout(kk), &sess, &windows, 12);
                     let want = streamed_rollout_loss(&m, &buf, &windows, 12, kk);
@@ -420,9 +421,9 @@ mod tests {
         for variant in [Variant::Tcn, Variant::Lstm] {
             let (m, sess) = setup(Kind::Dram, variant);
             let windows = sample_windows(&mut Rng::new(3), &sess, 2, 10);
-            let (a, p) = (m.config().a, m.config().p);
+            let p = m.config().p;
             let mut buf = BatchBuf::default();
-            buf.fill(&sess, &windows, 10, a, p);
+            buf.fill(&sess, &windows, 10, m.norm()).unwrap();
             let (_, g) = run(&m, Stage::Sampled(0.6), &sess, &windows, 10);
             // The same sample as `run` draws (Rng::new(1)).
             let seq = SeqDims::new(2, 10);

@@ -19,14 +19,13 @@
 
 use crate::adam::{Adam, AdamConfig, clip_global_norm};
 use crate::checkpoint::{self, RunState};
-use crate::data::{BatchBuf, NormSession, TrainSession, Window, compute_normalization, sample_windows, validate};
+use crate::data::{BatchBuf, Src, TrainSession, Window, compute_normalization, sample_windows, validate};
 use crate::error::TrainError;
 use crate::objective::{ObjBuf, Objective, loss_and_grad};
 use dram_kernels::Kernels;
-use dram_loss::{LossDims, mse_forward};
 use dram_model::json::Json;
 use dram_model::rng::Rng;
-use dram_model::{Model, SeqDims, Workspace};
+use dram_model::{Model, Normalization, SeqDims, Workspace};
 use rayon::prelude::*;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -232,7 +231,7 @@ struct Worker {
 fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val: &[TrainSession<'_>]) -> String {
     let list = |s: &[TrainSession<'_>]| {
         Json::Arr(
-            s.iter().map(|x| Json::Arr(vec![Json::Str(x.name.into()), Json::Num(x.streams.frames as f64)])).collect(),
+            s.iter().map(|x| Json::Arr(vec![Json::Str(x.name.into()), Json::Num(x.streams.frames() as f64)])).collect(),
         )
     };
     Json::Obj(vec![
@@ -256,23 +255,59 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     .to_string_compact()
 }
 
-/// Sum of squared errors and element count of the teacher-forced prediction
-/// of a whole session (normalised).
-fn session_sse(k: &Kernels, model: &Model, s: &NormSession) -> Result<(f64, f64), TrainError> {
-    let (a, p) = (model.config().a, model.config().p);
-    let n = s.steps();
-    let mut buf = BatchBuf::default();
-    buf.fill(std::slice::from_ref(s), &[Window { session: 0, start: 0, len: n }], n, a, p);
-    let mut out = vec![0.0f32; n * p];
-    model.forward(k, SeqDims::new(1, n), &buf.inputs(), &mut Workspace::new(), &mut out)?;
-    let mse = mse_forward(LossDims::new(1, n, p), &out, &buf.target, None)?;
-    Ok((mse * (n * p) as f64, (n * p) as f64))
+/// Steps per validation chunk: whole sessions are never held in memory.
+const VAL_CHUNK: usize = 4096;
+/// Warm-up frames before an LSTM validation chunk (the state is rebuilt from
+/// zero on these frames, which are not scored; see [`val_warmup`]).
+const LSTM_WARMUP: usize = 1024;
+
+/// Frames run before each validation chunk and not scored. For a TCN this is
+/// the model's history ([`dram_model::ModelConfig::history`]) minus one, so
+/// chunked validation equals running the whole session at once. An LSTM's state
+/// depends on the whole past; after [`LSTM_WARMUP`] frames (about 11 s at
+/// 90 fps, 4x the training window) the chunk boundaries change the loss
+/// only in the far decimals.
+fn val_warmup(model: &Model) -> usize {
+    model.config().history().map_or(LSTM_WARMUP, |h| h - 1)
 }
 
-fn hold_pose_sse(s: &NormSession, p: usize) -> (f64, f64) {
-    let n = s.steps();
-    let sse: f64 = (0..n * p).map(|i| (s.y[i + p] - s.y[i]) as f64).map(|d| d * d).sum();
-    (sse, (n * p) as f64)
+/// Sum of squared errors and element count of the teacher-forced prediction
+/// of a whole session (normalised), computed chunk by chunk so memory does
+/// not grow with the session's length.
+fn session_sse(k: &Kernels, model: &Model, s: &Src<'_>) -> Result<(f64, f64), TrainError> {
+    let p = model.config().p;
+    let warm = val_warmup(model);
+    let (mut buf, mut ws, mut out) = (BatchBuf::default(), Workspace::new(), Vec::new());
+    let (mut sse, mut count) = (0.0f64, 0.0f64);
+    let mut pos = 0;
+    while pos < s.steps() {
+        let n = VAL_CHUNK.min(s.steps() - pos);
+        let w0 = pos.saturating_sub(warm);
+        let len = pos + n - w0;
+        buf.fill(std::slice::from_ref(s), &[Window { session: 0, start: w0, len }], len, model.norm())?;
+        out.clear();
+        out.resize(len * p, 0.0);
+        model.forward(k, SeqDims::new(1, len), &buf.inputs(), &mut ws, &mut out)?;
+        let skip = (pos - w0) * p;
+        sse += out[skip..].iter().zip(&buf.target[skip..]).map(|(o, t)| (*o as f64 - *t as f64).powi(2)).sum::<f64>();
+        count += (n * p) as f64;
+        pos += n;
+    }
+    Ok((sse, count))
+}
+
+/// The same for holding the last pose (`o_t = y_t`).
+fn hold_pose_sse(s: &Src<'_>, norm: &Normalization) -> Result<(f64, f64), TrainError> {
+    let p = norm.avatar_pose.dim();
+    let mut buf = BatchBuf::default();
+    let (mut sse, mut pos) = (0.0f64, 0);
+    while pos < s.steps() {
+        let n = VAL_CHUNK.min(s.steps() - pos);
+        buf.fill(std::slice::from_ref(s), &[Window { session: 0, start: pos, len: n }], n, norm)?;
+        sse += buf.y.iter().zip(&buf.target).map(|(y, t)| (*y as f64 - *t as f64).powi(2)).sum::<f64>();
+        pos += n;
+    }
+    Ok((sse, (s.steps() * p) as f64))
 }
 
 fn mean_loss(parts: &[(f64, f64)]) -> f64 {
@@ -313,7 +348,7 @@ pub fn train(
         (Some(path), true) if path.exists() => checkpoint::load(path, model, &fp, adam_cfg)?,
         (None, true) => return Err(TrainError::Config("resume needs a checkpoint path".into())),
         _ => {
-            model.set_norm(compute_normalization(train, a, p))?;
+            model.set_norm(compute_normalization(train, a, p)?)?;
             RunState {
                 next_epoch: 0,
                 adam: Adam::new(n_params, adam_cfg),
@@ -328,9 +363,9 @@ pub fn train(
             }
         }
     };
-    let tr: Vec<NormSession> = train.iter().map(|s| NormSession::new(model, &s.streams)).collect();
-    let va: Vec<NormSession> = val.iter().map(|s| NormSession::new(model, &s.streams)).collect();
-    let hold = mean_loss(&va.iter().map(|s| hold_pose_sse(s, p)).collect::<Vec<_>>());
+    let tr: Vec<Src<'_>> = train.iter().map(Src::new).collect();
+    let va: Vec<Src<'_>> = val.iter().map(Src::new).collect();
+    let hold = mean_loss(&va.iter().map(|s| hold_pose_sse(s, model.norm())).collect::<Result<Vec<_>, _>>()?);
     let threads =
         if cfg.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { cfg.threads };
     let pool = rayon::ThreadPoolBuilder::new()
@@ -338,7 +373,7 @@ pub fn train(
         .build()
         .map_err(|e| TrainError::Config(format!("thread pool: {e}")))?;
     let stages = cfg.stages();
-    let train_steps: usize = tr.iter().map(NormSession::steps).sum();
+    let train_steps: usize = tr.iter().map(Src::steps).sum();
     let steps = if cfg.steps_per_epoch > 0 {
         cfg.steps_per_epoch
     } else {
@@ -384,7 +419,7 @@ pub fn train(
                     if mine.is_empty() {
                         return Ok(());
                     }
-                    wk.buf.fill(&tr, mine, w, a, p);
+                    wk.buf.fill(&tr, mine, w, params.norm())?;
                     // Sampling draws depend on the seed, epoch, step and shard only.
                     let mut srng = Rng::new(cfg.seed).fork(epoch as u64).fork((step * 4096 + i) as u64 + 1);
                     let (l, c) = loss_and_grad(
@@ -505,6 +540,7 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::data::{FrameSource, SessionData, Stream};
     use dram_model::{Kind, ModelConfig, Preset, SessionStreams, Variant};
 
     /// A conversation-like toy: the avatar's two joints rotate with smooth
@@ -555,7 +591,8 @@ mod tests {
                     avatar_pose: &self.y,
                     human_audio: &self.xh,
                     human_pose: &self.yh,
-                },
+                }
+                .into(),
             }
         }
     }
@@ -611,6 +648,93 @@ mod tests {
         let mut m = model(Kind::Dram, Variant::Tcn, 3);
         train(&mut m, &s[..2], &s[2..], &TrainConfig { seed: 8, ..quick() }, false, &mut Quiet).unwrap();
         assert_ne!(one, m.params(), "another seed samples other windows");
+    }
+
+    /// The toy behind a [`FrameSource`], as a file-backed session would be.
+    struct ToySource<'a>(&'a Toy);
+    impl FrameSource for ToySource<'_> {
+        fn frames(&self) -> usize {
+            self.0.frames
+        }
+        fn dim(&self, stream: Stream) -> usize {
+            match stream {
+                Stream::AvatarAudio | Stream::HumanAudio => 3,
+                Stream::AvatarPose | Stream::HumanPose => 8,
+            }
+        }
+        fn read(&self, stream: Stream, start: usize, n: usize, out: &mut [f32]) -> Result<(), String> {
+            let (v, d) = match stream {
+                Stream::AvatarAudio => (&self.0.x, 3),
+                Stream::AvatarPose => (&self.0.y, 8),
+                Stream::HumanAudio => (&self.0.xh, 3),
+                Stream::HumanPose => (&self.0.yh, 8),
+            };
+            let src = v.get(start * d..(start + n) * d).ok_or("rows out of range")?;
+            out[..n * d].copy_from_slice(src);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_frame_source_trains_exactly_like_arrays_in_memory() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(300, i)).collect();
+        let mem: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let srcs: Vec<ToySource<'_>> = data.iter().map(ToySource).collect();
+        let file: Vec<TrainSession<'_>> = srcs
+            .iter()
+            .zip(["a", "b", "c"])
+            .map(|(s, name)| TrainSession { name, fps: 30.0, streams: SessionData::Source(s) })
+            .collect();
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            let run = |s: &[TrainSession<'_>]| {
+                let mut m = model(Kind::Dram, variant, 3);
+                let sum = train(&mut m, &s[..2], &s[2..], &quick(), false, &mut Quiet).unwrap();
+                (m.params().to_vec(), sum.best_val_loss, sum.hold_pose_val_loss)
+            };
+            assert_eq!(run(&mem), run(&file), "{variant}");
+        }
+        // A source's non-finite value is found and named.
+        let mut bad = Toy::new(300, 9);
+        bad.xh[3 * 250 + 1] = f32::NAN;
+        let src = ToySource(&bad);
+        let s = [mem[0], TrainSession { name: "nan", fps: 30.0, streams: SessionData::Source(&src) }];
+        let e = train(&mut model(Kind::Dram, Variant::Tcn, 3), &s[..1], &s[1..], &quick(), false, &mut Quiet)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nan") && e.contains("human_audio") && e.contains("frame 250"), "{e}");
+    }
+
+    #[test]
+    fn chunked_validation_equals_one_pass_over_the_whole_session() {
+        let k = dram_kernels::kernels();
+        let toy = Toy::new(2 * VAL_CHUNK + 777, 5);
+        let s = toy.session("long");
+        let src = Src::new(&s);
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            let mut m = model(Kind::Dram, variant, 4);
+            let mut rng = Rng::new(11);
+            for v in m.params_mut() {
+                *v = (rng.normal() * 0.3) as f32;
+            }
+            m.set_norm(compute_normalization(&[s], 3, 8).unwrap()).unwrap();
+            let (sse, count) = session_sse(k, &m, &src).unwrap();
+            // The whole session in one forward pass.
+            let n = src.steps();
+            let mut buf = BatchBuf::default();
+            buf.fill(std::slice::from_ref(&src), &[Window { session: 0, start: 0, len: n }], n, m.norm()).unwrap();
+            let mut out = vec![0.0f32; n * 8];
+            m.forward(k, SeqDims::new(1, n), &buf.inputs(), &mut Workspace::new(), &mut out).unwrap();
+            let want: f64 = out.iter().zip(&buf.target).map(|(o, t)| (*o as f64 - *t as f64).powi(2)).sum();
+            assert_eq!(count, (n * 8) as f64);
+            let rel = (sse - want).abs() / want;
+            // TCN: exact up to summation order; LSTM: the warm-up rebuilds the state.
+            let tol = if variant == Variant::Tcn { 1e-9 } else { 1e-6 };
+            assert!(rel <= tol, "{variant}: chunked {sse} vs whole {want} (rel {rel:e})");
+            let (hold, hc) = hold_pose_sse(&src, m.norm()).unwrap();
+            let want_hold: f64 = buf.y.iter().zip(&buf.target).map(|(y, t)| (*y as f64 - *t as f64).powi(2)).sum();
+            assert_eq!(hc, count);
+            assert!((hold - want_hold).abs() <= 1e-9 * want_hold, "hold {hold} vs {want_hold}");
+        }
     }
 
     struct StopAfter(usize, usize);
