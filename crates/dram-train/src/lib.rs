@@ -7,7 +7,9 @@
 //!
 //! Depends on `dram-model` (and through it the layer crates) and `rayon`;
 //! it must not depend on the data, audio or CLI crates: sessions come in as
-//! [`TrainSession`] views over the caller's arrays.
+//! [`TrainSession`]s, views over the caller's arrays or a [`FrameSource`]
+//! that reads rows on demand (the CLI reads `.npy` files this way), so that
+//! memory stays bounded by the minibatch and validation chunk, not the corpus.
 
 pub mod adam;
 mod checkpoint;
