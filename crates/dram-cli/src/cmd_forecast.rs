@@ -1,6 +1,6 @@
 //! `dram forecast` and `dram grad`.
 
-use crate::sessions::load;
+use crate::sessions::{Session, load};
 use dram_data::npy::{self, Array2};
 use dram_model::{ForecastMode, Model};
 use std::path::Path;

@@ -27,14 +27,6 @@ impl Loaded {
             human_pose: &self.s.human_pose.data,
         }
     }
-
-    pub(crate) fn fps(&self) -> f64 {
-        self.s.meta.fps
-    }
-
-    pub(crate) fn audio_dim(&self) -> usize {
-        self.s.avatar_audio.cols
-    }
 }
 
 /// A session opened for streaming: its metadata and array headers are read,

@@ -286,14 +286,22 @@ pub fn parse(bytes: &[u8]) -> Result<Array2, DataError> {
     let data = &bytes[h.data_start..];
     h.check_len(data.len())?;
     let (rows, cols, itemsize) = (h.rows, h.cols, h.itemsize);
-    let values: Vec<f32> = if itemsize == 4 {
-        data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
-    } else {
-        data.chunks_exact(8)
-            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
-            .collect()
-    };
+    let mut values = vec![0.0f32; data.len() / itemsize];
+    decode(data, itemsize, &mut values);
     Ok(Array2 { rows, cols, data: values })
+}
+
+/// Little-endian `<f4` or `<f8` (`itemsize` 4 or 8) bytes into f32 values.
+fn decode(bytes: &[u8], itemsize: usize, out: &mut [f32]) {
+    if itemsize == 4 {
+        for (o, c) in out.iter_mut().zip(bytes.chunks_exact(4)) {
+            *o = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        }
+    } else {
+        for (o, c) in out.iter_mut().zip(bytes.chunks_exact(8)) {
+            *o = f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32;
+        }
+    }
 }
 
 /// Reads an `.npy` file.
@@ -332,10 +340,8 @@ impl NpyFile {
                 bad(format!("header of {header_len} bytes runs past the end of the file ({len} bytes)")).at(path)
             );
         }
-        let mut bytes = prefix;
-        bytes.truncate(start);
-        let mut head = vec![0u8; start + header_len];
-        head[..start].copy_from_slice(&bytes);
+        let mut head = prefix;
+        head.resize(start + header_len, 0);
         read_at(&file, &mut head[start..], start as u64).map_err(|e| DataError::io(path, e))?;
         let header = parse_header(&head).map_err(|e| e.at(path))?;
         let have = usize::try_from(len - header.data_start as u64).unwrap_or(usize::MAX);
@@ -375,15 +381,7 @@ impl NpyFile {
         let mut bytes = vec![0u8; n * cols * item];
         let off = (self.header.data_start + start * cols * item) as u64;
         read_at(&self.file, &mut bytes, off).map_err(|e| DataError::io(&self.path, e))?;
-        if item == 4 {
-            for (o, c) in out.iter_mut().zip(bytes.chunks_exact(4)) {
-                *o = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-            }
-        } else {
-            for (o, c) in out.iter_mut().zip(bytes.chunks_exact(8)) {
-                *o = f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32;
-            }
-        }
+        decode(&bytes, item, out);
         Ok(())
     }
 }
@@ -528,9 +526,8 @@ mod tests {
             "{'descr': '<f4', 'fortran_order': True, 'shape': (2, 3), }",
         ] {
             std::fs::write(&p, with_header(1, dict, &[0u8; 24])).unwrap();
-            let want = parse(&std::fs::read(&p).unwrap()).unwrap_err().to_string();
-            let e = NpyFile::open(&p).unwrap_err().to_string();
-            assert!(e.contains(&want) || want.contains(e.split(": ").last().unwrap_or("")), "{e} vs {want}");
+            let want = parse(&std::fs::read(&p).unwrap()).unwrap_err().at(&p).to_string();
+            assert_eq!(NpyFile::open(&p).unwrap_err().to_string(), want);
         }
     }
 
