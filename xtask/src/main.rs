@@ -9,6 +9,8 @@
 //!   `--no-default-features` and depend on no third-party crate beyond
 //!   `wide`, `bytemuck`, `matrixmultiply` and theirs), and the C ABI example
 //!   built with the system C compiler.
+//!   The property tests run from a fixed seed ([`PROPTEST_SEED`]) so that a
+//!   CI run is reproducible; export `PROPTEST_RNG_SEED` to explore others.
 //! - `cargo xtask test`: the test suite and the forced-tier runs only.
 //! - `cargo xtask tiers`: the tiers this CPU supports.
 //!
@@ -26,6 +28,19 @@ const LEAN_ALLOWED: &[&str] = &["wide", "bytemuck", "matrixmultiply", "rawpointe
 
 /// The crates that make up the embeddable runtime (checked with `--no-default-features`).
 const LEAN_CRATES: &[&str] = &["dram-model", "dram-capi"];
+
+/// The proptest seed of CI runs unless `PROPTEST_RNG_SEED` is set.
+const PROPTEST_SEED: &str = "20191014";
+
+/// `cargo test` with the proptest seed of this run.
+fn cargo_test() -> Command {
+    let mut c = cargo();
+    c.arg("test");
+    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
+        c.env("PROPTEST_RNG_SEED", PROPTEST_SEED);
+    }
+    c
+}
 
 fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string()))
@@ -68,12 +83,12 @@ fn clippy() -> Result<(), String> {
 }
 
 fn tests() -> Result<(), String> {
-    let mut c = cargo();
-    c.args(["test", "--workspace", "--release"]);
+    let mut c = cargo_test();
+    c.args(["--workspace", "--release"]);
     run("tests (release)", c)?;
     for tier in supported_tiers() {
-        let mut c = cargo();
-        c.args(["test", "--release", "--quiet"]);
+        let mut c = cargo_test();
+        c.args(["--release", "--quiet"]);
         for p in TIER_CRATES {
             c.args(["-p", p]);
         }

@@ -368,8 +368,8 @@ mod tests {
         /// the streamed forecast must reproduce it: the forecast is its fixed point).
         #[test]
         fn streaming_equals_batch(t in 2usize..40, seed_frames in 1usize..10, seed in any::<u64>()) {
-            // Weights small enough that free running stays bounded (as a
-            // trained model's does), so 1e-5 relative is meaningful.
+            // Weights small enough that free running of the non-residual
+            // models stays bounded (as a trained model's does).
             for m in all_models(seed % 1000, 0.2) {
                 let (kind, variant) = (m.config().kind, m.config().variant());
                 {
@@ -383,8 +383,14 @@ mod tests {
                     let ar = m.forecast(k, &s.streams(), ForecastMode::Autoregressive { seed_frames: sf }).unwrap();
                     prop_assert_eq!(&ar.pose[..sf * 8], &s.y[..sf * 8]);
                     let want = batch_predictions(&m, &s, &ar.pose);
-                    if sf < t {
-                        check_close(&format!("{kind} {variant} autoregressive"), &ar.pose[sf * 8..], &want[(sf - 1) * 8..], 1e-5, 1e-5).map_err(TestCaseError::fail)?;
+                    // Residual models add y_{t-1} to the network output and may
+                    // free-run far from the data (here up to ~1e4), so rounding is
+                    // judged against the frame's magnitude: the larger of the pose
+                    // fed in and the pose predicted.
+                    for f in sf..t {
+                        let (got, want, fed) = (&ar.pose[f * 8..][..8], &want[(f - 1) * 8..][..8], &ar.pose[(f - 1) * 8..][..8]);
+                        let scale = want.iter().chain(fed).fold(1.0f64, |a, &v| a.max(f64::from(v).abs()));
+                        check_close(&format!("{kind} {variant} autoregressive frame {f}"), got, want, 1e-5 * scale, 1e-5).map_err(TestCaseError::fail)?;
                     }
                     prop_assert_eq!(ar.delta.is_some(), kind == Kind::Dram);
                 }
