@@ -7,7 +7,7 @@
 //! paths of what it wrote.
 
 use crate::cmd_table::{TableSpec, run_all, write_tables};
-use crate::sessions::{Loaded, load, open_all};
+use crate::sessions::{Opened, load, open_all};
 use dram_data::import::{ImportOptions, ImportSource, import_dataset};
 use dram_data::synth::{SynthConfig, generate};
 use dram_eval::EvalMode;
@@ -52,7 +52,6 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     let (all, split) = open_all(std::slice::from_ref(&data))?;
     let split = split.ok_or("import wrote no split")?;
     let (test, rest): (Vec<_>, Vec<_>) = all.into_iter().partition(|s| split.test.contains(&s.name));
-    let test: Vec<Loaded> = test.iter().map(|s| load(&s.dir)).collect::<Result<_, _>>()?;
     say(&format!(
         "{} sessions: {} train, {} validation, {} test",
         ir.sessions.len(),
@@ -83,7 +82,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         spec.steps,
         if spec.input_noise > 0.0 { ", noise on the recorded previous pose" } else { ", MODEL.md's recipe" }
     ));
-    let tref: Vec<&Loaded> = test.iter().collect();
+    let tref: Vec<&Opened> = test.iter().collect();
     let done = run_all(&spec, &rest, Some(&split.validation), &tref, out, a.quiet)?;
     let md = write_tables(&done, out)?;
     // 5. The player of the first test session, forecast by DRAM.
@@ -91,13 +90,13 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     let model = dram_model::Model::load(&dram.path).map_err(|e| e.to_string())?.model;
     let player = out.join("player.html");
     let seed = model.config().fps.round() as usize;
-    crate::cmd_render::render(&model, &test[0], seed, &player, None, Some(&out.join("strip.svg")), true)?;
+    crate::cmd_render::render(&model, &load(&test[0].dir)?, seed, &player, None, Some(&out.join("strip.svg")), true)?;
     say("done");
     // 6. The short table.
     println!(
         "\nAutoregressive forecasts of {} held-out session(s), {} min in all (the paper's setting):\n",
         test.len(),
-        test.iter().map(|s| s.s.frames()).sum::<usize>() as f64 / 90.0 / 60.0
+        test.iter().map(|s| s.f.frames()).sum::<usize>() as f64 / 90.0 / 60.0
     );
     println!("| model | APE avg (cm) | head APE (cm) | REACT swap | AUC mean(delta) |");
     println!("|---|---|---|---|---|");

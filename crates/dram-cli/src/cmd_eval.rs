@@ -4,10 +4,10 @@
 //! reaction score on sessions with ground-truth events.
 
 use crate::cmd_forecast::{check_fit, load_model};
-use crate::sessions::{Loaded, load_all};
+use crate::sessions::{EvalSessions, Opened, open_all};
 use dram_eval::{
     DriftOptions, DriftReport, EvalMode, EvalOptions, EvalReport, ModelForecaster, ReactionOptions, ReactionReport,
-    SessionRef, drift, evaluate, plan_probes, reaction_score,
+    drift, evaluate, plan_probes, reaction_score,
 };
 use dram_model::Model;
 use std::path::Path;
@@ -20,9 +20,10 @@ pub(crate) struct FullEval {
 }
 
 /// The sessions to evaluate on: the datasets' test split when there is one
-/// (`--all` for every session), else all of them.
-pub(crate) fn eval_sessions(paths: &[std::path::PathBuf], all: bool) -> Result<Vec<Loaded>, String> {
-    let (mut s, split) = load_all(paths)?;
+/// (`--all` for every session), else all of them. Opened, not read: the
+/// evaluation reads a session, a window or a clip at a time.
+pub(crate) fn eval_sessions(paths: &[std::path::PathBuf], all: bool) -> Result<Vec<Opened>, String> {
+    let (mut s, split) = open_all(paths)?;
     if !all
         && let Some(sp) = split
         && !sp.test.is_empty()
@@ -37,13 +38,13 @@ pub(crate) fn eval_sessions(paths: &[std::path::PathBuf], all: bool) -> Result<V
 
 pub(crate) fn run(
     model: &Model,
-    sessions: &[&Loaded],
+    sessions: &[&Opened],
     seed_s: f64,
     renormalize: bool,
     with_drift: bool,
     with_reaction: bool,
 ) -> Result<FullEval, String> {
-    let refs: Vec<SessionRef<'_>> = sessions.iter().map(|l| SessionRef::new(&l.name, &l.s)).collect();
+    let refs = EvalSessions(sessions.to_vec());
     let f = ModelForecaster::new(model, renormalize);
     let eval = evaluate(&f, &refs, &EvalOptions { seed_s, ..EvalOptions::default() }).map_err(|e| e.to_string())?;
     let drift = if with_drift {
@@ -51,7 +52,7 @@ pub(crate) fn run(
     } else {
         None
     };
-    let has_events = sessions.iter().any(|l| l.s.events.is_some());
+    let has_events = sessions.iter().any(|l| l.f.events.is_some());
     let reaction = if with_reaction && has_events {
         let plan = plan_probes(&refs, &ReactionOptions::default()).map_err(|e| e.to_string())?;
         Some(reaction_score(&f, &refs, &plan).map_err(|e| e.to_string())?)
@@ -131,7 +132,7 @@ pub(crate) fn main(a: &crate::EvalArgs) -> Result<(), String> {
     for s in &sessions {
         check_fit(&model, s, &a.model)?;
     }
-    let refs: Vec<&Loaded> = sessions.iter().collect();
+    let refs: Vec<&Opened> = sessions.iter().collect();
     let r = run(&model, &refs, a.seed_seconds, !a.raw_feedback, !a.no_drift, !a.no_reaction)?;
     let json = to_json(&r, a.frames);
     write_json(&a.out, &json)?;

@@ -10,28 +10,28 @@ pub(crate) fn load_model(path: &Path) -> Result<Model, String> {
 }
 
 /// Checks that a session fits a model: audio dimension, joints, frame rate.
-pub(crate) fn check_fit(model: &Model, s: &crate::sessions::Loaded, model_path: &Path) -> Result<(), String> {
+pub(crate) fn check_fit(model: &Model, s: &impl Session, model_path: &Path) -> Result<(), String> {
     let c = model.config();
     if s.audio_dim() != c.a {
         return Err(format!(
             "{}: audio features have {} dimensions, but the model {} reads {}",
-            s.dir.display(),
+            s.dir().display(),
             s.audio_dim(),
             model_path.display(),
             c.a
         ));
     }
-    if s.s.meta.joints != c.joints {
+    if s.joints() != c.joints {
         return Err(format!(
             "{}: its joints are not the joints the model {} was trained on",
-            s.dir.display(),
+            s.dir().display(),
             model_path.display()
         ));
     }
     if (s.fps() - c.fps).abs() > 1e-6 * c.fps {
         return Err(format!(
             "{}: the session is at {} fps, the model {} at {} fps; re-import it with --fps {}",
-            s.dir.display(),
+            s.dir().display(),
             s.fps(),
             model_path.display(),
             c.fps,
@@ -55,7 +55,7 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
     {
         return Err(format!(
             "{}: the session has {} frames, fewer than --seed-frames {seed_frames}",
-            s.dir.display(),
+            s.dir().display(),
             s.s.frames()
         ));
     }

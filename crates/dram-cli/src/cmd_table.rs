@@ -8,7 +8,7 @@
 
 use crate::cmd_eval::{FullEval, run as eval_run, write_json};
 use crate::cmd_train::{RunSpec, run as train_run, split};
-use crate::sessions::{Loaded, Opened, check_consistent, load, open_all};
+use crate::sessions::{Opened, check_consistent, open_all};
 use dram_eval::{
     DriftReport, EvalMode, EvalReport, ReactionReport, TableEntry, TableOptions, figure6, reaction_table, table1,
 };
@@ -84,7 +84,7 @@ pub(crate) fn run_all(
     spec: &TableSpec,
     all: &[Opened],
     val: Option<&[String]>,
-    test: &[&Loaded],
+    test: &[&Opened],
     out: &Path,
     quiet: bool,
 ) -> Result<Vec<Done>, String> {
@@ -207,8 +207,8 @@ pub(crate) fn write_tables(done: &[Done], out: &Path) -> Result<String, String> 
 }
 
 pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
-    // Training and validation sessions are streamed from their files; the
-    // test sessions are read whole for the evaluation.
+    // Every session is streamed from its files: training reads windows, the
+    // evaluation a test session, drift window or probe clip at a time.
     let (mut all, split_file) = open_all(std::slice::from_ref(&a.data))?;
     check_consistent(&all)?;
     let (val, test_names) = match &split_file {
@@ -220,15 +220,8 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
             ));
         }
     };
-    let test: Vec<Loaded> = {
-        let mut t = Vec::new();
-        let mut rest = Vec::new();
-        for s in all.drain(..) {
-            if test_names.contains(&s.name) { t.push(load(&s.dir)?) } else { rest.push(s) }
-        }
-        all = rest;
-        t
-    };
+    let (test, rest): (Vec<Opened>, Vec<Opened>) = all.drain(..).partition(|s| test_names.contains(&s.name));
+    all = rest;
     let spec = TableSpec {
         preset: a.preset.0,
         steps: a.budget,
@@ -245,7 +238,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
     };
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let t = std::time::Instant::now();
-    let tref: Vec<&Loaded> = test.iter().collect();
+    let tref: Vec<&Opened> = test.iter().collect();
     let done = run_all(&spec, &all, val.as_deref(), &tref, &a.out, a.quiet)?;
     let md = write_tables(&done, &a.out)?;
     if a.json {

@@ -36,6 +36,36 @@ pub(crate) struct Opened {
     pub(crate) name: String,
     pub(crate) dir: PathBuf,
     pub(crate) f: SessionFiles,
+    /// Metadata, events and the arrays' columns, no rows (what planning
+    /// the evaluation needs).
+    header: FeatureSession,
+}
+
+/// Opened sessions as the evaluation reads them: a session, a drift window
+/// or a probe clip at a time (see [`dram_eval::SessionSource`]).
+pub(crate) struct EvalSessions<'a>(pub(crate) Vec<&'a Opened>);
+
+impl dram_eval::SessionSource for EvalSessions<'_> {
+    fn count(&self) -> usize {
+        self.0.len()
+    }
+
+    fn header(&self, i: usize) -> dram_eval::SessionRef<'_> {
+        let o = self.0[i];
+        dram_eval::SessionRef::header(&o.name, &o.header, o.f.frames())
+    }
+
+    fn rows(&self, i: usize, start: usize, end: usize) -> Result<dram_eval::Rows<'_>, dram_eval::EvalError> {
+        let o = self.0.get(i).ok_or_else(|| dram_eval::EvalError::Mismatch(format!("session {i} asked for")))?;
+        let end = end.min(o.f.frames());
+        let start = start.min(end);
+        let data = o.f.read_range(start, end).map_err(|source| dram_eval::EvalError::Data {
+            session: o.name.clone(),
+            what: format!("frames {start}..{end}"),
+            source,
+        })?;
+        Ok(dram_eval::Rows::Owned { name: &o.name, data: Box::new(data), offset: start, frames: o.f.frames() })
+    }
 }
 
 impl dram_train::FrameSource for Opened {
@@ -114,7 +144,8 @@ fn session_name(dir: &Path) -> String {
 pub(crate) fn open(dir: &Path) -> Result<Opened, String> {
     let f = SessionFiles::open(dir).map_err(|e| e.to_string())?;
     f.validate_values().map_err(|e| e.to_string())?;
-    Ok(Opened { name: session_name(dir), dir: dir.to_path_buf(), f })
+    let header = f.read_range(0, 0).map_err(|e| e.to_string())?;
+    Ok(Opened { name: session_name(dir), dir: dir.to_path_buf(), f, header })
 }
 
 fn is_session(dir: &Path) -> bool {
@@ -154,12 +185,6 @@ pub(crate) fn find(path: &Path) -> Result<(Vec<PathBuf>, Option<Split>), String>
 pub(crate) fn load(dir: &Path) -> Result<Loaded, String> {
     let s = read_session(dir).map_err(|e| e.to_string())?;
     Ok(Loaded { name: session_name(dir), dir: dir.to_path_buf(), s })
-}
-
-/// Loads every session named by `paths` (each a session or a dataset).
-/// Returns the sessions and the union of the datasets' splits.
-pub(crate) fn load_all(paths: &[PathBuf]) -> Result<(Vec<Loaded>, Option<Split>), String> {
-    gather(paths, load)
 }
 
 /// Opens every session named by `paths` for streaming (see [`Opened`]).

@@ -245,6 +245,8 @@ fn read_meta(dir: &Path) -> Result<SessionMeta, DataError> {
 pub struct SessionFiles {
     /// `meta.json`.
     pub meta: SessionMeta,
+    /// `events.json`, when present (validated).
+    pub events: Option<EventsFile>,
     dir: PathBuf,
     arrays: [crate::npy::NpyFile; 4],
 }
@@ -263,10 +265,14 @@ impl SessionFiles {
             std::array::from_fn(|i| (ARRAY_FILES[i], arrays[i].rows(), arrays[i].cols()));
         check_layout(&meta, dims, Some(dir))?;
         let ev_path = dir.join("events.json");
-        if ev_path.exists() {
-            events::read(&ev_path)?.validate().map_err(|e| e.at(&ev_path))?;
-        }
-        Ok(SessionFiles { meta, dir: dir.to_path_buf(), arrays })
+        let events = if ev_path.exists() {
+            let ev = events::read(&ev_path)?;
+            ev.validate().map_err(|e| e.at(&ev_path))?;
+            Some(ev)
+        } else {
+            None
+        };
+        Ok(SessionFiles { meta, events, dir: dir.to_path_buf(), arrays })
     }
 
     /// The directory.
@@ -289,6 +295,31 @@ impl SessionFiles {
     pub fn read_rows(&self, i: usize, start: usize, n: usize, out: &mut [f32]) -> Result<(), DataError> {
         let a = self.arrays.get(i).ok_or_else(|| DataError::invalid(format!("array {i} of 4 asked for")))?;
         a.read_rows(start, n, out)
+    }
+
+    /// Rows `start..end` (clamped to `0..=T`) of the four arrays as a
+    /// session with this one's metadata and events; their values are checked
+    /// as [`read_session`] checks them. `read_range(0, 0)` is the session's
+    /// header: every array's columns, no rows.
+    pub fn read_range(&self, start: usize, end: usize) -> Result<FeatureSession, DataError> {
+        let end = end.min(self.frames());
+        let start = start.min(end);
+        let n = end - start;
+        let read = |i: usize| -> Result<Array2, DataError> {
+            let cols = self.cols(i);
+            let mut data = vec![0.0f32; n * cols];
+            self.read_rows(i, start, n, &mut data)?;
+            check_values(&self.meta, ARRAY_FILES[i], start, cols, &data, Some(&self.dir))?;
+            Ok(Array2 { rows: n, cols, data })
+        };
+        Ok(FeatureSession {
+            avatar_audio: read(0)?,
+            avatar_pose: read(1)?,
+            human_audio: read(2)?,
+            human_pose: read(3)?,
+            meta: self.meta.clone(),
+            events: self.events.clone(),
+        })
     }
 
     /// Checks every value as [`read_session`] does, reading a bounded number
@@ -459,6 +490,17 @@ mod tests {
         let mut out = vec![0.0f32; 5 * 3];
         f.read_rows(2, CHECK_ROWS + 2, 5, &mut out).unwrap();
         assert_eq!(out, s.human_audio.data[(CHECK_ROWS + 2) * 3..(CHECK_ROWS + 7) * 3]);
+        // Ranges of rows: the same values, the same metadata and events; the header has no rows.
+        let r = f.read_range(CHECK_ROWS - 1, CHECK_ROWS + 4).unwrap();
+        for ((name, got), (_, all)) in r.arrays().into_iter().zip(s.arrays()) {
+            assert_eq!((got.rows, got.cols), (5, all.cols), "{name}");
+            assert_eq!(got.data, all.data[(CHECK_ROWS - 1) * all.cols..(CHECK_ROWS + 4) * all.cols], "{name}");
+        }
+        let whole = read_session(&dir).unwrap();
+        assert_eq!((&r.meta, &r.events), (&whole.meta, &whole.events));
+        let h = f.read_range(0, 0).unwrap();
+        assert_eq!((h.frames(), h.avatar_audio.cols, h.human_pose.cols), (0, 3, 48));
+        assert_eq!(f.read_range(CHECK_ROWS + 8, usize::MAX).unwrap().frames(), 2);
         // A fault in the second chunk: the same message as reading it whole.
         for (file, patch) in [("avatar_audio.npy", 0usize), ("human_pose.npy", 3)] {
             let mut bad = s.clone();

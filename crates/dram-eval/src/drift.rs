@@ -23,7 +23,7 @@ use crate::error::EvalError;
 use crate::eval::seed_frames;
 use crate::forecaster::{Forecaster, ForecasterInfo, HoldLastPose};
 use crate::pose::frame_errors;
-use crate::session::SessionRef;
+use crate::session::{SessionRef, SessionSource};
 use dram_data::skeleton::Skeleton;
 
 /// Options of [`drift`].
@@ -143,13 +143,13 @@ fn window_errors(
 ) -> Result<WindowErrors, EvalError> {
     let p = s.p();
     let fc = f
-        .forecast(&s.streams(start, end), ForecastMode::Autoregressive { seed_frames: seed })
+        .forecast(&s.streams(start, end)?, ForecastMode::Autoregressive { seed_frames: seed })
         .map_err(|e| EvalError::model(s.name, e))?;
     let n = end - start;
     if fc.pose.len() != n * p {
         return Err(EvalError::session(s.name, "forecast", format!("{} values, expected {}", fc.pose.len(), n * p)));
     }
-    let fe = frame_errors(s.name, skel, &fc.pose[seed * p..], s.pose_rows(start + seed, end))?;
+    let fe = frame_errors(s.name, skel, &fc.pose[seed * p..], s.pose_rows(start + seed, end)?)?;
     Ok((fe.angle_deg, fe.ape_cm))
 }
 
@@ -187,9 +187,10 @@ fn curve(runs: &[&WindowErrors], bin_frames: usize, fps: f64) -> DriftCurve {
 }
 
 /// Drift of `forecaster` on `sessions` (see the module documentation).
-pub fn drift(
+/// Windows run in parallel, each read from `sessions` as it runs.
+pub fn drift<S: SessionSource + ?Sized>(
     forecaster: &dyn Forecaster,
-    sessions: &[SessionRef<'_>],
+    sessions: &S,
     opts: &DriftOptions,
 ) -> Result<DriftReport, EvalError> {
     if opts.horizons_s.is_empty() || opts.horizons_s.iter().any(|h| !(h.is_finite() && *h > 0.0)) {
@@ -201,11 +202,12 @@ pub fn drift(
     if !(opts.bin_s.is_finite() && opts.bin_s > 0.0) {
         return Err(EvalError::options("bin_s", format!("{} is not a positive duration", opts.bin_s)));
     }
-    if sessions.is_empty() {
+    if sessions.count() == 0 {
         return Err(EvalError::Mismatch("no sessions for the drift evaluation".into()));
     }
-    let fps = sessions[0].fps();
-    for s in sessions {
+    let headers: Vec<SessionRef<'_>> = (0..sessions.count()).map(|i| sessions.header(i)).collect();
+    let fps = headers[0].fps();
+    for s in &headers {
         s.check_shapes()?;
         forecaster.check(s)?;
         s.skeleton(opts.skeleton.as_ref())?;
@@ -216,7 +218,7 @@ pub fn drift(
                 format!(
                     "{} fps, but session `{}` has {fps}; drift curves need one frame rate",
                     s.fps(),
-                    sessions[0].name
+                    headers[0].name
                 ),
             ));
         }
@@ -228,7 +230,7 @@ pub fn drift(
     for &h in &opts.horizons_s {
         let nh = ((h * fps).round() as usize).max(1);
         let mut plan = Vec::new();
-        for (si, s) in sessions.iter().enumerate() {
+        for (si, s) in headers.iter().enumerate() {
             let t = s.frames();
             if t <= seed {
                 return Err(EvalError::session(
@@ -260,9 +262,11 @@ pub fn drift(
     let runs: Vec<(WindowErrors, WindowErrors)> = runs_needed
         .par_iter()
         .map(|&(si, a, b)| {
-            let s = &sessions[si];
+            let rows = sessions.rows(si, a, b)?;
+            let s = rows.session()?;
+            s.check_shapes()?;
             let skel = s.skeleton(opts.skeleton.as_ref())?;
-            Ok((window_errors(forecaster, s, skel, a, b, seed)?, window_errors(&HoldLastPose, s, skel, a, b, seed)?))
+            Ok((window_errors(forecaster, &s, skel, a, b, seed)?, window_errors(&HoldLastPose, &s, skel, a, b, seed)?))
         })
         .collect::<Result<_, EvalError>>()?;
     let mut horizons = Vec::new();
@@ -281,7 +285,7 @@ pub fn drift(
         let hold = curve(&hold_runs.iter().collect::<Vec<_>>(), bin_frames, fps);
         let windows: Vec<DriftWindow> = plan
             .iter()
-            .map(|&(si, a, b)| DriftWindow { session: sessions[si].name.to_string(), start: a, frames: b - a - seed })
+            .map(|&(si, a, b)| DriftWindow { session: headers[si].name.to_string(), start: a, frames: b - a - seed })
             .collect();
         let covered = windows.iter().map(|w| w.frames).max().unwrap_or(0) as f64 / fps;
         horizons.push(DriftHorizon { horizon_s: h, covered_s: covered, windows, model, hold });

@@ -23,7 +23,7 @@ use crate::auc::{Auc, roc_auc};
 use crate::error::EvalError;
 use crate::forecaster::{Forecaster, ForecasterInfo};
 use crate::pose::frame_errors;
-use crate::session::{SessionRef, window_labels};
+use crate::session::{SessionRef, SessionSource, window_labels};
 use crate::stats::{Summary, mean};
 
 /// How the avatar's previous pose reaches the model.
@@ -388,7 +388,7 @@ fn eval_session(
             ForecastMode::Autoregressive { seed_frames: seed }
         }
     };
-    let fc = f.forecast(&s.streams(0, t_all), fm).map_err(|e| EvalError::model(s.name, e))?;
+    let fc = f.forecast(&s.streams(0, t_all)?, fm).map_err(|e| EvalError::model(s.name, e))?;
     if fc.pose.len() != t_all * p || fc.first_forecast >= t_all {
         return Err(EvalError::session(
             s.name,
@@ -402,7 +402,7 @@ fn eval_session(
     }
     let first = fc.first_forecast;
     let pred = &fc.pose[first * p..];
-    let truth = s.pose_rows(first, t_all);
+    let truth = s.pose_rows(first, t_all)?;
     let mut acc = MetricAccumulator::new(skel, &opts.sigmas).map_err(|e| EvalError::data(s.name, "metrics", e))?;
     acc.add(pred, truth).map_err(|e| EvalError::data(s.name, "APE and PCK", e))?;
     let fe = frame_errors(s.name, skel, pred, truth)?;
@@ -507,30 +507,40 @@ pub(crate) fn delta_aucs(
 }
 
 /// Evaluates `forecaster` on `sessions` (see the module documentation).
-/// Sessions run in parallel; results keep the input order.
-pub fn evaluate(
+/// Sessions (and, within one, the modes) run in parallel; each session is
+/// read whole from `sessions` once and dropped after its evaluation, so a
+/// [`SessionSource`] that reads files keeps a session per thread in memory.
+/// Results keep the input order.
+pub fn evaluate<S: SessionSource + ?Sized>(
     forecaster: &dyn Forecaster,
-    sessions: &[SessionRef<'_>],
+    sessions: &S,
     opts: &EvalOptions,
 ) -> Result<EvalReport, EvalError> {
     opts.check()?;
-    if sessions.is_empty() {
+    let n = sessions.count();
+    if n == 0 {
         return Err(EvalError::Mismatch("no sessions to evaluate".into()));
     }
-    for s in sessions {
+    for i in 0..n {
+        let s = sessions.header(i);
         s.check_shapes()?;
-        forecaster.check(s)?;
+        forecaster.check(&s)?;
         s.skeleton(opts.skeleton.as_ref())?;
     }
-    // Every (mode, session) pair in parallel, collected in that order.
-    let jobs: Vec<(EvalMode, &SessionRef<'_>)> =
-        opts.modes.iter().flat_map(|&m| sessions.iter().map(move |s| (m, s))).collect();
-    let all: Vec<(SessionEval, SessionExtra)> =
-        jobs.par_iter().map(|&(m, s)| eval_session(forecaster, s, m, opts)).collect::<Result<_, _>>()?;
-    let mut all = all.into_iter();
+    let per_session: Vec<Vec<(SessionEval, SessionExtra)>> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let rows = sessions.rows(i, 0, usize::MAX)?;
+            let s = rows.session()?;
+            s.check_shapes()?;
+            opts.modes.par_iter().map(|&m| eval_session(forecaster, &s, m, opts)).collect::<Result<Vec<_>, _>>()
+        })
+        .collect::<Result<_, _>>()?;
+    let mut per_session: Vec<std::vec::IntoIter<(SessionEval, SessionExtra)>> =
+        per_session.into_iter().map(|v| v.into_iter()).collect();
     let mut modes = Vec::new();
     for &mode in &opts.modes {
-        let results: Vec<(SessionEval, SessionExtra)> = all.by_ref().take(sessions.len()).collect();
+        let results: Vec<(SessionEval, SessionExtra)> = per_session.iter_mut().filter_map(|it| it.next()).collect();
         let metrics: Vec<&Metrics> = results.iter().map(|r| &r.0.metrics).collect();
         let frames: usize = metrics.iter().map(|m| m.frames).sum();
         let angle = metrics.iter().map(|m| m.angle_deg * m.frames as f64).sum::<f64>() / frames.max(1) as f64;
@@ -545,7 +555,7 @@ pub fn evaluate(
         let has_delta = results.iter().all(|r| r.0.delta.is_some());
         let (delta, event_auc) = if has_delta {
             let all: Vec<f64> = results.iter().flat_map(|r| r.1.delta_frames.iter().copied()).collect();
-            let joints = &sessions[0].data.meta.joints;
+            let joints = &sessions.header(0).data.meta.joints;
             let mut per_joint = Vec::new();
             for (k, name) in joints.iter().enumerate() {
                 let s: f64 = results.iter().map(|r| r.1.delta_joint_sums.get(k).copied().unwrap_or(0.0)).sum();

@@ -213,7 +213,7 @@ mod tests {
     fn model_forecaster_equals_model_forecast_without_renormalisation() {
         let s = nod_session(3.0, 30.0, &[1.0], 0.3, 0.5, 0.3, "t");
         let r = SessionRef::new("t", &s);
-        let st = r.streams(0, r.frames());
+        let st = r.streams(0, r.frames()).unwrap();
         for variant in [Variant::Tcn, Variant::Lstm] {
             for kind in [Kind::Dram, Kind::AvatarMonadic] {
                 let m =
@@ -252,7 +252,7 @@ mod tests {
     fn references() {
         let s = nod_session(2.0, 10.0, &[0.5], 0.3, 0.5, 0.3, "t");
         let r = SessionRef::new("t", &s);
-        let st = r.streams(0, r.frames());
+        let st = r.streams(0, r.frames()).unwrap();
         let rec = Recording.forecast(&st, ForecastMode::Autoregressive { seed_frames: 3 }).unwrap();
         assert_eq!(rec.pose, s.avatar_pose.data);
         assert_eq!(rec.first_forecast, 3);

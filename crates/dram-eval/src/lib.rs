@@ -19,11 +19,17 @@
 //!
 //! ## Entry points
 //!
-//! - [`eval::evaluate`]`(&dyn Forecaster, &[SessionRef], &EvalOptions) -> EvalReport`
+//! Sessions come from a [`session::SessionSource`]: a slice or `Vec` of
+//! [`SessionRef`]s held in memory, or anything that reads a range of rows on
+//! demand (the CLI reads them from the npy files), so that memory is bounded
+//! by one session (evaluation), one drift window or one probe clip per
+//! thread, not by the number of sessions.
+//!
+//! - [`eval::evaluate`]`(&dyn Forecaster, &impl SessionSource, &EvalOptions) -> EvalReport`
 //! - [`compare::compare`]`(&ModeReport, &ModeReport, PairingUnit) -> TTest`
-//! - [`drift::drift`]`(&dyn Forecaster, &[SessionRef], &DriftOptions) -> DriftReport`
-//! - [`reaction::plan_probes`]`(&[SessionRef], &ReactionOptions) -> ProbePlan`, then
-//!   [`reaction::reaction_score`]`(&dyn Forecaster, &[SessionRef], &ProbePlan) -> ReactionReport`
+//! - [`drift::drift`]`(&dyn Forecaster, &impl SessionSource, &DriftOptions) -> DriftReport`
+//! - [`reaction::plan_probes`]`(&impl SessionSource, &ReactionOptions) -> ProbePlan` (headers
+//!   only), then [`reaction::reaction_score`]`(&dyn Forecaster, &impl SessionSource, &ProbePlan) -> ReactionReport`
 //! - [`table::table1`], [`table::reaction_table`], [`table::figure6`] over
 //!   [`table::TableEntry`]s; `to_markdown()`, `to_json()`, `to_svg()`.
 //! - Forecasters: [`forecaster::ModelForecaster`] (a `dram_model::Model`,
@@ -137,6 +143,6 @@ pub use error::EvalError;
 pub use eval::{EvalMode, EvalOptions, EvalReport, ModeReport, evaluate};
 pub use forecaster::{Forecaster, HoldLastPose, ModelForecaster, Recording};
 pub use reaction::{ProbePlan, ReactionOptions, ReactionReport, plan_probes, reaction_score};
-pub use session::SessionRef;
+pub use session::{Rows, SessionRef, SessionSource};
 pub use table::{Figure6, ReactionTable, Table1, TableEntry, TableOptions, figure6, reaction_table, table1};
 pub use ttest::{TTest, paired_t_test};

@@ -82,7 +82,7 @@ use crate::eval::{EventAuc, delta_aucs};
 use crate::forecaster::{Forecaster, ForecasterInfo};
 use crate::pose::{dot, joint_motion};
 use crate::rng::SplitMix64;
-use crate::session::{SessionRef, event_frames, window_labels};
+use crate::session::{SessionRef, SessionSource, event_frames, window_labels};
 
 /// Options of the probes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -286,8 +286,14 @@ struct Base {
 }
 
 /// Plans the probes, controls and swaps of `sessions` (see the module
-/// documentation). Deterministic in the sessions and `opts`.
-pub fn plan_probes(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan, EvalError> {
+/// documentation). Deterministic in the sessions and `opts`. Reads only the
+/// sessions' headers (metadata and events).
+pub fn plan_probes<S: SessionSource + ?Sized>(sessions: &S, opts: &ReactionOptions) -> Result<ProbePlan, EvalError> {
+    let headers: Vec<SessionRef<'_>> = (0..sessions.count()).map(|i| sessions.header(i)).collect();
+    plan(&headers, opts)
+}
+
+fn plan(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan, EvalError> {
     opts.check()?;
     for s in sessions {
         s.check_shapes()?;
@@ -594,18 +600,21 @@ fn clip_delta(delta: &Option<Vec<f32>>, p: usize, from: usize, labels: &[Option<
     }
 }
 
-/// The scores of one probe and its delta frames.
-fn score_probe(
+/// The scores of one probe and its delta frames. Reads the probe's clip of
+/// its session, the control clip and the donor's rows from `sessions`.
+fn score_probe<S: SessionSource + ?Sized>(
     f: &dyn Forecaster,
-    sessions: &[SessionRef<'_>],
+    sessions: &S,
     labels: &[Vec<Option<EventType>>],
     pr: &Probe,
 ) -> Result<(ProbeResult, DeltaFrames), EvalError> {
-    let a = &sessions[pr.session];
+    let a_rows = sessions.rows(pr.session, pr.clip_start, pr.clip_end)?;
+    let a = a_rows.session()?;
+    a.check_shapes()?;
     let p = a.p();
     let seed = pr.free_start - pr.clip_start;
     let mode = ForecastMode::Autoregressive { seed_frames: seed };
-    let clip = a.streams(pr.clip_start, pr.clip_end);
+    let clip = a.streams(pr.clip_start, pr.clip_end)?;
     let orig = f.forecast(&clip, mode).map_err(|e| EvalError::model(a.name, e))?;
     let n = pr.clip_end - pr.clip_start;
     let check = |name: &str, v: &[f32], rows: usize| -> Result<(), EvalError> {
@@ -616,9 +625,9 @@ fn score_probe(
         }
     };
     check("probe forecast", &orig.pose, n)?;
-    let rec = &a.data.avatar_pose.data;
     let rel = |x: usize| x - pr.clip_start;
-    let t_old = joint_motion(rec, p, pr.cause_frame, pr.cause_frame, pr.window_end, &pr.joints);
+    let rec = a.pose_rows(pr.clip_start, pr.clip_end)?;
+    let t_old = joint_motion(rec, p, rel(pr.cause_frame), rel(pr.cause_frame), rel(pr.window_end), &pr.joints);
     let o_old = joint_motion(&orig.pose, p, rel(pr.cause_frame), rel(pr.cause_frame), rel(pr.window_end), &pr.joints);
     let energy = dot(&t_old, &t_old);
     let ratio = |num: f64, e: f64| if e > 0.0 { num / e } else { 0.0 };
@@ -628,11 +637,13 @@ fn score_probe(
     // Control.
     let control = match &pr.control {
         Some(cp) => {
-            let cs = &sessions[cp.session];
             let len = pr.window_end - pr.cause_frame;
             let lead = pr.cause_frame - pr.free_start;
             let start = cp.frame - lead - seed;
-            let fc = f.forecast(&cs.streams(start, cp.frame + len), mode).map_err(|e| EvalError::model(cs.name, e))?;
+            let c_rows = sessions.rows(cp.session, start, cp.frame + len)?;
+            let cs = c_rows.session()?;
+            cs.check_shapes()?;
+            let fc = f.forecast(&cs.streams(start, cp.frame + len)?, mode).map_err(|e| EvalError::model(cs.name, e))?;
             check("control forecast", &fc.pose, cp.frame + len - start)?;
             let g = joint_motion(&fc.pose, p, lead + seed, lead + seed, lead + seed + len, &pr.joints);
             clip_delta(&fc.delta, p, seed, &labels[cp.session][start..cp.frame + len], &mut delta);
@@ -643,10 +654,13 @@ fn score_probe(
     // Swap.
     let (mut swap_lost, mut swap_gained, mut swap_energy) = (None, None, None);
     if let Some(sw) = &pr.swap {
-        let b = &sessions[sw.donor_session];
         let bs = (pr.clip_start as i64 + sw.offset) as usize;
         let be = (pr.clip_end as i64 + sw.offset) as usize;
-        let human = b.streams(bs, be);
+        let (b0, b1) = (bs.min(sw.donor_cause_frame), be.max(sw.donor_window_end));
+        let b_rows = sessions.rows(sw.donor_session, b0, b1)?;
+        let b = b_rows.session()?;
+        b.check_shapes()?;
+        let human = b.streams(bs, be)?;
         let swapped = SessionStreams {
             frames: n,
             avatar_audio: clip.avatar_audio,
@@ -665,14 +679,8 @@ fn score_probe(
         check("swapped forecast", &sf.pose, n)?;
         let s_old = joint_motion(&sf.pose, p, rel(pr.cause_frame), rel(pr.cause_frame), rel(pr.window_end), &pr.joints);
         let lost: Vec<f64> = o_old.iter().zip(&s_old).map(|(o, s)| o - s).collect();
-        let t_new = joint_motion(
-            &b.data.avatar_pose.data,
-            p,
-            sw.donor_cause_frame,
-            sw.donor_cause_frame,
-            sw.donor_window_end,
-            &sw.donor_joints,
-        );
+        let (dc, dw) = (sw.donor_cause_frame - b0, sw.donor_window_end - b0);
+        let t_new = joint_motion(b.pose_rows(b0, b1)?, p, dc, dc, dw, &sw.donor_joints);
         let (c2, e2) = (rel(sw.new_cause_frame), rel(pr.clip_end));
         let o_new = joint_motion(&orig.pose, p, c2, c2, e2, &sw.donor_joints);
         let s_new = joint_motion(&sf.pose, p, c2, c2, e2, &sw.donor_joints);
@@ -777,13 +785,15 @@ fn validate_plan(plan: &ProbePlan, sessions: &[SessionRef<'_>]) -> Result<(), Ev
 }
 
 /// Scores `forecaster` on the probes of `plan` (made by [`plan_probes`] from
-/// the same `sessions`). Probes run in parallel; results keep the plan's order.
-pub fn reaction_score(
+/// the same `sessions`). Probes run in parallel, each reading its clips from
+/// `sessions`; results keep the plan's order.
+pub fn reaction_score<S: SessionSource + ?Sized>(
     forecaster: &dyn Forecaster,
-    sessions: &[SessionRef<'_>],
+    sessions: &S,
     plan: &ProbePlan,
 ) -> Result<ReactionReport, EvalError> {
-    let names: Vec<(String, usize)> = sessions.iter().map(|s| (s.name.to_string(), s.frames())).collect();
+    let headers: Vec<SessionRef<'_>> = (0..sessions.count()).map(|i| sessions.header(i)).collect();
+    let names: Vec<(String, usize)> = headers.iter().map(|s| (s.name.to_string(), s.frames())).collect();
     if names != plan.sessions {
         return Err(EvalError::Mismatch(format!(
             "the probe plan was made for sessions {:?}, not {:?}",
@@ -791,13 +801,13 @@ pub fn reaction_score(
             names.iter().map(|s| &s.0).collect::<Vec<_>>()
         )));
     }
-    for s in sessions {
+    for s in &headers {
         s.check_shapes()?;
         forecaster.check(s)?;
     }
-    validate_plan(plan, sessions)?;
+    validate_plan(plan, &headers)?;
     let labels: Vec<Vec<Option<EventType>>> =
-        sessions.iter().map(|s| window_labels(&s.reaction_windows(&plan.options.response_types), s.frames())).collect();
+        headers.iter().map(|s| window_labels(&s.reaction_windows(&plan.options.response_types), s.frames())).collect();
     let results: Vec<(ProbeResult, DeltaFrames)> =
         plan.probes.par_iter().map(|pr| score_probe(forecaster, sessions, &labels, pr)).collect::<Result<_, _>>()?;
     let has_delta = results.iter().any(|r| !r.1.0.is_empty());

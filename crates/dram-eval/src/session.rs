@@ -9,24 +9,73 @@ use dram_model::SessionStreams;
 
 use crate::error::EvalError;
 
-/// A named session (the name labels reports and errors).
+/// A named session, or rows of one (the name labels reports and errors).
+///
+/// `data` holds rows `offset..offset + data.frames()` of a session of
+/// [`frames`](Self::frames) frames: all of them for [`SessionRef::new`],
+/// some (or none: a header) for what a [`SessionSource`] reads. Frame
+/// indices are always those of the whole session; `data.events` and
+/// `data.meta` are the whole session's.
 #[derive(Debug, Clone, Copy)]
 pub struct SessionRef<'a> {
     /// The session's name, e.g. its directory name.
     pub name: &'a str,
-    /// The session.
+    /// The session, or the rows of it that were read.
     pub data: &'a FeatureSession,
+    offset: usize,
+    frames: usize,
 }
 
 impl<'a> SessionRef<'a> {
-    /// A named session.
+    /// A named session held whole.
     pub fn new(name: &'a str, data: &'a FeatureSession) -> SessionRef<'a> {
-        SessionRef { name, data }
+        SessionRef { name, data, offset: 0, frames: data.frames() }
     }
 
-    /// Frames `T`.
+    /// Rows `offset..offset + data.frames()` of the session `name` of
+    /// `frames` frames (`data` with no rows is the session's header).
+    pub fn part(
+        name: &'a str,
+        data: &'a FeatureSession,
+        offset: usize,
+        frames: usize,
+    ) -> Result<SessionRef<'a>, EvalError> {
+        if offset.checked_add(data.frames()).is_none_or(|e| e > frames) {
+            return Err(EvalError::session(
+                name,
+                "rows",
+                format!("rows {offset}..{} read of a session of {frames} frames", offset.saturating_add(data.frames())),
+            ));
+        }
+        Ok(SessionRef { name, data, offset, frames })
+    }
+
+    /// The header of the session `name` of `frames` frames: its metadata and
+    /// events, arrays with its columns and (usually) no rows; reading any
+    /// rows `data` does not hold is an error.
+    pub fn header(name: &'a str, data: &'a FeatureSession, frames: usize) -> SessionRef<'a> {
+        SessionRef { name, data, offset: 0, frames: frames.max(data.frames()) }
+    }
+
+    /// Frames `T` of the whole session.
     pub fn frames(&self) -> usize {
-        self.data.avatar_pose.rows
+        self.frames
+    }
+
+    /// The rows `[start, end)` (clamped to `0..=T`) as indices into `data`,
+    /// or an error if they were not read.
+    fn local(&self, start: usize, end: usize) -> Result<(usize, usize), EvalError> {
+        let end = end.min(self.frames);
+        let start = start.min(end);
+        let (lo, hi) = (self.offset, self.offset + self.data.frames());
+        if start < lo || end > hi {
+            return Err(EvalError::session(
+                self.name,
+                "rows",
+                format!("internal: rows {start}..{end} asked of the rows {lo}..{hi} that were read"),
+            ));
+        }
+        Ok((start - lo, end - lo))
     }
 
     /// Frames per second.
@@ -72,26 +121,27 @@ impl<'a> SessionRef<'a> {
         Ok(())
     }
 
-    /// Rows `start..end` of the four streams as model inputs.
-    pub(crate) fn streams(&self, start: usize, end: usize) -> SessionStreams<'a> {
+    /// Rows `start..end` (clamped to `0..=T`) of the four streams as model
+    /// inputs; an error if they were not read.
+    pub(crate) fn streams(&self, start: usize, end: usize) -> Result<SessionStreams<'a>, EvalError> {
         let s = self.data;
         let (a, p) = (s.avatar_audio.cols, s.avatar_pose.cols);
-        let end = end.min(self.frames());
-        let start = start.min(end);
-        SessionStreams {
+        let (start, end) = self.local(start, end)?;
+        Ok(SessionStreams {
             frames: end - start,
             avatar_audio: &s.avatar_audio.data[start * a..end * a],
             avatar_pose: &s.avatar_pose.data[start * p..end * p],
             human_audio: &s.human_audio.data[start * a..end * a],
             human_pose: &s.human_pose.data[start * p..end * p],
-        }
+        })
     }
 
-    /// The recorded avatar pose rows `start..end`.
-    pub(crate) fn pose_rows(&self, start: usize, end: usize) -> &'a [f32] {
+    /// The recorded avatar pose rows `start..end` (clamped to `0..=T`); an
+    /// error if they were not read.
+    pub(crate) fn pose_rows(&self, start: usize, end: usize) -> Result<&'a [f32], EvalError> {
         let p = self.p();
-        let end = end.min(self.frames());
-        &self.data.avatar_pose.data[start.min(end) * p..end * p]
+        let (start, end) = self.local(start, end)?;
+        Ok(&self.data.avatar_pose.data[start * p..end * p])
     }
 
     /// The skeleton for FK: `override_skel` if given, else the session's.
@@ -148,6 +198,94 @@ impl<'a> SessionRef<'a> {
             .collect();
         out.sort_by(|a, b| a.start.cmp(&b.start).then(a.kind.cmp(&b.kind)));
         out
+    }
+}
+
+/// The sessions an evaluation reads: held in memory (a slice or `Vec` of
+/// [`SessionRef`]), or read from files a range of rows at a time, so that
+/// memory is bounded by what one evaluation step needs (a session for
+/// [`evaluate`](crate::evaluate), a drift window for [`drift`](crate::drift),
+/// a probe clip for [`reaction_score`](crate::reaction_score)) times the
+/// threads, not by the number of sessions.
+pub trait SessionSource: Sync {
+    /// Number of sessions.
+    fn count(&self) -> usize;
+    /// Session `i < count()` with its metadata and events; its arrays may
+    /// hold no rows but must have the session's columns.
+    fn header(&self, i: usize) -> SessionRef<'_>;
+    /// Rows `start..end` of session `i`, clamped to its frames.
+    fn rows(&self, i: usize, start: usize, end: usize) -> Result<Rows<'_>, EvalError>;
+}
+
+/// Rows read from a [`SessionSource`].
+#[derive(Debug)]
+pub enum Rows<'a> {
+    /// Rows of a session held in memory.
+    Borrowed(SessionRef<'a>),
+    /// Rows `offset..offset + data.frames()` read from a session of `frames` frames.
+    Owned {
+        /// The session's name.
+        name: &'a str,
+        /// The rows (with the session's metadata and events).
+        data: Box<FeatureSession>,
+        /// The session row of `data`'s first row.
+        offset: usize,
+        /// Frames of the whole session.
+        frames: usize,
+    },
+}
+
+impl Rows<'_> {
+    /// The rows as a session view (frame indices of the whole session).
+    pub fn session(&self) -> Result<SessionRef<'_>, EvalError> {
+        match self {
+            Rows::Borrowed(s) => Ok(*s),
+            Rows::Owned { name, data, offset, frames } => SessionRef::part(name, data, *offset, *frames),
+        }
+    }
+}
+
+impl<'a> SessionSource for [SessionRef<'a>] {
+    fn count(&self) -> usize {
+        self.len()
+    }
+
+    fn header(&self, i: usize) -> SessionRef<'_> {
+        self[i]
+    }
+
+    fn rows(&self, i: usize, _start: usize, _end: usize) -> Result<Rows<'_>, EvalError> {
+        self.get(i)
+            .map(|s| Rows::Borrowed(*s))
+            .ok_or_else(|| EvalError::Mismatch(format!("session {i} asked for, of {}", self.len())))
+    }
+}
+
+impl<'a, const N: usize> SessionSource for [SessionRef<'a>; N] {
+    fn count(&self) -> usize {
+        N
+    }
+
+    fn header(&self, i: usize) -> SessionRef<'_> {
+        self[i]
+    }
+
+    fn rows(&self, i: usize, start: usize, end: usize) -> Result<Rows<'_>, EvalError> {
+        self.as_slice().rows(i, start, end)
+    }
+}
+
+impl<'a> SessionSource for Vec<SessionRef<'a>> {
+    fn count(&self) -> usize {
+        self.len()
+    }
+
+    fn header(&self, i: usize) -> SessionRef<'_> {
+        self[i]
+    }
+
+    fn rows(&self, i: usize, start: usize, end: usize) -> Result<Rows<'_>, EvalError> {
+        self.as_slice().rows(i, start, end)
     }
 }
 
@@ -324,7 +462,7 @@ mod tests {
         assert_eq!(lab.iter().filter(|l| l.is_some()).count(), 12);
         assert_eq!(lab[23], Some(EventType::Nod));
         assert_eq!(lab[29], None);
-        let st = r.streams(10, 20);
+        let st = r.streams(10, 20).unwrap();
         assert_eq!((st.frames, st.avatar_pose.len(), st.human_audio.len()), (10, 480, 20));
         assert_eq!(r.frame_of(2.04), 20);
         assert_eq!(r.frame_of(-1.0), 0);

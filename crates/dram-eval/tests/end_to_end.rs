@@ -205,3 +205,89 @@ fn every_report_for_the_fourteen_tiny_models() {
     assert_eq!(avg, t.sections[3].rows[0].ape_cm[0].unwrap());
     assert!(rt.to_json()["rows"].as_array().unwrap().len() == 15);
 }
+
+/// Sessions served a range of rows at a time (as the CLI reads them from
+/// files), recording every range asked for.
+struct RowSource<'a> {
+    d: &'a Data,
+    headers: Vec<FeatureSession>,
+    asked: std::sync::Mutex<Vec<(usize, usize, usize)>>,
+}
+
+impl<'a> RowSource<'a> {
+    fn new(d: &'a Data) -> RowSource<'a> {
+        let headers = d.sessions.iter().map(|(_, s)| rows_of(s, 0, 0)).collect();
+        RowSource { d, headers, asked: std::sync::Mutex::new(Vec::new()) }
+    }
+}
+
+fn rows_of(s: &FeatureSession, start: usize, end: usize) -> FeatureSession {
+    let cut = |a: &dram_data::npy::Array2| dram_data::npy::Array2 {
+        rows: end - start,
+        cols: a.cols,
+        data: a.data[start * a.cols..end * a.cols].to_vec(),
+    };
+    FeatureSession {
+        avatar_audio: cut(&s.avatar_audio),
+        avatar_pose: cut(&s.avatar_pose),
+        human_audio: cut(&s.human_audio),
+        human_pose: cut(&s.human_pose),
+        meta: s.meta.clone(),
+        events: s.events.clone(),
+    }
+}
+
+impl dram_eval::SessionSource for RowSource<'_> {
+    fn count(&self) -> usize {
+        self.d.sessions.len()
+    }
+
+    fn header(&self, i: usize) -> SessionRef<'_> {
+        SessionRef::header(&self.d.sessions[i].0, &self.headers[i], self.d.sessions[i].1.frames())
+    }
+
+    fn rows(&self, i: usize, start: usize, end: usize) -> Result<dram_eval::Rows<'_>, dram_eval::EvalError> {
+        let (name, s) = &self.d.sessions[i];
+        let end = end.min(s.frames());
+        let start = start.min(end);
+        self.asked.lock().unwrap().push((i, start, end));
+        Ok(dram_eval::Rows::Owned { name, data: Box::new(rows_of(s, start, end)), offset: start, frames: s.frames() })
+    }
+}
+
+#[test]
+fn sessions_read_a_range_of_rows_at_a_time_give_the_same_reports() {
+    let d = data();
+    let ss = refs(d);
+    let plan = plan_probes(&ss, &ReactionOptions::default()).unwrap();
+    let longest = d.sessions.iter().map(|s| s.1.frames()).max().unwrap();
+    for variant in [Variant::Tcn, Variant::Lstm] {
+        let m = tiny(Kind::Dram, variant, 5);
+        let f = ModelForecaster::new(&m, true);
+        let src = RowSource::new(d);
+        assert_eq!(plan_probes(&src, &ReactionOptions::default()).unwrap(), plan);
+        assert!(src.asked.lock().unwrap().is_empty(), "planning reads headers only");
+        // Whole sessions for the evaluation, each read once.
+        let opts = EvalOptions::default();
+        assert_eq!(json(&evaluate(&f, &src, &opts).unwrap()), json(&evaluate(&f, &ss, &opts).unwrap()));
+        let mut asked = std::mem::take(&mut *src.asked.lock().unwrap());
+        asked.sort();
+        let whole: Vec<_> = d.sessions.iter().enumerate().map(|(i, s)| (i, 0, s.1.frames())).collect();
+        assert_eq!(asked, whole);
+        // Drift: one read per window.
+        let dopts = DriftOptions { horizons_s: vec![10.0, 60.0], ..DriftOptions::default() };
+        assert_eq!(json(&drift(&f, &src, &dopts).unwrap()), json(&drift(&f, &ss, &dopts).unwrap()));
+        let asked = std::mem::take(&mut *src.asked.lock().unwrap());
+        assert!(asked.iter().filter(|a| a.2 - a.1 < longest).count() >= 6, "{asked:?}");
+        // Probes: the clips, their controls and the donors' rows only.
+        assert_eq!(json(&reaction_score(&f, &src, &plan).unwrap()), json(&reaction_score(&f, &ss, &plan).unwrap()));
+        let asked = std::mem::take(&mut *src.asked.lock().unwrap());
+        assert!(asked.len() >= plan.probes.len() * 2, "{} reads for {} probes", asked.len(), plan.probes.len());
+        let most = asked.iter().map(|a| a.2 - a.1).max().unwrap();
+        assert!(most * 4 < longest, "a probe read {most} of {longest} frames");
+    }
+}
+
+fn json<T: serde::Serialize>(v: &T) -> serde_json::Value {
+    serde_json::to_value(v).unwrap()
+}
