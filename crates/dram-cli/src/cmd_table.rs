@@ -148,8 +148,10 @@ pub(crate) fn run_all(
                     .map_err(|e| format!("{}: {e}", eval_path.display()))?,
             }
         } else {
-            let e = eval_run(&model, test, 1.0, true, true, true)?;
-            write_json(&eval_path, &crate::cmd_eval::to_json(&e, true))?;
+            // Per-block errors (what the paired tests need), not per-frame:
+            // memory and the evaluation files do not grow with the test split.
+            let e = eval_run(&model, test, 1.0, true, true, true, false)?;
+            write_json(&eval_path, &crate::cmd_eval::to_json(&e, false))?;
             e
         };
         if !quiet {

@@ -36,27 +36,47 @@ pub(crate) struct Opened {
     pub(crate) name: String,
     pub(crate) dir: PathBuf,
     pub(crate) f: SessionFiles,
-    /// Metadata, events and the arrays' columns, no rows (what planning
-    /// the evaluation needs).
-    header: FeatureSession,
 }
 
 /// Opened sessions as the evaluation reads them: a session, a drift window
-/// or a probe clip at a time (see [`dram_eval::SessionSource`]).
-pub(crate) struct EvalSessions<'a>(pub(crate) Vec<&'a Opened>);
+/// or a probe clip at a time (see [`dram_eval::SessionSource`]). Holds each
+/// session's header: metadata, events, the arrays' columns, no rows.
+pub(crate) struct EvalSessions<'a> {
+    sessions: Vec<&'a Opened>,
+    headers: Vec<FeatureSession>,
+}
+
+impl<'a> EvalSessions<'a> {
+    pub(crate) fn new(sessions: &[&'a Opened]) -> Result<EvalSessions<'a>, String> {
+        let headers = sessions
+            .iter()
+            .map(|o| {
+                let mut h = o.f.read_range(0, 0).map_err(|e| e.to_string())?;
+                h.events = o.f.read_events().map_err(|e| e.to_string())?;
+                Ok(h)
+            })
+            .collect::<Result<_, String>>()?;
+        Ok(EvalSessions { sessions: sessions.to_vec(), headers })
+    }
+
+    /// Whether any session has events (ground truth for the reaction score).
+    pub(crate) fn has_events(&self) -> bool {
+        self.headers.iter().any(|h| h.events.is_some())
+    }
+}
 
 impl dram_eval::SessionSource for EvalSessions<'_> {
     fn count(&self) -> usize {
-        self.0.len()
+        self.sessions.len()
     }
 
     fn header(&self, i: usize) -> dram_eval::SessionRef<'_> {
-        let o = self.0[i];
-        dram_eval::SessionRef::header(&o.name, &o.header, o.f.frames())
+        let o = self.sessions[i];
+        dram_eval::SessionRef::header(&o.name, &self.headers[i], o.f.frames())
     }
 
     fn rows(&self, i: usize, start: usize, end: usize) -> Result<dram_eval::Rows<'_>, dram_eval::EvalError> {
-        let o = self.0.get(i).ok_or_else(|| dram_eval::EvalError::Mismatch(format!("session {i} asked for")))?;
+        let o = self.sessions.get(i).ok_or_else(|| dram_eval::EvalError::Mismatch(format!("session {i} asked for")))?;
         let end = end.min(o.f.frames());
         let start = start.min(end);
         let data = o.f.read_range(start, end).map_err(|source| dram_eval::EvalError::Data {
@@ -144,8 +164,7 @@ fn session_name(dir: &Path) -> String {
 pub(crate) fn open(dir: &Path) -> Result<Opened, String> {
     let f = SessionFiles::open(dir).map_err(|e| e.to_string())?;
     f.validate_values().map_err(|e| e.to_string())?;
-    let header = f.read_range(0, 0).map_err(|e| e.to_string())?;
-    Ok(Opened { name: session_name(dir), dir: dir.to_path_buf(), f, header })
+    Ok(Opened { name: session_name(dir), dir: dir.to_path_buf(), f })
 }
 
 fn is_session(dir: &Path) -> bool {

@@ -245,8 +245,6 @@ fn read_meta(dir: &Path) -> Result<SessionMeta, DataError> {
 pub struct SessionFiles {
     /// `meta.json`.
     pub meta: SessionMeta,
-    /// `events.json`, when present (validated).
-    pub events: Option<EventsFile>,
     dir: PathBuf,
     arrays: [crate::npy::NpyFile; 4],
 }
@@ -264,15 +262,25 @@ impl SessionFiles {
         let dims: [(&'static str, usize, usize); 4] =
             std::array::from_fn(|i| (ARRAY_FILES[i], arrays[i].rows(), arrays[i].cols()));
         check_layout(&meta, dims, Some(dir))?;
+        // Checked here, read again on demand (`read_events`): training never
+        // needs them, so they are not kept.
+        Self::events_of(dir)?;
+        Ok(SessionFiles { meta, dir: dir.to_path_buf(), arrays })
+    }
+
+    fn events_of(dir: &Path) -> Result<Option<EventsFile>, DataError> {
         let ev_path = dir.join("events.json");
-        let events = if ev_path.exists() {
-            let ev = events::read(&ev_path)?;
-            ev.validate().map_err(|e| e.at(&ev_path))?;
-            Some(ev)
-        } else {
-            None
-        };
-        Ok(SessionFiles { meta, events, dir: dir.to_path_buf(), arrays })
+        if !ev_path.exists() {
+            return Ok(None);
+        }
+        let ev = events::read(&ev_path)?;
+        ev.validate().map_err(|e| e.at(&ev_path))?;
+        Ok(Some(ev))
+    }
+
+    /// `events.json`, when present (read and validated again).
+    pub fn read_events(&self) -> Result<Option<EventsFile>, DataError> {
+        Self::events_of(&self.dir)
     }
 
     /// The directory.
@@ -298,9 +306,10 @@ impl SessionFiles {
     }
 
     /// Rows `start..end` (clamped to `0..=T`) of the four arrays as a
-    /// session with this one's metadata and events; their values are checked
-    /// as [`read_session`] checks them. `read_range(0, 0)` is the session's
-    /// header: every array's columns, no rows.
+    /// session with this one's metadata and no events ([`Self::read_events`]
+    /// reads them); the values are checked as [`read_session`] checks them.
+    /// `read_range(0, 0)` is the session's header: every array's columns,
+    /// no rows.
     pub fn read_range(&self, start: usize, end: usize) -> Result<FeatureSession, DataError> {
         let end = end.min(self.frames());
         let start = start.min(end);
@@ -318,7 +327,7 @@ impl SessionFiles {
             human_audio: read(2)?,
             human_pose: read(3)?,
             meta: self.meta.clone(),
-            events: self.events.clone(),
+            events: None,
         })
     }
 
@@ -482,10 +491,20 @@ mod tests {
     fn opened_files_read_the_same_frames_and_find_the_same_faults() {
         let d = tempfile::tempdir().unwrap();
         let dir = d.path().join("s");
-        let s = sample(CHECK_ROWS + 10, 3);
+        let mut s = sample(CHECK_ROWS + 10, 3);
+        s.events = Some(
+            serde_json::from_str(
+                r#"{"version": 1, "take": "take1", "duration": 100.0,
+                    "persons": {"main-agent": "a", "interloctr": "b"},
+                    "events": [{"time": 1.5, "end": 2.0, "person": "main-agent", "type": "nod",
+                                "cause": "interlocutor", "cause_time": 1.2, "joints": ["head"]}]}"#,
+            )
+            .unwrap(),
+        );
         write_session(&dir, &s, false).unwrap();
         let f = SessionFiles::open(&dir).unwrap();
         assert_eq!((f.frames(), f.cols(0), f.cols(1)), (CHECK_ROWS + 10, 3, 48));
+        assert_eq!(f.read_events().unwrap(), s.events);
         f.validate_values().unwrap();
         let mut out = vec![0.0f32; 5 * 3];
         f.read_rows(2, CHECK_ROWS + 2, 5, &mut out).unwrap();
@@ -497,7 +516,7 @@ mod tests {
             assert_eq!(got.data, all.data[(CHECK_ROWS - 1) * all.cols..(CHECK_ROWS + 4) * all.cols], "{name}");
         }
         let whole = read_session(&dir).unwrap();
-        assert_eq!((&r.meta, &r.events), (&whole.meta, &whole.events));
+        assert_eq!((&r.meta, &r.events, f.read_events().unwrap()), (&whole.meta, &None, whole.events));
         let h = f.read_range(0, 0).unwrap();
         assert_eq!((h.frames(), h.avatar_audio.cols, h.human_pose.cols), (0, 3, 48));
         assert_eq!(f.read_range(CHECK_ROWS + 8, usize::MAX).unwrap().frames(), 2);

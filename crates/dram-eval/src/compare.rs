@@ -18,6 +18,30 @@ use crate::error::EvalError;
 use crate::eval::ModeReport;
 use crate::ttest::{TTest, paired_t_test};
 
+/// The block length of the default pairing, seconds.
+pub const DEFAULT_BLOCK_S: f64 = 5.0;
+
+/// Frames per block of `seconds` at `fps`: `max(1, round(seconds fps))`.
+pub(crate) fn block_frames(seconds: f64, fps: f64) -> usize {
+    ((seconds * fps).round() as usize).max(1)
+}
+
+/// The means of consecutive blocks of `block` values (summed in f64); a
+/// last, shorter block counts when it holds at least half a block.
+pub(crate) fn block_means(v: &[f32], block: usize) -> Vec<f64> {
+    let (n, block) = (v.len(), block.max(1));
+    let mut out = Vec::with_capacity(n / block + 1);
+    let mut k = 0;
+    while k < n {
+        let end = (k + block).min(n);
+        if 2 * (end - k) >= block {
+            out.push(v[k..end].iter().map(|&x| x as f64).sum::<f64>() / (end - k) as f64);
+        }
+        k = end;
+    }
+    out
+}
+
 /// What one pair of the paired t-test is.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -35,7 +59,7 @@ pub enum PairingUnit {
 
 impl Default for PairingUnit {
     fn default() -> Self {
-        PairingUnit::Block { seconds: 5.0 }
+        PairingUnit::Block { seconds: DEFAULT_BLOCK_S }
     }
 }
 
@@ -90,26 +114,29 @@ pub fn paired_samples(a: &ModeReport, b: &ModeReport, unit: PairingUnit) -> Resu
                 sa.session, sa.first_forecast, sa.frames
             )));
         };
-        if sa.frame_ape_cm.len() != n || sb.frame_ape_cm.len() != n {
+        if sa.frame_ape_cm.len() == n && sb.frame_ape_cm.len() == n {
+            let block = match unit {
+                PairingUnit::Block { seconds } => block_frames(seconds, sa.fps),
+                _ => 1,
+            };
+            xa.extend(block_means(&sa.frame_ape_cm, block));
+            xb.extend(block_means(&sb.frame_ape_cm, block));
+            continue;
+        }
+        // Without the frames: the per-block means of the evaluation, if they
+        // are of this block length.
+        let kept = |s: &crate::eval::SessionEval| match unit {
+            PairingUnit::Block { seconds } => s.block_s == seconds && !s.block_ape_cm.is_empty(),
+            _ => false,
+        };
+        if !(kept(sa) && kept(sb) && sa.block_ape_cm.len() == sb.block_ape_cm.len()) {
             return Err(EvalError::Mismatch(format!(
-                "session `{}`: the per-frame errors were not kept (evaluate with keep_frames, or pair per session)",
+                "session `{}`: the per-frame errors were not kept (evaluate with keep_frames, or pair per session or per block of the evaluation's block_s)",
                 sa.session
             )));
         }
-        let block = match unit {
-            PairingUnit::Block { seconds } => ((seconds * sa.fps).round() as usize).max(1),
-            _ => 1,
-        };
-        let mut k = 0;
-        while k < n {
-            let end = (k + block).min(n);
-            if 2 * (end - k) >= block {
-                let m = |v: &[f32]| v[k..end].iter().map(|&x| x as f64).sum::<f64>() / (end - k) as f64;
-                xa.push(m(&sa.frame_ape_cm));
-                xb.push(m(&sb.frame_ape_cm));
-            }
-            k = end;
-        }
+        xa.extend_from_slice(&sa.block_ape_cm);
+        xb.extend_from_slice(&sb.block_ape_cm);
     }
     Ok((xa, xb))
 }
@@ -153,6 +180,17 @@ mod tests {
         stripped.strip_frames();
         let e = paired_samples(&stripped.modes[0], r, PairingUnit::Frame).unwrap_err().to_string();
         assert!(e.contains("keep_frames"), "{e}");
+        // Without the frames the evaluation's 5 s blocks pair exactly as the frames do.
+        let mut rs = rec.clone();
+        rs.strip_frames();
+        assert_eq!(stripped.modes[0].sessions[0].block_ape_cm.len(), 4);
+        assert_eq!(paired_samples(&stripped.modes[0], &rs.modes[0], PairingUnit::default()).unwrap(), (xa, xb));
+        let e = paired_samples(&stripped.modes[0], &rs.modes[0], PairingUnit::Block { seconds: 2.0 }).unwrap_err();
+        assert!(e.to_string().contains("block_s"), "{e}");
+        // An evaluation without frames from the start keeps the same blocks.
+        let lean = evaluate(&HoldLastPose, &ss, &EvalOptions { keep_frames: false, ..opts.clone() }).unwrap();
+        assert!(lean.modes[0].sessions[0].frame_ape_cm.is_empty());
+        assert_eq!(lean.modes[0].sessions[0].block_ape_cm, stripped.modes[0].sessions[0].block_ape_cm);
     }
 
     #[test]

@@ -153,22 +153,38 @@ fn window_errors(
     Ok((fe.angle_deg, fe.ape_cm))
 }
 
-fn curve(runs: &[&WindowErrors], bin_frames: usize, fps: f64) -> DriftCurve {
-    let longest = runs.iter().map(|r| r.0.len()).max().unwrap_or(0);
-    let nbins = longest.div_ceil(bin_frames.max(1));
-    let mut sums = vec![(0usize, 0.0f64, 0.0f64); nbins];
-    let (mut n, mut sa, mut sc) = (0usize, 0.0, 0.0);
-    for r in runs {
-        for (i, (a, c)) in r.0.iter().zip(&r.1).enumerate() {
-            let b = &mut sums[i / bin_frames.max(1)];
-            b.0 += 1;
-            b.1 += a;
-            b.2 += c;
-            n += 1;
-            sa += a;
-            sc += c;
+/// Per bin of `bin_frames` frames: (frames, sum of angle errors, sum of APE).
+type BinSums = Vec<(usize, f64, f64)>;
+
+/// The bin sums of the first `n` frames of a window's errors.
+fn bin_sums(e: &WindowErrors, n: usize, bin_frames: usize) -> BinSums {
+    let n = n.min(e.0.len()).min(e.1.len());
+    let bf = bin_frames.max(1);
+    let mut out = vec![(0usize, 0.0f64, 0.0f64); n.div_ceil(bf)];
+    for (i, (a, c)) in e.0[..n].iter().zip(&e.1[..n]).enumerate() {
+        let b = &mut out[i / bf];
+        b.0 += 1;
+        b.1 += a;
+        b.2 += c;
+    }
+    out
+}
+
+/// The curve of windows given by their bin sums, summed in the given order.
+fn curve<'a>(windows: impl Iterator<Item = &'a BinSums>, bin_frames: usize, fps: f64) -> DriftCurve {
+    let mut sums: BinSums = Vec::new();
+    for w in windows {
+        if sums.len() < w.len() {
+            sums.resize(w.len(), (0, 0.0, 0.0));
+        }
+        for (s, b) in sums.iter_mut().zip(w) {
+            s.0 += b.0;
+            s.1 += b.1;
+            s.2 += b.2;
         }
     }
+    let n: usize = sums.iter().map(|b| b.0).sum();
+    let (sa, sc) = sums.iter().fold((0.0, 0.0), |(x, y), b| (x + b.1, y + b.2));
     let nf = n.max(1) as f64;
     DriftCurve {
         bins: sums
@@ -259,30 +275,47 @@ pub fn drift<S: SessionSource + ?Sized>(
             None => runs_needed.push((si, a, b)),
         }
     }
-    let runs: Vec<(WindowErrors, WindowErrors)> = runs_needed
+    // Each run is reduced to the bin sums of the windows it serves as soon as
+    // it is done, so memory holds one run's per-frame errors per thread.
+    let served: Vec<Vec<(usize, usize, usize)>> = runs_needed
+        .iter()
+        .map(|&(si, a, _)| {
+            let mut v = Vec::new();
+            for (hi, plan) in plans.iter().enumerate() {
+                for (pi, &(s2, a2, b2)) in plan.iter().enumerate() {
+                    if s2 == si && a2 == a {
+                        v.push((hi, pi, b2 - a2 - seed));
+                    }
+                }
+            }
+            v
+        })
+        .collect();
+    let reduced: Vec<Vec<(usize, usize, BinSums, BinSums)>> = runs_needed
         .par_iter()
-        .map(|&(si, a, b)| {
+        .zip(&served)
+        .map(|(&(si, a, b), serves)| {
             let rows = sessions.rows(si, a, b)?;
             let s = rows.session()?;
             s.check_shapes()?;
             let skel = s.skeleton(opts.skeleton.as_ref())?;
-            Ok((window_errors(forecaster, &s, skel, a, b, seed)?, window_errors(&HoldLastPose, &s, skel, a, b, seed)?))
+            let model = window_errors(forecaster, &s, skel, a, b, seed)?;
+            let hold = window_errors(&HoldLastPose, &s, skel, a, b, seed)?;
+            Ok(serves
+                .iter()
+                .map(|&(hi, pi, n)| (hi, pi, bin_sums(&model, n, bin_frames), bin_sums(&hold, n, bin_frames)))
+                .collect())
         })
         .collect::<Result<_, EvalError>>()?;
+    // Per horizon, the windows' bin sums in plan order.
+    let mut per_window: Vec<Vec<Option<(BinSums, BinSums)>>> = plans.iter().map(|p| vec![None; p.len()]).collect();
+    for (hi, pi, m, h) in reduced.into_iter().flatten() {
+        per_window[hi][pi] = Some((m, h));
+    }
     let mut horizons = Vec::new();
-    for (&h, plan) in opts.horizons_s.iter().zip(&plans) {
-        let prefix = |e: &WindowErrors, n: usize| -> WindowErrors { (e.0[..n].to_vec(), e.1[..n].to_vec()) };
-        let mut model_runs = Vec::new();
-        let mut hold_runs = Vec::new();
-        for &(si, a, b) in plan {
-            let n = b - a - seed;
-            if let Some(k) = runs_needed.iter().position(|r| r.0 == si && r.1 == a) {
-                model_runs.push(prefix(&runs[k].0, n.min(runs[k].0.0.len())));
-                hold_runs.push(prefix(&runs[k].1, n.min(runs[k].1.0.len())));
-            }
-        }
-        let model = curve(&model_runs.iter().collect::<Vec<_>>(), bin_frames, fps);
-        let hold = curve(&hold_runs.iter().collect::<Vec<_>>(), bin_frames, fps);
+    for ((&h, plan), sums) in opts.horizons_s.iter().zip(&plans).zip(&per_window) {
+        let model = curve(sums.iter().flatten().map(|w| &w.0), bin_frames, fps);
+        let hold = curve(sums.iter().flatten().map(|w| &w.1), bin_frames, fps);
         let windows: Vec<DriftWindow> = plan
             .iter()
             .map(|&(si, a, b)| DriftWindow { session: headers[si].name.to_string(), start: a, frames: b - a - seed })

@@ -23,7 +23,7 @@ use crate::auc::{Auc, roc_auc};
 use crate::error::EvalError;
 use crate::forecaster::{Forecaster, ForecasterInfo};
 use crate::pose::frame_errors;
-use crate::session::{SessionRef, SessionSource, window_labels};
+use crate::session::{ReactionWindow, SessionRef, SessionSource, window_labels};
 use crate::stats::{Summary, mean};
 
 /// How the avatar's previous pose reaches the model.
@@ -62,8 +62,12 @@ pub struct EvalOptions {
     pub reaction_types: Vec<EventType>,
     /// A skeleton for FK instead of each session's `meta.json` skeleton.
     pub skeleton: Option<Skeleton>,
-    /// Keep the per-frame errors (needed for paired tests). Default true.
+    /// Keep the per-frame errors (needed for paired tests per frame or per
+    /// block of another length than `block_s`). Default true.
     pub keep_frames: bool,
+    /// Block length of the per-block APE every session keeps, seconds.
+    /// Default 5 (the default pairing of [`crate::compare`]).
+    pub block_s: f64,
 }
 
 impl Default for EvalOptions {
@@ -75,6 +79,7 @@ impl Default for EvalOptions {
             reaction_types: vec![EventType::Nod, EventType::PostureShift],
             skeleton: None,
             keep_frames: true,
+            block_s: crate::compare::DEFAULT_BLOCK_S,
         }
     }
 }
@@ -89,6 +94,9 @@ impl EvalOptions {
         }
         if self.modes.is_empty() {
             return Err(EvalError::options("modes", "is empty; name autoregressive, teacher_forced or both"));
+        }
+        if !(self.block_s.is_finite() && self.block_s > 0.0) {
+            return Err(EvalError::options("block_s", format!("{} is not a positive duration", self.block_s)));
         }
         if let Some(s) = self.sigmas.iter().find(|s| !(s.is_finite() && **s >= 0.0)) {
             return Err(EvalError::options("sigmas", format!("{s} is not a non-negative PCK threshold")));
@@ -280,6 +288,14 @@ pub struct SessionEval {
     pub frame_ape_cm: Vec<f32>,
     /// Per forecast frame: mean joint-angle error, degrees (empty without `keep_frames`).
     pub frame_angle_deg: Vec<f32>,
+    /// The mean APE (cm) of consecutive blocks of `block_s` seconds of
+    /// forecast frames (see [`crate::compare`]): what the default paired
+    /// test needs, kept even without `keep_frames`.
+    #[serde(default)]
+    pub block_ape_cm: Vec<f64>,
+    /// The block length of `block_ape_cm`, seconds (0 when absent).
+    #[serde(default)]
+    pub block_s: f64,
 }
 
 /// Statistics of `mean(delta)` over all forecast frames of all sessions.
@@ -344,7 +360,7 @@ impl EvalReport {
     }
 
     /// Drops the per-frame series (for a compact JSON file; paired tests
-    /// then can only pair per session).
+    /// then pair per session or per block of the evaluation's `block_s`).
     pub fn strip_frames(&mut self) {
         for m in &mut self.modes {
             for s in &mut m.sessions {
@@ -365,9 +381,12 @@ struct SessionExtra {
     labels: Option<Vec<Option<EventType>>>,
 }
 
+/// `windows`: the session's reaction windows, `None` without events (taken
+/// from its header: the rows need not carry the events).
 fn eval_session(
     f: &dyn Forecaster,
     s: &SessionRef<'_>,
+    windows: Option<&[ReactionWindow]>,
     mode: EvalMode,
     opts: &EvalOptions,
 ) -> Result<(SessionEval, SessionExtra), EvalError> {
@@ -414,11 +433,7 @@ fn eval_session(
         angle_deg: mean(&fe.angle_deg),
     };
     // Reaction windows: labels per forecast frame, APE inside windows.
-    let has_events = s.data.events.is_some();
-    let labels = has_events.then(|| {
-        let w = s.reaction_windows(&opts.reaction_types);
-        window_labels(&w, t_all)[first..].to_vec()
-    });
+    let labels = windows.map(|w| window_labels(w, t_all)[first..].to_vec());
     let mut reaction_windows = None;
     if let Some(lab) = &labels {
         let mut wacc = MetricAccumulator::new(skel, &[]).map_err(|e| EvalError::data(s.name, "metrics", e))?;
@@ -464,8 +479,10 @@ fn eval_session(
         None => (Vec::new(), Vec::new()),
     };
     let delta = fc.delta.is_some().then(|| Summary::of(&delta_frames));
+    let frame_ape_cm: Vec<f32> = fe.ape_cm.iter().map(|&v| v as f32).collect();
+    let block_ape_cm = crate::compare::block_means(&frame_ape_cm, crate::compare::block_frames(opts.block_s, s.fps()));
     let (frame_ape_cm, frame_angle_deg) = if opts.keep_frames {
-        (fe.ape_cm.iter().map(|&v| v as f32).collect(), fe.angle_deg.iter().map(|&v| v as f32).collect())
+        (frame_ape_cm, fe.angle_deg.iter().map(|&v| v as f32).collect())
     } else {
         (Vec::new(), Vec::new())
     };
@@ -479,6 +496,8 @@ fn eval_session(
         delta,
         frame_ape_cm,
         frame_angle_deg,
+        block_ape_cm,
+        block_s: opts.block_s,
     };
     Ok((ev, SessionExtra { delta_frames, delta_joint_sums, labels }))
 }
@@ -507,10 +526,10 @@ pub(crate) fn delta_aucs(
 }
 
 /// Evaluates `forecaster` on `sessions` (see the module documentation).
-/// Sessions (and, within one, the modes) run in parallel; each session is
-/// read whole from `sessions` once and dropped after its evaluation, so a
-/// [`SessionSource`] that reads files keeps a session per thread in memory.
-/// Results keep the input order.
+/// Every (mode, session) pair runs in parallel and reads its session whole
+/// from `sessions`, dropping it when done, so a [`SessionSource`] that reads
+/// files keeps at most a session per thread in memory. Results keep the
+/// input order.
 pub fn evaluate<S: SessionSource + ?Sized>(
     forecaster: &dyn Forecaster,
     sessions: &S,
@@ -521,26 +540,31 @@ pub fn evaluate<S: SessionSource + ?Sized>(
     if n == 0 {
         return Err(EvalError::Mismatch("no sessions to evaluate".into()));
     }
+    let mut windows = Vec::with_capacity(n);
     for i in 0..n {
         let s = sessions.header(i);
         s.check_shapes()?;
         forecaster.check(&s)?;
         s.skeleton(opts.skeleton.as_ref())?;
+        windows.push(s.data.events.is_some().then(|| s.reaction_windows(&opts.reaction_types)));
     }
-    let per_session: Vec<Vec<(SessionEval, SessionExtra)>> = (0..n)
-        .into_par_iter()
-        .map(|i| {
+    // Every (mode, session) pair in parallel, collected in that order; each
+    // job reads its session (no nested parallelism, so at most one session
+    // per thread is in memory).
+    let jobs: Vec<(EvalMode, usize)> = opts.modes.iter().flat_map(|&m| (0..n).map(move |i| (m, i))).collect();
+    let all: Vec<(SessionEval, SessionExtra)> = jobs
+        .par_iter()
+        .map(|&(m, i)| {
             let rows = sessions.rows(i, 0, usize::MAX)?;
             let s = rows.session()?;
             s.check_shapes()?;
-            opts.modes.par_iter().map(|&m| eval_session(forecaster, &s, m, opts)).collect::<Result<Vec<_>, _>>()
+            eval_session(forecaster, &s, windows[i].as_deref(), m, opts)
         })
         .collect::<Result<_, _>>()?;
-    let mut per_session: Vec<std::vec::IntoIter<(SessionEval, SessionExtra)>> =
-        per_session.into_iter().map(|v| v.into_iter()).collect();
+    let mut all = all.into_iter();
     let mut modes = Vec::new();
     for &mode in &opts.modes {
-        let results: Vec<(SessionEval, SessionExtra)> = per_session.iter_mut().filter_map(|it| it.next()).collect();
+        let results: Vec<(SessionEval, SessionExtra)> = all.by_ref().take(n).collect();
         let metrics: Vec<&Metrics> = results.iter().map(|r| &r.0.metrics).collect();
         let frames: usize = metrics.iter().map(|m| m.frames).sum();
         let angle = metrics.iter().map(|m| m.angle_deg * m.frames as f64).sum::<f64>() / frames.max(1) as f64;

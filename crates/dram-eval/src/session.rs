@@ -213,7 +213,8 @@ pub trait SessionSource: Sync {
     /// Session `i < count()` with its metadata and events; its arrays may
     /// hold no rows but must have the session's columns.
     fn header(&self, i: usize) -> SessionRef<'_>;
-    /// Rows `start..end` of session `i`, clamped to its frames.
+    /// Rows `start..end` of session `i`, clamped to its frames, with its
+    /// metadata; their events are not used (the header's are).
     fn rows(&self, i: usize, start: usize, end: usize) -> Result<Rows<'_>, EvalError>;
 }
 
@@ -226,7 +227,7 @@ pub enum Rows<'a> {
     Owned {
         /// The session's name.
         name: &'a str,
-        /// The rows (with the session's metadata and events).
+        /// The rows (with the session's metadata; events not needed).
         data: Box<FeatureSession>,
         /// The session row of `data`'s first row.
         offset: usize,

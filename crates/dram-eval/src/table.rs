@@ -609,6 +609,8 @@ mod tests {
             delta: None,
             frame_ape_cm,
             frame_angle_deg: Vec::new(),
+            block_ape_cm: Vec::new(),
+            block_s: 0.0,
         };
         let mode = ModeReport {
             mode: EvalMode::Autoregressive,

@@ -216,7 +216,8 @@ struct RowSource<'a> {
 
 impl<'a> RowSource<'a> {
     fn new(d: &'a Data) -> RowSource<'a> {
-        let headers = d.sessions.iter().map(|(_, s)| rows_of(s, 0, 0)).collect();
+        let headers =
+            d.sessions.iter().map(|(_, s)| FeatureSession { events: s.events.clone(), ..rows_of(s, 0, 0) }).collect();
         RowSource { d, headers, asked: std::sync::Mutex::new(Vec::new()) }
     }
 }
@@ -233,7 +234,7 @@ fn rows_of(s: &FeatureSession, start: usize, end: usize) -> FeatureSession {
         human_audio: cut(&s.human_audio),
         human_pose: cut(&s.human_pose),
         meta: s.meta.clone(),
-        events: s.events.clone(),
+        events: None,
     }
 }
 
@@ -267,12 +268,12 @@ fn sessions_read_a_range_of_rows_at_a_time_give_the_same_reports() {
         let src = RowSource::new(d);
         assert_eq!(plan_probes(&src, &ReactionOptions::default()).unwrap(), plan);
         assert!(src.asked.lock().unwrap().is_empty(), "planning reads headers only");
-        // Whole sessions for the evaluation, each read once.
+        // Whole sessions for the evaluation, each read once per mode.
         let opts = EvalOptions::default();
         assert_eq!(json(&evaluate(&f, &src, &opts).unwrap()), json(&evaluate(&f, &ss, &opts).unwrap()));
         let mut asked = std::mem::take(&mut *src.asked.lock().unwrap());
         asked.sort();
-        let whole: Vec<_> = d.sessions.iter().enumerate().map(|(i, s)| (i, 0, s.1.frames())).collect();
+        let whole: Vec<_> = d.sessions.iter().enumerate().flat_map(|(i, s)| [(i, 0, s.1.frames()); 2]).collect();
         assert_eq!(asked, whole);
         // Drift: one read per window.
         let dopts = DriftOptions { horizons_s: vec![10.0, 60.0], ..DriftOptions::default() };
