@@ -8,7 +8,8 @@
 //!   Then the lean-runtime check (`dram-model` and `dram-capi` build with
 //!   `--no-default-features` and depend on no third-party crate beyond
 //!   `wide`, `bytemuck`, `matrixmultiply` and theirs), and the C ABI example
-//!   built with the system C compiler.
+//!   built with the system C compiler, and the library documentation with
+//!   `RUSTDOCFLAGS=-D warnings`.
 //!   The property tests run from a fixed seed ([`PROPTEST_SEED`]) so that a
 //!   CI run is reproducible; export `PROPTEST_RNG_SEED` to explore others.
 //! - `cargo xtask test`: the test suite and the forced-tier runs only.
@@ -142,6 +143,15 @@ fn c_example() -> Result<(), String> {
     run("C ABI example (cc)", c)
 }
 
+/// The library crates' documentation builds without a warning (broken or
+/// ambiguous intra-doc links). The CLI's doc comments are its `--help` text.
+fn docs() -> Result<(), String> {
+    let mut c = cargo();
+    c.args(["doc", "--quiet", "--workspace", "--exclude", "dram-cli", "--exclude", "xtask", "--no-deps"]);
+    c.env("RUSTDOCFLAGS", "-D warnings");
+    run("documentation", c)
+}
+
 fn bench_build() -> Result<(), String> {
     let mut c = cargo();
     c.args(["bench", "--workspace", "--no-run"]);
@@ -157,6 +167,7 @@ fn main() -> ExitCode {
             .and_then(|_| tests())
             .and_then(|_| lean_runtime())
             .and_then(|_| c_example())
+            .and_then(|_| docs())
             .and_then(|_| bench_build()),
         "lean" => lean_runtime(),
         "test" => tests(),

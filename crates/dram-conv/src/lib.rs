@@ -17,7 +17,7 @@
 //!   dispatched GEMM, see [`fast`]); gradients are accumulated with `+=`
 //!   into `dweight`, `dbias`, `dx`.
 //! - [`ConvStream`]: per-stream ring buffer of `(K-1) d` frames and a `step`.
-//! - [`reference`]: the naive loops, generic over f32/f64.
+//! - [`reference`](mod@reference): the naive loops, generic over f32/f64.
 //!
 //! Zero batch or length, `K = 1` and a dilation longer than the sequence are
 //! valid. Shapes are checked once per call; errors are [`ShapeError`]s naming

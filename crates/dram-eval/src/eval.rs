@@ -66,7 +66,7 @@ pub struct EvalOptions {
     /// block of another length than `block_s`). Default true.
     pub keep_frames: bool,
     /// Block length of the per-block APE every session keeps, seconds.
-    /// Default 5 (the default pairing of [`crate::compare`]).
+    /// Default 5 (the default pairing of [`compare`](mod@crate::compare)).
     pub block_s: f64,
 }
 
@@ -289,7 +289,7 @@ pub struct SessionEval {
     /// Per forecast frame: mean joint-angle error, degrees (empty without `keep_frames`).
     pub frame_angle_deg: Vec<f32>,
     /// The mean APE (cm) of consecutive blocks of `block_s` seconds of
-    /// forecast frames (see [`crate::compare`]): what the default paired
+    /// forecast frames (see [`compare`](mod@crate::compare)): what the default paired
     /// test needs, kept even without `keep_frames`.
     #[serde(default)]
     pub block_ape_cm: Vec<f64>,

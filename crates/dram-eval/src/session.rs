@@ -204,7 +204,7 @@ impl<'a> SessionRef<'a> {
 /// The sessions an evaluation reads: held in memory (a slice or `Vec` of
 /// [`SessionRef`]), or read from files a range of rows at a time, so that
 /// memory is bounded by what one evaluation step needs (a session for
-/// [`evaluate`](crate::evaluate), a drift window for [`drift`](crate::drift),
+/// [`evaluate`](crate::evaluate), a drift window for [`drift`](crate::drift()),
 /// a probe clip for [`reaction_score`](crate::reaction_score)) times the
 /// threads, not by the number of sessions.
 pub trait SessionSource: Sync {

@@ -18,7 +18,7 @@
 //! | [`Kernels::lstm_cell_forward`] | the fused pointwise LSTM cell |
 //!
 //! Every kernel has a naive reference generic over [`Real`] (`f32`/`f64`) in
-//! [`reference`]; tests compare every tier with it.
+//! [`reference`](mod@reference); tests compare every tier with it.
 //!
 //! # Dispatch
 //!
