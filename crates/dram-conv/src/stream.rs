@@ -111,6 +111,24 @@ impl ConvStream {
         }
     }
 
+    /// Hints the CPU to fetch the history rows the next [`ConvStream::gather_taps`]
+    /// reads (a batch calls it for the next stream while it gathers this one).
+    pub fn prefetch_taps(&self) {
+        let ConvDims { in_ch, kernel, dilation, .. } = self.dims;
+        let hist = self.dims.history();
+        if hist == 0 {
+            return;
+        }
+        // The rows the taps read, and the row `push` writes.
+        for j in 0..kernel {
+            let shift = (kernel - 1 - j) * dilation;
+            let slot = (self.pos + hist - shift) % hist;
+            if let Some(row) = self.ring.get(slot * in_ch..(slot + 1) * in_ch) {
+                dram_kernels::prefetch(row);
+            }
+        }
+    }
+
     /// Appends the current frame `x_t[in]` to the history (after [`ConvStream::gather`]).
     pub fn push(&mut self, x_t: &[f32]) {
         let in_ch = self.dims.in_ch;

@@ -16,6 +16,7 @@
 //! | [`Kernels::exp`], [`Kernels::sigmoid`], [`Kernels::tanh`], [`Kernels::relu`] | in place, with stated error bounds |
 //! | `*_backward` | `dx += dy * f'(x)` from the forward output |
 //! | [`Kernels::lstm_cell_forward`] | the fused pointwise LSTM cell |
+//! | [`prefetch`] | a cache hint (the batched step fetches the next stream's history) |
 //!
 //! Every kernel has a naive reference generic over [`Real`] (`f32`/`f64`) in
 //! [`reference`](mod@reference); tests compare every tier with it.
@@ -55,6 +56,7 @@ mod gemv;
 mod gemv_t;
 pub mod half;
 mod lstm_cell;
+mod prefetch;
 mod real;
 mod relu;
 pub mod sigmoid;
@@ -66,6 +68,7 @@ pub use gemm::{MatMut, MatRef};
 pub use gemm_packed::PackedDims;
 pub use gemv::GemvDims;
 pub use gemv_t::GemvTDims;
+pub use prefetch::prefetch;
 pub use real::Real;
 pub use tier::{Selection, TIER_ENV, Tier, supported_tiers};
 

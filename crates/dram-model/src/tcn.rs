@@ -325,6 +325,9 @@ impl TcnNet {
         for (bi, (b, (w1, w2, wd))) in self.blocks.iter().zip(&w.blocks).enumerate() {
             let row = b.conv1.in_ch * b.conv1.kernel;
             for i in 0..n {
+                if i + 4 < n {
+                    tcn_of(states, i + 4, slot)?.blocks[bi].0.prefetch_taps();
+                }
                 let st = &mut tcn_of(states, i, slot)?.blocks[bi].0;
                 st.gather_taps(&sc.cur[i * width..(i + 1) * width], &mut sc.col[i * row..(i + 1) * row]);
                 st.push(&sc.cur[i * width..(i + 1) * width]);
@@ -333,6 +336,9 @@ impl TcnNet {
             k.relu(&mut sc.h1);
             let row2 = b.conv2.in_ch * b.conv2.kernel;
             for i in 0..n {
+                if i + 4 < n {
+                    tcn_of(states, i + 4, slot)?.blocks[bi].1.prefetch_taps();
+                }
                 let st = &mut tcn_of(states, i, slot)?.blocks[bi].1;
                 st.gather_taps(&sc.h1[i * c..(i + 1) * c], &mut sc.col[i * row2..(i + 1) * row2]);
                 st.push(&sc.h1[i * c..(i + 1) * c]);
