@@ -38,26 +38,25 @@ pub(crate) fn eval_sessions(paths: &[std::path::PathBuf], all: bool) -> Result<V
 
 pub(crate) fn run(
     model: &Model,
-    sessions: &[&Opened],
+    refs: &EvalSessions<'_>,
     seed_s: f64,
     renormalize: bool,
     with_drift: bool,
     with_reaction: bool,
     keep_frames: bool,
 ) -> Result<FullEval, String> {
-    let refs = EvalSessions::new(sessions)?;
     let f = ModelForecaster::new(model, renormalize);
     let opts = EvalOptions { seed_s, keep_frames, ..EvalOptions::default() };
-    let eval = evaluate(&f, &refs, &opts).map_err(|e| e.to_string())?;
+    let eval = evaluate(&f, refs, &opts).map_err(|e| e.to_string())?;
     let drift = if with_drift {
-        Some(drift(&f, &refs, &DriftOptions { seed_s, ..DriftOptions::default() }).map_err(|e| e.to_string())?)
+        Some(drift(&f, refs, &DriftOptions { seed_s, ..DriftOptions::default() }).map_err(|e| e.to_string())?)
     } else {
         None
     };
     let has_events = refs.has_events();
     let reaction = if with_reaction && has_events {
-        let plan = plan_probes(&refs, &ReactionOptions::default()).map_err(|e| e.to_string())?;
-        Some(reaction_score(&f, &refs, &plan).map_err(|e| e.to_string())?)
+        let plan = plan_probes(refs, &ReactionOptions::default()).map_err(|e| e.to_string())?;
+        Some(reaction_score(&f, refs, &plan).map_err(|e| e.to_string())?)
     } else {
         None
     };
@@ -134,7 +133,7 @@ pub(crate) fn main(a: &crate::EvalArgs) -> Result<(), String> {
     for s in &sessions {
         check_fit(&model, s, &a.model)?;
     }
-    let refs: Vec<&Opened> = sessions.iter().collect();
+    let refs = EvalSessions::new(&sessions.iter().collect::<Vec<_>>())?;
     let r = run(&model, &refs, a.seed_seconds, !a.raw_feedback, !a.no_drift, !a.no_reaction, a.frames)?;
     let json = to_json(&r, a.frames);
     write_json(&a.out, &json)?;

@@ -8,7 +8,7 @@
 
 use crate::cmd_eval::{FullEval, run as eval_run, write_json};
 use crate::cmd_train::{RunSpec, run as train_run, split};
-use crate::sessions::{Opened, check_consistent, open_all};
+use crate::sessions::{EvalSessions, Opened, check_consistent, open_all};
 use dram_eval::{
     DriftReport, EvalMode, EvalReport, ReactionReport, TableEntry, TableOptions, figure6, reaction_table, table1,
 };
@@ -108,6 +108,8 @@ pub(crate) fn run_all(
         write_json(&settings, &want)?;
     }
     let (tr, va) = split(all, val, spec.seed)?;
+    // The test sessions' headers and events, read once for every model.
+    let test = EvalSessions::new(test)?;
     let jobs: Vec<(Kind, Variant)> =
         spec.variants.iter().flat_map(|&v| spec.kinds.iter().map(move |&k| (k, v))).collect();
     let t0 = std::time::Instant::now();
@@ -150,7 +152,7 @@ pub(crate) fn run_all(
         } else {
             // Per-block errors (what the paired tests need), not per-frame:
             // memory and the evaluation files do not grow with the test split.
-            let e = eval_run(&model, test, 1.0, true, true, true, false)?;
+            let e = eval_run(&model, &test, 1.0, true, true, true, false)?;
             write_json(&eval_path, &crate::cmd_eval::to_json(&e, false))?;
             e
         };

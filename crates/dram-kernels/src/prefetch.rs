@@ -1,4 +1,6 @@
-//! A hint to bring memory into the cache ahead of use.
+//! A hint to bring memory into the cache ahead of use. It has no observable
+//! effect, so it has no unit test: the batched step's equality tests cover its
+//! callers and the criterion `batch_step` bench measures what it buys.
 
 /// Asks the CPU to bring the cache lines of `data` into L1 (x86-64: one
 /// `prefetcht0` per 64-byte line; elsewhere nothing). A hint only: it never
@@ -20,20 +22,4 @@ pub fn prefetch(data: &[f32]) {
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = data;
-}
-
-#[cfg(test)]
-mod tests {
-    use super::prefetch;
-
-    #[test]
-    fn prefetch_changes_nothing_and_accepts_any_length() {
-        for n in [0usize, 1, 15, 16, 17, 1000] {
-            let v: Vec<f32> = (0..n).map(|i| i as f32).collect();
-            let before = v.clone();
-            prefetch(&v);
-            prefetch(&v[n / 2..]);
-            assert_eq!(v, before);
-        }
-    }
 }

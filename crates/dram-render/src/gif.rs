@@ -446,30 +446,8 @@ pub fn write_gif(scene: &Scene, opts: &GifOptions, path: &Path) -> Result<Output
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::gifenc::tests::decode;
     use crate::scene::tests::small_scene;
-
-    fn decode(bytes: &[u8]) -> (usize, usize, Vec<Vec<u8>>, Vec<u16>) {
-        let mut o = gif::DecodeOptions::new();
-        o.set_color_output(gif::ColorOutput::RGBA);
-        let mut d = o.read_info(bytes).unwrap();
-        let (w, h) = (d.width() as usize, d.height() as usize);
-        let mut canvas = vec![0u8; w * h * 4];
-        let (mut frames, mut delays) = (Vec::new(), Vec::new());
-        while let Some(f) = d.read_next_frame().unwrap() {
-            for y in 0..f.height as usize {
-                for x in 0..f.width as usize {
-                    let s = (y * f.width as usize + x) * 4;
-                    if f.buffer[s + 3] != 0 {
-                        let t = ((y + f.top as usize) * w + x + f.left as usize) * 4;
-                        canvas[t..t + 4].copy_from_slice(&f.buffer[s..s + 4]);
-                    }
-                }
-            }
-            frames.push(canvas.clone());
-            delays.push(f.delay);
-        }
-        (w, h, frames, delays)
-    }
 
     /// Pixels within `tol` of `c` in columns `x0..x1`.
     fn count(frame: &[u8], w: usize, x0: usize, x1: usize, c: Rgb, tol: i32) -> usize {

@@ -151,7 +151,7 @@ fn changed_rect(a: &[u8], b: &[u8], w: usize, h: usize) -> Option<(usize, usize,
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// SplitMix64, for test data.
@@ -167,8 +167,9 @@ mod tests {
         (0..n).map(|i| [i as u8, (i * 7) as u8, (255 - i) as u8]).collect()
     }
 
-    /// Decodes with the `gif` crate (an independent decoder) into full RGBA frames.
-    fn decode(bytes: &[u8]) -> (Vec<Vec<u8>>, Vec<u16>) {
+    /// Decodes with the `gif` crate (an independent decoder) into full RGBA
+    /// frames: `(width, height, frames, delays)`.
+    pub(crate) fn decode(bytes: &[u8]) -> (usize, usize, Vec<Vec<u8>>, Vec<u16>) {
         let mut opts = gif::DecodeOptions::new();
         opts.set_color_output(gif::ColorOutput::RGBA);
         let mut d = opts.read_info(bytes).unwrap();
@@ -189,7 +190,7 @@ mod tests {
             frames.push(canvas.clone());
             delays.push(f.delay);
         }
-        (frames, delays)
+        (w, h, frames, delays)
     }
 
     fn expect_rgba(indices: &[u8], pal: &[Rgb]) -> Vec<u8> {
@@ -226,7 +227,7 @@ mod tests {
                 frames.push(cur.clone());
             }
             let bytes = g.finish();
-            let (decoded, delays) = decode(&bytes);
+            let (_, _, decoded, delays) = decode(&bytes);
             assert_eq!(decoded.len(), 4, "{n_colours} colours");
             for (d, f) in decoded.iter().zip(&frames) {
                 assert!(d == &expect_rgba(f, &pal), "{n_colours} colours {w}x{h}");
@@ -250,7 +251,7 @@ mod tests {
         let bytes = g.finish();
         assert!(bytes.starts_with(b"GIF89a") && bytes.ends_with(&[0x3B]));
         assert!(!bytes.windows(11).any(|w| w == b"NETSCAPE2.0"));
-        let (frames, delays) = decode(&bytes);
+        let (_, _, frames, delays) = decode(&bytes);
         assert_eq!(delays, vec![7, 6]);
         assert_eq!(frames[1], expect_rgba(&b, &pal));
         assert_eq!(changed_rect(&a, &b, 4, 4), Some((1, 1, 2, 2)));

@@ -63,8 +63,8 @@ impl Default for HtmlOptions {
     }
 }
 
-/// Escapes text for HTML element content and attribute values.
-fn escape(s: &str) -> String {
+/// Escapes text for HTML and SVG element content and attribute values.
+pub(crate) fn escape(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {
         match c {

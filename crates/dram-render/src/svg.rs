@@ -12,6 +12,7 @@ use std::path::Path;
 use crate::OutputInfo;
 use crate::error::RenderError;
 use crate::figure::NOSE_REACH;
+use crate::html::escape;
 use crate::scene::{Fig, FigKind, Prepared, Scene, frame_at, nice_ceiling};
 use crate::style::{self, Rgb};
 use crate::view::{Camera, Fit};
@@ -59,10 +60,6 @@ impl Default for StripOptions {
 fn n2(v: f64) -> String {
     let s = format!("{v:.2}");
     if s == "-0.00" { "0.00".into() } else { s }
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
 const FONT: &str = "Helvetica, Arial, sans-serif";
