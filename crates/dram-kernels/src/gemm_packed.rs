@@ -63,62 +63,118 @@ struct GemmPackedOp<'a> {
     d: PackedDims,
 }
 
+/// One microkernel block: `R` rows of `A` from `pa` (stride `lda`) times the
+/// `2 LANES` columns of `B` from `pb` (row stride `m`; `w0`, `w1` valid lanes
+/// in the two vectors, both `LANES` when `FULL`), over `k`. `R` and `FULL`
+/// are constants so that the accumulators stay in registers (a run-time row
+/// count made the compiler spill them to the stack on AVX2).
+///
+/// # Safety
+///
+/// Rows `0..R` of `A` have `k` readable values at stride `lda`; rows `0..k`
+/// of `B` have `w0` (then `w1` from `LANES`) readable values at stride `m`.
+#[inline(always)]
+unsafe fn block<I: Isa, const R: usize, const FULL: bool>(
+    isa: I,
+    pa: *const f32,
+    lda: usize,
+    pb: *const f32,
+    m: usize,
+    k: usize,
+    (w0, w1): (usize, usize),
+) -> [[I::V; 2]; R] {
+    let l = I::LANES;
+    let mut acc = [[isa.zero(); 2]; R];
+    for p in 0..k {
+        // Safety: row p of B has w0 + w1 valid values from pb + p m (the
+        // caller's guarantee); FULL means both counts are LANES.
+        let (b0, b1) = unsafe {
+            let row = pb.add(p * m);
+            if FULL {
+                (isa.load(row), isa.load(row.add(l)))
+            } else {
+                let b0 = if w0 == l { isa.load(row) } else { isa.load_partial(row, w0) };
+                let b1 = if w1 == l {
+                    isa.load(row.add(l))
+                } else if w1 > 0 {
+                    isa.load_partial(row.add(l), w1)
+                } else {
+                    isa.zero()
+                };
+                (b0, b1)
+            }
+        };
+        for (r, acc) in acc.iter_mut().enumerate() {
+            // Safety: r < R and p < k: inside A (the caller's guarantee).
+            let av = isa.splat(unsafe { *pa.add(r * lda + p) });
+            acc[0] = isa.fma(av, b0, acc[0]);
+            acc[1] = isa.fma(av, b1, acc[1]);
+        }
+    }
+    acc
+}
+
+impl GemmPackedOp<'_> {
+    /// Computes and stores the block of `R` rows from row `i`, columns `j..`.
+    #[inline(always)]
+    fn rows<I: Isa, const R: usize>(&mut self, isa: I, i: usize, j: usize, w: (usize, usize)) {
+        let PackedDims { k, m, .. } = self.d;
+        let l = I::LANES;
+        let full = w.0 == l && w.1 == l;
+        // Safety: i + R <= n rows of A at stride lda >= k are inside `a`
+        // (checked by the caller of the op); row p of B has m values from
+        // p m and columns j..j + w0 + w1 are inside it.
+        let acc = unsafe {
+            let (pa, pb) = (self.a.as_ptr().add(i * self.lda), self.b.as_ptr().add(j));
+            if full {
+                block::<I, R, true>(isa, pa, self.lda, pb, m, k, w)
+            } else {
+                block::<I, R, false>(isa, pa, self.lda, pb, m, k, w)
+            }
+        };
+        let beta = isa.splat(self.beta);
+        let pc = self.c.as_mut_ptr();
+        for (r, acc) in acc.iter().enumerate() {
+            // Safety: row i + r of C (stride ldc >= m) has m values; the same
+            // lane counts as the loads of B bound the stores.
+            unsafe {
+                let row = pc.add((i + r) * self.ldc + j);
+                for (h, w) in [(0usize, w.0), (1, w.1)] {
+                    if w == 0 {
+                        continue;
+                    }
+                    let dst = row.add(h * l);
+                    let mut v = acc[h];
+                    if self.beta != 0.0 {
+                        let old = if w == l { isa.load(dst) } else { isa.load_partial(dst, w) };
+                        v = isa.fma(beta, old, v);
+                    }
+                    if w == l { isa.store(dst, v) } else { isa.store_partial(dst, v, w) }
+                }
+            }
+        }
+    }
+}
+
 impl SimdOp for GemmPackedOp<'_> {
     type Output = ();
     #[inline(always)]
-    fn run<I: Isa>(self, isa: I) {
-        let PackedDims { n, k, m } = self.d;
+    fn run<I: Isa>(mut self, isa: I) {
+        let PackedDims { n, m, .. } = self.d;
         let l = I::LANES;
-        let (pa, pb, pc) = (self.a.as_ptr(), self.b.as_ptr(), self.c.as_mut_ptr());
-        let beta = isa.splat(self.beta);
         let mut i = 0;
         while i < n {
             let nr = (n - i).min(MR);
             let mut j = 0;
             while j < m {
-                let w0 = (m - j).min(l);
-                let w1 = (m - j).saturating_sub(l).min(l);
-                let mut acc = [[isa.zero(); 2]; MR];
-                for p in 0..k {
-                    // Safety: row p of B has m values from p*m; lanes j..j+w0
-                    // and j+l..j+l+w1 are inside it (w0, w1 count the valid ones).
-                    let (b0, b1) = unsafe {
-                        let row = pb.add(p * m + j);
-                        let b0 = if w0 == l { isa.load(row) } else { isa.load_partial(row, w0) };
-                        let b1 = if w1 == l {
-                            isa.load(row.add(l))
-                        } else if w1 > 0 {
-                            isa.load_partial(row.add(l), w1)
-                        } else {
-                            isa.zero()
-                        };
-                        (b0, b1)
-                    };
-                    for r in 0..nr {
-                        // Safety: i + r < n and p < k: inside A (rows at stride lda >= k).
-                        let av = isa.splat(unsafe { *pa.add((i + r) * self.lda + p) });
-                        acc[r][0] = isa.fma(av, b0, acc[r][0]);
-                        acc[r][1] = isa.fma(av, b1, acc[r][1]);
-                    }
-                }
-                for r in 0..nr {
-                    // Safety: row i + r of C (stride ldc >= m) has m values; the same lane
-                    // counts as the loads of B bound the stores.
-                    unsafe {
-                        let row = pc.add((i + r) * self.ldc + j);
-                        for (h, w) in [(0usize, w0), (1, w1)] {
-                            if w == 0 {
-                                continue;
-                            }
-                            let dst = row.add(h * l);
-                            let mut v = acc[r][h];
-                            if self.beta != 0.0 {
-                                let old = if w == l { isa.load(dst) } else { isa.load_partial(dst, w) };
-                                v = isa.fma(beta, old, v);
-                            }
-                            if w == l { isa.store(dst, v) } else { isa.store_partial(dst, v, w) }
-                        }
-                    }
+                let w = ((m - j).min(l), (m - j).saturating_sub(l).min(l));
+                match nr {
+                    6 => self.rows::<I, 6>(isa, i, j, w),
+                    5 => self.rows::<I, 5>(isa, i, j, w),
+                    4 => self.rows::<I, 4>(isa, i, j, w),
+                    3 => self.rows::<I, 3>(isa, i, j, w),
+                    2 => self.rows::<I, 2>(isa, i, j, w),
+                    _ => self.rows::<I, 1>(isa, i, j, w),
                 }
                 j += 2 * l;
             }
