@@ -123,6 +123,11 @@ pub(crate) fn summary(r: &FullEval) -> String {
             fmt(o.auc.as_ref().and_then(|a| a.auc)),
             o.probes
         );
+        out += &format!(
+            "                the lag-averaged responses score REACT {} and swap {} (the most an L2 forecaster reaches)\n",
+            fmt(o.lag_averaged),
+            fmt(o.lag_averaged_swap)
+        );
     }
     out
 }

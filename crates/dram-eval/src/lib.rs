@@ -121,6 +121,16 @@
 //! the new cause was put: exactly 0 for a model that does not read the
 //! interlocutor (its two forecasts are bit-identical), about 1 for one that
 //! reproduces the planted responses.
+//!
+//! **The lag-averaged response.** Where a response's lag is random and
+//! cannot be told from the inputs (the synthetic nods start 0.2-0.6 s after
+//! the cause), an L2-trained forecaster at best forecasts the response
+//! averaged over its possible lags, and that does not score 1. Every
+//! reaction report therefore also gives `lag_averaged` and
+//! `lag_averaged_swap`: REACT and SWAP of a forecaster that forecasts, after
+//! each cause, the recorded response averaged over the lags of the other
+//! responses of its type, and nothing at control times. They depend only on
+//! the data and bound what an L2 forecaster can reach.
 
 pub mod auc;
 pub mod compare;

@@ -64,12 +64,32 @@
 //! interlocutor gives `S = O` bit for bit, so `SWAP = 0` exactly; one that
 //! reproduces the planted responses scores about 1.
 //!
+//! **The lag-averaged response.** A response's lag (onset minus cause)
+//! may be random and independent of everything a forecaster sees: the
+//! synthetic nods start 0.2-0.6 s after their cause, uniformly. A forecaster
+//! trained with an L2 loss then forecasts at best the response averaged over
+//! the lags it could have, and that scores below 1. For each probe `e` with
+//! lag `l_e`, `M_e(k)` is the mean over the lags `l` of the other probes of
+//! its type of `T_e` moved by `l - l_e` frames (zero before the window, its
+//! last frame after it); `lag_averaged` is REACT of a forecaster that
+//! forecasts `M_e` after every cause and nothing at control times,
+//! `sum_e <M_e, T_e> / sum_e <T_e, T_e>`, and `lag_averaged_swap` its swap
+//! difference (the same over the probes and over their donors' responses,
+//! where the donor is a probe). Since the conditional mean that knows the
+//! response's shape and not its lag matches `T` at least as well, on average,
+//! as one that knows less, this is what an L2 forecaster can reach at most
+//! when the lag is unpredictable (a forecaster that overshoots the mean can
+//! score more). It depends only on the data and says how much of REACT and
+//! of the swap difference is reachable.
+//!
 //! **AUC on probes.** For forecasters with `delta` (DRAM): every free-running
 //! frame of every probe and control clip is scored by its `mean(delta)` and
 //! labelled by the session's reaction windows (see
 //! [`crate::session::ReactionWindow`]); per type, positives are the frames
 //! in windows of that type and negatives those in no window; overall,
 //! positives are frames in any window.
+
+use std::collections::BTreeMap;
 
 use dram_data::events::{EventType, Role};
 use dram_model::{ForecastMode, SessionStreams};
@@ -183,6 +203,10 @@ pub struct Probe {
     pub cause_frame: usize,
     /// End of the template window `w` (exclusive).
     pub window_end: usize,
+    /// The response's onset frame (`None` in plans written before it was
+    /// recorded).
+    #[serde(default)]
+    pub onset_frame: Option<usize>,
     /// The response's joints (pose indices).
     pub joints: Vec<usize>,
     /// First frame of the clip.
@@ -282,6 +306,7 @@ struct Base {
     cause_time: f64,
     c: usize,
     w: usize,
+    onset: usize,
     joints: Vec<usize>,
 }
 
@@ -345,6 +370,7 @@ fn plan(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan
                 cause_time,
                 c,
                 w: w_end,
+                onset: w.start,
                 joints,
             });
         }
@@ -489,6 +515,7 @@ fn plan(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan
             cause_time: b.cause_time,
             cause_frame: b.c,
             window_end: b.w,
+            onset_frame: Some(b.onset),
             joints: b.joints.clone(),
             clip_start,
             free_start,
@@ -528,6 +555,14 @@ pub struct ProbeResult {
     pub swap_gained: Option<f64>,
     /// `<T_d, T_d>` (with a swap).
     pub swap_energy: Option<f64>,
+    /// `<M_e, T_e> / <T_e, T_e>`, `M_e` the recorded response averaged over
+    /// the lags of the other probes of its type (see the module
+    /// documentation; `None` without the response's onset).
+    #[serde(default)]
+    pub lag_averaged: Option<f64>,
+    /// The same of the donor's response (with a swap whose donor is a probe).
+    #[serde(default)]
+    pub lag_averaged_gained: Option<f64>,
 }
 
 /// Scores over a set of probes (see the module documentation).
@@ -547,6 +582,15 @@ pub struct ReactScores {
     pub react: Option<f64>,
     /// The swap difference over probes with a swap.
     pub swap: Option<f64>,
+    /// REACT of the lag-averaged responses (over probes with a control):
+    /// what a forecaster trained with an L2 loss can reach at most when the
+    /// responses' lags cannot be told from its inputs. Depends only on the
+    /// data.
+    #[serde(default)]
+    pub lag_averaged: Option<f64>,
+    /// The swap difference of the lag-averaged responses.
+    #[serde(default)]
+    pub lag_averaged_swap: Option<f64>,
     /// ROC AUC of `mean(delta)` on probes (per response type and overall).
     pub auc: Option<Auc>,
 }
@@ -607,7 +651,7 @@ fn score_probe<S: SessionSource + ?Sized>(
     sessions: &S,
     labels: &[Vec<Option<EventType>>],
     pr: &Probe,
-) -> Result<(ProbeResult, DeltaFrames), EvalError> {
+) -> Result<(ProbeResult, DeltaFrames, Templates), EvalError> {
     let a_rows = sessions.rows(pr.session, pr.clip_start, pr.clip_end)?;
     let a = a_rows.session()?;
     a.check_shapes()?;
@@ -702,9 +746,81 @@ fn score_probe<S: SessionSource + ?Sized>(
             swap_lost,
             swap_gained,
             swap_energy,
+            lag_averaged: None,
+            lag_averaged_gained: None,
         },
         delta,
+        Templates { own: t_old },
     ))
+}
+
+/// The recorded response motion of one probe (rad, frame by frame from the
+/// cause, 3 values per joint of the probe).
+struct Templates {
+    own: Vec<f64>,
+}
+
+/// `<M, t>` for a motion `t` of `t.len() / width` frames whose response
+/// starts `own` frames after the cause: `M(k)` is the mean over the lags `l`
+/// of `hist` (onset minus cause, frames; `own` once left out) of `t` moved
+/// by `l - own` frames, zero before the window and its last frame after it.
+fn lag_averaged_dot(t: &[f64], width: usize, hist: &BTreeMap<i64, u32>, own: i64) -> f64 {
+    let frames = t.len() / width.max(1);
+    let n = hist.values().sum::<u32>().saturating_sub(1);
+    if n == 0 || frames == 0 {
+        return 0.0;
+    }
+    let mut acc = 0.0;
+    for (&l, &count) in hist {
+        let c = count - u32::from(l == own);
+        if c == 0 {
+            continue;
+        }
+        let shift = l - own;
+        let mut d = 0.0;
+        for k in 0..frames {
+            let i = k as i64 - shift;
+            if i < 0 {
+                continue;
+            }
+            let i = (i as usize).min(frames - 1);
+            d += dot(&t[i * width..(i + 1) * width], &t[k * width..(k + 1) * width]);
+        }
+        acc += f64::from(c) * d;
+    }
+    acc / f64::from(n)
+}
+
+/// Fills `lag_averaged` and `lag_averaged_gained` of every result (see the
+/// module documentation): each probe's recorded motion averaged over the
+/// lags of the other probes of its type, matched with the motion itself.
+fn score_lag_averaged(plan: &ProbePlan, results: &mut [(ProbeResult, DeltaFrames, Templates)]) {
+    let lag = |p: &Probe| p.onset_frame.map(|o| o as i64 - p.cause_frame as i64);
+    let mut lags: BTreeMap<EventType, BTreeMap<i64, u32>> = BTreeMap::new();
+    for p in &plan.probes {
+        if let Some(l) = lag(p) {
+            *lags.entry(p.response_type).or_default().entry(l).or_default() += 1;
+        }
+    }
+    let ratio = |num: f64, e: f64| if e > 0.0 { num / e } else { 0.0 };
+    for (p, r) in plan.probes.iter().zip(results.iter_mut()) {
+        if let (Some(l), Some(hist)) = (lag(p), lags.get(&p.response_type)) {
+            r.0.lag_averaged = Some(ratio(lag_averaged_dot(&r.2.own, 3 * p.joints.len(), hist, l), r.0.energy));
+        }
+    }
+    // A donor's response is scored like the probe it is.
+    let by_cause: BTreeMap<(usize, usize, EventType), Option<f64>> = plan
+        .probes
+        .iter()
+        .zip(results.iter())
+        .map(|(p, r)| ((p.session, p.cause_frame, p.response_type), r.0.lag_averaged))
+        .collect();
+    for (p, r) in plan.probes.iter().zip(results.iter_mut()) {
+        if let Some(sw) = &p.swap {
+            r.0.lag_averaged_gained =
+                by_cause.get(&(sw.donor_session, sw.donor_cause_frame, p.response_type)).copied().flatten();
+        }
+    }
 }
 
 fn aggregate(results: &[&ProbeResult], auc: Option<Auc>) -> ReactScores {
@@ -727,6 +843,14 @@ fn aggregate(results: &[&ProbeResult], auc: Option<Auc>) -> ReactScores {
         (Some(l), Some(g)) => Some(0.5 * (l + g)),
         _ => None,
     };
+    let lag_averaged = wsum(&mut with_c.iter().filter_map(|r| r.lag_averaged.map(|v| (v, r.energy))));
+    let l_lost = wsum(&mut with_s.iter().filter_map(|r| r.lag_averaged.map(|v| (v, r.energy))));
+    let l_gained =
+        wsum(&mut with_s.iter().filter_map(|r| r.lag_averaged_gained.map(|v| (v, r.swap_energy.unwrap_or(0.0)))));
+    let lag_averaged_swap = match (l_lost, l_gained) {
+        (Some(l), Some(g)) => Some(0.5 * (l + g)),
+        _ => None,
+    };
     ReactScores {
         probes: results.len(),
         with_control: with_c.len(),
@@ -735,6 +859,8 @@ fn aggregate(results: &[&ProbeResult], auc: Option<Auc>) -> ReactScores {
         react_control,
         react,
         swap,
+        lag_averaged,
+        lag_averaged_swap,
         auc,
     }
 }
@@ -808,8 +934,9 @@ pub fn reaction_score<S: SessionSource + ?Sized>(
     validate_plan(plan, &headers)?;
     let labels: Vec<Vec<Option<EventType>>> =
         headers.iter().map(|s| window_labels(&s.reaction_windows(&plan.options.response_types), s.frames())).collect();
-    let results: Vec<(ProbeResult, DeltaFrames)> =
+    let mut results: Vec<(ProbeResult, DeltaFrames, Templates)> =
         plan.probes.par_iter().map(|pr| score_probe(forecaster, sessions, &labels, pr)).collect::<Result<_, _>>()?;
+    score_lag_averaged(plan, &mut results);
     let has_delta = results.iter().any(|r| !r.1.0.is_empty());
     let aucs: Vec<EventAuc> = if has_delta {
         let scores: Vec<f64> = results.iter().flat_map(|r| r.1.0.iter().copied()).collect();
@@ -1005,6 +1132,53 @@ mod tests {
         let h = reaction_score(&Half, &ss, &plan).unwrap();
         assert!((h.overall.react.unwrap() - 0.5).abs() < 1e-3, "{:?}", h.overall);
         assert!((h.overall.swap.unwrap() - 0.5).abs() < 1e-3, "{:?}", h.overall);
+    }
+
+    #[test]
+    fn lag_averaged_responses_match_by_the_spread_of_the_lags() {
+        let lag_averaged = |data: &[dram_data::session::FeatureSession]| {
+            let ss = refs(data);
+            let plan = plan_probes(&ss, &ReactionOptions::default()).unwrap();
+            assert!(plan.probes.iter().all(|p| p.swap.is_some() && p.control.is_some() && p.onset_frame.is_some()));
+            let r = reaction_score(&Recording, &ss, &plan).unwrap();
+            // Data only: a still forecaster gets the same.
+            let still = reaction_score(&HoldLastPose, &ss, &plan).unwrap();
+            assert_eq!(still.overall.lag_averaged, r.overall.lag_averaged);
+            assert_eq!(still.overall.lag_averaged_swap, r.overall.lag_averaged_swap);
+            r
+        };
+        // One lag: the averaged response is the response.
+        let o = lag_averaged(&hand_sessions()).overall;
+        assert!((o.lag_averaged.unwrap() - 1.0).abs() < 1e-9, "{o:?}");
+        assert!((o.lag_averaged_swap.unwrap() - 1.0).abs() < 1e-9, "{o:?}");
+        // Nods in opposite directions, one lag: still 1 (the shape is the
+        // probe's own; only the lag is averaged).
+        let data = vec![
+            nod_session(30.0, FPS, &[5.0, 12.0, 20.0], LAG, DUR, AMP, "a"),
+            nod_session(30.0, FPS, &[6.0, 15.0, 24.0], LAG, DUR, -AMP, "b"),
+        ];
+        let o = lag_averaged(&data).overall;
+        assert!((o.lag_averaged.unwrap() - 1.0).abs() < 1e-9, "{o:?}");
+        // Session a nods 0.3 s after its causes, b 1.3 s after: 30 frames
+        // apart, longer than a nod (18 frames). Of the five other lags, two
+        // equal a probe's own and three are 30 frames off, where the moved
+        // nod misses the nod (and a's 37-frame windows): 2/5 for every probe
+        // and every donor.
+        let data = vec![
+            nod_session(30.0, FPS, &[5.0, 12.0, 20.0], LAG, DUR, AMP, "a"),
+            nod_session(30.0, FPS, &[6.0, 15.0, 24.0], LAG + 1.0, DUR, AMP, "b"),
+        ];
+        let r = lag_averaged(&data);
+        for pr in &r.probes {
+            assert!((pr.lag_averaged.unwrap() - 0.4).abs() < 1e-9, "{pr:?}");
+            assert!((pr.lag_averaged_gained.unwrap() - 0.4).abs() < 1e-9, "{pr:?}");
+        }
+        let o = &r.overall;
+        assert!((o.lag_averaged.unwrap() - 0.4).abs() < 1e-9, "{o:?}");
+        assert!((o.lag_averaged_swap.unwrap() - 0.4).abs() < 1e-9, "{o:?}");
+        assert_eq!(r.response(EventType::Nod).unwrap().lag_averaged, o.lag_averaged);
+        // The recorded motion itself is unchanged by the average.
+        assert_eq!(o.react_cause, Some(1.0));
     }
 
     #[test]

@@ -113,7 +113,13 @@ fn recording_scores_about_one_and_a_still_pose_zero() {
     assert!((r - 1.0).abs() < 0.1, "recording REACT {r}");
     assert!((rec.overall.react.unwrap() - 1.0).abs() < 0.15, "{:?}", rec.overall);
     assert_eq!(rec.overall.swap, Some(0.0));
+    // The generator draws each nod's lag (0.2-0.6 s) at random: a nod
+    // averaged over the other nods' lags matches it only in part.
+    let m = nod.lag_averaged.unwrap();
+    eprintln!("lag-averaged nods: REACT {m:.3}, swap {:?}", nod.lag_averaged_swap);
+    assert!(m > 0.2 && m < 0.9, "lag-averaged REACT {m}");
     let still = reaction_score(&HoldLastPose, &ss, &plan).unwrap();
+    assert_eq!(still.response(EventType::Nod).unwrap().lag_averaged, Some(m));
     assert_eq!(still.overall.react, Some(0.0));
     assert_eq!(still.overall.swap, Some(0.0));
 }
@@ -192,8 +198,15 @@ fn every_report_for_the_fourteen_tiny_models() {
     let md = t.to_markdown();
     assert_eq!(md.lines().filter(|l| l.starts_with("| ")).count(), 15, "{md}");
     let rt = reaction_table(&entries, &topts).unwrap();
-    assert_eq!(rt.rows.len(), 15);
+    assert_eq!(rt.rows.len(), 16);
     assert!(rt.response_types.contains(&EventType::Nod));
+    let lag_row = &rt.rows[14];
+    assert_eq!(lag_row.label, "Lag-averaged response");
+    let first = entries[0].reaction.unwrap();
+    assert_eq!(
+        lag_row.react,
+        rt.response_types.iter().map(|&t| first.response(t).unwrap().lag_averaged).collect::<Vec<_>>()
+    );
     let fig = figure6(&entries, Variant::Tcn, EvalMode::Autoregressive).unwrap();
     assert_eq!(fig.series.len(), 3);
     let svg = fig.to_svg();
@@ -203,7 +216,7 @@ fn every_report_for_the_fourteen_tiny_models() {
     let j = t.to_json();
     let avg = j["sections"][3]["rows"][0]["ape_cm"][0].as_f64().unwrap();
     assert_eq!(avg, t.sections[3].rows[0].ape_cm[0].unwrap());
-    assert!(rt.to_json()["rows"].as_array().unwrap().len() == 15);
+    assert!(rt.to_json()["rows"].as_array().unwrap().len() == 16);
 }
 
 /// Sessions served a range of rows at a time (as the CLI reads them from
