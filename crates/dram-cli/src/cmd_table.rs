@@ -62,6 +62,7 @@ impl TableSpec {
             model_seed: self.seed,
             half: false,
             residual: self.residual && kind.reads_avatar_pose(),
+            init: None,
         }
     }
 }

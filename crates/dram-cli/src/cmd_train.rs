@@ -16,6 +16,8 @@ pub(crate) struct RunSpec {
     pub(crate) model_seed: u64,
     pub(crate) half: bool,
     pub(crate) residual: bool,
+    /// Start from this model's weights and normalisation statistics.
+    pub(crate) init: Option<PathBuf>,
 }
 
 /// Splits sessions into training and validation: explicit `--val` sessions,
@@ -79,6 +81,13 @@ pub(crate) fn run(
     cfg.residual = spec.residual;
     cfg.validate().map_err(|e| e.to_string())?;
     let mut model = Model::init(cfg, spec.model_seed).map_err(|e| e.to_string())?;
+    if let Some(path) = &spec.init {
+        let src = crate::cmd_forecast::load_model(path)?;
+        let unused = model.init_from(&src).map_err(|e| format!("--init {}: {e}", path.display()))?;
+        if !quiet && !unused.is_empty() {
+            eprintln!("--init {}: {} tensors not used ({})", path.display(), unused.len(), unused.join(", "));
+        }
+    }
     let ts: Vec<TrainSession<'_>> =
         tr.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: SessionData::Source(*s) }).collect();
     let vs: Vec<TrainSession<'_>> =
@@ -158,11 +167,13 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             time_limit: a.time_limit.map(std::time::Duration::from_secs_f64),
             objective: objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
             input_noise: a.input_noise,
+            keep_normalization: a.init.is_some(),
             ..TrainConfig::default()
         },
         model_seed: a.seed,
         half: a.half,
         residual: a.residual,
+        init: a.init.clone(),
     };
     if !a.quiet {
         eprintln!(

@@ -193,6 +193,9 @@ struct TrainArgs {
     /// Gaussian noise (normalised units) on the recorded previous poses in training.
     #[arg(long, default_value_t = 0.0)]
     input_noise: f64,
+    /// Start from this trained model's weights and normalisation statistics: fine-tune it on these sessions, or start DRAM from a DRAM w/o attention (same tensors). The sizes must match (--preset, --variant, --residual).
+    #[arg(long)]
+    init: Option<PathBuf>,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,

@@ -538,6 +538,27 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "--init from a model of another kind",
+        "exit 1",
+        "not in the initial model",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "avatar_monadic".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--init".into(),
+                p(&f.model),
+                "--out".into(),
+                p(&f.dir.join("i.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "resume with other settings",
         "exit 1",
         "seed",

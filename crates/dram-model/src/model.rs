@@ -368,6 +368,70 @@ impl Model {
         &self.norm
     }
 
+    /// Starts from the weights and normalisation statistics of `other` (to
+    /// fine-tune a trained model, or to start DRAM from a trained DRAM w/o
+    /// attention, which has the same tensors). Every tensor of this model
+    /// must be in `other` under its name with its shape, and both must read
+    /// the same streams (audio dimension, joints, frame rate, output
+    /// parameterisation). Returns the names of `other`'s tensors that were
+    /// not used.
+    pub fn init_from(&mut self, other: &Model) -> Result<Vec<String>, ModelError> {
+        let (a, b) = (&self.config, &other.config);
+        let field = |field: &str, message: String| Err(ModelError::Config { field: field.into(), message });
+        if a.a != b.a {
+            return field("a", format!("the initial model reads {} audio features, this one {}", b.a, a.a));
+        }
+        if a.joints != b.joints {
+            return field("joints", format!("the initial model has joints {:?}, this one {:?}", b.joints, a.joints));
+        }
+        if a.fps != b.fps {
+            return field("fps", format!("the initial model runs at {} fps, this one at {}", b.fps, a.fps));
+        }
+        if a.residual != b.residual {
+            return field(
+                "residual",
+                format!("the initial model has residual = {}, this one {}", b.residual, a.residual),
+            );
+        }
+        for t in self.layout.tensors() {
+            match other.layout.get(&t.name) {
+                None => {
+                    return Err(ModelError::Incompatible(format!(
+                        "tensor `{}` is not in the initial model (a {} {}); its tensors: {}",
+                        t.name,
+                        b.kind.name(),
+                        b.variant().name(),
+                        other.layout.tensors().iter().map(|t| t.name.as_str()).take(4).collect::<Vec<_>>().join(", ")
+                            + ", ..."
+                    )));
+                }
+                Some(o) if o.shape != t.shape => {
+                    return Err(ModelError::Incompatible(format!(
+                        "tensor `{}` has shape {:?} in the initial model, {:?} in this one",
+                        t.name, o.shape, t.shape
+                    )));
+                }
+                Some(_) => {}
+            }
+        }
+        let mut params = self.params.clone();
+        for t in self.layout.tensors() {
+            if let Some(src) = other.layout.view(&other.params, &t.name) {
+                params[t.range()].copy_from_slice(src);
+            }
+        }
+        other.norm.validate(a.a, a.p)?;
+        self.params_mut().copy_from_slice(&params);
+        self.norm = other.norm.clone();
+        Ok(other
+            .layout
+            .tensors()
+            .iter()
+            .filter(|t| self.layout.get(&t.name).is_none())
+            .map(|t| t.name.clone())
+            .collect())
+    }
+
     /// Replaces the normalisation statistics (checked against `a` and `p`).
     pub fn set_norm(&mut self, norm: Normalization) -> Result<(), ModelError> {
         norm.validate(self.config.a, self.config.p)?;
@@ -738,6 +802,50 @@ mod tests {
         let mut out = vec![0.0f32; b.target.len()];
         m.forward(dram_kernels::kernels(), b.seq, &b.inputs(), ws, &mut out).unwrap();
         mse_forward(LossDims::new(b.seq.batch, b.seq.time, 8), &out, &b.target, None).unwrap()
+    }
+
+    #[test]
+    fn init_from_copies_matching_tensors_and_names_what_does_not_fit() {
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            // DRAM w/o attention and DRAM have the same tensors.
+            let src = random_model(Kind::DramNoAttention, variant, 3);
+            let mut m = Model::init(tiny(Kind::Dram, variant), 9).unwrap();
+            assert_ne!(m.params(), src.params());
+            let unused = m.init_from(&src).unwrap();
+            assert!(unused.is_empty(), "{unused:?}");
+            assert_eq!(m.params(), src.params());
+            assert_eq!(m.norm(), src.norm());
+            assert_eq!(m.config().kind, Kind::Dram);
+            // The per-frame weights are repacked from the new parameters.
+            let (x, xh, yh) = (vec![0.1f32; 3], vec![0.2f32; 3], vec![0.3f32; 8]);
+            let k = dram_kernels::kernels();
+            let fresh = Model::from_parts(m.config().clone(), src.params().to_vec(), src.norm().clone()).unwrap();
+            let (mut s1, mut s2) = (m.new_state(), fresh.new_state());
+            let a = m.step(k, &mut s1, &x, &xh, &yh).unwrap().pose.to_vec();
+            let b = fresh.step(k, &mut s2, &x, &xh, &yh).unwrap().pose.to_vec();
+            assert_eq!(a, b);
+            // An avatar-monadic model has none of DRAM's tensors.
+            let other = random_model(Kind::AvatarMonadic, variant, 4);
+            let e = Model::init(tiny(Kind::Dram, variant), 9).unwrap().init_from(&other).unwrap_err().to_string();
+            assert!(e.contains("tensor `monadic.") && e.contains("not in the initial model"), "{e}");
+            // DRAM into a DRAM w/o attention works the other way round too.
+            let mut na = Model::init(tiny(Kind::DramNoAttention, variant), 1).unwrap();
+            assert!(na.init_from(&src).unwrap().is_empty());
+        }
+        // Other sizes, streams and rates are refused by name.
+        let src = random_model(Kind::Dram, Variant::Tcn, 3);
+        let mut wide = tiny(Kind::Dram, Variant::Tcn);
+        wide.size = NetSize::Tcn(crate::config::TcnSize { channels: 5, kernel: 2, levels: 2 });
+        let e = Model::init(wide, 1).unwrap().init_from(&src).unwrap_err().to_string();
+        assert!(e.contains("has shape"), "{e}");
+        let mut c = tiny(Kind::Dram, Variant::Tcn);
+        c.fps = 90.0;
+        assert!(Model::init(c, 1).unwrap().init_from(&src).unwrap_err().to_string().contains("fps"));
+        let mut c = tiny(Kind::Dram, Variant::Tcn);
+        c.joints = vec!["a".into(), "c".into()];
+        assert!(Model::init(c, 1).unwrap().init_from(&src).unwrap_err().to_string().contains("joints"));
+        let lstm = random_model(Kind::Dram, Variant::Lstm, 3);
+        assert!(Model::init(tiny(Kind::Dram, Variant::Tcn), 1).unwrap().init_from(&lstm).is_err());
     }
 
     /// Analytic gradient of the MSE loss (parameters, and the avatar-pose input).

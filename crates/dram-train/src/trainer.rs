@@ -73,6 +73,10 @@ pub struct TrainConfig {
     /// Standard deviation (normalised units) of Gaussian noise added to the
     /// recorded previous poses the model reads in training (0 = none).
     pub input_noise: f64,
+    /// Keep the model's normalisation statistics instead of computing them
+    /// from the training sessions (when starting from a trained model's
+    /// weights, which were learnt on its statistics).
+    pub keep_normalization: bool,
 }
 
 impl Default for TrainConfig {
@@ -95,6 +99,7 @@ impl Default for TrainConfig {
             time_limit: None,
             objective: Objective::TeacherForced,
             input_noise: 0.0,
+            keep_normalization: false,
         }
     }
 }
@@ -234,7 +239,7 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
             s.iter().map(|x| Json::Arr(vec![Json::Str(x.name.into()), Json::Num(x.streams.frames() as f64)])).collect(),
         )
     };
-    Json::Obj(vec![
+    let mut fields = vec![
         ("config".into(), model.config().to_json()),
         ("epochs".into(), Json::Num(cfg.epochs as f64)),
         ("batch".into(), Json::Num(cfg.batch as f64)),
@@ -251,8 +256,11 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
         ("input_noise".into(), Json::Str(format!("{:?}", cfg.input_noise))),
         ("train".into(), list(train)),
         ("val".into(), list(val)),
-    ])
-    .to_string_compact()
+    ];
+    if cfg.keep_normalization {
+        fields.push(("keep_normalization".into(), Json::Bool(true)));
+    }
+    Json::Obj(fields).to_string_compact()
 }
 
 /// Steps per validation chunk: whole sessions are never held in memory.
@@ -348,7 +356,9 @@ pub fn train(
         (Some(path), true) if path.exists() => checkpoint::load(path, model, &fp, adam_cfg)?,
         (None, true) => return Err(TrainError::Config("resume needs a checkpoint path".into())),
         _ => {
-            model.set_norm(compute_normalization(train, a, p)?)?;
+            if !cfg.keep_normalization {
+                model.set_norm(compute_normalization(train, a, p)?)?;
+            }
             RunState {
                 next_epoch: 0,
                 adam: Adam::new(n_params, adam_cfg),

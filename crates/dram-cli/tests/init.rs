@@ -1,0 +1,72 @@
+//! `dram train --init`: DRAM started from a trained DRAM w/o attention keeps
+//! its weights' normalisation statistics and trains on.
+
+use std::path::Path;
+use std::process::Command;
+
+fn ok(cmd: &mut Command) {
+    let out = cmd.output().unwrap();
+    assert!(out.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+fn train(data: &Path, kind: &str, out: &Path, init: Option<&Path>, val: Option<&Path>) {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_dram"));
+    c.args(["train", "--sessions"]).arg(data).args([
+        "--kind",
+        kind,
+        "--preset",
+        "tiny",
+        "--epochs",
+        "1",
+        "--steps-per-epoch",
+        "2",
+        "--window",
+        "32",
+        "--batch",
+        "4",
+        "--quiet",
+        "--out",
+    ]);
+    c.arg(out);
+    if let Some(i) = init {
+        c.arg("--init").arg(i);
+    }
+    if let Some(v) = val {
+        c.arg("--val").arg(v);
+    }
+    ok(&mut c);
+}
+
+#[test]
+fn dram_starts_from_a_dram_without_attention_and_keeps_its_statistics() {
+    let dir = tempfile::tempdir().unwrap();
+    let dram = || Command::new(env!("CARGO_BIN_EXE_dram"));
+    for (name, seed) in [("a", "3"), ("b", "4")] {
+        ok(dram().args(["synth", "--out"]).arg(dir.path().join(format!("synth_{name}"))).args([
+            "--sessions",
+            "3",
+            "--minutes",
+            "0.2",
+            "--seed",
+            seed,
+        ]));
+        ok(dram()
+            .arg("import")
+            .arg(dir.path().join(format!("synth_{name}")))
+            .arg("--out")
+            .arg(dir.path().join(name))
+            .args(["--features", "log-energy"]));
+    }
+    let (na, dr) = (dir.path().join("na.safetensors"), dir.path().join("dram.safetensors"));
+    train(&dir.path().join("a"), "dram_no_attention", &na, None, None);
+    // Fine-tuned on other conversations: the statistics stay the initial model's.
+    train(&dir.path().join("b"), "dram", &dr, Some(&na), None);
+    let (src, got) = (dram_model::Model::load(&na).unwrap().model, dram_model::Model::load(&dr).unwrap().model);
+    assert_eq!(got.config().kind, dram_model::Kind::Dram);
+    assert_eq!(got.norm(), src.norm());
+    assert_ne!(got.params(), src.params(), "it trained on");
+    // Without --init the statistics are those of the training sessions.
+    let fresh = dir.path().join("fresh.safetensors");
+    train(&dir.path().join("b"), "dram", &fresh, None, None);
+    assert_ne!(dram_model::Model::load(&fresh).unwrap().model.norm(), src.norm());
+}
