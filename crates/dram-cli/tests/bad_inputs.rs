@@ -8,8 +8,10 @@
 //! prints the catalogue as a Markdown table (the README's troubleshooting
 //! section lists it).
 
+mod common;
+
+use common::{TINY_TRAINING, dram, ok};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::OnceLock;
 
 /// What a row observed: a kind and a message.
@@ -34,15 +36,6 @@ struct Fixture {
     model: PathBuf,
     model_bytes: Vec<u8>,
     session: PathBuf,
-}
-
-fn dram() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_dram"))
-}
-
-fn ok(cmd: &mut Command) {
-    let out = cmd.output().unwrap();
-    assert!(out.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&out.stderr));
 }
 
 fn fixture() -> &'static Fixture {
@@ -73,22 +66,9 @@ fn fixture() -> &'static Fixture {
         ok(dram()
             .args(["train", "--sessions"])
             .arg(dir.join("data"))
-            .args([
-                "--kind",
-                "dram",
-                "--preset",
-                "tiny",
-                "--epochs",
-                "1",
-                "--steps-per-epoch",
-                "2",
-                "--window",
-                "32",
-                "--batch",
-                "4",
-                "--quiet",
-                "--out",
-            ])
+            .args(["--kind", "dram"])
+            .args(TINY_TRAINING)
+            .arg("--out")
             .arg(&model));
         let session = std::fs::read_dir(dir.join("data/sessions")).unwrap().map(|e| e.unwrap().path()).min().unwrap();
         Fixture {
