@@ -79,7 +79,8 @@
 //! response's shape and not its lag matches `T` at least as well, on average,
 //! as one that knows less, this is what an L2 forecaster can reach at most
 //! when the lag is unpredictable (a forecaster that overshoots the mean can
-//! score more). It depends only on the data and says how much of REACT and
+//! score more; and REACT's first term can also gain from the avatar's own
+//! motion inside the window, which the swap difference cancels). It depends only on the data and says how much of REACT and
 //! of the swap difference is reachable.
 //!
 //! **AUC on probes.** For forecasters with `delta` (DRAM): every free-running
