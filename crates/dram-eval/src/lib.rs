@@ -120,7 +120,10 @@
 //! the response lost where the cause was removed plus the one gained where
 //! the new cause was put: exactly 0 for a model that does not read the
 //! interlocutor (its two forecasts are bit-identical), about 1 for one that
-//! reproduces the planted responses.
+//! reproduces the planted responses. The swap difference is the measure of
+//! reacting to the interlocutor: REACT also credits a model that moves
+//! where responses tend to happen for other reasons (an avatar-audio model
+//! nods while the avatar is silent, and listening is when nods come).
 //!
 //! **The lag-averaged response.** Where a response's lag is random and
 //! cannot be told from the inputs (the synthetic nods start 0.2-0.6 s after
