@@ -263,7 +263,7 @@ mod tests {
             let kern = Kernels::for_tier(tier).unwrap();
             for n in 0..7 {
                 for k in [0usize, 1, 3, 8] {
-                    for m in [0usize, 1, 5, 8, 15, 16, 17, 31, 32, 33, 48, 64] {
+                    for m in [0usize, 1, 5, 8, 15, 16, 17, 31, 32, 33, 48, 64, 127, 128, 129, 200, 300] {
                         let d = PackedDims { n, k, m };
                         let a: Vec<f32> = rng.ints(n * k, -3, 3).iter().map(|&v| v as f32).collect();
                         let b: Vec<f32> = rng.ints(k * m, -3, 3).iter().map(|&v| v as f32).collect();
@@ -322,7 +322,7 @@ mod tests {
 
     proptest! {
         #[test]
-        fn matches_f64_reference_on_every_tier(n in 0usize..12, k in 0usize..80, m in 0usize..80, seed in any::<u64>()) {
+        fn matches_f64_reference_on_every_tier(n in 0usize..12, k in 0usize..80, m in 0usize..300, seed in any::<u64>()) {
             let mut rng = Rng::new(seed);
             let d = PackedDims { n, k, m };
             let (a, b) = (rng.vec_f32(n * k, -1.0, 1.0), rng.vec_f32(k * m, -1.0, 1.0));
