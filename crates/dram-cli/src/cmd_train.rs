@@ -92,8 +92,10 @@ pub(crate) fn run(
         tr.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: SessionData::Source(*s) }).collect();
     let vs: Vec<TrainSession<'_>> =
         va.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: SessionData::Source(*s) }).collect();
+    // A model started from another keeps the statistics its weights were learnt on.
+    let cfg = TrainConfig { keep_normalization: spec.init.is_some(), ..spec.cfg.clone() };
     let mut bar = TrainBar::new(label, quiet);
-    let summary = train(&mut model, &ts, &vs, &spec.cfg, resume, &mut bar).map_err(|e| e.to_string())?;
+    let summary = train(&mut model, &ts, &vs, &cfg, resume, &mut bar).map_err(|e| e.to_string())?;
     bar.finish();
     model.set_half_precision_weights(spec.half);
     let meta = vec![
@@ -167,7 +169,6 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             time_limit: a.time_limit.map(std::time::Duration::from_secs_f64),
             objective: objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
             input_noise: a.input_noise,
-            keep_normalization: a.init.is_some(),
             ..TrainConfig::default()
         },
         model_seed: a.seed,

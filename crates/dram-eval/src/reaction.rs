@@ -64,24 +64,24 @@
 //! interlocutor gives `S = O` bit for bit, so `SWAP = 0` exactly; one that
 //! reproduces the planted responses scores about 1.
 //!
-//! **The lag-averaged response.** A response's lag (onset minus cause)
-//! may be random and independent of everything a forecaster sees: the
-//! synthetic nods start 0.2-0.6 s after their cause, uniformly. A forecaster
-//! trained with an L2 loss then forecasts at best the response averaged over
-//! the lags it could have, and that scores below 1. For each probe `e` with
-//! lag `l_e`, `M_e(k)` is the mean over the lags `l` of the other probes of
-//! its type of `T_e` moved by `l - l_e` frames (zero before the window, its
-//! last frame after it); `lag_averaged` is REACT of a forecaster that
-//! forecasts `M_e` after every cause and nothing at control times,
-//! `sum_e <M_e, T_e> / sum_e <T_e, T_e>`, and `lag_averaged_swap` its swap
-//! difference (the same over the probes and over their donors' responses,
-//! where the donor is a probe). Since the conditional mean that knows the
-//! response's shape and not its lag matches `T` at least as well, on average,
-//! as one that knows less, this is what an L2 forecaster can reach at most
-//! when the lag is unpredictable (a forecaster that overshoots the mean can
-//! score more; and REACT's first term can also gain from the avatar's own
-//! motion inside the window, which the swap difference cancels). It depends only on the data and says how much of REACT and
-//! of the swap difference is reachable.
+//! **The lag-averaged response.** A response's lag (onset minus cause) may be
+//! random and independent of everything a forecaster sees: the synthetic nods
+//! start 0.2-0.6 s after their cause, uniformly. A forecaster trained with an
+//! L2 loss then forecasts at best the response averaged over the lags it
+//! could have, and that scores below 1. For each probe `e` with lag `l_e`,
+//! `M_e(k)` is the mean over the lags `l` of the other probes of its type of
+//! `T_e` moved by `l - l_e` frames (zero before the window, its last frame
+//! after it); `lag_averaged` is REACT of a forecaster that forecasts `M_e`
+//! after every cause and nothing at control times, `sum_e <M_e, T_e> / sum_e
+//! <T_e, T_e>`, and `lag_averaged_swap` its swap difference (the same over
+//! the probes and over their donors' responses, where the donor is a probe).
+//! Since the conditional mean that knows the response's shape and not its lag
+//! matches `T` at least as well, on average, as one that knows less, this is
+//! what an L2 forecaster can reach at most when the lag is unpredictable (a
+//! forecaster that overshoots the mean can score more; and REACT's first term
+//! can also gain from the avatar's own motion inside the window, which the
+//! swap difference cancels). It depends only on the data and says how much of
+//! REACT and of the swap difference is reachable.
 //!
 //! **AUC on probes.** For forecasters with `delta` (DRAM): every free-running
 //! frame of every probe and control clip is scored by its `mean(delta)` and
@@ -652,7 +652,7 @@ fn score_probe<S: SessionSource + ?Sized>(
     sessions: &S,
     labels: &[Vec<Option<EventType>>],
     pr: &Probe,
-) -> Result<(ProbeResult, DeltaFrames, Templates), EvalError> {
+) -> Result<(ProbeResult, DeltaFrames, Vec<f64>), EvalError> {
     let a_rows = sessions.rows(pr.session, pr.clip_start, pr.clip_end)?;
     let a = a_rows.session()?;
     a.check_shapes()?;
@@ -675,7 +675,6 @@ fn score_probe<S: SessionSource + ?Sized>(
     let t_old = joint_motion(rec, p, rel(pr.cause_frame), rel(pr.cause_frame), rel(pr.window_end), &pr.joints);
     let o_old = joint_motion(&orig.pose, p, rel(pr.cause_frame), rel(pr.cause_frame), rel(pr.window_end), &pr.joints);
     let energy = dot(&t_old, &t_old);
-    let ratio = |num: f64, e: f64| if e > 0.0 { num / e } else { 0.0 };
     let cause = ratio(dot(&o_old, &t_old), energy);
     let mut delta = (Vec::new(), Vec::new());
     clip_delta(&orig.delta, p, seed, &labels[pr.session][pr.clip_start..pr.clip_end], &mut delta);
@@ -751,14 +750,13 @@ fn score_probe<S: SessionSource + ?Sized>(
             lag_averaged_gained: None,
         },
         delta,
-        Templates { own: t_old },
+        t_old,
     ))
 }
 
-/// The recorded response motion of one probe (rad, frame by frame from the
-/// cause, 3 values per joint of the probe).
-struct Templates {
-    own: Vec<f64>,
+/// `num / e`, 0 without energy.
+fn ratio(num: f64, e: f64) -> f64 {
+    if e > 0.0 { num / e } else { 0.0 }
 }
 
 /// `<M, t>` for a motion `t` of `t.len() / width` frames whose response
@@ -766,7 +764,7 @@ struct Templates {
 /// of `hist` (onset minus cause, frames; `own` once left out) of `t` moved
 /// by `l - own` frames, zero before the window and its last frame after it.
 fn lag_averaged_dot(t: &[f64], width: usize, hist: &BTreeMap<i64, u32>, own: i64) -> f64 {
-    let frames = t.len() / width.max(1);
+    let frames = t.len().checked_div(width).unwrap_or(0);
     let n = hist.values().sum::<u32>().saturating_sub(1);
     if n == 0 || frames == 0 {
         return 0.0;
@@ -795,7 +793,7 @@ fn lag_averaged_dot(t: &[f64], width: usize, hist: &BTreeMap<i64, u32>, own: i64
 /// Fills `lag_averaged` and `lag_averaged_gained` of every result (see the
 /// module documentation): each probe's recorded motion averaged over the
 /// lags of the other probes of its type, matched with the motion itself.
-fn score_lag_averaged(plan: &ProbePlan, results: &mut [(ProbeResult, DeltaFrames, Templates)]) {
+fn score_lag_averaged(plan: &ProbePlan, results: &mut [(ProbeResult, DeltaFrames, Vec<f64>)]) {
     let lag = |p: &Probe| p.onset_frame.map(|o| o as i64 - p.cause_frame as i64);
     let mut lags: BTreeMap<EventType, BTreeMap<i64, u32>> = BTreeMap::new();
     for p in &plan.probes {
@@ -803,10 +801,9 @@ fn score_lag_averaged(plan: &ProbePlan, results: &mut [(ProbeResult, DeltaFrames
             *lags.entry(p.response_type).or_default().entry(l).or_default() += 1;
         }
     }
-    let ratio = |num: f64, e: f64| if e > 0.0 { num / e } else { 0.0 };
     for (p, r) in plan.probes.iter().zip(results.iter_mut()) {
         if let (Some(l), Some(hist)) = (lag(p), lags.get(&p.response_type)) {
-            r.0.lag_averaged = Some(ratio(lag_averaged_dot(&r.2.own, 3 * p.joints.len(), hist, l), r.0.energy));
+            r.0.lag_averaged = Some(ratio(lag_averaged_dot(&r.2, 3 * p.joints.len(), hist, l), r.0.energy));
         }
     }
     // A donor's response is scored like the probe it is.
@@ -840,18 +837,13 @@ fn aggregate(results: &[&ProbeResult], auc: Option<Auc>) -> ReactScores {
     let with_s: Vec<&&ProbeResult> = results.iter().filter(|r| r.swap_lost.is_some()).collect();
     let lost = wsum(&mut with_s.iter().map(|r| (r.swap_lost.unwrap_or(0.0), r.energy)));
     let gained = wsum(&mut with_s.iter().map(|r| (r.swap_gained.unwrap_or(0.0), r.swap_energy.unwrap_or(0.0))));
-    let swap = match (lost, gained) {
-        (Some(l), Some(g)) => Some(0.5 * (l + g)),
-        _ => None,
-    };
+    let half_sum = |l: Option<f64>, g: Option<f64>| Some(0.5 * (l? + g?));
+    let swap = half_sum(lost, gained);
     let lag_averaged = wsum(&mut with_c.iter().filter_map(|r| r.lag_averaged.map(|v| (v, r.energy))));
     let l_lost = wsum(&mut with_s.iter().filter_map(|r| r.lag_averaged.map(|v| (v, r.energy))));
     let l_gained =
         wsum(&mut with_s.iter().filter_map(|r| r.lag_averaged_gained.map(|v| (v, r.swap_energy.unwrap_or(0.0)))));
-    let lag_averaged_swap = match (l_lost, l_gained) {
-        (Some(l), Some(g)) => Some(0.5 * (l + g)),
-        _ => None,
-    };
+    let lag_averaged_swap = half_sum(l_lost, l_gained);
     ReactScores {
         probes: results.len(),
         with_control: with_c.len(),
@@ -935,7 +927,7 @@ pub fn reaction_score<S: SessionSource + ?Sized>(
     validate_plan(plan, &headers)?;
     let labels: Vec<Vec<Option<EventType>>> =
         headers.iter().map(|s| window_labels(&s.reaction_windows(&plan.options.response_types), s.frames())).collect();
-    let mut results: Vec<(ProbeResult, DeltaFrames, Templates)> =
+    let mut results: Vec<(ProbeResult, DeltaFrames, Vec<f64>)> =
         plan.probes.par_iter().map(|pr| score_probe(forecaster, sessions, &labels, pr)).collect::<Result<_, _>>()?;
     score_lag_averaged(plan, &mut results);
     let has_delta = results.iter().any(|r| !r.1.0.is_empty());

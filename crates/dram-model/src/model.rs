@@ -414,14 +414,13 @@ impl Model {
                 Some(_) => {}
             }
         }
-        let mut params = self.params.clone();
+        other.norm.validate(a.a, a.p)?;
+        self.packed = std::sync::OnceLock::new();
         for t in self.layout.tensors() {
             if let Some(src) = other.layout.view(&other.params, &t.name) {
-                params[t.range()].copy_from_slice(src);
+                self.params[t.range()].copy_from_slice(src);
             }
         }
-        other.norm.validate(a.a, a.p)?;
-        self.params_mut().copy_from_slice(&params);
         self.norm = other.norm.clone();
         Ok(other
             .layout
