@@ -4,6 +4,8 @@
 //! - gemv 512x201 and 512x256: the LSTM gate products of the dyadic network
 //!   (4H = 512 rows; input 73 + H 128 = 201 columns, or 2H = 256).
 //! - gemv 64x192: one TCN conv tap set per frame (64 channels, K 3).
+//! - gemv_t 192x64, 201x512, 128x512 in f32, f16 and int8: the products the
+//!   per-frame path runs (transposed weights).
 //! - sgemm 8192x192x64: one TCN conv over a batch of 32 x 256 frames.
 //! - tanh / sigmoid / lstm cell over 512 elements.
 
@@ -38,6 +40,35 @@ fn gemv(c: &mut Criterion) {
                     })
                 });
             }
+        }
+    }
+    g.finish();
+}
+
+/// The per-frame products with a transposed weight (`gemv_t`), in f32, f16
+/// and int8: one TCN tap set (192 inputs, 64 outputs) and the LSTM gate
+/// products (201 and 128 inputs, 512 outputs).
+fn gemv_t(c: &mut Criterion) {
+    let mut g = c.benchmark_group("gemv_t");
+    for (k, m) in [(192usize, 64usize), (201, 512), (128, 512)] {
+        let d = dram_kernels::GemvTDims { k, m };
+        let bt = data(k * m, 6);
+        let bt16 = dram_kernels::half::to_f16(&bt);
+        let bt8 = dram_kernels::int8::I8Matrix::quantize(&bt, d).unwrap();
+        let x = data(k, 7);
+        let mut y = vec![0.0f32; m];
+        g.throughput(Throughput::Elements((2 * k * m) as u64));
+        for kern in Kernels::all_supported() {
+            let t = kern.tier();
+            g.bench_with_input(BenchmarkId::new(format!("{k}x{m}_f32"), t), &kern, |b, kern| {
+                b.iter(|| kern.gemv_t(0.0, black_box(&mut y), black_box(&bt), black_box(&x), d).unwrap())
+            });
+            g.bench_with_input(BenchmarkId::new(format!("{k}x{m}_f16"), t), &kern, |b, kern| {
+                b.iter(|| kern.gemv_t_f16(0.0, black_box(&mut y), black_box(&bt16), black_box(&x), d).unwrap())
+            });
+            g.bench_with_input(BenchmarkId::new(format!("{k}x{m}_i8"), t), &kern, |b, kern| {
+                b.iter(|| kern.gemv_t_i8(0.0, black_box(&mut y), black_box(&bt8), black_box(&x)).unwrap())
+            });
         }
     }
     g.finish();
@@ -119,6 +150,6 @@ fn dot(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
-    targets = gemv, sgemm, activations, dot
+    targets = gemv, gemv_t, sgemm, activations, dot
 }
 criterion_main!(benches);

@@ -1,13 +1,16 @@
 //! Whole-model benchmarks at the paper preset (MODEL.md: a 25, p 48; TCN C 64,
 //! K 3, L 6; LSTM H 128, 2 layers), DRAM kind:
 //!
-//! - `stream_step`: one streaming step of one avatar (1 thread), both variants.
+//! - `stream_step`: one streaming step of one avatar (1 thread), both
+//!   variants, with f32, f16 and int8 weights.
 //! - `train_step`: one training step (forward + backward + Adam) on a batch of
 //!   32 windows of 256 frames, both variants, 1 and 2 threads; throughput in
 //!   frames (8192 per step).
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use dram_model::{BatchInputs, BatchStepper, Kind, Model, ModelConfig, Preset, SessionStreams, Variant, kernels};
+use dram_model::{
+    BatchInputs, BatchStepper, Kind, Model, ModelConfig, Preset, SessionStreams, Variant, WeightPrecision, kernels,
+};
 use dram_train::{TrainConfig, TrainSession, train};
 use std::hint::black_box;
 use std::time::Duration;
@@ -21,13 +24,16 @@ fn stream_step(c: &mut Criterion) {
     let mut g = c.benchmark_group("stream_step");
     let k = kernels();
     for variant in [Variant::Tcn, Variant::Lstm] {
-        for half in [false, true] {
+        for precision in WeightPrecision::ALL {
             let mut m = paper(Kind::Dram, variant);
-            m.set_half_precision_weights(half);
+            m.set_weight_precision(precision);
             let mut st = m.new_state();
             let (x, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 25], vec![0.3f32; 48]);
             g.throughput(Throughput::Elements(m.flops_per_frame() as u64));
-            let name = format!("dram_{}{}", variant.name(), if half { "_f16" } else { "" });
+            let name = match precision {
+                WeightPrecision::F32 => format!("dram_{}", variant.name()),
+                p => format!("dram_{}_{p}", variant.name()),
+            };
             g.bench_function(BenchmarkId::new(name, "1avatar"), |b| {
                 b.iter(|| {
                     let out = m.step(k, &mut st, black_box(&x), black_box(&xh), black_box(&yh)).unwrap();

@@ -137,6 +137,24 @@ DramStatus dram_model_load(const char *path, DramModel **out);
 /* Loads a model file from len bytes at data (not kept after the call). */
 DramStatus dram_model_load_from_memory(const uint8_t *data, size_t len, DramModel **out);
 
+/* Weight precisions of dram_model_with_weight_precision. */
+#define DRAM_WEIGHTS_F32 0
+#define DRAM_WEIGHTS_F16 1
+#define DRAM_WEIGHTS_INT8 2
+
+/* A new handle for the same model whose single steps read its weights at
+   precision: DRAM_WEIGHTS_F32 (the trained weights; every loaded model's),
+   DRAM_WEIGHTS_F16 (half the bytes; forecasts move by ~0.05% of their range)
+   or DRAM_WEIGHTS_INT8 (a quarter of the bytes, integer dot products; ~1.5%).
+   Batched steps stay f32. *out receives the handle (free it with
+   dram_model_free), or NULL; another precision is
+   DRAM_STATUS_INVALID_ARGUMENT. Sessions belong to the handle they were
+   created from. */
+DramStatus dram_model_with_weight_precision(const DramModel *model, uint32_t precision, DramModel **out);
+
+/* The precision single steps of this handle read its weights at. */
+DramStatus dram_model_weight_precision(const DramModel *model, uint32_t *precision);
+
 /* Frees a model; NULL is a no-op. Its sessions may still be freed afterwards. */
 DramStatus dram_model_free(DramModel *model);
 

@@ -17,7 +17,8 @@
 //! u32 joint count; per joint: u32 len, name bytes
 //! f32 avatar_audio[sessions][frames][a], avatar_pose[sessions][frames][p],
 //!     human_audio[sessions][frames][a], human_pose[sessions][frames][p],
-//!     pose[sessions][frames][p], delta[sessions][frames][p]
+//!     pose[sessions][frames][p], delta[sessions][frames][p],
+//!     pose8[frames][p]
 //! ```
 //!
 //! The protocol both sides follow, for each frame `t` and session `s`: if
@@ -25,9 +26,12 @@
 //! `avatar_pose[s][t]` first; then step it with the inputs of row `t`,
 //! observed (with `avatar_pose[s][t]`) if `t < seed_frames[s]` and
 //! `(s, t)` is not the reset, free-running otherwise. `pose[s][t]` is the
-//! step's forecast and `delta[s][t]` its DRAM residual vector.
+//! step's forecast and `delta[s][t]` its DRAM residual vector. `pose8` is
+//! session 0 stepped the same way with int8 weights.
 
-use dram_model::{Kind, Model, ModelConfig, Normalization, Preset, Stats, Variant, atomic_write, kernels};
+use dram_model::{
+    Kind, Model, ModelConfig, Normalization, Preset, Stats, Variant, WeightPrecision, atomic_write, kernels,
+};
 use std::path::{Path, PathBuf};
 
 const SESSIONS: usize = 5;
@@ -104,10 +108,10 @@ fn write(dir: &Path, variant: Variant, seed: u64) -> Result<(), Box<dyn std::err
     let ap = values(n * p, seed + 12, -1.0, 1.0);
     let ha = values(n * a, seed + 13, -1.0, 1.0);
     let hp = values(n * p, seed + 14, -1.0, 1.0);
-    let mut pose = vec![0.0f32; n * p];
-    let mut delta = vec![0.0f32; n * p];
     let k = kernels();
-    for (s, &seed_frames) in SEEDS.iter().enumerate() {
+    // Session `s` stepped alone on model `m`: its poses and residual vectors.
+    let run = |m: &Model, s: usize| -> Result<(Vec<f32>, Vec<f32>), Box<dyn std::error::Error>> {
+        let (mut pose, mut delta) = (vec![0.0f32; FRAMES * p], vec![0.0f32; FRAMES * p]);
         let mut st = m.new_state();
         for t in 0..FRAMES {
             let r = s * FRAMES + t;
@@ -115,17 +119,28 @@ fn write(dir: &Path, variant: Variant, seed: u64) -> Result<(), Box<dyn std::err
                 (&aa[r * a..(r + 1) * a], &ap[r * p..(r + 1) * p], &ha[r * a..(r + 1) * a], &hp[r * p..(r + 1) * p]);
             let reset = (s as u32, t as u32) == RESET;
             if reset {
-                st.reset_with_pose(&m, y)?;
+                st.reset_with_pose(m, y)?;
             }
-            let out = if (t as u32) < seed_frames && !reset {
+            let out = if (t as u32) < SEEDS[s] && !reset {
                 m.step_observed(k, &mut st, xa, y, xh, yh)?
             } else {
                 m.step(k, &mut st, xa, xh, yh)?
             };
-            pose[r * p..(r + 1) * p].copy_from_slice(out.pose);
-            delta[r * p..(r + 1) * p].copy_from_slice(out.delta.ok_or("a dram model gives a delta")?);
+            pose[t * p..(t + 1) * p].copy_from_slice(out.pose);
+            delta[t * p..(t + 1) * p].copy_from_slice(out.delta.ok_or("a dram model gives a delta")?);
         }
+        Ok((pose, delta))
+    };
+    let (mut pose, mut delta) = (Vec::with_capacity(n * p), Vec::with_capacity(n * p));
+    for s in 0..SESSIONS {
+        let (ps, ds) = run(&m, s)?;
+        pose.extend_from_slice(&ps);
+        delta.extend_from_slice(&ds);
     }
+    // Session 0 again with int8 weights (`dram_model_with_weight_precision`).
+    let mut m8 = m.clone();
+    m8.set_weight_precision(WeightPrecision::Int8);
+    let (pose8, _) = run(&m8, 0)?;
     let mut f = b"DRAMFIX1".to_vec();
     for v in [a as u32, p as u32, SESSIONS as u32, FRAMES as u32, RESET.0, RESET.1] {
         put_u32(&mut f, v);
@@ -135,7 +150,7 @@ fn write(dir: &Path, variant: Variant, seed: u64) -> Result<(), Box<dyn std::err
     put_str(&mut f, variant.name());
     put_u32(&mut f, JOINTS.len() as u32);
     JOINTS.iter().for_each(|j| put_str(&mut f, j));
-    for v in [&aa, &ap, &ha, &hp, &pose, &delta] {
+    for v in [&aa, &ap, &ha, &hp, &pose, &delta, &pose8] {
         put_f32s(&mut f, v);
     }
     atomic_write(&dir.join(format!("{name}.fixture")), &f)?;

@@ -1,7 +1,7 @@
 //! Checks that the committed header `include/dram.h` declares exactly the
 //! functions this crate exports, with the same parameter types, names and
-//! order and the same return types, the same status values, and the same
-//! ABI version; and that every exported function runs under the panic guard
+//! order and the same return types, the same status values, the same
+//! weight-precision values, and the same ABI version; and that every exported function runs under the panic guard
 //! with its own name (each is then made to panic at entry, and must return
 //! `DRAM_STATUS_PANIC`).
 //!
@@ -27,6 +27,8 @@ struct Abi {
     functions: BTreeMap<String, Signature>,
     statuses: Vec<(String, i64)>,
     version: u32,
+    /// `DRAM_WEIGHTS_<NAME>` values.
+    weights: Vec<(String, u32)>,
 }
 
 fn crate_dir() -> PathBuf {
@@ -148,9 +150,14 @@ fn parenthesized(s: &str, open: usize) -> Result<(&str, usize), String> {
 fn parse_header(text: &str) -> Result<Abi, String> {
     let text = strip_comments(text);
     let mut version = None;
+    let mut weights = Vec::new();
     let mut body = String::new();
     for line in text.lines() {
         let l = line.trim();
+        if let Some(v) = l.strip_prefix("#define DRAM_WEIGHTS_") {
+            let (name, value) = v.split_once(' ').ok_or_else(|| format!("{l:?}: no value"))?;
+            weights.push((name.to_string(), value.trim().parse::<u32>().map_err(|e| format!("{l:?}: {e}"))?));
+        }
         if let Some(v) = l.strip_prefix("#define DRAM_ABI_VERSION") {
             version = Some(v.trim().parse::<u32>().map_err(|e| format!("DRAM_ABI_VERSION {v:?}: {e}"))?);
         }
@@ -210,7 +217,7 @@ fn parse_header(text: &str) -> Result<Abi, String> {
         }
         at = close;
     }
-    Ok(Abi { functions, statuses, version })
+    Ok(Abi { functions, statuses, version, weights })
 }
 
 /// The exported functions of the Rust sources `(file name, text)`, and the
@@ -278,7 +285,8 @@ fn parse_rust(files: &[(String, String)]) -> Result<Abi, String> {
     if statuses.len() != crate::DramStatus::ALL.len() {
         return Err(format!("DramStatus has {} variants, ALL lists {}", statuses.len(), crate::DramStatus::ALL.len()));
     }
-    Ok(Abi { functions, statuses, version: crate::DRAM_ABI_VERSION })
+    let weights = crate::model::WEIGHT_PRECISIONS.iter().map(|(n, v, _)| (n.to_string(), *v)).collect();
+    Ok(Abi { functions, statuses, version: crate::DRAM_ABI_VERSION, weights })
 }
 
 fn rust_sources() -> Vec<(String, String)> {
@@ -304,6 +312,9 @@ fn differences(header: &Abi, code: &Abi) -> Vec<String> {
     let mut d = Vec::new();
     if header.version != code.version {
         d.push(format!("DRAM_ABI_VERSION is {} in dram.h, {} in the code", header.version, code.version));
+    }
+    if header.weights != code.weights {
+        d.push(format!("weight precisions differ:\n  dram.h: {:?}\n  code:   {:?}", header.weights, code.weights));
     }
     if header.statuses != code.statuses {
         d.push(format!("status values differ:\n  dram.h: {:?}\n  code:   {:?}", header.statuses, code.statuses));
@@ -354,7 +365,8 @@ mod tests {
     fn drift_is_detected() {
         let text = header_text();
         let code = parse_rust(&rust_sources()).unwrap();
-        let mutations: [(&str, &str); 7] = [
+        let mutations: [(&str, &str); 8] = [
+            ("#define DRAM_WEIGHTS_INT8 2", "#define DRAM_WEIGHTS_INT8 3"),
             ("size_t pose_out_len);", "int pose_out_len);"),
             ("float *pose_out, size_t pose_out_len);", "size_t pose_out_len, float *pose_out);"),
             ("DramStatus dram_session_frames(const DramSession *session, uint64_t *frames);", ""),
@@ -428,6 +440,8 @@ mod tests {
             entry!("dram_model_load", dram_model_load(null(), null_mut())),
             entry!("dram_model_load_from_memory", dram_model_load_from_memory(null(), 0, null_mut())),
             entry!("dram_model_free", dram_model_free(null_mut())),
+            entry!("dram_model_with_weight_precision", dram_model_with_weight_precision(null(), 0, null_mut())),
+            entry!("dram_model_weight_precision", dram_model_weight_precision(null(), null_mut())),
             entry!("dram_model_dims", dram_model_dims(null(), null_mut(), null_mut(), null_mut())),
             entry!("dram_model_fps", dram_model_fps(null(), null_mut())),
             entry!("dram_model_kind", dram_model_kind(null(), null_mut(), 0, null_mut())),

@@ -47,7 +47,8 @@ pub use batch::dram_session_step_batch;
 pub use last_error::{dram_last_error, dram_last_error_length, dram_status_name};
 pub use model::{
     DramModel, dram_model_dims, dram_model_fps, dram_model_free, dram_model_joint_name, dram_model_kind,
-    dram_model_load, dram_model_load_from_memory, dram_model_variant,
+    dram_model_load, dram_model_load_from_memory, dram_model_variant, dram_model_weight_precision,
+    dram_model_with_weight_precision,
 };
 pub use session::{
     DramSession, dram_session_clone, dram_session_delta, dram_session_frames, dram_session_free, dram_session_new,

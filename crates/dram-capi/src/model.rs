@@ -2,14 +2,15 @@
 //! queries (dimensions, frame rate, kind, variant, joint names).
 //!
 //! A model is immutable once loaded: one handle may be used from any number
-//! of threads at once. Each handle has an id of its own (never reused in
+//! of threads at once. `dram_model_with_weight_precision` makes a new handle
+//! whose single steps read f16 or int8 weights. Each handle has an id of its own (never reused in
 //! the process), which the sessions created from it carry.
 
 use crate::guard;
 use crate::ptr::{self, Handle};
 use crate::status::{CapiError, DramStatus};
 use crate::strings::copy_out;
-use dram_model::{LoadedModel, Model};
+use dram_model::{LoadedModel, Model, WeightPrecision};
 use std::ffi::c_char;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -244,6 +245,70 @@ pub unsafe extern "C" fn dram_model_joint_name(
     })
 }
 
+/// The weight precisions of `dram_model_with_weight_precision`: each
+/// `DRAM_WEIGHTS_<NAME>` of `dram.h` with its value (checked against the
+/// header by the ABI test).
+pub(crate) const WEIGHT_PRECISIONS: [(&str, u32, WeightPrecision); 3] =
+    [("F32", 0, WeightPrecision::F32), ("F16", 1, WeightPrecision::F16), ("INT8", 2, WeightPrecision::Int8)];
+
+/// A new handle for the same model whose single streaming steps read its
+/// weights at `precision`: `DRAM_WEIGHTS_F32` (the trained weights, the
+/// default of every loaded model), `DRAM_WEIGHTS_F16` (half the bytes;
+/// forecasts move by ~0.05% of their range) or `DRAM_WEIGHTS_INT8` (a
+/// quarter of the bytes and integer dot products; ~1.5%). Batched steps
+/// stay f32. `*out` receives the handle (free it with `dram_model_free`), or
+/// NULL on failure; another value of `precision` is
+/// `DRAM_STATUS_INVALID_ARGUMENT`. Sessions belong to the handle they were
+/// created from.
+///
+/// # Safety
+/// `model` is NULL or a live model handle; `out` is NULL or valid for a
+/// write of one pointer.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn dram_model_with_weight_precision(
+    model: *const DramModel,
+    precision: u32,
+    out: *mut *mut DramModel,
+) -> DramStatus {
+    guard::call("dram_model_with_weight_precision", || {
+        // Safety: `out` per this function's contract.
+        let mut out = unsafe { ptr::out("out", out) }?;
+        out.set(std::ptr::null_mut());
+        // Safety: `model` per this function's contract.
+        let m = unsafe { ptr::handle("model", model) }?;
+        let (_, _, p) = WEIGHT_PRECISIONS.iter().find(|(_, v, _)| *v == precision).ok_or_else(|| {
+            CapiError::invalid(format!(
+                "`precision` is {precision}: expected DRAM_WEIGHTS_F32 (0), DRAM_WEIGHTS_F16 (1) or DRAM_WEIGHTS_INT8 (2)"
+            ))
+        })?;
+        let mut model = m.model.clone();
+        model.set_weight_precision(*p);
+        out.set(ptr::into_handle(DramModel {
+            magic: DramModel::MAGIC,
+            id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
+            model,
+        }));
+        Ok(())
+    })
+}
+
+/// The precision single steps of this handle read its weights at
+/// (a `DRAM_WEIGHTS_*` value).
+///
+/// # Safety
+/// `model` is NULL or a live model handle; `precision` is NULL or valid for
+/// a write of one `uint32_t`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn dram_model_weight_precision(model: *const DramModel, precision: *mut u32) -> DramStatus {
+    guard::call("dram_model_weight_precision", || {
+        // Safety: per this function's contract.
+        let (m, mut out) = unsafe { (ptr::handle("model", model)?, ptr::out("precision", precision)?) };
+        let p = m.model.weight_precision();
+        out.set(WEIGHT_PRECISIONS.iter().find(|(_, _, q)| *q == p).map_or(0, |(_, v, _)| *v));
+        Ok(())
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -283,6 +348,85 @@ mod tests {
             assert_eq!((kind.as_str(), variant.as_str(), j1.as_str()), ("dram", "lstm", "joint_1"));
         }
         std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn a_handle_at_another_weight_precision_steps_close_to_the_f32_one() {
+        use crate::session::{dram_session_free, dram_session_new, dram_session_step};
+        let m = tiny_model(Kind::Dram, Variant::Tcn, 5);
+        let base = ModelHandle::from_model(&m);
+        let (a, p) = (m.config().a, m.config().p);
+        for (name, value, precision) in WEIGHT_PRECISIONS {
+            let mut h = std::ptr::dangling_mut::<DramModel>();
+            // Safety: a live handle and a valid out-pointer.
+            assert_eq!(unsafe { dram_model_with_weight_precision(base.0, value, &mut h) }, DramStatus::Ok, "{name}");
+            let low = ModelHandle(h);
+            assert_ne!(low.get().id(), base.get().id());
+            assert_eq!(low.get().model().weight_precision(), precision);
+            assert_eq!(low.get().model().params(), m.params());
+            let mut got = u32::MAX;
+            // Safety: a live handle and a valid out-pointer.
+            assert_eq!(unsafe { dram_model_weight_precision(low.0, &mut got) }, DramStatus::Ok);
+            assert_eq!(got, value);
+            // Both handles step; the outputs are close (and equal at F32).
+            let (mut s0, mut s1) = (null_mut(), null_mut());
+            // Safety: live handles and valid out-pointers.
+            unsafe {
+                assert_eq!(dram_session_new(base.0, &mut s0), DramStatus::Ok);
+                assert_eq!(dram_session_new(low.0, &mut s1), DramStatus::Ok);
+            }
+            let (x, xh, yh) = (vec![0.3f32; a], vec![-0.2f32; a], vec![0.1f32; p]);
+            let (mut y0, mut y1) = (vec![0.0f32; p], vec![0.0f32; p]);
+            for _ in 0..20 {
+                // Safety: live handles and buffers of the stated lengths.
+                unsafe {
+                    let st0 = dram_session_step(
+                        base.0,
+                        s0,
+                        x.as_ptr(),
+                        a,
+                        xh.as_ptr(),
+                        a,
+                        yh.as_ptr(),
+                        p,
+                        y0.as_mut_ptr(),
+                        p,
+                    );
+                    let st1 =
+                        dram_session_step(low.0, s1, x.as_ptr(), a, xh.as_ptr(), a, yh.as_ptr(), p, y1.as_mut_ptr(), p);
+                    assert_eq!((st0, st1), (DramStatus::Ok, DramStatus::Ok));
+                }
+            }
+            let worst = y0.iter().zip(&y1).map(|(u, v)| (u - v).abs()).fold(0.0f32, f32::max);
+            let range = y0.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
+            match precision {
+                WeightPrecision::F32 => assert_eq!(worst, 0.0),
+                _ => assert!(worst > 0.0 && worst <= 0.05 * range, "{name}: {worst} of {range}"),
+            }
+            // A session of one handle is refused by the other.
+            let mut y = vec![0.0f32; p];
+            // Safety: live handles and buffers of the stated lengths.
+            let st = unsafe {
+                dram_session_step(base.0, s1, x.as_ptr(), a, xh.as_ptr(), a, yh.as_ptr(), p, y.as_mut_ptr(), p)
+            };
+            assert_eq!(st, DramStatus::WrongModel);
+            // Safety: live session handles, not used again.
+            unsafe {
+                assert_eq!(dram_session_free(s0), DramStatus::Ok);
+                assert_eq!(dram_session_free(s1), DramStatus::Ok);
+            }
+        }
+        let mut h = std::ptr::dangling_mut::<DramModel>();
+        // Safety: a live handle and a valid out-pointer.
+        assert_eq!(unsafe { dram_model_with_weight_precision(base.0, 3, &mut h) }, DramStatus::InvalidArgument);
+        assert!(h.is_null());
+        assert!(last_error().contains("`precision` is 3: expected DRAM_WEIGHTS_F32 (0)"), "{}", last_error());
+        // Safety: NULL handle / out-pointer.
+        unsafe {
+            assert_eq!(dram_model_with_weight_precision(null(), 0, &mut h), DramStatus::NullPointer);
+            assert_eq!(dram_model_with_weight_precision(base.0, 0, null_mut()), DramStatus::NullPointer);
+            assert_eq!(dram_model_weight_precision(base.0, null_mut()), DramStatus::NullPointer);
+        }
     }
 
     #[test]

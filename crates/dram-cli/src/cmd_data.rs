@@ -71,7 +71,7 @@ pub(crate) fn featurizer(name: &str) -> Result<Box<dyn AudioFeaturizer>, String>
 }
 
 pub(crate) fn synth(a: &crate::SynthArgs) -> Result<(), String> {
-    let cfg = SynthConfig {
+    let mut cfg = SynthConfig {
         seed: a.seed,
         sessions: a.sessions,
         minutes: a.minutes,
@@ -80,6 +80,12 @@ pub(crate) fn synth(a: &crate::SynthArgs) -> Result<(), String> {
         overwrite: a.overwrite,
         ..SynthConfig::default()
     };
+    if let Some(r) = a.nod_lag {
+        cfg.conversation.nod_lag_s = r;
+    }
+    if let Some(r) = a.mirror_lag {
+        cfg.conversation.mirror_lag_s = r;
+    }
     let t = std::time::Instant::now();
     let r = generate(&cfg, &a.out).map_err(|e| e.to_string())?;
     if a.json {

@@ -133,7 +133,8 @@ pub(crate) fn summary(r: &FullEval) -> String {
 }
 
 pub(crate) fn main(a: &crate::EvalArgs) -> Result<(), String> {
-    let model = load_model(&a.model)?;
+    let mut model = load_model(&a.model)?;
+    model.set_weight_precision(a.weights);
     let sessions = eval_sessions(&a.sessions, a.all)?;
     for s in &sessions {
         check_fit(&model, s, &a.model)?;

@@ -26,6 +26,7 @@ pub(crate) struct TableSpec {
     pub(crate) residual: bool,
     pub(crate) objective: dram_train::Objective,
     pub(crate) input_noise: f64,
+    pub(crate) monadic_weight: f64,
     pub(crate) threads: usize,
     pub(crate) kinds: Vec<Kind>,
     pub(crate) variants: Vec<Variant>,
@@ -37,7 +38,7 @@ impl TableSpec {
     fn json(&self) -> serde_json::Value {
         serde_json::json!({
             "preset": format!("{:?}", self.preset), "steps": self.steps, "steps_per_epoch": self.steps_per_epoch, "seed": self.seed,
-            "residual": self.residual, "objective": self.objective.describe(), "input_noise": self.input_noise, "window": self.window, "batch": self.batch,
+            "residual": self.residual, "objective": self.objective.describe(), "input_noise": self.input_noise, "monadic_weight": self.monadic_weight, "window": self.window, "batch": self.batch,
         })
     }
 
@@ -57,6 +58,7 @@ impl TableSpec {
                 checkpoint: Some(checkpoint),
                 objective: self.objective,
                 input_noise: self.input_noise,
+                monadic_weight: self.monadic_weight,
                 ..TrainConfig::default()
             },
             model_seed: self.seed,
@@ -235,6 +237,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         residual: a.residual,
         objective: crate::cmd_train::objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
         input_noise: a.input_noise,
+        monadic_weight: a.monadic_weight,
         threads: a.threads,
         kinds: Kind::ALL.to_vec(),
         variants: a.variants.iter().map(|v| v.0).collect(),

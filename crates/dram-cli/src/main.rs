@@ -193,6 +193,9 @@ struct TrainArgs {
     /// Gaussian noise (normalised units) on the recorded previous poses in training.
     #[arg(long, default_value_t = 0.0)]
     input_noise: f64,
+    /// DRAM and DRAM w/o attention: weight of an extra loss on the monadic forecast zm, so f_m stays a monadic forecaster and delta marks where the interlocutor changes the forecast (0: MODEL.md's loss only).
+    #[arg(long, default_value_t = 0.0)]
+    monadic_weight: f64,
     /// Start from this trained model's weights and normalisation statistics: fine-tune it on these sessions, or start DRAM from a DRAM w/o attention (same tensors). The sizes must match (--preset, --variant, --residual).
     #[arg(long)]
     init: Option<PathBuf>,
@@ -255,9 +258,17 @@ struct EvalArgs {
     /// Keep the per-frame errors in the report.
     #[arg(long)]
     frames: bool,
+    /// The precision the forecasts read the weights at: f32 (as trained),
+    /// f16 or int8 (what an engine gets from `dram_model_with_weight_precision`).
+    #[arg(long, default_value = "f32", value_parser = parse_precision)]
+    weights: dram_model::WeightPrecision,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
+}
+
+fn parse_precision(s: &str) -> Result<dram_model::WeightPrecision, String> {
+    dram_model::WeightPrecision::from_name(s).ok_or_else(|| format!("`{s}`: expected f32, f16 or int8"))
 }
 
 #[derive(Args, Debug)]
@@ -301,6 +312,9 @@ struct TableArgs {
     /// Gaussian noise (normalised units) on the recorded previous poses in training.
     #[arg(long, default_value_t = 0.0)]
     input_noise: f64,
+    /// Weight of the extra loss on DRAM's monadic forecast (see `dram train --help`).
+    #[arg(long, default_value_t = 0.0)]
+    monadic_weight: f64,
     /// Frames per training window.
     #[arg(long, default_value_t = 256)]
     window: usize,
@@ -407,12 +421,25 @@ struct SynthArgs {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Range of a nod's onset after its cause, seconds, "LO,HI" (default: 0.27,0.33).
+    #[arg(long, value_parser = parse_range)]
+    nod_lag: Option<[f64; 2]>,
+    /// Range of a mirrored posture shift's onset after the other's, seconds, "LO,HI" (default: 0.9,1.1).
+    #[arg(long, value_parser = parse_range)]
+    mirror_lag: Option<[f64; 2]>,
     /// Replace an existing output directory.
     #[arg(long)]
     overwrite: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+}
+
+fn parse_range(s: &str) -> Result<[f64; 2], String> {
+    let bad = || format!("`{s}`: expected two numbers of seconds, LO,HI (e.g. 0.2,0.6)");
+    let (lo, hi) = s.split_once(',').ok_or_else(bad)?;
+    let (lo, hi) = (lo.trim().parse::<f64>().map_err(|_| bad())?, hi.trim().parse::<f64>().map_err(|_| bad())?);
+    Ok([lo, hi])
 }
 
 #[derive(Args, Debug)]

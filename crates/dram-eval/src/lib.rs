@@ -126,8 +126,9 @@
 //! nods while the avatar is silent, and listening is when nods come).
 //!
 //! **The lag-averaged response.** Where a response's lag is random and
-//! cannot be told from the inputs (the synthetic nods start 0.2-0.6 s after
-//! the cause), an L2-trained forecaster at best forecasts the response
+//! cannot be told from the inputs (the synthetic nods start 0.27-0.33 s after
+//! their cause by default, 0.2-0.6 s with `dram synth --nod-lag 0.2,0.6`),
+//! an L2-trained forecaster at best forecasts the response
 //! averaged over its possible lags, and that does not score 1. Every
 //! reaction report therefore also gives `lag_averaged` and
 //! `lag_averaged_swap`: REACT and SWAP of a forecaster that forecasts, after

@@ -66,7 +66,8 @@
 //!
 //! **The lag-averaged response.** A response's lag (onset minus cause) may be
 //! random and independent of everything a forecaster sees: the synthetic nods
-//! start 0.2-0.6 s after their cause, uniformly. A forecaster trained with an
+//! start 0.27-0.33 s after their cause, uniformly (0.2-0.6 s with `dram synth
+//! --nod-lag 0.2,0.6`). A forecaster trained with an
 //! L2 loss then forecasts at best the response averaged over the lags it
 //! could have, and that scores below 1. For each probe `e` with lag `l_e`,
 //! `M_e(k)` is the mean over the lags `l` of the other probes of its type of

@@ -28,8 +28,11 @@ fn data() -> &'static Data {
     D.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
         let raw = dir.path().join("raw");
-        let cfg =
+        // Widely spread nod lags (0.2-0.6 s), so that the lag-averaged
+        // response is well below the recording's.
+        let mut cfg =
             SynthConfig { seed: 3, sessions: 3, minutes: 40.0 / 60.0, interlocutors: 2, ..SynthConfig::default() };
+        cfg.conversation.nod_lag_s = [0.2, 0.6];
         generate(&cfg, &raw).unwrap();
         let out = dir.path().join("features");
         let r = import_dataset(&ImportOptions::new(ImportSource::Directory(raw), &out), &LogEnergy).unwrap();

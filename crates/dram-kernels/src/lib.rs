@@ -11,6 +11,7 @@
 //! | [`Kernels::gemv`] | `y = A x + beta y` (the per-frame path) |
 //! | [`Kernels::gemv_f16`] | the same with half-precision weights ([`half`]) |
 //! | [`Kernels::gemv_t`], [`Kernels::gemv_t_f16`] | `y = x Bt + beta y` with a transposed weight, no horizontal sums |
+//! | [`Kernels::gemv_t_i8`] | the same with int8 weights and integer dot products ([`int8`]) |
 //! | [`Kernels::gemm`] | `C = alpha A B + beta C` on strided views (`matrixmultiply`) |
 //! | [`Kernels::gemm_packed`] | `C = A B + beta C`, contiguous, allocation-free (batched per-frame path) |
 //! | [`Kernels::exp`], [`Kernels::sigmoid`], [`Kernels::tanh`], [`Kernels::relu`] | in place, with stated error bounds |
@@ -55,6 +56,7 @@ mod gemm_packed;
 mod gemv;
 mod gemv_t;
 pub mod half;
+pub mod int8;
 mod lstm_cell;
 mod prefetch;
 mod real;
@@ -82,6 +84,7 @@ pub mod reference {
     pub use crate::gemv::gemv_ref as gemv;
     pub use crate::gemv_t::{gemv_t_f16_ref as gemv_t_f16, gemv_t_ref as gemv_t};
     pub use crate::half::gemv_f16_ref as gemv_f16;
+    pub use crate::int8::gemv_t_i8_ref as gemv_t_i8;
     pub use crate::lstm_cell::lstm_cell_forward_ref as lstm_cell_forward;
     pub use crate::relu::{relu_backward_ref as relu_backward, relu_ref as relu};
     pub use crate::sigmoid::{sigmoid_backward_ref as sigmoid_backward, sigmoid_ref as sigmoid};

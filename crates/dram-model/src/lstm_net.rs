@@ -215,25 +215,25 @@ impl LstmNet {
 
     /// The weights of the per-frame path: `W_ih`, `W_hh` and `b_ih + b_hh`
     /// per layer, and the head.
-    pub(crate) fn pack(&self, flat: &[f32], half: bool) -> LstmPacked {
+    pub(crate) fn pack(&self, flat: &[f32], precision: crate::model::WeightPrecision) -> LstmPacked {
         let layers = (0..self.stack.layers())
             .filter_map(|l| Some((self.stack.layer(l)?, self.stack.layer_offset(l)?)))
             .map(|(ld, off)| {
                 let lp = &flat[off..off + ld.param_len()];
                 let (b_ih, b_hh) = (&lp[ld.b_ih_offset()..ld.b_hh_offset()], &lp[ld.b_hh_offset()..ld.param_len()]);
                 let bias: Vec<f32> = b_ih.iter().zip(b_hh).map(|(a, b)| a + b).collect();
-                let w_ih = PLinear::new(lp[ld.w_ih_offset()..ld.w_hh_offset()].to_vec(), bias, ld.input(), half);
+                let w_ih = PLinear::new(lp[ld.w_ih_offset()..ld.w_hh_offset()].to_vec(), bias, ld.input(), precision);
                 let w_hh = PLinear::new(
                     lp[ld.w_hh_offset()..ld.b_ih_offset()].to_vec(),
                     vec![0.0; 4 * ld.hidden()],
                     ld.hidden(),
-                    half,
+                    precision,
                 );
                 (w_ih, w_hh)
             })
             .collect();
         let hp = self.head_params(flat);
-        LstmPacked { layers, head: PLinear::from_conv(hp.weight, hp.bias, self.stack.hidden(), 1, half) }
+        LstmPacked { layers, head: PLinear::from_conv(hp.weight, hp.bias, self.stack.hidden(), 1, precision) }
     }
 
     pub(crate) fn stream(&self) -> LstmNetStream {

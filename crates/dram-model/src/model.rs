@@ -190,6 +190,48 @@ impl Workspace {
     }
 }
 
+/// The precision of the weights single streaming steps read
+/// ([`Model::set_weight_precision`]); sums, activations and states are f32
+/// in all three.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum WeightPrecision {
+    /// The trained weights (the default).
+    #[default]
+    F32,
+    /// IEEE half precision: half the bytes, each weight rounded to 11
+    /// significant bits.
+    F16,
+    /// Int8 per output row with 7-bit inputs quantised per product
+    /// (`dram_kernels::int8`): a quarter of the bytes and integer dot
+    /// products; forecasts move by about 1% of their range.
+    Int8,
+}
+
+impl WeightPrecision {
+    /// All precisions.
+    pub const ALL: [WeightPrecision; 3] = [WeightPrecision::F32, WeightPrecision::F16, WeightPrecision::Int8];
+
+    /// `f32`, `f16` or `int8`.
+    pub fn name(self) -> &'static str {
+        match self {
+            WeightPrecision::F32 => "f32",
+            WeightPrecision::F16 => "f16",
+            WeightPrecision::Int8 => "int8",
+        }
+    }
+
+    /// From [`WeightPrecision::name`].
+    pub fn from_name(name: &str) -> Option<WeightPrecision> {
+        WeightPrecision::ALL.into_iter().find(|p| p.name() == name)
+    }
+}
+
+impl core::fmt::Display for WeightPrecision {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// A DRAM model or baseline of one kind and variant.
 #[derive(Debug, Clone)]
 pub struct Model {
@@ -200,7 +242,7 @@ pub struct Model {
     in_dims: Vec<usize>,
     params: Vec<f32>,
     norm: Normalization,
-    half: bool,
+    precision: WeightPrecision,
     packed: std::sync::OnceLock<Packed>,
 }
 
@@ -262,7 +304,7 @@ impl Model {
             in_dims,
             params,
             norm,
-            half: false,
+            precision: WeightPrecision::F32,
             packed: std::sync::OnceLock::new(),
         })
     }
@@ -340,15 +382,26 @@ impl Model {
 
     /// Whether streaming steps read half-precision weights.
     pub fn half_precision_weights(&self) -> bool {
-        self.half
+        self.precision == WeightPrecision::F16
     }
 
-    /// Opt-in half-precision (IEEE binary16) weights for the per-frame path:
-    /// half the bytes per step, each weight rounded to 11 significant bits.
-    /// Training, batch forward passes and batched steps stay f32.
+    /// Opt-in half-precision weights for the per-frame path
+    /// (`set_weight_precision(F16)`, or back to `F32`).
     pub fn set_half_precision_weights(&mut self, on: bool) {
-        if on != self.half {
-            self.half = on;
+        self.set_weight_precision(if on { WeightPrecision::F16 } else { WeightPrecision::F32 });
+    }
+
+    /// The precision of the weights single streaming steps read.
+    pub fn weight_precision(&self) -> WeightPrecision {
+        self.precision
+    }
+
+    /// Opt-in lower-precision weights for single streaming steps (see
+    /// [`WeightPrecision`]). Training, batch forward passes and batched
+    /// steps stay f32.
+    pub fn set_weight_precision(&mut self, precision: WeightPrecision) {
+        if precision != self.precision {
+            self.precision = precision;
             self.packed = std::sync::OnceLock::new();
         }
     }
@@ -360,7 +413,7 @@ impl Model {
 
     /// The packed per-frame weights, built on first use.
     pub(crate) fn packed(&self) -> &Packed {
-        self.packed.get_or_init(|| Packed::build(self, self.half))
+        self.packed.get_or_init(|| Packed::build(self, self.precision))
     }
 
     /// The normalisation statistics.
@@ -441,6 +494,12 @@ impl Model {
     /// Forward multiply-adds x2 per frame (all networks).
     pub fn flops_per_frame(&self) -> usize {
         self.nets.iter().map(Net::flops_per_frame).sum()
+    }
+
+    /// Whether the kind's first network is a monadic forecaster whose output
+    /// `zm` feeds a dyadic network (DRAM, DRAM w/o attention).
+    pub fn has_monadic_forecast(&self) -> bool {
+        self.nets.len() == 2 && parts(self.config.kind, 1).contains(&Part::Zm)
     }
 
     pub(crate) fn nets(&self) -> &[Net] {
@@ -564,9 +623,33 @@ impl Model {
         ws: &mut Workspace,
         dout: &[f32],
         dparams: &mut [f32],
+        davatar_pose: Option<&mut [f32]>,
+    ) -> Result<(), ModelError> {
+        self.backward_with_zm(k, seq, ws, dout, None, dparams, davatar_pose)
+    }
+
+    /// [`Model::backward`] with, for the kinds whose monadic network feeds a
+    /// dyadic one ([`Model::has_monadic_forecast`]), an extra gradient
+    /// `dzm [B, T, p]` at the monadic forecast `zm` (a loss on `zm` itself,
+    /// e.g. to keep `f_m` a monadic forecaster); other kinds refuse it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_with_zm(
+        &self,
+        k: &Kernels,
+        seq: SeqDims,
+        ws: &mut Workspace,
+        dout: &[f32],
+        dzm: Option<&[f32]>,
+        dparams: &mut [f32],
         mut davatar_pose: Option<&mut [f32]>,
     ) -> Result<(), ModelError> {
         let op = "model_backward";
+        if dzm.is_some() && !self.has_monadic_forecast() {
+            return Err(ModelError::Incompatible(format!(
+                "model_backward: a gradient at zm needs a monadic network feeding a dyadic one, not kind {}",
+                self.config.kind
+            )));
+        }
         if ws.seq != Some(seq) {
             return Err(ModelError::Incompatible(
                 "model_backward: the workspace does not hold a forward pass of this batch shape".into(),
@@ -578,11 +661,17 @@ impl Model {
         if let Some(d) = &davatar_pose {
             ShapeError::check_len(op, "davatar_pose", n_out, d.len())?;
         }
+        if let Some(d) = dzm {
+            ShapeError::check_len(op, "dzm", n_out, d.len())?;
+        }
         let frames = seq.frames(op)?;
         let p = self.config.p;
         // Gradient at each network's output.
         let mut dz0 = std::mem::take(&mut ws.dz[0]);
         resized(&mut dz0, n_out).fill(0.0);
+        if let Some(d) = dzm {
+            add_into(&mut dz0, d);
+        }
         if self.nets.len() == 2 {
             let mut dz1 = std::mem::take(&mut ws.dz[1]);
             resized(&mut dz1, n_out).fill(0.0);
@@ -980,6 +1069,37 @@ mod tests {
         m.backward(k, b.seq, &mut ws, &dout, &mut g, None).unwrap();
         for (a, b) in g.iter().zip(&g1) {
             assert!((a - 2.0 * b).abs() <= 1e-6 * b.abs() + 1e-9, "{a} vs 2 x {b}");
+        }
+    }
+
+    /// A gradient at `zm`: only the kinds with a monadic forecast take it,
+    /// of the right length; it reaches the monadic network's parameters
+    /// only (the loss on `zm` does not depend on `f_d`); the finite-difference
+    /// check of the loss it comes from is `dram-train`'s objective test.
+    #[test]
+    fn a_gradient_at_zm_reaches_the_monadic_network_only() {
+        let k = dram_kernels::kernels();
+        for kind in Kind::ALL {
+            let m = random_model(kind, Variant::Tcn, 3);
+            let b = Batch::random(2, 5, 4);
+            let mut ws = Workspace::new();
+            let mut out = vec![0.0f32; b.target.len()];
+            m.forward(k, b.seq, &b.inputs(), &mut ws, &mut out).unwrap();
+            let zero = vec![0.0f32; out.len()];
+            let dzm: Vec<f32> = (0..out.len()).map(|i| (i % 7) as f32 - 3.0).collect();
+            let mut g = vec![0.0f32; m.params().len()];
+            let r = m.backward_with_zm(k, b.seq, &mut ws, &zero, Some(&dzm), &mut g, None);
+            assert_eq!(m.has_monadic_forecast(), matches!(kind, Kind::Dram | Kind::DramNoAttention), "{kind}");
+            if !m.has_monadic_forecast() {
+                assert!(r.unwrap_err().to_string().contains("not kind"), "{kind}");
+                continue;
+            }
+            r.unwrap();
+            let f_m = m.offsets[1];
+            assert!(g[..f_m].iter().any(|&v| v != 0.0), "{kind}: f_m gets a gradient");
+            assert!(g[f_m..].iter().all(|&v| v == 0.0), "{kind}: f_d gets none");
+            let e = m.backward_with_zm(k, b.seq, &mut ws, &zero, Some(&dzm[1..]), &mut g, None).unwrap_err();
+            assert!(e.to_string().contains("dzm"), "{e}");
         }
     }
 

@@ -5,30 +5,43 @@
 //!   `o*K*in + j*in + i`), so a step gathers each tap with one contiguous copy
 //!   from the ring buffer and runs one matrix-vector product;
 //! - LSTM layers with `b_ih + b_hh` folded into one bias;
-//! - optionally in IEEE half precision ([`Model::set_half_precision_weights`]):
-//!   half the bytes per frame, so a paper-preset model's weights stay in L2.
-//!   Sums, activations and states stay f32.
+//! - optionally in IEEE half precision or int8 ([`Model::set_weight_precision`]):
+//!   half or a quarter of the bytes per frame, so a paper-preset model's
+//!   weights stay in L2. Activations and states stay f32 (int8 products
+//!   quantise their inputs per call, see `dram_kernels::int8`).
 
-use crate::model::Model;
+use crate::model::{Model, WeightPrecision};
 use dram_kernels::half::to_f16;
+use dram_kernels::int8::I8Matrix;
 use dram_kernels::{GemvTDims, Kernels, ShapeError};
+
+/// The copy of a weight single-stream steps read.
+#[derive(Debug, Clone)]
+pub(crate) enum StreamWeights {
+    /// `wt` itself.
+    F32,
+    /// `wt` in f16 bits.
+    F16(Vec<u16>),
+    /// `wt` quantised to int8 per output.
+    I8(I8Matrix),
+}
 
 /// `y = bias + W x` with `W [rows, cols]`, stored transposed (input-major):
 /// `wt = W^T [cols, rows]` in f32 (batched steps, and single steps by
-/// default) and, with half precision on, `wt16` in f16 (single steps).
+/// default) and, at a lower [`WeightPrecision`], a copy for single steps.
 /// The transposed layout lets a step keep its outputs in registers and
 /// read each weight once (`Kernels::gemv_t`).
 #[derive(Debug, Clone)]
 pub(crate) struct PLinear {
     pub(crate) wt: Vec<f32>,
-    pub(crate) wt16: Option<Vec<u16>>,
+    pub(crate) stream: StreamWeights,
     pub(crate) bias: Vec<f32>,
     pub(crate) cols: usize,
 }
 
 impl PLinear {
     /// From `W [rows, cols]` (f32, row-major) and the bias `[rows]`.
-    pub(crate) fn new(w: Vec<f32>, bias: Vec<f32>, cols: usize, half: bool) -> PLinear {
+    pub(crate) fn new(w: Vec<f32>, bias: Vec<f32>, cols: usize, precision: WeightPrecision) -> PLinear {
         let rows = bias.len();
         let mut wt = vec![0.0f32; w.len()];
         for r in 0..rows {
@@ -36,16 +49,23 @@ impl PLinear {
                 wt[c * rows + r] = w[r * cols + c];
             }
         }
-        let wt16 = half.then(|| to_f16(&wt));
-        PLinear { wt, wt16, bias, cols }
+        let stream = match precision {
+            WeightPrecision::F32 => StreamWeights::F32,
+            WeightPrecision::F16 => StreamWeights::F16(to_f16(&wt)),
+            WeightPrecision::Int8 => StreamWeights::I8(
+                I8Matrix::quantize(&wt, GemvTDims { k: cols, m: rows }).expect("wt holds cols x rows values"),
+            ),
+        };
+        PLinear { wt, stream, bias, cols }
     }
 
     /// `y = W x + beta y` (the bias not included).
     pub(crate) fn mul(&self, k: &Kernels, beta: f32, x: &[f32], y: &mut [f32]) -> Result<(), ShapeError> {
         let d = GemvTDims { k: self.cols, m: self.bias.len() };
-        match &self.wt16 {
-            Some(w) => k.gemv_t_f16(beta, y, w, x, d),
-            None => k.gemv_t(beta, y, &self.wt, x, d),
+        match &self.stream {
+            StreamWeights::F32 => k.gemv_t(beta, y, &self.wt, x, d),
+            StreamWeights::F16(w) => k.gemv_t_f16(beta, y, w, x, d),
+            StreamWeights::I8(w) => k.gemv_t_i8(beta, y, w, x),
         }
     }
 
@@ -73,7 +93,13 @@ impl PLinear {
 
     /// A linear layer from a PyTorch-layout conv weight `[out, in, K]`
     /// (tap-major repack) or a `[out, in]` matrix (`kernel = 1`).
-    pub(crate) fn from_conv(weight: &[f32], bias: &[f32], in_ch: usize, kernel: usize, half: bool) -> PLinear {
+    pub(crate) fn from_conv(
+        weight: &[f32],
+        bias: &[f32],
+        in_ch: usize,
+        kernel: usize,
+        precision: WeightPrecision,
+    ) -> PLinear {
         let out = bias.len();
         let mut w = vec![0.0f32; out * in_ch * kernel];
         for o in 0..out {
@@ -83,12 +109,17 @@ impl PLinear {
                 }
             }
         }
-        PLinear::new(w, bias.to_vec(), in_ch * kernel, half)
+        PLinear::new(w, bias.to_vec(), in_ch * kernel, precision)
     }
 
     /// Bytes a single-stream step reads.
     pub(crate) fn bytes(&self) -> usize {
-        self.wt16.as_ref().map_or(4 * self.wt.len(), |w| 2 * w.len()) + 4 * self.bias.len()
+        let w = match &self.stream {
+            StreamWeights::F32 => 4 * self.wt.len(),
+            StreamWeights::F16(w) => 2 * w.len(),
+            StreamWeights::I8(w) => w.bytes(),
+        };
+        w + 4 * self.bias.len()
     }
 }
 
@@ -105,14 +136,14 @@ pub(crate) enum NetPacked {
 }
 
 impl Packed {
-    pub(crate) fn build(model: &Model, half: bool) -> Packed {
+    pub(crate) fn build(model: &Model, precision: WeightPrecision) -> Packed {
         let nets = model
             .nets()
             .iter()
             .enumerate()
             .map(|(slot, n)| match n {
-                crate::model::Net::Tcn(t) => NetPacked::Tcn(t.pack(model.net_params(slot), half)),
-                crate::model::Net::Lstm(l) => NetPacked::Lstm(l.pack(model.net_params(slot), half)),
+                crate::model::Net::Tcn(t) => NetPacked::Tcn(t.pack(model.net_params(slot), precision)),
+                crate::model::Net::Lstm(l) => NetPacked::Lstm(l.pack(model.net_params(slot), precision)),
             })
             .collect();
         Packed { nets }
@@ -133,44 +164,54 @@ impl Packed {
 #[cfg(test)]
 mod tests {
     use crate::config::{Kind, Variant};
+    use crate::model::WeightPrecision;
     use crate::model::testutil::scaled_model;
     use dram_testing::Rng;
 
-    /// Half-precision weights change a teacher-forced forecast by at most
-    /// 0.5% of the output range (f16 rounds each weight to 2^-11 relative).
+    /// Lower-precision weights change a teacher-forced forecast by at most
+    /// a bound of the output range: 0.5% for f16 (each weight rounded to
+    /// 2^-11 relative), 3% for int8 (weights and inputs rounded to 1/254 of
+    /// their range), and cut the bytes a step reads to a half or a quarter.
     #[test]
-    fn half_precision_weights_stay_close_to_f32() {
+    fn lower_precision_weights_stay_close_to_f32() {
         let k = dram_kernels::kernels();
-        for variant in [Variant::Tcn, Variant::Lstm] {
-            for kind in Kind::ALL {
-                let full = scaled_model(kind, variant, 31, 0.25);
-                let mut half = full.clone();
-                half.set_half_precision_weights(true);
-                assert!(half.half_precision_weights());
-                assert!(
-                    2 * half.stream_weight_bytes() < full.stream_weight_bytes() + 4096,
-                    "f16 halves the weight bytes"
-                );
-                let (mut a, mut b) = (full.new_state(), half.new_state());
-                let mut rng = Rng::new(3);
-                let (mut worst, mut range) = (0.0f32, 0.0f32);
-                for _ in 0..200 {
-                    let (x, y, xh, yh) = (
-                        rng.vec_f32(3, -1.0, 1.0),
-                        rng.vec_f32(8, -1.0, 1.0),
-                        rng.vec_f32(3, -1.0, 1.0),
-                        rng.vec_f32(8, -1.0, 1.0),
-                    );
-                    let pa = full.step_observed(k, &mut a, &x, &y, &xh, &yh).unwrap().pose.to_vec();
-                    let pb = half.step_observed(k, &mut b, &x, &y, &xh, &yh).unwrap().pose.to_vec();
-                    for (u, v) in pa.iter().zip(&pb) {
-                        worst = worst.max((u - v).abs());
-                        range = range.max(u.abs());
+        for (precision, bound, bytes) in [(WeightPrecision::F16, 5e-3, 0.5), (WeightPrecision::Int8, 3e-2, 0.3)] {
+            let mut worst_all = 0.0f32;
+            for variant in [Variant::Tcn, Variant::Lstm] {
+                for kind in Kind::ALL {
+                    let full = scaled_model(kind, variant, 31, 0.25);
+                    let mut low = full.clone();
+                    low.set_weight_precision(precision);
+                    assert_eq!(low.weight_precision(), precision);
+                    assert_eq!(low.half_precision_weights(), precision == WeightPrecision::F16);
+                    let (fb, lb) = (full.stream_weight_bytes() as f64, low.stream_weight_bytes() as f64);
+                    assert!(lb < bytes * fb + 4096.0, "{precision}: {lb} bytes of {fb}");
+                    let (mut a, mut b) = (full.new_state(), low.new_state());
+                    let mut rng = Rng::new(3);
+                    let (mut worst, mut range) = (0.0f32, 0.0f32);
+                    for _ in 0..200 {
+                        let (x, y, xh, yh) = (
+                            rng.vec_f32(3, -1.0, 1.0),
+                            rng.vec_f32(8, -1.0, 1.0),
+                            rng.vec_f32(3, -1.0, 1.0),
+                            rng.vec_f32(8, -1.0, 1.0),
+                        );
+                        let pa = full.step_observed(k, &mut a, &x, &y, &xh, &yh).unwrap().pose.to_vec();
+                        let pb = low.step_observed(k, &mut b, &x, &y, &xh, &yh).unwrap().pose.to_vec();
+                        for (u, v) in pa.iter().zip(&pb) {
+                            worst = worst.max((u - v).abs());
+                            range = range.max(u.abs());
+                        }
                     }
+                    assert!(worst > 0.0, "{kind} {variant}: {precision} must actually be used");
+                    assert!(
+                        worst <= bound * range,
+                        "{kind} {variant}: {precision} deviation {worst} over output range {range}"
+                    );
+                    worst_all = worst_all.max(worst / range);
                 }
-                assert!(worst > 0.0, "{kind} {variant}: half precision must actually be used");
-                assert!(worst <= 5e-3 * range, "{kind} {variant}: f16 deviation {worst} over output range {range}");
             }
+            eprintln!("{precision}: worst deviation {worst_all:.2e} of the output range");
         }
     }
 }

@@ -258,10 +258,10 @@ impl TcnNet {
     }
 
     /// The weights of the per-frame path (see [`crate::packed`]).
-    pub(crate) fn pack(&self, flat: &[f32], half: bool) -> TcnPacked {
+    pub(crate) fn pack(&self, flat: &[f32], precision: crate::model::WeightPrecision) -> TcnPacked {
         let lin = |off: usize, d: &ConvDims| {
             let p = params(flat, off, d);
-            PLinear::from_conv(p.weight, p.bias, d.in_ch, d.kernel, half)
+            PLinear::from_conv(p.weight, p.bias, d.in_ch, d.kernel, precision)
         };
         TcnPacked {
             blocks: self

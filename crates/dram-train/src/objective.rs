@@ -97,8 +97,19 @@ pub(crate) struct ObjBuf {
     pose: Vec<Vec<f32>>,
     outs: Vec<Vec<f32>>,
     dout: Vec<f32>,
+    dzm: Vec<f32>,
     dpose: Vec<f32>,
     mask: Vec<f32>,
+}
+
+/// The loss terms beside the forecast's MSE.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct LossOpts {
+    /// Standard deviation of the noise on the recorded previous poses.
+    pub(crate) input_noise: f64,
+    /// Weight of the monadic forecast's own MSE, `w * mse(zm, y)` (kinds
+    /// with a monadic network feeding a dyadic one; ignored for others).
+    pub(crate) monadic_weight: f64,
 }
 
 fn sized(v: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
@@ -135,13 +146,14 @@ pub(crate) fn mix_poses(
     }
 }
 
-/// The loss of one shard (mean over its counted elements) and its gradient
-/// accumulated into `grads`; returns `(loss, counted frames)`.
+/// The loss of one shard (mean over its counted elements, plus
+/// `monadic_weight * mse(zm, y)` on the last pass where that applies) and
+/// its gradient accumulated into `grads`; returns `(loss, counted frames)`.
 pub(crate) fn loss_and_grad(
     k: &Kernels,
     model: &Model,
     stage: Stage,
-    input_noise: f64,
+    opts: LossOpts,
     buf: &BatchBuf,
     windows: &[Window],
     w: usize,
@@ -169,6 +181,7 @@ pub(crate) fn loss_and_grad(
     }
     ob.pose[0].clear();
     ob.pose[0].extend_from_slice(&buf.y);
+    let input_noise = opts.input_noise;
     if input_noise > 0.0 {
         // Denoising: the recorded previous poses arrive perturbed, so the
         // model learns to pull a slightly wrong history back rather than
@@ -226,12 +239,21 @@ pub(crate) fn loss_and_grad(
     if count == 0.0 {
         return Ok((0.0, 0.0));
     }
-    let loss = mse_forward(dims, &ob.outs[last], &buf.target, Some(&ob.mask))?;
+    let mut loss = mse_forward(dims, &ob.outs[last], &buf.target, Some(&ob.mask))?;
     let dout = sized(&mut ob.dout, n);
     mse_backward(dims, &ob.outs[last], &buf.target, Some(&ob.mask), 1.0, dout, None)?;
+    // The monadic forecast's own loss, on the last pass.
+    let aux = opts.monadic_weight > 0.0 && model.has_monadic_forecast();
+    if aux {
+        let zm = ob.wss[last].zm();
+        loss += opts.monadic_weight * mse_forward(dims, zm, &buf.target, Some(&ob.mask))?;
+        let dzm = sized(&mut ob.dzm, n);
+        mse_backward(dims, zm, &buf.target, Some(&ob.mask), opts.monadic_weight, dzm, None)?;
+    }
+    let dzm_last = if aux { Some(&ob.dzm[..]) } else { None };
     match stage {
         Stage::Teacher | Stage::Sampled(_) => {
-            model.backward(k, seq, &mut ob.wss[last], &ob.dout, grads, None)?;
+            model.backward_with_zm(k, seq, &mut ob.wss[last], &ob.dout, dzm_last, grads, None)?;
         }
         Stage::Rollout(kk) => {
             let kk = kk.min(w);
@@ -239,7 +261,8 @@ pub(crate) fn loss_and_grad(
                 let need_dpose = i > 0;
                 sized(&mut ob.dpose, if need_dpose { n } else { 0 });
                 let dp = if need_dpose { Some(&mut ob.dpose[..]) } else { None };
-                model.backward(k, seq, &mut ob.wss[i], &ob.dout, grads, dp)?;
+                let dzm = if i == last { dzm_last } else { None };
+                model.backward_with_zm(k, seq, &mut ob.wss[i], &ob.dout, dzm, grads, dp)?;
                 if i == 0 {
                     break;
                 }
@@ -326,6 +349,17 @@ mod tests {
     }
 
     fn run(m: &Model, stage: Stage, sess: &[Src<'_>], windows: &[Window], w: usize) -> (f64, Vec<f32>) {
+        run_with(m, stage, LossOpts::default(), sess, windows, w)
+    }
+
+    fn run_with(
+        m: &Model,
+        stage: Stage,
+        opts: LossOpts,
+        sess: &[Src<'_>],
+        windows: &[Window],
+        w: usize,
+    ) -> (f64, Vec<f32>) {
         let mut buf = BatchBuf::default();
         buf.fill(sess, windows, w, m.norm()).unwrap();
         let mut g = vec![0.0f32; m.params().len()];
@@ -333,7 +367,7 @@ mod tests {
             dram_kernels::kernels(),
             m,
             stage,
-            0.0,
+            opts,
             &buf,
             windows,
             w,
@@ -365,16 +399,23 @@ mod tests {
         }
     }
 
-    /// Directional finite differences of the rollout loss (and of scheduled
-    /// sampling with a fixed sample) against the analytic gradient.
+    /// Directional finite differences of the teacher-forced and rollout
+    /// losses, with and without the monadic term, against the analytic
+    /// gradient.
     #[test]
     fn objective_gradients_match_finite_differences() {
         for variant in [Variant::Tcn, Variant::Lstm] {
             for kind in [Kind::AvatarMonadic, Kind::Dram] {
                 let (m, sess) = setup(kind, variant);
                 let windows = sample_windows(&mut Rng::new(3), &sess, 2, 10);
-                for stage in [Stage::Rollout(4), Stage::Teacher] {
-                    let (_, g) = run(&m, stage, &sess, &windows, 10);
+                let aux = LossOpts { monadic_weight: 0.7, ..LossOpts::default() };
+                for (stage, opts) in [
+                    (Stage::Rollout(4), LossOpts::default()),
+                    (Stage::Teacher, LossOpts::default()),
+                    (Stage::Teacher, aux),
+                    (Stage::Rollout(4), aux),
+                ] {
+                    let (_, g) = run_with(&m, stage, opts, &sess, &windows, 10);
                     let mut rng = Rng::new(5);
                     let mut checked = 0;
                     for _ in 0..30 {
@@ -387,26 +428,27 @@ mod tests {
                             for (p, d) in mm.params_mut().iter_mut().zip(&v) {
                                 *p = (*p as f64 + sign * eps * d / nv) as f32;
                             }
-                            run(&mm, stage, &sess, &windows, 10).0
+                            run_with(&mm, stage, opts, &sess, &windows, 10).0
                         };
                         let fd = (shifted(1.0) - shifted(-1.0)) / (2.0 * eps);
                         // TCN relus may sit on a kink along a random direction; those are skipped
                         // by requiring the two one-sided slopes to agree.
-                        let (lp, l0, lm) = (shifted(1.0), run(&m, stage, &sess, &windows, 10).0, shifted(-1.0));
+                        let (lp, l0, lm) =
+                            (shifted(1.0), run_with(&m, stage, opts, &sess, &windows, 10).0, shifted(-1.0));
                         let (s1, s2) = ((lp - l0) / eps, (l0 - lm) / eps);
                         if (s1 - s2).abs() > 0.05 * s1.abs().max(s2.abs()) + 1e-3 {
                             continue;
                         }
                         assert!(
                             (fd - an).abs() <= 2e-2 * fd.abs().max(an.abs()) + 5e-4,
-                            "{kind} {variant} {stage:?}: analytic {an} vs fd {fd}"
+                            "{kind} {variant} {stage:?} {opts:?}: analytic {an} vs fd {fd}"
                         );
                         checked += 1;
                         if checked == 3 {
                             break;
                         }
                     }
-                    assert!(checked > 0, "{kind} {variant} {stage:?}: no smooth direction found");
+                    assert!(checked > 0, "{kind} {variant} {stage:?} {opts:?}: no smooth direction found");
                 }
             }
         }
@@ -439,7 +481,7 @@ mod tests {
                     k,
                     &m,
                     Stage::Teacher,
-                    0.0,
+                    LossOpts::default(),
                     &frozen,
                     &windows,
                     10,

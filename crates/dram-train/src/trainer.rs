@@ -21,7 +21,7 @@ use crate::adam::{Adam, AdamConfig, clip_global_norm};
 use crate::checkpoint::{self, RunState};
 use crate::data::{BatchBuf, Src, TrainSession, Window, compute_normalization, sample_windows, validate};
 use crate::error::TrainError;
-use crate::objective::{ObjBuf, Objective, loss_and_grad};
+use crate::objective::{LossOpts, ObjBuf, Objective, loss_and_grad};
 use dram_kernels::Kernels;
 use dram_model::json::Json;
 use dram_model::rng::Rng;
@@ -73,6 +73,12 @@ pub struct TrainConfig {
     /// Standard deviation (normalised units) of Gaussian noise added to the
     /// recorded previous poses the model reads in training (0 = none).
     pub input_noise: f64,
+    /// Weight of an extra loss on the monadic forecast `zm` of the kinds
+    /// whose monadic network feeds a dyadic one (DRAM, DRAM w/o attention):
+    /// `monadic_weight * mse(zm, y)`, so that `f_m` stays a monadic
+    /// forecaster and DRAM's residual `delta = tanh|zd - zm|` grows where
+    /// the interlocutor changes the forecast (0 = MODEL.md's loss only).
+    pub monadic_weight: f64,
     /// Keep the model's normalisation statistics instead of computing them
     /// from the training sessions (when starting from a trained model's
     /// weights, which were learnt on its statistics).
@@ -99,6 +105,7 @@ impl Default for TrainConfig {
             time_limit: None,
             objective: Objective::TeacherForced,
             input_noise: 0.0,
+            monadic_weight: 0.0,
             keep_normalization: false,
         }
     }
@@ -131,6 +138,9 @@ impl TrainConfig {
         self.objective.validate()?;
         if !(self.input_noise.is_finite() && self.input_noise >= 0.0) {
             return bad("input noise must be >= 0");
+        }
+        if !(self.monadic_weight.is_finite() && self.monadic_weight >= 0.0) {
+            return bad("monadic weight must be >= 0");
         }
         Ok(())
     }
@@ -259,6 +269,9 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     ];
     if cfg.keep_normalization {
         fields.push(("keep_normalization".into(), Json::Bool(true)));
+    }
+    if cfg.monadic_weight > 0.0 {
+        fields.push(("monadic_weight".into(), Json::Str(format!("{:?}", cfg.monadic_weight))));
     }
     Json::Obj(fields).to_string_compact()
 }
@@ -436,7 +449,7 @@ pub fn train(
                         k,
                         params,
                         stage,
-                        cfg.input_noise,
+                        LossOpts { input_noise: cfg.input_noise, monadic_weight: cfg.monadic_weight },
                         &wk.buf,
                         mine,
                         w,

@@ -12,7 +12,9 @@
  * as it was. Finally every forecast pose and residual vector is compared with
  * the Rust forecaster's (written by `write_fixture`, see its doc for the
  * format and protocol); exits 1 on any failure or a difference beyond
- * 1e-6 relative (+ 1e-7 absolute).
+ * 1e-6 relative (+ 1e-7 absolute). Last, a second handle with int8 weights
+ * (dram_model_with_weight_precision) steps session 0's inputs again, checked
+ * against the Rust forecaster with int8 weights.
  *
  * Build (from the workspace root, after `cargo build -p dram-capi --release`):
  *   cc -std=c11 -Wall -Wextra -Werror -I include crates/dram-capi/examples/c/stream.c \
@@ -77,6 +79,7 @@ typedef struct {
     uint32_t joint_count;
     char (*joints)[64];
     float *avatar_audio, *avatar_pose, *human_audio, *human_pose, *pose, *delta;
+    float *pose8; /* session 0 with int8 weights */
 } Fixture;
 
 typedef struct {
@@ -175,6 +178,7 @@ static Fixture read_fixture(const char *path) {
     f.human_pose = get_f32s(&c, rows * f.p);
     f.pose = get_f32s(&c, rows * f.p);
     f.delta = get_f32s(&c, rows * f.p);
+    f.pose8 = get_f32s(&c, (size_t)f.frames * f.p);
     if (c.p != c.end || f.sessions < 2) {
         fprintf(stderr, "%s: unexpected layout\n", path);
         exit(1);
@@ -394,6 +398,47 @@ int main(int argc, char **argv) {
     printf("check: %zu pose and residual values vs the Rust forecaster: %zu bit-identical, max abs diff %.3g, "
            "max rel diff %.3g, %zu beyond %.0e relative\n",
            2 * values, exact, max_abs, max_rel, bad, RTOL);
+
+    /* Session 0's inputs again on a handle with int8 weights. */
+    DramModel *m8 = NULL;
+    DramSession *s8 = NULL;
+    uint32_t precision = 99;
+    CHECK(dram_model_with_weight_precision(model, DRAM_WEIGHTS_INT8, &m8));
+    CHECK(dram_model_weight_precision(m8, &precision));
+    if (precision != DRAM_WEIGHTS_INT8) {
+        fprintf(stderr, "FAIL the int8 handle reports precision %u\n", precision);
+        failures++;
+    }
+    CHECK(dram_session_new(m8, &s8));
+    size_t bad8 = 0;
+    double max8 = 0, max_vs_f32 = 0;
+    float *out8 = malloc(p * sizeof(float));
+    for (uint32_t t = 0; t < f.frames; t++) {
+        int reset = f.reset_session == 0 && t == f.reset_frame;
+        if (reset) CHECK(dram_session_reset(m8, s8, row(&f, f.avatar_pose, f.p, 0, t), p));
+        if (t < f.seed_frames[0] && !reset)
+            CHECK(dram_session_step_observed(m8, s8, row(&f, f.avatar_audio, f.a, 0, t), a,
+                                             row(&f, f.avatar_pose, f.p, 0, t), p, row(&f, f.human_audio, f.a, 0, t),
+                                             a, row(&f, f.human_pose, f.p, 0, t), p, out8, p));
+        else
+            CHECK(dram_session_step(m8, s8, row(&f, f.avatar_audio, f.a, 0, t), a, row(&f, f.human_audio, f.a, 0, t),
+                                    a, row(&f, f.human_pose, f.p, 0, t), p, out8, p));
+        for (size_t i = 0; i < p; i++) {
+            double want = f.pose8[(size_t)t * p + i], d = fabs((double)out8[i] - want);
+            double e32 = fabs((double)out8[i] - (double)f.pose[(size_t)t * p + i]);
+            if (d > max8) max8 = d;
+            if (e32 > max_vs_f32) max_vs_f32 = e32;
+            if (!(d <= ATOL + RTOL * fabs(want)) && bad8++ < 5)
+                fprintf(stderr, "FAIL int8 frame %u value %zu: C %.9g, Rust %.9g\n", t, i, (double)out8[i], want);
+        }
+    }
+    printf("int8: %u frames vs the Rust int8 forecaster: max abs diff %.3g, %zu beyond %.0e relative; "
+           "max abs diff from the f32 forecast %.3g\n",
+           f.frames, max8, bad8, RTOL, max_vs_f32);
+    bad += bad8;
+    free(out8);
+    CHECK(dram_session_free(s8));
+    CHECK(dram_model_free(m8));
 
     for (uint32_t s = 0; s < n; s++) CHECK(dram_session_free(sessions[s]));
     CHECK(dram_model_free(model));

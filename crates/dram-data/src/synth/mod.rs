@@ -22,10 +22,12 @@
 //!   intrapersonal behaviour (beat gestures of the dominant wrist and elbow
 //!   on own pitch accents, gesture space and size following loudness, head
 //!   emphasis on accents, hands resting in silence, breathing, sway) and
-//!   interpersonal behaviour (head nods 200-600 ms after the other's
+//!   interpersonal behaviour (head nods 270-330 ms after the other's
 //!   phrase-final accents or exclamations while listening, and mirrored
-//!   posture shifts 0.5-2 s after the other's, each with the person's own
-//!   probability). The avatar's nods are 15 degrees of head pitch and its
+//!   posture shifts 0.9-1.1 s after the other's, each with the person's own
+//!   probability; the lags are [`ConversationParams::nod_lag_s`] and
+//!   [`ConversationParams::mirror_lag_s`], `dram synth --nod-lag
+//!   --mirror-lag`). The avatar's nods are 15 degrees of head pitch and its
 //!   mirrors a torso shift of several degrees, strong enough to learn.
 //! - **Events** per session: every planted event with its time, type, cause
 //!   and joints ([`crate::events`]).

@@ -34,9 +34,11 @@ pub struct ConversationParams {
     pub final_accent_prob: f64,
     /// Probability that a syllable carries a pitch accent.
     pub accent_prob: f64,
-    /// Range of the nod onset after the other's phrase-final accent, seconds.
+    /// Range of the nod onset after the other's phrase-final accent,
+    /// seconds (uniform; default 0.27-0.33: a listener's own, steady timing).
     pub nod_lag_s: [f64; 2],
-    /// Range of the mirror onset after the other's posture shift, seconds.
+    /// Range of the mirror onset after the other's posture shift, seconds
+    /// (uniform; default 0.9-1.1).
     pub mirror_lag_s: [f64; 2],
     /// Level of the other person's voice in each microphone (linear).
     pub crosstalk: f64,
@@ -57,8 +59,8 @@ impl Default for ConversationParams {
             exclamation_prob: 0.15,
             final_accent_prob: 0.85,
             accent_prob: 0.25,
-            nod_lag_s: [0.2, 0.6],
-            mirror_lag_s: [0.5, 2.0],
+            nod_lag_s: [0.27, 0.33],
+            mirror_lag_s: [0.9, 1.1],
             crosstalk: 0.06,
             room_noise_db: -58.0,
         }
@@ -798,7 +800,8 @@ mod tests {
             assert!(lag >= params.nod_lag_s[0] && lag <= params.nod_lag_s[1], "lag {lag}");
         }
         let lags: Vec<f64> = plan.nods.iter().map(|n| n.onset - n.cause_time).collect();
-        assert!((mean(&lags) - 0.4).abs() < 0.02);
+        let [lo, hi] = params.nod_lag_s;
+        assert!((mean(&lags) - 0.5 * (lo + hi)).abs() < 0.05 * (hi - lo), "mean lag {}", mean(&lags));
         for (who, style) in [(0, &a), (1, &b)] {
             let el: Vec<&NodTrigger> = plan.nod_triggers.iter().filter(|t| t.listener == who && t.eligible).collect();
             let frac = el.iter().filter(|t| t.nodded).count() as f64 / el.len() as f64;

@@ -1,0 +1,700 @@
+//! Int8 weights for the per-frame path: [`I8Matrix`], a transposed weight
+//! `Bt = W^T [k, m]` quantised per output, and [`Kernels::gemv_t_i8`],
+//! `y[m] = x[k] . Bt + beta y` computed with integer dot products.
+//!
+//! A quarter of the bytes of f32 weights: a paper-preset DRAM-TCN's 1.3 MB
+//! become 0.33 MB and fit a 512 KiB L2, and the products run on integer
+//! multiply-adds (`vpmaddubsw` + `vpmaddwd`, 32 multiply-adds in three
+//! instructions on AVX2) instead of converting every weight to f32.
+//!
+//! # Arithmetic
+//!
+//! - **Weights**, per output `j`: `s_j = max_p |Bt[p, j]| / 127`,
+//!   `q[p, j] = round(Bt[p, j] / s_j)` in `[-127, 127]` (error at most
+//!   `s_j / 2` per weight).
+//! - **Inputs**, per call and per chunk of [`CHUNK`] inputs (one chunk for
+//!   every model here): the range `[lo, hi]` of the chunk, widened to hold 0,
+//!   maps to `0..=127`: `sx = (hi - lo) / 127`, zero point
+//!   `z = round(-lo / sx)`, `u_p = clamp(round(x_p / sx) + z, 0, 127)`
+//!   (error at most `sx` per input, `sx / 2` unless clamped; 0 is exact).
+//!   Seven bits keep each pair of `u8 x i8` products inside `vpmaddubsw`'s
+//!   saturating 16-bit sums (`2 * 127 * 127 < 32767`), so nothing saturates.
+//! - **Sums** in exact i32: `acc_j = sum_p u_p q[p, j]`, and
+//!   `y_j = f32(acc_j - z * colsum_j) * (sx * s_j) + beta * y_j`.
+//!
+//! So `|y_j - y_exact_j| <= sx * sum_p |Bt[p, j]| + (s_j / 2) * sum_p |x_p| +
+//! k * sx * s_j` (plus f32 rounding), which the tests check. Every tier
+//! computes the same integers and the same f32 operations in the same
+//! order, so all tiers give bit-identical results (tested against
+//! [`gemv_t_i8_ref`] in f32). A non-finite input gives NaN outputs; a
+//! non-finite weight gives NaN in its output.
+//!
+//! Tiers: AVX2 (and the AVX-512 tier, on the same AVX2 instructions) run the
+//! integer body above; the scalar and portable tiers run the same arithmetic
+//! in plain integer code.
+
+use crate::error::ShapeError;
+use crate::gemv_t::GemvTDims;
+use crate::real::Real;
+use crate::{Kernels, Tier};
+
+/// Inputs quantised with one scale and zero point (a multiple of 4). Models
+/// have at most a few hundred inputs per product, so one chunk.
+pub const CHUNK: usize = 4096;
+
+/// A transposed weight `Bt [k, m]` quantised to int8 per output (see the
+/// module doc), packed for [`Kernels::gemv_t_i8`]: groups of 4 consecutive
+/// inputs, within a group output-major, `q[(p/4) * mp * 4 + j * 4 + p % 4]`,
+/// with `k` padded to a multiple of 4 and `m` to a multiple of 8 (padding 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct I8Matrix {
+    k: usize,
+    m: usize,
+    kp: usize,
+    mp: usize,
+    chunk: usize,
+    q: Vec<i8>,
+    /// `s_j`, `[mp]` (0 past `m`).
+    scale: Vec<f32>,
+    /// `sum_p q[p, j]` over each chunk's inputs, `[chunks, mp]`.
+    colsum: Vec<i32>,
+}
+
+impl I8Matrix {
+    /// Quantises `bt = W^T [k, m]` (row-major) per output.
+    pub fn quantize(bt: &[f32], dims: GemvTDims) -> Result<I8Matrix, ShapeError> {
+        Self::quantize_chunked(bt, dims, CHUNK)
+    }
+
+    /// [`I8Matrix::quantize`] with a chunk of `chunk` inputs (a multiple of 4;
+    /// tests use small ones to cover several chunks).
+    pub(crate) fn quantize_chunked(bt: &[f32], dims: GemvTDims, chunk: usize) -> Result<I8Matrix, ShapeError> {
+        let GemvTDims { k, m } = dims;
+        ShapeError::check_len("i8_quantize", "bt", ShapeError::product("i8_quantize", "bt", &[k, m])?, bt.len())?;
+        debug_assert!(chunk > 0 && chunk.is_multiple_of(4));
+        let (kp, mp) = (k.div_ceil(4) * 4, m.div_ceil(8) * 8);
+        ShapeError::product("i8_quantize", "packed bt", &[kp, mp])?;
+        let mut scale = vec![0.0f32; mp];
+        for (j, s) in scale.iter_mut().enumerate().take(m) {
+            let mut max = 0.0f32;
+            let mut finite = true;
+            for p in 0..k {
+                let v = bt[p * m + j];
+                finite &= v.is_finite();
+                max = max.max(v.abs());
+            }
+            *s = if finite { max / 127.0 } else { f32::NAN };
+        }
+        let chunks = kp.div_ceil(chunk).max(1);
+        let mut q = vec![0i8; kp * mp];
+        let mut colsum = vec![0i32; chunks * mp];
+        for p in 0..k {
+            for j in 0..m {
+                let s = scale[j];
+                let v = if s > 0.0 { (bt[p * m + j] / s).round_ties_even().clamp(-127.0, 127.0) as i8 } else { 0 };
+                q[(p / 4) * mp * 4 + j * 4 + p % 4] = v;
+                colsum[(p / chunk) * mp + j] += v as i32;
+            }
+        }
+        Ok(I8Matrix { k, m, kp, mp, chunk, q, scale, colsum })
+    }
+
+    /// The shape `k x m` of `Bt`.
+    pub fn dims(&self) -> GemvTDims {
+        GemvTDims { k: self.k, m: self.m }
+    }
+
+    /// The quantised weight of input `p`, output `j`.
+    pub fn weight(&self, p: usize, j: usize) -> i8 {
+        self.q[(p / 4) * self.mp * 4 + j * 4 + p % 4]
+    }
+
+    /// The scale `s_j` of each output, `[m]`.
+    pub fn scales(&self) -> &[f32] {
+        &self.scale[..self.m]
+    }
+
+    /// The dequantised weights `s_j q[p, j]`, `[k, m]` row-major.
+    pub fn dequantize(&self) -> Vec<f32> {
+        let mut out = vec![0.0f32; self.k * self.m];
+        for p in 0..self.k {
+            for j in 0..self.m {
+                out[p * self.m + j] = self.scale[j] * self.weight(p, j) as f32;
+            }
+        }
+        out
+    }
+
+    /// Bytes a product reads (weights, scales and column sums).
+    pub fn bytes(&self) -> usize {
+        self.q.len() + 4 * (self.scale.len() + self.colsum.len())
+    }
+}
+
+/// The quantisation of one chunk of inputs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct XQuant {
+    /// `sx`.
+    step: f32,
+    /// `1 / sx`.
+    inv: f32,
+    /// The zero point.
+    zero: i32,
+}
+
+impl XQuant {
+    /// From the chunk's range (the caller widened it to hold 0). `None`:
+    /// every input is 0. `Err(())`: a non-finite input.
+    fn from_range(lo: f32, hi: f32) -> Result<Option<XQuant>, ()> {
+        let width = hi - lo;
+        if !width.is_finite() {
+            return Err(());
+        }
+        if width == 0.0 {
+            return Ok(None);
+        }
+        let step = width / 127.0;
+        let inv = 1.0 / step;
+        let zero = ((-lo * inv).round_ties_even() as i32).clamp(0, 127);
+        Ok(Some(XQuant { step, inv, zero }))
+    }
+
+    #[inline(always)]
+    fn quantize(&self, x: f32) -> u8 {
+        ((x * self.inv).round_ties_even() as i32 + self.zero).clamp(0, 127) as u8
+    }
+}
+
+/// The range of `x` widened to hold 0; NaN makes it non-finite.
+fn range_scalar(x: &[f32]) -> (f32, f32) {
+    let (mut lo, mut hi) = (0.0f32, 0.0f32);
+    let mut nan = false;
+    for &v in x {
+        nan |= v.is_nan();
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if nan { (f32::NAN, f32::NAN) } else { (lo, hi) }
+}
+
+/// Reference: the arithmetic of the module doc in plain code, the final
+/// scaling in `T` (`T = f32` is bit-identical to every tier). `y[m]`, `x[k]`.
+pub fn gemv_t_i8_ref<T: Real>(beta: T, y: &mut [T], w: &I8Matrix, x: &[f32]) {
+    let (k, m) = (w.k, w.m);
+    let mut c0 = 0;
+    for c in 0.. {
+        let c1 = (c0 + w.chunk).min(k);
+        let b = if c == 0 { beta } else { T::ONE };
+        let xs = &x[c0..c1];
+        let (lo, hi) = range_scalar(xs);
+        match XQuant::from_range(lo, hi) {
+            Err(()) => {
+                y[..m].fill(T::from_f32(f32::NAN));
+                return;
+            }
+            Ok(None) => {
+                for v in &mut y[..m] {
+                    *v = if b == T::ZERO { T::ZERO } else { b * *v };
+                }
+            }
+            Ok(Some(xq)) => {
+                for j in 0..m {
+                    let mut acc = 0i32;
+                    for (i, &v) in xs.iter().enumerate() {
+                        acc += xq.quantize(v) as i32 * w.weight(c0 + i, j) as i32;
+                    }
+                    let t = acc - xq.zero * w.colsum[c * w.mp + j];
+                    let s = T::from_f32(t as f32) * (T::from_f32(xq.step) * T::from_f32(w.scale[j]));
+                    y[j] = if b == T::ZERO { s } else { s + b * y[j] };
+                }
+            }
+        }
+        if c1 >= k {
+            return;
+        }
+        c0 = c1;
+    }
+}
+
+/// What a kernel body gets for one chunk of inputs.
+struct Chunk<'a> {
+    /// The chunk's index (its column sums are `colsum[index * mp..]`).
+    index: usize,
+    /// Its first input (a multiple of the chunk size, so of 4).
+    start: usize,
+    /// Its inputs.
+    x: &'a [f32],
+    /// Their quantisation.
+    xq: XQuant,
+    /// `beta` for this chunk (1 after the first).
+    beta: f32,
+}
+
+/// Runs `body` on every chunk of `x` with a non-zero range, the range from
+/// `range`; handles the all-zero chunks (`y = beta y`) and non-finite
+/// inputs (`y = NaN`) itself. Shared by the scalar and the AVX2 body.
+#[inline(always)]
+fn for_each_chunk(
+    beta: f32,
+    y: &mut [f32],
+    w: &I8Matrix,
+    x: &[f32],
+    range: impl Fn(&[f32]) -> (f32, f32),
+    mut body: impl FnMut(&Chunk<'_>, &mut [f32]),
+) {
+    let mut c0 = 0;
+    for index in 0.. {
+        let c1 = (c0 + w.chunk).min(w.k);
+        let b = if index == 0 { beta } else { 1.0 };
+        let xs = &x[c0..c1];
+        let (lo, hi) = range(xs);
+        match XQuant::from_range(lo, hi) {
+            Err(()) => {
+                y[..w.m].fill(f32::NAN);
+                return;
+            }
+            Ok(None) => {
+                for v in &mut y[..w.m] {
+                    *v = if b == 0.0 { 0.0 } else { b * *v };
+                }
+            }
+            Ok(Some(xq)) => body(&Chunk { index, start: c0, x: xs, xq, beta: b }, y),
+        }
+        if c1 >= w.k {
+            return;
+        }
+        c0 = c1;
+    }
+}
+
+/// The scalar body of every tier without AVX2: the same integers and f32
+/// operations as the reference, in the packed layout.
+fn gemv_t_i8_scalar(beta: f32, y: &mut [f32], w: &I8Matrix, x: &[f32]) {
+    let mut u = [0u8; CHUNK];
+    for_each_chunk(beta, y, w, x, range_scalar, |ch, y| {
+        let n = ch.x.len();
+        let np = n.div_ceil(4) * 4;
+        for (d, &v) in u.iter_mut().zip(ch.x) {
+            *d = ch.xq.quantize(v);
+        }
+        u[n..np].fill(0);
+        let mut j = 0;
+        while j < w.m {
+            let mut acc = [0i32; 8];
+            for g in 0..np / 4 {
+                let row = &w.q[((ch.start / 4 + g) * w.mp + j) * 4..][..32];
+                let xg = &u[4 * g..4 * g + 4];
+                for (a, wq) in acc.iter_mut().zip(row.chunks_exact(4)) {
+                    *a += xg.iter().zip(wq).map(|(&xu, &wv)| xu as i32 * wv as i32).sum::<i32>();
+                }
+            }
+            for (l, &a) in acc.iter().enumerate().take(w.m - j) {
+                let t = a - ch.xq.zero * w.colsum[ch.index * w.mp + j + l];
+                let s = t as f32 * (ch.xq.step * w.scale[j + l]);
+                y[j + l] = if ch.beta == 0.0 { s } else { s + ch.beta * y[j + l] };
+            }
+            j += 8;
+        }
+    });
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{CHUNK, Chunk, I8Matrix, XQuant};
+    use core::arch::x86_64::*;
+
+    /// The range of `x` widened to hold 0, NaN if any input is NaN.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    unsafe fn range(x: &[f32]) -> (f32, f32) {
+        let n = x.len();
+        let p = x.as_ptr();
+        // Safety: AVX is present; every load below reads 8 values at
+        // i < n - 7, inside `x`.
+        unsafe {
+            let (mut lo, mut hi) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+            let mut nan = _mm256_setzero_ps();
+            let mut i = 0;
+            while i + 8 <= n {
+                let v = _mm256_loadu_ps(p.add(i));
+                nan = _mm256_or_ps(nan, _mm256_cmp_ps::<_CMP_UNORD_Q>(v, v));
+                lo = _mm256_min_ps(lo, v);
+                hi = _mm256_max_ps(hi, v);
+                i += 8;
+            }
+            let (mut l, mut h) = ([0.0f32; 8], [0.0f32; 8]);
+            _mm256_storeu_ps(l.as_mut_ptr(), lo);
+            _mm256_storeu_ps(h.as_mut_ptr(), hi);
+            let (tl, th) = super::range_scalar(&x[i..]);
+            if _mm256_movemask_ps(nan) != 0 || tl.is_nan() {
+                return (f32::NAN, f32::NAN);
+            }
+            let lo = l.iter().fold(tl, |a, &b| a.min(b));
+            let hi = h.iter().fold(th, |a, &b| a.max(b));
+            (lo, hi)
+        }
+    }
+
+    /// Quantises `x` into `u` (the first `x.len()` bytes; then zeros up to a
+    /// multiple of 4), as `XQuant::quantize`.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must support AVX2; `x.len() <= CHUNK`; `u` is valid for
+    /// writing `CHUNK` bytes (it need not be initialised).
+    #[target_feature(enable = "avx2")]
+    unsafe fn quantize(xq: &XQuant, x: &[f32], pu: *mut u8) {
+        let n = x.len();
+        let px = x.as_ptr();
+        let mut i = 0;
+        // Safety: AVX2 is present; loads read x[i..i + 8] with i + 8 <= n;
+        // stores write u[i..i + 8] and then u[i..np], np <= CHUNK as n <= CHUNK
+        // and CHUNK is a multiple of 4.
+        unsafe {
+            let inv = _mm256_set1_ps(xq.inv);
+            let zero = _mm256_set1_epi32(xq.zero);
+            let (min, max) = (_mm256_setzero_si256(), _mm256_set1_epi32(127));
+            while i + 8 <= n {
+                // cvtps rounds to nearest, ties to even (the default MXCSR),
+                // as `round_ties_even` in the scalar code.
+                let r = _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_loadu_ps(px.add(i)), inv));
+                let v = _mm256_min_epi32(_mm256_max_epi32(_mm256_add_epi32(r, zero), min), max);
+                let b16 = _mm256_packs_epi32(v, v);
+                let b8 = _mm256_packus_epi16(b16, b16);
+                let lo = _mm_cvtsi128_si32(_mm256_castsi256_si128(b8));
+                let hi = _mm_cvtsi128_si32(_mm256_extracti128_si256::<1>(b8));
+                core::ptr::write_unaligned(pu.add(i) as *mut i32, lo);
+                core::ptr::write_unaligned(pu.add(i + 4) as *mut i32, hi);
+                i += 8;
+            }
+            for (o, &v) in x[i..].iter().enumerate() {
+                pu.add(i + o).write(xq.quantize(v));
+            }
+            for o in n..n.div_ceil(4) * 4 {
+                pu.add(o).write(0);
+            }
+        }
+    }
+
+    /// Stores `f32(acc - z colsum) * (sx * s) (+ beta y)` into the `w <= 8`
+    /// outputs at `y`, the same f32 operations as the scalar code.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must support AVX2; `y`, `cs`, `sc` readable (`y` writable) for
+    /// `w`, 8 and 8 values.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn finish(acc: __m256i, xq: &XQuant, cs: *const i32, sc: *const f32, y: *mut f32, beta: f32, w: usize) {
+        // Safety: forwarded contract.
+        unsafe {
+            let t = _mm256_sub_epi32(
+                acc,
+                _mm256_mullo_epi32(_mm256_set1_epi32(xq.zero), _mm256_loadu_si256(cs as *const __m256i)),
+            );
+            let c = _mm256_mul_ps(_mm256_set1_ps(xq.step), _mm256_loadu_ps(sc));
+            let mut s = _mm256_mul_ps(_mm256_cvtepi32_ps(t), c);
+            if w == 8 {
+                if beta != 0.0 {
+                    s = _mm256_add_ps(s, _mm256_mul_ps(_mm256_set1_ps(beta), _mm256_loadu_ps(y)));
+                }
+                _mm256_storeu_ps(y, s);
+            } else {
+                let mut buf = [0.0f32; 8];
+                _mm256_storeu_ps(buf.as_mut_ptr(), s);
+                for (l, &v) in buf.iter().enumerate().take(w) {
+                    let o = y.add(l);
+                    *o = if beta != 0.0 { v + beta * *o } else { v };
+                }
+            }
+        }
+    }
+
+    /// One chunk: `y = x_chunk . Bt[chunk rows, :] (+ beta y)`, `pu` holding
+    /// the chunk's quantised inputs (padded with zeros to a multiple of 4).
+    ///
+    /// # Safety
+    ///
+    /// The CPU must support AVX2; `y.len() >= w.m`; `ch` is a chunk of `w`;
+    /// `pu` holds `ceil(ch.x.len() / 4) * 4` initialised bytes.
+    #[target_feature(enable = "avx2")]
+    unsafe fn chunk(w: &I8Matrix, ch: &Chunk<'_>, pu: *const u8, y: &mut [f32]) {
+        let (mp, m) = (w.mp, w.m);
+        let groups = ch.x.len().div_ceil(4);
+        let g0 = ch.start / 4;
+        let (xq, beta) = (&ch.xq, ch.beta);
+        let (pq, py) = (w.q.as_ptr(), y.as_mut_ptr());
+        let (cs, sc) = (w.colsum[ch.index * mp..].as_ptr(), w.scale.as_ptr());
+        // Safety: AVX2 is present. Weight loads read 32 bytes at
+        // ((g0 + g) * mp + j) * 4 with g0 + g < kp / 4 and j + 8 <= mp:
+        // inside q [kp * mp]. Input loads read u[4g..4g + 4], initialised
+        // as 4g + 4 <= ceil(len / 4) * 4. Column sums and scales are read at j..j + 8 <= mp
+        // (arrays of mp per chunk); `finish` writes y[j..j + min(8, m - j)].
+        unsafe {
+            let ones = _mm256_set1_epi16(1);
+            // Macros, not closures: a closure would be compiled without
+            // this function's target features (see `isa::map_inplace!`).
+            macro_rules! xg {
+                ($g:expr) => {
+                    _mm256_set1_epi32(core::ptr::read_unaligned(pu.add(4 * $g) as *const i32))
+                };
+            }
+            macro_rules! wg {
+                ($g:expr, $j:expr) => {
+                    _mm256_loadu_si256(pq.add(((g0 + $g) * mp + $j) * 4) as *const __m256i)
+                };
+            }
+            let mut j = 0;
+            // Four vectors (32 outputs) at a time, then one.
+            while j + 32 <= mp {
+                let mut acc = [_mm256_setzero_si256(); 4];
+                for g in 0..groups {
+                    let xb = xg!(g);
+                    for (v, a) in acc.iter_mut().enumerate() {
+                        *a = _mm256_add_epi32(*a, _mm256_madd_epi16(_mm256_maddubs_epi16(xb, wg!(g, j + 8 * v)), ones));
+                    }
+                }
+                for (v, a) in acc.iter().enumerate() {
+                    let jv = j + 8 * v;
+                    if jv < m {
+                        finish(*a, xq, cs.add(jv), sc.add(jv), py.add(jv), beta, (m - jv).min(8));
+                    }
+                }
+                j += 32;
+            }
+            while j < mp {
+                // Two accumulators: two independent chains.
+                let (mut a0, mut a1) = (_mm256_setzero_si256(), _mm256_setzero_si256());
+                let mut g = 0;
+                while g + 2 <= groups {
+                    a0 = _mm256_add_epi32(a0, _mm256_madd_epi16(_mm256_maddubs_epi16(xg!(g), wg!(g, j)), ones));
+                    a1 = _mm256_add_epi32(a1, _mm256_madd_epi16(_mm256_maddubs_epi16(xg!(g + 1), wg!(g + 1, j)), ones));
+                    g += 2;
+                }
+                if g < groups {
+                    a0 = _mm256_add_epi32(a0, _mm256_madd_epi16(_mm256_maddubs_epi16(xg!(g), wg!(g, j)), ones));
+                }
+                if j < m {
+                    finish(_mm256_add_epi32(a0, a1), xq, cs.add(j), sc.add(j), py.add(j), beta, (m - j).min(8));
+                }
+                j += 8;
+            }
+        }
+    }
+
+    /// The whole product on AVX2.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must support AVX2; lengths checked by the caller
+    /// (`y.len() == w.m`, `x.len() == w.k`).
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn gemv_t_i8(beta: f32, y: &mut [f32], w: &I8Matrix, x: &[f32]) {
+        // Not zeroed: `quantize` writes what `chunk` reads (zeroing 4 KiB
+        // per product cost 14% of a TCN step).
+        let mut u = core::mem::MaybeUninit::<[u8; CHUNK]>::uninit();
+        let pu = u.as_mut_ptr() as *mut u8;
+        super::for_each_chunk(
+            beta,
+            y,
+            w,
+            x,
+            // Safety: AVX2 is present (this function's contract).
+            |xs| unsafe { range(xs) },
+            // Safety: AVX2 is present; a chunk holds at most
+            // `w.chunk <= CHUNK` inputs and is one of `w`'s; `quantize`
+            // initialises the bytes `chunk` reads.
+            |ch, y| unsafe {
+                quantize(&ch.xq, ch.x, pu);
+                chunk(w, ch, pu, y);
+            },
+        );
+    }
+}
+
+impl Kernels {
+    /// `y[m] = x[k] . Bt[k, m] + beta y` with `Bt` quantised to int8 (see the
+    /// module doc); `beta == 0` overwrites `y`. Bit-identical on every tier.
+    pub fn gemv_t_i8(&self, beta: f32, y: &mut [f32], w: &I8Matrix, x: &[f32]) -> Result<(), ShapeError> {
+        ShapeError::check_len("gemv_t_i8", "x", w.k, x.len())?;
+        ShapeError::check_len("gemv_t_i8", "y", w.m, y.len())?;
+        match self.tier() {
+            #[cfg(target_arch = "x86_64")]
+            // Safety: a `Kernels` of the AVX2 or AVX-512 tier exists only if
+            // AVX2 was detected on this CPU; the lengths are checked above.
+            Tier::Avx2 | Tier::Avx512 => unsafe { avx2::gemv_t_i8(beta, y, w, x) },
+            _ => gemv_t_i8_scalar(beta, y, w, x),
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gemv_t::gemv_t_ref;
+    use dram_testing::Rng;
+    use proptest::prelude::*;
+
+    /// `|y - exact| <= sx sum|W_j| + s_j/2 sum|x| + k sx s_j` plus f32 slack.
+    fn bound(bt: &[f32], x: &[f32], w: &I8Matrix, j: usize, chunk: usize) -> f64 {
+        let (k, m) = (w.k, w.m);
+        let mut b = 0.0f64;
+        for c0 in (0..k).step_by(chunk) {
+            let xs = &x[c0..(c0 + chunk).min(k)];
+            let (lo, hi) = range_scalar(xs);
+            let sx = ((hi - lo) / 127.0) as f64;
+            let sw: f64 = (c0..c0 + xs.len()).map(|p| (bt[p * m + j] as f64).abs()).sum();
+            let sxa: f64 = xs.iter().map(|&v| (v as f64).abs()).sum();
+            let s = w.scale[j] as f64;
+            b += sx * sw + 0.5 * s * sxa + xs.len() as f64 * sx * s;
+        }
+        b * (1.0 + 1e-5) + 1e-6
+    }
+
+    #[test]
+    fn hand_case_is_exact() {
+        // Bt [2 inputs, 1 output] = [127, -127]^T: s = 1, q = [127, -127].
+        // x = [1, -1]: range [-1, 1], sx = 2/127, z = round(63.5) = 64 (ties
+        // to even), u = [round(63.5) + 64, round(-63.5) + 64] = [127, 0].
+        // acc = 127*127 = 16129; colsum = 0; y = 16129 * 2/127 = 254.
+        let w = I8Matrix::quantize(&[127.0, -127.0], GemvTDims { k: 2, m: 1 }).unwrap();
+        assert_eq!((w.weight(0, 0), w.weight(1, 0), w.scales()), (127, -127, &[1.0f32][..]));
+        for kern in Kernels::all_supported() {
+            let mut y = [f32::NAN];
+            kern.gemv_t_i8(0.0, &mut y, &w, &[1.0, -1.0]).unwrap();
+            assert_eq!(y[0], 16129.0 * (2.0f32 / 127.0), "{}", kern.tier());
+            assert!((y[0] - 254.0).abs() < 1e-4);
+            // beta = 2 adds 2 * 10.
+            let mut y = [10.0];
+            kern.gemv_t_i8(2.0, &mut y, &w, &[1.0, -1.0]).unwrap();
+            assert!((y[0] - 274.0).abs() < 1e-4, "{}", y[0]);
+        }
+    }
+
+    #[test]
+    fn every_tier_equals_the_f32_reference_bit_for_bit() {
+        let mut rng = Rng::new(11);
+        for chunk in [CHUNK, 8, 12] {
+            for k in [0usize, 1, 3, 4, 5, 17, 64, 192, 201] {
+                for m in [1usize, 5, 8, 17, 32, 33, 64, 100] {
+                    let d = GemvTDims { k, m };
+                    let bt = rng.vec_f32(k * m, -0.7, 0.7);
+                    let x = rng.vec_f32(k, -2.0, 3.0);
+                    let y0 = rng.vec_f32(m, -1.0, 1.0);
+                    let w = I8Matrix::quantize_chunked(&bt, d, chunk).unwrap();
+                    for beta in [0.0f32, 1.0, 0.5] {
+                        let mut want = y0.clone();
+                        gemv_t_i8_ref(beta, &mut want, &w, &x);
+                        for kern in Kernels::all_supported() {
+                            let mut got = if beta == 0.0 { vec![f32::NAN; m] } else { y0.clone() };
+                            match kern.tier() {
+                                #[cfg(target_arch = "x86_64")]
+                                // Safety: the tier was detected.
+                                Tier::Avx2 | Tier::Avx512 => unsafe { avx2::gemv_t_i8(beta, &mut got, &w, &x) },
+                                _ => gemv_t_i8_scalar(beta, &mut got, &w, &x),
+                            }
+                            assert_eq!(got, want, "{} chunk={chunk} k={k} m={m} beta={beta}", kern.tier());
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn non_negative_inputs_use_the_whole_range_and_zero_is_exact() {
+        // ReLU outputs: lo = 0, z = 0, 127 levels over [0, hi].
+        let d = GemvTDims { k: 4, m: 1 };
+        let w = I8Matrix::quantize(&[1.0, 1.0, 1.0, 1.0], d).unwrap();
+        // s = 1/127, q = 127; x in [0, 127]: sx = 1, z = 0, u = x exactly;
+        // acc = 127 * 127 + 127 * 1 = 16256, y = 16256 * (1/127) = 128.
+        for kern in Kernels::all_supported() {
+            let mut y = [0.0f32];
+            kern.gemv_t_i8(0.0, &mut y, &w, &[0.0, 127.0, 0.0, 1.0]).unwrap();
+            assert_eq!(y[0], 16256.0 * (1.0f32 / 127.0), "{}", kern.tier());
+            assert!((y[0] - 128.0).abs() < 1e-4);
+        }
+        let mut y = [5.0f32];
+        crate::kernels().gemv_t_i8(0.0, &mut y, &w, &[0.0; 4]).unwrap();
+        assert_eq!(y[0], 0.0);
+    }
+
+    #[test]
+    fn non_finite_values_give_nan_and_lengths_are_checked() {
+        let d = GemvTDims { k: 9, m: 3 };
+        let mut bt = vec![0.5f32; 27];
+        let w = I8Matrix::quantize(&bt, d).unwrap();
+        for kern in Kernels::all_supported() {
+            for bad in [f32::NAN, f32::INFINITY] {
+                let mut x = vec![1.0f32; 9];
+                x[8] = bad;
+                let mut y = [0.0f32; 3];
+                kern.gemv_t_i8(1.0, &mut y, &w, &x).unwrap();
+                assert!(y.iter().all(|v| v.is_nan()), "{} {bad}: {y:?}", kern.tier());
+            }
+        }
+        bt[3 * 2 + 1] = f32::NAN; // input 2, output 1
+        let w = I8Matrix::quantize(&bt, d).unwrap();
+        let mut y = [0.0f32; 3];
+        crate::kernels().gemv_t_i8(0.0, &mut y, &w, &[1.0; 9]).unwrap();
+        assert!(y[0].is_finite() && y[1].is_nan() && y[2].is_finite(), "{y:?}");
+        let e = crate::kernels().gemv_t_i8(0.0, &mut y, &w, &[1.0; 8]).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemv_t_i8", arg: "x", expected: 9, got: 8 });
+        let e = crate::kernels().gemv_t_i8(0.0, &mut [0.0; 2], &w, &[1.0; 9]).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemv_t_i8", arg: "y", expected: 3, got: 2 });
+        let e = I8Matrix::quantize(&[0.0; 5], GemvTDims { k: 2, m: 3 }).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "i8_quantize", arg: "bt", expected: 6, got: 5 });
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        /// Against the exact f64 product: within the quantisation bound of
+        /// the module doc, for random shapes, ranges and chunkings.
+        #[test]
+        fn the_error_stays_within_the_quantisation_bound(
+            k in 1usize..300, m in 1usize..80, seed in 0u64..1000, wr in 0.01f32..4.0,
+            xlo in -3.0f32..0.5, xw in 0.01f32..5.0, small_chunk in any::<bool>(),
+        ) {
+            let mut rng = Rng::new(seed);
+            let d = GemvTDims { k, m };
+            let bt = rng.vec_f32(k * m, -wr, wr);
+            let x = rng.vec_f32(k, xlo, xlo + xw);
+            let chunk = if small_chunk { 16 } else { CHUNK };
+            let w = I8Matrix::quantize_chunked(&bt, d, chunk).unwrap();
+            let (b64, x64): (Vec<f64>, Vec<f64>) =
+                (bt.iter().map(|&v| v as f64).collect(), x.iter().map(|&v| v as f64).collect());
+            let mut exact = vec![0.0f64; m];
+            gemv_t_ref(0.0, &mut exact, &b64, &x64, d);
+            let mut got = vec![0.0f32; m];
+            crate::kernels().gemv_t_i8(0.0, &mut got, &w, &x).unwrap();
+            let mut r64 = vec![0.0f64; m];
+            gemv_t_i8_ref(0.0, &mut r64, &w, &x);
+            for j in 0..m {
+                let b = bound(&bt, &x, &w, j, chunk);
+                prop_assert!((got[j] as f64 - exact[j]).abs() <= b, "j={} got {} exact {} bound {}", j, got[j], exact[j], b);
+                prop_assert!((got[j] as f64 - r64[j]).abs() <= 1e-5 * (1.0 + r64[j].abs()), "f32 vs f64 reference at {}", j);
+            }
+        }
+    }
+
+    /// The dequantised weights are within half a step of the originals.
+    #[test]
+    fn dequantized_weights_are_within_half_a_step() {
+        let mut rng = Rng::new(5);
+        let d = GemvTDims { k: 37, m: 21 };
+        let bt = rng.vec_f32(37 * 21, -2.0, 2.0);
+        let w = I8Matrix::quantize(&bt, d).unwrap();
+        let dq = w.dequantize();
+        for p in 0..37 {
+            for j in 0..21 {
+                let s = w.scales()[j];
+                assert!((dq[p * 21 + j] - bt[p * 21 + j]).abs() <= 0.5 * s * (1.0 + 1e-6), "{p},{j}");
+            }
+        }
+        assert_eq!(w.bytes(), 40 * 24 + 4 * (24 + 24));
+    }
+}
