@@ -62,7 +62,6 @@ impl TableSpec {
                 ..TrainConfig::default()
             },
             model_seed: self.seed,
-            half: false,
             residual: self.residual && kind.reads_avatar_pose(),
             init: None,
         }

@@ -14,7 +14,6 @@ pub(crate) struct RunSpec {
     pub(crate) preset: Preset,
     pub(crate) cfg: TrainConfig,
     pub(crate) model_seed: u64,
-    pub(crate) half: bool,
     pub(crate) residual: bool,
     /// Start from this model's weights and normalisation statistics.
     pub(crate) init: Option<PathBuf>,
@@ -97,7 +96,6 @@ pub(crate) fn run(
     let mut bar = TrainBar::new(label, quiet);
     let summary = train(&mut model, &ts, &vs, &cfg, resume, &mut bar).map_err(|e| e.to_string())?;
     bar.finish();
-    model.set_half_precision_weights(spec.half);
     let meta = vec![
         ("dram.train".to_string(), summary_json(&summary, spec).to_string()),
         ("dram.sessions".to_string(), serde_json::json!({"train": tr.iter().map(|s| &s.name).collect::<Vec<_>>(), "validation": va.iter().map(|s| &s.name).collect::<Vec<_>>()}).to_string()),
@@ -173,7 +171,6 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             ..TrainConfig::default()
         },
         model_seed: a.seed,
-        half: a.half,
         residual: a.residual,
         init: a.init.clone(),
     };

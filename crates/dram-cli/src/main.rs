@@ -172,9 +172,6 @@ struct TrainArgs {
     /// Stop after this many seconds (the result then depends on the machine's speed).
     #[arg(long)]
     time_limit: Option<f64>,
-    /// Store the model's per-frame weights in half precision when it is used for streaming.
-    #[arg(long)]
-    half: bool,
     /// Residual output: predict the change from the previous pose (kinds that read the avatar's pose).
     #[arg(long)]
     residual: bool,
