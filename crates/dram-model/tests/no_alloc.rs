@@ -1,8 +1,8 @@
 //! The per-frame path allocates nothing: a counting global allocator watches
-//! `Model::step` and `Model::step_observed` for every kind, both variants, at
-//! the paper preset's sizes.
+//! `Model::step` and `Model::step_observed` for every kind, both variants and
+//! every weight precision, at the paper preset's sizes.
 
-use dram_model::{Kind, Model, ModelConfig, Preset, Variant, kernels};
+use dram_model::{Kind, Model, ModelConfig, Preset, Variant, WeightPrecision, kernels};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -59,20 +59,24 @@ fn steps_allocate_nothing() {
     for variant in [Variant::Tcn, Variant::Lstm] {
         for kind in Kind::ALL {
             let cfg = ModelConfig::new(kind, variant, Preset::Paper, 25, joints.clone(), 90.0).unwrap();
-            let m = Model::init(cfg, 1).unwrap();
-            let mut st = m.new_state();
-            let (x, y, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 48], vec![0.3f32; 25], vec![0.4f32; 48]);
-            // Warm up: the kernel tier is chosen at the first call.
-            m.step(k, &mut st, &x, &xh, &yh).unwrap();
-            ALLOCS.store(0, Ordering::SeqCst);
-            counting(true);
-            for _ in 0..300 {
-                m.step_observed(k, &mut st, &x, &y, &xh, &yh).unwrap();
-                let out = m.step(k, &mut st, &x, &xh, &yh).unwrap();
-                std::hint::black_box(out.pose[0]);
+            let mut m = Model::init(cfg, 1).unwrap();
+            for precision in WeightPrecision::ALL {
+                m.set_weight_precision(precision);
+                let mut st = m.new_state();
+                let (x, y, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 48], vec![0.3f32; 25], vec![0.4f32; 48]);
+                // Warm up: the kernel tier is chosen, and the weights packed, at the first call.
+                m.step(k, &mut st, &x, &xh, &yh).unwrap();
+                ALLOCS.store(0, Ordering::SeqCst);
+                counting(true);
+                for _ in 0..300 {
+                    m.step_observed(k, &mut st, &x, &y, &xh, &yh).unwrap();
+                    let out = m.step(k, &mut st, &x, &xh, &yh).unwrap();
+                    std::hint::black_box(out.pose[0]);
+                }
+                counting(false);
+                let n = ALLOCS.load(Ordering::SeqCst);
+                assert_eq!(n, 0, "{kind} {variant} {precision}: the per-frame path allocated");
             }
-            counting(false);
-            assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "{kind} {variant}: the per-frame path allocated");
         }
     }
 }
