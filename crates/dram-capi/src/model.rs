@@ -283,11 +283,7 @@ pub unsafe extern "C" fn dram_model_with_weight_precision(
         })?;
         let mut model = m.model.clone();
         model.set_weight_precision(*p);
-        out.set(ptr::into_handle(DramModel {
-            magic: DramModel::MAGIC,
-            id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
-            model,
-        }));
+        out.set(ptr::into_handle(DramModel::new(model, "dram_model_with_weight_precision")?));
         Ok(())
     })
 }

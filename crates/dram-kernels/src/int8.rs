@@ -114,17 +114,6 @@ impl I8Matrix {
         &self.scale[..self.m]
     }
 
-    /// The dequantised weights `s_j q[p, j]`, `[k, m]` row-major.
-    pub fn dequantize(&self) -> Vec<f32> {
-        let mut out = vec![0.0f32; self.k * self.m];
-        for p in 0..self.k {
-            for j in 0..self.m {
-                out[p * self.m + j] = self.scale[j] * self.weight(p, j) as f32;
-            }
-        }
-        out
-    }
-
     /// Bytes a product reads (weights, scales and column sums).
     pub fn bytes(&self) -> usize {
         self.q.len() + 4 * (self.scale.len() + self.colsum.len())
@@ -591,12 +580,7 @@ mod tests {
                         gemv_t_i8_ref(beta, &mut want, &w, &x);
                         for kern in Kernels::all_supported() {
                             let mut got = if beta == 0.0 { vec![f32::NAN; m] } else { y0.clone() };
-                            match kern.tier() {
-                                #[cfg(target_arch = "x86_64")]
-                                // Safety: the tier was detected.
-                                Tier::Avx2 | Tier::Avx512 => unsafe { avx2::gemv_t_i8(beta, &mut got, &w, &x) },
-                                _ => gemv_t_i8_scalar(beta, &mut got, &w, &x),
-                            }
+                            kern.gemv_t_i8(beta, &mut got, &w, &x).unwrap();
                             assert_eq!(got, want, "{} chunk={chunk} k={k} m={m} beta={beta}", kern.tier());
                         }
                     }
@@ -688,11 +672,11 @@ mod tests {
         let d = GemvTDims { k: 37, m: 21 };
         let bt = rng.vec_f32(37 * 21, -2.0, 2.0);
         let w = I8Matrix::quantize(&bt, d).unwrap();
-        let dq = w.dequantize();
         for p in 0..37 {
             for j in 0..21 {
                 let s = w.scales()[j];
-                assert!((dq[p * 21 + j] - bt[p * 21 + j]).abs() <= 0.5 * s * (1.0 + 1e-6), "{p},{j}");
+                let dq = s * w.weight(p, j) as f32;
+                assert!((dq - bt[p * 21 + j]).abs() <= 0.5 * s * (1.0 + 1e-6), "{p},{j}");
             }
         }
         assert_eq!(w.bytes(), 40 * 24 + 4 * (24 + 24));
