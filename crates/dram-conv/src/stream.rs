@@ -111,6 +111,29 @@ impl ConvStream {
         }
     }
 
+    /// The `K` taps of the current frame `x_t[in]` as slices, in the order of
+    /// [`ConvStream::gather_taps`] (tap `j` is frame `t - (K-1-j) d`; the last
+    /// is `x_t` itself), written into `taps[..K]`: what a product that reads
+    /// its input in parts takes instead of a gathered copy. Returns `false`
+    /// (and writes nothing) if `x_t` is not `in` long or `taps` not `K`.
+    pub fn taps<'a>(&'a self, x_t: &'a [f32], taps: &mut [&'a [f32]]) -> bool {
+        let ConvDims { in_ch, kernel, dilation, .. } = self.dims;
+        let hist = self.dims.history();
+        if x_t.len() != in_ch || taps.len() != kernel {
+            return false;
+        }
+        for (j, t) in taps.iter_mut().enumerate() {
+            let shift = (kernel - 1 - j) * dilation;
+            *t = if shift == 0 {
+                x_t
+            } else {
+                let slot = (self.pos + hist - shift) % hist;
+                &self.ring[slot * in_ch..(slot + 1) * in_ch]
+            };
+        }
+        true
+    }
+
     /// Hints the CPU to fetch the history rows the next [`ConvStream::gather_taps`]
     /// reads (a batch calls it for the next stream while it gathers this one).
     pub fn prefetch_taps(&self) {
@@ -194,6 +217,25 @@ mod tests {
                 }
             }
             s.push(&x);
+        }
+    }
+
+    #[test]
+    fn taps_are_the_gathered_column_in_place() {
+        let mut rng = Rng::new(8);
+        for (in_ch, kernel, dilation) in [(3usize, 3usize, 2usize), (5, 1, 1), (2, 4, 3)] {
+            let mut s = ConvStream::new(ConvDims::new(in_ch, 1, kernel, dilation).unwrap());
+            for _ in 0..11 {
+                let x = rng.vec_f32(in_ch, -1.0, 1.0);
+                let mut col = vec![0.0f32; in_ch * kernel];
+                s.gather_taps(&x, &mut col);
+                let mut taps = vec![&[][..]; kernel];
+                assert!(s.taps(&x, &mut taps));
+                assert_eq!(taps.concat(), col);
+                assert!(std::ptr::eq(taps[kernel - 1], &x[..]));
+                assert!(!s.taps(&x[1..], &mut taps) && !s.taps(&x, &mut taps[1..]));
+                s.push(&x);
+            }
         }
     }
 

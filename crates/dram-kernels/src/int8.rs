@@ -205,51 +205,138 @@ pub fn gemv_t_i8_ref<T: Real>(beta: T, y: &mut [T], w: &I8Matrix, x: &[f32]) {
     }
 }
 
+/// What follows the product, after the last chunk: `y = y + bias`, then
+/// `y = relu(y)` (as `relu_ref`: NaN and -0 stay).
+#[derive(Debug, Clone, Copy, Default)]
+struct Epilogue<'a> {
+    /// `[m]`.
+    bias: Option<&'a [f32]>,
+    relu: bool,
+}
+
+impl Epilogue<'_> {
+    /// The epilogue of output `j` on its value `v`, the f32 operations every tier does.
+    #[inline(always)]
+    fn apply(&self, j: usize, mut v: f32) -> f32 {
+        if let Some(b) = self.bias {
+            v += b[j];
+        }
+        if self.relu && v < 0.0 { 0.0 } else { v }
+    }
+}
+
 /// What a kernel body gets for one chunk of inputs.
 struct Chunk<'a> {
     /// The chunk's index (its column sums are `colsum[index * mp..]`).
     index: usize,
     /// Its first input (a multiple of the chunk size, so of 4).
     start: usize,
-    /// Its inputs.
-    x: &'a [f32],
+    /// Its number of inputs.
+    len: usize,
+    /// The inputs, as parts whose concatenation is `x`.
+    parts: &'a [&'a [f32]],
     /// Their quantisation.
     xq: XQuant,
     /// `beta` for this chunk (1 after the first).
     beta: f32,
+    /// The epilogue, `Some` on the last chunk only.
+    ep: Option<Epilogue<'a>>,
 }
 
-/// Runs `body` on every chunk of `x` with a non-zero range, the range from
-/// `range`; handles the all-zero chunks (`y = beta y`) and non-finite
-/// inputs (`y = NaN`) itself. Shared by the scalar and the AVX2 body.
+impl<'a> Chunk<'a> {
+    /// The pieces of the chunk's inputs, in order: `(offset from the
+    /// chunk's first input, piece)`.
+    #[inline(always)]
+    fn pieces(&self) -> Pieces<'a> {
+        Pieces::new(self.parts, self.start, self.start + self.len)
+    }
+}
+
+/// The non-empty pieces of the concatenation of `parts` that lie in
+/// `[c0, c1)`, in order, as `(offset from c0, piece)`. An iterator rather
+/// than a callback, so that the loop bodies stay in the kernels' own
+/// (target-feature) functions.
+struct Pieces<'a> {
+    parts: core::slice::Iter<'a, &'a [f32]>,
+    base: usize,
+    c0: usize,
+    c1: usize,
+}
+
+impl<'a> Pieces<'a> {
+    #[inline(always)]
+    fn new(parts: &'a [&'a [f32]], c0: usize, c1: usize) -> Pieces<'a> {
+        Pieces { parts: parts.iter(), base: 0, c0, c1 }
+    }
+}
+
+impl<'a> Iterator for Pieces<'a> {
+    type Item = (usize, &'a [f32]);
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<(usize, &'a [f32])> {
+        for p in self.parts.by_ref() {
+            let (s, e) = (self.base, self.base + p.len());
+            self.base = e;
+            if e <= self.c0 || s == e {
+                continue;
+            }
+            if s >= self.c1 {
+                return None;
+            }
+            let (a, b) = (self.c0.max(s), self.c1.min(e));
+            return Some((a - self.c0, &p[a - s..b - s]));
+        }
+        None
+    }
+}
+
+/// What differs between the scalar and the AVX2 body of a product. The
+/// methods are `inline(always)` so that they land in the tier's
+/// target-feature function (`for_each_chunk` is inlined there too).
+trait ChunkBody {
+    /// The range of the pieces' inputs widened to hold 0, NaN if any input is NaN.
+    fn range(&self, pieces: Pieces<'_>) -> (f32, f32);
+    /// `y = x_chunk . Bt[chunk rows, :] (+ beta y)`, then the chunk's epilogue.
+    fn run(&mut self, w: &I8Matrix, ch: &Chunk<'_>, y: &mut [f32]);
+}
+
+/// Runs `body` on every chunk of `x` (the concatenation of `parts`, `k`
+/// inputs) with a non-zero range, the range from `body.range` on each
+/// piece; handles the all-zero chunks (`y = beta y`) and non-finite inputs
+/// (`y = NaN`) itself. Shared by the scalar and the AVX2 body.
 #[inline(always)]
 fn for_each_chunk(
     beta: f32,
     y: &mut [f32],
     w: &I8Matrix,
-    x: &[f32],
-    range: impl Fn(&[f32]) -> (f32, f32),
-    mut body: impl FnMut(&Chunk<'_>, &mut [f32]),
+    parts: &[&[f32]],
+    ep: Epilogue<'_>,
+    body: &mut impl ChunkBody,
 ) {
     let mut c0 = 0;
     for index in 0.. {
         let c1 = (c0 + w.chunk).min(w.k);
         let b = if index == 0 { beta } else { 1.0 };
-        let xs = &x[c0..c1];
-        let (lo, hi) = range(xs);
+        let last = c1 >= w.k;
+        let (lo, hi) = body.range(Pieces::new(parts, c0, c1));
         match XQuant::from_range(lo, hi) {
             Err(()) => {
                 y[..w.m].fill(f32::NAN);
                 return;
             }
             Ok(None) => {
-                for v in &mut y[..w.m] {
-                    *v = if b == 0.0 { 0.0 } else { b * *v };
+                for (j, v) in y[..w.m].iter_mut().enumerate() {
+                    let s = if b == 0.0 { 0.0 } else { b * *v };
+                    *v = if last { ep.apply(j, s) } else { s };
                 }
             }
-            Ok(Some(xq)) => body(&Chunk { index, start: c0, x: xs, xq, beta: b }, y),
+            Ok(Some(xq)) => {
+                let ch = Chunk { index, start: c0, len: c1 - c0, parts, xq, beta: b, ep: last.then_some(ep) };
+                body.run(w, &ch, y)
+            }
         }
-        if c1 >= w.k {
+        if last {
             return;
         }
         c0 = c1;
@@ -258,13 +345,38 @@ fn for_each_chunk(
 
 /// The scalar body of every tier without AVX2: the same integers and f32
 /// operations as the reference, in the packed layout.
-fn gemv_t_i8_scalar(beta: f32, y: &mut [f32], w: &I8Matrix, x: &[f32]) {
-    let mut u = [0u8; CHUNK];
-    for_each_chunk(beta, y, w, x, range_scalar, |ch, y| {
-        let n = ch.x.len();
+fn gemv_t_i8_scalar(beta: f32, y: &mut [f32], w: &I8Matrix, parts: &[&[f32]], ep: Epilogue<'_>) {
+    for_each_chunk(beta, y, w, parts, ep, &mut ScalarBody { u: [0u8; CHUNK] });
+}
+
+/// The scalar body: the quantised inputs of a chunk.
+struct ScalarBody {
+    u: [u8; CHUNK],
+}
+
+impl ChunkBody for ScalarBody {
+    #[inline(always)]
+    fn range(&self, pieces: Pieces<'_>) -> (f32, f32) {
+        let (mut lo, mut hi) = (0.0f32, 0.0f32);
+        for (_, xs) in pieces {
+            let (l, h) = range_scalar(xs);
+            if l.is_nan() {
+                return (f32::NAN, f32::NAN);
+            }
+            (lo, hi) = (lo.min(l), hi.max(h));
+        }
+        (lo, hi)
+    }
+
+    #[inline(always)]
+    fn run(&mut self, w: &I8Matrix, ch: &Chunk<'_>, y: &mut [f32]) {
+        let u = &mut self.u;
+        let n = ch.len;
         let np = n.div_ceil(4) * 4;
-        for (d, &v) in u.iter_mut().zip(ch.x) {
-            *d = ch.xq.quantize(v);
+        for (off, xs) in ch.pieces() {
+            for (d, &v) in u[off..].iter_mut().zip(xs) {
+                *d = ch.xq.quantize(v);
+            }
         }
         u[n..np].fill(0);
         let mut j = 0;
@@ -280,72 +392,100 @@ fn gemv_t_i8_scalar(beta: f32, y: &mut [f32], w: &I8Matrix, x: &[f32]) {
             for (l, &a) in acc.iter().enumerate().take(w.m - j) {
                 let t = a - ch.xq.zero * w.colsum[ch.index * w.mp + j + l];
                 let s = t as f32 * (ch.xq.step * w.scale[j + l]);
-                y[j + l] = if ch.beta == 0.0 { s } else { s + ch.beta * y[j + l] };
+                let v = if ch.beta == 0.0 { s } else { s + ch.beta * y[j + l] };
+                y[j + l] = match &ch.ep {
+                    Some(ep) => ep.apply(j + l, v),
+                    None => v,
+                };
             }
             j += 8;
         }
-    });
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{CHUNK, Chunk, I8Matrix, XQuant};
+    use super::{CHUNK, Chunk, ChunkBody, Epilogue, I8Matrix, Pieces, XQuant};
     use core::arch::x86_64::*;
 
-    /// The range of `x` widened to hold 0, NaN if any input is NaN.
+    /// The range of the pieces' inputs widened to hold 0, NaN if any input
+    /// is NaN: vectors across all pieces, one horizontal reduction.
     ///
     /// # Safety
     ///
     /// The CPU must support AVX2.
     #[target_feature(enable = "avx2")]
-    unsafe fn range(x: &[f32]) -> (f32, f32) {
-        let n = x.len();
-        let p = x.as_ptr();
+    unsafe fn range(pieces: Pieces<'_>) -> (f32, f32) {
         // Safety: AVX is present; every load below reads 8 values at
-        // i < n - 7, inside `x`.
+        // i + 8 <= n, inside the piece.
         unsafe {
             let (mut lo, mut hi) = (_mm256_setzero_ps(), _mm256_setzero_ps());
             let mut nan = _mm256_setzero_ps();
-            let mut i = 0;
-            while i + 8 <= n {
-                let v = _mm256_loadu_ps(p.add(i));
-                nan = _mm256_or_ps(nan, _mm256_cmp_ps::<_CMP_UNORD_Q>(v, v));
-                lo = _mm256_min_ps(lo, v);
-                hi = _mm256_max_ps(hi, v);
-                i += 8;
+            let (mut tl, mut th) = (0.0f32, 0.0f32);
+            for (_, x) in pieces {
+                let (n, p) = (x.len(), x.as_ptr());
+                let mut i = 0;
+                while i + 8 <= n {
+                    let v = _mm256_loadu_ps(p.add(i));
+                    nan = _mm256_or_ps(nan, _mm256_cmp_ps::<_CMP_UNORD_Q>(v, v));
+                    lo = _mm256_min_ps(lo, v);
+                    hi = _mm256_max_ps(hi, v);
+                    i += 8;
+                }
+                let (l, h) = super::range_scalar(&x[i..]);
+                if l.is_nan() {
+                    return (f32::NAN, f32::NAN);
+                }
+                (tl, th) = (tl.min(l), th.max(h));
+            }
+            if _mm256_movemask_ps(nan) != 0 {
+                return (f32::NAN, f32::NAN);
             }
             let (mut l, mut h) = ([0.0f32; 8], [0.0f32; 8]);
             _mm256_storeu_ps(l.as_mut_ptr(), lo);
             _mm256_storeu_ps(h.as_mut_ptr(), hi);
-            let (tl, th) = super::range_scalar(&x[i..]);
-            if _mm256_movemask_ps(nan) != 0 || tl.is_nan() {
-                return (f32::NAN, f32::NAN);
-            }
             let lo = l.iter().fold(tl, |a, &b| a.min(b));
             let hi = h.iter().fold(th, |a, &b| a.max(b));
             (lo, hi)
         }
     }
 
-    /// Quantises `x` into `u` (the first `x.len()` bytes; then zeros up to a
-    /// multiple of 4), as `XQuant::quantize`.
+    /// Quantises `x` into `pu[..x.len()]`, as `XQuant::quantize`.
     ///
     /// # Safety
     ///
-    /// The CPU must support AVX2; `x.len() <= CHUNK`; `u` is valid for
-    /// writing `CHUNK` bytes (it need not be initialised).
+    /// The CPU must support AVX2; `pu` is valid for writing `x.len()` bytes
+    /// (they need not be initialised).
     #[target_feature(enable = "avx2")]
     unsafe fn quantize(xq: &XQuant, x: &[f32], pu: *mut u8) {
         let n = x.len();
         let px = x.as_ptr();
         let mut i = 0;
         // Safety: AVX2 is present; loads read x[i..i + 8] with i + 8 <= n;
-        // stores write u[i..i + 8] and then u[i..np], np <= CHUNK as n <= CHUNK
-        // and CHUNK is a multiple of 4.
+        // stores write pu[i..i + 8], then pu[i..n].
         unsafe {
             let inv = _mm256_set1_ps(xq.inv);
             let zero = _mm256_set1_epi32(xq.zero);
             let (min, max) = (_mm256_setzero_si256(), _mm256_set1_epi32(127));
+            // 32 at a time: |x / sx| <= 127 inside the range, so `r + z`
+            // lies in [-127, 254]; the saturating packs keep it (i16) and
+            // clamp below at 0 (u8), `min_epu8` clamps above at 127: the
+            // same bytes as the clamp in i32 below. The packs interleave
+            // 128-bit lanes; `permutevar8x32` restores the order.
+            let (max8, order) = (_mm256_set1_epi8(127), _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7));
+            while i + 32 <= n {
+                // A macro, not a closure (see `chunk`).
+                macro_rules! q {
+                    ($o:expr) => {
+                        _mm256_add_epi32(_mm256_cvtps_epi32(_mm256_mul_ps(_mm256_loadu_ps(px.add(i + $o)), inv)), zero)
+                    };
+                }
+                let (a, b, c, d) = (q!(0), q!(8), q!(16), q!(24));
+                let b8 = _mm256_packus_epi16(_mm256_packs_epi32(a, b), _mm256_packs_epi32(c, d));
+                let b8 = _mm256_permutevar8x32_epi32(_mm256_min_epu8(b8, max8), order);
+                _mm256_storeu_si256(pu.add(i) as *mut __m256i, b8);
+                i += 32;
+            }
             while i + 8 <= n {
                 // cvtps rounds to nearest, ties to even (the default MXCSR),
                 // as `round_ties_even` in the scalar code.
@@ -362,22 +502,33 @@ mod avx2 {
             for (o, &v) in x[i..].iter().enumerate() {
                 pu.add(i + o).write(xq.quantize(v));
             }
-            for o in n..n.div_ceil(4) * 4 {
-                pu.add(o).write(0);
-            }
         }
     }
 
     /// Stores `f32(acc - z colsum) * (sx * s) (+ beta y)` into the `w <= 8`
-    /// outputs at `y`, the same f32 operations as the scalar code.
+    /// outputs `j..j + w` at `y`, then the epilogue: the same f32 operations
+    /// as the scalar code.
+    ///
+    /// Not a target-feature function but always inlined into `chunk`, which
+    /// is one (a call per 8 outputs cost 4% of a TCN step).
     ///
     /// # Safety
     ///
     /// The CPU must support AVX2; `y`, `cs`, `sc` readable (`y` writable) for
-    /// `w`, 8 and 8 values.
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    unsafe fn finish(acc: __m256i, xq: &XQuant, cs: *const i32, sc: *const f32, y: *mut f32, beta: f32, w: usize) {
+    /// `w`, 8 and 8 values; an epilogue bias holds at least `j + w` values.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn finish(
+        acc: __m256i,
+        xq: &XQuant,
+        cs: *const i32,
+        sc: *const f32,
+        y: *mut f32,
+        beta: f32,
+        w: usize,
+        j: usize,
+        ep: Option<&Epilogue<'_>>,
+    ) {
         // Safety: forwarded contract.
         unsafe {
             let t = _mm256_sub_epi32(
@@ -390,13 +541,27 @@ mod avx2 {
                 if beta != 0.0 {
                     s = _mm256_add_ps(s, _mm256_mul_ps(_mm256_set1_ps(beta), _mm256_loadu_ps(y)));
                 }
+                if let Some(ep) = ep {
+                    if let Some(b) = ep.bias {
+                        s = _mm256_add_ps(s, _mm256_loadu_ps(b.as_ptr().add(j)));
+                    }
+                    if ep.relu {
+                        // max(0, s) returns its second operand for NaN and
+                        // for -0 (equal to 0), as `relu_ref` keeps them.
+                        s = _mm256_max_ps(_mm256_setzero_ps(), s);
+                    }
+                }
                 _mm256_storeu_ps(y, s);
             } else {
                 let mut buf = [0.0f32; 8];
                 _mm256_storeu_ps(buf.as_mut_ptr(), s);
                 for (l, &v) in buf.iter().enumerate().take(w) {
                     let o = y.add(l);
-                    *o = if beta != 0.0 { v + beta * *o } else { v };
+                    let v = if beta != 0.0 { v + beta * *o } else { v };
+                    *o = match ep {
+                        Some(ep) => ep.apply(j + l, v),
+                        None => v,
+                    };
                 }
             }
         }
@@ -407,14 +572,15 @@ mod avx2 {
     ///
     /// # Safety
     ///
-    /// The CPU must support AVX2; `y.len() >= w.m`; `ch` is a chunk of `w`;
-    /// `pu` holds `ceil(ch.x.len() / 4) * 4` initialised bytes.
+    /// The CPU must support AVX2; `y.len() >= w.m`; `ch` is a chunk of `w`
+    /// (an epilogue's bias holds `w.m` values); `pu` holds
+    /// `ceil(ch.len / 4) * 4` initialised bytes.
     #[target_feature(enable = "avx2")]
     unsafe fn chunk(w: &I8Matrix, ch: &Chunk<'_>, pu: *const u8, y: &mut [f32]) {
         let (mp, m) = (w.mp, w.m);
-        let groups = ch.x.len().div_ceil(4);
+        let groups = ch.len.div_ceil(4);
         let g0 = ch.start / 4;
-        let (xq, beta) = (&ch.xq, ch.beta);
+        let (xq, beta, ep) = (&ch.xq, ch.beta, ch.ep.as_ref());
         let (pq, py) = (w.q.as_ptr(), y.as_mut_ptr());
         let (cs, sc) = (w.colsum[ch.index * mp..].as_ptr(), w.scale.as_ptr());
         // Safety: AVX2 is present. Weight loads read 32 bytes at
@@ -449,7 +615,7 @@ mod avx2 {
                 for (v, a) in acc.iter().enumerate() {
                     let jv = j + 8 * v;
                     if jv < m {
-                        finish(*a, xq, cs.add(jv), sc.add(jv), py.add(jv), beta, (m - jv).min(8));
+                        finish(*a, xq, cs.add(jv), sc.add(jv), py.add(jv), beta, (m - jv).min(8), jv, ep);
                     }
                 }
                 j += 32;
@@ -467,7 +633,7 @@ mod avx2 {
                     a0 = _mm256_add_epi32(a0, _mm256_madd_epi16(_mm256_maddubs_epi16(xg!(g), wg!(g, j)), ones));
                 }
                 if j < m {
-                    finish(_mm256_add_epi32(a0, a1), xq, cs.add(j), sc.add(j), py.add(j), beta, (m - j).min(8));
+                    finish(_mm256_add_epi32(a0, a1), xq, cs.add(j), sc.add(j), py.add(j), beta, (m - j).min(8), j, ep);
                 }
                 j += 8;
             }
@@ -479,28 +645,47 @@ mod avx2 {
     /// # Safety
     ///
     /// The CPU must support AVX2; lengths checked by the caller
-    /// (`y.len() == w.m`, `x.len() == w.k`).
+    /// (`y.len() == w.m`, the parts hold `w.k` inputs, a bias `w.m`).
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn gemv_t_i8(beta: f32, y: &mut [f32], w: &I8Matrix, x: &[f32]) {
+    pub(super) unsafe fn gemv_t_i8(beta: f32, y: &mut [f32], w: &I8Matrix, parts: &[&[f32]], ep: Epilogue<'_>) {
         // Not zeroed: `quantize` writes what `chunk` reads (zeroing 4 KiB
         // per product cost 14% of a TCN step).
-        let mut u = core::mem::MaybeUninit::<[u8; CHUNK]>::uninit();
-        let pu = u.as_mut_ptr() as *mut u8;
-        super::for_each_chunk(
-            beta,
-            y,
-            w,
-            x,
-            // Safety: AVX2 is present (this function's contract).
-            |xs| unsafe { range(xs) },
-            // Safety: AVX2 is present; a chunk holds at most
-            // `w.chunk <= CHUNK` inputs and is one of `w`'s; `quantize`
-            // initialises the bytes `chunk` reads.
-            |ch, y| unsafe {
-                quantize(&ch.xq, ch.x, pu);
+        let mut body = Avx2Body { u: core::mem::MaybeUninit::uninit() };
+        super::for_each_chunk(beta, y, w, parts, ep, &mut body);
+    }
+
+    /// The AVX2 body: the quantised inputs of a chunk. Exists only inside
+    /// [`gemv_t_i8`], so AVX2 is present whenever its methods run.
+    struct Avx2Body {
+        u: core::mem::MaybeUninit<[u8; CHUNK]>,
+    }
+
+    impl ChunkBody for Avx2Body {
+        #[inline(always)]
+        fn range(&self, pieces: Pieces<'_>) -> (f32, f32) {
+            // Safety: AVX2 is present (an `Avx2Body` exists only in `gemv_t_i8`).
+            unsafe { range(pieces) }
+        }
+
+        #[inline(always)]
+        fn run(&mut self, w: &I8Matrix, ch: &Chunk<'_>, y: &mut [f32]) {
+            let pu = self.u.as_mut_ptr() as *mut u8;
+            // Safety: AVX2 is present (as above); a chunk holds `ch.len <=
+            // w.chunk <= CHUNK` inputs (pieces at offsets `off`, `off +
+            // piece.len() <= ch.len`) and is one of `w`'s; the pieces and the
+            // zeros up to a multiple of 4 (`<= CHUNK`, a multiple of 4)
+            // initialise the bytes `chunk` reads; `y.len() == w.m` and an
+            // epilogue's bias holds `w.m` values (checked by the caller).
+            unsafe {
+                for (off, xs) in ch.pieces() {
+                    quantize(&ch.xq, xs, pu.add(off));
+                }
+                for o in ch.len..ch.len.div_ceil(4) * 4 {
+                    pu.add(o).write(0);
+                }
                 chunk(w, ch, pu, y);
-            },
-        );
+            }
+        }
     }
 }
 
@@ -510,14 +695,41 @@ impl Kernels {
     pub fn gemv_t_i8(&self, beta: f32, y: &mut [f32], w: &I8Matrix, x: &[f32]) -> Result<(), ShapeError> {
         ShapeError::check_len("gemv_t_i8", "x", w.k, x.len())?;
         ShapeError::check_len("gemv_t_i8", "y", w.m, y.len())?;
+        self.gemv_t_i8_checked(beta, y, w, &[x], Epilogue::default());
+        Ok(())
+    }
+
+    /// `y[m] = relu?(x . Bt[k, m] + bias[m])`, `x[k]` the concatenation of
+    /// `parts`: the product, the bias and the ReLU in one pass, reading the
+    /// inputs where they are (a dilated convolution's taps straight from its
+    /// ring buffer, with no gathering copy). Bit-identical to
+    /// [`Kernels::gemv_t_i8`] with `beta = 0`, then `y += bias`, then
+    /// `relu_ref` if `relu` (NaN stays NaN), on every tier.
+    pub fn gemv_t_i8_fused(
+        &self,
+        y: &mut [f32],
+        w: &I8Matrix,
+        parts: &[&[f32]],
+        bias: &[f32],
+        relu: bool,
+    ) -> Result<(), ShapeError> {
+        let k: usize = parts.iter().map(|p| p.len()).sum();
+        ShapeError::check_len("gemv_t_i8_fused", "parts (inputs in all)", w.k, k)?;
+        ShapeError::check_len("gemv_t_i8_fused", "y", w.m, y.len())?;
+        ShapeError::check_len("gemv_t_i8_fused", "bias", w.m, bias.len())?;
+        self.gemv_t_i8_checked(0.0, y, w, parts, Epilogue { bias: Some(bias), relu });
+        Ok(())
+    }
+
+    /// Lengths checked by the caller: `y [m]`, the parts `k` in all, a bias `[m]`.
+    fn gemv_t_i8_checked(&self, beta: f32, y: &mut [f32], w: &I8Matrix, parts: &[&[f32]], ep: Epilogue<'_>) {
         match self.tier() {
             #[cfg(target_arch = "x86_64")]
             // Safety: a `Kernels` of the AVX2 or AVX-512 tier exists only if
-            // AVX2 was detected on this CPU; the lengths are checked above.
-            Tier::Avx2 | Tier::Avx512 => unsafe { avx2::gemv_t_i8(beta, y, w, x) },
-            _ => gemv_t_i8_scalar(beta, y, w, x),
+            // AVX2 was detected on this CPU; the caller checked the lengths.
+            Tier::Avx2 | Tier::Avx512 => unsafe { avx2::gemv_t_i8(beta, y, w, parts, ep) },
+            _ => gemv_t_i8_scalar(beta, y, w, parts, ep),
         }
-        Ok(())
     }
 }
 
@@ -562,6 +774,14 @@ mod tests {
             kern.gemv_t_i8(2.0, &mut y, &w, &[1.0, -1.0]).unwrap();
             assert!((y[0] - 274.0).abs() < 1e-4, "{}", y[0]);
         }
+        // The same 16 times over (the 32-wide quantisation): u = 128 is
+        // clamped to 127 there too, acc = 16 * 127 * 127.
+        let w = I8Matrix::quantize(&[127.0, -127.0].repeat(16), GemvTDims { k: 32, m: 1 }).unwrap();
+        for kern in Kernels::all_supported() {
+            let mut y = [f32::NAN];
+            kern.gemv_t_i8(0.0, &mut y, &w, &[1.0, -1.0].repeat(16)).unwrap();
+            assert_eq!(y[0], (16 * 16129) as f32 * (2.0f32 / 127.0), "{}", kern.tier());
+        }
     }
 
     #[test]
@@ -587,6 +807,115 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// `x` cut into parts at random points (empty parts included).
+    fn split<'a>(x: &'a [f32], rng: &mut Rng) -> Vec<&'a [f32]> {
+        let mut cuts: Vec<usize> = (0..rng.int(0, 4)).map(|_| rng.int(0, x.len())).collect();
+        cuts.sort_unstable();
+        let mut parts = Vec::new();
+        let mut a = 0;
+        for c in cuts.into_iter().chain([x.len()]) {
+            parts.push(&x[a..c]);
+            a = c;
+        }
+        parts
+    }
+
+    /// The fused product's definition: the plain product (`beta = 0`), `+ bias`, `relu_ref`.
+    fn fused_want(w: &I8Matrix, x: &[f32], bias: &[f32], relu: bool) -> Vec<f32> {
+        let mut want = vec![0.0f32; w.m];
+        gemv_t_i8_ref(0.0, &mut want, w, x);
+        for (v, b) in want.iter_mut().zip(bias) {
+            *v += b;
+        }
+        if relu {
+            crate::reference::relu(&mut want);
+        }
+        want
+    }
+
+    #[test]
+    fn fused_bias_relu_hand_case() {
+        // The hand case above (x . Bt = 254) plus a bias, then the ReLU.
+        let w = I8Matrix::quantize(&[127.0, -127.0], GemvTDims { k: 2, m: 1 }).unwrap();
+        let dot = 16129.0 * (2.0f32 / 127.0);
+        for kern in Kernels::all_supported() {
+            for (parts, bias, relu, want) in [
+                (&[&[1.0f32, -1.0][..]][..], -100.0f32, true, dot - 100.0),
+                (&[&[1.0f32][..], &[-1.0][..]][..], -300.0, true, 0.0),
+                (&[&[][..], &[1.0f32, -1.0][..], &[][..]][..], -300.0, false, dot - 300.0),
+            ] {
+                let mut y = [f32::NAN];
+                kern.gemv_t_i8_fused(&mut y, &w, parts, &[bias], relu).unwrap();
+                assert_eq!(y[0], want, "{} {parts:?} {bias} {relu}", kern.tier());
+            }
+        }
+    }
+
+    #[test]
+    fn fused_equals_product_bias_relu_bit_for_bit_on_every_tier() {
+        let mut rng = Rng::new(12);
+        for chunk in [CHUNK, 8, 12] {
+            for k in [0usize, 1, 3, 5, 17, 64, 192, 201] {
+                for m in [1usize, 5, 8, 17, 33, 64, 100] {
+                    let d = GemvTDims { k, m };
+                    let bt = rng.vec_f32(k * m, -0.7, 0.7);
+                    let x = rng.vec_f32(k, -2.0, 3.0);
+                    let bias = rng.vec_f32(m, -1.5, 1.5);
+                    let w = I8Matrix::quantize_chunked(&bt, d, chunk).unwrap();
+                    for relu in [false, true] {
+                        let want = fused_want(&w, &x, &bias, relu);
+                        if relu && k > 0 && m >= 17 {
+                            assert!(want.contains(&0.0) && want.iter().any(|&v| v > 0.0), "the ReLU must matter");
+                        }
+                        for kern in Kernels::all_supported() {
+                            let parts = split(&x, &mut rng);
+                            let mut got = vec![f32::NAN; m];
+                            kern.gemv_t_i8_fused(&mut got, &w, &parts, &bias, relu).unwrap();
+                            assert_eq!(
+                                got,
+                                want,
+                                "{} chunk={chunk} k={k} m={m} relu={relu} parts={}",
+                                kern.tier(),
+                                parts.len()
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn fused_keeps_nan_and_checks_lengths() {
+        // 10 outputs: one whole vector and a tail of 2.
+        let d = GemvTDims { k: 9, m: 10 };
+        let mut bt = vec![0.5f32; 90];
+        bt[10 * 2 + 1] = f32::NAN; // input 2, output 1 (in the vector)
+        bt[10 * 5 + 9] = f32::NAN; // input 5, output 9 (in the tail)
+        let w = I8Matrix::quantize(&bt, d).unwrap();
+        let x = [-1.0f32; 9];
+        for kern in Kernels::all_supported() {
+            // A NaN weight: its output stays NaN through the ReLU, the others are ReLU'd to 0.
+            let mut y = [1.0f32; 10];
+            kern.gemv_t_i8_fused(&mut y, &w, &[&x[..4], &x[4..]], &[0.0; 10], true).unwrap();
+            for (j, v) in y.iter().enumerate() {
+                assert!(if j == 1 || j == 9 { v.is_nan() } else { *v == 0.0 }, "{} {y:?}", kern.tier());
+            }
+            // A NaN input: every output NaN.
+            let mut xn = x;
+            xn[7] = f32::NAN;
+            kern.gemv_t_i8_fused(&mut y, &w, &[&xn[..4], &xn[4..]], &[0.0; 10], true).unwrap();
+            assert!(y.iter().all(|v| v.is_nan()), "{} {y:?}", kern.tier());
+        }
+        let k = crate::kernels();
+        let e = k.gemv_t_i8_fused(&mut [0.0; 10], &w, &[&x[..4], &x[5..]], &[0.0; 10], true).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemv_t_i8_fused", arg: "parts (inputs in all)", expected: 9, got: 8 });
+        let e = k.gemv_t_i8_fused(&mut [0.0; 10], &w, &[&x], &[0.0; 2], true).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemv_t_i8_fused", arg: "bias", expected: 10, got: 2 });
+        let e = k.gemv_t_i8_fused(&mut [0.0; 4], &w, &[&x], &[0.0; 10], false).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemv_t_i8_fused", arg: "y", expected: 10, got: 4 });
     }
 
     #[test]

@@ -71,9 +71,23 @@ impl PLinear {
 
     /// `y = bias + W x`.
     pub(crate) fn apply(&self, k: &Kernels, x: &[f32], y: &mut [f32]) -> Result<(), ShapeError> {
+        if let StreamWeights::I8(w) = &self.stream {
+            // The same f32 operations as the bias copy and `beta = 1` below.
+            return k.gemv_t_i8_fused(y, w, &[x], &self.bias, false);
+        }
         ShapeError::check_len("packed_linear", "y", self.bias.len(), y.len())?;
         y.copy_from_slice(&self.bias);
         self.mul(k, 1.0, x, y)
+    }
+
+    /// `y = relu(bias + W x)` with `x` the concatenation of `parts` (a
+    /// convolution's taps where they lie), in one pass, if the weights are
+    /// int8; `Ok(false)` (nothing written) otherwise: the caller gathers.
+    pub(crate) fn apply_relu_parts(&self, k: &Kernels, parts: &[&[f32]], y: &mut [f32]) -> Result<bool, ShapeError> {
+        match &self.stream {
+            StreamWeights::I8(w) => k.gemv_t_i8_fused(y, w, parts, &self.bias, true).map(|()| true),
+            _ => Ok(false),
+        }
     }
 
     /// `y[n, rows] = bias + x[n, cols] W^T` for `n` stacked inputs; allocation-free.

@@ -376,32 +376,68 @@ impl TcnNet {
         let c = self.channels;
         s.cur[..self.d_in].copy_from_slice(x_t);
         let mut width = self.d_in;
-        for ((b, (s1, s2, _)), (w1, w2, wd)) in self.blocks.iter().zip(s.blocks.iter_mut()).zip(&w.blocks) {
+        for ((s1, s2, _), (w1, w2, wd)) in s.blocks.iter_mut().zip(&w.blocks) {
             let input = &s.cur[..width];
-            let n1 = b.conv1.in_ch * b.conv1.kernel;
-            s1.gather_taps(input, &mut s.col[..n1]);
-            s1.push(input);
-            w1.apply(k, &s.col[..n1], &mut s.h1)?;
-            k.relu(&mut s.h1);
-            let n2 = b.conv2.in_ch * b.conv2.kernel;
-            s2.gather_taps(&s.h1, &mut s.col[..n2]);
-            s2.push(&s.h1);
-            w2.apply(k, &s.col[..n2], &mut s.h2)?;
-            k.relu(&mut s.h2);
+            conv_relu_step(k, w1, s1, input, &mut s.col, &mut s.h1)?;
+            conv_relu_step(k, w2, s2, &s.h1, &mut s.col, &mut s.h2)?;
+            // out = relu(h2 + res), one pass (the same additions as
+            // `next = res; next += h2; relu`).
             let next = &mut s.next[..c];
             match wd {
-                Some(d) => d.apply(k, input, next)?,
-                None => next.copy_from_slice(input),
+                Some(d) => {
+                    d.apply(k, input, next)?;
+                    for (o, &h) in next.iter_mut().zip(&s.h2) {
+                        *o = relu1(*o + h);
+                    }
+                }
+                None => {
+                    for ((o, &r), &h) in next.iter_mut().zip(input).zip(&s.h2) {
+                        *o = relu1(r + h);
+                    }
+                }
             }
-            for (o, h) in next.iter_mut().zip(&s.h2) {
-                *o += *h;
-            }
-            k.relu(next);
             std::mem::swap(&mut s.cur, &mut s.next);
             width = c;
         }
         w.head.apply(k, &s.cur[..width], out_t)
     }
+}
+
+/// `relu_ref` on one value (NaN stays).
+#[inline(always)]
+fn relu1(v: f32) -> f32 {
+    if v < 0.0 { 0.0 } else { v }
+}
+
+/// The most taps a fused int8 step reads in place; larger kernels gather.
+const MAX_FUSED_TAPS: usize = 8;
+
+/// One causal convolution and its ReLU for one frame: `out = relu(bias + W
+/// taps)`, then `input` pushed into the history. With int8 weights the
+/// product reads the taps in place in one fused pass; otherwise they are
+/// gathered into `col` first.
+fn conv_relu_step(
+    k: &Kernels,
+    w: &PLinear,
+    st: &mut ConvStream,
+    input: &[f32],
+    col: &mut [f32],
+    out: &mut [f32],
+) -> Result<(), ShapeError> {
+    let kernel = st.dims().kernel;
+    let mut taps: [&[f32]; MAX_FUSED_TAPS] = [&[]; MAX_FUSED_TAPS];
+    if kernel <= MAX_FUSED_TAPS && st.taps(input, &mut taps[..kernel]) && w.apply_relu_parts(k, &taps[..kernel], out)? {
+        st.push(input);
+        return Ok(());
+    }
+    let n = input.len() * kernel;
+    let got = col.len();
+    let col = col.get_mut(..n).ok_or(ShapeError::Len { op: "tcn_step", arg: "column", expected: n, got })?;
+    st.gather_taps(input, col);
+    st.push(input);
+    w.apply(k, col, out)?;
+    k.relu(out);
+    Ok(())
 }
 
 /// The packed per-frame weights of a TCN network.
@@ -514,5 +550,80 @@ fn tcn_of<'a>(
             left: i,
             right: slot,
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::layout::ParamLayout;
+    use crate::model::WeightPrecision;
+    use dram_testing::Rng;
+
+    /// The per-frame path as it was before the fused int8 kernel: gather,
+    /// product with the bias, ReLU, residual copy, add, ReLU.
+    fn step_gathered(net: &TcnNet, k: &Kernels, w: &TcnPacked, x_t: &[f32], s: &mut TcnStream, out: &mut [f32]) {
+        let c = net.channels;
+        s.cur[..net.d_in].copy_from_slice(x_t);
+        let mut width = net.d_in;
+        for ((b, (s1, s2, _)), (w1, w2, wd)) in net.blocks.iter().zip(s.blocks.iter_mut()).zip(&w.blocks) {
+            let input = &s.cur[..width];
+            let n1 = b.conv1.in_ch * b.conv1.kernel;
+            s1.gather_taps(input, &mut s.col[..n1]);
+            s1.push(input);
+            w1.apply(k, &s.col[..n1], &mut s.h1).unwrap();
+            k.relu(&mut s.h1);
+            let n2 = b.conv2.in_ch * b.conv2.kernel;
+            s2.gather_taps(&s.h1, &mut s.col[..n2]);
+            s2.push(&s.h1);
+            w2.apply(k, &s.col[..n2], &mut s.h2).unwrap();
+            k.relu(&mut s.h2);
+            let next = &mut s.next[..c];
+            match wd {
+                Some(d) => d.apply(k, input, next).unwrap(),
+                None => next.copy_from_slice(input),
+            }
+            for (o, h) in next.iter_mut().zip(&s.h2) {
+                *o += *h;
+            }
+            k.relu(next);
+            std::mem::swap(&mut s.cur, &mut s.next);
+            width = c;
+        }
+        w.head.apply(k, &s.cur[..width], out).unwrap();
+    }
+
+    /// The fused step (taps read in place, bias and ReLU in the int8
+    /// product, one-pass residual) gives the gathered step's values bit for
+    /// bit, at every precision and tier, for kernels that fuse and one
+    /// that gathers (K = 9 > MAX_FUSED_TAPS).
+    #[test]
+    fn fused_step_equals_the_gathered_step_bit_for_bit() {
+        let mut rng = Rng::new(21);
+        for (d_in, size) in [
+            (11usize, TcnSize { channels: 16, kernel: 3, levels: 3 }),
+            (16, TcnSize { channels: 16, kernel: 2, levels: 2 }),
+            (5, TcnSize { channels: 8, kernel: 9, levels: 2 }),
+        ] {
+            let mut layout = ParamLayout::new();
+            let net = TcnNet::new("net", d_in, 6, size, &mut layout).unwrap();
+            let flat = rng.vec_f32(net.param_len(), -0.4, 0.4);
+            for precision in WeightPrecision::ALL {
+                let w = net.pack(&flat, precision);
+                for k in &Kernels::all_supported() {
+                    let (mut a, mut b) = (net.stream(), net.stream());
+                    let (mut ya, mut yb) = (vec![0.0f32; 6], vec![0.0f32; 6]);
+                    let mut nonzero = 0;
+                    for _ in 0..40 {
+                        let x = rng.vec_f32(d_in, -1.0, 1.0);
+                        net.step(k, &w, &x, &mut a, &mut ya).unwrap();
+                        step_gathered(&net, k, &w, &x, &mut b, &mut yb);
+                        assert_eq!(ya, yb, "{precision} {} {size:?}", k.tier());
+                        nonzero += ya.iter().filter(|v| **v != 0.0).count();
+                    }
+                    assert!(nonzero > 100, "{precision}: the outputs must not be trivially zero");
+                }
+            }
+        }
     }
 }
