@@ -6,6 +6,7 @@
 //! - gemv 64x192: one TCN conv tap set per frame (64 channels, K 3).
 //! - gemv_t 192x64, 201x512, 128x512 in f32, f16 and int8: the products the
 //!   per-frame path runs (transposed weights).
+//! - batch_product 128x192x64: one TCN conv of a batched step (f32 GEMM, int8 rows).
 //! - sgemm 8192x192x64: one TCN conv over a batch of 32 x 256 frames.
 //! - tanh / sigmoid / lstm cell over 512 elements.
 
@@ -69,8 +70,43 @@ fn gemv_t(c: &mut Criterion) {
             g.bench_with_input(BenchmarkId::new(format!("{k}x{m}_i8"), t), &kern, |b, kern| {
                 b.iter(|| kern.gemv_t_i8(0.0, black_box(&mut y), black_box(&bt8), black_box(&x)).unwrap())
             });
+            // The fused convolution step: the input in 3 taps, bias and ReLU in the product.
+            let parts = [&x[..k / 3], &x[k / 3..2 * k / 3], &x[2 * k / 3..]];
+            let bias = data(m, 8);
+            g.bench_with_input(BenchmarkId::new(format!("{k}x{m}_i8_fused_3taps"), t), &kern, |b, kern| {
+                b.iter(|| {
+                    kern.gemv_t_i8_fused(black_box(&mut y), black_box(&bt8), black_box(&parts), &bias, true).unwrap()
+                })
+            });
         }
     }
+    g.finish();
+}
+
+/// The batched per-frame product of one TCN convolution (128 avatars, one
+/// worker's half of 256; 192 inputs, 64 outputs): the f32 packed GEMM
+/// against the int8 rows (`gemm_t_i8`, bias and ReLU included).
+fn batch_product(c: &mut Criterion) {
+    let mut g = c.benchmark_group("batch_product");
+    let (n, k, m) = (128usize, 192usize, 64usize);
+    let d = dram_kernels::GemvTDims { k, m };
+    let bt = data(k * m, 9);
+    let bt8 = dram_kernels::int8::I8Matrix::quantize(&bt, d).unwrap();
+    let x = data(n * k, 10);
+    let bias = data(m, 11);
+    let mut y = vec![0.0f32; n * m];
+    let mut sc = dram_kernels::int8::I8RowScratch::default();
+    g.throughput(Throughput::Elements((2 * n * k * m) as u64));
+    let kern = dram_kernels::kernels();
+    g.bench_function(BenchmarkId::new("f32_gemm_packed", format!("{n}x{k}x{m}")), |b| {
+        b.iter(|| {
+            kern.gemm_packed(0.0, black_box(&mut y), black_box(&x), &bt, dram_kernels::PackedDims { n, k, m }).unwrap()
+        })
+    });
+    g.bench_function(BenchmarkId::new("i8_rows_bias_relu", format!("{n}x{k}x{m}")), |b| {
+        let ep = dram_kernels::int8::I8Epilogue { bias: Some(&bias), relu: true };
+        b.iter(|| kern.gemm_t_i8(0.0, black_box(&mut y), &bt8, black_box(&x), n, ep, &mut sc).unwrap())
+    });
     g.finish();
 }
 
@@ -150,6 +186,6 @@ fn dot(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
-    targets = gemv, gemv_t, sgemm, activations, dot
+    targets = gemv, gemv_t, batch_product, sgemm, activations, dot
 }
 criterion_main!(benches);

@@ -3,6 +3,7 @@
 //!
 //! - `stream_step`: one streaming step of one avatar (1 thread), both
 //!   variants, with f32, f16 and int8 weights.
+//! - `batch_step`: 256 avatars one frame, 1 and 2 threads, f32 and int8 weights.
 //! - `train_step`: one training step (forward + backward + Adam) on a batch of
 //!   32 windows of 256 frames, both variants, 1 and 2 threads; throughput in
 //!   frames (8192 per step).
@@ -50,19 +51,25 @@ fn batch_step(c: &mut Criterion) {
     let k = kernels();
     let n = 256;
     for variant in [Variant::Tcn, Variant::Lstm] {
-        let m = paper(Kind::Dram, variant);
-        let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
-        let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
-        let mut out = vec![0.0f32; n * 48];
-        for threads in [1usize, 2] {
-            let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
-            let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
-            let mut stepper = BatchStepper::with_threads(threads);
-            g.throughput(Throughput::Elements(n as u64));
-            g.bench_function(
-                BenchmarkId::new(format!("dram_{}_256avatars", variant.name()), format!("{threads}threads")),
-                |b| b.iter(|| m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, None).unwrap()),
-            );
+        for precision in [WeightPrecision::F32, WeightPrecision::Int8] {
+            let mut m = paper(Kind::Dram, variant);
+            m.set_weight_precision(precision);
+            let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
+            let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
+            let mut out = vec![0.0f32; n * 48];
+            let name = match precision {
+                WeightPrecision::F32 => format!("dram_{}_256avatars", variant.name()),
+                p => format!("dram_{}_{p}_256avatars", variant.name()),
+            };
+            for threads in [1usize, 2] {
+                let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
+                let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
+                let mut stepper = BatchStepper::with_threads(threads);
+                g.throughput(Throughput::Elements(n as u64));
+                g.bench_function(BenchmarkId::new(&name, format!("{threads}threads")), |b| {
+                    b.iter(|| m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, None).unwrap())
+                });
+            }
         }
     }
     g.finish();

@@ -27,6 +27,7 @@ pub(crate) struct TableSpec {
     pub(crate) objective: dram_train::Objective,
     pub(crate) input_noise: f64,
     pub(crate) monadic_weight: f64,
+    pub(crate) delta_weight: f64,
     pub(crate) threads: usize,
     pub(crate) kinds: Vec<Kind>,
     pub(crate) variants: Vec<Variant>,
@@ -38,7 +39,7 @@ impl TableSpec {
     fn json(&self) -> serde_json::Value {
         serde_json::json!({
             "preset": format!("{:?}", self.preset), "steps": self.steps, "steps_per_epoch": self.steps_per_epoch, "seed": self.seed,
-            "residual": self.residual, "objective": self.objective.describe(), "input_noise": self.input_noise, "monadic_weight": self.monadic_weight, "window": self.window, "batch": self.batch,
+            "residual": self.residual, "objective": self.objective.describe(), "input_noise": self.input_noise, "monadic_weight": self.monadic_weight, "delta_weight": self.delta_weight, "window": self.window, "batch": self.batch,
         })
     }
 
@@ -59,6 +60,7 @@ impl TableSpec {
                 objective: self.objective,
                 input_noise: self.input_noise,
                 monadic_weight: self.monadic_weight,
+                delta_weight: self.delta_weight,
                 ..TrainConfig::default()
             },
             model_seed: self.seed,
@@ -237,6 +239,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         objective: crate::cmd_train::objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
         input_noise: a.input_noise,
         monadic_weight: a.monadic_weight,
+        delta_weight: a.delta_weight,
         threads: a.threads,
         kinds: Kind::ALL.to_vec(),
         variants: a.variants.iter().map(|v| v.0).collect(),

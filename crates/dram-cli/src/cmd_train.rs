@@ -168,6 +168,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             objective: objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
             input_noise: a.input_noise,
             monadic_weight: a.monadic_weight,
+            delta_weight: a.delta_weight,
             ..TrainConfig::default()
         },
         model_seed: a.seed,

@@ -33,6 +33,10 @@
 //! integer body above; the scalar and portable tiers run the same arithmetic
 //! in plain integer code.
 
+mod rows;
+
+pub use rows::{I8Epilogue, I8RowScratch};
+
 use crate::error::ShapeError;
 use crate::gemv_t::GemvTDims;
 use crate::real::Real;
@@ -415,7 +419,7 @@ mod avx2 {
     ///
     /// The CPU must support AVX2.
     #[target_feature(enable = "avx2")]
-    unsafe fn range(pieces: Pieces<'_>) -> (f32, f32) {
+    pub(super) unsafe fn range(pieces: Pieces<'_>) -> (f32, f32) {
         // Safety: AVX is present; every load below reads 8 values at
         // i + 8 <= n, inside the piece.
         unsafe {
@@ -457,7 +461,7 @@ mod avx2 {
     /// The CPU must support AVX2; `pu` is valid for writing `x.len()` bytes
     /// (they need not be initialised).
     #[target_feature(enable = "avx2")]
-    unsafe fn quantize(xq: &XQuant, x: &[f32], pu: *mut u8) {
+    pub(super) unsafe fn quantize(xq: &XQuant, x: &[f32], pu: *mut u8) {
         let n = x.len();
         let px = x.as_ptr();
         let mut i = 0;
@@ -518,7 +522,7 @@ mod avx2 {
     /// `w`, 8 and 8 values; an epilogue bias holds at least `j + w` values.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn finish(
+    pub(super) unsafe fn finish(
         acc: __m256i,
         xq: &XQuant,
         cs: *const i32,
@@ -722,7 +726,14 @@ impl Kernels {
     }
 
     /// Lengths checked by the caller: `y [m]`, the parts `k` in all, a bias `[m]`.
-    fn gemv_t_i8_checked(&self, beta: f32, y: &mut [f32], w: &I8Matrix, parts: &[&[f32]], ep: Epilogue<'_>) {
+    pub(in crate::int8) fn gemv_t_i8_checked(
+        &self,
+        beta: f32,
+        y: &mut [f32],
+        w: &I8Matrix,
+        parts: &[&[f32]],
+        ep: Epilogue<'_>,
+    ) {
         match self.tier() {
             #[cfg(target_arch = "x86_64")]
             // Safety: a `Kernels` of the AVX2 or AVX-512 tier exists only if

@@ -33,7 +33,7 @@ pub use error::ModelError;
 pub use file::{CONFIG_KEY, LoadedModel, atomic_write};
 pub use forecast::{Forecast, ForecastMode, SessionBatch, SessionStreams};
 pub use layout::{ParamLayout, TensorSpec};
-pub use model::{Inputs, Model, WeightPrecision, Workspace};
+pub use model::{ExtraGrads, Inputs, Model, WeightPrecision, Workspace};
 pub use norm::{Normalization, POSE_STD_FLOOR, Stats, StatsAccumulator};
 pub use stream::{ForecastState, StepOutput};
 pub use stream_batch::{BatchInputs, BatchStepper};

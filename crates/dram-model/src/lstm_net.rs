@@ -189,8 +189,8 @@ impl LstmNet {
                 sc.hprev[i * hs..(i + 1) * hs].copy_from_slice(&sc.h[i * sl + l * hs..i * sl + (l + 1) * hs]);
             }
             let xin: &[f32] = if l == 0 { x } else { &sc.h_new };
-            w_ih.apply_batch(k, xin, n, &mut sc.gates)?;
-            k.gemm_packed(1.0, &mut sc.gates, &sc.hprev, &w_hh.wt, dram_kernels::PackedDims { n, k: hs, m: g })?;
+            w_ih.apply_batch_act(k, xin, n, &mut sc.gates, false, &mut sc.i8)?;
+            w_hh.mul_add_batch(k, &sc.hprev, n, &mut sc.gates, &mut sc.i8)?;
             for i in 0..n {
                 let cp = &sc.c[i * sl + l * hs..i * sl + (l + 1) * hs];
                 k.lstm_cell_forward(
@@ -210,7 +210,7 @@ impl LstmNet {
             st.h.copy_from_slice(&sc.h[i * sl..(i + 1) * sl]);
             st.c.copy_from_slice(&sc.c[i * sl..(i + 1) * sl]);
         }
-        w.head.apply_batch(k, &sc.h_new, n, out)
+        w.head.apply_batch_act(k, &sc.h_new, n, out, false, &mut sc.i8)
     }
 
     /// The weights of the per-frame path: `W_ih`, `W_hh` and `b_ih + b_hh`
@@ -283,6 +283,7 @@ impl LstmPacked {
 /// Scratch of batched steps, reused across frames.
 #[derive(Debug, Default, Clone)]
 pub(crate) struct LstmBatchScratch {
+    i8: dram_kernels::int8::I8RowScratch,
     h: Vec<f32>,
     c: Vec<f32>,
     hprev: Vec<f32>,

@@ -190,6 +190,18 @@ impl Workspace {
     }
 }
 
+/// Gradients of extra loss terms for [`Model::backward_with`], each
+/// `[B, T, p]` like the output.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ExtraGrads<'a> {
+    /// At the monadic forecast `zm` (e.g. a loss that keeps `f_m` a monadic
+    /// forecaster); kinds with a monadic network feeding a dyadic one.
+    pub dzm: Option<&'a [f32]>,
+    /// At DRAM's residual `delta = tanh|zd - zm|` (e.g. a sparsity penalty,
+    /// so that `delta` marks only where the interlocutor matters); DRAM only.
+    pub ddelta: Option<&'a [f32]>,
+}
+
 /// The precision of the weights single streaming steps read
 /// ([`Model::set_weight_precision`]); sums, activations and states are f32
 /// in all three.
@@ -625,28 +637,36 @@ impl Model {
         dparams: &mut [f32],
         davatar_pose: Option<&mut [f32]>,
     ) -> Result<(), ModelError> {
-        self.backward_with_zm(k, seq, ws, dout, None, dparams, davatar_pose)
+        self.backward_with(k, seq, ws, dout, ExtraGrads::default(), dparams, davatar_pose)
     }
 
-    /// [`Model::backward`] with, for the kinds whose monadic network feeds a
-    /// dyadic one ([`Model::has_monadic_forecast`]), an extra gradient
-    /// `dzm [B, T, p]` at the monadic forecast `zm` (a loss on `zm` itself,
-    /// e.g. to keep `f_m` a monadic forecaster); other kinds refuse it.
+    /// [`Model::backward`] with the gradients of extra loss terms on the
+    /// model's intermediate outputs ([`ExtraGrads`]): at the monadic
+    /// forecast `zm` (kinds whose monadic network feeds a dyadic one,
+    /// [`Model::has_monadic_forecast`]) and at DRAM's residual `delta`
+    /// (DRAM only); other kinds refuse them.
     #[allow(clippy::too_many_arguments)]
-    pub fn backward_with_zm(
+    pub fn backward_with(
         &self,
         k: &Kernels,
         seq: SeqDims,
         ws: &mut Workspace,
         dout: &[f32],
-        dzm: Option<&[f32]>,
+        extra: ExtraGrads<'_>,
         dparams: &mut [f32],
         mut davatar_pose: Option<&mut [f32]>,
     ) -> Result<(), ModelError> {
         let op = "model_backward";
+        let ExtraGrads { dzm, ddelta } = extra;
         if dzm.is_some() && !self.has_monadic_forecast() {
             return Err(ModelError::Incompatible(format!(
                 "model_backward: a gradient at zm needs a monadic network feeding a dyadic one, not kind {}",
+                self.config.kind
+            )));
+        }
+        if ddelta.is_some() && self.config.kind != Kind::Dram {
+            return Err(ModelError::Incompatible(format!(
+                "model_backward: a gradient at delta needs DRAM's attention, not kind {}",
                 self.config.kind
             )));
         }
@@ -663,6 +683,9 @@ impl Model {
         }
         if let Some(d) = dzm {
             ShapeError::check_len(op, "dzm", n_out, d.len())?;
+        }
+        if let Some(d) = ddelta {
+            ShapeError::check_len(op, "ddelta", n_out, d.len())?;
         }
         let frames = seq.frames(op)?;
         let p = self.config.p;
@@ -681,7 +704,7 @@ impl Model {
                     &ws.outs[1],
                     &ws.delta,
                     dout,
-                    None,
+                    ddelta,
                     &mut dz0,
                     &mut dz1,
                 )?;
@@ -1088,7 +1111,8 @@ mod tests {
             let zero = vec![0.0f32; out.len()];
             let dzm: Vec<f32> = (0..out.len()).map(|i| (i % 7) as f32 - 3.0).collect();
             let mut g = vec![0.0f32; m.params().len()];
-            let r = m.backward_with_zm(k, b.seq, &mut ws, &zero, Some(&dzm), &mut g, None);
+            let r =
+                m.backward_with(k, b.seq, &mut ws, &zero, ExtraGrads { dzm: Some(&dzm), ddelta: None }, &mut g, None);
             assert_eq!(m.has_monadic_forecast(), matches!(kind, Kind::Dram | Kind::DramNoAttention), "{kind}");
             if !m.has_monadic_forecast() {
                 assert!(r.unwrap_err().to_string().contains("not kind"), "{kind}");
@@ -1098,8 +1122,40 @@ mod tests {
             let f_m = m.offsets[1];
             assert!(g[..f_m].iter().any(|&v| v != 0.0), "{kind}: f_m gets a gradient");
             assert!(g[f_m..].iter().all(|&v| v == 0.0), "{kind}: f_d gets none");
-            let e = m.backward_with_zm(k, b.seq, &mut ws, &zero, Some(&dzm[1..]), &mut g, None).unwrap_err();
+            let short = ExtraGrads { dzm: Some(&dzm[1..]), ddelta: None };
+            let e = m.backward_with(k, b.seq, &mut ws, &zero, short, &mut g, None).unwrap_err();
             assert!(e.to_string().contains("dzm"), "{e}");
+        }
+    }
+
+    /// A gradient at `delta`: DRAM only, of the right length; it reaches
+    /// both networks (delta depends on zd - zm); the finite-difference
+    /// check of the penalty it comes from is `dram-train`'s objective test.
+    #[test]
+    fn a_gradient_at_delta_reaches_both_networks_of_dram_only() {
+        let k = dram_kernels::kernels();
+        for kind in Kind::ALL {
+            let m = random_model(kind, Variant::Tcn, 4);
+            let b = Batch::random(2, 5, 4);
+            let mut ws = Workspace::new();
+            let mut out = vec![0.0f32; b.target.len()];
+            m.forward(k, b.seq, &b.inputs(), &mut ws, &mut out).unwrap();
+            let zero = vec![0.0f32; out.len()];
+            let dd = vec![0.25f32; out.len()];
+            let mut g = vec![0.0f32; m.params().len()];
+            let r =
+                m.backward_with(k, b.seq, &mut ws, &zero, ExtraGrads { dzm: None, ddelta: Some(&dd) }, &mut g, None);
+            if kind != Kind::Dram {
+                assert!(r.unwrap_err().to_string().contains("delta"), "{kind}");
+                continue;
+            }
+            r.unwrap();
+            let f_m = m.offsets[1];
+            assert!(g[..f_m].iter().any(|&v| v != 0.0), "f_m gets a gradient");
+            assert!(g[f_m..].iter().any(|&v| v != 0.0), "f_d gets a gradient");
+            let short = ExtraGrads { dzm: None, ddelta: Some(&dd[1..]) };
+            let e = m.backward_with(k, b.seq, &mut ws, &zero, short, &mut g, None).unwrap_err();
+            assert!(e.to_string().contains("ddelta"), "{e}");
         }
     }
 

@@ -12,7 +12,7 @@
 
 use crate::model::{Model, WeightPrecision};
 use dram_kernels::half::to_f16;
-use dram_kernels::int8::I8Matrix;
+use dram_kernels::int8::{I8Epilogue, I8Matrix, I8RowScratch};
 use dram_kernels::{GemvTDims, Kernels, ShapeError};
 
 /// The copy of a weight single-stream steps read.
@@ -90,7 +90,56 @@ impl PLinear {
         }
     }
 
-    /// `y[n, rows] = bias + x[n, cols] W^T` for `n` stacked inputs; allocation-free.
+    /// `y[n, rows] = relu?(bias + x[n, cols] W^T)` for `n` stacked inputs:
+    /// with int8 weights the batched int8 product (each row as its single
+    /// step computes it, [`Kernels::gemm_t_i8`]), otherwise the f32 GEMM.
+    /// Allocation-free once `sc` has seen the largest `n`.
+    pub(crate) fn apply_batch_act(
+        &self,
+        k: &Kernels,
+        x: &[f32],
+        n: usize,
+        y: &mut [f32],
+        relu: bool,
+        sc: &mut I8RowScratch,
+    ) -> Result<(), ShapeError> {
+        if let StreamWeights::I8(w) = &self.stream {
+            let rows = self.bias.len();
+            let y = y.get_mut(..n * rows).ok_or(ShapeError::Len {
+                op: "packed_linear_batch",
+                arg: "y",
+                expected: n * rows,
+                got: 0,
+            })?;
+            return k.gemm_t_i8(0.0, y, w, x, n, I8Epilogue { bias: Some(&self.bias), relu }, sc);
+        }
+        self.apply_batch(k, x, n, y)?;
+        if relu {
+            let rows = self.bias.len();
+            k.relu(&mut y[..n * rows]);
+        }
+        Ok(())
+    }
+
+    /// `y[n, rows] += x[n, cols] W^T` (the bias not included): int8 rows
+    /// with int8 weights, as [`PLinear::mul`] with `beta = 1` per row;
+    /// otherwise the f32 GEMM.
+    pub(crate) fn mul_add_batch(
+        &self,
+        k: &Kernels,
+        x: &[f32],
+        n: usize,
+        y: &mut [f32],
+        sc: &mut I8RowScratch,
+    ) -> Result<(), ShapeError> {
+        let rows = self.bias.len();
+        match &self.stream {
+            StreamWeights::I8(w) => k.gemm_t_i8(1.0, y, w, x, n, I8Epilogue::default(), sc),
+            _ => k.gemm_packed(1.0, y, x, &self.wt, dram_kernels::PackedDims { n, k: self.cols, m: rows }),
+        }
+    }
+
+    /// `y[n, rows] = bias + x[n, cols] W^T` for `n` stacked inputs in f32; allocation-free.
     pub(crate) fn apply_batch(&self, k: &Kernels, x: &[f32], n: usize, y: &mut [f32]) -> Result<(), ShapeError> {
         let rows = self.bias.len();
         let y = y.get_mut(..n * rows).ok_or(ShapeError::Len {

@@ -7,7 +7,11 @@
 //! passing another set of states. With the `parallel` feature,
 //! [`BatchStepper::with_threads`] splits the avatars across rayon workers.
 //! The result equals stepping each avatar alone up to summation order
-//! (tested to 1e-5). The single-threaded path allocates nothing once the
+//! (tested to 1e-5). With int8 weights ([`Model::set_weight_precision`])
+//! the products are the batched int8 ones (`Kernels::gemm_t_i8`: each row
+//! quantised as its single step quantises it, the weights read once per
+//! block of rows), and batched steps equal the single int8 steps bit for
+//! bit. The single-threaded path allocates nothing once the
 //! stepper has seen the largest `N` (tested with a counting allocator); the
 //! parallel one hands chunks to rayon's pool and waits for them, so it is
 //! for servers stepping hundreds of avatars, not for a game's frame thread.
@@ -231,16 +235,22 @@ impl Model {
 mod tests {
     use super::*;
     use crate::config::Variant;
+    use crate::model::WeightPrecision;
     use crate::model::testutil::scaled_model;
     use dram_testing::{Rng, check_close};
 
     /// Batched steps equal single steps, every kind and variant, with
     /// avatars joining and leaving, seeding and free running, on one and on
-    /// several workers.
+    /// several workers; with int8 weights bit for bit.
     #[test]
     fn batched_steps_equal_single_steps() {
         let k = dram_kernels::kernels();
-        for m in crate::model::testutil::all_models(21, 0.25) {
+        for (m0, precision) in crate::model::testutil::all_models(21, 0.25)
+            .into_iter()
+            .flat_map(|m| [(m.clone(), WeightPrecision::F32), (m, WeightPrecision::Int8)])
+        {
+            let mut m = m0;
+            m.set_weight_precision(precision);
             let (kind, variant) = (m.config().kind, m.config().variant());
             {
                 for threads in [1usize, 3] {
@@ -285,6 +295,13 @@ mod tests {
                         // A residual model integrates its outputs, so the two
                         // summation orders drift apart like a random walk.
                         let tol = if m.config().residual { 1e-4 } else { 1e-5 };
+                        if precision == WeightPrecision::Int8 {
+                            assert_eq!(got, want, "{kind} {variant} int8 threads {threads} frame {t}");
+                            if kind == Kind::Dram {
+                                assert_eq!(got_d, want_d, "{kind} {variant} int8 delta frame {t}");
+                            }
+                            continue;
+                        }
                         check_close(&format!("{kind} {variant} threads {threads} frame {t}"), &got, &want, tol, tol)
                             .unwrap();
                         if kind == Kind::Dram {

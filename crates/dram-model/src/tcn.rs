@@ -332,8 +332,7 @@ impl TcnNet {
                 st.gather_taps(&sc.cur[i * width..(i + 1) * width], &mut sc.col[i * row..(i + 1) * row]);
                 st.push(&sc.cur[i * width..(i + 1) * width]);
             }
-            w1.apply_batch(k, &sc.col[..n * row], n, &mut sc.h1)?;
-            k.relu(&mut sc.h1);
+            w1.apply_batch_act(k, &sc.col[..n * row], n, &mut sc.h1, true, &mut sc.i8)?;
             let row2 = b.conv2.in_ch * b.conv2.kernel;
             for i in 0..n {
                 if i + 4 < n {
@@ -343,21 +342,26 @@ impl TcnNet {
                 st.gather_taps(&sc.h1[i * c..(i + 1) * c], &mut sc.col[i * row2..(i + 1) * row2]);
                 st.push(&sc.h1[i * c..(i + 1) * c]);
             }
-            w2.apply_batch(k, &sc.col[..n * row2], n, &mut sc.h2)?;
-            k.relu(&mut sc.h2);
+            w2.apply_batch_act(k, &sc.col[..n * row2], n, &mut sc.h2, true, &mut sc.i8)?;
+            // out = relu(h2 + res), as the single step computes it.
             let next = &mut sc.next[..n * c];
             match wd {
-                Some(d) => d.apply_batch(k, &sc.cur[..n * width], n, next)?,
-                None => next.copy_from_slice(&sc.cur[..n * c]),
+                Some(d) => {
+                    d.apply_batch_act(k, &sc.cur[..n * width], n, next, false, &mut sc.i8)?;
+                    for (o, &h) in next.iter_mut().zip(&sc.h2) {
+                        *o = relu1(*o + h);
+                    }
+                }
+                None => {
+                    for ((o, &r), &h) in next.iter_mut().zip(&sc.cur[..n * c]).zip(&sc.h2) {
+                        *o = relu1(r + h);
+                    }
+                }
             }
-            for (o, h) in next.iter_mut().zip(&sc.h2) {
-                *o += *h;
-            }
-            k.relu(next);
             std::mem::swap(&mut sc.cur, &mut sc.next);
             width = c;
         }
-        w.head.apply_batch(k, &sc.cur[..n * width], n, out)
+        w.head.apply_batch_act(k, &sc.cur[..n * width], n, out, false, &mut sc.i8)
     }
 
     /// One frame: `x_t[d_in]` in, `out_t[p]` out, with the packed weights;
@@ -457,6 +461,7 @@ impl TcnPacked {
 /// Scratch of batched steps, reused across frames.
 #[derive(Debug, Default, Clone)]
 pub(crate) struct TcnBatchScratch {
+    i8: dram_kernels::int8::I8RowScratch,
     cur: Vec<f32>,
     next: Vec<f32>,
     h1: Vec<f32>,

@@ -88,9 +88,14 @@ fn batched_steps_allocate_nothing_after_warm_up() {
     let joints: Vec<String> = (0..12).map(|i| format!("j{i}")).collect();
     let k = kernels();
     for variant in [Variant::Tcn, Variant::Lstm] {
-        for kind in [Kind::Dram, Kind::EarlyFusion] {
+        for (kind, precision) in [
+            (Kind::Dram, WeightPrecision::F32),
+            (Kind::EarlyFusion, WeightPrecision::F32),
+            (Kind::Dram, WeightPrecision::Int8),
+        ] {
             let cfg = ModelConfig::new(kind, variant, Preset::Paper, 25, joints.clone(), 90.0).unwrap();
-            let m = Model::init(cfg, 2).unwrap();
+            let mut m = Model::init(cfg, 2).unwrap();
+            m.set_weight_precision(precision);
             let n = 16;
             let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
             let mut stepper = BatchStepper::new();
@@ -113,7 +118,11 @@ fn batched_steps_allocate_nothing_after_warm_up() {
                 m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, Some(&mut delta)).unwrap();
             }
             counting(false);
-            assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "{kind} {variant}: the batched per-frame path allocated");
+            assert_eq!(
+                ALLOCS.load(Ordering::SeqCst),
+                0,
+                "{kind} {variant} {precision}: the batched per-frame path allocated"
+            );
         }
     }
 }

@@ -25,7 +25,7 @@ use crate::error::TrainError;
 use dram_kernels::Kernels;
 use dram_loss::{LossDims, mse_backward, mse_forward};
 use dram_model::rng::Rng;
-use dram_model::{Inputs, Model, SeqDims, Workspace};
+use dram_model::{ExtraGrads, Inputs, Kind, Model, SeqDims, Workspace};
 
 /// A training objective (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -98,6 +98,7 @@ pub(crate) struct ObjBuf {
     outs: Vec<Vec<f32>>,
     dout: Vec<f32>,
     dzm: Vec<f32>,
+    ddelta: Vec<f32>,
     dpose: Vec<f32>,
     mask: Vec<f32>,
 }
@@ -110,6 +111,9 @@ pub(crate) struct LossOpts {
     /// Weight of the monadic forecast's own MSE, `w * mse(zm, y)` (kinds
     /// with a monadic network feeding a dyadic one; ignored for others).
     pub(crate) monadic_weight: f64,
+    /// Weight of DRAM's residual penalty, `w * mean(delta)` over the counted
+    /// frames and pose dimensions (DRAM only; ignored for other kinds).
+    pub(crate) delta_weight: f64,
 }
 
 fn sized(v: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
@@ -250,10 +254,33 @@ pub(crate) fn loss_and_grad(
         let dzm = sized(&mut ob.dzm, n);
         mse_backward(dims, zm, &buf.target, Some(&ob.mask), opts.monadic_weight, dzm, None)?;
     }
-    let dzm_last = if aux { Some(&ob.dzm[..]) } else { None };
+    // The residual's sparsity penalty, on the last pass: d/d delta of
+    // `w * sum(mask_f delta_fi) / (p sum(mask))` is `w mask_f / (p sum(mask))`.
+    let sparse = opts.delta_weight > 0.0 && model.config().kind == Kind::Dram;
+    if sparse {
+        let delta = ob.wss[last].delta();
+        let denom = count * p as f64;
+        let dd = sized(&mut ob.ddelta, n);
+        let mut sum = 0.0f64;
+        for (f, &mk) in ob.mask.iter().enumerate() {
+            if mk == 0.0 {
+                continue;
+            }
+            let g = (opts.delta_weight * mk as f64 / denom) as f32;
+            for i in f * p..(f + 1) * p {
+                sum += mk as f64 * delta[i] as f64;
+                dd[i] = g;
+            }
+        }
+        loss += opts.delta_weight * sum / denom;
+    }
+    let extra_last = ExtraGrads {
+        dzm: if aux { Some(&ob.dzm[..]) } else { None },
+        ddelta: if sparse { Some(&ob.ddelta[..]) } else { None },
+    };
     match stage {
         Stage::Teacher | Stage::Sampled(_) => {
-            model.backward_with_zm(k, seq, &mut ob.wss[last], &ob.dout, dzm_last, grads, None)?;
+            model.backward_with(k, seq, &mut ob.wss[last], &ob.dout, extra_last, grads, None)?;
         }
         Stage::Rollout(kk) => {
             let kk = kk.min(w);
@@ -261,8 +288,8 @@ pub(crate) fn loss_and_grad(
                 let need_dpose = i > 0;
                 sized(&mut ob.dpose, if need_dpose { n } else { 0 });
                 let dp = if need_dpose { Some(&mut ob.dpose[..]) } else { None };
-                let dzm = if i == last { dzm_last } else { None };
-                model.backward_with_zm(k, seq, &mut ob.wss[i], &ob.dout, dzm, grads, dp)?;
+                let extra = if i == last { extra_last } else { ExtraGrads::default() };
+                model.backward_with(k, seq, &mut ob.wss[i], &ob.dout, extra, grads, dp)?;
                 if i == 0 {
                     break;
                 }
@@ -286,7 +313,7 @@ pub(crate) fn loss_and_grad(
 mod tests {
     use super::*;
     use crate::data::{SessionData, Src, sample_windows};
-    use dram_model::{Kind, ModelConfig, Preset, SessionStreams, Variant};
+    use dram_model::{ModelConfig, Preset, SessionStreams, Variant};
 
     /// The exact free-running rollout loss, computed frame by frame with the
     /// streaming forecaster (an independent path): the reference for the
@@ -409,11 +436,14 @@ mod tests {
                 let (m, sess) = setup(kind, variant);
                 let windows = sample_windows(&mut Rng::new(3), &sess, 2, 10);
                 let aux = LossOpts { monadic_weight: 0.7, ..LossOpts::default() };
+                let sparse = LossOpts { monadic_weight: 0.7, delta_weight: 0.9, ..LossOpts::default() };
                 for (stage, opts) in [
                     (Stage::Rollout(4), LossOpts::default()),
                     (Stage::Teacher, LossOpts::default()),
                     (Stage::Teacher, aux),
                     (Stage::Rollout(4), aux),
+                    (Stage::Teacher, sparse),
+                    (Stage::Rollout(4), sparse),
                 ] {
                     let (_, g) = run_with(&m, stage, opts, &sess, &windows, 10);
                     let mut rng = Rng::new(5);

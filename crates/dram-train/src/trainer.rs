@@ -79,6 +79,11 @@ pub struct TrainConfig {
     /// forecaster and DRAM's residual `delta = tanh|zd - zm|` grows where
     /// the interlocutor changes the forecast (0 = MODEL.md's loss only).
     pub monadic_weight: f64,
+    /// Weight of a sparsity penalty on DRAM's residual:
+    /// `delta_weight * mean(delta)` over the counted frames and pose
+    /// dimensions, so that `f_d` departs from `f_m` (and `delta` rises) only
+    /// where that lowers the forecast's error (0 = none; DRAM only).
+    pub delta_weight: f64,
     /// Keep the model's normalisation statistics instead of computing them
     /// from the training sessions (when starting from a trained model's
     /// weights, which were learnt on its statistics).
@@ -106,6 +111,7 @@ impl Default for TrainConfig {
             objective: Objective::TeacherForced,
             input_noise: 0.0,
             monadic_weight: 0.0,
+            delta_weight: 0.0,
             keep_normalization: false,
         }
     }
@@ -141,6 +147,9 @@ impl TrainConfig {
         }
         if !(self.monadic_weight.is_finite() && self.monadic_weight >= 0.0) {
             return bad("monadic weight must be >= 0");
+        }
+        if !(self.delta_weight.is_finite() && self.delta_weight >= 0.0) {
+            return bad("delta weight must be >= 0");
         }
         Ok(())
     }
@@ -272,6 +281,9 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     }
     if cfg.monadic_weight > 0.0 {
         fields.push(("monadic_weight".into(), Json::Str(format!("{:?}", cfg.monadic_weight))));
+    }
+    if cfg.delta_weight > 0.0 {
+        fields.push(("delta_weight".into(), Json::Str(format!("{:?}", cfg.delta_weight))));
     }
     Json::Obj(fields).to_string_compact()
 }
@@ -449,7 +461,11 @@ pub fn train(
                         k,
                         params,
                         stage,
-                        LossOpts { input_noise: cfg.input_noise, monadic_weight: cfg.monadic_weight },
+                        LossOpts {
+                            input_noise: cfg.input_noise,
+                            monadic_weight: cfg.monadic_weight,
+                            delta_weight: cfg.delta_weight,
+                        },
                         &wk.buf,
                         mine,
                         w,
