@@ -146,8 +146,9 @@ DramStatus dram_model_load_from_memory(const uint8_t *data, size_t len, DramMode
    precision: DRAM_WEIGHTS_F32 (the trained weights; every loaded model's),
    DRAM_WEIGHTS_F16 (half the bytes; forecasts move by ~0.05% of their range)
    or DRAM_WEIGHTS_INT8 (a quarter of the bytes, integer dot products; ~1.5%).
-   Batched steps stay f32. *out receives the handle (free it with
-   dram_model_free), or NULL; another precision is
+   Batched steps stay f32 at F16; at INT8 they run batched int8 products
+   and equal the single int8 steps bit for bit. *out receives the handle
+   (free it with dram_model_free), or NULL; another precision is
    DRAM_STATUS_INVALID_ARGUMENT. Sessions belong to the handle they were
    created from. */
 DramStatus dram_model_with_weight_precision(const DramModel *model, uint32_t precision, DramModel **out);

@@ -256,7 +256,8 @@ pub(crate) const WEIGHT_PRECISIONS: [(&str, u32, WeightPrecision); 3] =
 /// default of every loaded model), `DRAM_WEIGHTS_F16` (half the bytes;
 /// forecasts move by ~0.05% of their range) or `DRAM_WEIGHTS_INT8` (a
 /// quarter of the bytes and integer dot products; ~1.5%). Batched steps
-/// stay f32. `*out` receives the handle (free it with `dram_model_free`), or
+/// stay f32 at F16; at INT8 they run batched int8 products and equal the
+/// single int8 steps bit for bit. `*out` receives the handle (free it with `dram_model_free`), or
 /// NULL on failure; another value of `precision` is
 /// `DRAM_STATUS_INVALID_ARGUMENT`. Sessions belong to the handle they were
 /// created from.

@@ -408,9 +408,10 @@ impl Model {
         self.precision
     }
 
-    /// Opt-in lower-precision weights for single streaming steps (see
-    /// [`WeightPrecision`]). Training, batch forward passes and batched
-    /// steps stay f32.
+    /// Opt-in lower-precision weights for streaming steps (see
+    /// [`WeightPrecision`]). Training and batch forward passes stay f32;
+    /// batched steps stay f32 at f16 and run the batched int8 product at
+    /// int8 (equal to the single int8 steps bit for bit).
     pub fn set_weight_precision(&mut self, precision: WeightPrecision) {
         if precision != self.precision {
             self.precision = precision;

@@ -8,7 +8,8 @@
 //! - optionally in IEEE half precision or int8 ([`Model::set_weight_precision`]):
 //!   half or a quarter of the bytes per frame, so a paper-preset model's
 //!   weights stay in L2. Activations and states stay f32 (int8 products
-//!   quantise their inputs per call, see `dram_kernels::int8`).
+//!   quantise their inputs per call, see `dram_kernels::int8`); batched
+//!   steps read the int8 copy too (`Kernels::gemm_t_i8`), the f16 one not.
 
 use crate::model::{Model, WeightPrecision};
 use dram_kernels::half::to_f16;
@@ -103,22 +104,22 @@ impl PLinear {
         relu: bool,
         sc: &mut I8RowScratch,
     ) -> Result<(), ShapeError> {
+        let y = self.batch_out(y, n)?;
         if let StreamWeights::I8(w) = &self.stream {
-            let rows = self.bias.len();
-            let y = y.get_mut(..n * rows).ok_or(ShapeError::Len {
-                op: "packed_linear_batch",
-                arg: "y",
-                expected: n * rows,
-                got: 0,
-            })?;
             return k.gemm_t_i8(0.0, y, w, x, n, I8Epilogue { bias: Some(&self.bias), relu }, sc);
         }
         self.apply_batch(k, x, n, y)?;
         if relu {
-            let rows = self.bias.len();
-            k.relu(&mut y[..n * rows]);
+            k.relu(y);
         }
         Ok(())
+    }
+
+    /// The first `n` rows of a batched output.
+    fn batch_out<'a>(&self, y: &'a mut [f32], n: usize) -> Result<&'a mut [f32], ShapeError> {
+        let want = n * self.bias.len();
+        let got = y.len();
+        y.get_mut(..want).ok_or(ShapeError::Len { op: "packed_linear_batch", arg: "y", expected: want, got })
     }
 
     /// `y[n, rows] += x[n, cols] W^T` (the bias not included): int8 rows
@@ -142,12 +143,7 @@ impl PLinear {
     /// `y[n, rows] = bias + x[n, cols] W^T` for `n` stacked inputs in f32; allocation-free.
     pub(crate) fn apply_batch(&self, k: &Kernels, x: &[f32], n: usize, y: &mut [f32]) -> Result<(), ShapeError> {
         let rows = self.bias.len();
-        let y = y.get_mut(..n * rows).ok_or(ShapeError::Len {
-            op: "packed_linear_batch",
-            arg: "y",
-            expected: n * rows,
-            got: 0,
-        })?;
+        let y = self.batch_out(y, n)?;
         for r in y.chunks_exact_mut(rows.max(1)) {
             r.copy_from_slice(&self.bias);
         }
