@@ -410,12 +410,22 @@ int main(int argc, char **argv) {
         failures++;
     }
     CHECK(dram_session_new(m8, &s8));
-    size_t bad8 = 0;
+    /* The same session through the batched call (one row): batched int8
+       steps equal the single int8 steps bit for bit. */
+    DramSession *s8b = NULL;
+    CHECK(dram_session_new(m8, &s8b));
+    size_t bad8 = 0, batch_diff8 = 0;
     double max8 = 0, max_vs_f32 = 0;
     float *out8 = malloc(p * sizeof(float));
+    float *out8b = malloc(p * sizeof(float));
     for (uint32_t t = 0; t < f.frames; t++) {
         int reset = f.reset_session == 0 && t == f.reset_frame;
         if (reset) CHECK(dram_session_reset(m8, s8, row(&f, f.avatar_pose, f.p, 0, t), p));
+        if (reset) CHECK(dram_session_reset(m8, s8b, row(&f, f.avatar_pose, f.p, 0, t), p));
+        uint8_t obs8 = t < f.seed_frames[0] && !reset;
+        CHECK(dram_session_step_batch(m8, &s8b, 1, row(&f, f.avatar_audio, f.a, 0, t), a,
+                                      row(&f, f.avatar_pose, f.p, 0, t), p, &obs8, 1, row(&f, f.human_audio, f.a, 0, t),
+                                      a, row(&f, f.human_pose, f.p, 0, t), p, out8b, p));
         if (t < f.seed_frames[0] && !reset)
             CHECK(dram_session_step_observed(m8, s8, row(&f, f.avatar_audio, f.a, 0, t), a,
                                              row(&f, f.avatar_pose, f.p, 0, t), p, row(&f, f.human_audio, f.a, 0, t),
@@ -424,6 +434,9 @@ int main(int argc, char **argv) {
             CHECK(dram_session_step(m8, s8, row(&f, f.avatar_audio, f.a, 0, t), a, row(&f, f.human_audio, f.a, 0, t),
                                     a, row(&f, f.human_pose, f.p, 0, t), p, out8, p));
         for (size_t i = 0; i < p; i++) {
+            if (memcmp(&out8[i], &out8b[i], sizeof(float)) != 0 && batch_diff8++ < 5)
+                fprintf(stderr, "FAIL int8 batched frame %u value %zu: %.9g, single step %.9g\n", t, i,
+                        (double)out8b[i], (double)out8[i]);
             double want = f.pose8[(size_t)t * p + i], d = fabs((double)out8[i] - want);
             double e32 = fabs((double)out8[i] - (double)f.pose[(size_t)t * p + i]);
             if (d > max8) max8 = d;
@@ -433,11 +446,13 @@ int main(int argc, char **argv) {
         }
     }
     printf("int8: %u frames vs the Rust int8 forecaster: max abs diff %.3g, %zu beyond %.0e relative; "
-           "max abs diff from the f32 forecast %.3g\n",
-           f.frames, max8, bad8, RTOL, max_vs_f32);
-    bad += bad8;
+           "max abs diff from the f32 forecast %.3g; batched int8 steps: %zu values differ from the single ones\n",
+           f.frames, max8, bad8, RTOL, max_vs_f32, batch_diff8);
+    bad += bad8 + batch_diff8;
     free(out8);
+    free(out8b);
     CHECK(dram_session_free(s8));
+    CHECK(dram_session_free(s8b));
     CHECK(dram_model_free(m8));
 
     for (uint32_t s = 0; s < n; s++) CHECK(dram_session_free(sessions[s]));
