@@ -167,48 +167,34 @@ impl LstmNet {
             return Ok(());
         }
         let hs = self.stack.hidden();
-        let sl = self.stack.state_len();
         let g = 4 * hs;
-        for (v, len) in [
-            (&mut sc.h, n * sl),
-            (&mut sc.c, n * sl),
-            (&mut sc.hprev, n * hs),
-            (&mut sc.gates, n * g),
-            (&mut sc.c_new, n * hs),
-            (&mut sc.h_new, n * hs),
-        ] {
+        for (v, len) in
+            [(&mut sc.hprev, n * hs), (&mut sc.gates, n * g), (&mut sc.c_new, n * hs), (&mut sc.h_new, n * hs)]
+        {
             v.resize(len, 0.0);
         }
+        // Every state must be an LSTM's before any changes.
         for i in 0..n {
-            let st = lstm_of(states, i, slot)?;
-            sc.h[i * sl..(i + 1) * sl].copy_from_slice(&st.h);
-            sc.c[i * sl..(i + 1) * sl].copy_from_slice(&st.c);
+            lstm_of(states, i, slot)?;
         }
+        // Layer by layer, reading and writing each state's (h, c) in place:
+        // only the recurrent input is gathered into a matrix.
         for (l, (w_ih, w_hh)) in w.layers.iter().enumerate() {
+            let layer = l * hs..(l + 1) * hs;
             for i in 0..n {
-                sc.hprev[i * hs..(i + 1) * hs].copy_from_slice(&sc.h[i * sl + l * hs..i * sl + (l + 1) * hs]);
+                let st = lstm_of(states, i, slot)?;
+                sc.hprev[i * hs..(i + 1) * hs].copy_from_slice(&st.h[layer.clone()]);
             }
             let xin: &[f32] = if l == 0 { x } else { &sc.h_new };
             w_ih.apply_batch_act(k, xin, n, &mut sc.gates, false, &mut sc.i8)?;
             w_hh.mul_add_batch(k, &sc.hprev, n, &mut sc.gates, &mut sc.i8)?;
             for i in 0..n {
-                let cp = &sc.c[i * sl + l * hs..i * sl + (l + 1) * hs];
-                k.lstm_cell_forward(
-                    &mut sc.gates[i * g..(i + 1) * g],
-                    cp,
-                    &mut sc.c_new[i * hs..(i + 1) * hs],
-                    &mut sc.h_new[i * hs..(i + 1) * hs],
-                )?;
+                let st = lstm_of(states, i, slot)?;
+                let (c_new, h_new) = (&mut sc.c_new[i * hs..(i + 1) * hs], &mut sc.h_new[i * hs..(i + 1) * hs]);
+                k.lstm_cell_forward(&mut sc.gates[i * g..(i + 1) * g], &st.c[layer.clone()], c_new, h_new)?;
+                st.c[layer.clone()].copy_from_slice(c_new);
+                st.h[layer.clone()].copy_from_slice(h_new);
             }
-            for i in 0..n {
-                sc.h[i * sl + l * hs..i * sl + (l + 1) * hs].copy_from_slice(&sc.h_new[i * hs..(i + 1) * hs]);
-                sc.c[i * sl + l * hs..i * sl + (l + 1) * hs].copy_from_slice(&sc.c_new[i * hs..(i + 1) * hs]);
-            }
-        }
-        for i in 0..n {
-            let st = lstm_of(states, i, slot)?;
-            st.h.copy_from_slice(&sc.h[i * sl..(i + 1) * sl]);
-            st.c.copy_from_slice(&sc.c[i * sl..(i + 1) * sl]);
         }
         w.head.apply_batch_act(k, &sc.h_new, n, out, false, &mut sc.i8)
     }
@@ -284,8 +270,6 @@ impl LstmPacked {
 #[derive(Debug, Default, Clone)]
 pub(crate) struct LstmBatchScratch {
     i8: dram_kernels::int8::I8RowScratch,
-    h: Vec<f32>,
-    c: Vec<f32>,
     hprev: Vec<f32>,
     gates: Vec<f32>,
     c_new: Vec<f32>,
