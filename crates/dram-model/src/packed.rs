@@ -81,13 +81,11 @@ impl PLinear {
         self.mul(k, 1.0, x, y)
     }
 
-    /// `y = relu(bias + W x)` with `x` the concatenation of `parts` (a
-    /// convolution's taps where they lie), in one pass, if the weights are
-    /// int8; `Ok(false)` (nothing written) otherwise: the caller gathers.
-    pub(crate) fn apply_relu_parts(&self, k: &Kernels, parts: &[&[f32]], y: &mut [f32]) -> Result<bool, ShapeError> {
+    /// The int8 copy single steps read, if the weights are int8.
+    pub(crate) fn int8(&self) -> Option<&I8Matrix> {
         match &self.stream {
-            StreamWeights::I8(w) => k.gemv_t_i8_fused(y, w, parts, &self.bias, true).map(|()| true),
-            _ => Ok(false),
+            StreamWeights::I8(w) => Some(w),
+            _ => None,
         }
     }
 

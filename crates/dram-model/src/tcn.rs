@@ -343,21 +343,15 @@ impl TcnNet {
                 st.push(&sc.h1[i * c..(i + 1) * c]);
             }
             w2.apply_batch_act(k, &sc.col[..n * row2], n, &mut sc.h2, true, &mut sc.i8)?;
-            // out = relu(h2 + res), as the single step computes it.
             let next = &mut sc.next[..n * c];
-            match wd {
+            let res = match wd {
                 Some(d) => {
                     d.apply_batch_act(k, &sc.cur[..n * width], n, next, false, &mut sc.i8)?;
-                    for (o, &h) in next.iter_mut().zip(&sc.h2) {
-                        *o = relu1(*o + h);
-                    }
+                    None
                 }
-                None => {
-                    for ((o, &r), &h) in next.iter_mut().zip(&sc.cur[..n * c]).zip(&sc.h2) {
-                        *o = relu1(r + h);
-                    }
-                }
-            }
+                None => Some(&sc.cur[..n * c]),
+            };
+            residual_relu(next, res, &sc.h2);
             std::mem::swap(&mut sc.cur, &mut sc.next);
             width = c;
         }
@@ -384,22 +378,15 @@ impl TcnNet {
             let input = &s.cur[..width];
             conv_relu_step(k, w1, s1, input, &mut s.col, &mut s.h1)?;
             conv_relu_step(k, w2, s2, &s.h1, &mut s.col, &mut s.h2)?;
-            // out = relu(h2 + res), one pass (the same additions as
-            // `next = res; next += h2; relu`).
             let next = &mut s.next[..c];
-            match wd {
+            let res = match wd {
                 Some(d) => {
                     d.apply(k, input, next)?;
-                    for (o, &h) in next.iter_mut().zip(&s.h2) {
-                        *o = relu1(*o + h);
-                    }
+                    None
                 }
-                None => {
-                    for ((o, &r), &h) in next.iter_mut().zip(input).zip(&s.h2) {
-                        *o = relu1(r + h);
-                    }
-                }
-            }
+                None => Some(input),
+            };
+            residual_relu(next, res, &s.h2);
             std::mem::swap(&mut s.cur, &mut s.next);
             width = c;
         }
@@ -407,10 +394,15 @@ impl TcnNet {
     }
 }
 
-/// `relu_ref` on one value (NaN stays).
-#[inline(always)]
-fn relu1(v: f32) -> f32 {
-    if v < 0.0 { 0.0 } else { v }
+/// A block's output `out = relu(res + h2)` in one pass, `res` the identity
+/// input or (`None`) the downsampled one already in `out` (the same
+/// additions as `out = res; out += h2; relu`; NaN stays, as `relu_ref`).
+fn residual_relu(out: &mut [f32], res: Option<&[f32]>, h2: &[f32]) {
+    let relu1 = |v: f32| if v < 0.0 { 0.0 } else { v };
+    match res {
+        Some(r) => out.iter_mut().zip(r).zip(h2).for_each(|((o, &r), &h)| *o = relu1(r + h)),
+        None => out.iter_mut().zip(h2).for_each(|(o, &h)| *o = relu1(*o + h)),
+    }
 }
 
 /// The most taps a fused int8 step reads in place; larger kernels gather.
@@ -429,10 +421,15 @@ fn conv_relu_step(
     out: &mut [f32],
 ) -> Result<(), ShapeError> {
     let kernel = st.dims().kernel;
-    let mut taps: [&[f32]; MAX_FUSED_TAPS] = [&[]; MAX_FUSED_TAPS];
-    if kernel <= MAX_FUSED_TAPS && st.taps(input, &mut taps[..kernel]) && w.apply_relu_parts(k, &taps[..kernel], out)? {
-        st.push(input);
-        return Ok(());
+    if let Some(q) = w.int8()
+        && kernel <= MAX_FUSED_TAPS
+    {
+        let mut taps: [&[f32]; MAX_FUSED_TAPS] = [&[]; MAX_FUSED_TAPS];
+        if st.taps(input, &mut taps[..kernel]) {
+            k.gemv_t_i8_fused(out, q, &taps[..kernel], &w.bias, true)?;
+            st.push(input);
+            return Ok(());
+        }
     }
     let n = input.len() * kernel;
     let got = col.len();
