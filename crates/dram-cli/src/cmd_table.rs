@@ -28,6 +28,7 @@ pub(crate) struct TableSpec {
     pub(crate) input_noise: f64,
     pub(crate) monadic_weight: f64,
     pub(crate) delta_weight: f64,
+    pub(crate) dyadic_weight: f64,
     pub(crate) threads: usize,
     pub(crate) kinds: Vec<Kind>,
     pub(crate) variants: Vec<Variant>,
@@ -37,10 +38,15 @@ pub(crate) struct TableSpec {
 
 impl TableSpec {
     fn json(&self) -> serde_json::Value {
-        serde_json::json!({
+        let mut v = serde_json::json!({
             "preset": format!("{:?}", self.preset), "steps": self.steps, "steps_per_epoch": self.steps_per_epoch, "seed": self.seed,
             "residual": self.residual, "objective": self.objective.describe(), "input_noise": self.input_noise, "monadic_weight": self.monadic_weight, "delta_weight": self.delta_weight, "window": self.window, "batch": self.batch,
-        })
+        });
+        // Only when set, so tables made before the option resume.
+        if self.dyadic_weight > 0.0 {
+            v["dyadic_weight"] = serde_json::json!(self.dyadic_weight);
+        }
+        v
     }
 
     fn run_spec(&self, kind: Kind, variant: Variant, checkpoint: PathBuf) -> RunSpec {
@@ -61,6 +67,7 @@ impl TableSpec {
                 input_noise: self.input_noise,
                 monadic_weight: self.monadic_weight,
                 delta_weight: self.delta_weight,
+                dyadic_weight: self.dyadic_weight,
                 ..TrainConfig::default()
             },
             model_seed: self.seed,
@@ -240,6 +247,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         input_noise: a.input_noise,
         monadic_weight: a.monadic_weight,
         delta_weight: a.delta_weight,
+        dyadic_weight: a.dyadic_weight,
         threads: a.threads,
         kinds: Kind::ALL.to_vec(),
         variants: a.variants.iter().map(|v| v.0).collect(),

@@ -169,6 +169,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             input_noise: a.input_noise,
             monadic_weight: a.monadic_weight,
             delta_weight: a.delta_weight,
+            dyadic_weight: a.dyadic_weight,
             ..TrainConfig::default()
         },
         model_seed: a.seed,

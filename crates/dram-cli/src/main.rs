@@ -196,6 +196,9 @@ struct TrainArgs {
     /// DRAM: weight of a sparsity penalty W * mean(delta), so the dyadic network departs from the monadic one (and delta rises) only where that lowers the error (0: none).
     #[arg(long, default_value_t = 0.0)]
     delta_weight: f64,
+    /// DRAM and DRAM w/o attention: weight of an extra loss on the dyadic forecast zd, so f_d is a forecaster of its own that reads the interlocutor and delta = tanh|zd - zm| is large where the two forecasters disagree (0: none).
+    #[arg(long, default_value_t = 0.0)]
+    dyadic_weight: f64,
     /// Start from this trained model's weights and normalisation statistics: fine-tune it on these sessions, or start DRAM from a DRAM w/o attention (same tensors). The sizes must match (--preset, --variant, --residual).
     #[arg(long)]
     init: Option<PathBuf>,
@@ -318,6 +321,9 @@ struct TableArgs {
     /// Weight of the sparsity penalty on DRAM's delta (see `dram train --help`).
     #[arg(long, default_value_t = 0.0)]
     delta_weight: f64,
+    /// Weight of the extra loss on DRAM's dyadic forecast (see `dram train --help`).
+    #[arg(long, default_value_t = 0.0)]
+    dyadic_weight: f64,
     /// Frames per training window.
     #[arg(long, default_value_t = 256)]
     window: usize,

@@ -67,6 +67,42 @@ unsafe fn cell_vec<I: Isa>(isa: I, pg: *mut f32, hs: usize, pc_prev: *const f32,
     }
 }
 
+/// Two vectors of the cell, at `j` and `j + LANES` (pointers as in
+/// [`cell_vec`]), written as one block so that the two independent chains
+/// of exponentials and divisions interleave: one vector's chain is long and
+/// serial, and alone it leaves most of the core idle. Each lane computes
+/// exactly what [`cell_vec`] computes.
+///
+/// # Safety
+///
+/// As [`cell_vec`], for `2 LANES` values at each pointer.
+#[inline(always)]
+unsafe fn cell_vec2<I: Isa>(isa: I, pg: *mut f32, hs: usize, pc_prev: *const f32, pc: *mut f32, ph: *mut f32) {
+    let l = I::LANES;
+    // Safety: guaranteed by the caller.
+    unsafe {
+        let (a0, a1) = (isa.load(pg), isa.load(pg.add(l)));
+        let (i0, i1) = (sigmoid_v(isa, a0), sigmoid_v(isa, a1));
+        let (a0, a1) = (isa.load(pg.add(hs)), isa.load(pg.add(hs + l)));
+        let (f0, f1) = (sigmoid_v(isa, a0), sigmoid_v(isa, a1));
+        let (a0, a1) = (isa.load(pg.add(2 * hs)), isa.load(pg.add(2 * hs + l)));
+        let (g0, g1) = (tanh_v(isa, a0), tanh_v(isa, a1));
+        let (a0, a1) = (isa.load(pg.add(3 * hs)), isa.load(pg.add(3 * hs + l)));
+        let (o0, o1) = (sigmoid_v(isa, a0), sigmoid_v(isa, a1));
+        for (b, v0, v1) in [(0, i0, i1), (hs, f0, f1), (2 * hs, g0, g1), (3 * hs, o0, o1)] {
+            isa.store(pg.add(b), v0);
+            isa.store(pg.add(b + l), v1);
+        }
+        let c0 = isa.fma(f0, isa.load(pc_prev), isa.mul(i0, g0));
+        let c1 = isa.fma(f1, isa.load(pc_prev.add(l)), isa.mul(i1, g1));
+        isa.store(pc, c0);
+        isa.store(pc.add(l), c1);
+        let (t0, t1) = (tanh_v(isa, c0), tanh_v(isa, c1));
+        isa.store(ph, isa.mul(o0, t0));
+        isa.store(ph.add(l), isa.mul(o1, t1));
+    }
+}
+
 impl SimdOp for LstmCellOp<'_> {
     type Output = ();
     #[inline(always)]
@@ -76,6 +112,21 @@ impl SimdOp for LstmCellOp<'_> {
         let body = hs - hs % l;
         let pg = self.gates.as_mut_ptr();
         let mut j = 0;
+        while j + 2 * l <= body {
+            // Safety: j + 2l <= body <= hs, and gates has 4 hs elements,
+            // c_prev, c, h have hs (checked by the caller).
+            unsafe {
+                cell_vec2(
+                    isa,
+                    pg.add(j),
+                    hs,
+                    self.c_prev.as_ptr().add(j),
+                    self.c.as_mut_ptr().add(j),
+                    self.h.as_mut_ptr().add(j),
+                );
+            }
+            j += 2 * l;
+        }
         while j < body {
             // Safety: j + l <= body <= hs, and gates has 4 hs elements, c_prev,
             // c, h have hs (checked by the caller).

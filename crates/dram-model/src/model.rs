@@ -188,6 +188,13 @@ impl Workspace {
     pub fn zm(&self) -> &[f32] {
         &self.outs[0]
     }
+
+    /// The dyadic forecast `zd [B, T, p]` of the last forward of a kind
+    /// with a monadic network feeding a dyadic one (for
+    /// `dram_no_attention` it is the output).
+    pub fn zd(&self) -> &[f32] {
+        &self.outs[1]
+    }
 }
 
 /// Gradients of extra loss terms for [`Model::backward_with`], each
@@ -200,6 +207,11 @@ pub struct ExtraGrads<'a> {
     /// At DRAM's residual `delta = tanh|zd - zm|` (e.g. a sparsity penalty,
     /// so that `delta` marks only where the interlocutor matters); DRAM only.
     pub ddelta: Option<&'a [f32]>,
+    /// At the dyadic forecast `zd` (e.g. a loss that makes `f_d` a
+    /// forecaster of its own, so that `|zd - zm|` is large only where the
+    /// interlocutor tells `f_d` something `f_m` cannot know); kinds with a
+    /// monadic network feeding a dyadic one.
+    pub dzd: Option<&'a [f32]>,
 }
 
 /// The precision of the weights single streaming steps read
@@ -658,12 +670,14 @@ impl Model {
         mut davatar_pose: Option<&mut [f32]>,
     ) -> Result<(), ModelError> {
         let op = "model_backward";
-        let ExtraGrads { dzm, ddelta } = extra;
-        if dzm.is_some() && !self.has_monadic_forecast() {
-            return Err(ModelError::Incompatible(format!(
-                "model_backward: a gradient at zm needs a monadic network feeding a dyadic one, not kind {}",
-                self.config.kind
-            )));
+        let ExtraGrads { dzm, ddelta, dzd } = extra;
+        for (name, given) in [("zm", dzm.is_some()), ("zd", dzd.is_some())] {
+            if given && !self.has_monadic_forecast() {
+                return Err(ModelError::Incompatible(format!(
+                    "model_backward: a gradient at {name} needs a monadic network feeding a dyadic one, not kind {}",
+                    self.config.kind
+                )));
+            }
         }
         if ddelta.is_some() && self.config.kind != Kind::Dram {
             return Err(ModelError::Incompatible(format!(
@@ -688,6 +702,9 @@ impl Model {
         if let Some(d) = ddelta {
             ShapeError::check_len(op, "ddelta", n_out, d.len())?;
         }
+        if let Some(d) = dzd {
+            ShapeError::check_len(op, "dzd", n_out, d.len())?;
+        }
         let frames = seq.frames(op)?;
         let p = self.config.p;
         // Gradient at each network's output.
@@ -711,6 +728,9 @@ impl Model {
                 )?;
             } else {
                 dz1.copy_from_slice(dout);
+            }
+            if let Some(d) = dzd {
+                add_into(&mut dz1, d);
             }
             // Dyadic network; its input gradient carries zm's share back.
             let w1 = self.net_input_dim(1);
@@ -1112,8 +1132,15 @@ mod tests {
             let zero = vec![0.0f32; out.len()];
             let dzm: Vec<f32> = (0..out.len()).map(|i| (i % 7) as f32 - 3.0).collect();
             let mut g = vec![0.0f32; m.params().len()];
-            let r =
-                m.backward_with(k, b.seq, &mut ws, &zero, ExtraGrads { dzm: Some(&dzm), ddelta: None }, &mut g, None);
+            let r = m.backward_with(
+                k,
+                b.seq,
+                &mut ws,
+                &zero,
+                ExtraGrads { dzm: Some(&dzm), ..ExtraGrads::default() },
+                &mut g,
+                None,
+            );
             assert_eq!(m.has_monadic_forecast(), matches!(kind, Kind::Dram | Kind::DramNoAttention), "{kind}");
             if !m.has_monadic_forecast() {
                 assert!(r.unwrap_err().to_string().contains("not kind"), "{kind}");
@@ -1123,7 +1150,7 @@ mod tests {
             let f_m = m.offsets[1];
             assert!(g[..f_m].iter().any(|&v| v != 0.0), "{kind}: f_m gets a gradient");
             assert!(g[f_m..].iter().all(|&v| v == 0.0), "{kind}: f_d gets none");
-            let short = ExtraGrads { dzm: Some(&dzm[1..]), ddelta: None };
+            let short = ExtraGrads { dzm: Some(&dzm[1..]), ..ExtraGrads::default() };
             let e = m.backward_with(k, b.seq, &mut ws, &zero, short, &mut g, None).unwrap_err();
             assert!(e.to_string().contains("dzm"), "{e}");
         }
@@ -1144,8 +1171,15 @@ mod tests {
             let zero = vec![0.0f32; out.len()];
             let dd = vec![0.25f32; out.len()];
             let mut g = vec![0.0f32; m.params().len()];
-            let r =
-                m.backward_with(k, b.seq, &mut ws, &zero, ExtraGrads { dzm: None, ddelta: Some(&dd) }, &mut g, None);
+            let r = m.backward_with(
+                k,
+                b.seq,
+                &mut ws,
+                &zero,
+                ExtraGrads { ddelta: Some(&dd), ..ExtraGrads::default() },
+                &mut g,
+                None,
+            );
             if kind != Kind::Dram {
                 assert!(r.unwrap_err().to_string().contains("delta"), "{kind}");
                 continue;
@@ -1154,9 +1188,48 @@ mod tests {
             let f_m = m.offsets[1];
             assert!(g[..f_m].iter().any(|&v| v != 0.0), "f_m gets a gradient");
             assert!(g[f_m..].iter().any(|&v| v != 0.0), "f_d gets a gradient");
-            let short = ExtraGrads { dzm: None, ddelta: Some(&dd[1..]) };
+            let short = ExtraGrads { ddelta: Some(&dd[1..]), ..ExtraGrads::default() };
             let e = m.backward_with(k, b.seq, &mut ws, &zero, short, &mut g, None).unwrap_err();
             assert!(e.to_string().contains("ddelta"), "{e}");
+        }
+    }
+
+    /// A gradient at `zd`: only the kinds with a monadic network feeding a
+    /// dyadic one take it, of the right length. For `dram_no_attention`,
+    /// whose output is `zd`, it is exactly a gradient at the output; for
+    /// DRAM it reaches both networks (`zd` reads `zm`). The finite-difference
+    /// check of the loss it comes from is `dram-train`'s objective test.
+    #[test]
+    fn a_gradient_at_zd_is_the_dyadic_forecasts_own() {
+        let k = dram_kernels::kernels();
+        for kind in Kind::ALL {
+            let m = random_model(kind, Variant::Tcn, 5);
+            let b = Batch::random(2, 5, 4);
+            let mut ws = Workspace::new();
+            let mut out = vec![0.0f32; b.target.len()];
+            m.forward(k, b.seq, &b.inputs(), &mut ws, &mut out).unwrap();
+            let zero = vec![0.0f32; out.len()];
+            let dzd: Vec<f32> = (0..out.len()).map(|i| (i % 5) as f32 - 2.0).collect();
+            let mut g = vec![0.0f32; m.params().len()];
+            let extra = ExtraGrads { dzd: Some(&dzd), ..ExtraGrads::default() };
+            let r = m.backward_with(k, b.seq, &mut ws, &zero, extra, &mut g, None);
+            if !m.has_monadic_forecast() {
+                assert!(r.unwrap_err().to_string().contains("gradient at zd"), "{kind}");
+                continue;
+            }
+            r.unwrap();
+            let f_m = m.offsets[1];
+            assert!(g[..f_m].iter().any(|&v| v != 0.0), "{kind}: f_m gets a gradient through zm");
+            assert!(g[f_m..].iter().any(|&v| v != 0.0), "{kind}: f_d gets a gradient");
+            if kind == Kind::DramNoAttention {
+                assert_eq!(ws.zd(), &out[..], "zd is the output");
+                let mut want = vec![0.0f32; m.params().len()];
+                m.backward(k, b.seq, &mut ws, &dzd, &mut want, None).unwrap();
+                assert_eq!(g, want, "a gradient at zd is one at the output");
+            }
+            let short = ExtraGrads { dzd: Some(&dzd[1..]), ..ExtraGrads::default() };
+            let e = m.backward_with(k, b.seq, &mut ws, &zero, short, &mut g, None).unwrap_err();
+            assert!(e.to_string().contains("dzd"), "{e}");
         }
     }
 

@@ -98,6 +98,7 @@ pub(crate) struct ObjBuf {
     outs: Vec<Vec<f32>>,
     dout: Vec<f32>,
     dzm: Vec<f32>,
+    dzd: Vec<f32>,
     ddelta: Vec<f32>,
     dpose: Vec<f32>,
     mask: Vec<f32>,
@@ -114,6 +115,9 @@ pub(crate) struct LossOpts {
     /// Weight of DRAM's residual penalty, `w * mean(delta)` over the counted
     /// frames and pose dimensions (DRAM only; ignored for other kinds).
     pub(crate) delta_weight: f64,
+    /// Weight of the dyadic forecast's own MSE, `w * mse(zd, y)` (kinds
+    /// with a monadic network feeding a dyadic one; ignored for others).
+    pub(crate) dyadic_weight: f64,
 }
 
 fn sized(v: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
@@ -254,6 +258,14 @@ pub(crate) fn loss_and_grad(
         let dzm = sized(&mut ob.dzm, n);
         mse_backward(dims, zm, &buf.target, Some(&ob.mask), opts.monadic_weight, dzm, None)?;
     }
+    // The dyadic forecast's own loss, on the last pass.
+    let aux_d = opts.dyadic_weight > 0.0 && model.has_monadic_forecast();
+    if aux_d {
+        let zd = ob.wss[last].zd();
+        loss += opts.dyadic_weight * mse_forward(dims, zd, &buf.target, Some(&ob.mask))?;
+        let dzd = sized(&mut ob.dzd, n);
+        mse_backward(dims, zd, &buf.target, Some(&ob.mask), opts.dyadic_weight, dzd, None)?;
+    }
     // The residual's sparsity penalty, on the last pass: d/d delta of
     // `w * sum(mask_f delta_fi) / (p sum(mask))` is `w mask_f / (p sum(mask))`.
     let sparse = opts.delta_weight > 0.0 && model.config().kind == Kind::Dram;
@@ -277,6 +289,7 @@ pub(crate) fn loss_and_grad(
     let extra_last = ExtraGrads {
         dzm: if aux { Some(&ob.dzm[..]) } else { None },
         ddelta: if sparse { Some(&ob.ddelta[..]) } else { None },
+        dzd: if aux_d { Some(&ob.dzd[..]) } else { None },
     };
     match stage {
         Stage::Teacher | Stage::Sampled(_) => {
@@ -437,6 +450,7 @@ mod tests {
                 let windows = sample_windows(&mut Rng::new(3), &sess, 2, 10);
                 let aux = LossOpts { monadic_weight: 0.7, ..LossOpts::default() };
                 let sparse = LossOpts { monadic_weight: 0.7, delta_weight: 0.9, ..LossOpts::default() };
+                let dyadic = LossOpts { monadic_weight: 0.7, dyadic_weight: 0.6, ..LossOpts::default() };
                 for (stage, opts) in [
                     (Stage::Rollout(4), LossOpts::default()),
                     (Stage::Teacher, LossOpts::default()),
@@ -444,6 +458,8 @@ mod tests {
                     (Stage::Rollout(4), aux),
                     (Stage::Teacher, sparse),
                     (Stage::Rollout(4), sparse),
+                    (Stage::Teacher, dyadic),
+                    (Stage::Rollout(4), dyadic),
                 ] {
                     let (_, g) = run_with(&m, stage, opts, &sess, &windows, 10);
                     let mut rng = Rng::new(5);

@@ -84,6 +84,13 @@ pub struct TrainConfig {
     /// dimensions, so that `f_d` departs from `f_m` (and `delta` rises) only
     /// where that lowers the forecast's error (0 = none; DRAM only).
     pub delta_weight: f64,
+    /// Weight of an extra loss on the dyadic forecast `zd` of the kinds
+    /// whose monadic network feeds a dyadic one: `dyadic_weight * mse(zd, y)`,
+    /// so that `f_d` is a forecaster of its own (one that reads the
+    /// interlocutor) and DRAM's `delta = tanh|zd - zm|` is large where the
+    /// two forecasters disagree, not only where the mixed output needs it
+    /// (0 = none).
+    pub dyadic_weight: f64,
     /// Keep the model's normalisation statistics instead of computing them
     /// from the training sessions (when starting from a trained model's
     /// weights, which were learnt on its statistics).
@@ -112,6 +119,7 @@ impl Default for TrainConfig {
             input_noise: 0.0,
             monadic_weight: 0.0,
             delta_weight: 0.0,
+            dyadic_weight: 0.0,
             keep_normalization: false,
         }
     }
@@ -150,6 +158,9 @@ impl TrainConfig {
         }
         if !(self.delta_weight.is_finite() && self.delta_weight >= 0.0) {
             return bad("delta weight must be >= 0");
+        }
+        if !(self.dyadic_weight.is_finite() && self.dyadic_weight >= 0.0) {
+            return bad("dyadic weight must be >= 0");
         }
         Ok(())
     }
@@ -284,6 +295,9 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     }
     if cfg.delta_weight > 0.0 {
         fields.push(("delta_weight".into(), Json::Str(format!("{:?}", cfg.delta_weight))));
+    }
+    if cfg.dyadic_weight > 0.0 {
+        fields.push(("dyadic_weight".into(), Json::Str(format!("{:?}", cfg.dyadic_weight))));
     }
     Json::Obj(fields).to_string_compact()
 }
@@ -465,6 +479,7 @@ pub fn train(
                             input_noise: cfg.input_noise,
                             monadic_weight: cfg.monadic_weight,
                             delta_weight: cfg.delta_weight,
+                            dyadic_weight: cfg.dyadic_weight,
                         },
                         &wk.buf,
                         mine,
