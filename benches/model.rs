@@ -3,7 +3,10 @@
 //!
 //! - `stream_step`: one streaming step of one avatar (1 thread), both
 //!   variants, with f32, f16 and int8 weights.
-//! - `batch_step`: 256 avatars one frame, 1 and 2 threads, f32 and int8 weights.
+//! - `batch_step`: 256 avatars one frame, 1 and 2 threads, f32 and int8 weights;
+//!   and 32 avatars with int8 weights on 1 thread (a small crowd, whose
+//!   streaming state stays in cache: the per-avatar cost against 256 shows
+//!   how much of the large batch is memory traffic).
 //! - `train_step`: one training step (forward + backward + Adam) on a batch of
 //!   32 windows of 256 frames, both variants, 1 and 2 threads; throughput in
 //!   frames (8192 per step).
@@ -71,6 +74,22 @@ fn batch_step(c: &mut Criterion) {
                 });
             }
         }
+    }
+    // A small crowd at int8: 32 avatars' rings (4 MB for the TCN) stay in cache.
+    let n = 32;
+    for variant in [Variant::Tcn, Variant::Lstm] {
+        let mut m = paper(Kind::Dram, variant);
+        m.set_weight_precision(WeightPrecision::Int8);
+        let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
+        let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
+        let mut out = vec![0.0f32; n * 48];
+        let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
+        let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
+        let mut stepper = BatchStepper::with_threads(1);
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_function(BenchmarkId::new(format!("dram_{}_int8_32avatars", variant.name()), "1threads"), |b| {
+            b.iter(|| m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, None).unwrap())
+        });
     }
     g.finish();
 }

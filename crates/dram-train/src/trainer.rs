@@ -865,6 +865,38 @@ mod tests {
         );
     }
 
+    /// The loss terms on DRAM's intermediate outputs change a DRAM run, leave
+    /// a kind without them unchanged, and refuse negative weights by name.
+    #[test]
+    fn extra_loss_terms_change_dram_only() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let run = |kind: Kind, cfg: TrainConfig| {
+            let mut m = model(kind, Variant::Tcn, 3);
+            train(&mut m, &s[..2], &s[2..], &cfg, false, &mut Quiet).unwrap();
+            m.params().to_vec()
+        };
+        let terms = [
+            TrainConfig { monadic_weight: 0.5, ..quick() },
+            TrainConfig { delta_weight: 0.5, ..quick() },
+            TrainConfig { dyadic_weight: 0.5, ..quick() },
+        ];
+        let (plain, plain_monadic) = (run(Kind::Dram, quick()), run(Kind::AvatarMonadic, quick()));
+        for (i, cfg) in terms.iter().enumerate() {
+            assert_ne!(run(Kind::Dram, cfg.clone()), plain, "term {i} changes a DRAM run");
+            assert_eq!(run(Kind::AvatarMonadic, cfg.clone()), plain_monadic, "term {i} is ignored without f_d");
+        }
+        for (cfg, name) in [
+            (TrainConfig { monadic_weight: -1.0, ..quick() }, "monadic weight"),
+            (TrainConfig { delta_weight: f64::NAN, ..quick() }, "delta weight"),
+            (TrainConfig { dyadic_weight: -0.5, ..quick() }, "dyadic weight"),
+        ] {
+            let mut m = model(Kind::Dram, Variant::Tcn, 3);
+            let e = train(&mut m, &s[..2], &s[2..], &cfg, false, &mut Quiet).unwrap_err().to_string();
+            assert!(e.contains(name), "{e}");
+        }
+    }
+
     #[test]
     fn curriculum_stages_double_up_to_the_window() {
         let c = TrainConfig { curriculum: true, window: 20, ..TrainConfig::default() };
