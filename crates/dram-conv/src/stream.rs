@@ -152,6 +152,13 @@ impl ConvStream {
         }
     }
 
+    /// Hints the CPU to fetch this stream's own fields (its dimensions, ring
+    /// and position), so that a later [`ConvStream::prefetch_taps`] finds
+    /// the addresses of the rows without waiting for them.
+    pub fn prefetch_state(&self) {
+        dram_kernels::prefetch(core::slice::from_ref(self));
+    }
+
     /// Appends the current frame `x_t[in]` to the history (after [`ConvStream::gather`]).
     pub fn push(&mut self, x_t: &[f32]) {
         let in_ch = self.dims.in_ch;

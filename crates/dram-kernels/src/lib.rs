@@ -14,6 +14,7 @@
 //! | [`Kernels::gemv_t_i8`] | the same with int8 weights and integer dot products ([`int8`]) |
 //! | [`Kernels::gemv_t_i8_fused`] | `y = relu?(x Bt + bias)` in int8, `x` read in parts (a convolution's taps in place) |
 //! | [`Kernels::gemm_t_i8`] | the same for `n` rows at once (batched steps), each row as its single product |
+//! | [`Kernels::gemm_t_i8_stage`], [`Kernels::gemm_t_i8_staged`] | the same with each row staged from parts (a batched convolution's taps, read in place) |
 //! | [`Kernels::gemm`] | `C = alpha A B + beta C` on strided views (`matrixmultiply`) |
 //! | [`Kernels::gemm_packed`] | `C = A B + beta C`, contiguous, allocation-free (batched per-frame path) |
 //! | [`Kernels::exp`], [`Kernels::sigmoid`], [`Kernels::tanh`], [`Kernels::relu`] | in place, with stated error bounds |

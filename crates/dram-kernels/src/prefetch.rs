@@ -6,7 +6,7 @@
 /// `prefetcht0` per 64-byte line; elsewhere nothing). A hint only: it never
 /// faults, changes no value and may be ignored.
 #[inline]
-pub fn prefetch(data: &[f32]) {
+pub fn prefetch<T>(data: &[T]) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};

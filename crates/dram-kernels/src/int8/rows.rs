@@ -4,9 +4,15 @@
 //! it alone (its own input quantisation, the same integers and f32
 //! operations), so a batched int8 step equals the single int8 steps bit for
 //! bit. On AVX2 the rows run in blocks of 4: each weight vector is
-//! loaded once per block and feeds `ROWS` rows, so the integer multiply
-//! ports, not the loads, bound the product (32 multiply-adds per cycle at
-//! best, twice an f32 FMA GEMM's 16).
+//! loaded once per block and feeds `ROWS` rows (at most 32 multiply-adds
+//! per cycle on the two integer multiply ports, twice an f32 FMA GEMM's 16;
+//! about 22 measured on Zen 3).
+//!
+//! The rows come either as one matrix ([`Kernels::gemm_t_i8`]) or one at a
+//! time, each the concatenation of parts ([`Kernels::gemm_t_i8_stage`], then
+//! [`Kernels::gemm_t_i8_staged`]): a batched convolution stages each
+//! stream's taps straight from its ring buffer, as the single step's fused
+//! product reads them, instead of gathering them into a matrix first.
 
 use super::{Epilogue, I8Matrix, XQuant};
 use crate::error::ShapeError;
@@ -25,14 +31,47 @@ pub struct I8Epilogue<'a> {
     pub relu: bool,
 }
 
-/// Scratch of [`Kernels::gemm_t_i8`]: the quantised rows and their
-/// quantisation. It grows to the largest batch and is then reused, so
-/// steady-state calls allocate nothing.
+/// How a staged row waits for its product.
+#[derive(Debug, Clone, Copy, Default)]
+enum Staged {
+    /// Not staged since the last product.
+    #[default]
+    No,
+    /// A non-finite input: the row's outputs are NaN.
+    Nan,
+    /// All inputs 0: the row's outputs are `epilogue(beta y)`.
+    Zero,
+    /// Quantised (AVX2) into its `u` row.
+    Quant(XQuant),
+    /// Copied (other tiers, or more than one chunk) into its `f` row.
+    F32,
+}
+
+/// Scratch of the batched int8 products ([`Kernels::gemm_t_i8`],
+/// [`Kernels::gemm_t_i8_stage`]): the staged rows, quantised or copied. It
+/// grows to the largest batch and is then reused, so steady-state calls
+/// allocate nothing.
 #[derive(Debug, Default, Clone)]
 pub struct I8RowScratch {
     u: Vec<u8>,
+    f: Vec<f32>,
+    staged: Vec<Staged>,
+    /// Inputs per staged row, and whether the rows were staged for AVX2.
+    k: usize,
+    avx2: bool,
+    pending: usize,
     rows: Vec<usize>,
     xq: Vec<XQuant>,
+}
+
+impl I8RowScratch {
+    /// Drops every staged row.
+    fn clear_staged(&mut self) {
+        if self.pending > 0 {
+            self.staged.iter_mut().for_each(|s| *s = Staged::No);
+            self.pending = 0;
+        }
+    }
 }
 
 impl Kernels {
@@ -40,7 +79,8 @@ impl Kernels {
     /// row exactly as [`Kernels::gemv_t_i8`] (no epilogue) or
     /// [`Kernels::gemv_t_i8_fused`] (`beta = 0`) on that row; `beta = 0`
     /// overwrites `y`. Bit-identical on every tier and to the single-row
-    /// products. `scratch` holds the quantised rows between calls.
+    /// products. `scratch` holds the quantised rows between calls (any rows
+    /// staged before are dropped).
     #[allow(clippy::too_many_arguments)]
     pub fn gemm_t_i8(
         &self,
@@ -59,75 +99,209 @@ impl Kernels {
         if let Some(b) = ep.bias {
             ShapeError::check_len(op, "bias", m, b.len())?;
         }
-        let e = Epilogue { bias: ep.bias, relu: ep.relu };
-        #[cfg(target_arch = "x86_64")]
-        if matches!(self.tier(), Tier::Avx2 | Tier::Avx512) && k <= w.chunk && m > 0 {
-            // Safety: a `Kernels` of these tiers exists only if AVX2 was
-            // detected; the lengths are checked above; one chunk holds `k`.
-            unsafe { avx2::gemm_rows(beta, y, w, x, n, e, scratch) };
-            return Ok(());
-        }
-        let _ = scratch;
+        scratch.clear_staged();
         for r in 0..n {
-            self.gemv_t_i8_checked(beta, &mut y[r * m..(r + 1) * m], w, &[&x[r * k..(r + 1) * k]], e);
+            self.gemm_t_i8_stage(w, r, &[&x[r * k..(r + 1) * k]], scratch)?;
         }
+        self.gemm_t_i8_staged(beta, y, w, n, ep, scratch)
+    }
+
+    /// Stages row `r` of a batched int8 product: its input `x_r[k]`, the
+    /// concatenation of `parts` (e.g. a convolution's taps, read in place
+    /// from a ring buffer instead of gathered), quantised exactly as the
+    /// single-row product quantises it. [`Kernels::gemm_t_i8_staged`] then
+    /// multiplies every staged row. Staging a row again replaces it; rows
+    /// staged for another `k` must be consumed first.
+    pub fn gemm_t_i8_stage(
+        &self,
+        w: &I8Matrix,
+        r: usize,
+        parts: &[&[f32]],
+        sc: &mut I8RowScratch,
+    ) -> Result<(), ShapeError> {
+        let op = "gemm_t_i8_stage";
+        let k = w.k;
+        let total = parts.iter().try_fold(0usize, |a, p| a.checked_add(p.len()));
+        ShapeError::check_len(op, "parts", k, total.unwrap_or(usize::MAX))?;
+        let avx2 = cfg!(target_arch = "x86_64") && matches!(self.tier(), Tier::Avx2 | Tier::Avx512) && k <= w.chunk;
+        if sc.pending > 0 && (sc.k != k || sc.avx2 != avx2) {
+            return Err(ShapeError::Mismatch {
+                op,
+                what: "rows are staged for another input count or tier",
+                left: sc.k,
+                right: k,
+            });
+        }
+        (sc.k, sc.avx2) = (k, avx2);
+        let rows = r.checked_add(1).ok_or(ShapeError::Overflow { op, arg: "r" })?;
+        if sc.staged.len() < rows {
+            sc.staged.resize(rows, Staged::No);
+        }
+        let st = if avx2 {
+            let kp = w.kp;
+            let need = ShapeError::product(op, "staged rows", &[rows, kp])?;
+            if sc.u.len() < need {
+                sc.u.resize(need, 0);
+            }
+            // Safety: AVX2 is present (the tier); the parts hold `k <= kp`
+            // values and the row `kp` bytes.
+            unsafe { stage_avx2(parts, &mut sc.u[r * kp..rows * kp]) }
+        } else {
+            let need = ShapeError::product(op, "staged rows", &[rows, k])?;
+            if sc.f.len() < need {
+                sc.f.resize(need, 0.0);
+            }
+            let mut o = r * k;
+            for p in parts {
+                sc.f[o..o + p.len()].copy_from_slice(p);
+                o += p.len();
+            }
+            Staged::F32
+        };
+        if matches!(sc.staged[r], Staged::No) {
+            sc.pending += 1;
+        }
+        sc.staged[r] = st;
         Ok(())
     }
+
+    /// `y[n, m] = x[n, k] . Bt[k, m] + beta y`, then the epilogue, for the
+    /// rows `0..n` staged by [`Kernels::gemm_t_i8_stage`] (all of them must
+    /// be; with the same `Kernels`): the same values as
+    /// [`Kernels::gemm_t_i8`] on the staged inputs. Consumes every staged row.
+    pub fn gemm_t_i8_staged(
+        &self,
+        beta: f32,
+        y: &mut [f32],
+        w: &I8Matrix,
+        n: usize,
+        ep: I8Epilogue<'_>,
+        sc: &mut I8RowScratch,
+    ) -> Result<(), ShapeError> {
+        let op = "gemm_t_i8_staged";
+        let (k, m) = (w.k, w.m);
+        ShapeError::check_len(op, "y", ShapeError::product(op, "y", &[n, m])?, y.len())?;
+        if let Some(b) = ep.bias {
+            ShapeError::check_len(op, "bias", m, b.len())?;
+        }
+        if n > 0 && sc.k != k {
+            return Err(ShapeError::Mismatch { op, what: "rows staged for another input count", left: sc.k, right: k });
+        }
+        if let Some(r) = (0..n).find(|&r| sc.staged.get(r).is_none_or(|s| matches!(s, Staged::No))) {
+            return Err(ShapeError::Mismatch { op, what: "row not staged", left: r, right: n });
+        }
+        let e = Epilogue { bias: ep.bias, relu: ep.relu };
+        if sc.avx2 && n > 0 {
+            #[cfg(target_arch = "x86_64")]
+            {
+                if !matches!(self.tier(), Tier::Avx2 | Tier::Avx512) {
+                    return Err(ShapeError::Mismatch { op, what: "rows staged by another tier", left: 0, right: 0 });
+                }
+                // Safety: the tier has AVX2; `y [n, m]` and the bias are
+                // checked above; the rows 0..n are staged for `k <= chunk`.
+                unsafe { avx2::run_staged(beta, y, w, n, e, sc) };
+            }
+        } else {
+            for r in 0..n {
+                self.gemv_t_i8_checked(beta, &mut y[r * m..(r + 1) * m], w, &[&sc.f[r * k..(r + 1) * k]], e);
+            }
+        }
+        sc.clear_staged();
+        Ok(())
+    }
+}
+
+/// [`avx2::stage`] where it exists.
+///
+/// # Safety
+///
+/// As [`avx2::stage`]; never called without AVX2.
+#[cfg(target_arch = "x86_64")]
+unsafe fn stage_avx2(parts: &[&[f32]], u: &mut [u8]) -> Staged {
+    // Safety: guaranteed by the caller.
+    unsafe { avx2::stage(parts, u) }
+}
+
+/// No AVX2 on this architecture: staging copies (never called).
+///
+/// # Safety
+///
+/// None needed.
+#[cfg(not(target_arch = "x86_64"))]
+unsafe fn stage_avx2(_: &[&[f32]], _: &mut [u8]) -> Staged {
+    Staged::No
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::super::avx2::{finish, quantize, range};
     use super::super::{Epilogue, I8Matrix, Pieces, XQuant};
-    use super::{I8RowScratch, ROWS};
+    use super::{I8RowScratch, ROWS, Staged};
     use core::arch::x86_64::*;
 
-    /// The whole batched product on AVX2: quantise every row (as the
-    /// single-row product does), settle the rows that are all zero or hold
-    /// a non-finite value as it does, then run the others in blocks.
+    /// Quantises one row (the concatenation of `parts`) into `u`, as the
+    /// single-row product does: its range, then every piece at its offset.
     ///
     /// # Safety
     ///
-    /// The CPU must support AVX2; `x [n, w.k]`, `y [n, w.m]`, an epilogue's
-    /// bias `[w.m]` (checked by the caller); `w.k <= w.chunk` (one chunk).
+    /// The CPU must support AVX2; the parts hold at most `u.len()` values.
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn gemm_rows(
+    pub(super) unsafe fn stage(parts: &[&[f32]], u: &mut [u8]) -> Staged {
+        let k: usize = parts.iter().map(|p| p.len()).sum();
+        // Safety: AVX2 is present.
+        let (lo, hi) = unsafe { range(Pieces::new(parts, 0, k)) };
+        match XQuant::from_range(lo, hi) {
+            Err(()) => Staged::Nan,
+            Ok(None) => Staged::Zero,
+            Ok(Some(xq)) => {
+                let pu = u.as_mut_ptr();
+                for (off, xs) in Pieces::new(parts, 0, k) {
+                    // Safety: AVX2 is present; `off + xs.len() <= k <=
+                    // u.len()`. The padding `k..kp` meets zero weights (and
+                    // no column sum), so whatever it holds adds 0.
+                    unsafe { quantize(&xq, xs, pu.add(off)) };
+                }
+                Staged::Quant(xq)
+            }
+        }
+    }
+
+    /// The product of the staged rows `0..n` on AVX2: the rows that are all
+    /// zero or hold a non-finite value settled as the single-row product
+    /// settles them, the others in blocks.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must support AVX2; `y [n, w.m]`, an epilogue's bias `[w.m]`
+    /// (checked by the caller); rows `0..n` staged for `w.k <= w.chunk`
+    /// (their `u` rows hold `w.kp` initialised bytes).
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn run_staged(
         beta: f32,
         y: &mut [f32],
         w: &I8Matrix,
-        x: &[f32],
         n: usize,
         ep: Epilogue<'_>,
         sc: &mut I8RowScratch,
     ) {
-        let (k, m, kp) = (w.k, w.m, w.kp);
-        if sc.u.len() < n * kp {
-            sc.u.resize(n * kp, 0);
-        }
+        let (m, kp) = (w.m, w.kp);
         sc.rows.clear();
         sc.xq.clear();
         for r in 0..n {
-            let xr = &x[r * k..(r + 1) * k];
             let yr = &mut y[r * m..(r + 1) * m];
-            // Safety: AVX2 is present.
-            let (lo, hi) = unsafe { range(Pieces::new(&[xr], 0, k)) };
-            match XQuant::from_range(lo, hi) {
-                Err(()) => yr.fill(f32::NAN),
-                Ok(None) => {
+            match sc.staged[r] {
+                Staged::Nan => yr.fill(f32::NAN),
+                Staged::Zero => {
                     for (j, v) in yr.iter_mut().enumerate() {
                         let s = if beta == 0.0 { 0.0 } else { beta * *v };
                         *v = ep.apply(j, s);
                     }
                 }
-                Ok(Some(xq)) => {
-                    let u = &mut sc.u[r * kp..(r + 1) * kp];
-                    // Safety: AVX2 is present; `u` holds `kp >= k` bytes.
-                    // Its padding `k..kp` meets zero weights (and no
-                    // column sum), so whatever it holds adds 0.
-                    unsafe { quantize(&xq, xr, u.as_mut_ptr()) };
+                Staged::Quant(xq) => {
                     sc.rows.push(r);
                     sc.xq.push(xq);
                 }
+                Staged::No | Staged::F32 => unreachable!("checked by the caller"),
             }
         }
         let (pu, py) = (sc.u.as_ptr(), y.as_mut_ptr());
@@ -298,6 +472,67 @@ mod tests {
             crate::kernels().gemm_t_i8(0.0, &mut got, &w, &x, n, I8Epilogue::default(), &mut scratch).unwrap();
             assert_eq!(&got[..m], &want[..]);
         }
+    }
+
+    /// Rows staged from parts (in any order, one staged twice) give exactly
+    /// the product of the gathered rows, on every tier; a product consumes
+    /// them.
+    #[test]
+    fn staged_parts_equal_the_gathered_rows_bit_for_bit() {
+        let mut rng = Rng::new(47);
+        for (n, k, m) in [(1usize, 5usize, 3usize), (6, 17, 8), (9, 192, 64), (5, 201, 40)] {
+            let w = I8Matrix::quantize(&rng.vec_f32(k * m, -0.7, 0.7), GemvTDims { k, m }).unwrap();
+            let mut x = rng.vec_f32(n * k, -2.0, 3.0);
+            if n >= 5 {
+                x[k..2 * k].fill(0.0);
+                x[3 * k + k / 2] = f32::NAN;
+            }
+            let bias = rng.vec_f32(m, -1.0, 1.0);
+            let ep = I8Epilogue { bias: Some(&bias), relu: true };
+            for kern in Kernels::all_supported() {
+                let mut sc = I8RowScratch::default();
+                let mut want = vec![0.0f32; n * m];
+                kern.gemm_t_i8(0.0, &mut want, &w, &x, n, ep, &mut sc).unwrap();
+                // A wrong row first, replaced below.
+                kern.gemm_t_i8_stage(&w, n - 1, &[&vec![9.0; k]], &mut sc).unwrap();
+                for r in (0..n).rev() {
+                    let row = &x[r * k..(r + 1) * k];
+                    let (a, b) = (rng.int(0, k), rng.int(0, k));
+                    let (a, b) = (a.min(b), a.max(b));
+                    kern.gemm_t_i8_stage(&w, r, &[&row[..a], &[], &row[a..b], &row[b..]], &mut sc).unwrap();
+                }
+                let mut got = vec![7.0f32; n * m];
+                kern.gemm_t_i8_staged(0.0, &mut got, &w, n, ep, &mut sc).unwrap();
+                for (i, (g, v)) in got.iter().zip(&want).enumerate() {
+                    assert!(g == v || (g.is_nan() && v.is_nan()), "{} n{n} k{k} m{m} at {i}: {g} vs {v}", kern.tier());
+                }
+                let e = kern.gemm_t_i8_staged(0.0, &mut got, &w, n, ep, &mut sc).unwrap_err();
+                assert!(e.to_string().contains("row not staged"), "consumed: {e}");
+            }
+        }
+    }
+
+    #[test]
+    fn staging_errors_are_named() {
+        let k = crate::kernels();
+        let w = I8Matrix::quantize(&[0.5f32; 12], GemvTDims { k: 3, m: 4 }).unwrap();
+        let w5 = I8Matrix::quantize(&[0.5f32; 20], GemvTDims { k: 5, m: 4 }).unwrap();
+        let mut sc = I8RowScratch::default();
+        let e = k.gemm_t_i8_stage(&w, 0, &[&[1.0; 2]], &mut sc).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemm_t_i8_stage", arg: "parts", expected: 3, got: 2 });
+        k.gemm_t_i8_stage(&w, 1, &[&[1.0], &[2.0, 3.0]], &mut sc).unwrap();
+        let e = k.gemm_t_i8_staged(0.0, &mut [0.0; 8], &w, 2, I8Epilogue::default(), &mut sc).unwrap_err();
+        assert!(e.to_string().contains("row not staged (0 vs 2)"), "{e}");
+        let e = k.gemm_t_i8_stage(&w5, 0, &[&[1.0; 5]], &mut sc).unwrap_err();
+        assert!(e.to_string().contains("another input count"), "{e}");
+        let e = k.gemm_t_i8_staged(0.0, &mut [0.0; 8], &w5, 2, I8Epilogue::default(), &mut sc).unwrap_err();
+        assert!(e.to_string().contains("another input count"), "{e}");
+        k.gemm_t_i8_stage(&w, 0, &[&[1.0; 3]], &mut sc).unwrap();
+        let e = k.gemm_t_i8_staged(0.0, &mut [0.0; 7], &w, 2, I8Epilogue::default(), &mut sc).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemm_t_i8_staged", arg: "y", expected: 8, got: 7 });
+        let mut y = [0.0f32; 8];
+        k.gemm_t_i8_staged(0.0, &mut y, &w, 2, I8Epilogue::default(), &mut sc).unwrap();
+        assert!(y.iter().all(|v| *v > 0.0), "{y:?}");
     }
 
     #[test]
