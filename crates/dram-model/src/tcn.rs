@@ -459,17 +459,27 @@ fn conv_relu_batch(
         let b = &mut tcn_of(states, i, slot)?.blocks[block];
         Ok(if which == 0 { &mut b.0 } else { &mut b.1 })
     }
+    /// Stream `i`'s convolution, after the prefetches ahead of it.
+    fn prefetched<'a>(
+        states: &'a mut [&mut crate::stream::ForecastState],
+        i: usize,
+        slot: usize,
+        conv: (usize, usize),
+    ) -> Result<&'a mut ConvStream, ShapeError> {
+        let n = states.len();
+        if i + 8 < n {
+            conv_of(states, i + 8, slot, conv)?.prefetch_state();
+        }
+        if i + 4 < n {
+            conv_of(states, i + 4, slot, conv)?.prefetch_taps();
+        }
+        conv_of(states, i, slot, conv)
+    }
     if let Some(q) = w.int8()
         && kernel <= MAX_FUSED_TAPS
     {
         for i in 0..n {
-            if i + 8 < n {
-                conv_of(states, i + 8, slot, conv)?.prefetch_state();
-            }
-            if i + 4 < n {
-                conv_of(states, i + 4, slot, conv)?.prefetch_taps();
-            }
-            let st = conv_of(states, i, slot, conv)?;
+            let st = prefetched(states, i, slot, conv)?;
             let x = &input[i * width..(i + 1) * width];
             let mut taps: [&[f32]; MAX_FUSED_TAPS] = [&[]; MAX_FUSED_TAPS];
             if !st.taps(x, &mut taps[..kernel]) {
@@ -489,13 +499,7 @@ fn conv_relu_batch(
         got,
     })?;
     for i in 0..n {
-        if i + 8 < n {
-            conv_of(states, i + 8, slot, conv)?.prefetch_state();
-        }
-        if i + 4 < n {
-            conv_of(states, i + 4, slot, conv)?.prefetch_taps();
-        }
-        let st = conv_of(states, i, slot, conv)?;
+        let st = prefetched(states, i, slot, conv)?;
         let x = &input[i * width..(i + 1) * width];
         st.gather_taps(x, &mut col[i * row..(i + 1) * row]);
         st.push(x);
