@@ -113,29 +113,6 @@ impl PLinear {
         Ok(())
     }
 
-    /// `y[n, rows] = relu?(bias + x_i W^T)` for the `n` input rows staged
-    /// in `sc` by `Kernels::gemm_t_i8_stage` (int8 weights only: each row as
-    /// its single step computes it).
-    pub(crate) fn apply_staged_act(
-        &self,
-        k: &Kernels,
-        n: usize,
-        y: &mut [f32],
-        relu: bool,
-        sc: &mut I8RowScratch,
-    ) -> Result<(), ShapeError> {
-        let y = self.batch_out(y, n)?;
-        match &self.stream {
-            StreamWeights::I8(w) => k.gemm_t_i8_staged(0.0, y, w, n, I8Epilogue { bias: Some(&self.bias), relu }, sc),
-            _ => Err(ShapeError::Mismatch {
-                op: "packed_linear_staged",
-                what: "staged rows need int8 weights",
-                left: 0,
-                right: 1,
-            }),
-        }
-    }
-
     /// The first `n` rows of a batched output.
     fn batch_out<'a>(&self, y: &'a mut [f32], n: usize) -> Result<&'a mut [f32], ShapeError> {
         let want = n * self.bias.len();

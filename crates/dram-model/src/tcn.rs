@@ -20,6 +20,7 @@ use crate::config::TcnSize;
 use crate::layout::ParamLayout;
 use crate::packed::PLinear;
 use dram_conv::{ConvDims, ConvGrads, ConvParams, ConvStream, ConvWorkspace, SeqDims, conv1d_backward, conv1d_forward};
+use dram_kernels::int8::I8Epilogue;
 use dram_kernels::{Kernels, ShapeError};
 
 #[derive(Debug, Clone)]
@@ -291,9 +292,10 @@ impl TcnNet {
     }
 
     /// One frame of `n` streams at once: `x[n, d_in]` in, `out[n, p]` out.
-    /// Each layer stacks the streams' tap columns into one matrix and
-    /// multiplies it by the weight once (matrix-matrix instead of `n`
-    /// matrix-vector products). `stream(i)` gives stream `i`'s state.
+    /// Each convolution multiplies all streams' taps by the weight at once
+    /// (matrix-matrix instead of `n` matrix-vector products; see
+    /// `conv_relu_batch`). `states[i]` holds stream `i`'s state, its network
+    /// `slot`.
     pub(crate) fn step_batch(
         &self,
         k: &Kernels,
@@ -488,7 +490,7 @@ fn conv_relu_batch(
             k.gemm_t_i8_stage(q, i, &taps[..kernel], i8)?;
             st.push(x);
         }
-        return w.apply_staged_act(k, n, out, true, i8);
+        return k.gemm_t_i8_staged(0.0, out, q, n, I8Epilogue { bias: Some(&w.bias), relu: true }, i8);
     }
     let row = width * kernel;
     let got = col.len();
