@@ -78,6 +78,19 @@ fn gemv_t(c: &mut Criterion) {
                     kern.gemv_t_i8_fused(black_box(&mut y), black_box(&bt8), black_box(&parts), &bias, true).unwrap()
                 })
             });
+            // The same with the taps quantised once each, as an int8 history keeps them.
+            let f = k / 3;
+            let bt8f = dram_kernels::int8::I8Matrix::quantize_frames(&bt[..3 * f * m], f, 3, m).unwrap();
+            let fb = dram_kernels::int8::frame_bytes(f);
+            let mut u = vec![0u8; 3 * fb];
+            let q: Vec<_> =
+                (0..3).map(|t| kern.quantize_frame(parts[t], &mut u[t * fb..(t + 1) * fb]).unwrap()).collect();
+            let frames: Vec<_> =
+                (0..3).map(|t| dram_kernels::int8::I8Frame { u: &u[t * fb..(t + 1) * fb], quant: q[t] }).collect();
+            let ep = dram_kernels::int8::I8Epilogue { bias: Some(&bias), relu: true };
+            g.bench_with_input(BenchmarkId::new(format!("{k}x{m}_i8_frames_3taps"), t), &kern, |b, kern| {
+                b.iter(|| kern.gemv_t_i8_frames(black_box(&mut y), &bt8f, black_box(&frames), ep).unwrap())
+            });
         }
     }
     g.finish();
@@ -106,6 +119,35 @@ fn batch_product(c: &mut Criterion) {
     g.bench_function(BenchmarkId::new("i8_rows_bias_relu", format!("{n}x{k}x{m}")), |b| {
         let ep = dram_kernels::int8::I8Epilogue { bias: Some(&bias), relu: true };
         b.iter(|| kern.gemm_t_i8(0.0, black_box(&mut y), &bt8, black_box(&x), n, ep, &mut sc).unwrap())
+    });
+    // The same with each row's 3 taps quantised once each (an int8 history):
+    // the product alone, each row's frames handed out as a batched
+    // convolution hands them out.
+    let f = k / 3;
+    let bt8f = dram_kernels::int8::I8Matrix::quantize_frames(&bt, f, 3, m).unwrap();
+    let fb = dram_kernels::int8::frame_bytes(f);
+    let mut u = vec![0u8; n * 3 * fb];
+    let q: Vec<_> = (0..3 * n)
+        .map(|i| kern.quantize_frame(&x[i * f..(i + 1) * f], &mut u[i * fb..(i + 1) * fb]).unwrap())
+        .collect();
+    g.bench_function(BenchmarkId::new("i8_frames_bias_relu", format!("{n}x3x{}x{m}", k / 3)), |b| {
+        let ep = dram_kernels::int8::I8Epilogue { bias: Some(&bias), relu: true };
+        b.iter(|| {
+            kern.gemm_t_i8_frames(
+                black_box(&mut y),
+                &bt8f,
+                n,
+                |r, fr| {
+                    for (t, o) in fr.iter_mut().enumerate() {
+                        let i = 3 * r + t;
+                        *o = dram_kernels::int8::I8Frame { u: &u[i * fb..(i + 1) * fb], quant: q[i] };
+                    }
+                    Ok(())
+                },
+                ep,
+            )
+            .unwrap()
+        })
     });
     g.finish();
 }

@@ -16,7 +16,9 @@
 //! - [`conv1d_forward`] / [`conv1d_backward`]: the optimised path (im2col +
 //!   dispatched GEMM, see [`fast`]); gradients are accumulated with `+=`
 //!   into `dweight`, `dbias`, `dx`.
-//! - [`ConvStream`]: per-stream ring buffer of `(K-1) d` frames and a `step`.
+//! - [`ConvStream`]: per-stream ring buffer of `(K-1) d` frames and a `step`;
+//!   [`I8ConvStream`]: the same with each frame quantised to int8 once, when
+//!   it enters the history, for int8 weights.
 //! - [`reference`](mod@reference): the naive loops, generic over f32/f64.
 //!
 //! Zero batch or length, `K = 1` and a dilation longer than the sequence are
@@ -38,8 +40,10 @@ pub mod fast;
 mod mutation;
 pub mod reference;
 mod stream;
+mod stream_i8;
 
 pub use dims::{ConvDims, ConvGrads, ConvParams, SeqDims};
 pub use dram_kernels::ShapeError;
 pub use fast::{ConvWorkspace, conv1d_backward, conv1d_forward};
 pub use stream::ConvStream;
+pub use stream_i8::I8ConvStream;

@@ -159,6 +159,15 @@ impl ConvStream {
         dram_kernels::prefetch(core::slice::from_ref(self));
     }
 
+    /// The `(K-1) d` history frames, oldest first.
+    pub fn history_frames(&self) -> impl Iterator<Item = &[f32]> + '_ {
+        let (in_ch, hist) = (self.dims.in_ch, self.dims.history());
+        (0..hist).map(move |a| {
+            let s = (self.pos + a) % hist;
+            &self.ring[s * in_ch..(s + 1) * in_ch]
+        })
+    }
+
     /// Appends the current frame `x_t[in]` to the history (after [`ConvStream::gather`]).
     pub fn push(&mut self, x_t: &[f32]) {
         let in_ch = self.dims.in_ch;

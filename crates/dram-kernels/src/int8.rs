@@ -33,8 +33,10 @@
 //! integer body above; the scalar and portable tiers run the same arithmetic
 //! in plain integer code.
 
+mod frames;
 mod rows;
 
+pub use frames::{FrameQuant, I8Frame, frame_bytes};
 pub use rows::{I8Epilogue, I8RowScratch};
 
 use crate::error::ShapeError;
@@ -57,6 +59,9 @@ pub struct I8Matrix {
     kp: usize,
     mp: usize,
     chunk: usize,
+    /// Inputs per frame of a frames matrix ([`I8Matrix::quantize_frames`]),
+    /// 0 for others.
+    frame: usize,
     q: Vec<i8>,
     /// `s_j`, `[mp]` (0 past `m`).
     scale: Vec<f32>,
@@ -100,7 +105,7 @@ impl I8Matrix {
                 colsum[(p / chunk) * mp + j] += v as i32;
             }
         }
-        Ok(I8Matrix { k, m, kp, mp, chunk, q, scale, colsum })
+        Ok(I8Matrix { k, m, kp, mp, chunk, frame: 0, q, scale, colsum })
     }
 
     /// The shape `k x m` of `Bt`.
@@ -383,27 +388,36 @@ impl ChunkBody for ScalarBody {
             }
         }
         u[n..np].fill(0);
-        let mut j = 0;
-        while j < w.m {
-            let mut acc = [0i32; 8];
-            for g in 0..np / 4 {
-                let row = &w.q[((ch.start / 4 + g) * w.mp + j) * 4..][..32];
-                let xg = &u[4 * g..4 * g + 4];
-                for (a, wq) in acc.iter_mut().zip(row.chunks_exact(4)) {
-                    *a += xg.iter().zip(wq).map(|(&xu, &wv)| xu as i32 * wv as i32).sum::<i32>();
-                }
+        scalar_chunk(w, ch, &u[..np], y);
+    }
+}
+
+/// One chunk in plain integer code: `y = u . Bt[chunk rows, :] (+ beta y)`,
+/// then the chunk's epilogue; `u` the chunk's quantised inputs padded to a
+/// multiple of 4 (`ceil(ch.len / 4) * 4` bytes), `y [w.m]`.
+#[inline(always)]
+fn scalar_chunk(w: &I8Matrix, ch: &Chunk<'_>, u: &[u8], y: &mut [f32]) {
+    let np = u.len();
+    let mut j = 0;
+    while j < w.m {
+        let mut acc = [0i32; 8];
+        for g in 0..np / 4 {
+            let row = &w.q[((ch.start / 4 + g) * w.mp + j) * 4..][..32];
+            let xg = &u[4 * g..4 * g + 4];
+            for (a, wq) in acc.iter_mut().zip(row.chunks_exact(4)) {
+                *a += xg.iter().zip(wq).map(|(&xu, &wv)| xu as i32 * wv as i32).sum::<i32>();
             }
-            for (l, &a) in acc.iter().enumerate().take(w.m - j) {
-                let t = a - ch.xq.zero * w.colsum[ch.index * w.mp + j + l];
-                let s = t as f32 * (ch.xq.step * w.scale[j + l]);
-                let v = if ch.beta == 0.0 { s } else { s + ch.beta * y[j + l] };
-                y[j + l] = match &ch.ep {
-                    Some(ep) => ep.apply(j + l, v),
-                    None => v,
-                };
-            }
-            j += 8;
         }
+        for (l, &a) in acc.iter().enumerate().take(w.m - j) {
+            let t = a - ch.xq.zero * w.colsum[ch.index * w.mp + j + l];
+            let s = t as f32 * (ch.xq.step * w.scale[j + l]);
+            let v = if ch.beta == 0.0 { s } else { s + ch.beta * y[j + l] };
+            y[j + l] = match &ch.ep {
+                Some(ep) => ep.apply(j + l, v),
+                None => v,
+            };
+        }
+        j += 8;
     }
 }
 
@@ -580,7 +594,7 @@ mod avx2 {
     /// (an epilogue's bias holds `w.m` values); `pu` holds
     /// `ceil(ch.len / 4) * 4` initialised bytes.
     #[target_feature(enable = "avx2")]
-    unsafe fn chunk(w: &I8Matrix, ch: &Chunk<'_>, pu: *const u8, y: &mut [f32]) {
+    pub(super) unsafe fn chunk(w: &I8Matrix, ch: &Chunk<'_>, pu: *const u8, y: &mut [f32]) {
         let (mp, m) = (w.mp, w.m);
         let groups = ch.len.div_ceil(4);
         let g0 = ch.start / 4;

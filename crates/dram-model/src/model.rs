@@ -40,9 +40,11 @@ impl Net {
         }
     }
 
-    pub(crate) fn stream(&self) -> NetStream {
+    /// A fresh streaming state; `int8`: for int8 weights (a TCN keeps its
+    /// histories quantised).
+    pub(crate) fn stream(&self, int8: bool) -> NetStream {
         match self {
-            Net::Tcn(n) => NetStream::Tcn(n.stream()),
+            Net::Tcn(n) => NetStream::Tcn(n.stream(int8)),
             Net::Lstm(n) => NetStream::Lstm(n.stream()),
         }
     }
@@ -225,9 +227,11 @@ pub enum WeightPrecision {
     /// IEEE half precision: half the bytes, each weight rounded to 11
     /// significant bits.
     F16,
-    /// Int8 per output row with 7-bit inputs quantised per product
-    /// (`dram_kernels::int8`): a quarter of the bytes and integer dot
-    /// products; forecasts move by about 1% of their range.
+    /// Int8 per output row with 7-bit inputs quantised per product, a
+    /// TCN's convolution histories per frame as they enter the history
+    /// (`dram_kernels::int8`): a quarter of the bytes of weights and TCN
+    /// histories, integer dot products; forecasts move by about 1% of their
+    /// range.
     Int8,
 }
 

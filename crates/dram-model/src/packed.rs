@@ -7,14 +7,30 @@
 //! - LSTM layers with `b_ih + b_hh` folded into one bias;
 //! - optionally in IEEE half precision or int8 ([`Model::set_weight_precision`]):
 //!   half or a quarter of the bytes per frame, so a paper-preset model's
-//!   weights stay in L2. Activations and states stay f32 (int8 products
-//!   quantise their inputs per call, see `dram_kernels::int8`); batched
-//!   steps read the int8 copy too (`Kernels::gemm_t_i8`), the f16 one not.
+//!   weights stay in L2. Activations stay f32: int8 products quantise their
+//!   inputs per call (see `dram_kernels::int8`), except a TCN's dilated
+//!   convolutions, whose streams keep their histories quantised frame by
+//!   frame (`I8ConvStream`, the frames matrix of
+//!   [`PLinear::from_conv_frames`]). Batched steps read the int8 copy too
+//!   (`Kernels::gemm_t_i8`, `Kernels::gemm_t_i8_frames`), the f16 one not.
 
 use crate::model::{Model, WeightPrecision};
 use dram_kernels::half::to_f16;
 use dram_kernels::int8::{I8Epilogue, I8Matrix, I8RowScratch};
 use dram_kernels::{GemvTDims, Kernels, ShapeError};
+
+/// The most taps of a convolution whose int8 streams keep quantised
+/// histories (wider ones gather f32 taps).
+pub(crate) const MAX_FRAMES: usize = 8;
+
+/// What the f32 products report for a frames-only weight (a convolution's
+/// int8 copy, which multiplies quantised frames, not f32 inputs).
+const FRAMES_ONLY: ShapeError = ShapeError::Mismatch {
+    op: "packed_linear",
+    what: "int8 frames weights take quantised frames (I8ConvStream), not f32 inputs; inputs",
+    left: 0,
+    right: 0,
+};
 
 /// The copy of a weight single-stream steps read.
 #[derive(Debug, Clone)]
@@ -25,6 +41,9 @@ pub(crate) enum StreamWeights {
     F16(Vec<u16>),
     /// `wt` quantised to int8 per output.
     I8(I8Matrix),
+    /// A convolution's `wt` quantised to int8 per output for products over
+    /// quantised frames (`I8Matrix::quantize_frames`, one frame per tap).
+    I8Frames(I8Matrix),
 }
 
 /// `y = bias + W x` with `W [rows, cols]`, stored transposed (input-major):
@@ -67,24 +86,27 @@ impl PLinear {
             StreamWeights::F32 => k.gemv_t(beta, y, &self.wt, x, d),
             StreamWeights::F16(w) => k.gemv_t_f16(beta, y, w, x, d),
             StreamWeights::I8(w) => k.gemv_t_i8(beta, y, w, x),
+            StreamWeights::I8Frames(_) => Err(FRAMES_ONLY),
         }
     }
 
     /// `y = bias + W x`.
     pub(crate) fn apply(&self, k: &Kernels, x: &[f32], y: &mut [f32]) -> Result<(), ShapeError> {
-        if let StreamWeights::I8(w) = &self.stream {
+        match &self.stream {
             // The same f32 operations as the bias copy and `beta = 1` below.
-            return k.gemv_t_i8_fused(y, w, &[x], &self.bias, false);
+            StreamWeights::I8(w) => return k.gemv_t_i8_fused(y, w, &[x], &self.bias, false),
+            StreamWeights::I8Frames(_) => return Err(FRAMES_ONLY),
+            _ => {}
         }
         ShapeError::check_len("packed_linear", "y", self.bias.len(), y.len())?;
         y.copy_from_slice(&self.bias);
         self.mul(k, 1.0, x, y)
     }
 
-    /// The int8 copy single steps read, if the weights are int8.
-    pub(crate) fn int8(&self) -> Option<&I8Matrix> {
+    /// The int8 frames copy a convolution's steps read, if it has one.
+    pub(crate) fn int8_frames(&self) -> Option<&I8Matrix> {
         match &self.stream {
-            StreamWeights::I8(w) => Some(w),
+            StreamWeights::I8Frames(w) => Some(w),
             _ => None,
         }
     }
@@ -103,8 +125,12 @@ impl PLinear {
         sc: &mut I8RowScratch,
     ) -> Result<(), ShapeError> {
         let y = self.batch_out(y, n)?;
-        if let StreamWeights::I8(w) = &self.stream {
-            return k.gemm_t_i8(0.0, y, w, x, n, I8Epilogue { bias: Some(&self.bias), relu }, sc);
+        match &self.stream {
+            StreamWeights::I8(w) => {
+                return k.gemm_t_i8(0.0, y, w, x, n, I8Epilogue { bias: Some(&self.bias), relu }, sc);
+            }
+            StreamWeights::I8Frames(_) => return Err(FRAMES_ONLY),
+            _ => {}
         }
         self.apply_batch(k, x, n, y)?;
         if relu {
@@ -169,12 +195,31 @@ impl PLinear {
         PLinear::new(w, bias.to_vec(), in_ch * kernel, precision)
     }
 
+    /// [`PLinear::from_conv`] for a convolution whose streams keep int8
+    /// histories: at int8 and `kernel <= MAX_FRAMES`, the single and batched
+    /// steps' copy is the frames matrix (one frame of `in_ch` per tap).
+    pub(crate) fn from_conv_frames(
+        weight: &[f32],
+        bias: &[f32],
+        in_ch: usize,
+        kernel: usize,
+        precision: WeightPrecision,
+    ) -> PLinear {
+        if precision != WeightPrecision::Int8 || kernel > MAX_FRAMES {
+            return PLinear::from_conv(weight, bias, in_ch, kernel, precision);
+        }
+        let mut p = PLinear::from_conv(weight, bias, in_ch, kernel, WeightPrecision::F32);
+        let frames = I8Matrix::quantize_frames(&p.wt, in_ch, kernel, bias.len());
+        p.stream = StreamWeights::I8Frames(frames.expect("wt holds K x in x out values"));
+        p
+    }
+
     /// Bytes a single-stream step reads.
     pub(crate) fn bytes(&self) -> usize {
         let w = match &self.stream {
             StreamWeights::F32 => 4 * self.wt.len(),
             StreamWeights::F16(w) => 2 * w.len(),
-            StreamWeights::I8(w) => w.bytes(),
+            StreamWeights::I8(w) | StreamWeights::I8Frames(w) => w.bytes(),
         };
         w + 4 * self.bias.len()
     }

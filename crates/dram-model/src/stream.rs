@@ -133,6 +133,10 @@ impl ForecastState {
         &mut self.nets[slot]
     }
 
+    pub(crate) fn net_stream_ref(&self, slot: usize) -> &NetStream {
+        &self.nets[slot]
+    }
+
     /// Records the step's normalised prediction (and delta): de-normalises
     /// it into the output and feeds it back as the next step's pose.
     pub(crate) fn finish_step(&mut self, norm: &Normalization, y_norm: &[f32], delta: Option<&[f32]>) {
@@ -184,7 +188,11 @@ impl Model {
         let (a, p) = (c.a, c.p);
         ForecastState {
             shape: shape_of(c),
-            nets: self.nets().iter().map(|n| n.stream()).collect(),
+            nets: self
+                .nets()
+                .iter()
+                .map(|n| n.stream(self.weight_precision() == crate::model::WeightPrecision::Int8))
+                .collect(),
             net_in: [
                 vec![0.0; self.net_input_dim(0)],
                 vec![0.0; if self.nets().len() > 1 { self.net_input_dim(1) } else { 0 }],

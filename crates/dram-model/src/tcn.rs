@@ -18,9 +18,13 @@
 
 use crate::config::TcnSize;
 use crate::layout::ParamLayout;
-use crate::packed::PLinear;
-use dram_conv::{ConvDims, ConvGrads, ConvParams, ConvStream, ConvWorkspace, SeqDims, conv1d_backward, conv1d_forward};
+use crate::packed::{MAX_FRAMES, PLinear};
+use dram_conv::{
+    ConvDims, ConvGrads, ConvParams, ConvStream, ConvWorkspace, I8ConvStream, SeqDims, conv1d_backward, conv1d_forward,
+};
 use dram_kernels::int8::I8Epilogue;
+#[cfg(test)]
+use dram_kernels::int8::I8Frame;
 use dram_kernels::{Kernels, ShapeError};
 
 #[derive(Debug, Clone)]
@@ -264,25 +268,35 @@ impl TcnNet {
             let p = params(flat, off, d);
             PLinear::from_conv(p.weight, p.bias, d.in_ch, d.kernel, precision)
         };
+        // The dilated convolutions multiply their streams' quantised frames at int8.
+        let conv = |off: usize, d: &ConvDims| {
+            let p = params(flat, off, d);
+            PLinear::from_conv_frames(p.weight, p.bias, d.in_ch, d.kernel, precision)
+        };
         TcnPacked {
             blocks: self
                 .blocks
                 .iter()
-                .map(|b| (lin(b.off1, &b.conv1), lin(b.off2, &b.conv2), b.down.map(|d| lin(b.off_down, &d))))
+                .map(|b| (conv(b.off1, &b.conv1), conv(b.off2, &b.conv2), b.down.map(|d| lin(b.off_down, &d))))
                 .collect(),
             head: lin(self.off_head, &self.head),
         }
     }
 
-    /// A fresh streaming state for this network.
-    pub(crate) fn stream(&self) -> TcnStream {
+    /// A fresh streaming state for this network; `int8`: its convolutions
+    /// keep quantised histories (for int8 weights; a state made for the
+    /// other precision converts on its first step).
+    pub(crate) fn stream(&self, int8: bool) -> TcnStream {
         let c = self.channels;
+        let conv = |d: ConvDims| {
+            if int8 && d.kernel <= MAX_FRAMES {
+                ConvState::I8(I8ConvStream::new(d))
+            } else {
+                ConvState::F32(ConvStream::new(d))
+            }
+        };
         TcnStream {
-            blocks: self
-                .blocks
-                .iter()
-                .map(|b| (ConvStream::new(b.conv1), ConvStream::new(b.conv2), b.down.map(ConvStream::new)))
-                .collect(),
+            blocks: self.blocks.iter().map(|b| (conv(b.conv1), conv(b.conv2))).collect(),
             h1: vec![0.0; c],
             h2: vec![0.0; c],
             cur: vec![0.0; c.max(self.d_in)],
@@ -360,7 +374,7 @@ impl TcnNet {
         let c = self.channels;
         s.cur[..self.d_in].copy_from_slice(x_t);
         let mut width = self.d_in;
-        for ((s1, s2, _), (w1, w2, wd)) in s.blocks.iter_mut().zip(&w.blocks) {
+        for ((s1, s2), (w1, w2, wd)) in s.blocks.iter_mut().zip(&w.blocks) {
             let input = &s.cur[..width];
             conv_relu_step(k, w1, s1, input, &mut s.col, &mut s.h1)?;
             conv_relu_step(k, w2, s2, &s.h1, &mut s.col, &mut s.h2)?;
@@ -391,32 +405,24 @@ fn residual_relu(out: &mut [f32], res: Option<&[f32]>, h2: &[f32]) {
     }
 }
 
-/// The most taps a fused int8 step reads in place; larger kernels gather.
-const MAX_FUSED_TAPS: usize = 8;
-
 /// One causal convolution and its ReLU for one frame: `out = relu(bias + W
-/// taps)`, then `input` pushed into the history. With int8 weights the
-/// product reads the taps in place in one fused pass; otherwise they are
-/// gathered into `col` first.
+/// taps)`, with `input` entering the history. With int8 frames weights the
+/// stream quantises `input` into its history and the product reads the
+/// quantised taps in place, with the bias and the ReLU in one pass;
+/// otherwise the f32 taps are gathered into `col` first.
 fn conv_relu_step(
     k: &Kernels,
     w: &PLinear,
-    st: &mut ConvStream,
+    st: &mut ConvState,
     input: &[f32],
     col: &mut [f32],
     out: &mut [f32],
 ) -> Result<(), ShapeError> {
-    let kernel = st.dims().kernel;
-    if let Some(q) = w.int8()
-        && kernel <= MAX_FUSED_TAPS
-    {
-        let mut taps: [&[f32]; MAX_FUSED_TAPS] = [&[]; MAX_FUSED_TAPS];
-        if st.taps(input, &mut taps[..kernel]) {
-            k.gemv_t_i8_fused(out, q, &taps[..kernel], &w.bias, true)?;
-            st.push(input);
-            return Ok(());
-        }
+    if let Some(q) = w.int8_frames() {
+        return st.int8(k).step(k, q, &w.bias, true, input, out);
     }
+    let st = st.f32();
+    let kernel = st.dims().kernel;
     let n = input.len() * kernel;
     let got = col.len();
     let col = col.get_mut(..n).ok_or(ShapeError::Len { op: "tcn_step", arg: "column", expected: n, got })?;
@@ -427,16 +433,53 @@ fn conv_relu_step(
     Ok(())
 }
 
+/// Convolution `(block, 0 or 1)` of network `slot` of a state.
+fn conv_ref(
+    st: &crate::stream::ForecastState,
+    slot: usize,
+    (block, which): (usize, usize),
+) -> Result<&ConvState, ShapeError> {
+    match st.net_stream_ref(slot) {
+        crate::model::NetStream::Tcn(t) => Ok(if which == 0 { &t.blocks[block].0 } else { &t.blocks[block].1 }),
+        _ => Err(ShapeError::Mismatch {
+            op: "step_batch",
+            what: "streaming state of another variant",
+            left: 0,
+            right: slot,
+        }),
+    }
+}
+
+/// [`conv_ref`], mutable.
+fn conv_mut(
+    st: &mut crate::stream::ForecastState,
+    slot: usize,
+    (block, which): (usize, usize),
+) -> Result<&mut ConvState, ShapeError> {
+    match st.net_stream(slot) {
+        crate::model::NetStream::Tcn(t) => {
+            let b = &mut t.blocks[block];
+            Ok(if which == 0 { &mut b.0 } else { &mut b.1 })
+        }
+        _ => Err(ShapeError::Mismatch {
+            op: "step_batch",
+            what: "streaming state of another variant",
+            left: 0,
+            right: slot,
+        }),
+    }
+}
+
 /// One causal convolution and its ReLU for one frame of `n` streams:
 /// `out[i] = relu(bias + W taps_i)` with stream `i`'s taps of `input[i]`
-/// (`input [n, in]`, `out [n, C]`), each `input[i]` then pushed into stream
-/// `i`'s history; `conv` = (block, 0 or 1) picks the convolution. With int8
-/// weights each stream's taps are staged in place from its ring
-/// (`Kernels::gemm_t_i8_stage`, no gather); otherwise they are gathered
-/// into `col` for one GEMM. Two prefetches run ahead: the fields of the
-/// stream 8 ahead (so that its ring's address is at hand), then the tap rows
-/// of the stream 4 ahead; in a profile of 256 avatars they took the time
-/// spent waiting for the tap rows' addresses from 20% to 12% of the step.
+/// (`input [n, in]`, `out [n, C]`), each `input[i]` entering stream `i`'s
+/// history; `conv` = (block, 0 or 1) picks the convolution. With int8 frames
+/// weights each stream quantises its input into its history, then one
+/// batched product reads every stream's quantised taps in place
+/// (`Kernels::gemm_t_i8_frames`); otherwise the f32 taps are gathered into
+/// `col` for one GEMM. Two prefetches run ahead: the fields of the stream 8
+/// ahead (so that its ring's address is at hand), then the history rows of
+/// the stream 4 ahead.
 #[allow(clippy::too_many_arguments)]
 fn conv_relu_batch(
     k: &Kernels,
@@ -452,45 +495,57 @@ fn conv_relu_batch(
 ) -> Result<(), ShapeError> {
     let n = states.len();
     let width = input.len().checked_div(n).unwrap_or(0);
-    fn conv_of<'a>(
-        states: &'a mut [&mut crate::stream::ForecastState],
-        i: usize,
-        slot: usize,
-        (block, which): (usize, usize),
-    ) -> Result<&'a mut ConvStream, ShapeError> {
-        let b = &mut tcn_of(states, i, slot)?.blocks[block];
-        Ok(if which == 0 { &mut b.0 } else { &mut b.1 })
-    }
     /// Stream `i`'s convolution, after the prefetches ahead of it.
     fn prefetched<'a>(
         states: &'a mut [&mut crate::stream::ForecastState],
         i: usize,
         slot: usize,
         conv: (usize, usize),
-    ) -> Result<&'a mut ConvStream, ShapeError> {
-        let n = states.len();
-        if i + 8 < n {
-            conv_of(states, i + 8, slot, conv)?.prefetch_state();
+    ) -> Result<&'a mut ConvState, ShapeError> {
+        if let Some(s) = states.get(i + 8) {
+            conv_ref(s, slot, conv)?.prefetch_state();
         }
-        if i + 4 < n {
-            conv_of(states, i + 4, slot, conv)?.prefetch_taps();
+        if let Some(s) = states.get(i + 4) {
+            conv_ref(s, slot, conv)?.prefetch_history();
         }
-        conv_of(states, i, slot, conv)
+        conv_mut(states[i], slot, conv)
     }
-    if let Some(q) = w.int8()
-        && kernel <= MAX_FUSED_TAPS
-    {
-        for i in 0..n {
-            let st = prefetched(states, i, slot, conv)?;
-            let x = &input[i * width..(i + 1) * width];
-            let mut taps: [&[f32]; MAX_FUSED_TAPS] = [&[]; MAX_FUSED_TAPS];
-            if !st.taps(x, &mut taps[..kernel]) {
-                return Err(ShapeError::Len { op: "tcn_step_batch", arg: "taps", expected: kernel, got: 0 });
-            }
-            k.gemm_t_i8_stage(q, i, &taps[..kernel], i8)?;
-            st.push(x);
-        }
-        return k.gemm_t_i8_staged(0.0, out, q, n, I8Epilogue { bias: Some(&w.bias), relu: true }, i8);
+    if let Some(q) = w.int8_frames() {
+        // One pass: row `r`'s newest frame is quantised into its history
+        // when the product asks for row r's frames (while the frame and the
+        // stream are in cache), with prefetches for the rows ahead.
+        let mut rows = states.iter_mut();
+        let ep = I8Epilogue { bias: Some(&w.bias), relu: true };
+        return k.gemm_t_i8_frames(
+            out,
+            q,
+            n,
+            |r, fr| {
+                let ahead = rows.as_slice();
+                if let Some(s) = ahead.get(8) {
+                    conv_ref(s, slot, conv)?.prefetch_state();
+                }
+                if let Some(s) = ahead.get(4) {
+                    conv_ref(s, slot, conv)?.prefetch_history();
+                }
+                let st = rows.next().ok_or(ShapeError::Len {
+                    op: "tcn_step_batch",
+                    arg: "states",
+                    expected: r + 1,
+                    got: r,
+                })?;
+                let s8 = conv_mut(st, slot, conv)?.int8(k);
+                s8.load(k, &input[r * width..(r + 1) * width])?;
+                let s8: &I8ConvStream = s8;
+                match s8.frames(fr) {
+                    true => Ok(()),
+                    false => {
+                        Err(ShapeError::Len { op: "tcn_step_batch", arg: "taps", expected: kernel, got: fr.len() })
+                    }
+                }
+            },
+            ep,
+        );
     }
     let row = width * kernel;
     let got = col.len();
@@ -501,7 +556,7 @@ fn conv_relu_batch(
         got,
     })?;
     for i in 0..n {
-        let st = prefetched(states, i, slot, conv)?;
+        let st = prefetched(states, i, slot, conv)?.f32();
         let x = &input[i * width..(i + 1) * width];
         st.gather_taps(x, &mut col[i * row..(i + 1) * row]);
         st.push(x);
@@ -582,10 +637,65 @@ pub(crate) struct TcnBackWorkspace {
     d_b: Vec<f32>,
 }
 
+/// The streaming state of one dilated convolution: an f32 history, or a
+/// quantised one for int8 frames weights. A state stepped with the other
+/// kind of weights (its model's precision changed) converts once.
+#[derive(Debug, Clone)]
+pub(crate) enum ConvState {
+    F32(ConvStream),
+    I8(I8ConvStream),
+}
+
+impl ConvState {
+    fn reset(&mut self) {
+        match self {
+            ConvState::F32(s) => s.reset(),
+            ConvState::I8(s) => s.reset(),
+        }
+    }
+
+    /// The quantised stream, converting an f32 one (its history quantised).
+    fn int8(&mut self, k: &Kernels) -> &mut I8ConvStream {
+        if let ConvState::F32(s) = self {
+            *self = ConvState::I8(I8ConvStream::from_f32(k, s));
+        }
+        match self {
+            ConvState::I8(s) => s,
+            ConvState::F32(_) => unreachable!("converted above"),
+        }
+    }
+
+    /// The f32 stream, converting a quantised one (its history dequantised).
+    fn f32(&mut self) -> &mut ConvStream {
+        if let ConvState::I8(s) = self {
+            *self = ConvState::F32(s.to_f32());
+        }
+        match self {
+            ConvState::F32(s) => s,
+            ConvState::I8(_) => unreachable!("converted above"),
+        }
+    }
+
+    fn prefetch_state(&self) {
+        match self {
+            ConvState::F32(s) => s.prefetch_state(),
+            ConvState::I8(s) => s.prefetch_state(),
+        }
+    }
+
+    /// The history rows the next step reads.
+    fn prefetch_history(&self) {
+        match self {
+            ConvState::F32(s) => s.prefetch_taps(),
+            ConvState::I8(s) => s.prefetch(),
+        }
+    }
+}
+
 /// Streaming state of one TCN network (ring buffers live in the conv streams).
 #[derive(Debug, Clone)]
 pub(crate) struct TcnStream {
-    blocks: Vec<(ConvStream, ConvStream, Option<ConvStream>)>,
+    blocks: Vec<(ConvState, ConvState)>,
     h1: Vec<f32>,
     h2: Vec<f32>,
     cur: Vec<f32>,
@@ -596,30 +706,10 @@ pub(crate) struct TcnStream {
 impl TcnStream {
     /// Back to the start of a sequence.
     pub(crate) fn reset(&mut self) {
-        for (a, b, d) in &mut self.blocks {
+        for (a, b) in &mut self.blocks {
             a.reset();
             b.reset();
-            if let Some(d) = d {
-                d.reset();
-            }
         }
-    }
-}
-
-/// Stream `slot` of state `i` as a Tcn network's stream.
-fn tcn_of<'a>(
-    states: &'a mut [&mut crate::stream::ForecastState],
-    i: usize,
-    slot: usize,
-) -> Result<&'a mut TcnStream, ShapeError> {
-    match states[i].net_stream(slot) {
-        crate::model::NetStream::Tcn(s) => Ok(s),
-        _ => Err(ShapeError::Mismatch {
-            op: "step_batch",
-            what: "streaming state of another variant",
-            left: i,
-            right: slot,
-        }),
     }
 }
 
@@ -630,24 +720,40 @@ mod tests {
     use crate::model::WeightPrecision;
     use dram_testing::Rng;
 
-    /// The per-frame path as it was before the fused int8 kernel: gather,
-    /// product with the bias, ReLU, residual copy, add, ReLU.
+    /// The per-frame path unfused: the taps gathered (f32) or listed
+    /// (int8 frames), the product, then the bias, the ReLU, the residual
+    /// copy, the add and the ReLU, each a pass of its own.
     fn step_gathered(net: &TcnNet, k: &Kernels, w: &TcnPacked, x_t: &[f32], s: &mut TcnStream, out: &mut [f32]) {
         let c = net.channels;
         s.cur[..net.d_in].copy_from_slice(x_t);
         let mut width = net.d_in;
-        for ((b, (s1, s2, _)), (w1, w2, wd)) in net.blocks.iter().zip(s.blocks.iter_mut()).zip(&w.blocks) {
+        for ((b, (s1, s2)), (w1, w2, wd)) in net.blocks.iter().zip(s.blocks.iter_mut()).zip(&w.blocks) {
             let input = &s.cur[..width];
-            let n1 = b.conv1.in_ch * b.conv1.kernel;
-            s1.gather_taps(input, &mut s.col[..n1]);
-            s1.push(input);
-            w1.apply(k, &s.col[..n1], &mut s.h1).unwrap();
-            k.relu(&mut s.h1);
-            let n2 = b.conv2.in_ch * b.conv2.kernel;
-            s2.gather_taps(&s.h1, &mut s.col[..n2]);
-            s2.push(&s.h1);
-            w2.apply(k, &s.col[..n2], &mut s.h2).unwrap();
-            k.relu(&mut s.h2);
+            let unfused =
+                |st: &mut ConvState, wl: &PLinear, d: &ConvDims, x: &[f32], col: &mut [f32], y: &mut [f32]| {
+                    match wl.int8_frames() {
+                        Some(q) => {
+                            let st = st.int8(k);
+                            st.load(k, x).unwrap();
+                            let mut fr = vec![I8Frame::EMPTY; d.kernel];
+                            assert!(st.frames(&mut fr));
+                            k.gemv_t_i8_frames(y, q, &fr, I8Epilogue::default()).unwrap();
+                            for (v, b) in y.iter_mut().zip(&wl.bias) {
+                                *v += b;
+                            }
+                        }
+                        None => {
+                            let st = st.f32();
+                            let n1 = d.in_ch * d.kernel;
+                            st.gather_taps(x, &mut col[..n1]);
+                            st.push(x);
+                            wl.apply(k, &col[..n1], y).unwrap();
+                        }
+                    }
+                    k.relu(y);
+                };
+            unfused(s1, w1, &b.conv1, input, &mut s.col, &mut s.h1);
+            unfused(s2, w2, &b.conv2, &s.h1, &mut s.col, &mut s.h2);
             let next = &mut s.next[..c];
             match wd {
                 Some(d) => d.apply(k, input, next).unwrap(),
@@ -663,10 +769,10 @@ mod tests {
         w.head.apply(k, &s.cur[..width], out).unwrap();
     }
 
-    /// The fused step (taps read in place, bias and ReLU in the int8
-    /// product, one-pass residual) gives the gathered step's values bit for
-    /// bit, at every precision and tier, for kernels that fuse and one
-    /// that gathers (K = 9 > MAX_FUSED_TAPS).
+    /// The fused step (quantised taps read in place, bias and ReLU in the
+    /// int8 product, one-pass residual) gives the unfused step's values bit
+    /// for bit, at every precision and tier, for kernels with int8 frames
+    /// and one that gathers (K = 9 > MAX_FRAMES).
     #[test]
     fn fused_step_equals_the_gathered_step_bit_for_bit() {
         let mut rng = Rng::new(21);
@@ -681,7 +787,8 @@ mod tests {
             for precision in WeightPrecision::ALL {
                 let w = net.pack(&flat, precision);
                 for k in &Kernels::all_supported() {
-                    let (mut a, mut b) = (net.stream(), net.stream());
+                    let int8 = precision == WeightPrecision::Int8;
+                    let (mut a, mut b) = (net.stream(int8), net.stream(int8));
                     let (mut ya, mut yb) = (vec![0.0f32; 6], vec![0.0f32; 6]);
                     let mut nonzero = 0;
                     for _ in 0..40 {
@@ -694,6 +801,43 @@ mod tests {
                     assert!(nonzero > 100, "{precision}: the outputs must not be trivially zero");
                 }
             }
+        }
+    }
+
+    /// A state follows its model's precision: made for f32 weights, stepped
+    /// with int8 ones (its histories quantised), then with f32 again (they
+    /// are dequantised). It stays within int8 rounding of the f32 forecast,
+    /// and once a receptive field of f32 steps has passed it is the f32
+    /// forecast bit for bit.
+    #[test]
+    fn a_state_follows_its_model_across_precisions() {
+        let mut rng = Rng::new(5);
+        let size = TcnSize { channels: 16, kernel: 3, levels: 3 };
+        let mut layout = ParamLayout::new();
+        let net = TcnNet::new("net", 11, 6, size, &mut layout).unwrap();
+        let flat = rng.vec_f32(net.param_len(), -0.4, 0.4);
+        let (w32, w8) = (net.pack(&flat, WeightPrecision::F32), net.pack(&flat, WeightPrecision::Int8));
+        let receptive = 1 + 2 * (size.kernel - 1) * ((1 << size.levels) - 1);
+        for k in &Kernels::all_supported() {
+            let (mut s, mut r) = (net.stream(false), net.stream(false));
+            let (mut ys, mut yr) = (vec![0.0f32; 6], vec![0.0f32; 6]);
+            let mut worst = 0.0f32;
+            for t in 0..40 + receptive + 10 {
+                let x = rng.vec_f32(11, -1.0, 1.0);
+                net.step(k, &w32, &x, &mut r, &mut yr).unwrap();
+                let int8 = (20..40).contains(&t);
+                net.step(k, if int8 { &w8 } else { &w32 }, &x, &mut s, &mut ys).unwrap();
+                assert!(s.blocks.iter().all(|(a, _)| matches!(a, ConvState::I8(_)) == int8), "t = {t}");
+                let range = yr.iter().fold(0.0f32, |a, v| a.max(v.abs()));
+                let dev = ys.iter().zip(&yr).fold(0.0f32, |a, (u, v)| a.max((u - v).abs()));
+                if t < 20 || t >= 40 + receptive {
+                    assert_eq!(ys, yr, "{} t = {t}", k.tier());
+                } else {
+                    assert!(dev <= 0.05 * range.max(1e-3), "{} t = {t}: {dev} of {range}", k.tier());
+                    worst = worst.max(dev);
+                }
+            }
+            assert!(worst > 0.0, "the int8 steps must differ from f32 somewhere");
         }
     }
 }

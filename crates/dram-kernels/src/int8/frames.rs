@@ -1,0 +1,738 @@
+//! Int8 products over frames quantised once each: `y[m] = relu?(bias +
+//! sum_t x_t . Bt_t)` where the input is `F` frames `x_t` (a dilated
+//! convolution's taps), each quantised by itself ([`Kernels::quantize_frame`],
+//! its own range and zero point) when it is produced, and kept quantised.
+//!
+//! A streaming convolution then stores its history as `u8` frames (a
+//! quarter of the bytes of f32 ones) and quantises each frame once, when it
+//! enters the history, instead of finding the range of all `K` taps and
+//! quantising them again on every step. The arithmetic is the chunked
+//! product of the module doc with one chunk per frame: the weight
+//! [`I8Matrix::quantize_frames`] pads each frame's inputs to a multiple of 4
+//! ([`frame_bytes`]) and keeps column sums per frame, and
+//! [`Kernels::gemv_t_i8_frames`] is bit for bit
+//! [`Kernels::gemv_t_i8_fused`] on the concatenation of the frames (each
+//! padded with zeros) with that weight, on every tier (tested). Batched
+//! ([`Kernels::gemm_t_i8_frames`]): each row equals its single product bit for
+//! bit; on AVX2 the rows run in blocks of 4 that share each weight load.
+
+use super::rows::ROWS;
+use super::{Chunk, Epilogue, I8Epilogue, I8Matrix, XQuant, range_scalar, scalar_chunk};
+use crate::error::ShapeError;
+use crate::gemv_t::GemvTDims;
+use crate::{Kernels, Tier};
+
+/// The most frames a batched AVX2 block takes; wider products run row by row.
+const MAX_FRAMES: usize = 8;
+
+/// The bytes a quantised frame of `inputs` values occupies: `inputs`
+/// rounded up to a multiple of 4 (the padding meets zero weights).
+pub fn frame_bytes(inputs: usize) -> usize {
+    inputs.div_ceil(4) * 4
+}
+
+/// How one frame was quantised: its range widened to hold 0 mapped to
+/// `0..=127` (see the module doc of `int8`), all zero, or non-finite.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FrameQuant(Kind);
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+enum Kind {
+    /// Every input 0: the frame adds nothing.
+    #[default]
+    Zero,
+    /// A non-finite input: the products it enters are NaN.
+    Nan,
+    Quant(XQuant),
+}
+
+impl FrameQuant {
+    /// An all-zero frame (a history at the start of a sequence).
+    pub const ZERO: FrameQuant = FrameQuant(Kind::Zero);
+
+    /// Whether the frame held a non-finite value.
+    pub fn is_nan(&self) -> bool {
+        self.0 == Kind::Nan
+    }
+
+    /// The value a quantised input `u` stands for, `(u - z) * sx` (within
+    /// half a step of the input, unless clamped); 0 in an all-zero frame,
+    /// NaN in a non-finite one.
+    pub fn value(&self, u: u8) -> f32 {
+        match self.0 {
+            Kind::Zero => 0.0,
+            Kind::Nan => f32::NAN,
+            Kind::Quant(q) => (u as i32 - q.zero) as f32 * q.step,
+        }
+    }
+}
+
+/// One quantised frame: `u` its [`frame_bytes`] bytes, `quant` how they
+/// were made.
+#[derive(Debug, Clone, Copy)]
+pub struct I8Frame<'a> {
+    /// The quantised inputs, then the padding (any values).
+    pub u: &'a [u8],
+    /// Their quantisation.
+    pub quant: FrameQuant,
+}
+
+impl I8Frame<'_> {
+    /// No frame (zero bytes): a product given it reports a length error.
+    pub const EMPTY: I8Frame<'static> = I8Frame { u: &[], quant: FrameQuant::ZERO };
+}
+
+impl I8Matrix {
+    /// Quantises `bt [frames * frame, m]` (frame-major: the rows of frame
+    /// `t` are `t * frame..(t + 1) * frame`) for products over quantised
+    /// frames: each frame's rows padded with zero rows to
+    /// [`frame_bytes`]`(frame)`, one chunk (scale and column sums) per frame.
+    pub fn quantize_frames(bt: &[f32], frame: usize, frames: usize, m: usize) -> Result<I8Matrix, ShapeError> {
+        let op = "i8_quantize_frames";
+        for (arg, v) in [("frame", frame), ("frames", frames), ("m", m)] {
+            if v == 0 {
+                return Err(ShapeError::Dim { op, arg, value: 0, requirement: ">= 1" });
+            }
+        }
+        ShapeError::check_len(op, "bt", ShapeError::product(op, "bt", &[frames, frame, m])?, bt.len())?;
+        let fp = frame_bytes(frame);
+        let k = ShapeError::product(op, "padded bt", &[frames, fp])?;
+        let mut padded = vec![0.0f32; ShapeError::product(op, "padded bt", &[k, m])?];
+        for t in 0..frames {
+            let (src, dst) = (&bt[t * frame * m..(t + 1) * frame * m], &mut padded[t * fp * m..]);
+            dst[..frame * m].copy_from_slice(src);
+        }
+        let mut w = I8Matrix::quantize_chunked(&padded, GemvTDims { k, m }, fp)?;
+        w.frame = fp;
+        Ok(w)
+    }
+
+    /// The bytes of each frame a frames matrix takes ([`frame_bytes`] of
+    /// its inputs per frame), `None` for a matrix of [`I8Matrix::quantize`].
+    pub fn frame_len(&self) -> Option<usize> {
+        (self.frame > 0).then_some(self.frame)
+    }
+
+    /// The number of frames of a frames matrix (0 for others).
+    pub fn frames(&self) -> usize {
+        self.k.checked_div(self.frame).unwrap_or(0)
+    }
+
+    /// Checks that `self` is a frames matrix.
+    fn check_frames_matrix(&self, op: &'static str) -> Result<(), ShapeError> {
+        if self.frame == 0 {
+            return Err(ShapeError::Mismatch {
+                op,
+                what: "the weight is not a frames matrix (I8Matrix::quantize_frames); frame length vs inputs",
+                left: 0,
+                right: self.k,
+            });
+        }
+        Ok(())
+    }
+
+    /// Checks that `self` is a frames matrix and `frames` fit it.
+    fn check_frames(&self, op: &'static str, frames: &[I8Frame<'_>]) -> Result<(), ShapeError> {
+        self.check_frames_matrix(op)?;
+        ShapeError::check_len(op, "frames", self.frames(), frames.len())?;
+        for f in frames {
+            ShapeError::check_len(op, "frame (bytes)", self.frame, f.u.len())?;
+        }
+        Ok(())
+    }
+}
+
+impl Kernels {
+    /// Quantises the frame `x[n]` into `u[..n]` with its own range (as the
+    /// products of this module quantise a chunk) and returns how; `u` is
+    /// [`frame_bytes`]`(n)` or longer and its bytes past `n` are left as
+    /// they are. An all-zero or non-finite frame writes zeros.
+    pub fn quantize_frame(&self, x: &[f32], u: &mut [u8]) -> Result<FrameQuant, ShapeError> {
+        let n = x.len();
+        if u.len() < n {
+            return Err(ShapeError::Len { op: "quantize_frame", arg: "u", expected: frame_bytes(n), got: u.len() });
+        }
+        let avx2 = matches!(self.tier(), Tier::Avx2 | Tier::Avx512);
+        let (lo, hi) = match avx2 {
+            #[cfg(target_arch = "x86_64")]
+            // Safety: a `Kernels` of these tiers exists only if AVX2 was detected.
+            true => unsafe { super::avx2::range(super::Pieces::new(&[x], 0, n)) },
+            _ => range_scalar(x),
+        };
+        let kind = match XQuant::from_range(lo, hi) {
+            Err(()) => Kind::Nan,
+            Ok(None) => Kind::Zero,
+            Ok(Some(xq)) => Kind::Quant(xq),
+        };
+        match kind {
+            Kind::Quant(xq) => match avx2 {
+                #[cfg(target_arch = "x86_64")]
+                // Safety: AVX2 is present (as above); `u` holds at least `n` bytes.
+                true => unsafe { super::avx2::quantize(&xq, x, u.as_mut_ptr()) },
+                _ => u.iter_mut().zip(x).for_each(|(d, &v)| *d = xq.quantize(v)),
+            },
+            _ => u[..n].fill(0),
+        }
+        Ok(FrameQuant(kind))
+    }
+
+    /// `y[m] = relu?(bias + sum_t x_t . Bt_t)` over the quantised frames
+    /// `frames[F]` of the frames matrix `w` (`F = w.frames()`, each frame
+    /// `w.frame_len()` bytes), `y [m]`, a bias `[m]`: bit for bit
+    /// [`Kernels::gemv_t_i8_fused`] on the frames' values (each padded with
+    /// zeros) with the same weight, on every tier. A non-finite frame makes
+    /// every output NaN.
+    pub fn gemv_t_i8_frames(
+        &self,
+        y: &mut [f32],
+        w: &I8Matrix,
+        frames: &[I8Frame<'_>],
+        ep: I8Epilogue<'_>,
+    ) -> Result<(), ShapeError> {
+        let op = "gemv_t_i8_frames";
+        w.check_frames(op, frames)?;
+        ShapeError::check_len(op, "y", w.m, y.len())?;
+        if let Some(b) = ep.bias {
+            ShapeError::check_len(op, "bias", w.m, b.len())?;
+        }
+        self.frames_row(y, w, frames, Epilogue { bias: ep.bias, relu: ep.relu });
+        Ok(())
+    }
+
+    /// `y[n, m]`: row `r` is [`Kernels::gemv_t_i8_frames`] on the frames
+    /// `frames_of(r, out)` writes into `out[F]`, bit for bit. `frames_of` is
+    /// called exactly once per row, in order `0..n`, so a caller can hand
+    /// out each row's frames from an iterator (quantising the row's newest
+    /// frame just then, while it is in cache) and prefetch the rows ahead.
+    /// An error of `frames_of` stops the product and is returned; rows
+    /// before it may already be written.
+    pub fn gemm_t_i8_frames<'a, F>(
+        &self,
+        y: &mut [f32],
+        w: &I8Matrix,
+        n: usize,
+        mut frames_of: F,
+        ep: I8Epilogue<'_>,
+    ) -> Result<(), ShapeError>
+    where
+        F: FnMut(usize, &mut [I8Frame<'a>]) -> Result<(), ShapeError>,
+    {
+        let op = "gemm_t_i8_frames";
+        let (m, nf) = (w.m, w.frames());
+        w.check_frames_matrix(op)?;
+        if nf > MAX_FRAMES {
+            return Err(ShapeError::Dim { op, arg: "frames", value: nf, requirement: "<= 8 in a batched product" });
+        }
+        ShapeError::check_len(op, "y", ShapeError::product(op, "y", &[n, m])?, y.len())?;
+        if let Some(b) = ep.bias {
+            ShapeError::check_len(op, "bias", m, b.len())?;
+        }
+        let ep = Epilogue { bias: ep.bias, relu: ep.relu };
+        let blocks = matches!(self.tier(), Tier::Avx2 | Tier::Avx512);
+        let mut buf = [[I8Frame::EMPTY; MAX_FRAMES]; ROWS];
+        let mut rows = [0usize; ROWS];
+        let mut nb = 0;
+        for r in 0..n {
+            let fr: &mut [I8Frame<'a>] = &mut buf[nb][..nf];
+            frames_of(r, fr)?;
+            w.check_frames(op, fr)?;
+            if !blocks || fr.iter().any(|f| f.quant.is_nan()) {
+                self.frames_row(&mut y[r * m..(r + 1) * m], w, fr, ep);
+                continue;
+            }
+            rows[nb] = r;
+            nb += 1;
+            if nb == ROWS {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    let py = y.as_mut_ptr();
+                    // Safety: AVX2 is present (`blocks`); the rows are
+                    // distinct and < n, so `y` holds their m outputs; each
+                    // frame holds `w.frame` bytes (checked) and none is NaN;
+                    // a bias holds m values (checked).
+                    unsafe { avx2::block::<ROWS>(w, &buf, nf, rows.map(|r| py.add(r * m)), &ep) };
+                }
+                nb = 0;
+            }
+        }
+        for (b, &r) in rows.iter().enumerate().take(nb) {
+            self.frames_row(&mut y[r * m..(r + 1) * m], w, &buf[b][..nf], ep);
+        }
+        Ok(())
+    }
+
+    /// One row; lengths checked by the caller. The chunk loop of the
+    /// module's products, with each chunk's quantised inputs given.
+    fn frames_row(&self, y: &mut [f32], w: &I8Matrix, frames: &[I8Frame<'_>], ep: Epilogue<'_>) {
+        let m = w.m;
+        if frames.iter().any(|f| f.quant.is_nan()) {
+            y[..m].fill(f32::NAN);
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if frames.len() <= MAX_FRAMES && matches!(self.tier(), Tier::Avx2 | Tier::Avx512) {
+            let mut one = [I8Frame::EMPTY; MAX_FRAMES];
+            one[..frames.len()].copy_from_slice(frames);
+            // Safety: AVX2 is present for these tiers; the frames hold
+            // `w.frame` bytes each (checked by the callers) and none is NaN
+            // (above); `y [m]` and a bias `[m]` (checked by the callers).
+            unsafe { avx2::block::<1>(w, &[one], frames.len(), [y.as_mut_ptr()], &ep) };
+            return;
+        }
+        let last = frames.len().saturating_sub(1);
+        for (t, f) in frames.iter().enumerate() {
+            let beta = if t == 0 { 0.0 } else { 1.0 };
+            let ep_t = (t == last).then_some(ep);
+            match f.quant.0 {
+                Kind::Quant(xq) => {
+                    let ch = Chunk { index: t, start: t * w.frame, len: w.frame, parts: &[], xq, beta, ep: ep_t };
+                    match self.tier() {
+                        #[cfg(target_arch = "x86_64")]
+                        // Safety: AVX2 is present for these tiers; `y [m]`,
+                        // a bias `[m]` and the frame's `w.frame` bytes
+                        // (checked by the callers); `ch` is chunk `t` of `w`.
+                        Tier::Avx2 | Tier::Avx512 => unsafe { super::avx2::chunk(w, &ch, f.u.as_ptr(), y) },
+                        _ => scalar_chunk(w, &ch, &f.u[..w.frame], y),
+                    }
+                }
+                // As the chunk loop settles an all-zero chunk: `beta y`, then the epilogue.
+                _ => {
+                    for (j, v) in y[..m].iter_mut().enumerate() {
+                        let s = if beta == 0.0 { 0.0 } else { beta * *v };
+                        *v = match &ep_t {
+                            Some(e) => e.apply(j, s),
+                            None => s,
+                        };
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::super::Epilogue;
+    use super::{I8Frame, I8Matrix, Kind, MAX_FRAMES};
+    use core::arch::x86_64::*;
+
+    /// `R` rows against all of `w`, the frames of row `b` in `frames[b][..nf]`:
+    /// for each 16 outputs (32 for one row, then 8 at a time) and each frame,
+    /// integer accumulators, folded into f32 per row with the operations of
+    /// the single row's chunk loop (`s = f32(acc - z colsum) * (sx s_j)`;
+    /// the first frame's `s`, then `s + y`), then the epilogue.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must support AVX2; `frames[b][..nf]` hold `w.frame` bytes
+    /// each and none is NaN, `nf <= w.frames()`; `y[b]` is writable for
+    /// `w.m` values, distinct rows; an epilogue's bias holds `w.m` values.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn block<const R: usize>(
+        w: &I8Matrix,
+        frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
+        nf: usize,
+        y: [*mut f32; R],
+        ep: &Epilogue<'_>,
+    ) {
+        let mp = w.mp;
+        let mut j = 0;
+        // Safety: forwarded; `j + 8 V <= mp` for each call.
+        unsafe {
+            if R == 1 {
+                while j + 32 <= mp {
+                    outputs::<R, 4>(w, frames, nf, &y, ep, j);
+                    j += 32;
+                }
+            }
+            while j + 16 <= mp {
+                outputs::<R, 2>(w, frames, nf, &y, ep, j);
+                j += 16;
+            }
+            while j < mp {
+                outputs::<R, 1>(w, frames, nf, &y, ep, j);
+                j += 8;
+            }
+        }
+    }
+
+    /// The outputs `j..j + 8 V` of [`block`]'s rows.
+    ///
+    /// # Safety
+    ///
+    /// As [`block`], and `j + 8 V <= w.mp`. Always inlined into `block`
+    /// (a target-feature function), so the intrinsics compile for AVX2.
+    #[inline(always)]
+    unsafe fn outputs<const R: usize, const V: usize>(
+        w: &I8Matrix,
+        frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
+        nf: usize,
+        y: &[*mut f32; R],
+        ep: &Epilogue<'_>,
+        j: usize,
+    ) {
+        let (mp, m, gpf) = (w.mp, w.m, w.frame / 4);
+        let (pq, sc) = (w.q.as_ptr(), w.scale.as_ptr());
+        // Safety: AVX2 is present. Weight loads read 32 bytes at (g * mp +
+        // j + 8 v) * 4 with g < nf * gpf <= kp / 4 and j + 8 v + 8 <= mp:
+        // inside q [kp * mp]. Input loads read u[4g'..4g' + 4] with g' <
+        // gpf, inside the frame's w.frame bytes. Column sums of frame t are
+        // read at t * mp + j + 8 v..+8 <= chunks * mp, scales at
+        // j + 8 v..+8 <= mp; stores write y[b][jv..jv + min(8, m - jv)].
+        unsafe {
+            let ones = _mm256_set1_epi16(1);
+            let mut v = [[_mm256_setzero_ps(); V]; R];
+            for t in 0..nf {
+                let pu: [*const u8; R] = core::array::from_fn(|b| frames[b][t].u.as_ptr());
+                let mut acc = [[_mm256_setzero_si256(); V]; R];
+                let g0 = t * gpf;
+                for g in 0..gpf {
+                    let wv: [__m256i; V] = core::array::from_fn(|c| {
+                        _mm256_loadu_si256(pq.add(((g0 + g) * mp + j + 8 * c) * 4) as *const __m256i)
+                    });
+                    for (b, a) in acc.iter_mut().enumerate() {
+                        let xb = _mm256_set1_epi32(core::ptr::read_unaligned(pu[b].add(4 * g) as *const i32));
+                        for (ac, &wc) in a.iter_mut().zip(&wv) {
+                            *ac = _mm256_add_epi32(*ac, _mm256_madd_epi16(_mm256_maddubs_epi16(xb, wc), ones));
+                        }
+                    }
+                }
+                let cs = w.colsum.as_ptr().add(t * mp);
+                for b in 0..R {
+                    // An all-zero frame leaves the row as it is (`1 * y`;
+                    // for the first frame the zeros `v` starts with).
+                    if let Kind::Quant(xq) = frames[b][t].quant.0 {
+                        let (z, step) = (_mm256_set1_epi32(xq.zero), _mm256_set1_ps(xq.step));
+                        for c in 0..V {
+                            let jv = j + 8 * c;
+                            // `f32(acc - z colsum) * (sx s)`, as `finish`; a
+                            // zero point of 0 (a ReLU's output) subtracts 0.
+                            let ti = if xq.zero == 0 {
+                                acc[b][c]
+                            } else {
+                                let zc = _mm256_mullo_epi32(z, _mm256_loadu_si256(cs.add(jv) as *const __m256i));
+                                _mm256_sub_epi32(acc[b][c], zc)
+                            };
+                            let s =
+                                _mm256_mul_ps(_mm256_cvtepi32_ps(ti), _mm256_mul_ps(step, _mm256_loadu_ps(sc.add(jv))));
+                            v[b][c] = if t == 0 { s } else { _mm256_add_ps(s, v[b][c]) };
+                        }
+                    }
+                }
+            }
+            for (b, vb) in v.iter().enumerate() {
+                for (c, &s) in vb.iter().enumerate() {
+                    let jv = j + 8 * c;
+                    if jv < m {
+                        store(s, y[b].add(jv), (m - jv).min(8), jv, ep);
+                    }
+                }
+            }
+        }
+    }
+
+    /// `y[..n] = epilogue(s)` for the outputs `j..j + n` (`n <= 8`), the f32
+    /// operations of `finish`.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must support AVX2; `y` writable for `n` values; a bias holds
+    /// `j + n` values.
+    #[inline(always)]
+    unsafe fn store(mut s: __m256, y: *mut f32, n: usize, j: usize, ep: &Epilogue<'_>) {
+        // Safety: forwarded contract.
+        unsafe {
+            if n == 8 {
+                if let Some(b) = ep.bias {
+                    s = _mm256_add_ps(s, _mm256_loadu_ps(b.as_ptr().add(j)));
+                }
+                if ep.relu {
+                    // max(0, s) keeps NaN and -0, as `relu_ref`.
+                    s = _mm256_max_ps(_mm256_setzero_ps(), s);
+                }
+                _mm256_storeu_ps(y, s);
+            } else {
+                let mut buf = [0.0f32; 8];
+                _mm256_storeu_ps(buf.as_mut_ptr(), s);
+                for (l, &v) in buf.iter().enumerate().take(n) {
+                    *y.add(l) = ep.apply(j + l, v);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gemv_t::gemv_t_ref;
+    use dram_testing::Rng;
+    use proptest::prelude::*;
+
+    /// `x [frames * frame]` with each frame padded with zeros to `frame_bytes(frame)`.
+    fn padded(x: &[f32], frame: usize) -> Vec<f32> {
+        let fp = frame_bytes(frame);
+        x.chunks(frame).flat_map(|f| f.iter().copied().chain(std::iter::repeat_n(0.0, fp - frame))).collect()
+    }
+
+    /// The frames of `x` quantised by `k` into `store`.
+    fn quantised(k: &Kernels, x: &[f32], frame: usize, store: &mut Vec<Vec<u8>>) -> Vec<FrameQuant> {
+        store.clear();
+        x.chunks(frame)
+            .map(|f| {
+                let mut u = vec![0xA5u8; frame_bytes(frame)];
+                let q = k.quantize_frame(f, &mut u).unwrap();
+                store.push(u);
+                q
+            })
+            .collect()
+    }
+
+    fn frames_of<'a>(store: &'a [Vec<u8>], q: &[FrameQuant]) -> Vec<I8Frame<'a>> {
+        store.iter().zip(q).map(|(u, &quant)| I8Frame { u, quant }).collect()
+    }
+
+    #[test]
+    fn hand_case_is_exact() {
+        // Two frames of 2 inputs, one output: Bt = [127, -127 | 127, 127]^T,
+        // s = 1. Frame 0 x = [1, -1]: sx = 2/127, z = 64, u = [127, 0] (see
+        // the module's hand case): acc = 16129, colsum 0, 16129 * 2/127.
+        // Frame 1 x = [0, 127]: sx = 1, z = 0, u = [0, 127]: 16129 * 1.
+        // y = 16129 + 16129 * 2/127 (+ bias 1).
+        let w = I8Matrix::quantize_frames(&[127.0, -127.0, 127.0, 127.0], 2, 2, 1).unwrap();
+        assert_eq!((w.frame_len(), w.frames(), w.scales()), (Some(4), 2, &[1.0f32][..]));
+        for k in Kernels::all_supported() {
+            let (mut u0, mut u1) = ([9u8; 4], [9u8; 4]);
+            let q0 = k.quantize_frame(&[1.0, -1.0], &mut u0).unwrap();
+            let q1 = k.quantize_frame(&[0.0, 127.0], &mut u1).unwrap();
+            assert_eq!((u0, u1), ([127, 0, 9, 9], [0, 127, 9, 9]), "{}", k.tier());
+            assert_eq!(
+                (q0.value(127), q0.value(0), q1.value(127)),
+                (63.0 * (2.0 / 127.0), -64.0 * (2.0 / 127.0), 127.0)
+            );
+            let frames = [I8Frame { u: &u0, quant: q0 }, I8Frame { u: &u1, quant: q1 }];
+            let mut y = [f32::NAN];
+            k.gemv_t_i8_frames(&mut y, &w, &frames, I8Epilogue { bias: Some(&[1.0]), relu: true }).unwrap();
+            assert_eq!(y[0], 16129.0 * 1.0f32 + 16129.0 * (2.0f32 / 127.0) + 1.0, "{}", k.tier());
+        }
+    }
+
+    #[test]
+    fn frames_equal_the_chunked_fused_product_bit_for_bit_on_every_tier() {
+        let mut rng = Rng::new(21);
+        let mut store = Vec::new();
+        for frame in [1usize, 3, 4, 5, 17, 64, 73] {
+            for nf in [1usize, 2, 3, 5, 9] {
+                for m in [1usize, 5, 8, 17, 33, 64] {
+                    let bt = rng.vec_f32(nf * frame * m, -0.7, 0.7);
+                    let w = I8Matrix::quantize_frames(&bt, frame, nf, m).unwrap();
+                    let mut x = rng.vec_f32(nf * frame, -2.0, 3.0);
+                    if nf > 1 && m > 10 {
+                        // An all-zero frame, first or later.
+                        let t = m % nf;
+                        x[t * frame..(t + 1) * frame].fill(0.0);
+                    }
+                    if m == 33 {
+                        x.iter_mut().for_each(|v| *v = v.abs()); // ReLU outputs: z = 0
+                    }
+                    let bias = rng.vec_f32(m, -1.5, 1.5);
+                    let xp = padded(&x, frame);
+                    for relu in [false, true] {
+                        let mut want = vec![0.0f32; m];
+                        crate::kernels().gemv_t_i8_fused(&mut want, &w, &[&xp], &bias, relu).unwrap();
+                        for k in Kernels::all_supported() {
+                            let q = quantised(&k, &x, frame, &mut store);
+                            let mut got = vec![f32::NAN; m];
+                            let ep = I8Epilogue { bias: Some(&bias), relu };
+                            k.gemv_t_i8_frames(&mut got, &w, &frames_of(&store, &q), ep).unwrap();
+                            assert_eq!(got, want, "{} frame={frame} nf={nf} m={m} relu={relu}", k.tier());
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn batched_rows_equal_single_rows_bit_for_bit() {
+        let mut rng = Rng::new(22);
+        for (frame, nf, m) in [(64usize, 3usize, 64usize), (73, 3, 64), (5, 2, 17), (16, 8, 8), (8, 1, 40)] {
+            let bt = rng.vec_f32(nf * frame * m, -0.5, 0.5);
+            let w = I8Matrix::quantize_frames(&bt, frame, nf, m).unwrap();
+            let bias = rng.vec_f32(m, -1.0, 1.0);
+            for n in [0usize, 1, 3, 4, 5, 9, 13] {
+                let mut xs: Vec<Vec<f32>> = (0..n).map(|_| rng.vec_f32(nf * frame, -1.0, 2.0)).collect();
+                if n > 5 {
+                    xs[2][nf * frame - 1] = f32::NAN; // a NaN row among blocked ones
+                    xs[4].fill(0.0); // an all-zero row
+                    xs[5][..frame].fill(0.0); // a zero first frame
+                }
+                for k in Kernels::all_supported() {
+                    let stores: Vec<(Vec<Vec<u8>>, Vec<FrameQuant>)> = xs
+                        .iter()
+                        .map(|x| {
+                            let mut s = Vec::new();
+                            let q = quantised(&k, x, frame, &mut s);
+                            (s, q)
+                        })
+                        .collect();
+                    for relu in [false, true] {
+                        let ep = I8Epilogue { bias: Some(&bias), relu };
+                        let mut want = vec![0.0f32; n * m];
+                        for (r, (s, q)) in stores.iter().enumerate() {
+                            k.gemv_t_i8_frames(&mut want[r * m..(r + 1) * m], &w, &frames_of(s, q), ep).unwrap();
+                        }
+                        let mut got = vec![f32::NAN; n * m];
+                        let mut asked = Vec::new();
+                        k.gemm_t_i8_frames(
+                            &mut got,
+                            &w,
+                            n,
+                            |r, out| {
+                                asked.push(r);
+                                let (s, q) = &stores[r];
+                                for (o, f) in out.iter_mut().zip(frames_of(s, q)) {
+                                    *o = f;
+                                }
+                                Ok(())
+                            },
+                            ep,
+                        )
+                        .unwrap();
+                        assert_eq!(asked, (0..n).collect::<Vec<_>>(), "rows asked once each, in order");
+                        let same = got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits());
+                        assert!(same, "{} frame={frame} nf={nf} m={m} n={n} relu={relu}", k.tier());
+                        if n > 5 {
+                            assert!(got[2 * m..3 * m].iter().all(|v| v.is_nan()));
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn quantize_frame_matches_the_chunk_quantisation() {
+        let mut rng = Rng::new(23);
+        for n in [0usize, 1, 7, 8, 31, 32, 33, 64, 73] {
+            let x = rng.vec_f32(n, -1.5, 4.0);
+            let (lo, hi) = range_scalar(&x);
+            let xq = XQuant::from_range(lo, hi).unwrap();
+            for k in Kernels::all_supported() {
+                let mut u = vec![200u8; frame_bytes(n)];
+                let q = k.quantize_frame(&x, &mut u).unwrap();
+                match xq {
+                    None => assert_eq!(q, FrameQuant::ZERO),
+                    Some(xq) => {
+                        assert_eq!(q, FrameQuant(Kind::Quant(xq)), "{}", k.tier());
+                        for (i, (&b, &v)) in u.iter().zip(&x).enumerate() {
+                            assert_eq!(b, xq.quantize(v), "{} n={n} i={i}", k.tier());
+                            assert!((q.value(b) - v).abs() <= 0.5 * xq.step * (1.0 + 1e-5), "{} {v}", k.tier());
+                        }
+                    }
+                }
+                assert!(u[n..].iter().all(|&b| b == 200), "the padding is left as it is");
+            }
+        }
+        for k in Kernels::all_supported() {
+            let mut u = [7u8; 12];
+            assert_eq!(k.quantize_frame(&[0.0; 9], &mut u).unwrap(), FrameQuant::ZERO);
+            assert_eq!(u, [0, 0, 0, 0, 0, 0, 0, 0, 0, 7, 7, 7]);
+            for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+                let mut x = [1.0f32; 9];
+                x[8] = bad;
+                let q = k.quantize_frame(&x, &mut u).unwrap();
+                assert!(q.is_nan() && q.value(3).is_nan() && u[..9].iter().all(|&b| b == 0), "{} {bad}", k.tier());
+            }
+        }
+    }
+
+    #[test]
+    fn a_nan_frame_gives_nan_and_lengths_are_named() {
+        let k = crate::kernels();
+        let w = I8Matrix::quantize_frames(&[0.5f32; 2 * 3 * 4], 3, 2, 4).unwrap();
+        let (u, mut un) = ([1u8; 4], [0u8; 4]);
+        let qn = k.quantize_frame(&[1.0, f32::NAN, 0.0], &mut un).unwrap();
+        let good = I8Frame { u: &u, quant: k.quantize_frame(&[1.0, 2.0, 3.0], &mut [0u8; 4]).unwrap() };
+        for kern in Kernels::all_supported() {
+            let mut y = [0.0f32; 4];
+            let frames = [good, I8Frame { u: &un, quant: qn }];
+            kern.gemv_t_i8_frames(&mut y, &w, &frames, I8Epilogue { bias: Some(&[0.0; 4]), relu: true }).unwrap();
+            assert!(y.iter().all(|v| v.is_nan()), "{} {y:?}", kern.tier());
+        }
+        let ep = I8Epilogue::default();
+        let e = k.gemv_t_i8_frames(&mut [0.0; 4], &w, &[good], ep).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemv_t_i8_frames", arg: "frames", expected: 2, got: 1 });
+        let short = I8Frame { u: &u[..3], quant: good.quant };
+        let e = k.gemv_t_i8_frames(&mut [0.0; 4], &w, &[good, short], ep).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemv_t_i8_frames", arg: "frame (bytes)", expected: 4, got: 3 });
+        let e = k.gemv_t_i8_frames(&mut [0.0; 3], &w, &[good, good], ep).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemv_t_i8_frames", arg: "y", expected: 4, got: 3 });
+        let e = k.gemv_t_i8_frames(&mut [0.0; 4], &w, &[good, good], I8Epilogue { bias: Some(&[0.0]), relu: false });
+        assert_eq!(e.unwrap_err(), ShapeError::Len { op: "gemv_t_i8_frames", arg: "bias", expected: 4, got: 1 });
+        let plain = I8Matrix::quantize(&[0.5f32; 6 * 4], GemvTDims { k: 6, m: 4 }).unwrap();
+        let e = k.gemv_t_i8_frames(&mut [0.0; 4], &plain, &[good, good], ep).unwrap_err();
+        assert!(matches!(e, ShapeError::Mismatch { op: "gemv_t_i8_frames", .. }), "{e}");
+        let e = k
+            .gemm_t_i8_frames(
+                &mut [0.0; 8],
+                &w,
+                2,
+                |r, out| {
+                    out.fill(good);
+                    if r == 0 { Ok(()) } else { Err(ShapeError::Overflow { op: "caller", arg: "row 1" }) }
+                },
+                ep,
+            )
+            .unwrap_err();
+        assert_eq!(e, ShapeError::Overflow { op: "caller", arg: "row 1" }, "the caller's error comes back");
+        let e = k.gemm_t_i8_frames(&mut [0.0; 7], &w, 2, |_, _| Ok(()), ep).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemm_t_i8_frames", arg: "y", expected: 8, got: 7 });
+        let e = k.gemm_t_i8_frames(&mut [0.0; 8], &w, 2, |_, _| Ok(()), ep).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "gemm_t_i8_frames", arg: "frame (bytes)", expected: 4, got: 0 });
+        let e = I8Matrix::quantize_frames(&[0.0; 5], 3, 2, 1).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "i8_quantize_frames", arg: "bt", expected: 6, got: 5 });
+        let e = I8Matrix::quantize_frames(&[], 0, 2, 1).unwrap_err();
+        assert_eq!(e, ShapeError::Dim { op: "i8_quantize_frames", arg: "frame", value: 0, requirement: ">= 1" });
+        let e = k.quantize_frame(&[1.0; 5], &mut [0u8; 4]).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "quantize_frame", arg: "u", expected: 8, got: 4 });
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        /// Against the exact f64 product: within the module doc's bound,
+        /// summed over the frames (each quantised by its own range).
+        #[test]
+        fn the_error_stays_within_the_per_frame_bound(
+            frame in 1usize..80, nf in 1usize..5, m in 1usize..40, seed in 0u64..1000,
+            wr in 0.01f32..4.0, xlo in -3.0f32..0.5, xw in 0.01f32..5.0,
+        ) {
+            let mut rng = Rng::new(seed);
+            let bt = rng.vec_f32(nf * frame * m, -wr, wr);
+            let x = rng.vec_f32(nf * frame, xlo, xlo + xw);
+            let w = I8Matrix::quantize_frames(&bt, frame, nf, m).unwrap();
+            let k = crate::kernels();
+            let mut store = Vec::new();
+            let q = quantised(k, &x, frame, &mut store);
+            let mut got = vec![0.0f32; m];
+            k.gemv_t_i8_frames(&mut got, &w, &frames_of(&store, &q), I8Epilogue::default()).unwrap();
+            let (b64, x64): (Vec<f64>, Vec<f64>) =
+                (bt.iter().map(|&v| v as f64).collect(), x.iter().map(|&v| v as f64).collect());
+            let mut exact = vec![0.0f64; m];
+            gemv_t_ref(0.0, &mut exact, &b64, &x64, GemvTDims { k: nf * frame, m });
+            for j in 0..m {
+                let s = w.scales()[j] as f64;
+                let mut b = 0.0f64;
+                for (t, xs) in x.chunks(frame).enumerate() {
+                    let (lo, hi) = range_scalar(xs);
+                    let sx = ((hi - lo) / 127.0) as f64;
+                    let sw: f64 = (0..frame).map(|p| (bt[(t * frame + p) * m + j] as f64).abs()).sum();
+                    let sxa: f64 = xs.iter().map(|&v| (v as f64).abs()).sum();
+                    b += sx * sw + 0.5 * s * sxa + frame as f64 * sx * s;
+                }
+                let b = b * (1.0 + 1e-5) + 1e-6;
+                prop_assert!((got[j] as f64 - exact[j]).abs() <= b, "j={} got {} exact {} bound {}", j, got[j], exact[j], b);
+            }
+        }
+    }
+}
