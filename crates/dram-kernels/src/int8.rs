@@ -554,7 +554,22 @@ mod avx2 {
                 _mm256_mullo_epi32(_mm256_set1_epi32(xq.zero), _mm256_loadu_si256(cs as *const __m256i)),
             );
             let c = _mm256_mul_ps(_mm256_set1_ps(xq.step), _mm256_loadu_ps(sc));
-            let mut s = _mm256_mul_ps(_mm256_cvtepi32_ps(t), c);
+            let s = _mm256_mul_ps(_mm256_cvtepi32_ps(t), c);
+            store(s, y, beta, w, j, ep);
+        }
+    }
+
+    /// Stores `s (+ beta y)` into the `w <= 8` outputs `j..j + w` at `y`,
+    /// then the epilogue: the f32 operations of the scalar code.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must support AVX2; `y` readable and writable for `w` values;
+    /// an epilogue bias holds at least `j + w` values.
+    #[inline(always)]
+    pub(super) unsafe fn store(mut s: __m256, y: *mut f32, beta: f32, w: usize, j: usize, ep: Option<&Epilogue<'_>>) {
+        // Safety: forwarded contract.
+        unsafe {
             if w == 8 {
                 if beta != 0.0 {
                     s = _mm256_add_ps(s, _mm256_mul_ps(_mm256_set1_ps(beta), _mm256_loadu_ps(y)));

@@ -219,7 +219,7 @@ impl LstmNet {
             })
             .collect();
         let hp = self.head_params(flat);
-        LstmPacked { layers, head: PLinear::from_conv(hp.weight, hp.bias, self.stack.hidden(), 1, precision) }
+        LstmPacked { layers, head: PLinear::from_conv(hp.weight, hp.bias, self.stack.hidden(), 1, precision, false) }
     }
 
     pub(crate) fn stream(&self) -> LstmNetStream {

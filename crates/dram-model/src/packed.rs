@@ -11,7 +11,7 @@
 //!   inputs per call (see `dram_kernels::int8`), except a TCN's dilated
 //!   convolutions, whose streams keep their histories quantised frame by
 //!   frame (`I8ConvStream`, the frames matrix of
-//!   [`PLinear::from_conv_frames`]). Batched steps read the int8 copy too
+//!   [`PLinear::from_conv`] with `frames`). Batched steps read the int8 copy too
 //!   (`Kernels::gemm_t_i8`, `Kernels::gemm_t_i8_frames`), the f16 one not.
 
 use crate::model::{Model, WeightPrecision};
@@ -175,13 +175,17 @@ impl PLinear {
     }
 
     /// A linear layer from a PyTorch-layout conv weight `[out, in, K]`
-    /// (tap-major repack) or a `[out, in]` matrix (`kernel = 1`).
+    /// (tap-major repack) or a `[out, in]` matrix (`kernel = 1`). `frames`:
+    /// a convolution whose streams keep int8 histories; at int8 and `kernel
+    /// <= MAX_FRAMES` its steps' copy is then the frames matrix (one frame of
+    /// `in_ch` per tap).
     pub(crate) fn from_conv(
         weight: &[f32],
         bias: &[f32],
         in_ch: usize,
         kernel: usize,
         precision: WeightPrecision,
+        frames: bool,
     ) -> PLinear {
         let out = bias.len();
         let mut w = vec![0.0f32; out * in_ch * kernel];
@@ -192,26 +196,13 @@ impl PLinear {
                 }
             }
         }
-        PLinear::new(w, bias.to_vec(), in_ch * kernel, precision)
-    }
-
-    /// [`PLinear::from_conv`] for a convolution whose streams keep int8
-    /// histories: at int8 and `kernel <= MAX_FRAMES`, the single and batched
-    /// steps' copy is the frames matrix (one frame of `in_ch` per tap).
-    pub(crate) fn from_conv_frames(
-        weight: &[f32],
-        bias: &[f32],
-        in_ch: usize,
-        kernel: usize,
-        precision: WeightPrecision,
-    ) -> PLinear {
-        if precision != WeightPrecision::Int8 || kernel > MAX_FRAMES {
-            return PLinear::from_conv(weight, bias, in_ch, kernel, precision);
+        if frames && precision == WeightPrecision::Int8 && kernel <= MAX_FRAMES {
+            let mut p = PLinear::new(w, bias.to_vec(), in_ch * kernel, WeightPrecision::F32);
+            let q = I8Matrix::quantize_frames(&p.wt, in_ch, kernel, out).expect("wt holds K x in x out values");
+            p.stream = StreamWeights::I8Frames(q);
+            return p;
         }
-        let mut p = PLinear::from_conv(weight, bias, in_ch, kernel, WeightPrecision::F32);
-        let frames = I8Matrix::quantize_frames(&p.wt, in_ch, kernel, bias.len());
-        p.stream = StreamWeights::I8Frames(frames.expect("wt holds K x in x out values"));
-        p
+        PLinear::new(w, bias.to_vec(), in_ch * kernel, precision)
     }
 
     /// Bytes a single-stream step reads.

@@ -266,12 +266,12 @@ impl TcnNet {
     pub(crate) fn pack(&self, flat: &[f32], precision: crate::model::WeightPrecision) -> TcnPacked {
         let lin = |off: usize, d: &ConvDims| {
             let p = params(flat, off, d);
-            PLinear::from_conv(p.weight, p.bias, d.in_ch, d.kernel, precision)
+            PLinear::from_conv(p.weight, p.bias, d.in_ch, d.kernel, precision, false)
         };
         // The dilated convolutions multiply their streams' quantised frames at int8.
         let conv = |off: usize, d: &ConvDims| {
             let p = params(flat, off, d);
-            PLinear::from_conv_frames(p.weight, p.bias, d.in_ch, d.kernel, precision)
+            PLinear::from_conv(p.weight, p.bias, d.in_ch, d.kernel, precision, true)
         };
         TcnPacked {
             blocks: self

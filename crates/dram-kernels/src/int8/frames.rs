@@ -424,38 +424,8 @@ mod avx2 {
                 for (c, &s) in vb.iter().enumerate() {
                     let jv = j + 8 * c;
                     if jv < m {
-                        store(s, y[b].add(jv), (m - jv).min(8), jv, ep);
+                        super::super::avx2::store(s, y[b].add(jv), 0.0, (m - jv).min(8), jv, Some(ep));
                     }
-                }
-            }
-        }
-    }
-
-    /// `y[..n] = epilogue(s)` for the outputs `j..j + n` (`n <= 8`), the f32
-    /// operations of `finish`.
-    ///
-    /// # Safety
-    ///
-    /// The CPU must support AVX2; `y` writable for `n` values; a bias holds
-    /// `j + n` values.
-    #[inline(always)]
-    unsafe fn store(mut s: __m256, y: *mut f32, n: usize, j: usize, ep: &Epilogue<'_>) {
-        // Safety: forwarded contract.
-        unsafe {
-            if n == 8 {
-                if let Some(b) = ep.bias {
-                    s = _mm256_add_ps(s, _mm256_loadu_ps(b.as_ptr().add(j)));
-                }
-                if ep.relu {
-                    // max(0, s) keeps NaN and -0, as `relu_ref`.
-                    s = _mm256_max_ps(_mm256_setzero_ps(), s);
-                }
-                _mm256_storeu_ps(y, s);
-            } else {
-                let mut buf = [0.0f32; 8];
-                _mm256_storeu_ps(buf.as_mut_ptr(), s);
-                for (l, &v) in buf.iter().enumerate().take(n) {
-                    *y.add(l) = ep.apply(j + l, v);
                 }
             }
         }
