@@ -15,6 +15,8 @@
 //! | [`Kernels::gemv_t_i8_fused`] | `y = relu?(x Bt + bias)` in int8, `x` read in parts (a convolution's taps in place) |
 //! | [`Kernels::gemm_t_i8`] | the same for `n` rows at once (batched steps), each row as its single product |
 //! | [`Kernels::gemm_t_i8_stage`], [`Kernels::gemm_t_i8_staged`] | the same with each row staged from parts (a batched convolution's taps, read in place) |
+//! | [`Kernels::quantize_frame`] | one frame of inputs quantised to int8 with its own range (a convolution history's frame) |
+//! | [`Kernels::gemv_t_i8_frames`], [`Kernels::gemm_t_i8_frames`] | `y = relu?(sum_t x_t Bt_t + bias)` over quantised frames (int8 convolution taps in place), one row or `n` |
 //! | [`Kernels::gemm`] | `C = alpha A B + beta C` on strided views (`matrixmultiply`) |
 //! | [`Kernels::gemm_packed`] | `C = A B + beta C`, contiguous, allocation-free (batched per-frame path) |
 //! | [`Kernels::exp`], [`Kernels::sigmoid`], [`Kernels::tanh`], [`Kernels::relu`] | in place, with stated error bounds |

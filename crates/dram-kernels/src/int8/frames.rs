@@ -508,8 +508,15 @@ mod tests {
                     let bias = rng.vec_f32(m, -1.5, 1.5);
                     let xp = padded(&x, frame);
                     for relu in [false, true] {
+                        // The reference: the chunked product in plain code, + bias, relu_ref.
                         let mut want = vec![0.0f32; m];
-                        crate::kernels().gemv_t_i8_fused(&mut want, &w, &[&xp], &bias, relu).unwrap();
+                        crate::int8::gemv_t_i8_ref(0.0, &mut want, &w, &xp);
+                        for (v, b) in want.iter_mut().zip(&bias) {
+                            *v += b;
+                        }
+                        if relu {
+                            crate::reference::relu(&mut want);
+                        }
                         for k in Kernels::all_supported() {
                             let q = quantised(&k, &x, frame, &mut store);
                             let mut got = vec![f32::NAN; m];
