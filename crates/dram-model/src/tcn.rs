@@ -502,13 +502,23 @@ fn conv_relu_batch(
         slot: usize,
         conv: (usize, usize),
     ) -> Result<&'a mut ConvState, ShapeError> {
-        if let Some(s) = states.get(i + 8) {
+        prefetch_ahead(&states[i..], slot, conv)?;
+        conv_mut(states[i], slot, conv)
+    }
+    /// The prefetches for the streams after `rest[0]`, the one stepped now:
+    /// the fields of the stream 8 ahead, the history rows of the one 4 ahead.
+    fn prefetch_ahead(
+        rest: &[&mut crate::stream::ForecastState],
+        slot: usize,
+        conv: (usize, usize),
+    ) -> Result<(), ShapeError> {
+        if let Some(s) = rest.get(8) {
             conv_ref(s, slot, conv)?.prefetch_state();
         }
-        if let Some(s) = states.get(i + 4) {
+        if let Some(s) = rest.get(4) {
             conv_ref(s, slot, conv)?.prefetch_history();
         }
-        conv_mut(states[i], slot, conv)
+        Ok(())
     }
     if let Some(q) = w.int8_frames() {
         // One pass: row `r`'s newest frame is quantised into its history
@@ -521,13 +531,7 @@ fn conv_relu_batch(
             q,
             n,
             |r, fr| {
-                let ahead = rows.as_slice();
-                if let Some(s) = ahead.get(8) {
-                    conv_ref(s, slot, conv)?.prefetch_state();
-                }
-                if let Some(s) = ahead.get(4) {
-                    conv_ref(s, slot, conv)?.prefetch_history();
-                }
+                prefetch_ahead(rows.as_slice(), slot, conv)?;
                 let st = rows.next().ok_or(ShapeError::Len {
                     op: "tcn_step_batch",
                     arg: "states",
