@@ -71,6 +71,8 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         input_noise: if a.paper_recipe { 0.0 } else { 0.3 },
         monadic_weight: 0.0,
         delta_weight: 0.0,
+        penalty: dram_train::Penalty::L2,
+        joint_weights: Vec::new(),
         dyadic_weight: 0.0,
         threads: 0,
         kinds,

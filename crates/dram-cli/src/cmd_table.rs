@@ -29,6 +29,8 @@ pub(crate) struct TableSpec {
     pub(crate) monadic_weight: f64,
     pub(crate) delta_weight: f64,
     pub(crate) dyadic_weight: f64,
+    pub(crate) penalty: dram_train::Penalty,
+    pub(crate) joint_weights: Vec<(String, f64)>,
     pub(crate) threads: usize,
     pub(crate) kinds: Vec<Kind>,
     pub(crate) variants: Vec<Variant>,
@@ -45,6 +47,12 @@ impl TableSpec {
         // Only when set, so tables made before the option resume.
         if self.dyadic_weight > 0.0 {
             v["dyadic_weight"] = serde_json::json!(self.dyadic_weight);
+        }
+        if self.penalty != dram_train::Penalty::L2 {
+            v["penalty"] = serde_json::json!(self.penalty.describe());
+        }
+        if !self.joint_weights.is_empty() {
+            v["joint_weights"] = serde_json::json!(self.joint_weights);
         }
         v
     }
@@ -68,6 +76,8 @@ impl TableSpec {
                 monadic_weight: self.monadic_weight,
                 delta_weight: self.delta_weight,
                 dyadic_weight: self.dyadic_weight,
+                penalty: self.penalty,
+                joint_weights: self.joint_weights.clone(),
                 ..TrainConfig::default()
             },
             model_seed: self.seed,
@@ -248,6 +258,8 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         monadic_weight: a.monadic_weight,
         delta_weight: a.delta_weight,
         dyadic_weight: a.dyadic_weight,
+        penalty: crate::cmd_train::penalty(&a.loss, a.loss_scale)?,
+        joint_weights: crate::cmd_train::joint_weights(&a.joint_weights)?,
         threads: a.threads,
         kinds: Kind::ALL.to_vec(),
         variants: a.variants.iter().map(|v| v.0).collect(),

@@ -170,6 +170,8 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             monadic_weight: a.monadic_weight,
             delta_weight: a.delta_weight,
             dyadic_weight: a.dyadic_weight,
+            penalty: penalty(&a.loss, a.loss_scale)?,
+            joint_weights: joint_weights(&a.joint_weights)?,
             ..TrainConfig::default()
         },
         model_seed: a.seed,
@@ -211,6 +213,35 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
 /// `MODEL.safetensors` -> `MODEL.ckpt`.
 pub(crate) fn checkpoint_path(out: &Path) -> PathBuf {
     out.with_extension("ckpt")
+}
+
+/// The loss penalty named on the command line (`--loss`, `--loss-scale`).
+pub(crate) fn penalty(name: &str, scale: f64) -> Result<dram_train::Penalty, String> {
+    let p = match name {
+        "l2" | "mse" => dram_train::Penalty::L2,
+        "pseudo-huber" | "huber" => dram_train::Penalty::PseudoHuber { scale },
+        other => return Err(format!("unknown --loss {other:?}; expected l2 or pseudo-huber")),
+    };
+    p.check().map_err(|e| format!("--loss-scale: {e}"))?;
+    Ok(p)
+}
+
+/// `--joint-weights NAME=W,NAME=W,...` (empty: none).
+pub(crate) fn joint_weights(spec: &str) -> Result<Vec<(String, f64)>, String> {
+    let spec = spec.trim();
+    if spec.is_empty() {
+        return Ok(Vec::new());
+    }
+    spec.split(',')
+        .map(|item| {
+            let (name, w) = item
+                .split_once('=')
+                .ok_or_else(|| format!("--joint-weights: {item:?} is not NAME=WEIGHT (e.g. head=4,neck=4)"))?;
+            let w: f64 =
+                w.trim().parse().map_err(|_| format!("--joint-weights: weight {w:?} of {name:?} is not a number"))?;
+            Ok((name.trim().to_string(), w))
+        })
+        .collect()
 }
 
 /// The objective named on the command line.

@@ -199,6 +199,15 @@ struct TrainArgs {
     /// DRAM and DRAM w/o attention: weight of an extra loss on the dyadic forecast zd, so f_d is a forecaster of its own that reads the interlocutor and delta = tanh|zd - zm| is large where the two forecasters disagree (0: none).
     #[arg(long, default_value_t = 0.0)]
     dyadic_weight: f64,
+    /// Loss penalty: l2 (MODEL.md's squared error) or pseudo-huber (squared below --loss-scale, absolute above: for a small scale the model forecasts the conditional median, so a response that follows its cause most of the time comes at full amplitude rather than averaged with its absence). Validation and early stopping use the same penalty.
+    #[arg(long, default_value = "l2")]
+    loss: String,
+    /// Scale (normalised units) of the pseudo-Huber penalty.
+    #[arg(long, default_value_t = 0.1)]
+    loss_scale: f64,
+    /// Per-joint loss weights, NAME=W,... by the model's joint names (e.g. head=4,neck=4; joints not named weigh 1; the weights are scaled to mean 1). Validation uses the same weights.
+    #[arg(long, default_value = "")]
+    joint_weights: String,
     /// Start from this trained model's weights and normalisation statistics: fine-tune it on these sessions, or start DRAM from a DRAM w/o attention (same tensors). The sizes must match (--preset, --variant, --residual).
     #[arg(long)]
     init: Option<PathBuf>,
@@ -324,6 +333,15 @@ struct TableArgs {
     /// Weight of the extra loss on DRAM's dyadic forecast (see `dram train --help`).
     #[arg(long, default_value_t = 0.0)]
     dyadic_weight: f64,
+    /// Loss penalty: l2 or pseudo-huber (see `dram train --help`).
+    #[arg(long, default_value = "l2")]
+    loss: String,
+    /// Scale of the pseudo-Huber penalty (see `dram train --help`).
+    #[arg(long, default_value_t = 0.1)]
+    loss_scale: f64,
+    /// Per-joint loss weights, NAME=W,... (see `dram train --help`).
+    #[arg(long, default_value = "")]
+    joint_weights: String,
     /// Frames per training window.
     #[arg(long, default_value_t = 256)]
     window: usize,

@@ -498,6 +498,48 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "pseudo-Huber scale of 0",
+        "exit 1",
+        "--loss-scale",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--loss".into(),
+                "pseudo-huber".into(),
+                "--loss-scale".into(),
+                "0".into(),
+                "--out".into(),
+                p(&f.dir.join("q.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "loss weight for a joint the model does not have",
+        "exit 1",
+        "\"hed\": the model has no such joint",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--joint-weights".into(),
+                "head=4,hed=4".into(),
+                "--out".into(),
+                p(&f.dir.join("q.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "residual for a kind without the avatar's pose",
         "exit 1",
         "residual",

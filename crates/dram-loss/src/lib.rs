@@ -15,11 +15,19 @@
 //! optionally `dtarget` receives the negation (for objectives whose targets
 //! depend on parameters).
 //!
+//! [`Loss`] (in `penalty.rs`) generalises the squared error to a robust
+//! pseudo-Huber [`Penalty`] and optional per-dimension weights, with the same
+//! masking and normaliser ([`loss_forward`], [`loss_backward`]); plain L2
+//! without weights is this MSE.
+//!
 //! Depends only on `dram-kernels` (for [`ShapeError`] and [`Real`]); must
 //! not depend on any other dram crate.
 
 use dram_kernels::Real;
 pub use dram_kernels::ShapeError;
+
+mod penalty;
+pub use penalty::{Loss, Penalty, loss_backward, loss_forward};
 
 /// The shape `[batch, time, dim]` of predictions and targets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -19,6 +19,7 @@ mod objective;
 mod trainer;
 
 pub use data::{FrameSource, SessionData, Stream, TrainSession, compute_normalization};
+pub use dram_loss::Penalty;
 pub use error::TrainError;
 pub use objective::Objective;
 pub use trainer::{EpochReport, Progress, Quiet, StopReason, TrainConfig, TrainSummary, train};

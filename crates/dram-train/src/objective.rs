@@ -23,7 +23,7 @@
 use crate::data::{BatchBuf, Window};
 use crate::error::TrainError;
 use dram_kernels::Kernels;
-use dram_loss::{LossDims, mse_backward, mse_forward};
+use dram_loss::{Loss, LossDims, loss_backward, loss_forward};
 use dram_model::rng::Rng;
 use dram_model::{ExtraGrads, Inputs, Kind, Model, SeqDims, Workspace};
 
@@ -106,7 +106,7 @@ pub(crate) struct ObjBuf {
 
 /// The loss terms beside the forecast's MSE.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub(crate) struct LossOpts {
+pub(crate) struct LossOpts<'a> {
     /// Standard deviation of the noise on the recorded previous poses.
     pub(crate) input_noise: f64,
     /// Weight of the monadic forecast's own MSE, `w * mse(zm, y)` (kinds
@@ -118,6 +118,10 @@ pub(crate) struct LossOpts {
     /// Weight of the dyadic forecast's own MSE, `w * mse(zd, y)` (kinds
     /// with a monadic network feeding a dyadic one; ignored for others).
     pub(crate) dyadic_weight: f64,
+    /// The penalty and per-dimension weights of the forecast terms (the main
+    /// forecast's and the monadic and dyadic ones): MODEL.md's plain L2 by
+    /// default.
+    pub(crate) loss: Loss<'a>,
 }
 
 fn sized(v: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
@@ -161,7 +165,7 @@ pub(crate) fn loss_and_grad(
     k: &Kernels,
     model: &Model,
     stage: Stage,
-    opts: LossOpts,
+    opts: LossOpts<'_>,
     buf: &BatchBuf,
     windows: &[Window],
     w: usize,
@@ -247,24 +251,25 @@ pub(crate) fn loss_and_grad(
     if count == 0.0 {
         return Ok((0.0, 0.0));
     }
-    let mut loss = mse_forward(dims, &ob.outs[last], &buf.target, Some(&ob.mask))?;
+    let pen = opts.loss;
+    let mut loss = loss_forward(pen, dims, &ob.outs[last], &buf.target, Some(&ob.mask))?;
     let dout = sized(&mut ob.dout, n);
-    mse_backward(dims, &ob.outs[last], &buf.target, Some(&ob.mask), 1.0, dout, None)?;
+    loss_backward(pen, dims, &ob.outs[last], &buf.target, Some(&ob.mask), 1.0, dout, None)?;
     // The monadic forecast's own loss, on the last pass.
     let aux = opts.monadic_weight > 0.0 && model.has_monadic_forecast();
     if aux {
         let zm = ob.wss[last].zm();
-        loss += opts.monadic_weight * mse_forward(dims, zm, &buf.target, Some(&ob.mask))?;
+        loss += opts.monadic_weight * loss_forward(pen, dims, zm, &buf.target, Some(&ob.mask))?;
         let dzm = sized(&mut ob.dzm, n);
-        mse_backward(dims, zm, &buf.target, Some(&ob.mask), opts.monadic_weight, dzm, None)?;
+        loss_backward(pen, dims, zm, &buf.target, Some(&ob.mask), opts.monadic_weight, dzm, None)?;
     }
     // The dyadic forecast's own loss, on the last pass.
     let aux_d = opts.dyadic_weight > 0.0 && model.has_monadic_forecast();
     if aux_d {
         let zd = ob.wss[last].zd();
-        loss += opts.dyadic_weight * mse_forward(dims, zd, &buf.target, Some(&ob.mask))?;
+        loss += opts.dyadic_weight * loss_forward(pen, dims, zd, &buf.target, Some(&ob.mask))?;
         let dzd = sized(&mut ob.dzd, n);
-        mse_backward(dims, zd, &buf.target, Some(&ob.mask), opts.dyadic_weight, dzd, None)?;
+        loss_backward(pen, dims, zd, &buf.target, Some(&ob.mask), opts.dyadic_weight, dzd, None)?;
     }
     // The residual's sparsity penalty, on the last pass: d/d delta of
     // `w * sum(mask_f delta_fi) / (p sum(mask))` is `w mask_f / (p sum(mask))`.
@@ -395,7 +400,7 @@ mod tests {
     fn run_with(
         m: &Model,
         stage: Stage,
-        opts: LossOpts,
+        opts: LossOpts<'_>,
         sess: &[Src<'_>],
         windows: &[Window],
         w: usize,
@@ -451,6 +456,13 @@ mod tests {
                 let aux = LossOpts { monadic_weight: 0.7, ..LossOpts::default() };
                 let sparse = LossOpts { monadic_weight: 0.7, delta_weight: 0.9, ..LossOpts::default() };
                 let dyadic = LossOpts { monadic_weight: 0.7, dyadic_weight: 0.6, ..LossOpts::default() };
+                let v: Vec<f64> = (0..8).map(|i| 0.25 + 0.5 * i as f64).collect();
+                let robust = LossOpts {
+                    monadic_weight: 0.7,
+                    dyadic_weight: 0.6,
+                    loss: Loss { penalty: dram_loss::Penalty::PseudoHuber { scale: 0.3 }, dim_weights: Some(&v) },
+                    ..LossOpts::default()
+                };
                 for (stage, opts) in [
                     (Stage::Rollout(4), LossOpts::default()),
                     (Stage::Teacher, LossOpts::default()),
@@ -460,6 +472,8 @@ mod tests {
                     (Stage::Rollout(4), sparse),
                     (Stage::Teacher, dyadic),
                     (Stage::Rollout(4), dyadic),
+                    (Stage::Teacher, robust),
+                    (Stage::Rollout(4), robust),
                 ] {
                     let (_, g) = run_with(&m, stage, opts, &sess, &windows, 10);
                     let mut rng = Rng::new(5);

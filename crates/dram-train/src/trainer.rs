@@ -23,6 +23,7 @@ use crate::data::{BatchBuf, Src, TrainSession, Window, compute_normalization, sa
 use crate::error::TrainError;
 use crate::objective::{LossOpts, ObjBuf, Objective, loss_and_grad};
 use dram_kernels::Kernels;
+use dram_loss::{Loss, Penalty};
 use dram_model::json::Json;
 use dram_model::rng::Rng;
 use dram_model::{Model, Normalization, SeqDims, Workspace};
@@ -91,6 +92,19 @@ pub struct TrainConfig {
     /// two forecasters disagree, not only where the mixed output needs it
     /// (0 = none).
     pub dyadic_weight: f64,
+    /// The per-element penalty of the forecast losses: MODEL.md's L2
+    /// (default) or a pseudo-Huber penalty, whose minimiser for a small
+    /// scale is the conditional median rather than the mean (a response
+    /// that follows its cause most of the time is then forecast at full
+    /// amplitude). Validation and early stopping use the same penalty.
+    pub penalty: Penalty,
+    /// Per-joint weights of the forecast losses, by joint name (joints not
+    /// named weigh 1): each weight multiplies the penalty on that joint's
+    /// four quaternion components, and the weights are then scaled so that
+    /// their mean over the pose dimensions is 1 (the loss keeps its scale).
+    /// Empty: every joint weighs the same (MODEL.md). Validation uses the
+    /// same weights.
+    pub joint_weights: Vec<(String, f64)>,
     /// Keep the model's normalisation statistics instead of computing them
     /// from the training sessions (when starting from a trained model's
     /// weights, which were learnt on its statistics).
@@ -120,6 +134,8 @@ impl Default for TrainConfig {
             monadic_weight: 0.0,
             delta_weight: 0.0,
             dyadic_weight: 0.0,
+            penalty: Penalty::L2,
+            joint_weights: Vec::new(),
             keep_normalization: false,
         }
     }
@@ -162,6 +178,9 @@ impl TrainConfig {
         if !(self.dyadic_weight.is_finite() && self.dyadic_weight >= 0.0) {
             return bad("dyadic weight must be >= 0");
         }
+        if let Err(e) = self.penalty.check() {
+            return bad(&e);
+        }
         Ok(())
     }
 
@@ -188,7 +207,8 @@ pub struct EpochReport {
     pub epoch: usize,
     /// Mean training loss over the epoch's minibatches.
     pub train_loss: f64,
-    /// Teacher-forced validation loss (normalised MSE).
+    /// Teacher-forced validation loss (normalised; the mean of the
+    /// training penalty, the MSE for L2).
     pub val_loss: f64,
     /// Best validation loss so far.
     pub best_val: f64,
@@ -222,7 +242,8 @@ pub struct TrainSummary {
     pub best_epoch: usize,
     /// The best validation loss.
     pub best_val_loss: f64,
-    /// The validation loss of "repeat the last pose" (normalised MSE).
+    /// The validation loss of "repeat the last pose" (normalised, the
+    /// same penalty).
     pub hold_pose_val_loss: f64,
     /// Why it stopped.
     pub stop: StopReason,
@@ -299,6 +320,13 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     if cfg.dyadic_weight > 0.0 {
         fields.push(("dyadic_weight".into(), Json::Str(format!("{:?}", cfg.dyadic_weight))));
     }
+    if cfg.penalty != Penalty::L2 {
+        fields.push(("penalty".into(), Json::Str(cfg.penalty.describe())));
+    }
+    if !cfg.joint_weights.is_empty() {
+        let w = cfg.joint_weights.iter().map(|(j, w)| format!("{j}={w:?}")).collect::<Vec<_>>().join(",");
+        fields.push(("joint_weights".into(), Json::Str(w)));
+    }
     Json::Obj(fields).to_string_compact()
 }
 
@@ -318,10 +346,47 @@ fn val_warmup(model: &Model) -> usize {
     model.config().history().map_or(LSTM_WARMUP, |h| h - 1)
 }
 
-/// Sum of squared errors and element count of the teacher-forced prediction
-/// of a whole session (normalised), computed chunk by chunk so memory does
-/// not grow with the session's length.
-fn session_sse(k: &Kernels, model: &Model, s: &Src<'_>) -> Result<(f64, f64), TrainError> {
+/// The per-dimension weights of `cfg.joint_weights` for `model`'s joints
+/// (`None` without any, or when all are equal), scaled to mean 1. Errors name an unknown joint, a
+/// joint named twice, a weight that is negative or not finite, or weights
+/// that are all 0.
+pub(crate) fn dim_weights(model: &Model, cfg: &TrainConfig) -> Result<Option<Vec<f64>>, TrainError> {
+    if cfg.joint_weights.is_empty() {
+        return Ok(None);
+    }
+    let joints = &model.config().joints;
+    let mut per_joint = vec![1.0f64; joints.len()];
+    let mut seen = vec![false; joints.len()];
+    for (name, w) in &cfg.joint_weights {
+        let Some(j) = joints.iter().position(|n| n == name) else {
+            return Err(TrainError::Config(format!(
+                "joint weight for {name:?}: the model has no such joint; its joints: {}",
+                joints.join(", ")
+            )));
+        };
+        if seen[j] {
+            return Err(TrainError::Config(format!("joint weight for {name:?} given twice")));
+        }
+        if !(w.is_finite() && *w >= 0.0) {
+            return Err(TrainError::Config(format!("joint weight {w} for {name:?} must be a finite number >= 0")));
+        }
+        seen[j] = true;
+        per_joint[j] = *w;
+    }
+    let mean = per_joint.iter().sum::<f64>() / per_joint.len() as f64;
+    if mean <= 0.0 {
+        return Err(TrainError::Config("joint weights are all 0: nothing would be trained".into()));
+    }
+    if per_joint.iter().all(|w| *w == per_joint[0]) {
+        return Ok(None); // equal weights scale to 1: MODEL.md's loss
+    }
+    Ok(Some(per_joint.iter().flat_map(|w| [w / mean; 4]).collect()))
+}
+
+/// Sum of the loss (squared errors for plain L2) and element count of the
+/// teacher-forced prediction of a whole session (normalised), computed chunk
+/// by chunk so memory does not grow with the session's length.
+fn session_sse(k: &Kernels, model: &Model, s: &Src<'_>, pen: Loss<'_>) -> Result<(f64, f64), TrainError> {
     let p = model.config().p;
     let warm = val_warmup(model);
     let (mut buf, mut ws, mut out) = (BatchBuf::default(), Workspace::new(), Vec::new());
@@ -336,7 +401,7 @@ fn session_sse(k: &Kernels, model: &Model, s: &Src<'_>) -> Result<(f64, f64), Tr
         out.resize(len * p, 0.0);
         model.forward(k, SeqDims::new(1, len), &buf.inputs(), &mut ws, &mut out)?;
         let skip = (pos - w0) * p;
-        sse += out[skip..].iter().zip(&buf.target[skip..]).map(|(o, t)| (*o as f64 - *t as f64).powi(2)).sum::<f64>();
+        sse += weighted_sum(pen, &out[skip..], &buf.target[skip..], p);
         count += (n * p) as f64;
         pos += n;
     }
@@ -344,17 +409,26 @@ fn session_sse(k: &Kernels, model: &Model, s: &Src<'_>) -> Result<(f64, f64), Tr
 }
 
 /// The same for holding the last pose (`o_t = y_t`).
-fn hold_pose_sse(s: &Src<'_>, norm: &Normalization) -> Result<(f64, f64), TrainError> {
+fn hold_pose_sse(s: &Src<'_>, norm: &Normalization, pen: Loss<'_>) -> Result<(f64, f64), TrainError> {
     let p = norm.avatar_pose.dim();
     let mut buf = BatchBuf::default();
     let (mut sse, mut pos) = (0.0f64, 0);
     while pos < s.steps() {
         let n = VAL_CHUNK.min(s.steps() - pos);
         buf.fill(std::slice::from_ref(s), &[Window { session: 0, start: pos, len: n }], n, norm)?;
-        sse += buf.y.iter().zip(&buf.target).map(|(y, t)| (*y as f64 - *t as f64).powi(2)).sum::<f64>();
+        sse += weighted_sum(pen, &buf.y, &buf.target, p);
         pos += n;
     }
     Ok((sse, (s.steps() * p) as f64))
+}
+
+/// `sum_i v[i mod p] rho(a_i - b_i)` in f64 (`v = 1` without weights).
+fn weighted_sum(pen: Loss<'_>, a: &[f32], b: &[f32], p: usize) -> f64 {
+    a.iter()
+        .zip(b)
+        .enumerate()
+        .map(|(i, (x, y))| pen.dim_weights.map_or(1.0, |v| v[i % p]) * pen.penalty.value(*x as f64 - *y as f64))
+        .sum()
 }
 
 fn mean_loss(parts: &[(f64, f64)]) -> f64 {
@@ -412,9 +486,11 @@ pub fn train(
             }
         }
     };
+    let weights = dim_weights(model, cfg)?;
+    let loss = Loss { penalty: cfg.penalty, dim_weights: weights.as_deref() };
     let tr: Vec<Src<'_>> = train.iter().map(Src::new).collect();
     let va: Vec<Src<'_>> = val.iter().map(Src::new).collect();
-    let hold = mean_loss(&va.iter().map(|s| hold_pose_sse(s, model.norm())).collect::<Result<Vec<_>, _>>()?);
+    let hold = mean_loss(&va.iter().map(|s| hold_pose_sse(s, model.norm(), loss)).collect::<Result<Vec<_>, _>>()?);
     let threads =
         if cfg.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { cfg.threads };
     let pool = rayon::ThreadPoolBuilder::new()
@@ -480,6 +556,7 @@ pub fn train(
                             monadic_weight: cfg.monadic_weight,
                             delta_weight: cfg.delta_weight,
                             dyadic_weight: cfg.dyadic_weight,
+                            loss,
                         },
                         &wk.buf,
                         mine,
@@ -528,7 +605,7 @@ pub fn train(
         let epoch_secs = te.elapsed().as_secs_f64();
         let val_parts: Vec<(f64, f64)> = {
             let m: &Model = model;
-            pool.install(|| va.par_iter().map(|s| session_sse(k, m, s)).collect::<Result<Vec<_>, _>>())?
+            pool.install(|| va.par_iter().map(|s| session_sse(k, m, s, loss)).collect::<Result<Vec<_>, _>>())?
         };
         let val_loss = mean_loss(&val_parts);
         if !val_loss.is_finite() {
@@ -771,7 +848,7 @@ mod tests {
                 *v = (rng.normal() * 0.3) as f32;
             }
             m.set_norm(compute_normalization(&[s], 3, 8).unwrap()).unwrap();
-            let (sse, count) = session_sse(k, &m, &src).unwrap();
+            let (sse, count) = session_sse(k, &m, &src, Loss::default()).unwrap();
             // The whole session in one forward pass.
             let n = src.steps();
             let mut buf = BatchBuf::default();
@@ -784,7 +861,7 @@ mod tests {
             // TCN: exact up to summation order; LSTM: the warm-up rebuilds the state.
             let tol = if variant == Variant::Tcn { 1e-9 } else { 1e-6 };
             assert!(rel <= tol, "{variant}: chunked {sse} vs whole {want} (rel {rel:e})");
-            let (hold, hc) = hold_pose_sse(&src, m.norm()).unwrap();
+            let (hold, hc) = hold_pose_sse(&src, m.norm(), Loss::default()).unwrap();
             let want_hold: f64 = buf.y.iter().zip(&buf.target).map(|(y, t)| (*y as f64 - *t as f64).powi(2)).sum();
             assert_eq!(hc, count);
             assert!((hold - want_hold).abs() <= 1e-9 * want_hold, "hold {hold} vs {want_hold}");
@@ -862,6 +939,88 @@ mod tests {
         let mut m = model(Kind::Dram, Variant::Tcn, 3);
         assert!(
             train(&mut m, &s[..2], &s[2..], &TrainConfig { input_noise: -1.0, ..quick() }, false, &mut Quiet).is_err()
+        );
+    }
+
+    /// The pseudo-Huber penalty changes the run (and its validation loss is
+    /// that penalty's: below the MSE of the same forecasts), is deterministic,
+    /// refuses a bad scale by name and is part of the checkpoint fingerprint.
+    #[test]
+    fn penalty_changes_the_run_and_validation() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let ph = Penalty::PseudoHuber { scale: 0.1 };
+        let run = |penalty: Penalty, threads: usize| {
+            let mut m = model(Kind::Dram, Variant::Tcn, 3);
+            let sum = train(&mut m, &s[..2], &s[2..], &TrainConfig { penalty, threads, ..quick() }, false, &mut Quiet)
+                .unwrap();
+            (m, sum)
+        };
+        let (a, sa) = run(ph, 1);
+        let (b, _) = run(ph, 2);
+        assert_eq!(a.params(), b.params(), "thread count does not matter");
+        let (l2, _) = run(Penalty::L2, 1);
+        assert_ne!(a.params(), l2.params());
+        // The summary's validation loss is the penalty's mean, which is below
+        // the MSE of the same model (rho(r) <= r^2).
+        let k = dram_kernels::kernels();
+        let val = Src::new(&s[2]);
+        let (pen, pc) = session_sse(k, &a, &val, Loss::new(ph)).unwrap();
+        let (mse, mc) = session_sse(k, &a, &val, Loss::default()).unwrap();
+        assert_eq!(pc, mc);
+        assert!((sa.best_val_loss - pen / pc).abs() <= 1e-12 * pen / pc, "{} vs {}", sa.best_val_loss, pen / pc);
+        assert!(pen < mse, "{pen} vs {mse}");
+        let mut m = model(Kind::Dram, Variant::Tcn, 3);
+        let bad = TrainConfig { penalty: Penalty::PseudoHuber { scale: 0.0 }, ..quick() };
+        let e = train(&mut m, &s[..2], &s[2..], &bad, false, &mut Quiet).unwrap_err().to_string();
+        assert!(e.contains("pseudo-Huber scale"), "{e}");
+        let fp = |penalty: Penalty| fingerprint(&m, &TrainConfig { penalty, ..quick() }, &s[..2], &s[2..]);
+        assert_ne!(fp(ph), fp(Penalty::L2));
+        assert!(!fp(Penalty::L2).contains("penalty"), "an L2 run keeps the fingerprint of earlier checkpoints");
+    }
+
+    /// Joint weights: resolved by name and scaled to mean 1, change the run,
+    /// enter validation and the fingerprint, and bad ones are refused by name.
+    #[test]
+    fn joint_weights_are_resolved_checked_and_used() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let m0 = model(Kind::Dram, Variant::Tcn, 3);
+        let jw = |v: &[(&str, f64)]| TrainConfig {
+            joint_weights: v.iter().map(|(j, w)| (j.to_string(), *w)).collect(),
+            ..quick()
+        };
+        // Joints "a", "b": a=3 -> per joint (3, 1), mean 2 -> (1.5, 0.5) on each of the 4 components.
+        let v = dim_weights(&m0, &jw(&[("a", 3.0)])).unwrap().unwrap();
+        assert_eq!(v, [1.5, 1.5, 1.5, 1.5, 0.5, 0.5, 0.5, 0.5]);
+        assert_eq!(dim_weights(&m0, &quick()).unwrap(), None);
+        for (bad, what) in [
+            (jw(&[("head", 2.0)]), "no such joint; its joints: a, b"),
+            (jw(&[("a", 2.0), ("a", 1.0)]), "given twice"),
+            (jw(&[("b", -1.0)]), "finite number >= 0"),
+            (jw(&[("a", 0.0), ("b", 0.0)]), "all 0"),
+        ] {
+            let mut m = m0.clone();
+            let e = train(&mut m, &s[..2], &s[2..], &bad, false, &mut Quiet).unwrap_err().to_string();
+            assert!(e.contains(what), "{e}");
+        }
+        let run = |cfg: &TrainConfig| {
+            let mut m = m0.clone();
+            let sum = train(&mut m, &s[..2], &s[2..], cfg, false, &mut Quiet).unwrap();
+            (m, sum)
+        };
+        let (plain, _) = run(&quick());
+        let (weighted, sw) = run(&jw(&[("a", 3.0)]));
+        assert_ne!(plain.params(), weighted.params());
+        // Equal weights scale to 1: the run is the unweighted one, bit for bit.
+        assert_eq!(run(&jw(&[("a", 2.0), ("b", 2.0)])).0.params(), plain.params());
+        let k = dram_kernels::kernels();
+        let val = Src::new(&s[2]);
+        let (l, c) = session_sse(k, &weighted, &val, Loss { penalty: Penalty::L2, dim_weights: Some(&v) }).unwrap();
+        assert!((sw.best_val_loss - l / c).abs() <= 1e-12 * l / c, "{} vs {}", sw.best_val_loss, l / c);
+        assert_ne!(
+            fingerprint(&m0, &jw(&[("a", 3.0)]), &s[..2], &s[2..]),
+            fingerprint(&m0, &quick(), &s[..2], &s[2..])
         );
     }
 
