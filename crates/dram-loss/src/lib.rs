@@ -77,6 +77,34 @@ impl LossDims {
             Some(m) => self.dim as f64 * m.iter().map(|w| w.to_f64()).sum::<f64>(),
         }
     }
+
+    /// Checks a backward call's buffers (`dtarget`: its length, if given)
+    /// and returns `D * sum m`, or `None` when no frame counts.
+    fn backward_denom<T: Real>(
+        &self,
+        op: &'static str,
+        pred: usize,
+        target: usize,
+        mask: Option<&[T]>,
+        dpred: usize,
+        dtarget: Option<usize>,
+    ) -> Result<Option<f64>, ShapeError> {
+        let n = self.check(op, pred, target, mask)?;
+        ShapeError::check_len(op, "dpred", n, dpred)?;
+        if let Some(dt) = dtarget {
+            ShapeError::check_len(op, "dtarget", n, dt)?;
+        }
+        let denom = self.denom(mask);
+        #[cfg(test)]
+        let denom = if mutation::active() { denom * 2.0 } else { denom };
+        Ok((denom > 0.0).then_some(denom))
+    }
+
+    /// The frames that count, `(f, m[f])` with `m[f] != 0` (all with weight
+    /// 1 without a mask).
+    fn counted<'m, T: Real>(&self, mask: Option<&'m [T]>) -> impl Iterator<Item = (usize, f64)> + 'm {
+        (0..self.batch * self.time).map(move |f| (f, mask.map_or(1.0, |m| m[f].to_f64()))).filter(|&(_, w)| w != 0.0)
+    }
 }
 
 /// The loss `L` (see the crate doc). `mask` is `[batch, time]`.
@@ -87,11 +115,7 @@ pub fn mse_forward<T: Real>(dims: LossDims, pred: &[T], target: &[T], mask: Opti
         return Ok(0.0);
     }
     let mut total = 0.0f64;
-    for f in 0..dims.batch * dims.time {
-        let w = mask.map_or(1.0, |m| m[f].to_f64());
-        if w == 0.0 {
-            continue;
-        }
+    for (f, w) in dims.counted(mask) {
         let r = f * dims.dim..(f + 1) * dims.dim;
         let s: f64 = pred[r.clone()].iter().zip(&target[r]).map(|(&p, &t)| (p - t).to_f64().powi(2)).sum();
         total += w * s;
@@ -109,23 +133,11 @@ pub fn mse_backward<T: Real>(
     dpred: &mut [T],
     mut dtarget: Option<&mut [T]>,
 ) -> Result<(), ShapeError> {
-    let op = "mse_backward";
-    let n = dims.check(op, pred.len(), target.len(), mask)?;
-    ShapeError::check_len(op, "dpred", n, dpred.len())?;
-    if let Some(dt) = &dtarget {
-        ShapeError::check_len(op, "dtarget", n, dt.len())?;
-    }
-    let denom = dims.denom(mask);
-    if denom <= 0.0 {
+    let dt_len = dtarget.as_ref().map(|d| d.len());
+    let Some(denom) = dims.backward_denom("mse_backward", pred.len(), target.len(), mask, dpred.len(), dt_len)? else {
         return Ok(());
-    }
-    #[cfg(test)]
-    let denom = if mutation::active() { denom * 2.0 } else { denom };
-    for f in 0..dims.batch * dims.time {
-        let w = mask.map_or(1.0, |m| m[f].to_f64());
-        if w == 0.0 {
-            continue;
-        }
+    };
+    for (f, w) in dims.counted(mask) {
         let scale = T::from_f64(2.0 * dloss * w / denom);
         for i in f * dims.dim..(f + 1) * dims.dim {
             let g = scale * (pred[i] - target[i]);
@@ -139,7 +151,7 @@ pub fn mse_backward<T: Real>(
 }
 
 /// A test-only switch that halves the gradient (a wrong normaliser), to show
-/// the finite-difference property rejects it.
+/// the finite-difference properties (here and in `penalty.rs`) reject it.
 #[cfg(test)]
 mod mutation {
     use std::cell::Cell;

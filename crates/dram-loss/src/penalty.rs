@@ -149,11 +149,7 @@ pub fn loss_forward<T: Real>(
         return Ok(0.0);
     }
     let mut total = 0.0f64;
-    for f in 0..dims.batch * dims.time {
-        let w = mask.map_or(1.0, |m| m[f].to_f64());
-        if w == 0.0 {
-            continue;
-        }
+    for (f, w) in dims.counted(mask) {
         let r = f * dims.dim..(f + 1) * dims.dim;
         let s: f64 = pred[r.clone()]
             .iter()
@@ -184,22 +180,11 @@ pub fn loss_backward<T: Real>(
         return mse_backward(dims, pred, target, mask, dloss, dpred, dtarget);
     }
     loss.check(op, dims)?;
-    let n = dims.check(op, pred.len(), target.len(), mask)?;
-    ShapeError::check_len(op, "dpred", n, dpred.len())?;
-    if let Some(dt) = &dtarget {
-        ShapeError::check_len(op, "dtarget", n, dt.len())?;
-    }
-    let denom = dims.denom(mask);
-    if denom <= 0.0 {
+    let dt_len = dtarget.as_ref().map(|d| d.len());
+    let Some(denom) = dims.backward_denom(op, pred.len(), target.len(), mask, dpred.len(), dt_len)? else {
         return Ok(());
-    }
-    #[cfg(test)]
-    let denom = if mutation::active() { denom * 2.0 } else { denom };
-    for f in 0..dims.batch * dims.time {
-        let w = mask.map_or(1.0, |m| m[f].to_f64());
-        if w == 0.0 {
-            continue;
-        }
+    };
+    for (f, w) in dims.counted(mask) {
         let scale = dloss * w / denom;
         for (d, i) in (f * dims.dim..(f + 1) * dims.dim).enumerate() {
             let g = T::from_f64(scale * loss.weight(d) * loss.penalty.slope((pred[i] - target[i]).to_f64()));
@@ -210,23 +195,6 @@ pub fn loss_backward<T: Real>(
         }
     }
     Ok(())
-}
-
-/// A test-only switch that halves the gradient (a wrong normaliser), to show
-/// the finite-difference property rejects it.
-#[cfg(test)]
-mod mutation {
-    use std::cell::Cell;
-    thread_local!(static ON: Cell<bool> = const { Cell::new(false) });
-    pub(crate) fn active() -> bool {
-        ON.with(|c| c.get())
-    }
-    pub(crate) fn with<R>(f: impl FnOnce() -> R) -> R {
-        ON.with(|c| c.set(true));
-        let r = f();
-        ON.with(|c| c.set(false));
-        r
-    }
 }
 
 #[cfg(test)]
@@ -354,7 +322,7 @@ mod tests {
         let dims = LossDims::new(2, 3, 2);
         let (p, y) = (rng.vec(12, -1.0, 1.0), rng.vec(12, -1.0, 1.0));
         assert!(fd(L, dims, &p, &y, None).is_ok());
-        assert!(mutation::with(|| fd(L, dims, &p, &y, None)).is_err());
+        assert!(crate::mutation::with(|| fd(L, dims, &p, &y, None)).is_err());
     }
 
     /// The minimiser over a constant forecast: the mean for L2, near the
