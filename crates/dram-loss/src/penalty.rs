@@ -126,6 +126,28 @@ impl Loss<'_> {
     fn weight(&self, d: usize) -> f64 {
         self.dim_weights.map_or(1.0, |v| v[d])
     }
+
+    /// `sum_i v[i mod D] rho(pred_i - target_i)` in f64 over whole frames of
+    /// `D = dim` values, unnormalised and unmasked: the sum behind
+    /// [`loss_forward`], for callers that accumulate it over chunks. `pred`
+    /// and `target` are `[n, dim]`. Errors: lengths that differ or are not
+    /// whole frames, a bad dimension weight, invalid penalty parameters.
+    pub fn sum<T: Real>(&self, dim: usize, pred: &[T], target: &[T]) -> Result<f64, ShapeError> {
+        let op = "Loss::sum";
+        let dims = LossDims::new(1, pred.len().checked_div(dim).unwrap_or(0), dim);
+        self.check(op, dims)?;
+        dims.check(op, pred.len(), target.len(), None::<&[T]>)?;
+        Ok(self.sum_unchecked(dim, pred, target))
+    }
+
+    /// [`Loss::sum`] on checked arguments.
+    fn sum_unchecked<T: Real>(&self, dim: usize, pred: &[T], target: &[T]) -> f64 {
+        pred.iter()
+            .zip(target)
+            .enumerate()
+            .map(|(i, (&p, &t))| self.weight(i % dim) * self.penalty.value((p - t).to_f64()))
+            .sum()
+    }
 }
 
 /// The loss `L` (see the module doc); `pred` and `target` are `[batch, time,
@@ -151,13 +173,7 @@ pub fn loss_forward<T: Real>(
     let mut total = 0.0f64;
     for (f, w) in dims.counted(mask) {
         let r = f * dims.dim..(f + 1) * dims.dim;
-        let s: f64 = pred[r.clone()]
-            .iter()
-            .zip(&target[r])
-            .enumerate()
-            .map(|(d, (&p, &t))| loss.weight(d) * loss.penalty.value((p - t).to_f64()))
-            .sum();
-        total += w * s;
+        total += w * loss.sum_unchecked(dims.dim, &pred[r.clone()], &target[r]);
     }
     Ok(total / denom)
 }
@@ -360,6 +376,12 @@ mod tests {
                 .unwrap();
             assert_eq!(g[0], 0.0);
             assert!((g[1] - penalty.slope(3.0)).abs() < 1e-12, "{g:?}");
+            // The unnormalised sum over two frames: each frame's weighted sum.
+            let lw = Loss { penalty, dim_weights: Some(&[0.0, 2.0]) };
+            assert_eq!(lw.sum(2, &[1.0f64, 3.0, 3.0, 1.0], &[0.0; 4]).unwrap(), 2.0 * r1 + 2.0 * r0);
+            assert!(lw.sum(2, &[1.0f64; 3], &[0.0; 3]).is_err(), "not whole frames");
+            assert!(lw.sum(3, &[1.0f64; 3], &[0.0; 3]).is_err(), "weights of another dim");
+            assert!(Loss::new(penalty).sum(2, &[1.0f64; 2], &[0.0; 4]).is_err(), "lengths differ");
         }
     }
 }

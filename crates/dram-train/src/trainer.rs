@@ -401,7 +401,7 @@ fn session_sse(k: &Kernels, model: &Model, s: &Src<'_>, pen: Loss<'_>) -> Result
         out.resize(len * p, 0.0);
         model.forward(k, SeqDims::new(1, len), &buf.inputs(), &mut ws, &mut out)?;
         let skip = (pos - w0) * p;
-        sse += weighted_sum(pen, &out[skip..], &buf.target[skip..], p);
+        sse += pen.sum(p, &out[skip..], &buf.target[skip..])?;
         count += (n * p) as f64;
         pos += n;
     }
@@ -416,19 +416,10 @@ fn hold_pose_sse(s: &Src<'_>, norm: &Normalization, pen: Loss<'_>) -> Result<(f6
     while pos < s.steps() {
         let n = VAL_CHUNK.min(s.steps() - pos);
         buf.fill(std::slice::from_ref(s), &[Window { session: 0, start: pos, len: n }], n, norm)?;
-        sse += weighted_sum(pen, &buf.y, &buf.target, p);
+        sse += pen.sum(p, &buf.y, &buf.target)?;
         pos += n;
     }
     Ok((sse, (s.steps() * p) as f64))
-}
-
-/// `sum_i v[i mod p] rho(a_i - b_i)` in f64 (`v = 1` without weights).
-fn weighted_sum(pen: Loss<'_>, a: &[f32], b: &[f32], p: usize) -> f64 {
-    a.iter()
-        .zip(b)
-        .enumerate()
-        .map(|(i, (x, y))| pen.dim_weights.map_or(1.0, |v| v[i % p]) * pen.penalty.value(*x as f64 - *y as f64))
-        .sum()
 }
 
 fn mean_loss(parts: &[(f64, f64)]) -> f64 {
