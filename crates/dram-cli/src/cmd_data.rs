@@ -73,6 +73,7 @@ pub(crate) fn featurizer(name: &str) -> Result<Box<dyn AudioFeaturizer>, String>
 pub(crate) fn synth(a: &crate::SynthArgs) -> Result<(), String> {
     let mut cfg = SynthConfig {
         seed: a.seed,
+        interlocutor_seed: a.interlocutor_seed,
         sessions: a.sessions,
         minutes: a.minutes,
         interlocutors: a.interlocutors,
@@ -116,6 +117,7 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     opts.fps = a.fps;
     opts.overwrite = a.overwrite;
     opts.skip_bad_takes = a.skip_bad_takes;
+    opts.threads = a.threads;
     opts.cm_per_unit = a.cm_per_unit;
     opts.split.seed = a.seed;
     opts.split.test_fraction = a.test_fraction;

@@ -73,6 +73,8 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         delta_weight: 0.0,
         penalty: dram_train::Penalty::L2,
         joint_weights: Vec::new(),
+        val_free_run: 0.0,
+        warmup: 0,
         dyadic_weight: 0.0,
         threads: 0,
         kinds,

@@ -31,6 +31,8 @@ pub(crate) struct TableSpec {
     pub(crate) dyadic_weight: f64,
     pub(crate) penalty: dram_train::Penalty,
     pub(crate) joint_weights: Vec<(String, f64)>,
+    pub(crate) val_free_run: f64,
+    pub(crate) warmup: usize,
     pub(crate) threads: usize,
     pub(crate) kinds: Vec<Kind>,
     pub(crate) variants: Vec<Variant>,
@@ -53,6 +55,12 @@ impl TableSpec {
         }
         if !self.joint_weights.is_empty() {
             v["joint_weights"] = serde_json::json!(self.joint_weights);
+        }
+        if self.val_free_run > 0.0 {
+            v["val_free_run"] = serde_json::json!(self.val_free_run);
+        }
+        if self.warmup > 0 {
+            v["warmup"] = serde_json::json!(self.warmup);
         }
         v
     }
@@ -78,6 +86,8 @@ impl TableSpec {
                 dyadic_weight: self.dyadic_weight,
                 penalty: self.penalty,
                 joint_weights: self.joint_weights.clone(),
+                val_free_run: self.val_free_run,
+                warmup: self.warmup,
                 ..TrainConfig::default()
             },
             model_seed: self.seed,
@@ -260,6 +270,8 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         dyadic_weight: a.dyadic_weight,
         penalty: crate::cmd_train::penalty(&a.loss, a.loss_scale)?,
         joint_weights: crate::cmd_train::joint_weights(&a.joint_weights)?,
+        val_free_run: a.val_free_run,
+        warmup: a.warmup,
         threads: a.threads,
         kinds: Kind::ALL.to_vec(),
         variants: a.variants.iter().map(|v| v.0).collect(),

@@ -172,6 +172,8 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             dyadic_weight: a.dyadic_weight,
             penalty: penalty(&a.loss, a.loss_scale)?,
             joint_weights: joint_weights(&a.joint_weights)?,
+            val_free_run: a.val_free_run,
+            warmup: a.warmup,
             ..TrainConfig::default()
         },
         model_seed: a.seed,

@@ -208,6 +208,12 @@ struct TrainArgs {
     /// Per-joint loss weights, NAME=W,... by the model's joint names (e.g. head=4,neck=4; joints not named weigh 1; the weights are scaled to mean 1). Validation uses the same weights.
     #[arg(long, default_value = "")]
     joint_weights: String,
+    /// Validate by free running: the loss of SECONDS of free running after a seed of the model's history, on clips tiling the validation sessions, picks the kept epoch and drives early stopping (0: MODEL.md's teacher-forced validation loss).
+    #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
+    val_free_run: f64,
+    /// Leading frames of each training window that are run but not counted in the loss, so every counted frame sees at least this much real history (the model's history, e.g. --window 512 --warmup 256, gives every counted frame its whole receptive field; 0: every frame counts).
+    #[arg(long, default_value_t = 0)]
+    warmup: usize,
     /// Start from this trained model's weights and normalisation statistics: fine-tune it on these sessions, or start DRAM from a DRAM w/o attention (same tensors). The sizes must match (--preset, --variant, --residual).
     #[arg(long)]
     init: Option<PathBuf>,
@@ -342,6 +348,12 @@ struct TableArgs {
     /// Per-joint loss weights, NAME=W,... (see `dram train --help`).
     #[arg(long, default_value = "")]
     joint_weights: String,
+    /// Validate by SECONDS of free running (see `dram train --help`; 0: teacher-forced).
+    #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
+    val_free_run: f64,
+    /// Leading frames of each training window not counted in the loss (see `dram train --help`).
+    #[arg(long, default_value_t = 0)]
+    warmup: usize,
     /// Frames per training window.
     #[arg(long, default_value_t = 256)]
     window: usize,
@@ -448,6 +460,9 @@ struct SynthArgs {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Seed of the interlocutors' styles (default: --seed). Keep it and change --seed for new conversations with the same people; change it for new people.
+    #[arg(long)]
+    interlocutor_seed: Option<u64>,
     /// Range of a nod's onset after its cause, seconds, "LO,HI" (default: 0.27,0.33).
     #[arg(long, value_parser = parse_range)]
     nod_lag: Option<[f64; 2]>,
@@ -503,6 +518,9 @@ struct ImportArgs {
     /// Leave out takes that fail (they are listed) instead of stopping.
     #[arg(long)]
     skip_bad_takes: bool,
+    /// Takes imported at once (0 = one per core); the output does not depend on it.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,

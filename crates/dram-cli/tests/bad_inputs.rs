@@ -540,6 +540,49 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "negative seconds of free-running validation",
+        "exit 1",
+        "free-running validation seconds must be in [0, 3600]",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--val-free-run=-5".into(),
+                "--out".into(),
+                p(&f.dir.join("q.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "warm-up as long as the window",
+        "exit 1",
+        "warm-up frames (64) must be fewer than the window's 64 frames",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--window".into(),
+                "64".into(),
+                "--warmup".into(),
+                "64".into(),
+                "--out".into(),
+                p(&f.dir.join("q.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "residual for a kind without the avatar's pose",
         "exit 1",
         "residual",

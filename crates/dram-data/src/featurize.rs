@@ -41,8 +41,9 @@ pub const EGEMAPS_LLD_COLUMNS: [&str; 25] = [
     "F3amplitudeLogRelF0_sma3nz",
 ];
 
-/// Audio features of one person's recording on the pose clock.
-pub trait AudioFeaturizer {
+/// Audio features of one person's recording on the pose clock. `Sync`, so
+/// that an import can featurize several takes at once.
+pub trait AudioFeaturizer: Sync {
     /// A short name recorded in `meta.json` (`audio_features.name`).
     fn name(&self) -> &str;
     /// The feature dimension `a`.

@@ -23,6 +23,9 @@
 //! `<out>/skeleton.json` (the first session's avatar skeleton) and
 //! `<out>/import.json` (the report). With `skip_bad_takes`, a take that fails
 //! is left out and listed in the report instead of failing the import.
+//!
+//! Takes are imported in parallel on `threads` workers (each take on one);
+//! the output does not depend on the number of threads.
 
 use std::path::{Path, PathBuf};
 
@@ -72,6 +75,10 @@ pub struct ImportOptions {
     pub overwrite: bool,
     /// Leave out takes that fail (listed in the report) instead of failing.
     pub skip_bad_takes: bool,
+    /// Takes imported at once (0 = one per core). The output is the same
+    /// for any number; without `skip_bad_takes` the error reported is the
+    /// first failing take's in take order.
+    pub threads: usize,
 }
 
 impl ImportOptions {
@@ -88,6 +95,7 @@ impl ImportOptions {
             split: SplitConfig::default(),
             overwrite: false,
             skip_bad_takes: false,
+            threads: 0,
         }
     }
 
@@ -279,6 +287,73 @@ pub fn import_take(
     Ok(s)
 }
 
+/// One imported take: its summary and its avatar skeleton.
+type TakeDone = (SessionSummary, Option<crate::skeleton::Skeleton>);
+
+/// Imports one take into `sessions_dir/<take>`.
+fn import_one(
+    take: &Take,
+    sessions_dir: &Path,
+    opts: &ImportOptions,
+    featurizer: &dyn AudioFeaturizer,
+) -> Result<TakeDone, DataError> {
+    let s = import_take(take, opts, featurizer)?;
+    let dir = sessions_dir.join(&take.name);
+    std::fs::create_dir(&dir).map_err(|e| DataError::io(&dir, e))?;
+    write_files(&dir, &s)?;
+    let src = s.meta.extra.get("source");
+    let map_of = |who: &str| src.and_then(|v| v[who]["joint_map"].as_str()).unwrap_or("").to_string();
+    let summary = SessionSummary {
+        name: take.name.clone(),
+        frames: s.frames(),
+        seconds: s.frames() as f64 / opts.fps,
+        avatar_map: map_of("avatar"),
+        human_map: map_of("human"),
+        events: s.events.as_ref().map(|e| e.events.len()).unwrap_or(0),
+    };
+    Ok((summary, s.meta.skeleton))
+}
+
+/// Imports every take on `opts.threads` workers, each claiming the next take
+/// in order; the results come back in take order. Without
+/// `skip_bad_takes`, a failure stops the workers from claiming more takes
+/// (those are `None`; every take before the failing one was claimed before
+/// it, so the first error in take order is always there).
+fn import_all(
+    takes: &[Take],
+    sessions_dir: &Path,
+    opts: &ImportOptions,
+    featurizer: &dyn AudioFeaturizer,
+) -> Vec<Option<Result<TakeDone, DataError>>> {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    let threads =
+        if opts.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { opts.threads };
+    let slots: Vec<Mutex<Option<Result<TakeDone, DataError>>>> = takes.iter().map(|_| Mutex::new(None)).collect();
+    let (next, stop) = (AtomicUsize::new(0), AtomicBool::new(false));
+    let work = || {
+        while !stop.load(Ordering::SeqCst) {
+            let i = next.fetch_add(1, Ordering::SeqCst);
+            let Some(take) = takes.get(i) else { break };
+            let r = import_one(take, sessions_dir, opts, featurizer);
+            if r.is_err() && !opts.skip_bad_takes {
+                stop.store(true, Ordering::SeqCst);
+            }
+            // A poisoned slot can only come from a panic, which the scope re-raises.
+            if let Ok(mut slot) = slots[i].lock() {
+                *slot = Some(r);
+            }
+        }
+    };
+    std::thread::scope(|sc| {
+        for _ in 1..threads.min(takes.len()) {
+            sc.spawn(work);
+        }
+        work();
+    });
+    slots.into_iter().map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner())).collect()
+}
+
 /// Imports a whole dataset (see the module documentation).
 pub fn import_dataset(opts: &ImportOptions, featurizer: &dyn AudioFeaturizer) -> Result<ImportReport, DataError> {
     opts.check()?;
@@ -295,28 +370,18 @@ pub fn import_dataset(opts: &ImportOptions, featurizer: &dyn AudioFeaturizer) ->
     let mut summaries = Vec::new();
     let mut skipped = Vec::new();
     let mut first_skeleton = None;
-    for take in &takes {
-        match import_take(take, opts, featurizer) {
-            Ok(s) => {
-                let dir = sessions_dir.join(&take.name);
-                std::fs::create_dir(&dir).map_err(|e| DataError::io(&dir, e))?;
-                write_files(&dir, &s)?;
+    for (take, done) in takes.iter().zip(import_all(&takes, &sessions_dir, opts, featurizer)) {
+        match done {
+            Some(Ok((summary, skeleton))) => {
                 if first_skeleton.is_none() {
-                    first_skeleton = s.meta.skeleton.clone();
+                    first_skeleton = skeleton;
                 }
-                let src = s.meta.extra.get("source");
-                let map_of = |who: &str| src.and_then(|v| v[who]["joint_map"].as_str()).unwrap_or("").to_string();
-                summaries.push(SessionSummary {
-                    name: take.name.clone(),
-                    frames: s.frames(),
-                    seconds: s.frames() as f64 / opts.fps,
-                    avatar_map: map_of("avatar"),
-                    human_map: map_of("human"),
-                    events: s.events.as_ref().map(|e| e.events.len()).unwrap_or(0),
-                });
+                summaries.push(summary);
             }
-            Err(e) if opts.skip_bad_takes => skipped.push((take.name.clone(), e.to_string())),
-            Err(e) => return Err(e),
+            Some(Err(e)) if opts.skip_bad_takes => skipped.push((take.name.clone(), e.to_string())),
+            Some(Err(e)) => return Err(e),
+            // Not started because an earlier take failed (whose error came first).
+            None => return Err(DataError::invalid(format!("take {}: import stopped by an earlier error", take.name))),
         }
     }
     if summaries.is_empty() {

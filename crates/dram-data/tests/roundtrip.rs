@@ -163,6 +163,52 @@ fn generation_is_bit_identical_for_a_seed() {
     );
 }
 
+/// Every file under `dir`, by relative path, with its bytes.
+fn tree(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                todo.push(p);
+            } else {
+                out.push((p.strip_prefix(dir).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn parallel_import_writes_the_same_files_and_the_first_error() {
+    let d = tempfile::tempdir().unwrap();
+    let data = synth(d.path(), 5, 0.1, 12);
+    let run = |threads: usize, src: &Path, name: &str| {
+        let mut opts = ImportOptions::new(ImportSource::Directory(src.to_path_buf()), d.path().join(name));
+        opts.threads = threads;
+        import_dataset(&opts, &LogEnergy).map(|r| (r.sessions, r.split))
+    };
+    let one = run(1, &data, "one").unwrap();
+    assert_eq!(one, run(3, &data, "three").unwrap());
+    assert_eq!(one, run(8, &data, "eight").unwrap(), "more threads than takes");
+    let t1 = tree(&d.path().join("one"));
+    assert!(t1.len() > 5 * 4, "{} files", t1.len());
+    assert_eq!(t1, tree(&d.path().join("three")));
+    // Two bad takes: the error is the first's in take order, with any thread count.
+    let bad = d.path().join("bad");
+    copy_dir(&data, &bad);
+    for t in ["synth_001", "synth_003"] {
+        std::fs::write(bad.join(format!("{t}_main-agent.bvh")), b"HIERARCHY\nROOT x\n").unwrap();
+    }
+    for threads in [1, 2, 5] {
+        let e = run(threads, &bad, &format!("bad-{threads}")).unwrap_err().to_string();
+        assert!(e.contains("synth_001_main-agent.bvh") && !e.contains("synth_003"), "{threads} threads: {e}");
+        assert!(!d.path().join(format!("bad-{threads}")).exists(), "nothing left behind");
+    }
+}
+
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {

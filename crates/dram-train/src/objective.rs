@@ -122,6 +122,11 @@ pub(crate) struct LossOpts<'a> {
     /// forecast's and the monadic and dyadic ones): MODEL.md's plain L2 by
     /// default.
     pub(crate) loss: Loss<'a>,
+    /// Leading frames of each window that are run but not counted in any
+    /// loss term (at most all but the window's last frame): the counted
+    /// frames then see at least this much real history, as every frame does
+    /// at inference, instead of the zeros before the window's start.
+    pub(crate) warmup: usize,
 }
 
 fn sized(v: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
@@ -207,6 +212,12 @@ pub(crate) fn loss_and_grad(
     // The loss mask: every valid step, or only the free steps of a rollout.
     let mask = sized(&mut ob.mask, b * w);
     mask.copy_from_slice(&buf.mask);
+    if opts.warmup > 0 {
+        for (bi, win) in windows.iter().enumerate() {
+            let len = win.len.min(w);
+            mask[bi * w..bi * w + opts.warmup.min(len.saturating_sub(1))].fill(0.0);
+        }
+    }
     match stage {
         Stage::Teacher => {}
         Stage::Sampled(prob) => {
@@ -424,6 +435,52 @@ mod tests {
         (loss, g)
     }
 
+    /// Warm-up frames are run but counted in no loss term: the loss is the
+    /// mean over the later frames only, and the rollout's free steps and
+    /// the warm-up combine.
+    #[test]
+    fn warmup_frames_count_in_no_loss_term() {
+        let k = dram_kernels::kernels();
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            let (m, sess) = setup(Kind::Dram, variant);
+            let windows = [Window { session: 0, start: 3, len: 10 }, Window { session: 0, start: 20, len: 6 }];
+            let (w, p) = (10, 8);
+            let mut buf = BatchBuf::default();
+            buf.fill(&sess, &windows, w, m.norm()).unwrap();
+            let mut out = vec![0.0f32; 2 * w * p];
+            m.forward(k, SeqDims::new(2, w), &buf.inputs(), &mut Workspace::new(), &mut out).unwrap();
+            let lg = |stage: Stage, warmup: usize| {
+                let mut g = vec![0.0f32; m.params().len()];
+                let opts = LossOpts { warmup, ..LossOpts::default() };
+                let mut ob = ObjBuf::default();
+                loss_and_grad(k, &m, stage, opts, &buf, &windows, w, &mut Rng::new(1), &mut ob, &mut g).unwrap()
+            };
+            // Window 0 counts frames 4..10, window 1 (6 frames) frames 4..6.
+            let counted = |j: usize, len: usize| j >= 4 && j < len;
+            let (mut sse, mut n) = (0.0f64, 0usize);
+            for (bi, len) in [(0, 10), (1, 6)] {
+                for j in (0..w).filter(|&j| counted(j, len)) {
+                    for i in 0..p {
+                        let r = (bi * w + j) * p + i;
+                        sse += ((out[r] - buf.target[r]) as f64).powi(2);
+                    }
+                    n += 1;
+                }
+            }
+            // The count is of frames; the loss the mean over their elements.
+            let want = sse / (n * p) as f64;
+            let (loss, count) = lg(Stage::Teacher, 4);
+            assert_eq!(count, n as f64, "{variant}");
+            assert!((loss - want).abs() <= 1e-6 * loss, "{variant}: {loss} vs {want}");
+            assert_ne!(loss, lg(Stage::Teacher, 0).0);
+            // A warm-up longer than a window still counts its last frame.
+            assert_eq!(lg(Stage::Teacher, 9).1, 2.0);
+            // Rollout of 3 free steps: window 0 counts 7..10, window 1 3..6 minus the warm-up (4..6).
+            assert_eq!(lg(Stage::Rollout(3), 0).1, 6.0);
+            assert_eq!(lg(Stage::Rollout(3), 4).1, 5.0);
+        }
+    }
+
     #[test]
     fn parallel_rollout_equals_streamed_free_running() {
         for variant in [Variant::Tcn, Variant::Lstm] {
@@ -456,6 +513,7 @@ mod tests {
                 let aux = LossOpts { monadic_weight: 0.7, ..LossOpts::default() };
                 let sparse = LossOpts { monadic_weight: 0.7, delta_weight: 0.9, ..LossOpts::default() };
                 let dyadic = LossOpts { monadic_weight: 0.7, dyadic_weight: 0.6, ..LossOpts::default() };
+                let warm = LossOpts { monadic_weight: 0.7, delta_weight: 0.9, warmup: 4, ..LossOpts::default() };
                 let v: Vec<f64> = (0..8).map(|i| 0.25 + 0.5 * i as f64).collect();
                 let robust = LossOpts {
                     monadic_weight: 0.7,
@@ -474,6 +532,8 @@ mod tests {
                     (Stage::Rollout(4), dyadic),
                     (Stage::Teacher, robust),
                     (Stage::Rollout(4), robust),
+                    (Stage::Teacher, warm),
+                    (Stage::Rollout(8), warm),
                 ] {
                     let (_, g) = run_with(&m, stage, opts, &sess, &windows, 10);
                     let mut rng = Rng::new(5);

@@ -7,7 +7,8 @@
 //! in shard order), clips the global norm, and takes an Adam step at the
 //! epoch's learning rate `lr * decay^epoch`. After each epoch the
 //! teacher-forced validation loss is computed over whole validation
-//! sessions; the best parameters are kept; training stops after `patience`
+//! sessions (or, with [`TrainConfig::val_free_run`], the loss of free runs
+//! through them); the best parameters are kept; training stops after `patience`
 //! epochs without improvement (with the curriculum: moves to the next window
 //! length instead, and stops at the last) and ends with the best parameters.
 //!
@@ -19,14 +20,14 @@
 
 use crate::adam::{Adam, AdamConfig, clip_global_norm};
 use crate::checkpoint::{self, RunState};
-use crate::data::{BatchBuf, Src, TrainSession, Window, compute_normalization, sample_windows, validate};
+use crate::data::{BatchBuf, Src, Stream, TrainSession, Window, compute_normalization, sample_windows, validate};
 use crate::error::TrainError;
 use crate::objective::{LossOpts, ObjBuf, Objective, loss_and_grad};
 use dram_kernels::Kernels;
 use dram_loss::{Loss, Penalty};
 use dram_model::json::Json;
 use dram_model::rng::Rng;
-use dram_model::{Model, Normalization, SeqDims, Workspace};
+use dram_model::{ForecastMode, Model, Normalization, SeqDims, SessionStreams, Workspace};
 use rayon::prelude::*;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -105,6 +106,26 @@ pub struct TrainConfig {
     /// Empty: every joint weighs the same (MODEL.md). Validation uses the
     /// same weights.
     pub joint_weights: Vec<(String, f64)>,
+    /// Seconds of free running that validation scores (0 = MODEL.md's
+    /// teacher-forced one-step loss). With `s > 0`, each validation session
+    /// is cut into clips of the model's history (TCN; 1025 frames for an
+    /// LSTM) plus `round(s * fps)` frames; each clip is seeded with the
+    /// recorded pose over the history and then runs on its own output
+    /// (renormalised quaternions, as `dram eval` runs), and the loss of the
+    /// free-running frames (normalised units, the same penalty and weights)
+    /// picks the kept epoch and drives early stopping. The teacher-forced
+    /// loss rewards following the recorded previous pose; this criterion
+    /// rewards what a deployed avatar does: run freely and react.
+    pub val_free_run: f64,
+    /// Leading frames of every training window that are run but not
+    /// counted in the loss (0 = every frame counts, MODEL.md). A causal
+    /// network reads zeros before a window's start, so a window's first
+    /// frames see less history than any frame does at inference; with the
+    /// model's history here (e.g. `--window 512 --warmup 256` for a history
+    /// of 249 frames) every counted frame sees its whole receptive field.
+    /// Must be below the window length (windows of the curriculum's shorter
+    /// stages count at least their last frame).
+    pub warmup: usize,
     /// Keep the model's normalisation statistics instead of computing them
     /// from the training sessions (when starting from a trained model's
     /// weights, which were learnt on its statistics).
@@ -136,6 +157,8 @@ impl Default for TrainConfig {
             dyadic_weight: 0.0,
             penalty: Penalty::L2,
             joint_weights: Vec::new(),
+            val_free_run: 0.0,
+            warmup: 0,
             keep_normalization: false,
         }
     }
@@ -181,6 +204,15 @@ impl TrainConfig {
         if let Err(e) = self.penalty.check() {
             return bad(&e);
         }
+        if !(self.val_free_run.is_finite() && (0.0..=3600.0).contains(&self.val_free_run)) {
+            return bad("free-running validation seconds must be in [0, 3600] (0 = teacher-forced)");
+        }
+        if self.warmup >= self.window {
+            return Err(TrainError::Config(format!(
+                "warm-up frames ({}) must be fewer than the window's {} frames (at least one frame must count)",
+                self.warmup, self.window
+            )));
+        }
         Ok(())
     }
 
@@ -207,8 +239,9 @@ pub struct EpochReport {
     pub epoch: usize,
     /// Mean training loss over the epoch's minibatches.
     pub train_loss: f64,
-    /// Teacher-forced validation loss (normalised; the mean of the
-    /// training penalty, the MSE for L2).
+    /// Validation loss (normalised; the mean of the training penalty, the
+    /// MSE for L2): teacher-forced, or of free runs with
+    /// [`TrainConfig::val_free_run`].
     pub val_loss: f64,
     /// Best validation loss so far.
     pub best_val: f64,
@@ -243,7 +276,8 @@ pub struct TrainSummary {
     /// The best validation loss.
     pub best_val_loss: f64,
     /// The validation loss of "repeat the last pose" (normalised, the
-    /// same penalty).
+    /// same penalty; with free-running validation, the last seed pose held
+    /// over each clip).
     pub hold_pose_val_loss: f64,
     /// Why it stopped.
     pub stop: StopReason,
@@ -326,6 +360,12 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     if !cfg.joint_weights.is_empty() {
         let w = cfg.joint_weights.iter().map(|(j, w)| format!("{j}={w:?}")).collect::<Vec<_>>().join(",");
         fields.push(("joint_weights".into(), Json::Str(w)));
+    }
+    if cfg.val_free_run > 0.0 {
+        fields.push(("val_free_run".into(), Json::Str(format!("{:?}", cfg.val_free_run))));
+    }
+    if cfg.warmup > 0 {
+        fields.push(("warmup".into(), Json::Num(cfg.warmup as f64)));
     }
     Json::Obj(fields).to_string_compact()
 }
@@ -422,6 +462,84 @@ fn hold_pose_sse(s: &Src<'_>, norm: &Normalization, pen: Loss<'_>) -> Result<(f6
     Ok((sse, (s.steps() * p) as f64))
 }
 
+/// Seed and free-running frames of one free-running validation clip.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct FreeRun {
+    seed: usize,
+    free: usize,
+}
+
+impl FreeRun {
+    /// `None` for teacher-forced validation.
+    fn of(model: &Model, cfg: &TrainConfig) -> Option<FreeRun> {
+        (cfg.val_free_run > 0.0).then(|| FreeRun {
+            seed: val_warmup(model) + 1,
+            free: ((cfg.val_free_run * model.config().fps).round() as usize).max(1),
+        })
+    }
+
+    /// The clips `(start, frames)` tiling a session of `t` frames; a last
+    /// clip shorter than the others is kept if it has a free-running frame.
+    fn clips(self, t: usize) -> impl Iterator<Item = (usize, usize)> {
+        let len = self.seed + self.free;
+        (0..t).step_by(len).map(move |c| (c, len.min(t - c))).filter(move |(_, n)| *n > self.seed)
+    }
+}
+
+/// Loss sum and element count of free runs through `s` (see
+/// [`TrainConfig::val_free_run`]): every clip of [`FreeRun::clips`] is read
+/// raw, seeded with its first `seed` recorded frames and run freely; the
+/// free frames' forecasts and recordings are normalised by the model's pose
+/// statistics and scored by `pen`. With `model = None`, the forecast holds
+/// the clip's last seed frame (the reference criterion).
+fn session_free_run(
+    k: &Kernels,
+    model: Option<&Model>,
+    norm: &Normalization,
+    s: &Src<'_>,
+    pen: Loss<'_>,
+    run: FreeRun,
+) -> Result<(f64, f64), TrainError> {
+    let p = norm.avatar_pose.dim();
+    let a = norm.avatar_audio.dim();
+    let (mut x, mut y, mut xh, mut yh) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut fc, mut rec) = (Vec::new(), Vec::new());
+    let (mut sum, mut count) = (0.0f64, 0.0f64);
+    for (c0, n) in run.clips(s.frames) {
+        for (st, v, d) in [
+            (Stream::AvatarAudio, &mut x, a),
+            (Stream::AvatarPose, &mut y, p),
+            (Stream::HumanAudio, &mut xh, a),
+            (Stream::HumanPose, &mut yh, p),
+        ] {
+            v.resize(n * d, 0.0);
+            s.data.read(st, c0, n, v).map_err(|e| TrainError::Data(format!("session {}: {e}", s.name)))?;
+        }
+        let free = (n - run.seed) * p;
+        let recorded = &y[run.seed * p..];
+        rec.resize(free, 0.0);
+        fc.resize(free, 0.0);
+        norm.avatar_pose.normalize(recorded, &mut rec);
+        match model {
+            Some(m) => {
+                let clip =
+                    SessionStreams { frames: n, avatar_audio: &x, avatar_pose: &y, human_audio: &xh, human_pose: &yh };
+                let f = m.forecast_with(k, &clip, ForecastMode::Autoregressive { seed_frames: run.seed }, true)?;
+                norm.avatar_pose.normalize(&f.pose[run.seed * p..], &mut fc);
+            }
+            None => {
+                let last = &y[(run.seed - 1) * p..run.seed * p];
+                for row in fc.chunks_exact_mut(p) {
+                    norm.avatar_pose.normalize(last, row);
+                }
+            }
+        }
+        sum += pen.sum(p, &fc, &rec)?;
+        count += free as f64;
+    }
+    Ok((sum, count))
+}
+
 fn mean_loss(parts: &[(f64, f64)]) -> f64 {
     let (s, c) = parts.iter().fold((0.0, 0.0), |(s, c), (a, b)| (s + a, c + b));
     if c > 0.0 { s / c } else { 0.0 }
@@ -481,7 +599,15 @@ pub fn train(
     let loss = Loss { penalty: cfg.penalty, dim_weights: weights.as_deref() };
     let tr: Vec<Src<'_>> = train.iter().map(Src::new).collect();
     let va: Vec<Src<'_>> = val.iter().map(Src::new).collect();
-    let hold = mean_loss(&va.iter().map(|s| hold_pose_sse(s, model.norm(), loss)).collect::<Result<Vec<_>, _>>()?);
+    let free_run = FreeRun::of(model, cfg);
+    let hold = mean_loss(
+        &va.iter()
+            .map(|s| match free_run {
+                None => hold_pose_sse(s, model.norm(), loss),
+                Some(run) => session_free_run(k, None, model.norm(), s, loss, run),
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+    );
     let threads =
         if cfg.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { cfg.threads };
     let pool = rayon::ThreadPoolBuilder::new()
@@ -548,6 +674,7 @@ pub fn train(
                             delta_weight: cfg.delta_weight,
                             dyadic_weight: cfg.dyadic_weight,
                             loss,
+                            warmup: cfg.warmup,
                         },
                         &wk.buf,
                         mine,
@@ -596,7 +723,14 @@ pub fn train(
         let epoch_secs = te.elapsed().as_secs_f64();
         let val_parts: Vec<(f64, f64)> = {
             let m: &Model = model;
-            pool.install(|| va.par_iter().map(|s| session_sse(k, m, s, loss)).collect::<Result<Vec<_>, _>>())?
+            pool.install(|| {
+                va.par_iter()
+                    .map(|s| match free_run {
+                        None => session_sse(k, m, s, loss),
+                        Some(run) => session_free_run(k, Some(m), m.norm(), s, loss, run),
+                    })
+                    .collect::<Result<Vec<_>, _>>()
+            })?
         };
         let val_loss = mean_loss(&val_parts);
         if !val_loss.is_finite() {
@@ -662,8 +796,8 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::{FrameSource, SessionData, Stream};
-    use dram_model::{Kind, ModelConfig, Preset, SessionStreams, Variant};
+    use crate::data::{FrameSource, SessionData};
+    use dram_model::{Kind, ModelConfig, Preset, Variant};
 
     /// A conversation-like toy: the avatar's two joints rotate with smooth
     /// oscillations whose speed follows its audio; the interlocutor's pose
@@ -1082,6 +1216,114 @@ mod tests {
         match train(&mut m, &s[..1], &s[1..], &cfg, false, &mut Quiet) {
             Err(TrainError::NonFinite { .. }) => {}
             other => panic!("expected a non-finite stop, got {other:?}"),
+        }
+    }
+
+    /// Free-running validation: every clip is seeded afresh from the
+    /// recording and scored on its free frames only; the reference holds the
+    /// last seed pose. Checked against forecasting each clip on its own.
+    #[test]
+    fn free_running_validation_reseeds_every_clip() {
+        let k = dram_kernels::kernels();
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            let mut m = model(Kind::Dram, variant, 4);
+            let mut rng = Rng::new(12);
+            for v in m.params_mut() {
+                *v = (rng.normal() * 0.3) as f32;
+            }
+            let run = FreeRun::of(&m, &TrainConfig { val_free_run: 2.0, ..quick() }).unwrap();
+            assert_eq!(run.free, 60, "2 s at 30 fps");
+            assert_eq!(
+                run.seed,
+                m.config().history().unwrap_or(LSTM_WARMUP) + if variant == Variant::Tcn { 0 } else { 1 }
+            );
+            let len = run.seed + run.free;
+            // Two whole clips, a short third one, and a tail of seed frames only (not scored).
+            for tail in [run.seed + 7, run.seed] {
+                let toy = Toy::new(2 * len + tail, 6);
+                let s = toy.session("clips");
+                m.set_norm(compute_normalization(&[s], 3, 8).unwrap()).unwrap();
+                let src = Src::new(&s);
+                let (sum, count) = session_free_run(k, Some(&m), m.norm(), &src, Loss::default(), run).unwrap();
+                let (hold, hc) = session_free_run(k, None, m.norm(), &src, Loss::default(), run).unwrap();
+                let (mut want, mut want_hold, mut want_count) = (0.0f64, 0.0f64, 0usize);
+                let stats = &m.norm().avatar_pose;
+                let z = |v: f32, i: usize| ((v - stats.mean[i]) / stats.std[i]) as f64;
+                for c0 in [0, len, 2 * len] {
+                    let n = len.min(toy.frames - c0);
+                    if n <= run.seed {
+                        continue;
+                    }
+                    let cut = |v: &[f32], d: usize| v[c0 * d..(c0 + n) * d].to_vec();
+                    let (x, y, xh, yh) = (cut(&toy.x, 3), cut(&toy.y, 8), cut(&toy.xh, 3), cut(&toy.yh, 8));
+                    let clip = SessionStreams {
+                        frames: n,
+                        avatar_audio: &x,
+                        avatar_pose: &y,
+                        human_audio: &xh,
+                        human_pose: &yh,
+                    };
+                    let f = m
+                        .forecast_with(k, &clip, ForecastMode::Autoregressive { seed_frames: run.seed }, true)
+                        .unwrap();
+                    for t in run.seed..n {
+                        for i in 0..8 {
+                            let r = z(y[t * 8 + i], i);
+                            want += (z(f.pose[t * 8 + i], i) - r).powi(2);
+                            want_hold += (z(y[(run.seed - 1) * 8 + i], i) - r).powi(2);
+                        }
+                    }
+                    want_count += (n - run.seed) * 8;
+                }
+                assert_eq!(count, want_count as f64, "{variant} tail {tail}");
+                assert_eq!(hc, count);
+                assert!((sum - want).abs() <= 1e-6 * want, "{variant}: free run {sum} vs clip by clip {want}");
+                assert!((hold - want_hold).abs() <= 1e-6 * want_hold, "{variant}: hold {hold} vs {want_hold}");
+                assert!(sum > 0.0 && hold > 0.0);
+            }
+        }
+    }
+
+    /// A run validated by free running keeps the epoch of the best free-run
+    /// loss (its summary's loss is that of the returned parameters), differs
+    /// from a teacher-forced run, is deterministic, and marks its
+    /// checkpoints; bad settings are refused.
+    #[test]
+    fn free_running_validation_selects_the_kept_parameters() {
+        let k = dram_kernels::kernels();
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(400, i)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let cfg = TrainConfig { val_free_run: 1.0, epochs: 5, ..quick() };
+        let run = |cfg: &TrainConfig, threads: usize| {
+            let mut m = model(Kind::Dram, Variant::Tcn, 3);
+            let sum =
+                train(&mut m, &s[..2], &s[2..], &TrainConfig { threads, ..cfg.clone() }, false, &mut Quiet).unwrap();
+            (m, sum)
+        };
+        let (m, sum) = run(&cfg, 1);
+        let fr = FreeRun::of(&m, &cfg).unwrap();
+        let (l, c) = session_free_run(k, Some(&m), m.norm(), &Src::new(&s[2]), Loss::default(), fr).unwrap();
+        assert_eq!(sum.best_val_loss, l / c, "the kept parameters are those of the best free-run loss");
+        assert_eq!(sum.history[sum.best_epoch].1, sum.best_val_loss);
+        let (h, hc) = session_free_run(k, None, m.norm(), &Src::new(&s[2]), Loss::default(), fr).unwrap();
+        assert_eq!(sum.hold_pose_val_loss, h / hc);
+        let (m2, sum2) = run(&cfg, 2);
+        assert_eq!(m.params(), m2.params(), "deterministic with any thread count");
+        assert_eq!(sum.history, sum2.history);
+        let (_, teacher) = run(&quick(), 1);
+        assert_ne!(
+            sum.history.iter().map(|x| x.1).collect::<Vec<_>>(),
+            teacher.history.iter().map(|x| x.1).collect::<Vec<_>>()
+        );
+        assert_ne!(sum.hold_pose_val_loss, teacher.hold_pose_val_loss);
+        let fp = |c: &TrainConfig| fingerprint(&m, c, &s[..2], &s[2..]);
+        assert!(fp(&cfg).contains("val_free_run") && !fp(&quick()).contains("val_free_run"));
+        for bad in [-1.0, f64::NAN, 1e9] {
+            let mut m = model(Kind::Dram, Variant::Tcn, 3);
+            let e = train(&mut m, &s[..2], &s[2..], &TrainConfig { val_free_run: bad, ..quick() }, false, &mut Quiet)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("free-running validation"), "{e}");
         }
     }
 }

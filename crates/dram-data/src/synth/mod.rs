@@ -4,8 +4,11 @@
 //! One avatar person (the same in every session, with a personal style:
 //! preferred hand, gesture size, pitch, reactivity, see
 //! [`PersonStyle::avatar`]) talks with several interlocutors, each with their
-//! own style ([`PersonStyle::interlocutor`]); session `i` has interlocutor
-//! `i % interlocutors`.
+//! own style ([`PersonStyle::interlocutor`], drawn from
+//! [`SynthConfig::interlocutor_seed`], by default the master seed); session
+//! `i` has interlocutor `i % interlocutors`. Held-out sessions of one seed
+//! therefore share the training interlocutors; a test on new people needs
+//! another interlocutor seed.
 //!
 //! - **Turn-taking** ([`ConversationParams`]): turns of a geometric number of
 //!   phrases (log-normal durations) separated by short pauses; gaps between
@@ -69,6 +72,11 @@ pub use plan::ConversationParams;
 pub struct SynthConfig {
     /// Master seed.
     pub seed: u64,
+    /// Seed of the interlocutors' styles (`None`: the master seed). The same
+    /// interlocutor seed with another master seed gives new conversations
+    /// with the same people; another interlocutor seed gives new people.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub interlocutor_seed: Option<u64>,
     /// Number of sessions.
     pub sessions: usize,
     /// Minutes per session.
@@ -97,6 +105,7 @@ impl Default for SynthConfig {
     fn default() -> Self {
         SynthConfig {
             seed: 0,
+            interlocutor_seed: None,
             sessions: 8,
             minutes: 2.0,
             interlocutors: 4,
@@ -143,7 +152,8 @@ impl SynthConfig {
 
     /// The avatar and the interlocutors of this configuration.
     pub fn persons(&self) -> (PersonStyle, Vec<PersonStyle>) {
-        let others = (0..self.interlocutors).map(|i| PersonStyle::interlocutor(self.seed, i)).collect();
+        let seed = self.interlocutor_seed.unwrap_or(self.seed);
+        let others = (0..self.interlocutors).map(|i| PersonStyle::interlocutor(seed, i)).collect();
         (self.avatar.clone(), others)
     }
 
@@ -340,4 +350,36 @@ pub fn generate(cfg: &SynthConfig, out_dir: &Path) -> Result<SynthReport, DataEr
         takes,
         events: counts,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn read(p: &Path) -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn interlocutor_seed_keeps_the_people_and_changes_the_conversations() {
+        let base = SynthConfig { seed: 4, sessions: 2, minutes: 0.05, interlocutors: 2, ..SynthConfig::default() };
+        let same_people = SynthConfig { seed: 5, interlocutor_seed: Some(4), ..base.clone() };
+        let new_people = SynthConfig { seed: 4, interlocutor_seed: Some(6), ..base.clone() };
+        assert_eq!(base.persons(), same_people.persons());
+        assert_ne!(base.persons().1, new_people.persons().1);
+        assert_eq!(base.persons().0, new_people.persons().0, "the avatar never changes");
+        assert_eq!(SynthConfig { interlocutor_seed: Some(4), ..base.clone() }.persons(), base.persons());
+
+        let d = tempfile::tempdir().unwrap();
+        let (a, b) = (d.path().join("a"), d.path().join("b"));
+        generate(&base, &a).unwrap();
+        generate(&same_people, &b).unwrap();
+        let (pa, pb) = (read(&a.join("persons.json")), read(&b.join("persons.json")));
+        assert_eq!(pa["interlocutors"], pb["interlocutors"]);
+        let bvh = |dir: &Path| std::fs::read(dir.join("synth_000_interloctr.bvh")).unwrap();
+        assert_ne!(bvh(&a), bvh(&b), "another master seed gives another conversation");
+        // The default writes synth.json as before (no interlocutor_seed key).
+        assert!(read(&a.join("synth.json"))["config"].get("interlocutor_seed").is_none());
+        assert_eq!(read(&b.join("synth.json"))["config"]["interlocutor_seed"], 4);
+    }
 }
