@@ -7,11 +7,16 @@
 //!   and 32 avatars with int8 weights on 1 thread (a small crowd, whose
 //!   streaming state stays in cache: the per-avatar cost against 256 shows
 //!   how much of the large batch is memory traffic).
+//! - `int8_tier`: the int8 streaming step (1 avatar) and the 256-avatar
+//!   batched step (2 threads) on every SIMD tier from AVX2 up that this CPU
+//!   has, in one run, so that the tiers compare as ratios (AVX-512 VNNI's
+//!   `vpdpbusd` against AVX2's three-instruction integer step).
 //! - `train_step`: one training step (forward + backward + Adam) on a batch of
 //!   32 windows of 256 frames, both variants, 1 and 2 threads; throughput in
 //!   frames (8192 per step).
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use dram_kernels::{Kernels, Tier};
 use dram_model::{
     BatchInputs, BatchStepper, Kind, Model, ModelConfig, Preset, SessionStreams, Variant, WeightPrecision, kernels,
 };
@@ -94,6 +99,38 @@ fn batch_step(c: &mut Criterion) {
     g.finish();
 }
 
+fn int8_tier(c: &mut Criterion) {
+    let mut g = c.benchmark_group("int8_tier");
+    let n = 256;
+    for k in Kernels::all_supported().into_iter().filter(|k| k.tier() >= Tier::Avx2) {
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            let mut m = paper(Kind::Dram, variant);
+            m.set_weight_precision(WeightPrecision::Int8);
+            let mut st = m.new_state();
+            let (x, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 25], vec![0.3f32; 48]);
+            g.throughput(Throughput::Elements(m.flops_per_frame() as u64));
+            g.bench_function(BenchmarkId::new(format!("dram_{}_int8_1avatar", variant.name()), k.tier()), |b| {
+                b.iter(|| {
+                    let out = m.step(&k, &mut st, black_box(&x), black_box(&xh), black_box(&yh)).unwrap();
+                    black_box(out.pose[0]);
+                })
+            });
+            let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
+            let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
+            let mut out = vec![0.0f32; n * 48];
+            let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
+            let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
+            let mut stepper = BatchStepper::with_threads(2);
+            g.throughput(Throughput::Elements(n as u64));
+            g.bench_function(
+                BenchmarkId::new(format!("dram_{}_int8_256avatars_2threads", variant.name()), k.tier()),
+                |b| b.iter(|| m.step_batch(&k, &mut stepper, &mut refs, &inputs, &mut out, None).unwrap()),
+            );
+        }
+    }
+    g.finish();
+}
+
 /// A synthetic session of `frames` frames (smooth signals; content is irrelevant to speed).
 fn session(frames: usize) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
     let f = |d: usize, s: f32| (0..frames * d).map(|i| ((i as f32) * 0.001 * s).sin()).collect::<Vec<f32>>();
@@ -128,6 +165,6 @@ fn train_step(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(3));
-    targets = stream_step, batch_step, train_step
+    targets = stream_step, batch_step, int8_tier, train_step
 }
 criterion_main!(benches);

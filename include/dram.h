@@ -123,8 +123,8 @@ DramStatus dram_last_error(char *buf, size_t buf_size, size_t *length);
    DRAM_STATUS_INVALID_ARGUMENT if status is no DramStatus value. */
 DramStatus dram_status_name(int32_t status, char *buf, size_t buf_size, size_t *length);
 
-/* The SIMD tier the kernels use on this CPU: "avx512", "avx2", "portable" or
-   "scalar" (the environment variable DRAM_SIMD forces one). */
+/* The SIMD tier the kernels use on this CPU: "avx512vnni", "avx512", "avx2",
+   "portable" or "scalar" (the environment variable DRAM_SIMD forces one). */
 DramStatus dram_simd_tier(char *buf, size_t buf_size, size_t *length);
 
 /* ---- Models ----------------------------------------------------------- */

@@ -65,6 +65,10 @@ fn supported_tiers() -> Vec<&'static str> {
             t.push("avx2");
             if std::arch::is_x86_feature_detected!("avx512f") {
                 t.push("avx512");
+                if std::arch::is_x86_feature_detected!("avx512vl") && std::arch::is_x86_feature_detected!("avx512vnni")
+                {
+                    t.push("avx512vnni");
+                }
             }
         }
     }

@@ -70,8 +70,9 @@ pub extern "C" fn dram_abi_version() -> u32 {
     guard::value("dram_abi_version", DRAM_ABI_VERSION, || DRAM_ABI_VERSION)
 }
 
-/// The SIMD tier the kernels run on this CPU (`"avx512"`, `"avx2"`,
-/// `"portable"` or `"scalar"`; `DRAM_SIMD` in the environment forces one),
+/// The SIMD tier the kernels run on this CPU (`"avx512vnni"`, `"avx512"`,
+/// `"avx2"`, `"portable"` or `"scalar"`; `DRAM_SIMD` in the environment
+/// forces one),
 /// under the string rules.
 ///
 /// # Safety
@@ -97,6 +98,6 @@ mod tests {
         // Safety: `read_string` passes valid buffers.
         let tier = read_string(|b, n, l| unsafe { dram_simd_tier(b, n, l) });
         assert_eq!(tier, dram_model::kernels().tier().name());
-        assert!(["scalar", "portable", "avx2", "avx512"].contains(&tier.as_str()), "{tier}");
+        assert!(["scalar", "portable", "avx2", "avx512", "avx512vnni"].contains(&tier.as_str()), "{tier}");
     }
 }

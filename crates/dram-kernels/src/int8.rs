@@ -30,8 +30,11 @@
 //! non-finite weight gives NaN in its output.
 //!
 //! Tiers: AVX2 (and the AVX-512 tier, on the same AVX2 instructions) run the
-//! integer body above; the scalar and portable tiers run the same arithmetic
-//! in plain integer code.
+//! integer body above; the AVX-512 VNNI tier runs the same body with each
+//! `vpmaddubsw` + `vpmaddwd` + `vpaddd` replaced by one `vpdpbusd` (the
+//! same exact sums: with 7-bit inputs the 16-bit pair sums never
+//! saturate); the scalar and portable tiers run the same arithmetic in
+//! plain integer code.
 
 mod frames;
 mod rows;
@@ -426,6 +429,58 @@ mod avx2 {
     use super::{CHUNK, Chunk, ChunkBody, Epilogue, I8Matrix, Pieces, XQuant};
     use core::arch::x86_64::*;
 
+    /// The integer step of every int8 body: `acc + sum over the 4 bytes of
+    /// each i32 lane of x (u8) times w (i8)`. [`Madd`] on AVX2, [`Vnni`] on
+    /// AVX-512 VNNI: the same exact sums (the inputs are at most 127, so
+    /// `vpmaddubsw`'s 16-bit pair sums, at most `2 * 127 * 127`, never
+    /// saturate).
+    ///
+    /// A body generic over `Dot` is `inline(always)` and entered through
+    /// one `#[target_feature]` function per implementation, which enables
+    /// the instructions its `dot` uses.
+    pub(in crate::int8) trait Dot: Copy {
+        /// Whether `dot` is one instruction whose latency chains every
+        /// step on its accumulator (bodies then keep more accumulators).
+        const FUSED: bool;
+        /// Whether the bodies run 512-bit vectors (`vpdpbusd` on `zmm`)
+        /// before the 256-bit ones: only the VNNI entry points, which
+        /// enable AVX-512F, instantiate a `Dot` that says so.
+        const WIDE: bool;
+        /// # Safety
+        ///
+        /// The CPU must support the implementation's instructions (and the
+        /// caller be compiled with them, to inline it).
+        unsafe fn dot(self, acc: __m256i, x: __m256i, w: __m256i) -> __m256i;
+    }
+
+    /// AVX2: `vpmaddubsw` (pairs to i16), `vpmaddwd` by ones (to i32), `vpaddd`.
+    #[derive(Clone, Copy)]
+    pub(in crate::int8) struct Madd;
+
+    impl Dot for Madd {
+        const FUSED: bool = false;
+        const WIDE: bool = false;
+        #[inline(always)]
+        unsafe fn dot(self, acc: __m256i, x: __m256i, w: __m256i) -> __m256i {
+            // Safety: the caller guarantees AVX2.
+            unsafe { _mm256_add_epi32(acc, _mm256_madd_epi16(_mm256_maddubs_epi16(x, w), _mm256_set1_epi16(1))) }
+        }
+    }
+
+    /// AVX-512 VNNI (+ VL): one `vpdpbusd`.
+    #[derive(Clone, Copy)]
+    pub(in crate::int8) struct Vnni;
+
+    impl Dot for Vnni {
+        const FUSED: bool = true;
+        const WIDE: bool = true;
+        #[inline(always)]
+        unsafe fn dot(self, acc: __m256i, x: __m256i, w: __m256i) -> __m256i {
+            // Safety: the caller guarantees AVX-512 VNNI and VL.
+            unsafe { _mm256_dpbusd_epi32(acc, x, w) }
+        }
+    }
+
     /// The range of the pieces' inputs widened to hold 0, NaN if any input
     /// is NaN: vectors across all pieces, one horizontal reduction.
     ///
@@ -610,6 +665,28 @@ mod avx2 {
     /// `ceil(ch.len / 4) * 4` initialised bytes.
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn chunk(w: &I8Matrix, ch: &Chunk<'_>, pu: *const u8, y: &mut [f32]) {
+        // Safety: forwarded contract; AVX2 is what `Madd` needs.
+        unsafe { chunk_with(Madd, w, ch, pu, y) }
+    }
+
+    /// [`chunk`] on `vpdpbusd`.
+    ///
+    /// # Safety
+    ///
+    /// As [`chunk`], and the CPU must support AVX-512F, VL and VNNI.
+    #[target_feature(enable = "avx2,avx512f,avx512vl,avx512vnni")]
+    pub(super) unsafe fn chunk_vnni(w: &I8Matrix, ch: &Chunk<'_>, pu: *const u8, y: &mut [f32]) {
+        // Safety: forwarded contract; the features `Vnni` needs are present.
+        unsafe { chunk_with(Vnni, w, ch, pu, y) }
+    }
+
+    /// The body of [`chunk`] and [`chunk_vnni`], inlined into each.
+    ///
+    /// # Safety
+    ///
+    /// As [`chunk`], and the CPU must support what `d` needs.
+    #[inline(always)]
+    unsafe fn chunk_with<D: Dot>(d: D, w: &I8Matrix, ch: &Chunk<'_>, pu: *const u8, y: &mut [f32]) {
         let (mp, m) = (w.mp, w.m);
         let groups = ch.len.div_ceil(4);
         let g0 = ch.start / 4;
@@ -622,7 +699,6 @@ mod avx2 {
         // as 4g + 4 <= ceil(len / 4) * 4. Column sums and scales are read at j..j + 8 <= mp
         // (arrays of mp per chunk); `finish` writes y[j..j + min(8, m - j)].
         unsafe {
-            let ones = _mm256_set1_epi16(1);
             // Macros, not closures: a closure would be compiled without
             // this function's target features (see `isa::map_inplace!`).
             macro_rules! xg {
@@ -639,11 +715,29 @@ mod avx2 {
             // Four vectors (32 outputs) at a time, then one.
             while j + 32 <= mp {
                 let mut acc = [_mm256_setzero_si256(); 4];
-                for g in 0..groups {
+                let mut g = 0;
+                if D::FUSED {
+                    // Odd groups on a second set of accumulators (see
+                    // `Dot::FUSED`; exact integers, so the same sums).
+                    let mut odd = [_mm256_setzero_si256(); 4];
+                    while g + 2 <= groups {
+                        let (xb, xo) = (xg!(g), xg!(g + 1));
+                        for v in 0..4 {
+                            acc[v] = d.dot(acc[v], xb, wg!(g, j + 8 * v));
+                            odd[v] = d.dot(odd[v], xo, wg!(g + 1, j + 8 * v));
+                        }
+                        g += 2;
+                    }
+                    for (a, o) in acc.iter_mut().zip(odd) {
+                        *a = _mm256_add_epi32(*a, o);
+                    }
+                }
+                while g < groups {
                     let xb = xg!(g);
                     for (v, a) in acc.iter_mut().enumerate() {
-                        *a = _mm256_add_epi32(*a, _mm256_madd_epi16(_mm256_maddubs_epi16(xb, wg!(g, j + 8 * v)), ones));
+                        *a = d.dot(*a, xb, wg!(g, j + 8 * v));
                     }
+                    g += 1;
                 }
                 for (v, a) in acc.iter().enumerate() {
                     let jv = j + 8 * v;
@@ -658,12 +752,12 @@ mod avx2 {
                 let (mut a0, mut a1) = (_mm256_setzero_si256(), _mm256_setzero_si256());
                 let mut g = 0;
                 while g + 2 <= groups {
-                    a0 = _mm256_add_epi32(a0, _mm256_madd_epi16(_mm256_maddubs_epi16(xg!(g), wg!(g, j)), ones));
-                    a1 = _mm256_add_epi32(a1, _mm256_madd_epi16(_mm256_maddubs_epi16(xg!(g + 1), wg!(g + 1, j)), ones));
+                    a0 = d.dot(a0, xg!(g), wg!(g, j));
+                    a1 = d.dot(a1, xg!(g + 1), wg!(g + 1, j));
                     g += 2;
                 }
                 if g < groups {
-                    a0 = _mm256_add_epi32(a0, _mm256_madd_epi16(_mm256_maddubs_epi16(xg!(g), wg!(g, j)), ones));
+                    a0 = d.dot(a0, xg!(g), wg!(g, j));
                 }
                 if j < m {
                     finish(_mm256_add_epi32(a0, a1), xq, cs.add(j), sc.add(j), py.add(j), beta, (m - j).min(8), j, ep);
@@ -683,20 +777,34 @@ mod avx2 {
     pub(super) unsafe fn gemv_t_i8(beta: f32, y: &mut [f32], w: &I8Matrix, parts: &[&[f32]], ep: Epilogue<'_>) {
         // Not zeroed: `quantize` writes what `chunk` reads (zeroing 4 KiB
         // per product cost 14% of a TCN step).
-        let mut body = Avx2Body { u: core::mem::MaybeUninit::uninit() };
+        let mut body = Avx2Body { d: Madd, u: core::mem::MaybeUninit::uninit() };
         super::for_each_chunk(beta, y, w, parts, ep, &mut body);
     }
 
-    /// The AVX2 body: the quantised inputs of a chunk. Exists only inside
-    /// [`gemv_t_i8`], so AVX2 is present whenever its methods run.
-    struct Avx2Body {
+    /// [`gemv_t_i8`] on `vpdpbusd`.
+    ///
+    /// # Safety
+    ///
+    /// As [`gemv_t_i8`], and the CPU must support AVX-512F, VL and VNNI.
+    #[target_feature(enable = "avx2,avx512f,avx512vl,avx512vnni")]
+    pub(super) unsafe fn gemv_t_i8_vnni(beta: f32, y: &mut [f32], w: &I8Matrix, parts: &[&[f32]], ep: Epilogue<'_>) {
+        let mut body = Avx2Body { d: Vnni, u: core::mem::MaybeUninit::uninit() };
+        super::for_each_chunk(beta, y, w, parts, ep, &mut body);
+    }
+
+    /// The AVX2 body: the quantised inputs of a chunk, and the integer step.
+    /// Exists only inside [`gemv_t_i8`] and [`gemv_t_i8_vnni`], so the
+    /// instructions of `d` (and AVX2) are present whenever its methods run.
+    struct Avx2Body<D: Dot> {
+        d: D,
         u: core::mem::MaybeUninit<[u8; CHUNK]>,
     }
 
-    impl ChunkBody for Avx2Body {
+    impl<D: Dot> ChunkBody for Avx2Body<D> {
         #[inline(always)]
         fn range(&self, pieces: Pieces<'_>) -> (f32, f32) {
-            // Safety: AVX2 is present (an `Avx2Body` exists only in `gemv_t_i8`).
+            // Safety: AVX2 is present (an `Avx2Body` exists only in
+            // `gemv_t_i8` and `gemv_t_i8_vnni`).
             unsafe { range(pieces) }
         }
 
@@ -716,7 +824,7 @@ mod avx2 {
                 for o in ch.len..ch.len.div_ceil(4) * 4 {
                     pu.add(o).write(0);
                 }
-                chunk(w, ch, pu, y);
+                chunk_with(self.d, w, ch, pu, y);
             }
         }
     }
@@ -768,6 +876,9 @@ impl Kernels {
             // Safety: a `Kernels` of the AVX2 or AVX-512 tier exists only if
             // AVX2 was detected on this CPU; the caller checked the lengths.
             Tier::Avx2 | Tier::Avx512 => unsafe { avx2::gemv_t_i8(beta, y, w, parts, ep) },
+            #[cfg(target_arch = "x86_64")]
+            // Safety: as above, with AVX-512F, VL and VNNI detected.
+            Tier::Avx512Vnni => unsafe { avx2::gemv_t_i8_vnni(beta, y, w, parts, ep) },
             _ => gemv_t_i8_scalar(beta, y, w, parts, ep),
         }
     }

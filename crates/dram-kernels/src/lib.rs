@@ -30,8 +30,9 @@
 //! # Dispatch
 //!
 //! [`kernels()`] returns the process-wide [`Kernels`], whose tier is chosen
-//! once from the CPU (AVX-512 > AVX2+FMA > portable `wide`) or forced with
-//! `DRAM_SIMD=scalar|portable|avx2|avx512` (see [`tier`]). A plain
+//! once from the CPU (AVX-512 VNNI > AVX-512 > AVX2+FMA > portable `wide`) or
+//! forced with `DRAM_SIMD=scalar|portable|avx2|avx512|avx512vnni` (see
+//! [`tier`]); the VNNI tier differs from AVX-512 in the int8 products only. A plain
 //! `cargo build --release` runs the AVX2/AVX-512 bodies on a CPU that has
 //! them: the bodies are written once over an internal `Isa` trait and entered
 //! through `#[target_feature]` trampolines. [`Kernels::for_tier`] builds a
@@ -132,10 +133,11 @@ impl Kernels {
             // detected AVX2 and FMA on this CPU.
             Tier::Avx2 => unsafe { isa::run_avx2(op) },
             #[cfg(target_arch = "x86_64")]
-            // Safety: as above, with AVX-512F detected as well.
-            Tier::Avx512 => unsafe { isa::run_avx512(op) },
+            // Safety: as above, with AVX-512F detected as well (the VNNI
+            // tier's f32 kernels are AVX-512's).
+            Tier::Avx512 | Tier::Avx512Vnni => unsafe { isa::run_avx512(op) },
             #[cfg(not(target_arch = "x86_64"))]
-            Tier::Avx2 | Tier::Avx512 => isa::run_portable(op),
+            Tier::Avx2 | Tier::Avx512 | Tier::Avx512Vnni => isa::run_portable(op),
         }
     }
 }

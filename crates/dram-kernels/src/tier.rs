@@ -4,7 +4,7 @@
 //! `cargo build --release` would run SSE2 code whatever CPU it meets. This
 //! module detects the CPU's features once, at the first kernel call, and picks
 //! the best tier; the `DRAM_SIMD` environment variable forces one
-//! (`scalar`, `portable`, `avx2`, `avx512`). A forced tier the CPU lacks falls
+//! (`scalar`, `portable`, `avx2`, `avx512`, `avx512vnni`). A forced tier the CPU lacks falls
 //! back to the best supported tier below it, and [`Selection::note`] says so.
 
 use std::sync::OnceLock;
@@ -24,11 +24,15 @@ pub enum Tier {
     Avx2,
     /// AVX-512F (+ AVX2, FMA), 16 lanes, entered through `#[target_feature]`.
     Avx512,
+    /// AVX-512 with VNNI (+ AVX-512VL): the f32 kernels of [`Tier::Avx512`],
+    /// and the int8 products on `vpdpbusd` (one instruction for the three of
+    /// AVX2's `vpmaddubsw`, `vpmaddwd`, `vpaddd`; the same integers).
+    Avx512Vnni,
 }
 
 impl Tier {
     /// All tiers, slowest first.
-    pub const ALL: [Tier; 4] = [Tier::Scalar, Tier::Portable, Tier::Avx2, Tier::Avx512];
+    pub const ALL: [Tier; 5] = [Tier::Scalar, Tier::Portable, Tier::Avx2, Tier::Avx512, Tier::Avx512Vnni];
 
     /// The name used by `DRAM_SIMD` and in reports.
     pub fn name(self) -> &'static str {
@@ -37,6 +41,7 @@ impl Tier {
             Tier::Portable => "portable",
             Tier::Avx2 => "avx2",
             Tier::Avx512 => "avx512",
+            Tier::Avx512Vnni => "avx512vnni",
         }
     }
 
@@ -52,6 +57,7 @@ impl Tier {
             Tier::Scalar | Tier::Portable => true,
             Tier::Avx2 => detect_avx2(),
             Tier::Avx512 => detect_avx512(),
+            Tier::Avx512Vnni => detect_avx512_vnni(),
         }
     }
 
@@ -61,7 +67,7 @@ impl Tier {
             Tier::Scalar => 1,
             Tier::Portable => 8,
             Tier::Avx2 => 8,
-            Tier::Avx512 => 16,
+            Tier::Avx512 | Tier::Avx512Vnni => 16,
         }
     }
 }
@@ -91,6 +97,18 @@ fn detect_avx512() -> bool {
 
 #[cfg(not(target_arch = "x86_64"))]
 fn detect_avx512() -> bool {
+    false
+}
+
+#[cfg(target_arch = "x86_64")]
+fn detect_avx512_vnni() -> bool {
+    detect_avx512()
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512vnni")
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn detect_avx512_vnni() -> bool {
     false
 }
 
@@ -126,7 +144,7 @@ pub fn choose(requested: Option<&str>) -> Selection {
             tier: best,
             requested: Some(req.to_string()),
             note: Some(format!(
-                "{TIER_ENV}={req:?} is not a tier (expected one of scalar, portable, avx2, avx512); using {best}"
+                "{TIER_ENV}={req:?} is not a tier (expected one of scalar, portable, avx2, avx512, avx512vnni); using {best}"
             )),
         },
         Some(t) if t.is_supported() => Selection { tier: t, requested: Some(req.to_string()), note: None },

@@ -152,7 +152,7 @@ impl Kernels {
         if u.len() < n {
             return Err(ShapeError::Len { op: "quantize_frame", arg: "u", expected: frame_bytes(n), got: u.len() });
         }
-        let avx2 = matches!(self.tier(), Tier::Avx2 | Tier::Avx512);
+        let avx2 = matches!(self.tier(), Tier::Avx2 | Tier::Avx512 | Tier::Avx512Vnni);
         let (lo, hi) = match avx2 {
             #[cfg(target_arch = "x86_64")]
             // Safety: a `Kernels` of these tiers exists only if AVX2 was detected.
@@ -228,7 +228,7 @@ impl Kernels {
             ShapeError::check_len(op, "bias", m, b.len())?;
         }
         let ep = Epilogue { bias: ep.bias, relu: ep.relu };
-        let blocks = matches!(self.tier(), Tier::Avx2 | Tier::Avx512);
+        let blocks = matches!(self.tier(), Tier::Avx2 | Tier::Avx512 | Tier::Avx512Vnni);
         let mut buf = [[I8Frame::EMPTY; MAX_FRAMES]; ROWS];
         let mut rows = [0usize; ROWS];
         let mut nb = 0;
@@ -246,11 +246,12 @@ impl Kernels {
                 #[cfg(target_arch = "x86_64")]
                 {
                     let py = y.as_mut_ptr();
-                    // Safety: AVX2 is present (`blocks`); the rows are
-                    // distinct and < n, so `y` holds their m outputs; each
-                    // frame holds `w.frame` bytes (checked) and none is NaN;
-                    // a bias holds m values (checked).
-                    unsafe { avx2::block::<ROWS>(w, &buf, nf, rows.map(|r| py.add(r * m)), &ep) };
+                    // Safety: AVX2 is present (`blocks`), and VNNI on its
+                    // tier; the rows are distinct and < n, so `y` holds
+                    // their m outputs; each frame holds `w.frame` bytes
+                    // (checked) and none is NaN; a bias holds m values
+                    // (checked).
+                    unsafe { avx2::block::<ROWS>(self.tier(), w, &buf, nf, rows.map(|r| py.add(r * m)), &ep) };
                 }
                 nb = 0;
             }
@@ -270,13 +271,14 @@ impl Kernels {
             return;
         }
         #[cfg(target_arch = "x86_64")]
-        if frames.len() <= MAX_FRAMES && matches!(self.tier(), Tier::Avx2 | Tier::Avx512) {
+        if frames.len() <= MAX_FRAMES && matches!(self.tier(), Tier::Avx2 | Tier::Avx512 | Tier::Avx512Vnni) {
             let mut one = [I8Frame::EMPTY; MAX_FRAMES];
             one[..frames.len()].copy_from_slice(frames);
-            // Safety: AVX2 is present for these tiers; the frames hold
-            // `w.frame` bytes each (checked by the callers) and none is NaN
-            // (above); `y [m]` and a bias `[m]` (checked by the callers).
-            unsafe { avx2::block::<1>(w, &[one], frames.len(), [y.as_mut_ptr()], &ep) };
+            // Safety: AVX2 is present for these tiers (and VNNI on its
+            // own); the frames hold `w.frame` bytes each (checked by the
+            // callers) and none is NaN (above); `y [m]` and a bias `[m]`
+            // (checked by the callers).
+            unsafe { avx2::block::<1>(self.tier(), w, &[one], frames.len(), [y.as_mut_ptr()], &ep) };
             return;
         }
         let last = frames.len().saturating_sub(1);
@@ -292,6 +294,9 @@ impl Kernels {
                         // a bias `[m]` and the frame's `w.frame` bytes
                         // (checked by the callers); `ch` is chunk `t` of `w`.
                         Tier::Avx2 | Tier::Avx512 => unsafe { super::avx2::chunk(w, &ch, f.u.as_ptr(), y) },
+                        #[cfg(target_arch = "x86_64")]
+                        // Safety: as above, with VNNI present for this tier.
+                        Tier::Avx512Vnni => unsafe { super::avx2::chunk_vnni(w, &ch, f.u.as_ptr(), y) },
                         _ => scalar_chunk(w, &ch, &f.u[..w.frame], y),
                     }
                 }
@@ -313,22 +318,61 @@ impl Kernels {
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::super::Epilogue;
+    use super::super::avx2::{Dot, Madd, Vnni};
     use super::{I8Frame, I8Matrix, Kind, MAX_FRAMES};
+    use crate::Tier;
     use core::arch::x86_64::*;
 
-    /// `R` rows against all of `w`, the frames of row `b` in `frames[b][..nf]`:
-    /// for each 16 outputs (32 for one row, then 8 at a time) and each frame,
-    /// integer accumulators, folded into f32 per row with the operations of
-    /// the single row's chunk loop (`s = f32(acc - z colsum) * (sx s_j)`;
-    /// the first frame's `s`, then `s + y`), then the epilogue.
+    /// [`block_madd`] or, on the VNNI tier, [`block_vnni`].
     ///
     /// # Safety
     ///
-    /// The CPU must support AVX2; `frames[b][..nf]` hold `w.frame` bytes
-    /// each and none is NaN, `nf <= w.frames()`; `y[b]` is writable for
-    /// `w.m` values, distinct rows; an epilogue's bias holds `w.m` values.
-    #[target_feature(enable = "avx2")]
+    /// As [`block_madd`]; `tier` is the tier of a `Kernels` (so its
+    /// features were detected) and at least AVX2.
+    #[inline(always)]
     pub(super) unsafe fn block<const R: usize>(
+        tier: Tier,
+        w: &I8Matrix,
+        frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
+        nf: usize,
+        y: [*mut f32; R],
+        ep: &Epilogue<'_>,
+    ) {
+        // Safety: forwarded; the VNNI tier exists only where VNNI was detected.
+        unsafe {
+            if tier == Tier::Avx512Vnni {
+                block_vnni::<R>(w, frames, nf, y, ep)
+            } else {
+                block_madd::<R>(w, frames, nf, y, ep)
+            }
+        }
+    }
+
+    /// [`block_with`] on AVX2.
+    ///
+    /// # Safety
+    ///
+    /// As [`block_with`], with AVX2.
+    #[target_feature(enable = "avx2")]
+    unsafe fn block_madd<const R: usize>(
+        w: &I8Matrix,
+        frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
+        nf: usize,
+        y: [*mut f32; R],
+        ep: &Epilogue<'_>,
+    ) {
+        // Safety: forwarded; AVX2 is what `Madd` needs.
+        unsafe { block_with::<R, Madd>(Madd, w, frames, nf, y, ep, 0) }
+    }
+
+    /// [`block_with`] on `vpdpbusd`: 512-bit vectors (16 outputs each) as
+    /// far as they fill, then [`block_with`]'s 256-bit ones.
+    ///
+    /// # Safety
+    ///
+    /// As [`block_with`], with AVX2, AVX-512F, VL and VNNI.
+    #[target_feature(enable = "avx2,avx512f,avx512vl,avx512vnni")]
+    unsafe fn block_vnni<const R: usize>(
         w: &I8Matrix,
         frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
         nf: usize,
@@ -337,20 +381,170 @@ mod avx2 {
     ) {
         let mp = w.mp;
         let mut j = 0;
+        // Safety: forwarded; the features `Vnni` and `outputs_512` need are
+        // present; `j + 16 V <= mp` for each call.
+        unsafe {
+            if R == 1 {
+                while j + 64 <= mp {
+                    outputs_512::<R, 4>(w, frames, nf, &y, ep, j);
+                    j += 64;
+                }
+            }
+            while j + 32 <= mp {
+                outputs_512::<R, 2>(w, frames, nf, &y, ep, j);
+                j += 32;
+            }
+            block_with::<R, Vnni>(Vnni, w, frames, nf, y, ep, j)
+        }
+    }
+
+    /// The outputs `j..j + 16 V` of [`block_vnni`]'s rows in 512-bit
+    /// vectors: the integer sums of [`outputs`], and per 8 outputs the same
+    /// f32 operations (lane by lane, so the same bits).
+    ///
+    /// # Safety
+    ///
+    /// As [`block_with`] with AVX-512F and VNNI, and `j + 16 V <= w.mp`.
+    /// Always inlined into [`block_vnni`].
+    #[inline(always)]
+    unsafe fn outputs_512<const R: usize, const V: usize>(
+        w: &I8Matrix,
+        frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
+        nf: usize,
+        y: &[*mut f32; R],
+        ep: &Epilogue<'_>,
+        j: usize,
+    ) {
+        let (mp, m, gpf) = (w.mp, w.m, w.frame / 4);
+        let (pq, sc) = (w.q.as_ptr(), w.scale.as_ptr());
+        // Safety: AVX-512F and VNNI are present. Weight loads read 64 bytes
+        // at (g * mp + j + 16 c) * 4 with g < nf * gpf <= kp / 4 and
+        // j + 16 c + 16 <= mp: inside q [kp * mp]. Input loads read
+        // u[4g'..4g' + 4] with g' < gpf, inside the frame's w.frame bytes.
+        // Column sums of frame t are read at t * mp + j + 16 c..+16 <=
+        // chunks * mp, scales at j + 16 c..+16 <= mp; stores write
+        // y[b][jv..jv + min(8, m - jv)].
+        unsafe {
+            let mut v = [[_mm512_setzero_ps(); V]; R];
+            for t in 0..nf {
+                let pu: [*const u8; R] = core::array::from_fn(|b| frames[b][t].u.as_ptr());
+                let g0 = t * gpf;
+                macro_rules! wl {
+                    ($g:expr, $c:expr) => {
+                        _mm512_loadu_si512(pq.add(((g0 + $g) * mp + j + 16 * $c) * 4) as *const __m512i)
+                    };
+                }
+                macro_rules! xl {
+                    ($b:expr, $g:expr) => {
+                        _mm512_set1_epi32(core::ptr::read_unaligned(pu[$b].add(4 * $g) as *const i32))
+                    };
+                }
+                let mut acc = [[_mm512_setzero_si512(); V]; R];
+                let mut g = 0;
+                if R * V <= 4 {
+                    // Odd groups on a second set of accumulators (see `Dot::FUSED`).
+                    let mut odd = [[_mm512_setzero_si512(); V]; R];
+                    while g + 2 <= gpf {
+                        for c in 0..V {
+                            let (w0, w1) = (wl!(g, c), wl!(g + 1, c));
+                            for b in 0..R {
+                                acc[b][c] = _mm512_dpbusd_epi32(acc[b][c], xl!(b, g), w0);
+                                odd[b][c] = _mm512_dpbusd_epi32(odd[b][c], xl!(b, g + 1), w1);
+                            }
+                        }
+                        g += 2;
+                    }
+                    for b in 0..R {
+                        for c in 0..V {
+                            acc[b][c] = _mm512_add_epi32(acc[b][c], odd[b][c]);
+                        }
+                    }
+                }
+                while g < gpf {
+                    for c in 0..V {
+                        let w0 = wl!(g, c);
+                        for b in 0..R {
+                            acc[b][c] = _mm512_dpbusd_epi32(acc[b][c], xl!(b, g), w0);
+                        }
+                    }
+                    g += 1;
+                }
+                let cs = w.colsum.as_ptr().add(t * mp);
+                for b in 0..R {
+                    // As in `outputs`: an all-zero frame leaves the row.
+                    if let Kind::Quant(xq) = frames[b][t].quant.0 {
+                        let (z, step) = (_mm512_set1_epi32(xq.zero), _mm512_set1_ps(xq.step));
+                        for c in 0..V {
+                            let jv = j + 16 * c;
+                            let ti = if xq.zero == 0 {
+                                acc[b][c]
+                            } else {
+                                let zc = _mm512_mullo_epi32(z, _mm512_loadu_si512(cs.add(jv) as *const __m512i));
+                                _mm512_sub_epi32(acc[b][c], zc)
+                            };
+                            let s =
+                                _mm512_mul_ps(_mm512_cvtepi32_ps(ti), _mm512_mul_ps(step, _mm512_loadu_ps(sc.add(jv))));
+                            v[b][c] = if t == 0 { s } else { _mm512_add_ps(s, v[b][c]) };
+                        }
+                    }
+                }
+            }
+            for (b, vb) in v.iter().enumerate() {
+                for (c, &s) in vb.iter().enumerate() {
+                    let hi = _mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(_mm512_castps_pd(s)));
+                    let halves = [_mm512_castps512_ps256(s), hi];
+                    for (h, &sh) in halves.iter().enumerate() {
+                        let jv = j + 16 * c + 8 * h;
+                        if jv < m {
+                            super::super::avx2::store(sh, y[b].add(jv), 0.0, (m - jv).min(8), jv, Some(ep));
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// `R` rows against all of `w`, the frames of row `b` in `frames[b][..nf]`,
+    /// the integer steps by `d`:
+    /// for each 16 outputs (32 for one row, then 8 at a time) and each frame,
+    /// integer accumulators, folded into f32 per row with the operations of
+    /// the single row's chunk loop (`s = f32(acc - z colsum) * (sx s_j)`;
+    /// the first frame's `s`, then `s + y`), then the epilogue.
+    ///
+    /// # Safety
+    ///
+    /// The CPU must support AVX2 and what `d` needs; `frames[b][..nf]`
+    /// hold `w.frame` bytes each and none is NaN, `nf <= w.frames()`;
+    /// `y[b]` is writable for `w.m` values, distinct rows; an epilogue's
+    /// bias holds `w.m` values; `j0` a multiple of 8 (the outputs from it
+    /// on are computed). Always inlined into its target-feature entry
+    /// points.
+    #[inline(always)]
+    unsafe fn block_with<const R: usize, D: Dot>(
+        d: D,
+        w: &I8Matrix,
+        frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
+        nf: usize,
+        y: [*mut f32; R],
+        ep: &Epilogue<'_>,
+        j0: usize,
+    ) {
+        let mp = w.mp;
+        let mut j = j0;
         // Safety: forwarded; `j + 8 V <= mp` for each call.
         unsafe {
             if R == 1 {
                 while j + 32 <= mp {
-                    outputs::<R, 4>(w, frames, nf, &y, ep, j);
+                    outputs::<R, 4, D>(d, w, frames, nf, &y, ep, j);
                     j += 32;
                 }
             }
             while j + 16 <= mp {
-                outputs::<R, 2>(w, frames, nf, &y, ep, j);
+                outputs::<R, 2, D>(d, w, frames, nf, &y, ep, j);
                 j += 16;
             }
             while j < mp {
-                outputs::<R, 1>(w, frames, nf, &y, ep, j);
+                outputs::<R, 1, D>(d, w, frames, nf, &y, ep, j);
                 j += 8;
             }
         }
@@ -360,10 +554,11 @@ mod avx2 {
     ///
     /// # Safety
     ///
-    /// As [`block`], and `j + 8 V <= w.mp`. Always inlined into `block`
-    /// (a target-feature function), so the intrinsics compile for AVX2.
+    /// As [`block_with`], and `j + 8 V <= w.mp`. Always inlined into the
+    /// target-feature entry points, so the intrinsics compile for them.
     #[inline(always)]
-    unsafe fn outputs<const R: usize, const V: usize>(
+    unsafe fn outputs<const R: usize, const V: usize, D: Dot>(
+        d: D,
         w: &I8Matrix,
         frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
         nf: usize,
@@ -380,22 +575,52 @@ mod avx2 {
         // read at t * mp + j + 8 v..+8 <= chunks * mp, scales at
         // j + 8 v..+8 <= mp; stores write y[b][jv..jv + min(8, m - jv)].
         unsafe {
-            let ones = _mm256_set1_epi16(1);
             let mut v = [[_mm256_setzero_ps(); V]; R];
             for t in 0..nf {
                 let pu: [*const u8; R] = core::array::from_fn(|b| frames[b][t].u.as_ptr());
                 let mut acc = [[_mm256_setzero_si256(); V]; R];
                 let g0 = t * gpf;
-                for g in 0..gpf {
-                    let wv: [__m256i; V] = core::array::from_fn(|c| {
-                        _mm256_loadu_si256(pq.add(((g0 + g) * mp + j + 8 * c) * 4) as *const __m256i)
-                    });
-                    for (b, a) in acc.iter_mut().enumerate() {
-                        let xb = _mm256_set1_epi32(core::ptr::read_unaligned(pu[b].add(4 * g) as *const i32));
-                        for (ac, &wc) in a.iter_mut().zip(&wv) {
-                            *ac = _mm256_add_epi32(*ac, _mm256_madd_epi16(_mm256_maddubs_epi16(xb, wc), ones));
+                // Macros, not closures (see `chunk`): weights and inputs of group `g`.
+                macro_rules! wl {
+                    ($g:expr, $c:expr) => {
+                        _mm256_loadu_si256(pq.add(((g0 + $g) * mp + j + 8 * $c) * 4) as *const __m256i)
+                    };
+                }
+                macro_rules! xl {
+                    ($b:expr, $g:expr) => {
+                        _mm256_set1_epi32(core::ptr::read_unaligned(pu[$b].add(4 * $g) as *const i32))
+                    };
+                }
+                let mut g = 0;
+                if D::FUSED && R * V <= 4 {
+                    // A fused multiply-accumulate chains every group on
+                    // its accumulator: with few accumulators, odd groups
+                    // go to a second set (exact integers, so the same sums).
+                    let mut odd = [[_mm256_setzero_si256(); V]; R];
+                    while g + 2 <= gpf {
+                        for c in 0..V {
+                            let (w0, w1) = (wl!(g, c), wl!(g + 1, c));
+                            for b in 0..R {
+                                acc[b][c] = d.dot(acc[b][c], xl!(b, g), w0);
+                                odd[b][c] = d.dot(odd[b][c], xl!(b, g + 1), w1);
+                            }
+                        }
+                        g += 2;
+                    }
+                    for b in 0..R {
+                        for c in 0..V {
+                            acc[b][c] = _mm256_add_epi32(acc[b][c], odd[b][c]);
                         }
                     }
+                }
+                while g < gpf {
+                    for c in 0..V {
+                        let w0 = wl!(g, c);
+                        for b in 0..R {
+                            acc[b][c] = d.dot(acc[b][c], xl!(b, g), w0);
+                        }
+                    }
+                    g += 1;
                 }
                 let cs = w.colsum.as_ptr().add(t * mp);
                 for b in 0..R {

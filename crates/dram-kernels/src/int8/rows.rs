@@ -123,7 +123,9 @@ impl Kernels {
         let k = w.k;
         let total = parts.iter().try_fold(0usize, |a, p| a.checked_add(p.len()));
         ShapeError::check_len(op, "parts", k, total.unwrap_or(usize::MAX))?;
-        let avx2 = cfg!(target_arch = "x86_64") && matches!(self.tier(), Tier::Avx2 | Tier::Avx512) && k <= w.chunk;
+        let avx2 = cfg!(target_arch = "x86_64")
+            && matches!(self.tier(), Tier::Avx2 | Tier::Avx512 | Tier::Avx512Vnni)
+            && k <= w.chunk;
         if sc.pending > 0 && (sc.k != k || sc.avx2 != avx2) {
             return Err(ShapeError::Mismatch {
                 op,
@@ -194,12 +196,21 @@ impl Kernels {
         if sc.avx2 && n > 0 {
             #[cfg(target_arch = "x86_64")]
             {
-                if !matches!(self.tier(), Tier::Avx2 | Tier::Avx512) {
-                    return Err(ShapeError::Mismatch { op, what: "rows staged by another tier", left: 0, right: 0 });
+                match self.tier() {
+                    // Safety: the tier has AVX2; `y [n, m]` and the bias are
+                    // checked above; the rows 0..n are staged for `k <= chunk`.
+                    Tier::Avx2 | Tier::Avx512 => unsafe { avx2::run_staged(beta, y, w, n, e, sc) },
+                    // Safety: as above, and the tier has AVX-512F, VL and VNNI.
+                    Tier::Avx512Vnni => unsafe { avx2::run_staged_vnni(beta, y, w, n, e, sc) },
+                    _ => {
+                        return Err(ShapeError::Mismatch {
+                            op,
+                            what: "rows staged by another tier",
+                            left: 0,
+                            right: 0,
+                        });
+                    }
                 }
-                // Safety: the tier has AVX2; `y [n, m]` and the bias are
-                // checked above; the rows 0..n are staged for `k <= chunk`.
-                unsafe { avx2::run_staged(beta, y, w, n, e, sc) };
             }
         } else {
             for r in 0..n {
@@ -234,7 +245,7 @@ unsafe fn stage_avx2(_: &[&[f32]], _: &mut [u8]) -> Staged {
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::super::avx2::{finish, quantize, range};
+    use super::super::avx2::{Dot, Madd, Vnni, finish, quantize, range};
     use super::super::{Epilogue, I8Matrix, Pieces, XQuant};
     use super::{I8RowScratch, ROWS, Staged};
     use core::arch::x86_64::*;
@@ -284,6 +295,43 @@ mod avx2 {
         ep: Epilogue<'_>,
         sc: &mut I8RowScratch,
     ) {
+        // Safety: forwarded; AVX2 is what `Madd` needs.
+        unsafe { run_staged_with(Madd, beta, y, w, n, ep, sc) }
+    }
+
+    /// [`run_staged`] on `vpdpbusd`.
+    ///
+    /// # Safety
+    ///
+    /// As [`run_staged`], and the CPU must support AVX-512F, VL and VNNI.
+    #[target_feature(enable = "avx2,avx512f,avx512vl,avx512vnni")]
+    pub(super) unsafe fn run_staged_vnni(
+        beta: f32,
+        y: &mut [f32],
+        w: &I8Matrix,
+        n: usize,
+        ep: Epilogue<'_>,
+        sc: &mut I8RowScratch,
+    ) {
+        // Safety: forwarded; the features `Vnni` needs are present.
+        unsafe { run_staged_with(Vnni, beta, y, w, n, ep, sc) }
+    }
+
+    /// The body of [`run_staged`] and [`run_staged_vnni`], inlined into each.
+    ///
+    /// # Safety
+    ///
+    /// As [`run_staged`], and the CPU must support what `d` needs.
+    #[inline(always)]
+    unsafe fn run_staged_with<D: Dot>(
+        d: D,
+        beta: f32,
+        y: &mut [f32],
+        w: &I8Matrix,
+        n: usize,
+        ep: Epilogue<'_>,
+        sc: &mut I8RowScratch,
+    ) {
         let (m, kp) = (w.m, w.kp);
         sc.rows.clear();
         sc.xq.clear();
@@ -313,15 +361,81 @@ mod avx2 {
             let rows: [usize; ROWS] = core::array::from_fn(|b| sc.rows[i + b]);
             let xq: [XQuant; ROWS] = core::array::from_fn(|b| sc.xq[i + b]);
             // Safety: AVX2 is present; the rows as above.
-            unsafe { block::<ROWS>(w, rows.map(|r| pu.add(r * kp)), &xq, rows.map(|r| py.add(r * m)), beta, &ep) };
+            unsafe {
+                block::<ROWS, D>(d, w, rows.map(|r| pu.add(r * kp)), &xq, rows.map(|r| py.add(r * m)), beta, &ep)
+            };
             i += ROWS;
         }
         while i < sc.rows.len() {
             let r = sc.rows[i];
             // Safety: AVX2 is present; the row as above.
-            unsafe { block::<1>(w, [pu.add(r * kp)], &[sc.xq[i]], [py.add(r * m)], beta, &ep) };
+            unsafe { block::<1, D>(d, w, [pu.add(r * kp)], &[sc.xq[i]], [py.add(r * m)], beta, &ep) };
             i += 1;
         }
+    }
+
+    /// The outputs `0..32 n` of [`block`]'s rows (`n` as many as fit in
+    /// `w.mp`) in 512-bit vectors: the same integer sums, and `finish` on
+    /// each 8 of them as [`block`] does. Returns `32 n`.
+    ///
+    /// # Safety
+    ///
+    /// As [`block`], and the CPU must support AVX-512F and VNNI. Always
+    /// inlined into the VNNI entry point.
+    #[inline(always)]
+    unsafe fn block_512<const R: usize>(
+        w: &I8Matrix,
+        u: [*const u8; R],
+        xq: &[XQuant; R],
+        y: [*mut f32; R],
+        beta: f32,
+        ep: &Epilogue<'_>,
+    ) -> usize {
+        let (mp, m, groups) = (w.mp, w.m, w.kp / 4);
+        let (pq, cs, sc) = (w.q.as_ptr(), w.colsum.as_ptr(), w.scale.as_ptr());
+        let mut j = 0;
+        // Safety: AVX-512F and VNNI are present. Weight loads read 64 bytes
+        // at (g * mp + j + 16 c) * 4 with g < kp / 4 and j + 32 <= mp:
+        // inside q [kp * mp]. Input loads read u[b][4g..4g + 4] < kp.
+        // Column sums (chunk 0) and scales are read at jv..jv + 8 <= mp;
+        // `finish` writes y[b][jv..jv + min(8, m - jv)].
+        unsafe {
+            while j + 32 <= mp {
+                let mut acc = [[_mm512_setzero_si512(); 2]; R];
+                for g in 0..groups {
+                    let w0 = _mm512_loadu_si512(pq.add((g * mp + j) * 4) as *const __m512i);
+                    let w1 = _mm512_loadu_si512(pq.add((g * mp + j + 16) * 4) as *const __m512i);
+                    for (b, a) in acc.iter_mut().enumerate() {
+                        let xb = _mm512_set1_epi32(core::ptr::read_unaligned(u[b].add(4 * g) as *const i32));
+                        a[0] = _mm512_dpbusd_epi32(a[0], xb, w0);
+                        a[1] = _mm512_dpbusd_epi32(a[1], xb, w1);
+                    }
+                }
+                for (b, a) in acc.iter().enumerate() {
+                    for (c, &av) in a.iter().enumerate() {
+                        let halves = [_mm512_castsi512_si256(av), _mm512_extracti64x4_epi64::<1>(av)];
+                        for (h, &ah) in halves.iter().enumerate() {
+                            let jv = j + 16 * c + 8 * h;
+                            if jv < m {
+                                finish(
+                                    ah,
+                                    &xq[b],
+                                    cs.add(jv),
+                                    sc.add(jv),
+                                    y[b].add(jv),
+                                    beta,
+                                    (m - jv).min(8),
+                                    jv,
+                                    Some(ep),
+                                );
+                            }
+                        }
+                    }
+                }
+                j += 32;
+            }
+        }
+        j
     }
 
     /// `R` rows against all of `w`: for each 16 (then 8) outputs, `2 R`
@@ -330,12 +444,13 @@ mod avx2 {
     ///
     /// # Safety
     ///
-    /// The CPU must support AVX2; `u[b]` holds `w.kp` initialised bytes (the
-    /// quantised row, then any padding) and
-    /// `y[b]` `w.m` writable values, distinct rows; an epilogue's bias holds
-    /// `w.m` values.
-    #[target_feature(enable = "avx2")]
-    unsafe fn block<const R: usize>(
+    /// The CPU must support AVX2 and what `d` needs; `u[b]` holds `w.kp`
+    /// initialised bytes (the quantised row, then any padding) and `y[b]`
+    /// `w.m` writable values, distinct rows; an epilogue's bias holds `w.m`
+    /// values. Always inlined into the target-feature entry points.
+    #[inline(always)]
+    unsafe fn block<const R: usize, D: Dot>(
+        d: D,
         w: &I8Matrix,
         u: [*const u8; R],
         xq: &[XQuant; R],
@@ -345,13 +460,15 @@ mod avx2 {
     ) {
         let (mp, m, groups) = (w.mp, w.m, w.kp / 4);
         let (pq, cs, sc) = (w.q.as_ptr(), w.colsum.as_ptr(), w.scale.as_ptr());
+        // Safety: as the function's contract; 512-bit vectors first where
+        // `d`'s entry point enables them.
+        let mut j = if D::WIDE { unsafe { block_512::<R>(w, u, xq, y, beta, ep) } } else { 0 };
         // Safety: AVX2 is present. Weight loads read 32 bytes at
         // (g * mp + j) * 4 with g < kp / 4 and j + 8 <= mp: inside q [kp *
         // mp]. Input loads read u[b][4g..4g + 4] < kp. Column sums (chunk 0)
         // and scales are read at j..j + 8 <= mp; `finish` writes
         // y[b][j..j + min(8, m - j)].
         unsafe {
-            let ones = _mm256_set1_epi16(1);
             macro_rules! xg {
                 ($b:expr, $g:expr) => {
                     _mm256_set1_epi32(core::ptr::read_unaligned(u[$b].add(4 * $g) as *const i32))
@@ -364,10 +481,9 @@ mod avx2 {
             }
             macro_rules! mac {
                 ($acc:expr, $xb:expr, $wv:expr) => {
-                    $acc = _mm256_add_epi32($acc, _mm256_madd_epi16(_mm256_maddubs_epi16($xb, $wv), ones))
+                    $acc = d.dot($acc, $xb, $wv)
                 };
             }
-            let mut j = 0;
             while j + 16 <= mp {
                 let mut acc = [[_mm256_setzero_si256(); 2]; R];
                 for g in 0..groups {
