@@ -1,24 +1,36 @@
 //! The optimised f32 convolution over a batch of sequences (training and
-//! whole-sequence inference), built on the dispatched GEMM.
+//! whole-sequence inference), built on the dispatched GEMMs.
 //!
-//! Forward: the `K` taps of every frame are gathered into one row of an
-//! im2col matrix `col[B*T, K*in]` (tap-major: `col[r, j*in + i]`), the weight
-//! is packed once per call into `wp[K*in, out]`, and one GEMM computes
-//! `y = col wp + bias`. A 1x1 convolution (`K = 1`) multiplies `x` directly.
-//! Backward rebuilds `col` from `x` (nothing is cached between the passes):
-//! `dW_j += dy^T col_j` tap by tap straight into the PyTorch-layout gradient
-//! (a strided view), `dcol = dy wp^T`, then `dcol` is scattered back onto `dx`.
+//! A causal dilated convolution is a sum over its `K` taps of shifted
+//! matrix products: tap `j` (shift `s_j = (K-1-j) d`) adds `x[b, t - s_j] W_j`
+//! to `y[b, t]`, and for each sequence the rows `t >= s_j` of `y` and the
+//! rows `t < T - s_j` of `x` are contiguous. So nothing is gathered (no
+//! im2col):
+//!
+//! - forward: the weight is packed once per call into `wp[K*in, out]`
+//!   (tap-major, `wp[j*in + i, o] = W[o, i, j]`), `y` starts as the bias and
+//!   each tap adds `x_rows W_j` per sequence with [`Kernels::gemm_packed`],
+//!   which streams rows of `x` and of the packed tap without copying them;
+//! - backward: `dW_j = sum over sequences of dy_rows^T x_rows` per tap,
+//!   summed in a scratch `[out, in]` and then added to the PyTorch-layout
+//!   gradient once (so a gradient accumulated twice is exactly twice one;
+//!   `dbias` likewise), and
+//!   `dx_rows += dy_rows Wt_j` with the weight packed as `wt[K*out, in]`
+//!   (`wt[j*out + o, i] = W[o, i, j]`), again by [`Kernels::gemm_packed`].
+//!
+//! A 1x1 convolution (`K = 1`) is the same with one tap of shift 0 (one
+//! product over all frames).
 
 use crate::dims::{ConvDims, ConvGrads, ConvParams, SeqDims};
 use crate::reference::check_io;
-use dram_kernels::{Kernels, MatMut, MatRef, ShapeError};
+use dram_kernels::{Kernels, MatMut, MatRef, PackedDims, ShapeError};
 
 /// Scratch buffers reused across calls (they grow to the largest shape seen).
 #[derive(Debug, Default, Clone)]
 pub struct ConvWorkspace {
-    col: Vec<f32>,
     wp: Vec<f32>,
-    dcol: Vec<f32>,
+    wt: Vec<f32>,
+    dw: Vec<f32>,
 }
 
 impl ConvWorkspace {
@@ -35,28 +47,6 @@ fn resize(buf: &mut Vec<f32>, n: usize) -> &mut [f32] {
     &mut buf[..n]
 }
 
-/// `col[(b*T + t), j*in + i] = x[b, t - (K-1-j) d, i]`, or 0 before the start.
-fn im2col(dims: &ConvDims, seq: &SeqDims, x: &[f32], col: &mut [f32]) {
-    let ConvDims { in_ch, kernel, dilation, .. } = *dims;
-    let row = kernel * in_ch;
-    for b in 0..seq.batch {
-        for t in 0..seq.time {
-            let r = b * seq.time + t;
-            let dst = &mut col[r * row..(r + 1) * row];
-            for j in 0..kernel {
-                let shift = (kernel - 1 - j) * dilation;
-                let d = &mut dst[j * in_ch..(j + 1) * in_ch];
-                if t >= shift {
-                    let s = (r - shift) * in_ch;
-                    d.copy_from_slice(&x[s..s + in_ch]);
-                } else {
-                    d.fill(0.0);
-                }
-            }
-        }
-    }
-}
-
 /// `wp[(j*in + i), o] = W[o, i, j]`.
 fn pack_weight(dims: &ConvDims, w: &[f32], wp: &mut [f32]) {
     let ConvDims { in_ch, out_ch, kernel, .. } = *dims;
@@ -69,6 +59,18 @@ fn pack_weight(dims: &ConvDims, w: &[f32], wp: &mut [f32]) {
     }
 }
 
+/// `wt[(j*out + o), i] = W[o, i, j]`.
+fn pack_weight_t(dims: &ConvDims, w: &[f32], wt: &mut [f32]) {
+    let ConvDims { in_ch, out_ch, kernel, .. } = *dims;
+    for o in 0..out_ch {
+        for i in 0..in_ch {
+            for j in 0..kernel {
+                wt[(j * out_ch + o) * in_ch + i] = w[(o * in_ch + i) * kernel + j];
+            }
+        }
+    }
+}
+
 fn fill_bias(y: &mut [f32], bias: &[f32]) {
     if bias.is_empty() {
         return;
@@ -76,6 +78,18 @@ fn fill_bias(y: &mut [f32], bias: &[f32]) {
     for row in y.chunks_exact_mut(bias.len()) {
         row.copy_from_slice(bias);
     }
+}
+
+/// The row ranges tap `j` connects, as `(first input row, first output row,
+/// rows)` in frames of `[B*T]`: one range over all frames for shift 0,
+/// else one per sequence longer than the shift.
+fn tap_ranges(dims: &ConvDims, seq: &SeqDims, j: usize) -> impl Iterator<Item = (usize, usize, usize)> {
+    let shift = (dims.kernel - 1 - j) * dims.dilation;
+    let (batch, time) = (seq.batch, seq.time);
+    let whole = (shift == 0).then_some((0, 0, batch * time));
+    let per_seq =
+        (0..batch).filter(move |_| shift > 0 && time > shift).map(move |b| (b * time, b * time + shift, time - shift));
+    whole.into_iter().chain(per_seq)
 }
 
 /// Forward over `x[B,T,in]`, overwriting `y[B,T,out]` (see the module doc).
@@ -95,18 +109,22 @@ pub fn conv1d_forward(
     if frames == 0 || out_ch == 0 {
         return Ok(());
     }
-    fill_bias(y, params.bias);
-    let yv = MatMut::new(y, frames, out_ch)?;
-    if kernel == 1 {
-        let w = MatRef::new(params.weight, out_ch, in_ch)?;
-        return k.gemm(1.0, MatRef::new(x, frames, in_ch)?, w.t(), 1.0, yv);
+    if params.bias.is_empty() {
+        y.fill(0.0);
+    } else {
+        fill_bias(y, params.bias);
     }
-    let row = kernel * in_ch;
-    let col = resize(&mut ws.col, frames * row);
-    im2col(&dims, &seq, x, col);
-    let wp = resize(&mut ws.wp, row * out_ch);
+    let tap = in_ch * out_ch;
+    let wp = resize(&mut ws.wp, kernel * tap);
     pack_weight(&dims, params.weight, wp);
-    k.gemm(1.0, MatRef::new(col, frames, row)?, MatRef::new(wp, row, out_ch)?, 1.0, yv)
+    for j in 0..kernel {
+        let wj = &wp[j * tap..(j + 1) * tap];
+        for (xi, yo, n) in tap_ranges(&dims, &seq, j) {
+            let (a, c) = (&x[xi * in_ch..(xi + n) * in_ch], &mut y[yo * out_ch..(yo + n) * out_ch]);
+            k.gemm_packed(1.0, c, a, wj, PackedDims { n, k: in_ch, m: out_ch })?;
+        }
+    }
+    Ok(())
 }
 
 /// Backward: from `dy[B,T,out]` and the forward input `x[B,T,in]`,
@@ -129,7 +147,7 @@ pub fn conv1d_backward(
         ShapeError::check_len(op, "dx", x.len(), dx.len())?;
     }
     let frames = seq.frames(op)?;
-    let ConvDims { in_ch, out_ch, kernel, dilation } = dims;
+    let ConvDims { in_ch, out_ch, kernel, .. } = dims;
     if frames == 0 || out_ch == 0 {
         return Ok(());
     }
@@ -137,51 +155,52 @@ pub fn conv1d_backward(
     if crate::mutation::active(crate::mutation::Mutation::FastBiasOverwrite) {
         grads.dbias.fill(0.0);
     }
-    for row in dy.chunks_exact(out_ch) {
-        k.axpy(1.0, row, grads.dbias)?;
-    }
-    let dyv = MatRef::new(dy, frames, out_ch)?;
-    if kernel == 1 {
-        k.gemm(1.0, dyv.t(), MatRef::new(x, frames, in_ch)?, 1.0, MatMut::new(grads.dweight, out_ch, in_ch)?)?;
-        if let Some(dx) = dx {
-            k.gemm(1.0, dyv, MatRef::new(params.weight, out_ch, in_ch)?, 1.0, MatMut::new(dx, frames, in_ch)?)?;
+    let tap = in_ch * out_ch;
+    if !grads.dbias.is_empty() {
+        // Summed apart, then added once (as `dW`).
+        let db = resize(&mut ws.dw, out_ch);
+        db.fill(0.0);
+        for row in dy.chunks_exact(out_ch) {
+            k.axpy(1.0, row, db)?;
         }
-        return Ok(());
+        for (g, &d) in grads.dbias.iter_mut().zip(db.iter()) {
+            *g += d;
+        }
     }
-    let row = kernel * in_ch;
-    let col = resize(&mut ws.col, frames * row);
-    im2col(&dims, &seq, x, col);
     if in_ch > 0 {
+        let dw = resize(&mut ws.dw, tap);
         for j in 0..kernel {
             #[cfg(test)]
             if j == 0 && crate::mutation::active(crate::mutation::Mutation::FastWeightOldestTap) {
                 continue;
             }
-            let col_j = MatRef::strided(&col[j * in_ch..], frames, in_ch, row, 1)?;
-            let dw_j = MatMut::strided(&mut grads.dweight[j..], out_ch, in_ch, in_ch * kernel, kernel)?;
-            k.gemm(1.0, dyv.t(), col_j, 1.0, dw_j)?;
+            let mut beta = 0.0;
+            for (xi, yo, n) in tap_ranges(&dims, &seq, j) {
+                let dyv = MatRef::new(&dy[yo * out_ch..(yo + n) * out_ch], n, out_ch)?;
+                let xv = MatRef::new(&x[xi * in_ch..(xi + n) * in_ch], n, in_ch)?;
+                k.gemm(1.0, dyv.t(), xv, beta, MatMut::new(dw, out_ch, in_ch)?)?;
+                beta = 1.0;
+            }
+            if beta == 0.0 {
+                continue; // every sequence shorter than the shift: nothing to add
+            }
+            for (g, &d) in grads.dweight[j..].iter_mut().step_by(kernel).zip(dw.iter()) {
+                *g += d;
+            }
         }
     }
     let Some(dx) = dx else { return Ok(()) };
-    let wp = resize(&mut ws.wp, row * out_ch);
-    pack_weight(&dims, params.weight, wp);
-    let dcol = resize(&mut ws.dcol, frames * row);
-    k.gemm(1.0, dyv, MatRef::new(wp, row, out_ch)?.t(), 0.0, MatMut::new(dcol, frames, row)?)?;
-    for b in 0..seq.batch {
-        for t in 0..seq.time {
-            let r = b * seq.time + t;
-            for j in 0..kernel {
-                #[cfg(test)]
-                if j == kernel - 1 && crate::mutation::active(crate::mutation::Mutation::FastInputCurrentTap) {
-                    continue;
-                }
-                let shift = (kernel - 1 - j) * dilation;
-                if t >= shift {
-                    let s = (r - shift) * in_ch;
-                    let src = &dcol[r * row + j * in_ch..r * row + (j + 1) * in_ch];
-                    k.axpy(1.0, src, &mut dx[s..s + in_ch])?;
-                }
-            }
+    let wt = resize(&mut ws.wt, kernel * tap);
+    pack_weight_t(&dims, params.weight, wt);
+    for j in 0..kernel {
+        #[cfg(test)]
+        if j == kernel - 1 && crate::mutation::active(crate::mutation::Mutation::FastInputCurrentTap) {
+            continue;
+        }
+        let wj = &wt[j * tap..(j + 1) * tap];
+        for (xi, yo, n) in tap_ranges(&dims, &seq, j) {
+            let (a, c) = (&dy[yo * out_ch..(yo + n) * out_ch], &mut dx[xi * in_ch..(xi + n) * in_ch]);
+            k.gemm_packed(1.0, c, a, wj, PackedDims { n, k: out_ch, m: in_ch })?;
         }
     }
     Ok(())

@@ -1007,7 +1007,10 @@ mod tests {
         let (g, dy) = grads(m, b);
         let mut rng = Rng::new(seed);
         let mut ws = Workspace::new();
-        let eps = 1e-3;
+        // f32 losses: a step of 3e-3 keeps the rounding noise of (lp - lm) / 2 eps
+        // well inside the tolerance (at 1e-3 it reached it); the ReLU pattern
+        // check below keeps the segment on one linear piece.
+        let eps = 3e-3;
         let mut probe = m.clone();
         for t in m.layout().tensors() {
             let base = m.params()[t.range()].to_vec();
