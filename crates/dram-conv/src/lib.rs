@@ -13,9 +13,10 @@
 //! channels]` row-major. The 1x1 downsample of a TCN block and a per-frame
 //! linear head (`[out, in]` = `[out, in, 1]`) are the `K = 1` case.
 //!
-//! - [`conv1d_forward`] / [`conv1d_backward`]: the optimised path (im2col +
-//!   dispatched GEMM, see [`fast`]); gradients are accumulated with `+=`
-//!   into `dweight`, `dbias`, `dx`.
+//! - [`conv1d_forward`] / [`conv1d_backward`]: the optimised path (each
+//!   tap a shifted product of the sequence's rows by the dispatched GEMMs,
+//!   no im2col, see [`fast`]); gradients are accumulated with `+=` into
+//!   `dweight`, `dbias`, `dx`.
 //! - [`ConvStream`]: per-stream ring buffer of `(K-1) d` frames and a `step`;
 //!   [`I8ConvStream`]: the same with each frame quantised to int8 once, when
 //!   it enters the history, for int8 weights.
