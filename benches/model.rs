@@ -29,26 +29,44 @@ fn paper(kind: Kind, variant: Variant) -> Model {
     Model::init(ModelConfig::new(kind, variant, Preset::Paper, 25, joints, 90.0).unwrap(), 1).unwrap()
 }
 
+type Group<'a> = criterion::BenchmarkGroup<'a, criterion::measurement::WallTime>;
+
+/// One streaming step of one avatar of `m` on `k`, as benchmark `id`.
+fn bench_step(g: &mut Group<'_>, k: &Kernels, m: &Model, id: BenchmarkId) {
+    let mut st = m.new_state();
+    let (x, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 25], vec![0.3f32; 48]);
+    g.throughput(Throughput::Elements(m.flops_per_frame() as u64));
+    g.bench_function(id, |b| {
+        b.iter(|| {
+            let out = m.step(k, &mut st, black_box(&x), black_box(&xh), black_box(&yh)).unwrap();
+            black_box(out.pose[0]);
+        })
+    });
+}
+
+/// One frame of `n` avatars of `m` on `k` and `threads` threads, as benchmark `id`.
+fn bench_batch(g: &mut Group<'_>, k: &Kernels, m: &Model, n: usize, threads: usize, id: BenchmarkId) {
+    let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
+    let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
+    let mut out = vec![0.0f32; n * 48];
+    let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
+    let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
+    let mut stepper = BatchStepper::with_threads(threads);
+    g.throughput(Throughput::Elements(n as u64));
+    g.bench_function(id, |b| b.iter(|| m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, None).unwrap()));
+}
+
 fn stream_step(c: &mut Criterion) {
     let mut g = c.benchmark_group("stream_step");
-    let k = kernels();
     for variant in [Variant::Tcn, Variant::Lstm] {
         for precision in WeightPrecision::ALL {
             let mut m = paper(Kind::Dram, variant);
             m.set_weight_precision(precision);
-            let mut st = m.new_state();
-            let (x, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 25], vec![0.3f32; 48]);
-            g.throughput(Throughput::Elements(m.flops_per_frame() as u64));
             let name = match precision {
                 WeightPrecision::F32 => format!("dram_{}", variant.name()),
                 p => format!("dram_{}_{p}", variant.name()),
             };
-            g.bench_function(BenchmarkId::new(name, "1avatar"), |b| {
-                b.iter(|| {
-                    let out = m.step(k, &mut st, black_box(&x), black_box(&xh), black_box(&yh)).unwrap();
-                    black_box(out.pose[0]);
-                })
-            });
+            bench_step(&mut g, kernels(), &m, BenchmarkId::new(name, "1avatar"));
         }
     }
     g.finish();
@@ -56,76 +74,39 @@ fn stream_step(c: &mut Criterion) {
 
 fn batch_step(c: &mut Criterion) {
     let mut g = c.benchmark_group("batch_step");
-    let k = kernels();
-    let n = 256;
     for variant in [Variant::Tcn, Variant::Lstm] {
         for precision in [WeightPrecision::F32, WeightPrecision::Int8] {
             let mut m = paper(Kind::Dram, variant);
             m.set_weight_precision(precision);
-            let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
-            let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
-            let mut out = vec![0.0f32; n * 48];
             let name = match precision {
                 WeightPrecision::F32 => format!("dram_{}_256avatars", variant.name()),
                 p => format!("dram_{}_{p}_256avatars", variant.name()),
             };
             for threads in [1usize, 2] {
-                let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
-                let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
-                let mut stepper = BatchStepper::with_threads(threads);
-                g.throughput(Throughput::Elements(n as u64));
-                g.bench_function(BenchmarkId::new(&name, format!("{threads}threads")), |b| {
-                    b.iter(|| m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, None).unwrap())
-                });
+                bench_batch(&mut g, kernels(), &m, 256, threads, BenchmarkId::new(&name, format!("{threads}threads")));
             }
         }
     }
     // A small crowd at int8: 32 avatars' rings (4 MB for the TCN) stay in cache.
-    let n = 32;
     for variant in [Variant::Tcn, Variant::Lstm] {
         let mut m = paper(Kind::Dram, variant);
         m.set_weight_precision(WeightPrecision::Int8);
-        let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
-        let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
-        let mut out = vec![0.0f32; n * 48];
-        let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
-        let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
-        let mut stepper = BatchStepper::with_threads(1);
-        g.throughput(Throughput::Elements(n as u64));
-        g.bench_function(BenchmarkId::new(format!("dram_{}_int8_32avatars", variant.name()), "1threads"), |b| {
-            b.iter(|| m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut out, None).unwrap())
-        });
+        let id = BenchmarkId::new(format!("dram_{}_int8_32avatars", variant.name()), "1threads");
+        bench_batch(&mut g, kernels(), &m, 32, 1, id);
     }
     g.finish();
 }
 
 fn int8_tier(c: &mut Criterion) {
     let mut g = c.benchmark_group("int8_tier");
-    let n = 256;
     for k in Kernels::all_supported().into_iter().filter(|k| k.tier() >= Tier::Avx2) {
         for variant in [Variant::Tcn, Variant::Lstm] {
             let mut m = paper(Kind::Dram, variant);
             m.set_weight_precision(WeightPrecision::Int8);
-            let mut st = m.new_state();
-            let (x, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 25], vec![0.3f32; 48]);
-            g.throughput(Throughput::Elements(m.flops_per_frame() as u64));
-            g.bench_function(BenchmarkId::new(format!("dram_{}_int8_1avatar", variant.name()), k.tier()), |b| {
-                b.iter(|| {
-                    let out = m.step(&k, &mut st, black_box(&x), black_box(&xh), black_box(&yh)).unwrap();
-                    black_box(out.pose[0]);
-                })
-            });
-            let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
-            let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
-            let mut out = vec![0.0f32; n * 48];
-            let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
-            let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
-            let mut stepper = BatchStepper::with_threads(2);
-            g.throughput(Throughput::Elements(n as u64));
-            g.bench_function(
-                BenchmarkId::new(format!("dram_{}_int8_256avatars_2threads", variant.name()), k.tier()),
-                |b| b.iter(|| m.step_batch(&k, &mut stepper, &mut refs, &inputs, &mut out, None).unwrap()),
-            );
+            let id = BenchmarkId::new(format!("dram_{}_int8_1avatar", variant.name()), k.tier());
+            bench_step(&mut g, &k, &m, id);
+            let id = BenchmarkId::new(format!("dram_{}_int8_256avatars_2threads", variant.name()), k.tier());
+            bench_batch(&mut g, &k, &m, 256, 2, id);
         }
     }
     g.finish();

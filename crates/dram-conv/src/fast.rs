@@ -71,8 +71,10 @@ fn pack_weight_t(dims: &ConvDims, w: &[f32], wt: &mut [f32]) {
     }
 }
 
+/// Every row of `y` set to `bias`, or to zeros without a bias.
 fn fill_bias(y: &mut [f32], bias: &[f32]) {
     if bias.is_empty() {
+        y.fill(0.0);
         return;
     }
     for row in y.chunks_exact_mut(bias.len()) {
@@ -109,11 +111,7 @@ pub fn conv1d_forward(
     if frames == 0 || out_ch == 0 {
         return Ok(());
     }
-    if params.bias.is_empty() {
-        y.fill(0.0);
-    } else {
-        fill_bias(y, params.bias);
-    }
+    fill_bias(y, params.bias);
     let tap = in_ch * out_ch;
     let wp = resize(&mut ws.wp, kernel * tap);
     pack_weight(&dims, params.weight, wp);
