@@ -47,7 +47,8 @@ fn bench_step(g: &mut Group<'_>, k: &Kernels, m: &Model, id: BenchmarkId) {
 /// One frame of `n` avatars of `m` on `k` and `threads` threads, as benchmark `id`.
 fn bench_batch(g: &mut Group<'_>, k: &Kernels, m: &Model, n: usize, threads: usize, id: BenchmarkId) {
     let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
-    let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
+    let inputs =
+        BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None, observed: None };
     let mut out = vec![0.0f32; n * 48];
     let mut states: Vec<_> = (0..n).map(|_| m.new_state()).collect();
     let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();

@@ -217,10 +217,14 @@ DramStatus dram_session_step_observed(const DramModel *model, DramSession *sessi
        observed[i] != 0 seeds session i with row i of avatar_pose, 0 runs it
        free (that row is not read); needs avatar_pose;
      pose_out [count, p]: the forecasts.
-   Results equal count single steps exactly. A session may appear once; all
-   must belong to model; count 0 is a no-op. Everything is checked before any
-   session moves. (Currently the sessions are stepped in turn; a matrix-matrix
-   batched kernel will take over behind this same signature.) */
+   One matrix-matrix product per layer for all the sessions, on the calling
+   thread (its scratch is kept per thread; once it has seen the largest count
+   a call allocates nothing). Results equal count single steps up to the
+   summation order of the products (about 1e-6 relative) with f32 weights,
+   bit for bit with int8 weights; at f16 the batched products read the f32
+   weights. A session may appear once; all must belong to model; count 0 is a
+   no-op. Everything is checked before any session moves; a panic inside the
+   step poisons every session of the call. */
 DramStatus dram_session_step_batch(const DramModel *model, DramSession *const *sessions, size_t count,
                                    const float *avatar_audio, size_t avatar_audio_len, const float *avatar_pose,
                                    size_t avatar_pose_len, const uint8_t *observed, size_t observed_len,

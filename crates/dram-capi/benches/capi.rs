@@ -9,8 +9,10 @@
 //!   K = 2, L = 2`), where a step is short enough that the difference shows
 //!   the ABI's absolute cost per call, free of the paper step's noise.
 //! - `capi_step_batch/{rust,capi}/{tcn,lstm}`: 16 avatars, 16 `Model::step`
-//!   calls against one `dram_session_step_batch` call (which today steps
-//!   the sessions in turn; see `batch.rs`).
+//!   calls against one `dram_session_step_batch` call (one batched
+//!   matrix-matrix step, `Model::step_batch`; see `batch.rs`), so the ratio
+//!   is what batching gains a C caller; `rust_batch` is the same batched
+//!   step called from Rust (`capi / rust_batch`: the ABI's overhead there).
 //!
 //! Throughput is in avatar-frames (`Throughput::Elements`).
 //!
@@ -18,14 +20,16 @@
 //! quiet machine. So after the criterion groups, a paired measurement
 //! alternates blocks of 32 Rust steps and 32 C-ABI steps of twin sessions
 //! (ABBA order) and prints the median of the per-pair time ratios
-//! `capi / rust`, which load drift affects on both sides alike.
+//! `capi / rust`, which load drift affects on both sides alike; and the same
+//! for blocks of 4 batched steps of 16 avatars (`dram_session_step_batch`
+//! against `Model::step_batch`).
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group};
 use dram_capi::{
     DramModel, DramSession, DramStatus, dram_model_free, dram_model_load_from_memory, dram_session_free,
     dram_session_new, dram_session_step, dram_session_step_batch,
 };
-use dram_model::{Kind, Model, ModelConfig, Preset, Variant, kernels};
+use dram_model::{BatchInputs, BatchStepper, ForecastState, Kind, Model, ModelConfig, Preset, Variant, kernels};
 use std::hint::black_box;
 use std::ptr::{null, null_mut};
 use std::time::Duration;
@@ -127,6 +131,32 @@ fn bench_step(c: &mut Criterion) {
     group.finish();
 }
 
+/// One free-running `dram_session_step_batch` of `sessions` (live sessions
+/// of the live handle `h`), the inputs `[n, a]`, `[n, a]`, `[n, p]`.
+fn capi_batch(h: *mut DramModel, sessions: &[*mut DramSession], aa: &[f32], ha: &[f32], hp: &[f32], out: &mut [f32]) {
+    // Safety: live handles (caller); every buffer valid for its length.
+    let st = unsafe {
+        dram_session_step_batch(
+            black_box(h),
+            sessions.as_ptr(),
+            sessions.len(),
+            aa.as_ptr(),
+            aa.len(),
+            null(),
+            0,
+            null(),
+            0,
+            ha.as_ptr(),
+            ha.len(),
+            hp.as_ptr(),
+            hp.len(),
+            out.as_mut_ptr(),
+            out.len(),
+        )
+    };
+    assert_eq!(st, DramStatus::Ok);
+}
+
 fn bench_batch(c: &mut Criterion) {
     let mut group = c.benchmark_group("capi_step_batch");
     group.warm_up_time(Duration::from_secs(1));
@@ -147,31 +177,22 @@ fn bench_batch(c: &mut Criterion) {
                 }
             })
         });
-        let sessions: Vec<*mut DramSession> = (0..BATCH).map(|_| session(h)).collect();
+        let mut batch_states: Vec<_> = (0..BATCH).map(|_| m.new_state()).collect();
+        let mut refs: Vec<&mut ForecastState> = batch_states.iter_mut().collect();
+        let mut stepper = BatchStepper::new();
         let mut out = vec![0.0f32; BATCH * P];
+        let inputs =
+            BatchInputs { avatar_audio: &aa, human_audio: &ha, human_pose: &hp, avatar_pose: None, observed: None };
+        group.bench_function(BenchmarkId::new("rust_batch", variant.name()), |b| {
+            b.iter(|| {
+                m.step_batch(k, &mut stepper, &mut refs, black_box(&inputs), &mut out, None).expect("batch");
+                black_box(out[0])
+            })
+        });
+        let sessions: Vec<*mut DramSession> = (0..BATCH).map(|_| session(h)).collect();
         group.bench_function(BenchmarkId::new("capi", variant.name()), |b| {
             b.iter(|| {
-                // Safety: live handles; every buffer valid for its length.
-                let st = unsafe {
-                    dram_session_step_batch(
-                        black_box(h),
-                        sessions.as_ptr(),
-                        BATCH,
-                        aa.as_ptr(),
-                        aa.len(),
-                        null(),
-                        0,
-                        null(),
-                        0,
-                        ha.as_ptr(),
-                        ha.len(),
-                        hp.as_ptr(),
-                        hp.len(),
-                        out.as_mut_ptr(),
-                        out.len(),
-                    )
-                };
-                assert_eq!(st, DramStatus::Ok);
+                capi_batch(h, &sessions, &aa, &ha, &hp, &mut out);
                 black_box(out[0])
             })
         });
@@ -186,6 +207,29 @@ fn bench_batch(c: &mut Criterion) {
     group.finish();
 }
 
+/// The median over `pairs` of `t(capi block) / t(rust block)`, the two run
+/// in ABBA order.
+fn median_ratio(pairs: usize, mut rust: impl FnMut(), mut capi: impl FnMut()) -> f64 {
+    let time = |f: &mut dyn FnMut()| {
+        let t = std::time::Instant::now();
+        f();
+        t.elapsed().as_secs_f64()
+    };
+    let mut ratios: Vec<f64> = (0..pairs)
+        .map(|i| {
+            if i % 2 == 0 {
+                let r = time(&mut rust);
+                time(&mut capi) / r
+            } else {
+                let c = time(&mut capi);
+                c / time(&mut rust)
+            }
+        })
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    ratios[pairs / 2]
+}
+
 /// The median over `pairs` of `t(32 C-ABI steps) / t(32 Rust steps)`.
 fn paired_ratio(variant: Variant, preset: Preset, pairs: usize) -> f64 {
     const BLOCK: usize = 32;
@@ -197,15 +241,12 @@ fn paired_ratio(variant: Variant, preset: Preset, pairs: usize) -> f64 {
     let mut state = m.new_state();
     let (aa, ha, hp) = (values(A, 1), values(A, 2), values(P, 3));
     let mut out = vec![0.0f32; P];
-    let mut rust = || {
-        let t = std::time::Instant::now();
+    let rust = || {
         for _ in 0..BLOCK {
             black_box(m.step(k, &mut state, &aa, &ha, &hp).expect("step").pose[0]);
         }
-        t.elapsed().as_secs_f64()
     };
-    let mut capi = || {
-        let t = std::time::Instant::now();
+    let capi = || {
         for _ in 0..BLOCK {
             // Safety: live handles; every buffer valid for its length.
             let st = unsafe {
@@ -213,26 +254,51 @@ fn paired_ratio(variant: Variant, preset: Preset, pairs: usize) -> f64 {
             };
             assert_eq!(st, DramStatus::Ok);
         }
-        t.elapsed().as_secs_f64()
     };
-    let mut ratios: Vec<f64> = (0..pairs)
-        .map(|i| {
-            if i % 2 == 0 {
-                let r = rust();
-                capi() / r
-            } else {
-                let c = capi();
-                c / rust()
-            }
-        })
-        .collect();
-    ratios.sort_by(f64::total_cmp);
+    let r = median_ratio(pairs, rust, capi);
     // Safety: live handles, freed once.
     unsafe {
         assert_eq!(dram_session_free(s), DramStatus::Ok);
         assert_eq!(dram_model_free(h), DramStatus::Ok);
     }
-    ratios[pairs / 2]
+    r
+}
+
+/// The median over `pairs` of `t(4 C-ABI batched steps) / t(4 Rust batched
+/// steps)` of `BATCH` avatars.
+fn paired_batch_ratio(variant: Variant, pairs: usize) -> f64 {
+    const BLOCK: usize = 4;
+    let k = kernels();
+    let h = handle(&model(variant, Preset::Paper));
+    // Safety: a live handle until it is freed at the end.
+    let m = unsafe { &*h }.model();
+    let sessions: Vec<*mut DramSession> = (0..BATCH).map(|_| session(h)).collect();
+    let mut states: Vec<_> = (0..BATCH).map(|_| m.new_state()).collect();
+    let mut refs: Vec<&mut ForecastState> = states.iter_mut().collect();
+    let mut stepper = BatchStepper::new();
+    let (aa, ha, hp) = (values(BATCH * A, 4), values(BATCH * A, 5), values(BATCH * P, 6));
+    let inputs =
+        BatchInputs { avatar_audio: &aa, human_audio: &ha, human_pose: &hp, avatar_pose: None, observed: None };
+    let (mut out_r, mut out_c) = (vec![0.0f32; BATCH * P], vec![0.0f32; BATCH * P]);
+    let rust = || {
+        for _ in 0..BLOCK {
+            m.step_batch(k, &mut stepper, &mut refs, black_box(&inputs), &mut out_r, None).expect("batch");
+        }
+    };
+    let capi = || {
+        for _ in 0..BLOCK {
+            capi_batch(h, &sessions, &aa, &ha, &hp, &mut out_c);
+        }
+    };
+    let r = median_ratio(pairs, rust, capi);
+    // Safety: live handles, each freed once.
+    unsafe {
+        for s in sessions {
+            assert_eq!(dram_session_free(s), DramStatus::Ok);
+        }
+        assert_eq!(dram_model_free(h), DramStatus::Ok);
+    }
+    r
 }
 
 fn paired() {
@@ -245,6 +311,12 @@ fn paired() {
     ] {
         let r = paired_ratio(variant, preset, pairs);
         println!("capi_overhead/paired/{name}: median capi/rust time ratio {r:.4} over {pairs} block pairs");
+    }
+    for (name, variant) in [("tcn", Variant::Tcn), ("lstm", Variant::Lstm)] {
+        let r = paired_batch_ratio(variant, pairs);
+        println!(
+            "capi_overhead/paired_batch{BATCH}/{name}: median capi/rust time ratio {r:.4} over {pairs} block pairs"
+        );
     }
 }
 

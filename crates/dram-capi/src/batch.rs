@@ -2,20 +2,49 @@
 //! call, inputs and outputs as row-major `[count, dim]` matrices (row `i`
 //! belongs to `sessions[i]`), each session observed or free-running.
 //!
-//! For now the sessions are stepped one after the other with the
-//! single-session forecaster (results equal `count` single steps exactly);
-//! the signature is the final one, so the model crate's matrix-matrix
-//! batched step can take over behind it without an ABI change.
+//! The call runs the model crate's batched step (`Model::step_batch`): one
+//! matrix-matrix product per layer for all the sessions, so the weights are
+//! read once per frame instead of once per session. It runs on the calling
+//! thread (the C ABI has no thread pool); its scratch (the stepper, the list
+//! of states, the output rows) is kept per calling thread and grows to the
+//! largest `count` seen, after which a call allocates nothing. With f32
+//! weights the forecasts equal `count` single steps up to the summation
+//! order of the products (about 1e-6 relative); with int8 weights bit for
+//! bit; at f16 the batched products read the f32 weights.
 //!
 //! Everything is checked before any session moves: on an error no session
-//! has changed and `pose_out` is untouched.
+//! has changed and `pose_out` is untouched. A panic inside the step leaves
+//! every session of the call poisoned.
 
-use crate::guard;
+use crate::guard::{self, hooks};
 use crate::model::DramModel;
 use crate::ptr;
-use crate::session::{DramSession, step_one};
+use crate::session::DramSession;
 use crate::status::{CapiError, DramStatus};
+use dram_model::{BatchInputs, BatchStepper, ForecastState, kernels};
+use std::cell::RefCell;
 use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The scratch of the batched steps of one calling thread.
+#[derive(Default)]
+struct Scratch {
+    stepper: BatchStepper,
+    /// Always empty between calls; only its allocation is kept.
+    states: Vec<&'static mut ForecastState>,
+    pose: Vec<f32>,
+}
+
+thread_local! {
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
+}
+
+/// An empty vector of references with `v`'s allocation (an in-place
+/// `collect` of an empty iterator keeps the buffer: the no-allocation test
+/// of the batched call checks that it does).
+fn recycle<'b, T>(mut v: Vec<&mut T>) -> Vec<&'b mut T> {
+    v.clear();
+    v.into_iter().map(|_| unreachable!("the vector is empty")).collect()
+}
 
 /// One number per batch call, for the duplicate check (starts at 1: a new
 /// session's ticket 0 never matches).
@@ -154,15 +183,29 @@ pub unsafe extern "C" fn dram_session_step_batch(
         }
         check_finite_rows("human_audio", ha, a, |_| true)?;
         check_finite_rows("human_pose", hp, p, |_| true)?;
-        let row_iter = list.iter().zip(aa.chunks_exact(a)).zip(ha.chunks_exact(a)).zip(hp.chunks_exact(p));
-        for (i, (((&sp, xa), xh), yh)) in row_iter.enumerate() {
-            // Safety: as in the check loop; one reference at a time.
+        // The scratch is taken out of the thread-local for the call (so no
+        // borrow is held while the model runs); a thread being torn down
+        // gets a fresh one.
+        let mut sc = SCRATCH.try_with(|c| c.take()).unwrap_or_default();
+        let mut states: Vec<&mut ForecastState> = recycle(std::mem::take(&mut sc.states));
+        for (i, &sp) in list.iter().enumerate() {
+            // Safety: as in the check loop; the sessions are distinct (the
+            // duplicate check passed), so these references are disjoint.
             let s = unsafe { ptr::handle_mut("session", sp) }.map_err(|e| at_index(i, e))?;
-            let y = ap.filter(|_| is_observed(i)).and_then(|v| v.chunks_exact(p).nth(i));
-            let pose = step_one(m, s, xa, y, xh, yh).map_err(|e| at_index(i, e))?;
-            out.write(i * p, pose)?;
+            states.push(s.begin_batch());
         }
-        Ok(())
+        hooks::maybe_panic("step_batch");
+        sc.pose.resize(np, 0.0);
+        let inputs = BatchInputs { avatar_audio: aa, human_audio: ha, human_pose: hp, avatar_pose: ap, observed: obs };
+        let r = m.model().step_batch(kernels(), &mut sc.stepper, &mut states, &inputs, &mut sc.pose, None);
+        sc.states = recycle(states);
+        for (i, &sp) in list.iter().enumerate() {
+            // Safety: as above; the references of `states` are gone.
+            unsafe { ptr::handle_mut::<DramSession>("session", sp) }.map_err(|e| at_index(i, e))?.end_batch();
+        }
+        let written = r.map_err(CapiError::from_model).and_then(|()| out.write(0, &sc.pose[..np]));
+        let _ = SCRATCH.try_with(|c| c.replace(sc));
+        written
     })
 }
 
@@ -170,7 +213,7 @@ pub unsafe extern "C" fn dram_session_step_batch(
 mod tests {
     use super::*;
     use crate::testing::{Inputs, ModelHandle, SessionHandle, last_error, tiny_model, values};
-    use dram_model::{Kind, Variant};
+    use dram_model::{Kind, Variant, WeightPrecision};
     use std::ptr::{null, null_mut};
 
     /// Matrices of `n` sessions' inputs.
@@ -238,14 +281,20 @@ mod tests {
         }
     }
 
-    /// A batch step equals single steps of each session, bit for bit, with
-    /// every session free, every session observed, and a mixed mask; for
-    /// both variants and a DRAM and a single-network kind.
+    /// A batch step equals single steps of each session (with f32 weights
+    /// to 1e-5, the summation order of the batched products; with int8
+    /// weights bit for bit), poses and residual vectors, with every session
+    /// free, every session observed, and a mixed mask; for both variants
+    /// and a DRAM and a single-network kind.
     #[test]
     fn batch_equals_single_steps() {
-        for variant in [Variant::Tcn, Variant::Lstm] {
-            for kind in [Kind::Dram, Kind::EarlyFusion] {
-                let h = ModelHandle::from_model(&tiny_model(kind, variant, 21));
+        let cases = [Variant::Tcn, Variant::Lstm]
+            .into_iter()
+            .flat_map(|v| [Kind::Dram, Kind::EarlyFusion].map(|k| (v, k)))
+            .flat_map(|vk| [WeightPrecision::F32, WeightPrecision::Int8].map(|w| (vk, w)));
+        for ((variant, kind), precision) in cases {
+            {
+                let h = ModelHandle::from_model(&tiny_model(kind, variant, 21)).at_precision(precision);
                 let n = 5;
                 let batched: Vec<SessionHandle> = (0..n).map(|_| SessionHandle::new(&h)).collect();
                 let mut single: Vec<SessionHandle> = (0..n).map(|_| SessionHandle::new(&h)).collect();
@@ -265,12 +314,51 @@ mod tests {
                         let st =
                             if obs { s.step_observed(&h, &b.row(i), &mut o) } else { s.step(&h, &b.row(i), &mut o) };
                         assert_eq!(st, DramStatus::Ok);
-                        assert_eq!(&out[8 * i..8 * i + 8], &o, "{kind} {variant} frame {t} session {i}");
+                        let what = format!("{kind} {variant} {precision} frame {t} session {i}");
+                        close(&out[8 * i..8 * i + 8], &o, precision, &what);
+                        if kind == Kind::Dram {
+                            close(&batched[i].delta(&h), &s.delta(&h), precision, &format!("delta of {what}"));
+                        }
                     }
                 }
                 assert!(batched.iter().all(|s| s.frames() == 30));
             }
         }
+    }
+
+    /// `got == want` with int8 weights, else within `1e-5 (1 + |want|)`.
+    fn close(got: &[f32], want: &[f32], precision: WeightPrecision, what: &str) {
+        if precision == WeightPrecision::Int8 {
+            assert_eq!(got, want, "{what}");
+            return;
+        }
+        for (j, (&g, &w)) in got.iter().zip(want).enumerate() {
+            assert!((g - w).abs() <= 1e-5 * (1.0 + w.abs()), "{what} value {j}: {g} against {w}");
+        }
+    }
+
+    /// A panic inside the batched step is caught and leaves every session of
+    /// the call poisoned (their states may be half-updated); the others in a
+    /// later call step on; resets make them usable again.
+    #[test]
+    fn a_panic_in_a_batch_poisons_its_sessions() {
+        let h = ModelHandle::from_model(&tiny_model(Kind::Dram, Variant::Tcn, 6));
+        let s: Vec<SessionHandle> = (0..3).map(|_| SessionHandle::new(&h)).collect();
+        let list: Vec<*mut DramSession> = s.iter().map(|s| s.0).collect();
+        let b = Batch::random(2, 9);
+        let mut out = vec![0.0f32; 16];
+        crate::guard::hooks::panic_at("step_batch");
+        assert_eq!(b.step(&h, &list[..2], false, false, &mut out), DramStatus::Panic);
+        assert!(last_error().contains("forced panic at step_batch"), "{}", last_error());
+        assert_eq!(b.step(&h, &list[..2], false, false, &mut out), DramStatus::Poisoned);
+        assert_eq!(b.step(&h, &list[1..], false, false, &mut out), DramStatus::Poisoned);
+        assert!(last_error().contains("sessions[0]"), "{}", last_error());
+        assert_eq!(Batch::random(1, 9).step(&h, &list[2..], false, false, &mut out[..8]), DramStatus::Ok);
+        let mut s = s;
+        for x in &mut s[..2] {
+            assert_eq!(x.reset(&h, None), DramStatus::Ok);
+        }
+        assert_eq!(b.step(&h, &list[..2], false, false, &mut out), DramStatus::Ok);
     }
 
     #[test]

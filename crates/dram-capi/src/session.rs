@@ -83,6 +83,26 @@ impl DramSession {
     }
 }
 
+impl DramSession {
+    /// The state a batched step advances, the session marked as mid-step
+    /// until [`DramSession::end_batch`] (so that a panic in between leaves
+    /// it poisoned, as one in [`step_one`] does).
+    pub(crate) fn begin_batch(&mut self) -> &mut ForecastState {
+        self.poisoned = true;
+        &mut self.state
+    }
+
+    /// After the batched step (successful or not: the forecaster leaves the
+    /// states as they were on an error): usable again, and the residual
+    /// vector of that step kept for `dram_session_delta`.
+    pub(crate) fn end_batch(&mut self) {
+        self.poisoned = false;
+        if !self.delta.is_empty() {
+            self.delta.copy_from_slice(self.state.last_delta());
+        }
+    }
+}
+
 /// One step of a usable session of `m` (inputs of the model's lengths):
 /// observed when `avatar_pose` is given, free-running otherwise. Returns
 /// the forecast pose `[p]`.

@@ -85,6 +85,16 @@ impl ModelHandle {
         ModelHandle(h)
     }
 
+    /// A new handle of the same model reading its weights at `precision`.
+    pub(crate) fn at_precision(&self, precision: dram_model::WeightPrecision) -> ModelHandle {
+        let (_, code, _) = crate::model::WEIGHT_PRECISIONS.iter().find(|(_, _, p)| *p == precision).unwrap();
+        let mut h = null_mut();
+        // Safety: a live model handle; `h` valid for one write.
+        let st = unsafe { crate::model::dram_model_with_weight_precision(self.0, *code, &mut h) };
+        assert_eq!(st, DramStatus::Ok);
+        ModelHandle(h)
+    }
+
     /// The Rust side of the handle.
     pub(crate) fn get(&self) -> &DramModel {
         // Safety: a live handle owned by `self`.
@@ -183,6 +193,14 @@ impl SessionHandle {
         let (p, n) = pose.map_or((null(), 0), |v| (v.as_ptr(), v.len()));
         // Safety: live handles; `pose` NULL with 0 or valid for its length.
         unsafe { dram_session_reset(m.0, self.0, p, n) }
+    }
+
+    /// The residual vector of the last step (`p = 8`; DRAM only).
+    pub(crate) fn delta(&self, m: &ModelHandle) -> Vec<f32> {
+        let mut d = vec![f32::NAN; 8];
+        // Safety: live handles; `d` valid for 8 floats.
+        assert_eq!(unsafe { crate::session::dram_session_delta(m.0, self.0, d.as_mut_ptr(), 8) }, DramStatus::Ok);
+        d
     }
 
     pub(crate) fn frames(&self) -> u64 {

@@ -37,6 +37,19 @@ pub struct BatchInputs<'a> {
     /// `[N, p]`: the avatars' recorded poses at `t-1` (seeding), or `None`
     /// to feed back each avatar's previous output.
     pub avatar_pose: Option<&'a [f32]>,
+    /// `[N]`, with `avatar_pose` only: which rows of it are used (non-zero:
+    /// avatar `i` is seeded with row `i`; 0: it runs free, and its row is
+    /// not read, so it may hold anything). `None`: every row is used.
+    pub observed: Option<&'a [u8]>,
+}
+
+impl BatchInputs<'_> {
+    /// The recorded pose of row `i` if that avatar is seeded this frame
+    /// (`p` values per row).
+    fn seed_row(&self, i: usize, p: usize) -> Option<&[f32]> {
+        let used = self.observed.is_none_or(|o| o.get(i).is_some_and(|&b| b != 0));
+        self.avatar_pose.filter(|_| used).and_then(|y| y.get(i * p..(i + 1) * p))
+    }
 }
 
 /// Scratch of one worker of batched steps.
@@ -102,9 +115,22 @@ impl Model {
         ShapeError::check_len(op, "human_audio", n * a, inputs.human_audio.len())?;
         ShapeError::check_len(op, "human_pose", n * p, inputs.human_pose.len())?;
         ShapeError::check_len(op, "out_pose", n * p, out_pose.len())?;
+        if let Some(o) = inputs.observed {
+            ShapeError::check_len(op, "observed", n, o.len())?;
+            if inputs.avatar_pose.is_none() {
+                return Err(ModelError::Incompatible("`observed` is given without `avatar_pose`".into()));
+            }
+        }
         if let Some(y) = inputs.avatar_pose {
             ShapeError::check_len(op, "avatar_pose", n * p, y.len())?;
-            check_finite("avatar_pose", y)?;
+            for i in 0..n {
+                if let Some(row) = inputs.seed_row(i, p) {
+                    check_finite("avatar_pose", row).map_err(|e| match e {
+                        ModelError::NonFinite { arg, index } => ModelError::NonFinite { arg, index: i * p + index },
+                        e => e,
+                    })?;
+                }
+            }
         }
         if let Some(d) = &out_delta {
             ShapeError::check_len(op, "out_delta", n * p, d.len())?;
@@ -138,6 +164,7 @@ impl Model {
                         human_audio: &inputs.human_audio[r0 * a..(r0 + m) * a],
                         human_pose: &inputs.human_pose[r0 * p..(r0 + m) * p],
                         avatar_pose: inputs.avatar_pose.map(|y| &y[r0 * p..(r0 + m) * p]),
+                        observed: inputs.observed.map(|o| &o[r0..r0 + m]),
                     };
                     self.step_chunk(k, sc, st, &sub, op_, None)
                 })?;
@@ -174,7 +201,7 @@ impl Model {
                 &inputs.avatar_audio[i * a..(i + 1) * a],
                 &inputs.human_audio[i * a..(i + 1) * a],
                 &inputs.human_pose[i * p..(i + 1) * p],
-                inputs.avatar_pose.map(|y| &y[i * p..(i + 1) * p]),
+                inputs.seed_row(i, p),
             );
         }
         for slot in 0..self.nets().len() {
@@ -267,12 +294,24 @@ mod tests {
                         let xa = rng.vec_f32(n * 3, -1.0, 1.0);
                         let xh = rng.vec_f32(n * 3, -1.0, 1.0);
                         let yh = rng.vec_f32(n * 8, -1.0, 1.0);
-                        let observed = (t < 5).then(|| rng.vec_f32(n * 8, -1.0, 1.0));
+                        // Frames 0..5 seed every avatar, 5..10 a mixed set
+                        // (the unread rows hold NaN), later ones run free.
+                        let mut observed = (t < 10).then(|| rng.vec_f32(n * 8, -1.0, 1.0));
+                        let mask: Option<Vec<u8>> =
+                            (5..10).contains(&t).then(|| (0..n).map(|r| ((r + t) % 3 == 0) as u8).collect());
+                        if let (Some(y), Some(mk)) = (&mut observed, &mask) {
+                            for (r, &b) in mk.iter().enumerate() {
+                                if b == 0 {
+                                    y[r * 8..r * 8 + 8].fill(f32::NAN);
+                                }
+                            }
+                        }
                         let mut want = vec![0.0f32; n * 8];
                         let mut want_d = vec![0.0f32; n * 8];
                         for (r, &i) in active.iter().enumerate() {
                             let (a3, h3, p8) = (&xa[r * 3..r * 3 + 3], &xh[r * 3..r * 3 + 3], &yh[r * 8..r * 8 + 8]);
-                            let out = match &observed {
+                            let seeded = observed.as_ref().filter(|_| mask.as_ref().is_none_or(|mk| mk[r] != 0));
+                            let out = match seeded {
                                 Some(y) => m.step_observed(k, &mut solo[i], a3, &y[r * 8..r * 8 + 8], h3, p8).unwrap(),
                                 None => m.step(k, &mut solo[i], a3, h3, p8).unwrap(),
                             };
@@ -290,6 +329,7 @@ mod tests {
                             human_audio: &xh,
                             human_pose: &yh,
                             avatar_pose: observed.as_deref(),
+                            observed: mask.as_deref(),
                         };
                         m.step_batch(k, &mut stepper, &mut refs, &inputs, &mut got, Some(&mut got_d)).unwrap();
                         // A residual model integrates its outputs, so the two
@@ -324,7 +364,8 @@ mod tests {
         let mut foreign = other.new_state();
         let mut stepper = BatchStepper::new();
         let (xa, xh, yh) = (vec![0.1f32; 6], vec![0.2f32; 6], vec![0.3f32; 16]);
-        let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
+        let inputs =
+            BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None, observed: None };
         let mut out = vec![0.0f32; 16];
         m.step_batch(k, &mut stepper, &mut [&mut a, &mut b], &inputs, &mut out, None).unwrap();
         let (a0, b0) = (a.clone(), b.clone());
@@ -336,6 +377,28 @@ mod tests {
         let bad = BatchInputs { human_audio: &nan, ..inputs };
         assert!(m.step_batch(k, &mut stepper, &mut [&mut a, &mut b], &bad, &mut out, None).is_err());
         assert!(m.step_batch(k, &mut stepper, &mut [&mut a, &mut foreign], &inputs, &mut out, None).is_err());
+        // A mask without poses, a mask of the wrong length, NaN in a seeded row.
+        let mask = [1u8, 0];
+        let e = m
+            .step_batch(
+                k,
+                &mut stepper,
+                &mut [&mut a, &mut b],
+                &BatchInputs { observed: Some(&mask), ..inputs },
+                &mut out,
+                None,
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`observed` is given without `avatar_pose`"), "{e}");
+        let mut seed = vec![0.5f32; 16];
+        let with = BatchInputs { avatar_pose: Some(&seed), observed: Some(&mask[..1]), ..inputs };
+        let e = m.step_batch(k, &mut stepper, &mut [&mut a, &mut b], &with, &mut out, None).unwrap_err().to_string();
+        assert!(e.contains("observed"), "{e}");
+        seed[3] = f32::NAN;
+        let with = BatchInputs { avatar_pose: Some(&seed), observed: Some(&mask), ..inputs };
+        let e = m.step_batch(k, &mut stepper, &mut [&mut a, &mut b], &with, &mut out, None).unwrap_err().to_string();
+        assert!(e.contains("avatar_pose") && e.contains('3'), "{e}");
         assert_eq!(a.frames(), a0.frames());
         // Both continue exactly as the snapshots do.
         let mut out2 = vec![0.0f32; 16];
@@ -347,7 +410,7 @@ mod tests {
             k,
             &mut stepper,
             &mut [],
-            &BatchInputs { avatar_audio: &[], human_audio: &[], human_pose: &[], avatar_pose: None },
+            &BatchInputs { avatar_audio: &[], human_audio: &[], human_pose: &[], avatar_pose: None, observed: None },
             &mut [],
             None,
         )

@@ -104,7 +104,8 @@ fn batched_steps_allocate_nothing_after_warm_up() {
             // single-threaded path is held to "allocates nothing".
             let mut parallel = BatchStepper::with_threads(2);
             let (xa, xh, yh) = (vec![0.1f32; n * 25], vec![0.2f32; n * 25], vec![0.3f32; n * 48]);
-            let inputs = BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None };
+            let inputs =
+                BatchInputs { avatar_audio: &xa, human_audio: &xh, human_pose: &yh, avatar_pose: None, observed: None };
             let mut out = vec![0.0f32; n * 48];
             let mut delta = vec![0.0f32; n * 48];
             let mut refs: Vec<&mut dram_model::ForecastState> = states.iter_mut().collect();
