@@ -128,6 +128,11 @@ pub(crate) fn summary(r: &FullEval) -> String {
             fmt(o.lag_averaged),
             fmt(o.lag_averaged_swap)
         );
+        out += &format!(
+            "                the mean responses score REACT {} and swap {} (an L2 forecaster that knows a response comes, not its shape)\n",
+            fmt(o.mean_response),
+            fmt(o.mean_response_swap)
+        );
     }
     out
 }

@@ -134,7 +134,11 @@
 //! `lag_averaged_swap`: REACT and SWAP of a forecaster that forecasts, after
 //! each cause, the recorded response averaged over the lags of the other
 //! responses of its type, and nothing at control times. They depend only on
-//! the data and bound what an L2 forecaster can reach.
+//! the data and bound what an L2 forecaster can reach. `mean_response` and
+//! `mean_response_swap` are the same for the mean of the other responses of
+//! its type (their lags, shapes and amplitudes all averaged): what an L2
+//! forecaster reaches that knows a response comes but nothing else about
+//! it (see [`reaction`]).
 
 pub mod auc;
 pub mod compare;

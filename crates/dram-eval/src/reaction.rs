@@ -82,7 +82,27 @@
 //! forecaster that overshoots the mean can score more; and REACT's first term
 //! can also gain from the avatar's own motion inside the window, which the
 //! swap difference cancels). It depends only on the data and says how much of
-//! REACT and of the swap difference is reachable.
+//! REACT and of the swap difference is reachable at most.
+//!
+//! **The mean response.** The lag is not the only random part of a response:
+//! the synthetic nods also draw one or two cycles, their period and their
+//! amplitude, none of which a forecaster can see coming. For each probe `e`,
+//! `A_e(k)` is the mean over the other probes of its type (and joints) of
+//! their recorded motions `k` frames after their own causes, each held at
+//! its last frame after its window; `mean_response` is REACT of a forecaster
+//! that forecasts `A_e` after every cause and nothing at control times,
+//! `sum_e <A_e, T_e> / sum_e <T_e, T_e>`, and `mean_response_swap` its swap
+//! difference. This is the L2-optimal forecast of one that knows that a
+//! response of that type comes (and when its cause was) but nothing else
+//! about it: a forecaster that cannot know either whether the avatar
+//! responds at all (the synthetic avatar nods after 85% of the accents it
+//! hears when it is silent, and mirrors 75% of the posture shifts) should
+//! forecast that fraction of it, and scores that fraction of this. A
+//! forecaster that reads more from its inputs (an exclamation's larger nod)
+//! can score more, and where a response's direction follows the cause (a
+//! mirrored posture shift leans the way the interlocutor leaned) the mean
+//! over both directions is near 0 and says nothing. It depends only on the
+//! data.
 //!
 //! **AUC on probes.** For forecasters with `delta` (DRAM): every free-running
 //! frame of every probe and control clip is scored by its `mean(delta)` and
@@ -565,6 +585,13 @@ pub struct ProbeResult {
     /// The same of the donor's response (with a swap whose donor is a probe).
     #[serde(default)]
     pub lag_averaged_gained: Option<f64>,
+    /// `<A_e, T_e> / <T_e, T_e>`, `A_e` the mean recorded response of the
+    /// other probes of its type (see the module documentation).
+    #[serde(default)]
+    pub mean_response: Option<f64>,
+    /// The same of the donor's response (with a swap whose donor is a probe).
+    #[serde(default)]
+    pub mean_response_gained: Option<f64>,
 }
 
 /// Scores over a set of probes (see the module documentation).
@@ -593,6 +620,14 @@ pub struct ReactScores {
     /// The swap difference of the lag-averaged responses.
     #[serde(default)]
     pub lag_averaged_swap: Option<f64>,
+    /// REACT of the mean response (over probes with a control): a
+    /// forecaster that knows when a response comes but none of its random
+    /// parameters (lag, shape, amplitude). Depends only on the data.
+    #[serde(default)]
+    pub mean_response: Option<f64>,
+    /// The swap difference of the mean response.
+    #[serde(default)]
+    pub mean_response_swap: Option<f64>,
     /// ROC AUC of `mean(delta)` on probes (per response type and overall).
     pub auc: Option<Auc>,
 }
@@ -749,6 +784,8 @@ fn score_probe<S: SessionSource + ?Sized>(
             swap_energy,
             lag_averaged: None,
             lag_averaged_gained: None,
+            mean_response: None,
+            mean_response_gained: None,
         },
         delta,
         t_old,
@@ -808,18 +845,71 @@ fn score_lag_averaged(plan: &ProbePlan, results: &mut [(ProbeResult, DeltaFrames
         }
     }
     // A donor's response is scored like the probe it is.
+    donor_scores(plan, results, |r| r.lag_averaged, |r, v| r.lag_averaged_gained = v);
+}
+
+/// Sets, with `set`, each probe's score of its swap donor's response: the
+/// score `get` of the probe that response is (`None` if it is none).
+fn donor_scores(
+    plan: &ProbePlan,
+    results: &mut [(ProbeResult, DeltaFrames, Vec<f64>)],
+    get: fn(&ProbeResult) -> Option<f64>,
+    set: fn(&mut ProbeResult, Option<f64>),
+) {
     let by_cause: BTreeMap<(usize, usize, EventType), Option<f64>> = plan
         .probes
         .iter()
         .zip(results.iter())
-        .map(|(p, r)| ((p.session, p.cause_frame, p.response_type), r.0.lag_averaged))
+        .map(|(p, r)| ((p.session, p.cause_frame, p.response_type), get(&r.0)))
         .collect();
     for (p, r) in plan.probes.iter().zip(results.iter_mut()) {
         if let Some(sw) = &p.swap {
-            r.0.lag_averaged_gained =
-                by_cause.get(&(sw.donor_session, sw.donor_cause_frame, p.response_type)).copied().flatten();
+            set(&mut r.0, by_cause.get(&(sw.donor_session, sw.donor_cause_frame, p.response_type)).copied().flatten());
         }
     }
+}
+
+/// Fills `mean_response` and `mean_response_gained` of every result (see the
+/// module documentation): each probe's recorded motion matched with the mean
+/// of the recorded motions of the other probes of its type and joints, all
+/// aligned at their cause frames, each held at its last frame after its
+/// window.
+fn score_mean_response(plan: &ProbePlan, results: &mut [(ProbeResult, DeltaFrames, Vec<f64>)]) {
+    // Per (type, joints): the number of probes, then the sum of their
+    // motions over the longest one's frames.
+    type Key<'p> = (EventType, &'p [usize]);
+    fn key(p: &Probe) -> Key<'_> {
+        (p.response_type, &p.joints[..])
+    }
+    let usable = |p: &Probe, t: &[f64]| !p.joints.is_empty() && t.len() >= 3 * p.joints.len();
+    let mut sums: BTreeMap<Key<'_>, (u32, Vec<f64>)> = BTreeMap::new();
+    for (p, r) in plan.probes.iter().zip(results.iter()).filter(|(p, r)| usable(p, &r.2)) {
+        let (n, sum) = sums.entry(key(p)).or_default();
+        *n += 1;
+        if sum.len() < r.2.len() {
+            sum.resize(r.2.len(), 0.0);
+        }
+    }
+    for (p, r) in plan.probes.iter().zip(results.iter()).filter(|(p, r)| usable(p, &r.2)) {
+        let width = 3 * p.joints.len();
+        let (t, sum) = (&r.2, &mut sums.get_mut(&key(p)).expect("counted above").1);
+        let last = &t[t.len() - width..];
+        for (k, s) in sum.chunks_exact_mut(width).enumerate() {
+            let v = t.get(k * width..(k + 1) * width).unwrap_or(last);
+            s.iter_mut().zip(v).for_each(|(a, &b)| *a += b);
+        }
+    }
+    for (p, r) in plan.probes.iter().zip(results.iter_mut()).filter(|(p, r)| usable(p, &r.2)) {
+        let Some((n, sum)) = sums.get(&key(p)) else { continue };
+        if *n < 2 {
+            continue;
+        }
+        // <(sum - T_e) / (n - 1), T_e> over T_e's own frames.
+        let t = &r.2;
+        let d: f64 = t.iter().zip(sum).map(|(&v, &s)| (s - v) * v).sum::<f64>() / f64::from(n - 1);
+        r.0.mean_response = Some(ratio(d, r.0.energy));
+    }
+    donor_scores(plan, results, |r| r.mean_response, |r, v| r.mean_response_gained = v);
 }
 
 fn aggregate(results: &[&ProbeResult], auc: Option<Auc>) -> ReactScores {
@@ -845,6 +935,11 @@ fn aggregate(results: &[&ProbeResult], auc: Option<Auc>) -> ReactScores {
     let l_gained =
         wsum(&mut with_s.iter().filter_map(|r| r.lag_averaged_gained.map(|v| (v, r.swap_energy.unwrap_or(0.0)))));
     let lag_averaged_swap = half_sum(l_lost, l_gained);
+    let mean_response = wsum(&mut with_c.iter().filter_map(|r| r.mean_response.map(|v| (v, r.energy))));
+    let m_lost = wsum(&mut with_s.iter().filter_map(|r| r.mean_response.map(|v| (v, r.energy))));
+    let m_gained =
+        wsum(&mut with_s.iter().filter_map(|r| r.mean_response_gained.map(|v| (v, r.swap_energy.unwrap_or(0.0)))));
+    let mean_response_swap = half_sum(m_lost, m_gained);
     ReactScores {
         probes: results.len(),
         with_control: with_c.len(),
@@ -855,6 +950,8 @@ fn aggregate(results: &[&ProbeResult], auc: Option<Auc>) -> ReactScores {
         swap,
         lag_averaged,
         lag_averaged_swap,
+        mean_response,
+        mean_response_swap,
         auc,
     }
 }
@@ -931,6 +1028,7 @@ pub fn reaction_score<S: SessionSource + ?Sized>(
     let mut results: Vec<(ProbeResult, DeltaFrames, Vec<f64>)> =
         plan.probes.par_iter().map(|pr| score_probe(forecaster, sessions, &labels, pr)).collect::<Result<_, _>>()?;
     score_lag_averaged(plan, &mut results);
+    score_mean_response(plan, &mut results);
     let has_delta = results.iter().any(|r| !r.1.0.is_empty());
     let aucs: Vec<EventAuc> = if has_delta {
         let scores: Vec<f64> = results.iter().flat_map(|r| r.1.0.iter().copied()).collect();
@@ -1173,6 +1271,53 @@ mod tests {
         assert_eq!(r.response(EventType::Nod).unwrap().lag_averaged, o.lag_averaged);
         // The recorded motion itself is unchanged by the average.
         assert_eq!(o.react_cause, Some(1.0));
+    }
+
+    #[test]
+    fn mean_responses_average_the_shapes_and_the_lags() {
+        let score = |data: &[dram_data::session::FeatureSession]| {
+            let ss = refs(data);
+            let plan = plan_probes(&ss, &ReactionOptions::default()).unwrap();
+            assert_eq!(plan.probes.len(), 6);
+            let r = reaction_score(&Recording, &ss, &plan).unwrap();
+            let still = reaction_score(&HoldLastPose, &ss, &plan).unwrap();
+            assert_eq!(still.overall.mean_response, r.overall.mean_response);
+            assert_eq!(still.overall.mean_response_swap, r.overall.mean_response_swap);
+            r
+        };
+        let close = |v: Option<f64>, want: f64, what: &str| {
+            assert!((v.unwrap() - want).abs() < 1e-6, "{what}: {v:?}, expected {want}");
+        };
+        // Six equal nods: the mean is the nod.
+        let o = score(&hand_sessions()).overall;
+        close(o.mean_response, 1.0, "equal nods");
+        close(o.mean_response_swap, 1.0, "equal nods, swap");
+        // Opposite directions (the lag-averaged response scores 1 here): of
+        // the five other nods two go the probe's way and three the other,
+        // so the mean is -1/5 of the probe's nod.
+        let data = vec![
+            nod_session(30.0, FPS, &[5.0, 12.0, 20.0], LAG, DUR, AMP, "a"),
+            nod_session(30.0, FPS, &[6.0, 15.0, 24.0], LAG, DUR, -AMP, "b"),
+        ];
+        let r = score(&data);
+        for pr in &r.probes {
+            close(pr.mean_response, -0.2, "opposite nods");
+            close(pr.mean_response_gained, -0.2, "opposite nods, donor");
+        }
+        close(r.overall.mean_response, -0.2, "opposite nods overall");
+        close(r.response(EventType::Nod).unwrap().mean_response, -0.2, "opposite nods, per type");
+        // b's nods 1 s later than a's: each probe matches the two other
+        // nods of its session and not the three of the other (a's nod is
+        // over, back at rest, before b's starts), 2/5.
+        let data = vec![
+            nod_session(30.0, FPS, &[5.0, 12.0, 20.0], LAG, DUR, AMP, "a"),
+            nod_session(30.0, FPS, &[6.0, 15.0, 24.0], LAG + 1.0, DUR, AMP, "b"),
+        ];
+        let r = score(&data);
+        for pr in &r.probes {
+            close(pr.mean_response, 0.4, "late nods");
+        }
+        close(r.overall.mean_response_swap, 0.4, "late nods, swap");
     }
 
     #[test]

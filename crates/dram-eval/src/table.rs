@@ -412,20 +412,28 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
             drift_cm: dh.map(|h| h.model.mean_ape_cm),
         });
     }
-    // The lag-averaged responses (data only: the same plan for every model).
+    // The lag-averaged and the mean responses (data only: the same plan for
+    // every model).
     if let Some(r) = entries.iter().find_map(|e| e.reaction) {
-        rows.push(ReactionRow {
-            label: "Lag-averaged response".into(),
-            kind: None,
-            variant: None,
-            react: types.iter().map(|&t| r.response(t).and_then(|s| s.lag_averaged)).collect(),
-            swap: types.iter().map(|&t| r.response(t).and_then(|s| s.lag_averaged_swap)).collect(),
-            auc_probes: None,
-            auc_sessions: None,
-            head_ape_in_reactions_cm: None,
-            drift_deg: None,
-            drift_cm: None,
-        });
+        type Pick = fn(&crate::reaction::ReactScores) -> Option<f64>;
+        let picks: [(&str, Pick, Pick); 2] = [
+            ("Lag-averaged response", |s| s.lag_averaged, |s| s.lag_averaged_swap),
+            ("Mean response", |s| s.mean_response, |s| s.mean_response_swap),
+        ];
+        for (label, react, swap) in picks {
+            rows.push(ReactionRow {
+                label: label.into(),
+                kind: None,
+                variant: None,
+                react: types.iter().map(|&t| r.response(t).and_then(react)).collect(),
+                swap: types.iter().map(|&t| r.response(t).and_then(swap)).collect(),
+                auc_probes: None,
+                auc_sessions: None,
+                head_ape_in_reactions_cm: None,
+                drift_deg: None,
+                drift_cm: None,
+            });
+        }
     }
     // A still pose scores 0 by construction (see `crate::reaction`), in the
     // columns some model has a value for.
@@ -464,7 +472,7 @@ impl ReactionTable {
             _ => format!("{} s", self.drift_horizon_s),
         };
         let mut s = String::from(
-            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). AUC: ROC AUC of mean(delta) for reaction windows. ",
+            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows. ",
         );
         s.push_str(&format!(
             "Drift: mean joint-angle error (deg) and APE (cm) of free-running forecasts over {horizon}.\n\n| Model |"

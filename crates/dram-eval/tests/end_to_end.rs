@@ -201,7 +201,7 @@ fn every_report_for_the_fourteen_tiny_models() {
     let md = t.to_markdown();
     assert_eq!(md.lines().filter(|l| l.starts_with("| ")).count(), 15, "{md}");
     let rt = reaction_table(&entries, &topts).unwrap();
-    assert_eq!(rt.rows.len(), 16);
+    assert_eq!(rt.rows.len(), 17);
     assert!(rt.response_types.contains(&EventType::Nod));
     let lag_row = &rt.rows[14];
     assert_eq!(lag_row.label, "Lag-averaged response");
@@ -209,6 +209,12 @@ fn every_report_for_the_fourteen_tiny_models() {
     assert_eq!(
         lag_row.react,
         rt.response_types.iter().map(|&t| first.response(t).unwrap().lag_averaged).collect::<Vec<_>>()
+    );
+    let mean_row = &rt.rows[15];
+    assert_eq!(mean_row.label, "Mean response");
+    assert_eq!(
+        mean_row.swap,
+        rt.response_types.iter().map(|&t| first.response(t).unwrap().mean_response_swap).collect::<Vec<_>>()
     );
     let fig = figure6(&entries, Variant::Tcn, EvalMode::Autoregressive).unwrap();
     assert_eq!(fig.series.len(), 3);
@@ -219,7 +225,7 @@ fn every_report_for_the_fourteen_tiny_models() {
     let j = t.to_json();
     let avg = j["sections"][3]["rows"][0]["ape_cm"][0].as_f64().unwrap();
     assert_eq!(avg, t.sections[3].rows[0].ape_cm[0].unwrap());
-    assert!(rt.to_json()["rows"].as_array().unwrap().len() == 16);
+    assert!(rt.to_json()["rows"].as_array().unwrap().len() == 17);
 }
 
 /// Sessions served a range of rows at a time (as the CLI reads them from
