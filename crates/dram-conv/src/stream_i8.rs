@@ -14,7 +14,7 @@
 use crate::dims::ConvDims;
 use crate::stream::ConvStream;
 use dram_kernels::int8::{FrameQuant, I8Epilogue, I8Frame, I8Matrix, frame_bytes};
-use dram_kernels::{Kernels, ShapeError};
+use dram_kernels::{AVec, Kernels, LINE, ShapeError};
 
 /// The per-stream state of one convolution with an int8 history.
 #[derive(Debug, Clone)]
@@ -22,8 +22,12 @@ pub struct I8ConvStream {
     dims: ConvDims,
     /// Bytes per frame, `frame_bytes(in_ch)`.
     fb: usize,
-    /// `(K-1) d + 1` frames of `fb` bytes.
-    u: Vec<u8>,
+    /// Bytes per slot: `fb` rounded up to whole cache lines, so that every
+    /// frame starts a line (a 64-channel frame is one line, not two).
+    stride: usize,
+    /// `(K-1) d + 1` slots of `stride` bytes, a frame in the first `fb` of
+    /// each; 64-byte aligned.
+    u: AVec<u8>,
     /// How each slot's frame was quantised.
     quant: Vec<FrameQuant>,
     /// The slot of the newest frame.
@@ -34,7 +38,15 @@ impl I8ConvStream {
     /// A stream at the start of a sequence (all history zero).
     pub fn new(dims: ConvDims) -> I8ConvStream {
         let (fb, slots) = (frame_bytes(dims.in_ch), dims.history() + 1);
-        I8ConvStream { dims, fb, u: vec![0; slots * fb], quant: vec![FrameQuant::ZERO; slots], newest: 0 }
+        let stride = fb.div_ceil(LINE) * LINE;
+        I8ConvStream {
+            dims,
+            fb,
+            stride,
+            u: AVec::zeroed(slots * stride),
+            quant: vec![FrameQuant::ZERO; slots],
+            newest: 0,
+        }
     }
 
     /// The dims this stream was made for.
@@ -70,7 +82,7 @@ impl I8ConvStream {
     pub fn load(&mut self, k: &Kernels, x_t: &[f32]) -> Result<(), ShapeError> {
         ShapeError::check_len("I8ConvStream::load", "x_t", self.dims.in_ch, x_t.len())?;
         let slot = if self.newest + 1 == self.slots() { 0 } else { self.newest + 1 };
-        let q = k.quantize_frame(x_t, &mut self.u[slot * self.fb..(slot + 1) * self.fb])?;
+        let q = k.quantize_frame(x_t, &mut self.u[slot * self.stride..slot * self.stride + self.fb])?;
         self.quant[slot] = q;
         self.newest = slot;
         Ok(())
@@ -86,7 +98,7 @@ impl I8ConvStream {
         }
         for (j, o) in out.iter_mut().enumerate() {
             let s = self.tap_slot(self.newest, j);
-            *o = I8Frame { u: &self.u[s * self.fb..(s + 1) * self.fb], quant: self.quant[s] };
+            *o = I8Frame { u: &self.u[s * self.stride..s * self.stride + self.fb], quant: self.quant[s] };
         }
         true
     }
@@ -131,7 +143,9 @@ impl I8ConvStream {
         let next = if self.newest + 1 == self.slots() { 0 } else { self.newest + 1 };
         for j in 0..self.dims.kernel {
             let s = self.tap_slot(next, j);
-            if let (Some(row), Some(q)) = (self.u.get(s * self.fb..(s + 1) * self.fb), self.quant.get(s..s + 1)) {
+            if let (Some(row), Some(q)) =
+                (self.u.get(s * self.stride..s * self.stride + self.fb), self.quant.get(s..s + 1))
+            {
                 dram_kernels::prefetch(row);
                 dram_kernels::prefetch(q);
             }
@@ -164,7 +178,7 @@ impl I8ConvStream {
         // Oldest first: the slots after `newest`, up to and including it.
         for age in (0..hist).rev() {
             let slot = (self.newest + self.slots() - age) % self.slots();
-            let (u, q) = (&self.u[slot * self.fb..], self.quant[slot]);
+            let (u, q) = (&self.u[slot * self.stride..], self.quant[slot]);
             for (v, &b) in frame.iter_mut().zip(u) {
                 *v = q.value(b);
             }
@@ -276,6 +290,26 @@ mod tests {
         s.reset();
         s.step(k, &wq, &[0.5], false, &[3.0], &mut y).unwrap();
         assert_eq!(y[0], tap(3.0) + 0.5, "reset clears the history");
+    }
+
+    /// Every frame of the history starts a cache line, whatever the
+    /// channel count (a 64-channel frame is then one line).
+    #[test]
+    fn every_frame_starts_a_cache_line() {
+        let k = dram_kernels::kernels();
+        for in_ch in [1usize, 5, 64, 73, 146] {
+            let dims = ConvDims::new(in_ch, 4, 3, 4).unwrap();
+            let mut s = I8ConvStream::new(dims);
+            for t in 0..20 {
+                s.load(k, &vec![t as f32; in_ch]).unwrap();
+                let mut taps = [I8Frame::EMPTY; 3];
+                assert!(s.frames(&mut taps));
+                for f in &taps {
+                    assert_eq!(f.u.as_ptr() as usize % LINE, 0, "in {in_ch} frame {t}");
+                    assert_eq!(f.u.len(), frame_bytes(in_ch));
+                }
+            }
+        }
     }
 
     #[test]

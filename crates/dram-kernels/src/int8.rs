@@ -65,7 +65,9 @@ pub struct I8Matrix {
     /// Inputs per frame of a frames matrix ([`I8Matrix::quantize_frames`]),
     /// 0 for others.
     frame: usize,
-    q: Vec<i8>,
+    /// 64-byte aligned: with `mp` a multiple of 16, every 64-byte load of
+    /// a group's outputs is one cache line.
+    q: crate::AVec<i8>,
     /// `s_j`, `[mp]` (0 past `m`).
     scale: Vec<f32>,
     /// `sum_p q[p, j]` over each chunk's inputs, `[chunks, mp]`.
@@ -98,7 +100,7 @@ impl I8Matrix {
             *s = if finite { max / 127.0 } else { f32::NAN };
         }
         let chunks = kp.div_ceil(chunk).max(1);
-        let mut q = vec![0i8; kp * mp];
+        let mut q = crate::AVec::<i8>::zeroed(kp * mp);
         let mut colsum = vec![0i32; chunks * mp];
         for p in 0..k {
             for j in 0..m {
@@ -933,6 +935,18 @@ mod tests {
             kern.gemv_t_i8(0.0, &mut y, &w, &[1.0, -1.0].repeat(16)).unwrap();
             assert_eq!(y[0], (16 * 16129) as f32 * (2.0f32 / 127.0), "{}", kern.tier());
         }
+    }
+
+    /// The packed weights start a cache line (plain and frames matrices).
+    #[test]
+    fn weights_start_a_cache_line() {
+        let mut rng = Rng::new(8);
+        for (k, m) in [(1usize, 1usize), (73, 64), (192, 48), (5, 9)] {
+            let w = I8Matrix::quantize(&rng.vec_f32(k * m, -1.0, 1.0), GemvTDims { k, m }).unwrap();
+            assert_eq!(w.q.as_ptr() as usize % crate::LINE, 0, "{k} x {m}");
+        }
+        let f = I8Matrix::quantize_frames(&rng.vec_f32(3 * 64 * 64, -1.0, 1.0), 64, 3, 64).unwrap();
+        assert_eq!(f.q.as_ptr() as usize % crate::LINE, 0);
     }
 
     #[test]

@@ -23,6 +23,7 @@
 //! | `*_backward` | `dx += dy * f'(x)` from the forward output |
 //! | [`Kernels::lstm_cell_forward`] | the fused pointwise LSTM cell |
 //! | [`prefetch`] | a cache hint (the batched step fetches the next stream's history) |
+//! | [`AVec`] | a buffer whose first element starts a cache line (the packed weights and int8 histories, so row loads do not split lines) |
 //!
 //! Every kernel has a naive reference generic over [`Real`] (`f32`/`f64`) in
 //! [`reference`](mod@reference); tests compare every tier with it.
@@ -53,6 +54,7 @@
 
 #[macro_use]
 mod isa;
+mod aligned;
 mod axpy;
 mod dot;
 mod error;
@@ -71,6 +73,7 @@ pub mod sigmoid;
 pub mod tanh;
 pub mod tier;
 
+pub use aligned::{AVec, LINE};
 pub use error::ShapeError;
 pub use gemm::{MatMut, MatRef};
 pub use gemm_packed::PackedDims;

@@ -15,6 +15,7 @@
 //!   (`Kernels::gemm_t_i8`, `Kernels::gemm_t_i8_frames`), the f16 one not.
 
 use crate::model::{Model, WeightPrecision};
+use dram_kernels::AVec;
 use dram_kernels::half::to_f16;
 use dram_kernels::int8::{I8Epilogue, I8Matrix, I8RowScratch};
 use dram_kernels::{GemvTDims, Kernels, ShapeError};
@@ -38,7 +39,7 @@ pub(crate) enum StreamWeights {
     /// `wt` itself.
     F32,
     /// `wt` in f16 bits.
-    F16(Vec<u16>),
+    F16(AVec<u16>),
     /// `wt` quantised to int8 per output.
     I8(I8Matrix),
     /// A convolution's `wt` quantised to int8 per output for products over
@@ -53,7 +54,9 @@ pub(crate) enum StreamWeights {
 /// read each weight once (`Kernels::gemv_t`).
 #[derive(Debug, Clone)]
 pub(crate) struct PLinear {
-    pub(crate) wt: Vec<f32>,
+    /// 64-byte aligned, as the lower-precision copies: a step's vector
+    /// loads of a weight row then split no cache lines.
+    pub(crate) wt: AVec<f32>,
     pub(crate) stream: StreamWeights,
     pub(crate) bias: Vec<f32>,
     pub(crate) cols: usize,
@@ -63,7 +66,7 @@ impl PLinear {
     /// From `W [rows, cols]` (f32, row-major) and the bias `[rows]`.
     pub(crate) fn new(w: Vec<f32>, bias: Vec<f32>, cols: usize, precision: WeightPrecision) -> PLinear {
         let rows = bias.len();
-        let mut wt = vec![0.0f32; w.len()];
+        let mut wt = AVec::<f32>::zeroed(w.len());
         for r in 0..rows {
             for c in 0..cols {
                 wt[c * rows + r] = w[r * cols + c];
@@ -71,7 +74,7 @@ impl PLinear {
         }
         let stream = match precision {
             WeightPrecision::F32 => StreamWeights::F32,
-            WeightPrecision::F16 => StreamWeights::F16(to_f16(&wt)),
+            WeightPrecision::F16 => StreamWeights::F16(AVec::from_slice(&to_f16(&wt))),
             WeightPrecision::Int8 => StreamWeights::I8(
                 I8Matrix::quantize(&wt, GemvTDims { k: cols, m: rows }).expect("wt holds cols x rows values"),
             ),
@@ -260,6 +263,19 @@ mod tests {
     use crate::model::WeightPrecision;
     use crate::model::testutil::scaled_model;
     use dram_testing::Rng;
+
+    /// Every copy of a weight starts a cache line.
+    #[test]
+    fn weights_start_a_cache_line() {
+        let mut rng = Rng::new(4);
+        for precision in WeightPrecision::ALL {
+            let p = super::PLinear::new(rng.vec_f32(7 * 13, -1.0, 1.0), rng.vec_f32(7, -1.0, 1.0), 13, precision);
+            assert_eq!(p.wt.as_ptr() as usize % dram_kernels::LINE, 0, "{precision}");
+            if let super::StreamWeights::F16(h) = &p.stream {
+                assert_eq!(h.as_ptr() as usize % dram_kernels::LINE, 0);
+            }
+        }
+    }
 
     /// Lower-precision weights change a teacher-forced forecast by at most
     /// a bound of the output range: 0.5% for f16 (each weight rounded to
