@@ -40,14 +40,15 @@ pub fn attention_forward(
     y: &mut [f32],
 ) -> Result<(), ShapeError> {
     check("attention_forward", zm.len(), &[("zd", zd.len()), ("delta", delta.len()), ("y", y.len())])?;
-    for ((d, &m), &v) in delta.iter_mut().zip(zm).zip(zd) {
-        *d = (v - m).abs();
+    // y = zd - zm, delta = tanh|y|, then y = delta y + zm (fused).
+    for ((y, &m), &v) in y.iter_mut().zip(zm).zip(zd) {
+        *y = v - m;
+    }
+    for (d, &r) in delta.iter_mut().zip(y.iter()) {
+        *d = r.abs();
     }
     k.tanh(delta);
-    for (((y, &d), &m), &v) in y.iter_mut().zip(delta.iter()).zip(zm).zip(zd) {
-        *y = d.mul_add(v - m, m);
-    }
-    Ok(())
+    k.mul_add(y, delta, zm)
 }
 
 /// Backward: from `dy` (and optionally `ddelta`, the gradient of a loss on

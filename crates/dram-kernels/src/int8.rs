@@ -145,6 +145,16 @@ struct XQuant {
     zero: i32,
 }
 
+/// `v.round_ties_even()` for `0 <= v < 2^22` (a zero point, at most 127):
+/// adding and taking away 2^23 rounds to the nearest integer, ties to
+/// even, without the math-library call the baseline x86-64 target makes
+/// for `round_ties_even`.
+#[inline(always)]
+fn round_small(v: f32) -> f32 {
+    const SHIFT: f32 = 8_388_608.0;
+    (v + SHIFT) - SHIFT
+}
+
 impl XQuant {
     /// From the chunk's range (the caller widened it to hold 0). `None`:
     /// every input is 0. `Err(())`: a non-finite input.
@@ -158,7 +168,7 @@ impl XQuant {
         }
         let step = width / 127.0;
         let inv = 1.0 / step;
-        let zero = ((-lo * inv).round_ties_even() as i32).clamp(0, 127);
+        let zero = (round_small(-lo * inv) as i32).clamp(0, 127);
         Ok(Some(XQuant { step, inv, zero }))
     }
 
@@ -935,6 +945,17 @@ mod tests {
             kern.gemv_t_i8(0.0, &mut y, &w, &[1.0, -1.0].repeat(16)).unwrap();
             assert_eq!(y[0], (16 * 16129) as f32 * (2.0f32 / 127.0), "{}", kern.tier());
         }
+    }
+
+    /// The zero point's rounding is `round_ties_even` on its whole range:
+    /// every multiple of 2^-12 in [0, 128), the ties among them included.
+    #[test]
+    fn zero_point_rounding_is_round_ties_even() {
+        for i in 0..(128u32 << 12) {
+            let v = i as f32 / 4096.0;
+            assert_eq!(round_small(v).to_bits(), v.round_ties_even().to_bits(), "{v}");
+        }
+        assert_eq!(round_small(-0.0), 0.0);
     }
 
     /// The packed weights start a cache line (plain and frames matrices).

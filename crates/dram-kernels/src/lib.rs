@@ -19,6 +19,7 @@
 //! | [`Kernels::gemv_t_i8_frames`], [`Kernels::gemm_t_i8_frames`] | `y = relu?(sum_t x_t Bt_t + bias)` over quantised frames (int8 convolution taps in place), one row or `n` |
 //! | [`Kernels::gemm`] | `C = alpha A B + beta C` on strided views (`matrixmultiply`) |
 //! | [`Kernels::gemm_packed`] | `C = A B + beta C`, contiguous, allocation-free (batched per-frame path) |
+//! | [`Kernels::mul_add`] | `x = a x + c` fused, in place (the model's per-frame epilogues) |
 //! | [`Kernels::exp`], [`Kernels::sigmoid`], [`Kernels::tanh`], [`Kernels::relu`] | in place, with stated error bounds |
 //! | `*_backward` | `dx += dy * f'(x)` from the forward output |
 //! | [`Kernels::lstm_cell_forward`] | the fused pointwise LSTM cell |
@@ -66,6 +67,7 @@ mod gemv_t;
 pub mod half;
 pub mod int8;
 mod lstm_cell;
+mod mul_add;
 mod prefetch;
 mod real;
 mod relu;
@@ -95,6 +97,7 @@ pub mod reference {
     pub use crate::half::gemv_f16_ref as gemv_f16;
     pub use crate::int8::gemv_t_i8_ref as gemv_t_i8;
     pub use crate::lstm_cell::lstm_cell_forward_ref as lstm_cell_forward;
+    pub use crate::mul_add::mul_add_ref as mul_add;
     pub use crate::relu::{relu_backward_ref as relu_backward, relu_ref as relu};
     pub use crate::sigmoid::{sigmoid_backward_ref as sigmoid_backward, sigmoid_ref as sigmoid};
     pub use crate::tanh::{tanh_backward_ref as tanh_backward, tanh_ref as tanh};

@@ -5,6 +5,7 @@
 //! statistics. The statistics are part of the model file.
 
 use crate::error::ModelError;
+use dram_kernels::Kernels;
 
 /// The floor below which a training std is replaced by 1.
 pub const STD_FLOOR: f64 = 1e-6;
@@ -66,7 +67,7 @@ impl Stats {
         }
     }
 
-    /// `out = v * std + mean`, frame by frame.
+    /// `out = v * std + mean`, frame by frame (one rounding).
     pub fn denormalize(&self, v: &[f32], out: &mut [f32]) {
         let d = self.dim();
         if d == 0 {
@@ -76,6 +77,16 @@ impl Stats {
             for i in 0..d {
                 o[i] = r[i].mul_add(self.std[i], self.mean[i]);
             }
+        }
+    }
+
+    /// [`Stats::denormalize`] of one frame (`v`, `out` of [`Stats::dim`]
+    /// values) on `k`'s vectors: the same values, without a math-library
+    /// call per value.
+    pub(crate) fn denormalize_frame(&self, k: &Kernels, v: &[f32], out: &mut [f32]) {
+        out.copy_from_slice(&self.std);
+        if k.mul_add(out, v, &self.mean).is_err() {
+            self.denormalize(v, out);
         }
     }
 

@@ -139,17 +139,17 @@ impl ForecastState {
 
     /// Records the step's normalised prediction (and delta): de-normalises
     /// it into the output and feeds it back as the next step's pose.
-    pub(crate) fn finish_step(&mut self, norm: &Normalization, y_norm: &[f32], delta: Option<&[f32]>) {
+    pub(crate) fn finish_step(&mut self, k: &Kernels, norm: &Normalization, y_norm: &[f32], delta: Option<&[f32]>) {
         self.y_norm.copy_from_slice(y_norm);
         if let Some(d) = delta {
             self.delta.copy_from_slice(d);
         }
-        self.finish_step_in_place(norm);
+        self.finish_step_in_place(k, norm);
     }
 
     /// [`ForecastState::finish_step`] with the prediction already in `y_norm`.
-    fn finish_step_in_place(&mut self, norm: &Normalization) {
-        norm.avatar_pose.denormalize(&self.y_norm, &mut self.pose);
+    fn finish_step_in_place(&mut self, k: &Kernels, norm: &Normalization) {
+        norm.avatar_pose.denormalize_frame(k, &self.y_norm, &mut self.pose);
         if self.renormalize {
             let mut q = [0.0f32; 4];
             for j in 0..self.pose.len() / 4 {
@@ -297,7 +297,7 @@ impl Model {
         }
         s.delta = delta;
         s.y_norm = y;
-        s.finish_step_in_place(norm);
+        s.finish_step_in_place(k, norm);
         Ok(StepOutput { pose: &s.pose, delta: (kind == Kind::Dram).then_some(&s.delta[..]) })
     }
 }

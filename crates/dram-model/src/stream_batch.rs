@@ -248,7 +248,7 @@ impl Model {
         }
         for (i, s) in states.iter_mut().enumerate() {
             let delta = (kind == Kind::Dram).then(|| &sc.delta[i * p..(i + 1) * p]);
-            s.finish_step(norm, &sc.y[i * p..(i + 1) * p], delta);
+            s.finish_step(k, norm, &sc.y[i * p..(i + 1) * p], delta);
             out_pose[i * p..(i + 1) * p].copy_from_slice(s.last_pose());
         }
         if let (Some(d), Kind::Dram) = (out_delta, kind) {
