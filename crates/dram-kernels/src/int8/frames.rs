@@ -152,6 +152,12 @@ impl Kernels {
         if u.len() < n {
             return Err(ShapeError::Len { op: "quantize_frame", arg: "u", expected: frame_bytes(n), got: u.len() });
         }
+        #[cfg(target_arch = "x86_64")]
+        if matches!(self.tier(), Tier::Avx512 | Tier::Avx512Vnni) {
+            // Safety: a `Kernels` of these tiers exists only if AVX-512F
+            // and BW were detected; `u` holds at least `n` bytes.
+            return Ok(FrameQuant(unsafe { avx512q::quantize_frame(x, u) }));
+        }
         let avx2 = matches!(self.tier(), Tier::Avx2 | Tier::Avx512 | Tier::Avx512Vnni);
         let (lo, hi) = match avx2 {
             #[cfg(target_arch = "x86_64")]
@@ -311,6 +317,69 @@ impl Kernels {
                     }
                 }
             }
+        }
+    }
+}
+
+/// [`Kernels::quantize_frame`] in 512-bit vectors, the frame's tail under a
+/// mask: one function for the range and the bytes, the same values as the
+/// scalar code (min, max, the scale and the rounding are exact or the same
+/// f32 operations).
+#[cfg(target_arch = "x86_64")]
+mod avx512q {
+    use super::{Kind, XQuant};
+    use core::arch::x86_64::*;
+
+    /// The lanes `i..min(i + 16, n)` of a 16-lane vector.
+    #[inline(always)]
+    fn mask(i: usize, n: usize) -> __mmask16 {
+        if n - i >= 16 { 0xffff } else { ((1u32 << (n - i)) - 1) as __mmask16 }
+    }
+
+    /// Quantises `x` into `u[..x.len()]` (zeros for an all-zero or a
+    /// non-finite frame) and returns how.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F and BW; `u.len() >= x.len()`.
+    #[target_feature(enable = "avx512f,avx512bw")]
+    pub(super) unsafe fn quantize_frame(x: &[f32], u: &mut [u8]) -> Kind {
+        let (n, px, pu) = (x.len(), x.as_ptr(), u.as_mut_ptr());
+        // Safety: every masked load reads lanes `i..min(i + 16, n)` of `x`,
+        // every masked store writes bytes `i..min(i + 16, n)` of `u`
+        // (`u.len() >= n`, the caller's contract).
+        unsafe {
+            let (mut lo, mut hi) = (_mm512_setzero_ps(), _mm512_setzero_ps());
+            let mut nan: __mmask16 = 0;
+            let mut i = 0;
+            while i < n {
+                let v = _mm512_maskz_loadu_ps(mask(i, n), px.add(i));
+                nan |= _mm512_cmp_ps_mask::<_CMP_UNORD_Q>(v, v);
+                lo = _mm512_min_ps(lo, v);
+                hi = _mm512_max_ps(hi, v);
+                i += 16;
+            }
+            let q =
+                if nan != 0 { Err(()) } else { XQuant::from_range(_mm512_reduce_min_ps(lo), _mm512_reduce_max_ps(hi)) };
+            let xq = match q {
+                Ok(Some(xq)) => xq,
+                other => {
+                    u[..n].fill(0);
+                    return if other.is_err() { Kind::Nan } else { Kind::Zero };
+                }
+            };
+            let (inv, zero) = (_mm512_set1_ps(xq.inv), _mm512_set1_epi32(xq.zero));
+            let (min, max) = (_mm512_setzero_si512(), _mm512_set1_epi32(127));
+            let mut i = 0;
+            while i < n {
+                let m = mask(i, n);
+                // cvtps rounds to nearest, ties to even (the default MXCSR),
+                // as `round_ties_even` in the scalar code; then + zero, clamp.
+                let r = _mm512_cvtps_epi32(_mm512_mul_ps(_mm512_maskz_loadu_ps(m, px.add(i)), inv));
+                let v = _mm512_min_epi32(_mm512_max_epi32(_mm512_add_epi32(r, zero), min), max);
+                _mm512_mask_cvtepi32_storeu_epi8(pu.add(i) as *mut _, m, v);
+                i += 16;
+            }
+            Kind::Quant(xq)
         }
     }
 }
