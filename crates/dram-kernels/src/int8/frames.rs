@@ -155,13 +155,14 @@ impl Kernels {
         #[cfg(target_arch = "x86_64")]
         if matches!(self.tier(), Tier::Avx512 | Tier::Avx512Vnni) {
             // Safety: a `Kernels` of these tiers exists only if AVX-512F
-            // and BW were detected; `u` holds at least `n` bytes.
+            // was detected; `u` holds at least `n` bytes.
             return Ok(FrameQuant(unsafe { avx512q::quantize_frame(x, u) }));
         }
-        let avx2 = matches!(self.tier(), Tier::Avx2 | Tier::Avx512 | Tier::Avx512Vnni);
+        // The AVX-512 tiers returned above.
+        let avx2 = self.tier() == Tier::Avx2;
         let (lo, hi) = match avx2 {
             #[cfg(target_arch = "x86_64")]
-            // Safety: a `Kernels` of these tiers exists only if AVX2 was detected.
+            // Safety: a `Kernels` of this tier exists only if AVX2 was detected.
             true => unsafe { super::avx2::range(super::Pieces::new(&[x], 0, n)) },
             _ => range_scalar(x),
         };
@@ -340,8 +341,8 @@ mod avx512q {
     /// non-finite frame) and returns how.
     ///
     /// # Safety
-    /// The CPU must support AVX-512F and BW; `u.len() >= x.len()`.
-    #[target_feature(enable = "avx512f,avx512bw")]
+    /// The CPU must support AVX-512F; `u.len() >= x.len()`.
+    #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn quantize_frame(x: &[f32], u: &mut [u8]) -> Kind {
         let (n, px, pu) = (x.len(), x.as_ptr(), u.as_mut_ptr());
         // Safety: every masked load reads lanes `i..min(i + 16, n)` of `x`,
