@@ -115,11 +115,13 @@ pub(crate) fn summary(r: &FullEval) -> String {
     if let Some(rr) = &r.reaction {
         let o = &rr.overall;
         out += &format!(
-            "reaction        REACT {} (cause {} - control {}), swap difference {}, AUC of mean(delta) {} ({} probes)\n",
+            "reaction        REACT {} (cause {} - control {}), swap difference {} (lost {}, gained {}), AUC of mean(delta) {} ({} probes)\n",
             fmt(o.react),
             fmt(o.react_cause),
             fmt(o.react_control),
             fmt(o.swap),
+            fmt(o.swap_lost),
+            fmt(o.swap_gained),
             fmt(o.auc.as_ref().and_then(|a| a.auc)),
             o.probes
         );

@@ -108,7 +108,9 @@
 //! exactly; a correctly timed response of half the amplitude gives 0.5.
 //! For the swap test, the interlocutor streams of another take B replace
 //! A's, shifted so that the cause of a donor reaction `d` of B (same type)
-//! falls at `c2 = w + gap_s` (0.25 s) while B is quiet over A's window; with
+//! falls at `c2`, the first 0.1 s step from `w + gap_s` (0.25 s) at which
+//! B is quiet from A's window to `c2` and A's avatar speaks exactly if B's
+//! did at `d`'s cause (the synthetic avatar nods only while silent); with
 //! `O` the original and `S` the swapped forecast and `T_d` B's recorded
 //! response, motions taken relative to `c` in `W_e` and to `c2` in `W_d`:
 //!

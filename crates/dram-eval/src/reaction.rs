@@ -51,11 +51,23 @@
 //! **Swap test.** A probe of `e` in session A gets a donor response `d` of
 //! the same type in another session B (the next sessions in order, the
 //! first fitting one): B's interlocutor streams replace A's in the clip,
-//! shifted so that `d`'s cause falls at `c2 = w + round(gap_s fps)` (after
-//! `e`'s window, default gap 0.25 s), with the new window `W2 = [c2, c2 +
-//! |W_d|)`; the donor must be quiet (no causing event) over the part of B
-//! that lands on `[c - |W_e|, w)`. The avatar's own streams and seed stay
-//! A's. With `O` the original clip's forecast and `S` the swapped one,
+//! shifted so that `d`'s cause falls at `c2` after `e`'s window, with the
+//! new window `W2 = [c2, c2 + |W_d|)`. Two things must hold for the
+//! planted response to follow the new cause, as the swap test assumes:
+//!
+//! - the donor is quiet (no causing event) over the part of B that lands on
+//!   `[c - |W_e|, c2)`, so that the swapped clip calls for no other
+//!   response;
+//! - A's avatar speaks at `c2` exactly if B's avatar spoke at `d`'s cause
+//!   (inside one of its `phrase` events): the synthetic avatar nods only
+//!   while silent, so a nod swapped in where A's avatar talks would ask the
+//!   forecast for a response the recording would not have made. Data without
+//!   `phrase` events has no speaking avatar, and this always holds.
+//!
+//! `c2` is the first frame on a 0.1 s grid from `w + round(gap_s fps)`
+//! (default gap 0.25 s) up to `round(swap_wait_s fps)` later (default 2 s)
+//! at which some donor fits; a probe without one has no swap. The avatar's
+//! own streams and seed stay A's. With `O` the original clip's forecast and `S` the swapped one,
 //! `T_d` B's recorded response to `d` and motions taken as above:
 //! `SWAP = 1/2 [ sum (<O_e - S_e, T_e>) / sum <T_e, T_e>
 //!             + sum (<S_d - O_d, T_d>) / sum <T_d, T_d> ]`:
@@ -143,6 +155,14 @@ pub struct ReactionOptions {
     pub control_seed: u64,
     /// Plan the swap test. Default true.
     pub swap: bool,
+    /// Seconds the swapped-in cause may be moved past `gap_s` to find a
+    /// donor that fits (0.1 s steps). Default 2.
+    #[serde(default = "default_swap_wait_s")]
+    pub swap_wait_s: f64,
+}
+
+fn default_swap_wait_s() -> f64 {
+    2.0
 }
 
 impl Default for ReactionOptions {
@@ -155,6 +175,7 @@ impl Default for ReactionOptions {
             gap_s: 0.25,
             control_seed: 0,
             swap: true,
+            swap_wait_s: default_swap_wait_s(),
         }
     }
 }
@@ -166,6 +187,7 @@ impl ReactionOptions {
             ("lead_s", self.lead_s, 0.0),
             ("tail_s", self.tail_s, 0.0),
             ("gap_s", self.gap_s, 0.0),
+            ("swap_wait_s", self.swap_wait_s, 0.0),
         ] {
             if !(v.is_finite() && v >= min) {
                 return Err(EvalError::options(name, format!("{v} is not a non-negative number of seconds")));
@@ -275,6 +297,9 @@ struct Busy {
     joint: Vec<Vec<u32>>,
     /// Prefix counts of frames holding a causing event of the interlocutor.
     cause: Vec<u32>,
+    /// Per frame, whether the avatar speaks (inside one of its `phrase`
+    /// events; backchannels are events of their own and do not count).
+    speaking: Vec<bool>,
 }
 
 impl Busy {
@@ -285,6 +310,11 @@ impl Busy {
     fn causes_free(&self, a: usize, b: usize) -> bool {
         let n = self.cause.len() - 1;
         self.cause[b.min(n)] == self.cause[a.min(n)]
+    }
+
+    /// Whether the avatar speaks at frame `f` (false past the end).
+    fn speaks(&self, f: usize) -> bool {
+        self.speaking.get(f).copied().unwrap_or(false)
     }
 }
 
@@ -409,11 +439,15 @@ fn plan(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan
             let jn = s.data.meta.joints.len();
             let mut joint = vec![vec![0u32; t]; jn];
             let mut cause = vec![0u32; t];
+            let mut speaking = vec![false; t];
             if let Some(ev) = &s.data.events {
                 for e in &ev.events {
                     match e.person {
                         Role::MainAgent => {
                             let (a, b) = event_frames(e.time, e.end.unwrap_or(e.time), fps, t);
+                            if e.kind == EventType::Phrase {
+                                speaking[a..b].iter_mut().for_each(|v| *v = true);
+                            }
                             for name in &e.joints {
                                 if let Some(j) = s.data.meta.joints.iter().position(|x| x == name) {
                                     joint[j][a..b].iter_mut().for_each(|v| *v = 1);
@@ -439,9 +473,14 @@ fn plan(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan
                     }
                 }
             }
-            Busy { joint: joint.iter().map(|v| prefix(v)).collect(), cause: prefix(&cause) }
+            Busy { joint: joint.iter().map(|v| prefix(v)).collect(), cause: prefix(&cause), speaking }
         })
         .collect();
+    // Swap donors by session and response type, in plan order.
+    let mut donors: BTreeMap<(usize, EventType), Vec<&Base>> = BTreeMap::new();
+    for d in &bases {
+        donors.entry((d.session, d.kind)).or_default().push(d);
+    }
     let mut probes = Vec::new();
     for (i, b) in bases.iter().enumerate() {
         let s = &sessions[b.session];
@@ -485,43 +524,54 @@ fn plan(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan
         // Swap: a donor response of the same type in another session.
         let mut swap = None;
         if opts.swap {
-            let c2 = b.w + gap;
-            'outer: for k in 1..sessions.len() {
-                let di = (b.session + k) % sessions.len();
-                let ds = &sessions[di];
-                if (ds.fps() - fps).abs() > 1e-9 * fps {
-                    continue;
-                }
-                let cands: Vec<&Base> = bases.iter().filter(|d| d.session == di && d.kind == b.kind).collect();
-                if cands.is_empty() {
-                    continue;
-                }
-                for r in 0..cands.len() {
-                    let d = cands[(i + r) % cands.len()];
-                    let new_end = c2 + (d.w - d.c);
-                    if new_end > s.frames() {
+            let wait = (opts.swap_wait_s * fps).round() as usize;
+            let step = ((0.1 * fps).round() as usize).max(1);
+            'outer: for c2 in (b.w + gap..=b.w + gap + wait).step_by(step) {
+                for k in 1..sessions.len() {
+                    let di = (b.session + k) % sessions.len();
+                    let ds = &sessions[di];
+                    if (ds.fps() - fps).abs() > 1e-9 * fps {
                         continue;
                     }
-                    let off = d.c as i64 - c2 as i64;
-                    let (lo, hi) = (clip_start as i64 + off, new_end as i64 + off);
-                    if lo < 0 || hi > ds.frames() as i64 {
-                        continue;
+                    let cands = donors.get(&(di, b.kind)).map_or(&[][..], |v| &v[..]);
+                    for r in 0..cands.len() {
+                        let d = cands[(i + r) % cands.len()];
+                        let new_end = c2 + (d.w - d.c);
+                        if new_end > s.frames() {
+                            continue;
+                        }
+                        let off = d.c as i64 - c2 as i64;
+                        let (lo, hi) = (clip_start as i64 + off, new_end as i64 + off);
+                        if lo < 0 || hi > ds.frames() as i64 {
+                            continue;
+                        }
+                        // The donor's response followed its cause with its
+                        // avatar speaking or silent; this clip's avatar must
+                        // be in the same state at the new cause, or nothing
+                        // recorded says the response would follow there
+                        // (the synthetic avatar nods only while silent).
+                        if busy[b.session].speaks(c2) != busy[di].speaks(d.c) {
+                            continue;
+                        }
+                        // The donor's interlocutor is quiet from a window
+                        // before the probe's cause up to the new cause, so
+                        // that the swapped clip calls for no response but
+                        // the donor's after the probe's cause.
+                        let quiet_a = (b.c as i64 - len as i64 + off).max(0) as usize;
+                        if !busy[di].causes_free(quiet_a, d.c) {
+                            continue;
+                        }
+                        swap = Some(SwapPlan {
+                            donor_session: di,
+                            donor_name: ds.name.to_string(),
+                            donor_cause_frame: d.c,
+                            donor_window_end: d.w,
+                            donor_joints: d.joints.clone(),
+                            offset: off,
+                            new_cause_frame: c2,
+                        });
+                        break 'outer;
                     }
-                    let quiet_a = (b.c as i64 - len as i64 + off).max(0) as usize;
-                    let quiet_b = (b.w as i64 + off) as usize;
-                    if !busy[di].causes_free(quiet_a, quiet_b) {
-                        continue;
-                    }
-                    swap = Some(SwapPlan {
-                        donor_session: di,
-                        donor_name: ds.name.to_string(),
-                        donor_cause_frame: d.c,
-                        donor_window_end: d.w,
-                        donor_joints: d.joints.clone(),
-                        offset: off,
-                        new_cause_frame: c2,
-                    });
-                    break 'outer;
                 }
             }
         }
@@ -611,6 +661,14 @@ pub struct ReactScores {
     pub react: Option<f64>,
     /// The swap difference over probes with a swap.
     pub swap: Option<f64>,
+    /// Its first half: the response lost where the cause was taken away,
+    /// `sum <O_e - S_e, T_e> / sum <T_e, T_e>`.
+    #[serde(default)]
+    pub swap_lost: Option<f64>,
+    /// Its second half: the response gained where the new cause was put,
+    /// `sum <S_d - O_d, T_d> / sum <T_d, T_d>` (after a longer free run).
+    #[serde(default)]
+    pub swap_gained: Option<f64>,
     /// REACT of the lag-averaged responses (over probes with a control):
     /// what a forecaster trained with an L2 loss can reach at most when the
     /// responses' lags cannot be told from its inputs. Depends only on the
@@ -948,6 +1006,8 @@ fn aggregate(results: &[&ProbeResult], auc: Option<Auc>) -> ReactScores {
         react_control,
         react,
         swap,
+        swap_lost: lost,
+        swap_gained: gained,
         lag_averaged,
         lag_averaged_swap,
         mean_response,
@@ -1224,6 +1284,109 @@ mod tests {
         let h = reaction_score(&Half, &ss, &plan).unwrap();
         assert!((h.overall.react.unwrap() - 0.5).abs() < 1e-3, "{:?}", h.overall);
         assert!((h.overall.swap.unwrap() - 0.5).abs() < 1e-3, "{:?}", h.overall);
+    }
+
+    /// Adds `e` to the events of `s`, in time order.
+    fn add_event(s: &mut dram_data::session::FeatureSession, e: dram_data::events::Event) {
+        let ev = &mut s.events.as_mut().unwrap().events;
+        ev.push(e);
+        ev.sort_by(|a, b| a.time.total_cmp(&b.time));
+    }
+
+    fn phrase(person: Role, from: f64, to: f64) -> dram_data::events::Event {
+        use crate::session::testutil::event;
+        event(person, EventType::Phrase, dram_data::events::Cause::Own, from, Some(to), None, &[])
+    }
+
+    #[test]
+    fn swapped_in_causes_find_the_avatar_as_the_donor_found_it() {
+        // Probe 0: cause frame 150, window end 187, so the swapped-in cause
+        // goes to frame 195 unless it must wait; b's nods (causes at frames
+        // 180, 450, 720) were all made with b's avatar silent.
+        let opts = ReactionOptions::default();
+        let swap0 = |data: &[dram_data::session::FeatureSession], opts: &ReactionOptions| {
+            let plan = plan_probes(&refs(data), opts).unwrap();
+            plan.probes[0].swap.as_ref().map(|sw| (sw.new_cause_frame, sw.donor_cause_frame))
+        };
+        assert_eq!(swap0(&hand_sessions(), &opts), Some((195, 180)));
+        // a's avatar speaks over frames 192..241: the cause waits for the
+        // first 0.1 s step where it is silent (243). Donor 180 would then
+        // start before its session; the next one is 450.
+        let mut data = hand_sessions();
+        add_event(&mut data[0], phrase(Role::MainAgent, 6.4, 8.0));
+        assert_eq!(swap0(&data, &opts), Some((243, 450)));
+        // Without waiting, no donor fits.
+        assert_eq!(swap0(&data, &ReactionOptions { swap_wait_s: 0.0, ..opts.clone() }), None);
+        // A cause of b's interlocutor between the probe's window and the
+        // donor's cause (frame 420, no response) rules donor 450 out.
+        let mut quiet = data.clone();
+        add_event(
+            &mut quiet[1],
+            crate::session::testutil::event(
+                Role::Interlocutor,
+                EventType::PhraseFinalAccent,
+                dram_data::events::Cause::Own,
+                14.0,
+                None,
+                None,
+                &[],
+            ),
+        );
+        assert_eq!(swap0(&quiet, &opts), Some((243, 720)));
+        // A donor made while b's avatar spoke fits where a's avatar speaks.
+        add_event(&mut data[1], phrase(Role::MainAgent, 5.9, 6.2));
+        assert_eq!(swap0(&data, &opts), Some((195, 180)));
+        // Every swap keeps the rules, and the ideal reactive avatar still
+        // scores 1 on the moved causes.
+        let ss = refs(&quiet);
+        let plan = plan_probes(&ss, &opts).unwrap();
+        let speaks = |s: &SessionRef<'_>, f: usize| {
+            s.data.events.as_ref().unwrap().events.iter().any(|e| {
+                e.person == Role::MainAgent
+                    && e.kind == EventType::Phrase
+                    && (e.time * FPS).ceil() as usize <= f
+                    && f <= (e.end.unwrap() * FPS).floor() as usize
+            })
+        };
+        for pr in &plan.probes {
+            let sw = pr.swap.as_ref().unwrap();
+            assert_eq!(
+                speaks(&ss[pr.session], sw.new_cause_frame),
+                speaks(&ss[sw.donor_session], sw.donor_cause_frame)
+            );
+            assert!(sw.new_cause_frame >= pr.window_end + 8 && (sw.new_cause_frame - pr.window_end - 8) % 3 == 0);
+            let from = pr.cause_frame as i64 - (pr.window_end - pr.cause_frame) as i64 + sw.offset;
+            for e in &ss[sw.donor_session].data.events.as_ref().unwrap().events {
+                let f = (e.time * FPS).round() as i64;
+                if e.person == Role::Interlocutor {
+                    assert!(f < from || f >= sw.donor_cause_frame as i64, "cause {f} in the donor's quiet stretch");
+                }
+            }
+        }
+        let r = reaction_score(&Reactive, &ss, &plan).unwrap();
+        assert_eq!(r.overall.with_swap, 6);
+        assert!((r.overall.swap.unwrap() - 1.0).abs() < 1e-6, "{:?}", r.overall);
+        // The two halves: a forecaster deaf to the interlocutor after the
+        // first second of free running reacts to the probe's cause (half a
+        // second in) and not to the swapped-in one.
+        struct Early;
+        impl Forecaster for Early {
+            fn info(&self) -> ForecasterInfo {
+                Reactive.info()
+            }
+            fn forecast(&self, s: &SessionStreams<'_>, mode: ForecastMode) -> Result<Forecast, ModelError> {
+                let ForecastMode::Autoregressive { seed_frames } = mode else {
+                    return Err(ModelError::Incompatible("autoregressive only".into()));
+                };
+                let mut human_audio = s.human_audio.to_vec();
+                let cut = ((seed_frames + 30) * 2).min(human_audio.len());
+                human_audio[cut..].fill(0.0);
+                Reactive.forecast(&SessionStreams { human_audio: &human_audio, ..*s }, mode)
+            }
+        }
+        let e = reaction_score(&Early, &ss, &plan).unwrap().overall;
+        assert!((e.swap_lost.unwrap() - 1.0).abs() < 1e-6 && e.swap_gained.unwrap().abs() < 1e-6, "{e:?}");
+        assert!((e.swap.unwrap() - 0.5).abs() < 1e-6, "{e:?}");
     }
 
     #[test]
