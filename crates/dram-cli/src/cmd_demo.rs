@@ -65,6 +65,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         preset: if a.quick { Preset::Tiny } else { Preset::Small },
         steps: if a.quick { 40 } else { 240 },
         steps_per_epoch: if a.quick { 10 } else { 30 },
+        patience: dram_train::TrainConfig::default().patience,
         seed: a.seed,
         residual: false,
         objective: dram_train::Objective::TeacherForced,

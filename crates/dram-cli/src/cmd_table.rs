@@ -22,6 +22,8 @@ pub(crate) struct TableSpec {
     pub(crate) preset: Preset,
     pub(crate) steps: usize,
     pub(crate) steps_per_epoch: usize,
+    /// Epochs without validation improvement before a model stops.
+    pub(crate) patience: usize,
     pub(crate) seed: u64,
     pub(crate) residual: bool,
     pub(crate) objective: dram_train::Objective,
@@ -62,6 +64,9 @@ impl TableSpec {
         if self.warmup > 0 {
             v["warmup"] = serde_json::json!(self.warmup);
         }
+        if self.patience != TrainConfig::default().patience {
+            v["patience"] = serde_json::json!(self.patience);
+        }
         v
     }
 
@@ -74,6 +79,7 @@ impl TableSpec {
             cfg: TrainConfig {
                 epochs: self.steps.div_ceil(per).max(1),
                 steps_per_epoch: per,
+                patience: self.patience,
                 batch: self.batch,
                 window: self.window,
                 seed: self.seed,
@@ -261,6 +267,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         preset: a.preset.0,
         steps: a.budget,
         steps_per_epoch: a.steps_per_epoch,
+        patience: a.patience,
         seed: a.seed,
         residual: a.residual,
         objective: crate::cmd_train::objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
@@ -297,4 +304,46 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(patience: usize) -> TableSpec {
+        TableSpec {
+            preset: Preset::Tiny,
+            steps: 100,
+            steps_per_epoch: 50,
+            patience,
+            seed: 0,
+            residual: false,
+            objective: dram_train::Objective::TeacherForced,
+            input_noise: 0.0,
+            monadic_weight: 0.0,
+            delta_weight: 0.0,
+            dyadic_weight: 0.0,
+            penalty: dram_train::Penalty::L2,
+            joint_weights: Vec::new(),
+            val_free_run: 0.0,
+            warmup: 0,
+            threads: 1,
+            kinds: Kind::ALL.to_vec(),
+            variants: vec![Variant::Tcn],
+            window: 64,
+            batch: 4,
+        }
+    }
+
+    #[test]
+    fn patience_reaches_training_and_the_settings_only_when_set() {
+        // MODEL.md's 3 leaves the settings as tables made before the option wrote them.
+        let default = spec(TrainConfig::default().patience);
+        assert!(default.json().get("patience").is_none());
+        assert_eq!(default.run_spec(Kind::Dram, Variant::Tcn, PathBuf::from("c")).cfg.patience, 3);
+        let ten = spec(10);
+        assert_eq!(ten.json()["patience"], serde_json::json!(10));
+        assert_eq!(ten.run_spec(Kind::Dram, Variant::Lstm, PathBuf::from("c")).cfg.patience, 10);
+        assert_eq!(ten.run_spec(Kind::Dram, Variant::Lstm, PathBuf::from("c")).cfg.epochs, 2);
+    }
 }

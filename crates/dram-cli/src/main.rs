@@ -303,6 +303,11 @@ struct TableArgs {
     /// Minibatches per epoch (early stopping is checked after each epoch).
     #[arg(long, default_value_t = 50)]
     steps_per_epoch: usize,
+    /// Epochs without validation improvement before a model stops (MODEL.md: 3). With short epochs and
+    /// noise on the previous pose, the LSTMs that read the avatar's pose pass a validation peak over their
+    /// first 5 epochs; give them 10.
+    #[arg(long, default_value_t = 3)]
+    patience: usize,
     /// Network sizes.
     #[arg(long, default_value = "paper")]
     preset: PresetArg,
