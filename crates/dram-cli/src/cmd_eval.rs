@@ -135,6 +135,15 @@ pub(crate) fn summary(r: &FullEval) -> String {
             fmt(o.mean_response),
             fmt(o.mean_response_swap)
         );
+        if let Some(t) = &o.timing {
+            let at0 = t.swap_lost.get(t.swap_lost.len() / 2).copied();
+            out += &format!(
+                "                the lost response peaks with the forecast moved {:+.3} s ({}; {} on time): how late it reacts\n",
+                t.best_shift_s,
+                fmt(Some(t.best)),
+                fmt(at0)
+            );
+        }
     }
     out
 }

@@ -126,6 +126,9 @@
 //! reacting to the interlocutor: REACT also credits a model that moves
 //! where responses tend to happen for other reasons (an avatar-audio model
 //! nods while the avatar is silent, and listening is when nods come).
+//! Its two halves are reported apart (`swap_lost`, `swap_gained`), and the
+//! lost half also with the forecast moved by up to 0.2 s against the
+//! recording (`timing`): where it peaks says how late the response comes.
 //!
 //! **The lag-averaged response.** Where a response's lag is random and
 //! cannot be told from the inputs (the synthetic nods start 0.27-0.33 s after

@@ -116,6 +116,13 @@
 //! over both directions is near 0 and says nothing. It depends only on the
 //! data.
 //!
+//! **Timing.** The swap's lost half is also scored with the forecast moved
+//! against the recording by `-m..=m` frames (`m = round(0.2 s fps)`):
+//! `<O_e(k + s) - S_e(k + s), T_e(k)>` over `k` in `W_e`, energy-weighted
+//! over the probes. The shift of its peak says how late the forecast's
+//! response to the interlocutor comes (0 for one on time), and the peak its
+//! amplitude with the timing error taken out.
+//!
 //! **AUC on probes.** For forecasters with `delta` (DRAM): every free-running
 //! frame of every probe and control clip is scored by its `mean(delta)` and
 //! labelled by the session's reaction windows (see
@@ -627,6 +634,12 @@ pub struct ProbeResult {
     pub swap_gained: Option<f64>,
     /// `<T_d, T_d>` (with a swap).
     pub swap_energy: Option<f64>,
+    /// The lost response with the forecast moved against the recording:
+    /// entry `i` is `<O_e - S_e, T_e> / <T_e, T_e>` with `O` and `S` read
+    /// `i - m` frames later than `T` (`m = round(0.2 s fps)`; empty without
+    /// a swap). It peaks at `i = m` for a response on time.
+    #[serde(default)]
+    pub swap_lost_by_shift: Vec<f64>,
     /// `<M_e, T_e> / <T_e, T_e>`, `M_e` the recorded response averaged over
     /// the lags of the other probes of its type (see the module
     /// documentation; `None` without the response's onset).
@@ -688,6 +701,51 @@ pub struct ReactScores {
     pub mean_response_swap: Option<f64>,
     /// ROC AUC of `mean(delta)` on probes (per response type and overall).
     pub auc: Option<Auc>,
+    /// When the forecast's response to the interlocutor comes, against the
+    /// recording's (over probes with a swap).
+    #[serde(default)]
+    pub timing: Option<Timing>,
+}
+
+/// The timing of the forecast's response: the swap's lost half with the
+/// forecast moved against the recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    /// The shifts, seconds (positive: the forecast read later than the
+    /// recording).
+    pub shifts_s: Vec<f64>,
+    /// The lost half at each shift, energy-weighted over the probes.
+    pub swap_lost: Vec<f64>,
+    /// The shift of the largest value: how late the forecast's response
+    /// comes (negative: early).
+    pub best_shift_s: f64,
+    /// The largest value: the response's amplitude with its timing error
+    /// taken out.
+    pub best: f64,
+}
+
+/// The [`Timing`] of a set of probes (`None` without probes with a swap,
+/// or with scans of different lengths, as from sessions of other rates).
+fn timing(results: &[&ProbeResult], fps: Option<f64>) -> Option<Timing> {
+    let with: Vec<&&ProbeResult> = results.iter().filter(|r| !r.swap_lost_by_shift.is_empty()).collect();
+    let len = with.first()?.swap_lost_by_shift.len();
+    if with.iter().any(|r| r.swap_lost_by_shift.len() != len) {
+        return None;
+    }
+    let fps = fps?;
+    let den: f64 = with.iter().map(|r| r.energy).sum();
+    if den <= 0.0 {
+        return None;
+    }
+    let lost: Vec<f64> =
+        (0..len).map(|i| with.iter().map(|r| r.swap_lost_by_shift[i] * r.energy).sum::<f64>() / den).collect();
+    let m = (len / 2) as i64;
+    let shifts_s: Vec<f64> = (0..len as i64).map(|i| (i - m) as f64 / fps).collect();
+    let (bi, best) = lost.iter().copied().enumerate().fold((m as usize, f64::NEG_INFINITY), |acc, (i, v)| {
+        // Ties go to the smaller shift.
+        if v > acc.1 || (v == acc.1 && (i as i64 - m).abs() < (acc.0 as i64 - m).abs()) { (i, v) } else { acc }
+    });
+    Some(Timing { best_shift_s: shifts_s[bi], best, shifts_s, swap_lost: lost })
 }
 
 /// Scores of one response type (and cause type).
@@ -791,6 +849,7 @@ fn score_probe<S: SessionSource + ?Sized>(
     };
     // Swap.
     let (mut swap_lost, mut swap_gained, mut swap_energy) = (None, None, None);
+    let mut swap_lost_by_shift = Vec::new();
     if let Some(sw) = &pr.swap {
         let bs = (pr.clip_start as i64 + sw.offset) as usize;
         let be = (pr.clip_end as i64 + sw.offset) as usize;
@@ -817,6 +876,17 @@ fn score_probe<S: SessionSource + ?Sized>(
         check("swapped forecast", &sf.pose, n)?;
         let s_old = joint_motion(&sf.pose, p, rel(pr.cause_frame), rel(pr.cause_frame), rel(pr.window_end), &pr.joints);
         let lost: Vec<f64> = o_old.iter().zip(&s_old).map(|(o, s)| o - s).collect();
+        // The lost response moved by `sh` frames against the recording's.
+        let max_shift = (TIMING_S * a.fps()).round() as i64;
+        let (c, w) = (rel(pr.cause_frame) as i64, rel(pr.window_end) as i64);
+        swap_lost_by_shift = (-max_shift..=max_shift)
+            .map(|sh| {
+                let o = shifted_motion(&orig.pose, p, c, c + sh, w + sh, &pr.joints);
+                let s = shifted_motion(&sf.pose, p, c, c + sh, w + sh, &pr.joints);
+                let l: Vec<f64> = o.iter().zip(&s).map(|(o, s)| o - s).collect();
+                ratio(dot(&l, &t_old), energy)
+            })
+            .collect();
         let (dc, dw) = (sw.donor_cause_frame - b0, sw.donor_window_end - b0);
         let t_new = joint_motion(b.pose_rows(b0, b1)?, p, dc, dc, dw, &sw.donor_joints);
         let (c2, e2) = (rel(sw.new_cause_frame), rel(pr.clip_end));
@@ -840,6 +910,7 @@ fn score_probe<S: SessionSource + ?Sized>(
             swap_lost,
             swap_gained,
             swap_energy,
+            swap_lost_by_shift,
             lag_averaged: None,
             lag_averaged_gained: None,
             mean_response: None,
@@ -848,6 +919,20 @@ fn score_probe<S: SessionSource + ?Sized>(
         delta,
         t_old,
     ))
+}
+
+/// Half the span of the reaction-timing scan, seconds.
+const TIMING_S: f64 = 0.2;
+
+/// [`joint_motion`] relative to frame `reference`, over frames `start..end`
+/// that may begin before the sequence (those frames are no motion, so the
+/// result stays aligned with `start`).
+fn shifted_motion(poses: &[f32], p: usize, reference: i64, start: i64, end: i64, joints: &[usize]) -> Vec<f64> {
+    let pad = (-start).clamp(0, (end - start).max(0)) as usize;
+    let mut out = vec![0.0; pad * 3 * joints.len()];
+    let (a, b) = (start.max(0) as usize, end.max(0) as usize);
+    out.extend(joint_motion(poses, p, reference.max(0) as usize, a, b, joints));
+    out
 }
 
 /// `num / e`, 0 without energy.
@@ -970,7 +1055,7 @@ fn score_mean_response(plan: &ProbePlan, results: &mut [(ProbeResult, DeltaFrame
     donor_scores(plan, results, |r| r.mean_response, |r, v| r.mean_response_gained = v);
 }
 
-fn aggregate(results: &[&ProbeResult], auc: Option<Auc>) -> ReactScores {
+fn aggregate(results: &[&ProbeResult], auc: Option<Auc>, fps: Option<f64>) -> ReactScores {
     let wsum = |it: &mut dyn Iterator<Item = (f64, f64)>| -> Option<f64> {
         let (mut num, mut den) = (0.0, 0.0);
         for (v, e) in it {
@@ -1013,6 +1098,7 @@ fn aggregate(results: &[&ProbeResult], auc: Option<Auc>) -> ReactScores {
         mean_response,
         mean_response_swap,
         auc,
+        timing: timing(results, fps),
     }
 }
 
@@ -1098,8 +1184,10 @@ pub fn reaction_score<S: SessionSource + ?Sized>(
         Vec::new()
     };
     let auc_of = |t: Option<EventType>| aucs.iter().find(|a| a.event_type == t).map(|a| a.auc.clone());
+    // The sessions' common rate (the timing scan's unit).
+    let fps = headers.first().map(|h| h.fps()).filter(|&f| headers.iter().all(|h| h.fps() == f));
     let all: Vec<&ProbeResult> = results.iter().map(|r| &r.0).collect();
-    let overall = aggregate(&all, auc_of(None));
+    let overall = aggregate(&all, auc_of(None), fps);
     let mut by_response = Vec::new();
     let mut by_cause = Vec::new();
     for &ty in &plan.options.response_types {
@@ -1110,14 +1198,14 @@ pub fn reaction_score<S: SessionSource + ?Sized>(
         by_response.push(TypedScores {
             response_type: ty,
             cause_type: None,
-            scores: aggregate(&these, auc_of(Some(ty))),
+            scores: aggregate(&these, auc_of(Some(ty)), fps),
         });
         let mut causes: Vec<Option<EventType>> = these.iter().map(|r| r.cause_type).collect();
         causes.sort();
         causes.dedup();
         for c in causes {
             let sub: Vec<&ProbeResult> = these.iter().copied().filter(|r| r.cause_type == c).collect();
-            by_cause.push(TypedScores { response_type: ty, cause_type: c, scores: aggregate(&sub, None) });
+            by_cause.push(TypedScores { response_type: ty, cause_type: c, scores: aggregate(&sub, None, fps) });
         }
     }
     // Sanity: every delta frame was labelled.
@@ -1299,6 +1387,27 @@ mod tests {
     }
 
     #[test]
+    fn shifted_motion_pads_frames_before_the_sequence() {
+        // Head (joint 3) pitch 0, 0.1, 0.2 rad over three frames.
+        let mut poses = Vec::new();
+        for k in 0..3 {
+            let mut row = [0.0f32; 48];
+            for j in 0..12 {
+                row[4 * j] = 1.0;
+            }
+            row[12..16].copy_from_slice(&Quat::about(Axis::X, 0.1 * k as f64).to_f32());
+            poses.extend_from_slice(&row);
+        }
+        let m = shifted_motion(&poses, 48, 0, -2, 2, &[3]);
+        assert_eq!(m.len(), 4 * 3);
+        assert!(m[..6].iter().all(|&v| v == 0.0), "{m:?}");
+        assert_eq!(&m[6..], &joint_motion(&poses, 48, 0, 0, 2, &[3])[..]);
+        assert!((m[9] - 0.1).abs() < 1e-6, "{m:?}");
+        // Wholly before the sequence: all padding.
+        assert_eq!(shifted_motion(&poses, 48, 0, -3, -1, &[3]), vec![0.0; 6]);
+    }
+
+    #[test]
     fn swapped_in_causes_find_the_avatar_as_the_donor_found_it() {
         // Probe 0: cause frame 150, window end 187, so the swapped-in cause
         // goes to frame 195 unless it must wait; b's nods (causes at frames
@@ -1384,6 +1493,27 @@ mod tests {
                 Reactive.forecast(&SessionStreams { human_audio: &human_audio, ..*s }, mode)
             }
         }
+        // On time, the timing scan peaks at 0 with the whole response.
+        let t = r.overall.timing.as_ref().unwrap();
+        assert_eq!((t.shifts_s.len(), t.best_shift_s), (13, 0.0));
+        assert!((t.best - 1.0).abs() < 1e-6 && t.swap_lost[5] < 0.99 && t.swap_lost[7] < 0.99, "{t:?}");
+        // Two frames late: it peaks at +2 frames, with the whole response.
+        struct Late;
+        impl Forecaster for Late {
+            fn info(&self) -> ForecasterInfo {
+                Reactive.info()
+            }
+            fn forecast(&self, s: &SessionStreams<'_>, mode: ForecastMode) -> Result<Forecast, ModelError> {
+                let mut f = Reactive.forecast(s, mode)?;
+                let n = f.pose.len();
+                f.pose.copy_within(f.first_forecast * 48..n - 2 * 48, (f.first_forecast + 2) * 48);
+                Ok(f)
+            }
+        }
+        let late = reaction_score(&Late, &ss, &plan).unwrap().overall;
+        let t = late.timing.as_ref().unwrap();
+        assert!((t.best_shift_s - 2.0 / FPS).abs() < 1e-12 && (t.best - 1.0).abs() < 1e-6, "{t:?}");
+        assert!(late.swap_lost.unwrap() < 0.99, "{late:?}");
         let e = reaction_score(&Early, &ss, &plan).unwrap().overall;
         assert!((e.swap_lost.unwrap() - 1.0).abs() < 1e-6 && e.swap_gained.unwrap().abs() < 1e-6, "{e:?}");
         assert!((e.swap.unwrap() - 0.5).abs() < 1e-6, "{e:?}");
