@@ -67,8 +67,9 @@
 //! `c2` is the first frame on a 0.1 s grid from `w + round(gap_s fps)`
 //! (default gap 0.25 s) up to `round(swap_wait_s fps)` later (default 2 s)
 //! at which some donor fits; a probe without one has no swap. The avatar's
-//! own streams and seed stay A's. With `O` the original clip's forecast and `S` the swapped one,
-//! `T_d` B's recorded response to `d` and motions taken as above:
+//! own streams and seed stay A's. With `O` the original clip's forecast
+//! and `S` the swapped one, `T_d` B's recorded response to `d` and motions
+//! taken as above:
 //! `SWAP = 1/2 [ sum (<O_e - S_e, T_e>) / sum <T_e, T_e>
 //!             + sum (<S_d - O_d, T_d>) / sum <T_d, T_d> ]`:
 //! the response the forecast loses where the cause was taken away plus the
