@@ -877,15 +877,19 @@ fn score_probe<S: SessionSource + ?Sized>(
         check("swapped forecast", &sf.pose, n)?;
         let s_old = joint_motion(&sf.pose, p, rel(pr.cause_frame), rel(pr.cause_frame), rel(pr.window_end), &pr.joints);
         let lost: Vec<f64> = o_old.iter().zip(&s_old).map(|(o, s)| o - s).collect();
-        // The lost response moved by `sh` frames against the recording's.
+        // The lost response moved by `sh` frames against the recording's:
+        // the motions once over the window widened by the largest shift,
+        // then each shift's frames of it.
         let max_shift = (TIMING_S * a.fps()).round() as i64;
         let (c, w) = (rel(pr.cause_frame) as i64, rel(pr.window_end) as i64);
-        swap_lost_by_shift = (-max_shift..=max_shift)
-            .map(|sh| {
-                let o = shifted_motion(&orig.pose, p, c, c + sh, w + sh, &pr.joints);
-                let s = shifted_motion(&sf.pose, p, c, c + sh, w + sh, &pr.joints);
-                let l: Vec<f64> = o.iter().zip(&s).map(|(o, s)| o - s).collect();
-                ratio(dot(&l, &t_old), energy)
+        let o_wide = shifted_motion(&orig.pose, p, c, c - max_shift, w + max_shift, &pr.joints);
+        let s_wide = shifted_motion(&sf.pose, p, c, c - max_shift, w + max_shift, &pr.joints);
+        let lost_wide: Vec<f64> = o_wide.iter().zip(&s_wide).map(|(o, s)| o - s).collect();
+        let width = 3 * pr.joints.len();
+        swap_lost_by_shift = (0..=2 * max_shift as usize)
+            .map(|i| {
+                let from = (i * width).min(lost_wide.len());
+                ratio(dot(&lost_wide[from..], &t_old), energy)
             })
             .collect();
         let (dc, dw) = (sw.donor_cause_frame - b0, sw.donor_window_end - b0);
