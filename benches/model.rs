@@ -124,10 +124,10 @@ fn train_step(c: &mut Criterion) {
     g.sample_size(10).measurement_time(Duration::from_secs(20)).warm_up_time(Duration::from_secs(2));
     let (x, y, xh, yh) = session(4000);
     let streams = SessionStreams { frames: 4000, avatar_audio: &x, avatar_pose: &y, human_audio: &xh, human_pose: &yh };
-    let tr = [TrainSession { name: "t", fps: 90.0, streams: streams.into() }];
+    let tr = [TrainSession { name: "t", fps: 90.0, streams: streams.into(), emphasis: &[] }];
     let (vx, vy, vxh, vyh) = session(300);
     let vs = SessionStreams { frames: 300, avatar_audio: &vx, avatar_pose: &vy, human_audio: &vxh, human_pose: &vyh };
-    let va = [TrainSession { name: "v", fps: 90.0, streams: vs.into() }];
+    let va = [TrainSession { name: "v", fps: 90.0, streams: vs.into(), emphasis: &[] }];
     for variant in [Variant::Tcn, Variant::Lstm] {
         for threads in [1usize, 2] {
             let mut m = paper(Kind::Dram, variant);

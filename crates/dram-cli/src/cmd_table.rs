@@ -31,6 +31,8 @@ pub(crate) struct TableSpec {
     pub(crate) monadic_weight: f64,
     pub(crate) delta_weight: f64,
     pub(crate) dyadic_weight: f64,
+    /// `--reaction-weight` (1: none).
+    pub(crate) reaction_weight: f64,
     pub(crate) penalty: dram_train::Penalty,
     pub(crate) joint_weights: Vec<(String, f64)>,
     pub(crate) val_free_run: f64,
@@ -67,6 +69,9 @@ impl TableSpec {
         if self.patience != TrainConfig::default().patience {
             v["patience"] = serde_json::json!(self.patience);
         }
+        if self.reaction_weight != 1.0 {
+            v["reaction_weight"] = serde_json::json!(self.reaction_weight);
+        }
         v
     }
 
@@ -90,6 +95,7 @@ impl TableSpec {
                 monadic_weight: self.monadic_weight,
                 delta_weight: self.delta_weight,
                 dyadic_weight: self.dyadic_weight,
+                emphasis_weight: self.reaction_weight,
                 penalty: self.penalty,
                 joint_weights: self.joint_weights.clone(),
                 val_free_run: self.val_free_run,
@@ -275,6 +281,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         monadic_weight: a.monadic_weight,
         delta_weight: a.delta_weight,
         dyadic_weight: a.dyadic_weight,
+        reaction_weight: crate::cmd_train::reaction_weight(a.reaction_weight)?,
         penalty: crate::cmd_train::penalty(&a.loss, a.loss_scale)?,
         joint_weights: crate::cmd_train::joint_weights(&a.joint_weights)?,
         val_free_run: a.val_free_run,
@@ -323,6 +330,7 @@ mod tests {
             monadic_weight: 0.0,
             delta_weight: 0.0,
             dyadic_weight: 0.0,
+            reaction_weight: 1.0,
             penalty: dram_train::Penalty::L2,
             joint_weights: Vec::new(),
             val_free_run: 0.0,
@@ -345,5 +353,17 @@ mod tests {
         assert_eq!(ten.json()["patience"], serde_json::json!(10));
         assert_eq!(ten.run_spec(Kind::Dram, Variant::Lstm, PathBuf::from("c")).cfg.patience, 10);
         assert_eq!(ten.run_spec(Kind::Dram, Variant::Lstm, PathBuf::from("c")).cfg.epochs, 2);
+    }
+
+    #[test]
+    fn reaction_weight_reaches_training_and_the_settings_only_when_set() {
+        let plain = spec(3);
+        assert!(plain.json().get("reaction_weight").is_none());
+        assert_eq!(plain.run_spec(Kind::Dram, Variant::Tcn, PathBuf::from("c")).cfg.emphasis_weight, 1.0);
+        let heavy = TableSpec { reaction_weight: 5.0, ..spec(3) };
+        assert_eq!(heavy.json()["reaction_weight"], serde_json::json!(5.0));
+        for kind in [Kind::Dram, Kind::HumanAudio] {
+            assert_eq!(heavy.run_spec(kind, Variant::Lstm, PathBuf::from("c")).cfg.emphasis_weight, 5.0);
+        }
     }
 }

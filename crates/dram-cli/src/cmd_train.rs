@@ -87,10 +87,16 @@ pub(crate) fn run(
             eprintln!("--init {}: {} tensors not used ({})", path.display(), unused.len(), unused.join(", "));
         }
     }
-    let ts: Vec<TrainSession<'_>> =
-        tr.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: SessionData::Source(*s) }).collect();
-    let vs: Vec<TrainSession<'_>> =
-        va.iter().map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: SessionData::Source(*s) }).collect();
+    let emphasis = if spec.cfg.emphasis_weight != 1.0 { reaction_ranges(tr)? } else { vec![Vec::new(); tr.len()] };
+    let ts: Vec<TrainSession<'_>> = tr
+        .iter()
+        .zip(&emphasis)
+        .map(|(s, e)| TrainSession { name: &s.name, fps: s.fps(), streams: SessionData::Source(*s), emphasis: e })
+        .collect();
+    let vs: Vec<TrainSession<'_>> = va
+        .iter()
+        .map(|s| TrainSession { name: &s.name, fps: s.fps(), streams: SessionData::Source(*s), emphasis: &[] })
+        .collect();
     // A model started from another keeps the statistics its weights were learnt on.
     let cfg = TrainConfig { keep_normalization: spec.init.is_some(), ..spec.cfg.clone() };
     let mut bar = TrainBar::new(label, quiet);
@@ -102,6 +108,37 @@ pub(crate) fn run(
     ];
     model.save(out, &meta).map_err(|e| e.to_string())?;
     Ok((model, summary))
+}
+
+/// `--reaction-weight`, checked.
+pub(crate) fn reaction_weight(w: f64) -> Result<f64, String> {
+    if w.is_finite() && w > 0.0 {
+        Ok(w)
+    } else {
+        Err(format!("--reaction-weight must be a positive number (1: no weighting), not {w}"))
+    }
+}
+
+/// The frames of the avatar's annotated reactions to its interlocutor in
+/// each of `tr` (the reaction windows that `dram eval` scores: nods and
+/// posture shifts of the main agent caused by the interlocutor), for
+/// `--reaction-weight`; an error when no session has any.
+fn reaction_ranges(tr: &[&Opened]) -> Result<Vec<Vec<std::ops::Range<usize>>>, String> {
+    let ev = crate::sessions::EvalSessions::new(tr)?;
+    let types = dram_eval::EvalOptions::default().reaction_types;
+    let ranges: Vec<Vec<std::ops::Range<usize>>> = (0..tr.len())
+        .map(|i| {
+            dram_eval::SessionSource::header(&ev, i).reaction_windows(&types).iter().map(|w| w.start..w.end).collect()
+        })
+        .collect();
+    if ranges.iter().all(Vec::is_empty) {
+        return Err(format!(
+            "--reaction-weight needs annotated reactions (events.json with {} of the main agent caused by the interlocutor), but none of the {} training sessions has any",
+            types.iter().map(|t| format!("{t:?}")).collect::<Vec<_>>().join(" or "),
+            tr.len()
+        ));
+    }
+    Ok(ranges)
 }
 
 pub(crate) fn summary_json(s: &TrainSummary, spec: &RunSpec) -> serde_json::Value {
@@ -170,6 +207,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             monadic_weight: a.monadic_weight,
             delta_weight: a.delta_weight,
             dyadic_weight: a.dyadic_weight,
+            emphasis_weight: reaction_weight(a.reaction_weight)?,
             penalty: penalty(&a.loss, a.loss_scale)?,
             joint_weights: joint_weights(&a.joint_weights)?,
             val_free_run: a.val_free_run,

@@ -603,6 +603,59 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "--reaction-weight on sessions without events",
+        "exit 1",
+        "needs annotated reactions",
+        Box::new(|f| {
+            // A copy of the dataset's sessions without their events.json.
+            let d = f.dir.join("no_events");
+            for e in std::fs::read_dir(f.data.join("sessions")).unwrap() {
+                let src = e.unwrap().path();
+                let dst = d.join(src.file_name().unwrap());
+                std::fs::create_dir_all(&dst).unwrap();
+                for g in std::fs::read_dir(&src).unwrap() {
+                    let g = g.unwrap();
+                    if g.file_name() != "events.json" {
+                        std::fs::copy(g.path(), dst.join(g.file_name())).unwrap();
+                    }
+                }
+            }
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&d),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--reaction-weight".into(),
+                "5".into(),
+                "--out".into(),
+                p(&f.dir.join("rw.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "--reaction-weight of 0",
+        "exit 1",
+        "--reaction-weight must be a positive number",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--reaction-weight".into(),
+                "0".into(),
+                "--out".into(),
+                p(&f.dir.join("rw0.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "--init from a model of another kind",
         "exit 1",
         "not in the initial model",
@@ -1206,6 +1259,7 @@ fn rows() -> Vec<Row> {
                     human_pose: &l.human_pose.data,
                 }
                 .into(),
+                emphasis: &[],
             }];
             let mut m = dram_model::Model::load(&f.model).unwrap().model;
             match dram_train::train(&mut m, &s, &[], &dram_train::TrainConfig::default(), false, &mut dram_train::Quiet)

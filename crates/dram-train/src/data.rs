@@ -111,6 +111,12 @@ pub struct TrainSession<'a> {
     pub fps: f64,
     /// The raw streams.
     pub streams: SessionData<'a>,
+    /// Frames `t` (ranges of session frames) whose pose, as a training
+    /// target, weighs [`TrainConfig::emphasis_weight`](crate::TrainConfig)
+    /// in the loss instead of 1: the avatar's annotated reactions to its
+    /// interlocutor, for instance, which are a small fraction of the frames.
+    /// Empty: every frame weighs 1. Validation ignores it.
+    pub emphasis: &'a [std::ops::Range<usize>],
 }
 
 /// Rows read at a time when scanning a session.
@@ -154,6 +160,15 @@ pub(crate) fn validate(model: &Model, sessions: &[TrainSession<'_>], role: &str)
             return Err(TrainError::Data(format!(
                 "{role} session {} has {} frame(s); at least 2 are needed",
                 s.name,
+                s.streams.frames()
+            )));
+        }
+        if let Some(r) = s.emphasis.iter().find(|r| r.start >= r.end || r.end > s.streams.frames()) {
+            return Err(TrainError::Data(format!(
+                "{role} session {}: emphasis range {}..{} is not a non-empty range of its {} frames",
+                s.name,
+                r.start,
+                r.end,
                 s.streams.frames()
             )));
         }
@@ -224,11 +239,12 @@ pub(crate) struct Src<'a> {
     pub(crate) name: &'a str,
     pub(crate) data: SessionData<'a>,
     pub(crate) frames: usize,
+    pub(crate) emphasis: &'a [std::ops::Range<usize>],
 }
 
 impl<'a> Src<'a> {
     pub(crate) fn new(s: &TrainSession<'a>) -> Src<'a> {
-        Src { name: s.name, data: s.streams, frames: s.streams.frames() }
+        Src { name: s.name, data: s.streams, frames: s.streams.frames(), emphasis: s.emphasis }
     }
 
     /// Prediction steps in the session (`T - 1`).
@@ -309,6 +325,24 @@ impl BatchBuf {
         Ok(())
     }
 
+    /// Sets the mask of the steps of `windows` whose target frame lies in
+    /// a range of their session's `emphasis` to `weight` (once, however
+    /// many ranges hold it). `windows` were just filled by
+    /// [`BatchBuf::fill`] with the same `w`, so each of their steps is 1.
+    pub(crate) fn emphasize(&mut self, sessions: &[Src<'_>], windows: &[Window], w: usize, weight: f32) {
+        for (i, win) in windows.iter().enumerate() {
+            let n = win.len.min(w);
+            // Step `j` targets frame `start + 1 + j`.
+            let (lo, hi) = (win.start + 1, win.start + 1 + n);
+            for r in sessions[win.session].emphasis {
+                let (a, b) = (r.start.max(lo), r.end.min(hi));
+                if a < b {
+                    self.mask[i * w + a - lo..i * w + b - lo].fill(weight);
+                }
+            }
+        }
+    }
+
     pub(crate) fn inputs(&self) -> dram_model::Inputs<'_> {
         dram_model::Inputs { avatar_audio: &self.x, avatar_pose: &self.y, human_audio: &self.xh, human_pose: &self.yh }
     }
@@ -372,7 +406,7 @@ mod tests {
             human_audio: &o.xh,
             human_pose: &o.yh,
         };
-        Src { name: "s", data: SessionData::Memory(s), frames: o.frames }
+        Src { name: "s", data: SessionData::Memory(s), frames: o.frames, emphasis: &[] }
     }
 
     fn identity(a: usize, p: usize) -> Normalization {

@@ -163,9 +163,10 @@ pub(crate) fn mix_poses(
     }
 }
 
-/// The loss of one shard (mean over its counted elements, plus
-/// `monadic_weight * mse(zm, y)` on the last pass where that applies) and
-/// its gradient accumulated into `grads`; returns `(loss, counted frames)`.
+/// The loss of one shard (mean over its counted elements, each frame
+/// weighted by its mask value, plus `monadic_weight * mse(zm, y)` on the
+/// last pass where that applies, and the other [`LossOpts`] terms) and its
+/// gradient accumulated into `grads`; returns `(loss, counted frames)`.
 pub(crate) fn loss_and_grad(
     k: &Kernels,
     model: &Model,
@@ -258,45 +259,56 @@ pub(crate) fn loss_and_grad(
         }
     }
     let last = passes - 1;
+    // `count` sums the frame weights (1, or the emphasis weight, on counted
+    // frames; 0 elsewhere), `counted` counts the frames. The forecast terms
+    // are weighted sums over the counted frames divided by `counted`, so
+    // that a frame of weight `f` counts `f` times and every other frame as
+    // it would without weights (`scale = count / counted` turns the loss
+    // crate's weighted mean into that; exactly 1 without weights).
     let count: f64 = ob.mask.iter().map(|&v| v as f64).sum();
+    let counted = ob.mask.iter().filter(|&&v| v != 0.0).count() as f64;
     if count == 0.0 {
         return Ok((0.0, 0.0));
     }
+    let scale = count / counted;
     let pen = opts.loss;
-    let mut loss = loss_forward(pen, dims, &ob.outs[last], &buf.target, Some(&ob.mask))?;
+    let mut loss = scale * loss_forward(pen, dims, &ob.outs[last], &buf.target, Some(&ob.mask))?;
     let dout = sized(&mut ob.dout, n);
-    loss_backward(pen, dims, &ob.outs[last], &buf.target, Some(&ob.mask), 1.0, dout, None)?;
+    loss_backward(pen, dims, &ob.outs[last], &buf.target, Some(&ob.mask), scale, dout, None)?;
     // The monadic forecast's own loss, on the last pass.
     let aux = opts.monadic_weight > 0.0 && model.has_monadic_forecast();
     if aux {
         let zm = ob.wss[last].zm();
-        loss += opts.monadic_weight * loss_forward(pen, dims, zm, &buf.target, Some(&ob.mask))?;
+        let wm = scale * opts.monadic_weight;
+        loss += wm * loss_forward(pen, dims, zm, &buf.target, Some(&ob.mask))?;
         let dzm = sized(&mut ob.dzm, n);
-        loss_backward(pen, dims, zm, &buf.target, Some(&ob.mask), opts.monadic_weight, dzm, None)?;
+        loss_backward(pen, dims, zm, &buf.target, Some(&ob.mask), wm, dzm, None)?;
     }
     // The dyadic forecast's own loss, on the last pass.
     let aux_d = opts.dyadic_weight > 0.0 && model.has_monadic_forecast();
     if aux_d {
         let zd = ob.wss[last].zd();
-        loss += opts.dyadic_weight * loss_forward(pen, dims, zd, &buf.target, Some(&ob.mask))?;
+        let wd = scale * opts.dyadic_weight;
+        loss += wd * loss_forward(pen, dims, zd, &buf.target, Some(&ob.mask))?;
         let dzd = sized(&mut ob.dzd, n);
-        loss_backward(pen, dims, zd, &buf.target, Some(&ob.mask), opts.dyadic_weight, dzd, None)?;
+        loss_backward(pen, dims, zd, &buf.target, Some(&ob.mask), wd, dzd, None)?;
     }
-    // The residual's sparsity penalty, on the last pass: d/d delta of
-    // `w * sum(mask_f delta_fi) / (p sum(mask))` is `w mask_f / (p sum(mask))`.
+    // The residual's sparsity penalty, on the last pass: a plain mean over
+    // the counted frames, whatever their weight in the forecast terms, so
+    // d/d delta of `w * sum(delta_fi) / (p counted)` is `w / (p counted)`.
     let sparse = opts.delta_weight > 0.0 && model.config().kind == Kind::Dram;
     if sparse {
         let delta = ob.wss[last].delta();
-        let denom = count * p as f64;
+        let denom = counted * p as f64;
         let dd = sized(&mut ob.ddelta, n);
         let mut sum = 0.0f64;
+        let g = (opts.delta_weight / denom) as f32;
         for (f, &mk) in ob.mask.iter().enumerate() {
             if mk == 0.0 {
                 continue;
             }
-            let g = (opts.delta_weight * mk as f64 / denom) as f32;
             for i in f * p..(f + 1) * p {
-                sum += mk as f64 * delta[i] as f64;
+                sum += delta[i] as f64;
                 dd[i] = g;
             }
         }
@@ -335,7 +347,7 @@ pub(crate) fn loss_and_grad(
             }
         }
     }
-    Ok((loss, count))
+    Ok((loss, counted))
 }
 
 #[cfg(test)]
@@ -401,7 +413,7 @@ mod tests {
         };
         let (x, y, xh, yh) = (mk(&mut rng, 3), mk(&mut rng, 8), mk(&mut rng, 3), mk(&mut rng, 8));
         let s = SessionStreams { frames: t, avatar_audio: x, avatar_pose: y, human_audio: xh, human_pose: yh };
-        (m, vec![Src { name: "s", data: SessionData::Memory(s), frames: t }])
+        (m, vec![Src { name: "s", data: SessionData::Memory(s), frames: t, emphasis: &[] }])
     }
 
     fn run(m: &Model, stage: Stage, sess: &[Src<'_>], windows: &[Window], w: usize) -> (f64, Vec<f32>) {
@@ -416,8 +428,22 @@ mod tests {
         windows: &[Window],
         w: usize,
     ) -> (f64, Vec<f32>) {
+        run_weighted(m, stage, opts, sess, windows, w, 1.0)
+    }
+
+    /// [`run_with`] with the sessions' emphasis ranges weighing `weight`.
+    fn run_weighted(
+        m: &Model,
+        stage: Stage,
+        opts: LossOpts<'_>,
+        sess: &[Src<'_>],
+        windows: &[Window],
+        w: usize,
+        weight: f32,
+    ) -> (f64, Vec<f32>) {
         let mut buf = BatchBuf::default();
         buf.fill(sess, windows, w, m.norm()).unwrap();
+        buf.emphasize(sess, windows, w, weight);
         let mut g = vec![0.0f32; m.params().len()];
         let (loss, _) = loss_and_grad(
             dram_kernels::kernels(),
@@ -481,6 +507,65 @@ mod tests {
         }
     }
 
+    /// With emphasis, a frame of weight `f` counts `f` times in the forecast
+    /// terms (divided by the number of frames), and DRAM's `delta` penalty
+    /// stays the plain mean over the frames; exact against a hand sum.
+    #[test]
+    fn emphasized_frames_weigh_in_the_forecast_terms_only() {
+        let k = dram_kernels::kernels();
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            let (m, sess) = setup(Kind::Dram, variant);
+            let emph: &'static [std::ops::Range<usize>] = Vec::leak(vec![6..9, 8..10, 25..40]);
+            let sess = vec![Src { emphasis: emph, ..sess[0] }];
+            let windows = [Window { session: 0, start: 3, len: 10 }, Window { session: 0, start: 20, len: 6 }];
+            let (w, p) = (10, 8);
+            let mut buf = BatchBuf::default();
+            buf.fill(&sess, &windows, w, m.norm()).unwrap();
+            buf.emphasize(&sess, &windows, w, 3.0);
+            // Step j of window 0 targets frame 4 + j: frames 6..10 are steps 2..6;
+            // window 1 (targets 21..27) meets 25..40 at steps 4..6.
+            let mut want_mask = vec![0.0f32; 2 * w];
+            want_mask[..10].copy_from_slice(&[1.0, 1.0, 3.0, 3.0, 3.0, 3.0, 1.0, 1.0, 1.0, 1.0]);
+            want_mask[10..16].copy_from_slice(&[1.0, 1.0, 1.0, 1.0, 3.0, 3.0]);
+            assert_eq!(buf.mask, want_mask, "{variant}");
+            let mut out = vec![0.0f32; 2 * w * p];
+            let mut ws = Workspace::new();
+            m.forward(k, SeqDims::new(2, w), &buf.inputs(), &mut ws, &mut out).unwrap();
+            let (mut fc, mut mo, mut dy, mut pen, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+            for f in 0..2 * w {
+                let mk = want_mask[f] as f64;
+                if mk == 0.0 {
+                    continue;
+                }
+                n += 1.0;
+                for i in f * p..(f + 1) * p {
+                    fc += mk * ((out[i] - buf.target[i]) as f64).powi(2);
+                    mo += mk * ((ws.zm()[i] - buf.target[i]) as f64).powi(2);
+                    dy += mk * ((ws.zd()[i] - buf.target[i]) as f64).powi(2);
+                    pen += ws.delta()[i] as f64;
+                }
+            }
+            let want = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen) / (n * p as f64);
+            let opts = LossOpts { monadic_weight: 0.7, delta_weight: 0.9, dyadic_weight: 0.6, ..LossOpts::default() };
+            let mut g = vec![0.0f32; m.params().len()];
+            let (loss, count) = loss_and_grad(
+                k,
+                &m,
+                Stage::Teacher,
+                opts,
+                &buf,
+                &windows,
+                w,
+                &mut Rng::new(1),
+                &mut ObjBuf::default(),
+                &mut g,
+            )
+            .unwrap();
+            assert_eq!(count, n, "{variant}: the count is of frames");
+            assert!((loss - want).abs() <= 1e-6 * want, "{variant}: {loss} vs {want}");
+        }
+    }
+
     #[test]
     fn parallel_rollout_equals_streamed_free_running() {
         for variant in [Variant::Tcn, Variant::Lstm] {
@@ -521,7 +606,11 @@ mod tests {
                     loss: Loss { penalty: dram_loss::Penalty::PseudoHuber { scale: 0.3 }, dim_weights: Some(&v) },
                     ..LossOpts::default()
                 };
-                for (stage, opts) in [
+                // The same session with emphasis ranges (overlapping, and one
+                // past the windows' end), weighing 3.
+                let emph: &'static [std::ops::Range<usize>] = Vec::leak(vec![5..9, 8..12, 30..40]);
+                let sess_e = vec![Src { emphasis: emph, ..sess[0] }];
+                let plain = [
                     (Stage::Rollout(4), LossOpts::default()),
                     (Stage::Teacher, LossOpts::default()),
                     (Stage::Teacher, aux),
@@ -534,8 +623,20 @@ mod tests {
                     (Stage::Rollout(4), robust),
                     (Stage::Teacher, warm),
                     (Stage::Rollout(8), warm),
-                ] {
-                    let (_, g) = run_with(&m, stage, opts, &sess, &windows, 10);
+                ];
+                let weighted = [(Stage::Teacher, sparse), (Stage::Rollout(4), sparse), (Stage::Teacher, dyadic)];
+                let cases =
+                    plain.iter().map(|&(s, o)| (s, o, 1.0f32)).chain(weighted.iter().map(|&(s, o)| (s, o, 3.0)));
+                for (stage, opts, weight) in cases {
+                    let sess = if weight == 1.0 { &sess } else { &sess_e };
+                    let run_with = |m: &Model, stage, opts, sess: &[Src<'_>], windows: &[Window], w| {
+                        run_weighted(m, stage, opts, sess, windows, w, weight)
+                    };
+                    let (l, g) = run_with(&m, stage, opts, sess, &windows, 10);
+                    if weight != 1.0 {
+                        // The ranges meet the windows' counted frames.
+                        assert_ne!(l, run_weighted(&m, stage, opts, sess, &windows, 10, 1.0).0);
+                    }
                     let mut rng = Rng::new(5);
                     let mut checked = 0;
                     for _ in 0..30 {
@@ -548,20 +649,20 @@ mod tests {
                             for (p, d) in mm.params_mut().iter_mut().zip(&v) {
                                 *p = (*p as f64 + sign * eps * d / nv) as f32;
                             }
-                            run_with(&mm, stage, opts, &sess, &windows, 10).0
+                            run_with(&mm, stage, opts, sess, &windows, 10).0
                         };
                         let fd = (shifted(1.0) - shifted(-1.0)) / (2.0 * eps);
                         // TCN relus may sit on a kink along a random direction; those are skipped
                         // by requiring the two one-sided slopes to agree.
                         let (lp, l0, lm) =
-                            (shifted(1.0), run_with(&m, stage, opts, &sess, &windows, 10).0, shifted(-1.0));
+                            (shifted(1.0), run_with(&m, stage, opts, sess, &windows, 10).0, shifted(-1.0));
                         let (s1, s2) = ((lp - l0) / eps, (l0 - lm) / eps);
                         if (s1 - s2).abs() > 0.05 * s1.abs().max(s2.abs()) + 1e-3 {
                             continue;
                         }
                         assert!(
                             (fd - an).abs() <= 2e-2 * fd.abs().max(an.abs()) + 5e-4,
-                            "{kind} {variant} {stage:?} {opts:?}: analytic {an} vs fd {fd}"
+                            "{kind} {variant} {stage:?} {opts:?} weight {weight}: analytic {an} vs fd {fd}"
                         );
                         checked += 1;
                         if checked == 3 {

@@ -93,6 +93,15 @@ pub struct TrainConfig {
     /// two forecasters disagree, not only where the mixed output needs it
     /// (0 = none).
     pub dyadic_weight: f64,
+    /// The training loss's weight of the frames whose targets lie in the
+    /// sessions' [`TrainSession::emphasis`] ranges (1 = every frame weighs
+    /// the same, MODEL.md). Such a frame counts `emphasis_weight` times in
+    /// the forecast terms, every other frame once, and the sum is divided
+    /// by the number of frames; DRAM's `delta` penalty stays a plain mean
+    /// over the frames, so inside the ranges the error that departing from
+    /// `f_m` removes weighs `emphasis_weight` times more against the penalty
+    /// than elsewhere. Validation is unweighted.
+    pub emphasis_weight: f64,
     /// The per-element penalty of the forecast losses: MODEL.md's L2
     /// (default) or a pseudo-Huber penalty, whose minimiser for a small
     /// scale is the conditional median rather than the mean (a response
@@ -155,6 +164,7 @@ impl Default for TrainConfig {
             monadic_weight: 0.0,
             delta_weight: 0.0,
             dyadic_weight: 0.0,
+            emphasis_weight: 1.0,
             penalty: Penalty::L2,
             joint_weights: Vec::new(),
             val_free_run: 0.0,
@@ -200,6 +210,9 @@ impl TrainConfig {
         }
         if !(self.dyadic_weight.is_finite() && self.dyadic_weight >= 0.0) {
             return bad("dyadic weight must be >= 0");
+        }
+        if !(self.emphasis_weight.is_finite() && self.emphasis_weight > 0.0) {
+            return bad("emphasis weight must be a positive number");
         }
         if let Err(e) = self.penalty.check() {
             return bad(&e);
@@ -353,6 +366,11 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     }
     if cfg.dyadic_weight > 0.0 {
         fields.push(("dyadic_weight".into(), Json::Str(format!("{:?}", cfg.dyadic_weight))));
+    }
+    if cfg.emphasis_weight != 1.0 {
+        let ranges: Vec<Json> = train.iter().map(|x| Json::Num(x.emphasis.len() as f64)).collect();
+        fields.push(("emphasis_weight".into(), Json::Str(format!("{:?}", cfg.emphasis_weight))));
+        fields.push(("emphasis_ranges".into(), Json::Arr(ranges)));
     }
     if cfg.penalty != Penalty::L2 {
         fields.push(("penalty".into(), Json::Str(cfg.penalty.describe())));
@@ -662,6 +680,9 @@ pub fn train(
                         return Ok(());
                     }
                     wk.buf.fill(&tr, mine, w, params.norm())?;
+                    if cfg.emphasis_weight != 1.0 {
+                        wk.buf.emphasize(&tr, mine, w, cfg.emphasis_weight as f32);
+                    }
                     // Sampling draws depend on the seed, epoch, step and shard only.
                     let mut srng = Rng::new(cfg.seed).fork(epoch as u64).fork((step * 4096 + i) as u64 + 1);
                     let (l, c) = loss_and_grad(
@@ -849,6 +870,7 @@ mod tests {
                     human_pose: &self.yh,
                 }
                 .into(),
+                emphasis: &[],
             }
         }
     }
@@ -939,7 +961,7 @@ mod tests {
         let file: Vec<TrainSession<'_>> = srcs
             .iter()
             .zip(["a", "b", "c"])
-            .map(|(s, name)| TrainSession { name, fps: 30.0, streams: SessionData::Source(s) })
+            .map(|(s, name)| TrainSession { name, fps: 30.0, streams: SessionData::Source(s), emphasis: &[] })
             .collect();
         for variant in [Variant::Tcn, Variant::Lstm] {
             let run = |s: &[TrainSession<'_>]| {
@@ -953,7 +975,7 @@ mod tests {
         let mut bad = Toy::new(300, 9);
         bad.xh[3 * 250 + 1] = f32::NAN;
         let src = ToySource(&bad);
-        let s = [mem[0], TrainSession { name: "nan", fps: 30.0, streams: SessionData::Source(&src) }];
+        let s = [mem[0], TrainSession { name: "nan", fps: 30.0, streams: SessionData::Source(&src), emphasis: &[] }];
         let e = train(&mut model(Kind::Dram, Variant::Tcn, 3), &s[..1], &s[1..], &quick(), false, &mut Quiet)
             .unwrap_err()
             .to_string();
@@ -1178,6 +1200,58 @@ mod tests {
             let mut m = model(Kind::Dram, Variant::Tcn, 3);
             let e = train(&mut m, &s[..2], &s[2..], &cfg, false, &mut Quiet).unwrap_err().to_string();
             assert!(e.contains(name), "{e}");
+        }
+    }
+
+    /// Emphasis ranges weigh in training only when the weight is not 1,
+    /// leave validation unweighted, enter the resume fingerprint, and bad
+    /// ranges or weights are refused by name.
+    #[test]
+    fn emphasis_weighs_training_frames_only() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i)).collect();
+        let ranges = [10..40, 90..120];
+        let mut s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let plain_s = s.clone();
+        s[0].emphasis = &ranges;
+        s[1].emphasis = &ranges[1..];
+        let run = |sess: &[TrainSession<'_>], cfg: TrainConfig| {
+            let mut m = model(Kind::Dram, Variant::Tcn, 3);
+            let sum = train(&mut m, &sess[..2], &sess[2..], &cfg, false, &mut Quiet).unwrap();
+            (m, sum)
+        };
+        let heavy = TrainConfig { emphasis_weight: 4.0, delta_weight: 0.2, ..quick() };
+        let plain = run(&plain_s, quick()).0;
+        // Weight 1 ignores the ranges, bit for bit.
+        assert_eq!(run(&s, quick()).0.params(), plain.params());
+        let (weighted, sw) = run(&s, heavy.clone());
+        let same_terms = TrainConfig { emphasis_weight: 1.0, ..heavy.clone() };
+        assert_ne!(weighted.params(), run(&s, same_terms).0.params());
+        // Without ranges the weight changes nothing.
+        assert_eq!(run(&plain_s, TrainConfig { emphasis_weight: 4.0, ..quick() }).0.params(), plain.params());
+        // Validation is the plain loss of the kept weights.
+        let k = dram_kernels::kernels();
+        let (l, c) = session_sse(k, &weighted, &Src::new(&s[2]), Loss::new(Penalty::L2)).unwrap();
+        assert!((sw.best_val_loss - l / c).abs() <= 1e-12 * l / c, "{} vs {}", sw.best_val_loss, l / c);
+        let m0 = model(Kind::Dram, Variant::Tcn, 3);
+        assert_ne!(fingerprint(&m0, &heavy, &s[..2], &s[2..]), fingerprint(&m0, &quick(), &s[..2], &s[2..]));
+        assert_ne!(fingerprint(&m0, &heavy, &s[..2], &s[2..]), fingerprint(&m0, &heavy, &plain_s[..2], &s[2..]));
+        for bad in [0.0, -2.0, f64::INFINITY] {
+            let mut m = m0.clone();
+            let cfg = TrainConfig { emphasis_weight: bad, ..quick() };
+            let e = train(&mut m, &s[..2], &s[2..], &cfg, false, &mut Quiet).unwrap_err().to_string();
+            assert!(e.contains("emphasis weight"), "{e}");
+        }
+        // A bad range is found behind a good one.
+        let bad_ranges = [[0..5, 140..151], [0..5, 20..20]];
+        for r in &bad_ranges {
+            let mut b = s.clone();
+            b[1].emphasis = r;
+            let mut m = m0.clone();
+            let e = train(&mut m, &b[..2], &b[2..], &heavy, false, &mut Quiet).unwrap_err().to_string();
+            assert!(
+                e.contains("training session b") && e.contains("emphasis range") && e.contains("150 frames"),
+                "{e}"
+            );
         }
     }
 
