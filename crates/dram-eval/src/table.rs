@@ -338,12 +338,17 @@ pub struct ReactionRow {
     pub react: Vec<Option<f64>>,
     /// Swap difference per response type.
     pub swap: Vec<Option<f64>>,
+    /// ROC AUC of `mean(delta)` on probes per response type (DRAM only).
+    pub auc: Vec<Option<f64>>,
     /// ROC AUC of `mean(delta)` on probes, all response types.
     pub auc_probes: Option<f64>,
     /// ROC AUC of `mean(delta)` on the evaluated sessions, all reaction types.
     pub auc_sessions: Option<f64>,
-    /// Head-group APE inside reaction windows, cm.
+    /// Head-group APE inside reaction windows, cm, in the table's mode.
     pub head_ape_in_reactions_cm: Option<f64>,
+    /// The same for one-step forecasts from the recorded history (when the
+    /// report has a teacher-forced evaluation).
+    pub head_ape_in_reactions_teacher_forced_cm: Option<f64>,
     /// Mean joint-angle error over the drift horizon, degrees.
     pub drift_deg: Option<f64>,
     /// APE over the drift horizon, cm.
@@ -387,13 +392,11 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
     let mut hold: Option<(f64, f64)> = None;
     for (_, e) in ordered(entries) {
         let m = mode_of(e, opts.mode)?;
-        let (react, swap) = match e.reaction {
-            Some(r) => (
-                types.iter().map(|&t| r.response(t).and_then(|s| s.react)).collect(),
-                types.iter().map(|&t| r.response(t).and_then(|s| s.swap)).collect(),
-            ),
-            None => (vec![None; types.len()], vec![None; types.len()]),
+        let per_type = |pick: fn(&crate::reaction::ReactScores) -> Option<f64>| -> Vec<Option<f64>> {
+            types.iter().map(|&t| e.reaction.and_then(|r| r.response(t)).and_then(pick)).collect()
         };
+        let (react, swap) = (per_type(|s| s.react), per_type(|s| s.swap));
+        let auc = per_type(|s| s.auc.as_ref().and_then(|a| a.auc));
         let dh = e.drift.and_then(|d| d.horizon(opts.drift_horizon_s));
         if let Some(h) = dh {
             covered = Some(covered.map_or(h.covered_s, |c: f64| c.max(h.covered_s)));
@@ -405,9 +408,15 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
             variant: Some(e.variant.name().into()),
             react,
             swap,
+            auc,
             auc_probes: e.reaction.and_then(|r| r.overall.auc.as_ref()).and_then(|a| a.auc),
             auc_sessions: m.auc(None).and_then(|a| a.auc.auc),
             head_ape_in_reactions_cm: m.reaction_windows.as_ref().and_then(|a| a.group(Group::Head)),
+            head_ape_in_reactions_teacher_forced_cm: e
+                .eval
+                .mode(EvalMode::TeacherForced)
+                .and_then(|t| t.reaction_windows.as_ref())
+                .and_then(|a| a.group(Group::Head)),
             drift_deg: dh.map(|h| h.model.mean_angle_deg),
             drift_cm: dh.map(|h| h.model.mean_ape_cm),
         });
@@ -427,9 +436,11 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                 variant: None,
                 react: types.iter().map(|&t| r.response(t).and_then(react)).collect(),
                 swap: types.iter().map(|&t| r.response(t).and_then(swap)).collect(),
+                auc: vec![None; types.len()],
                 auc_probes: None,
                 auc_sessions: None,
                 head_ape_in_reactions_cm: None,
+                head_ape_in_reactions_teacher_forced_cm: None,
                 drift_deg: None,
                 drift_cm: None,
             });
@@ -448,9 +459,11 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
         variant: None,
         react,
         swap,
+        auc: vec![None; types.len()],
         auc_probes: None,
         auc_sessions: None,
         head_ape_in_reactions_cm: None,
+        head_ape_in_reactions_teacher_forced_cm: None,
         drift_deg: hold.map(|h| h.0),
         drift_cm: hold.map(|h| h.1),
     });
@@ -472,30 +485,32 @@ impl ReactionTable {
             _ => format!("{} s", self.drift_horizon_s),
         };
         let mut s = String::from(
-            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows. ",
+            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced). ",
         );
         s.push_str(&format!(
             "Drift: mean joint-angle error (deg) and APE (cm) of free-running forecasts over {horizon}.\n\n| Model |"
         ));
         let mut ncols = 0;
         for t in &self.response_types {
-            s.push_str(&format!(" REACT {} | Swap {} |", type_name(*t), type_name(*t)));
-            ncols += 2;
+            let n = type_name(*t);
+            s.push_str(&format!(" REACT {n} | Swap {n} | AUC {n} |"));
+            ncols += 3;
         }
-        s.push_str(" AUC probes | AUC sessions | Head APE in reactions (cm) | Drift (deg) | Drift (cm) |\n|---|");
-        ncols += 5;
+        s.push_str(" AUC probes | AUC sessions | Head APE in reactions (cm) | Head APE in reactions, teacher-forced (cm) | Drift (deg) | Drift (cm) |\n|---|");
+        ncols += 6;
         s.push_str(&"---:|".repeat(ncols));
         s.push('\n');
         for r in &self.rows {
             s.push_str(&format!("| {} |", r.label));
-            for (a, b) in r.react.iter().zip(&r.swap) {
-                s.push_str(&format!(" {} | {} |", fmt(*a, d), fmt(*b, d)));
+            for ((a, b), c) in r.react.iter().zip(&r.swap).zip(&r.auc) {
+                s.push_str(&format!(" {} | {} | {} |", fmt(*a, d), fmt(*b, d), fmt(*c, d)));
             }
             s.push_str(&format!(
-                " {} | {} | {} | {} | {} |\n",
+                " {} | {} | {} | {} | {} | {} |\n",
                 fmt(r.auc_probes, d),
                 fmt(r.auc_sessions, d),
                 fmt(r.head_ape_in_reactions_cm, d),
+                fmt(r.head_ape_in_reactions_teacher_forced_cm, d),
                 fmt(r.drift_deg, d),
                 fmt(r.drift_cm, d)
             ));
@@ -762,5 +777,80 @@ mod tests {
         let md = rt.to_markdown();
         assert!(md.contains("| Hold last pose |"), "{md}");
         assert_eq!(md.lines().filter(|l| l.starts_with('|')).count(), 7);
+    }
+
+    /// A reaction report with the given (response type, swap, AUC) scores;
+    /// REACT is the swap + 0.1 and the overall AUC 0.6 where any type has one.
+    fn reaction(kind: Kind, types: &[(&str, f64, Option<f64>)]) -> ReactionReport {
+        let scores = |swap: f64, auc: Option<f64>| {
+            serde_json::json!({"probes": 4, "with_control": 4, "with_swap": 4, "react": swap + 0.1, "swap": swap,
+                "auc": auc.map(|a| serde_json::json!({"positives": 3, "negatives": 5, "auc": a}))})
+        };
+        let any_auc = types.iter().any(|t| t.2.is_some()).then_some(0.6);
+        serde_json::from_value(serde_json::json!({
+            "forecaster": {"name": kind.name(), "kind": kind.name(), "variant": "tcn", "fps": 10.0, "renormalize_feedback": true},
+            "options": crate::reaction::ReactionOptions::default(),
+            "overall": scores(0.5, any_auc),
+            "by_response": types.iter().map(|&(t, sw, a)| serde_json::json!({"response_type": t, "cause_type": null, "scores": scores(sw, a)})).collect::<Vec<_>>(),
+            "by_cause": [], "probes": [], "skipped": [],
+        }))
+        .unwrap()
+    }
+
+    #[test]
+    fn reaction_table_has_react_swap_and_auc_per_response_type() {
+        let mut evals: Vec<EvalReport> =
+            [Kind::Dram, Kind::HumanAudio].iter().map(|&k| report(k, Variant::Tcn, 3.0, 0.1, 7919)).collect();
+        // DRAM also has a teacher-forced evaluation, with a head APE of 1.5
+        // + the head group's index / 10 inside reactions.
+        let mut tf = evals[0].modes[0].clone();
+        tf.mode = EvalMode::TeacherForced;
+        for g in &mut tf.reaction_windows.as_mut().unwrap().groups {
+            g.value -= 1.5;
+        }
+        evals[0].modes.push(tf);
+        let head = Group::ALL.iter().position(|&g| g == Group::Head).unwrap() as f64 / 10.0;
+        let dram = reaction(Kind::Dram, &[("nod", 0.57, Some(0.91)), ("posture_shift", 0.12, Some(0.52))]);
+        // Human audio scores only nods here: the posture-shift cells stay empty.
+        let human = reaction(Kind::HumanAudio, &[("nod", 0.7, None)]);
+        let entries = [
+            TableEntry { kind: Kind::Dram, variant: Variant::Tcn, eval: &evals[0], reaction: Some(&dram), drift: None },
+            TableEntry {
+                kind: Kind::HumanAudio,
+                variant: Variant::Tcn,
+                eval: &evals[1],
+                reaction: Some(&human),
+                drift: None,
+            },
+        ];
+        let rt = reaction_table(&entries, &TableOptions::default()).unwrap();
+        assert_eq!(rt.response_types, [EventType::Nod, EventType::PostureShift]);
+        let row = |label: &str| rt.rows.iter().find(|r| r.label == label).unwrap();
+        let d = row("DRAM (TCN)");
+        assert_eq!(d.swap, [Some(0.57), Some(0.12)]);
+        assert_eq!(d.auc, [Some(0.91), Some(0.52)]);
+        assert_eq!(d.auc_probes, Some(0.6));
+        assert_eq!(d.head_ape_in_reactions_cm, Some(3.0 + head));
+        assert_eq!(d.head_ape_in_reactions_teacher_forced_cm, Some(3.0 + head - 1.5));
+        let h = row("Human audio (TCN)");
+        assert_eq!(
+            (h.swap.as_slice(), h.auc.as_slice(), h.auc_probes),
+            (&[Some(0.7), None][..], &[None, None][..], None)
+        );
+        assert_eq!(h.head_ape_in_reactions_teacher_forced_cm, None);
+        assert_eq!(row("Hold last pose").swap, [Some(0.0), Some(0.0)]);
+        let md = rt.to_markdown();
+        let header = md.lines().find(|l| l.starts_with("| Model |")).unwrap();
+        assert!(
+            header.starts_with("| Model | REACT nod | Swap nod | AUC nod | REACT posture_shift | Swap posture_shift | AUC posture_shift | AUC probes |"),
+            "{header}"
+        );
+        let dram_line = md.lines().find(|l| l.starts_with("| DRAM (TCN) |")).unwrap();
+        let tail = format!(" 0.60 | 0.70 | {:.2} | {:.2} | — | — |", 3.0 + head, 1.5 + head);
+        assert!(dram_line.starts_with("| DRAM (TCN) | 0.67 | 0.57 | 0.91 | 0.22 | 0.12 | 0.52 |"), "{dram_line}");
+        assert!(dram_line.ends_with(&tail), "{dram_line} should end with {tail}");
+        // Every line has the header's number of cells.
+        let cells = |l: &str| l.matches('|').count();
+        assert!(md.lines().filter(|l| l.starts_with('|')).all(|l| cells(l) == cells(header)), "{md}");
     }
 }
