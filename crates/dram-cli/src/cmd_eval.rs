@@ -75,6 +75,11 @@ fn fmt(v: Option<f64>) -> String {
     v.map_or("-".into(), |x| format!("{x:.3}"))
 }
 
+/// An event type as `events.json` spells it (`posture_shift`).
+fn type_label(t: dram_data::events::EventType) -> String {
+    serde_json::to_value(t).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_else(|| format!("{t:?}"))
+}
+
 /// A short human-readable summary.
 pub(crate) fn summary(r: &FullEval) -> String {
     let mut out = String::new();
@@ -125,6 +130,19 @@ pub(crate) fn summary(r: &FullEval) -> String {
             fmt(o.auc.as_ref().and_then(|a| a.auc)),
             o.probes
         );
+        for t in &rr.by_response {
+            let sc = &t.scores;
+            out += &format!(
+                "  {:<13} REACT {}, swap difference {} (lost {}, gained {}), AUC of mean(delta) {} ({} probes)\n",
+                type_label(t.response_type),
+                fmt(sc.react),
+                fmt(sc.swap),
+                fmt(sc.swap_lost),
+                fmt(sc.swap_gained),
+                fmt(sc.auc.as_ref().and_then(|a| a.auc)),
+                sc.probes
+            );
+        }
         out += &format!(
             "                the lag-averaged responses score REACT {} and swap {} (the most an L2 forecaster reaches)\n",
             fmt(o.lag_averaged),

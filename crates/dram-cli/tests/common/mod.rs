@@ -16,5 +16,6 @@ pub(crate) fn ok(cmd: &mut Command) {
 /// The arguments after `--kind K` of a seconds-long `dram train` run of a
 /// tiny model (one epoch of two minibatches of four 32-frame windows), up to
 /// `--out`.
+#[allow(dead_code)] // not every test crate trains with it
 pub(crate) const TINY_TRAINING: [&str; 11] =
     ["--preset", "tiny", "--epochs", "1", "--steps-per-epoch", "2", "--window", "32", "--batch", "4", "--quiet"];

@@ -1,0 +1,64 @@
+//! `dram eval`'s printed summary gives the reaction scores of each response
+//! type, and they are the report's own numbers.
+
+mod common;
+
+use common::{dram, ok};
+
+fn f3(v: &serde_json::Value) -> String {
+    v.as_f64().map_or("-".into(), |x| format!("{x:.3}"))
+}
+
+#[test]
+fn the_summary_prints_each_response_types_scores_from_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let synth = dir.path().join("synth");
+    ok(dram().args(["synth", "--out"]).arg(&synth).args(["--sessions", "3", "--minutes", "1", "--seed", "8"]));
+    let data = dir.path().join("data");
+    ok(dram().arg("import").arg(&synth).arg("--out").arg(&data).args(["--features", "log-energy", "--fps", "30"]));
+    let model = dir.path().join("m.st");
+    // Long enough for the scores to differ from each other (a model of one
+    // tiny epoch forecasts a still pose: every score 0).
+    let steps = ["--preset", "tiny", "--epochs", "3", "--steps-per-epoch", "20", "--window", "64", "--batch", "8"];
+    ok(dram()
+        .args(["train", "--sessions"])
+        .arg(&data)
+        .args(["--kind", "dram", "--lr", "3e-3", "--quiet"])
+        .args(steps)
+        .arg("--out")
+        .arg(&model));
+    let report = dir.path().join("ev.json");
+    let mut eval = dram();
+    eval.args(["eval", "--model"])
+        .arg(&model)
+        .arg("--sessions")
+        .arg(&data)
+        .args(["--all", "--no-drift", "--out"])
+        .arg(&report);
+    let out = eval.output().unwrap();
+    assert!(out.status.success(), "{eval:?}: {}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let types = j["reaction"]["by_response"].as_array().unwrap();
+    assert!(types.iter().any(|t| t["response_type"] == "nod"), "the synthetic avatar nods: {types:?}");
+    let distinct = |t: &serde_json::Value| {
+        let s = &t["scores"];
+        let v: Vec<String> = ["react", "swap", "swap_lost", "swap_gained"].iter().map(|k| f3(&s[k])).collect();
+        (1..v.len()).all(|i| !v[..i].contains(&v[i]))
+    };
+    assert!(types.iter().any(distinct), "the scores cannot tell a column from another: {types:?}");
+    for t in types {
+        let s = &t["scores"];
+        let line = format!(
+            "  {:<13} REACT {}, swap difference {} (lost {}, gained {}), AUC of mean(delta) {} ({} probes)",
+            t["response_type"].as_str().unwrap(),
+            f3(&s["react"]),
+            f3(&s["swap"]),
+            f3(&s["swap_lost"]),
+            f3(&s["swap_gained"]),
+            f3(&s["auc"]["auc"]),
+            s["probes"]
+        );
+        assert!(text.lines().any(|l| l == line), "no line\n{line}\nin\n{text}");
+    }
+}
