@@ -629,10 +629,7 @@ mod tests {
                     plain.iter().map(|&(s, o)| (s, o, 1.0f32)).chain(weighted.iter().map(|&(s, o)| (s, o, 3.0)));
                 for (stage, opts, weight) in cases {
                     let sess = if weight == 1.0 { &sess } else { &sess_e };
-                    let run_with = |m: &Model, stage, opts, sess: &[Src<'_>], windows: &[Window], w| {
-                        run_weighted(m, stage, opts, sess, windows, w, weight)
-                    };
-                    let (l, g) = run_with(&m, stage, opts, sess, &windows, 10);
+                    let (l, g) = run_weighted(&m, stage, opts, sess, &windows, 10, weight);
                     if weight != 1.0 {
                         // The ranges meet the windows' counted frames.
                         assert_ne!(l, run_weighted(&m, stage, opts, sess, &windows, 10, 1.0).0);
@@ -649,13 +646,13 @@ mod tests {
                             for (p, d) in mm.params_mut().iter_mut().zip(&v) {
                                 *p = (*p as f64 + sign * eps * d / nv) as f32;
                             }
-                            run_with(&mm, stage, opts, sess, &windows, 10).0
+                            run_weighted(&mm, stage, opts, sess, &windows, 10, weight).0
                         };
                         let fd = (shifted(1.0) - shifted(-1.0)) / (2.0 * eps);
                         // TCN relus may sit on a kink along a random direction; those are skipped
                         // by requiring the two one-sided slopes to agree.
                         let (lp, l0, lm) =
-                            (shifted(1.0), run_with(&m, stage, opts, sess, &windows, 10).0, shifted(-1.0));
+                            (shifted(1.0), run_weighted(&m, stage, opts, sess, &windows, 10, weight).0, shifted(-1.0));
                         let (s1, s2) = ((lp - l0) / eps, (l0 - lm) / eps);
                         if (s1 - s2).abs() > 0.05 * s1.abs().max(s2.abs()) + 1e-3 {
                             continue;
