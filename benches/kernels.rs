@@ -9,6 +9,10 @@
 //! - batch_product 128x192x64: one TCN conv of a batched step (f32 GEMM, int8 rows).
 //! - sgemm 8192x192x64: one TCN conv over a batch of 32 x 256 frames.
 //! - tanh / sigmoid / lstm cell over 512 elements.
+//! - ceiling: the int8 bodies' integer step on registers only (the compute
+//!   ceiling of the int8 products on this host, in multiply-adds per
+//!   second), and an f32 dot over 256 KiB that lives in L2 (its read rate,
+//!   in bytes per second): what a product's rate is a fraction of.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use dram_kernels::{GemvDims, Kernels, MatMut, MatRef, Tier};
@@ -225,9 +229,36 @@ fn dot(c: &mut Criterion) {
     g.finish();
 }
 
+/// The ceilings a product's rate is a fraction of: the int8 integer step
+/// with no memory traffic (multiply-adds per second), and the L2 read rate
+/// of a dot product over two 128 KiB vectors (bytes per second).
+fn ceiling(c: &mut Criterion) {
+    let mut g = c.benchmark_group("ceiling");
+    let steps = 4096;
+    g.throughput(Throughput::Elements((steps * dram_kernels::int8::CEILING_MACS_PER_STEP) as u64));
+    for k in Kernels::all_supported() {
+        if k.i8_dot_ceiling(1).is_some() {
+            g.bench_with_input(BenchmarkId::new("i8_macs", k.tier()), &k, |b, k| {
+                b.iter(|| k.i8_dot_ceiling(black_box(steps)))
+            });
+        }
+    }
+    let n = 32768;
+    let (a, b) = (data(n, 10), data(n, 11));
+    g.throughput(Throughput::Bytes((2 * n * 4) as u64));
+    for k in Kernels::all_supported() {
+        if k.tier() != Tier::Scalar {
+            g.bench_with_input(BenchmarkId::new("l2_read_dot_256KiB", k.tier()), &k, |bch, k| {
+                bch.iter(|| k.dot(black_box(&a), black_box(&b)).unwrap())
+            });
+        }
+    }
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
-    targets = gemv, gemv_t, batch_product, sgemm, activations, dot
+    targets = gemv, gemv_t, batch_product, sgemm, activations, dot, ceiling
 }
 criterion_main!(benches);

@@ -77,7 +77,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         val_free_run: 0.0,
         warmup: 0,
         dyadic_weight: 0.0,
-        reaction_weight: 1.0,
+        reaction_weight: Default::default(),
         threads: 0,
         kinds,
         variants: vec![Variant::Tcn],

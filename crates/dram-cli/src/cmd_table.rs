@@ -32,7 +32,7 @@ pub(crate) struct TableSpec {
     pub(crate) delta_weight: f64,
     pub(crate) dyadic_weight: f64,
     /// `--reaction-weight` (1: none).
-    pub(crate) reaction_weight: f64,
+    pub(crate) reaction_weight: crate::cmd_train::ReactionWeights,
     pub(crate) penalty: dram_train::Penalty,
     pub(crate) joint_weights: Vec<(String, f64)>,
     pub(crate) val_free_run: f64,
@@ -69,8 +69,8 @@ impl TableSpec {
         if self.patience != TrainConfig::default().patience {
             v["patience"] = serde_json::json!(self.patience);
         }
-        if self.reaction_weight != 1.0 {
-            v["reaction_weight"] = serde_json::json!(self.reaction_weight);
+        if !self.reaction_weight.is_plain() {
+            v["reaction_weight"] = self.reaction_weight.to_json();
         }
         v
     }
@@ -95,7 +95,6 @@ impl TableSpec {
                 monadic_weight: self.monadic_weight,
                 delta_weight: self.delta_weight,
                 dyadic_weight: self.dyadic_weight,
-                emphasis_weight: self.reaction_weight,
                 penalty: self.penalty,
                 joint_weights: self.joint_weights.clone(),
                 val_free_run: self.val_free_run,
@@ -105,6 +104,7 @@ impl TableSpec {
             model_seed: self.seed,
             residual: self.residual && kind.reads_avatar_pose(),
             init: None,
+            reaction: self.reaction_weight.clone(),
         }
     }
 }
@@ -281,7 +281,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         monadic_weight: a.monadic_weight,
         delta_weight: a.delta_weight,
         dyadic_weight: a.dyadic_weight,
-        reaction_weight: crate::cmd_train::reaction_weight(a.reaction_weight)?,
+        reaction_weight: crate::cmd_train::ReactionWeights::parse(&a.reaction_weight)?,
         penalty: crate::cmd_train::penalty(&a.loss, a.loss_scale)?,
         joint_weights: crate::cmd_train::joint_weights(&a.joint_weights)?,
         val_free_run: a.val_free_run,
@@ -330,7 +330,7 @@ mod tests {
             monadic_weight: 0.0,
             delta_weight: 0.0,
             dyadic_weight: 0.0,
-            reaction_weight: 1.0,
+            reaction_weight: Default::default(),
             penalty: dram_train::Penalty::L2,
             joint_weights: Vec::new(),
             val_free_run: 0.0,
@@ -357,13 +357,21 @@ mod tests {
 
     #[test]
     fn reaction_weight_reaches_training_and_the_settings_only_when_set() {
+        use crate::cmd_train::ReactionWeights;
+        use dram_data::events::EventType::{Nod, PostureShift};
         let plain = spec(3);
         assert!(plain.json().get("reaction_weight").is_none());
-        assert_eq!(plain.run_spec(Kind::Dram, Variant::Tcn, PathBuf::from("c")).cfg.emphasis_weight, 1.0);
-        let heavy = TableSpec { reaction_weight: 5.0, ..spec(3) };
+        assert!(plain.run_spec(Kind::Dram, Variant::Tcn, PathBuf::from("c")).reaction.is_plain());
+        // One weight for every type is recorded as a number (as tables made before per-type weights).
+        let heavy = TableSpec { reaction_weight: ReactionWeights::parse("5").unwrap(), ..spec(3) };
         assert_eq!(heavy.json()["reaction_weight"], serde_json::json!(5.0));
         for kind in [Kind::Dram, Kind::HumanAudio] {
-            assert_eq!(heavy.run_spec(kind, Variant::Lstm, PathBuf::from("c")).cfg.emphasis_weight, 5.0);
+            let r = heavy.run_spec(kind, Variant::Lstm, PathBuf::from("c")).reaction;
+            assert_eq!((r.weight(Nod), r.weight(PostureShift)), (5.0, 5.0));
         }
+        let per = TableSpec { reaction_weight: ReactionWeights::parse("posture_shift=40").unwrap(), ..spec(3) };
+        assert_eq!(per.json()["reaction_weight"], serde_json::json!("nod=1,posture_shift=40"));
+        let r = per.run_spec(Kind::Dram, Variant::Tcn, PathBuf::from("c")).reaction;
+        assert_eq!((r.weight(Nod), r.weight(PostureShift)), (1.0, 40.0));
     }
 }

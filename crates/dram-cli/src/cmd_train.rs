@@ -2,8 +2,9 @@
 
 use crate::progress::TrainBar;
 use crate::sessions::{Opened, Session, check_consistent, open_all};
+use dram_data::events::EventType;
 use dram_model::{Kind, Model, ModelConfig, Preset, Variant};
-use dram_train::{SessionData, TrainConfig, TrainSession, TrainSummary, train};
+use dram_train::{Emphasis, SessionData, TrainConfig, TrainSession, TrainSummary, train};
 use std::path::{Path, PathBuf};
 
 /// Settings of one training run (shared by `train`, `table` and `demo`).
@@ -17,6 +18,8 @@ pub(crate) struct RunSpec {
     pub(crate) residual: bool,
     /// Start from this model's weights and normalisation statistics.
     pub(crate) init: Option<PathBuf>,
+    /// `--reaction-weight`: the loss weight of the avatar's annotated reactions.
+    pub(crate) reaction: ReactionWeights,
 }
 
 /// Splits sessions into training and validation: explicit `--val` sessions,
@@ -87,7 +90,8 @@ pub(crate) fn run(
             eprintln!("--init {}: {} tensors not used ({})", path.display(), unused.len(), unused.join(", "));
         }
     }
-    let emphasis = if spec.cfg.emphasis_weight != 1.0 { reaction_ranges(tr)? } else { vec![Vec::new(); tr.len()] };
+    let emphasis =
+        if spec.reaction.is_plain() { vec![Vec::new(); tr.len()] } else { reaction_ranges(tr, &spec.reaction)? };
     let ts: Vec<TrainSession<'_>> = tr
         .iter()
         .zip(&emphasis)
@@ -110,31 +114,102 @@ pub(crate) fn run(
     Ok((model, summary))
 }
 
-/// `--reaction-weight`, checked.
-pub(crate) fn reaction_weight(w: f64) -> Result<f64, String> {
-    if w.is_finite() && w > 0.0 {
-        Ok(w)
-    } else {
-        Err(format!("--reaction-weight must be a positive number (1: no weighting), not {w}"))
+/// `--reaction-weight`: the training loss's weight of the frames of the
+/// avatar's annotated reactions, per reaction type (the types `dram eval`
+/// scores, in its order); 1 leaves a type unweighted.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ReactionWeights(Vec<(EventType, f64)>);
+
+impl Default for ReactionWeights {
+    fn default() -> Self {
+        ReactionWeights::uniform(1.0)
     }
+}
+
+impl ReactionWeights {
+    /// Every reaction type at `w`.
+    pub(crate) fn uniform(w: f64) -> ReactionWeights {
+        ReactionWeights(dram_eval::EvalOptions::default().reaction_types.into_iter().map(|t| (t, w)).collect())
+    }
+
+    /// `W` (every type) or `type=W,...` (the types named; the others 1),
+    /// each `W` a positive number.
+    pub(crate) fn parse(s: &str) -> Result<ReactionWeights, String> {
+        let names = |w: &ReactionWeights| w.0.iter().map(|(t, _)| type_name(*t)).collect::<Vec<_>>().join(", ");
+        let number = |v: &str, what: &str| match v.trim().parse::<f64>() {
+            Ok(w) if w.is_finite() && w > 0.0 => Ok(w),
+            _ => Err(format!("--reaction-weight: {what} must be a positive number (1: no weighting), not {v:?}")),
+        };
+        if !s.contains('=') {
+            return Ok(ReactionWeights::uniform(number(s, "the weight")?));
+        }
+        let mut out = ReactionWeights::default();
+        let mut seen = Vec::new();
+        for part in s.split(',') {
+            let Some((name, v)) = part.split_once('=') else {
+                return Err(format!("--reaction-weight: {part:?} is not type=weight (types: {})", names(&out)));
+            };
+            let name = name.trim();
+            let Some(i) = out.0.iter().position(|(t, _)| type_name(*t) == name) else {
+                return Err(format!("--reaction-weight: unknown reaction type {name:?} (types: {})", names(&out)));
+            };
+            if seen.contains(&i) {
+                return Err(format!("--reaction-weight: {name} is given twice"));
+            }
+            seen.push(i);
+            out.0[i].1 = number(v, &format!("the weight of {name}"))?;
+        }
+        Ok(out)
+    }
+
+    /// Whether every type weighs 1 (MODEL.md's loss).
+    pub(crate) fn is_plain(&self) -> bool {
+        self.0.iter().all(|&(_, w)| w == 1.0)
+    }
+
+    /// The weight of reactions of type `t` (1 for a type not listed).
+    pub(crate) fn weight(&self, t: EventType) -> f64 {
+        self.0.iter().find(|(u, _)| *u == t).map_or(1.0, |&(_, w)| w)
+    }
+
+    /// As in settings: the number when every type weighs the same, else
+    /// `type=W,...` over all types.
+    pub(crate) fn to_json(&self) -> serde_json::Value {
+        match self.0.split_first() {
+            Some(((_, w), rest)) if rest.iter().all(|(_, v)| v == w) => serde_json::json!(w),
+            _ => serde_json::json!(
+                self.0.iter().map(|(t, w)| format!("{}={w}", type_name(*t))).collect::<Vec<_>>().join(",")
+            ),
+        }
+    }
+}
+
+/// An event type's name in events.json (`nod`, `posture_shift`).
+fn type_name(t: EventType) -> String {
+    serde_json::to_value(t).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_else(|| format!("{t:?}"))
 }
 
 /// The frames of the avatar's annotated reactions to its interlocutor in
 /// each of `tr` (the reaction windows that `dram eval` scores: nods and
-/// posture shifts of the main agent caused by the interlocutor), for
+/// posture shifts of the main agent caused by the interlocutor), each at
+/// its type's weight in `weights` (types at 1 left out), for
 /// `--reaction-weight`; an error when no session has any.
-fn reaction_ranges(tr: &[&Opened]) -> Result<Vec<Vec<std::ops::Range<usize>>>, String> {
+fn reaction_ranges(tr: &[&Opened], weights: &ReactionWeights) -> Result<Vec<Vec<Emphasis>>, String> {
     let ev = crate::sessions::EvalSessions::new(tr)?;
-    let types = dram_eval::EvalOptions::default().reaction_types;
-    let ranges: Vec<Vec<std::ops::Range<usize>>> = (0..tr.len())
+    let types: Vec<EventType> = weights.0.iter().filter(|(_, w)| *w != 1.0).map(|(t, _)| *t).collect();
+    let ranges: Vec<Vec<Emphasis>> = (0..tr.len())
         .map(|i| {
-            dram_eval::SessionSource::header(&ev, i).reaction_windows(&types).iter().map(|w| w.start..w.end).collect()
+            dram_eval::SessionSource::header(&ev, i)
+                .reaction_windows(&types)
+                .iter()
+                .map(|w| Emphasis::new(w.start..w.end, weights.weight(w.kind)))
+                .collect()
         })
         .collect();
     if ranges.iter().all(Vec::is_empty) {
         return Err(format!(
             "--reaction-weight needs annotated reactions (events.json with {} of the main agent caused by the interlocutor), but none of the {} training sessions has any",
-            types.iter().map(|t| format!("{t:?}")).collect::<Vec<_>>().join(" or "),
+            types.iter().map(|t| type_name(*t)).collect::<Vec<_>>().join(" or "),
             tr.len()
         ));
     }
@@ -207,7 +282,6 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             monadic_weight: a.monadic_weight,
             delta_weight: a.delta_weight,
             dyadic_weight: a.dyadic_weight,
-            emphasis_weight: reaction_weight(a.reaction_weight)?,
             penalty: penalty(&a.loss, a.loss_scale)?,
             joint_weights: joint_weights(&a.joint_weights)?,
             val_free_run: a.val_free_run,
@@ -217,6 +291,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
         model_seed: a.seed,
         residual: a.residual,
         init: a.init.clone(),
+        reaction: ReactionWeights::parse(&a.reaction_weight)?,
     };
     if !a.quiet {
         eprintln!(
@@ -293,5 +368,45 @@ pub(crate) fn objective(name: &str, prob: f64, steps: usize, ramp: usize) -> Res
         }
         "rollout" => Ok(dram_train::Objective::Rollout { max_steps: steps, ramp_epochs: ramp }),
         other => Err(format!("unknown objective {other:?}; expected teacher, scheduled or rollout")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use EventType::{Nod, PostureShift};
+
+    #[test]
+    fn reaction_weights_parse_one_number_or_per_type() {
+        let w = |s: &str| ReactionWeights::parse(s).map(|r| (r.weight(Nod), r.weight(PostureShift), r.is_plain()));
+        assert_eq!(w("1"), Ok((1.0, 1.0, true)));
+        assert_eq!(w("20"), Ok((20.0, 20.0, false)));
+        assert_eq!(w("0.5"), Ok((0.5, 0.5, false)));
+        assert_eq!(w("nod=20,posture_shift=60"), Ok((20.0, 60.0, false)));
+        assert_eq!(w(" posture_shift = 60 "), Ok((1.0, 60.0, false)));
+        assert_eq!(w("nod=1,posture_shift=1"), Ok((1.0, 1.0, true)));
+        for (bad, msg) in [
+            ("0", "the weight must be a positive number (1: no weighting), not \"0\""),
+            ("-1", "not \"-1\""),
+            ("inf", "not \"inf\""),
+            ("NaN", "not \"NaN\""),
+            ("twenty", "not \"twenty\""),
+            ("nod=0", "the weight of nod must be a positive number"),
+            ("nod=20,beat=3", "unknown reaction type \"beat\" (types: nod, posture_shift)"),
+            ("nod=20,nod=3", "nod is given twice"),
+            ("nod=20,posture_shift", "\"posture_shift\" is not type=weight"),
+        ] {
+            let e = ReactionWeights::parse(bad).unwrap_err();
+            assert!(e.starts_with("--reaction-weight: ") && e.contains(msg), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn reaction_weights_json_is_a_number_when_uniform() {
+        let j = |s: &str| ReactionWeights::parse(s).unwrap().to_json();
+        assert_eq!(j("5"), serde_json::json!(5.0));
+        assert_eq!(j("nod=5,posture_shift=5"), serde_json::json!(5.0));
+        assert_eq!(j("posture_shift=40"), serde_json::json!("nod=1,posture_shift=40"));
+        assert_eq!(j("nod=2.5,posture_shift=40"), serde_json::json!("nod=2.5,posture_shift=40"));
     }
 }

@@ -199,9 +199,9 @@ struct TrainArgs {
     /// DRAM and DRAM w/o attention: weight of an extra loss on the dyadic forecast zd, so f_d is a forecaster of its own that reads the interlocutor and delta = tanh|zd - zm| is large where the two forecasters disagree (0: none).
     #[arg(long, default_value_t = 0.0)]
     dyadic_weight: f64,
-    /// Weight in the training loss of the frames of the avatar's annotated reactions to its interlocutor (its nods and posture shifts caused by the interlocutor, from the sessions' events.json: the windows `dram eval` scores); every other frame weighs 1, DRAM's delta penalty stays a plain mean, and validation is unweighted (1: MODEL.md's loss).
-    #[arg(long, default_value_t = 1.0)]
-    reaction_weight: f64,
+    /// Weight in the training loss of the frames of the avatar's annotated reactions to its interlocutor (its nods and posture shifts caused by the interlocutor, from the sessions' events.json: the windows `dram eval` scores): one number for both, or per type as nod=W,posture_shift=W (a type not named weighs 1; where windows overlap the larger weight counts); every other frame weighs 1, DRAM's delta penalty stays a plain mean, and validation is unweighted (1: MODEL.md's loss).
+    #[arg(long, default_value = "1")]
+    reaction_weight: String,
     /// Loss penalty: l2 (MODEL.md's squared error) or pseudo-huber (squared below --loss-scale, absolute above: for a small scale the model forecasts the conditional median, so a response that follows its cause most of the time comes at full amplitude rather than averaged with its absence). Validation and early stopping use the same penalty.
     #[arg(long, default_value = "l2")]
     loss: String,
@@ -347,9 +347,9 @@ struct TableArgs {
     /// Weight of the extra loss on DRAM's dyadic forecast (see `dram train --help`).
     #[arg(long, default_value_t = 0.0)]
     dyadic_weight: f64,
-    /// Weight in the training loss of the frames of the avatar's annotated reactions to its interlocutor (as `dram train --reaction-weight`; 1: none).
-    #[arg(long, default_value_t = 1.0)]
-    reaction_weight: f64,
+    /// Weight in the training loss of the frames of the avatar's annotated reactions to its interlocutor, one number or nod=W,posture_shift=W (as `dram train --reaction-weight`; 1: none).
+    #[arg(long, default_value = "1")]
+    reaction_weight: String,
     /// Loss penalty: l2 or pseudo-huber (see `dram train --help`).
     #[arg(long, default_value = "l2")]
     loss: String,

@@ -639,7 +639,7 @@ fn rows() -> Vec<Row> {
         "cli train",
         "--reaction-weight of 0",
         "exit 1",
-        "--reaction-weight must be a positive number",
+        "--reaction-weight: the weight must be a positive number",
         Box::new(|f| {
             cli(vec![
                 "train".into(),
@@ -651,6 +651,25 @@ fn rows() -> Vec<Row> {
                 "0".into(),
                 "--out".into(),
                 p(&f.dir.join("rw0.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "--reaction-weight of an unknown reaction type",
+        "exit 1",
+        "unknown reaction type \"nods\" (types: nod, posture_shift)",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--reaction-weight".into(),
+                "nods=20,posture_shift=40".into(),
+                "--out".into(),
+                p(&f.dir.join("rw1.st")),
             ])
         }),
     );

@@ -1,14 +1,20 @@
 //! `dram train --reaction-weight`: the frames of the avatar's annotated
-//! reactions weigh more in training; a weight of 1 is the plain run.
+//! reactions weigh more in training, all at one weight or per reaction
+//! type; a weight of 1 is the plain run.
 
 mod common;
 
-use common::{TINY_TRAINING, dram, ok};
+use common::{dram, ok};
 use std::path::Path;
+
+/// A tiny run whose windows (2048 frames) hold the whole 18 s session at
+/// 90 fps, so that every reaction is trained on.
+const TRAINING: [&str; 11] =
+    ["--preset", "tiny", "--epochs", "1", "--steps-per-epoch", "2", "--window", "2048", "--batch", "2", "--quiet"];
 
 fn train(data: &Path, out: &Path, weight: Option<&str>) -> Vec<f32> {
     let mut c = dram();
-    c.args(["train", "--sessions"]).arg(data).args(["--kind", "dram"]).args(TINY_TRAINING).arg("--out").arg(out);
+    c.args(["train", "--sessions"]).arg(data).args(["--kind", "dram"]).args(TRAINING).arg("--out").arg(out);
     if let Some(w) = weight {
         c.args(["--reaction-weight", w]);
     }
@@ -25,7 +31,7 @@ fn reaction_weight_changes_training_and_one_is_the_plain_run() {
         "--minutes",
         "0.3",
         "--seed",
-        "8",
+        "9",
     ]));
     let data = dir.path().join("data");
     ok(dram().arg("import").arg(dir.path().join("synth")).arg("--out").arg(&data).args(["--features", "log-energy"]));
@@ -33,4 +39,12 @@ fn reaction_weight_changes_training_and_one_is_the_plain_run() {
     assert_eq!(train(&data, &dir.path().join("one.st"), Some("1")), plain);
     let heavy = train(&data, &dir.path().join("heavy.st"), Some("5"));
     assert_ne!(heavy, plain, "the synthetic sessions' reactions weigh 5");
+    // Per type: both at 5 is the single weight, both at 1 the plain run;
+    // nods alone differ from both (seed 9's training session has a nod and
+    // a posture shift caused by the interlocutor).
+    assert_eq!(train(&data, &dir.path().join("both.st"), Some("posture_shift=5,nod=5")), heavy);
+    assert_eq!(train(&data, &dir.path().join("ones.st"), Some("nod=1, posture_shift=1")), plain);
+    let nods = train(&data, &dir.path().join("nods.st"), Some("nod=5"));
+    assert_ne!(nods, heavy, "the posture shift weighs 1, not 5");
+    assert_ne!(nods, plain);
 }

@@ -36,9 +36,11 @@
 //! saturate); the scalar and portable tiers run the same arithmetic in
 //! plain integer code.
 
+mod ceiling;
 mod frames;
 mod rows;
 
+pub use ceiling::{CEILING_MACS_PER_STEP, i8_dot_ceiling_ref};
 pub use frames::{FrameQuant, I8Frame, frame_bytes};
 pub use rows::{I8Epilogue, I8RowScratch};
 

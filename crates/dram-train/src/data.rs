@@ -111,12 +111,35 @@ pub struct TrainSession<'a> {
     pub fps: f64,
     /// The raw streams.
     pub streams: SessionData<'a>,
-    /// Frames `t` (ranges of session frames) whose pose, as a training
-    /// target, weighs [`TrainConfig::emphasis_weight`](crate::TrainConfig)
-    /// in the loss instead of 1: the avatar's annotated reactions to its
-    /// interlocutor, for instance, which are a small fraction of the frames.
-    /// Empty: every frame weighs 1. Validation ignores it.
-    pub emphasis: &'a [std::ops::Range<usize>],
+    /// Frames `t` whose pose, as a training target, weighs more (or less)
+    /// than 1 in the loss (see [`Emphasis`]): the avatar's annotated
+    /// reactions to its interlocutor, for instance, which are a small
+    /// fraction of the frames. Empty: every frame weighs 1. Validation
+    /// ignores it.
+    pub emphasis: &'a [Emphasis],
+}
+
+/// A range of a training session's frames whose pose, as a training
+/// target, weighs `weight` in the loss instead of 1. Such a frame counts
+/// `weight` times in the forecast terms, every other frame once, and the
+/// sum is divided by the number of frames; DRAM's `delta` penalty stays a
+/// plain mean over the frames, so inside the range the error that
+/// departing from `f_m` removes weighs `weight` times more against the
+/// penalty than elsewhere. A frame in several ranges takes the largest of
+/// their weights.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Emphasis {
+    /// Session frames `t` (targets), a non-empty range inside the session.
+    pub frames: std::ops::Range<usize>,
+    /// The weight of each of those frames: finite and > 0.
+    pub weight: f64,
+}
+
+impl Emphasis {
+    /// `frames` weighing `weight`.
+    pub fn new(frames: std::ops::Range<usize>, weight: f64) -> Emphasis {
+        Emphasis { frames, weight }
+    }
 }
 
 /// Rows read at a time when scanning a session.
@@ -163,13 +186,20 @@ pub(crate) fn validate(model: &Model, sessions: &[TrainSession<'_>], role: &str)
                 s.streams.frames()
             )));
         }
-        if let Some(r) = s.emphasis.iter().find(|r| r.start >= r.end || r.end > s.streams.frames()) {
+        if let Some(e) = s.emphasis.iter().find(|e| e.frames.start >= e.frames.end || e.frames.end > s.streams.frames())
+        {
             return Err(TrainError::Data(format!(
                 "{role} session {}: emphasis range {}..{} is not a non-empty range of its {} frames",
                 s.name,
-                r.start,
-                r.end,
+                e.frames.start,
+                e.frames.end,
                 s.streams.frames()
+            )));
+        }
+        if let Some(e) = s.emphasis.iter().find(|e| !(e.weight.is_finite() && e.weight > 0.0)) {
+            return Err(TrainError::Data(format!(
+                "{role} session {}: emphasis range {}..{} has weight {}; a weight must be a positive number",
+                s.name, e.frames.start, e.frames.end, e.weight
             )));
         }
         match s.streams {
@@ -239,7 +269,7 @@ pub(crate) struct Src<'a> {
     pub(crate) name: &'a str,
     pub(crate) data: SessionData<'a>,
     pub(crate) frames: usize,
-    pub(crate) emphasis: &'a [std::ops::Range<usize>],
+    pub(crate) emphasis: &'a [Emphasis],
 }
 
 impl<'a> Src<'a> {
@@ -326,19 +356,25 @@ impl BatchBuf {
     }
 
     /// Sets the mask of the steps of `windows` whose target frame lies in
-    /// a range of their session's `emphasis` to `weight` (once, however
-    /// many ranges hold it). `windows` were just filled by
+    /// a range of their session's `emphasis` to the range's weight (the
+    /// largest, where ranges overlap). `windows` were just filled by
     /// [`BatchBuf::fill`] with the same `w`, so each of their steps is 1.
-    pub(crate) fn emphasize(&mut self, sessions: &[Src<'_>], windows: &[Window], w: usize, weight: f32) {
+    pub(crate) fn emphasize(&mut self, sessions: &[Src<'_>], windows: &[Window], w: usize) {
         for (i, win) in windows.iter().enumerate() {
             let n = win.len.min(w);
             // Step `j` targets frame `start + 1 + j`.
             let (lo, hi) = (win.start + 1, win.start + 1 + n);
-            for r in sessions[win.session].emphasis {
-                let (a, b) = (r.start.max(lo), r.end.min(hi));
-                if a < b {
-                    self.mask[i * w + a - lo..i * w + b - lo].fill(weight);
-                }
+            let ranges = sessions[win.session].emphasis.iter().filter_map(|e| {
+                let (a, b) = (e.frames.start.max(lo), e.frames.end.min(hi));
+                (a < b).then(|| (i * w + a - lo..i * w + b - lo, e.weight as f32))
+            });
+            // Every step a range holds is first cleared to -inf, then
+            // raised to each holding range's weight: the largest wins.
+            for (r, _) in ranges.clone() {
+                self.mask[r].fill(f32::NEG_INFINITY);
+            }
+            for (r, wt) in ranges {
+                self.mask[r].iter_mut().for_each(|m| *m = m.max(wt));
             }
         }
     }

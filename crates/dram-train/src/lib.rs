@@ -18,7 +18,7 @@ mod error;
 mod objective;
 mod trainer;
 
-pub use data::{FrameSource, SessionData, Stream, TrainSession, compute_normalization};
+pub use data::{Emphasis, FrameSource, SessionData, Stream, TrainSession, compute_normalization};
 pub use dram_loss::Penalty;
 pub use error::TrainError;
 pub use objective::Objective;

@@ -353,7 +353,7 @@ pub(crate) fn loss_and_grad(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::{SessionData, Src, sample_windows};
+    use crate::data::{Emphasis, SessionData, Src, sample_windows};
     use dram_model::{ModelConfig, Preset, SessionStreams, Variant};
 
     /// The exact free-running rollout loss, computed frame by frame with the
@@ -428,22 +428,9 @@ mod tests {
         windows: &[Window],
         w: usize,
     ) -> (f64, Vec<f32>) {
-        run_weighted(m, stage, opts, sess, windows, w, 1.0)
-    }
-
-    /// [`run_with`] with the sessions' emphasis ranges weighing `weight`.
-    fn run_weighted(
-        m: &Model,
-        stage: Stage,
-        opts: LossOpts<'_>,
-        sess: &[Src<'_>],
-        windows: &[Window],
-        w: usize,
-        weight: f32,
-    ) -> (f64, Vec<f32>) {
         let mut buf = BatchBuf::default();
         buf.fill(sess, windows, w, m.norm()).unwrap();
-        buf.emphasize(sess, windows, w, weight);
+        buf.emphasize(sess, windows, w);
         let mut g = vec![0.0f32; m.params().len()];
         let (loss, _) = loss_and_grad(
             dram_kernels::kernels(),
@@ -515,18 +502,23 @@ mod tests {
         let k = dram_kernels::kernels();
         for variant in [Variant::Tcn, Variant::Lstm] {
             let (m, sess) = setup(Kind::Dram, variant);
-            let emph: &'static [std::ops::Range<usize>] = Vec::leak(vec![6..9, 8..10, 25..40]);
+            let emph: &'static [Emphasis] = Vec::leak(
+                [(8..10, 2.0), (6..9, 3.0), (25..40, 4.0), (24..27, 1.0)].map(|(r, w)| Emphasis::new(r, w)).to_vec(),
+            );
             let sess = vec![Src { emphasis: emph, ..sess[0] }];
             let windows = [Window { session: 0, start: 3, len: 10 }, Window { session: 0, start: 20, len: 6 }];
             let (w, p) = (10, 8);
             let mut buf = BatchBuf::default();
             buf.fill(&sess, &windows, w, m.norm()).unwrap();
-            buf.emphasize(&sess, &windows, w, 3.0);
-            // Step j of window 0 targets frame 4 + j: frames 6..10 are steps 2..6;
-            // window 1 (targets 21..27) meets 25..40 at steps 4..6.
+            buf.emphasize(&sess, &windows, w);
+            // Step j of window 0 targets frame 4 + j: frames 6..9 (weight 3)
+            // are steps 2..5, frame 9 (in 8..10 only, weight 2) step 5; frame
+            // 8 is in both and takes the larger weight. Window 1 (targets
+            // 21..27) meets 25..40 at steps 4..6 (weight 4, the larger where
+            // 24..27 overlaps it, whichever range comes first).
             let mut want_mask = vec![0.0f32; 2 * w];
-            want_mask[..10].copy_from_slice(&[1.0, 1.0, 3.0, 3.0, 3.0, 3.0, 1.0, 1.0, 1.0, 1.0]);
-            want_mask[10..16].copy_from_slice(&[1.0, 1.0, 1.0, 1.0, 3.0, 3.0]);
+            want_mask[..10].copy_from_slice(&[1.0, 1.0, 3.0, 3.0, 3.0, 2.0, 1.0, 1.0, 1.0, 1.0]);
+            want_mask[10..16].copy_from_slice(&[1.0, 1.0, 1.0, 1.0, 4.0, 4.0]);
             assert_eq!(buf.mask, want_mask, "{variant}");
             let mut out = vec![0.0f32; 2 * w * p];
             let mut ws = Workspace::new();
@@ -606,9 +598,10 @@ mod tests {
                     loss: Loss { penalty: dram_loss::Penalty::PseudoHuber { scale: 0.3 }, dim_weights: Some(&v) },
                     ..LossOpts::default()
                 };
-                // The same session with emphasis ranges (overlapping, and one
-                // past the windows' end), weighing 3.
-                let emph: &'static [std::ops::Range<usize>] = Vec::leak(vec![5..9, 8..12, 30..40]);
+                // The same session with emphasis ranges (overlapping, of two
+                // weights, and one past the windows' end).
+                let emph: &'static [Emphasis] =
+                    Vec::leak(vec![Emphasis::new(5..9, 3.0), Emphasis::new(8..12, 2.0), Emphasis::new(30..40, 3.0)]);
                 let sess_e = vec![Src { emphasis: emph, ..sess[0] }];
                 let plain = [
                     (Stage::Rollout(4), LossOpts::default()),
@@ -626,14 +619,15 @@ mod tests {
                 ];
                 let weighted = [(Stage::Teacher, sparse), (Stage::Rollout(4), sparse), (Stage::Teacher, dyadic)];
                 let cases =
-                    plain.iter().map(|&(s, o)| (s, o, 1.0f32)).chain(weighted.iter().map(|&(s, o)| (s, o, 3.0)));
-                for (stage, opts, weight) in cases {
-                    let sess = if weight == 1.0 { &sess } else { &sess_e };
-                    let (l, g) = run_weighted(&m, stage, opts, sess, &windows, 10, weight);
-                    if weight != 1.0 {
+                    plain.iter().map(|&(s, o)| (s, o, false)).chain(weighted.iter().map(|&(s, o)| (s, o, true)));
+                for (stage, opts, emphasized) in cases {
+                    let s = if emphasized { &sess_e } else { &sess };
+                    let (l, g) = run_with(&m, stage, opts, s, &windows, 10);
+                    if emphasized {
                         // The ranges meet the windows' counted frames.
-                        assert_ne!(l, run_weighted(&m, stage, opts, sess, &windows, 10, 1.0).0);
+                        assert_ne!(l, run_with(&m, stage, opts, &sess, &windows, 10).0);
                     }
+                    let sess = s;
                     let mut rng = Rng::new(5);
                     let mut checked = 0;
                     for _ in 0..30 {
@@ -646,20 +640,20 @@ mod tests {
                             for (p, d) in mm.params_mut().iter_mut().zip(&v) {
                                 *p = (*p as f64 + sign * eps * d / nv) as f32;
                             }
-                            run_weighted(&mm, stage, opts, sess, &windows, 10, weight).0
+                            run_with(&mm, stage, opts, sess, &windows, 10).0
                         };
                         let fd = (shifted(1.0) - shifted(-1.0)) / (2.0 * eps);
                         // TCN relus may sit on a kink along a random direction; those are skipped
                         // by requiring the two one-sided slopes to agree.
                         let (lp, l0, lm) =
-                            (shifted(1.0), run_weighted(&m, stage, opts, sess, &windows, 10, weight).0, shifted(-1.0));
+                            (shifted(1.0), run_with(&m, stage, opts, sess, &windows, 10).0, shifted(-1.0));
                         let (s1, s2) = ((lp - l0) / eps, (l0 - lm) / eps);
                         if (s1 - s2).abs() > 0.05 * s1.abs().max(s2.abs()) + 1e-3 {
                             continue;
                         }
                         assert!(
                             (fd - an).abs() <= 2e-2 * fd.abs().max(an.abs()) + 5e-4,
-                            "{kind} {variant} {stage:?} {opts:?} weight {weight}: analytic {an} vs fd {fd}"
+                            "{kind} {variant} {stage:?} {opts:?} emphasized {emphasized}: analytic {an} vs fd {fd}"
                         );
                         checked += 1;
                         if checked == 3 {

@@ -93,15 +93,6 @@ pub struct TrainConfig {
     /// two forecasters disagree, not only where the mixed output needs it
     /// (0 = none).
     pub dyadic_weight: f64,
-    /// The training loss's weight of the frames whose targets lie in the
-    /// sessions' [`TrainSession::emphasis`] ranges (1 = every frame weighs
-    /// the same, MODEL.md). Such a frame counts `emphasis_weight` times in
-    /// the forecast terms, every other frame once, and the sum is divided
-    /// by the number of frames; DRAM's `delta` penalty stays a plain mean
-    /// over the frames, so inside the ranges the error that departing from
-    /// `f_m` removes weighs `emphasis_weight` times more against the penalty
-    /// than elsewhere. Validation is unweighted.
-    pub emphasis_weight: f64,
     /// The per-element penalty of the forecast losses: MODEL.md's L2
     /// (default) or a pseudo-Huber penalty, whose minimiser for a small
     /// scale is the conditional median rather than the mean (a response
@@ -164,7 +155,6 @@ impl Default for TrainConfig {
             monadic_weight: 0.0,
             delta_weight: 0.0,
             dyadic_weight: 0.0,
-            emphasis_weight: 1.0,
             penalty: Penalty::L2,
             joint_weights: Vec::new(),
             val_free_run: 0.0,
@@ -210,9 +200,6 @@ impl TrainConfig {
         }
         if !(self.dyadic_weight.is_finite() && self.dyadic_weight >= 0.0) {
             return bad("dyadic weight must be >= 0");
-        }
-        if !(self.emphasis_weight.is_finite() && self.emphasis_weight > 0.0) {
-            return bad("emphasis weight must be a positive number");
         }
         if let Err(e) = self.penalty.check() {
             return bad(&e);
@@ -367,10 +354,24 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     if cfg.dyadic_weight > 0.0 {
         fields.push(("dyadic_weight".into(), Json::Str(format!("{:?}", cfg.dyadic_weight))));
     }
-    if cfg.emphasis_weight != 1.0 {
-        let ranges: Vec<Json> = train.iter().map(|x| Json::Num(x.emphasis.len() as f64)).collect();
-        fields.push(("emphasis_weight".into(), Json::Str(format!("{:?}", cfg.emphasis_weight))));
-        fields.push(("emphasis_ranges".into(), Json::Arr(ranges)));
+    if train.iter().any(|x| !x.emphasis.is_empty()) {
+        // One weight: its value and the number of ranges per session (as
+        // before ranges had weights of their own, so such checkpoints
+        // resume); several: each range's weight, per session.
+        let mut weights: Vec<f64> = train.iter().flat_map(|x| x.emphasis.iter().map(|e| e.weight)).collect();
+        weights.sort_by(f64::total_cmp);
+        weights.dedup();
+        if let [w] = weights[..] {
+            let ranges: Vec<Json> = train.iter().map(|x| Json::Num(x.emphasis.len() as f64)).collect();
+            fields.push(("emphasis_weight".into(), Json::Str(format!("{w:?}"))));
+            fields.push(("emphasis_ranges".into(), Json::Arr(ranges)));
+        } else {
+            let per: Vec<Json> = train
+                .iter()
+                .map(|x| Json::Arr(x.emphasis.iter().map(|e| Json::Str(format!("{:?}", e.weight))).collect()))
+                .collect();
+            fields.push(("emphasis_weights".into(), Json::Arr(per)));
+        }
     }
     if cfg.penalty != Penalty::L2 {
         fields.push(("penalty".into(), Json::Str(cfg.penalty.describe())));
@@ -616,6 +617,7 @@ pub fn train(
     let weights = dim_weights(model, cfg)?;
     let loss = Loss { penalty: cfg.penalty, dim_weights: weights.as_deref() };
     let tr: Vec<Src<'_>> = train.iter().map(Src::new).collect();
+    let emphasized = tr.iter().any(|s| !s.emphasis.is_empty());
     let va: Vec<Src<'_>> = val.iter().map(Src::new).collect();
     let free_run = FreeRun::of(model, cfg);
     let hold = mean_loss(
@@ -680,8 +682,8 @@ pub fn train(
                         return Ok(());
                     }
                     wk.buf.fill(&tr, mine, w, params.norm())?;
-                    if cfg.emphasis_weight != 1.0 {
-                        wk.buf.emphasize(&tr, mine, w, cfg.emphasis_weight as f32);
+                    if emphasized {
+                        wk.buf.emphasize(&tr, mine, w);
                     }
                     // Sampling draws depend on the seed, epoch, step and shard only.
                     let mut srng = Rng::new(cfg.seed).fork(epoch as u64).fork((step * 4096 + i) as u64 + 1);
@@ -817,7 +819,7 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::{FrameSource, SessionData};
+    use crate::data::{Emphasis, FrameSource, SessionData};
     use dram_model::{Kind, ModelConfig, Preset, Variant};
 
     /// A conversation-like toy: the avatar's two joints rotate with smooth
@@ -1203,49 +1205,69 @@ mod tests {
         }
     }
 
-    /// Emphasis ranges weigh in training only when the weight is not 1,
-    /// leave validation unweighted, enter the resume fingerprint, and bad
-    /// ranges or weights are refused by name.
+    /// Emphasis ranges weigh in training (weight 1 changes nothing), leave
+    /// validation unweighted, enter the resume fingerprint with their
+    /// weights, and bad ranges or weights are refused by name.
     #[test]
     fn emphasis_weighs_training_frames_only() {
         let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i)).collect();
-        let ranges = [10..40, 90..120];
+        let ranges = |w: [f64; 2]| [Emphasis::new(10..40, w[0]), Emphasis::new(90..120, w[1])];
         let mut s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
         let plain_s = s.clone();
-        s[0].emphasis = &ranges;
-        s[1].emphasis = &ranges[1..];
+        let (ones, fours, mixed) = (ranges([1.0, 1.0]), ranges([4.0, 4.0]), ranges([4.0, 2.0]));
+        let with = |r: &'static [Emphasis]| {
+            let mut x = plain_s.clone();
+            (x[0].emphasis, x[1].emphasis) = (r, &r[1..]);
+            x
+        };
+        let leak = |r: [Emphasis; 2]| -> &'static [Emphasis] { Vec::leak(r.to_vec()) };
+        let (ones, fours, mixed) = (with(leak(ones)), with(leak(fours)), with(leak(mixed)));
         let run = |sess: &[TrainSession<'_>], cfg: TrainConfig| {
             let mut m = model(Kind::Dram, Variant::Tcn, 3);
             let sum = train(&mut m, &sess[..2], &sess[2..], &cfg, false, &mut Quiet).unwrap();
             (m, sum)
         };
-        let heavy = TrainConfig { emphasis_weight: 4.0, delta_weight: 0.2, ..quick() };
-        let plain = run(&plain_s, quick()).0;
-        // Weight 1 ignores the ranges, bit for bit.
-        assert_eq!(run(&s, quick()).0.params(), plain.params());
-        let (weighted, sw) = run(&s, heavy.clone());
-        let same_terms = TrainConfig { emphasis_weight: 1.0, ..heavy.clone() };
-        assert_ne!(weighted.params(), run(&s, same_terms).0.params());
-        // Without ranges the weight changes nothing.
-        assert_eq!(run(&plain_s, TrainConfig { emphasis_weight: 4.0, ..quick() }).0.params(), plain.params());
-        // Validation is the plain loss of the kept weights.
+        let heavy = TrainConfig { delta_weight: 0.2, ..quick() };
+        let plain = run(&plain_s, heavy.clone()).0;
+        // Weight 1 is the plain loss, bit for bit.
+        assert_eq!(run(&ones, heavy.clone()).0.params(), plain.params());
+        let (weighted, sw) = run(&fours, heavy.clone());
+        assert_ne!(weighted.params(), plain.params());
+        assert_ne!(run(&mixed, heavy.clone()).0.params(), weighted.params());
+        // Validation is the plain loss of the kept weights (emphasis on
+        // the validation session is ignored).
+        s[2].emphasis = fours[0].emphasis;
+        let (weighted_v, sv) = run(&[fours[0], fours[1], s[2]], heavy.clone());
+        assert_eq!(weighted_v.params(), weighted.params());
+        assert_eq!(sv.best_val_loss, sw.best_val_loss);
         let k = dram_kernels::kernels();
         let (l, c) = session_sse(k, &weighted, &Src::new(&s[2]), Loss::new(Penalty::L2)).unwrap();
         assert!((sw.best_val_loss - l / c).abs() <= 1e-12 * l / c, "{} vs {}", sw.best_val_loss, l / c);
         let m0 = model(Kind::Dram, Variant::Tcn, 3);
-        assert_ne!(fingerprint(&m0, &heavy, &s[..2], &s[2..]), fingerprint(&m0, &quick(), &s[..2], &s[2..]));
-        assert_ne!(fingerprint(&m0, &heavy, &s[..2], &s[2..]), fingerprint(&m0, &heavy, &plain_s[..2], &s[2..]));
-        for bad in [0.0, -2.0, f64::INFINITY] {
+        let fp = |x: &[TrainSession<'_>]| fingerprint(&m0, &heavy, &x[..2], &x[2..]);
+        let all = [fp(&plain_s), fp(&ones), fp(&fours), fp(&mixed), fp(&with(leak(ranges([2.0, 4.0]))))];
+        for i in 0..all.len() {
+            for j in 0..i {
+                assert_ne!(all[i], all[j], "fingerprints {i} and {j}");
+            }
+        }
+        // One weight: the fingerprint of checkpoints made before ranges had weights.
+        assert!(
+            all[2].contains("\"emphasis_weight\":\"4.0\"") && all[2].contains("\"emphasis_ranges\":[2,1]"),
+            "{}",
+            all[2]
+        );
+        for bad in [0.0, -2.0, f64::INFINITY, f64::NAN] {
+            let b = with(leak([Emphasis::new(10..40, 3.0), Emphasis::new(90..120, bad)]));
             let mut m = m0.clone();
-            let cfg = TrainConfig { emphasis_weight: bad, ..quick() };
-            let e = train(&mut m, &s[..2], &s[2..], &cfg, false, &mut Quiet).unwrap_err().to_string();
-            assert!(e.contains("emphasis weight"), "{e}");
+            let e = train(&mut m, &b[..2], &b[2..], &heavy, false, &mut Quiet).unwrap_err().to_string();
+            assert!(e.contains("training session a") && e.contains("90..120") && e.contains("positive"), "{e}");
         }
         // A bad range is found behind a good one.
         let bad_ranges = [[0..5, 140..151], [0..5, 20..20]];
-        for r in &bad_ranges {
-            let mut b = s.clone();
-            b[1].emphasis = r;
+        for r in bad_ranges {
+            let mut b = fours.clone();
+            b[1].emphasis = leak(r.map(|r| Emphasis::new(r, 4.0)));
             let mut m = m0.clone();
             let e = train(&mut m, &b[..2], &b[2..], &heavy, false, &mut Quiet).unwrap_err().to_string();
             assert!(
