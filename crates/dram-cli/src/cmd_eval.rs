@@ -76,7 +76,7 @@ fn fmt(v: Option<f64>) -> String {
 }
 
 /// An event type as `events.json` spells it (`posture_shift`).
-fn type_label(t: dram_data::events::EventType) -> String {
+pub(crate) fn type_label(t: dram_data::events::EventType) -> String {
     serde_json::to_value(t).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_else(|| format!("{t:?}"))
 }
 

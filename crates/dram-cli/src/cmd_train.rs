@@ -1,5 +1,6 @@
 //! `dram train`: trains one model on feature sessions.
 
+use crate::cmd_eval::type_label;
 use crate::progress::TrainBar;
 use crate::sessions::{Opened, Session, check_consistent, open_all};
 use dram_data::events::EventType;
@@ -135,7 +136,7 @@ impl ReactionWeights {
     /// `W` (every type) or `type=W,...` (the types named; the others 1),
     /// each `W` a positive number.
     pub(crate) fn parse(s: &str) -> Result<ReactionWeights, String> {
-        let names = |w: &ReactionWeights| w.0.iter().map(|(t, _)| type_name(*t)).collect::<Vec<_>>().join(", ");
+        let names = |w: &ReactionWeights| w.0.iter().map(|(t, _)| type_label(*t)).collect::<Vec<_>>().join(", ");
         let number = |v: &str, what: &str| match v.trim().parse::<f64>() {
             Ok(w) if w.is_finite() && w > 0.0 => Ok(w),
             _ => Err(format!("--reaction-weight: {what} must be a positive number (1: no weighting), not {v:?}")),
@@ -150,7 +151,7 @@ impl ReactionWeights {
                 return Err(format!("--reaction-weight: {part:?} is not type=weight (types: {})", names(&out)));
             };
             let name = name.trim();
-            let Some(i) = out.0.iter().position(|(t, _)| type_name(*t) == name) else {
+            let Some(i) = out.0.iter().position(|(t, _)| type_label(*t) == name) else {
                 return Err(format!("--reaction-weight: unknown reaction type {name:?} (types: {})", names(&out)));
             };
             if seen.contains(&i) {
@@ -178,15 +179,10 @@ impl ReactionWeights {
         match self.0.split_first() {
             Some(((_, w), rest)) if rest.iter().all(|(_, v)| v == w) => serde_json::json!(w),
             _ => serde_json::json!(
-                self.0.iter().map(|(t, w)| format!("{}={w}", type_name(*t))).collect::<Vec<_>>().join(",")
+                self.0.iter().map(|(t, w)| format!("{}={w}", type_label(*t))).collect::<Vec<_>>().join(",")
             ),
         }
     }
-}
-
-/// An event type's name in events.json (`nod`, `posture_shift`).
-fn type_name(t: EventType) -> String {
-    serde_json::to_value(t).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_else(|| format!("{t:?}"))
 }
 
 /// The frames of the avatar's annotated reactions to its interlocutor in
@@ -209,7 +205,7 @@ fn reaction_ranges(tr: &[&Opened], weights: &ReactionWeights) -> Result<Vec<Vec<
     if ranges.iter().all(Vec::is_empty) {
         return Err(format!(
             "--reaction-weight needs annotated reactions (events.json with {} of the main agent caused by the interlocutor), but none of the {} training sessions has any",
-            types.iter().map(|t| type_name(*t)).collect::<Vec<_>>().join(" or "),
+            types.iter().map(|t| type_label(*t)).collect::<Vec<_>>().join(" or "),
             tr.len()
         ));
     }

@@ -1212,8 +1212,7 @@ mod tests {
     fn emphasis_weighs_training_frames_only() {
         let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i)).collect();
         let ranges = |w: [f64; 2]| [Emphasis::new(10..40, w[0]), Emphasis::new(90..120, w[1])];
-        let mut s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
-        let plain_s = s.clone();
+        let plain_s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
         let (ones, fours, mixed) = (ranges([1.0, 1.0]), ranges([4.0, 4.0]), ranges([4.0, 2.0]));
         let with = |r: &'static [Emphasis]| {
             let mut x = plain_s.clone();
@@ -1236,12 +1235,12 @@ mod tests {
         assert_ne!(run(&mixed, heavy.clone()).0.params(), weighted.params());
         // Validation is the plain loss of the kept weights (emphasis on
         // the validation session is ignored).
-        s[2].emphasis = fours[0].emphasis;
-        let (weighted_v, sv) = run(&[fours[0], fours[1], s[2]], heavy.clone());
+        let val_e = TrainSession { emphasis: fours[0].emphasis, ..plain_s[2] };
+        let (weighted_v, sv) = run(&[fours[0], fours[1], val_e], heavy.clone());
         assert_eq!(weighted_v.params(), weighted.params());
         assert_eq!(sv.best_val_loss, sw.best_val_loss);
         let k = dram_kernels::kernels();
-        let (l, c) = session_sse(k, &weighted, &Src::new(&s[2]), Loss::new(Penalty::L2)).unwrap();
+        let (l, c) = session_sse(k, &weighted, &Src::new(&plain_s[2]), Loss::new(Penalty::L2)).unwrap();
         assert!((sw.best_val_loss - l / c).abs() <= 1e-12 * l / c, "{} vs {}", sw.best_val_loss, l / c);
         let m0 = model(Kind::Dram, Variant::Tcn, 3);
         let fp = |x: &[TrainSession<'_>]| fingerprint(&m0, &heavy, &x[..2], &x[2..]);
