@@ -43,7 +43,11 @@ fi
 for model in tcn lstm; do
     for build in static shared; do
         echo "== stream-$build dram_$model"
-        "$work/stream-$build" "$work/dram_$model.safetensors" "$work/dram_$model.fixture"
+        # The shared build must load the library just built: its RUNPATH
+        # yields to LD_LIBRARY_PATH, which `cargo run` (so `cargo xtask`)
+        # points at target/*/deps, where an older libdram_capi.so may lie.
+        LD_LIBRARY_PATH="$lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" \
+            "$work/stream-$build" "$work/dram_$model.safetensors" "$work/dram_$model.fixture"
     done
 done
 echo "== C example: all runs passed"

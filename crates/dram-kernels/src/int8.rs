@@ -64,13 +64,19 @@ pub struct I8Matrix {
     kp: usize,
     mp: usize,
     chunk: usize,
-    /// Inputs per frame of a frames matrix ([`I8Matrix::quantize_frames`]),
-    /// 0 for others.
-    frame: usize,
+    /// The byte offsets of the frames of a frames matrix
+    /// ([`I8Matrix::quantize_frames`], [`I8Matrix::quantize_parts`]): frame
+    /// `t` is inputs `frame_at[t]..frame_at[t + 1]` (each a multiple of 4);
+    /// empty for others.
+    frame_at: Vec<usize>,
+    /// The bytes of every frame where all frames are alike (one length, one
+    /// row of scales: [`I8Matrix::quantize_frames`]), else 0.
+    frame_alike: usize,
     /// 64-byte aligned: with `mp` a multiple of 16, every 64-byte load of
     /// a group's outputs is one cache line.
     q: crate::AVec<i8>,
-    /// `s_j`, `[mp]` (0 past `m`).
+    /// `s_j`, `[mp]` (0 past `m`); a matrix of [`I8Matrix::quantize_parts`]
+    /// has one row per frame, `[frames, mp]` (see [`I8Matrix::scale_row`]).
     scale: Vec<f32>,
     /// `sum_p q[p, j]` over each chunk's inputs, `[chunks, mp]`.
     colsum: Vec<i32>,
@@ -112,7 +118,7 @@ impl I8Matrix {
                 colsum[(p / chunk) * mp + j] += v as i32;
             }
         }
-        Ok(I8Matrix { k, m, kp, mp, chunk, frame: 0, q, scale, colsum })
+        Ok(I8Matrix { k, m, kp, mp, chunk, frame_at: Vec::new(), frame_alike: 0, q, scale, colsum })
     }
 
     /// The shape `k x m` of `Bt`.
@@ -125,9 +131,17 @@ impl I8Matrix {
         self.q[(p / 4) * self.mp * 4 + j * 4 + p % 4]
     }
 
-    /// The scale `s_j` of each output, `[m]`.
+    /// The scale `s_j` of each output, `[m]` (of frame 0, for a matrix of
+    /// [`I8Matrix::quantize_parts`]; see [`I8Matrix::frame_scales`]).
     pub fn scales(&self) -> &[f32] {
         &self.scale[..self.m]
+    }
+
+    /// The offset into `scale` of chunk or frame `t`'s scales: `t * mp` where
+    /// each frame has scales of its own, 0 where all share one row.
+    #[inline(always)]
+    pub(crate) fn scale_row(&self, t: usize) -> usize {
+        if self.scale.len() > self.mp { t * self.mp } else { 0 }
     }
 
     /// Bytes a product reads (weights, scales and column sums).
@@ -219,7 +233,7 @@ pub fn gemv_t_i8_ref<T: Real>(beta: T, y: &mut [T], w: &I8Matrix, x: &[f32]) {
                         acc += xq.quantize(v) as i32 * w.weight(c0 + i, j) as i32;
                     }
                     let t = acc - xq.zero * w.colsum[c * w.mp + j];
-                    let s = T::from_f32(t as f32) * (T::from_f32(xq.step) * T::from_f32(w.scale[j]));
+                    let s = T::from_f32(t as f32) * (T::from_f32(xq.step) * T::from_f32(w.scale[w.scale_row(c) + j]));
                     y[j] = if b == T::ZERO { s } else { s + b * y[j] };
                 }
             }
@@ -427,7 +441,7 @@ fn scalar_chunk(w: &I8Matrix, ch: &Chunk<'_>, u: &[u8], y: &mut [f32]) {
         }
         for (l, &a) in acc.iter().enumerate().take(w.m - j) {
             let t = a - ch.xq.zero * w.colsum[ch.index * w.mp + j + l];
-            let s = t as f32 * (ch.xq.step * w.scale[j + l]);
+            let s = t as f32 * (ch.xq.step * w.scale[w.scale_row(ch.index) + j + l]);
             let v = if ch.beta == 0.0 { s } else { s + ch.beta * y[j + l] };
             y[j + l] = match &ch.ep {
                 Some(ep) => ep.apply(j + l, v),
@@ -706,7 +720,7 @@ mod avx2 {
         let g0 = ch.start / 4;
         let (xq, beta, ep) = (&ch.xq, ch.beta, ch.ep.as_ref());
         let (pq, py) = (w.q.as_ptr(), y.as_mut_ptr());
-        let (cs, sc) = (w.colsum[ch.index * mp..].as_ptr(), w.scale.as_ptr());
+        let (cs, sc) = (w.colsum[ch.index * mp..].as_ptr(), w.scale[w.scale_row(ch.index)..].as_ptr());
         // Safety: AVX2 is present. Weight loads read 32 bytes at
         // ((g0 + g) * mp + j) * 4 with g0 + g < kp / 4 and j + 8 <= mp:
         // inside q [kp * mp]. Input loads read u[4g..4g + 4], initialised

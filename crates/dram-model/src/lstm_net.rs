@@ -10,6 +10,7 @@ use crate::config::LstmSize;
 use crate::layout::ParamLayout;
 use crate::packed::PLinear;
 use dram_conv::{ConvDims, ConvGrads, ConvParams, ConvWorkspace, SeqDims, conv1d_backward, conv1d_forward};
+use dram_kernels::int8::{FrameQuant, I8Epilogue, I8Frame, I8Matrix, frame_bytes};
 use dram_kernels::{Kernels, ShapeError};
 use dram_lstm::{InitState, InputGrads, LstmStack, OutputGrads, StackDims};
 
@@ -148,7 +149,9 @@ impl LstmNet {
 
     /// One frame of `n` streams at once: `x[n, d_in]` in, `out[n, p]` out.
     /// Each layer multiplies the stacked inputs and hidden states by `W_ih`
-    /// and `W_hh` once for all streams, then runs the fused cell per stream.
+    /// and `W_hh` once for all streams (at int8 by `[W_ih; W_hh]` in one
+    /// frames product, [`LstmNet::step_batch_int8`]), then runs the fused
+    /// cell per stream.
     pub(crate) fn step_batch(
         &self,
         k: &Kernels,
@@ -177,6 +180,9 @@ impl LstmNet {
         for i in 0..n {
             lstm_of(states, i, slot)?;
         }
+        if let Some(q) = &w.int8 {
+            return self.step_batch_int8(k, w, q, x, states, slot, out, sc);
+        }
         // Layer by layer, reading and writing each state's (h, c) in place:
         // only the recurrent input is gathered into a matrix.
         for (l, (w_ih, w_hh)) in w.layers.iter().enumerate() {
@@ -187,22 +193,101 @@ impl LstmNet {
             }
             let xin: &[f32] = if l == 0 { x } else { &sc.h_new };
             w_ih.apply_batch_act(k, xin, n, &mut sc.gates, false, &mut sc.i8)?;
-            w_hh.mul_add_batch(k, &sc.hprev, n, &mut sc.gates, &mut sc.i8)?;
+            w_hh.mul_add_batch(k, &sc.hprev, n, &mut sc.gates)?;
             for i in 0..n {
                 let st = lstm_of(states, i, slot)?;
                 let (c_new, h_new) = (&mut sc.c_new[i * hs..(i + 1) * hs], &mut sc.h_new[i * hs..(i + 1) * hs]);
                 k.lstm_cell_forward(&mut sc.gates[i * g..(i + 1) * g], &st.c[layer.clone()], c_new, h_new)?;
                 st.c[layer.clone()].copy_from_slice(c_new);
                 st.h[layer.clone()].copy_from_slice(h_new);
+                st.hq_fresh = false;
             }
         }
         w.head.apply_batch_act(k, &sc.h_new, n, out, false, &mut sc.i8)
     }
 
+    /// [`LstmNet::step_batch`] with int8 weights: per layer one batched
+    /// frames product (`Kernels::gemm_t_i8_frames`: frame 0 the layer's
+    /// input, frame 1 each stream's quantised hidden state, read in place),
+    /// then the cell per stream, whose new `h` is quantised once into the
+    /// stream (it feeds the layer above now, this layer next frame and, on
+    /// top, the head). Each row bit for bit as [`LstmNet::step`].
+    #[allow(clippy::too_many_arguments)]
+    fn step_batch_int8(
+        &self,
+        k: &Kernels,
+        w: &LstmPacked,
+        q: &LstmInt8,
+        x: &[f32],
+        states: &mut [&mut crate::stream::ForecastState],
+        slot: usize,
+        out: &mut [f32],
+        sc: &mut LstmBatchScratch,
+    ) -> Result<(), ShapeError> {
+        let n = states.len();
+        for i in 0..n {
+            lstm_of(states, i, slot)?.sync_hq(k)?;
+        }
+        let (hs, d_in) = (self.stack.hidden(), self.d_in);
+        let (g, fb, fbx) = (4 * hs, frame_bytes(hs), frame_bytes(d_in));
+        sc.xq.resize(n * fbx, 0);
+        sc.xquant.resize(n, FrameQuant::ZERO);
+        for r in 0..n {
+            sc.xquant[r] = k.quantize_frame(&x[r * d_in..(r + 1) * d_in], &mut sc.xq[r * fbx..(r + 1) * fbx])?;
+        }
+        for (l, (wl, (w_ih, _))) in q.layers.iter().zip(&w.layers).enumerate() {
+            let layer = l * hs..(l + 1) * hs;
+            {
+                let ro: &[&mut crate::stream::ForecastState] = states;
+                let (xq, xquant) = (&sc.xq, &sc.xquant);
+                let ep = I8Epilogue { bias: Some(&w_ih.bias), relu: false };
+                k.gemm_t_i8_frames(
+                    &mut sc.gates[..n * g],
+                    wl,
+                    n,
+                    |r, fr| {
+                        let st = lstm_ref(ro, r, slot)?;
+                        fr[0] = match l {
+                            0 => I8Frame { u: &xq[r * fbx..(r + 1) * fbx], quant: xquant[r] },
+                            _ => st.h_frame(l - 1, fb),
+                        };
+                        fr[1] = st.h_frame(l, fb);
+                        Ok(())
+                    },
+                    ep,
+                )?;
+            }
+            for i in 0..n {
+                let st = lstm_of(states, i, slot)?;
+                let gates = &mut sc.gates[i * g..(i + 1) * g];
+                k.lstm_cell_forward(gates, &st.c[layer.clone()], &mut sc.c_new[..hs], &mut st.h[layer.clone()])?;
+                st.c[layer.clone()].copy_from_slice(&sc.c_new[..hs]);
+                st.quantize_h(k, l, fb)?;
+            }
+        }
+        let top = self.stack.layers() - 1;
+        let ro: &[&mut crate::stream::ForecastState] = states;
+        let ep = I8Epilogue { bias: Some(&w.head.bias), relu: false };
+        k.gemm_t_i8_frames(
+            out,
+            &q.head,
+            n,
+            |r, fr| {
+                fr[0] = lstm_ref(ro, r, slot)?.h_frame(top, fb);
+                Ok(())
+            },
+            ep,
+        )
+    }
+
     /// The weights of the per-frame path: `W_ih`, `W_hh` and `b_ih + b_hh`
     /// per layer, and the head.
     pub(crate) fn pack(&self, flat: &[f32], precision: crate::model::WeightPrecision) -> LstmPacked {
-        let layers = (0..self.stack.layers())
+        // At int8 the steps read the frames matrices of `LstmInt8`, built
+        // from the f32 copies below (which batched f32 steps would read).
+        let int8 = precision == crate::model::WeightPrecision::Int8;
+        let precision = if int8 { crate::model::WeightPrecision::F32 } else { precision };
+        let layers: Vec<(PLinear, PLinear)> = (0..self.stack.layers())
             .filter_map(|l| Some((self.stack.layer(l)?, self.stack.layer_offset(l)?)))
             .map(|(ld, off)| {
                 let lp = &flat[off..off + ld.param_len()];
@@ -219,12 +304,35 @@ impl LstmNet {
             })
             .collect();
         let hp = self.head_params(flat);
-        LstmPacked { layers, head: PLinear::from_conv(hp.weight, hp.bias, self.stack.hidden(), 1, precision, false) }
+        let hs = self.stack.hidden();
+        let head = PLinear::from_conv(hp.weight, hp.bias, hs, 1, precision, false);
+        let int8 = int8.then(|| {
+            let layers = layers
+                .iter()
+                .map(|(w_ih, w_hh)| {
+                    let bt: Vec<f32> = w_ih.wt.iter().chain(w_hh.wt.iter()).copied().collect();
+                    I8Matrix::quantize_parts(&bt, &[w_ih.cols, w_hh.cols], 4 * hs).expect("[in + H, 4H] values")
+                })
+                .collect();
+            let head = I8Matrix::quantize_parts(&head.wt, &[hs], self.p).expect("[H, p] values");
+            LstmInt8 { layers, head }
+        });
+        LstmPacked { layers, head, int8 }
     }
 
     pub(crate) fn stream(&self) -> LstmNetStream {
-        let (hs, n) = (self.stack.hidden(), self.stack.state_len());
-        LstmNetStream { h: vec![0.0; n], c: vec![0.0; n], gates: vec![0.0; 4 * hs], c_new: vec![0.0; hs] }
+        let (hs, n, layers) = (self.stack.hidden(), self.stack.state_len(), self.stack.layers());
+        LstmNetStream {
+            h: vec![0.0; n],
+            c: vec![0.0; n],
+            gates: vec![0.0; 4 * hs],
+            c_new: vec![0.0; hs],
+            hs,
+            hq: vec![0; layers * frame_bytes(hs)],
+            hquant: vec![FrameQuant::ZERO; layers],
+            hq_fresh: true,
+            xq: vec![0; frame_bytes(self.d_in)],
+        }
     }
 
     /// One frame with the packed weights; allocation-free.
@@ -238,6 +346,10 @@ impl LstmNet {
     ) -> Result<(), ShapeError> {
         ShapeError::check_len("lstm_net_step", "x_t", self.d_in, x_t.len())?;
         let hs = self.stack.hidden();
+        if let Some(q) = &w.int8 {
+            return self.step_int8(k, w, q, x_t, s, out_t);
+        }
+        s.hq_fresh = false;
         for (l, (w_ih, w_hh)) in w.layers.iter().enumerate() {
             let (below, rest) = s.h.split_at_mut(l * hs);
             let h_l = &mut rest[..hs];
@@ -251,6 +363,52 @@ impl LstmNet {
         let top = &s.h[(self.stack.layers() - 1) * hs..];
         w.head.apply(k, top, out_t)
     }
+
+    /// [`LstmNet::step`] with int8 weights: per layer one frames product
+    /// over the quantised input and hidden state (see
+    /// [`LstmNet::step_batch_int8`]), the cell, and the new `h` quantised
+    /// once into the stream.
+    fn step_int8(
+        &self,
+        k: &Kernels,
+        w: &LstmPacked,
+        q: &LstmInt8,
+        x_t: &[f32],
+        s: &mut LstmNetStream,
+        out_t: &mut [f32],
+    ) -> Result<(), ShapeError> {
+        let hs = self.stack.hidden();
+        let fb = frame_bytes(hs);
+        s.sync_hq(k)?;
+        let xquant = k.quantize_frame(x_t, &mut s.xq)?;
+        for (l, (wl, (w_ih, _))) in q.layers.iter().zip(&w.layers).enumerate() {
+            let h_frame = |l: usize| I8Frame { u: &s.hq[l * fb..(l + 1) * fb], quant: s.hquant[l] };
+            let input = match l {
+                0 => I8Frame { u: &s.xq, quant: xquant },
+                _ => h_frame(l - 1),
+            };
+            let ep = I8Epilogue { bias: Some(&w_ih.bias), relu: false };
+            k.gemv_t_i8_frames(&mut s.gates, wl, &[input, h_frame(l)], ep)?;
+            let c_l = &mut s.c[l * hs..(l + 1) * hs];
+            k.lstm_cell_forward(&mut s.gates, c_l, &mut s.c_new, &mut s.h[l * hs..(l + 1) * hs])?;
+            c_l.copy_from_slice(&s.c_new);
+            s.quantize_h(k, l, fb)?;
+        }
+        let top = s.h_frame(self.stack.layers() - 1, fb);
+        k.gemv_t_i8_frames(out_t, &q.head, &[top], I8Epilogue { bias: Some(&w.head.bias), relu: false })
+    }
+}
+
+/// The int8 copy of an LSTM network's per-frame weights: per layer one
+/// frames matrix of `[W_ih^T; W_hh^T]` (`I8Matrix::quantize_parts`: frame 0
+/// the layer's input, frame 1 its hidden state, each quantised by its own
+/// range, as the two products quantised them before), and the head over the
+/// top layer's quantised hidden state. One product per layer, not two, and
+/// each `h` quantised once, not three times.
+#[derive(Debug, Clone)]
+pub(crate) struct LstmInt8 {
+    layers: Vec<I8Matrix>,
+    head: I8Matrix,
 }
 
 /// The packed per-frame weights of an LSTM network.
@@ -258,11 +416,23 @@ impl LstmNet {
 pub(crate) struct LstmPacked {
     layers: Vec<(PLinear, PLinear)>,
     head: PLinear,
+    /// At int8, what the steps read instead of `layers` and `head`'s weights.
+    int8: Option<LstmInt8>,
 }
 
 impl LstmPacked {
     pub(crate) fn bytes(&self) -> usize {
-        self.layers.iter().map(|(a, b)| a.bytes() + b.bytes() - 4 * b.bias.len()).sum::<usize>() + self.head.bytes()
+        match &self.int8 {
+            Some(q) => {
+                let biases =
+                    self.layers.iter().map(|(a, _)| 4 * a.bias.len()).sum::<usize>() + 4 * self.head.bias.len();
+                q.layers.iter().map(I8Matrix::bytes).sum::<usize>() + q.head.bytes() + biases
+            }
+            None => {
+                self.layers.iter().map(|(a, b)| a.bytes() + b.bytes() - 4 * b.bias.len()).sum::<usize>()
+                    + self.head.bytes()
+            }
+        }
     }
 }
 
@@ -274,6 +444,9 @@ pub(crate) struct LstmBatchScratch {
     gates: Vec<f32>,
     c_new: Vec<f32>,
     h_new: Vec<f32>,
+    /// Int8: each stream's input quantised, `[n * frame_bytes(d_in)]`, and how.
+    xq: Vec<u8>,
+    xquant: Vec<FrameQuant>,
 }
 
 /// Streaming state of one LSTM network: `(h, c)` per layer, `[layers * H]`.
@@ -283,12 +456,64 @@ pub(crate) struct LstmNetStream {
     c: Vec<f32>,
     gates: Vec<f32>,
     c_new: Vec<f32>,
+    hs: usize,
+    /// Int8 steps: each layer's `h` quantised (`[layers * frame_bytes(H)]`)
+    /// and how, and whether they hold the current `h` (a step at another
+    /// precision leaves them stale; the next int8 step quantises `h` again,
+    /// the same bytes as if they had been kept).
+    hq: Vec<u8>,
+    hquant: Vec<FrameQuant>,
+    hq_fresh: bool,
+    /// A single int8 step's quantised input, `[frame_bytes(d_in)]`.
+    xq: Vec<u8>,
 }
 
 impl LstmNetStream {
     pub(crate) fn reset(&mut self) {
         self.h.fill(0.0);
         self.c.fill(0.0);
+        self.hq_fresh = false;
+    }
+
+    /// Layer `l`'s quantised `h` as a frame of `fb` bytes.
+    fn h_frame(&self, l: usize, fb: usize) -> I8Frame<'_> {
+        I8Frame { u: &self.hq[l * fb..(l + 1) * fb], quant: self.hquant[l] }
+    }
+
+    /// Quantises layer `l`'s `h` into its frame of `fb` bytes.
+    fn quantize_h(&mut self, k: &Kernels, l: usize, fb: usize) -> Result<(), ShapeError> {
+        let hs = self.hs;
+        self.hquant[l] = k.quantize_frame(&self.h[l * hs..(l + 1) * hs], &mut self.hq[l * fb..(l + 1) * fb])?;
+        Ok(())
+    }
+
+    /// Makes the quantised `h` of every layer current.
+    fn sync_hq(&mut self, k: &Kernels) -> Result<(), ShapeError> {
+        if !self.hq_fresh {
+            let fb = frame_bytes(self.hs);
+            for l in 0..self.hquant.len() {
+                self.quantize_h(k, l, fb)?;
+            }
+            self.hq_fresh = true;
+        }
+        Ok(())
+    }
+}
+
+/// Stream `slot` of state `i` as an LSTM network's stream, shared.
+fn lstm_ref<'a>(
+    states: &'a [&mut crate::stream::ForecastState],
+    i: usize,
+    slot: usize,
+) -> Result<&'a LstmNetStream, ShapeError> {
+    match states.get(i).map(|s| s.net_stream_ref(slot)) {
+        Some(crate::model::NetStream::Lstm(s)) => Ok(s),
+        _ => Err(ShapeError::Mismatch {
+            op: "step_batch",
+            what: "streaming state of another variant",
+            left: i,
+            right: slot,
+        }),
     }
 }
 
@@ -306,5 +531,92 @@ fn lstm_of<'a>(
             left: i,
             right: slot,
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::config::{Kind, Variant};
+    use crate::model::WeightPrecision;
+    use crate::model::testutil::scaled_model;
+    use dram_testing::Rng;
+
+    /// Int8 steps read each layer's `h` quantised in the stream; after a
+    /// reset or steps at another precision they quantise `h` again, so the
+    /// forecast depends on the state's `h` and `c` only: two histories that
+    /// reach the same `(h, c)` (a reset after int8 steps, a fresh state)
+    /// forecast the same bits.
+    #[test]
+    fn int8_hidden_frames_follow_resets_and_other_precisions() {
+        let k = dram_kernels::kernels();
+        let f32m = scaled_model(Kind::Dram, Variant::Lstm, 41, 0.5);
+        let mut i8m = f32m.clone();
+        i8m.set_weight_precision(WeightPrecision::Int8);
+        let mut rng = Rng::new(8);
+        let frames: Vec<_> = (0..30)
+            .map(|_| {
+                (
+                    rng.vec_f32(3, -1.0, 1.0),
+                    rng.vec_f32(8, -1.0, 1.0),
+                    rng.vec_f32(3, -1.0, 1.0),
+                    rng.vec_f32(8, -1.0, 1.0),
+                )
+            })
+            .collect();
+        let run = |m: &crate::Model, s: &mut crate::ForecastState, range: std::ops::Range<usize>| -> Vec<u32> {
+            let mut out = Vec::new();
+            for (x, y, xh, yh) in &frames[range] {
+                let o = m.step_observed(k, s, x, y, xh, yh).unwrap();
+                out.extend(o.pose.iter().chain(o.delta.unwrap_or(&[])).map(|v| v.to_bits()));
+            }
+            out
+        };
+        // int8, reset, f32, int8 against fresh, f32, int8.
+        let mut a = i8m.new_state();
+        run(&i8m, &mut a, 0..10);
+        a.reset();
+        let fa = run(&f32m, &mut a, 10..20);
+        let ia = run(&i8m, &mut a, 20..30);
+        let mut b = f32m.new_state();
+        let fb = run(&f32m, &mut b, 10..20);
+        let ib = run(&i8m, &mut b, 20..30);
+        assert!(fa == fb, "f32 steps after a reset");
+        assert!(ia == ib, "int8 steps after f32 ones");
+        // The same with the f32 steps batched.
+        let mut g = i8m.new_state();
+        run(&i8m, &mut g, 0..10);
+        g.reset();
+        // (Batched f32 steps sum in another order than single ones, so
+        // the reference is a fresh state through the same batched steps.)
+        let batched = |s: &mut crate::ForecastState| {
+            let mut stepper = crate::BatchStepper::new();
+            let (mut pose, mut delta) = (vec![0.0f32; 8], vec![0.0f32; 8]);
+            for (x, y, xh, yh) in &frames[10..20] {
+                let avatar_pose = Some(&y[..]);
+                let inputs = crate::BatchInputs {
+                    avatar_audio: x,
+                    human_audio: xh,
+                    human_pose: yh,
+                    avatar_pose,
+                    observed: None,
+                };
+                f32m.step_batch(k, &mut stepper, &mut [s], &inputs, &mut pose, Some(&mut delta)).unwrap();
+            }
+        };
+        batched(&mut g);
+        let mut h = i8m.new_state();
+        batched(&mut h);
+        assert!(run(&i8m, &mut g, 20..30) == run(&i8m, &mut h, 20..30), "int8 steps after batched f32 ones");
+        // int8, reset, int8 against fresh int8.
+        let mut c = i8m.new_state();
+        run(&i8m, &mut c, 0..10);
+        c.reset();
+        let ic = run(&i8m, &mut c, 20..30);
+        let mut d = i8m.new_state();
+        assert!(ic == run(&i8m, &mut d, 20..30), "int8 steps after a reset");
+        // And int8 is what ran: it differs from f32 on the same history.
+        let mut e = f32m.new_state();
+        run(&f32m, &mut e, 10..20);
+        assert_ne!(ia, run(&f32m, &mut e, 20..30));
     }
 }

@@ -11,8 +11,11 @@
 //!   inputs per call (see `dram_kernels::int8`), except a TCN's dilated
 //!   convolutions, whose streams keep their histories quantised frame by
 //!   frame (`I8ConvStream`, the frames matrix of
-//!   [`PLinear::from_conv`] with `frames`). Batched steps read the int8 copy too
-//!   (`Kernels::gemm_t_i8`, `Kernels::gemm_t_i8_frames`), the f16 one not.
+//!   [`PLinear::from_conv`] with `frames`), and an LSTM's layers, which run
+//!   one frames product per layer over the quantised input and the hidden
+//!   state each stream keeps quantised (`lstm_net::LstmInt8`). Batched steps
+//!   read the int8 copy too (`Kernels::gemm_t_i8`,
+//!   `Kernels::gemm_t_i8_frames`), the f16 one not.
 
 use crate::model::{Model, WeightPrecision};
 use dram_kernels::AVec;
@@ -149,22 +152,12 @@ impl PLinear {
         y.get_mut(..want).ok_or(ShapeError::Len { op: "packed_linear_batch", arg: "y", expected: want, got })
     }
 
-    /// `y[n, rows] += x[n, cols] W^T` (the bias not included): int8 rows
-    /// with int8 weights, as [`PLinear::mul`] with `beta = 1` per row;
-    /// otherwise the f32 GEMM.
-    pub(crate) fn mul_add_batch(
-        &self,
-        k: &Kernels,
-        x: &[f32],
-        n: usize,
-        y: &mut [f32],
-        sc: &mut I8RowScratch,
-    ) -> Result<(), ShapeError> {
+    /// `y[n, rows] += x[n, cols] W^T` (the bias not included) in f32 (an
+    /// LSTM's `W_hh` at f32 and f16; at int8 its layers are one frames
+    /// product, `lstm_net::LstmInt8`); allocation-free.
+    pub(crate) fn mul_add_batch(&self, k: &Kernels, x: &[f32], n: usize, y: &mut [f32]) -> Result<(), ShapeError> {
         let rows = self.bias.len();
-        match &self.stream {
-            StreamWeights::I8(w) => k.gemm_t_i8(1.0, y, w, x, n, I8Epilogue::default(), sc),
-            _ => k.gemm_packed(1.0, y, x, &self.wt, dram_kernels::PackedDims { n, k: self.cols, m: rows }),
-        }
+        k.gemm_packed(1.0, y, x, &self.wt, dram_kernels::PackedDims { n, k: self.cols, m: rows })
     }
 
     /// `y[n, rows] = bias + x[n, cols] W^T` for `n` stacked inputs in f32; allocation-free.

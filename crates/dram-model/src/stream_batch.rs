@@ -8,10 +8,10 @@
 //! [`BatchStepper::with_threads`] splits the avatars across rayon workers.
 //! The result equals stepping each avatar alone up to summation order
 //! (tested to 1e-5). With int8 weights ([`Model::set_weight_precision`])
-//! the products are the batched int8 ones (`Kernels::gemm_t_i8`: each row
-//! quantised as its single step quantises it, the weights read once per
-//! block of rows), and batched steps equal the single int8 steps bit for
-//! bit. The single-threaded path allocates nothing once the
+//! the products are the batched int8 ones (`Kernels::gemm_t_i8` and
+//! `Kernels::gemm_t_i8_frames`: each row quantised as its single step
+//! quantises it, the weights read once per block of rows), and batched
+//! steps equal the single int8 steps bit for bit. The single-threaded path allocates nothing once the
 //! stepper has seen the largest `N` (tested with a counting allocator); the
 //! parallel one hands chunks to rayon's pool and waits for them, so it is
 //! for servers stepping hundreds of avatars, not for a game's frame thread.

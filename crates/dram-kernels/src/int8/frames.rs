@@ -89,38 +89,117 @@ impl I8Matrix {
     /// [`frame_bytes`]`(frame)`, one chunk (scale and column sums) per frame.
     pub fn quantize_frames(bt: &[f32], frame: usize, frames: usize, m: usize) -> Result<I8Matrix, ShapeError> {
         let op = "i8_quantize_frames";
-        for (arg, v) in [("frame", frame), ("frames", frames), ("m", m)] {
+        for (arg, v) in [("frame", frame), ("frames", frames)] {
             if v == 0 {
                 return Err(ShapeError::Dim { op, arg, value: 0, requirement: ">= 1" });
             }
         }
-        ShapeError::check_len(op, "bt", ShapeError::product(op, "bt", &[frames, frame, m])?, bt.len())?;
-        let fp = frame_bytes(frame);
-        let k = ShapeError::product(op, "padded bt", &[frames, fp])?;
-        let mut padded = vec![0.0f32; ShapeError::product(op, "padded bt", &[k, m])?];
-        for t in 0..frames {
-            let (src, dst) = (&bt[t * frame * m..(t + 1) * frame * m], &mut padded[t * fp * m..]);
-            dst[..frame * m].copy_from_slice(src);
+        ShapeError::product(op, "bt", &[frames, frame, m])?;
+        Self::parts_matrix(op, bt, &vec![frame; frames], m, false)
+    }
+
+    /// [`I8Matrix::quantize_frames`] with frames of their own lengths and
+    /// weight scales: `bt [sum(lens), m]`, the rows of frame `t` after those
+    /// of frames `0..t`, each frame padded to [`frame_bytes`]`(lens[t])` and
+    /// quantised per output with scales of its own, so frame `t` gives the
+    /// integers and f32 operations of [`I8Matrix::quantize`] of its rows
+    /// alone (e.g. an LSTM layer's `[W_ih^T; W_hh^T]`: frame 0 its input,
+    /// frame 1 its hidden state, weights and inputs quantised as two
+    /// products would quantise them, summed in one).
+    pub fn quantize_parts(bt: &[f32], lens: &[usize], m: usize) -> Result<I8Matrix, ShapeError> {
+        Self::parts_matrix("i8_quantize_parts", bt, lens, m, true)
+    }
+
+    /// The scales of frame `t`'s outputs, `[m]` (`None` past the frames;
+    /// every frame of [`I8Matrix::quantize_frames`] shares one row).
+    pub fn frame_scales(&self, t: usize) -> Option<&[f32]> {
+        (t < self.frames()).then(|| &self.scale[self.scale_row(t)..self.scale_row(t) + self.m])
+    }
+
+    fn parts_matrix(
+        op: &'static str,
+        bt: &[f32],
+        lens: &[usize],
+        m: usize,
+        per_frame_scales: bool,
+    ) -> Result<I8Matrix, ShapeError> {
+        if lens.is_empty() {
+            return Err(ShapeError::Dim { op, arg: "frames", value: 0, requirement: ">= 1" });
         }
-        let mut w = I8Matrix::quantize_chunked(&padded, GemvTDims { k, m }, fp)?;
-        w.frame = fp;
+        if m == 0 {
+            return Err(ShapeError::Dim { op, arg: "m", value: 0, requirement: ">= 1" });
+        }
+        if let Some(&z) = lens.iter().find(|&&l| l == 0) {
+            return Err(ShapeError::Dim { op, arg: "frame", value: z, requirement: ">= 1" });
+        }
+        let total =
+            lens.iter().try_fold(0usize, |a, &l| a.checked_add(l)).ok_or(ShapeError::Overflow { op, arg: "bt" })?;
+        ShapeError::check_len(op, "bt", ShapeError::product(op, "bt", &[total, m])?, bt.len())?;
+        let mut frame_at = vec![0usize; lens.len() + 1];
+        for (t, &l) in lens.iter().enumerate() {
+            frame_at[t + 1] = frame_at[t].checked_add(frame_bytes(l)).ok_or(ShapeError::Overflow { op, arg: "bt" })?;
+        }
+        let k = frame_at[lens.len()];
+        let mut padded = vec![0.0f32; ShapeError::product(op, "padded bt", &[k, m])?];
+        let mut src = 0;
+        for (t, &l) in lens.iter().enumerate() {
+            padded[frame_at[t] * m..(frame_at[t] + l) * m].copy_from_slice(&bt[src * m..(src + l) * m]);
+            src += l;
+        }
+        let mut w = I8Matrix::quantize_chunked(&padded, GemvTDims { k, m }, k.max(4))?;
+        let mp = w.mp;
+        if per_frame_scales {
+            // Each frame's weights quantised with scales of their own, as if
+            // it were a matrix by itself.
+            let mut scale = vec![0.0f32; lens.len() * mp];
+            for t in 0..lens.len() {
+                let rows = frame_at[t]..frame_at[t + 1];
+                let part = &padded[rows.start * m..rows.end * m];
+                let wt = I8Matrix::quantize_chunked(part, GemvTDims { k: rows.len(), m }, rows.len())?;
+                scale[t * mp..(t + 1) * mp].copy_from_slice(&wt.scale);
+                w.q[rows.start * mp..rows.end * mp].copy_from_slice(&wt.q);
+            }
+            w.scale = scale;
+        }
+        // One chunk per frame: the column sums of each frame's rows.
+        let mut colsum = vec![0i32; lens.len() * mp];
+        for t in 0..lens.len() {
+            for p in frame_at[t]..frame_at[t + 1] {
+                for j in 0..m {
+                    colsum[t * mp + j] += w.weight(p, j) as i32;
+                }
+            }
+        }
+        w.chunk = frame_at.windows(2).map(|a| a[1] - a[0]).max().unwrap_or(4);
+        w.colsum = colsum;
+        let alike = frame_at.windows(2).all(|a| a[1] - a[0] == frame_at[1]);
+        w.frame_alike = if alike && !per_frame_scales { frame_at[1] } else { 0 };
+        w.frame_at = frame_at;
         Ok(w)
     }
 
     /// The bytes of each frame a frames matrix takes ([`frame_bytes`] of
-    /// its inputs per frame), `None` for a matrix of [`I8Matrix::quantize`].
+    /// its inputs per frame) if all its frames are alike, `None` for frames
+    /// of different lengths and for a matrix of [`I8Matrix::quantize`].
     pub fn frame_len(&self) -> Option<usize> {
-        (self.frame > 0).then_some(self.frame)
+        let mut lens = self.frame_at.windows(2).map(|a| a[1] - a[0]);
+        let first = lens.next()?;
+        lens.all(|l| l == first).then_some(first)
+    }
+
+    /// The bytes frame `t` of a frames matrix takes (`None` past its frames).
+    pub fn frame_bytes_of(&self, t: usize) -> Option<usize> {
+        Some(self.frame_at.get(t + 1)? - self.frame_at.get(t)?)
     }
 
     /// The number of frames of a frames matrix (0 for others).
     pub fn frames(&self) -> usize {
-        self.k.checked_div(self.frame).unwrap_or(0)
+        self.frame_at.len().saturating_sub(1)
     }
 
     /// Checks that `self` is a frames matrix.
     fn check_frames_matrix(&self, op: &'static str) -> Result<(), ShapeError> {
-        if self.frame == 0 {
+        if self.frame_at.is_empty() {
             return Err(ShapeError::Mismatch {
                 op,
                 what: "the weight is not a frames matrix (I8Matrix::quantize_frames); frame length vs inputs",
@@ -135,8 +214,9 @@ impl I8Matrix {
     fn check_frames(&self, op: &'static str, frames: &[I8Frame<'_>]) -> Result<(), ShapeError> {
         self.check_frames_matrix(op)?;
         ShapeError::check_len(op, "frames", self.frames(), frames.len())?;
-        for f in frames {
-            ShapeError::check_len(op, "frame (bytes)", self.frame, f.u.len())?;
+        for (t, f) in frames.iter().enumerate() {
+            let want = if self.frame_alike > 0 { self.frame_alike } else { self.frame_at[t + 1] - self.frame_at[t] };
+            ShapeError::check_len(op, "frame (bytes)", want, f.u.len())?;
         }
         Ok(())
     }
@@ -255,7 +335,7 @@ impl Kernels {
                     let py = y.as_mut_ptr();
                     // Safety: AVX2 is present (`blocks`), and VNNI on its
                     // tier; the rows are distinct and < n, so `y` holds
-                    // their m outputs; each frame holds `w.frame` bytes
+                    // their m outputs; each frame holds its `w.frame_at` bytes
                     // (checked) and none is NaN; a bias holds m values
                     // (checked).
                     unsafe { avx2::block::<ROWS>(self.tier(), w, &buf, nf, rows.map(|r| py.add(r * m)), &ep) };
@@ -282,7 +362,7 @@ impl Kernels {
             let mut one = [I8Frame::EMPTY; MAX_FRAMES];
             one[..frames.len()].copy_from_slice(frames);
             // Safety: AVX2 is present for these tiers (and VNNI on its
-            // own); the frames hold `w.frame` bytes each (checked by the
+            // own); the frames hold their `w.frame_at` bytes (checked by the
             // callers) and none is NaN (above); `y [m]` and a bias `[m]`
             // (checked by the callers).
             unsafe { avx2::block::<1>(self.tier(), w, &[one], frames.len(), [y.as_mut_ptr()], &ep) };
@@ -294,17 +374,18 @@ impl Kernels {
             let ep_t = (t == last).then_some(ep);
             match f.quant.0 {
                 Kind::Quant(xq) => {
-                    let ch = Chunk { index: t, start: t * w.frame, len: w.frame, parts: &[], xq, beta, ep: ep_t };
+                    let (start, len) = (w.frame_at[t], w.frame_at[t + 1] - w.frame_at[t]);
+                    let ch = Chunk { index: t, start, len, parts: &[], xq, beta, ep: ep_t };
                     match self.tier() {
                         #[cfg(target_arch = "x86_64")]
                         // Safety: AVX2 is present for these tiers; `y [m]`,
-                        // a bias `[m]` and the frame's `w.frame` bytes
+                        // a bias `[m]` and the frame's bytes (`w.frame_at`)
                         // (checked by the callers); `ch` is chunk `t` of `w`.
                         Tier::Avx2 | Tier::Avx512 => unsafe { super::avx2::chunk(w, &ch, f.u.as_ptr(), y) },
                         #[cfg(target_arch = "x86_64")]
                         // Safety: as above, with VNNI present for this tier.
                         Tier::Avx512Vnni => unsafe { super::avx2::chunk_vnni(w, &ch, f.u.as_ptr(), y) },
-                        _ => scalar_chunk(w, &ch, &f.u[..w.frame], y),
+                        _ => scalar_chunk(w, &ch, &f.u[..len], y),
                     }
                 }
                 // As the chunk loop settles an all-zero chunk: `beta y`, then the epilogue.
@@ -390,6 +471,74 @@ mod avx2 {
     use super::super::Epilogue;
     use super::super::avx2::{Dot, Madd, Vnni};
     use super::{I8Frame, I8Matrix, Kind, MAX_FRAMES};
+
+    /// Where frame `t` of a frames matrix lies: its groups of 4 inputs
+    /// `g0..g0 + gpf`, its column sums and its scales (`[mp]` each).
+    /// Computed once per block of rows (frames of their own lengths) or per
+    /// frame (frames alike, [`Uniform`]), so the kernels' frame loop reads
+    /// locals, not the matrix's vectors.
+    #[derive(Clone, Copy)]
+    pub(super) struct FrameAt {
+        g0: usize,
+        gpf: usize,
+        cs: *const i32,
+        sc: *const f32,
+    }
+
+    /// The first `nf` frames of `w` (`nf <= w.frames()`, checked by the
+    /// callers); once per block of rows.
+    fn layout(w: &I8Matrix, nf: usize) -> [FrameAt; MAX_FRAMES] {
+        let mut fa = [FrameAt { g0: 0, gpf: 0, cs: core::ptr::null(), sc: core::ptr::null() }; MAX_FRAMES];
+        for (t, f) in fa.iter_mut().enumerate().take(nf.min(w.frames())) {
+            let (at, mp) = (&w.frame_at, w.mp);
+            *f = FrameAt {
+                g0: at[t] / 4,
+                gpf: (at[t + 1] - at[t]) / 4,
+                cs: w.colsum[t * mp..(t + 1) * mp].as_ptr(),
+                sc: w.scale[w.scale_row(t)..w.scale_row(t) + mp].as_ptr(),
+            };
+        }
+        fa
+    }
+
+    /// Where each frame lies, for the kernels: every frame alike (one
+    /// length, shared scales: a convolution's taps, computed per frame as
+    /// `t * gpf`), or the frames of [`layout`].
+    pub(super) trait FrameMap: Copy {
+        /// Frame `t` (`t < nf`).
+        fn at(self, t: usize) -> FrameAt;
+    }
+
+    /// Frames alike: `gpf` groups each, column sums `cs + t mp`, scales `sc`.
+    #[derive(Clone, Copy)]
+    pub(super) struct Uniform {
+        gpf: usize,
+        mp: usize,
+        cs: *const i32,
+        sc: *const f32,
+    }
+
+    impl Uniform {
+        /// `w`'s frames if they are alike (same length, one row of scales).
+        pub(super) fn of(w: &I8Matrix) -> Option<Uniform> {
+            let len = w.frame_alike;
+            (len > 0).then_some(Uniform { gpf: len / 4, mp: w.mp, cs: w.colsum.as_ptr(), sc: w.scale.as_ptr() })
+        }
+    }
+
+    impl FrameMap for Uniform {
+        #[inline(always)]
+        fn at(self, t: usize) -> FrameAt {
+            FrameAt { g0: t * self.gpf, gpf: self.gpf, cs: self.cs.wrapping_add(t * self.mp), sc: self.sc }
+        }
+    }
+
+    impl FrameMap for &[FrameAt; MAX_FRAMES] {
+        #[inline(always)]
+        fn at(self, t: usize) -> FrameAt {
+            self[t]
+        }
+    }
     use crate::Tier;
     use core::arch::x86_64::*;
 
@@ -408,12 +557,19 @@ mod avx2 {
         y: [*mut f32; R],
         ep: &Epilogue<'_>,
     ) {
+        let vnni = tier == Tier::Avx512Vnni;
         // Safety: forwarded; the VNNI tier exists only where VNNI was detected.
         unsafe {
-            if tier == Tier::Avx512Vnni {
-                block_vnni::<R>(w, frames, nf, y, ep)
-            } else {
-                block_madd::<R>(w, frames, nf, y, ep)
+            match Uniform::of(w) {
+                Some(u) if vnni => block_vnni::<R, Uniform>(w, u, frames, nf, y, ep),
+                Some(u) => block_madd::<R, Uniform>(w, u, frames, nf, y, ep),
+                None => {
+                    let fa = layout(w, nf);
+                    match vnni {
+                        true => block_vnni::<R, &[FrameAt; MAX_FRAMES]>(w, &fa, frames, nf, y, ep),
+                        false => block_madd::<R, &[FrameAt; MAX_FRAMES]>(w, &fa, frames, nf, y, ep),
+                    }
+                }
             }
         }
     }
@@ -424,15 +580,16 @@ mod avx2 {
     ///
     /// As [`block_with`], with AVX2.
     #[target_feature(enable = "avx2")]
-    unsafe fn block_madd<const R: usize>(
+    unsafe fn block_madd<const R: usize, F: FrameMap>(
         w: &I8Matrix,
+        fa: F,
         frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
         nf: usize,
         y: [*mut f32; R],
         ep: &Epilogue<'_>,
     ) {
         // Safety: forwarded; AVX2 is what `Madd` needs.
-        unsafe { block_with::<R, Madd>(Madd, w, frames, nf, y, ep, 0) }
+        unsafe { block_with::<R, Madd, F>(Madd, w, fa, frames, nf, y, ep, 0) }
     }
 
     /// [`block_with`] on `vpdpbusd`: 512-bit vectors (16 outputs each) as
@@ -442,8 +599,9 @@ mod avx2 {
     ///
     /// As [`block_with`], with AVX2, AVX-512F, VL and VNNI.
     #[target_feature(enable = "avx2,avx512f,avx512vl,avx512vnni")]
-    unsafe fn block_vnni<const R: usize>(
+    unsafe fn block_vnni<const R: usize, F: FrameMap>(
         w: &I8Matrix,
+        fa: F,
         frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
         nf: usize,
         y: [*mut f32; R],
@@ -456,15 +614,15 @@ mod avx2 {
         unsafe {
             if R == 1 {
                 while j + 64 <= mp {
-                    outputs_512::<R, 4>(w, frames, nf, &y, ep, j);
+                    outputs_512::<R, 4, F>(w, fa, frames, nf, &y, ep, j);
                     j += 64;
                 }
             }
             while j + 32 <= mp {
-                outputs_512::<R, 2>(w, frames, nf, &y, ep, j);
+                outputs_512::<R, 2, F>(w, fa, frames, nf, &y, ep, j);
                 j += 32;
             }
-            block_with::<R, Vnni>(Vnni, w, frames, nf, y, ep, j)
+            block_with::<R, Vnni, F>(Vnni, w, fa, frames, nf, y, ep, j)
         }
     }
 
@@ -477,28 +635,29 @@ mod avx2 {
     /// As [`block_with`] with AVX-512F and VNNI, and `j + 16 V <= w.mp`.
     /// Always inlined into [`block_vnni`].
     #[inline(always)]
-    unsafe fn outputs_512<const R: usize, const V: usize>(
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn outputs_512<const R: usize, const V: usize, F: FrameMap>(
         w: &I8Matrix,
+        fa: F,
         frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
         nf: usize,
         y: &[*mut f32; R],
         ep: &Epilogue<'_>,
         j: usize,
     ) {
-        let (mp, m, gpf) = (w.mp, w.m, w.frame / 4);
-        let (pq, sc) = (w.q.as_ptr(), w.scale.as_ptr());
+        let (mp, m, pq) = (w.mp, w.m, w.q.as_ptr());
         // Safety: AVX-512F and VNNI are present. Weight loads read 64 bytes
-        // at (g * mp + j + 16 c) * 4 with g < nf * gpf <= kp / 4 and
+        // at (g * mp + j + 16 c) * 4 with g < frame_at[nf] / 4 <= kp / 4 and
         // j + 16 c + 16 <= mp: inside q [kp * mp]. Input loads read
-        // u[4g'..4g' + 4] with g' < gpf, inside the frame's w.frame bytes.
+        // u[4g'..4g' + 4] with g' < gpf, inside the frame's bytes.
         // Column sums of frame t are read at t * mp + j + 16 c..+16 <=
-        // chunks * mp, scales at j + 16 c..+16 <= mp; stores write
+        // chunks * mp, scales at j + 16 c..+16 of frame t's row (`layout`); stores write
         // y[b][jv..jv + min(8, m - jv)].
         unsafe {
             let mut v = [[_mm512_setzero_ps(); V]; R];
             for t in 0..nf {
+                let FrameAt { g0, gpf, cs, sc } = fa.at(t);
                 let pu: [*const u8; R] = core::array::from_fn(|b| frames[b][t].u.as_ptr());
-                let g0 = t * gpf;
                 macro_rules! wl {
                     ($g:expr, $c:expr) => {
                         _mm512_loadu_si512(pq.add(((g0 + $g) * mp + j + 16 * $c) * 4) as *const __m512i)
@@ -539,7 +698,6 @@ mod avx2 {
                     }
                     g += 1;
                 }
-                let cs = w.colsum.as_ptr().add(t * mp);
                 for b in 0..R {
                     // As in `outputs`: an all-zero frame leaves the row.
                     if let Kind::Quant(xq) = frames[b][t].quant.0 {
@@ -584,15 +742,17 @@ mod avx2 {
     /// # Safety
     ///
     /// The CPU must support AVX2 and what `d` needs; `frames[b][..nf]`
-    /// hold `w.frame` bytes each and none is NaN, `nf <= w.frames()`;
+    /// hold their `w.frame_at` bytes and none is NaN, `nf <= w.frames()`;
     /// `y[b]` is writable for `w.m` values, distinct rows; an epilogue's
     /// bias holds `w.m` values; `j0` a multiple of 8 (the outputs from it
     /// on are computed). Always inlined into its target-feature entry
     /// points.
     #[inline(always)]
-    unsafe fn block_with<const R: usize, D: Dot>(
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn block_with<const R: usize, D: Dot, F: FrameMap>(
         d: D,
         w: &I8Matrix,
+        fa: F,
         frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
         nf: usize,
         y: [*mut f32; R],
@@ -605,16 +765,16 @@ mod avx2 {
         unsafe {
             if R == 1 {
                 while j + 32 <= mp {
-                    outputs::<R, 4, D>(d, w, frames, nf, &y, ep, j);
+                    outputs::<R, 4, D, F>(d, w, fa, frames, nf, &y, ep, j);
                     j += 32;
                 }
             }
             while j + 16 <= mp {
-                outputs::<R, 2, D>(d, w, frames, nf, &y, ep, j);
+                outputs::<R, 2, D, F>(d, w, fa, frames, nf, &y, ep, j);
                 j += 16;
             }
             while j < mp {
-                outputs::<R, 1, D>(d, w, frames, nf, &y, ep, j);
+                outputs::<R, 1, D, F>(d, w, fa, frames, nf, &y, ep, j);
                 j += 8;
             }
         }
@@ -627,29 +787,30 @@ mod avx2 {
     /// As [`block_with`], and `j + 8 V <= w.mp`. Always inlined into the
     /// target-feature entry points, so the intrinsics compile for them.
     #[inline(always)]
-    unsafe fn outputs<const R: usize, const V: usize, D: Dot>(
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn outputs<const R: usize, const V: usize, D: Dot, F: FrameMap>(
         d: D,
         w: &I8Matrix,
+        fa: F,
         frames: &[[I8Frame<'_>; MAX_FRAMES]; R],
         nf: usize,
         y: &[*mut f32; R],
         ep: &Epilogue<'_>,
         j: usize,
     ) {
-        let (mp, m, gpf) = (w.mp, w.m, w.frame / 4);
-        let (pq, sc) = (w.q.as_ptr(), w.scale.as_ptr());
+        let (mp, m, pq) = (w.mp, w.m, w.q.as_ptr());
         // Safety: AVX2 is present. Weight loads read 32 bytes at (g * mp +
-        // j + 8 v) * 4 with g < nf * gpf <= kp / 4 and j + 8 v + 8 <= mp:
+        // j + 8 v) * 4 with g < frame_at[nf] / 4 <= kp / 4 and j + 8 v + 8 <= mp:
         // inside q [kp * mp]. Input loads read u[4g'..4g' + 4] with g' <
-        // gpf, inside the frame's w.frame bytes. Column sums of frame t are
+        // gpf, inside the frame's bytes. Column sums of frame t are
         // read at t * mp + j + 8 v..+8 <= chunks * mp, scales at
-        // j + 8 v..+8 <= mp; stores write y[b][jv..jv + min(8, m - jv)].
+        // j + 8 v..+8 of frame t's row (`layout`); stores write y[b][jv..jv + min(8, m - jv)].
         unsafe {
             let mut v = [[_mm256_setzero_ps(); V]; R];
             for t in 0..nf {
+                let FrameAt { g0, gpf, cs, sc } = fa.at(t);
                 let pu: [*const u8; R] = core::array::from_fn(|b| frames[b][t].u.as_ptr());
                 let mut acc = [[_mm256_setzero_si256(); V]; R];
-                let g0 = t * gpf;
                 // Macros, not closures (see `chunk`): weights and inputs of group `g`.
                 macro_rules! wl {
                     ($g:expr, $c:expr) => {
@@ -692,7 +853,6 @@ mod avx2 {
                     }
                     g += 1;
                 }
-                let cs = w.colsum.as_ptr().add(t * mp);
                 for b in 0..R {
                     // An all-zero frame leaves the row as it is (`1 * y`;
                     // for the first frame the zeros `v` starts with).
@@ -751,6 +911,10 @@ mod tests {
                 q
             })
             .collect()
+    }
+
+    fn frames_of_parts(st: &[(Vec<u8>, FrameQuant)]) -> Vec<I8Frame<'_>> {
+        st.iter().map(|(u, q)| I8Frame { u, quant: *q }).collect()
     }
 
     fn frames_of<'a>(store: &'a [Vec<u8>], q: &[FrameQuant]) -> Vec<I8Frame<'a>> {
@@ -878,6 +1042,158 @@ mod tests {
                             assert!(got[2 * m..3 * m].iter().all(|v| v.is_nan()));
                         }
                     }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn hand_case_with_frames_of_their_own_lengths() {
+        // Frames of 1 and 3 inputs, one output: Bt = [127 | 127, -127, 127]^T,
+        // s = 1; frame 0 takes 4 bytes (1 padded), frame 1 4 (3 padded).
+        // Frame 0 x = [2]: sx = 2/127, z = 0, u = [127]: 16129 * 2/127.
+        // Frame 1 x = [0, 127, 0]: sx = 1, z = 0, u = [0, 127, 0]: -16129.
+        let w = I8Matrix::quantize_parts(&[127.0, 127.0, -127.0, 127.0], &[1, 3], 1).unwrap();
+        assert_eq!(
+            (w.frame_len(), w.frames(), w.frame_bytes_of(0), w.frame_bytes_of(1)),
+            (Some(4), 2, Some(4), Some(4))
+        );
+        // Each frame has scales of its own: 2 / 127 for frame 0's weight 2,
+        // 1 / 127 for frame 1's; quantize_frames shares one row (2 / 127).
+        let wp = I8Matrix::quantize_parts(&[2.0, 1.0], &[1, 1], 1).unwrap();
+        assert_eq!(
+            (wp.frame_scales(0), wp.frame_scales(1)),
+            (Some(&[2.0f32 / 127.0][..]), Some(&[1.0f32 / 127.0][..]))
+        );
+        assert_eq!((wp.weight(0, 0), wp.weight(4, 0)), (127, 127));
+        let wf = I8Matrix::quantize_frames(&[2.0, 1.0], 1, 2, 1).unwrap();
+        assert_eq!((wf.frame_scales(1), wf.weight(4, 0)), (Some(&[2.0f32 / 127.0][..]), 64));
+        let w5 = I8Matrix::quantize_parts(&[1.0; 6], &[1, 5], 1).unwrap();
+        assert_eq!((w5.frame_len(), w5.frame_bytes_of(1), w5.frame_bytes_of(2)), (None, Some(8), None));
+        for k in Kernels::all_supported() {
+            let (mut u0, mut u1) = ([9u8; 4], [9u8; 4]);
+            let q0 = k.quantize_frame(&[2.0], &mut u0).unwrap();
+            let q1 = k.quantize_frame(&[0.0, 127.0, 0.0], &mut u1).unwrap();
+            assert_eq!((u0, u1), ([127, 9, 9, 9], [0, 127, 0, 9]), "{}", k.tier());
+            let frames = [I8Frame { u: &u0, quant: q0 }, I8Frame { u: &u1, quant: q1 }];
+            let mut y = [f32::NAN];
+            k.gemv_t_i8_frames(&mut y, &w, &frames, I8Epilogue { bias: Some(&[0.5]), relu: false }).unwrap();
+            assert_eq!(y[0], (-16129.0f32 + 16129.0 * (2.0f32 / 127.0)) + 0.5, "{}", k.tier());
+            // A frame of another length than the weight's is named.
+            let e = k.gemv_t_i8_frames(&mut y, &w5, &frames, I8Epilogue::default()).unwrap_err();
+            assert_eq!(e, ShapeError::Len { op: "gemv_t_i8_frames", arg: "frame (bytes)", expected: 8, got: 4 });
+        }
+        let e = I8Matrix::quantize_parts(&[1.0; 4], &[1, 0, 3], 1).unwrap_err();
+        assert!(matches!(e, ShapeError::Dim { arg: "frame", .. }), "{e:?}");
+        let e = I8Matrix::quantize_parts(&[1.0; 4], &[2, 3], 1).unwrap_err();
+        assert_eq!(e, ShapeError::Len { op: "i8_quantize_parts", arg: "bt", expected: 5, got: 4 });
+    }
+
+    /// Frames of their own lengths (an LSTM layer's input and hidden
+    /// state): every tier and the batched product give the scalar tier's
+    /// bits, which stay within the per-frame error bound of the exact
+    /// product; frames all alike give the matrix of `quantize_frames`.
+    #[test]
+    fn frames_of_their_own_lengths_agree_on_every_tier_and_batched() {
+        let mut rng = Rng::new(24);
+        let scalar = Kernels::for_tier(Tier::Scalar).unwrap();
+        for lens in [vec![73usize, 128], vec![194, 128], vec![128, 128], vec![5, 1, 9], vec![3], vec![2, 40, 7, 16]] {
+            let total: usize = lens.iter().sum();
+            let starts: Vec<usize> = lens
+                .iter()
+                .scan(0, |a, &l| {
+                    let s = *a;
+                    *a += l;
+                    Some(s)
+                })
+                .collect();
+            for m in [8usize, 17, 48, 512] {
+                // Frames of weights of different magnitudes (a scale mixed
+                // up between frames is then far outside the bound).
+                let bt: Vec<f32> = lens
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(t, &l)| {
+                        let r = 0.6 * [1.0f32, 0.05, 2.0, 0.3][t % 4];
+                        rng.vec_f32(l * m, -r, r)
+                    })
+                    .collect();
+                let w = I8Matrix::quantize_parts(&bt, &lens, m).unwrap();
+                // Frame t's weights and scales: those of its rows alone.
+                for (t, (&l, &s0)) in lens.iter().zip(&starts).enumerate() {
+                    let alone = I8Matrix::quantize(&bt[s0 * m..(s0 + l) * m], GemvTDims { k: l, m }).unwrap();
+                    assert_eq!(w.frame_scales(t), Some(alone.scales()), "{lens:?} m={m} frame {t}");
+                    let at: usize = lens[..t].iter().map(|&l| frame_bytes(l)).sum();
+                    for p in 0..l {
+                        for j in 0..m {
+                            assert_eq!(w.weight(at + p, j), alone.weight(p, j), "{lens:?} m={m} frame {t} ({p}, {j})");
+                        }
+                    }
+                }
+                assert_eq!(w.frame_scales(lens.len()), None);
+                let bias = rng.vec_f32(m, -1.0, 1.0);
+                let n = 9;
+                let mut xs: Vec<Vec<f32>> = (0..n).map(|_| rng.vec_f32(total, -1.5, 2.5)).collect();
+                xs[3][..lens[0]].fill(0.0); // a zero first frame
+                xs[6].iter_mut().for_each(|v| *v = v.abs()); // z = 0
+                // Each row's frames quantised by `k` into its own buffers.
+                let quant = |k: &Kernels, x: &[f32]| -> Vec<(Vec<u8>, FrameQuant)> {
+                    lens.iter()
+                        .zip(&starts)
+                        .map(|(&l, &s)| {
+                            let mut u = vec![0x5Au8; frame_bytes(l)];
+                            let q = k.quantize_frame(&x[s..s + l], &mut u).unwrap();
+                            (u, q)
+                        })
+                        .collect()
+                };
+                let ep = I8Epilogue { bias: Some(&bias), relu: false };
+                let mut want = vec![0.0f32; n * m];
+                for (r, x) in xs.iter().enumerate() {
+                    let st = quant(&scalar, x);
+                    scalar.gemv_t_i8_frames(&mut want[r * m..(r + 1) * m], &w, &frames_of_parts(&st), ep).unwrap();
+                    // Within the bound of the exact product.
+                    for j in 0..m {
+                        let (mut exact, mut b) = (bias[j] as f64, 0.0f64);
+                        for (t, (&l, &st0)) in lens.iter().zip(&starts).enumerate() {
+                            let s = w.frame_scales(t).unwrap()[j] as f64;
+                            let xs = &x[st0..st0 + l];
+                            let (lo, hi) = range_scalar(xs);
+                            let sx = ((hi - lo) / 127.0) as f64;
+                            for (p, &v) in xs.iter().enumerate() {
+                                let bw = bt[(st0 + p) * m + j] as f64;
+                                exact += bw * v as f64;
+                                b += sx * bw.abs() + 0.5 * s * (v as f64).abs() + sx * s;
+                            }
+                        }
+                        let got = want[r * m + j] as f64;
+                        let b = b * (1.0 + 1e-5) + 1e-5 * exact.abs() + 1e-6;
+                        assert!((got - exact).abs() <= b, "{lens:?} m={m} r={r} j={j}: {got} vs {exact} (bound {b})");
+                    }
+                }
+                for k in Kernels::all_supported() {
+                    let stores: Vec<_> = xs.iter().map(|x| quant(&k, x)).collect();
+                    let mut single = vec![f32::NAN; n * m];
+                    for (r, st) in stores.iter().enumerate() {
+                        k.gemv_t_i8_frames(&mut single[r * m..(r + 1) * m], &w, &frames_of_parts(st), ep).unwrap();
+                    }
+                    let mut batched = vec![f32::NAN; n * m];
+                    k.gemm_t_i8_frames(
+                        &mut batched,
+                        &w,
+                        n,
+                        |r, out| {
+                            for (o, f) in out.iter_mut().zip(frames_of_parts(&stores[r])) {
+                                *o = f;
+                            }
+                            Ok(())
+                        },
+                        ep,
+                    )
+                    .unwrap();
+                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&single), bits(&want), "{} {lens:?} m={m}: single", k.tier());
+                    assert_eq!(bits(&batched), bits(&want), "{} {lens:?} m={m}: batched", k.tier());
                 }
             }
         }
