@@ -327,7 +327,6 @@ impl LstmNet {
             c: vec![0.0; n],
             gates: vec![0.0; 4 * hs],
             c_new: vec![0.0; hs],
-            hs,
             hq: vec![0; layers * frame_bytes(hs)],
             hquant: vec![FrameQuant::ZERO; layers],
             hq_fresh: true,
@@ -382,13 +381,12 @@ impl LstmNet {
         s.sync_hq(k)?;
         let xquant = k.quantize_frame(x_t, &mut s.xq)?;
         for (l, (wl, (w_ih, _))) in q.layers.iter().zip(&w.layers).enumerate() {
-            let h_frame = |l: usize| I8Frame { u: &s.hq[l * fb..(l + 1) * fb], quant: s.hquant[l] };
             let input = match l {
                 0 => I8Frame { u: &s.xq, quant: xquant },
-                _ => h_frame(l - 1),
+                _ => h_frame(&s.hq, &s.hquant, l - 1, fb),
             };
             let ep = I8Epilogue { bias: Some(&w_ih.bias), relu: false };
-            k.gemv_t_i8_frames(&mut s.gates, wl, &[input, h_frame(l)], ep)?;
+            k.gemv_t_i8_frames(&mut s.gates, wl, &[input, h_frame(&s.hq, &s.hquant, l, fb)], ep)?;
             let c_l = &mut s.c[l * hs..(l + 1) * hs];
             k.lstm_cell_forward(&mut s.gates, c_l, &mut s.c_new, &mut s.h[l * hs..(l + 1) * hs])?;
             c_l.copy_from_slice(&s.c_new);
@@ -456,7 +454,6 @@ pub(crate) struct LstmNetStream {
     c: Vec<f32>,
     gates: Vec<f32>,
     c_new: Vec<f32>,
-    hs: usize,
     /// Int8 steps: each layer's `h` quantised (`[layers * frame_bytes(H)]`)
     /// and how, and whether they hold the current `h` (a step at another
     /// precision leaves them stale; the next int8 step quantises `h` again,
@@ -477,12 +474,12 @@ impl LstmNetStream {
 
     /// Layer `l`'s quantised `h` as a frame of `fb` bytes.
     fn h_frame(&self, l: usize, fb: usize) -> I8Frame<'_> {
-        I8Frame { u: &self.hq[l * fb..(l + 1) * fb], quant: self.hquant[l] }
+        h_frame(&self.hq, &self.hquant, l, fb)
     }
 
     /// Quantises layer `l`'s `h` into its frame of `fb` bytes.
     fn quantize_h(&mut self, k: &Kernels, l: usize, fb: usize) -> Result<(), ShapeError> {
-        let hs = self.hs;
+        let hs = self.c_new.len();
         self.hquant[l] = k.quantize_frame(&self.h[l * hs..(l + 1) * hs], &mut self.hq[l * fb..(l + 1) * fb])?;
         Ok(())
     }
@@ -490,7 +487,7 @@ impl LstmNetStream {
     /// Makes the quantised `h` of every layer current.
     fn sync_hq(&mut self, k: &Kernels) -> Result<(), ShapeError> {
         if !self.hq_fresh {
-            let fb = frame_bytes(self.hs);
+            let fb = frame_bytes(self.c_new.len());
             for l in 0..self.hquant.len() {
                 self.quantize_h(k, l, fb)?;
             }
@@ -498,6 +495,13 @@ impl LstmNetStream {
         }
         Ok(())
     }
+}
+
+/// Layer `l`'s frame of a stream's quantised hidden states `hq` (`fb` bytes
+/// per layer) and their quantisations (the fields, so that a step can
+/// borrow them next to its other scratch).
+fn h_frame<'a>(hq: &'a [u8], hquant: &[FrameQuant], l: usize, fb: usize) -> I8Frame<'a> {
+    I8Frame { u: &hq[l * fb..(l + 1) * fb], quant: hquant[l] }
 }
 
 /// Stream `slot` of state `i` as an LSTM network's stream, shared.
