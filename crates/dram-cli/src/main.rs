@@ -2,7 +2,8 @@
 //! training, forecasting, evaluation, the paper's table, and a player.
 //!
 //! Each sub-command is a thin layer over the library crates; see
-//! `dram <command> --help` for an example of each.
+//! `dram <command> --help` for an example of each. The top of the layering:
+//! it depends on every library crate but the C ABI, and nothing depends on it.
 
 mod cmd_data;
 mod cmd_demo;

@@ -13,10 +13,11 @@
 //! that of the vector sigmoid and tanh of this crate.
 
 use crate::error::ShapeError;
+use crate::exp::exp_n;
 use crate::isa::{Isa, SimdOp};
 use crate::real::Real;
-use crate::sigmoid::sigmoid_v;
-use crate::tanh::tanh_v;
+use crate::sigmoid::recip_one_plus;
+use crate::tanh::{tanh_exp_arg, tanh_finish, tanh_n};
 use crate::{Kernels, Tier};
 
 /// Reference of [`Kernels::lstm_cell_forward`], over `T`.
@@ -43,65 +44,75 @@ struct LstmCellOp<'a> {
     h: &'a mut [f32],
 }
 
-/// One vector of the cell at pointers `pg` (gates, block stride `hs`), `pc_prev`, `pc`, `ph`.
+/// Pass 1 of the cell on `N` vectors at `j, j + LANES, ..` (`M = 4N`): the
+/// four gates' activations (written over the pre-activations) and `c`. The
+/// `M` exponentials run in lockstep (see [`exp_n`]): one gate's chain of
+/// exponential and division is long and serial, and a vector at a time
+/// leaves most of the core idle (measured: the cell in one pass, two vectors
+/// at a time, took 1.25 times as long). Each lane computes
+/// exactly what the vector sigmoid and tanh of this crate compute.
 ///
 /// # Safety
 ///
-/// `LANES` values must be readable and writable at `pg`, `pg + hs`, `pg + 2hs`,
-/// `pg + 3hs`, `pc`, `ph`, and readable at `pc_prev`.
+/// `N LANES` values must be readable and writable at `pg`, `pg + hs`,
+/// `pg + 2hs`, `pg + 3hs` (gate blocks `i | f | g | o`) and `pc`, and
+/// readable at `pc_prev`.
 #[inline(always)]
-unsafe fn cell_vec<I: Isa>(isa: I, pg: *mut f32, hs: usize, pc_prev: *const f32, pc: *mut f32, ph: *mut f32) {
-    // Safety: guaranteed by the caller.
+unsafe fn cell_gates<I: Isa, const N: usize, const M: usize>(
+    isa: I,
+    pg: *mut f32,
+    hs: usize,
+    pc_prev: *const f32,
+    pc: *mut f32,
+) {
+    const { assert!(M == 4 * N) };
+    let l = I::LANES;
+    // Gate vector k is gate k / N (0 i, 1 f, 2 g, 3 o), vector k % N.
+    let off = |k: usize| (k / N) * hs + (k % N) * l;
+    // Safety: every load and store below is at `j * LANES` (j < N) into
+    // the blocks the caller guarantees.
     unsafe {
-        let i = sigmoid_v(isa, isa.load(pg));
-        let f = sigmoid_v(isa, isa.load(pg.add(hs)));
-        let g = tanh_v(isa, isa.load(pg.add(2 * hs)));
-        let o = sigmoid_v(isa, isa.load(pg.add(3 * hs)));
-        isa.store(pg, i);
-        isa.store(pg.add(hs), f);
-        isa.store(pg.add(2 * hs), g);
-        isa.store(pg.add(3 * hs), o);
-        let c = isa.fma(f, isa.load(pc_prev), isa.mul(i, g));
-        isa.store(pc, c);
-        isa.store(ph, isa.mul(o, tanh_v(isa, c)));
+        let a: [I::V; M] = lockstep!(isa, M, |k| isa.load(pg.add(off(k))));
+        // The sigmoid gates need e^-a, the cell gate g needs e^{2|a|}.
+        let u: [I::V; M] =
+            lockstep!(isa, M, |k| if k / N == 2 { tanh_exp_arg(isa, a[k]) } else { isa.sub(isa.zero(), a[k]) });
+        let e = exp_n(isa, u);
+        let r: [I::V; M] = lockstep!(isa, M, |k| recip_one_plus(isa, e[k]));
+        let g: [I::V; N] = lockstep!(isa, N, |j| tanh_finish(isa, a[2 * N + j], r[2 * N + j]));
+        for j in 0..N {
+            let (i, f, o) = (r[j], r[N + j], r[3 * N + j]);
+            isa.store(pg.add(j * l), i);
+            isa.store(pg.add(hs + j * l), f);
+            isa.store(pg.add(2 * hs + j * l), g[j]);
+            isa.store(pg.add(3 * hs + j * l), o);
+            isa.store(pc.add(j * l), isa.fma(f, isa.load(pc_prev.add(j * l)), isa.mul(i, g[j])));
+        }
     }
 }
 
-/// Two vectors of the cell, at `j` and `j + LANES` (pointers as in
-/// [`cell_vec`]), written as one block so that the two independent chains
-/// of exponentials and divisions interleave: one vector's chain is long and
-/// serial, and alone it leaves most of the core idle. Each lane computes
-/// exactly what [`cell_vec`] computes.
+/// Pass 2 of the cell on `N` vectors: `h = o * tanh(c)`, the `tanh`s in lockstep.
 ///
 /// # Safety
 ///
-/// As [`cell_vec`], for `2 LANES` values at each pointer.
+/// `N LANES` values must be readable at `pc` and `po` and writable at `ph`.
 #[inline(always)]
-unsafe fn cell_vec2<I: Isa>(isa: I, pg: *mut f32, hs: usize, pc_prev: *const f32, pc: *mut f32, ph: *mut f32) {
+unsafe fn cell_out<I: Isa, const N: usize>(isa: I, pc: *const f32, po: *const f32, ph: *mut f32) {
     let l = I::LANES;
-    // Safety: guaranteed by the caller.
+    // Safety: every load and store below is at `k * LANES` (k < N), within
+    // what the caller guarantees.
     unsafe {
-        let (a0, a1) = (isa.load(pg), isa.load(pg.add(l)));
-        let (i0, i1) = (sigmoid_v(isa, a0), sigmoid_v(isa, a1));
-        let (a0, a1) = (isa.load(pg.add(hs)), isa.load(pg.add(hs + l)));
-        let (f0, f1) = (sigmoid_v(isa, a0), sigmoid_v(isa, a1));
-        let (a0, a1) = (isa.load(pg.add(2 * hs)), isa.load(pg.add(2 * hs + l)));
-        let (g0, g1) = (tanh_v(isa, a0), tanh_v(isa, a1));
-        let (a0, a1) = (isa.load(pg.add(3 * hs)), isa.load(pg.add(3 * hs + l)));
-        let (o0, o1) = (sigmoid_v(isa, a0), sigmoid_v(isa, a1));
-        for (b, v0, v1) in [(0, i0, i1), (hs, f0, f1), (2 * hs, g0, g1), (3 * hs, o0, o1)] {
-            isa.store(pg.add(b), v0);
-            isa.store(pg.add(b + l), v1);
+        let c: [I::V; N] = lockstep!(isa, N, |k| isa.load(pc.add(k * l)));
+        let t = tanh_n(isa, c);
+        for (k, &t) in t.iter().enumerate() {
+            isa.store(ph.add(k * l), isa.mul(isa.load(po.add(k * l)), t));
         }
-        let c0 = isa.fma(f0, isa.load(pc_prev), isa.mul(i0, g0));
-        let c1 = isa.fma(f1, isa.load(pc_prev.add(l)), isa.mul(i1, g1));
-        isa.store(pc, c0);
-        isa.store(pc.add(l), c1);
-        let (t0, t1) = (tanh_v(isa, c0), tanh_v(isa, c1));
-        isa.store(ph, isa.mul(o0, t0));
-        isa.store(ph.add(l), isa.mul(o1, t1));
     }
 }
+
+/// Vectors per block in the cell's pass 1 (measured: 2 about 2% faster
+/// than 1; 4 in pass 2).
+const GATE_BLOCK: usize = 2;
+const OUT_BLOCK: usize = 4;
 
 impl SimdOp for LstmCellOp<'_> {
     type Output = ();
@@ -111,35 +122,31 @@ impl SimdOp for LstmCellOp<'_> {
         let l = I::LANES;
         let body = hs - hs % l;
         let pg = self.gates.as_mut_ptr();
+        let (pcp, pc, ph) = (self.c_prev.as_ptr(), self.c.as_mut_ptr(), self.h.as_mut_ptr());
+        // The blocks of both passes end at or before `body <= hs`; gates has
+        // 4 hs elements, c_prev, c and h have hs (checked by the caller).
         let mut j = 0;
-        while j + 2 * l <= body {
-            // Safety: j + 2l <= body <= hs, and gates has 4 hs elements,
-            // c_prev, c, h have hs (checked by the caller).
-            unsafe {
-                cell_vec2(
-                    isa,
-                    pg.add(j),
-                    hs,
-                    self.c_prev.as_ptr().add(j),
-                    self.c.as_mut_ptr().add(j),
-                    self.h.as_mut_ptr().add(j),
-                );
-            }
-            j += 2 * l;
+        while j + GATE_BLOCK * l <= body {
+            // Safety: j + GATE_BLOCK LANES <= body; see above.
+            unsafe { cell_gates::<I, GATE_BLOCK, { 4 * GATE_BLOCK }>(isa, pg.add(j), hs, pcp.add(j), pc.add(j)) };
+            j += GATE_BLOCK * l;
         }
         while j < body {
-            // Safety: j + l <= body <= hs, and gates has 4 hs elements, c_prev,
-            // c, h have hs (checked by the caller).
-            unsafe {
-                cell_vec(
-                    isa,
-                    pg.add(j),
-                    hs,
-                    self.c_prev.as_ptr().add(j),
-                    self.c.as_mut_ptr().add(j),
-                    self.h.as_mut_ptr().add(j),
-                );
-            }
+            // Safety: j + LANES <= body; see above.
+            unsafe { cell_gates::<I, 1, 4>(isa, pg.add(j), hs, pcp.add(j), pc.add(j)) };
+            j += l;
+        }
+        // Safety: the o block of gates starts at 3 hs <= 4 hs.
+        let po = unsafe { pg.add(3 * hs) }.cast_const();
+        let mut j = 0;
+        while j + OUT_BLOCK * l <= body {
+            // Safety: j + OUT_BLOCK LANES <= body; the o block ends at 4 hs.
+            unsafe { cell_out::<I, OUT_BLOCK>(isa, pc.add(j), po.add(j), ph.add(j)) };
+            j += OUT_BLOCK * l;
+        }
+        while j < body {
+            // Safety: j + LANES <= body; the o block ends at 4 hs.
+            unsafe { cell_out::<I, 1>(isa, pc.add(j), po.add(j), ph.add(j)) };
             j += l;
         }
         if body < hs {
@@ -155,7 +162,8 @@ impl SimdOp for LstmCellOp<'_> {
             cp[..rest].copy_from_slice(&self.c_prev[body..]);
             // Safety: each buffer block holds 16 >= LANES values.
             unsafe {
-                cell_vec(isa, g.as_mut_ptr(), 16, cp.as_ptr(), c.as_mut_ptr(), h.as_mut_ptr());
+                cell_gates::<I, 1, 4>(isa, g.as_mut_ptr(), 16, cp.as_ptr(), c.as_mut_ptr());
+                cell_out::<I, 1>(isa, c.as_ptr(), g[48..].as_ptr(), h.as_mut_ptr());
             }
             for b in 0..4 {
                 self.gates[b * hs + body..b * hs + hs].copy_from_slice(&g[b * 16..b * 16 + rest]);
@@ -225,6 +233,40 @@ mod tests {
                 check_close(&format!("{tier} gates H={hs}"), &g, &wg, 1e-6, 1e-6).unwrap();
                 check_close(&format!("{tier} c H={hs}"), &c, &wc, 1e-6, 1e-6).unwrap();
                 check_close(&format!("{tier} h H={hs}"), &h, &wh, 1e-6, 1e-6).unwrap();
+            }
+        }
+    }
+
+    /// Every lane of the SIMD cell, whichever block of its two passes it
+    /// falls in, computes exactly the vector sigmoid and tanh of this crate:
+    /// the gates and `h = o * tanh(c)` have their bits, and `c` is
+    /// `f c_prev + i g` to an f32 rounding.
+    #[test]
+    fn lstm_cell_lanes_are_the_vector_sigmoid_and_tanh() {
+        let mut rng = Rng::new(22);
+        for tier in supported_tiers().into_iter().filter(|&t| t != Tier::Scalar) {
+            let k = Kernels::for_tier(tier).unwrap();
+            for hs in [1usize, 8, 16, 17, 24, 40, 72, 128, 131] {
+                let pre = rng.vec_f32(4 * hs, -6.0, 6.0);
+                let cp = rng.vec_f32(hs, -3.0, 3.0);
+                let (mut g, mut c, mut h) = (pre.clone(), vec![f32::NAN; hs], vec![f32::NAN; hs]);
+                k.lstm_cell_forward(&mut g, &cp, &mut c, &mut h).unwrap();
+                let mut want = pre.clone();
+                k.sigmoid(&mut want[..2 * hs]);
+                k.tanh(&mut want[2 * hs..3 * hs]);
+                k.sigmoid(&mut want[3 * hs..]);
+                let mut tc = c.clone();
+                k.tanh(&mut tc);
+                for j in 0..4 * hs {
+                    assert_eq!(g[j].to_bits(), want[j].to_bits(), "{tier} H={hs} gate {j}");
+                }
+                for j in 0..hs {
+                    let (i, f, gg, o) = (g[j], g[hs + j], g[2 * hs + j], g[3 * hs + j]);
+                    let exact = f as f64 * cp[j] as f64 + i as f64 * gg as f64;
+                    let tol = 2.0 * f32::EPSILON as f64 * (f as f64 * cp[j] as f64).abs().max((i * gg).abs() as f64);
+                    assert!((c[j] as f64 - exact).abs() <= tol, "{tier} H={hs} c {j}: {} vs {exact}", c[j]);
+                    assert_eq!(h[j].to_bits(), (o * tc[j]).to_bits(), "{tier} H={hs} h {j}");
+                }
             }
         }
     }

@@ -5,7 +5,7 @@
 //! `1.7e-38` instead of the (smaller) true value. NaN gives NaN.
 
 use crate::error::ShapeError;
-use crate::exp::exp_v;
+use crate::exp::exp_n;
 use crate::isa::{Isa, SimdOp, lanes_of};
 use crate::real::Real;
 use crate::{Kernels, Tier};
@@ -16,8 +16,23 @@ pub const SIGMOID_MAX_REL_ERR: f64 = 3.0e-7;
 /// `1 / (1 + e^-x)` lane-wise.
 #[inline(always)]
 pub(crate) fn sigmoid_v<I: Isa>(isa: I, x: I::V) -> I::V {
+    let [y] = sigmoid_n(isa, [x]);
+    y
+}
+
+/// `1 / (1 + e^-x)` on `N` vectors in lockstep (see [`exp_n`]); every lane
+/// computes the same operations whatever `N`.
+#[inline(always)]
+pub(crate) fn sigmoid_n<I: Isa, const N: usize>(isa: I, x: [I::V; N]) -> [I::V; N] {
+    let e: [I::V; N] = exp_n(isa, lockstep!(isa, N, |k| isa.sub(isa.zero(), x[k])));
+    lockstep!(isa, N, |k| recip_one_plus(isa, e[k]))
+}
+
+/// `1 / (1 + e)` lane-wise: the sigmoid of `x` from `e = e^-x`, and the part
+/// of `tanh` above its polynomial range.
+#[inline(always)]
+pub(crate) fn recip_one_plus<I: Isa>(isa: I, e: I::V) -> I::V {
     let one = isa.splat(1.0);
-    let e = exp_v(isa, isa.sub(isa.zero(), x));
     isa.div(one, isa.add(one, e))
 }
 
@@ -43,7 +58,7 @@ impl SimdOp for SigmoidOp<'_> {
     type Output = ();
     #[inline(always)]
     fn run<I: Isa>(self, isa: I) {
-        map_inplace!(isa, self.x, |v| sigmoid_v(isa, v));
+        map_inplace_lockstep!(isa, self.x, 4, |vs| sigmoid_n(isa, vs), |v| sigmoid_v(isa, v));
     }
 }
 

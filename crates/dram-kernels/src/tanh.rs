@@ -11,9 +11,10 @@
 //! exactly `+-1`, NaN gives NaN.
 
 use crate::error::ShapeError;
-use crate::exp::exp_v;
+use crate::exp::exp_n;
 use crate::isa::{Isa, SimdOp, lanes_of};
 use crate::real::Real;
+use crate::sigmoid::recip_one_plus;
 use crate::{Kernels, Tier};
 
 /// The stated maximum absolute error of the SIMD tanh.
@@ -31,6 +32,31 @@ const P4: f32 = -0.005_692_214;
 /// `tanh(x)` lane-wise; see the module doc.
 #[inline(always)]
 pub(crate) fn tanh_v<I: Isa>(isa: I, x: I::V) -> I::V {
+    let [y] = tanh_n(isa, [x]);
+    y
+}
+
+/// `tanh(x)` on `N` vectors in lockstep (see [`exp_n`]); every lane
+/// computes the same operations whatever `N`.
+#[inline(always)]
+pub(crate) fn tanh_n<I: Isa, const N: usize>(isa: I, x: [I::V; N]) -> [I::V; N] {
+    let e: [I::V; N] = exp_n(isa, lockstep!(isa, N, |k| tanh_exp_arg(isa, x[k])));
+    lockstep!(isa, N, |k| tanh_finish(isa, x[k], recip_one_plus(isa, e[k])))
+}
+
+/// The argument `2|x|` of the exponential that `tanh(x)` needs.
+#[inline(always)]
+pub(crate) fn tanh_exp_arg<I: Isa>(isa: I, x: I::V) -> I::V {
+    let a = isa.abs(x);
+    isa.add(a, a)
+}
+
+/// `tanh(x)` from `x` and `r = 1 / (1 + e^{2|x|})`: the polynomial for
+/// `|x| < 0.625`, otherwise `1 - 2r`, with the sign of `x`. (`2r` is exactly
+/// `2 / (1 + e^{2|x|})` wherever `r` is a normal number, and where it is not
+/// both round `1 - 2r` to 1.)
+#[inline(always)]
+pub(crate) fn tanh_finish<I: Isa>(isa: I, x: I::V, r: I::V) -> I::V {
     let a = isa.abs(x);
     let s = isa.mul(x, x);
     let mut p = isa.splat(P4);
@@ -39,9 +65,7 @@ pub(crate) fn tanh_v<I: Isa>(isa: I, x: I::V) -> I::V {
     p = isa.fma(p, s, isa.splat(P1));
     p = isa.fma(p, s, isa.splat(P0));
     let small = isa.fma(isa.mul(x, s), p, x);
-    let one = isa.splat(1.0);
-    let e = exp_v(isa, isa.add(a, a));
-    let large = isa.sub(one, isa.div(isa.splat(2.0), isa.add(e, one)));
+    let large = isa.sub(isa.splat(1.0), isa.add(r, r));
     // Both branches have the sign of x; copysign also keeps tanh(-0) = -0.
     isa.copysign(isa.select_lt(a, isa.splat(SMALL), small, large), x)
 }
@@ -68,7 +92,7 @@ impl SimdOp for TanhOp<'_> {
     type Output = ();
     #[inline(always)]
     fn run<I: Isa>(self, isa: I) {
-        map_inplace!(isa, self.x, |v| tanh_v(isa, v));
+        map_inplace_lockstep!(isa, self.x, 4, |vs| tanh_n(isa, vs), |v| tanh_v(isa, v));
     }
 }
 

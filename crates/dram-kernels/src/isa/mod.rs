@@ -152,6 +152,49 @@ pub(crate) unsafe fn run_avx512<Op: SimdOp>(op: Op) -> Op::Output {
     op.run(unsafe { avx512::Avx512::new_unchecked() })
 }
 
+/// `[body(0), .., body(n - 1)]` for vectors: the array `lockstep!(isa, n, |k|
+/// body)` of `n` vectors, each step of a lockstep method over `n` independent
+/// vectors (see `exp_n`). A macro and a plain loop rather than
+/// `core::array::from_fn`, for the reason given at [`map_inplace`]: its
+/// closure would be a function of its own without the target features
+/// (measured: 12x slower).
+macro_rules! lockstep {
+    ($isa:expr, $n:expr, |$k:ident| $body:expr) => {{
+        let mut out = [$isa.zero(); $n];
+        for $k in 0..$n {
+            out[$k] = $body;
+        }
+        out
+    }};
+}
+
+/// Applies a lockstep function `|vs| body` (`[V; n]` to `[V; n]`, see
+/// `exp_n`) to the slice `x` in blocks of `n` vectors, then `|v| one` to the
+/// rest as [`map_inplace`] does. Each lane gets what `one` gives it as long as
+/// `body` computes, lane by lane, what `one` computes.
+macro_rules! map_inplace_lockstep {
+    ($isa:expr, $x:expr, $n:expr, |$vs:ident| $body:expr, |$v:ident| $one:expr) => {{
+        let isa = $isa;
+        let x: &mut [f32] = $x;
+        let l = lanes_of(&isa);
+        let blocks_end = x.len() / ($n * l) * ($n * l);
+        let p = x.as_mut_ptr();
+        let mut i = 0;
+        while i < blocks_end {
+            // Safety: i + n LANES <= blocks_end <= len, so the lanes at p+i.. are in bounds.
+            unsafe {
+                let $vs: [_; $n] = lockstep!(isa, $n, |k| isa.load(p.add(i + k * l)));
+                let ys: [_; $n] = $body;
+                for (k, &y) in ys.iter().enumerate() {
+                    isa.store(p.add(i + k * l), y);
+                }
+            }
+            i += $n * l;
+        }
+        map_inplace!(isa, &mut x[blocks_end..], |$v| $one);
+    }};
+}
+
 /// Applies `|v| body` to the slice `x` in vectors of `LANES`, the tail through
 /// a zero-padded stack buffer, so the body always sees whole vectors.
 ///
@@ -229,4 +272,37 @@ macro_rules! zip3_inplace {
 #[inline(always)]
 pub(crate) fn lanes_of<I: Isa>(_: &I) -> usize {
     I::LANES
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::tier::supported_tiers;
+    use crate::{Kernels, Tier};
+    use dram_testing::Rng;
+
+    /// The lockstep maps (blocks of several vectors, then the rest a vector at
+    /// a time) give every element the bits it gets when it is mapped alone
+    /// (through the one-vector path), wherever it sits in the slice.
+    #[test]
+    fn lockstep_maps_give_the_bits_of_one_vector_at_a_time() {
+        type Map = fn(&Kernels, &mut [f32]);
+        let maps: [(&str, Map); 3] =
+            [("exp", |k, x| k.exp(x)), ("sigmoid", |k, x| k.sigmoid(x)), ("tanh", |k, x| k.tanh(x))];
+        let mut rng = Rng::new(8);
+        for tier in supported_tiers().into_iter().filter(|&t| t != Tier::Scalar) {
+            let k = Kernels::for_tier(tier).unwrap();
+            for (name, map) in maps {
+                for n in [1usize, 31, 32, 33, 64, 65, 100, 129] {
+                    let x = rng.vec_f32(n, -9.0, 9.0);
+                    let mut all = x.clone();
+                    map(&k, &mut all);
+                    for (i, (&xi, &yi)) in x.iter().zip(&all).enumerate() {
+                        let mut one = [xi];
+                        map(&k, &mut one);
+                        assert_eq!(yi.to_bits(), one[0].to_bits(), "{tier} {name} n={n} at {i}: x={xi}");
+                    }
+                }
+            }
+        }
+    }
 }
