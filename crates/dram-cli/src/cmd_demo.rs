@@ -76,6 +76,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         joint_weights: Vec::new(),
         val_free_run: 0.0,
         warmup: 0,
+        ema: 0.0,
         dyadic_weight: 0.0,
         reaction_weight: Default::default(),
         threads: 0,

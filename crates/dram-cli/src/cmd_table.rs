@@ -37,6 +37,8 @@ pub(crate) struct TableSpec {
     pub(crate) joint_weights: Vec<(String, f64)>,
     pub(crate) val_free_run: f64,
     pub(crate) warmup: usize,
+    /// `--ema` (0: none).
+    pub(crate) ema: f64,
     pub(crate) threads: usize,
     pub(crate) kinds: Vec<Kind>,
     pub(crate) variants: Vec<Variant>,
@@ -65,6 +67,9 @@ impl TableSpec {
         }
         if self.warmup > 0 {
             v["warmup"] = serde_json::json!(self.warmup);
+        }
+        if self.ema > 0.0 {
+            v["ema"] = serde_json::json!(self.ema);
         }
         if self.patience != TrainConfig::default().patience {
             v["patience"] = serde_json::json!(self.patience);
@@ -99,6 +104,7 @@ impl TableSpec {
                 joint_weights: self.joint_weights.clone(),
                 val_free_run: self.val_free_run,
                 warmup: self.warmup,
+                ema: self.ema,
                 ..TrainConfig::default()
             },
             model_seed: self.seed,
@@ -286,6 +292,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         joint_weights: crate::cmd_train::joint_weights(&a.joint_weights)?,
         val_free_run: a.val_free_run,
         warmup: a.warmup,
+        ema: a.ema,
         threads: a.threads,
         kinds: Kind::ALL.to_vec(),
         variants: a.variants.iter().map(|v| v.0).collect(),
@@ -335,6 +342,7 @@ mod tests {
             joint_weights: Vec::new(),
             val_free_run: 0.0,
             warmup: 0,
+            ema: 0.0,
             threads: 1,
             kinds: Kind::ALL.to_vec(),
             variants: vec![Variant::Tcn],

@@ -282,6 +282,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             joint_weights: joint_weights(&a.joint_weights)?,
             val_free_run: a.val_free_run,
             warmup: a.warmup,
+            ema: a.ema,
             ..TrainConfig::default()
         },
         model_seed: a.seed,

@@ -218,6 +218,9 @@ struct TrainArgs {
     /// Leading frames of each training window that are run but not counted in the loss, so every counted frame sees at least this much real history (the model's history, e.g. --window 512 --warmup 256, gives every counted frame its whole receptive field; 0: every frame counts).
     #[arg(long, default_value_t = 0)]
     warmup: usize,
+    /// Keep an exponential moving average of the weights (after every step: avg = BETA * avg + (1 - BETA) * weights) and validate, early-stop and keep the average instead of the optimiser's weights; it averages over about 1 / (1 - BETA) steps (e.g. 0.99; 0: off, MODEL.md).
+    #[arg(long, default_value_t = 0.0, value_name = "BETA")]
+    ema: f64,
     /// Start from this trained model's weights and normalisation statistics: fine-tune it on these sessions, or start DRAM from a DRAM w/o attention (same tensors). The sizes must match (--preset, --variant, --residual).
     #[arg(long)]
     init: Option<PathBuf>,
@@ -366,6 +369,9 @@ struct TableArgs {
     /// Leading frames of each training window not counted in the loss (see `dram train --help`).
     #[arg(long, default_value_t = 0)]
     warmup: usize,
+    /// Validate and keep an exponential moving average of the weights (see `dram train --help`; 0: off).
+    #[arg(long, default_value_t = 0.0, value_name = "BETA")]
+    ema: f64,
     /// Frames per training window.
     #[arg(long, default_value_t = 256)]
     window: usize,

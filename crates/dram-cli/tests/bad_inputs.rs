@@ -675,6 +675,25 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "--ema of 1",
+        "exit 1",
+        "the weight average's beta must be in [0, 1)",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--ema".into(),
+                "1".into(),
+                "--out".into(),
+                p(&f.dir.join("ema1.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "--init from a model of another kind",
         "exit 1",
         "not in the initial model",

@@ -1,5 +1,6 @@
 //! Checkpoints: everything a run needs to continue exactly where it stopped
-//! (parameters, Adam moments and step, the best parameters, the early-stopping
+//! (parameters, Adam moments and step, the best parameters, the weight
+//! average if there is one, the early-stopping
 //! and curriculum state, the history), one safetensors file written
 //! atomically. A fingerprint of the settings and data refuses a resume under
 //! other settings.
@@ -17,6 +18,8 @@ pub(crate) struct RunState {
     pub(crate) next_epoch: usize,
     pub(crate) adam: Adam,
     pub(crate) best_params: Vec<f32>,
+    /// The weight average (`TrainConfig::ema`); empty without one.
+    pub(crate) ema: Vec<f32>,
     pub(crate) best_val: f64,
     pub(crate) best_epoch: usize,
     pub(crate) bad_epochs: usize,
@@ -44,6 +47,9 @@ pub(crate) fn save(path: &Path, model: &Model, st: &RunState, fingerprint: &str)
         TensorRef { name: "adam.v", shape: &shape, data: &st.adam.v },
         TensorRef { name: "best_params", shape: &shape, data: &st.best_params },
     ];
+    if !st.ema.is_empty() {
+        tensors.push(TensorRef { name: "ema", shape: &shape, data: &st.ema });
+    }
     let names: Vec<(String, String, &Stats)> =
         norm.streams().iter().map(|(k, s)| (format!("norm.{k}.mean"), format!("norm.{k}.std"), *s)).collect();
     let dims: Vec<[usize; 1]> = names.iter().map(|(_, _, s)| [s.dim()]).collect();
@@ -78,6 +84,7 @@ pub(crate) fn load(
     model: &mut Model,
     fingerprint: &str,
     adam_cfg: crate::adam::AdamConfig,
+    with_ema: bool,
 ) -> Result<RunState, TrainError> {
     let p = path.display().to_string();
     let bad = |m: String| TrainError::Checkpoint { path: p.clone(), message: m };
@@ -91,9 +98,12 @@ pub(crate) fn load(
     if fp != fingerprint {
         let (a, b) = (Json::parse(fp).ok(), Json::parse(fingerprint).ok());
         let diff = match (a, b) {
+            // A setting that differs or that only the checkpoint has, else
+            // one that only this run has.
             (Some(Json::Obj(x)), Some(Json::Obj(y))) => x
                 .iter()
                 .find(|(k, v)| y.iter().find(|(k2, _)| k2 == k).map(|(_, v2)| v2) != Some(v))
+                .or_else(|| y.iter().find(|(k, _)| !x.iter().any(|(k2, _)| k2 == k)))
                 .map(|(k, _)| k.clone()),
             _ => None,
         };
@@ -154,6 +164,9 @@ pub(crate) fn load(
         next_epoch: u("next_epoch")?,
         adam,
         best_params: get("best_params", n)?,
+        // The fingerprint holds the weight average's beta, so a run with one
+        // finds its tensor here (and one without has none).
+        ema: if with_ema { get("ema", n)? } else { Vec::new() },
         best_val: f("best_val")?,
         best_epoch: u("best_epoch")?,
         bad_epochs: u("bad_epochs")?,

@@ -130,6 +130,13 @@ pub struct TrainConfig {
     /// from the training sessions (when starting from a trained model's
     /// weights, which were learnt on its statistics).
     pub keep_normalization: bool,
+    /// Exponential moving average of the weights (Polyak averaging): with
+    /// `beta > 0`, after every optimiser step `ema = beta * ema + (1 - beta)
+    /// * params` (starting from the initial weights), and validation,
+    /// early stopping and the kept weights use `ema` instead of the
+    /// optimiser's current weights, which keep training. Averages over
+    /// about `1 / (1 - beta)` steps; 0 (the default, MODEL.md) turns it off.
+    pub ema: f64,
 }
 
 impl Default for TrainConfig {
@@ -160,6 +167,7 @@ impl Default for TrainConfig {
             val_free_run: 0.0,
             warmup: 0,
             keep_normalization: false,
+            ema: 0.0,
         }
     }
 }
@@ -206,6 +214,9 @@ impl TrainConfig {
         }
         if !(self.val_free_run.is_finite() && (0.0..=3600.0).contains(&self.val_free_run)) {
             return bad("free-running validation seconds must be in [0, 3600] (0 = teacher-forced)");
+        }
+        if !(self.ema.is_finite() && (0.0..1.0).contains(&self.ema)) {
+            return bad("the weight average's beta must be in [0, 1) (0 = no averaging)");
         }
         if self.warmup >= self.window {
             return Err(TrainError::Config(format!(
@@ -344,6 +355,9 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     ];
     if cfg.keep_normalization {
         fields.push(("keep_normalization".into(), Json::Bool(true)));
+    }
+    if cfg.ema > 0.0 {
+        fields.push(("ema".into(), Json::Str(format!("{:?}", cfg.ema))));
     }
     if cfg.monadic_weight > 0.0 {
         fields.push(("monadic_weight".into(), Json::Str(format!("{:?}", cfg.monadic_weight))));
@@ -564,6 +578,16 @@ fn mean_loss(parts: &[(f64, f64)]) -> f64 {
     if c > 0.0 { s / c } else { 0.0 }
 }
 
+/// `ema[i] = beta * ema[i] + (1 - beta) * params[i]`, in f32, element by
+/// element (deterministic whatever the thread count). `ema` and `params`
+/// have the model's parameter count.
+fn ema_update(ema: &mut [f32], params: &[f32], beta: f32) {
+    let keep = 1.0 - beta;
+    for (e, &p) in ema.iter_mut().zip(params) {
+        *e = beta * *e + keep * p;
+    }
+}
+
 /// Trains `model` on `train`, validating on `val` (which must not be empty).
 ///
 /// Without `resume`, the normalisation statistics are computed on `train`
@@ -594,7 +618,7 @@ pub fn train(
     let adam_cfg = AdamConfig::default();
     let n_params = model.params().len();
     let mut state = match (&cfg.checkpoint, resume) {
-        (Some(path), true) if path.exists() => checkpoint::load(path, model, &fp, adam_cfg)?,
+        (Some(path), true) if path.exists() => checkpoint::load(path, model, &fp, adam_cfg, cfg.ema > 0.0)?,
         (None, true) => return Err(TrainError::Config("resume needs a checkpoint path".into())),
         _ => {
             if !cfg.keep_normalization {
@@ -604,6 +628,7 @@ pub fn train(
                 next_epoch: 0,
                 adam: Adam::new(n_params, adam_cfg),
                 best_params: model.params().to_vec(),
+                ema: if cfg.ema > 0.0 { model.params().to_vec() } else { Vec::new() },
                 best_val: f64::INFINITY,
                 best_epoch: 0,
                 bad_epochs: 0,
@@ -737,6 +762,9 @@ pub fn train(
                 return Err(TrainError::NonFinite { epoch, step, what: "gradient" });
             }
             state.adam.step(model.params_mut(), &grad, lr);
+            if cfg.ema > 0.0 {
+                ema_update(&mut state.ema, model.params(), cfg.ema as f32);
+            }
             train_loss += loss;
             epoch_frames += window_frames;
             progress.step(epoch, step, steps, loss);
@@ -744,6 +772,13 @@ pub fn train(
         frames += epoch_frames;
         state.frames_seen += epoch_frames;
         let epoch_secs = te.elapsed().as_secs_f64();
+        // With a weight average, validate the average: the optimiser's
+        // weights step aside (into `live`) until validation is done.
+        let live = (cfg.ema > 0.0).then(|| {
+            let live = model.params().to_vec();
+            model.params_mut().copy_from_slice(&state.ema);
+            live
+        });
         let val_parts: Vec<(f64, f64)> = {
             let m: &Model = model;
             pool.install(|| {
@@ -756,6 +791,13 @@ pub fn train(
             })?
         };
         let val_loss = mean_loss(&val_parts);
+        if val_loss < state.best_val && val_loss.is_finite() {
+            // The validated weights: the average's, or the optimiser's.
+            state.best_params.copy_from_slice(model.params());
+        }
+        if let Some(live) = live {
+            model.params_mut().copy_from_slice(&live);
+        }
         if !val_loss.is_finite() {
             return Err(TrainError::NonFinite { epoch, step: steps, what: "loss" });
         }
@@ -764,7 +806,6 @@ pub fn train(
         if val_loss < state.best_val {
             state.best_val = val_loss;
             state.best_epoch = epoch;
-            state.best_params.copy_from_slice(model.params());
             state.bad_epochs = 0;
         } else {
             state.bad_epochs += 1;
@@ -1033,14 +1074,15 @@ mod tests {
         let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
         let dir = std::env::temp_dir().join(format!("dram-train-resume-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        for variant in [Variant::Tcn, Variant::Lstm] {
-            let ck = dir.join(format!("{variant}.ckpt"));
+        for (variant, ema) in [(Variant::Tcn, 0.0), (Variant::Lstm, 0.0), (Variant::Tcn, 0.8)] {
+            let ck = dir.join(format!("{variant}-{ema}.ckpt"));
             let cfg = TrainConfig {
                 epochs: 5,
                 curriculum: true,
                 window: 16,
                 patience: 1,
                 checkpoint: Some(ck.clone()),
+                ema,
                 ..quick()
             };
             let mut whole = model(Kind::Dram, variant, 5);
@@ -1068,8 +1110,50 @@ mod tests {
                 .unwrap_err()
                 .to_string();
             assert!(e.contains("seed"), "{e}");
+            let other = TrainConfig { ema: if ema > 0.0 { 0.0 } else { 0.5 }, ..cfg.clone() };
+            let e = train(&mut model(Kind::Dram, variant, 5), &s[..2], &s[2..], &other, true, &mut Quiet)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("ema"), "{e}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The weight average by hand: after one step from `p0` to `p1` (the
+    /// run without it), the kept weights are `beta p0 + (1 - beta) p1`, and
+    /// the run's validation loss is that of the average, not of `p1`.
+    #[test]
+    fn the_weight_average_is_what_is_validated_and_kept() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(200, i + 20)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let one_step = TrainConfig { epochs: 1, steps_per_epoch: 1, ..quick() };
+        let p0 = model(Kind::Dram, Variant::Tcn, 4).params().to_vec();
+        let mut plain = model(Kind::Dram, Variant::Tcn, 4);
+        let sp = train(&mut plain, &s[..2], &s[2..], &one_step, false, &mut Quiet).unwrap();
+        let p1 = plain.params().to_vec();
+        assert_ne!(p0, p1);
+        let beta = 0.75f32;
+        let mut avg = model(Kind::Dram, Variant::Tcn, 4);
+        let sa =
+            train(&mut avg, &s[..2], &s[2..], &TrainConfig { ema: beta as f64, ..one_step.clone() }, false, &mut Quiet)
+                .unwrap();
+        let want: Vec<f32> = p0.iter().zip(&p1).map(|(&a, &b)| beta * a + (1.0 - beta) * b).collect();
+        assert_eq!(avg.params(), &want[..]);
+        // Validated: the average's loss, which differs from the last step's.
+        let k = dram_kernels::kernels();
+        let loss = Loss { penalty: one_step.penalty, dim_weights: None };
+        let va: Vec<Src<'_>> = s[2..].iter().map(Src::new).collect();
+        let val = |m: &Model| {
+            mean_loss(&va.iter().map(|x| session_sse(k, m, x, loss)).collect::<Result<Vec<_>, _>>().unwrap())
+        };
+        assert_eq!(sa.best_val_loss, val(&avg), "the average's validation loss");
+        assert_eq!(sp.best_val_loss, val(&plain));
+        assert_ne!(sa.best_val_loss, sp.best_val_loss);
+        // Bad betas are refused, naming the setting.
+        for bad in [1.0, -0.1, f64::NAN] {
+            let e = TrainConfig { ema: bad, ..quick() }.validate().unwrap_err().to_string();
+            assert!(e.contains("weight average"), "{e}");
+        }
     }
 
     #[test]
