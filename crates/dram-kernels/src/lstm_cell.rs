@@ -109,9 +109,9 @@ unsafe fn cell_out<I: Isa, const N: usize>(isa: I, pc: *const f32, po: *const f3
     }
 }
 
-/// Vectors per block in the cell's pass 1 (measured: 2 about 2% faster
-/// than 1; 4 in pass 2).
+/// Vectors per block in the cell's pass 1 (measured: 2 about 2% faster than 1).
 const GATE_BLOCK: usize = 2;
+/// Vectors per block in the cell's pass 2.
 const OUT_BLOCK: usize = 4;
 
 impl SimdOp for LstmCellOp<'_> {

@@ -772,13 +772,11 @@ pub fn train(
         frames += epoch_frames;
         state.frames_seen += epoch_frames;
         let epoch_secs = te.elapsed().as_secs_f64();
-        // With a weight average, validate the average: the optimiser's
-        // weights step aside (into `live`) until validation is done.
-        let live = (cfg.ema > 0.0).then(|| {
-            let live = model.params().to_vec();
-            model.params_mut().copy_from_slice(&state.ema);
-            live
-        });
+        // With a weight average, validate the average: it trades places
+        // with the optimiser's weights until validation is done.
+        if cfg.ema > 0.0 {
+            model.params_mut().swap_with_slice(&mut state.ema);
+        }
         let val_parts: Vec<(f64, f64)> = {
             let m: &Model = model;
             pool.install(|| {
@@ -790,14 +788,10 @@ pub fn train(
                     .collect::<Result<Vec<_>, _>>()
             })?
         };
+        if cfg.ema > 0.0 {
+            model.params_mut().swap_with_slice(&mut state.ema);
+        }
         let val_loss = mean_loss(&val_parts);
-        if val_loss < state.best_val && val_loss.is_finite() {
-            // The validated weights: the average's, or the optimiser's.
-            state.best_params.copy_from_slice(model.params());
-        }
-        if let Some(live) = live {
-            model.params_mut().copy_from_slice(&live);
-        }
         if !val_loss.is_finite() {
             return Err(TrainError::NonFinite { epoch, step: steps, what: "loss" });
         }
@@ -806,6 +800,8 @@ pub fn train(
         if val_loss < state.best_val {
             state.best_val = val_loss;
             state.best_epoch = epoch;
+            // The validated weights: the average's, or the optimiser's.
+            state.best_params.copy_from_slice(if cfg.ema > 0.0 { &state.ema } else { model.params() });
             state.bad_epochs = 0;
         } else {
             state.bad_epochs += 1;
