@@ -9,6 +9,8 @@
 //! - batch_product 128x192x64: one TCN conv of a batched step (f32 GEMM, int8 rows).
 //! - sgemm 8192x192x64: one TCN conv over a batch of 32 x 256 frames.
 //! - tanh / sigmoid / lstm cell over 512 elements.
+//! - quantize_frame 64: one TCN frame entering an int8 history (its range,
+//!   scale and bytes), 24 of them per DRAM-TCN frame.
 //! - ceiling: the int8 bodies' integer step on registers only (the compute
 //!   ceiling of the int8 products on this host, in multiply-adds per
 //!   second), and an f32 dot over 256 KiB that lives in L2 (its read rate,
@@ -216,6 +218,22 @@ fn activations(c: &mut Criterion) {
     g.finish();
 }
 
+/// One frame quantised into an int8 history (`Kernels::quantize_frame`):
+/// the range, the scale and the bytes of a TCN frame of 64 channels.
+fn quantize_frame(c: &mut Criterion) {
+    let mut g = c.benchmark_group("quantize_frame");
+    let n = 64;
+    let x = data(n, 12);
+    g.throughput(Throughput::Elements(n as u64));
+    for k in Kernels::all_supported() {
+        let mut u = vec![0u8; dram_kernels::int8::frame_bytes(n)];
+        g.bench_with_input(BenchmarkId::new("64", k.tier()), &k, |b, k| {
+            b.iter(|| k.quantize_frame(black_box(&x), &mut u).unwrap())
+        });
+    }
+    g.finish();
+}
+
 fn dot(c: &mut Criterion) {
     let mut g = c.benchmark_group("dot");
     let n = 4096;
@@ -259,6 +277,6 @@ fn ceiling(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
-    targets = gemv, gemv_t, batch_product, sgemm, activations, dot, ceiling
+    targets = gemv, gemv_t, batch_product, sgemm, activations, quantize_frame, dot, ceiling
 }
 criterion_main!(benches);

@@ -542,12 +542,19 @@ mod avx2 {
             if _mm256_movemask_ps(nan) != 0 {
                 return (f32::NAN, f32::NAN);
             }
-            let (mut l, mut h) = ([0.0f32; 8], [0.0f32; 8]);
-            _mm256_storeu_ps(l.as_mut_ptr(), lo);
-            _mm256_storeu_ps(h.as_mut_ptr(), hi);
-            let lo = l.iter().fold(tl, |a, &b| a.min(b));
-            let hi = h.iter().fold(th, |a, &b| a.max(b));
-            (lo, hi)
+            // No lane is NaN now, so `minps`/`maxps` are the plain minimum
+            // and maximum: a shuffle tree (halves, then pairs, then lanes)
+            // instead of a fold over the stored lanes (a chain of 16 scalar
+            // NaN-aware min/max). Which zero a tie of 0.0 and -0.0 keeps
+            // does not matter: the range's uses (`hi - lo`, `-lo * inv`)
+            // give the same bits for either.
+            let (l, h) = (
+                _mm_min_ps(_mm256_castps256_ps128(lo), _mm256_extractf128_ps::<1>(lo)),
+                _mm_max_ps(_mm256_castps256_ps128(hi), _mm256_extractf128_ps::<1>(hi)),
+            );
+            let (l, h) = (_mm_min_ps(l, _mm_movehl_ps(l, l)), _mm_max_ps(h, _mm_movehl_ps(h, h)));
+            let (l, h) = (_mm_min_ss(l, _mm_shuffle_ps::<0b01>(l, l)), _mm_max_ss(h, _mm_shuffle_ps::<0b01>(h, h)));
+            (tl.min(_mm_cvtss_f32(l)), th.max(_mm_cvtss_f32(h)))
         }
     }
 

@@ -1235,6 +1235,28 @@ mod tests {
         }
     }
 
+    /// The range reduction finds an extreme in whichever lane it lies (the
+    /// SIMD tiers reduce lanes by a shuffle tree), on every tier.
+    #[test]
+    fn the_frame_range_finds_an_extreme_in_every_lane() {
+        let mut rng = Rng::new(31);
+        for n in [8usize, 16, 24, 64, 67] {
+            let base = rng.vec_f32(n, -0.5, 0.5);
+            for p in 0..n {
+                for extreme in [-3.0f32, 3.0] {
+                    let mut x = base.clone();
+                    x[p] = extreme;
+                    let (lo, hi) = range_scalar(&x);
+                    let want = FrameQuant(Kind::Quant(XQuant::from_range(lo, hi).unwrap().unwrap()));
+                    for k in Kernels::all_supported() {
+                        let mut u = vec![0u8; frame_bytes(n)];
+                        assert_eq!(k.quantize_frame(&x, &mut u).unwrap(), want, "{} n={n} p={p} {extreme}", k.tier());
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn a_nan_frame_gives_nan_and_lengths_are_named() {
         let k = crate::kernels();
