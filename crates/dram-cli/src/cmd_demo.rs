@@ -72,6 +72,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         input_noise: if a.paper_recipe { 0.0 } else { 0.3 },
         monadic_weight: 0.0,
         delta_weight: 0.0,
+        delta_outside_reactions: false,
         penalty: dram_train::Penalty::L2,
         joint_weights: Vec::new(),
         val_free_run: 0.0,

@@ -30,6 +30,8 @@ pub(crate) struct TableSpec {
     pub(crate) input_noise: f64,
     pub(crate) monadic_weight: f64,
     pub(crate) delta_weight: f64,
+    /// `--delta-outside-reactions`.
+    pub(crate) delta_outside_reactions: bool,
     pub(crate) dyadic_weight: f64,
     /// `--reaction-weight` (1: none).
     pub(crate) reaction_weight: crate::cmd_train::ReactionWeights,
@@ -53,6 +55,9 @@ impl TableSpec {
             "residual": self.residual, "objective": self.objective.describe(), "input_noise": self.input_noise, "monadic_weight": self.monadic_weight, "delta_weight": self.delta_weight, "window": self.window, "batch": self.batch,
         });
         // Only when set, so tables made before the option resume.
+        if self.delta_outside_reactions {
+            v["delta_outside_reactions"] = serde_json::json!(true);
+        }
         if self.dyadic_weight > 0.0 {
             v["dyadic_weight"] = serde_json::json!(self.dyadic_weight);
         }
@@ -99,6 +104,7 @@ impl TableSpec {
                 input_noise: self.input_noise,
                 monadic_weight: self.monadic_weight,
                 delta_weight: self.delta_weight,
+                delta_outside_reactions: self.delta_outside_reactions,
                 dyadic_weight: self.dyadic_weight,
                 penalty: self.penalty,
                 joint_weights: self.joint_weights.clone(),
@@ -286,6 +292,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         input_noise: a.input_noise,
         monadic_weight: a.monadic_weight,
         delta_weight: a.delta_weight,
+        delta_outside_reactions: a.delta_outside_reactions,
         dyadic_weight: a.dyadic_weight,
         reaction_weight: crate::cmd_train::ReactionWeights::parse(&a.reaction_weight)?,
         penalty: crate::cmd_train::penalty(&a.loss, a.loss_scale)?,
@@ -336,6 +343,7 @@ mod tests {
             input_noise: 0.0,
             monadic_weight: 0.0,
             delta_weight: 0.0,
+            delta_outside_reactions: false,
             dyadic_weight: 0.0,
             reaction_weight: Default::default(),
             penalty: dram_train::Penalty::L2,

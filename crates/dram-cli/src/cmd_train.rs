@@ -277,6 +277,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             input_noise: a.input_noise,
             monadic_weight: a.monadic_weight,
             delta_weight: a.delta_weight,
+            delta_outside_reactions: a.delta_outside_reactions,
             dyadic_weight: a.dyadic_weight,
             penalty: penalty(&a.loss, a.loss_scale)?,
             joint_weights: joint_weights(&a.joint_weights)?,

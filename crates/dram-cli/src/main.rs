@@ -197,6 +197,9 @@ struct TrainArgs {
     /// DRAM: weight of a sparsity penalty W * mean(delta), so the dyadic network departs from the monadic one (and delta rises) only where that lowers the error (0: none).
     #[arg(long, default_value_t = 0.0)]
     delta_weight: f64,
+    /// DRAM: the delta penalty leaves out the frames of the avatar's annotated reactions (those --reaction-weight weighs), so delta is pushed towards 0 everywhere but where the avatar reacts (needs --reaction-weight and the sessions' events.json).
+    #[arg(long)]
+    delta_outside_reactions: bool,
     /// DRAM and DRAM w/o attention: weight of an extra loss on the dyadic forecast zd, so f_d is a forecaster of its own that reads the interlocutor and delta = tanh|zd - zm| is large where the two forecasters disagree (0: none).
     #[arg(long, default_value_t = 0.0)]
     dyadic_weight: f64,
@@ -348,6 +351,9 @@ struct TableArgs {
     /// Weight of the sparsity penalty on DRAM's delta (see `dram train --help`).
     #[arg(long, default_value_t = 0.0)]
     delta_weight: f64,
+    /// Leave the annotated reactions out of DRAM's delta penalty (see `dram train --help`).
+    #[arg(long)]
+    delta_outside_reactions: bool,
     /// Weight of the extra loss on DRAM's dyadic forecast (see `dram train --help`).
     #[arg(long, default_value_t = 0.0)]
     dyadic_weight: f64,

@@ -301,6 +301,9 @@ pub(crate) struct BatchBuf {
     pub(crate) yh: Vec<f32>,
     pub(crate) target: Vec<f32>,
     pub(crate) mask: Vec<f32>,
+    /// `[B, W]`: the steps whose target frame lies in an emphasis range (of
+    /// any weight; set by [`BatchBuf::emphasize`], false after `fill`).
+    pub(crate) inside: Vec<bool>,
 }
 
 impl BatchBuf {
@@ -322,6 +325,8 @@ impl BatchBuf {
         }
         self.mask.clear();
         self.mask.resize(b * w, 0.0);
+        self.inside.clear();
+        self.inside.resize(b * w, false);
         for (i, win) in windows.iter().enumerate() {
             let s = &sessions[win.session];
             let n = win.len.min(w);
@@ -357,7 +362,7 @@ impl BatchBuf {
 
     /// Sets the mask of the steps of `windows` whose target frame lies in
     /// a range of their session's `emphasis` to the range's weight (the
-    /// largest, where ranges overlap). `windows` were just filled by
+    /// largest, where ranges overlap) and marks them `inside`. `windows` were just filled by
     /// [`BatchBuf::fill`] with the same `w`, so each of their steps is 1.
     pub(crate) fn emphasize(&mut self, sessions: &[Src<'_>], windows: &[Window], w: usize) {
         for (i, win) in windows.iter().enumerate() {
@@ -371,7 +376,8 @@ impl BatchBuf {
             // Every step a range holds is first cleared to -inf, then
             // raised to each holding range's weight: the largest wins.
             for (r, _) in ranges.clone() {
-                self.mask[r].fill(f32::NEG_INFINITY);
+                self.mask[r.clone()].fill(f32::NEG_INFINITY);
+                self.inside[r].fill(true);
             }
             for (r, wt) in ranges {
                 self.mask[r].iter_mut().for_each(|m| *m = m.max(wt));

@@ -115,6 +115,11 @@ pub(crate) struct LossOpts<'a> {
     /// Weight of DRAM's residual penalty, `w * mean(delta)` over the counted
     /// frames and pose dimensions (DRAM only; ignored for other kinds).
     pub(crate) delta_weight: f64,
+    /// The residual penalty leaves out the steps inside an emphasis range
+    /// (the annotated reactions): `w * sum(delta over the counted steps
+    /// outside) / (p * counted)`, so `delta` is free where the avatar
+    /// reacts and pushed towards 0 everywhere else.
+    pub(crate) delta_outside: bool,
     /// Weight of the dyadic forecast's own MSE, `w * mse(zd, y)` (kinds
     /// with a monadic network feeding a dyadic one; ignored for others).
     pub(crate) dyadic_weight: f64,
@@ -295,7 +300,9 @@ pub(crate) fn loss_and_grad(
     }
     // The residual's sparsity penalty, on the last pass: a plain mean over
     // the counted frames, whatever their weight in the forecast terms, so
-    // d/d delta of `w * sum(delta_fi) / (p counted)` is `w / (p counted)`.
+    // d/d delta of `w * sum(delta_fi) / (p counted)` is `w / (p counted)`;
+    // with `delta_outside` the steps inside the reactions add nothing (the
+    // same denominator).
     let sparse = opts.delta_weight > 0.0 && model.config().kind == Kind::Dram;
     if sparse {
         let delta = ob.wss[last].delta();
@@ -304,7 +311,7 @@ pub(crate) fn loss_and_grad(
         let mut sum = 0.0f64;
         let g = (opts.delta_weight / denom) as f32;
         for (f, &mk) in ob.mask.iter().enumerate() {
-            if mk == 0.0 {
+            if mk == 0.0 || (opts.delta_outside && buf.inside[f]) {
                 continue;
             }
             for i in f * p..(f + 1) * p {
@@ -520,10 +527,17 @@ mod tests {
             want_mask[..10].copy_from_slice(&[1.0, 1.0, 3.0, 3.0, 3.0, 2.0, 1.0, 1.0, 1.0, 1.0]);
             want_mask[10..16].copy_from_slice(&[1.0, 1.0, 1.0, 1.0, 4.0, 4.0]);
             assert_eq!(buf.mask, want_mask, "{variant}");
+            // `inside`: every step a range holds, also the weight-1 range's
+            // step 3 of window 1 (frame 24).
+            let mut want_inside = vec![false; 2 * w];
+            want_inside[2..6].fill(true);
+            want_inside[13..16].fill(true);
+            assert_eq!(buf.inside, want_inside, "{variant}");
             let mut out = vec![0.0f32; 2 * w * p];
             let mut ws = Workspace::new();
             m.forward(k, SeqDims::new(2, w), &buf.inputs(), &mut ws, &mut out).unwrap();
             let (mut fc, mut mo, mut dy, mut pen, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+            let mut pen_out = 0.0f64;
             for f in 0..2 * w {
                 let mk = want_mask[f] as f64;
                 if mk == 0.0 {
@@ -535,24 +549,26 @@ mod tests {
                     mo += mk * ((ws.zm()[i] - buf.target[i]) as f64).powi(2);
                     dy += mk * ((ws.zd()[i] - buf.target[i]) as f64).powi(2);
                     pen += ws.delta()[i] as f64;
+                    if !want_inside[f] {
+                        pen_out += ws.delta()[i] as f64;
+                    }
                 }
             }
-            let want = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen) / (n * p as f64);
+            // The loss of the hand case's buffers under `opts`, and its count.
+            let loss_of = |opts: LossOpts<'_>| {
+                let mut g = vec![0.0f32; m.params().len()];
+                let (k, mut rng, mut ob) = (k, Rng::new(1), ObjBuf::default());
+                loss_and_grad(k, &m, Stage::Teacher, opts, &buf, &windows, w, &mut rng, &mut ob, &mut g).unwrap()
+            };
             let opts = LossOpts { monadic_weight: 0.7, delta_weight: 0.9, dyadic_weight: 0.6, ..LossOpts::default() };
-            let mut g = vec![0.0f32; m.params().len()];
-            let (loss, count) = loss_and_grad(
-                k,
-                &m,
-                Stage::Teacher,
-                opts,
-                &buf,
-                &windows,
-                w,
-                &mut Rng::new(1),
-                &mut ObjBuf::default(),
-                &mut g,
-            )
-            .unwrap();
+            // With `delta_outside` the penalty sums only the steps outside
+            // the ranges, over the same denominator.
+            let (loss, _) = loss_of(LossOpts { delta_outside: true, ..opts });
+            let want_out = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen_out) / (n * p as f64);
+            assert!((loss - want_out).abs() <= 1e-6 * want_out, "{variant}: outside {loss} vs {want_out}");
+            assert!(pen_out < pen, "{variant}: the ranges hold some of the penalty");
+            let want = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen) / (n * p as f64);
+            let (loss, count) = loss_of(opts);
             assert_eq!(count, n, "{variant}: the count is of frames");
             assert!((loss - want).abs() <= 1e-6 * want, "{variant}: {loss} vs {want}");
         }
@@ -617,7 +633,14 @@ mod tests {
                     (Stage::Teacher, warm),
                     (Stage::Rollout(8), warm),
                 ];
-                let weighted = [(Stage::Teacher, sparse), (Stage::Rollout(4), sparse), (Stage::Teacher, dyadic)];
+                let outside = LossOpts { delta_outside: true, ..sparse };
+                let weighted = [
+                    (Stage::Teacher, sparse),
+                    (Stage::Rollout(4), sparse),
+                    (Stage::Teacher, dyadic),
+                    (Stage::Teacher, outside),
+                    (Stage::Rollout(4), outside),
+                ];
                 let cases =
                     plain.iter().map(|&(s, o)| (s, o, false)).chain(weighted.iter().map(|&(s, o)| (s, o, true)));
                 for (stage, opts, emphasized) in cases {
@@ -716,6 +739,7 @@ mod tests {
             yh: b.yh.clone(),
             target: b.target.clone(),
             mask: b.mask.clone(),
+            inside: b.inside.clone(),
         }
     }
 

@@ -86,6 +86,11 @@ pub struct TrainConfig {
     /// dimensions, so that `f_d` departs from `f_m` (and `delta` rises) only
     /// where that lowers the forecast's error (0 = none; DRAM only).
     pub delta_weight: f64,
+    /// The sparsity penalty leaves out the frames of the training sessions'
+    /// emphasis ranges (the annotated reactions of `--reaction-weight`), with
+    /// the same denominator: `delta` is pushed towards 0 everywhere but
+    /// where the avatar reacts. Needs emphasis ranges.
+    pub delta_outside_reactions: bool,
     /// Weight of an extra loss on the dyadic forecast `zd` of the kinds
     /// whose monadic network feeds a dyadic one: `dyadic_weight * mse(zd, y)`,
     /// so that `f_d` is a forecaster of its own (one that reads the
@@ -161,6 +166,7 @@ impl Default for TrainConfig {
             input_noise: 0.0,
             monadic_weight: 0.0,
             delta_weight: 0.0,
+            delta_outside_reactions: false,
             dyadic_weight: 0.0,
             penalty: Penalty::L2,
             joint_weights: Vec::new(),
@@ -364,6 +370,9 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     }
     if cfg.delta_weight > 0.0 {
         fields.push(("delta_weight".into(), Json::Str(format!("{:?}", cfg.delta_weight))));
+    }
+    if cfg.delta_outside_reactions {
+        fields.push(("delta_outside_reactions".into(), Json::Bool(true)));
     }
     if cfg.dyadic_weight > 0.0 {
         fields.push(("dyadic_weight".into(), Json::Str(format!("{:?}", cfg.dyadic_weight))));
@@ -643,6 +652,13 @@ pub fn train(
     let loss = Loss { penalty: cfg.penalty, dim_weights: weights.as_deref() };
     let tr: Vec<Src<'_>> = train.iter().map(Src::new).collect();
     let emphasized = tr.iter().any(|s| !s.emphasis.is_empty());
+    if cfg.delta_outside_reactions && !emphasized && model.config().kind == dram_model::Kind::Dram {
+        return Err(TrainError::Config(
+            "the delta penalty outside the reactions needs annotated reactions in the training sessions \
+             (emphasis ranges: --reaction-weight with an events.json)"
+                .into(),
+        ));
+    }
     let va: Vec<Src<'_>> = val.iter().map(Src::new).collect();
     let free_run = FreeRun::of(model, cfg);
     let hold = mean_loss(
@@ -720,6 +736,7 @@ pub fn train(
                             input_noise: cfg.input_noise,
                             monadic_weight: cfg.monadic_weight,
                             delta_weight: cfg.delta_weight,
+                            delta_outside: cfg.delta_outside_reactions,
                             dyadic_weight: cfg.dyadic_weight,
                             loss,
                             warmup: cfg.warmup,
@@ -1278,6 +1295,8 @@ mod tests {
             (TrainConfig { monadic_weight: -1.0, ..quick() }, "monadic weight"),
             (TrainConfig { delta_weight: f64::NAN, ..quick() }, "delta weight"),
             (TrainConfig { dyadic_weight: -0.5, ..quick() }, "dyadic weight"),
+            // Without emphasis ranges there are no reactions to leave out.
+            (TrainConfig { delta_weight: 0.5, delta_outside_reactions: true, ..quick() }, "annotated reactions"),
         ] {
             let mut m = model(Kind::Dram, Variant::Tcn, 3);
             let e = train(&mut m, &s[..2], &s[2..], &cfg, false, &mut Quiet).unwrap_err().to_string();
@@ -1313,6 +1332,16 @@ mod tests {
         let (weighted, sw) = run(&fours, heavy.clone());
         assert_ne!(weighted.params(), plain.params());
         assert_ne!(run(&mixed, heavy.clone()).0.params(), weighted.params());
+        // Leaving the ranges out of the delta penalty changes a run, also
+        // with ranges of weight 1, and the resume fingerprint.
+        let outside = TrainConfig { delta_outside_reactions: true, ..heavy.clone() };
+        assert_ne!(run(&ones, outside.clone()).0.params(), plain.params());
+        assert_ne!(run(&fours, outside.clone()).0.params(), weighted.params());
+        let m0 = model(Kind::Dram, Variant::Tcn, 3);
+        assert_ne!(
+            fingerprint(&m0, &outside, &fours[..2], &fours[2..]),
+            fingerprint(&m0, &heavy, &fours[..2], &fours[2..])
+        );
         // Validation is the plain loss of the kept weights (emphasis on
         // the validation session is ignored).
         let val_e = TrainSession { emphasis: fours[0].emphasis, ..plain_s[2] };
