@@ -503,7 +503,9 @@ mod tests {
 
     /// With emphasis, a frame of weight `f` counts `f` times in the forecast
     /// terms (divided by the number of frames), and DRAM's `delta` penalty
-    /// stays the plain mean over the frames; exact against a hand sum.
+    /// stays the plain mean over the frames, or with `delta_outside` the sum
+    /// over the frames outside the ranges over the same count; exact against
+    /// a hand sum.
     #[test]
     fn emphasized_frames_weigh_in_the_forecast_terms_only() {
         let k = dram_kernels::kernels();
@@ -556,8 +558,7 @@ mod tests {
             }
             // The loss of the hand case's buffers under `opts`, and its count.
             let loss_of = |opts: LossOpts<'_>| {
-                let mut g = vec![0.0f32; m.params().len()];
-                let (k, mut rng, mut ob) = (k, Rng::new(1), ObjBuf::default());
+                let (mut g, mut rng, mut ob) = (vec![0.0f32; m.params().len()], Rng::new(1), ObjBuf::default());
                 loss_and_grad(k, &m, Stage::Teacher, opts, &buf, &windows, w, &mut rng, &mut ob, &mut g).unwrap()
             };
             let opts = LossOpts { monadic_weight: 0.7, delta_weight: 0.9, dyadic_weight: 0.6, ..LossOpts::default() };
