@@ -694,6 +694,28 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "--delta-outside-reactions without reaction weights",
+        "exit 1",
+        "the delta penalty outside the reactions needs annotated reactions",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--delta-weight".into(),
+                "1".into(),
+                "--delta-outside-reactions".into(),
+                "--out".into(),
+                p(&f.dir.join("dor.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "--init from a model of another kind",
         "exit 1",
         "not in the initial model",
