@@ -28,6 +28,8 @@ pub(crate) struct TableSpec {
     pub(crate) residual: bool,
     pub(crate) objective: dram_train::Objective,
     pub(crate) input_noise: f64,
+    /// `--input-offset` (0: none).
+    pub(crate) input_offset: f64,
     pub(crate) monadic_weight: f64,
     pub(crate) delta_weight: f64,
     /// `--delta-outside-reactions`.
@@ -57,6 +59,9 @@ impl TableSpec {
         // Only when set, so tables made before the option resume.
         if self.delta_outside_reactions {
             v["delta_outside_reactions"] = serde_json::json!(true);
+        }
+        if self.input_offset > 0.0 {
+            v["input_offset"] = serde_json::json!(self.input_offset);
         }
         if self.dyadic_weight > 0.0 {
             v["dyadic_weight"] = serde_json::json!(self.dyadic_weight);
@@ -102,6 +107,7 @@ impl TableSpec {
                 checkpoint: Some(checkpoint),
                 objective: self.objective,
                 input_noise: self.input_noise,
+                input_offset: self.input_offset,
                 monadic_weight: self.monadic_weight,
                 delta_weight: self.delta_weight,
                 delta_outside_reactions: self.delta_outside_reactions,
@@ -290,6 +296,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         residual: a.residual,
         objective: crate::cmd_train::objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
         input_noise: a.input_noise,
+        input_offset: a.input_offset,
         monadic_weight: a.monadic_weight,
         delta_weight: a.delta_weight,
         delta_outside_reactions: a.delta_outside_reactions,
@@ -341,6 +348,7 @@ mod tests {
             residual: false,
             objective: dram_train::Objective::TeacherForced,
             input_noise: 0.0,
+            input_offset: 0.0,
             monadic_weight: 0.0,
             delta_weight: 0.0,
             delta_outside_reactions: false,

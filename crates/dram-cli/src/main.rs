@@ -191,6 +191,9 @@ struct TrainArgs {
     /// Gaussian noise (normalised units) on the recorded previous poses in training.
     #[arg(long, default_value_t = 0.0)]
     input_noise: f64,
+    /// A Gaussian offset (normalised units), one per training window and pose dimension and constant over the window, on the recorded previous poses in training (after --input-noise): a free run's slowly drifting posture, which the history cannot average away, so the model learns to take the absolute pose from its other inputs (0: none).
+    #[arg(long, default_value_t = 0.0)]
+    input_offset: f64,
     /// DRAM and DRAM w/o attention: weight of an extra loss on the monadic forecast zm, so f_m stays a monadic forecaster and delta marks where the interlocutor changes the forecast (0: MODEL.md's loss only).
     #[arg(long, default_value_t = 0.0)]
     monadic_weight: f64,
@@ -345,6 +348,9 @@ struct TableArgs {
     /// Gaussian noise (normalised units) on the recorded previous poses in training.
     #[arg(long, default_value_t = 0.0)]
     input_noise: f64,
+    /// Offset per training window on the recorded previous poses (see `dram train --help`; 0: none).
+    #[arg(long, default_value_t = 0.0)]
+    input_offset: f64,
     /// Weight of the extra loss on DRAM's monadic forecast (see `dram train --help`).
     #[arg(long, default_value_t = 0.0)]
     monadic_weight: f64,

@@ -109,6 +109,9 @@ pub(crate) struct ObjBuf {
 pub(crate) struct LossOpts<'a> {
     /// Standard deviation of the noise on the recorded previous poses.
     pub(crate) input_noise: f64,
+    /// Standard deviation of a constant offset per window and pose
+    /// dimension on the recorded previous poses (see [`perturb_recorded`]).
+    pub(crate) input_offset: f64,
     /// Weight of the monadic forecast's own MSE, `w * mse(zm, y)` (kinds
     /// with a monadic network feeding a dyadic one; ignored for others).
     pub(crate) monadic_weight: f64,
@@ -168,6 +171,34 @@ pub(crate) fn mix_poses(
     }
 }
 
+/// The recorded previous poses as the model reads them in training,
+/// `pose [b, w, p]` in place: first Gaussian noise of std `noise` on every
+/// value (denoising: the model learns to pull a slightly wrong history back
+/// rather than extrapolate it, as a free run feeds it its own, never exact,
+/// output), then, with `offset > 0`, one Gaussian offset of std `offset`
+/// per window and pose dimension, the same for all `w` steps of the window
+/// (a free run's posture drifts slowly; an offset the history cannot average
+/// away leaves the absolute pose to the other inputs, so the model learns to
+/// take it from them). The noise is drawn first, value by value, so that
+/// `offset = 0` draws exactly the noise-only sequence.
+pub(crate) fn perturb_recorded(pose: &mut [f32], b: usize, w: usize, p: usize, noise: f64, offset: f64, rng: &mut Rng) {
+    if noise > 0.0 {
+        for v in pose.iter_mut() {
+            *v += (noise * rng.normal()) as f32;
+        }
+    }
+    if offset > 0.0 {
+        for win in pose.chunks_exact_mut(w * p).take(b) {
+            for j in 0..p {
+                let o = (offset * rng.normal()) as f32;
+                for row in win.chunks_exact_mut(p) {
+                    row[j] += o;
+                }
+            }
+        }
+    }
+}
+
 /// The loss of one shard (mean over its counted elements, each frame
 /// weighted by its mask value, plus `monadic_weight * mse(zm, y)` on the
 /// last pass where that applies, and the other [`LossOpts`] terms) and its
@@ -204,15 +235,7 @@ pub(crate) fn loss_and_grad(
     }
     ob.pose[0].clear();
     ob.pose[0].extend_from_slice(&buf.y);
-    let input_noise = opts.input_noise;
-    if input_noise > 0.0 {
-        // Denoising: the recorded previous poses arrive perturbed, so the
-        // model learns to pull a slightly wrong history back rather than
-        // extrapolate it (a free run feeds it its own, never exact, output).
-        for v in ob.pose[0].iter_mut() {
-            *v += (input_noise * rng.normal()) as f32;
-        }
-    }
+    perturb_recorded(&mut ob.pose[0], b, w, p, opts.input_noise, opts.input_offset, rng);
     let recorded = ob.pose[0].clone();
     model.forward(k, seq, &inputs(buf, &ob.pose[0]), &mut ob.wss[0], &mut ob.outs[0])?;
     // The loss mask: every valid step, or only the free steps of a rollout.
@@ -458,6 +481,49 @@ mod tests {
     /// Warm-up frames are run but counted in no loss term: the loss is the
     /// mean over the later frames only, and the rollout's free steps and
     /// the warm-up combine.
+    /// The perturbation of the recorded previous poses: the noise alone draws
+    /// what it drew before the offset existed; the offset is one draw per
+    /// window and pose dimension, the same at every step of the window, of
+    /// the asked-for spread, drawn after the noise.
+    #[test]
+    fn the_offset_is_one_draw_per_window_and_dimension() {
+        let (b, w, p) = (40, 7, 6);
+        let base: Vec<f32> = (0..b * w * p).map(|i| (i as f32 * 0.37).sin()).collect();
+        let perturbed = |noise: f64, offset: f64, seed: u64| {
+            let mut v = base.clone();
+            perturb_recorded(&mut v, b, w, p, noise, offset, &mut Rng::new(seed));
+            v
+        };
+        assert_eq!(perturbed(0.0, 0.0, 1), base);
+        let mut r = Rng::new(5);
+        let noise_only: Vec<f32> = base.iter().map(|&v| v + (0.3 * r.normal()) as f32).collect();
+        assert_eq!(perturbed(0.3, 0.0, 5), noise_only);
+        let o = perturbed(0.0, 0.5, 6);
+        let mut draws = Vec::new();
+        for bi in 0..b {
+            for j in 0..p {
+                let at = |t: usize| (o[(bi * w + t) * p + j] - base[(bi * w + t) * p + j]) as f64;
+                for t in 1..w {
+                    assert!(
+                        (at(t) - at(0)).abs() < 1e-6,
+                        "window {bi}, dimension {j}, step {t}: {} against {}",
+                        at(t),
+                        at(0)
+                    );
+                }
+                draws.push(at(0));
+            }
+        }
+        let mean = draws.iter().sum::<f64>() / draws.len() as f64;
+        let sd = (draws.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (draws.len() - 1) as f64).sqrt();
+        assert!(mean.abs() < 0.1 && (sd - 0.5).abs() < 0.08, "240 draws: mean {mean}, sd {sd}");
+        let mut two = base.clone();
+        let mut r = Rng::new(7);
+        perturb_recorded(&mut two, b, w, p, 0.3, 0.0, &mut r);
+        perturb_recorded(&mut two, b, w, p, 0.0, 0.5, &mut r);
+        assert_eq!(perturbed(0.3, 0.5, 7), two, "the noise first, then the offsets from the same stream");
+    }
+
     #[test]
     fn warmup_frames_count_in_no_loss_term() {
         let k = dram_kernels::kernels();

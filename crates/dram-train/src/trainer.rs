@@ -75,6 +75,13 @@ pub struct TrainConfig {
     /// Standard deviation (normalised units) of Gaussian noise added to the
     /// recorded previous poses the model reads in training (0 = none).
     pub input_noise: f64,
+    /// Standard deviation (normalised units) of a Gaussian offset, one per
+    /// training window and pose dimension, constant over the window, added
+    /// to the recorded previous poses the model reads in training (after
+    /// `input_noise`; 0 = none): the slow drift of a free run's posture,
+    /// which a history cannot average away, so the model learns to take the
+    /// absolute pose from its other inputs.
+    pub input_offset: f64,
     /// Weight of an extra loss on the monadic forecast `zm` of the kinds
     /// whose monadic network feeds a dyadic one (DRAM, DRAM w/o attention):
     /// `monadic_weight * mse(zm, y)`, so that `f_m` stays a monadic
@@ -164,6 +171,7 @@ impl Default for TrainConfig {
             time_limit: None,
             objective: Objective::TeacherForced,
             input_noise: 0.0,
+            input_offset: 0.0,
             monadic_weight: 0.0,
             delta_weight: 0.0,
             delta_outside_reactions: false,
@@ -205,6 +213,9 @@ impl TrainConfig {
         self.objective.validate()?;
         if !(self.input_noise.is_finite() && self.input_noise >= 0.0) {
             return bad("input noise must be >= 0");
+        }
+        if !(self.input_offset.is_finite() && self.input_offset >= 0.0) {
+            return bad("input offset must be >= 0");
         }
         if !(self.monadic_weight.is_finite() && self.monadic_weight >= 0.0) {
             return bad("monadic weight must be >= 0");
@@ -361,6 +372,9 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     ];
     if cfg.keep_normalization {
         fields.push(("keep_normalization".into(), Json::Bool(true)));
+    }
+    if cfg.input_offset > 0.0 {
+        fields.push(("input_offset".into(), Json::Str(format!("{:?}", cfg.input_offset))));
     }
     if cfg.ema > 0.0 {
         fields.push(("ema".into(), Json::Str(format!("{:?}", cfg.ema))));
@@ -734,6 +748,7 @@ pub fn train(
                         stage,
                         LossOpts {
                             input_noise: cfg.input_noise,
+                            input_offset: cfg.input_offset,
                             monadic_weight: cfg.monadic_weight,
                             delta_weight: cfg.delta_weight,
                             delta_outside: cfg.delta_outside_reactions,
@@ -1186,6 +1201,38 @@ mod tests {
         assert!(
             train(&mut m, &s[..2], &s[2..], &TrainConfig { input_noise: -1.0, ..quick() }, false, &mut Quiet).is_err()
         );
+    }
+
+    /// The per-window offset on the recorded previous poses is deterministic
+    /// for any thread count, changes a run (on top of the noise too), enters
+    /// the resume fingerprint only when set, and a bad one is refused.
+    #[test]
+    fn input_offset_is_deterministic_and_changes_the_run() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let cfg = |noise: f64, offset: f64, threads: usize| TrainConfig {
+            input_noise: noise,
+            input_offset: offset,
+            threads,
+            ..quick()
+        };
+        let run = |c: TrainConfig| {
+            let mut m = model(Kind::Dram, Variant::Tcn, 3);
+            train(&mut m, &s[..2], &s[2..], &c, false, &mut Quiet).unwrap();
+            m.params().to_vec()
+        };
+        let a = run(cfg(0.0, 0.4, 1));
+        assert_eq!(a, run(cfg(0.0, 0.4, 2)), "offset draws depend on the seed, epoch, step and shard only");
+        assert_ne!(a, run(cfg(0.0, 0.0, 1)));
+        assert_ne!(run(cfg(0.3, 0.4, 1)), run(cfg(0.3, 0.0, 1)));
+        let m0 = model(Kind::Dram, Variant::Tcn, 3);
+        let fp = |c: &TrainConfig| fingerprint(&m0, c, &s[..2], &s[2..]);
+        assert!(!fp(&cfg(0.0, 0.0, 1)).contains("input_offset"), "no offset: the fingerprint of earlier checkpoints");
+        assert_ne!(fp(&cfg(0.0, 0.4, 1)), fp(&cfg(0.0, 0.0, 1)));
+        for bad in [-0.1, f64::NAN, f64::INFINITY] {
+            let e = cfg(0.0, bad, 1).validate().unwrap_err().to_string();
+            assert!(e.contains("input offset"), "{e}");
+        }
     }
 
     /// The pseudo-Huber penalty changes the run (and its validation loss is
