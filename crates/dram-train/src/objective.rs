@@ -478,9 +478,6 @@ mod tests {
         (loss, g)
     }
 
-    /// Warm-up frames are run but counted in no loss term: the loss is the
-    /// mean over the later frames only, and the rollout's free steps and
-    /// the warm-up combine.
     /// The perturbation of the recorded previous poses: the noise alone draws
     /// what it drew before the offset existed; the offset is one draw per
     /// window and pose dimension, the same at every step of the window, of
@@ -524,6 +521,9 @@ mod tests {
         assert_eq!(perturbed(0.3, 0.5, 7), two, "the noise first, then the offsets from the same stream");
     }
 
+    /// Warm-up frames are run but counted in no loss term: the loss is the
+    /// mean over the later frames only, and the rollout's free steps and
+    /// the warm-up combine.
     #[test]
     fn warmup_frames_count_in_no_loss_term() {
         let k = dram_kernels::kernels();
