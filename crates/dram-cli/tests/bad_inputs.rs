@@ -716,6 +716,47 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "negative --input-noise",
+        "exit 1",
+        "training settings: input noise must be a finite number >= 0",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--input-noise=-1".into(),
+                "--out".into(),
+                p(&f.dir.join("noise.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "--input-offset that is not a number (NaN)",
+        "exit 1",
+        "training settings: input offset must be a finite number >= 0",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--input-offset".into(),
+                "nan".into(),
+                "--out".into(),
+                p(&f.dir.join("offset.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "--init from a model of another kind",
         "exit 1",
         "not in the initial model",

@@ -212,10 +212,10 @@ impl TrainConfig {
         }
         self.objective.validate()?;
         if !(self.input_noise.is_finite() && self.input_noise >= 0.0) {
-            return bad("input noise must be >= 0");
+            return bad("input noise must be a finite number >= 0 (0: none)");
         }
         if !(self.input_offset.is_finite() && self.input_offset >= 0.0) {
-            return bad("input offset must be >= 0");
+            return bad("input offset must be a finite number >= 0 (0: none)");
         }
         if !(self.monadic_weight.is_finite() && self.monadic_weight >= 0.0) {
             return bad("monadic weight must be >= 0");
