@@ -202,7 +202,7 @@ impl TrainConfig {
             return bad("lr decay must be in (0, 1]");
         }
         if !(self.clip.is_finite() && self.clip >= 0.0) {
-            return bad("clip must be >= 0");
+            return bad("clip must be a finite number >= 0 (0: off)");
         }
         if self.shards == 0 {
             return bad("shards must be >= 1");
@@ -218,13 +218,13 @@ impl TrainConfig {
             return bad("input offset must be a finite number >= 0 (0: none)");
         }
         if !(self.monadic_weight.is_finite() && self.monadic_weight >= 0.0) {
-            return bad("monadic weight must be >= 0");
+            return bad("monadic weight must be a finite number >= 0 (0: none)");
         }
         if !(self.delta_weight.is_finite() && self.delta_weight >= 0.0) {
-            return bad("delta weight must be >= 0");
+            return bad("delta weight must be a finite number >= 0 (0: none)");
         }
         if !(self.dyadic_weight.is_finite() && self.dyadic_weight >= 0.0) {
-            return bad("dyadic weight must be >= 0");
+            return bad("dyadic weight must be a finite number >= 0 (0: none)");
         }
         if let Err(e) = self.penalty.check() {
             return bad(&e);
