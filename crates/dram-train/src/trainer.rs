@@ -189,6 +189,11 @@ impl Default for TrainConfig {
 impl TrainConfig {
     fn validate(&self) -> Result<(), TrainError> {
         let bad = |m: &str| Err(TrainError::Config(m.to_string()));
+        // A weight or scale where 0 turns the term off: finite and >= 0.
+        let non_negative = |v: f64, what: &str, zero: &str| match v.is_finite() && v >= 0.0 {
+            true => Ok(()),
+            false => Err(TrainError::Config(format!("{what} must be a finite number >= 0 (0: {zero})"))),
+        };
         if self.batch == 0 {
             return bad("batch must be >= 1");
         }
@@ -201,9 +206,7 @@ impl TrainConfig {
         if !(self.lr_decay.is_finite() && self.lr_decay > 0.0 && self.lr_decay <= 1.0) {
             return bad("lr decay must be in (0, 1]");
         }
-        if !(self.clip.is_finite() && self.clip >= 0.0) {
-            return bad("clip must be a finite number >= 0 (0: off)");
-        }
+        non_negative(self.clip, "clip", "off")?;
         if self.shards == 0 {
             return bad("shards must be >= 1");
         }
@@ -211,21 +214,11 @@ impl TrainConfig {
             return bad("checkpoint_every must be >= 1");
         }
         self.objective.validate()?;
-        if !(self.input_noise.is_finite() && self.input_noise >= 0.0) {
-            return bad("input noise must be a finite number >= 0 (0: none)");
-        }
-        if !(self.input_offset.is_finite() && self.input_offset >= 0.0) {
-            return bad("input offset must be a finite number >= 0 (0: none)");
-        }
-        if !(self.monadic_weight.is_finite() && self.monadic_weight >= 0.0) {
-            return bad("monadic weight must be a finite number >= 0 (0: none)");
-        }
-        if !(self.delta_weight.is_finite() && self.delta_weight >= 0.0) {
-            return bad("delta weight must be a finite number >= 0 (0: none)");
-        }
-        if !(self.dyadic_weight.is_finite() && self.dyadic_weight >= 0.0) {
-            return bad("dyadic weight must be a finite number >= 0 (0: none)");
-        }
+        non_negative(self.input_noise, "input noise", "none")?;
+        non_negative(self.input_offset, "input offset", "none")?;
+        non_negative(self.monadic_weight, "monadic weight", "none")?;
+        non_negative(self.delta_weight, "delta weight", "none")?;
+        non_negative(self.dyadic_weight, "dyadic weight", "none")?;
         if let Err(e) = self.penalty.check() {
             return bad(&e);
         }
