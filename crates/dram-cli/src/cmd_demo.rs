@@ -74,6 +74,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         monadic_weight: 0.0,
         delta_weight: 0.0,
         delta_outside_reactions: false,
+        delta_free_joints: Vec::new(),
         penalty: dram_train::Penalty::L2,
         joint_weights: Vec::new(),
         val_free_run: 0.0,

@@ -34,6 +34,8 @@ pub(crate) struct TableSpec {
     pub(crate) delta_weight: f64,
     /// `--delta-outside-reactions`.
     pub(crate) delta_outside_reactions: bool,
+    /// `--delta-free-joints` (empty: none).
+    pub(crate) delta_free_joints: Vec<String>,
     pub(crate) dyadic_weight: f64,
     /// `--reaction-weight` (1: none).
     pub(crate) reaction_weight: crate::cmd_train::ReactionWeights,
@@ -59,6 +61,9 @@ impl TableSpec {
         // Only when set, so tables made before the option resume.
         if self.delta_outside_reactions {
             v["delta_outside_reactions"] = serde_json::json!(true);
+        }
+        if !self.delta_free_joints.is_empty() {
+            v["delta_free_joints"] = serde_json::json!(self.delta_free_joints);
         }
         if self.input_offset > 0.0 {
             v["input_offset"] = serde_json::json!(self.input_offset);
@@ -111,6 +116,7 @@ impl TableSpec {
                 monadic_weight: self.monadic_weight,
                 delta_weight: self.delta_weight,
                 delta_outside_reactions: self.delta_outside_reactions,
+                delta_free_joints: self.delta_free_joints.clone(),
                 dyadic_weight: self.dyadic_weight,
                 penalty: self.penalty,
                 joint_weights: self.joint_weights.clone(),
@@ -300,6 +306,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         monadic_weight: a.monadic_weight,
         delta_weight: a.delta_weight,
         delta_outside_reactions: a.delta_outside_reactions,
+        delta_free_joints: crate::cmd_train::joint_names(&a.delta_free_joints),
         dyadic_weight: a.dyadic_weight,
         reaction_weight: crate::cmd_train::ReactionWeights::parse(&a.reaction_weight)?,
         penalty: crate::cmd_train::penalty(&a.loss, a.loss_scale)?,
@@ -352,6 +359,7 @@ mod tests {
             monadic_weight: 0.0,
             delta_weight: 0.0,
             delta_outside_reactions: false,
+            delta_free_joints: Vec::new(),
             dyadic_weight: 0.0,
             reaction_weight: Default::default(),
             penalty: dram_train::Penalty::L2,

@@ -279,6 +279,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             monadic_weight: a.monadic_weight,
             delta_weight: a.delta_weight,
             delta_outside_reactions: a.delta_outside_reactions,
+            delta_free_joints: joint_names(&a.delta_free_joints),
             dyadic_weight: a.dyadic_weight,
             penalty: penalty(&a.loss, a.loss_scale)?,
             joint_weights: joint_weights(&a.joint_weights)?,
@@ -338,6 +339,12 @@ pub(crate) fn penalty(name: &str, scale: f64) -> Result<dram_train::Penalty, Str
     };
     p.check().map_err(|e| format!("--loss-scale: {e}"))?;
     Ok(p)
+}
+
+/// `--delta-free-joints NAME,NAME,...` (empty: none); the names are
+/// checked against the model's joints by the trainer.
+pub(crate) fn joint_names(spec: &str) -> Vec<String> {
+    spec.split(',').map(str::trim).filter(|s| !s.is_empty()).map(str::to_string).collect()
 }
 
 /// `--joint-weights NAME=W,NAME=W,...` (empty: none).

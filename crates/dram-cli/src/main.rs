@@ -203,6 +203,9 @@ struct TrainArgs {
     /// DRAM: the delta penalty leaves out the frames of the avatar's annotated reactions (those --reaction-weight weighs), so delta is pushed towards 0 everywhere but where the avatar reacts (needs --reaction-weight and the sessions' events.json).
     #[arg(long)]
     delta_outside_reactions: bool,
+    /// DRAM: joints, NAME,NAME,... by the model's joint names (e.g. spine,chest), whose delta the penalty leaves free at every frame, so they may follow f_d everywhere (a posture held from the interlocutor's) while delta of the others stays near 0 (needs --delta-weight).
+    #[arg(long, default_value = "")]
+    delta_free_joints: String,
     /// DRAM and DRAM w/o attention: weight of an extra loss on the dyadic forecast zd, so f_d is a forecaster of its own that reads the interlocutor and delta = tanh|zd - zm| is large where the two forecasters disagree (0: none).
     #[arg(long, default_value_t = 0.0)]
     dyadic_weight: f64,
@@ -360,6 +363,9 @@ struct TableArgs {
     /// Leave the annotated reactions out of DRAM's delta penalty (see `dram train --help`).
     #[arg(long)]
     delta_outside_reactions: bool,
+    /// Joints whose delta DRAM's penalty leaves free, NAME,NAME,... (see `dram train --help`).
+    #[arg(long, default_value = "")]
+    delta_free_joints: String,
     /// Weight of the extra loss on DRAM's dyadic forecast (see `dram train --help`).
     #[arg(long, default_value_t = 0.0)]
     dyadic_weight: f64,

@@ -716,6 +716,29 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "--delta-free-joints naming a joint the model lacks",
+        "exit 1",
+        "delta-free joint \"hips\": the model has no such joint; its joints: spine, chest",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--delta-weight".into(),
+                "1".into(),
+                "--delta-free-joints".into(),
+                "spine,hips".into(),
+                "--out".into(),
+                p(&f.dir.join("dfj.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "negative --input-noise",
         "exit 1",
         "training settings: input noise must be a finite number >= 0",

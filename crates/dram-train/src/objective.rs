@@ -123,6 +123,11 @@ pub(crate) struct LossOpts<'a> {
     /// outside) / (p * counted)`, so `delta` is free where the avatar
     /// reacts and pushed towards 0 everywhere else.
     pub(crate) delta_outside: bool,
+    /// Pose dimensions the residual penalty leaves out (`true`: that
+    /// dimension's `delta` is free everywhere), `p` flags; empty: none. The
+    /// denominator stays `p * counted`, so the penalty of every other
+    /// dimension costs what it did.
+    pub(crate) delta_free: &'a [bool],
     /// Weight of the dyadic forecast's own MSE, `w * mse(zd, y)` (kinds
     /// with a monadic network feeding a dyadic one; ignored for others).
     pub(crate) dyadic_weight: f64,
@@ -324,8 +329,8 @@ pub(crate) fn loss_and_grad(
     // The residual's sparsity penalty, on the last pass: a plain mean over
     // the counted frames, whatever their weight in the forecast terms, so
     // d/d delta of `w * sum(delta_fi) / (p counted)` is `w / (p counted)`;
-    // with `delta_outside` the steps inside the reactions add nothing (the
-    // same denominator).
+    // with `delta_outside` the steps inside the reactions add nothing, and
+    // the `delta_free` dimensions nothing anywhere (the same denominator).
     let sparse = opts.delta_weight > 0.0 && model.config().kind == Kind::Dram;
     if sparse {
         let delta = ob.wss[last].delta();
@@ -333,11 +338,21 @@ pub(crate) fn loss_and_grad(
         let dd = sized(&mut ob.ddelta, n);
         let mut sum = 0.0f64;
         let g = (opts.delta_weight / denom) as f32;
+        let free = opts.delta_free;
+        if !free.is_empty() && free.len() != p {
+            return Err(TrainError::Config(format!(
+                "the delta penalty's free dimensions: {} flags, expected p = {p}",
+                free.len()
+            )));
+        }
         for (f, &mk) in ob.mask.iter().enumerate() {
             if mk == 0.0 || (opts.delta_outside && buf.inside[f]) {
                 continue;
             }
-            for i in f * p..(f + 1) * p {
+            for (j, i) in (f * p..(f + 1) * p).enumerate() {
+                if free.get(j) == Some(&true) {
+                    continue;
+                }
                 sum += delta[i] as f64;
                 dd[i] = g;
             }
@@ -606,6 +621,10 @@ mod tests {
             m.forward(k, SeqDims::new(2, w), &buf.inputs(), &mut ws, &mut out).unwrap();
             let (mut fc, mut mo, mut dy, mut pen, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
             let mut pen_out = 0.0f64;
+            // The penalty with the first joint's four dimensions free
+            // (everywhere, and with `delta_outside` as well).
+            let free: Vec<bool> = (0..p).map(|j| j < 4).collect();
+            let (mut pen_free, mut pen_out_free) = (0.0f64, 0.0f64);
             for f in 0..2 * w {
                 let mk = want_mask[f] as f64;
                 if mk == 0.0 {
@@ -619,6 +638,12 @@ mod tests {
                     pen += ws.delta()[i] as f64;
                     if !want_inside[f] {
                         pen_out += ws.delta()[i] as f64;
+                    }
+                    if !free[i % p] {
+                        pen_free += ws.delta()[i] as f64;
+                        if !want_inside[f] {
+                            pen_out_free += ws.delta()[i] as f64;
+                        }
                     }
                 }
             }
@@ -634,6 +659,20 @@ mod tests {
             let want_out = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen_out) / (n * p as f64);
             assert!((loss - want_out).abs() <= 1e-6 * want_out, "{variant}: outside {loss} vs {want_out}");
             assert!(pen_out < pen, "{variant}: the ranges hold some of the penalty");
+            // With free dimensions, only the others' `delta` counts, over the
+            // same denominator; with `delta_outside` too, only theirs outside.
+            let (loss, _) = loss_of(LossOpts { delta_free: &free, ..opts });
+            let want_free = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen_free) / (n * p as f64);
+            assert!((loss - want_free).abs() <= 1e-6 * want_free, "{variant}: free {loss} vs {want_free}");
+            assert!(pen_free < pen && pen_out_free < pen_out && pen_out_free < pen_free, "{variant}");
+            let (loss, _) = loss_of(LossOpts { delta_free: &free, delta_outside: true, ..opts });
+            let want_both = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen_out_free) / (n * p as f64);
+            assert!((loss - want_both).abs() <= 1e-6 * want_both, "{variant}: free outside {loss} vs {want_both}");
+            // Flags of another length are refused, not misread.
+            let (mut g, mut rng, mut ob) = (vec![0.0f32; m.params().len()], Rng::new(1), ObjBuf::default());
+            let short = LossOpts { delta_free: &free[1..], ..opts };
+            let e = loss_and_grad(k, &m, Stage::Teacher, short, &buf, &windows, w, &mut rng, &mut ob, &mut g);
+            assert!(e.unwrap_err().to_string().contains("7 flags, expected p = 8"), "{variant}");
             let want = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen) / (n * p as f64);
             let (loss, count) = loss_of(opts);
             assert_eq!(count, n, "{variant}: the count is of frames");
@@ -701,12 +740,19 @@ mod tests {
                     (Stage::Rollout(8), warm),
                 ];
                 let outside = LossOpts { delta_outside: true, ..sparse };
+                // The last joint's dimensions free of the penalty.
+                let p = m.config().p;
+                let free: Vec<bool> = (0..p).map(|j| j >= p - 4).collect();
+                let freed = LossOpts { delta_free: &free, ..sparse };
+                let freed_outside = LossOpts { delta_free: &free, ..outside };
                 let weighted = [
                     (Stage::Teacher, sparse),
                     (Stage::Rollout(4), sparse),
                     (Stage::Teacher, dyadic),
                     (Stage::Teacher, outside),
                     (Stage::Rollout(4), outside),
+                    (Stage::Teacher, freed),
+                    (Stage::Rollout(4), freed_outside),
                 ];
                 let cases =
                     plain.iter().map(|&(s, o)| (s, o, false)).chain(weighted.iter().map(|&(s, o)| (s, o, true)));

@@ -98,6 +98,13 @@ pub struct TrainConfig {
     /// the same denominator: `delta` is pushed towards 0 everywhere but
     /// where the avatar reacts. Needs emphasis ranges.
     pub delta_outside_reactions: bool,
+    /// Joints, by name, whose `delta` the sparsity penalty leaves free
+    /// everywhere (their four quaternion dimensions; the denominator stays
+    /// the same): those joints may follow `f_d` at every frame, as a
+    /// posture held from the interlocutor's needs, while `delta` of the
+    /// others stays near 0 outside where it pays. Empty: the penalty
+    /// covers every joint. Needs `delta_weight > 0` (DRAM).
+    pub delta_free_joints: Vec<String>,
     /// Weight of an extra loss on the dyadic forecast `zd` of the kinds
     /// whose monadic network feeds a dyadic one: `dyadic_weight * mse(zd, y)`,
     /// so that `f_d` is a forecaster of its own (one that reads the
@@ -175,6 +182,7 @@ impl Default for TrainConfig {
             monadic_weight: 0.0,
             delta_weight: 0.0,
             delta_outside_reactions: false,
+            delta_free_joints: Vec::new(),
             dyadic_weight: 0.0,
             penalty: Penalty::L2,
             joint_weights: Vec::new(),
@@ -381,6 +389,9 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     if cfg.delta_outside_reactions {
         fields.push(("delta_outside_reactions".into(), Json::Bool(true)));
     }
+    if !cfg.delta_free_joints.is_empty() {
+        fields.push(("delta_free_joints".into(), Json::Str(cfg.delta_free_joints.join(","))));
+    }
     if cfg.dyadic_weight > 0.0 {
         fields.push(("dyadic_weight".into(), Json::Str(format!("{:?}", cfg.dyadic_weight))));
     }
@@ -470,6 +481,43 @@ pub(crate) fn dim_weights(model: &Model, cfg: &TrainConfig) -> Result<Option<Vec
         return Ok(None); // equal weights scale to 1: MODEL.md's loss
     }
     Ok(Some(per_joint.iter().flat_map(|w| [w / mean; 4]).collect()))
+}
+
+/// The pose dimensions DRAM's `delta` penalty leaves free, from
+/// [`TrainConfig::delta_free_joints`]: `p` flags, or empty when no joint is
+/// named. Refuses unknown and repeated names, naming every joint free (the
+/// penalty would be off: that is `delta_weight 0`), and names without a
+/// penalty to free them from.
+pub(crate) fn delta_free_dims(model: &Model, cfg: &TrainConfig) -> Result<Vec<bool>, TrainError> {
+    if cfg.delta_free_joints.is_empty() {
+        return Ok(Vec::new());
+    }
+    let joints = &model.config().joints;
+    if model.config().kind == dram_model::Kind::Dram && cfg.delta_weight == 0.0 {
+        return Err(TrainError::Config(format!(
+            "delta-free joints ({}) need a delta penalty to be free of (delta weight > 0)",
+            cfg.delta_free_joints.join(", ")
+        )));
+    }
+    let mut free = vec![false; joints.len()];
+    for name in &cfg.delta_free_joints {
+        let Some(j) = joints.iter().position(|n| n == name) else {
+            return Err(TrainError::Config(format!(
+                "delta-free joint {name:?}: the model has no such joint; its joints: {}",
+                joints.join(", ")
+            )));
+        };
+        if free[j] {
+            return Err(TrainError::Config(format!("delta-free joint {name:?} given twice")));
+        }
+        free[j] = true;
+    }
+    if free.iter().all(|&f| f) {
+        return Err(TrainError::Config(
+            "every joint is delta-free: the delta penalty would be off (set the delta weight to 0 instead)".into(),
+        ));
+    }
+    Ok(free.iter().flat_map(|&f| [f; 4]).collect())
 }
 
 /// Sum of the loss (squared errors for plain L2) and element count of the
@@ -656,6 +704,7 @@ pub fn train(
         }
     };
     let weights = dim_weights(model, cfg)?;
+    let delta_free = delta_free_dims(model, cfg)?;
     let loss = Loss { penalty: cfg.penalty, dim_weights: weights.as_deref() };
     let tr: Vec<Src<'_>> = train.iter().map(Src::new).collect();
     let emphasized = tr.iter().any(|s| !s.emphasis.is_empty());
@@ -745,6 +794,7 @@ pub fn train(
                             monadic_weight: cfg.monadic_weight,
                             delta_weight: cfg.delta_weight,
                             delta_outside: cfg.delta_outside_reactions,
+                            delta_free: &delta_free,
                             dyadic_weight: cfg.dyadic_weight,
                             loss,
                             warmup: cfg.warmup,
@@ -1307,6 +1357,49 @@ mod tests {
         assert_ne!(
             fingerprint(&m0, &jw(&[("a", 3.0)]), &s[..2], &s[2..]),
             fingerprint(&m0, &quick(), &s[..2], &s[2..])
+        );
+    }
+
+    /// Delta-free joints: resolved by name to their four dimensions, change
+    /// a penalised DRAM run (and not a kind without `delta`), enter the
+    /// fingerprint, and bad names or settings are refused by name.
+    #[test]
+    fn delta_free_joints_are_resolved_checked_and_used() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let m0 = model(Kind::Dram, Variant::Tcn, 3);
+        let free = |j: &[&str], w: f64| TrainConfig {
+            delta_free_joints: j.iter().map(|x| x.to_string()).collect(),
+            delta_weight: w,
+            ..quick()
+        };
+        assert_eq!(
+            delta_free_dims(&m0, &free(&["b"], 0.5)).unwrap(),
+            [false, false, false, false, true, true, true, true]
+        );
+        assert!(delta_free_dims(&m0, &free(&[], 0.5)).unwrap().is_empty());
+        for (bad, what) in [
+            (free(&["head"], 0.5), "delta-free joint \"head\": the model has no such joint; its joints: a, b"),
+            (free(&["a", "a"], 0.5), "given twice"),
+            (free(&["a", "b"], 0.5), "every joint is delta-free"),
+            (free(&["a"], 0.0), "need a delta penalty to be free of"),
+        ] {
+            let mut m = m0.clone();
+            let e = train(&mut m, &s[..2], &s[2..], &bad, false, &mut Quiet).unwrap_err().to_string();
+            assert!(e.contains(what), "{e}");
+        }
+        let run = |kind: Kind, cfg: &TrainConfig| {
+            let mut m = model(kind, Variant::Tcn, 3);
+            train(&mut m, &s[..2], &s[2..], cfg, false, &mut Quiet).unwrap();
+            m.params().to_vec()
+        };
+        assert_ne!(run(Kind::Dram, &free(&["a"], 0.5)), run(Kind::Dram, &free(&[], 0.5)));
+        // A kind without `delta` trains as without the names (and needs no penalty).
+        let monadic = run(Kind::AvatarMonadic, &quick());
+        assert_eq!(run(Kind::AvatarMonadic, &free(&["a"], 0.0)), monadic);
+        assert_ne!(
+            fingerprint(&m0, &free(&["a"], 0.5), &s[..2], &s[2..]),
+            fingerprint(&m0, &free(&[], 0.5), &s[..2], &s[2..])
         );
     }
 
