@@ -446,6 +446,21 @@ fn val_warmup(model: &Model) -> usize {
     model.config().history().map_or(LSTM_WARMUP, |h| h - 1)
 }
 
+/// The index of joint `name` among `joints`, marked in `seen`; an unknown
+/// or already seen name is refused, the message starting with `what`.
+fn joint_slot(joints: &[String], seen: &mut [bool], name: &str, what: &str) -> Result<usize, TrainError> {
+    let Some(j) = joints.iter().position(|n| n == name) else {
+        return Err(TrainError::Config(format!(
+            "{what} {name:?}: the model has no such joint; its joints: {}",
+            joints.join(", ")
+        )));
+    };
+    if std::mem::replace(&mut seen[j], true) {
+        return Err(TrainError::Config(format!("{what} {name:?} given twice")));
+    }
+    Ok(j)
+}
+
 /// The per-dimension weights of `cfg.joint_weights` for `model`'s joints
 /// (`None` without any, or when all are equal), scaled to mean 1. Errors name an unknown joint, a
 /// joint named twice, a weight that is negative or not finite, or weights
@@ -458,19 +473,10 @@ pub(crate) fn dim_weights(model: &Model, cfg: &TrainConfig) -> Result<Option<Vec
     let mut per_joint = vec![1.0f64; joints.len()];
     let mut seen = vec![false; joints.len()];
     for (name, w) in &cfg.joint_weights {
-        let Some(j) = joints.iter().position(|n| n == name) else {
-            return Err(TrainError::Config(format!(
-                "joint weight for {name:?}: the model has no such joint; its joints: {}",
-                joints.join(", ")
-            )));
-        };
-        if seen[j] {
-            return Err(TrainError::Config(format!("joint weight for {name:?} given twice")));
-        }
+        let j = joint_slot(joints, &mut seen, name, "joint weight for")?;
         if !(w.is_finite() && *w >= 0.0) {
             return Err(TrainError::Config(format!("joint weight {w} for {name:?} must be a finite number >= 0")));
         }
-        seen[j] = true;
         per_joint[j] = *w;
     }
     let mean = per_joint.iter().sum::<f64>() / per_joint.len() as f64;
@@ -501,16 +507,7 @@ pub(crate) fn delta_free_dims(model: &Model, cfg: &TrainConfig) -> Result<Vec<bo
     }
     let mut free = vec![false; joints.len()];
     for name in &cfg.delta_free_joints {
-        let Some(j) = joints.iter().position(|n| n == name) else {
-            return Err(TrainError::Config(format!(
-                "delta-free joint {name:?}: the model has no such joint; its joints: {}",
-                joints.join(", ")
-            )));
-        };
-        if free[j] {
-            return Err(TrainError::Config(format!("delta-free joint {name:?} given twice")));
-        }
-        free[j] = true;
+        joint_slot(joints, &mut free, name, "delta-free joint")?;
     }
     if free.iter().all(|&f| f) {
         return Err(TrainError::Config(
