@@ -79,7 +79,12 @@ fn killed_and_resumed_training_ends_with_the_uninterrupted_weights() {
         c
     };
     let whole = d.join("whole.safetensors");
+    let t = std::time::Instant::now();
     ok(&mut train(&whole, false));
+    // Kill intervals scale with the uninterrupted run (process start
+    // included), so a debug build, many times slower, is killed as often
+    // per run as a release one: 1-10% of it, at least 20 ms.
+    let whole_ms = t.elapsed().as_millis() as u64;
     let want = params(&whole);
 
     let out = d.join("killed.safetensors");
@@ -92,7 +97,7 @@ fn killed_and_resumed_training_ends_with_the_uninterrupted_weights() {
         rng ^= rng << 13;
         rng ^= rng >> 7;
         rng ^= rng << 17;
-        let wait = Duration::from_millis(20 + rng % 180);
+        let wait = Duration::from_millis((whole_ms / 100 + rng % (whole_ms / 11).max(1)).max(20));
         std::thread::sleep(wait);
         match child.try_wait().unwrap() {
             Some(status) => {
@@ -119,5 +124,5 @@ fn killed_and_resumed_training_ends_with_the_uninterrupted_weights() {
     assert!(kills >= 10, "only {kills} kills landed; the test did not exercise resuming");
     // (c) bit-identical to the uninterrupted run.
     assert_eq!(params(&out), want, "after {kills} kills the weights differ from the uninterrupted run");
-    eprintln!("{kills} kills, resumed each time; final weights identical");
+    eprintln!("{kills} kills (the whole run took {whole_ms} ms), resumed each time; final weights identical");
 }
