@@ -282,6 +282,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
     // evaluation a test session, drift window or probe clip at a time.
     let (mut all, split_file) = open_all(std::slice::from_ref(&a.data))?;
     check_consistent(&all)?;
+    crate::cmd_train::check_recipe_fps(a.recipe.as_deref(), &all)?;
     let (val, test_names) = match &split_file {
         Some(sp) if !sp.validation.is_empty() && !sp.test.is_empty() => (Some(sp.validation.clone()), sp.test.clone()),
         _ => {

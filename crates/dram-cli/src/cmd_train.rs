@@ -253,6 +253,7 @@ pub(crate) fn main(a: &crate::TrainArgs) -> Result<(), String> {
 }
 
 fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Result<(), String> {
+    check_recipe_fps(a.recipe.as_deref(), all)?;
     let (tr, va) = split(all, val, a.seed)?;
     let checkpoint = a.resume.clone().or_else(|| a.checkpoint.clone()).unwrap_or_else(|| checkpoint_path(&a.out));
     let spec = RunSpec {
@@ -323,6 +324,14 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
         );
     }
     Ok(())
+}
+
+/// With `--recipe NAME`, an error unless the sessions (of one frame rate,
+/// after `check_consistent`) are at the recipe's frame rate.
+pub(crate) fn check_recipe_fps(recipe: Option<&str>, sessions: &[Opened]) -> Result<(), String> {
+    let (Some(name), Some(first)) = (recipe, sessions.first()) else { return Ok(()) };
+    let r = crate::recipe::find(name).ok_or_else(|| format!("--recipe {name}: no such recipe"))?;
+    r.check_fps(first.fps(), &first.dir.display().to_string())
 }
 
 /// `MODEL.safetensors` -> `MODEL.ckpt`.

@@ -13,9 +13,10 @@ mod cmd_render;
 mod cmd_table;
 mod cmd_train;
 mod progress;
+mod recipe;
 mod sessions;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -131,6 +132,12 @@ struct TrainArgs {
     /// Where to write the model (safetensors, written atomically).
     #[arg(long)]
     out: PathBuf,
+    /// A measured set of training options (react: an avatar that reacts to its interlocutor, at 30 fps:
+    /// --input-noise 10 --input-offset 3 --monadic-weight 1 --delta-weight 1.2 --delta-outside-reactions
+    /// --reaction-weight nod=40,posture_shift=70 --ema 0.995). Options given on the command line win over the
+    /// recipe's; sessions at another frame rate are refused.
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(recipe::NAMES))]
+    recipe: Option<String>,
     /// Maximum epochs (training stops earlier when validation stops improving).
     #[arg(long, default_value_t = 100)]
     epochs: usize,
@@ -313,6 +320,12 @@ struct TableArgs {
     /// Output directory (reused: models and evaluations already there are kept).
     #[arg(long)]
     out: PathBuf,
+    /// A measured set of training options (react: an avatar that reacts to its interlocutor, at 30 fps:
+    /// --input-noise 10 --input-offset 3 --monadic-weight 1 --delta-weight 1.2 --delta-outside-reactions
+    /// --reaction-weight nod=40,posture_shift=70 --ema 0.995). Options given on the command line win over the
+    /// recipe's; sessions at another frame rate are refused.
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(recipe::NAMES))]
+    recipe: Option<String>,
     /// Training minibatches per model (the same for all 14).
     #[arg(long, default_value_t = 600)]
     budget: usize,
@@ -585,7 +598,23 @@ struct FeaturesArgs {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let mut argv: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    let matches = Cli::command().get_matches_from(&argv);
+    // `--recipe`: its options join the command line (those given there win),
+    // which is then parsed again.
+    let cli = match recipe::expand(&mut argv, &matches) {
+        None => Cli::from_arg_matches(&matches),
+        Some(e) => {
+            let quiet = matches.subcommand().is_some_and(|(_, m)| m.get_flag("quiet"));
+            if !quiet {
+                let kept =
+                    if e.kept.is_empty() { String::new() } else { format!("; given here: {}", e.kept.join(" ")) };
+                eprintln!("recipe {}: {}{kept}", e.recipe, e.added.join(" "));
+            }
+            Cli::command().try_get_matches_from(&argv).and_then(|m| Cli::from_arg_matches(&m))
+        }
+    };
+    let cli = cli.unwrap_or_else(|e| e.exit());
     let r = match &cli.cmd {
         Cmd::Demo(a) => cmd_demo::main(a),
         Cmd::Eval(a) => cmd_eval::main(a),

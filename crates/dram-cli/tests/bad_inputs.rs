@@ -739,6 +739,27 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "--recipe react on sessions at 90 fps",
+        "exit 1",
+        "--recipe react: its figures were measured on sessions at 30 fps, but",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--recipe".into(),
+                "react".into(),
+                "--out".into(),
+                p(&f.dir.join("recipe90.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "negative --input-noise",
         "exit 1",
         "training settings: input noise must be a finite number >= 0",

@@ -6,18 +6,12 @@
 //! checkpoint interval) is redone; (c) the final weights are bit-identical to
 //! those of an uninterrupted run.
 
+mod common;
+
+use common::{dram, ok, small_dataset};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
-
-fn dram() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_dram"))
-}
-
-fn ok(cmd: &mut Command) {
-    let out = cmd.output().expect("run dram");
-    assert!(out.status.success(), "{:?} failed:\n{}", cmd, String::from_utf8_lossy(&out.stderr));
-}
 
 /// `next_epoch` of a checkpoint, after checking that the file parses.
 fn checkpoint_epoch(path: &Path) -> Option<usize> {
@@ -38,18 +32,10 @@ fn params(path: &Path) -> Vec<f32> {
 fn killed_and_resumed_training_ends_with_the_uninterrupted_weights() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
-    ok(dram().args(["synth", "--out"]).arg(d.join("synth")).args([
-        "--sessions",
-        "3",
-        "--minutes",
-        "0.3",
-        "--seed",
-        "4",
-    ]));
-    ok(dram().arg("import").arg(d.join("synth")).arg("--out").arg(d.join("data")).args(["--features", "log-energy"]));
+    let data = small_dataset(d, 4, "data", 90.0);
     let train = |out: &PathBuf, resume: bool| {
         let mut c = dram();
-        c.args(["train", "--sessions"]).arg(d.join("data")).args([
+        c.args(["train", "--sessions"]).arg(&data).args([
             "--kind",
             "dram",
             "--variant",
@@ -90,39 +76,52 @@ fn killed_and_resumed_training_ends_with_the_uninterrupted_weights() {
     let out = d.join("killed.safetensors");
     let ckpt = out.with_extension("ckpt");
     let mut rng = 0x9E37_79B9_7F4A_7C15u64;
+    // A machine busy with other work while the uninterrupted run was timed
+    // makes the intervals too long for ten kills to land; then the whole
+    // killed sequence starts again from nothing at half the intervals.
     let mut kills = 0;
-    let mut last_epoch = 0usize;
-    loop {
-        let mut child = train(&out, true).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
-        rng ^= rng << 13;
-        rng ^= rng >> 7;
-        rng ^= rng << 17;
-        let wait = Duration::from_millis((whole_ms / 100 + rng % (whole_ms / 11).max(1)).max(20));
-        std::thread::sleep(wait);
-        match child.try_wait().unwrap() {
-            Some(status) => {
-                assert!(status.success(), "a resumed run failed");
-                break;
+    for attempt in 0..6u32 {
+        let _ = std::fs::remove_file(&out);
+        let _ = std::fs::remove_file(&ckpt);
+        let scale = 1u64 << attempt;
+        kills = 0;
+        let mut last_epoch = 0usize;
+        loop {
+            let mut child = train(&out, true).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            let wait = Duration::from_millis(((whole_ms / 100 + rng % (whole_ms / 11).max(1)) / scale).max(20));
+            std::thread::sleep(wait);
+            match child.try_wait().unwrap() {
+                Some(status) => {
+                    assert!(status.success(), "a resumed run failed");
+                    break;
+                }
+                None => {
+                    child.kill().unwrap(); // SIGKILL
+                    child.wait().unwrap();
+                    kills += 1;
+                }
             }
-            None => {
-                child.kill().unwrap(); // SIGKILL
-                child.wait().unwrap();
-                kills += 1;
+            // (a) whatever the kill interrupted, the files on disk are whole.
+            if let Some(e) = checkpoint_epoch(&ckpt) {
+                // (b) completed epochs are never lost.
+                assert!(e >= last_epoch, "the checkpoint went back from epoch {last_epoch} to {e}");
+                last_epoch = e;
             }
+            if out.exists() {
+                params(&out);
+            }
+            assert!(kills < 400, "training never finished between kills");
         }
-        // (a) whatever the kill interrupted, the files on disk are whole.
-        if let Some(e) = checkpoint_epoch(&ckpt) {
-            // (b) completed epochs are never lost.
-            assert!(e >= last_epoch, "the checkpoint went back from epoch {last_epoch} to {e}");
-            last_epoch = e;
+        // (c) bit-identical to the uninterrupted run, however many kills landed.
+        assert_eq!(params(&out), want, "after {kills} kills the weights differ from the uninterrupted run");
+        if kills >= 10 {
+            break;
         }
-        if out.exists() {
-            params(&out);
-        }
-        assert!(kills < 400, "training never finished between kills");
+        eprintln!("attempt {attempt}: only {kills} kills landed; again at shorter intervals");
     }
     assert!(kills >= 10, "only {kills} kills landed; the test did not exercise resuming");
-    // (c) bit-identical to the uninterrupted run.
-    assert_eq!(params(&out), want, "after {kills} kills the weights differ from the uninterrupted run");
     eprintln!("{kills} kills (the whole run took {whole_ms} ms), resumed each time; final weights identical");
 }

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{dram, ok};
+use common::{dram, ok, small_dataset};
 use std::path::Path;
 
 /// A tiny run whose windows (2048 frames) hold the whole 18 s session at
@@ -25,16 +25,7 @@ fn train(data: &Path, out: &Path, weight: Option<&str>) -> Vec<f32> {
 #[test]
 fn reaction_weight_changes_training_and_one_is_the_plain_run() {
     let dir = tempfile::tempdir().unwrap();
-    ok(dram().args(["synth", "--out"]).arg(dir.path().join("synth")).args([
-        "--sessions",
-        "3",
-        "--minutes",
-        "0.3",
-        "--seed",
-        "9",
-    ]));
-    let data = dir.path().join("data");
-    ok(dram().arg("import").arg(dir.path().join("synth")).arg("--out").arg(&data).args(["--features", "log-energy"]));
+    let data = small_dataset(dir.path(), 9, "data", 90.0);
     let plain = train(&data, &dir.path().join("plain.st"), None);
     assert_eq!(train(&data, &dir.path().join("one.st"), Some("1")), plain);
     let heavy = train(&data, &dir.path().join("heavy.st"), Some("5"));

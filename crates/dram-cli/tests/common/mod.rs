@@ -19,3 +19,27 @@ pub(crate) fn ok(cmd: &mut Command) {
 #[allow(dead_code)] // not every test crate trains with it
 pub(crate) const TINY_TRAINING: [&str; 11] =
     ["--preset", "tiny", "--epochs", "1", "--steps-per-epoch", "2", "--window", "32", "--batch", "4", "--quiet"];
+
+/// Synthesises three 18 s conversations of `seed` into `dir/synth` and
+/// imports them (log-energy features, `fps` frames per second) into
+/// `dir/NAME`, which it returns.
+#[allow(dead_code)] // not every test crate needs a dataset
+pub(crate) fn small_dataset(dir: &std::path::Path, seed: u64, name: &str, fps: f64) -> std::path::PathBuf {
+    let synth = dir.join("synth");
+    if !synth.exists() {
+        ok(dram()
+            .args(["synth", "--out"])
+            .arg(&synth)
+            .args(["--sessions", "3", "--minutes", "0.3", "--seed"])
+            .arg(seed.to_string()));
+    }
+    let data = dir.join(name);
+    ok(dram()
+        .arg("import")
+        .arg(&synth)
+        .arg("--out")
+        .arg(&data)
+        .args(["--features", "log-energy", "--fps"])
+        .arg(fps.to_string()));
+    data
+}

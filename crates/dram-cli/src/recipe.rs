@@ -1,0 +1,219 @@
+//! `--recipe NAME` of `dram train` and `dram table`: a named set of training
+//! options that was measured together, and the frame rate it was measured at.
+//!
+//! A recipe is expanded into ordinary command-line options before the
+//! command line is parsed for good, so every value goes through the same
+//! parser and checks as when it is typed: an option the user gives
+//! explicitly wins over the recipe's value, and every other option of the
+//! recipe is appended. The command then refuses sessions at another frame
+//! rate (the recipes' figures do not carry over: see the README's "Re-run on
+//! a later VM"). A layer of the tool only: nothing depends on it.
+
+use clap::ArgMatches;
+use clap::parser::ValueSource;
+use std::ffi::OsString;
+
+/// One recipe: its name, the frame rate its figures were
+/// measured at and its options as `(clap argument id, value)`; a value of
+/// `"true"` stands for a flag without a value.
+#[derive(Debug)]
+pub(crate) struct Recipe {
+    pub(crate) name: &'static str,
+    pub(crate) fps: f64,
+    pub(crate) options: &'static [(&'static str, &'static str)],
+}
+
+/// Every recipe (`--recipe` accepts their names).
+/// `react`: an avatar that reacts to its interlocutor (issue 9; the
+/// README's "Re-run on a later VM").
+pub(crate) const RECIPES: &[Recipe] = &[Recipe {
+    name: "react",
+    fps: 30.0,
+    options: &[
+        ("input_noise", "10"),
+        ("input_offset", "3"),
+        ("monadic_weight", "1"),
+        ("delta_weight", "1.2"),
+        ("delta_outside_reactions", "true"),
+        ("reaction_weight", "nod=40,posture_shift=70"),
+        ("ema", "0.995"),
+    ],
+}];
+
+/// The names `--recipe` accepts.
+pub(crate) const NAMES: [&str; 1] = ["react"];
+
+/// The recipe called `name`.
+pub(crate) fn find(name: &str) -> Option<&'static Recipe> {
+    RECIPES.iter().find(|r| r.name == name)
+}
+
+/// `input_noise` -> `--input-noise`.
+fn flag(id: &str) -> String {
+    format!("--{}", id.replace('_', "-"))
+}
+
+impl Recipe {
+    /// The recipe's options as one would type them.
+    pub(crate) fn command_line(&self) -> String {
+        self.options
+            .iter()
+            .map(|(id, v)| if *v == "true" { flag(id) } else { format!("{} {v}", flag(id)) })
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    /// An error unless the sessions' frame rate `fps` is the recipe's.
+    /// `what` names the sessions (a directory).
+    pub(crate) fn check_fps(&self, fps: f64, what: &str) -> Result<(), String> {
+        if (fps - self.fps).abs() <= 1e-9 {
+            return Ok(());
+        }
+        Err(format!(
+            "--recipe {}: its figures were measured on sessions at {} fps, but {what} is at {fps} fps (its meta.json); \
+             import the dataset again with `dram import ... --fps {}`, or give the options without --recipe to train at {fps} fps: {}",
+            self.name,
+            self.fps,
+            self.fps,
+            self.command_line()
+        ))
+    }
+}
+
+/// What [`expand`] did: the recipe, the options it appended and those the
+/// command line gave itself.
+#[derive(Debug, PartialEq)]
+pub(crate) struct Expanded {
+    pub(crate) recipe: &'static str,
+    pub(crate) added: Vec<String>,
+    pub(crate) kept: Vec<String>,
+}
+
+/// Appends to `argv` the options of the recipe named on the command line
+/// `matches` was parsed from (of its `train` or `table` sub-command), but
+/// those the command line sets itself; `None` without `--recipe`.
+pub(crate) fn expand(argv: &mut Vec<OsString>, matches: &ArgMatches) -> Option<Expanded> {
+    let (_, sub) = matches.subcommand().filter(|(name, _)| *name == "train" || *name == "table")?;
+    let name = sub.get_one::<String>("recipe")?;
+    // The parser only accepts the names of RECIPES.
+    let recipe = find(name)?;
+    let mut out = Expanded { recipe: recipe.name, added: Vec::new(), kept: Vec::new() };
+    for (id, value) in recipe.options {
+        if sub.value_source(id) == Some(ValueSource::CommandLine) {
+            out.kept.push(flag(id));
+            continue;
+        }
+        argv.push(flag(id).into());
+        if *value == "true" {
+            out.added.push(flag(id));
+        } else {
+            argv.push((*value).into());
+            out.added.push(format!("{} {value}", flag(id)));
+        }
+    }
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::{CommandFactory, FromArgMatches};
+
+    fn expand_args(args: &[&str]) -> (Vec<OsString>, Option<Expanded>) {
+        let mut argv: Vec<OsString> = args.iter().map(OsString::from).collect();
+        let m = crate::Cli::command().try_get_matches_from(&argv).unwrap();
+        let e = expand(&mut argv, &m);
+        (argv, e)
+    }
+
+    #[test]
+    fn names_list_every_recipe_and_every_option_exists_in_train_and_table() {
+        assert_eq!(NAMES.to_vec(), RECIPES.iter().map(|r| r.name).collect::<Vec<_>>());
+        let cmd = crate::Cli::command();
+        for sub in ["train", "table"] {
+            let c = cmd.find_subcommand(sub).unwrap();
+            for r in RECIPES {
+                assert!(r.fps > 0.0);
+                for (id, _) in r.options {
+                    let arg = c.get_arguments().find(|a| a.get_id() == *id);
+                    assert!(arg.is_some(), "{sub} has no option {id} of recipe {}", r.name);
+                    assert_eq!(arg.unwrap().get_long().map(|l| format!("--{l}")), Some(flag(id)));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_recipe_fills_what_the_command_line_leaves_and_the_command_line_wins() {
+        let base = ["dram", "train", "--sessions", "d", "--kind", "dram", "--out", "m.st", "--recipe", "react"];
+        let (argv, e) = expand_args(&[&base[..], &["--input-offset", "2", "--ema=0.99"]].concat());
+        let e = e.unwrap();
+        assert_eq!(e.recipe, "react");
+        assert_eq!(e.kept, vec!["--input-offset", "--ema"]);
+        assert_eq!(
+            e.added,
+            vec![
+                "--input-noise 10",
+                "--monadic-weight 1",
+                "--delta-weight 1.2",
+                "--delta-outside-reactions",
+                "--reaction-weight nod=40,posture_shift=70"
+            ]
+        );
+        // The expanded command line parses, to the recipe's values where it
+        // was silent and the user's where not.
+        let cli = crate::Cli::from_arg_matches(&crate::Cli::command().try_get_matches_from(&argv).unwrap()).unwrap();
+        let crate::Cmd::Train(a) = cli.cmd else { panic!("not train") };
+        assert_eq!(
+            (a.input_noise, a.input_offset, a.monadic_weight, a.delta_weight, a.ema),
+            (10.0, 2.0, 1.0, 1.2, 0.99)
+        );
+        assert!(a.delta_outside_reactions);
+        assert_eq!(a.reaction_weight, "nod=40,posture_shift=70");
+        assert_eq!(a.recipe.as_deref(), Some("react"));
+    }
+
+    #[test]
+    fn table_expands_too_and_nothing_happens_without_a_recipe() {
+        let (argv, e) = expand_args(&["dram", "table", "--data", "d", "--out", "t", "--recipe", "react"]);
+        assert_eq!(e.unwrap().added.len(), RECIPES[0].options.len());
+        let cli = crate::Cli::from_arg_matches(&crate::Cli::command().try_get_matches_from(&argv).unwrap()).unwrap();
+        let crate::Cmd::Table(a) = cli.cmd else { panic!("not table") };
+        assert_eq!((a.input_noise, a.input_offset, a.ema), (10.0, 3.0, 0.995));
+        let plain = ["dram", "train", "--sessions", "d", "--kind", "dram", "--out", "m.st"];
+        let (argv, e) = expand_args(&plain);
+        assert!(e.is_none());
+        assert_eq!(argv.len(), plain.len());
+        let unknown = crate::Cli::command().try_get_matches_from([&plain[..], &["--recipe", "nope"]].concat());
+        assert_eq!(unknown.unwrap_err().kind(), clap::error::ErrorKind::InvalidValue);
+    }
+
+    #[test]
+    fn the_help_of_recipe_spells_out_every_recipe() {
+        let cmd = crate::Cli::command();
+        for sub in ["train", "table"] {
+            let c = cmd.find_subcommand(sub).unwrap();
+            let help = c.get_arguments().find(|a| a.get_id() == "recipe").unwrap().get_help().unwrap().to_string();
+            let help = help.split_whitespace().collect::<Vec<_>>().join(" ");
+            for r in RECIPES {
+                assert!(
+                    help.contains(&format!("{}:", r.name)) && help.contains(&format!("at {} fps", r.fps)),
+                    "{help}"
+                );
+                // The help closes each recipe's options with a parenthesis.
+                let spelt = format!("{})", r.command_line());
+                assert!(help.contains(&spelt), "{sub} --recipe help lacks {spelt}: {help}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_frame_rate_is_checked_and_the_error_says_what_to_do() {
+        let r = find("react").unwrap();
+        assert!(r.check_fps(30.0, "d").is_ok());
+        let e = r.check_fps(90.0, "data/sessions/take1").unwrap_err();
+        assert!(e.contains("at 30 fps, but data/sessions/take1 is at 90 fps"), "{e}");
+        assert!(e.contains("dram import ... --fps 30"), "{e}");
+        assert!(e.contains("--input-noise 10 --input-offset 3"), "{e}");
+    }
+}
