@@ -5,6 +5,7 @@
 //! `dram <command> --help` for an example of each. The top of the layering:
 //! it depends on every library crate but the C ABI, and nothing depends on it.
 
+mod cmd_compare;
 mod cmd_data;
 mod cmd_demo;
 mod cmd_eval;
@@ -58,6 +59,11 @@ enum Cmd {
         after_help = "Example:\n  dram eval --model dram-tcn.safetensors --sessions data/imported --out dram-tcn.eval.json"
     )]
     Eval(EvalArgs),
+    /// Compare two evaluations of the same sessions: per-session errors and their paired t-test.
+    #[command(
+        after_help = "Example:\n  dram compare dram-tcn.eval.json human-monadic.eval.json --group head --windows"
+    )]
+    Compare(CompareArgs),
     /// The paper's experiment: train the 14 models, write Table 1, Figure 6 and the reaction table.
     #[command(
         after_help = "Example:\n  dram synth --out data/synth && dram import data/synth --out data/imported\n  dram table --data data/imported --out table/"
@@ -449,6 +455,26 @@ struct RenderArgs {
 }
 
 #[derive(Args, Debug)]
+struct CompareArgs {
+    /// The first evaluation (a report written by `dram eval --out`).
+    a: PathBuf,
+    /// The second, of the same sessions with the same seed.
+    b: PathBuf,
+    /// The forecasts to compare: autoregressive (free-running, the paper's) or teacher_forced.
+    #[arg(long, default_value = "autoregressive")]
+    mode: String,
+    /// One joint group's APE (Torso, Head, Neck, RArm, LArm, RWrist, LWrist) instead of the average over the joints.
+    #[arg(long)]
+    group: Option<String>,
+    /// Only the frames inside the reaction windows (sessions without any are left out).
+    #[arg(long)]
+    windows: bool,
+    /// Print the comparison as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
 struct ForecastArgs {
     /// The model file.
     #[arg(long)]
@@ -618,6 +644,7 @@ fn main() -> ExitCode {
     let r = match &cli.cmd {
         Cmd::Demo(a) => cmd_demo::main(a),
         Cmd::Eval(a) => cmd_eval::main(a),
+        Cmd::Compare(a) => cmd_compare::main(a),
         Cmd::Table(a) => cmd_table::main(a),
         Cmd::Render(a) => cmd_render::main(a),
         Cmd::Train(a) => cmd_train::main(a),

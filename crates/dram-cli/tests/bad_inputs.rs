@@ -759,6 +759,20 @@ fn rows() -> Vec<Row> {
         }),
     );
     add(
+        "cli compare",
+        "a model file instead of an evaluation report",
+        "exit 1",
+        "m.safetensors: not JSON",
+        Box::new(|f| cli(vec!["compare".into(), p(&f.model), p(&f.model)])),
+    );
+    add(
+        "cli compare",
+        "--group naming no joint group",
+        "exit 1",
+        "--group \"hed\": expected one of Torso, Head, Neck, RArm, LArm, RWrist, LWrist",
+        Box::new(|f| cli(vec!["compare".into(), p(&f.model), p(&f.model), "--group".into(), "hed".into()])),
+    );
+    add(
         "cli train",
         "negative --input-noise",
         "exit 1",

@@ -15,8 +15,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::EvalError;
-use crate::eval::ModeReport;
+use crate::eval::{ModeReport, SessionEval};
 use crate::ttest::{TTest, paired_t_test};
+use dram_data::skeleton::Group;
 
 /// The block length of the default pairing, seconds.
 pub const DEFAULT_BLOCK_S: f64 = 5.0;
@@ -147,6 +148,70 @@ pub fn compare(a: &ModeReport, b: &ModeReport, unit: PairingUnit) -> Result<TTes
     paired_t_test(&xa, &xb)
 }
 
+/// Which per-session error [`paired_sessions`] pairs: over all forecast
+/// frames or only the frames inside the reaction windows, averaged over
+/// every joint or one joint group's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SessionMeasure {
+    /// Only the frames inside the reaction windows (sessions without any, in
+    /// either evaluation, are left out).
+    pub windows: bool,
+    /// One group's APE instead of the average over every joint.
+    pub group: Option<Group>,
+}
+
+impl SessionMeasure {
+    /// A short label, e.g. `Head APE inside the reaction windows`.
+    pub fn label(&self) -> String {
+        let what = self.group.map_or("average APE".to_string(), |g| format!("{} APE", g.name()));
+        if self.windows { format!("{what} inside the reaction windows") } else { format!("{what} over all frames") }
+    }
+
+    fn of(&self, s: &SessionEval) -> Option<f64> {
+        let ape = if self.windows { s.reaction_windows.as_ref().filter(|w| w.frames > 0)? } else { &s.metrics.ape };
+        match self.group {
+            None => Some(ape.avg_cm),
+            Some(g) => ape.groups.iter().find(|v| v.group == g).map(|v| v.value),
+        }
+    }
+}
+
+/// One session's error under both evaluations, cm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionPair {
+    /// The session.
+    pub session: String,
+    /// Its error in the first evaluation.
+    pub a: f64,
+    /// Its error in the second.
+    pub b: f64,
+}
+
+/// The sessions' errors `measure` under `a` and under `b`, paired by
+/// session (the same sessions, frames and seed in both, else an error);
+/// with `measure.windows`, the sessions without reaction windows are left
+/// out. An error names the session whose group is missing.
+pub fn paired_sessions(a: &ModeReport, b: &ModeReport, measure: SessionMeasure) -> Result<Vec<SessionPair>, EvalError> {
+    // The same checks as the other pairings: modes, session count, and every session's frames.
+    paired_samples(a, b, PairingUnit::Session)?;
+    let mut out = Vec::with_capacity(a.sessions.len());
+    for (sa, sb) in a.sessions.iter().zip(&b.sessions) {
+        match (measure.of(sa), measure.of(sb)) {
+            (Some(x), Some(y)) => out.push(SessionPair { session: sa.session.clone(), a: x, b: y }),
+            (None, None) if measure.windows => {}
+            (xa, _) => {
+                let which = if xa.is_none() { "first" } else { "second" };
+                return Err(EvalError::Mismatch(format!(
+                    "session `{}`: the {which} evaluation has no {}",
+                    sa.session,
+                    measure.label()
+                )));
+            }
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -191,6 +256,46 @@ mod tests {
         let lean = evaluate(&HoldLastPose, &ss, &EvalOptions { keep_frames: false, ..opts.clone() }).unwrap();
         assert!(lean.modes[0].sessions[0].frame_ape_cm.is_empty());
         assert_eq!(lean.modes[0].sessions[0].block_ape_cm, stripped.modes[0].sessions[0].block_ape_cm);
+    }
+
+    #[test]
+    fn sessions_pair_by_group_inside_or_outside_the_windows() {
+        use dram_data::skeleton::Group;
+        // Two sessions with nods: holding the last pose misses every nod
+        // (head error inside the windows), the recording none.
+        let a = nod_session(20.0, 10.0, &[3.0, 9.0, 15.0], 0.3, 0.8, 0.4, "a");
+        let b = nod_session(20.0, 10.0, &[5.0, 12.0], 0.3, 0.8, 0.4, "b");
+        let ss = [SessionRef::new("a", &a), SessionRef::new("b", &b)];
+        let opts = EvalOptions { modes: vec![EvalMode::Autoregressive], ..EvalOptions::default() };
+        let hold = evaluate(&HoldLastPose, &ss, &opts).unwrap();
+        let rec = evaluate(&Recording, &ss, &opts).unwrap();
+        let (h, r) = (&hold.modes[0], &rec.modes[0]);
+        let head_in = SessionMeasure { windows: true, group: Some(Group::Head) };
+        let pairs = paired_sessions(h, r, head_in).unwrap();
+        assert_eq!(pairs.iter().map(|p| p.session.as_str()).collect::<Vec<_>>(), ["a", "b"]);
+        for (p, s) in pairs.iter().zip(&h.sessions) {
+            let want = s.reaction_windows.as_ref().unwrap().groups.iter().find(|g| g.group == Group::Head).unwrap();
+            assert_eq!((p.a, p.b), (want.value, 0.0));
+            assert!(p.a > 0.0);
+        }
+        // Inside the windows the head is off by more than over all frames.
+        let head_all = paired_sessions(h, r, SessionMeasure { windows: false, group: Some(Group::Head) }).unwrap();
+        assert!(pairs.iter().zip(&head_all).all(|(w, all)| w.a > all.a), "{pairs:?} {head_all:?}");
+        let avg = paired_sessions(h, r, SessionMeasure::default()).unwrap();
+        assert_eq!(
+            avg.iter().map(|p| p.a).collect::<Vec<_>>(),
+            h.sessions.iter().map(|s| s.metrics.ape.avg_cm).collect::<Vec<_>>()
+        );
+        assert_eq!(head_in.label(), "Head APE inside the reaction windows");
+        // A session without windows in one evaluation only is an error naming it.
+        let mut lost = hold.clone();
+        lost.modes[0].sessions[1].reaction_windows = None;
+        let e = paired_sessions(&lost.modes[0], r, head_in).unwrap_err().to_string();
+        assert!(e.contains("`b`") && e.contains("first evaluation has no Head APE inside"), "{e}");
+        // ... and without windows in both it is left out.
+        let mut lost_r = rec.clone();
+        lost_r.modes[0].sessions[1].reaction_windows = None;
+        assert_eq!(paired_sessions(&lost.modes[0], &lost_r.modes[0], head_in).unwrap().len(), 1);
     }
 
     #[test]

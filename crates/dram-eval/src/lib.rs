@@ -27,6 +27,7 @@
 //!
 //! - [`eval::evaluate`]`(&dyn Forecaster, &impl SessionSource, &EvalOptions) -> EvalReport`
 //! - [`compare::compare`]`(&ModeReport, &ModeReport, PairingUnit) -> TTest`
+//! - [`compare::paired_sessions`]`(&ModeReport, &ModeReport, SessionMeasure) -> Vec<SessionPair>`
 //! - [`drift::drift`]`(&dyn Forecaster, &impl SessionSource, &DriftOptions) -> DriftReport`
 //! - [`reaction::plan_probes`]`(&impl SessionSource, &ReactionOptions) -> ProbePlan` (headers
 //!   only), then [`reaction::reaction_score`]`(&dyn Forecaster, &impl SessionSource, &ProbePlan) -> ReactionReport`
@@ -160,7 +161,7 @@ pub mod svg;
 pub mod table;
 pub mod ttest;
 
-pub use compare::{PairingUnit, compare, paired_samples};
+pub use compare::{PairingUnit, SessionMeasure, SessionPair, compare, paired_samples, paired_sessions};
 pub use drift::{DriftOptions, DriftReport, drift};
 pub use error::EvalError;
 pub use eval::{EvalMode, EvalOptions, EvalReport, ModeReport, evaluate};

@@ -1,0 +1,93 @@
+//! `dram compare`: two `dram eval` reports of the same sessions, session by
+//! session, with the paired t-test of one error (all frames or the reaction
+//! windows; every joint or one group), so that "A forecasts better than B"
+//! comes with how sure one can be.
+
+use dram_data::skeleton::Group;
+use dram_eval::{EvalMode, EvalReport, SessionMeasure, paired_sessions, paired_t_test};
+use std::path::Path;
+
+/// Reads the evaluation of a `dram eval` report (its `eval` member).
+fn read_eval(path: &Path) -> Result<EvalReport, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let v: serde_json::Value = serde_json::from_slice(&bytes)
+        .map_err(|e| format!("{}: not JSON ({e}); expected a `dram eval` report", path.display()))?;
+    let eval = v.get("eval").ok_or_else(|| {
+        format!("{}: no `eval` member; expected a report written by `dram eval --out`", path.display())
+    })?;
+    serde_json::from_value(eval.clone())
+        .map_err(|e| format!("{}: `eval` is not an evaluation report ({e})", path.display()))
+}
+
+fn parse_mode(s: &str) -> Result<EvalMode, String> {
+    match s {
+        "autoregressive" | "free-running" => Ok(EvalMode::Autoregressive),
+        "teacher_forced" | "teacher-forced" => Ok(EvalMode::TeacherForced),
+        _ => Err(format!("--mode {s:?}: expected autoregressive or teacher_forced")),
+    }
+}
+
+fn parse_group(s: &str) -> Result<Group, String> {
+    Group::ALL
+        .into_iter()
+        .find(|g| g.name().eq_ignore_ascii_case(s))
+        .ok_or_else(|| format!("--group {s:?}: expected one of {}", Group::ALL.map(|g| g.name()).join(", ")))
+}
+
+pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
+    let mode = parse_mode(&a.mode)?;
+    let measure = SessionMeasure { windows: a.windows, group: a.group.as_deref().map(parse_group).transpose()? };
+    let (ra, rb) = (read_eval(&a.a)?, read_eval(&a.b)?);
+    let pick = |r: &EvalReport, path: &Path| {
+        r.modes
+            .iter()
+            .find(|m| m.mode == mode)
+            .cloned()
+            .ok_or_else(|| format!("{}: no {} evaluation in this report", path.display(), mode.name()))
+    };
+    let (ma, mb) = (pick(&ra, &a.a)?, pick(&rb, &a.b)?);
+    let pairs =
+        paired_sessions(&ma, &mb, measure).map_err(|e| format!("{} against {}: {e}", a.a.display(), a.b.display()))?;
+    let xa: Vec<f64> = pairs.iter().map(|p| p.a).collect();
+    let xb: Vec<f64> = pairs.iter().map(|p| p.b).collect();
+    let t = paired_t_test(&xa, &xb).map_err(|e| format!("{}, paired by session: {e}", measure.label()))?;
+    let lower = xa.iter().zip(&xb).filter(|(x, y)| x < y).count();
+    if a.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "a": a.a.display().to_string(), "b": a.b.display().to_string(),
+                "mode": mode.name(), "measure": measure.label(), "windows": measure.windows,
+                "group": measure.group.map(|g| g.name()), "pairing": "sessions",
+                "sessions": pairs, "a_lower_in": lower, "t_test": t,
+            })
+        );
+        return Ok(());
+    }
+    println!("{}, {}, paired by session ({} sessions):", measure.label(), mode.name(), pairs.len());
+    let w = pairs.iter().map(|p| p.session.len()).max().unwrap_or(7).max(7);
+    println!("{:<w$}  {:>9}  {:>9}  {:>7}", "session", "A cm", "B cm", "A - B");
+    for p in &pairs {
+        println!("{:<w$}  {:>9.3}  {:>9.3}  {:>+7.3}", p.session, p.a, p.b, p.a - p.b);
+    }
+    let verdict = if t.p_value < 0.05 {
+        format!("{} is lower (p < 0.05)", if t.mean_diff < 0.0 { "A" } else { "B" })
+    } else {
+        "no difference at the 5% level".to_string()
+    };
+    println!(
+        "A = {}, B = {}\nmean A {:.3} cm, B {:.3} cm; A - B {:+.3} cm (sd {:.3}, standard error {:.3}); A lower in {lower} of {}; t {}, df {}, p {:.3}: {verdict}",
+        a.a.display(),
+        a.b.display(),
+        t.mean_a,
+        t.mean_b,
+        t.mean_diff,
+        t.sd_diff,
+        t.sd_diff / (t.n as f64).sqrt(),
+        t.n,
+        t.t.map_or("inf".into(), |v| format!("{v:.2}")),
+        t.df,
+        t.p_value
+    );
+    Ok(())
+}

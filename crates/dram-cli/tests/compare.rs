@@ -1,0 +1,90 @@
+//! `dram compare`: two `dram eval` reports, session by session, with the
+//! paired t-test; the figures are the reports' own.
+
+mod common;
+
+use common::{TINY_TRAINING, dram, ok, small_dataset};
+use serde_json::Value;
+use std::path::Path;
+
+fn eval(data: &Path, kind: &str, dir: &Path, extra: &[&str]) -> std::path::PathBuf {
+    let model = dir.join(format!("{kind}.st"));
+    ok(dram()
+        .args(["train", "--sessions"])
+        .arg(data)
+        .args(["--kind", kind])
+        .args(TINY_TRAINING)
+        .arg("--out")
+        .arg(&model));
+    let out = dir.join(format!("{kind}{}.eval.json", extra.len()));
+    ok(dram()
+        .args(["eval", "--model"])
+        .arg(&model)
+        .arg("--sessions")
+        .arg(data)
+        .args(["--no-drift", "--no-reaction"])
+        .args(extra)
+        .arg("--out")
+        .arg(&out));
+    out
+}
+
+fn compare(a: &Path, b: &Path, extra: &[&str]) -> Value {
+    let out = dram().arg("compare").arg(a).arg(b).args(extra).arg("--json").output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The per-session values of `measure` in a `dram eval` report.
+fn per_session(report: &Path, windows: bool, group: &str) -> Vec<(String, f64)> {
+    let v: Value = serde_json::from_slice(&std::fs::read(report).unwrap()).unwrap();
+    let m = &v["eval"]["modes"][0];
+    assert_eq!(m["mode"], "autoregressive");
+    m["sessions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            let ape = if windows { &s["reaction_windows"] } else { &s["metrics"]["ape"] };
+            let g = ape["groups"].as_array().unwrap().iter().find(|g| g["group"] == group).unwrap();
+            (s["session"].as_str().unwrap().to_string(), g["value"].as_f64().unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn compare_pairs_the_reports_sessions_and_tests_the_difference() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let data = small_dataset(d, 5, "data", 30.0);
+    // Every session (the split leaves one test session; the t-test needs two).
+    let a = eval(&data, "dram", d, &["--all"]);
+    let b = eval(&data, "human_monadic", d, &["--all"]);
+    for (windows, group) in [(true, "Head"), (false, "Torso")] {
+        let flags: Vec<&str> = if windows { vec!["--group", "head", "--windows"] } else { vec!["--group", "torso"] };
+        let c = compare(&a, &b, &flags);
+        let (wa, wb) = (per_session(&a, windows, group), per_session(&b, windows, group));
+        let sessions = c["sessions"].as_array().unwrap();
+        assert_eq!(sessions.len(), 3);
+        let mut diffs = Vec::new();
+        for ((s, (na, va)), (nb, vb)) in sessions.iter().zip(&wa).zip(&wb) {
+            assert_eq!((s["session"].as_str().unwrap(), s["session"].as_str().unwrap()), (na.as_str(), nb.as_str()));
+            assert_eq!((s["a"].as_f64().unwrap(), s["b"].as_f64().unwrap()), (*va, *vb));
+            diffs.push(va - vb);
+        }
+        let mean = diffs.iter().sum::<f64>() / 3.0;
+        let t = &c["t_test"];
+        assert!((t["mean_diff"].as_f64().unwrap() - mean).abs() < 1e-12, "{t}");
+        assert_eq!(t["n"], 3);
+        assert_eq!(c["a_lower_in"].as_u64().unwrap() as usize, diffs.iter().filter(|x| **x < 0.0).count());
+    }
+    // A report against itself: no difference at all.
+    let same = compare(&a, &a, &[]);
+    assert_eq!((same["t_test"]["mean_diff"].as_f64(), same["t_test"]["p_value"].as_f64()), (Some(0.0), Some(1.0)));
+    // Reports of other sessions do not pair.
+    let one = eval(&data, "avatar_audio", d, &[]);
+    let out = dram().arg("compare").arg(&a).arg(&one).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("cover 3 and 1 sessions"), "{err}");
+}
