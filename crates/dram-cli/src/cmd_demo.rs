@@ -87,6 +87,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         variants: vec![Variant::Tcn],
         window: if a.quick { 96 } else { 192 },
         batch: if a.quick { 16 } else { 32 },
+        recipe: None,
     };
     say(&format!(
         "training {} TCN models ({:?} sizes, {} steps each{}), then evaluating them on the test sessions",

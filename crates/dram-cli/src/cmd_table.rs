@@ -50,6 +50,9 @@ pub(crate) struct TableSpec {
     pub(crate) variants: Vec<Variant>,
     pub(crate) window: usize,
     pub(crate) batch: usize,
+    /// `--recipe`, recorded in each model's training summary (its options
+    /// are in the fields above; the table's settings do not name it).
+    pub(crate) recipe: Option<String>,
 }
 
 impl TableSpec {
@@ -129,6 +132,7 @@ impl TableSpec {
             residual: self.residual && kind.reads_avatar_pose(),
             init: None,
             reaction: self.reaction_weight.clone(),
+            recipe: self.recipe.clone(),
         }
     }
 }
@@ -320,6 +324,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         variants: a.variants.iter().map(|v| v.0).collect(),
         window: a.window,
         batch: a.batch,
+        recipe: a.recipe.clone(),
     };
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let t = std::time::Instant::now();
@@ -373,6 +378,7 @@ mod tests {
             variants: vec![Variant::Tcn],
             window: 64,
             batch: 4,
+            recipe: None,
         }
     }
 

@@ -21,6 +21,8 @@ pub(crate) struct RunSpec {
     pub(crate) init: Option<PathBuf>,
     /// `--reaction-weight`: the loss weight of the avatar's annotated reactions.
     pub(crate) reaction: ReactionWeights,
+    /// `--recipe`, if one was named.
+    pub(crate) recipe: Option<String>,
 }
 
 /// Splits sessions into training and validation: explicit `--val` sessions,
@@ -226,6 +228,8 @@ pub(crate) fn summary_json(s: &TrainSummary, spec: &RunSpec) -> serde_json::Valu
         "frames_per_sec": s.frames_per_sec,
         "seed": spec.cfg.seed,
         "history": s.history,
+        "recipe": spec.recipe,
+        "settings": serde_json::from_str::<serde_json::Value>(&s.settings).unwrap_or(serde_json::Value::Null),
     })
 }
 
@@ -293,6 +297,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
         residual: a.residual,
         init: a.init.clone(),
         reaction: ReactionWeights::parse(&a.reaction_weight)?,
+        recipe: a.recipe.clone(),
     };
     if !a.quiet {
         eprintln!(

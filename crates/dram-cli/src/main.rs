@@ -140,7 +140,7 @@ struct TrainArgs {
     out: PathBuf,
     /// A measured set of training options (react: an avatar that reacts to its interlocutor, at 30 fps:
     /// --input-noise 10 --input-offset 3 --monadic-weight 1 --delta-weight 1.2 --delta-outside-reactions
-    /// --reaction-weight nod=40,posture_shift=70 --ema 0.995). Options given on the command line win over the
+    /// --reaction-weight nod=40,posture_shift=70 --ema 0.995 --patience 1000). Options given on the command line win over the
     /// recipe's; sessions at another frame rate are refused.
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(recipe::NAMES))]
     recipe: Option<String>,
@@ -328,7 +328,7 @@ struct TableArgs {
     out: PathBuf,
     /// A measured set of training options (react: an avatar that reacts to its interlocutor, at 30 fps:
     /// --input-noise 10 --input-offset 3 --monadic-weight 1 --delta-weight 1.2 --delta-outside-reactions
-    /// --reaction-weight nod=40,posture_shift=70 --ema 0.995). Options given on the command line win over the
+    /// --reaction-weight nod=40,posture_shift=70 --ema 0.995 --patience 1000). Options given on the command line win over the
     /// recipe's; sessions at another frame rate are refused.
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(recipe::NAMES))]
     recipe: Option<String>,

@@ -37,6 +37,10 @@ pub(crate) const RECIPES: &[Recipe] = &[Recipe {
         ("delta_outside_reactions", "true"),
         ("reaction_weight", "nod=40,posture_shift=70"),
         ("ema", "0.995"),
+        // Train the whole budget and keep the best epoch: with these options
+        // the LSTMs that read their own pose pass a validation peak over
+        // their first 5-15 epochs (`dram table`: 3 and 4 of 40 kept).
+        ("patience", "1000"),
     ],
 }];
 
@@ -157,7 +161,8 @@ mod tests {
                 "--monadic-weight 1",
                 "--delta-weight 1.2",
                 "--delta-outside-reactions",
-                "--reaction-weight nod=40,posture_shift=70"
+                "--reaction-weight nod=40,posture_shift=70",
+                "--patience 1000"
             ]
         );
         // The expanded command line parses, to the recipe's values where it
@@ -169,6 +174,7 @@ mod tests {
             (10.0, 2.0, 1.0, 1.2, 0.99)
         );
         assert!(a.delta_outside_reactions);
+        assert_eq!(a.patience, 1000);
         assert_eq!(a.reaction_weight, "nod=40,posture_shift=70");
         assert_eq!(a.recipe.as_deref(), Some("react"));
     }
@@ -179,7 +185,7 @@ mod tests {
         assert_eq!(e.unwrap().added.len(), RECIPES[0].options.len());
         let cli = crate::Cli::from_arg_matches(&crate::Cli::command().try_get_matches_from(&argv).unwrap()).unwrap();
         let crate::Cmd::Table(a) = cli.cmd else { panic!("not table") };
-        assert_eq!((a.input_noise, a.input_offset, a.ema), (10.0, 3.0, 0.995));
+        assert_eq!((a.input_noise, a.input_offset, a.ema, a.patience), (10.0, 3.0, 0.995, 1000));
         let plain = ["dram", "train", "--sessions", "d", "--kind", "dram", "--out", "m.st"];
         let (argv, e) = expand_args(&plain);
         assert!(e.is_none());
@@ -215,5 +221,6 @@ mod tests {
         assert!(e.contains("at 30 fps, but data/sessions/take1 is at 90 fps"), "{e}");
         assert!(e.contains("dram import ... --fps 30"), "{e}");
         assert!(e.contains("--input-noise 10 --input-offset 3"), "{e}");
+        assert!(e.ends_with("--ema 0.995 --patience 1000"), "{e}");
     }
 }

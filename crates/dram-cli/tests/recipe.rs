@@ -12,7 +12,7 @@ const TRAINING: [&str; 11] =
     ["--preset", "tiny", "--epochs", "1", "--steps-per-epoch", "2", "--window", "1024", "--batch", "2", "--quiet"];
 
 /// The react recipe, spelt out.
-const REACT: [&str; 13] = [
+const REACT: [&str; 15] = [
     "--input-noise",
     "10",
     "--input-offset",
@@ -26,6 +26,8 @@ const REACT: [&str; 13] = [
     "nod=40,posture_shift=70",
     "--ema",
     "0.995",
+    "--patience",
+    "1000",
 ];
 
 fn train(data: &Path, out: &Path, extra: &[&str]) -> Vec<f32> {
@@ -39,6 +41,13 @@ fn train_kind(kind: &str, data: &Path, out: &Path, extra: &[&str]) -> Vec<f32> {
     dram_model::Model::load(out).unwrap().model.params().to_vec()
 }
 
+/// The training summary a model file carries (`dram.train`).
+fn summary(model: &Path) -> serde_json::Value {
+    let l = dram_model::Model::load(model).unwrap();
+    let (_, v) = l.metadata.iter().find(|(k, _)| k == "dram.train").expect("dram.train");
+    serde_json::from_str(v).unwrap()
+}
+
 #[test]
 fn a_recipe_is_its_options_the_command_line_wins_and_the_frame_rate_is_checked() {
     let dir = tempfile::tempdir().unwrap();
@@ -47,6 +56,16 @@ fn a_recipe_is_its_options_the_command_line_wins_and_the_frame_rate_is_checked()
 
     let spelt = train(&data, &d.join("spelt.st"), &REACT);
     assert_eq!(train(&data, &d.join("recipe.st"), &["--recipe", "react"]), spelt);
+    // The model file records the recipe and the settings it stood for.
+    let (typed, named) = (summary(&d.join("spelt.st")), summary(&d.join("recipe.st")));
+    assert_eq!((typed["recipe"].as_str(), named["recipe"].as_str()), (None, Some("react")));
+    assert_eq!(typed["settings"], named["settings"]);
+    let set = &named["settings"];
+    assert_eq!(
+        (set["input_offset"].as_str(), set["ema"].as_str(), set["delta_weight"].as_str()),
+        (Some("3.0"), Some("0.995"), Some("1.2"))
+    );
+    assert_eq!(set["delta_outside_reactions"], true);
     assert_ne!(train(&data, &d.join("plain.st"), &[]), spelt, "the recipe's options change training");
 
     // An option given on the command line replaces the recipe's, before or after --recipe.

@@ -16,7 +16,7 @@ use dram_data::skeleton::Group;
 use dram_model::{Kind, Variant};
 use serde::{Deserialize, Serialize};
 
-use crate::compare::{PairingUnit, paired_samples};
+use crate::compare::{PairingUnit, SessionMeasure, paired_samples, paired_sessions};
 use crate::drift::DriftReport;
 use crate::error::EvalError;
 use crate::eval::{EvalMode, EvalReport, ModeReport};
@@ -349,6 +349,11 @@ pub struct ReactionRow {
     /// The same for one-step forecasts from the recorded history (when the
     /// report has a teacher-forced evaluation).
     pub head_ape_in_reactions_teacher_forced_cm: Option<f64>,
+    /// The paired two-tailed t-test, over the sessions with reaction
+    /// windows, of this row's head APE inside them against DRAM (TCN)'s, in
+    /// the table's mode (TCN rows other than DRAM (TCN), at least 2 sessions).
+    #[serde(default)]
+    pub head_ape_in_reactions_t_test: Option<TTest>,
     /// Mean joint-angle error over the drift horizon, degrees.
     pub drift_deg: Option<f64>,
     /// APE over the drift horizon, cm.
@@ -390,8 +395,19 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
     let mut rows = Vec::new();
     let mut covered: Option<f64> = None;
     let mut hold: Option<(f64, f64)> = None;
+    let reference = entries.iter().find(|e| e.kind == Kind::Dram && e.variant == Variant::Tcn);
+    let ref_mode = reference.map(|r| mode_of(r, opts.mode)).transpose()?;
+    let head_in = SessionMeasure { windows: true, group: Some(Group::Head) };
     for (_, e) in ordered(entries) {
         let m = mode_of(e, opts.mode)?;
+        let head_t = match ref_mode {
+            Some(r) if e.variant == Variant::Tcn && e.kind != Kind::Dram => {
+                let pairs = paired_sessions(m, r, head_in)?;
+                let (a, b): (Vec<f64>, Vec<f64>) = pairs.iter().map(|p| (p.a, p.b)).unzip();
+                if a.len() >= 2 { Some(paired_t_test(&a, &b)?) } else { None }
+            }
+            _ => None,
+        };
         let per_type = |pick: fn(&crate::reaction::ReactScores) -> Option<f64>| -> Vec<Option<f64>> {
             types.iter().map(|&t| e.reaction.and_then(|r| r.response(t)).and_then(pick)).collect()
         };
@@ -417,6 +433,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                 .mode(EvalMode::TeacherForced)
                 .and_then(|t| t.reaction_windows.as_ref())
                 .and_then(|a| a.group(Group::Head)),
+            head_ape_in_reactions_t_test: head_t,
             drift_deg: dh.map(|h| h.model.mean_angle_deg),
             drift_cm: dh.map(|h| h.model.mean_ape_cm),
         });
@@ -441,6 +458,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                 auc_sessions: None,
                 head_ape_in_reactions_cm: None,
                 head_ape_in_reactions_teacher_forced_cm: None,
+                head_ape_in_reactions_t_test: None,
                 drift_deg: None,
                 drift_cm: None,
             });
@@ -464,6 +482,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
         auc_sessions: None,
         head_ape_in_reactions_cm: None,
         head_ape_in_reactions_teacher_forced_cm: None,
+        head_ape_in_reactions_t_test: None,
         drift_deg: hold.map(|h| h.0),
         drift_cm: hold.map(|h| h.1),
     });
@@ -485,7 +504,7 @@ impl ReactionTable {
             _ => format!("{} s", self.drift_horizon_s),
         };
         let mut s = String::from(
-            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced). ",
+            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced); p: its paired two-tailed t-test against DRAM (TCN) over the sessions (TCN rows). ",
         );
         s.push_str(&format!(
             "Drift: mean joint-angle error (deg) and APE (cm) of free-running forecasts over {horizon}.\n\n| Model |"
@@ -496,8 +515,8 @@ impl ReactionTable {
             s.push_str(&format!(" REACT {n} | Swap {n} | AUC {n} |"));
             ncols += 3;
         }
-        s.push_str(" AUC probes | AUC sessions | Head APE in reactions (cm) | Head APE in reactions, teacher-forced (cm) | Drift (deg) | Drift (cm) |\n|---|");
-        ncols += 6;
+        s.push_str(" AUC probes | AUC sessions | Head APE in reactions (cm) | p vs DRAM (TCN) | Head APE in reactions, teacher-forced (cm) | Drift (deg) | Drift (cm) |\n|---|");
+        ncols += 7;
         s.push_str(&"---:|".repeat(ncols));
         s.push('\n');
         for r in &self.rows {
@@ -505,8 +524,9 @@ impl ReactionTable {
             for ((a, b), c) in r.react.iter().zip(&r.swap).zip(&r.auc) {
                 s.push_str(&format!(" {} | {} | {} |", fmt(*a, d), fmt(*b, d), fmt(*c, d)));
             }
+            let p = r.head_ape_in_reactions_t_test.as_ref().map_or("—".to_string(), |t| format!("{:.3}", t.p_value));
             s.push_str(&format!(
-                " {} | {} | {} | {} | {} | {} |\n",
+                " {} | {} | {} | {p} | {} | {} | {} |\n",
                 fmt(r.auc_probes, d),
                 fmt(r.auc_sessions, d),
                 fmt(r.head_ape_in_reactions_cm, d),
@@ -846,11 +866,62 @@ mod tests {
             "{header}"
         );
         let dram_line = md.lines().find(|l| l.starts_with("| DRAM (TCN) |")).unwrap();
-        let tail = format!(" 0.60 | 0.70 | {:.2} | {:.2} | — | — |", 3.0 + head, 1.5 + head);
+        // One session each: no t-test of the head APE (p "—").
+        let tail = format!(" 0.60 | 0.70 | {:.2} | — | {:.2} | — | — |", 3.0 + head, 1.5 + head);
         assert!(dram_line.starts_with("| DRAM (TCN) | 0.67 | 0.57 | 0.91 | 0.22 | 0.12 | 0.52 |"), "{dram_line}");
         assert!(dram_line.ends_with(&tail), "{dram_line} should end with {tail}");
         // Every line has the header's number of cells.
         let cells = |l: &str| l.matches('|').count();
         assert!(md.lines().filter(|l| l.starts_with('|')).all(|l| cells(l) == cells(header)), "{md}");
+    }
+
+    #[test]
+    fn reaction_table_tests_the_head_ape_in_reactions_against_dram_by_session() {
+        // Three sessions each; the head APE inside the windows of session i
+        // is `base + head + bump[i]`.
+        let head_ix = Group::ALL.iter().position(|&g| g == Group::Head).unwrap();
+        let with_sessions = |kind: Kind, variant: Variant, base: f64, bump: [f64; 3]| {
+            let mut r = report(kind, variant, base, 0.1, 7919);
+            let one = r.modes[0].sessions[0].clone();
+            r.modes[0].sessions = (0..3)
+                .map(|i| {
+                    let mut s = one.clone();
+                    s.session = format!("s{i}");
+                    s.reaction_windows.as_mut().unwrap().groups[head_ix].value += bump[i];
+                    s
+                })
+                .collect();
+            r
+        };
+        let evals = [
+            with_sessions(Kind::Dram, Variant::Tcn, 3.0, [0.0, 0.2, -0.1]),
+            with_sessions(Kind::HumanMonadic, Variant::Tcn, 3.0, [0.3, 0.4, 0.35]),
+            with_sessions(Kind::HumanMonadic, Variant::Lstm, 3.0, [0.3, 0.4, 0.35]),
+            with_sessions(Kind::Dram, Variant::Lstm, 3.0, [0.3, 0.4, 0.35]),
+        ];
+        let entries: Vec<TableEntry<'_>> = evals
+            .iter()
+            .map(|e| {
+                let kind = Kind::from_name(e.forecaster.kind.as_deref().unwrap()).unwrap();
+                let variant = Variant::from_name(e.forecaster.variant.as_deref().unwrap()).unwrap();
+                TableEntry { kind, variant, eval: e, reaction: None, drift: None }
+            })
+            .collect();
+        let rt = reaction_table(&entries, &TableOptions::default()).unwrap();
+        let row = |label: &str| rt.rows.iter().find(|r| r.label == label).unwrap();
+        let h = 3.0 + head_ix as f64 / 10.0;
+        let want = paired_t_test(&[h + 0.3, h + 0.4, h + 0.35], &[h, h + 0.2, h - 0.1]).unwrap();
+        assert_eq!(row("Human monadic (TCN)").head_ape_in_reactions_t_test.as_ref(), Some(&want));
+        assert!(want.mean_diff > 0.0 && want.p_value > 0.0 && want.p_value < 1.0, "{want:?}");
+        // DRAM (TCN) itself and the LSTM rows are not tested.
+        for label in ["DRAM (TCN)", "DRAM (LSTM)", "Human monadic (LSTM)"] {
+            assert_eq!(row(label).head_ape_in_reactions_t_test, None, "{label}");
+        }
+        let md = rt.to_markdown();
+        let line = md.lines().find(|l| l.starts_with("| Human monadic (TCN) |")).unwrap();
+        assert!(line.contains(&format!(" | {:.3} | ", want.p_value)), "{line}");
+        // Without DRAM (TCN) there is nothing to test against.
+        let rt = reaction_table(&entries[1..], &TableOptions::default()).unwrap();
+        assert!(rt.rows.iter().all(|r| r.head_ape_in_reactions_t_test.is_none()));
     }
 }

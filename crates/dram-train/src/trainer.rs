@@ -318,6 +318,10 @@ pub struct TrainSummary {
     pub frames_per_sec: f64,
     /// Train and validation loss per epoch (including any before a resume).
     pub history: Vec<(f64, f64)>,
+    /// The run's settings as one line of JSON: everything a resume must
+    /// match (the model configuration, every training option, the training
+    /// and validation sessions with their frame counts).
+    pub settings: String,
 }
 
 /// Receives progress; the CLI draws bars from it.
@@ -922,6 +926,7 @@ pub fn train(
         elapsed,
         frames_per_sec: frames as f64 / elapsed.as_secs_f64().max(1e-9),
         history: state.history,
+        settings: fp,
     })
 }
 
