@@ -4,7 +4,9 @@
 //! comes with how sure one can be.
 
 use dram_data::skeleton::Group;
-use dram_eval::{EvalMode, EvalReport, SessionMeasure, paired_sessions, paired_t_test};
+use dram_eval::{
+    EvalMode, EvalReport, PairingUnit, SessionMeasure, SessionPair, paired_samples, paired_sessions, paired_t_test,
+};
 use std::path::Path;
 
 /// Reads the evaluation of a `dram eval` report (its `eval` member).
@@ -46,11 +48,32 @@ pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
             .ok_or_else(|| format!("{}: no {} evaluation in this report", path.display(), mode.name()))
     };
     let (ma, mb) = (pick(&ra, &a.a)?, pick(&rb, &a.b)?);
-    let pairs =
-        paired_sessions(&ma, &mb, measure).map_err(|e| format!("{} against {}: {e}", a.a.display(), a.b.display()))?;
-    let xa: Vec<f64> = pairs.iter().map(|p| p.a).collect();
-    let xb: Vec<f64> = pairs.iter().map(|p| p.b).collect();
-    let t = paired_t_test(&xa, &xb).map_err(|e| format!("{}, paired by session: {e}", measure.label()))?;
+    let both = |e: dram_eval::EvalError| format!("{} against {}: {e}", a.a.display(), a.b.display());
+    let blocks = match a.pairing.as_str() {
+        "sessions" => false,
+        "blocks" => true,
+        other => return Err(format!("--pairing {other:?}: expected sessions or blocks")),
+    };
+    if blocks && measure != SessionMeasure::default() {
+        return Err(format!(
+            "--pairing blocks pairs the average APE over all frames (the reports keep 5 s blocks of it only); drop --group and --windows, or pair by sessions ({})",
+            measure.label()
+        ));
+    }
+    // Per session: each session's pair; per block: the blocks, and no session rows.
+    let (pairs, xa, xb) = if blocks {
+        let (xa, xb) = paired_samples(&ma, &mb, PairingUnit::default()).map_err(both)?;
+        (Vec::<SessionPair>::new(), xa, xb)
+    } else {
+        let pairs = paired_sessions(&ma, &mb, measure).map_err(both)?;
+        let (xa, xb) = pairs.iter().map(|p| (p.a, p.b)).unzip();
+        (pairs, xa, xb)
+    };
+    let unit = if blocks { "5 s blocks" } else { "sessions" };
+    let t = paired_t_test(&xa, &xb).map_err(|e| {
+        let hint = if blocks { "" } else { " (too few sessions: try --pairing blocks for the average APE)" };
+        format!("{}, paired by {unit}: {e}{hint}", measure.label())
+    })?;
     let lower = xa.iter().zip(&xb).filter(|(x, y)| x < y).count();
     if a.json {
         println!(
@@ -58,17 +81,19 @@ pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
             serde_json::json!({
                 "a": a.a.display().to_string(), "b": a.b.display().to_string(),
                 "mode": mode.name(), "measure": measure.label(), "windows": measure.windows,
-                "group": measure.group.map(|g| g.name()), "pairing": "sessions",
+                "group": measure.group.map(|g| g.name()), "pairing": unit,
                 "sessions": pairs, "a_lower_in": lower, "t_test": t,
             })
         );
         return Ok(());
     }
-    println!("{}, {}, paired by session ({} sessions):", measure.label(), mode.name(), pairs.len());
-    let w = pairs.iter().map(|p| p.session.len()).max().unwrap_or(7).max(7);
-    println!("{:<w$}  {:>9}  {:>9}  {:>7}", "session", "A cm", "B cm", "A - B");
-    for p in &pairs {
-        println!("{:<w$}  {:>9.3}  {:>9.3}  {:>+7.3}", p.session, p.a, p.b, p.a - p.b);
+    println!("{}, {}, paired by {unit} ({} pairs):", measure.label(), mode.name(), t.n);
+    if !blocks {
+        let w = pairs.iter().map(|p| p.session.len()).max().unwrap_or(7).max(7);
+        println!("{:<w$}  {:>9}  {:>9}  {:>7}", "session", "A cm", "B cm", "A - B");
+        for p in &pairs {
+            println!("{:<w$}  {:>9.3}  {:>9.3}  {:>+7.3}", p.session, p.a, p.b, p.a - p.b);
+        }
     }
     let verdict = if t.p_value < 0.05 {
         format!("{} is lower (p < 0.05)", if t.mean_diff < 0.0 { "A" } else { "B" })
@@ -76,7 +101,7 @@ pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
         "no difference at the 5% level".to_string()
     };
     println!(
-        "A = {}, B = {}\nmean A {:.3} cm, B {:.3} cm; A - B {:+.3} cm (sd {:.3}, standard error {:.3}); A lower in {lower} of {}; t {}, df {}, p {:.3}: {verdict}",
+        "A = {}, B = {}\nmean A {:.3} cm, B {:.3} cm; A - B {:+.3} cm (sd {:.3}, standard error {:.3}); A lower in {lower} of {} {unit}; t {}, df {}, p {:.3}: {verdict}",
         a.a.display(),
         a.b.display(),
         t.mean_a,

@@ -469,6 +469,10 @@ struct CompareArgs {
     /// Only the frames inside the reaction windows (sessions without any are left out).
     #[arg(long)]
     windows: bool,
+    /// What a pair is: sessions, or the 5 s blocks of forecast frames Table 1 pairs (the average APE over all
+    /// frames only; for data with few test sessions).
+    #[arg(long, default_value = "sessions")]
+    pairing: String,
     /// Print the comparison as JSON.
     #[arg(long)]
     json: bool,

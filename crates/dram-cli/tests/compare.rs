@@ -78,6 +78,24 @@ fn compare_pairs_the_reports_sessions_and_tests_the_difference() {
         assert_eq!(t["n"], 3);
         assert_eq!(c["a_lower_in"].as_u64().unwrap() as usize, diffs.iter().filter(|x| **x < 0.0).count());
     }
+    // Per 5 s block (Table 1's pairing): the reports' blocks, every session's.
+    let blocks = |r: &Path| -> Vec<f64> {
+        let v: Value = serde_json::from_slice(&std::fs::read(r).unwrap()).unwrap();
+        let ss = v["eval"]["modes"][0]["sessions"].as_array().unwrap().clone();
+        ss.iter()
+            .flat_map(|s| s["block_ape_cm"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect::<Vec<_>>())
+            .collect()
+    };
+    let (ba, bb) = (blocks(&a), blocks(&b));
+    assert!(ba.len() > 3, "{} blocks", ba.len());
+    let c = compare(&a, &b, &["--pairing", "blocks"]);
+    assert_eq!((c["pairing"].as_str(), c["t_test"]["n"].as_u64()), (Some("5 s blocks"), Some(ba.len() as u64)));
+    let mean = ba.iter().zip(&bb).map(|(x, y)| x - y).sum::<f64>() / ba.len() as f64;
+    assert!((c["t_test"]["mean_diff"].as_f64().unwrap() - mean).abs() < 1e-12);
+    assert!(c["sessions"].as_array().unwrap().is_empty());
+    let out = dram().arg("compare").arg(&a).arg(&b).args(["--pairing", "blocks", "--windows"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--pairing blocks pairs the average APE over all frames"));
     // A report against itself: no difference at all.
     let same = compare(&a, &a, &[]);
     assert_eq!((same["t_test"]["mean_diff"].as_f64(), same["t_test"]["p_value"].as_f64()), (Some(0.0), Some(1.0)));
