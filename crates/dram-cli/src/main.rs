@@ -138,11 +138,7 @@ struct TrainArgs {
     /// Where to write the model (safetensors, written atomically).
     #[arg(long)]
     out: PathBuf,
-    /// A measured set of training options (react: an avatar that reacts to its interlocutor, at 30 fps:
-    /// --input-noise 10 --input-offset 3 --monadic-weight 1 --delta-weight 1.2 --delta-outside-reactions
-    /// --reaction-weight nod=40,posture_shift=70 --ema 0.995 --patience 1000). Options given on the command line win over the
-    /// recipe's; sessions at another frame rate are refused.
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(recipe::NAMES))]
+    #[arg(long, help = recipe::HELP, value_parser = clap::builder::PossibleValuesParser::new(recipe::RECIPES.iter().map(|r| r.name)))]
     recipe: Option<String>,
     /// Maximum epochs (training stops earlier when validation stops improving).
     #[arg(long, default_value_t = 100)]
@@ -326,11 +322,7 @@ struct TableArgs {
     /// Output directory (reused: models and evaluations already there are kept).
     #[arg(long)]
     out: PathBuf,
-    /// A measured set of training options (react: an avatar that reacts to its interlocutor, at 30 fps:
-    /// --input-noise 10 --input-offset 3 --monadic-weight 1 --delta-weight 1.2 --delta-outside-reactions
-    /// --reaction-weight nod=40,posture_shift=70 --ema 0.995 --patience 1000). Options given on the command line win over the
-    /// recipe's; sessions at another frame rate are refused.
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(recipe::NAMES))]
+    #[arg(long, help = recipe::HELP, value_parser = clap::builder::PossibleValuesParser::new(recipe::RECIPES.iter().map(|r| r.name)))]
     recipe: Option<String>,
     /// Training minibatches per model (the same for all 14).
     #[arg(long, default_value_t = 600)]

@@ -44,8 +44,11 @@ pub(crate) const RECIPES: &[Recipe] = &[Recipe {
     ],
 }];
 
-/// The names `--recipe` accepts.
-pub(crate) const NAMES: [&str; 1] = ["react"];
+/// The help of `--recipe` (`dram train` and `dram table`).
+pub(crate) const HELP: &str = "A measured set of training options (react: an avatar that reacts to its interlocutor, at 30 fps: \
+    --input-noise 10 --input-offset 3 --monadic-weight 1 --delta-weight 1.2 --delta-outside-reactions \
+    --reaction-weight nod=40,posture_shift=70 --ema 0.995 --patience 1000). Options given on the command line win over \
+    the recipe's; sessions at another frame rate are refused.";
 
 /// The recipe called `name`.
 pub(crate) fn find(name: &str) -> Option<&'static Recipe> {
@@ -131,8 +134,7 @@ mod tests {
     }
 
     #[test]
-    fn names_list_every_recipe_and_every_option_exists_in_train_and_table() {
-        assert_eq!(NAMES.to_vec(), RECIPES.iter().map(|r| r.name).collect::<Vec<_>>());
+    fn every_option_of_every_recipe_exists_in_train_and_table() {
         let cmd = crate::Cli::command();
         for sub in ["train", "table"] {
             let c = cmd.find_subcommand(sub).unwrap();
