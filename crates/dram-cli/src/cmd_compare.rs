@@ -3,6 +3,7 @@
 //! windows; every joint or one group), so that "A forecasts better than B"
 //! comes with how sure one can be.
 
+use dram_data::events::EventType;
 use dram_data::skeleton::Group;
 use dram_eval::{
     EvalMode, EvalReport, PairingUnit, SessionMeasure, SessionPair, paired_samples, paired_sessions, paired_t_test,
@@ -36,9 +37,21 @@ fn parse_group(s: &str) -> Result<Group, String> {
         .ok_or_else(|| format!("--group {s:?}: expected one of {}", Group::ALL.map(|g| g.name()).join(", ")))
 }
 
+fn parse_window_type(s: &str) -> Result<EventType, String> {
+    match serde_json::from_value::<EventType>(serde_json::Value::String(s.into())) {
+        Ok(t @ (EventType::Nod | EventType::PostureShift)) => Ok(t),
+        _ => Err(format!("--window-type {s:?}: expected nod or posture_shift")),
+    }
+}
+
 pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
     let mode = parse_mode(&a.mode)?;
-    let measure = SessionMeasure { windows: a.windows, group: a.group.as_deref().map(parse_group).transpose()? };
+    let window_type = a.window_type.as_deref().map(parse_window_type).transpose()?;
+    if window_type.is_some() && !a.windows {
+        return Err("--window-type picks among the reaction windows: add --windows".into());
+    }
+    let measure =
+        SessionMeasure { windows: a.windows, group: a.group.as_deref().map(parse_group).transpose()?, window_type };
     let (ra, rb) = (read_eval(&a.a)?, read_eval(&a.b)?);
     let pick = |r: &EvalReport, path: &Path| {
         r.modes
@@ -56,7 +69,7 @@ pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
     };
     if blocks && measure != SessionMeasure::default() {
         return Err(format!(
-            "--pairing blocks pairs the average APE over all frames (the reports keep 5 s blocks of it only); drop --group and --windows, or pair by sessions ({})",
+            "--pairing blocks pairs the average APE over all frames (the reports keep 5 s blocks of it only); drop --group and --windows (and --window-type), or pair by sessions ({})",
             measure.label()
         ));
     }
@@ -81,6 +94,7 @@ pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
             serde_json::json!({
                 "a": a.a.display().to_string(), "b": a.b.display().to_string(),
                 "mode": mode.name(), "measure": measure.label(), "windows": measure.windows,
+                "window_type": window_type.map(crate::cmd_eval::type_label),
                 "group": measure.group.map(|g| g.name()), "pairing": unit,
                 "sessions": pairs, "a_lower_in": lower, "t_test": t,
             })

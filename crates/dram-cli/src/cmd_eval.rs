@@ -97,6 +97,23 @@ pub(crate) fn summary(r: &FullEval) -> String {
             m.pooled.angle_deg,
             a.frames
         );
+        if let Some(w) = &m.reaction_windows {
+            let head = |a: &dram_eval::ApeSummary| {
+                a.group(dram_data::skeleton::Group::Head).map_or("-".into(), |v| format!("{v:.2}"))
+            };
+            let by: Vec<String> = m
+                .reaction_windows_by_type
+                .iter()
+                .map(|t| format!("{} {}", type_label(t.event_type), head(&t.ape)))
+                .collect();
+            out += &format!(
+                "                inside the reaction windows APE {:.2} cm, Head {} ({}), {} frames\n",
+                w.avg_cm,
+                head(w),
+                by.join(", "),
+                w.frames
+            );
+        }
         if let Some(d) = &m.delta {
             out += &format!(
                 "                mean(delta) {:.3} +- {:.3} (min {:.3}, max {:.3})\n",

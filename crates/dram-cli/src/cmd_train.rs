@@ -355,8 +355,8 @@ pub(crate) fn penalty(name: &str, scale: f64) -> Result<dram_train::Penalty, Str
     Ok(p)
 }
 
-/// `--delta-free-joints NAME,NAME,...` (empty: none); the names are
-/// checked against the model's joints by the trainer.
+/// `--delta-free-joints NAME[=SHARE],...` (empty: none); the entries are
+/// parsed and checked against the model's joints by the trainer.
 pub(crate) fn joint_names(spec: &str) -> Vec<String> {
     spec.split(',').map(str::trim).filter(|s| !s.is_empty()).map(str::to_string).collect()
 }

@@ -212,7 +212,7 @@ struct TrainArgs {
     /// DRAM: the delta penalty leaves out the frames of the avatar's annotated reactions (those --reaction-weight weighs), so delta is pushed towards 0 everywhere but where the avatar reacts (needs --reaction-weight and the sessions' events.json).
     #[arg(long)]
     delta_outside_reactions: bool,
-    /// DRAM: joints, NAME,NAME,... by the model's joint names (e.g. spine,chest), whose delta the penalty leaves free at every frame, so they may follow f_d everywhere (a posture held from the interlocutor's) while delta of the others stays near 0 (needs --delta-weight).
+    /// DRAM: joints, NAME,NAME,... by the model's joint names (e.g. spine,chest), whose delta the penalty leaves free at every frame, so they may follow f_d everywhere (a posture held from the interlocutor's) while delta of the others stays near 0; NAME=SHARE keeps that share, in [0, 1], of the joint's penalty instead of none (e.g. spine=0.1) (needs --delta-weight).
     #[arg(long, default_value = "")]
     delta_free_joints: String,
     /// DRAM and DRAM w/o attention: weight of an extra loss on the dyadic forecast zd, so f_d is a forecaster of its own that reads the interlocutor and delta = tanh|zd - zm| is large where the two forecasters disagree (0: none).
@@ -374,7 +374,7 @@ struct TableArgs {
     /// Leave the annotated reactions out of DRAM's delta penalty (see `dram train --help`).
     #[arg(long)]
     delta_outside_reactions: bool,
-    /// Joints whose delta DRAM's penalty leaves free, NAME,NAME,... (see `dram train --help`).
+    /// Joints whose delta DRAM's penalty leaves free, NAME or NAME=SHARE, comma-separated (see `dram train --help`).
     #[arg(long, default_value = "")]
     delta_free_joints: String,
     /// Weight of the extra loss on DRAM's dyadic forecast (see `dram train --help`).
@@ -461,6 +461,9 @@ struct CompareArgs {
     /// Only the frames inside the reaction windows (sessions without any are left out).
     #[arg(long)]
     windows: bool,
+    /// With --windows: only the windows of one reaction type, nod or posture_shift (sessions without any are left out).
+    #[arg(long)]
+    window_type: Option<String>,
     /// What a pair is: sessions, or the 5 s blocks of forecast frames Table 1 pairs (the average APE over all
     /// frames only; for data with few test sessions).
     #[arg(long, default_value = "sessions")]

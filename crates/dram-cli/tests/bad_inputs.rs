@@ -739,6 +739,29 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "--delta-free-joints with a share of the penalty outside [0, 1]",
+        "exit 1",
+        "delta-free joint \"spine=2\": the share of the penalty \"2\" is not a number in [0, 1]",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--delta-weight".into(),
+                "1".into(),
+                "--delta-free-joints".into(),
+                "spine=2".into(),
+                "--out".into(),
+                p(&f.dir.join("dfs.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "--recipe react on sessions at 90 fps",
         "exit 1",
         "--recipe react: its figures were measured on sessions at 30 fps, but",

@@ -78,6 +78,44 @@ fn compare_pairs_the_reports_sessions_and_tests_the_difference() {
         assert_eq!(t["n"], 3);
         assert_eq!(c["a_lower_in"].as_u64().unwrap() as usize, diffs.iter().filter(|x| **x < 0.0).count());
     }
+    // One type's windows: the reports' own per-type values (the synthetic
+    // avatar nods in every session).
+    let nods = |r: &Path| -> Vec<f64> {
+        let v: Value = serde_json::from_slice(&std::fs::read(r).unwrap()).unwrap();
+        let ss = v["eval"]["modes"][0]["sessions"].as_array().unwrap().clone();
+        ss.iter()
+            .map(|s| {
+                let t = s["reaction_windows_by_type"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|t| t["event_type"] == "nod")
+                    .unwrap();
+                let g = t["ape"]["groups"].as_array().unwrap().iter().find(|g| g["group"] == "Head").unwrap();
+                g["value"].as_f64().unwrap()
+            })
+            .collect()
+    };
+    let c = compare(&a, &b, &["--group", "head", "--windows", "--window-type", "nod"]);
+    assert_eq!(
+        (c["measure"].as_str(), c["window_type"].as_str()),
+        (Some("Head APE inside the nod windows"), Some("nod"))
+    );
+    let got: Vec<(f64, f64)> = c["sessions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| (s["a"].as_f64().unwrap(), s["b"].as_f64().unwrap()))
+        .collect();
+    assert_eq!(got, nods(&a).into_iter().zip(nods(&b)).collect::<Vec<_>>());
+    for (flags, msg) in [
+        (&["--window-type", "nod"][..], "--window-type picks among the reaction windows: add --windows"),
+        (&["--windows", "--window-type", "beat"][..], "--window-type \"beat\": expected nod or posture_shift"),
+    ] {
+        let out = dram().arg("compare").arg(&a).arg(&b).args(flags).output().unwrap();
+        assert_eq!(out.status.code(), Some(1));
+        assert!(String::from_utf8_lossy(&out.stderr).contains(msg), "{}", String::from_utf8_lossy(&out.stderr));
+    }
     // Per 5 s block (Table 1's pairing): the reports' blocks, every session's.
     let blocks = |r: &Path| -> Vec<f64> {
         let v: Value = serde_json::from_slice(&std::fs::read(r).unwrap()).unwrap();

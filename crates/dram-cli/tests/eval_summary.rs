@@ -1,5 +1,6 @@
 //! `dram eval`'s printed summary gives the reaction scores of each response
-//! type, and they are the report's own numbers.
+//! type and the APE inside the reaction windows (all and per type), and they
+//! are the report's own numbers.
 
 mod common;
 
@@ -58,6 +59,29 @@ fn the_summary_prints_each_response_types_scores_from_the_report() {
             f3(&s["swap_gained"]),
             f3(&s["auc"]["auc"]),
             s["probes"]
+        );
+        assert!(text.lines().any(|l| l == line), "no line\n{line}\nin\n{text}");
+    }
+    // The APE inside the reaction windows, all together and per type, of each mode.
+    let head = |a: &serde_json::Value| {
+        let g = a["groups"].as_array().unwrap().iter().find(|g| g["group"] == "Head").unwrap();
+        format!("{:.2}", g["value"].as_f64().unwrap())
+    };
+    for m in j["eval"]["modes"].as_array().unwrap() {
+        let w = &m["reaction_windows"];
+        let by: Vec<String> = m["reaction_windows_by_type"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| format!("{} {}", t["event_type"].as_str().unwrap(), head(&t["ape"])))
+            .collect();
+        assert!(!by.is_empty(), "{m}");
+        let line = format!(
+            "                inside the reaction windows APE {:.2} cm, Head {} ({}), {} frames",
+            w["avg_cm"].as_f64().unwrap(),
+            head(w),
+            by.join(", "),
+            w["frames"]
         );
         assert!(text.lines().any(|l| l == line), "no line\n{line}\nin\n{text}");
     }

@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::EvalError;
 use crate::eval::{ModeReport, SessionEval};
 use crate::ttest::{TTest, paired_t_test};
+use dram_data::events::EventType;
 use dram_data::skeleton::Group;
 
 /// The block length of the default pairing, seconds.
@@ -158,22 +159,39 @@ pub struct SessionMeasure {
     pub windows: bool,
     /// One group's APE instead of the average over every joint.
     pub group: Option<Group>,
+    /// With `windows`: only the windows of this reaction type
+    /// ([`SessionEval::reaction_windows_by_type`]; sessions without any in
+    /// either evaluation are left out).
+    pub window_type: Option<EventType>,
 }
 
 impl SessionMeasure {
     /// A short label, e.g. `Head APE inside the reaction windows`.
     pub fn label(&self) -> String {
         let what = self.group.map_or("average APE".to_string(), |g| format!("{} APE", g.name()));
-        if self.windows { format!("{what} inside the reaction windows") } else { format!("{what} over all frames") }
+        match (self.windows, self.window_type) {
+            (true, Some(t)) => format!("{what} inside the {} windows", type_name(t)),
+            (true, None) => format!("{what} inside the reaction windows"),
+            (false, _) => format!("{what} over all frames"),
+        }
     }
 
     fn of(&self, s: &SessionEval) -> Option<f64> {
-        let ape = if self.windows { s.reaction_windows.as_ref().filter(|w| w.frames > 0)? } else { &s.metrics.ape };
+        let ape = match (self.windows, self.window_type) {
+            (true, Some(t)) => &s.reaction_windows_by_type.iter().find(|w| w.event_type == t && w.ape.frames > 0)?.ape,
+            (true, None) => s.reaction_windows.as_ref().filter(|w| w.frames > 0)?,
+            (false, _) => &s.metrics.ape,
+        };
         match self.group {
             None => Some(ape.avg_cm),
             Some(g) => ape.groups.iter().find(|v| v.group == g).map(|v| v.value),
         }
     }
+}
+
+/// The name of a reaction type as the events files spell it (`posture_shift`).
+fn type_name(t: EventType) -> String {
+    serde_json::to_value(t).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_else(|| format!("{t:?}"))
 }
 
 /// One session's error under both evaluations, cm.
@@ -194,6 +212,18 @@ pub struct SessionPair {
 pub fn paired_sessions(a: &ModeReport, b: &ModeReport, measure: SessionMeasure) -> Result<Vec<SessionPair>, EvalError> {
     // The same checks as the other pairings: modes, session count, and every session's frames.
     paired_samples(a, b, PairingUnit::Session)?;
+    if let (true, Some(t)) = (measure.windows, measure.window_type) {
+        // A report written before the windows were split by type has windows but no split.
+        for (which, r) in [("first", a), ("second", b)] {
+            let split = r.sessions.iter().any(|s| !s.reaction_windows_by_type.is_empty());
+            if !split && r.sessions.iter().any(|s| s.reaction_windows.is_some()) {
+                return Err(EvalError::Mismatch(format!(
+                    "the {which} evaluation does not split its reaction windows by type (it was written by an older `dram eval`; run it again) for the {} windows",
+                    type_name(t)
+                )));
+            }
+        }
+    }
     let mut out = Vec::with_capacity(a.sessions.len());
     for (sa, sb) in a.sessions.iter().zip(&b.sessions) {
         match (measure.of(sa), measure.of(sb)) {
@@ -270,7 +300,7 @@ mod tests {
         let hold = evaluate(&HoldLastPose, &ss, &opts).unwrap();
         let rec = evaluate(&Recording, &ss, &opts).unwrap();
         let (h, r) = (&hold.modes[0], &rec.modes[0]);
-        let head_in = SessionMeasure { windows: true, group: Some(Group::Head) };
+        let head_in = SessionMeasure { windows: true, group: Some(Group::Head), window_type: None };
         let pairs = paired_sessions(h, r, head_in).unwrap();
         assert_eq!(pairs.iter().map(|p| p.session.as_str()).collect::<Vec<_>>(), ["a", "b"]);
         for (p, s) in pairs.iter().zip(&h.sessions) {
@@ -279,7 +309,9 @@ mod tests {
             assert!(p.a > 0.0);
         }
         // Inside the windows the head is off by more than over all frames.
-        let head_all = paired_sessions(h, r, SessionMeasure { windows: false, group: Some(Group::Head) }).unwrap();
+        let head_all =
+            paired_sessions(h, r, SessionMeasure { windows: false, group: Some(Group::Head), window_type: None })
+                .unwrap();
         assert!(pairs.iter().zip(&head_all).all(|(w, all)| w.a > all.a), "{pairs:?} {head_all:?}");
         let avg = paired_sessions(h, r, SessionMeasure::default()).unwrap();
         assert_eq!(
@@ -296,6 +328,22 @@ mod tests {
         let mut lost_r = rec.clone();
         lost_r.modes[0].sessions[1].reaction_windows = None;
         assert_eq!(paired_sessions(&lost.modes[0], &lost_r.modes[0], head_in).unwrap().len(), 1);
+        // One type's windows: the nods are all these sessions' windows, so
+        // their APE is the windows' own; a type without windows in either
+        // evaluation pairs no session.
+        use dram_data::events::EventType;
+        let nods = SessionMeasure { window_type: Some(EventType::Nod), ..head_in };
+        assert_eq!(nods.label(), "Head APE inside the nod windows");
+        assert_eq!(paired_sessions(h, r, nods).unwrap(), pairs);
+        let shifts = SessionMeasure { window_type: Some(EventType::PostureShift), ..head_in };
+        assert!(paired_sessions(h, r, shifts).unwrap().is_empty());
+        // A report without the split (an older `dram eval`) is refused, not read as no windows.
+        let mut old = hold.clone();
+        for s in &mut old.modes[0].sessions {
+            s.reaction_windows_by_type.clear();
+        }
+        let e = paired_sessions(&old.modes[0], r, nods).unwrap_err().to_string();
+        assert!(e.contains("the first evaluation does not split its reaction windows by type"), "{e}");
     }
 
     #[test]

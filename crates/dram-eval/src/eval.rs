@@ -282,6 +282,11 @@ pub struct SessionEval {
     /// APE inside the session's reaction windows (when it has events and
     /// forecast frames fall inside windows).
     pub reaction_windows: Option<ApeSummary>,
+    /// APE inside the windows of each reaction type on its own (a frame in
+    /// windows of two types counts in both), for the types with forecast
+    /// frames inside their windows, in the order of the reaction types.
+    #[serde(default)]
+    pub reaction_windows_by_type: Vec<TypedApe>,
     /// Statistics of the per-frame `mean(delta)` (DRAM only).
     pub delta: Option<Summary>,
     /// Per forecast frame: APE over all joints, cm (empty without `keep_frames`).
@@ -296,6 +301,15 @@ pub struct SessionEval {
     /// The block length of `block_ape_cm`, seconds (0 when absent).
     #[serde(default)]
     pub block_s: f64,
+}
+
+/// APE inside the reaction windows of one type.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TypedApe {
+    /// The reaction type.
+    pub event_type: EventType,
+    /// The APE inside its windows.
+    pub ape: ApeSummary,
 }
 
 /// Statistics of `mean(delta)` over all forecast frames of all sessions.
@@ -327,6 +341,10 @@ pub struct ModeReport {
     pub pooled: Metrics,
     /// APE inside reaction windows, pooled (when any session has them).
     pub reaction_windows: Option<ApeSummary>,
+    /// APE inside the windows of each reaction type, pooled over the
+    /// sessions (see [`SessionEval::reaction_windows_by_type`]).
+    #[serde(default)]
+    pub reaction_windows_by_type: Vec<TypedApe>,
     /// `mean(delta)` statistics (DRAM only).
     pub delta: Option<DeltaReport>,
     /// AUC of `mean(delta)` per reaction type and for all (DRAM on sessions with events).
@@ -379,6 +397,34 @@ struct SessionExtra {
     delta_joint_sums: Vec<f64>,
     /// Reaction-window label per forecast frame (when the session has events).
     labels: Option<Vec<Option<EventType>>>,
+}
+
+/// The APE of the forecast frames `k` with `inside[k]` (`pred` and `truth`
+/// hold those frames, `inside.len()` rows of `p`), accumulated over runs
+/// of consecutive frames; `None` when no frame is inside.
+fn window_ape(
+    s: &SessionRef<'_>,
+    skel: &Skeleton,
+    pred: &[f32],
+    truth: &[f32],
+    inside: &[bool],
+) -> Result<Option<ApeSummary>, EvalError> {
+    let (n, p) = (inside.len(), s.p());
+    let mut wacc = MetricAccumulator::new(skel, &[]).map_err(|e| EvalError::data(s.name, "metrics", e))?;
+    let mut k = 0;
+    while k < n {
+        if !inside[k] {
+            k += 1;
+            continue;
+        }
+        let start = k;
+        while k < n && inside[k] {
+            k += 1;
+        }
+        wacc.add(&pred[start * p..k * p], &truth[start * p..k * p])
+            .map_err(|e| EvalError::data(s.name, "APE in reaction windows", e))?;
+    }
+    Ok((wacc.frames() > 0).then(|| ApeSummary::from_report(&wacc.ape(), &s.data.meta.joints)))
 }
 
 /// `windows`: the session's reaction windows, `None` without events (taken
@@ -435,23 +481,16 @@ fn eval_session(
     // Reaction windows: labels per forecast frame, APE inside windows.
     let labels = windows.map(|w| window_labels(w, t_all)[first..].to_vec());
     let mut reaction_windows = None;
-    if let Some(lab) = &labels {
-        let mut wacc = MetricAccumulator::new(skel, &[]).map_err(|e| EvalError::data(s.name, "metrics", e))?;
-        let mut k = 0;
-        while k < n {
-            if lab[k].is_none() {
-                k += 1;
-                continue;
+    let mut reaction_windows_by_type = Vec::new();
+    if let (Some(lab), Some(w)) = (&labels, windows) {
+        let inside: Vec<bool> = lab.iter().map(Option::is_some).collect();
+        reaction_windows = window_ape(s, skel, pred, truth, &inside)?;
+        for &ty in &opts.reaction_types {
+            let of_type: Vec<ReactionWindow> = w.iter().filter(|x| x.kind == ty).cloned().collect();
+            let inside: Vec<bool> = window_labels(&of_type, t_all)[first..].iter().map(Option::is_some).collect();
+            if let Some(ape) = window_ape(s, skel, pred, truth, &inside)? {
+                reaction_windows_by_type.push(TypedApe { event_type: ty, ape });
             }
-            let start = k;
-            while k < n && lab[k].is_some() {
-                k += 1;
-            }
-            wacc.add(&pred[start * p..k * p], &truth[start * p..k * p])
-                .map_err(|e| EvalError::data(s.name, "APE in reaction windows", e))?;
-        }
-        if wacc.frames() > 0 {
-            reaction_windows = Some(ApeSummary::from_report(&wacc.ape(), &s.data.meta.joints));
         }
     }
     // mean(delta).
@@ -493,6 +532,7 @@ fn eval_session(
         first_forecast: first,
         metrics,
         reaction_windows,
+        reaction_windows_by_type,
         delta,
         frame_ape_cm,
         frame_angle_deg,
@@ -576,6 +616,16 @@ pub fn evaluate<S: SessionSource + ?Sized>(
         };
         let rw: Vec<&ApeSummary> = results.iter().filter_map(|r| r.0.reaction_windows.as_ref()).collect();
         let reaction_windows = (!rw.is_empty()).then(|| ApeSummary::pool(&rw));
+        let mut reaction_windows_by_type = Vec::new();
+        for &ty in &opts.reaction_types {
+            let of: Vec<&ApeSummary> = results
+                .iter()
+                .flat_map(|r| r.0.reaction_windows_by_type.iter().filter(|t| t.event_type == ty).map(|t| &t.ape))
+                .collect();
+            if !of.is_empty() {
+                reaction_windows_by_type.push(TypedApe { event_type: ty, ape: ApeSummary::pool(&of) });
+            }
+        }
         let has_delta = results.iter().all(|r| r.0.delta.is_some());
         let (delta, event_auc) = if has_delta {
             let all: Vec<f64> = results.iter().flat_map(|r| r.1.delta_frames.iter().copied()).collect();
@@ -603,6 +653,7 @@ pub fn evaluate<S: SessionSource + ?Sized>(
             seed_s: (mode == EvalMode::Autoregressive).then_some(opts.seed_s),
             pooled,
             reaction_windows,
+            reaction_windows_by_type,
             delta,
             event_auc,
             sessions: results.into_iter().map(|r| r.0).collect(),
@@ -662,6 +713,60 @@ mod tests {
         assert_eq!(back.modes[0].sessions[0].frame_ape_cm, hold.modes[0].sessions[0].frame_ape_cm);
         assert!((back.modes[0].pooled.angle_deg - hold.modes[0].pooled.angle_deg).abs() < 1e-12);
         assert_eq!(back.options, hold.options);
+    }
+
+    /// The APE inside each type's windows is that of its frames alone (by
+    /// hand, with the metrics crate), a frame in windows of both types counts
+    /// in both, and the pooled entry is the frame-weighted mean over sessions.
+    #[test]
+    fn reaction_windows_split_by_type() {
+        use crate::session::testutil::event;
+        use dram_data::events::{Cause, Role};
+        let mut a = nod_session(8.0, 30.0, &[2.0, 5.0], 0.3, 0.6, 0.3, "a");
+        // A posture shift over 2.6-3.5 s, overlapping the first nod (2.3-2.9 s).
+        let shift =
+            event(Role::MainAgent, EventType::PostureShift, Cause::Interlocutor, 2.6, Some(3.5), None, &["spine"]);
+        a.events.as_mut().unwrap().events.push(shift);
+        let b = nod_session(6.0, 30.0, &[1.5], 0.3, 0.6, 0.3, "b");
+        let ss = [SessionRef::new("a", &a), SessionRef::new("b", &b)];
+        let hold = evaluate(&HoldLastPose, &ss, &EvalOptions::default()).unwrap();
+        let ar = hold.mode(EvalMode::Autoregressive).unwrap();
+        let sk = dram_data::skeleton::Skeleton::reference();
+        let held = |frames: &[usize]| -> Vec<f32> {
+            frames.iter().flat_map(|_| a.avatar_pose.data[29 * 48..30 * 48].to_vec()).collect()
+        };
+        let rows = |frames: &[usize]| -> Vec<f32> {
+            frames.iter().flat_map(|&f| a.avatar_pose.data[f * 48..(f + 1) * 48].to_vec()).collect()
+        };
+        // Frames with time in [time, end]: nods 69..=87 and 159..=177, the shift 78..=105.
+        let nod: Vec<usize> = (69..=87).chain(159..=177).collect();
+        let sh: Vec<usize> = (78..=105).collect();
+        let by = &ar.sessions[0].reaction_windows_by_type;
+        assert_eq!(by.iter().map(|t| t.event_type).collect::<Vec<_>>(), [EventType::Nod, EventType::PostureShift]);
+        for (t, frames) in by.iter().zip([&nod, &sh]) {
+            let want = ape(&sk, &held(frames), &rows(frames)).unwrap();
+            assert_eq!(t.ape.frames, frames.len(), "{:?}", t.event_type);
+            assert!((t.ape.avg_cm - want.mean).abs() < 1e-12, "{:?}: {} vs {}", t.event_type, t.ape.avg_cm, want.mean);
+        }
+        // All windows together count the overlap once.
+        let all: Vec<usize> = (69..=105).chain(159..=177).collect();
+        let rw = ar.sessions[0].reaction_windows.as_ref().unwrap();
+        assert_eq!(rw.frames, all.len());
+        assert!((rw.avg_cm - ape(&sk, &held(&all), &rows(&all)).unwrap().mean).abs() < 1e-12);
+        // Session b has nods only; pooled nods are the frame-weighted mean.
+        let bn = &ar.sessions[1].reaction_windows_by_type;
+        assert_eq!(bn.len(), 1);
+        let pooled = &ar.reaction_windows_by_type;
+        assert_eq!(pooled.len(), 2);
+        let (fa, fb) = (by[0].ape.frames as f64, bn[0].ape.frames as f64);
+        let want = (fa * by[0].ape.avg_cm + fb * bn[0].ape.avg_cm) / (fa + fb);
+        assert!((pooled[0].ape.avg_cm - want).abs() < 1e-12);
+        assert_eq!(pooled[1].ape, by[1].ape);
+        // Reports written before the split read back with it empty.
+        let mut v = serde_json::to_value(&ar.sessions[0]).unwrap();
+        v.as_object_mut().unwrap().remove("reaction_windows_by_type");
+        let back: SessionEval = serde_json::from_value(v).unwrap();
+        assert!(back.reaction_windows_by_type.is_empty());
     }
 
     #[test]

@@ -354,6 +354,10 @@ pub struct ReactionRow {
     /// the table's mode (TCN rows other than DRAM (TCN), at least 2 sessions).
     #[serde(default)]
     pub head_ape_in_reactions_t_test: Option<TTest>,
+    /// Head-group APE inside the windows of each response type on its own
+    /// (in the table's `response_types` order), cm, in the table's mode.
+    #[serde(default)]
+    pub head_ape_in_reactions_by_type_cm: Vec<Option<f64>>,
     /// Mean joint-angle error over the drift horizon, degrees.
     pub drift_deg: Option<f64>,
     /// APE over the drift horizon, cm.
@@ -397,7 +401,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
     let mut hold: Option<(f64, f64)> = None;
     let reference = entries.iter().find(|e| e.kind == Kind::Dram && e.variant == Variant::Tcn);
     let ref_mode = reference.map(|r| mode_of(r, opts.mode)).transpose()?;
-    let head_in = SessionMeasure { windows: true, group: Some(Group::Head) };
+    let head_in = SessionMeasure { windows: true, group: Some(Group::Head), window_type: None };
     for (_, e) in ordered(entries) {
         let m = mode_of(e, opts.mode)?;
         let head_t = match ref_mode {
@@ -434,6 +438,13 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                 .and_then(|t| t.reaction_windows.as_ref())
                 .and_then(|a| a.group(Group::Head)),
             head_ape_in_reactions_t_test: head_t,
+            head_ape_in_reactions_by_type_cm: types
+                .iter()
+                .map(|&t| {
+                    let w = m.reaction_windows_by_type.iter().find(|w| w.event_type == t);
+                    w.and_then(|w| w.ape.group(Group::Head))
+                })
+                .collect(),
             drift_deg: dh.map(|h| h.model.mean_angle_deg),
             drift_cm: dh.map(|h| h.model.mean_ape_cm),
         });
@@ -459,6 +470,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                 head_ape_in_reactions_cm: None,
                 head_ape_in_reactions_teacher_forced_cm: None,
                 head_ape_in_reactions_t_test: None,
+                head_ape_in_reactions_by_type_cm: vec![None; types.len()],
                 drift_deg: None,
                 drift_cm: None,
             });
@@ -483,6 +495,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
         head_ape_in_reactions_cm: None,
         head_ape_in_reactions_teacher_forced_cm: None,
         head_ape_in_reactions_t_test: None,
+        head_ape_in_reactions_by_type_cm: vec![None; types.len()],
         drift_deg: hold.map(|h| h.0),
         drift_cm: hold.map(|h| h.1),
     });
@@ -504,7 +517,7 @@ impl ReactionTable {
             _ => format!("{} s", self.drift_horizon_s),
         };
         let mut s = String::from(
-            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced); p: its paired two-tailed t-test against DRAM (TCN) over the sessions (TCN rows). ",
+            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced); p: its paired two-tailed t-test against DRAM (TCN) over the sessions (TCN rows); then inside the windows of each response type on its own. ",
         );
         s.push_str(&format!(
             "Drift: mean joint-angle error (deg) and APE (cm) of free-running forecasts over {horizon}.\n\n| Model |"
@@ -515,7 +528,12 @@ impl ReactionTable {
             s.push_str(&format!(" REACT {n} | Swap {n} | AUC {n} |"));
             ncols += 3;
         }
-        s.push_str(" AUC probes | AUC sessions | Head APE in reactions (cm) | p vs DRAM (TCN) | Head APE in reactions, teacher-forced (cm) | Drift (deg) | Drift (cm) |\n|---|");
+        s.push_str(" AUC probes | AUC sessions | Head APE in reactions (cm) | p vs DRAM (TCN) |");
+        for t in &self.response_types {
+            s.push_str(&format!(" Head APE in {} windows (cm) |", type_name(*t)));
+            ncols += 1;
+        }
+        s.push_str(" Head APE in reactions, teacher-forced (cm) | Drift (deg) | Drift (cm) |\n|---|");
         ncols += 7;
         s.push_str(&"---:|".repeat(ncols));
         s.push('\n');
@@ -526,10 +544,16 @@ impl ReactionTable {
             }
             let p = r.head_ape_in_reactions_t_test.as_ref().map_or("—".to_string(), |t| format!("{:.3}", t.p_value));
             s.push_str(&format!(
-                " {} | {} | {} | {p} | {} | {} | {} |\n",
+                " {} | {} | {} | {p} |",
                 fmt(r.auc_probes, d),
                 fmt(r.auc_sessions, d),
-                fmt(r.head_ape_in_reactions_cm, d),
+                fmt(r.head_ape_in_reactions_cm, d)
+            ));
+            for i in 0..self.response_types.len() {
+                s.push_str(&format!(" {} |", fmt(r.head_ape_in_reactions_by_type_cm.get(i).copied().flatten(), d)));
+            }
+            s.push_str(&format!(
+                " {} | {} | {} |\n",
                 fmt(r.head_ape_in_reactions_teacher_forced_cm, d),
                 fmt(r.drift_deg, d),
                 fmt(r.drift_cm, d)
@@ -664,6 +688,7 @@ mod tests {
             first_forecast: 10,
             metrics: metrics.clone(),
             reaction_windows: Some(ape.clone()),
+            reaction_windows_by_type: Vec::new(),
             delta: None,
             frame_ape_cm,
             frame_angle_deg: Vec::new(),
@@ -675,6 +700,7 @@ mod tests {
             seed_s: Some(1.0),
             pooled: metrics,
             reaction_windows: Some(ape),
+            reaction_windows_by_type: Vec::new(),
             delta: None,
             event_auc: vec![EventAuc { event_type: None, auc: Auc { positives: 3, negatives: 5, auc: Some(0.7) } }],
             sessions: vec![s],
@@ -830,6 +856,13 @@ mod tests {
         }
         evals[0].modes.push(tf);
         let head = Group::ALL.iter().position(|&g| g == Group::Head).unwrap() as f64 / 10.0;
+        // DRAM's nod windows on their own: the windows' APE + 0.25 (no posture-shift windows).
+        let mut nods = evals[0].modes[0].reaction_windows.clone().unwrap();
+        for g in &mut nods.groups {
+            g.value += 0.25;
+        }
+        evals[0].modes[0].reaction_windows_by_type =
+            vec![crate::eval::TypedApe { event_type: EventType::Nod, ape: nods }];
         let dram = reaction(Kind::Dram, &[("nod", 0.57, Some(0.91)), ("posture_shift", 0.12, Some(0.52))]);
         // Human audio scores only nods here: the posture-shift cells stay empty.
         let human = reaction(Kind::HumanAudio, &[("nod", 0.7, None)]);
@@ -852,12 +885,14 @@ mod tests {
         assert_eq!(d.auc_probes, Some(0.6));
         assert_eq!(d.head_ape_in_reactions_cm, Some(3.0 + head));
         assert_eq!(d.head_ape_in_reactions_teacher_forced_cm, Some(3.0 + head - 1.5));
+        assert_eq!(d.head_ape_in_reactions_by_type_cm, [Some(3.0 + head + 0.25), None]);
         let h = row("Human audio (TCN)");
         assert_eq!(
             (h.swap.as_slice(), h.auc.as_slice(), h.auc_probes),
             (&[Some(0.7), None][..], &[None, None][..], None)
         );
         assert_eq!(h.head_ape_in_reactions_teacher_forced_cm, None);
+        assert_eq!(h.head_ape_in_reactions_by_type_cm, [None, None]);
         assert_eq!(row("Hold last pose").swap, [Some(0.0), Some(0.0)]);
         let md = rt.to_markdown();
         let header = md.lines().find(|l| l.starts_with("| Model |")).unwrap();
@@ -865,9 +900,14 @@ mod tests {
             header.starts_with("| Model | REACT nod | Swap nod | AUC nod | REACT posture_shift | Swap posture_shift | AUC posture_shift | AUC probes |"),
             "{header}"
         );
+        assert!(
+            header.contains("| p vs DRAM (TCN) | Head APE in nod windows (cm) | Head APE in posture_shift windows (cm) | Head APE in reactions, teacher-forced (cm) |"),
+            "{header}"
+        );
         let dram_line = md.lines().find(|l| l.starts_with("| DRAM (TCN) |")).unwrap();
         // One session each: no t-test of the head APE (p "—").
-        let tail = format!(" 0.60 | 0.70 | {:.2} | — | {:.2} | — | — |", 3.0 + head, 1.5 + head);
+        let tail =
+            format!(" 0.60 | 0.70 | {:.2} | — | {:.2} | — | {:.2} | — | — |", 3.0 + head, 3.25 + head, 1.5 + head);
         assert!(dram_line.starts_with("| DRAM (TCN) | 0.67 | 0.57 | 0.91 | 0.22 | 0.12 | 0.52 |"), "{dram_line}");
         assert!(dram_line.ends_with(&tail), "{dram_line} should end with {tail}");
         // Every line has the header's number of cells.

@@ -123,11 +123,11 @@ pub(crate) struct LossOpts<'a> {
     /// outside) / (p * counted)`, so `delta` is free where the avatar
     /// reacts and pushed towards 0 everywhere else.
     pub(crate) delta_outside: bool,
-    /// Pose dimensions the residual penalty leaves out (`true`: that
-    /// dimension's `delta` is free everywhere), `p` flags; empty: none. The
-    /// denominator stays `p * counted`, so the penalty of every other
-    /// dimension costs what it did.
-    pub(crate) delta_free: &'a [bool],
+    /// The share of the residual penalty each pose dimension keeps, `p`
+    /// values in `[0, 1]` (0: that dimension's `delta` is free everywhere);
+    /// empty: 1 for all. The denominator stays `p * counted`, so the penalty
+    /// of every dimension at share 1 costs what it did.
+    pub(crate) delta_share: &'a [f32],
     /// Weight of the dyadic forecast's own MSE, `w * mse(zd, y)` (kinds
     /// with a monadic network feeding a dyadic one; ignored for others).
     pub(crate) dyadic_weight: f64,
@@ -330,7 +330,7 @@ pub(crate) fn loss_and_grad(
     // the counted frames, whatever their weight in the forecast terms, so
     // d/d delta of `w * sum(delta_fi) / (p counted)` is `w / (p counted)`;
     // with `delta_outside` the steps inside the reactions add nothing, and
-    // the `delta_free` dimensions nothing anywhere (the same denominator).
+    // each dimension its `delta_share` of its `delta` (the same denominator).
     let sparse = opts.delta_weight > 0.0 && model.config().kind == Kind::Dram;
     if sparse {
         let delta = ob.wss[last].delta();
@@ -338,11 +338,11 @@ pub(crate) fn loss_and_grad(
         let dd = sized(&mut ob.ddelta, n);
         let mut sum = 0.0f64;
         let g = (opts.delta_weight / denom) as f32;
-        let free = opts.delta_free;
-        if !free.is_empty() && free.len() != p {
+        let share = opts.delta_share;
+        if !share.is_empty() && share.len() != p {
             return Err(TrainError::Config(format!(
-                "the delta penalty's free dimensions: {} flags, expected p = {p}",
-                free.len()
+                "the delta penalty's shares: {} values, expected p = {p}",
+                share.len()
             )));
         }
         for (f, &mk) in ob.mask.iter().enumerate() {
@@ -350,11 +350,12 @@ pub(crate) fn loss_and_grad(
                 continue;
             }
             for (j, i) in (f * p..(f + 1) * p).enumerate() {
-                if free.get(j) == Some(&true) {
+                let sh = share.get(j).copied().unwrap_or(1.0);
+                if sh == 0.0 {
                     continue;
                 }
-                sum += delta[i] as f64;
-                dd[i] = g;
+                sum += sh as f64 * delta[i] as f64;
+                dd[i] = g * sh;
             }
         }
         loss += opts.delta_weight * sum / denom;
@@ -624,7 +625,10 @@ mod tests {
             // The penalty with the first joint's four dimensions free
             // (everywhere, and with `delta_outside` as well).
             let free: Vec<bool> = (0..p).map(|j| j < 4).collect();
-            let (mut pen_free, mut pen_out_free) = (0.0f64, 0.0f64);
+            let share0: Vec<f32> = free.iter().map(|&f| if f { 0.0 } else { 1.0 }).collect();
+            // And with a quarter of the first joint's penalty kept.
+            let share: Vec<f32> = free.iter().map(|&f| if f { 0.25 } else { 1.0 }).collect();
+            let (mut pen_free, mut pen_out_free, mut pen_share) = (0.0f64, 0.0f64, 0.0f64);
             for f in 0..2 * w {
                 let mk = want_mask[f] as f64;
                 if mk == 0.0 {
@@ -639,6 +643,7 @@ mod tests {
                     if !want_inside[f] {
                         pen_out += ws.delta()[i] as f64;
                     }
+                    pen_share += share[i % p] as f64 * ws.delta()[i] as f64;
                     if !free[i % p] {
                         pen_free += ws.delta()[i] as f64;
                         if !want_inside[f] {
@@ -661,18 +666,22 @@ mod tests {
             assert!(pen_out < pen, "{variant}: the ranges hold some of the penalty");
             // With free dimensions, only the others' `delta` counts, over the
             // same denominator; with `delta_outside` too, only theirs outside.
-            let (loss, _) = loss_of(LossOpts { delta_free: &free, ..opts });
+            let (loss, _) = loss_of(LossOpts { delta_share: &share0, ..opts });
             let want_free = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen_free) / (n * p as f64);
             assert!((loss - want_free).abs() <= 1e-6 * want_free, "{variant}: free {loss} vs {want_free}");
             assert!(pen_free < pen && pen_out_free < pen_out && pen_out_free < pen_free, "{variant}");
-            let (loss, _) = loss_of(LossOpts { delta_free: &free, delta_outside: true, ..opts });
+            let (loss, _) = loss_of(LossOpts { delta_share: &share, ..opts });
+            let want_share = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen_share) / (n * p as f64);
+            assert!((loss - want_share).abs() <= 1e-6 * want_share, "{variant}: share {loss} vs {want_share}");
+            assert!(pen_free < pen_share && pen_share < pen, "{variant}");
+            let (loss, _) = loss_of(LossOpts { delta_share: &share0, delta_outside: true, ..opts });
             let want_both = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen_out_free) / (n * p as f64);
             assert!((loss - want_both).abs() <= 1e-6 * want_both, "{variant}: free outside {loss} vs {want_both}");
             // Flags of another length are refused, not misread.
             let (mut g, mut rng, mut ob) = (vec![0.0f32; m.params().len()], Rng::new(1), ObjBuf::default());
-            let short = LossOpts { delta_free: &free[1..], ..opts };
+            let short = LossOpts { delta_share: &share0[1..], ..opts };
             let e = loss_and_grad(k, &m, Stage::Teacher, short, &buf, &windows, w, &mut rng, &mut ob, &mut g);
-            assert!(e.unwrap_err().to_string().contains("7 flags, expected p = 8"), "{variant}");
+            assert!(e.unwrap_err().to_string().contains("7 values, expected p = 8"), "{variant}");
             let want = (fc + 0.7 * mo + 0.6 * dy + 0.9 * pen) / (n * p as f64);
             let (loss, count) = loss_of(opts);
             assert_eq!(count, n, "{variant}: the count is of frames");
@@ -742,9 +751,12 @@ mod tests {
                 let outside = LossOpts { delta_outside: true, ..sparse };
                 // The last joint's dimensions free of the penalty.
                 let p = m.config().p;
-                let free: Vec<bool> = (0..p).map(|j| j >= p - 4).collect();
-                let freed = LossOpts { delta_free: &free, ..sparse };
-                let freed_outside = LossOpts { delta_free: &free, ..outside };
+                let free: Vec<f32> = (0..p).map(|j| if j >= p - 4 { 0.0 } else { 1.0 }).collect();
+                let freed = LossOpts { delta_share: &free, ..sparse };
+                let freed_outside = LossOpts { delta_share: &free, ..outside };
+                // The first joint's dimensions at a third of the penalty.
+                let part: Vec<f32> = (0..p).map(|j| if j < 4 { 1.0 / 3.0 } else { 1.0 }).collect();
+                let parted = LossOpts { delta_share: &part, ..outside };
                 let weighted = [
                     (Stage::Teacher, sparse),
                     (Stage::Rollout(4), sparse),
@@ -753,6 +765,7 @@ mod tests {
                     (Stage::Rollout(4), outside),
                     (Stage::Teacher, freed),
                     (Stage::Rollout(4), freed_outside),
+                    (Stage::Teacher, parted),
                 ];
                 let cases =
                     plain.iter().map(|&(s, o)| (s, o, false)).chain(weighted.iter().map(|&(s, o)| (s, o, true)));

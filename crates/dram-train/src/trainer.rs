@@ -102,8 +102,9 @@ pub struct TrainConfig {
     /// everywhere (their four quaternion dimensions; the denominator stays
     /// the same): those joints may follow `f_d` at every frame, as a
     /// posture held from the interlocutor's needs, while `delta` of the
-    /// others stays near 0 outside where it pays. Empty: the penalty
-    /// covers every joint. Needs `delta_weight > 0` (DRAM).
+    /// others stays near 0 outside where it pays. `NAME=SHARE` keeps that
+    /// share (in `[0, 1]`) of the joint's penalty instead of none. Empty:
+    /// the penalty covers every joint. Needs `delta_weight > 0` (DRAM).
     pub delta_free_joints: Vec<String>,
     /// Weight of an extra loss on the dyadic forecast `zd` of the kinds
     /// whose monadic network feeds a dyadic one: `dyadic_weight * mse(zd, y)`,
@@ -394,7 +395,14 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
         fields.push(("delta_outside_reactions".into(), Json::Bool(true)));
     }
     if !cfg.delta_free_joints.is_empty() {
-        fields.push(("delta_free_joints".into(), Json::Str(cfg.delta_free_joints.join(","))));
+        // Canonical entries (`spine`, `spine=0.1`), so that `spine=0.10` resumes `spine=0.1`.
+        let canon = |e: &String| match delta_free_entry(e) {
+            Ok((name, 0.0)) => name.to_string(),
+            Ok((name, sh)) => format!("{name}={sh:?}"),
+            Err(_) => e.clone(),
+        };
+        let v: Vec<String> = cfg.delta_free_joints.iter().map(canon).collect();
+        fields.push(("delta_free_joints".into(), Json::Str(v.join(","))));
     }
     if cfg.dyadic_weight > 0.0 {
         fields.push(("dyadic_weight".into(), Json::Str(format!("{:?}", cfg.dyadic_weight))));
@@ -493,12 +501,14 @@ pub(crate) fn dim_weights(model: &Model, cfg: &TrainConfig) -> Result<Option<Vec
     Ok(Some(per_joint.iter().flat_map(|w| [w / mean; 4]).collect()))
 }
 
-/// The pose dimensions DRAM's `delta` penalty leaves free, from
-/// [`TrainConfig::delta_free_joints`]: `p` flags, or empty when no joint is
-/// named. Refuses unknown and repeated names, naming every joint free (the
-/// penalty would be off: that is `delta_weight 0`), and names without a
-/// penalty to free them from.
-pub(crate) fn delta_free_dims(model: &Model, cfg: &TrainConfig) -> Result<Vec<bool>, TrainError> {
+/// The share of DRAM's `delta` penalty each pose dimension keeps, from
+/// [`TrainConfig::delta_free_joints`]: `p` values (a named joint's four
+/// dimensions get its share, every other dimension 1), or empty when no
+/// joint is named. An entry is `NAME` (share 0: free) or `NAME=SHARE` with
+/// `SHARE` in `[0, 1]`. Refuses unknown and repeated names, shares that are
+/// not numbers in `[0, 1]`, every joint free (the penalty would be off:
+/// that is `delta_weight 0`), and names without a penalty to free them from.
+pub(crate) fn delta_shares(model: &Model, cfg: &TrainConfig) -> Result<Vec<f32>, TrainError> {
     if cfg.delta_free_joints.is_empty() {
         return Ok(Vec::new());
     }
@@ -509,16 +519,36 @@ pub(crate) fn delta_free_dims(model: &Model, cfg: &TrainConfig) -> Result<Vec<bo
             cfg.delta_free_joints.join(", ")
         )));
     }
-    let mut free = vec![false; joints.len()];
-    for name in &cfg.delta_free_joints {
-        joint_slot(joints, &mut free, name, "delta-free joint")?;
+    let mut share = vec![1.0f32; joints.len()];
+    let mut seen = vec![false; joints.len()];
+    for entry in &cfg.delta_free_joints {
+        let (name, sh) = delta_free_entry(entry)?;
+        let j = joint_slot(joints, &mut seen, name, "delta-free joint")?;
+        share[j] = sh;
     }
-    if free.iter().all(|&f| f) {
+    if share.iter().all(|&s| s == 0.0) {
         return Err(TrainError::Config(
             "every joint is delta-free: the delta penalty would be off (set the delta weight to 0 instead)".into(),
         ));
     }
-    Ok(free.iter().flat_map(|&f| [f; 4]).collect())
+    Ok(share.iter().flat_map(|&s| [s; 4]).collect())
+}
+
+/// One entry of [`TrainConfig::delta_free_joints`]: `NAME` (share 0) or
+/// `NAME=SHARE`, `SHARE` a number in `[0, 1]`.
+fn delta_free_entry(entry: &str) -> Result<(&str, f32), TrainError> {
+    let Some((name, sh)) = entry.split_once('=') else { return Ok((entry.trim(), 0.0)) };
+    let bad = || {
+        TrainError::Config(format!(
+            "delta-free joint {entry:?}: the share of the penalty {:?} is not a number in [0, 1] (NAME frees the joint, NAME=SHARE keeps that share, e.g. spine=0.1)",
+            sh.trim()
+        ))
+    };
+    let v: f32 = sh.trim().parse().map_err(|_| bad())?;
+    if !(0.0..=1.0).contains(&v) {
+        return Err(bad());
+    }
+    Ok((name.trim(), v))
 }
 
 /// Sum of the loss (squared errors for plain L2) and element count of the
@@ -705,7 +735,7 @@ pub fn train(
         }
     };
     let weights = dim_weights(model, cfg)?;
-    let delta_free = delta_free_dims(model, cfg)?;
+    let delta_share = delta_shares(model, cfg)?;
     let loss = Loss { penalty: cfg.penalty, dim_weights: weights.as_deref() };
     let tr: Vec<Src<'_>> = train.iter().map(Src::new).collect();
     let emphasized = tr.iter().any(|s| !s.emphasis.is_empty());
@@ -795,7 +825,7 @@ pub fn train(
                             monadic_weight: cfg.monadic_weight,
                             delta_weight: cfg.delta_weight,
                             delta_outside: cfg.delta_outside_reactions,
-                            delta_free: &delta_free,
+                            delta_share: &delta_share,
                             dyadic_weight: cfg.dyadic_weight,
                             loss,
                             warmup: cfg.warmup,
@@ -1375,16 +1405,26 @@ mod tests {
             delta_weight: w,
             ..quick()
         };
+        assert_eq!(delta_shares(&m0, &free(&["b"], 0.5)).unwrap(), [1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
         assert_eq!(
-            delta_free_dims(&m0, &free(&["b"], 0.5)).unwrap(),
-            [false, false, false, false, true, true, true, true]
+            delta_shares(&m0, &free(&[" a = 0.25", "b"], 0.5)).unwrap(),
+            [0.25, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0]
         );
-        assert!(delta_free_dims(&m0, &free(&[], 0.5)).unwrap().is_empty());
+        assert_eq!(delta_shares(&m0, &free(&["b=1"], 0.5)).unwrap(), [1.0; 8]);
+        assert!(delta_shares(&m0, &free(&[], 0.5)).unwrap().is_empty());
         for (bad, what) in [
             (free(&["head"], 0.5), "delta-free joint \"head\": the model has no such joint; its joints: a, b"),
-            (free(&["a", "a"], 0.5), "given twice"),
-            (free(&["a", "b"], 0.5), "every joint is delta-free"),
+            (free(&["head=0.5"], 0.5), "delta-free joint \"head\": the model has no such joint"),
+            (free(&["a", "a=0.5"], 0.5), "given twice"),
+            (free(&["a", "b=0"], 0.5), "every joint is delta-free"),
             (free(&["a"], 0.0), "need a delta penalty to be free of"),
+            (
+                free(&["a=1.5"], 0.5),
+                "delta-free joint \"a=1.5\": the share of the penalty \"1.5\" is not a number in [0, 1]",
+            ),
+            (free(&["a=-0.2"], 0.5), "the share of the penalty \"-0.2\" is not a number in [0, 1]"),
+            (free(&["a=NaN"], 0.5), "\"NaN\" is not a number in [0, 1]"),
+            (free(&["a=x"], 0.5), "\"x\" is not a number in [0, 1]"),
         ] {
             let mut m = m0.clone();
             let e = train(&mut m, &s[..2], &s[2..], &bad, false, &mut Quiet).unwrap_err().to_string();
@@ -1395,7 +1435,21 @@ mod tests {
             train(&mut m, &s[..2], &s[2..], cfg, false, &mut Quiet).unwrap();
             m.params().to_vec()
         };
-        assert_ne!(run(Kind::Dram, &free(&["a"], 0.5)), run(Kind::Dram, &free(&[], 0.5)));
+        let full = run(Kind::Dram, &free(&[], 0.5));
+        assert_ne!(run(Kind::Dram, &free(&["a"], 0.5)), full);
+        // A share between 0 and 1 is neither; share 1 is no entry.
+        let part = run(Kind::Dram, &free(&["a=0.3"], 0.5));
+        assert_ne!(part, full);
+        assert_ne!(part, run(Kind::Dram, &free(&["a"], 0.5)));
+        assert_eq!(run(Kind::Dram, &free(&["a=1"], 0.5)), full);
+        assert_eq!(
+            fingerprint(&m0, &free(&["a=0.30"], 0.5), &s[..2], &s[2..]),
+            fingerprint(&m0, &free(&["a=0.3"], 0.5), &s[..2], &s[2..])
+        );
+        assert_eq!(
+            fingerprint(&m0, &free(&["a=0"], 0.5), &s[..2], &s[2..]),
+            fingerprint(&m0, &free(&["a"], 0.5), &s[..2], &s[2..])
+        );
         // A kind without `delta` trains as without the names (and needs no penalty).
         let monadic = run(Kind::AvatarMonadic, &quick());
         assert_eq!(run(Kind::AvatarMonadic, &free(&["a"], 0.0)), monadic);
