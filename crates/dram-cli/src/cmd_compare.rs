@@ -38,10 +38,10 @@ fn parse_group(s: &str) -> Result<Group, String> {
 }
 
 fn parse_window_type(s: &str) -> Result<EventType, String> {
-    match serde_json::from_value::<EventType>(serde_json::Value::String(s.into())) {
-        Ok(t @ (EventType::Nod | EventType::PostureShift)) => Ok(t),
-        _ => Err(format!("--window-type {s:?}: expected nod or posture_shift")),
-    }
+    [EventType::Nod, EventType::PostureShift]
+        .into_iter()
+        .find(|t| t.name() == s)
+        .ok_or_else(|| format!("--window-type {s:?}: expected nod or posture_shift"))
 }
 
 pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
@@ -94,7 +94,7 @@ pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
             serde_json::json!({
                 "a": a.a.display().to_string(), "b": a.b.display().to_string(),
                 "mode": mode.name(), "measure": measure.label(), "windows": measure.windows,
-                "window_type": window_type.map(crate::cmd_eval::type_label),
+                "window_type": window_type.map(EventType::name),
                 "group": measure.group.map(|g| g.name()), "pairing": unit,
                 "sessions": pairs, "a_lower_in": lower, "t_test": t,
             })

@@ -75,11 +75,6 @@ fn fmt(v: Option<f64>) -> String {
     v.map_or("-".into(), |x| format!("{x:.3}"))
 }
 
-/// An event type as `events.json` spells it (`posture_shift`).
-pub(crate) fn type_label(t: dram_data::events::EventType) -> String {
-    serde_json::to_value(t).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_else(|| format!("{t:?}"))
-}
-
 /// A short human-readable summary.
 pub(crate) fn summary(r: &FullEval) -> String {
     let mut out = String::new();
@@ -104,7 +99,7 @@ pub(crate) fn summary(r: &FullEval) -> String {
             let by: Vec<String> = m
                 .reaction_windows_by_type
                 .iter()
-                .map(|t| format!("{} {}", type_label(t.event_type), head(&t.ape)))
+                .map(|t| format!("{} {}", t.event_type.name(), head(&t.ape)))
                 .collect();
             out += &format!(
                 "                inside the reaction windows APE {:.2} cm, Head {} ({}), {} frames\n",
@@ -151,7 +146,7 @@ pub(crate) fn summary(r: &FullEval) -> String {
             let sc = &t.scores;
             out += &format!(
                 "  {:<13} REACT {}, swap difference {} (lost {}, gained {}), AUC of mean(delta) {} ({} probes)\n",
-                type_label(t.response_type),
+                t.response_type.name(),
                 fmt(sc.react),
                 fmt(sc.swap),
                 fmt(sc.swap_lost),

@@ -1,6 +1,5 @@
 //! `dram train`: trains one model on feature sessions.
 
-use crate::cmd_eval::type_label;
 use crate::progress::TrainBar;
 use crate::sessions::{Opened, Session, check_consistent, open_all};
 use dram_data::events::EventType;
@@ -138,7 +137,7 @@ impl ReactionWeights {
     /// `W` (every type) or `type=W,...` (the types named; the others 1),
     /// each `W` a positive number.
     pub(crate) fn parse(s: &str) -> Result<ReactionWeights, String> {
-        let names = |w: &ReactionWeights| w.0.iter().map(|(t, _)| type_label(*t)).collect::<Vec<_>>().join(", ");
+        let names = |w: &ReactionWeights| w.0.iter().map(|(t, _)| t.name()).collect::<Vec<_>>().join(", ");
         let number = |v: &str, what: &str| match v.trim().parse::<f64>() {
             Ok(w) if w.is_finite() && w > 0.0 => Ok(w),
             _ => Err(format!("--reaction-weight: {what} must be a positive number (1: no weighting), not {v:?}")),
@@ -153,7 +152,7 @@ impl ReactionWeights {
                 return Err(format!("--reaction-weight: {part:?} is not type=weight (types: {})", names(&out)));
             };
             let name = name.trim();
-            let Some(i) = out.0.iter().position(|(t, _)| type_label(*t) == name) else {
+            let Some(i) = out.0.iter().position(|(t, _)| t.name() == name) else {
                 return Err(format!("--reaction-weight: unknown reaction type {name:?} (types: {})", names(&out)));
             };
             if seen.contains(&i) {
@@ -180,9 +179,9 @@ impl ReactionWeights {
     pub(crate) fn to_json(&self) -> serde_json::Value {
         match self.0.split_first() {
             Some(((_, w), rest)) if rest.iter().all(|(_, v)| v == w) => serde_json::json!(w),
-            _ => serde_json::json!(
-                self.0.iter().map(|(t, w)| format!("{}={w}", type_label(*t))).collect::<Vec<_>>().join(",")
-            ),
+            _ => {
+                serde_json::json!(self.0.iter().map(|(t, w)| format!("{}={w}", t.name())).collect::<Vec<_>>().join(","))
+            }
         }
     }
 }
@@ -207,7 +206,7 @@ fn reaction_ranges(tr: &[&Opened], weights: &ReactionWeights) -> Result<Vec<Vec<
     if ranges.iter().all(Vec::is_empty) {
         return Err(format!(
             "--reaction-weight needs annotated reactions (events.json with {} of the main agent caused by the interlocutor), but none of the {} training sessions has any",
-            types.iter().map(|t| type_label(*t)).collect::<Vec<_>>().join(" or "),
+            types.iter().map(|t| t.name()).collect::<Vec<_>>().join(" or "),
             tr.len()
         ));
     }

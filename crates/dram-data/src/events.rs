@@ -57,6 +57,40 @@ pub enum EventType {
     PostureShift,
 }
 
+impl EventType {
+    /// Every event type, in declaration order.
+    pub const ALL: [EventType; 11] = [
+        EventType::Turn,
+        EventType::Phrase,
+        EventType::PitchAccent,
+        EventType::PhraseFinalAccent,
+        EventType::Exclamation,
+        EventType::Backchannel,
+        EventType::Interruption,
+        EventType::Beat,
+        EventType::HeadEmphasis,
+        EventType::Nod,
+        EventType::PostureShift,
+    ];
+
+    /// The name as events files spell it (`posture_shift`).
+    pub fn name(self) -> &'static str {
+        match self {
+            EventType::Turn => "turn",
+            EventType::Phrase => "phrase",
+            EventType::PitchAccent => "pitch_accent",
+            EventType::PhraseFinalAccent => "phrase_final_accent",
+            EventType::Exclamation => "exclamation",
+            EventType::Backchannel => "backchannel",
+            EventType::Interruption => "interruption",
+            EventType::Beat => "beat",
+            EventType::HeadEmphasis => "head_emphasis",
+            EventType::Nod => "nod",
+            EventType::PostureShift => "posture_shift",
+        }
+    }
+}
+
 /// The two roles of a dyadic take.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Role {
@@ -216,6 +250,21 @@ pub fn write(path: &Path, f: &EventsFile) -> Result<(), DataError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `name` is the serde spelling of every type, `ALL` lists each once,
+    /// and a name reads back as its type.
+    #[test]
+    fn event_type_names_are_the_files_spelling() {
+        for t in EventType::ALL {
+            assert_eq!(serde_json::to_value(t).unwrap(), serde_json::Value::String(t.name().into()));
+            let back: EventType = serde_json::from_value(serde_json::Value::String(t.name().into())).unwrap();
+            assert_eq!(back, t);
+        }
+        let mut all = EventType::ALL.to_vec();
+        all.sort();
+        all.dedup();
+        assert_eq!(all.len(), EventType::ALL.len());
+    }
 
     fn sample() -> EventsFile {
         EventsFile {

@@ -170,7 +170,7 @@ impl SessionMeasure {
     pub fn label(&self) -> String {
         let what = self.group.map_or("average APE".to_string(), |g| format!("{} APE", g.name()));
         match (self.windows, self.window_type) {
-            (true, Some(t)) => format!("{what} inside the {} windows", type_name(t)),
+            (true, Some(t)) => format!("{what} inside the {} windows", t.name()),
             (true, None) => format!("{what} inside the reaction windows"),
             (false, _) => format!("{what} over all frames"),
         }
@@ -187,11 +187,6 @@ impl SessionMeasure {
             Some(g) => ape.groups.iter().find(|v| v.group == g).map(|v| v.value),
         }
     }
-}
-
-/// The name of a reaction type as the events files spell it (`posture_shift`).
-fn type_name(t: EventType) -> String {
-    serde_json::to_value(t).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_else(|| format!("{t:?}"))
 }
 
 /// One session's error under both evaluations, cm.
@@ -219,7 +214,7 @@ pub fn paired_sessions(a: &ModeReport, b: &ModeReport, measure: SessionMeasure) 
             if !split && r.sessions.iter().any(|s| s.reaction_windows.is_some()) {
                 return Err(EvalError::Mismatch(format!(
                     "the {which} evaluation does not split its reaction windows by type (it was written by an older `dram eval`; run it again) for the {} windows",
-                    type_name(t)
+                    t.name()
                 )));
             }
         }

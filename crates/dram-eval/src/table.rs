@@ -379,10 +379,6 @@ pub struct ReactionTable {
     pub decimals: usize,
 }
 
-fn type_name(t: EventType) -> String {
-    serde_json::to_value(t).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_else(|| format!("{t:?}"))
-}
-
 /// Builds the reaction and stability table.
 pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result<ReactionTable, EvalError> {
     check_entries(entries)?;
@@ -524,13 +520,13 @@ impl ReactionTable {
         ));
         let mut ncols = 0;
         for t in &self.response_types {
-            let n = type_name(*t);
+            let n = t.name();
             s.push_str(&format!(" REACT {n} | Swap {n} | AUC {n} |"));
             ncols += 3;
         }
         s.push_str(" AUC probes | AUC sessions | Head APE in reactions (cm) | p vs DRAM (TCN) |");
         for t in &self.response_types {
-            s.push_str(&format!(" Head APE in {} windows (cm) |", type_name(*t)));
+            s.push_str(&format!(" Head APE in {} windows (cm) |", t.name()));
             ncols += 1;
         }
         s.push_str(" Head APE in reactions, teacher-forced (cm) | Drift (deg) | Drift (cm) |\n|---|");
