@@ -1,7 +1,7 @@
 //! `dram compare`: two `dram eval` reports of the same sessions, session by
-//! session, with the paired t-test of one error (all frames or the reaction
-//! windows; every joint or one group), so that "A forecasts better than B"
-//! comes with how sure one can be.
+//! session, with the paired t-test of one error (all frames, the reaction
+//! windows or one reaction type's; every joint or one group), so that "A
+//! forecasts better than B" comes with how sure one can be.
 
 use dram_data::events::EventType;
 use dram_data::skeleton::Group;

@@ -63,7 +63,9 @@
 //!
 //! **Reaction windows**: the avatar's events of the chosen types (default
 //! `nod`, `posture_shift`) whose cause is the interlocutor, frames with
-//! `time <= t / fps <= end`. **ROC AUC** of `mean(delta)` per type: frames in
+//! `time <= t / fps <= end`. The APE inside them is reported for all types
+//! together (a frame in several windows once) and for each type on its own
+//! (a frame in windows of two types in both). **ROC AUC** of `mean(delta)` per type: frames in
 //! that type's windows are positives, frames in no window negatives (frames
 //! of other types' windows are left out); for all types together every
 //! window frame is a positive. The AUC is exact: `(R+ - n+(n+ + 1)/2) /
