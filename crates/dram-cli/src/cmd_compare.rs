@@ -6,7 +6,8 @@
 use dram_data::events::EventType;
 use dram_data::skeleton::Group;
 use dram_eval::{
-    EvalMode, EvalReport, PairingUnit, SessionMeasure, SessionPair, paired_samples, paired_sessions, paired_t_test,
+    EvalMode, EvalReport, Frames, PairingUnit, SessionMeasure, SessionPair, paired_samples, paired_sessions,
+    paired_t_test,
 };
 use std::path::Path;
 
@@ -47,11 +48,13 @@ fn parse_window_type(s: &str) -> Result<EventType, String> {
 pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
     let mode = parse_mode(&a.mode)?;
     let window_type = a.window_type.as_deref().map(parse_window_type).transpose()?;
-    if window_type.is_some() && !a.windows {
-        return Err("--window-type picks among the reaction windows: add --windows".into());
-    }
-    let measure =
-        SessionMeasure { windows: a.windows, group: a.group.as_deref().map(parse_group).transpose()?, window_type };
+    let frames = match (a.windows, window_type) {
+        (false, None) => Frames::All,
+        (true, None) => Frames::Windows,
+        (true, Some(t)) => Frames::WindowsOf(t),
+        (false, Some(_)) => return Err("--window-type picks among the reaction windows: add --windows".into()),
+    };
+    let measure = SessionMeasure { frames, group: a.group.as_deref().map(parse_group).transpose()? };
     let (ra, rb) = (read_eval(&a.a)?, read_eval(&a.b)?);
     let pick = |r: &EvalReport, path: &Path| {
         r.modes
@@ -93,7 +96,7 @@ pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
             "{}",
             serde_json::json!({
                 "a": a.a.display().to_string(), "b": a.b.display().to_string(),
-                "mode": mode.name(), "measure": measure.label(), "windows": measure.windows,
+                "mode": mode.name(), "measure": measure.label(), "windows": a.windows,
                 "window_type": window_type.map(EventType::name),
                 "group": measure.group.map(|g| g.name()), "pairing": unit,
                 "sessions": pairs, "a_lower_in": lower, "t_test": t,

@@ -149,43 +149,52 @@ pub fn compare(a: &ModeReport, b: &ModeReport, unit: PairingUnit) -> Result<TTes
     paired_t_test(&xa, &xb)
 }
 
+/// Which forecast frames a [`SessionMeasure`] averages over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Frames {
+    /// Every forecast frame.
+    #[default]
+    All,
+    /// Only the frames inside the reaction windows (sessions without any,
+    /// in either evaluation, are left out).
+    Windows,
+    /// Only the frames inside the windows of one reaction type
+    /// ([`SessionEval::reaction_windows_by_type`]; sessions without any, in
+    /// either evaluation, are left out).
+    WindowsOf(EventType),
+}
+
 /// Which per-session error [`paired_sessions`] pairs: over all forecast
-/// frames or only the frames inside the reaction windows, averaged over
-/// every joint or one joint group's.
+/// frames or only the frames inside the reaction windows (of every type or
+/// of one), averaged over every joint or one joint group's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct SessionMeasure {
-    /// Only the frames inside the reaction windows (sessions without any, in
-    /// either evaluation, are left out).
-    pub windows: bool,
+    /// The frames averaged over.
+    pub frames: Frames,
     /// One group's APE instead of the average over every joint.
     pub group: Option<Group>,
-    /// With `windows`: only the windows of this reaction type
-    /// ([`SessionEval::reaction_windows_by_type`]; sessions without any in
-    /// either evaluation are left out).
-    pub window_type: Option<EventType>,
 }
 
 impl SessionMeasure {
     /// A short label, e.g. `Head APE inside the reaction windows`.
     pub fn label(&self) -> String {
         let what = self.group.map_or("average APE".to_string(), |g| format!("{} APE", g.name()));
-        match (self.windows, self.window_type) {
-            (true, Some(t)) => format!("{what} inside the {} windows", t.name()),
-            (true, None) => format!("{what} inside the reaction windows"),
-            (false, _) => format!("{what} over all frames"),
+        match self.frames {
+            Frames::All => format!("{what} over all frames"),
+            Frames::Windows => format!("{what} inside the reaction windows"),
+            Frames::WindowsOf(t) => format!("{what} inside the {} windows", t.name()),
         }
     }
 
     fn of(&self, s: &SessionEval) -> Option<f64> {
-        let ape = match (self.windows, self.window_type) {
-            (true, Some(t)) => &s.reaction_windows_by_type.iter().find(|w| w.event_type == t && w.ape.frames > 0)?.ape,
-            (true, None) => s.reaction_windows.as_ref().filter(|w| w.frames > 0)?,
-            (false, _) => &s.metrics.ape,
+        let ape = match self.frames {
+            Frames::All => &s.metrics.ape,
+            Frames::Windows => s.reaction_windows.as_ref().filter(|w| w.frames > 0)?,
+            Frames::WindowsOf(t) => {
+                &s.reaction_windows_by_type.iter().find(|w| w.event_type == t && w.ape.frames > 0)?.ape
+            }
         };
-        match self.group {
-            None => Some(ape.avg_cm),
-            Some(g) => ape.groups.iter().find(|v| v.group == g).map(|v| v.value),
-        }
+        self.group.map_or(Some(ape.avg_cm), |g| ape.group(g))
     }
 }
 
@@ -202,12 +211,12 @@ pub struct SessionPair {
 
 /// The sessions' errors `measure` under `a` and under `b`, paired by
 /// session (the same sessions, frames and seed in both, else an error);
-/// with `measure.windows`, the sessions without reaction windows are left
-/// out. An error names the session whose group is missing.
+/// when `measure` counts only window frames, the sessions without such
+/// windows are left out. An error names the session whose group is missing.
 pub fn paired_sessions(a: &ModeReport, b: &ModeReport, measure: SessionMeasure) -> Result<Vec<SessionPair>, EvalError> {
     // The same checks as the other pairings: modes, session count, and every session's frames.
     paired_samples(a, b, PairingUnit::Session)?;
-    if let (true, Some(t)) = (measure.windows, measure.window_type) {
+    if let Frames::WindowsOf(t) = measure.frames {
         // A report written before the windows were split by type has windows but no split.
         for (which, r) in [("first", a), ("second", b)] {
             let split = r.sessions.iter().any(|s| !s.reaction_windows_by_type.is_empty());
@@ -223,7 +232,7 @@ pub fn paired_sessions(a: &ModeReport, b: &ModeReport, measure: SessionMeasure) 
     for (sa, sb) in a.sessions.iter().zip(&b.sessions) {
         match (measure.of(sa), measure.of(sb)) {
             (Some(x), Some(y)) => out.push(SessionPair { session: sa.session.clone(), a: x, b: y }),
-            (None, None) if measure.windows => {}
+            (None, None) if measure.frames != Frames::All => {}
             (xa, _) => {
                 let which = if xa.is_none() { "first" } else { "second" };
                 return Err(EvalError::Mismatch(format!(
@@ -295,7 +304,7 @@ mod tests {
         let hold = evaluate(&HoldLastPose, &ss, &opts).unwrap();
         let rec = evaluate(&Recording, &ss, &opts).unwrap();
         let (h, r) = (&hold.modes[0], &rec.modes[0]);
-        let head_in = SessionMeasure { windows: true, group: Some(Group::Head), window_type: None };
+        let head_in = SessionMeasure { frames: Frames::Windows, group: Some(Group::Head) };
         let pairs = paired_sessions(h, r, head_in).unwrap();
         assert_eq!(pairs.iter().map(|p| p.session.as_str()).collect::<Vec<_>>(), ["a", "b"]);
         for (p, s) in pairs.iter().zip(&h.sessions) {
@@ -304,9 +313,7 @@ mod tests {
             assert!(p.a > 0.0);
         }
         // Inside the windows the head is off by more than over all frames.
-        let head_all =
-            paired_sessions(h, r, SessionMeasure { windows: false, group: Some(Group::Head), window_type: None })
-                .unwrap();
+        let head_all = paired_sessions(h, r, SessionMeasure { frames: Frames::All, group: Some(Group::Head) }).unwrap();
         assert!(pairs.iter().zip(&head_all).all(|(w, all)| w.a > all.a), "{pairs:?} {head_all:?}");
         let avg = paired_sessions(h, r, SessionMeasure::default()).unwrap();
         assert_eq!(
@@ -327,10 +334,10 @@ mod tests {
         // their APE is the windows' own; a type without windows in either
         // evaluation pairs no session.
         use dram_data::events::EventType;
-        let nods = SessionMeasure { window_type: Some(EventType::Nod), ..head_in };
+        let nods = SessionMeasure { frames: Frames::WindowsOf(EventType::Nod), ..head_in };
         assert_eq!(nods.label(), "Head APE inside the nod windows");
         assert_eq!(paired_sessions(h, r, nods).unwrap(), pairs);
-        let shifts = SessionMeasure { window_type: Some(EventType::PostureShift), ..head_in };
+        let shifts = SessionMeasure { frames: Frames::WindowsOf(EventType::PostureShift), ..head_in };
         assert!(paired_sessions(h, r, shifts).unwrap().is_empty());
         // A report without the split (an older `dram eval`) is refused, not read as no windows.
         let mut old = hold.clone();

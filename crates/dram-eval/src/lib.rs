@@ -163,7 +163,7 @@ pub mod svg;
 pub mod table;
 pub mod ttest;
 
-pub use compare::{PairingUnit, SessionMeasure, SessionPair, compare, paired_samples, paired_sessions};
+pub use compare::{Frames, PairingUnit, SessionMeasure, SessionPair, compare, paired_samples, paired_sessions};
 pub use drift::{DriftOptions, DriftReport, drift};
 pub use error::EvalError;
 pub use eval::{ApeSummary, EvalMode, EvalOptions, EvalReport, ModeReport, TypedApe, evaluate};

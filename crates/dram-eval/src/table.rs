@@ -16,7 +16,7 @@ use dram_data::skeleton::Group;
 use dram_model::{Kind, Variant};
 use serde::{Deserialize, Serialize};
 
-use crate::compare::{PairingUnit, SessionMeasure, paired_samples, paired_sessions};
+use crate::compare::{Frames, PairingUnit, SessionMeasure, paired_samples, paired_sessions};
 use crate::drift::DriftReport;
 use crate::error::EvalError;
 use crate::eval::{EvalMode, EvalReport, ModeReport};
@@ -397,7 +397,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
     let mut hold: Option<(f64, f64)> = None;
     let reference = entries.iter().find(|e| e.kind == Kind::Dram && e.variant == Variant::Tcn);
     let ref_mode = reference.map(|r| mode_of(r, opts.mode)).transpose()?;
-    let head_in = SessionMeasure { windows: true, group: Some(Group::Head), window_type: None };
+    let head_in = SessionMeasure { frames: Frames::Windows, group: Some(Group::Head) };
     for (_, e) in ordered(entries) {
         let m = mode_of(e, opts.mode)?;
         let head_t = match ref_mode {
