@@ -71,6 +71,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         objective: dram_train::Objective::TeacherForced,
         input_noise: if a.paper_recipe { 0.0 } else { 0.3 },
         input_offset: 0.0,
+        zm_offset: 0.0,
         monadic_weight: 0.0,
         delta_weight: 0.0,
         delta_outside_reactions: false,

@@ -30,6 +30,8 @@ pub(crate) struct TableSpec {
     pub(crate) input_noise: f64,
     /// `--input-offset` (0: none).
     pub(crate) input_offset: f64,
+    /// `--zm-offset` (0: none).
+    pub(crate) zm_offset: f64,
     pub(crate) monadic_weight: f64,
     pub(crate) delta_weight: f64,
     /// `--delta-outside-reactions`.
@@ -70,6 +72,9 @@ impl TableSpec {
         }
         if self.input_offset > 0.0 {
             v["input_offset"] = serde_json::json!(self.input_offset);
+        }
+        if self.zm_offset > 0.0 {
+            v["zm_offset"] = serde_json::json!(self.zm_offset);
         }
         if self.dyadic_weight > 0.0 {
             v["dyadic_weight"] = serde_json::json!(self.dyadic_weight);
@@ -116,6 +121,7 @@ impl TableSpec {
                 objective: self.objective,
                 input_noise: self.input_noise,
                 input_offset: self.input_offset,
+                zm_offset: self.zm_offset,
                 monadic_weight: self.monadic_weight,
                 delta_weight: self.delta_weight,
                 delta_outside_reactions: self.delta_outside_reactions,
@@ -308,6 +314,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         objective: crate::cmd_train::objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
         input_noise: a.input_noise,
         input_offset: a.input_offset,
+        zm_offset: a.zm_offset,
         monadic_weight: a.monadic_weight,
         delta_weight: a.delta_weight,
         delta_outside_reactions: a.delta_outside_reactions,
@@ -362,6 +369,7 @@ mod tests {
             objective: dram_train::Objective::TeacherForced,
             input_noise: 0.0,
             input_offset: 0.0,
+            zm_offset: 0.0,
             monadic_weight: 0.0,
             delta_weight: 0.0,
             delta_outside_reactions: false,

@@ -280,6 +280,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             objective: objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
             input_noise: a.input_noise,
             input_offset: a.input_offset,
+            zm_offset: a.zm_offset,
             monadic_weight: a.monadic_weight,
             delta_weight: a.delta_weight,
             delta_outside_reactions: a.delta_outside_reactions,

@@ -203,6 +203,9 @@ struct TrainArgs {
     /// A Gaussian offset (normalised units), one per training window and pose dimension and constant over the window, on the recorded previous poses in training (after --input-noise): a free run's slowly drifting posture, which the history cannot average away, so the model learns to take the absolute pose from its other inputs (0: none).
     #[arg(long, default_value_t = 0.0)]
     input_offset: f64,
+    /// DRAM and DRAM w/o attention: a Gaussian shift (normalised units), one per training window and pose dimension and constant over the window, on the monadic forecast zm as the dyadic network reads it (the mixture keeps zm itself), so f_d learns to take the absolute pose from the interlocutor and can correct a free run whose posture has wandered (0: none).
+    #[arg(long, default_value_t = 0.0)]
+    zm_offset: f64,
     /// DRAM and DRAM w/o attention: weight of an extra loss on the monadic forecast zm, so f_m stays a monadic forecaster and delta marks where the interlocutor changes the forecast (0: MODEL.md's loss only).
     #[arg(long, default_value_t = 0.0)]
     monadic_weight: f64,
@@ -365,6 +368,9 @@ struct TableArgs {
     /// Offset per training window on the recorded previous poses (see `dram train --help`; 0: none).
     #[arg(long, default_value_t = 0.0)]
     input_offset: f64,
+    /// Shift per training window of zm as DRAM's dyadic network reads it (see `dram train --help`; 0: none).
+    #[arg(long, default_value_t = 0.0)]
+    zm_offset: f64,
     /// Weight of the extra loss on DRAM's monadic forecast (see `dram train --help`).
     #[arg(long, default_value_t = 0.0)]
     monadic_weight: f64,

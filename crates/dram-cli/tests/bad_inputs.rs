@@ -838,6 +838,26 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "negative --zm-offset",
+        "exit 1",
+        "training settings: zm offset must be a finite number >= 0",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--preset".into(),
+                "tiny".into(),
+                "--zm-offset=-0.5".into(),
+                "--out".into(),
+                p(&f.dir.join("zm.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "--init from a model of another kind",
         "exit 1",
         "not in the initial model",

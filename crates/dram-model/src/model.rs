@@ -601,8 +601,39 @@ impl Model {
         ws: &mut Workspace,
         out: &mut [f32],
     ) -> Result<(), ModelError> {
+        self.forward_shifted(k, seq, inputs, &[], ws, out)
+    }
+
+    /// [`Model::forward`] with the monadic forecast shifted as the dyadic
+    /// network reads it: `f_d` is fed `zm + zm_shift[b]` at every step of
+    /// sequence `b` (`zm_shift [B, p]`, constant over time), while the
+    /// mixture and `ws.zm()` keep `zm` itself. A training perturbation: the
+    /// dyadic network learns not to take the absolute pose from `zm`. Empty:
+    /// no shift (exactly [`Model::forward`]); otherwise the kind needs a
+    /// monadic network feeding a dyadic one ([`Model::has_monadic_forecast`]).
+    /// A constant added to an input leaves [`Model::backward`] as it is.
+    pub fn forward_shifted(
+        &self,
+        k: &Kernels,
+        seq: SeqDims,
+        inputs: &Inputs<'_>,
+        zm_shift: &[f32],
+        ws: &mut Workspace,
+        out: &mut [f32],
+    ) -> Result<(), ModelError> {
         let op = "model_forward";
         self.check_inputs(op, seq, inputs)?;
+        if !zm_shift.is_empty() {
+            if !self.has_monadic_forecast() {
+                return Err(ModelError::Incompatible(format!(
+                    "{op}: a shift of zm needs a monadic network feeding a dyadic one, not kind {}",
+                    self.config.kind
+                )));
+            }
+            let want = seq.batch * self.config.p;
+            ShapeError::check_len(op, "zm_shift", want, zm_shift.len())?;
+            check_finite("zm_shift", zm_shift)?;
+        }
         let frames = seq.frames(op)?;
         let n_out = seq.len(op, "out", self.config.p)?;
         ShapeError::check_len(op, "out", n_out, out.len())?;
@@ -621,6 +652,16 @@ impl Model {
             let w1 = self.net_input_dim(1);
             let mut buf = std::mem::take(&mut ws.net_in[1]);
             self.assemble(1, frames, inputs, &ws.outs[0], resized(&mut buf, frames * w1));
+            if !zm_shift.is_empty() {
+                let (p, t) = (self.config.p, seq.time);
+                let zm_col = w1 - p;
+                for f in 0..frames {
+                    let sh = &zm_shift[(f / t) * p..(f / t + 1) * p];
+                    for (v, &s) in buf[f * w1 + zm_col..(f + 1) * w1].iter_mut().zip(sh) {
+                        *v += s;
+                    }
+                }
+            }
             ws.net_in[1] = buf;
             self.net_forward(k, 1, seq, ws)?;
             if self.config.residual {
@@ -934,9 +975,11 @@ mod tests {
     use dram_loss::{LossDims, mse_backward, mse_forward};
     use dram_testing::Rng;
 
-    fn loss(m: &Model, b: &Batch, ws: &mut Workspace) -> f64 {
+    /// The MSE of the forecast of [`Model::forward_shifted`] (`shift` empty:
+    /// of [`Model::forward`]).
+    fn loss_shifted(m: &Model, b: &Batch, shift: &[f32], ws: &mut Workspace) -> f64 {
         let mut out = vec![0.0f32; b.target.len()];
-        m.forward(dram_kernels::kernels(), b.seq, &b.inputs(), ws, &mut out).unwrap();
+        m.forward_shifted(dram_kernels::kernels(), b.seq, &b.inputs(), shift, ws, &mut out).unwrap();
         mse_forward(LossDims::new(b.seq.batch, b.seq.time, 8), &out, &b.target, None).unwrap()
     }
 
@@ -986,10 +1029,15 @@ mod tests {
 
     /// Analytic gradient of the MSE loss (parameters, and the avatar-pose input).
     fn grads(m: &Model, b: &Batch) -> (Vec<f32>, Vec<f32>) {
+        grads_shifted(m, b, &[])
+    }
+
+    /// [`grads`] through [`Model::forward_shifted`].
+    fn grads_shifted(m: &Model, b: &Batch, shift: &[f32]) -> (Vec<f32>, Vec<f32>) {
         let k = dram_kernels::kernels();
         let mut ws = Workspace::new();
         let mut out = vec![0.0f32; b.target.len()];
-        m.forward(k, b.seq, &b.inputs(), &mut ws, &mut out).unwrap();
+        m.forward_shifted(k, b.seq, &b.inputs(), shift, &mut ws, &mut out).unwrap();
         let dims = LossDims::new(b.seq.batch, b.seq.time, 8);
         let mut dout = vec![0.0f32; out.len()];
         mse_backward(dims, &out, &b.target, None, 1.0, &mut dout, None).unwrap();
@@ -1004,7 +1052,12 @@ mod tests {
     /// gradient must agree to `1e-2` relative (the f32 forward's rounding
     /// noise is ~1e-4 at eps 1e-3).
     fn check_model(m: &Model, b: &Batch, seed: u64) -> Result<(), String> {
-        let (g, dy) = grads(m, b);
+        check_model_shifted(m, b, &[], seed)
+    }
+
+    /// [`check_model`] with `zm` shifted as the dyadic network reads it.
+    fn check_model_shifted(m: &Model, b: &Batch, shift: &[f32], seed: u64) -> Result<(), String> {
+        let (g, dy) = grads_shifted(m, b, shift);
         let mut rng = Rng::new(seed);
         let mut ws = Workspace::new();
         // f32 losses: a step of 3e-3 keeps the rounding noise of (lp - lm) / 2 eps
@@ -1026,10 +1079,10 @@ mod tests {
                     }
                 };
                 set(&mut probe, 1.0);
-                let lp = loss(&probe, b, &mut ws);
+                let lp = loss_shifted(&probe, b, shift, &mut ws);
                 let pattern_plus = ws.relu_pattern();
                 set(&mut probe, -1.0);
-                let lm = loss(&probe, b, &mut ws);
+                let lm = loss_shifted(&probe, b, shift, &mut ws);
                 let pattern_minus = ws.relu_pattern();
                 probe.params_mut()[t.range()].copy_from_slice(&base);
                 if pattern_plus != pattern_minus {
@@ -1067,7 +1120,8 @@ mod tests {
             }
             bb
         };
-        let fd = (loss(m, &shifted(1.0), &mut ws) - loss(m, &shifted(-1.0), &mut ws)) / (2.0 * eps);
+        let fd = (loss_shifted(m, &shifted(1.0), shift, &mut ws) - loss_shifted(m, &shifted(-1.0), shift, &mut ws))
+            / (2.0 * eps);
         if (fd - an).abs() > 1e-2 * fd.abs().max(an.abs()) + 3e-4 {
             return Err(format!("avatar_pose input: analytic {an:e} vs finite difference {fd:e}"));
         }
@@ -1097,6 +1151,57 @@ mod tests {
                 assert!(check_model(&m, &b, 7).is_ok());
                 let err = mutation::with(|| check_model(&m, &b, 7)).expect_err("dropped zm path not caught");
                 assert!(err.starts_with("monadic."), "{kind} {variant}: {err}");
+            }
+        }
+    }
+
+    /// A shift of `zm` as the dyadic network reads it: `f_d`'s input holds
+    /// `zm + shift[b]` at every step of sequence `b`, `zm` itself and the
+    /// monadic network are untouched, the forecast changes, an empty shift
+    /// is the plain forward, and the gradients still match finite
+    /// differences. Other kinds, a wrong length and a NaN are refused by name.
+    #[test]
+    fn a_shift_of_zm_reaches_the_dyadic_network_only() {
+        let k = dram_kernels::kernels();
+        let (bs, t, p) = (2usize, 5usize, 8usize);
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            for kind in Kind::ALL {
+                let m = random_model(kind, variant, 11);
+                let b = Batch::random(bs, t, 12);
+                let shift: Vec<f32> = (0..bs * p).map(|i| 0.3 * ((i % 5) as f32 - 2.0) + 0.1).collect();
+                let (mut ws0, mut ws1) = (Workspace::new(), Workspace::new());
+                let (mut out0, mut out1) = (vec![0.0f32; bs * t * p], vec![0.0f32; bs * t * p]);
+                let r = m.forward_shifted(k, b.seq, &b.inputs(), &shift, &mut ws1, &mut out1);
+                if !m.has_monadic_forecast() {
+                    let e = r.unwrap_err().to_string();
+                    assert!(e.contains("shift of zm") && e.contains("not kind"), "{kind}: {e}");
+                    m.forward_shifted(k, b.seq, &b.inputs(), &[], &mut ws1, &mut out1).unwrap();
+                    continue;
+                }
+                r.unwrap();
+                m.forward(k, b.seq, &b.inputs(), &mut ws0, &mut out0).unwrap();
+                assert_eq!(ws0.zm(), ws1.zm(), "{kind} {variant}: zm itself is not shifted");
+                assert_ne!(out0, out1, "{kind} {variant}: the forecast reads the shift");
+                let w1 = m.net_input_dim(1);
+                for f in 0..bs * t {
+                    for i in 0..p {
+                        let (got, plain) = (ws1.net_in[1][f * w1 + w1 - p + i], ws0.net_in[1][f * w1 + w1 - p + i]);
+                        assert_eq!(got, ws0.zm()[f * p + i] + shift[(f / t) * p + i], "{kind} frame {f} dim {i}");
+                        assert_eq!(plain, ws0.zm()[f * p + i]);
+                    }
+                    assert_eq!(ws1.net_in[1][f * w1..f * w1 + w1 - p], ws0.net_in[1][f * w1..f * w1 + w1 - p]);
+                }
+                let mut ws2 = Workspace::new();
+                let mut out2 = vec![0.0f32; bs * t * p];
+                m.forward_shifted(k, b.seq, &b.inputs(), &[], &mut ws2, &mut out2).unwrap();
+                assert_eq!(out2, out0, "{kind}: an empty shift is the plain forward");
+                check_model_shifted(&m, &b, &shift, 13).unwrap_or_else(|e| panic!("{kind} {variant}: {e}"));
+                let e = m.forward_shifted(k, b.seq, &b.inputs(), &shift[1..], &mut ws1, &mut out1).unwrap_err();
+                assert!(e.to_string().contains("zm_shift") && e.to_string().contains("15"), "{e}");
+                let mut nan = shift.clone();
+                nan[3] = f32::NAN;
+                let e = m.forward_shifted(k, b.seq, &b.inputs(), &nan, &mut ws1, &mut out1).unwrap_err();
+                assert!(e.to_string().contains("zm_shift") && e.to_string().contains("index 3"), "{e}");
             }
         }
     }

@@ -102,6 +102,7 @@ pub(crate) struct ObjBuf {
     ddelta: Vec<f32>,
     dpose: Vec<f32>,
     mask: Vec<f32>,
+    zm_shift: Vec<f32>,
 }
 
 /// The loss terms beside the forecast's MSE.
@@ -112,6 +113,10 @@ pub(crate) struct LossOpts<'a> {
     /// Standard deviation of a constant offset per window and pose
     /// dimension on the recorded previous poses (see [`perturb_recorded`]).
     pub(crate) input_offset: f64,
+    /// Standard deviation of a constant shift per window and pose dimension
+    /// on `zm` as the dyadic network reads it (kinds with a monadic network
+    /// feeding a dyadic one; ignored for others; [`Model::forward_shifted`]).
+    pub(crate) zm_offset: f64,
     /// Weight of the monadic forecast's own MSE, `w * mse(zm, y)` (kinds
     /// with a monadic network feeding a dyadic one; ignored for others).
     pub(crate) monadic_weight: f64,
@@ -242,7 +247,12 @@ pub(crate) fn loss_and_grad(
     ob.pose[0].extend_from_slice(&buf.y);
     perturb_recorded(&mut ob.pose[0], b, w, p, opts.input_noise, opts.input_offset, rng);
     let recorded = ob.pose[0].clone();
-    model.forward(k, seq, &inputs(buf, &ob.pose[0]), &mut ob.wss[0], &mut ob.outs[0])?;
+    // One shift of `zm` per window and dimension, the same in every pass.
+    ob.zm_shift.clear();
+    if opts.zm_offset > 0.0 && model.has_monadic_forecast() {
+        ob.zm_shift.extend((0..b * p).map(|_| (opts.zm_offset * rng.normal()) as f32));
+    }
+    model.forward_shifted(k, seq, &inputs(buf, &ob.pose[0]), &ob.zm_shift, &mut ob.wss[0], &mut ob.outs[0])?;
     // The loss mask: every valid step, or only the free steps of a rollout.
     let mask = sized(&mut ob.mask, b * w);
     mask.copy_from_slice(&buf.mask);
@@ -261,7 +271,7 @@ pub(crate) fn loss_and_grad(
             ob.pose[1] = pose;
             let (o0, o1) = ob.outs.split_at_mut(1);
             let _ = o0;
-            model.forward(k, seq, &inputs(buf, &ob.pose[1]), &mut ob.wss[1], &mut o1[0])?;
+            model.forward_shifted(k, seq, &inputs(buf, &ob.pose[1]), &ob.zm_shift, &mut ob.wss[1], &mut o1[0])?;
         }
         Stage::Rollout(kk) => {
             let kk = kk.min(w);
@@ -287,7 +297,7 @@ pub(crate) fn loss_and_grad(
                 ob.pose[i] = pose;
                 let (before, rest) = ob.outs.split_at_mut(i);
                 let _ = before;
-                model.forward(k, seq, &inputs(buf, &ob.pose[i]), &mut ob.wss[i], &mut rest[0])?;
+                model.forward_shifted(k, seq, &inputs(buf, &ob.pose[i]), &ob.zm_shift, &mut ob.wss[i], &mut rest[0])?;
             }
         }
     }
@@ -722,6 +732,9 @@ mod tests {
                 let sparse = LossOpts { monadic_weight: 0.7, delta_weight: 0.9, ..LossOpts::default() };
                 let dyadic = LossOpts { monadic_weight: 0.7, dyadic_weight: 0.6, ..LossOpts::default() };
                 let warm = LossOpts { monadic_weight: 0.7, delta_weight: 0.9, warmup: 4, ..LossOpts::default() };
+                // `zm` shifted as the dyadic network reads it (ignored by avatar monadic).
+                let zm_shifted =
+                    LossOpts { monadic_weight: 0.7, delta_weight: 0.9, zm_offset: 0.5, ..LossOpts::default() };
                 let v: Vec<f64> = (0..8).map(|i| 0.25 + 0.5 * i as f64).collect();
                 let robust = LossOpts {
                     monadic_weight: 0.7,
@@ -747,6 +760,8 @@ mod tests {
                     (Stage::Rollout(4), robust),
                     (Stage::Teacher, warm),
                     (Stage::Rollout(8), warm),
+                    (Stage::Teacher, zm_shifted),
+                    (Stage::Rollout(4), zm_shifted),
                 ];
                 let outside = LossOpts { delta_outside: true, ..sparse };
                 // The last joint's dimensions free of the penalty.

@@ -82,6 +82,14 @@ pub struct TrainConfig {
     /// which a history cannot average away, so the model learns to take the
     /// absolute pose from its other inputs.
     pub input_offset: f64,
+    /// Standard deviation (normalised units) of a Gaussian shift, one per
+    /// training window and pose dimension, constant over the window, added
+    /// to the monadic forecast `zm` as the dyadic network reads it (DRAM and
+    /// DRAM w/o attention; ignored for other kinds; 0 = none). The mixture
+    /// keeps `zm` itself, so `f_d` learns to take the absolute pose from the
+    /// interlocutor rather than from `zm`, and can correct a free run whose
+    /// posture has wandered.
+    pub zm_offset: f64,
     /// Weight of an extra loss on the monadic forecast `zm` of the kinds
     /// whose monadic network feeds a dyadic one (DRAM, DRAM w/o attention):
     /// `monadic_weight * mse(zm, y)`, so that `f_m` stays a monadic
@@ -180,6 +188,7 @@ impl Default for TrainConfig {
             objective: Objective::TeacherForced,
             input_noise: 0.0,
             input_offset: 0.0,
+            zm_offset: 0.0,
             monadic_weight: 0.0,
             delta_weight: 0.0,
             delta_outside_reactions: false,
@@ -225,6 +234,7 @@ impl TrainConfig {
         self.objective.validate()?;
         non_negative(self.input_noise, "input noise", "none")?;
         non_negative(self.input_offset, "input offset", "none")?;
+        non_negative(self.zm_offset, "zm offset", "none")?;
         non_negative(self.monadic_weight, "monadic weight", "none")?;
         non_negative(self.delta_weight, "delta weight", "none")?;
         non_negative(self.dyadic_weight, "dyadic weight", "none")?;
@@ -381,6 +391,9 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     }
     if cfg.input_offset > 0.0 {
         fields.push(("input_offset".into(), Json::Str(format!("{:?}", cfg.input_offset))));
+    }
+    if cfg.zm_offset > 0.0 {
+        fields.push(("zm_offset".into(), Json::Str(format!("{:?}", cfg.zm_offset))));
     }
     if cfg.ema > 0.0 {
         fields.push(("ema".into(), Json::Str(format!("{:?}", cfg.ema))));
@@ -822,6 +835,7 @@ pub fn train(
                         LossOpts {
                             input_noise: cfg.input_noise,
                             input_offset: cfg.input_offset,
+                            zm_offset: cfg.zm_offset,
                             monadic_weight: cfg.monadic_weight,
                             delta_weight: cfg.delta_weight,
                             delta_outside: cfg.delta_outside_reactions,
@@ -1307,6 +1321,37 @@ mod tests {
         for bad in [-0.1, f64::NAN, f64::INFINITY] {
             let e = cfg(0.0, bad, 1).validate().unwrap_err().to_string();
             assert!(e.contains("input offset"), "{e}");
+        }
+    }
+
+    /// The shift of `zm` as `f_d` reads it: deterministic over thread counts,
+    /// it changes a DRAM run and DRAM w/o attention's, leaves the kinds
+    /// without a monadic forecast bit-identical (ignored, as documented), is
+    /// in the checkpoint fingerprint only when set, and a bad value is
+    /// refused by name.
+    #[test]
+    fn zm_offset_is_deterministic_and_changes_the_dyadic_kinds_only() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let cfg = |zm: f64, threads: usize| TrainConfig { zm_offset: zm, threads, ..quick() };
+        let run = |kind: Kind, c: TrainConfig| {
+            let mut m = model(kind, Variant::Tcn, 3);
+            train(&mut m, &s[..2], &s[2..], &c, false, &mut Quiet).unwrap();
+            m.params().to_vec()
+        };
+        for kind in [Kind::Dram, Kind::DramNoAttention] {
+            let a = run(kind, cfg(0.5, 1));
+            assert_eq!(a, run(kind, cfg(0.5, 2)), "{kind}: shift draws depend on the seed, epoch, step and shard only");
+            assert_ne!(a, run(kind, cfg(0.0, 1)), "{kind}");
+        }
+        assert_eq!(run(Kind::HumanMonadic, cfg(0.5, 1)), run(Kind::HumanMonadic, cfg(0.0, 1)));
+        let m0 = model(Kind::Dram, Variant::Tcn, 3);
+        let fp = |c: &TrainConfig| fingerprint(&m0, c, &s[..2], &s[2..]);
+        assert!(!fp(&cfg(0.0, 1)).contains("zm_offset"), "no shift: the fingerprint of earlier checkpoints");
+        assert_ne!(fp(&cfg(0.5, 1)), fp(&cfg(0.0, 1)));
+        for bad in [-0.1, f64::NAN, f64::INFINITY] {
+            let e = cfg(bad, 1).validate().unwrap_err().to_string();
+            assert!(e.contains("zm offset"), "{e}");
         }
     }
 
