@@ -16,6 +16,13 @@ use std::path::Path;
 
 pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     let out = &a.out;
+    // 30 fps by default: there the models that read their own pose stay
+    // stable when they run freely at this budget (at 90 fps, with the paper's
+    // recipe, two of its five drift away within a minute).
+    let fps = a.fps.unwrap_or(if a.paper_recipe { 90.0 } else { 30.0 });
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(format!("--fps {fps}: expected a positive frame rate"));
+    }
     if out.exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true) {
         if !a.force {
             return Err(format!(
@@ -43,8 +50,9 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     let sr = generate(&cfg, &synth_dir).map_err(|e| e.to_string())?;
     // 2. Import.
     let data = out.join("data");
-    say("importing: WAV -> 25 eGeMAPS descriptors, BVH -> 12 joint quaternions at 90 fps");
+    say(&format!("importing: WAV -> 25 eGeMAPS descriptors, BVH -> 12 joint quaternions at {fps} fps"));
     let mut io = ImportOptions::new(ImportSource::Directory(synth_dir.clone()), &data);
+    io.fps = fps;
     io.split.seed = a.seed;
     // Two held-out sessions, so the swap test has another take's interlocutor.
     io.split.test_fraction = 0.25;
@@ -69,8 +77,10 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         seed: a.seed,
         residual: false,
         objective: dram_train::Objective::TeacherForced,
-        input_noise: if a.paper_recipe { 0.0 } else { 0.3 },
-        input_offset: 0.0,
+        // The perturbations of `--recipe react` (noise and a constant offset
+        // on the recorded previous pose), which keep the free runs stable.
+        input_noise: if a.paper_recipe { 0.0 } else { 10.0 },
+        input_offset: if a.paper_recipe { 0.0 } else { 3.0 },
         zm_offset: 0.0,
         monadic_weight: 0.0,
         delta_weight: 0.0,
@@ -95,7 +105,11 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         spec.kinds.len(),
         spec.preset,
         spec.steps,
-        if spec.input_noise > 0.0 { ", noise on the recorded previous pose" } else { ", MODEL.md's recipe" }
+        if spec.input_noise > 0.0 {
+            ", noise and an offset on the recorded previous pose"
+        } else {
+            ", MODEL.md's recipe"
+        }
     ));
     let tref: Vec<&Opened> = test.iter().collect();
     let done = run_all(&spec, &rest, Some(&split.validation), &tref, out, a.quiet)?;
@@ -111,7 +125,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     println!(
         "\nAutoregressive forecasts of {} held-out session(s), {} min in all (the paper's setting):\n",
         test.len(),
-        test.iter().map(|s| s.f.frames()).sum::<usize>() as f64 / 90.0 / 60.0
+        test.iter().map(|s| s.f.frames()).sum::<usize>() as f64 / fps / 60.0
     );
     println!("| model | APE avg (cm) | head APE (cm) | REACT swap | AUC mean(delta) |");
     println!("|---|---|---|---|---|");

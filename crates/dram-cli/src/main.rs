@@ -32,7 +32,7 @@ struct Cli {
 enum Cmd {
     /// The whole pipeline on synthetic conversations: generate, import, train DRAM and baselines, evaluate, render.
     #[command(
-        after_help = "Example:\n  dram demo --out dram-demo          # about 5 minutes on 2 cores\n  dram demo --out dram-demo --quick  # under a minute"
+        after_help = "Example:\n  dram demo --out dram-demo          # under half a minute on 2 cores\n  dram demo --out dram-demo --quick  # a few seconds"
     )]
     Demo(DemoArgs),
     /// Train one model on feature sessions.
@@ -258,7 +258,7 @@ struct DemoArgs {
     /// Output directory (must not exist or be empty, unless --force).
     #[arg(long, default_value = "dram-demo")]
     out: PathBuf,
-    /// Fewer and shorter conversations and smaller models: under a minute.
+    /// Fewer and shorter conversations and smaller models: a few seconds (a smoke test: too little training to read anything into).
     #[arg(long)]
     quick: bool,
     /// Replace an existing output directory.
@@ -267,9 +267,12 @@ struct DemoArgs {
     /// Seed of the conversations, the split and training.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Train with MODEL.md's recipe exactly (recorded previous poses); by default they get a little noise, which keeps free-running forecasts stable.
+    /// Train with MODEL.md's recipe exactly (recorded previous poses, at the paper's 90 fps unless --fps); by default the previous poses get the noise and offset of --recipe react (--input-noise 10 --input-offset 3), which keep free-running forecasts stable.
     #[arg(long)]
     paper_recipe: bool,
+    /// Frame rate of the import and the models (default 30; 90 with --paper-recipe, the paper's rate).
+    #[arg(long)]
+    fps: Option<f64>,
     /// No progress output.
     #[arg(long, short)]
     quiet: bool,

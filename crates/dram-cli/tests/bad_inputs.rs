@@ -1188,6 +1188,13 @@ fn rows() -> Vec<Row> {
         Box::new(|f| cli(vec!["demo".into(), "--out".into(), p(&f.data), "--quick".into()])),
     );
     add(
+        "cli demo",
+        "a frame rate of 0",
+        "exit 1",
+        "--fps 0: expected a positive frame rate",
+        Box::new(|f| cli(vec!["demo".into(), "--out".into(), p(&f.dir.join("demo0")), "--fps".into(), "0".into()])),
+    );
+    add(
         "cli table",
         "dataset without a split",
         "exit 1",

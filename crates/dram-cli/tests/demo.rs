@@ -1,0 +1,50 @@
+//! `dram demo`, the README's first command: it runs on the embedded
+//! synthetic conversations, writes what it says it writes, imports at its
+//! default 30 fps, and at its default settings none of its five models runs
+//! away when it forecasts freely (each drifts less than holding the last
+//! pose after 60 s; at 90 fps with a little noise on the previous pose,
+//! the demo's earlier default, two of the five drifted to 19 and 49
+//! degrees at this seed).
+
+mod common;
+
+use common::dram;
+
+#[test]
+fn the_demo_writes_its_outputs_and_no_model_drifts_past_holding_the_last_pose() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let run = dram().args(["demo", "--quiet", "--out"]).arg(&out).output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    for what in ["table.md", "pck.svg", "player.html", "strip.svg"] {
+        assert!(out.join(what).is_file(), "{what} missing");
+        assert!(stdout.contains(&out.join(what).display().to_string()), "{what} not named in:\n{stdout}");
+    }
+    assert!(out.join("table.json").is_file());
+    for label in ["| Human monadic |", "| Avatar monadic |", "| Early fusion |", "| DRAM w/o attention |", "| DRAM |"] {
+        assert!(stdout.contains(label), "{label} not in the short table:\n{stdout}");
+    }
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            out.join("data/sessions").read_dir().unwrap().next().unwrap().unwrap().path().join("meta.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(meta["fps"].as_f64(), Some(30.0), "{meta}");
+    let table: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    let rows = table["reactions"]["rows"].as_array().unwrap();
+    let hold = rows
+        .iter()
+        .find(|r| r["kind"].is_null() && r["drift_deg"].is_number())
+        .and_then(|r| r["drift_deg"].as_f64())
+        .expect("the hold-the-last-pose row");
+    let models: Vec<_> = rows.iter().filter(|r| r["kind"].is_string()).collect();
+    assert_eq!(models.len(), 5);
+    for r in models {
+        let drift = r["drift_deg"].as_f64().unwrap();
+        assert!(drift < hold, "{} drifts {drift:.2} deg after 60 s, holding the last pose {hold:.2}", r["kind"]);
+    }
+}
