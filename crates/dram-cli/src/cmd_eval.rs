@@ -109,6 +109,20 @@ pub(crate) fn summary(r: &FullEval) -> String {
                 w.frames
             );
         }
+        if let Some(n) = &m.networks {
+            let head = |a: Option<&dram_eval::ApeSummary>| {
+                a.and_then(|a| a.group(dram_data::skeleton::Group::Head)).map_or("-".into(), |v| format!("{v:.2}"))
+            };
+            out += &format!(
+                "                on their own: f_m APE {:.2} cm, Head {} (windows {}); f_d APE {:.2} cm, Head {} (windows {})\n",
+                n.monadic.avg_cm,
+                head(Some(&n.monadic)),
+                head(n.monadic_windows.as_ref()),
+                n.dyadic.avg_cm,
+                head(Some(&n.dyadic)),
+                head(n.dyadic_windows.as_ref())
+            );
+        }
         if let Some(d) = &m.delta {
             out += &format!(
                 "                mean(delta) {:.3} +- {:.3} (min {:.3}, max {:.3})\n",

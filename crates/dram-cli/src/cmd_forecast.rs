@@ -68,24 +68,39 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
     if let Some(d) = f.delta.clone() {
         npy::write(&a.out.join("delta.npy"), &arr(d)?).map_err(|e| e.to_string())?;
     }
+    if let Some(n) = &f.networks {
+        npy::write(&a.out.join("monadic_pose.npy"), &arr(n.monadic.clone())?).map_err(|e| e.to_string())?;
+        npy::write(&a.out.join("dyadic_pose.npy"), &arr(n.dyadic.clone())?).map_err(|e| e.to_string())?;
+    }
     if let Some(bvh) = &a.bvh {
         write_bvh(&s, &f.pose, bvh)?;
     }
     let summary = serde_json::json!({
         "frames": t, "first_forecast": f.first_forecast, "mode": if a.teacher_forced { "teacher_forced" } else { "autoregressive" },
         "avatar_pose": a.out.join("avatar_pose.npy"), "delta": f.delta.as_ref().map(|_| a.out.join("delta.npy")),
+        "monadic_pose": f.networks.as_ref().map(|_| a.out.join("monadic_pose.npy")),
+        "dyadic_pose": f.networks.as_ref().map(|_| a.out.join("dyadic_pose.npy")),
         "bvh": a.bvh,
     });
     if a.json {
         println!("{summary}");
     } else {
         println!(
-            "forecast {} frames of {} (first forecast at frame {}): {}{}",
+            "forecast {} frames of {} (first forecast at frame {}): {}{}{}",
             t,
             s.name,
             f.first_forecast,
             a.out.join("avatar_pose.npy").display(),
-            if f.delta.is_some() { format!(", {}", a.out.join("delta.npy").display()) } else { String::new() }
+            if f.delta.is_some() { format!(", {}", a.out.join("delta.npy").display()) } else { String::new() },
+            if f.networks.is_some() {
+                format!(
+                    ", the networks' own forecasts {} and {}",
+                    a.out.join("monadic_pose.npy").display(),
+                    a.out.join("dyadic_pose.npy").display()
+                )
+            } else {
+                String::new()
+            }
         );
     }
     Ok(())

@@ -490,7 +490,8 @@ struct ForecastArgs {
     /// The feature session to forecast.
     #[arg(long)]
     session: PathBuf,
-    /// Output directory (avatar_pose.npy, and delta.npy for DRAM).
+    /// Output directory: avatar_pose.npy; for DRAM also delta.npy; for DRAM and DRAM w/o attention also
+    /// monadic_pose.npy and dyadic_pose.npy, what f_m and f_d forecast on their own (zm, zd).
     #[arg(long)]
     out: PathBuf,
     /// One-step predictions from the recorded poses instead of free running.

@@ -289,6 +289,9 @@ pub struct SessionEval {
     pub reaction_windows_by_type: Vec<TypedApe>,
     /// Statistics of the per-frame `mean(delta)` (DRAM only).
     pub delta: Option<Summary>,
+    /// The APE of each network's own forecast (DRAM, DRAM w/o attention).
+    #[serde(default)]
+    pub networks: Option<NetworkApe>,
     /// Per forecast frame: APE over all joints, cm (empty without `keep_frames`).
     pub frame_ape_cm: Vec<f32>,
     /// Per forecast frame: mean joint-angle error, degrees (empty without `keep_frames`).
@@ -301,6 +304,39 @@ pub struct SessionEval {
     /// The block length of `block_ape_cm`, seconds (0 when absent).
     #[serde(default)]
     pub block_s: f64,
+}
+
+/// The APE of what each network of DRAM (or DRAM w/o attention) forecast
+/// on its own at every frame (`zm` of `f_m`, `zd` of `f_d`; in a free run,
+/// from the model's own fed-back pose), against the recording: whose side
+/// the model's error is on. DRAM's forecast mixes the two per dimension by
+/// `delta`; DRAM w/o attention's is `zd`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NetworkApe {
+    /// `zm` over the forecast frames.
+    pub monadic: ApeSummary,
+    /// `zd` over the forecast frames.
+    pub dyadic: ApeSummary,
+    /// `zm` inside the reaction windows (when forecast frames fall inside).
+    pub monadic_windows: Option<ApeSummary>,
+    /// `zd` inside the reaction windows.
+    pub dyadic_windows: Option<ApeSummary>,
+}
+
+impl NetworkApe {
+    /// Pooled over sessions (frame-weighted, as [`ApeSummary::pool`]).
+    fn pool(items: &[&NetworkApe]) -> NetworkApe {
+        let windows = |f: fn(&NetworkApe) -> Option<&ApeSummary>| {
+            let w: Vec<&ApeSummary> = items.iter().filter_map(|n| f(n)).collect();
+            (!w.is_empty()).then(|| ApeSummary::pool(&w))
+        };
+        NetworkApe {
+            monadic: ApeSummary::pool(&items.iter().map(|n| &n.monadic).collect::<Vec<_>>()),
+            dyadic: ApeSummary::pool(&items.iter().map(|n| &n.dyadic).collect::<Vec<_>>()),
+            monadic_windows: windows(|n| n.monadic_windows.as_ref()),
+            dyadic_windows: windows(|n| n.dyadic_windows.as_ref()),
+        }
+    }
 }
 
 /// APE inside the reaction windows of one type.
@@ -347,6 +383,9 @@ pub struct ModeReport {
     pub reaction_windows_by_type: Vec<TypedApe>,
     /// `mean(delta)` statistics (DRAM only).
     pub delta: Option<DeltaReport>,
+    /// The networks' own forecasts' APE, pooled (DRAM, DRAM w/o attention).
+    #[serde(default)]
+    pub networks: Option<NetworkApe>,
     /// AUC of `mean(delta)` per reaction type and for all (DRAM on sessions with events).
     pub event_auc: Vec<EventAuc>,
     /// Per session, in input order.
@@ -493,6 +532,32 @@ fn eval_session(
             }
         }
     }
+    let networks = match &fc.networks {
+        Some(nf) => {
+            let inside: Option<Vec<bool>> = labels.as_ref().map(|l| l.iter().map(Option::is_some).collect());
+            let one = |zs: &[f32], what: &str| -> Result<(ApeSummary, Option<ApeSummary>), EvalError> {
+                if zs.len() != t_all * p {
+                    return Err(EvalError::session(
+                        s.name,
+                        "forecast networks",
+                        format!("{what}: {} values, expected {}", zs.len(), t_all * p),
+                    ));
+                }
+                let z = &zs[first * p..];
+                let mut a = MetricAccumulator::new(skel, &[]).map_err(|e| EvalError::data(s.name, "metrics", e))?;
+                a.add(z, truth).map_err(|e| EvalError::data(s.name, what, e))?;
+                let w = match &inside {
+                    Some(inside) => window_ape(s, skel, z, truth, inside)?,
+                    None => None,
+                };
+                Ok((ApeSummary::from_report(&a.ape(), &s.data.meta.joints), w))
+            };
+            let (monadic, monadic_windows) = one(&nf.monadic, "zm")?;
+            let (dyadic, dyadic_windows) = one(&nf.dyadic, "zd")?;
+            Some(NetworkApe { monadic, dyadic, monadic_windows, dyadic_windows })
+        }
+        None => None,
+    };
     // mean(delta).
     let j = p / 4;
     let (delta_frames, delta_joint_sums) = match &fc.delta {
@@ -534,6 +599,7 @@ fn eval_session(
         reaction_windows,
         reaction_windows_by_type,
         delta,
+        networks,
         frame_ape_cm,
         frame_angle_deg,
         block_ape_cm,
@@ -626,6 +692,8 @@ pub fn evaluate<S: SessionSource + ?Sized>(
                 reaction_windows_by_type.push(TypedApe { event_type: ty, ape: ApeSummary::pool(&of) });
             }
         }
+        let nets: Vec<&NetworkApe> = results.iter().filter_map(|r| r.0.networks.as_ref()).collect();
+        let networks = (!nets.is_empty() && nets.len() == results.len()).then(|| NetworkApe::pool(&nets));
         let has_delta = results.iter().all(|r| r.0.delta.is_some());
         let (delta, event_auc) = if has_delta {
             let all: Vec<f64> = results.iter().flat_map(|r| r.1.delta_frames.iter().copied()).collect();
@@ -655,6 +723,7 @@ pub fn evaluate<S: SessionSource + ?Sized>(
             reaction_windows,
             reaction_windows_by_type,
             delta,
+            networks,
             event_auc,
             sessions: results.into_iter().map(|r| r.0).collect(),
         });
@@ -779,6 +848,56 @@ mod tests {
         let bad = EvalOptions { sigmas: vec![-1.0], ..EvalOptions::default() };
         assert!(evaluate(&HoldLastPose, &ss, &bad).unwrap_err().to_string().contains("sigmas"));
         assert!(evaluate(&HoldLastPose, &[], &EvalOptions::default()).is_err());
+    }
+
+    /// The networks' own forecasts are scored like the pose, over the
+    /// forecast frames and inside the windows, per session and pooled:
+    /// here `zm` is the recording (APE 0) and `zd` the held last pose (the
+    /// APE of holding); a forecaster without them reports none.
+    #[test]
+    fn the_networks_own_forecasts_are_scored() {
+        use crate::forecaster::ForecasterInfo;
+        use dram_model::{Forecast, ForecastMode, ModelError, NetworkForecasts, SessionStreams};
+        struct TwoNets;
+        impl Forecaster for TwoNets {
+            fn info(&self) -> ForecasterInfo {
+                ForecasterInfo { name: "two".into(), kind: None, variant: None, fps: None, renormalize_feedback: None }
+            }
+            fn forecast(&self, s: &SessionStreams<'_>, mode: ForecastMode) -> Result<Forecast, ModelError> {
+                let hold = HoldLastPose.forecast(s, mode)?;
+                let networks = Some(NetworkForecasts { monadic: s.avatar_pose.to_vec(), dyadic: hold.pose.clone() });
+                Ok(Forecast { pose: hold.pose, delta: None, first_forecast: hold.first_forecast, networks })
+            }
+        }
+        let a = nod_session(8.0, 30.0, &[2.0, 5.0], 0.3, 0.6, 0.3, "a");
+        let b = nod_session(6.0, 30.0, &[1.5], 0.3, 0.6, 0.3, "b");
+        let ss = [SessionRef::new("a", &a), SessionRef::new("b", &b)];
+        let opts = EvalOptions::default();
+        let two = evaluate(&TwoNets, &ss, &opts).unwrap();
+        let hold = evaluate(&HoldLastPose, &ss, &opts).unwrap();
+        for (m, h) in two.modes.iter().zip(&hold.modes) {
+            assert!(h.networks.is_none() && h.sessions.iter().all(|s| s.networks.is_none()));
+            let every = m.sessions.iter().map(|s| s.networks.as_ref().unwrap()).chain(m.networks.as_ref());
+            for n in every {
+                assert_eq!(n.monadic.avg_cm, 0.0);
+                assert_eq!(n.monadic_windows.as_ref().unwrap().avg_cm, 0.0);
+                assert!(n.dyadic.avg_cm > 0.0);
+            }
+            for (s, hs) in m.sessions.iter().zip(&h.sessions) {
+                let n = s.networks.as_ref().unwrap();
+                assert_eq!(n.dyadic, hs.metrics.ape);
+                assert_eq!(n.dyadic_windows.as_ref(), hs.reaction_windows.as_ref());
+            }
+            let n = m.networks.as_ref().unwrap();
+            assert_eq!(n.dyadic, h.pooled.ape);
+            assert_eq!(n.dyadic_windows.as_ref(), h.reaction_windows.as_ref());
+        }
+        // Older reports, without the field, still read.
+        let mut v = serde_json::to_value(&two).unwrap();
+        v["modes"][0].as_object_mut().unwrap().remove("networks");
+        v["modes"][0]["sessions"][0].as_object_mut().unwrap().remove("networks");
+        let back: EvalReport = serde_json::from_value(v).unwrap();
+        assert!(back.modes[0].networks.is_none() && back.modes[0].sessions[0].networks.is_none());
     }
 
     #[test]

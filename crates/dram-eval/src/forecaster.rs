@@ -124,33 +124,7 @@ impl Forecaster for ModelForecaster<'_> {
     }
 
     fn forecast(&self, s: &SessionStreams<'_>, mode: ForecastMode) -> Result<Forecast, ModelError> {
-        let (a, p) = (self.model.config().a, self.model.config().p);
-        s.validate(a, p)?;
-        let n = s.frames;
-        let first = first_row(mode, n)?;
-        let teacher = mode == ForecastMode::TeacherForced;
-        let mut pose = s.avatar_pose.to_vec();
-        let mut delta = (self.model.config().kind == dram_model::Kind::Dram).then(|| vec![0.0f32; n * p]);
-        let mut st = self.model.new_state();
-        st.set_renormalize_feedback(self.renormalize_feedback);
-        let k = self.kernels;
-        for t in 1..n {
-            let xa = &s.avatar_audio[(t - 1) * a..t * a];
-            let xh = &s.human_audio[(t - 1) * a..t * a];
-            let yh = &s.human_pose[(t - 1) * p..t * p];
-            let out = if teacher || t - 1 < first {
-                self.model.step_observed(k, &mut st, xa, &s.avatar_pose[(t - 1) * p..t * p], xh, yh)?
-            } else {
-                self.model.step(k, &mut st, xa, xh, yh)?
-            };
-            if t >= first {
-                pose[t * p..(t + 1) * p].copy_from_slice(out.pose);
-                if let (Some(d), Some(od)) = (delta.as_mut(), out.delta) {
-                    d[t * p..(t + 1) * p].copy_from_slice(od);
-                }
-            }
-        }
-        Ok(Forecast { pose, delta, first_forecast: first })
+        self.model.forecast_with(self.kernels, s, mode, self.renormalize_feedback)
     }
 }
 
@@ -165,7 +139,7 @@ impl Forecaster for Recording {
 
     fn forecast(&self, s: &SessionStreams<'_>, mode: ForecastMode) -> Result<Forecast, ModelError> {
         let first = first_row(mode, s.frames)?;
-        Ok(Forecast { pose: s.avatar_pose.to_vec(), delta: None, first_forecast: first })
+        Ok(Forecast { pose: s.avatar_pose.to_vec(), delta: None, first_forecast: first, networks: None })
     }
 }
 
@@ -195,7 +169,7 @@ impl Forecaster for HoldLastPose {
             let src = if mode == ForecastMode::TeacherForced { t - 1 } else { first - 1 };
             pose[t * p..(t + 1) * p].copy_from_slice(&s.avatar_pose[src * p..(src + 1) * p]);
         }
-        Ok(Forecast { pose, delta: None, first_forecast: first })
+        Ok(Forecast { pose, delta: None, first_forecast: first, networks: None })
     }
 }
 

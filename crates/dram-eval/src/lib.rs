@@ -166,7 +166,7 @@ pub mod ttest;
 pub use compare::{Frames, PairingUnit, SessionMeasure, SessionPair, compare, paired_samples, paired_sessions};
 pub use drift::{DriftOptions, DriftReport, drift};
 pub use error::EvalError;
-pub use eval::{ApeSummary, EvalMode, EvalOptions, EvalReport, ModeReport, TypedApe, evaluate};
+pub use eval::{ApeSummary, EvalMode, EvalOptions, EvalReport, ModeReport, NetworkApe, TypedApe, evaluate};
 pub use forecaster::{Forecaster, HoldLastPose, ModelForecaster, Recording};
 pub use reaction::{ProbePlan, ReactionOptions, ReactionReport, plan_probes, reaction_score};
 pub use session::{Rows, SessionRef, SessionSource};

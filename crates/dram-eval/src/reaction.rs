@@ -1268,7 +1268,7 @@ mod tests {
                     row[12..16].copy_from_slice(&Quat::about(Axis::X, pitch).to_f32());
                 }
             }
-            Ok(Forecast { pose, delta: None, first_forecast: seed_frames })
+            Ok(Forecast { pose, delta: None, first_forecast: seed_frames, networks: None })
         }
     }
 

@@ -686,6 +686,7 @@ mod tests {
             reaction_windows: Some(ape.clone()),
             reaction_windows_by_type: Vec::new(),
             delta: None,
+            networks: None,
             frame_ape_cm,
             frame_angle_deg: Vec::new(),
             block_ape_cm: Vec::new(),
@@ -698,6 +699,7 @@ mod tests {
             reaction_windows: Some(ape),
             reaction_windows_by_type: Vec::new(),
             delta: None,
+            networks: None,
             event_auc: vec![EventAuc { event_type: None, auc: Auc { positives: 3, negatives: 5, auc: Some(0.7) } }],
             sessions: vec![s],
         };

@@ -60,6 +60,22 @@ pub struct Forecast {
     pub delta: Option<Vec<f32>>,
     /// The first row that is a forecast.
     pub first_forecast: usize,
+    /// The two networks' own forecasts, for kinds whose monadic network's
+    /// output `zm` feeds a dyadic network ([`Model::has_monadic_forecast`]:
+    /// DRAM, DRAM w/o attention); `None` for the others.
+    pub networks: Option<NetworkForecasts>,
+}
+
+/// What each network of DRAM (or DRAM w/o attention) forecast on its own,
+/// raw like [`Forecast::pose`] (de-normalised; the recorded rows before the
+/// first forecast). DRAM's pose is `zm + delta (zd - zm)` of these, in
+/// normalised units; DRAM w/o attention's is `zd`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetworkForecasts {
+    /// `zm [T, p]`: the monadic network `f_m` (the avatar's audio and pose).
+    pub monadic: Vec<f32>,
+    /// `zd [T, p]`: the dyadic network `f_d` (the interlocutor and `zm`).
+    pub dyadic: Vec<f32>,
 }
 
 impl Model {
@@ -100,6 +116,9 @@ impl Model {
         let dram = self.config().kind == crate::Kind::Dram;
         let mut pose = s.avatar_pose.to_vec();
         let mut delta = dram.then(|| vec![0.0f32; t_all * p]);
+        let mut networks = self
+            .has_monadic_forecast()
+            .then(|| NetworkForecasts { monadic: s.avatar_pose.to_vec(), dyadic: s.avatar_pose.to_vec() });
         let mut st = self.new_state();
         st.set_renormalize_feedback(renormalize_feedback);
         let row = |v: &[f32], t: usize, d: usize| v[t * d..(t + 1) * d].to_vec();
@@ -117,9 +136,15 @@ impl Model {
                 if let (Some(d), Some(od)) = (delta.as_mut(), out.delta) {
                     d[t * p..(t + 1) * p].copy_from_slice(od);
                 }
+                if let Some(n) = networks.as_mut() {
+                    let (zm, zd) = st.network_outputs();
+                    let pa = &self.norm().avatar_pose;
+                    pa.denormalize_frame(k, zm, &mut n.monadic[t * p..(t + 1) * p]);
+                    pa.denormalize_frame(k, zd, &mut n.dyadic[t * p..(t + 1) * p]);
+                }
             }
         }
-        Ok(Forecast { pose, delta, first_forecast: first.min(t_all) })
+        Ok(Forecast { pose, delta, first_forecast: first.min(t_all), networks })
     }
 
     /// Normalises a session into the shifted model inputs (frames `0..T-1`)
@@ -194,5 +219,74 @@ impl SessionBatch {
             human_audio: &self.human_audio,
             human_pose: &self.human_pose,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Kind;
+    use crate::model::testutil::all_models;
+    use dram_testing::{Rng, check_close};
+
+    /// The networks' own forecasts: present exactly for the kinds with a
+    /// monadic network feeding a dyadic one; teacher-forced they are the
+    /// batch forward's `zm` and `zd`, and DRAM's pose and `delta` are their
+    /// mixture (DRAM w/o attention's pose is `zd`), free running too.
+    #[test]
+    fn network_forecasts_are_zm_and_zd() {
+        let (t, a, p) = (23usize, 3usize, 8usize);
+        let mut rng = Rng::new(7);
+        let (x, y, xh, yh) = (
+            rng.vec_f32(t * a, -1.0, 1.0),
+            rng.vec_f32(t * p, -1.0, 1.0),
+            rng.vec_f32(t * a, -1.0, 1.0),
+            rng.vec_f32(t * p, -1.0, 1.0),
+        );
+        let s = SessionStreams { frames: t, avatar_audio: &x, avatar_pose: &y, human_audio: &xh, human_pose: &yh };
+        let k = crate::kernels();
+        let mut seen = [0usize; 2];
+        for m in all_models(5, 0.2) {
+            let kind = m.config().kind;
+            let name = format!("{kind} {}", m.config().variant());
+            let b = m.session_batch(&s).unwrap();
+            let mut ws = Workspace::new();
+            let mut out = vec![0.0f32; (t - 1) * p];
+            m.forward(k, SeqDims::new(1, t - 1), &b.inputs(), &mut ws, &mut out).unwrap();
+            let norm = &m.norm().avatar_pose;
+            for mode in [ForecastMode::TeacherForced, ForecastMode::Autoregressive { seed_frames: 4 }] {
+                let f = m.forecast(k, &s, mode).unwrap();
+                assert_eq!(f.networks.is_some(), m.has_monadic_forecast(), "{name}");
+                let Some(n) = &f.networks else { continue };
+                let first = f.first_forecast;
+                assert_eq!(&n.monadic[..first * p], &y[..first * p], "{name}: recorded rows");
+                assert_eq!(&n.dyadic[..first * p], &y[..first * p], "{name}: recorded rows");
+                if mode == ForecastMode::TeacherForced {
+                    let (mut zm, mut zd) = (vec![0.0f32; (t - 1) * p], vec![0.0f32; (t - 1) * p]);
+                    norm.denormalize(ws.zm(), &mut zm);
+                    norm.denormalize(ws.zd(), &mut zd);
+                    check_close(&format!("{name} zm"), &n.monadic[p..], &zm, 1e-5, 1e-5).unwrap();
+                    check_close(&format!("{name} zd"), &n.dyadic[p..], &zd, 1e-5, 1e-5).unwrap();
+                }
+                let rows = |v: &[f32]| {
+                    let mut o = vec![0.0f32; v.len() - first * p];
+                    norm.normalize(&v[first * p..], &mut o);
+                    o
+                };
+                let (zm, zd, pose) = (rows(&n.monadic), rows(&n.dyadic), rows(&f.pose));
+                if kind == Kind::Dram {
+                    seen[0] += 1;
+                    let d = f.delta.as_ref().unwrap();
+                    let want_d: Vec<f32> = zm.iter().zip(&zd).map(|(m, d)| (d - m).abs().tanh()).collect();
+                    let want_y: Vec<f32> = zm.iter().zip(&zd).zip(&want_d).map(|((m, z), w)| m + w * (z - m)).collect();
+                    check_close(&format!("{name} delta"), &d[first * p..], &want_d, 1e-5, 1e-5).unwrap();
+                    check_close(&format!("{name} pose"), &pose, &want_y, 1e-5, 1e-5).unwrap();
+                } else {
+                    seen[1] += 1;
+                    check_close(&format!("{name} pose"), &pose, &zd, 1e-5, 1e-5).unwrap();
+                }
+            }
+        }
+        assert!(seen[0] >= 4 && seen[1] >= 4, "{seen:?}");
     }
 }

@@ -31,7 +31,7 @@ pub use dram_conv::SeqDims;
 pub use dram_kernels::{Kernels, kernels};
 pub use error::ModelError;
 pub use file::{CONFIG_KEY, LoadedModel, atomic_write};
-pub use forecast::{Forecast, ForecastMode, SessionBatch, SessionStreams};
+pub use forecast::{Forecast, ForecastMode, NetworkForecasts, SessionBatch, SessionStreams};
 pub use layout::{ParamLayout, TensorSpec};
 pub use model::{ExtraGrads, Inputs, Model, WeightPrecision, Workspace};
 pub use norm::{Normalization, POSE_STD_FLOOR, Stats, StatsAccumulator};

@@ -133,6 +133,13 @@ impl ForecastState {
         &mut self.nets[slot]
     }
 
+    /// The normalised outputs of the first and the second network at the
+    /// last step (`zm` and `zd` for DRAM; the second is empty for one-network
+    /// kinds).
+    pub(crate) fn network_outputs(&self) -> (&[f32], &[f32]) {
+        (&self.outs[0], &self.outs[1])
+    }
+
     pub(crate) fn net_stream_ref(&self, slot: usize) -> &NetStream {
         &self.nets[slot]
     }
