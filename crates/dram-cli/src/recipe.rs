@@ -23,32 +23,44 @@ pub(crate) struct Recipe {
     pub(crate) options: &'static [(&'static str, &'static str)],
 }
 
+/// The options `react` and `react-one-step` share.
+macro_rules! react_options {
+    ($($offset:expr)?) => {
+        &[
+            ("input_noise", "10"),
+            $(("input_offset", $offset),)?
+            ("monadic_weight", "1"),
+            ("delta_weight", "1.2"),
+            ("delta_outside_reactions", "true"),
+            ("reaction_weight", "nod=40,posture_shift=70"),
+            ("ema", "0.995"),
+            // Train the whole budget and keep the best epoch: with these options
+            // the LSTMs that read their own pose pass a validation peak over
+            // their first 5-15 epochs (`dram table`: 3 and 4 of 40 kept).
+            ("patience", "1000"),
+        ]
+    };
+}
+
 /// Every recipe (`--recipe` accepts their names).
-/// `react`: an avatar that reacts to its interlocutor (issue 9; the
-/// README's "Re-run on a later VM").
-pub(crate) const RECIPES: &[Recipe] = &[Recipe {
-    name: "react",
-    fps: 30.0,
-    options: &[
-        ("input_noise", "10"),
-        ("input_offset", "3"),
-        ("monadic_weight", "1"),
-        ("delta_weight", "1.2"),
-        ("delta_outside_reactions", "true"),
-        ("reaction_weight", "nod=40,posture_shift=70"),
-        ("ema", "0.995"),
-        // Train the whole budget and keep the best epoch: with these options
-        // the LSTMs that read their own pose pass a validation peak over
-        // their first 5-15 epochs (`dram table`: 3 and 4 of 40 kept).
-        ("patience", "1000"),
-    ],
-}];
+/// `react`: an avatar that reacts to its interlocutor and runs freely
+/// (issue 9; the README's "Re-run on a later VM"). `react-one-step`: the
+/// same without the offset on the previous pose, for forecasts one step
+/// from a recorded or live history (the README's "The dyadic network
+/// reads a shifted `zm`": teacher-forced twice as close, free running a
+/// little further off).
+pub(crate) const RECIPES: &[Recipe] = &[
+    Recipe { name: "react", fps: 30.0, options: react_options!("3") },
+    Recipe { name: "react-one-step", fps: 30.0, options: react_options!() },
+];
 
 /// The help of `--recipe` (`dram train` and `dram table`).
-pub(crate) const HELP: &str = "A measured set of training options (react: an avatar that reacts to its interlocutor, at 30 fps: \
-    --input-noise 10 --input-offset 3 --monadic-weight 1 --delta-weight 1.2 --delta-outside-reactions \
-    --reaction-weight nod=40,posture_shift=70 --ema 0.995 --patience 1000). Options given on the command line win over \
-    the recipe's; sessions at another frame rate are refused.";
+pub(crate) const HELP: &str = "A measured set of training options (react: an avatar that reacts to its interlocutor and runs \
+    freely, at 30 fps: --input-noise 10 --input-offset 3 --monadic-weight 1 --delta-weight 1.2 --delta-outside-reactions \
+    --reaction-weight nod=40,posture_shift=70 --ema 0.995 --patience 1000; react-one-step: the same for forecasts one \
+    step from a recorded or live pose, at 30 fps: --input-noise 10 --monadic-weight 1 --delta-weight 1.2 \
+    --delta-outside-reactions --reaction-weight nod=40,posture_shift=70 --ema 0.995 --patience 1000). Options given on \
+    the command line win over the recipe's; sessions at another frame rate are refused.";
 
 /// The recipe called `name`.
 pub(crate) fn find(name: &str) -> Option<&'static Recipe> {
@@ -181,6 +193,22 @@ mod tests {
         assert_eq!(a.recipe.as_deref(), Some("react"));
     }
 
+    /// `react-one-step` is `react` without the offset on the previous pose.
+    #[test]
+    fn react_one_step_is_react_without_the_offset() {
+        let (react, one) = (find("react").unwrap(), find("react-one-step").unwrap());
+        let without: Vec<_> = react.options.iter().filter(|(id, _)| *id != "input_offset").collect();
+        assert_eq!(one.options.iter().collect::<Vec<_>>(), without);
+        assert_eq!((one.fps, react.fps), (30.0, 30.0));
+        let base =
+            ["dram", "train", "--sessions", "d", "--kind", "dram", "--out", "m.st", "--recipe", "react-one-step"];
+        let (argv, e) = expand_args(&base);
+        assert_eq!(e.unwrap().recipe, "react-one-step");
+        let cli = crate::Cli::from_arg_matches(&crate::Cli::command().try_get_matches_from(&argv).unwrap()).unwrap();
+        let crate::Cmd::Train(a) = cli.cmd else { panic!("not train") };
+        assert_eq!((a.input_noise, a.input_offset, a.delta_weight, a.ema, a.patience), (10.0, 0.0, 1.2, 0.995, 1000));
+    }
+
     #[test]
     fn table_expands_too_and_nothing_happens_without_a_recipe() {
         let (argv, e) = expand_args(&["dram", "table", "--data", "d", "--out", "t", "--recipe", "react"]);
@@ -204,13 +232,17 @@ mod tests {
             let help = c.get_arguments().find(|a| a.get_id() == "recipe").unwrap().get_help().unwrap().to_string();
             let help = help.split_whitespace().collect::<Vec<_>>().join(" ");
             for r in RECIPES {
+                // Each recipe's entry runs from its name to a semicolon (the
+                // next recipe follows) or a parenthesis (the last), gives its
+                // frame rate and ends with its options.
+                let from = &help[help.find(&format!("{}:", r.name)).unwrap_or_else(|| panic!("{help}"))..];
+                let entry = &from[..from.find([';', ')']).unwrap()];
+                assert!(entry.contains(&format!("at {} fps", r.fps)), "{sub}: {entry:?}");
                 assert!(
-                    help.contains(&format!("{}:", r.name)) && help.contains(&format!("at {} fps", r.fps)),
-                    "{help}"
+                    entry.ends_with(&r.command_line()),
+                    "{sub} --recipe help: {entry:?} lacks {}",
+                    r.command_line()
                 );
-                // The help closes each recipe's options with a parenthesis.
-                let spelt = format!("{})", r.command_line());
-                assert!(help.contains(&spelt), "{sub} --recipe help lacks {spelt}: {help}");
             }
         }
     }

@@ -75,6 +75,9 @@ fn a_recipe_is_its_options_the_command_line_wins_and_the_frame_rate_is_checked()
     assert_ne!(spelt0, spelt, "the offset changes training");
     assert_eq!(train(&data, &d.join("r0.st"), &["--recipe", "react", "--input-offset", "0"]), spelt0);
     assert_eq!(train(&data, &d.join("r0b.st"), &["--input-offset=0", "--recipe=react"]), spelt0);
+    // react-one-step is react without the offset.
+    assert_eq!(train(&data, &d.join("one.st"), &["--recipe", "react-one-step"]), spelt0);
+    assert_eq!(summary(&d.join("one.st"))["recipe"].as_str(), Some("react-one-step"));
 
     // A model that reads neither its own pose nor a residual gets from the
     // recipe only what acts on it: the weight average and the reaction weights.
