@@ -358,6 +358,14 @@ pub struct ReactionRow {
     /// (in the table's `response_types` order), cm, in the table's mode.
     #[serde(default)]
     pub head_ape_in_reactions_by_type_cm: Vec<Option<f64>>,
+    /// Head-group APE inside reaction windows, cm, in the table's mode, of
+    /// what the monadic network forecast on its own along the model's run
+    /// (`zm`; DRAM and DRAM w/o attention).
+    #[serde(default)]
+    pub head_ape_in_reactions_monadic_cm: Option<f64>,
+    /// The same for the dyadic network (`zd`).
+    #[serde(default)]
+    pub head_ape_in_reactions_dyadic_cm: Option<f64>,
     /// Mean joint-angle error over the drift horizon, degrees.
     pub drift_deg: Option<f64>,
     /// APE over the drift horizon, cm.
@@ -441,6 +449,16 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                     w.and_then(|w| w.ape.group(Group::Head))
                 })
                 .collect(),
+            head_ape_in_reactions_monadic_cm: m
+                .networks
+                .as_ref()
+                .and_then(|n| n.monadic_windows.as_ref())
+                .and_then(|a| a.group(Group::Head)),
+            head_ape_in_reactions_dyadic_cm: m
+                .networks
+                .as_ref()
+                .and_then(|n| n.dyadic_windows.as_ref())
+                .and_then(|a| a.group(Group::Head)),
             drift_deg: dh.map(|h| h.model.mean_angle_deg),
             drift_cm: dh.map(|h| h.model.mean_ape_cm),
         });
@@ -467,6 +485,8 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                 head_ape_in_reactions_teacher_forced_cm: None,
                 head_ape_in_reactions_t_test: None,
                 head_ape_in_reactions_by_type_cm: vec![None; types.len()],
+                head_ape_in_reactions_monadic_cm: None,
+                head_ape_in_reactions_dyadic_cm: None,
                 drift_deg: None,
                 drift_cm: None,
             });
@@ -492,6 +512,8 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
         head_ape_in_reactions_teacher_forced_cm: None,
         head_ape_in_reactions_t_test: None,
         head_ape_in_reactions_by_type_cm: vec![None; types.len()],
+        head_ape_in_reactions_monadic_cm: None,
+        head_ape_in_reactions_dyadic_cm: None,
         drift_deg: hold.map(|h| h.0),
         drift_cm: hold.map(|h| h.1),
     });
@@ -513,7 +535,7 @@ impl ReactionTable {
             _ => format!("{} s", self.drift_horizon_s),
         };
         let mut s = String::from(
-            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced); p: its paired two-tailed t-test against DRAM (TCN) over the sessions (TCN rows); then inside the windows of each response type on its own. ",
+            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced); p: its paired two-tailed t-test against DRAM (TCN) over the sessions (TCN rows); then inside the windows of each response type on its own; then teacher-forced; then, for DRAM and DRAM w/o attention, what the monadic network f_m and the dyadic network f_d forecast on their own along the model's run (zm, zd; DRAM mixes them by delta, DRAM w/o attention forecasts zd). ",
         );
         s.push_str(&format!(
             "Drift: mean joint-angle error (deg) and APE (cm) of free-running forecasts over {horizon}.\n\n| Model |"
@@ -529,8 +551,8 @@ impl ReactionTable {
             s.push_str(&format!(" Head APE in {} windows (cm) |", t.name()));
             ncols += 1;
         }
-        s.push_str(" Head APE in reactions, teacher-forced (cm) | Drift (deg) | Drift (cm) |\n|---|");
-        ncols += 7;
+        s.push_str(" Head APE in reactions, teacher-forced (cm) | Head APE in reactions, f_m alone (cm) | Head APE in reactions, f_d alone (cm) | Drift (deg) | Drift (cm) |\n|---|");
+        ncols += 9;
         s.push_str(&"---:|".repeat(ncols));
         s.push('\n');
         for r in &self.rows {
@@ -549,8 +571,10 @@ impl ReactionTable {
                 s.push_str(&format!(" {} |", fmt(r.head_ape_in_reactions_by_type_cm.get(i).copied().flatten(), d)));
             }
             s.push_str(&format!(
-                " {} | {} | {} |\n",
+                " {} | {} | {} | {} | {} |\n",
                 fmt(r.head_ape_in_reactions_teacher_forced_cm, d),
+                fmt(r.head_ape_in_reactions_monadic_cm, d),
+                fmt(r.head_ape_in_reactions_dyadic_cm, d),
                 fmt(r.drift_deg, d),
                 fmt(r.drift_cm, d)
             ));
@@ -861,6 +885,21 @@ mod tests {
         }
         evals[0].modes[0].reaction_windows_by_type =
             vec![crate::eval::TypedApe { event_type: EventType::Nod, ape: nods }];
+        // DRAM's networks on their own inside the windows: f_m + 0.5, f_d - 0.25.
+        let windows = evals[0].modes[0].reaction_windows.clone().unwrap();
+        let shifted = |by: f64| {
+            let mut a = windows.clone();
+            for g in &mut a.groups {
+                g.value += by;
+            }
+            a
+        };
+        evals[0].modes[0].networks = Some(crate::eval::NetworkApe {
+            monadic: shifted(9.0),
+            dyadic: shifted(9.0),
+            monadic_windows: Some(shifted(0.5)),
+            dyadic_windows: Some(shifted(-0.25)),
+        });
         let dram = reaction(Kind::Dram, &[("nod", 0.57, Some(0.91)), ("posture_shift", 0.12, Some(0.52))]);
         // Human audio scores only nods here: the posture-shift cells stay empty.
         let human = reaction(Kind::HumanAudio, &[("nod", 0.7, None)]);
@@ -884,6 +923,8 @@ mod tests {
         assert_eq!(d.head_ape_in_reactions_cm, Some(3.0 + head));
         assert_eq!(d.head_ape_in_reactions_teacher_forced_cm, Some(3.0 + head - 1.5));
         assert_eq!(d.head_ape_in_reactions_by_type_cm, [Some(3.0 + head + 0.25), None]);
+        assert_eq!(d.head_ape_in_reactions_monadic_cm, Some(3.0 + head + 0.5));
+        assert_eq!(d.head_ape_in_reactions_dyadic_cm, Some(3.0 + head - 0.25));
         let h = row("Human audio (TCN)");
         assert_eq!(
             (h.swap.as_slice(), h.auc.as_slice(), h.auc_probes),
@@ -891,6 +932,7 @@ mod tests {
         );
         assert_eq!(h.head_ape_in_reactions_teacher_forced_cm, None);
         assert_eq!(h.head_ape_in_reactions_by_type_cm, [None, None]);
+        assert_eq!((h.head_ape_in_reactions_monadic_cm, h.head_ape_in_reactions_dyadic_cm), (None, None));
         assert_eq!(row("Hold last pose").swap, [Some(0.0), Some(0.0)]);
         let md = rt.to_markdown();
         let header = md.lines().find(|l| l.starts_with("| Model |")).unwrap();
@@ -899,13 +941,19 @@ mod tests {
             "{header}"
         );
         assert!(
-            header.contains("| p vs DRAM (TCN) | Head APE in nod windows (cm) | Head APE in posture_shift windows (cm) | Head APE in reactions, teacher-forced (cm) |"),
+            header.contains("| p vs DRAM (TCN) | Head APE in nod windows (cm) | Head APE in posture_shift windows (cm) | Head APE in reactions, teacher-forced (cm) | Head APE in reactions, f_m alone (cm) | Head APE in reactions, f_d alone (cm) | Drift (deg) |"),
             "{header}"
         );
         let dram_line = md.lines().find(|l| l.starts_with("| DRAM (TCN) |")).unwrap();
         // One session each: no t-test of the head APE (p "—").
-        let tail =
-            format!(" 0.60 | 0.70 | {:.2} | — | {:.2} | — | {:.2} | — | — |", 3.0 + head, 3.25 + head, 1.5 + head);
+        let tail = format!(
+            " 0.60 | 0.70 | {:.2} | — | {:.2} | — | {:.2} | {:.2} | {:.2} | — | — |",
+            3.0 + head,
+            3.25 + head,
+            1.5 + head,
+            3.5 + head,
+            2.75 + head
+        );
         assert!(dram_line.starts_with("| DRAM (TCN) | 0.67 | 0.57 | 0.91 | 0.22 | 0.12 | 0.52 |"), "{dram_line}");
         assert!(dram_line.ends_with(&tail), "{dram_line} should end with {tail}");
         // Every line has the header's number of cells.

@@ -202,6 +202,20 @@ fn every_report_for_the_fourteen_tiny_models() {
     assert_eq!(md.lines().filter(|l| l.starts_with("| ")).count(), 15, "{md}");
     let rt = reaction_table(&entries, &topts).unwrap();
     assert_eq!(rt.rows.len(), 17);
+    // The networks' own head APE inside the windows: for the two kinds that
+    // mix or keep `zd`, from their reports; empty for the others.
+    for row in rt.rows.iter().filter(|r| r.kind.is_some()) {
+        let (kind, _, ev, _, _) = reports
+            .iter()
+            .find(|(k, v, ..)| row.kind.as_deref() == Some(k.name()) && row.variant.as_deref() == Some(v.name()))
+            .unwrap();
+        let n = ev.modes[0].networks.as_ref();
+        let head = |w: Option<&dram_eval::ApeSummary>| w.and_then(|a| a.group(dram_data::skeleton::Group::Head));
+        let want = (head(n.and_then(|n| n.monadic_windows.as_ref())), head(n.and_then(|n| n.dyadic_windows.as_ref())));
+        assert_eq!((row.head_ape_in_reactions_monadic_cm, row.head_ape_in_reactions_dyadic_cm), want, "{}", row.label);
+        let has = matches!(kind, Kind::Dram | Kind::DramNoAttention);
+        assert_eq!(want.0.is_some() && want.1.is_some(), has, "{}", row.label);
+    }
     assert!(rt.response_types.contains(&EventType::Nod));
     let lag_row = &rt.rows[14];
     assert_eq!(lag_row.label, "Lag-averaged response");
