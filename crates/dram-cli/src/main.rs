@@ -32,7 +32,7 @@ struct Cli {
 enum Cmd {
     /// The whole pipeline on synthetic conversations: generate, import, train DRAM and baselines, evaluate, render.
     #[command(
-        after_help = "Example:\n  dram demo --out dram-demo          # under half a minute on 2 cores\n  dram demo --out dram-demo --quick  # a few seconds"
+        after_help = "Example:\n  dram demo --out dram-demo          # about half a minute on 2 cores\n  dram demo --out dram-demo --quick  # a few seconds"
     )]
     Demo(DemoArgs),
     /// Train one model on feature sessions.
@@ -267,7 +267,7 @@ struct DemoArgs {
     /// Seed of the conversations, the split and training.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Train with MODEL.md's recipe exactly (recorded previous poses, at the paper's 90 fps unless --fps); by default the previous poses get the noise and offset of --recipe react (--input-noise 10 --input-offset 3), which keep free-running forecasts stable.
+    /// Train with MODEL.md's recipe exactly (recorded previous poses, at the paper's 90 fps unless --fps); by default the previous poses get the noise and offset of --recipe react (--input-noise 10 --input-offset 3) and each model keeps an average of its weights over its last steps (--ema 0.95), which keep free-running forecasts stable.
     #[arg(long)]
     paper_recipe: bool,
     /// Frame rate of the import and the models (default 30; 90 with --paper-recipe, the paper's rate).

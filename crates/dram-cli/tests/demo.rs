@@ -4,7 +4,8 @@
 //! away when it forecasts freely (each drifts less than holding the last
 //! pose after 60 s; at 90 fps with a little noise on the previous pose,
 //! the demo's earlier default, two of the five drifted to 19 and 49
-//! degrees at this seed).
+//! degrees at this seed). At seed 2 the weight average keeps early fusion
+//! below holding (without it, 6.2 against 4.7 degrees).
 
 mod common;
 
@@ -33,6 +34,21 @@ fn the_demo_writes_its_outputs_and_no_model_drifts_past_holding_the_last_pose() 
     )
     .unwrap();
     assert_eq!(meta["fps"].as_f64(), Some(30.0), "{meta}");
+    no_model_drifts_past_holding(&out);
+}
+
+#[test]
+fn at_another_seed_no_model_drifts_past_holding_the_last_pose() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let run = dram().args(["demo", "--quiet", "--seed", "2", "--out"]).arg(&out).output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    no_model_drifts_past_holding(&out);
+}
+
+/// Every model of the demo in `out` drifts less after 60 s than holding the
+/// last pose.
+fn no_model_drifts_past_holding(out: &std::path::Path) {
     let table: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
     let rows = table["reactions"]["rows"].as_array().unwrap();
