@@ -291,6 +291,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             val_free_run: a.val_free_run,
             warmup: a.warmup,
             ema: a.ema,
+            weight_decay: a.weight_decay,
             ..TrainConfig::default()
         },
         model_seed: a.seed,

@@ -242,6 +242,9 @@ struct TrainArgs {
     /// Keep an exponential moving average of the weights (after every step: avg = BETA * avg + (1 - BETA) * weights) and validate, early-stop and keep the average instead of the optimiser's weights; it averages over about 1 / (1 - BETA) steps (e.g. 0.99; 0: off, MODEL.md).
     #[arg(long, default_value_t = 0.0, value_name = "BETA")]
     ema: f64,
+    /// Decoupled weight decay (AdamW): every step first shrinks each weight by lr * WD of itself (e.g. 0.01; 0: off, MODEL.md's Adam).
+    #[arg(long, default_value_t = 0.0, value_name = "WD")]
+    weight_decay: f64,
     /// Start from this trained model's weights and normalisation statistics: fine-tune it on these sessions, or start DRAM from a DRAM w/o attention (same tensors). The sizes must match (--preset, --variant, --residual).
     #[arg(long)]
     init: Option<PathBuf>,

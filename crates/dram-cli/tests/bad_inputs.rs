@@ -694,6 +694,25 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "--weight-decay of lr or more",
+        "exit 1",
+        "weight decay must be a finite number >= 0 with lr * weight decay below 1",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--weight-decay".into(),
+                "1000".into(),
+                "--out".into(),
+                p(&f.dir.join("wd.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "--delta-outside-reactions without reaction weights",
         "exit 1",
         "the delta penalty outside the reactions needs annotated reactions",

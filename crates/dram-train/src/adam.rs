@@ -1,5 +1,6 @@
 //! Adam (Kingma and Ba 2015) over one flat buffer, with global-norm gradient
-//! clipping. The moments live in flat buffers of the parameters' layout.
+//! clipping and optional decoupled weight decay (AdamW, Loshchilov and
+//! Hutter 2019). The moments live in flat buffers of the parameters' layout.
 
 /// Adam's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -10,11 +11,15 @@ pub struct AdamConfig {
     pub beta2: f64,
     /// `eps` (1e-8).
     pub eps: f64,
+    /// Decoupled weight decay per unit learning rate (0: plain Adam): each
+    /// step first shrinks every parameter by `lr * weight_decay` of itself,
+    /// as PyTorch's `AdamW`.
+    pub weight_decay: f64,
 }
 
 impl Default for AdamConfig {
     fn default() -> Self {
-        AdamConfig { beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+        AdamConfig { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 }
     }
 }
 
@@ -40,7 +45,9 @@ impl Adam {
     /// One update of `params` with gradient `grad` and learning rate `lr`.
     pub fn step(&mut self, params: &mut [f32], grad: &[f32], lr: f64) {
         self.t += 1;
-        let AdamConfig { beta1, beta2, eps } = self.config;
+        let AdamConfig { beta1, beta2, eps, weight_decay } = self.config;
+        // `1 - lr * wd`, exactly 1 without decay (the plain Adam step's bits).
+        let keep = (1.0 - lr * weight_decay) as f32;
         let c1 = 1.0 - beta1.powi(self.t.min(i32::MAX as u64) as i32);
         let c2 = 1.0 - beta2.powi(self.t.min(i32::MAX as u64) as i32);
         let step = (lr / c1) as f32;
@@ -51,6 +58,9 @@ impl Adam {
             let g = grad[i];
             self.m[i] = b1 * self.m[i] + (1.0 - b1) * g;
             self.v[i] = b2 * self.v[i] + (1.0 - b2) * g * g;
+            if weight_decay > 0.0 {
+                params[i] *= keep;
+            }
             params[i] -= step * self.m[i] / (self.v[i].sqrt() / c2s + eps);
         }
     }
@@ -94,6 +104,26 @@ mod tests {
             a.step(&mut p, &g, 0.05);
         }
         assert!(p[0].abs() < 1e-2 && p[1].abs() < 1e-2, "{p:?}");
+    }
+
+    #[test]
+    fn weight_decay_shrinks_by_lr_times_decay_before_the_adam_step() {
+        // By hand: step 1 of AdamW is p (1 - lr wd) - lr sign(g).
+        let cfg = AdamConfig { weight_decay: 0.5, ..AdamConfig::default() };
+        let mut a = Adam::new(3, cfg);
+        let mut p = vec![2.0f32, -4.0, 1.0];
+        a.step(&mut p, &[1.0, 0.0, -3.0], 0.1);
+        let want = [2.0 * 0.95 - 0.1, -4.0 * 0.95, 0.95 + 0.1];
+        for (got, w) in p.iter().zip(want) {
+            assert!((got - w).abs() < 1e-6, "{p:?} against {want:?}");
+        }
+        // With a zero gradient it only decays: (1 - lr wd)^n.
+        let mut a = Adam::new(1, cfg);
+        let mut q = vec![1.0f32];
+        for _ in 0..10 {
+            a.step(&mut q, &[0.0], 0.1);
+        }
+        assert!((q[0] - 0.95f32.powi(10)).abs() < 1e-6, "{q:?}");
     }
 
     #[test]

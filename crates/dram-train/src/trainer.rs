@@ -165,6 +165,10 @@ pub struct TrainConfig {
     /// optimiser's current weights, which keep training. Averages over
     /// about `1 / (1 - beta)` steps; 0 (the default, MODEL.md) turns it off.
     pub ema: f64,
+    /// Decoupled weight decay (AdamW): every step first shrinks each
+    /// parameter by `lr * weight_decay` of itself, `lr` the epoch's decayed
+    /// learning rate. 0 (the default, MODEL.md's Adam) turns it off.
+    pub weight_decay: f64,
 }
 
 impl Default for TrainConfig {
@@ -200,6 +204,7 @@ impl Default for TrainConfig {
             warmup: 0,
             keep_normalization: false,
             ema: 0.0,
+            weight_decay: 0.0,
         }
     }
 }
@@ -246,6 +251,9 @@ impl TrainConfig {
         }
         if !(self.ema.is_finite() && (0.0..1.0).contains(&self.ema)) {
             return bad("the weight average's beta must be in [0, 1) (0 = no averaging)");
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0 && self.lr * self.weight_decay < 1.0) {
+            return bad("weight decay must be a finite number >= 0 with lr * weight decay below 1 (0: none)");
         }
         if self.warmup >= self.window {
             return Err(TrainError::Config(format!(
@@ -397,6 +405,9 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     }
     if cfg.ema > 0.0 {
         fields.push(("ema".into(), Json::Str(format!("{:?}", cfg.ema))));
+    }
+    if cfg.weight_decay > 0.0 {
+        fields.push(("weight_decay".into(), Json::Str(format!("{:?}", cfg.weight_decay))));
     }
     if cfg.monadic_weight > 0.0 {
         fields.push(("monadic_weight".into(), Json::Str(format!("{:?}", cfg.monadic_weight))));
@@ -723,7 +734,7 @@ pub fn train(
     let k = dram_kernels::kernels();
     let (a, p) = (model.config().a, model.config().p);
     let fp = fingerprint(model, cfg, train, val);
-    let adam_cfg = AdamConfig::default();
+    let adam_cfg = AdamConfig { weight_decay: cfg.weight_decay, ..AdamConfig::default() };
     let n_params = model.params().len();
     let mut state = match (&cfg.checkpoint, resume) {
         (Some(path), true) if path.exists() => checkpoint::load(path, model, &fp, adam_cfg, cfg.ema > 0.0)?,
@@ -1270,6 +1281,35 @@ mod tests {
         for bad in [1.0, -0.1, f64::NAN] {
             let e = TrainConfig { ema: bad, ..quick() }.validate().unwrap_err().to_string();
             assert!(e.contains("weight average"), "{e}");
+        }
+    }
+
+    /// One step of decoupled weight decay is the plain step's update on
+    /// weights first shrunk by `lr * wd`; bad decays are refused.
+    #[test]
+    fn weight_decay_shrinks_the_weights_before_the_adam_update() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(200, i + 20)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let one_step = TrainConfig { epochs: 1, steps_per_epoch: 1, ..quick() };
+        let p0 = model(Kind::Dram, Variant::Tcn, 4).params().to_vec();
+        let mut plain = model(Kind::Dram, Variant::Tcn, 4);
+        train(&mut plain, &s[..2], &s[2..], &one_step, false, &mut Quiet).unwrap();
+        let wd = 20.0;
+        let mut decayed = model(Kind::Dram, Variant::Tcn, 4);
+        train(&mut decayed, &s[..2], &s[2..], &TrainConfig { weight_decay: wd, ..one_step.clone() }, false, &mut Quiet)
+            .unwrap();
+        let keep = (1.0 - one_step.lr * wd) as f32;
+        assert!(keep < 0.95);
+        let mut moved = 0;
+        for ((&a, &b), &c) in p0.iter().zip(plain.params()).zip(decayed.params()) {
+            let want = a * keep - (a - b);
+            assert!((c - want).abs() <= 1e-6 + 1e-5 * want.abs(), "{c} against {want} (p0 {a}, plain {b})");
+            moved += (c != b) as usize;
+        }
+        assert!(moved > p0.len() / 2, "{moved} of {} weights decayed", p0.len());
+        for bad in [-0.1, f64::NAN, f64::INFINITY, 1.0 / one_step.lr] {
+            let e = TrainConfig { weight_decay: bad, ..one_step.clone() }.validate().unwrap_err().to_string();
+            assert!(e.contains("weight decay"), "{e}");
         }
     }
 
