@@ -47,6 +47,8 @@ pub(crate) struct TableSpec {
     pub(crate) warmup: usize,
     /// `--ema` (0: none).
     pub(crate) ema: f64,
+    /// `--weight-decay` (0: none).
+    pub(crate) weight_decay: f64,
     pub(crate) threads: usize,
     pub(crate) kinds: Vec<Kind>,
     pub(crate) variants: Vec<Variant>,
@@ -94,6 +96,9 @@ impl TableSpec {
         if self.ema > 0.0 {
             v["ema"] = serde_json::json!(self.ema);
         }
+        if self.weight_decay > 0.0 {
+            v["weight_decay"] = serde_json::json!(self.weight_decay);
+        }
         if self.patience != TrainConfig::default().patience {
             v["patience"] = serde_json::json!(self.patience);
         }
@@ -132,6 +137,7 @@ impl TableSpec {
                 val_free_run: self.val_free_run,
                 warmup: self.warmup,
                 ema: self.ema,
+                weight_decay: self.weight_decay,
                 ..TrainConfig::default()
             },
             model_seed: self.seed,
@@ -326,6 +332,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         val_free_run: a.val_free_run,
         warmup: a.warmup,
         ema: a.ema,
+        weight_decay: a.weight_decay,
         threads: a.threads,
         kinds: Kind::ALL.to_vec(),
         variants: a.variants.iter().map(|v| v.0).collect(),
@@ -381,6 +388,7 @@ mod tests {
             val_free_run: 0.0,
             warmup: 0,
             ema: 0.0,
+            weight_decay: 0.0,
             threads: 1,
             kinds: Kind::ALL.to_vec(),
             variants: vec![Variant::Tcn],
@@ -400,6 +408,16 @@ mod tests {
         assert_eq!(ten.json()["patience"], serde_json::json!(10));
         assert_eq!(ten.run_spec(Kind::Dram, Variant::Lstm, PathBuf::from("c")).cfg.patience, 10);
         assert_eq!(ten.run_spec(Kind::Dram, Variant::Lstm, PathBuf::from("c")).cfg.epochs, 2);
+    }
+
+    #[test]
+    fn weight_decay_reaches_training_and_the_settings_only_when_set() {
+        let plain = spec(3);
+        assert!(plain.json().get("weight_decay").is_none());
+        assert_eq!(plain.run_spec(Kind::Dram, Variant::Tcn, PathBuf::from("c")).cfg.weight_decay, 0.0);
+        let decayed = TableSpec { weight_decay: 0.1, ..spec(3) };
+        assert_eq!(decayed.json()["weight_decay"], serde_json::json!(0.1));
+        assert_eq!(decayed.run_spec(Kind::HumanMonadic, Variant::Lstm, PathBuf::from("c")).cfg.weight_decay, 0.1);
     }
 
     #[test]

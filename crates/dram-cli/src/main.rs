@@ -413,6 +413,9 @@ struct TableArgs {
     /// Validate and keep an exponential moving average of the weights (see `dram train --help`; 0: off).
     #[arg(long, default_value_t = 0.0, value_name = "BETA")]
     ema: f64,
+    /// Decoupled weight decay, AdamW (see `dram train --help`; 0: off).
+    #[arg(long, default_value_t = 0.0, value_name = "WD")]
+    weight_decay: f64,
     /// Frames per training window.
     #[arg(long, default_value_t = 256)]
     window: usize,
