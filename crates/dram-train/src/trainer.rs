@@ -1291,17 +1291,18 @@ mod tests {
         let data: Vec<Toy> = (0..3).map(|i| Toy::new(200, i + 20)).collect();
         let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
         let one_step = TrainConfig { epochs: 1, steps_per_epoch: 1, ..quick() };
-        let p0 = model(Kind::Dram, Variant::Tcn, 4).params().to_vec();
-        let mut plain = model(Kind::Dram, Variant::Tcn, 4);
-        train(&mut plain, &s[..2], &s[2..], &one_step, false, &mut Quiet).unwrap();
+        let after = |cfg: &TrainConfig| {
+            let mut m = model(Kind::Dram, Variant::Tcn, 4);
+            train(&mut m, &s[..2], &s[2..], cfg, false, &mut Quiet).unwrap();
+            m.params().to_vec()
+        };
         let wd = 20.0;
-        let mut decayed = model(Kind::Dram, Variant::Tcn, 4);
-        train(&mut decayed, &s[..2], &s[2..], &TrainConfig { weight_decay: wd, ..one_step.clone() }, false, &mut Quiet)
-            .unwrap();
+        let (plain, decayed) = (after(&one_step), after(&TrainConfig { weight_decay: wd, ..one_step.clone() }));
+        let p0 = model(Kind::Dram, Variant::Tcn, 4).params().to_vec();
         let keep = (1.0 - one_step.lr * wd) as f32;
         assert!(keep < 0.95);
         let mut moved = 0;
-        for ((&a, &b), &c) in p0.iter().zip(plain.params()).zip(decayed.params()) {
+        for ((&a, &b), &c) in p0.iter().zip(&plain).zip(&decayed) {
             let want = a * keep - (a - b);
             assert!((c - want).abs() <= 1e-6 + 1e-5 * want.abs(), "{c} against {want} (p0 {a}, plain {b})");
             moved += (c != b) as usize;
