@@ -46,7 +46,7 @@ impl Adam {
     pub fn step(&mut self, params: &mut [f32], grad: &[f32], lr: f64) {
         self.t += 1;
         let AdamConfig { beta1, beta2, eps, weight_decay } = self.config;
-        // `1 - lr * wd`, exactly 1 without decay (the plain Adam step's bits).
+        // `1 - lr * wd`; skipped without decay, so plain Adam keeps its bits.
         let keep = (1.0 - lr * weight_decay) as f32;
         let c1 = 1.0 - beta1.powi(self.t.min(i32::MAX as u64) as i32);
         let c2 = 1.0 - beta2.powi(self.t.min(i32::MAX as u64) as i32);
