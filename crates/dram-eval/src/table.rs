@@ -420,6 +420,10 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
             types.iter().map(|&t| e.reaction.and_then(|r| r.response(t)).and_then(pick)).collect()
         };
         let (react, swap) = (per_type(|s| s.react), per_type(|s| s.swap));
+        // The head APE inside the windows of one network's own forecast.
+        let network_head = |w: fn(&crate::eval::NetworkApe) -> Option<&crate::eval::ApeSummary>| {
+            m.networks.as_ref().and_then(w).and_then(|a| a.group(Group::Head))
+        };
         let auc = per_type(|s| s.auc.as_ref().and_then(|a| a.auc));
         let dh = e.drift.and_then(|d| d.horizon(opts.drift_horizon_s));
         if let Some(h) = dh {
@@ -449,16 +453,8 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                     w.and_then(|w| w.ape.group(Group::Head))
                 })
                 .collect(),
-            head_ape_in_reactions_monadic_cm: m
-                .networks
-                .as_ref()
-                .and_then(|n| n.monadic_windows.as_ref())
-                .and_then(|a| a.group(Group::Head)),
-            head_ape_in_reactions_dyadic_cm: m
-                .networks
-                .as_ref()
-                .and_then(|n| n.dyadic_windows.as_ref())
-                .and_then(|a| a.group(Group::Head)),
+            head_ape_in_reactions_monadic_cm: network_head(|n| n.monadic_windows.as_ref()),
+            head_ape_in_reactions_dyadic_cm: network_head(|n| n.dyadic_windows.as_ref()),
             drift_deg: dh.map(|h| h.model.mean_angle_deg),
             drift_cm: dh.map(|h| h.model.mean_ape_cm),
         });
@@ -535,7 +531,7 @@ impl ReactionTable {
             _ => format!("{} s", self.drift_horizon_s),
         };
         let mut s = String::from(
-            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced); p: its paired two-tailed t-test against DRAM (TCN) over the sessions (TCN rows); then inside the windows of each response type on its own; then teacher-forced; then, for DRAM and DRAM w/o attention, what the monadic network f_m and the dyadic network f_d forecast on their own along the model's run (zm, zd; DRAM mixes them by delta, DRAM w/o attention forecasts zd). ",
+            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced); p: its paired two-tailed t-test against DRAM (TCN) over the sessions (TCN rows); then inside the windows of each response type on its own; then, for DRAM and DRAM w/o attention, what the monadic network f_m and the dyadic network f_d forecast on their own along the model's run (zm, zd; DRAM mixes them by delta, DRAM w/o attention forecasts zd). ",
         );
         s.push_str(&format!(
             "Drift: mean joint-angle error (deg) and APE (cm) of free-running forecasts over {horizon}.\n\n| Model |"
