@@ -87,6 +87,9 @@ pub(crate) fn synth(a: &crate::SynthArgs) -> Result<(), String> {
     if let Some(r) = a.mirror_lag {
         cfg.conversation.mirror_lag_s = r;
     }
+    if let Some(f) = a.turn_shifts {
+        cfg.conversation.turn_shift_fraction = f;
+    }
     let t = std::time::Instant::now();
     let r = generate(&cfg, &a.out).map_err(|e| e.to_string())?;
     if a.json {

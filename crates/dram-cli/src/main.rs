@@ -559,6 +559,9 @@ struct SynthArgs {
     /// Range of a mirrored posture shift's onset after the other's, seconds, "LO,HI" (default: 0.9,1.1).
     #[arg(long, value_parser = parse_range)]
     mirror_lag: Option<[f64; 2]>,
+    /// Fraction of each person's spontaneous posture shifts that start with one of their own turns (0-0.3 s after it begins), in [0, 1] (default: 0, all at random times).
+    #[arg(long)]
+    turn_shifts: Option<f64>,
     /// Replace an existing output directory.
     #[arg(long)]
     overwrite: bool,

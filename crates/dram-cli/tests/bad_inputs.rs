@@ -1200,6 +1200,15 @@ fn rows() -> Vec<Row> {
         Box::new(|f| cli(vec!["synth".into(), "--out".into(), p(&f.dir.join("s2")), "--minutes=-1".into()])),
     );
     add(
+        "cli synth",
+        "turn-locked shift fraction above 1",
+        "exit 1",
+        "turn_shift_fraction = 1.5 must be a probability",
+        Box::new(|f| {
+            cli(vec!["synth".into(), "--out".into(), p(&f.dir.join("s3")), "--turn-shifts".into(), "1.5".into()])
+        }),
+    );
+    add(
         "cli demo",
         "output directory exists",
         "exit 1",

@@ -31,7 +31,10 @@
 //!   probability; the lags are [`ConversationParams::nod_lag_s`] and
 //!   [`ConversationParams::mirror_lag_s`], `dram synth --nod-lag
 //!   --mirror-lag`). The avatar's nods are 15 degrees of head pitch and its
-//!   mirrors a torso shift of several degrees, strong enough to learn.
+//!   mirrors a torso shift of several degrees, strong enough to learn. The
+//!   spontaneous shifts that get mirrored come at random times by default,
+//!   or, for a share [`ConversationParams::turn_shift_fraction`] of them
+//!   (`dram synth --turn-shifts`), with the person's own turns.
 //! - **Events** per session: every planted event with its time, type, cause
 //!   and joints ([`crate::events`]).
 //!

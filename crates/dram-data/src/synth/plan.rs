@@ -40,10 +40,26 @@ pub struct ConversationParams {
     /// Range of the mirror onset after the other's posture shift, seconds
     /// (uniform; default 0.9-1.1).
     pub mirror_lag_s: [f64; 2],
+    /// Fraction (in `[0, 1]`) of each person's spontaneous posture shifts
+    /// that start with one of their own turns, 0-0.3 s after its first
+    /// phrase begins, as speakers shift posture at turn and discourse-segment
+    /// boundaries (Cassell et al. 2001); the rest come at random times, as
+    /// all of them do at the default 0 (older `synth.json` files without the
+    /// field read as 0). A turn carries a shift with probability
+    /// `fraction x shifts per minute / own turns per minute` (at most 1), so
+    /// the rate stays about the person's `posture_shifts_per_min` (the 3.5 s
+    /// spacing every spontaneous shift keeps thins both kinds). Left out of
+    /// `synth.json` at 0, so default output stays byte-identical.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub turn_shift_fraction: f64,
     /// Level of the other person's voice in each microphone (linear).
     pub crosstalk: f64,
     /// Room noise level, dB full scale.
     pub room_noise_db: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for ConversationParams {
@@ -61,6 +77,7 @@ impl Default for ConversationParams {
             accent_prob: 0.25,
             nod_lag_s: [0.27, 0.33],
             mirror_lag_s: [0.9, 1.1],
+            turn_shift_fraction: 0.0,
             crosstalk: 0.06,
             room_noise_db: -58.0,
         }
@@ -98,6 +115,7 @@ impl ConversationParams {
             ("exclamation_prob", self.exclamation_prob),
             ("final_accent_prob", self.final_accent_prob),
             ("accent_prob", self.accent_prob),
+            ("turn_shift_fraction", self.turn_shift_fraction),
         ];
         for (n, v) in probs {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
@@ -550,11 +568,27 @@ pub(crate) fn plan_session(
         if style.posture_shifts_per_min <= 0.0 {
             continue;
         }
-        let mean = 60.0 / style.posture_shifts_per_min;
-        let mut s = rng.exponential(mean);
-        while s < duration - 3.0 {
-            cands.push((s, who));
-            s += rng.exponential(mean).max(6.0);
+        let f = params.turn_shift_fraction;
+        if f > 0.0 {
+            // The turn-locked share; no draws at all at the default 0, so
+            // every earlier seed plans the same session.
+            let own: Vec<f64> = turns.iter().filter(|t| t.0 == who).map(|t| t.1).collect();
+            let per_min = own.len() as f64 / (duration / 60.0);
+            let q = if per_min > 0.0 { (f * style.posture_shifts_per_min / per_min).min(1.0) } else { 0.0 };
+            for start in own {
+                let on = start + rng.range(0.0, 0.3);
+                if rng.chance(q) && on < duration - 3.0 {
+                    cands.push((on, who));
+                }
+            }
+        }
+        if f < 1.0 {
+            let mean = 60.0 / (style.posture_shifts_per_min * (1.0 - f));
+            let mut s = rng.exponential(mean);
+            while s < duration - 3.0 {
+                cands.push((s, who));
+                s += rng.exponential(mean).max(6.0);
+            }
         }
     }
     cands.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
@@ -889,6 +923,65 @@ mod tests {
                 && matches!(e.kind, EventType::PhraseFinalAccent | EventType::Exclamation)
                 && (e.time - c).abs() < 1e-12));
         }
+    }
+
+    /// Spontaneous (not mirrored) shifts of person `who`, and how many of
+    /// them start 0-0.3 s into one of the person's own turns.
+    fn spontaneous_at_turns(plan: &SessionPlan, who: usize) -> (usize, usize) {
+        let sp: Vec<&Shift> = plan.shifts.iter().filter(|s| s.person == who && s.mirror_of.is_none()).collect();
+        let at = sp
+            .iter()
+            .filter(|s| plan.turns.iter().any(|t| t.0 == who && s.onset >= t.1 && s.onset <= t.1 + 0.3))
+            .count();
+        (sp.len(), at)
+    }
+
+    #[test]
+    fn turn_locked_shifts_start_with_own_turns_at_the_same_rate() {
+        let a = PersonStyle::avatar();
+        let b = PersonStyle::interlocutor(6, 0);
+        let plan_at = |f: f64| {
+            let params = ConversationParams { turn_shift_fraction: f, ..ConversationParams::default() };
+            plan_session(300.0 * 60.0, [&a, &b], &params, &mut Rng::new(6))
+        };
+        let (free, locked, half) = (plan_at(0.0), plan_at(1.0), plan_at(0.5));
+        for (who, style) in [(0, &a), (1, &b)] {
+            let (n0, at0) = spontaneous_at_turns(&free, who);
+            let (n1, at1) = spontaneous_at_turns(&locked, who);
+            let (nh, ath) = spontaneous_at_turns(&half, who);
+            // At random times a few fall on a turn's first 0.3 s by chance;
+            // locked, every one does; half locked, about half.
+            assert!((at0 as f64) < 0.1 * n0 as f64, "person {who}: {at0} of {n0} at turns by chance");
+            assert_eq!(at1, n1, "person {who}: every turn-locked shift starts with a turn");
+            let fh = ath as f64 / nh as f64;
+            assert!((0.4..0.65).contains(&fh), "person {who}: {ath} of {nh} at turns at fraction 0.5");
+            // The rate stays the person's (the 3.5 s spacing thins both alike).
+            let per_min = style.posture_shifts_per_min * 300.0;
+            for n in [n0, n1, nh] {
+                assert!((n as f64 - per_min).abs() < 0.25 * per_min, "person {who}: {n} shifts against {per_min}");
+            }
+            assert!((n1 as f64 - n0 as f64).abs() < 0.2 * n0 as f64, "person {who}: {n1} locked against {n0}");
+        }
+        // Mirrors follow the locked shifts as they follow the others.
+        assert!(locked.shifts.iter().any(|s| s.person == 0 && s.mirror_of.is_some()));
+    }
+
+    #[test]
+    fn turn_shift_fraction_reads_as_zero_from_older_configs_and_is_a_probability() {
+        let mut v = serde_json::to_value(ConversationParams::default()).unwrap();
+        assert!(v.get("turn_shift_fraction").is_none(), "left out at 0: {v}");
+        v.as_object_mut().unwrap().remove("turn_shift_fraction");
+        let set = ConversationParams { turn_shift_fraction: 0.25, ..ConversationParams::default() };
+        let w = serde_json::to_value(&set).unwrap();
+        assert_eq!(serde_json::from_value::<ConversationParams>(w).unwrap(), set);
+        let back: ConversationParams = serde_json::from_value(v).unwrap();
+        assert_eq!(back, ConversationParams::default());
+        for f in [-0.1, 1.5, f64::NAN] {
+            let p = ConversationParams { turn_shift_fraction: f, ..ConversationParams::default() };
+            assert!(p.validate().unwrap_err().contains("turn_shift_fraction"), "{f}");
+        }
+        let p = ConversationParams { turn_shift_fraction: 1.0, ..ConversationParams::default() };
+        p.validate().unwrap();
     }
 
     #[test]
