@@ -123,6 +123,29 @@ pub(crate) fn summary(r: &FullEval) -> String {
                 head(n.dyadic_windows.as_ref())
             );
         }
+        for c in &m.event_locked {
+            let lags: Vec<f64> = [0.5, 1.0, 3.0, 8.0].into_iter().filter(|&l| c.at(l).is_some()).collect();
+            if lags.is_empty() {
+                continue;
+            }
+            let list = |f: fn((f64, f64)) -> f64| -> String {
+                lags.iter().filter_map(|&l| c.at(l)).map(|v| format!("{:.1}", f(v))).collect::<Vec<_>>().join(" / ")
+            };
+            let lag_names: Vec<String> = lags.iter().map(|l| format!("{l}")).collect();
+            out += &format!(
+                "                after the avatar's {} {} ({}): {} moved {} s after the onset: recording {} cm, forecast {}\n",
+                c.events.iter().max().copied().unwrap_or(0),
+                c.event_type.name(),
+                match c.cause {
+                    dram_data::events::Cause::Own => "own",
+                    dram_data::events::Cause::Interlocutor => "caused by the interlocutor",
+                },
+                c.point,
+                lag_names.join(" / "),
+                list(|v| v.0),
+                list(|v| v.1)
+            );
+        }
         if let Some(d) = &m.delta {
             out += &format!(
                 "                mean(delta) {:.3} +- {:.3} (min {:.3}, max {:.3})\n",

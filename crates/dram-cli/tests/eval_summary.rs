@@ -84,5 +84,32 @@ fn the_summary_prints_each_response_types_scores_from_the_report() {
             w["frames"]
         );
         assert!(text.lines().any(|l| l == line), "no line\n{line}\nin\n{text}");
+        // The event-locked responses: the avatar's nods and both kinds of
+        // posture shift, at 0.5 / 1 / 3 / 8 s after the onset.
+        let curves = m["event_locked"].as_array().unwrap();
+        let keys: Vec<(&str, &str)> =
+            curves.iter().map(|c| (c["event_type"].as_str().unwrap(), c["cause"].as_str().unwrap())).collect();
+        assert_eq!(keys, [("nod", "interlocutor"), ("posture_shift", "own"), ("posture_shift", "interlocutor")]);
+        for c in curves {
+            let lags: Vec<f64> = c["lags_s"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let pick = |key: &str| -> String {
+                [0.5, 1.0, 3.0, 8.0]
+                    .iter()
+                    .map(|&l| lags.iter().position(|&x| x == l).unwrap())
+                    .map(|i| format!("{:.1}", c[key][i].as_f64().unwrap()))
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            };
+            let n = c["events"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).max().unwrap();
+            let cause = if c["cause"] == "own" { "own" } else { "caused by the interlocutor" };
+            let line = format!(
+                "                after the avatar's {n} {} ({cause}): {} moved 0.5 / 1 / 3 / 8 s after the onset: recording {} cm, forecast {}",
+                c["event_type"].as_str().unwrap(),
+                c["point"].as_str().unwrap(),
+                pick("recording_cm"),
+                pick("forecast_cm")
+            );
+            assert!(text.lines().any(|l| l == line), "no line\n{line}\nin\n{text}");
+        }
     }
 }

@@ -12,7 +12,7 @@
 //! accumulator over all sessions' frames gives: sums of distances and hits
 //! over total frames).
 
-use dram_data::events::EventType;
+use dram_data::events::{Event, EventType, Role};
 use dram_data::metrics::{ApeReport, DEFAULT_SIGMAS, MetricAccumulator, PckReport};
 use dram_data::skeleton::{Group, Skeleton};
 use dram_model::ForecastMode;
@@ -388,6 +388,11 @@ pub struct ModeReport {
     pub networks: Option<NetworkApe>,
     /// AUC of `mean(delta)` per reaction type and for all (DRAM on sessions with events).
     pub event_auc: Vec<EventAuc>,
+    /// The forecast's and the recording's displacement of the point each of
+    /// the avatar's reactions moves, at fixed times after its onset, per
+    /// type and cause (see [`crate::locked`]; sessions with events).
+    #[serde(default)]
+    pub event_locked: Vec<crate::locked::LockedCurve>,
     /// Per session, in input order.
     pub sessions: Vec<SessionEval>,
 }
@@ -436,6 +441,8 @@ struct SessionExtra {
     delta_joint_sums: Vec<f64>,
     /// Reaction-window label per forecast frame (when the session has events).
     labels: Option<Vec<Option<EventType>>>,
+    /// Sums of the event-locked responses (when the session has events).
+    locked: Vec<crate::locked::LockedSums>,
 }
 
 /// The APE of the forecast frames `k` with `inside[k]` (`pred` and `truth`
@@ -466,12 +473,14 @@ fn window_ape(
     Ok((wacc.frames() > 0).then(|| ApeSummary::from_report(&wacc.ape(), &s.data.meta.joints)))
 }
 
-/// `windows`: the session's reaction windows, `None` without events (taken
-/// from its header: the rows need not carry the events).
+/// `windows`: the session's reaction windows, `None` without events, and
+/// `events` the avatar's events of the reaction types (both taken from its
+/// header: the rows need not carry the events).
 fn eval_session(
     f: &dyn Forecaster,
     s: &SessionRef<'_>,
     windows: Option<&[ReactionWindow]>,
+    events: &[Event],
     mode: EvalMode,
     opts: &EvalOptions,
 ) -> Result<(SessionEval, SessionExtra), EvalError> {
@@ -605,7 +614,8 @@ fn eval_session(
         block_ape_cm,
         block_s: opts.block_s,
     };
-    Ok((ev, SessionExtra { delta_frames, delta_joint_sums, labels }))
+    let locked = crate::locked::session_sums(s.name, skel, pred, truth, first, s.fps(), events, &opts.reaction_types)?;
+    Ok((ev, SessionExtra { delta_frames, delta_joint_sums, labels, locked }))
 }
 
 /// The AUC of `mean(delta)` per reaction type (positives: frames in windows
@@ -647,12 +657,17 @@ pub fn evaluate<S: SessionSource + ?Sized>(
         return Err(EvalError::Mismatch("no sessions to evaluate".into()));
     }
     let mut windows = Vec::with_capacity(n);
+    let mut events: Vec<Vec<Event>> = Vec::with_capacity(n);
     for i in 0..n {
         let s = sessions.header(i);
         s.check_shapes()?;
         forecaster.check(&s)?;
         s.skeleton(opts.skeleton.as_ref())?;
         windows.push(s.data.events.is_some().then(|| s.reaction_windows(&opts.reaction_types)));
+        let own = s.data.events.iter().flat_map(|e| e.events.iter());
+        events.push(
+            own.filter(|e| e.person == Role::MainAgent && opts.reaction_types.contains(&e.kind)).cloned().collect(),
+        );
     }
     // Every (mode, session) pair in parallel, collected in that order; each
     // job reads its session (no nested parallelism, so at most one session
@@ -664,7 +679,7 @@ pub fn evaluate<S: SessionSource + ?Sized>(
             let rows = sessions.rows(i, 0, usize::MAX)?;
             let s = rows.session()?;
             s.check_shapes()?;
-            eval_session(forecaster, &s, windows[i].as_deref(), m, opts)
+            eval_session(forecaster, &s, windows[i].as_deref(), &events[i], m, opts)
         })
         .collect::<Result<_, _>>()?;
     let mut all = all.into_iter();
@@ -716,6 +731,7 @@ pub fn evaluate<S: SessionSource + ?Sized>(
         } else {
             (None, Vec::new())
         };
+        let locked: Vec<Vec<crate::locked::LockedSums>> = results.iter().map(|r| r.1.locked.clone()).collect();
         modes.push(ModeReport {
             mode,
             seed_s: (mode == EvalMode::Autoregressive).then_some(opts.seed_s),
@@ -724,6 +740,7 @@ pub fn evaluate<S: SessionSource + ?Sized>(
             reaction_windows_by_type,
             delta,
             networks,
+            event_locked: crate::locked::pool(&locked, &opts.reaction_types),
             event_auc,
             sessions: results.into_iter().map(|r| r.0).collect(),
         });
@@ -782,6 +799,56 @@ mod tests {
         assert_eq!(back.modes[0].sessions[0].frame_ape_cm, hold.modes[0].sessions[0].frame_ape_cm);
         assert!((back.modes[0].pooled.angle_deg - hold.modes[0].pooled.angle_deg).abs() < 1e-12);
         assert_eq!(back.options, hold.options);
+    }
+
+    /// The event-locked response of a nod through the whole evaluation, by
+    /// hand: the recording's head tip moves on a circle about X, so its
+    /// displacement at pitch `t` along the displacement at the peak pitch
+    /// `f` is `r (cos(t - f) - cos t - cos f + 1) / (2 sin(f / 2))`, with
+    /// `r` the tip's distance from the axis.
+    #[test]
+    fn event_locked_nods_by_hand() {
+        use crate::locked::LOCKED_LAGS_S;
+        use crate::session::testutil::nod_profile;
+        use dram_data::events::Cause;
+        let a = nod_session(8.0, 30.0, &[2.0, 5.0], 0.3, 0.6, 0.3, "a");
+        let ss = [SessionRef::new("a", &a)];
+        let opts = EvalOptions::default();
+        let rec = evaluate(&Recording, &ss, &opts).unwrap();
+        let hold = evaluate(&HoldLastPose, &ss, &opts).unwrap();
+        let tip = Skeleton::reference().tips[3];
+        let r = (tip[1] * tip[1] + tip[2] * tip[2]).sqrt();
+        // The nods start at 2.3 and 5.3 s (frames 69 and 159) and peak at 0.3 s.
+        let f = 0.3f64;
+        let along = |t: f64| r * ((t - f).cos() - t.cos() - f.cos() + 1.0) / (2.0 * (f / 2.0).sin());
+        for mode in [EvalMode::Autoregressive, EvalMode::TeacherForced] {
+            let c = &rec.mode(mode).unwrap().event_locked;
+            assert_eq!(c.len(), 1, "{c:?}");
+            let c = &c[0];
+            assert_eq!((c.event_type, c.cause, c.point.as_str()), (EventType::Nod, Cause::Interlocutor, "head"));
+            // Lags to 4 s fit after the first nod, to 2 s after the second.
+            assert_eq!(c.lags_s, LOCKED_LAGS_S[..9].to_vec());
+            assert_eq!(c.events, [2, 2, 2, 2, 2, 2, 2, 1, 1]);
+            for (k, &l) in c.lags_s.iter().enumerate() {
+                let frame = 69.0 + (l * 30.0_f64).round();
+                let want = along(nod_profile(frame / 30.0 - 2.3, 0.6, 0.3));
+                assert!((c.recording_cm[k] - want).abs() < 1e-4, "lag {l}: {} against {want}", c.recording_cm[k]);
+                assert_eq!(c.forecast_cm[k], c.recording_cm[k], "the recording forecasts itself");
+            }
+            assert!(c.at(0.25).unwrap().0 > 0.9 * along(f), "near the peak at 0.25 s");
+            let h = &hold.mode(mode).unwrap().event_locked[0];
+            assert_eq!(h.recording_cm, c.recording_cm);
+            if mode == EvalMode::Autoregressive {
+                assert!(h.forecast_cm.iter().all(|&v| v == 0.0), "a held pose does not move: {h:?}");
+            } else {
+                assert!(h.forecast_cm[3] > 0.5 * c.recording_cm[3], "one frame late it follows: {h:?}");
+            }
+        }
+        // A report without the field (written before it) still reads.
+        let mut v = serde_json::to_value(&rec).unwrap();
+        v["modes"][0].as_object_mut().unwrap().remove("event_locked");
+        let back: EvalReport = serde_json::from_value(v).unwrap();
+        assert!(back.modes[0].event_locked.is_empty());
     }
 
     /// The APE inside each type's windows is that of its frames alone (by

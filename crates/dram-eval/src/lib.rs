@@ -3,8 +3,10 @@
 //! The evaluation library behind `dram eval` and `dram table`: forecast
 //! errors in the paper's layout (APE per Table-1 group, PCK curves), paired
 //! t-tests between models, drift of free-running forecasts, the ROC AUC of
-//! DRAM's `mean(delta)` for planted reactions, and the reaction score with
-//! probes and the swap test (issue 9); plus the assembly of Table 1, a
+//! DRAM's `mean(delta)` for planted reactions, the reaction score with
+//! probes and the swap test (issue 9), and event-locked responses (how far
+//! a forecast carries out and keeps each of the avatar's reactions, in
+//! [`locked`]); plus the assembly of Table 1, a
 //! reaction table, Figure 6 and a small SVG line-plot writer. Everything is
 //! pure library code: deterministic (rayon runs sessions and probes in
 //! parallel, results keep a fixed order, sums are taken in that order; the
@@ -154,6 +156,7 @@ pub mod drift;
 mod error;
 pub mod eval;
 pub mod forecaster;
+pub mod locked;
 pub mod pose;
 pub mod reaction;
 mod rng;
@@ -168,6 +171,7 @@ pub use drift::{DriftOptions, DriftReport, drift};
 pub use error::EvalError;
 pub use eval::{ApeSummary, EvalMode, EvalOptions, EvalReport, ModeReport, NetworkApe, TypedApe, evaluate};
 pub use forecaster::{Forecaster, HoldLastPose, ModelForecaster, Recording};
+pub use locked::{LOCKED_LAGS_S, LockedCurve};
 pub use reaction::{ProbePlan, ReactionOptions, ReactionReport, plan_probes, reaction_score};
 pub use session::{Rows, SessionRef, SessionSource};
 pub use table::{Figure6, ReactionTable, Table1, TableEntry, TableOptions, figure6, reaction_table, table1};

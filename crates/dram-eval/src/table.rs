@@ -720,6 +720,7 @@ mod tests {
             reaction_windows_by_type: Vec::new(),
             delta: None,
             networks: None,
+            event_locked: Vec::new(),
             event_auc: vec![EventAuc { event_type: None, auc: Auc { positives: 3, negatives: 5, auc: Some(0.7) } }],
             sessions: vec![s],
         };
