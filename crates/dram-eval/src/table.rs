@@ -366,6 +366,11 @@ pub struct ReactionRow {
     /// The same for the dyadic network (`zd`).
     #[serde(default)]
     pub head_ape_in_reactions_dyadic_cm: Option<f64>,
+    /// How much of the avatar's mirrored posture shifts the forecast keeps:
+    /// the event-locked displacement of their point (the head's tip) 3 s
+    /// after their onset, cm, in the table's mode (see [`crate::locked`]).
+    #[serde(default)]
+    pub mirror_kept_3s_cm: Option<f64>,
     /// Mean joint-angle error over the drift horizon, degrees.
     pub drift_deg: Option<f64>,
     /// APE over the drift horizon, cm.
@@ -383,6 +388,10 @@ pub struct ReactionTable {
     pub drift_covered_s: Option<f64>,
     /// Rows in Table-1 order, then "Hold last pose".
     pub rows: Vec<ReactionRow>,
+    /// The recording's displacement of [`ReactionRow::mirror_kept_3s_cm`]
+    /// (the same data for every model; the first report that has it).
+    #[serde(default)]
+    pub mirror_kept_3s_recording_cm: Option<f64>,
     /// Decimals.
     pub decimals: usize,
 }
@@ -406,6 +415,14 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
     let reference = entries.iter().find(|e| e.kind == Kind::Dram && e.variant == Variant::Tcn);
     let ref_mode = reference.map(|r| mode_of(r, opts.mode)).transpose()?;
     let head_in = SessionMeasure { frames: Frames::Windows, group: Some(Group::Head) };
+    // The recording's and the forecast's displacement 3 s after a mirror.
+    let mirror = |m: &crate::eval::ModeReport| {
+        m.event_locked
+            .iter()
+            .find(|c| c.event_type == EventType::PostureShift && c.cause == dram_data::events::Cause::Interlocutor)
+            .and_then(|c| c.at(3.0))
+    };
+    let mut mirror_recording = None;
     for (_, e) in ordered(entries) {
         let m = mode_of(e, opts.mode)?;
         let head_t = match ref_mode {
@@ -426,6 +443,8 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
         };
         let auc = per_type(|s| s.auc.as_ref().and_then(|a| a.auc));
         let dh = e.drift.and_then(|d| d.horizon(opts.drift_horizon_s));
+        let kept = mirror(m);
+        mirror_recording = mirror_recording.or(kept.map(|k| k.0));
         if let Some(h) = dh {
             covered = Some(covered.map_or(h.covered_s, |c: f64| c.max(h.covered_s)));
             hold = hold.or(Some((h.hold.mean_angle_deg, h.hold.mean_ape_cm)));
@@ -455,6 +474,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                 .collect(),
             head_ape_in_reactions_monadic_cm: network_head(|n| n.monadic_windows.as_ref()),
             head_ape_in_reactions_dyadic_cm: network_head(|n| n.dyadic_windows.as_ref()),
+            mirror_kept_3s_cm: kept.map(|k| k.1),
             drift_deg: dh.map(|h| h.model.mean_angle_deg),
             drift_cm: dh.map(|h| h.model.mean_ape_cm),
         });
@@ -483,6 +503,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                 head_ape_in_reactions_by_type_cm: vec![None; types.len()],
                 head_ape_in_reactions_monadic_cm: None,
                 head_ape_in_reactions_dyadic_cm: None,
+                mirror_kept_3s_cm: None,
                 drift_deg: None,
                 drift_cm: None,
             });
@@ -510,6 +531,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
         head_ape_in_reactions_by_type_cm: vec![None; types.len()],
         head_ape_in_reactions_monadic_cm: None,
         head_ape_in_reactions_dyadic_cm: None,
+        mirror_kept_3s_cm: None,
         drift_deg: hold.map(|h| h.0),
         drift_cm: hold.map(|h| h.1),
     });
@@ -518,6 +540,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
         drift_horizon_s: opts.drift_horizon_s,
         drift_covered_s: covered,
         rows,
+        mirror_kept_3s_recording_cm: mirror_recording,
         decimals: opts.decimals,
     })
 }
@@ -531,8 +554,13 @@ impl ReactionTable {
             _ => format!("{} s", self.drift_horizon_s),
         };
         let mut s = String::from(
-            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced); p: its paired two-tailed t-test against DRAM (TCN) over the sessions (TCN rows); then inside the windows of each response type on its own; then, for DRAM and DRAM w/o attention, what the monadic network f_m and the dyadic network f_d forecast on their own along the model's run (zm, zd; DRAM mixes them by delta, DRAM w/o attention forecasts zd). ",
+            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced); p: its paired two-tailed t-test against DRAM (TCN) over the sessions (TCN rows); then inside the windows of each response type on its own; then, for DRAM and DRAM w/o attention, what the monadic network f_m and the dyadic network f_d forecast on their own along the model's run (zm, zd; DRAM mixes them by delta, DRAM w/o attention forecasts zd). Mirror kept at 3 s: how far the forecast moves the head's tip along the avatar's mirrored posture shifts 3 s after their onset, in the table's mode (cm; a shift carried out and given back scores near 0",
         );
+        s.push_str(&match self.mirror_kept_3s_recording_cm {
+            Some(r) => format!("; the recording: {})", fmt(Some(r), d)),
+            None => ")".into(),
+        });
+        s.push_str(". ");
         s.push_str(&format!(
             "Drift: mean joint-angle error (deg) and APE (cm) of free-running forecasts over {horizon}.\n\n| Model |"
         ));
@@ -547,8 +575,8 @@ impl ReactionTable {
             s.push_str(&format!(" Head APE in {} windows (cm) |", t.name()));
             ncols += 1;
         }
-        s.push_str(" Head APE in reactions, teacher-forced (cm) | Head APE in reactions, f_m alone (cm) | Head APE in reactions, f_d alone (cm) | Drift (deg) | Drift (cm) |\n|---|");
-        ncols += 9;
+        s.push_str(" Head APE in reactions, teacher-forced (cm) | Head APE in reactions, f_m alone (cm) | Head APE in reactions, f_d alone (cm) | Mirror kept at 3 s (cm) | Drift (deg) | Drift (cm) |\n|---|");
+        ncols += 10;
         s.push_str(&"---:|".repeat(ncols));
         s.push('\n');
         for r in &self.rows {
@@ -567,10 +595,11 @@ impl ReactionTable {
                 s.push_str(&format!(" {} |", fmt(r.head_ape_in_reactions_by_type_cm.get(i).copied().flatten(), d)));
             }
             s.push_str(&format!(
-                " {} | {} | {} | {} | {} |\n",
+                " {} | {} | {} | {} | {} | {} |\n",
                 fmt(r.head_ape_in_reactions_teacher_forced_cm, d),
                 fmt(r.head_ape_in_reactions_monadic_cm, d),
                 fmt(r.head_ape_in_reactions_dyadic_cm, d),
+                fmt(r.mirror_kept_3s_cm, d),
                 fmt(r.drift_deg, d),
                 fmt(r.drift_cm, d)
             ));
@@ -897,6 +926,22 @@ mod tests {
             monadic_windows: Some(shifted(0.5)),
             dyadic_windows: Some(shifted(-0.25)),
         });
+        // DRAM's event-locked curves: its mirrors' is the column, at 3 s.
+        let curve = |event_type, cause, rec: f64, fc: f64| crate::locked::LockedCurve {
+            event_type,
+            cause,
+            point: "head".into(),
+            lags_s: vec![1.0, 3.0],
+            recording_cm: vec![rec + 1.0, rec],
+            forecast_cm: vec![fc + 1.0, fc],
+            events: vec![4, 3],
+        };
+        use dram_data::events::Cause;
+        evals[0].modes[0].event_locked = vec![
+            curve(EventType::Nod, Cause::Interlocutor, 0.5, 0.25),
+            curve(EventType::PostureShift, Cause::Own, 10.0, 1.0),
+            curve(EventType::PostureShift, Cause::Interlocutor, 8.5, 0.75),
+        ];
         let dram = reaction(Kind::Dram, &[("nod", 0.57, Some(0.91)), ("posture_shift", 0.12, Some(0.52))]);
         // Human audio scores only nods here: the posture-shift cells stay empty.
         let human = reaction(Kind::HumanAudio, &[("nod", 0.7, None)]);
@@ -922,7 +967,10 @@ mod tests {
         assert_eq!(d.head_ape_in_reactions_by_type_cm, [Some(3.0 + head + 0.25), None]);
         assert_eq!(d.head_ape_in_reactions_monadic_cm, Some(3.0 + head + 0.5));
         assert_eq!(d.head_ape_in_reactions_dyadic_cm, Some(3.0 + head - 0.25));
+        assert_eq!(d.mirror_kept_3s_cm, Some(0.75));
+        assert_eq!(rt.mirror_kept_3s_recording_cm, Some(8.5));
         let h = row("Human audio (TCN)");
+        assert_eq!(h.mirror_kept_3s_cm, None);
         assert_eq!(
             (h.swap.as_slice(), h.auc.as_slice(), h.auc_probes),
             (&[Some(0.7), None][..], &[None, None][..], None)
@@ -938,13 +986,14 @@ mod tests {
             "{header}"
         );
         assert!(
-            header.contains("| p vs DRAM (TCN) | Head APE in nod windows (cm) | Head APE in posture_shift windows (cm) | Head APE in reactions, teacher-forced (cm) | Head APE in reactions, f_m alone (cm) | Head APE in reactions, f_d alone (cm) | Drift (deg) |"),
+            header.contains("| p vs DRAM (TCN) | Head APE in nod windows (cm) | Head APE in posture_shift windows (cm) | Head APE in reactions, teacher-forced (cm) | Head APE in reactions, f_m alone (cm) | Head APE in reactions, f_d alone (cm) | Mirror kept at 3 s (cm) | Drift (deg) |"),
             "{header}"
         );
+        assert!(md.contains("the recording: 8.50)"), "{md}");
         let dram_line = md.lines().find(|l| l.starts_with("| DRAM (TCN) |")).unwrap();
         // One session each: no t-test of the head APE (p "—").
         let tail = format!(
-            " 0.60 | 0.70 | {:.2} | — | {:.2} | — | {:.2} | {:.2} | {:.2} | — | — |",
+            " 0.60 | 0.70 | {:.2} | — | {:.2} | — | {:.2} | {:.2} | {:.2} | 0.75 | — | — |",
             3.0 + head,
             3.25 + head,
             1.5 + head,

@@ -215,6 +215,15 @@ fn every_report_for_the_fourteen_tiny_models() {
         assert_eq!((row.head_ape_in_reactions_monadic_cm, row.head_ape_in_reactions_dyadic_cm), want, "{}", row.label);
         let has = matches!(kind, Kind::Dram | Kind::DramNoAttention);
         assert_eq!(want.0.is_some() && want.1.is_some(), has, "{}", row.label);
+        // How much of the mirrored posture shifts it keeps, from its report.
+        let mirror = ev.modes[0]
+            .event_locked
+            .iter()
+            .find(|c| c.event_type == EventType::PostureShift && c.cause == dram_data::events::Cause::Interlocutor)
+            .and_then(|c| c.at(3.0));
+        assert_eq!(row.mirror_kept_3s_cm, mirror.map(|m| m.1), "{}", row.label);
+        assert_eq!(rt.mirror_kept_3s_recording_cm, mirror.map(|m| m.0), "{}", row.label);
+        assert!(mirror.is_some(), "{}: the test sessions have mirrors with 3 s after them", row.label);
     }
     assert!(rt.response_types.contains(&EventType::Nod));
     let lag_row = &rt.rows[14];
