@@ -54,7 +54,7 @@ enum Cmd {
     /// The 25 eGeMAPS low-level descriptors of a WAV file at the pose frame rate.
     #[command(after_help = "Example:\n  dram features --wav talk.wav --out talk.npy --fps 90 --csv talk.csv")]
     Features(FeaturesArgs),
-    /// Evaluate a model on held-out sessions: APE per joint group, PCK, mean(delta), drift, reaction score.
+    /// Evaluate a model on held-out sessions: APE per joint group, PCK, mean(delta), drift, reaction score, event-locked responses.
     #[command(
         after_help = "Example:\n  dram eval --model dram-tcn.safetensors --sessions data/imported --out dram-tcn.eval.json"
     )]
