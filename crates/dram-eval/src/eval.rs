@@ -12,7 +12,7 @@
 //! accumulator over all sessions' frames gives: sums of distances and hits
 //! over total frames).
 
-use dram_data::events::{Event, EventType, Role};
+use dram_data::events::{Event, EventType};
 use dram_data::metrics::{ApeReport, DEFAULT_SIGMAS, MetricAccumulator, PckReport};
 use dram_data::skeleton::{Group, Skeleton};
 use dram_model::ForecastMode;
@@ -474,8 +474,8 @@ fn window_ape(
 }
 
 /// `windows`: the session's reaction windows, `None` without events, and
-/// `events` the avatar's events of the reaction types (both taken from its
-/// header: the rows need not carry the events).
+/// `events` its events (both taken from its header: the rows need not carry
+/// the events).
 fn eval_session(
     f: &dyn Forecaster,
     s: &SessionRef<'_>,
@@ -657,17 +657,12 @@ pub fn evaluate<S: SessionSource + ?Sized>(
         return Err(EvalError::Mismatch("no sessions to evaluate".into()));
     }
     let mut windows = Vec::with_capacity(n);
-    let mut events: Vec<Vec<Event>> = Vec::with_capacity(n);
     for i in 0..n {
         let s = sessions.header(i);
         s.check_shapes()?;
         forecaster.check(&s)?;
         s.skeleton(opts.skeleton.as_ref())?;
         windows.push(s.data.events.is_some().then(|| s.reaction_windows(&opts.reaction_types)));
-        let own = s.data.events.iter().flat_map(|e| e.events.iter());
-        events.push(
-            own.filter(|e| e.person == Role::MainAgent && opts.reaction_types.contains(&e.kind)).cloned().collect(),
-        );
     }
     // Every (mode, session) pair in parallel, collected in that order; each
     // job reads its session (no nested parallelism, so at most one session
@@ -679,7 +674,8 @@ pub fn evaluate<S: SessionSource + ?Sized>(
             let rows = sessions.rows(i, 0, usize::MAX)?;
             let s = rows.session()?;
             s.check_shapes()?;
-            eval_session(forecaster, &s, windows[i].as_deref(), &events[i], m, opts)
+            let events = sessions.header(i).data.events.as_ref().map_or(&[][..], |e| e.events.as_slice());
+            eval_session(forecaster, &s, windows[i].as_deref(), events, m, opts)
         })
         .collect::<Result<_, _>>()?;
     let mut all = all.into_iter();

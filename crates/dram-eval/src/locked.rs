@@ -29,7 +29,7 @@
 use serde::{Deserialize, Serialize};
 
 use dram_data::events::{Cause, Event, EventType, Role};
-use dram_data::fk::Fk;
+use dram_data::fk::positions;
 use dram_data::skeleton::Skeleton;
 
 use crate::error::EvalError;
@@ -132,17 +132,9 @@ pub(crate) fn event_curve(
 /// One joint's reported points, one per frame.
 type Track = Vec<[f64; 3]>;
 
-/// The reported points of joint `j` over `poses` (`[frames, 4J]`).
-fn point_track(fk: &mut Fk<'_>, skel: &Skeleton, poses: &[f32], j: usize) -> Result<Track, dram_data::DataError> {
-    let mut pts = vec![[0.0; 3]; skel.num_joints()];
-    poses
-        .chunks_exact(skel.pose_dim())
-        .enumerate()
-        .map(|(t, row)| {
-            fk.frame(row, t, &mut pts)?;
-            Ok(pts[j])
-        })
-        .collect()
+/// Joint `j`'s track out of `[frames, J]` points.
+fn joint_track(points: &[[f64; 3]], joints: usize, j: usize) -> Track {
+    points.iter().skip(j).step_by(joints).copied().collect()
 }
 
 /// The deepest of `joints` in `skel` (most ancestors), if any is in it.
@@ -176,19 +168,25 @@ pub(crate) fn session_sums(
     types: &[EventType],
 ) -> Result<Vec<LockedSums>, EvalError> {
     let mut out: Vec<LockedSums> = Vec::new();
-    // (joint, recorded points, forecast points), computed once per joint.
+    // Every joint's recorded and forecast points, computed at the first
+    // event that needs them; then (joint, recorded, forecast) tracks.
+    let mut points: Option<(Track, Track)> = None;
     let mut tracks: Vec<(usize, Track, Track)> = Vec::new();
-    let mut fk = Fk::new(skel).map_err(|e| EvalError::data(session, "event-locked responses", e))?;
+    let nj = skel.num_joints();
     let frame = |t: f64| (t * fps).round().max(0.0) as usize;
     for e in events.iter().filter(|e| e.person == Role::MainAgent && types.contains(&e.kind)) {
         let Some(j) = deepest(skel, &e.joints) else { continue };
         let t = match tracks.iter().position(|t| t.0 == j) {
             Some(t) => t,
             None => {
-                let err = |e| EvalError::data(session, "event-locked responses", e);
-                let rec = point_track(&mut fk, skel, truth, j).map_err(err)?;
-                let fc = point_track(&mut fk, skel, pred, j).map_err(err)?;
-                tracks.push((j, rec, fc));
+                let (rec, fc) = match &points {
+                    Some(p) => p,
+                    None => {
+                        let err = |e| EvalError::data(session, "event-locked responses", e);
+                        points.insert((positions(skel, truth).map_err(err)?, positions(skel, pred).map_err(err)?))
+                    }
+                };
+                tracks.push((j, joint_track(rec, nj, j), joint_track(fc, nj, j)));
                 tracks.len() - 1
             }
         };

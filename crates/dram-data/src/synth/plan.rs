@@ -968,9 +968,9 @@ mod tests {
 
     #[test]
     fn turn_shift_fraction_reads_as_zero_from_older_configs_and_is_a_probability() {
-        let mut v = serde_json::to_value(ConversationParams::default()).unwrap();
+        // Left out at 0, so a default config reads as an older one.
+        let v = serde_json::to_value(ConversationParams::default()).unwrap();
         assert!(v.get("turn_shift_fraction").is_none(), "left out at 0: {v}");
-        v.as_object_mut().unwrap().remove("turn_shift_fraction");
         let set = ConversationParams { turn_shift_fraction: 0.25, ..ConversationParams::default() };
         let w = serde_json::to_value(&set).unwrap();
         assert_eq!(serde_json::from_value::<ConversationParams>(w).unwrap(), set);
