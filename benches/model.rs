@@ -11,6 +11,10 @@
 //!   batched step (2 threads) on every SIMD tier from AVX2 up that this CPU
 //!   has, in one run, so that the tiers compare as ratios (AVX-512 VNNI's
 //!   `vpdpbusd` against AVX2's three-instruction integer step).
+//! - `draw`: a host drawing a 30 fps model at 90 Hz: the model step alone
+//!   against the step plus its three `PoseClock` draws (the ratio is what
+//!   drawing between model frames costs), and one draw alone (throughput in
+//!   joints slerped).
 //! - `train_step`: one training step (forward + backward + Adam) on a batch of
 //!   32 windows of 256 frames, both variants, 1 and 2 threads; throughput in
 //!   frames (8192 per step).
@@ -70,6 +74,38 @@ fn stream_step(c: &mut Criterion) {
             bench_step(&mut g, kernels(), &m, BenchmarkId::new(name, "1avatar"));
         }
     }
+    g.finish();
+}
+
+fn draw(c: &mut Criterion) {
+    let mut g = c.benchmark_group("draw");
+    let k = kernels();
+    let m = paper(Kind::Dram, Variant::Tcn);
+    let (x, xh, yh) = (vec![0.1f32; 25], vec![0.2f32; 25], vec![0.3f32; 48]);
+    let mut st = m.new_state();
+    let mut clock = dram_model::PoseClock::new(48, 30.0).unwrap();
+    let mut drawn = vec![0.0f32; 48];
+    g.throughput(Throughput::Elements(1));
+    g.bench_function(BenchmarkId::new("dram_tcn", "step"), |b| {
+        b.iter(|| black_box(m.step(k, &mut st, black_box(&x), &xh, &yh).unwrap().pose[0]))
+    });
+    g.bench_function(BenchmarkId::new("dram_tcn", "step_and_3_draws"), |b| {
+        b.iter(|| {
+            let out = m.step(k, &mut st, black_box(&x), &xh, &yh).unwrap();
+            clock.push(out.pose).unwrap();
+            for d in 0..3 {
+                clock.pose_at(d as f32 / 3.0, &mut drawn).unwrap();
+                black_box(drawn[0]);
+            }
+        })
+    });
+    g.throughput(Throughput::Elements(12));
+    g.bench_function(BenchmarkId::new("pose_at", "12joints"), |b| {
+        b.iter(|| {
+            clock.pose_at(black_box(0.37), &mut drawn).unwrap();
+            black_box(drawn[0]);
+        })
+    });
     g.finish();
 }
 
@@ -147,6 +183,6 @@ fn train_step(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(3));
-    targets = stream_step, batch_step, int8_tier, train_step
+    targets = stream_step, batch_step, int8_tier, draw, train_step
 }
 criterion_main!(benches);

@@ -447,6 +447,7 @@ mod tests {
             entry!("dram_model_kind", dram_model_kind(null(), null_mut(), 0, null_mut())),
             entry!("dram_model_variant", dram_model_variant(null(), null_mut(), 0, null_mut())),
             entry!("dram_model_joint_name", dram_model_joint_name(null(), 0, null_mut(), 0, null_mut())),
+            entry!("dram_pose_interpolate", dram_pose_interpolate(null(), null(), 0, null(), 0, 0.0, null_mut(), 0)),
             entry!("dram_session_new", dram_session_new(null(), null_mut())),
             entry!("dram_session_clone", dram_session_clone(null(), null_mut())),
             entry!("dram_session_free", dram_session_free(null_mut())),

@@ -33,6 +33,7 @@ pub mod fuzzing;
 mod guard;
 mod last_error;
 mod model;
+mod pose;
 mod ptr;
 mod session;
 mod status;
@@ -50,6 +51,7 @@ pub use model::{
     dram_model_load, dram_model_load_from_memory, dram_model_variant, dram_model_weight_precision,
     dram_model_with_weight_precision,
 };
+pub use pose::dram_pose_interpolate;
 pub use session::{
     DramSession, dram_session_clone, dram_session_delta, dram_session_frames, dram_session_free, dram_session_new,
     dram_session_reset, dram_session_step, dram_session_step_observed,

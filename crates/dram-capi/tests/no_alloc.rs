@@ -1,12 +1,13 @@
 //! The C ABI's per-frame calls allocate nothing: a counting global allocator
 //! watches `dram_session_step`, `dram_session_step_observed`,
 //! `dram_session_step_batch` (with a mixed observed mask) and
-//! `dram_session_delta` at the paper preset, TCN and LSTM. (A failed call
+//! `dram_session_delta` (and `dram_pose_interpolate`) at the paper preset, TCN and LSTM. (A failed call
 //! may allocate: its message is formatted into the last error.)
 
 use dram_capi::{
-    DramModel, DramSession, DramStatus, dram_model_free, dram_model_load_from_memory, dram_session_delta,
-    dram_session_free, dram_session_new, dram_session_step, dram_session_step_batch, dram_session_step_observed,
+    DramModel, DramSession, DramStatus, dram_model_free, dram_model_load_from_memory, dram_pose_interpolate,
+    dram_session_delta, dram_session_free, dram_session_new, dram_session_step, dram_session_step_batch,
+    dram_session_step_observed,
 };
 use dram_model::{Kind, Model, ModelConfig, Preset, Variant};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -58,7 +59,7 @@ fn handle(variant: Variant) -> *mut DramModel {
 }
 
 /// One frame: a single step, an observed step, a batch with a mixed mask,
-/// and a residual-vector read. Every call must succeed.
+/// a residual-vector read and an interpolation. Every call must succeed.
 fn frame(h: *const DramModel, one: *mut DramSession, many: &[*mut DramSession], x: &[Vec<f32>; 4], out: &mut [f32]) {
     let [aa, ap, ha, hp] = x;
     let observed: [u8; N] = [1, 0, 0, 1, 0, 1];
@@ -101,6 +102,10 @@ fn frame(h: *const DramModel, one: *mut DramSession, many: &[*mut DramSession], 
         );
         assert_eq!(st, DramStatus::Ok);
         assert_eq!(dram_session_delta(h, many[2], out.as_mut_ptr(), P), DramStatus::Ok);
+        // Drawing between the last two forecasts (rows 0 and 1 of the batch).
+        let (rows, rest) = out.split_at_mut(2 * P);
+        let st = dram_pose_interpolate(h, rows.as_ptr(), P, rows[P..].as_ptr(), P, 0.4, rest.as_mut_ptr(), P);
+        assert_eq!(st, DramStatus::Ok);
     }
 }
 

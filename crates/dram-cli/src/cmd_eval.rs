@@ -3,11 +3,11 @@
 //! `mean(delta)` statistics, drift against holding the last pose, and the
 //! reaction score on sessions with ground-truth events.
 
-use crate::cmd_forecast::{check_fit, load_model};
-use crate::sessions::{EvalSessions, Opened, open_all};
+use crate::cmd_forecast::{fit_ratio, load_model};
+use crate::sessions::{EvalSessions, Opened, Session, open_all};
 use dram_eval::{
-    DriftOptions, DriftReport, EvalMode, EvalOptions, EvalReport, ModelForecaster, ReactionOptions, ReactionReport,
-    drift, evaluate, plan_probes, reaction_score,
+    ClockedForecaster, DriftOptions, DriftReport, EvalMode, EvalOptions, EvalReport, Forecaster, ModelForecaster,
+    ReactionOptions, ReactionReport, drift, evaluate, plan_probes, reaction_score,
 };
 use dram_model::Model;
 use std::path::Path;
@@ -36,27 +36,32 @@ pub(crate) fn eval_sessions(paths: &[std::path::PathBuf], all: bool) -> Result<V
     Ok(s)
 }
 
+/// Evaluates `model` on `refs`, whose frame rate is `ratio` times the
+/// model's (1: the same; more: the forecast drawn at the sessions' rate).
 pub(crate) fn run(
     model: &Model,
     refs: &EvalSessions<'_>,
+    ratio: usize,
     seed_s: f64,
     renormalize: bool,
     with_drift: bool,
     with_reaction: bool,
     keep_frames: bool,
 ) -> Result<FullEval, String> {
-    let f = ModelForecaster::new(model, renormalize);
+    let inner = ModelForecaster::new(model, renormalize);
+    let clocked = ClockedForecaster { inner, ratio };
+    let f: &dyn Forecaster = if ratio > 1 { &clocked } else { &inner };
     let opts = EvalOptions { seed_s, keep_frames, ..EvalOptions::default() };
-    let eval = evaluate(&f, refs, &opts).map_err(|e| e.to_string())?;
+    let eval = evaluate(f, refs, &opts).map_err(|e| e.to_string())?;
     let drift = if with_drift {
-        Some(drift(&f, refs, &DriftOptions { seed_s, ..DriftOptions::default() }).map_err(|e| e.to_string())?)
+        Some(drift(f, refs, &DriftOptions { seed_s, ..DriftOptions::default() }).map_err(|e| e.to_string())?)
     } else {
         None
     };
     let has_events = refs.has_events();
     let reaction = if with_reaction && has_events {
         let plan = plan_probes(refs, &ReactionOptions::default()).map_err(|e| e.to_string())?;
-        Some(reaction_score(&f, refs, &plan).map_err(|e| e.to_string())?)
+        Some(reaction_score(f, refs, &plan).map_err(|e| e.to_string())?)
     } else {
         None
     };
@@ -219,11 +224,28 @@ pub(crate) fn main(a: &crate::EvalArgs) -> Result<(), String> {
     let mut model = load_model(&a.model)?;
     model.set_weight_precision(a.weights);
     let sessions = eval_sessions(&a.sessions, a.all)?;
+    let mut ratio = None;
     for s in &sessions {
-        check_fit(&model, s, &a.model)?;
+        let r = fit_ratio(&model, s, &a.model)?;
+        if *ratio.get_or_insert(r) != r {
+            return Err(format!(
+                "{}: at {} fps, but the first session is at {} fps: evaluate sessions of one rate at a time",
+                s.dir().display(),
+                s.fps(),
+                sessions[0].fps()
+            ));
+        }
+    }
+    let ratio = ratio.unwrap_or(1);
+    if ratio > 1 && !a.json {
+        println!(
+            "the model runs at {} fps on one frame in {ratio} of the sessions; its forecast is drawn at their {} fps (slerp between model frames, no added latency)",
+            model.config().fps,
+            sessions[0].fps()
+        );
     }
     let refs = EvalSessions::new(&sessions.iter().collect::<Vec<_>>())?;
-    let r = run(&model, &refs, a.seed_seconds, !a.raw_feedback, !a.no_drift, !a.no_reaction, a.frames)?;
+    let r = run(&model, &refs, ratio, a.seed_seconds, !a.raw_feedback, !a.no_drift, !a.no_reaction, a.frames)?;
     let json = to_json(&r, a.frames);
     write_json(&a.out, &json)?;
     if a.json {

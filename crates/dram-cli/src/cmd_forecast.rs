@@ -11,6 +11,29 @@ pub(crate) fn load_model(path: &Path) -> Result<Model, String> {
 
 /// Checks that a session fits a model: audio dimension, joints, frame rate.
 pub(crate) fn check_fit(model: &Model, s: &impl Session, model_path: &Path) -> Result<(), String> {
+    match fit_ratio(model, s, model_path)? {
+        1 => Ok(()),
+        _ => Err(rate_error(model, s, model_path)),
+    }
+}
+
+fn rate_error(model: &Model, s: &impl Session, model_path: &Path) -> String {
+    let c = model.config();
+    format!(
+        "{}: the session is at {} fps, the model {} at {} fps; re-import it with --fps {}",
+        s.dir().display(),
+        s.fps(),
+        model_path.display(),
+        c.fps,
+        c.fps
+    )
+}
+
+/// Checks that the model can run on `s` (audio width, joints) and returns
+/// how many session frames make one model frame: 1 at the model's rate, a
+/// whole `r >= 2` at `r` times it (the forecast is then drawn at the
+/// session's rate, see `dram_eval::ClockedForecaster`).
+pub(crate) fn fit_ratio(model: &Model, s: &impl Session, model_path: &Path) -> Result<usize, String> {
     let c = model.config();
     if s.audio_dim() != c.a {
         return Err(format!(
@@ -28,23 +51,22 @@ pub(crate) fn check_fit(model: &Model, s: &impl Session, model_path: &Path) -> R
             model_path.display()
         ));
     }
-    if (s.fps() - c.fps).abs() > 1e-6 * c.fps {
-        return Err(format!(
-            "{}: the session is at {} fps, the model {} at {} fps; re-import it with --fps {}",
-            s.dir().display(),
-            s.fps(),
-            model_path.display(),
-            c.fps,
-            c.fps
-        ));
+    if (s.fps() - c.fps).abs() <= 1e-6 * c.fps {
+        return Ok(1);
     }
-    Ok(())
+    dram_eval::clock_ratio(c.fps, s.fps()).ok_or_else(|| {
+        format!(
+            "{} (or at a whole multiple of {} fps, to draw the forecast at that rate)",
+            rate_error(model, s, model_path),
+            c.fps
+        )
+    })
 }
 
 pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
     let model = load_model(&a.model)?;
     let s = load(&a.session)?;
-    check_fit(&model, &s, &a.model)?;
+    let ratio = fit_ratio(&model, &s, &a.model)?;
     let mode = if a.teacher_forced {
         ForecastMode::TeacherForced
     } else {
@@ -59,8 +81,13 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
             s.s.frames()
         ));
     }
-    let f =
-        model.forecast_with(dram_model::kernels(), &s.streams(), mode, !a.raw_feedback).map_err(|e| e.to_string())?;
+    let inner = dram_eval::ModelForecaster::new(&model, !a.raw_feedback);
+    let f = if ratio > 1 {
+        dram_eval::Forecaster::forecast(&dram_eval::ClockedForecaster { inner, ratio }, &s.streams(), mode)
+    } else {
+        dram_eval::Forecaster::forecast(&inner, &s.streams(), mode)
+    }
+    .map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let (t, p) = (s.s.frames(), model.config().p);
     let arr = |v: Vec<f32>| Array2::new(t, p, v).map_err(|e| e.to_string());
@@ -80,16 +107,26 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
         "avatar_pose": a.out.join("avatar_pose.npy"), "delta": f.delta.as_ref().map(|_| a.out.join("delta.npy")),
         "monadic_pose": f.networks.as_ref().map(|_| a.out.join("monadic_pose.npy")),
         "dyadic_pose": f.networks.as_ref().map(|_| a.out.join("dyadic_pose.npy")),
-        "bvh": a.bvh,
+        "bvh": a.bvh, "fps": s.fps(), "model_fps": model.config().fps,
     });
     if a.json {
         println!("{summary}");
     } else {
         println!(
-            "forecast {} frames of {} (first forecast at frame {}): {}{}{}",
+            "forecast {} frames of {} (first forecast at frame {}{}): {}{}{}",
             t,
             s.name,
             f.first_forecast,
+            if ratio > 1 {
+                format!(
+                    "; the model runs at {} fps on one frame in {}, drawn at the session's {} fps",
+                    model.config().fps,
+                    ratio,
+                    s.fps()
+                )
+            } else {
+                String::new()
+            },
             a.out.join("avatar_pose.npy").display(),
             if f.delta.is_some() { format!(", {}", a.out.join("delta.npy").display()) } else { String::new() },
             if f.networks.is_some() {

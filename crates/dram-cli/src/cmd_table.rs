@@ -235,7 +235,7 @@ pub(crate) fn run_all(
         } else {
             // Per-block errors (what the paired tests need), not per-frame:
             // memory and the evaluation files do not grow with the test split.
-            let e = eval_run(&model, &test, 1.0, true, true, true, false)?;
+            let e = eval_run(&model, &test, 1, 1.0, true, true, true, false)?;
             write_json(&eval_path, &crate::cmd_eval::to_json(&e, false))?;
             e
         };

@@ -286,7 +286,10 @@ struct EvalArgs {
     /// The model file.
     #[arg(long)]
     model: PathBuf,
-    /// Sessions or datasets (a dataset's test split is used unless --all).
+    /// Sessions or datasets (a dataset's test split is used unless --all), at the model's frame rate or at a
+    /// whole multiple of it (a 30 fps model on sessions imported at 90: the model reads one frame in three and its
+    /// forecast is drawn at 90 fps by slerp between model frames, as an engine would draw it; every score is
+    /// then at 90 fps).
     #[arg(long, num_args = 1.., required = true)]
     sessions: Vec<PathBuf>,
     /// Where to write the report (JSON).
@@ -493,7 +496,8 @@ struct ForecastArgs {
     /// The model file.
     #[arg(long)]
     model: PathBuf,
-    /// The feature session to forecast.
+    /// The feature session to forecast, at the model's frame rate or at a whole multiple of it (the forecast is
+    /// then drawn at the session's rate, by slerp between model frames).
     #[arg(long)]
     session: PathBuf,
     /// Output directory: avatar_pose.npy; for DRAM also delta.npy; for DRAM and DRAM w/o attention also

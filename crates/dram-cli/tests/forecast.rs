@@ -3,17 +3,8 @@
 
 mod common;
 
-use common::{TINY_TRAINING, dram, ok, small_dataset};
+use common::{TINY_TRAINING, dram, forecast, ok, small_dataset};
 use dram_data::npy;
-use std::path::Path;
-
-fn forecast(model: &Path, session: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
-    let mut cmd = dram();
-    cmd.args(["forecast", "--model"]).arg(model).arg("--session").arg(session).arg("--out").arg(out).args(extra);
-    let o = cmd.arg("--json").output().unwrap();
-    assert!(o.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).unwrap()
-}
 
 #[test]
 fn forecast_writes_the_pose_delta_and_each_networks_forecast() {

@@ -924,7 +924,14 @@ mod tests {
         struct TwoNets;
         impl Forecaster for TwoNets {
             fn info(&self) -> ForecasterInfo {
-                ForecasterInfo { name: "two".into(), kind: None, variant: None, fps: None, renormalize_feedback: None }
+                ForecasterInfo {
+                    name: "two".into(),
+                    kind: None,
+                    variant: None,
+                    fps: None,
+                    renormalize_feedback: None,
+                    output_fps: None,
+                }
             }
             fn forecast(&self, s: &SessionStreams<'_>, mode: ForecastMode) -> Result<Forecast, ModelError> {
                 let hold = HoldLastPose.forecast(s, mode)?;

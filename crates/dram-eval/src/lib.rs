@@ -36,7 +36,9 @@
 //! - [`table::table1`], [`table::reaction_table`], [`table::figure6`] over
 //!   [`table::TableEntry`]s; `to_markdown()`, `to_json()`, `to_svg()`.
 //! - Forecasters: [`forecaster::ModelForecaster`] (a `dram_model::Model`,
-//!   optionally renormalising fed-back quaternions), [`forecaster::Recording`]
+//!   optionally renormalising fed-back quaternions; [`forecaster::ClockedForecaster`]
+//!   runs it on sessions at a whole multiple of its rate and draws its
+//!   forecast at theirs), [`forecaster::Recording`]
 //!   and [`forecaster::HoldLastPose`] (the references).
 //!
 //! ## Definitions
@@ -170,7 +172,7 @@ pub use compare::{Frames, PairingUnit, SessionMeasure, SessionPair, compare, pai
 pub use drift::{DriftOptions, DriftReport, drift};
 pub use error::EvalError;
 pub use eval::{ApeSummary, EvalMode, EvalOptions, EvalReport, ModeReport, NetworkApe, TypedApe, evaluate};
-pub use forecaster::{Forecaster, HoldLastPose, ModelForecaster, Recording};
+pub use forecaster::{ClockedForecaster, Forecaster, HoldLastPose, ModelForecaster, Recording, clock_ratio};
 pub use locked::{LOCKED_LAGS_S, LockedCurve};
 pub use reaction::{ProbePlan, ReactionOptions, ReactionReport, plan_probes, reaction_score};
 pub use session::{Rows, SessionRef, SessionSource};

@@ -1248,7 +1248,14 @@ mod tests {
 
     impl Forecaster for Reactive {
         fn info(&self) -> ForecasterInfo {
-            ForecasterInfo { name: "reactive".into(), kind: None, variant: None, fps: None, renormalize_feedback: None }
+            ForecasterInfo {
+                name: "reactive".into(),
+                kind: None,
+                variant: None,
+                fps: None,
+                renormalize_feedback: None,
+                output_fps: None,
+            }
         }
 
         fn forecast(&self, s: &SessionStreams<'_>, mode: ForecastMode) -> Result<Forecast, ModelError> {

@@ -760,6 +760,7 @@ mod tests {
                 variant: Some(variant.name().into()),
                 fps: Some(10.0),
                 renormalize_feedback: Some(true),
+                output_fps: None,
             },
             options: EvalOptions::default(),
             modes: vec![mode],

@@ -1,6 +1,7 @@
 //! The per-frame path allocates nothing: a counting global allocator watches
 //! `Model::step` and `Model::step_observed` for every kind, both variants and
-//! every weight precision, at the paper preset's sizes.
+//! every weight precision, at the paper preset's sizes, and `PoseClock`
+//! drawing between model frames.
 
 use dram_model::{Kind, Model, ModelConfig, Preset, Variant, WeightPrecision, kernels};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -126,4 +127,32 @@ fn batched_steps_allocate_nothing_after_warm_up() {
             );
         }
     }
+}
+
+#[test]
+fn drawing_between_model_frames_allocates_nothing() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let joints: Vec<String> = (0..12).map(|i| format!("j{i}")).collect();
+    let k = kernels();
+    let cfg = ModelConfig::new(Kind::Dram, Variant::Tcn, Preset::Paper, 25, joints, 30.0).unwrap();
+    let m = Model::init(cfg, 1).unwrap();
+    let mut st = m.new_state();
+    let mut clock = dram_model::PoseClock::new(48, 30.0).unwrap();
+    let (x, xh, yh) = (vec![0.1f32; 25], vec![0.3f32; 25], vec![0.4f32; 48]);
+    let mut drawn = vec![0.0f32; 48];
+    m.step(k, &mut st, &x, &xh, &yh).unwrap();
+    ALLOCS.store(0, Ordering::SeqCst);
+    counting(true);
+    for t in 0..300u64 {
+        let out = m.step(k, &mut st, &x, &xh, &yh).unwrap();
+        clock.push(out.pose).unwrap();
+        // Three draws per model frame, as a 90 Hz host of a 30 fps model.
+        for d in 0..3 {
+            clock.pose_at(d as f32 / 3.0, &mut drawn).unwrap();
+            clock.pose_at_time((t as f64 + d as f64 / 3.0) / 30.0, t + 1, &mut drawn).unwrap();
+            std::hint::black_box(drawn[0]);
+        }
+    }
+    counting(false);
+    assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "the pose clock allocated");
 }

@@ -220,6 +220,10 @@ static void bad_input(const Fixture *f, const DramModel *model, const DramModel 
                   DRAM_STATUS_NON_FINITE);
     expect_status("session of another model", dram_session_step(other, s, aa, f->a, ha, f->a, hp, f->p, out, f->p),
                   DRAM_STATUS_WRONG_MODEL);
+    expect_status("interpolation into itself", dram_pose_interpolate(model, out, f->p, hp, f->p, 0.5f, out, f->p),
+                  DRAM_STATUS_INVALID_ARGUMENT);
+    expect_status("interpolation at a NaN phase", dram_pose_interpolate(model, hp, f->p, hp, f->p, NAN, out, f->p),
+                  DRAM_STATUS_NON_FINITE);
     expect_status("session passed as model",
                   dram_session_step((const DramModel *)(const void *)s, s, aa, f->a, ha, f->a, hp, f->p, out, f->p),
                   DRAM_STATUS_INVALID_HANDLE);
@@ -262,6 +266,46 @@ static void bad_input(const Fixture *f, const DramModel *model, const DramModel 
                 (unsigned long long)after);
         failures++;
     }
+}
+
+/* ---- Drawing between model frames: dram_pose_interpolate. */
+
+/* |dot| of quaternion q with the normalised r. */
+static double abs_dot_unit(const float *q, const float *r) {
+    double n = sqrt((double)r[0] * r[0] + (double)r[1] * r[1] + (double)r[2] * r[2] + (double)r[3] * r[3]);
+    double d = 0;
+    for (int i = 0; i < 4; i++) d += (double)q[i] * r[i];
+    return fabs(d) / n;
+}
+
+/* Between each pair of consecutive forecasts of session 0: unit quaternions,
+   the endpoints at phases 0 and 1, and at 0.5 the same angle to both. */
+static void check_interpolation(const DramModel *model, const float *pose, uint32_t frames, size_t p) {
+    float out[256];
+    size_t checked = 0;
+    double worst = 0;
+    for (uint32_t t = 1; t < frames; t++) {
+        const float *from = pose + (size_t)(t - 1) * p, *to = pose + (size_t)t * p;
+        const float phases[3] = {0.0f, 0.5f, 1.0f};
+        for (int k = 0; k < 3; k++) {
+            CHECK(dram_pose_interpolate(model, from, p, to, p, phases[k], out, p));
+            for (size_t j = 0; j < p; j += 4) {
+                double n = 0;
+                for (int i = 0; i < 4; i++) n += (double)out[j + i] * out[j + i];
+                double e = fabs(n - 1.0);
+                if (k == 0) e += 1.0 - abs_dot_unit(out + j, from + j);
+                if (k == 2) e += 1.0 - abs_dot_unit(out + j, to + j);
+                if (k == 1) e += fabs(abs_dot_unit(out + j, from + j) - abs_dot_unit(out + j, to + j));
+                if (e > worst) worst = e;
+                checked++;
+            }
+        }
+    }
+    if (!(worst <= 1e-5)) {
+        fprintf(stderr, "FAIL dram_pose_interpolate is off by %.3g\n", worst);
+        failures++;
+    }
+    printf("interpolate: %zu quaternions between consecutive forecasts, worst error %.3g\n", checked, worst);
 }
 
 /* ---- Main ------------------------------------------------------------- */
@@ -384,6 +428,7 @@ int main(int argc, char **argv) {
             }
         }
     }
+    check_interpolation(model, pose, f.frames, p);
     uint64_t frames0 = 0;
     CHECK(dram_session_frames(sessions[0], &frames0));
     if (frames0 != f.frames - f.reset_frame) {

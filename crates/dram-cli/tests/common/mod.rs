@@ -43,3 +43,19 @@ pub(crate) fn small_dataset(dir: &std::path::Path, seed: u64, name: &str, fps: f
         .arg(fps.to_string()));
     data
 }
+
+/// Runs `dram forecast --json` of `model` on `session` into `out` (with
+/// `extra` arguments) and returns its summary; fails the test on an error.
+#[allow(dead_code)] // not every test crate forecasts
+pub(crate) fn forecast(
+    model: &std::path::Path,
+    session: &std::path::Path,
+    out: &std::path::Path,
+    extra: &[&str],
+) -> serde_json::Value {
+    let mut cmd = dram();
+    cmd.args(["forecast", "--model"]).arg(model).arg("--session").arg(session).arg("--out").arg(out).args(extra);
+    let o = cmd.arg("--json").output().unwrap();
+    assert!(o.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
