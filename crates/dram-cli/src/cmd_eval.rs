@@ -114,6 +114,16 @@ pub(crate) fn summary(r: &FullEval) -> String {
                 w.frames
             );
         }
+        let axes = |a: &dram_eval::ApeSummary| {
+            a.group_rms(dram_data::skeleton::Group::Head).map(|r| format!("{:.2} / {:.2} / {:.2}", r[0], r[1], r[2]))
+        };
+        if let Some(all) = axes(a) {
+            let windows = m.reaction_windows.as_ref().and_then(axes);
+            out += &format!(
+                "                Head error sideways / up / forward (root mean square): {all} cm{}\n",
+                windows.map_or(String::new(), |w| format!(", inside the reaction windows {w}"))
+            );
+        }
         if let Some(n) = &m.networks {
             let head = |a: Option<&dram_eval::ApeSummary>| {
                 a.and_then(|a| a.group(dram_data::skeleton::Group::Head)).map_or("-".into(), |v| format!("{v:.2}"))

@@ -1,6 +1,6 @@
 //! `dram eval`'s printed summary gives the reaction scores of each response
-//! type and the APE inside the reaction windows (all and per type), and they
-//! are the report's own numbers.
+//! type, the APE inside the reaction windows (all and per type) and the
+//! head's error along each axis, and they are the report's own numbers.
 
 mod common;
 
@@ -82,6 +82,20 @@ fn the_summary_prints_each_response_types_scores_from_the_report() {
             head(w),
             by.join(", "),
             w["frames"]
+        );
+        assert!(text.lines().any(|l| l == line), "no line\n{line}\nin\n{text}");
+        // The head's error along each axis, all frames and inside the windows.
+        let axes = |a: &serde_json::Value| {
+            let g = a["groups_rms"].as_array().unwrap().iter().find(|g| g["group"] == "Head").unwrap();
+            let r: Vec<String> =
+                g["rms_cm"].as_array().unwrap().iter().map(|v| format!("{:.2}", v.as_f64().unwrap())).collect();
+            assert!(r.iter().collect::<std::collections::BTreeSet<_>>().len() == 3, "{r:?}");
+            r.join(" / ")
+        };
+        let line = format!(
+            "                Head error sideways / up / forward (root mean square): {} cm, inside the reaction windows {}",
+            axes(&m["pooled"]["ape"]),
+            axes(w)
         );
         assert!(text.lines().any(|l| l == line), "no line\n{line}\nin\n{text}");
         // The event-locked responses: the avatar's nods and both kinds of

@@ -40,6 +40,13 @@ pub struct ApeReport {
     pub per_group: Vec<(Group, f64)>,
     /// Mean over all joints.
     pub mean: f64,
+    /// Root-mean-square error of each joint along each axis of the
+    /// skeleton's frame, `[x, y, z]` in cm (x sideways, the person's left;
+    /// y up; z forward, see [`crate::skeleton`]).
+    pub per_joint_rms: Vec<[f64; 3]>,
+    /// The same per Table-1 group: the root of the mean square over the
+    /// group's joints.
+    pub per_group_rms: Vec<(Group, [f64; 3])>,
 }
 
 /// A PCK curve.
@@ -80,6 +87,8 @@ pub struct MetricAccumulator {
     sigmas: Vec<f64>,
     frames: usize,
     dist_sum: Vec<f64>,
+    /// Per joint, the sum of squared errors along x, y, z.
+    sq_sum: Vec<[f64; 3]>,
     /// `[sigma][joint]` counts of hits.
     hits: Vec<Vec<u64>>,
 }
@@ -97,6 +106,7 @@ impl MetricAccumulator {
             sigmas: sigmas.to_vec(),
             frames: 0,
             dist_sum: vec![0.0; j],
+            sq_sum: vec![[0.0; 3]; j],
             hits: vec![vec![0; j]; sigmas.len()],
         })
     }
@@ -124,8 +134,12 @@ impl MetricAccumulator {
                 .map_err(|e| DataError::invalid(format!("true poses: {e}")))?;
             let scale = bbox_scale(&pt);
             for k in 0..j {
-                let d = norm3(sub3(pp[k], pt[k]));
+                let e = sub3(pp[k], pt[k]);
+                let d = norm3(e);
                 self.dist_sum[k] += d;
+                for (acc, v) in self.sq_sum[k].iter_mut().zip(e) {
+                    *acc += v * v;
+                }
                 for (s, sigma) in self.sigmas.iter().enumerate() {
                     if d <= sigma * scale {
                         self.hits[s][k] += 1;
@@ -153,7 +167,15 @@ impl MetricAccumulator {
             .map(|(g, m)| (g, m.iter().map(|&k| per_joint[k]).sum::<f64>() / m.len() as f64))
             .collect();
         let mean = per_joint.iter().sum::<f64>() / per_joint.len().max(1) as f64;
-        ApeReport { frames: self.frames, per_joint, per_group, mean }
+        let ms: Vec<[f64; 3]> = self.sq_sum.iter().map(|q| q.map(|v| v / n)).collect();
+        let per_joint_rms = ms.iter().map(|q| q.map(f64::sqrt)).collect();
+        let per_group_rms = self
+            .skel
+            .groups()
+            .into_iter()
+            .map(|(g, m)| (g, [0, 1, 2].map(|a| (m.iter().map(|&k| ms[k][a]).sum::<f64>() / m.len() as f64).sqrt())))
+            .collect();
+        ApeReport { frames: self.frames, per_joint, per_group, mean, per_joint_rms, per_group_rms }
     }
 
     /// The PCK curve over everything added (zeros before any frame).
@@ -236,6 +258,37 @@ mod tests {
         assert!((head - chord).abs() < 1e-5);
         let torso = a.per_group.iter().find(|(g, _)| *g == Group::Torso).unwrap().1;
         assert!(torso < 1e-9);
+    }
+
+    #[test]
+    fn per_axis_errors_of_a_head_pitch_by_hand() {
+        // Pitching the head by theta about X moves its tip (0, 18, 5) to
+        // (0, 18 cos - 5 sin, 18 sin + 5 cos): no sideways error. Pitched in
+        // one frame of two, each axis' RMS is its error over sqrt(2).
+        let s = Skeleton::reference();
+        let truth = identity(2);
+        let mut pred = truth.clone();
+        let theta = 0.3f64;
+        pred[12..16].copy_from_slice(&Quat::about(Axis::X, theta).to_f32());
+        let a = ape(&s, &pred, &truth).unwrap();
+        let (dy, dz) = (18.0 * (theta.cos() - 1.0) - 5.0 * theta.sin(), 18.0 * theta.sin() + 5.0 * (theta.cos() - 1.0));
+        let want = [0.0, dy.abs() / 2f64.sqrt(), dz.abs() / 2f64.sqrt()];
+        for (g, w) in a.per_joint_rms[3].iter().zip(want) {
+            assert!((g - w).abs() < 1e-5, "{:?} vs {want:?}", a.per_joint_rms[3]);
+        }
+        let head = a.per_group_rms.iter().find(|(g, _)| *g == Group::Head).unwrap().1;
+        assert_eq!(head, a.per_joint_rms[3]);
+        // A group's RMS is the root of its joints' mean square.
+        let (g, m) = s.groups().into_iter().find(|(g, _)| *g == Group::RArm).unwrap();
+        let mut pred = truth.clone();
+        pred[4 * m[0]..4 * m[0] + 4].copy_from_slice(&Quat::about(Axis::Z, 0.5).to_f32());
+        let a = ape(&s, &pred, &truth).unwrap();
+        let rms = a.per_group_rms.iter().find(|(h, _)| *h == g).unwrap().1;
+        for ax in 0..3 {
+            let ms = m.iter().map(|&k| a.per_joint_rms[k][ax].powi(2)).sum::<f64>() / m.len() as f64;
+            assert!((rms[ax] - ms.sqrt()).abs() < 1e-12);
+        }
+        assert!(m.len() > 1 && rms[0] > 0.1, "{g:?} {m:?} {rms:?}");
     }
 
     #[test]

@@ -139,6 +139,21 @@ pub struct ApeSummary {
     pub groups: Vec<GroupValue>,
     /// Per joint, in pose order.
     pub joints: Vec<JointValue>,
+    /// Per Table-1 group, the root-mean-square error along each axis of the
+    /// skeleton's frame (absent in older reports).
+    #[serde(default)]
+    pub groups_rms: Vec<GroupAxes>,
+}
+
+/// A group's root-mean-square error along x (sideways, the person's left),
+/// y (up) and z (forward), in cm: the root of the mean over the group's
+/// joints and the frames of the squared error along that axis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GroupAxes {
+    /// The group.
+    pub group: Group,
+    /// `[x, y, z]` in cm.
+    pub rms_cm: [f64; 3],
 }
 
 impl ApeSummary {
@@ -147,12 +162,18 @@ impl ApeSummary {
         self.groups.iter().find(|g| g.group == group).map(|g| g.value)
     }
 
+    /// The per-axis RMS error of `group`, if the report has it.
+    pub fn group_rms(&self, group: Group) -> Option<[f64; 3]> {
+        self.groups_rms.iter().find(|g| g.group == group).map(|g| g.rms_cm)
+    }
+
     fn from_report(r: &ApeReport, joints: &[String]) -> ApeSummary {
         ApeSummary {
             frames: r.frames,
             avg_cm: r.mean,
             groups: r.per_group.iter().map(|&(group, value)| GroupValue { group, value }).collect(),
             joints: joints.iter().zip(&r.per_joint).map(|(j, &v)| JointValue { joint: j.clone(), value: v }).collect(),
+            groups_rms: r.per_group_rms.iter().map(|&(group, rms_cm)| GroupAxes { group, rms_cm }).collect(),
         }
     }
 
@@ -186,7 +207,17 @@ impl ApeSummary {
                 }
             }
         }
-        ApeSummary { frames, avg_cm, groups, joints }
+        let mut groups_rms: Vec<GroupAxes> = Vec::new();
+        for g in Group::ALL {
+            let have: Vec<(f64, [f64; 3])> =
+                items.iter().filter_map(|s| s.group_rms(g).map(|v| (s.frames as f64, v))).collect();
+            let tw: f64 = have.iter().map(|x| x.0).sum();
+            if !have.is_empty() && tw > 0.0 {
+                let rms_cm = [0, 1, 2].map(|a| (have.iter().map(|(f, v)| f * v[a] * v[a]).sum::<f64>() / tw).sqrt());
+                groups_rms.push(GroupAxes { group: g, rms_cm });
+            }
+        }
+        ApeSummary { frames, avg_cm, groups, joints, groups_rms }
     }
 }
 
@@ -747,6 +778,30 @@ pub fn evaluate<S: SessionSource + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn per_axis_errors_pool_as_the_root_of_the_frame_weighted_mean_square() {
+        let one = |frames, rms_cm| ApeSummary {
+            frames,
+            avg_cm: 1.0,
+            groups: vec![GroupValue { group: Group::Head, value: 1.0 }],
+            joints: Vec::new(),
+            groups_rms: vec![GroupAxes { group: Group::Head, rms_cm }],
+        };
+        let (a, b) = (one(1, [3.0, 0.0, 1.0]), one(3, [1.0, 2.0, 1.0]));
+        let p = ApeSummary::pool(&[&a, &b]);
+        let want = [(9.0f64 + 3.0) / 4.0, 12.0 / 4.0, 1.0].map(f64::sqrt);
+        let got = p.group_rms(Group::Head).unwrap();
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-12, "{got:?} vs {want:?}");
+        }
+        assert_eq!(p.group_rms(Group::Torso), None);
+        // Older reports have no per-axis errors: read as none.
+        let mut v = serde_json::to_value(&a).unwrap();
+        v.as_object_mut().unwrap().remove("groups_rms");
+        let back: ApeSummary = serde_json::from_value(v).unwrap();
+        assert!(back.groups_rms.is_empty());
+    }
     use crate::forecaster::{HoldLastPose, Recording};
     use crate::session::testutil::nod_session;
     use dram_data::metrics::ape;

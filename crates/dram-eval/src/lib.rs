@@ -53,7 +53,10 @@
 //! skeleton, quaternions normalised) over the forecast frames; per joint, per
 //! Table-1 group (the mean over its joints: Torso = spine, chest; Head; Neck;
 //! RArm, LArm = collar, shoulder, elbow; RWrist; LWrist), and `Avg` over all
-//! joints. **PCK(sigma)** (eq. 11): the fraction of (frame, joint) pairs
+//! joints. **Per-axis error** (`groups_rms`): per group, the root of the
+//! mean over its joints and the frames of the squared error along x
+//! (sideways), y (up) and z (forward) of the skeleton's frame, in cm; pooled
+//! as the root of the frame-weighted mean square. **PCK(sigma)** (eq. 11): the fraction of (frame, joint) pairs
 //! within `sigma * max(h, w)` of the truth, `h, w` from the true pose's
 //! bounding box; "average PCK" is over all joints. Pooled values over
 //! sessions are frame-weighted means. **Angle error**: per joint the angle
@@ -171,7 +174,7 @@ pub mod ttest;
 pub use compare::{Frames, PairingUnit, SessionMeasure, SessionPair, compare, paired_samples, paired_sessions};
 pub use drift::{DriftOptions, DriftReport, drift};
 pub use error::EvalError;
-pub use eval::{ApeSummary, EvalMode, EvalOptions, EvalReport, ModeReport, NetworkApe, TypedApe, evaluate};
+pub use eval::{ApeSummary, EvalMode, EvalOptions, EvalReport, GroupAxes, ModeReport, NetworkApe, TypedApe, evaluate};
 pub use forecaster::{ClockedForecaster, Forecaster, HoldLastPose, ModelForecaster, Recording, clock_ratio};
 pub use locked::{LOCKED_LAGS_S, LockedCurve};
 pub use reaction::{ProbePlan, ReactionOptions, ReactionReport, plan_probes, reaction_score};

@@ -716,7 +716,7 @@ mod tests {
             .enumerate()
             .map(|(i, &g)| GroupValue { group: g, value: base + i as f64 / 10.0 })
             .collect();
-        let ape = ApeSummary { frames: 2000, avg_cm: base, groups, joints: Vec::new() };
+        let ape = ApeSummary { frames: 2000, avg_cm: base, groups, joints: Vec::new(), groups_rms: Vec::new() };
         let pck = PckCurve {
             frames: 2000,
             sigmas: vec![0.0, 0.1, 0.2],
