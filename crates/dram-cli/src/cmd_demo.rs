@@ -123,7 +123,16 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     let model = dram_model::Model::load(&dram.path).map_err(|e| e.to_string())?.model;
     let player = out.join("player.html");
     let seed = model.config().fps.round() as usize;
-    crate::cmd_render::render(&model, &load(&test[0].dir)?, seed, &player, None, Some(&out.join("strip.svg")), true)?;
+    crate::cmd_render::render(
+        &model,
+        1,
+        &load(&test[0].dir)?,
+        seed,
+        &player,
+        None,
+        Some(&out.join("strip.svg")),
+        true,
+    )?;
     say("done");
     // 6. The short table.
     println!(

@@ -29,6 +29,26 @@ fn rate_error(model: &Model, s: &impl Session, model_path: &Path) -> String {
     )
 }
 
+/// The forecast of `streams` (at `ratio` times the model's rate, see
+/// [`fit_ratio`]): the model's own at ratio 1, else drawn at the streams'
+/// rate (`dram_eval::ClockedForecaster`).
+pub(crate) fn forecast_drawn(
+    model: &Model,
+    ratio: usize,
+    streams: &dram_model::SessionStreams<'_>,
+    mode: ForecastMode,
+    renormalize: bool,
+) -> Result<dram_model::Forecast, String> {
+    use dram_eval::Forecaster;
+    let inner = dram_eval::ModelForecaster::new(model, renormalize);
+    let f = if ratio > 1 {
+        dram_eval::ClockedForecaster { inner, ratio }.forecast(streams, mode)
+    } else {
+        inner.forecast(streams, mode)
+    };
+    f.map_err(|e| e.to_string())
+}
+
 /// Checks that the model can run on `s` (audio width, joints) and returns
 /// how many session frames make one model frame: 1 at the model's rate, a
 /// whole `r >= 2` at `r` times it (the forecast is then drawn at the
@@ -81,13 +101,7 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
             s.s.frames()
         ));
     }
-    let inner = dram_eval::ModelForecaster::new(&model, !a.raw_feedback);
-    let f = if ratio > 1 {
-        dram_eval::Forecaster::forecast(&dram_eval::ClockedForecaster { inner, ratio }, &s.streams(), mode)
-    } else {
-        dram_eval::Forecaster::forecast(&inner, &s.streams(), mode)
-    }
-    .map_err(|e| e.to_string())?;
+    let f = forecast_drawn(&model, ratio, &s.streams(), mode, !a.raw_feedback)?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let (t, p) = (s.s.frames(), model.config().p);
     let arr = |v: Vec<f32>| Array2::new(t, p, v).map_err(|e| e.to_string());

@@ -1,7 +1,7 @@
 //! `dram render`: a self-contained HTML player (and optionally a GIF and an
 //! SVG strip) of a forecast next to the interlocutor.
 
-use crate::cmd_forecast::{check_fit, load_model};
+use crate::cmd_forecast::{fit_ratio, forecast_drawn, load_model};
 use crate::sessions::{Loaded, load};
 use dram_model::{ForecastMode, Model};
 use dram_render::{GifOptions, HtmlOptions, Scene, StripOptions, write_gif, write_html, write_svg_strip};
@@ -49,9 +49,12 @@ pub(crate) fn scene(
     Ok(sc)
 }
 
-/// Forecasts `s` with `model` and writes the player (and the extras).
+/// Forecasts `s` with `model` (at `ratio` times the model's rate: drawn at
+/// the session's, see [`fit_ratio`]) free-running after `seed_frames`
+/// session frames and writes the player (and the extras).
 pub(crate) fn render(
     model: &Model,
+    ratio: usize,
     s: &Loaded,
     seed_frames: usize,
     out: &Path,
@@ -59,15 +62,15 @@ pub(crate) fn render(
     svg: Option<&Path>,
     audio: bool,
 ) -> Result<(), String> {
-    let f = model
-        .forecast_with(dram_model::kernels(), &s.streams(), ForecastMode::Autoregressive { seed_frames }, true)
-        .map_err(|e| e.to_string())?;
+    let f = forecast_drawn(model, ratio, &s.streams(), ForecastMode::Autoregressive { seed_frames }, true)?;
     let mut sc = scene(s, f.pose, f.delta.as_deref(), f.first_forecast, audio)?;
+    let fps = s.s.meta.fps;
     sc.subtitle = format!(
-        "{} {} model, free-running after {:.1} s of recorded pose",
+        "{} {} model, free-running after {:.1} s of recorded pose{}",
         model.config().variant(),
         model.config().kind.label(),
-        seed_frames as f64 / model.config().fps
+        seed_frames as f64 / fps,
+        if ratio > 1 { format!(", drawn at {fps} fps from the model's {}", model.config().fps) } else { String::new() }
     );
     write_html(&sc, &HtmlOptions::default(), out).map_err(|e| e.to_string())?;
     if let Some(g) = gif {
@@ -84,15 +87,15 @@ pub(crate) fn main(a: &crate::RenderArgs) -> Result<(), String> {
     let model = match &a.model {
         Some(m) => {
             let model = load_model(m)?;
-            check_fit(&model, &s, m)?;
-            Some(model)
+            let ratio = fit_ratio(&model, &s, m)?;
+            Some((model, ratio))
         }
         None => None,
     };
     match (&model, &a.forecast) {
-        (Some(m), None) => {
-            let seed = (a.seed_seconds * m.config().fps).round().max(1.0) as usize;
-            render(m, &s, seed, &a.out, a.gif.as_deref(), a.svg.as_deref(), !a.no_audio)?;
+        (Some((m, ratio)), None) => {
+            let seed = (a.seed_seconds * s.s.meta.fps).round().max(1.0) as usize;
+            render(m, *ratio, &s, seed, &a.out, a.gif.as_deref(), a.svg.as_deref(), !a.no_audio)?;
         }
         (None, Some(dir)) => {
             // A forecast written by `dram forecast`.

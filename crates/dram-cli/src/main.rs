@@ -441,7 +441,8 @@ struct RenderArgs {
     /// The session to show.
     #[arg(long)]
     session: PathBuf,
-    /// A model to forecast it with...
+    /// A model to forecast it with (trained at the session's frame rate, or at a whole fraction of it: its
+    /// forecast is then drawn at the session's rate)...
     #[arg(long)]
     model: Option<PathBuf>,
     /// ... or the output directory of `dram forecast`.

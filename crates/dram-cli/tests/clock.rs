@@ -1,5 +1,5 @@
 //! A model trained at 30 fps, run on sessions imported at 90: `dram
-//! forecast` and `dram eval` draw its forecast at the sessions' rate
+//! forecast`, `dram eval` and `dram render` draw its forecast at the sessions' rate
 //! (`dram_eval::ClockedForecaster`), and at every third frame that is the
 //! forecast of the same sessions imported at the model's rate; a rate that
 //! is not a whole multiple is refused, naming the session.
@@ -101,6 +101,15 @@ fn a_30_fps_model_is_drawn_at_90_fps() {
         .map(|e| npy::read(&e.unwrap().path().join("avatar_pose.npy")).unwrap().rows as u64 - 90)
         .sum();
     assert_eq!(frames, rows, "scored at 90 fps, after a 1 s seed");
+
+    // dram render draws it too: the player's frames are the session's.
+    let html = d.join("player.html");
+    let mut cmd = dram();
+    cmd.args(["render", "--model"]).arg(&model).arg("--session").arg(&s90).args(["--no-audio", "--out"]).arg(&html);
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&o.stderr));
+    let page = std::fs::read_to_string(&html).unwrap();
+    assert!(page.contains("drawn at 90 fps from the model's 30"), "the subtitle names the clock");
 
     // 45 fps is 1.5 times the model's rate: refused, naming the session.
     let d45 = dataset(d, "d45", 45.0);
