@@ -163,8 +163,9 @@ pub fn clock_ratio(model_fps: f64, session_fps: f64) -> Option<usize> {
 /// the model is seeded with its rows `j < ceil(S / ratio)` (recorded frames
 /// `j ratio < S`); teacher-forced, each model row reads the recorded pose
 /// one model frame (`ratio` frames) before it. `delta` is interpolated
-/// linearly, the networks' own forecasts like the pose; rows before the
-/// first forecast are the recording.
+/// linearly (from the first forecast's where the earlier model row is a
+/// recorded one), the networks' own forecasts like the pose; rows before
+/// the first forecast are the recording.
 #[derive(Debug, Clone, Copy)]
 pub struct ClockedForecaster<'m> {
     /// The model and how it is run.
@@ -241,12 +242,21 @@ impl Forecaster for ClockedForecaster<'_> {
             Some(nw) => Some(NetworkForecasts { monadic: draw(&nw.monadic)?, dyadic: draw(&nw.dyadic)? }),
             None => None,
         };
+        let model_first = f.first_forecast;
         let delta = f.delta.as_ref().map(|d| {
             let mut out = vec![0.0f32; n * p];
             for u in first..n {
                 let k = (u / r).min(m - 1);
                 let k1 = (k + 1).min(m - 1);
-                let w = if k1 == k { 0.0 } else { (u % r) as f32 / r as f32 };
+                // A recorded model row has no residual (zeros): the rows
+                // drawn after it take the first forecast's.
+                let w = if k1 == k {
+                    0.0
+                } else if k < model_first {
+                    1.0
+                } else {
+                    (u % r) as f32 / r as f32
+                };
                 for i in 0..p {
                     out[u * p + i] = d[k * p + i] + w * (d[k1 * p + i] - d[k * p + i]);
                 }
@@ -442,6 +452,17 @@ mod tests {
                     }
                     if u % 3 == 0 {
                         assert_eq!(got.pose[u * 48..(u + 1) * 48], want_unit[k * 48..(k + 1) * 48]);
+                    }
+                }
+                if let (Some(gd), Some(wd)) = (&got.delta, &want.delta)
+                    && first % 3 != 0
+                    && first > 1
+                {
+                    // Rows drawn after the last recorded model row take the
+                    // first forecast's residual, not a blend with its zeros.
+                    let k1 = first.div_ceil(3);
+                    for u in first..3 * k1 {
+                        assert_eq!(gd[u * 48..(u + 1) * 48], wd[k1 * 48..(k1 + 1) * 48], "row {u}");
                     }
                 }
                 if let (Some(gd), Some(wd)) = (&got.delta, &want.delta) {
