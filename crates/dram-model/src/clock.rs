@@ -117,6 +117,28 @@ pub fn upsample_poses(rows: &[f32], p: usize, ratio: usize, out_rows: usize) -> 
 /// model frames: [`push`](Self::push) each step's forecast, then
 /// [`pose_at`](Self::pose_at) the share of the model period that has
 /// passed. Lives apart from the model and its [`crate::ForecastState`].
+///
+/// ```
+/// use dram_model::{Kind, Model, ModelConfig, PoseClock, Preset, Variant, kernels};
+/// # fn main() -> Result<(), dram_model::ModelError> {
+/// let joints: Vec<String> = (0..12).map(|j| format!("j{j}")).collect();
+/// let model = Model::init(ModelConfig::new(Kind::Dram, Variant::Tcn, Preset::Tiny, 25, joints, 30.0)?, 1)?;
+/// let (mut state, mut clock) = (model.new_state(), PoseClock::new(48, model.config().fps)?);
+/// let (audio, human_audio, human_pose) = ([0.0f32; 25], [0.0f32; 25], [0.0f32; 48]);
+/// let mut drawn = [0.0f32; 48];
+/// for k in 0..30u64 {
+///     // The inputs of model frame k are in: forecast frame k + 1...
+///     let out = model.step(kernels(), &mut state, &audio, &human_audio, &human_pose)?;
+///     clock.push(out.pose)?;
+///     // ...and draw the three 90 Hz frames until the next inputs arrive.
+///     for d in 0..3 {
+///         let now = (k as f64 + d as f64 / 3.0) / 30.0;
+///         clock.pose_at_time(now, k + 1, &mut drawn)?;
+///     }
+/// }
+/// # Ok(())
+/// # }
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct PoseClock {
     fps: f64,
