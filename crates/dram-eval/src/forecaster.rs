@@ -246,17 +246,10 @@ impl Forecaster for ClockedForecaster<'_> {
         let delta = f.delta.as_ref().map(|d| {
             let mut out = vec![0.0f32; n * p];
             for u in first..n {
-                let k = (u / r).min(m - 1);
-                let k1 = (k + 1).min(m - 1);
+                let (k, k1, w) = dram_model::draw_position(u, r, m);
                 // A recorded model row has no residual (zeros): the rows
                 // drawn after it take the first forecast's.
-                let w = if k1 == k {
-                    0.0
-                } else if k < model_first {
-                    1.0
-                } else {
-                    (u % r) as f32 / r as f32
-                };
+                let w = if k1 != k && k < model_first { 1.0 } else { w };
                 for i in 0..p {
                     out[u * p + i] = d[k * p + i] + w * (d[k1 * p + i] - d[k * p + i]);
                 }

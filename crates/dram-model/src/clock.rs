@@ -83,6 +83,17 @@ pub fn slerp_pose(a: &[f32], b: &[f32], w: f32, out: &mut [f32]) -> Result<(), M
     Ok(())
 }
 
+/// Where row `u` drawn at `ratio` times the model rate falls among `n`
+/// model rows: `(k, k1, w)`, the row drawn being `w` of the way from model
+/// row `k = u / ratio` to `k1 = k + 1` (`w = (u % ratio) / ratio`); past the
+/// last row, `k = k1 = n - 1` and `w = 0`. `ratio` and `n` at least 1.
+pub fn draw_position(u: usize, ratio: usize, n: usize) -> (usize, usize, f32) {
+    let k = (u / ratio).min(n - 1);
+    let k1 = (k + 1).min(n - 1);
+    let w = if k1 == k { 0.0 } else { (u % ratio) as f32 / ratio as f32 };
+    (k, k1, w)
+}
+
 /// Rows `[n, p]` at the model rate drawn at `ratio` times that rate:
 /// `out_rows` rows, row `u` being `slerp(rows[u / ratio], rows[u / ratio +
 /// 1], (u % ratio) / ratio)` (the module doc: no added latency); where
@@ -105,9 +116,7 @@ pub fn upsample_poses(rows: &[f32], p: usize, ratio: usize, out_rows: usize) -> 
     let n = rows.len() / p;
     let mut out = vec![0.0f32; out_rows * p];
     for (u, o) in out.chunks_exact_mut(p).enumerate() {
-        let k = (u / ratio).min(n - 1);
-        let k1 = (k + 1).min(n - 1);
-        let w = if k1 == k { 0.0 } else { (u % ratio) as f32 / ratio as f32 };
+        let (k, k1, w) = draw_position(u, ratio, n);
         slerp_pose(&rows[k * p..(k + 1) * p], &rows[k1 * p..(k1 + 1) * p], w, o)?;
     }
     Ok(out)

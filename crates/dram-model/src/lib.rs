@@ -29,7 +29,7 @@ mod stream;
 mod stream_batch;
 mod tcn;
 
-pub use clock::{PoseClock, slerp_pose, upsample_poses};
+pub use clock::{PoseClock, draw_position, slerp_pose, upsample_poses};
 pub use config::{Kind, LstmSize, ModelConfig, NetSize, Preset, TcnSize, Variant};
 pub use dram_conv::SeqDims;
 pub use dram_kernels::{Kernels, kernels};
