@@ -177,6 +177,14 @@ fn train_step(c: &mut Criterion) {
             );
         }
     }
+    // What dropout of the blocks' activations costs a TCN step (the ratio to
+    // the 2-thread TCN step above).
+    let mut m = paper(Kind::Dram, Variant::Tcn);
+    let cfg = TrainConfig { epochs: 1, steps_per_epoch: 4, threads: 2, dropout: 0.1, ..TrainConfig::default() };
+    g.throughput(Throughput::Elements(4 * 32 * 256));
+    g.bench_function(BenchmarkId::new("dram_tcn_b32_t256_dropout0.1", "2threads"), |b| {
+        b.iter(|| train(&mut m, &tr, &va, &cfg, false, &mut dram_train::Quiet).unwrap())
+    });
     g.finish();
 }
 

@@ -8,7 +8,7 @@
 
 use crate::cmd_eval::{FullEval, run as eval_run, write_json};
 use crate::cmd_train::{RunSpec, run as train_run, split};
-use crate::sessions::{EvalSessions, Opened, check_consistent, open_all};
+use crate::sessions::{EvalSessions, Opened, Session, check_consistent, open_all};
 use dram_eval::{
     DriftReport, EvalMode, EvalReport, ReactionReport, TableEntry, TableOptions, figure6, reaction_table, table1,
 };
@@ -162,17 +162,35 @@ fn name(kind: Kind, variant: Variant) -> String {
     format!("{}_{}", kind.name(), variant.name())
 }
 
-/// Trains (or reuses) and evaluates every model of `spec`.
+/// Where and how the models of a table are scored.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Scoring<'a> {
+    /// The test sessions' frame rate over the models' (1: the training
+    /// rate; otherwise each model's forecast is drawn at the sessions' rate,
+    /// `dram_eval::ClockedForecaster`).
+    pub(crate) ratio: usize,
+    /// The directory under the output that keeps the evaluations.
+    pub(crate) evals: &'a str,
+}
+
+impl Scoring<'_> {
+    /// At the training rate, in `evals/`.
+    pub(crate) const TRAINING_RATE: Scoring<'static> = Scoring { ratio: 1, evals: "evals" };
+}
+
+/// Trains (or reuses) and evaluates every model of `spec`; `test` at
+/// `scoring.ratio` times the training sessions' rate.
 pub(crate) fn run_all(
     spec: &TableSpec,
     all: &[Opened],
     val: Option<&[String]>,
     test: &[&Opened],
+    scoring: Scoring<'_>,
     out: &Path,
     quiet: bool,
 ) -> Result<Vec<Done>, String> {
     let models = out.join("models");
-    let evals = out.join("evals");
+    let evals = out.join(scoring.evals);
     for d in [&models, &evals] {
         std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
     }
@@ -235,7 +253,7 @@ pub(crate) fn run_all(
         } else {
             // Per-block errors (what the paired tests need), not per-frame:
             // memory and the evaluation files do not grow with the test split.
-            let e = eval_run(&model, &test, 1, 1.0, true, true, true, false)?;
+            let e = eval_run(&model, &test, scoring.ratio, 1.0, true, true, true, false)?;
             write_json(&eval_path, &crate::cmd_eval::to_json(&e, false))?;
             e
         };
@@ -249,7 +267,25 @@ pub(crate) fn run_all(
 }
 
 /// Writes Table 1, Figure 6 and the reaction table; returns the Markdown.
-pub(crate) fn write_tables(done: &[Done], out: &Path) -> Result<String, String> {
+/// The file names and the title's rate of a table drawn at `fps` from
+/// models at `model_fps` (`None`: scored at the training rate).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Drawn {
+    pub(crate) model_fps: f64,
+    pub(crate) fps: f64,
+}
+
+impl Drawn {
+    fn suffix(&self) -> String {
+        format!("_at{}fps", self.fps)
+    }
+}
+
+/// Writes `table.md`, `table.json` and `pck.svg` (`pck_lstm.svg` for the
+/// LSTMs alone) from `done`, or with `drawn`, `table_at{fps}fps.md` and so
+/// on; returns the Markdown.
+pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> Result<String, String> {
+    let suffix = drawn.map_or(String::new(), |d| d.suffix());
     let entries: Vec<TableEntry<'_>> = done
         .iter()
         .map(|d| TableEntry {
@@ -263,12 +299,21 @@ pub(crate) fn write_tables(done: &[Done], out: &Path) -> Result<String, String> 
     let opts = TableOptions::default();
     let t1 = table1(&entries, &opts).map_err(|e| e.to_string())?;
     let rt = reaction_table(&entries, &opts).map_err(|e| e.to_string())?;
-    let mut md = String::from("# Table 1: average position error (cm), autoregressive, held-out sessions\n\n");
+    let mut md = String::from("# Table 1: average position error (cm), autoregressive, held-out sessions");
+    if let Some(d) = drawn {
+        md += &format!(
+            ", at {} fps: the models at {} fps, drawn between their frames (one in {})",
+            d.fps,
+            d.model_fps,
+            (d.fps / d.model_fps).round()
+        );
+    }
+    md += "\n\n";
     md += &t1.to_markdown();
     md += "\n\n# Reactions, drift and the dyadic attention\n\n";
     md += &rt.to_markdown();
     md += "\n";
-    dram_model::atomic_write(&out.join("table.md"), md.as_bytes()).map_err(|e| e.to_string())?;
+    dram_model::atomic_write(&out.join(format!("table{suffix}.md")), md.as_bytes()).map_err(|e| e.to_string())?;
     let mut fig = None;
     for v in [Variant::Tcn, Variant::Lstm] {
         if done
@@ -276,20 +321,25 @@ pub(crate) fn write_tables(done: &[Done], out: &Path) -> Result<String, String> 
             .any(|d| d.variant == v && matches!(d.kind, Kind::EarlyFusion | Kind::DramNoAttention | Kind::Dram))
         {
             let f = figure6(&entries, v, EvalMode::Autoregressive).map_err(|e| e.to_string())?;
-            let file = if v == Variant::Tcn { "pck.svg".to_string() } else { format!("pck_{}.svg", v.name()) };
+            let file =
+                if v == Variant::Tcn { format!("pck{suffix}.svg") } else { format!("pck_{}{suffix}.svg", v.name()) };
             dram_model::atomic_write(&out.join(&file), f.to_svg().as_bytes()).map_err(|e| e.to_string())?;
             if v == Variant::Tcn || fig.is_none() {
                 fig = Some(f.to_json());
             }
         }
     }
-    let json = serde_json::json!({
+    let mut json = serde_json::json!({
         "table1": t1.to_json(),
         "reactions": rt.to_json(),
         "figure6": fig,
         "models": done.iter().map(|d| serde_json::json!({"kind": d.kind.name(), "variant": d.variant.name(), "model": d.path, "train": d.train})).collect::<Vec<_>>(),
     });
-    write_json(&out.join("table.json"), &json)?;
+    if let Some(d) = drawn {
+        json["fps"] = serde_json::json!(d.fps);
+        json["model_fps"] = serde_json::json!(d.model_fps);
+    }
+    write_json(&out.join(format!("table{suffix}.json")), &json)?;
     Ok(md)
 }
 
@@ -310,6 +360,10 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
     };
     let (test, rest): (Vec<Opened>, Vec<Opened>) = all.drain(..).partition(|s| test_names.contains(&s.name));
     all = rest;
+    let drawn = match &a.eval_data {
+        None => None,
+        Some(dir) => Some(open_eval_data(dir, &a.data, &test)?),
+    };
     let spec = TableSpec {
         preset: a.preset.0,
         steps: a.budget,
@@ -342,23 +396,73 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
     };
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let t = std::time::Instant::now();
-    let tref: Vec<&Opened> = test.iter().collect();
-    let done = run_all(&spec, &all, val.as_deref(), &tref, &a.out, a.quiet)?;
-    let md = write_tables(&done, &a.out)?;
+    let (tref, scoring, names): (Vec<&Opened>, Scoring<'_>, Option<Drawn>) = match &drawn {
+        None => (test.iter().collect(), Scoring::TRAINING_RATE, None),
+        Some((sessions, ratio, d)) => {
+            (sessions.iter().collect(), Scoring { ratio: *ratio, evals: &format!("evals{}", d.suffix()) }, Some(*d))
+        }
+    };
+    let done = run_all(&spec, &all, val.as_deref(), &tref, scoring, &a.out, a.quiet)?;
+    let md = write_tables(&done, &a.out, names)?;
+    let suffix = names.map_or(String::new(), |d| d.suffix());
     if a.json {
-        println!("{}", std::fs::read_to_string(a.out.join("table.json")).map_err(|e| e.to_string())?);
+        println!("{}", std::fs::read_to_string(a.out.join(format!("table{suffix}.json"))).map_err(|e| e.to_string())?);
     } else {
         println!("{md}");
         println!(
             "{} models in {:.0} s; wrote {}, {}, {}",
             done.len(),
             t.elapsed().as_secs_f64(),
-            a.out.join("table.md").display(),
-            a.out.join("table.json").display(),
-            a.out.join("pck.svg").display()
+            a.out.join(format!("table{suffix}.md")).display(),
+            a.out.join(format!("table{suffix}.json")).display(),
+            a.out.join(format!("pck{suffix}.svg")).display()
         );
     }
     Ok(())
+}
+
+/// `--eval-data DIR`: DIR's copies of the test sessions `test` of `data`
+/// (the same names), at a whole multiple of their rate, with their audio
+/// dimension and joints; the ratio and the rates.
+fn open_eval_data(dir: &Path, data: &Path, test: &[Opened]) -> Result<(Vec<Opened>, usize, Drawn), String> {
+    let (mut all, _) = open_all(&[dir.to_path_buf()])?;
+    check_consistent(&all)?;
+    let first = test.first().ok_or_else(|| format!("{}: its split has no test sessions", data.display()))?;
+    let mut out = Vec::with_capacity(test.len());
+    for t in test {
+        let i = all.iter().position(|s| s.name == t.name).ok_or_else(|| {
+            format!(
+                "--eval-data {}: has no session {:?}, one of the test sessions of {}; it must hold the same takes, imported again (e.g. at another --fps)",
+                dir.display(),
+                t.name,
+                data.display()
+            )
+        })?;
+        out.push(all.swap_remove(i));
+    }
+    let s = &out[0];
+    if s.audio_dim() != first.audio_dim() || s.joints() != first.joints() {
+        return Err(format!(
+            "--eval-data {}: its audio features ({} dimensions) or joints differ from {}'s ({} dimensions); import it with the same --features and joint map",
+            s.dir().display(),
+            s.audio_dim(),
+            first.dir().display(),
+            first.audio_dim()
+        ));
+    }
+    let (model_fps, fps) = (first.fps(), s.fps());
+    let ratio =
+        if (fps - model_fps).abs() <= 1e-6 * model_fps { Some(1) } else { dram_eval::clock_ratio(model_fps, fps) };
+    let ratio = ratio.ok_or_else(|| {
+        format!(
+            "--eval-data {}: {fps} fps is not a whole multiple of the training sessions' {model_fps} fps (the models' rate); import it at {}, {} or {} fps",
+            s.dir().display(),
+            2.0 * model_fps,
+            3.0 * model_fps,
+            4.0 * model_fps
+        )
+    })?;
+    Ok((out, ratio, Drawn { model_fps, fps }))
 }
 
 #[cfg(test)]

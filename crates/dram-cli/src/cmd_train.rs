@@ -292,6 +292,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             warmup: a.warmup,
             ema: a.ema,
             weight_decay: a.weight_decay,
+            dropout: a.dropout,
             ..TrainConfig::default()
         },
         model_seed: a.seed,

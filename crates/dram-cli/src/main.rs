@@ -245,6 +245,9 @@ struct TrainArgs {
     /// Decoupled weight decay (AdamW): every step first shrinks each weight by lr * WD of itself (e.g. 0.01; 0: off, MODEL.md's Adam).
     #[arg(long, default_value_t = 0.0, value_name = "WD")]
     weight_decay: f64,
+    /// Dropout of the TCN blocks' activations after each relu, in training only (Bai, Kolter, Koltun 2018; e.g. 0.1): each is kept with probability 1 - P and scaled by 1 / (1 - P); validation, evaluation and forecasts do not drop. TCN variant only (0: off, MODEL.md).
+    #[arg(long, default_value_t = 0.0, value_name = "P")]
+    dropout: f64,
     /// Start from this trained model's weights and normalisation statistics: fine-tune it on these sessions, or start DRAM from a DRAM w/o attention (same tensors). The sizes must match (--preset, --variant, --residual).
     #[arg(long)]
     init: Option<PathBuf>,
@@ -334,6 +337,13 @@ struct TableArgs {
     /// Output directory (reused: models and evaluations already there are kept).
     #[arg(long)]
     out: PathBuf,
+    /// Score the models on this dataset's copies of --data's test sessions instead: the same takes imported
+    /// at a whole multiple of --data's rate (e.g. `dram import ... --fps 90` beside a 30 fps --data). Each
+    /// model reads one frame in that many and its forecast is drawn at this rate by slerp between its frames,
+    /// as `dram eval` does; every score is taken at this rate. Writes table_at{FPS}fps.md / .json and
+    /// pck_at{FPS}fps.svg beside the tables at the training rate, and reuses the trained models.
+    #[arg(long, value_name = "DIR")]
+    eval_data: Option<PathBuf>,
     #[arg(long, help = recipe::HELP, value_parser = clap::builder::PossibleValuesParser::new(recipe::RECIPES.iter().map(|r| r.name)))]
     recipe: Option<String>,
     /// Training minibatches per model (the same for all 14).

@@ -713,6 +713,46 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "--dropout of 1",
+        "exit 1",
+        "dropout must be in [0, 1)",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--dropout".into(),
+                "1".into(),
+                "--out".into(),
+                p(&f.dir.join("do1.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "--dropout for the LSTM variant",
+        "exit 1",
+        "dropout applies to the TCN variant's blocks; this model is variant lstm",
+        Box::new(|f| {
+            cli(vec![
+                "train".into(),
+                "--sessions".into(),
+                p(&f.data),
+                "--kind".into(),
+                "dram".into(),
+                "--variant".into(),
+                "lstm".into(),
+                "--dropout".into(),
+                "0.1".into(),
+                "--out".into(),
+                p(&f.dir.join("dol.st")),
+            ])
+        }),
+    );
+    add(
+        "cli train",
         "--delta-outside-reactions without reaction weights",
         "exit 1",
         "the delta penalty outside the reactions needs annotated reactions",
@@ -1228,6 +1268,23 @@ fn rows() -> Vec<Row> {
         "exit 1",
         "split.json",
         Box::new(|f| cli(vec!["table".into(), "--data".into(), p(&f.session), "--out".into(), p(&f.dir.join("tab"))])),
+    );
+    add(
+        "cli table",
+        "--eval-data at a rate that is not a whole multiple of the training data's",
+        "exit 1",
+        "30 fps is not a whole multiple of the training sessions' 90 fps",
+        Box::new(|f| {
+            cli(vec![
+                "table".into(),
+                "--data".into(),
+                p(&f.data),
+                "--eval-data".into(),
+                p(&f.data30),
+                "--out".into(),
+                p(&f.dir.join("tab30")),
+            ])
+        }),
     );
     // ---- the libraries ----
     add(

@@ -121,3 +121,90 @@ fn a_30_fps_model_is_drawn_at_90_fps() {
     assert!(!o.status.success() && err.contains(take.to_str().unwrap()) && err.contains("45 fps"), "{err}");
     assert!(err.contains("whole multiple of 30 fps"), "{err}");
 }
+
+/// `dram table --eval-data`: the table's models, trained at 30 fps, scored
+/// on the 90 fps import of the same test takes. The models are reused, the
+/// tables at 90 fps sit beside those at 30, and each model's evaluation is
+/// `dram eval`'s on the 90 fps sessions, to the bit; a dataset without the
+/// test takes, or at a rate that is not a whole multiple, is refused.
+#[test]
+fn a_table_is_drawn_at_90_fps() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let d30 = dataset(d, "d30", 30.0);
+    let d90 = dataset(d, "d90", 90.0);
+    let out = d.join("table");
+    let table = |extra: &[&std::ffi::OsStr]| {
+        let mut cmd = dram();
+        cmd.arg("table").arg("--data").arg(&d30).arg("--out").arg(&out).args(extra).args([
+            "--variants",
+            "tcn",
+            "--preset",
+            "tiny",
+            "--budget",
+            "2",
+            "--steps-per-epoch",
+            "2",
+            "--window",
+            "32",
+            "--batch",
+            "4",
+            "--threads",
+            "1",
+        ]);
+        cmd.output().unwrap()
+    };
+    let o = table(&[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = table(&["--eval-data".as_ref(), d90.as_os_str()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert_eq!(err.matches(": reusing ").count(), 7, "the 30 fps models are reused: {err}");
+    let md = std::fs::read_to_string(out.join("table_at90fps.md")).unwrap();
+    assert!(md.contains("at 90 fps: the models at 30 fps, drawn between their frames (one in 3)"), "{md}");
+    assert!(out.join("table.md").exists() && out.join("pck_at90fps.svg").exists() && out.join("pck.svg").exists());
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table_at90fps.json")).unwrap()).unwrap();
+    assert_eq!((j["fps"].as_f64(), j["model_fps"].as_f64()), (Some(90.0), Some(30.0)));
+    // The DRAM-TCN row is `dram eval`'s on the 90 fps test sessions.
+    let report = d.join("ev.json");
+    let mut cmd = dram();
+    cmd.args(["eval", "--model"]).arg(out.join("models/dram_tcn.safetensors")).arg("--sessions").arg(&d90);
+    ok(cmd.arg("--out").arg(&report));
+    let read = |p: &Path| serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(p).unwrap()).unwrap();
+    let (ours, theirs) = (read(&out.join("evals_at90fps/dram_tcn.json")), read(&report));
+    let pooled = |v: &serde_json::Value| v["eval"]["modes"][0]["pooled"]["ape"].clone();
+    assert_eq!(pooled(&ours), pooled(&theirs));
+    assert_eq!(ours["eval"]["forecaster"]["output_fps"], 90.0);
+    let at30 = read(&out.join("evals/dram_tcn.json"));
+    let frames = |v: &serde_json::Value| pooled(v)["frames"].as_u64().unwrap();
+    assert!(frames(&ours) > 2 * frames(&at30), "scored at 90 fps: {} against {}", frames(&ours), frames(&at30));
+
+    // Refused: the 45 fps import (not a whole multiple), and a dataset
+    // without the test takes.
+    let d45 = dataset(d, "d45", 45.0);
+    let o = table(&["--eval-data".as_ref(), d45.as_os_str()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("45 fps is not a whole multiple of the training sessions' 30 fps"),
+        "{err}"
+    );
+    let split = read(&d30.join("split.json"));
+    let test_take = split["test"][0].as_str().unwrap();
+    let other = d.join("other");
+    std::fs::create_dir_all(other.join("sessions")).unwrap();
+    for e in std::fs::read_dir(d90.join("sessions")).unwrap() {
+        let e = e.unwrap();
+        if e.file_name() != test_take {
+            let to = other.join("sessions").join(e.file_name());
+            std::fs::create_dir(&to).unwrap();
+            for f in std::fs::read_dir(e.path()).unwrap() {
+                let f = f.unwrap();
+                std::fs::copy(f.path(), to.join(f.file_name())).unwrap();
+            }
+        }
+    }
+    let o = table(&["--eval-data".as_ref(), other.as_os_str()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("has no session") && err.contains("one of the test sessions"), "{err}");
+}

@@ -12,6 +12,7 @@
 
 pub mod clock;
 pub mod config;
+mod dropout;
 mod error;
 mod file;
 mod forecast;
@@ -33,6 +34,7 @@ pub use clock::{PoseClock, draw_position, slerp_pose, upsample_poses};
 pub use config::{Kind, LstmSize, ModelConfig, NetSize, Preset, TcnSize, Variant};
 pub use dram_conv::SeqDims;
 pub use dram_kernels::{Kernels, kernels};
+pub use dropout::Dropout;
 pub use error::ModelError;
 pub use file::{CONFIG_KEY, LoadedModel, atomic_write};
 pub use forecast::{Forecast, ForecastMode, NetworkForecasts, SessionBatch, SessionStreams};

@@ -6,7 +6,8 @@
 //! a sequence reads the four streams of frame `t-1` ([`Inputs`]) and predicts
 //! frame `t`; the caller shifts (see MODEL.md "The models").
 
-use crate::config::{Kind, ModelConfig, NetSize};
+use crate::config::{Kind, ModelConfig, NetSize, Variant};
+use crate::dropout::Dropout;
 use crate::error::{ModelError, check_finite};
 use crate::layout::ParamLayout;
 use crate::lstm_net::{LstmNet, LstmNetStream};
@@ -166,12 +167,22 @@ pub struct Workspace {
     dnet_in: Vec<f32>,
     dz: [Vec<f32>; 2],
     seq: Option<SeqDims>,
+    dropout: Option<Dropout>,
 }
 
 impl Workspace {
     /// An empty workspace.
     pub fn new() -> Workspace {
         Workspace::default()
+    }
+
+    /// Training dropout for the forward passes that follow (until set
+    /// again): the TCN blocks' activations after each relu, with masks from
+    /// `dropout.seed` (see [`Dropout`]); `None`, the default, is MODEL.md's
+    /// forward. A forward of an LSTM model refuses it. Backward reads the
+    /// forward's masks.
+    pub fn set_dropout(&mut self, dropout: Option<Dropout>) {
+        self.dropout = dropout;
     }
 
     /// `delta [B, T, p]` of the last DRAM forward pass (empty for other kinds).
@@ -583,10 +594,11 @@ impl Model {
 
     fn net_forward(&self, k: &Kernels, slot: usize, seq: SeqDims, ws: &mut Workspace) -> Result<(), ShapeError> {
         let n_out = seq.len("model_forward", "out", self.config.p)?;
-        let Workspace { net_in, outs, tcn, lstm, conv, .. } = ws;
+        let Workspace { net_in, outs, tcn, lstm, conv, dropout, .. } = ws;
         let out = resized(&mut outs[slot], n_out);
+        let drop = dropout.as_ref().map(|d| (d, slot));
         match &self.nets[slot] {
-            Net::Tcn(n) => n.forward(k, self.net_params(slot), seq, &net_in[slot], out, &mut tcn[slot], conv),
+            Net::Tcn(n) => n.forward(k, self.net_params(slot), seq, &net_in[slot], out, &mut tcn[slot], conv, drop),
             Net::Lstm(n) => n.forward(k, self.net_params(slot), seq, &net_in[slot], out, &mut lstm[slot], conv),
         }
     }
@@ -633,6 +645,15 @@ impl Model {
             let want = seq.batch * self.config.p;
             ShapeError::check_len(op, "zm_shift", want, zm_shift.len())?;
             check_finite("zm_shift", zm_shift)?;
+        }
+        if let Some(d) = &ws.dropout {
+            d.check().map_err(|m| ModelError::Config { field: "dropout".into(), message: m })?;
+            if self.config.variant() != Variant::Tcn {
+                return Err(ModelError::Incompatible(format!(
+                    "{op}: dropout applies to the TCN variant's blocks, not to variant {}",
+                    self.config.variant()
+                )));
+            }
         }
         let frames = seq.frames(op)?;
         let n_out = seq.len(op, "out", self.config.p)?;
@@ -971,7 +992,6 @@ pub(crate) mod testutil {
 mod tests {
     use super::testutil::*;
     use super::*;
-    use crate::config::Variant;
     use dram_loss::{LossDims, mse_backward, mse_forward};
     use dram_testing::Rng;
 
@@ -1034,8 +1054,14 @@ mod tests {
 
     /// [`grads`] through [`Model::forward_shifted`].
     fn grads_shifted(m: &Model, b: &Batch, shift: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        grads_with(m, b, shift, None)
+    }
+
+    /// [`grads_shifted`] with training dropout.
+    fn grads_with(m: &Model, b: &Batch, shift: &[f32], drop: Option<Dropout>) -> (Vec<f32>, Vec<f32>) {
         let k = dram_kernels::kernels();
         let mut ws = Workspace::new();
+        ws.set_dropout(drop);
         let mut out = vec![0.0f32; b.target.len()];
         m.forward_shifted(k, b.seq, &b.inputs(), shift, &mut ws, &mut out).unwrap();
         let dims = LossDims::new(b.seq.batch, b.seq.time, 8);
@@ -1057,9 +1083,16 @@ mod tests {
 
     /// [`check_model`] with `zm` shifted as the dyadic network reads it.
     fn check_model_shifted(m: &Model, b: &Batch, shift: &[f32], seed: u64) -> Result<(), String> {
-        let (g, dy) = grads_shifted(m, b, shift);
+        check_model_with(m, b, shift, None, seed)
+    }
+
+    /// [`check_model_shifted`] with training dropout (the same masks in
+    /// every forward, as a training step's forward and backward share them).
+    fn check_model_with(m: &Model, b: &Batch, shift: &[f32], drop: Option<Dropout>, seed: u64) -> Result<(), String> {
+        let (g, dy) = grads_with(m, b, shift, drop);
         let mut rng = Rng::new(seed);
         let mut ws = Workspace::new();
+        ws.set_dropout(drop);
         // f32 losses: a step of 3e-3 keeps the rounding noise of (lp - lm) / 2 eps
         // well inside the tolerance (at 1e-3 it reached it); the ReLU pattern
         // check below keeps the segment on one linear piece.
@@ -1140,6 +1173,40 @@ mod tests {
                     .unwrap_or_else(|e| panic!("{} {} residual {} seed {seed}: {e}", c.kind, c.variant(), c.residual));
             }
         }
+    }
+
+    /// Dropout's backward: every TCN kind, random shapes and masks, through
+    /// the finite differences of the same masked forward; the masks drop
+    /// (the forecast differs from the undropped one) and an LSTM refuses.
+    #[test]
+    fn dropout_gradients_match_finite_differences() {
+        for (seed, batch, time, rate) in [(1u64, 1usize, 9usize, 0.3f32), (2, 2, 6, 0.5), (3, 3, 5, 0.1)] {
+            let drop = Some(Dropout { rate, seed: seed + 40 });
+            for m in all_models(seed, 0.4).into_iter().filter(|m| m.config().variant() == Variant::Tcn) {
+                let b = Batch::random(batch, time, seed + 100);
+                let c = m.config();
+                check_model_with(&m, &b, &[], drop, seed + 200)
+                    .unwrap_or_else(|e| panic!("{} residual {} seed {seed}: {e}", c.kind, c.residual));
+                let mut ws = Workspace::new();
+                let (mut plain, mut dropped) = (vec![0.0f32; b.target.len()], vec![0.0f32; b.target.len()]);
+                let k = dram_kernels::kernels();
+                m.forward(k, b.seq, &b.inputs(), &mut ws, &mut plain).unwrap();
+                ws.set_dropout(drop);
+                m.forward(k, b.seq, &b.inputs(), &mut ws, &mut dropped).unwrap();
+                assert_ne!(plain, dropped, "{}: dropout changed nothing", c.kind);
+            }
+        }
+        let lstm = random_model(Kind::Dram, Variant::Lstm, 3);
+        let b = Batch::random(1, 4, 3);
+        let mut ws = Workspace::new();
+        ws.set_dropout(Some(Dropout { rate: 0.2, seed: 1 }));
+        let mut out = vec![0.0f32; b.target.len()];
+        let e = lstm.forward(dram_kernels::kernels(), b.seq, &b.inputs(), &mut ws, &mut out).unwrap_err();
+        assert!(e.to_string().contains("dropout applies to the TCN"), "{e}");
+        let tcn = random_model(Kind::Dram, Variant::Tcn, 3);
+        ws.set_dropout(Some(Dropout { rate: 1.0, seed: 1 }));
+        let e = tcn.forward(dram_kernels::kernels(), b.seq, &b.inputs(), &mut ws, &mut out).unwrap_err();
+        assert!(e.to_string().contains("dropout rate must be in [0, 1)"), "{e}");
     }
 
     #[test]

@@ -1,6 +1,21 @@
 //! A small seeded PRNG (SplitMix64) used for initialisation and sampling, so
 //! that results depend on the seed alone, never on another crate's version.
 
+/// SplitMix64's increment.
+const GAMMA: u64 = 0x9E37_79B9_7F4A_7C15;
+
+/// SplitMix64's output function.
+fn finalize(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// One SplitMix64 output for the state `z` (a stateless hash of `z`).
+pub(crate) fn mix(z: u64) -> u64 {
+    finalize(z.wrapping_add(GAMMA))
+}
+
 /// SplitMix64.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Rng(u64);
@@ -13,11 +28,8 @@ impl Rng {
 
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0 = self.0.wrapping_add(GAMMA);
+        finalize(self.0)
     }
 
     /// Uniform in `[0, 1)`.

@@ -17,6 +17,7 @@
 //! block input is the previous block's output, or the caller's `x`.
 
 use crate::config::TcnSize;
+use crate::dropout::{self, Dropout};
 use crate::layout::ParamLayout;
 use crate::packed::{MAX_FRAMES, PLinear};
 use dram_conv::{
@@ -114,6 +115,9 @@ impl TcnNet {
     }
 
     /// Forward over `x[B,T,d_in]`, writing `out[B,T,p]`, keeping what backward needs in `cache`.
+    /// `drop`: training dropout after each block's two relus (and the
+    /// network's slot, which keys its masks); `None` is MODEL.md's forward.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn forward(
         &self,
         k: &Kernels,
@@ -123,6 +127,7 @@ impl TcnNet {
         out: &mut [f32],
         cache: &mut TcnCache,
         ws: &mut ConvWorkspace,
+        drop: Option<(&Dropout, usize)>,
     ) -> Result<(), ShapeError> {
         let op = "tcn_forward";
         ShapeError::check_len(op, "params", self.len, flat.len())?;
@@ -130,14 +135,21 @@ impl TcnNet {
         ShapeError::check_len(op, "out", seq.len(op, "out", self.p)?, out.len())?;
         let n = seq.len(op, "activations", self.channels)?;
         cache.prepare(self.blocks.len(), n);
+        cache.drop_scale = drop.map(|(d, _)| d.scale());
         for (bi, b) in self.blocks.iter().enumerate() {
             let (done, rest) = cache.blocks.split_at_mut(bi);
             let input: &[f32] = if bi == 0 { x } else { &done[bi - 1].out };
             let cb = &mut rest[0];
             conv1d_forward(k, b.conv1, seq, params(flat, b.off1, &b.conv1), input, &mut cb.h1, ws)?;
             k.relu(&mut cb.h1);
+            if let Some((d, slot)) = drop {
+                dropout::apply(d, dropout::layer_key(slot, bi, 0), &mut cb.h1);
+            }
             conv1d_forward(k, b.conv2, seq, params(flat, b.off2, &b.conv2), &cb.h1, &mut cb.h2, ws)?;
             k.relu(&mut cb.h2);
+            if let Some((d, slot)) = drop {
+                dropout::apply(d, dropout::layer_key(slot, bi, 1), &mut cb.h2);
+            }
             match &b.down {
                 Some(d) => conv1d_forward(k, *d, seq, params(flat, b.off_down, d), input, &mut cb.out, ws)?,
                 None => cb.out.copy_from_slice(input),
@@ -209,9 +221,13 @@ impl TcnNet {
             // dpre = d_cur * (out > 0): the gradient at h2 + res.
             let dpre = zeroed(d_a, n);
             k.relu_backward(dpre, &cb.out, &d_cur[..n])?;
-            // Through relu(h2).
+            // Through relu(h2) (and its dropout: `h2` is kept after the mask,
+            // so `h2 > 0` is "kept and active", and kept values were scaled).
             let dh2 = zeroed(d_b, n);
             k.relu_backward(dh2, &cb.h2, dpre)?;
+            if let Some(s) = cache.drop_scale {
+                dh2.iter_mut().for_each(|v| *v *= s);
+            }
             let dprev = zeroed(d_prev, nin);
             // Residual path.
             match &b.down {
@@ -243,6 +259,9 @@ impl TcnNet {
             )?;
             let dh1pre = zeroed(d_b, n);
             k.relu_backward(dh1pre, &cb.h1, &d_a[..n])?;
+            if let Some(s) = cache.drop_scale {
+                dh1pre.iter_mut().for_each(|v| *v *= s);
+            }
             conv1d_backward(
                 k,
                 b.conv1,
@@ -606,6 +625,8 @@ fn zeroed(buf: &mut Vec<f32>, n: usize) -> &mut [f32] {
 #[derive(Debug, Default, Clone)]
 pub(crate) struct TcnCache {
     blocks: Vec<BlockCache>,
+    /// The forward's dropout scale `1 / (1 - rate)`, if it dropped.
+    drop_scale: Option<f32>,
 }
 
 #[derive(Debug, Default, Clone)]

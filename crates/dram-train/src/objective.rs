@@ -25,7 +25,7 @@ use crate::error::TrainError;
 use dram_kernels::Kernels;
 use dram_loss::{Loss, LossDims, loss_backward, loss_forward};
 use dram_model::rng::Rng;
-use dram_model::{ExtraGrads, Inputs, Kind, Model, SeqDims, Workspace};
+use dram_model::{Dropout, ExtraGrads, Inputs, Kind, Model, SeqDims, Workspace};
 
 /// A training objective (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -145,6 +145,9 @@ pub(crate) struct LossOpts<'a> {
     /// frames then see at least this much real history, as every frame does
     /// at inference, instead of the zeros before the window's start.
     pub(crate) warmup: usize,
+    /// Dropout rate of the TCN blocks' activations (0: none; see
+    /// [`dram_model::Dropout`]). Each pass of a step draws its own masks.
+    pub(crate) dropout: f32,
 }
 
 fn sized(v: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
@@ -251,6 +254,11 @@ pub(crate) fn loss_and_grad(
     ob.zm_shift.clear();
     if opts.zm_offset > 0.0 && model.has_monadic_forecast() {
         ob.zm_shift.extend((0..b * p).map(|_| (opts.zm_offset * rng.normal()) as f32));
+    }
+    // The masks' seed, drawn only with dropout (runs without it keep their draws).
+    let drop_seed = if opts.dropout > 0.0 { rng.next_u64() } else { 0 };
+    for (i, ws) in ob.wss.iter_mut().enumerate() {
+        ws.set_dropout((opts.dropout > 0.0).then_some(Dropout { rate: opts.dropout, seed: drop_seed ^ (i as u64) }));
     }
     model.forward_shifted(k, seq, &inputs(buf, &ob.pose[0]), &ob.zm_shift, &mut ob.wss[0], &mut ob.outs[0])?;
     // The loss mask: every valid step, or only the free steps of a rollout.
@@ -782,8 +790,17 @@ mod tests {
                     (Stage::Rollout(4), freed_outside),
                     (Stage::Teacher, parted),
                 ];
-                let cases =
-                    plain.iter().map(|&(s, o)| (s, o, false)).chain(weighted.iter().map(|&(s, o)| (s, o, true)));
+                // Dropout (TCN only): each pass draws its own masks.
+                let dropped = LossOpts { dropout: 0.3, ..sparse };
+                let dropped_cases: &[(Stage, LossOpts<'_>)] = match variant {
+                    Variant::Tcn => &[(Stage::Teacher, dropped), (Stage::Rollout(4), dropped)],
+                    Variant::Lstm => &[],
+                };
+                let cases = plain
+                    .iter()
+                    .chain(dropped_cases)
+                    .map(|&(s, o)| (s, o, false))
+                    .chain(weighted.iter().map(|&(s, o)| (s, o, true)));
                 for (stage, opts, emphasized) in cases {
                     let s = if emphasized { &sess_e } else { &sess };
                     let (l, g) = run_with(&m, stage, opts, s, &windows, 10);

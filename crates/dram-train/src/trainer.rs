@@ -169,6 +169,12 @@ pub struct TrainConfig {
     /// parameter by `lr * weight_decay` of itself, `lr` the epoch's decayed
     /// learning rate. 0 (the default, MODEL.md's Adam) turns it off.
     pub weight_decay: f64,
+    /// Dropout of the TCN blocks' activations after each relu (Bai, Kolter,
+    /// Koltun 2018), in training steps only: each kept with probability
+    /// `1 - dropout` and scaled by its inverse (validation and inference do
+    /// not drop). 0 (the default, MODEL.md) turns it off; the LSTM variant
+    /// refuses any other value.
+    pub dropout: f64,
 }
 
 impl Default for TrainConfig {
@@ -205,6 +211,7 @@ impl Default for TrainConfig {
             keep_normalization: false,
             ema: 0.0,
             weight_decay: 0.0,
+            dropout: 0.0,
         }
     }
 }
@@ -254,6 +261,9 @@ impl TrainConfig {
         }
         if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0 && self.lr * self.weight_decay < 1.0) {
             return bad("weight decay must be a finite number >= 0 with lr * weight decay below 1 (0: none)");
+        }
+        if !(self.dropout.is_finite() && (0.0..1.0).contains(&self.dropout)) {
+            return bad("dropout must be in [0, 1) (0: none)");
         }
         if self.warmup >= self.window {
             return Err(TrainError::Config(format!(
@@ -408,6 +418,9 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     }
     if cfg.weight_decay > 0.0 {
         fields.push(("weight_decay".into(), Json::Str(format!("{:?}", cfg.weight_decay))));
+    }
+    if cfg.dropout > 0.0 {
+        fields.push(("dropout".into(), Json::Str(format!("{:?}", cfg.dropout))));
     }
     if cfg.monadic_weight > 0.0 {
         fields.push(("monadic_weight".into(), Json::Str(format!("{:?}", cfg.monadic_weight))));
@@ -731,6 +744,12 @@ pub fn train(
     }
     validate(model, train, "training")?;
     validate(model, val, "validation")?;
+    if cfg.dropout > 0.0 && model.config().variant() != dram_model::Variant::Tcn {
+        return Err(TrainError::Config(format!(
+            "dropout applies to the TCN variant's blocks; this model is variant {} (use dropout 0)",
+            model.config().variant()
+        )));
+    }
     let k = dram_kernels::kernels();
     let (a, p) = (model.config().a, model.config().p);
     let fp = fingerprint(model, cfg, train, val);
@@ -854,6 +873,7 @@ pub fn train(
                             dyadic_weight: cfg.dyadic_weight,
                             loss,
                             warmup: cfg.warmup,
+                            dropout: cfg.dropout as f32,
                         },
                         &wk.buf,
                         mine,
@@ -1312,6 +1332,44 @@ mod tests {
             let e = TrainConfig { weight_decay: bad, ..one_step.clone() }.validate().unwrap_err().to_string();
             assert!(e.contains("weight decay"), "{e}");
         }
+    }
+
+    /// Dropout: the same bits at any thread count, another run than
+    /// without it, validation undropped (the kept epoch's validation loss is
+    /// the undropped loss of the kept weights); bad rates and the LSTM
+    /// variant are refused, naming dropout.
+    #[test]
+    fn dropout_is_deterministic_changes_the_run_and_leaves_validation_undropped() {
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i + 30)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let run = |dropout: f64, threads: usize| {
+            let mut m = model(Kind::Dram, Variant::Tcn, 3);
+            let sum = train(&mut m, &s[..2], &s[2..], &TrainConfig { dropout, threads, ..quick() }, false, &mut Quiet)
+                .unwrap();
+            (m, sum)
+        };
+        let (a, sum) = run(0.2, 1);
+        assert_eq!(a.params(), run(0.2, 2).0.params(), "dropout masks depend on the seed, epoch, step and shard only");
+        assert_ne!(a.params(), run(0.0, 1).0.params());
+        let loss = Loss { penalty: quick().penalty, dim_weights: None };
+        let va: Vec<Src<'_>> = s[2..].iter().map(Src::new).collect();
+        let k = dram_kernels::kernels();
+        let undropped =
+            mean_loss(&va.iter().map(|x| session_sse(k, &a, x, loss)).collect::<Result<Vec<_>, _>>().unwrap());
+        assert!(
+            (undropped - sum.best_val_loss).abs() <= 1e-9 * undropped.abs(),
+            "kept weights validate at {undropped}, the summary says {}",
+            sum.best_val_loss
+        );
+        for bad in [-0.1, 1.0, f64::NAN] {
+            let e = TrainConfig { dropout: bad, ..quick() }.validate().unwrap_err().to_string();
+            assert!(e.contains("dropout must be in [0, 1)"), "{e}");
+        }
+        let mut lstm = model(Kind::Dram, Variant::Lstm, 3);
+        let e = train(&mut lstm, &s[..2], &s[2..], &TrainConfig { dropout: 0.1, ..quick() }, false, &mut Quiet)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("dropout applies to the TCN variant"), "{e}");
     }
 
     #[test]
