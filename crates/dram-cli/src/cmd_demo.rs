@@ -95,6 +95,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         // it at seed 2, 6.2 against 4.7 deg).
         ema: if a.paper_recipe { 0.0 } else { 0.95 },
         weight_decay: 0.0,
+        dropout: 0.0,
         dyadic_weight: 0.0,
         reaction_weight: Default::default(),
         threads: 0,

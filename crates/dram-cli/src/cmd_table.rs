@@ -49,6 +49,8 @@ pub(crate) struct TableSpec {
     pub(crate) ema: f64,
     /// `--weight-decay` (0: none).
     pub(crate) weight_decay: f64,
+    /// `--dropout` (0: none).
+    pub(crate) dropout: f64,
     pub(crate) threads: usize,
     pub(crate) kinds: Vec<Kind>,
     pub(crate) variants: Vec<Variant>,
@@ -99,6 +101,9 @@ impl TableSpec {
         if self.weight_decay > 0.0 {
             v["weight_decay"] = serde_json::json!(self.weight_decay);
         }
+        if self.dropout > 0.0 {
+            v["dropout"] = serde_json::json!(self.dropout);
+        }
         if self.patience != TrainConfig::default().patience {
             v["patience"] = serde_json::json!(self.patience);
         }
@@ -138,6 +143,7 @@ impl TableSpec {
                 warmup: self.warmup,
                 ema: self.ema,
                 weight_decay: self.weight_decay,
+                dropout: self.dropout,
                 ..TrainConfig::default()
             },
             model_seed: self.seed,
@@ -387,6 +393,7 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         warmup: a.warmup,
         ema: a.ema,
         weight_decay: a.weight_decay,
+        dropout: a.dropout,
         threads: a.threads,
         kinds: Kind::ALL.to_vec(),
         variants: a.variants.iter().map(|v| v.0).collect(),
@@ -394,6 +401,13 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         batch: a.batch,
         recipe: a.recipe.clone(),
     };
+    let layers = spec.preset.lstm().layers;
+    if spec.dropout > 0.0 && spec.variants.contains(&Variant::Lstm) && layers < 2 {
+        return Err(format!(
+            "--dropout acts between LSTM layers, and the {:?} preset's LSTM has {layers}: use --preset paper, or --variants tcn",
+            spec.preset
+        ));
+    }
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let t = std::time::Instant::now();
     let (tref, scoring, names): (Vec<&Opened>, Scoring<'_>, Option<Drawn>) = match &drawn {
@@ -493,6 +507,7 @@ mod tests {
             warmup: 0,
             ema: 0.0,
             weight_decay: 0.0,
+            dropout: 0.0,
             threads: 1,
             kinds: Kind::ALL.to_vec(),
             variants: vec![Variant::Tcn],
@@ -512,6 +527,16 @@ mod tests {
         assert_eq!(ten.json()["patience"], serde_json::json!(10));
         assert_eq!(ten.run_spec(Kind::Dram, Variant::Lstm, PathBuf::from("c")).cfg.patience, 10);
         assert_eq!(ten.run_spec(Kind::Dram, Variant::Lstm, PathBuf::from("c")).cfg.epochs, 2);
+    }
+
+    #[test]
+    fn dropout_reaches_training_and_the_settings_only_when_set() {
+        let plain = spec(3);
+        assert!(plain.json().get("dropout").is_none());
+        assert_eq!(plain.run_spec(Kind::Dram, Variant::Tcn, PathBuf::from("c")).cfg.dropout, 0.0);
+        let dropped = TableSpec { dropout: 0.1, ..spec(3) };
+        assert_eq!(dropped.json()["dropout"], serde_json::json!(0.1));
+        assert_eq!(dropped.run_spec(Kind::HumanMonadic, Variant::Lstm, PathBuf::from("c")).cfg.dropout, 0.1);
     }
 
     #[test]

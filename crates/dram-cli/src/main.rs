@@ -245,7 +245,7 @@ struct TrainArgs {
     /// Decoupled weight decay (AdamW): every step first shrinks each weight by lr * WD of itself (e.g. 0.01; 0: off, MODEL.md's Adam).
     #[arg(long, default_value_t = 0.0, value_name = "WD")]
     weight_decay: f64,
-    /// Dropout of the TCN blocks' activations after each relu, in training only (Bai, Kolter, Koltun 2018; e.g. 0.1): each is kept with probability 1 - P and scaled by 1 / (1 - P); validation, evaluation and forecasts do not drop. TCN variant only (0: off, MODEL.md).
+    /// Dropout in training only (e.g. 0.1): of the TCN blocks' activations after each relu (Bai, Kolter, Koltun 2018), or between LSTM layers (every layer's output but the top one's, as PyTorch's nn.LSTM(dropout=P)); each is kept with probability 1 - P and scaled by 1 / (1 - P); validation, evaluation and forecasts do not drop (0: off, MODEL.md).
     #[arg(long, default_value_t = 0.0, value_name = "P")]
     dropout: f64,
     /// Start from this trained model's weights and normalisation statistics: fine-tune it on these sessions, or start DRAM from a DRAM w/o attention (same tensors). The sizes must match (--preset, --variant, --residual).
@@ -429,6 +429,9 @@ struct TableArgs {
     /// Decoupled weight decay, AdamW (see `dram train --help`; 0: off).
     #[arg(long, default_value_t = 0.0, value_name = "WD")]
     weight_decay: f64,
+    /// Dropout in training, of the TCN blocks' activations and between LSTM layers (see `dram train --help`; the LSTM needs 2 or more layers, as in the paper preset; 0: off).
+    #[arg(long, default_value_t = 0.0, value_name = "P")]
+    dropout: f64,
     /// Frames per training window.
     #[arg(long, default_value_t = 256)]
     window: usize,

@@ -732,9 +732,9 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
-        "--dropout for the LSTM variant",
+        "--dropout for an LSTM of one layer",
         "exit 1",
-        "dropout applies to the TCN variant's blocks; this model is variant lstm",
+        "dropout acts between LSTM layers (as PyTorch's nn.LSTM), and this model has 1",
         Box::new(|f| {
             cli(vec![
                 "train".into(),
@@ -744,6 +744,8 @@ fn rows() -> Vec<Row> {
                 "dram".into(),
                 "--variant".into(),
                 "lstm".into(),
+                "--preset".into(),
+                "tiny".into(),
                 "--dropout".into(),
                 "0.1".into(),
                 "--out".into(),
@@ -1268,6 +1270,25 @@ fn rows() -> Vec<Row> {
         "exit 1",
         "split.json",
         Box::new(|f| cli(vec!["table".into(), "--data".into(), p(&f.session), "--out".into(), p(&f.dir.join("tab"))])),
+    );
+    add(
+        "cli table",
+        "--dropout with the small preset's one-layer LSTMs",
+        "exit 1",
+        "--dropout acts between LSTM layers, and the Small preset's LSTM has 1",
+        Box::new(|f| {
+            cli(vec![
+                "table".into(),
+                "--data".into(),
+                p(&f.data),
+                "--preset".into(),
+                "small".into(),
+                "--dropout".into(),
+                "0.1".into(),
+                "--out".into(),
+                p(&f.dir.join("tabdo")),
+            ])
+        }),
     );
     add(
         "cli table",

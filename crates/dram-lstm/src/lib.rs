@@ -126,6 +126,6 @@ pub use cache::LstmCache;
 pub use dims::{LstmDims, ParamTensor, SeqDims, StackDims};
 pub use dram_kernels::{Kernels, Real, ShapeError};
 pub use forward::forward;
-pub use stack::LstmStack;
+pub use stack::{Between, LstmStack};
 pub use stream::{LstmState, step};
 pub use views::{InitState, InputGrads, LstmGrads, LstmParams, OutputGrads};

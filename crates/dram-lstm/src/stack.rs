@@ -6,6 +6,13 @@
 //! gradients are one flat buffer each ([`StackDims::param_len`], layer 0
 //! first, see [`crate::dims`]); initial and final states are `[layers, B, H]`
 //! (PyTorch's `(h_n, c_n)` layout).
+//!
+//! Training dropout between layers (PyTorch's `nn.LSTM(dropout=p)`: on the
+//! output of every layer but the top one, as the next layer reads it) is the
+//! caller's [`Between`] map, applied to a copy of the layer's output (its
+//! own BPTT reads the undropped one) and, in backward, to the gradient at
+//! that copy: a dropout mask scaled by `1 / (1 - p)` is a diagonal linear
+//! map, its own transpose.
 
 use crate::backward::{LstmWorkspace, backward};
 use crate::cache::{LstmCache, resize};
@@ -138,6 +145,12 @@ pub(crate) fn final_state<T: Real>(
     Ok(())
 }
 
+/// A linear, diagonal map of layer `l`'s output `[B, T, H]` in place, as
+/// layer `l + 1` reads it (training dropout between layers); the same map,
+/// applied in backward to the gradient at layer `l + 1`'s input, is its
+/// transpose. Called for `l` in `0..layers - 1`.
+pub type Between<'a> = &'a dyn Fn(usize, &mut [f32]);
+
 /// A stack of LSTM layers with its caches, layer outputs and backward
 /// scratch. Reuse one stack across calls: after the first pass at the
 /// largest batch shape, forward and backward allocate nothing.
@@ -151,6 +164,10 @@ pub struct LstmStack {
     ws: LstmWorkspace,
     dcur: Vec<f32>,
     dnext: Vec<f32>,
+    /// Layer `l`'s output after the [`Between`] map, layer `l + 1`'s input
+    /// (`l < layers - 1`; used when `mapped`).
+    between: Vec<Vec<f32>>,
+    mapped: bool,
 }
 
 impl LstmStack {
@@ -165,6 +182,8 @@ impl LstmStack {
             ws: LstmWorkspace::new(),
             dcur: Vec::new(),
             dnext: Vec::new(),
+            between: vec![Vec::new(); dims.layers().saturating_sub(1)],
+            mapped: false,
         }
     }
 
@@ -189,17 +208,46 @@ impl LstmStack {
         params: &[f32],
         seq: SeqDims,
     ) -> Result<&[f32], ShapeError> {
+        self.forward_with(k, x, init, params, seq, None)
+    }
+
+    /// [`LstmStack::forward`] with a map between layers (training dropout,
+    /// see [`Between`]); `None` is [`LstmStack::forward`]. The backward of
+    /// this pass must be given the same map.
+    pub fn forward_with(
+        &mut self,
+        k: &Kernels,
+        x: &[f32],
+        init: InitState<'_>,
+        params: &[f32],
+        seq: SeqDims,
+        between: Option<Between<'_>>,
+    ) -> Result<&[f32], ShapeError> {
         let n = check_stack_forward("lstm_stack_forward", self.dims, params.len(), x.len(), &init, seq)?;
         self.filled = false;
         self.seq = seq;
+        self.mapped = between.is_some();
+        let top = self.dims.layers() - 1;
         for l in 0..self.dims.layers() {
             let (p, _) = layer_params(self.dims, params, l)?;
             let (below, rest) = self.outputs.split_at_mut(l);
             let out = &mut rest[0];
             resize(out, n.out);
-            let input: &[f32] = if l == 0 { x } else { &below[l - 1] };
+            let input: &[f32] = match (l, between.is_some()) {
+                (0, _) => x,
+                (_, true) => &self.between[l - 1],
+                (_, false) => &below[l - 1],
+            };
             let li = InitState { h0: sub(init.h0, l, n.state), c0: sub(init.c0, l, n.state) };
             forward(k, out, &mut self.caches[l], input, li, p, seq)?;
+            if let Some(map) = between
+                && l < top
+            {
+                let m = &mut self.between[l];
+                m.clear();
+                m.extend_from_slice(out);
+                map(l, m);
+            }
         }
         self.filled = true;
         Ok(self.output())
@@ -236,12 +284,36 @@ impl LstmStack {
         &mut self,
         k: &Kernels,
         grads: &mut [f32],
-        mut dinput: InputGrads<'_>,
+        dinput: InputGrads<'_>,
         dout: OutputGrads<'_>,
         x: &[f32],
         params: &[f32],
     ) -> Result<(), ShapeError> {
+        self.backward_with(k, grads, dinput, dout, x, params, None)
+    }
+
+    /// [`LstmStack::backward`] of a [`LstmStack::forward_with`] pass, given
+    /// the same map between layers (`None` for a pass without one).
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_with(
+        &mut self,
+        k: &Kernels,
+        grads: &mut [f32],
+        mut dinput: InputGrads<'_>,
+        dout: OutputGrads<'_>,
+        x: &[f32],
+        params: &[f32],
+        between: Option<Between<'_>>,
+    ) -> Result<(), ShapeError> {
         let op = "lstm_stack_backward";
+        if self.filled && between.is_some() != self.mapped {
+            return Err(ShapeError::Mismatch {
+                op,
+                what: "the map between layers must be given to backward exactly when forward had one (forward's, backward's)",
+                left: self.mapped as usize,
+                right: between.is_some() as usize,
+            });
+        }
         if !self.filled {
             return Err(ShapeError::Mismatch {
                 op,
@@ -251,12 +323,16 @@ impl LstmStack {
             });
         }
         let n = check_stack_backward(op, self.dims, self.seq, grads.len(), &dinput, &dout, x.len(), params.len())?;
-        let LstmStack { dims, outputs, caches, ws, dcur, dnext, .. } = self;
+        let LstmStack { dims, outputs, caches, ws, dcur, dnext, between: mapped_out, .. } = self;
         let top = dims.layers() - 1;
         for l in (0..dims.layers()).rev() {
             let (p, range) = layer_params(*dims, params, l)?;
             let mut g = LstmGrads::from_flat(p.dims, &mut grads[range])?;
-            let input: &[f32] = if l == 0 { x } else { &outputs[l - 1] };
+            let input: &[f32] = match (l, between.is_some()) {
+                (0, _) => x,
+                (_, true) => &mapped_out[l - 1],
+                (_, false) => &outputs[l - 1],
+            };
             if l > 0 {
                 resize(dnext, n.out);
                 dnext.fill(0.0);
@@ -271,6 +347,12 @@ impl LstmStack {
             let dl =
                 OutputGrads { dh_out, dh_last: sub(dout.dh_last, l, n.state), dc_last: sub(dout.dc_last, l, n.state) };
             backward(k, &mut g, di, ws, dl, input, &outputs[l], &caches[l], p)?;
+            if let Some(map) = between
+                && l > 0
+            {
+                // From the gradient at the mapped copy to layer l - 1's output.
+                map(l - 1, dnext);
+            }
             core::mem::swap(dcur, dnext);
         }
         Ok(())
@@ -306,6 +388,52 @@ mod tests {
         let mut hn = vec![0.0f32; 16];
         let mut cn = vec![0.0f32; 15];
         assert!(st.final_state(&mut hn, &mut cn).unwrap_err().to_string().contains("`c_n`"));
+    }
+
+    /// The map between layers: the identity gives the plain pass's bits
+    /// (forward and backward); a map that zeroes layer 0's output leaves
+    /// layer 1 reading zeros, so the gradient reaches neither layer 0's
+    /// weights nor `x`, while layer 0's own output is kept unmapped; a
+    /// backward must be given a map exactly when its forward had one.
+    #[test]
+    fn the_map_between_layers_is_applied_and_transposed() {
+        let k = dram_kernels::kernels();
+        let dims = StackDims::new(2, 3, 2).unwrap();
+        let c = Case::random(7, 2, 3, 2, 2, 5, false);
+        let p: Vec<f32> = c.params.iter().map(|&v| v as f32).collect();
+        let x: Vec<f32> = c.x.iter().map(|&v| v as f32).collect();
+        let seq = SeqDims::new(2, 5);
+        let dh: Vec<f32> = (0..30).map(|i| (i as f32 * 0.37).sin()).collect();
+        let run = |map: Option<Between<'_>>| {
+            let mut st = LstmStack::new(dims);
+            let out = st.forward_with(k, &x, InitState::zero(), &p, seq, map).unwrap().to_vec();
+            let below = st.layer_output(0).unwrap().to_vec();
+            let (mut g, mut dx) = (vec![0.0f32; dims.param_len()], vec![0.0f32; x.len()]);
+            let di = InputGrads { dx: Some(&mut dx), dh0: None, dc0: None };
+            st.backward_with(k, &mut g, di, OutputGrads::new(&dh), &x, &p, map).unwrap();
+            (out, below, g, dx)
+        };
+        let plain = run(None);
+        let id: Between<'_> = &|_, _| {};
+        assert_eq!(run(Some(id)), plain);
+        let zero: Between<'_> = &|l, v| {
+            assert_eq!(l, 0);
+            v.fill(0.0)
+        };
+        let (out, below, g, dx) = run(Some(zero));
+        assert_ne!(out, plain.0);
+        assert_eq!(below, plain.1, "layer 0's own output is not mapped");
+        let l0 = dims.layer_offset(1).unwrap();
+        assert!(g[..l0].iter().chain(&dx).all(|&v| v == 0.0), "the gradient crossed a zero map");
+        assert!(g[l0..].iter().any(|&v| v != 0.0));
+        let mut st = LstmStack::new(dims);
+        st.forward_with(k, &x, InitState::zero(), &p, seq, Some(id)).unwrap();
+        let mut g = vec![0.0f32; dims.param_len()];
+        let e = st.backward(k, &mut g, InputGrads::none(), OutputGrads::new(&dh), &x, &p).unwrap_err();
+        assert!(e.to_string().contains("the map between layers"), "{e}");
+        st.forward(k, &x, InitState::zero(), &p, seq).unwrap();
+        let e = st.backward_with(k, &mut g, InputGrads::none(), OutputGrads::new(&dh), &x, &p, Some(id)).unwrap_err();
+        assert!(e.to_string().contains("the map between layers"), "{e}");
     }
 
     #[test]

@@ -1,6 +1,8 @@
-//! Dropout of the TCN blocks' activations in training (Bai, Kolter, Koltun
-//! 2018 put it after each of a block's two relus): each activation is kept
-//! with probability `1 - rate` and scaled by `1 / (1 - rate)`, or set to 0.
+//! Dropout in training: of the TCN blocks' activations (Bai, Kolter, Koltun
+//! 2018 put it after each of a block's two relus), and between LSTM layers
+//! (PyTorch's `nn.LSTM(dropout=p)`: every layer's output but the top one's,
+//! as the next layer reads it). Each activation is kept with probability
+//! `1 - rate` and scaled by `1 / (1 - rate)`, or set to 0.
 //! Inference never drops (MODEL.md's forward is the expectation), so a model
 //! trained with dropout has the same tensors and the same per-frame path.
 //!
@@ -66,8 +68,9 @@ fn layer_bits(seed: u64, key: u64) -> u64 {
     mix(seed ^ mix(key))
 }
 
-/// The layer key of activation `which` (0: after conv1, 1: after conv2) of
-/// block `block` of network `slot`.
+/// The layer key of activation `which` (0: after conv1, 1: after conv2, 2:
+/// an LSTM layer's output) of block (or LSTM layer) `block` of network
+/// `slot`.
 pub(crate) fn layer_key(slot: usize, block: usize, which: usize) -> u64 {
     ((slot as u64) << 40) | ((block as u64) << 8) | which as u64
 }

@@ -7,6 +7,7 @@
 //! `{net}.head.weight [p, H]`, `{net}.head.bias [p]`.
 
 use crate::config::LstmSize;
+use crate::dropout::{self, Dropout};
 use crate::layout::ParamLayout;
 use crate::packed::PLinear;
 use dram_conv::{ConvDims, ConvGrads, ConvParams, ConvWorkspace, SeqDims, conv1d_backward, conv1d_forward};
@@ -23,6 +24,13 @@ pub(crate) struct LstmNet {
     head: ConvDims,
     off_head: usize,
     len: usize,
+}
+
+/// The dropout between the layers of the network in `slot`: layer `l`'s
+/// output masked with the key of "block" `l`, activation 2 (the TCN's blocks
+/// use 0 and 1).
+fn between((d, slot): (&Dropout, usize)) -> impl Fn(usize, &mut [f32]) + '_ {
+    move |l, v| dropout::apply(d, dropout::layer_key(slot, l, 2), v)
 }
 
 fn lseq(seq: SeqDims) -> dram_lstm::SeqDims {
@@ -78,6 +86,11 @@ impl LstmNet {
         ConvParams { weight: w, bias: &rest[..self.p] }
     }
 
+    /// `drop`: training dropout between the layers (PyTorch's
+    /// `nn.LSTM(dropout=p)`: on every layer's output but the top one's, as
+    /// the next layer reads it), with the network's slot, which keys the
+    /// masks; `None` is MODEL.md's forward.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn forward(
         &self,
         k: &Kernels,
@@ -87,6 +100,7 @@ impl LstmNet {
         out: &mut [f32],
         cache: &mut Option<LstmStack>,
         ws: &mut ConvWorkspace,
+        drop: Option<(&Dropout, usize)>,
     ) -> Result<(), ShapeError> {
         ShapeError::check_len("lstm_net_forward", "params", self.len, flat.len())?;
         let stack = cache.get_or_insert_with(|| LstmStack::new(self.stack));
@@ -94,7 +108,8 @@ impl LstmNet {
             *stack = LstmStack::new(self.stack);
         }
         let sl = self.stack.param_len();
-        let h = stack.forward(k, x, InitState::default(), &flat[..sl], lseq(seq))?;
+        let map = drop.map(between);
+        let h = stack.forward_with(k, x, InitState::default(), &flat[..sl], lseq(seq), map.as_ref().map(|m| m as _))?;
         conv1d_forward(k, self.head, seq, self.head_params(flat), h, out, ws)
     }
 
@@ -110,6 +125,7 @@ impl LstmNet {
         dx: Option<&mut [f32]>,
         ws: &mut ConvWorkspace,
         dh: &mut Vec<f32>,
+        drop: Option<(&Dropout, usize)>,
     ) -> Result<(), ShapeError> {
         let op = "lstm_net_backward";
         ShapeError::check_len(op, "params", self.len, flat.len())?;
@@ -137,13 +153,15 @@ impl LstmNet {
             Some(dh),
             ws,
         )?;
-        stack.backward(
+        let map = drop.map(between);
+        stack.backward_with(
             k,
             &mut dstack[..sl],
             InputGrads { dx, dh0: None, dc0: None },
             OutputGrads { dh_out: dh, dh_last: None, dc_last: None },
             x,
             &flat[..sl],
+            map.as_ref().map(|m| m as _),
         )
     }
 

@@ -6,7 +6,7 @@
 //! a sequence reads the four streams of frame `t-1` ([`Inputs`]) and predicts
 //! frame `t`; the caller shifts (see MODEL.md "The models").
 
-use crate::config::{Kind, ModelConfig, NetSize, Variant};
+use crate::config::{Kind, ModelConfig, NetSize};
 use crate::dropout::Dropout;
 use crate::error::{ModelError, check_finite};
 use crate::layout::ParamLayout;
@@ -168,6 +168,8 @@ pub struct Workspace {
     dz: [Vec<f32>; 2],
     seq: Option<SeqDims>,
     dropout: Option<Dropout>,
+    /// The dropout of the last forward (what its backward must replay).
+    dropped: Option<Dropout>,
 }
 
 impl Workspace {
@@ -177,10 +179,11 @@ impl Workspace {
     }
 
     /// Training dropout for the forward passes that follow (until set
-    /// again): the TCN blocks' activations after each relu, with masks from
-    /// `dropout.seed` (see [`Dropout`]); `None`, the default, is MODEL.md's
-    /// forward. A forward of an LSTM model refuses it. Backward reads the
-    /// forward's masks.
+    /// again): the TCN blocks' activations after each relu, or the output of
+    /// every LSTM layer but the top one as the next reads it (PyTorch's
+    /// `nn.LSTM(dropout=p)`), with masks from `dropout.seed` (see
+    /// [`Dropout`]); `None`, the default, is MODEL.md's forward. Backward
+    /// replays the last forward's masks.
     pub fn set_dropout(&mut self, dropout: Option<Dropout>) {
         self.dropout = dropout;
     }
@@ -599,7 +602,7 @@ impl Model {
         let drop = dropout.as_ref().map(|d| (d, slot));
         match &self.nets[slot] {
             Net::Tcn(n) => n.forward(k, self.net_params(slot), seq, &net_in[slot], out, &mut tcn[slot], conv, drop),
-            Net::Lstm(n) => n.forward(k, self.net_params(slot), seq, &net_in[slot], out, &mut lstm[slot], conv),
+            Net::Lstm(n) => n.forward(k, self.net_params(slot), seq, &net_in[slot], out, &mut lstm[slot], conv, drop),
         }
     }
 
@@ -648,13 +651,8 @@ impl Model {
         }
         if let Some(d) = &ws.dropout {
             d.check().map_err(|m| ModelError::Config { field: "dropout".into(), message: m })?;
-            if self.config.variant() != Variant::Tcn {
-                return Err(ModelError::Incompatible(format!(
-                    "{op}: dropout applies to the TCN variant's blocks, not to variant {}",
-                    self.config.variant()
-                )));
-            }
         }
+        ws.dropped = ws.dropout;
         let frames = seq.frames(op)?;
         let n_out = seq.len(op, "out", self.config.p)?;
         ShapeError::check_len(op, "out", n_out, out.len())?;
@@ -866,13 +864,14 @@ impl Model {
         let off = self.offsets[slot];
         let len = self.nets[slot].param_len();
         let dflat = &mut dparams[off..off + len];
-        let Workspace { net_in, tcn, lstm, conv, tcn_back, dh, .. } = ws;
+        let Workspace { net_in, tcn, lstm, conv, tcn_back, dh, dropped, .. } = ws;
+        let drop = dropped.as_ref().map(|d| (d, slot));
         match &self.nets[slot] {
             Net::Tcn(n) => {
                 n.backward(k, self.net_params(slot), seq, &net_in[slot], &tcn[slot], dz, dflat, dx, tcn_back)
             }
             Net::Lstm(n) => {
-                n.backward(k, self.net_params(slot), seq, &net_in[slot], &mut lstm[slot], dz, dflat, dx, conv, dh)
+                n.backward(k, self.net_params(slot), seq, &net_in[slot], &mut lstm[slot], dz, dflat, dx, conv, dh, drop)
             }
         }
     }
@@ -992,6 +991,7 @@ pub(crate) mod testutil {
 mod tests {
     use super::testutil::*;
     use super::*;
+    use crate::config::Variant;
     use dram_loss::{LossDims, mse_backward, mse_forward};
     use dram_testing::Rng;
 
@@ -1175,34 +1175,32 @@ mod tests {
         }
     }
 
-    /// Dropout's backward: every TCN kind, random shapes and masks, through
-    /// the finite differences of the same masked forward; the masks drop
-    /// (the forecast differs from the undropped one) and an LSTM refuses.
+    /// Dropout's backward: every kind, both variants (the TCN blocks'
+    /// activations; between the two LSTM layers), random shapes and masks,
+    /// through the finite differences of the same masked forward; the masks
+    /// drop (the forecast differs from the undropped one); a bad rate is
+    /// refused.
     #[test]
     fn dropout_gradients_match_finite_differences() {
         for (seed, batch, time, rate) in [(1u64, 1usize, 9usize, 0.3f32), (2, 2, 6, 0.5), (3, 3, 5, 0.1)] {
             let drop = Some(Dropout { rate, seed: seed + 40 });
-            for m in all_models(seed, 0.4).into_iter().filter(|m| m.config().variant() == Variant::Tcn) {
+            for m in all_models(seed, 0.4) {
                 let b = Batch::random(batch, time, seed + 100);
                 let c = m.config();
                 check_model_with(&m, &b, &[], drop, seed + 200)
-                    .unwrap_or_else(|e| panic!("{} residual {} seed {seed}: {e}", c.kind, c.residual));
+                    .unwrap_or_else(|e| panic!("{} {} residual {} seed {seed}: {e}", c.kind, c.variant(), c.residual));
                 let mut ws = Workspace::new();
                 let (mut plain, mut dropped) = (vec![0.0f32; b.target.len()], vec![0.0f32; b.target.len()]);
                 let k = dram_kernels::kernels();
                 m.forward(k, b.seq, &b.inputs(), &mut ws, &mut plain).unwrap();
                 ws.set_dropout(drop);
                 m.forward(k, b.seq, &b.inputs(), &mut ws, &mut dropped).unwrap();
-                assert_ne!(plain, dropped, "{}: dropout changed nothing", c.kind);
+                assert_ne!(plain, dropped, "{} {}: dropout changed nothing", c.kind, c.variant());
             }
         }
-        let lstm = random_model(Kind::Dram, Variant::Lstm, 3);
         let b = Batch::random(1, 4, 3);
         let mut ws = Workspace::new();
-        ws.set_dropout(Some(Dropout { rate: 0.2, seed: 1 }));
         let mut out = vec![0.0f32; b.target.len()];
-        let e = lstm.forward(dram_kernels::kernels(), b.seq, &b.inputs(), &mut ws, &mut out).unwrap_err();
-        assert!(e.to_string().contains("dropout applies to the TCN"), "{e}");
         let tcn = random_model(Kind::Dram, Variant::Tcn, 3);
         ws.set_dropout(Some(Dropout { rate: 1.0, seed: 1 }));
         let e = tcn.forward(dram_kernels::kernels(), b.seq, &b.inputs(), &mut ws, &mut out).unwrap_err();

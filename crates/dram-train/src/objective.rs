@@ -790,7 +790,9 @@ mod tests {
                     (Stage::Rollout(4), freed_outside),
                     (Stage::Teacher, parted),
                 ];
-                // Dropout (TCN only): each pass draws its own masks.
+                // Dropout: each pass draws its own masks (the TCN here; the
+                // tiny LSTM has one layer, nothing between layers to drop, and
+                // the model crate checks the LSTM's with two).
                 let dropped = LossOpts { dropout: 0.3, ..sparse };
                 let dropped_cases: &[(Stage, LossOpts<'_>)] = match variant {
                     Variant::Tcn => &[(Stage::Teacher, dropped), (Stage::Rollout(4), dropped)],

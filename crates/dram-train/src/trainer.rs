@@ -169,11 +169,12 @@ pub struct TrainConfig {
     /// parameter by `lr * weight_decay` of itself, `lr` the epoch's decayed
     /// learning rate. 0 (the default, MODEL.md's Adam) turns it off.
     pub weight_decay: f64,
-    /// Dropout of the TCN blocks' activations after each relu (Bai, Kolter,
-    /// Koltun 2018), in training steps only: each kept with probability
-    /// `1 - dropout` and scaled by its inverse (validation and inference do
-    /// not drop). 0 (the default, MODEL.md) turns it off; the LSTM variant
-    /// refuses any other value.
+    /// Dropout in training steps only: of the TCN blocks' activations after
+    /// each relu (Bai, Kolter, Koltun 2018), or between LSTM layers (on every
+    /// layer's output but the top one's, PyTorch's `nn.LSTM(dropout=p)`);
+    /// each kept with probability `1 - dropout` and scaled by its inverse
+    /// (validation and inference do not drop). 0 (the default, MODEL.md)
+    /// turns it off; an LSTM of one layer refuses any other value.
     pub dropout: f64,
 }
 
@@ -744,10 +745,13 @@ pub fn train(
     }
     validate(model, train, "training")?;
     validate(model, val, "validation")?;
-    if cfg.dropout > 0.0 && model.config().variant() != dram_model::Variant::Tcn {
+    if let dram_model::NetSize::Lstm(l) = model.config().size
+        && cfg.dropout > 0.0
+        && l.layers < 2
+    {
         return Err(TrainError::Config(format!(
-            "dropout applies to the TCN variant's blocks; this model is variant {} (use dropout 0)",
-            model.config().variant()
+            "dropout acts between LSTM layers (as PyTorch's nn.LSTM), and this model has {} (use dropout 0, or 2 or more layers)",
+            l.layers
         )));
     }
     let k = dram_kernels::kernels();
@@ -1009,7 +1013,7 @@ pub fn train(
 mod tests {
     use super::*;
     use crate::data::{Emphasis, FrameSource, SessionData};
-    use dram_model::{Kind, ModelConfig, Preset, Variant};
+    use dram_model::{Kind, LstmSize, ModelConfig, NetSize, Preset, Variant};
 
     /// A conversation-like toy: the avatar's two joints rotate with smooth
     /// oscillations whose speed follows its audio; the interlocutor's pose
@@ -1336,21 +1340,34 @@ mod tests {
 
     /// Dropout: the same bits at any thread count, another run than
     /// without it, validation undropped (the kept epoch's validation loss is
-    /// the undropped loss of the kept weights); bad rates and the LSTM
-    /// variant are refused, naming dropout.
+    /// the undropped loss of the kept weights), for both variants; bad
+    /// rates, and an LSTM of one layer (nothing between layers to drop), are
+    /// refused, naming dropout.
     #[test]
     fn dropout_is_deterministic_changes_the_run_and_leaves_validation_undropped() {
         let data: Vec<Toy> = (0..3).map(|i| Toy::new(150, i + 30)).collect();
         let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
-        let run = |dropout: f64, threads: usize| {
-            let mut m = model(Kind::Dram, Variant::Tcn, 3);
+        // The tiny preset's LSTM has one layer: two, to drop between them.
+        let lstm_of = |layers: usize| {
+            let c = model(Kind::Dram, Variant::Lstm, 3).config().clone();
+            Model::init(ModelConfig { size: NetSize::Lstm(LstmSize { hidden: 4, layers }), ..c }, 3).unwrap()
+        };
+        let run = |variant: Variant, dropout: f64, threads: usize| {
+            let mut m = if variant == Variant::Lstm { lstm_of(2) } else { model(Kind::Dram, variant, 3) };
             let sum = train(&mut m, &s[..2], &s[2..], &TrainConfig { dropout, threads, ..quick() }, false, &mut Quiet)
                 .unwrap();
             (m, sum)
         };
-        let (a, sum) = run(0.2, 1);
-        assert_eq!(a.params(), run(0.2, 2).0.params(), "dropout masks depend on the seed, epoch, step and shard only");
-        assert_ne!(a.params(), run(0.0, 1).0.params());
+        let lstm = run(Variant::Lstm, 0.2, 1).0;
+        assert_eq!(lstm.params(), run(Variant::Lstm, 0.2, 2).0.params());
+        assert_ne!(lstm.params(), run(Variant::Lstm, 0.0, 1).0.params());
+        let (a, sum) = run(Variant::Tcn, 0.2, 1);
+        assert_eq!(
+            a.params(),
+            run(Variant::Tcn, 0.2, 2).0.params(),
+            "dropout masks depend on the seed, epoch, step and shard only"
+        );
+        assert_ne!(a.params(), run(Variant::Tcn, 0.0, 1).0.params());
         let loss = Loss { penalty: quick().penalty, dim_weights: None };
         let va: Vec<Src<'_>> = s[2..].iter().map(Src::new).collect();
         let k = dram_kernels::kernels();
@@ -1365,11 +1382,11 @@ mod tests {
             let e = TrainConfig { dropout: bad, ..quick() }.validate().unwrap_err().to_string();
             assert!(e.contains("dropout must be in [0, 1)"), "{e}");
         }
-        let mut lstm = model(Kind::Dram, Variant::Lstm, 3);
-        let e = train(&mut lstm, &s[..2], &s[2..], &TrainConfig { dropout: 0.1, ..quick() }, false, &mut Quiet)
+        let mut one = lstm_of(1);
+        let e = train(&mut one, &s[..2], &s[2..], &TrainConfig { dropout: 0.1, ..quick() }, false, &mut Quiet)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("dropout applies to the TCN variant"), "{e}");
+        assert!(e.contains("dropout acts between LSTM layers") && e.contains("this model has 1"), "{e}");
     }
 
     #[test]
