@@ -218,6 +218,32 @@ fn activations(c: &mut Criterion) {
     g.finish();
 }
 
+/// Training dropout's mask on one shard's activations of one TCN layer of
+/// the paper preset (4 windows of 256 frames, 64 channels), per tier, next
+/// to a relu over the same buffer (the ratio is what dropout adds to it).
+fn dropout(c: &mut Criterion) {
+    let mut g = c.benchmark_group("dropout");
+    let n = 4 * 256 * 64;
+    let x = data(n, 8);
+    g.throughput(Throughput::Elements(n as u64));
+    for k in Kernels::all_supported() {
+        let mut y = x.clone();
+        g.bench_with_input(BenchmarkId::new("mask_b4_t256_c64", k.tier()), &k, |b, k| {
+            b.iter(|| {
+                y.copy_from_slice(&x);
+                k.dropout(black_box(&mut y), 429_496_730, 1.0 / 0.9, 0x1234_5678_9abc_def0)
+            })
+        });
+        g.bench_with_input(BenchmarkId::new("relu_b4_t256_c64", k.tier()), &k, |b, k| {
+            b.iter(|| {
+                y.copy_from_slice(&x);
+                k.relu(black_box(&mut y))
+            })
+        });
+    }
+    g.finish();
+}
+
 /// One frame quantised into an int8 history (`Kernels::quantize_frame`):
 /// the range, the scale and the bytes of a TCN frame of 64 channels.
 fn quantize_frame(c: &mut Criterion) {
@@ -277,6 +303,6 @@ fn ceiling(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
-    targets = gemv, gemv_t, batch_product, sgemm, activations, quantize_frame, dot, ceiling
+    targets = gemv, gemv_t, batch_product, sgemm, activations, dropout, quantize_frame, dot, ceiling
 }
 criterion_main!(benches);

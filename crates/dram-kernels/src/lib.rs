@@ -21,6 +21,7 @@
 //! | [`Kernels::gemm_packed`] | `C = A B + beta C`, contiguous, allocation-free (batched per-frame path) |
 //! | [`Kernels::mul_add`] | `x = a x + c` fused, in place (the model's per-frame epilogues) |
 //! | [`Kernels::exp`], [`Kernels::sigmoid`], [`Kernels::tanh`], [`Kernels::relu`] | in place, with stated error bounds |
+//! | [`Kernels::dropout`] | training dropout's mask in place, a hash of each element's index ([`dropout_hash`]), the same bits on every tier |
 //! | `*_backward` | `dx += dy * f'(x)` from the forward output |
 //! | [`Kernels::lstm_cell_forward`] | the fused pointwise LSTM cell |
 //! | [`prefetch`] | a cache hint (the batched step fetches the next stream's history) |
@@ -58,6 +59,7 @@ mod isa;
 mod aligned;
 mod axpy;
 mod dot;
+mod dropout;
 mod error;
 pub mod exp;
 mod gemm;
@@ -76,6 +78,7 @@ pub mod tanh;
 pub mod tier;
 
 pub use aligned::{AVec, LINE};
+pub use dropout::dropout_hash;
 pub use error::ShapeError;
 pub use gemm::{MatMut, MatRef};
 pub use gemm_packed::PackedDims;
@@ -89,6 +92,7 @@ pub use tier::{Selection, TIER_ENV, Tier, supported_tiers};
 pub mod reference {
     pub use crate::axpy::axpy_ref as axpy;
     pub use crate::dot::dot_ref as dot;
+    pub use crate::dropout::dropout_ref as dropout;
     pub use crate::exp::exp_ref as exp;
     pub use crate::gemm::gemm_ref as gemm;
     pub use crate::gemm_packed::gemm_packed_ref as gemm_packed;

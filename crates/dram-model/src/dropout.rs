@@ -8,14 +8,14 @@
 //!
 //! The mask is a pure function of `(seed, layer key, element index)`: the
 //! seed and key give the layer 64 bits (SplitMix64), and element `e`'s
-//! decision is a 32-bit hash of `e` and those bits (two rounds of Wellons'
-//! `lowbias32`), compared with `rate * 2^32`. So a training step's mask does
-//! not depend on the order in which anything runs, the finite-difference
-//! checks replay it exactly, and the loop over elements has no dependence
-//! from one element to the next (the compiler vectorises it; the decisions
-//! are integer-exact either way).
+//! decision is a 32-bit hash of `e` and those bits
+//! ([`dram_kernels::dropout_hash`]), compared with `rate * 2^32`
+//! ([`Kernels::dropout`], the same bits on every SIMD tier). So a training
+//! step's mask does not depend on the order in which anything runs, and the
+//! finite-difference checks replay it exactly.
 
 use crate::rng::mix;
+use dram_kernels::Kernels;
 
 /// A training forward's dropout: the rate and the seed of its masks.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,22 +47,6 @@ impl Dropout {
     }
 }
 
-/// Wellons' `lowbias32` finaliser.
-#[inline(always)]
-fn lowbias32(mut x: u32) -> u32 {
-    x ^= x >> 16;
-    x = x.wrapping_mul(0x7feb_352d);
-    x ^= x >> 15;
-    x = x.wrapping_mul(0x846c_a68b);
-    x ^ (x >> 16)
-}
-
-/// The hash of element `e` of the layer whose bits are `base`.
-#[inline(always)]
-fn element_hash(base: u64, e: u32) -> u32 {
-    lowbias32(lowbias32(e ^ base as u32) ^ (base >> 32) as u32)
-}
-
 /// The 64 bits of layer `key` under `seed`.
 fn layer_bits(seed: u64, key: u64) -> u64 {
     mix(seed ^ mix(key))
@@ -79,19 +63,14 @@ pub(crate) fn layer_key(slot: usize, block: usize, which: usize) -> u64 {
 /// [`apply`], one element at a time).
 #[cfg(test)]
 fn kept(d: &Dropout, key: u64, e: usize) -> bool {
-    element_hash(layer_bits(d.seed, key), e as u32) >= d.threshold()
+    dram_kernels::dropout_hash(layer_bits(d.seed, key), e as u32) >= d.threshold()
 }
 
 /// Applies the mask of layer `key` to `v` in place: kept elements times
 /// [`Dropout::scale`], dropped ones 0. `v`: the layer's activations
 /// `[B, T, C]`, element `e` its flat index (taken modulo 2^32).
-pub(crate) fn apply(d: &Dropout, key: u64, v: &mut [f32]) {
-    let (thr, s) = (d.threshold(), d.scale());
-    let base = layer_bits(d.seed, key);
-    for (e, x) in v.iter_mut().enumerate() {
-        let keep = element_hash(base, e as u32) >= thr;
-        *x = if keep { *x * s } else { 0.0 };
-    }
+pub(crate) fn apply(k: &Kernels, d: &Dropout, key: u64, v: &mut [f32]) {
+    k.dropout(v, d.threshold(), d.scale(), layer_bits(d.seed, key));
 }
 
 #[cfg(test)]
@@ -103,7 +82,7 @@ mod tests {
         let d = Dropout { rate: 0.25, seed: 9 };
         let key = layer_key(1, 3, 0);
         let mut v: Vec<f32> = (0..103).map(|i| 1.0 + i as f32).collect();
-        apply(&d, key, &mut v);
+        apply(dram_kernels::kernels(), &d, key, &mut v);
         for (e, x) in v.iter().enumerate() {
             let want = if kept(&d, key, e) { (1.0 + e as f32) * d.scale() } else { 0.0 };
             assert_eq!(*x, want, "element {e}");
@@ -136,7 +115,7 @@ mod tests {
     #[test]
     fn rate_zero_is_the_identity_and_bad_rates_are_refused() {
         let mut v = vec![1.5f32, -2.0, 0.0, 3.0, 7.0];
-        apply(&Dropout { rate: 0.0, seed: 1 }, 3, &mut v);
+        apply(dram_kernels::kernels(), &Dropout { rate: 0.0, seed: 1 }, 3, &mut v);
         assert_eq!(v, [1.5, -2.0, 0.0, 3.0, 7.0]);
         for rate in [1.0f32, -0.1, f32::NAN, 2.0] {
             let e = Dropout { rate, seed: 0 }.check().unwrap_err();

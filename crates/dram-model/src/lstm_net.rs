@@ -29,8 +29,8 @@ pub(crate) struct LstmNet {
 /// The dropout between the layers of the network in `slot`: layer `l`'s
 /// output masked with the key of "block" `l`, activation 2 (the TCN's blocks
 /// use 0 and 1).
-fn between((d, slot): (&Dropout, usize)) -> impl Fn(usize, &mut [f32]) + '_ {
-    move |l, v| dropout::apply(d, dropout::layer_key(slot, l, 2), v)
+fn between<'a>(k: &'a Kernels, (d, slot): (&'a Dropout, usize)) -> impl Fn(usize, &mut [f32]) + 'a {
+    move |l, v| dropout::apply(k, d, dropout::layer_key(slot, l, 2), v)
 }
 
 fn lseq(seq: SeqDims) -> dram_lstm::SeqDims {
@@ -108,7 +108,7 @@ impl LstmNet {
             *stack = LstmStack::new(self.stack);
         }
         let sl = self.stack.param_len();
-        let map = drop.map(between);
+        let map = drop.map(|d| between(k, d));
         let h = stack.forward_with(k, x, InitState::default(), &flat[..sl], lseq(seq), map.as_ref().map(|m| m as _))?;
         conv1d_forward(k, self.head, seq, self.head_params(flat), h, out, ws)
     }
@@ -153,7 +153,7 @@ impl LstmNet {
             Some(dh),
             ws,
         )?;
-        let map = drop.map(between);
+        let map = drop.map(|d| between(k, d));
         stack.backward_with(
             k,
             &mut dstack[..sl],

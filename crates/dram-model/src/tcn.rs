@@ -143,12 +143,12 @@ impl TcnNet {
             conv1d_forward(k, b.conv1, seq, params(flat, b.off1, &b.conv1), input, &mut cb.h1, ws)?;
             k.relu(&mut cb.h1);
             if let Some((d, slot)) = drop {
-                dropout::apply(d, dropout::layer_key(slot, bi, 0), &mut cb.h1);
+                dropout::apply(k, d, dropout::layer_key(slot, bi, 0), &mut cb.h1);
             }
             conv1d_forward(k, b.conv2, seq, params(flat, b.off2, &b.conv2), &cb.h1, &mut cb.h2, ws)?;
             k.relu(&mut cb.h2);
             if let Some((d, slot)) = drop {
-                dropout::apply(d, dropout::layer_key(slot, bi, 1), &mut cb.h2);
+                dropout::apply(k, d, dropout::layer_key(slot, bi, 1), &mut cb.h2);
             }
             match &b.down {
                 Some(d) => conv1d_forward(k, *d, seq, params(flat, b.off_down, d), input, &mut cb.out, ws)?,
