@@ -6,7 +6,7 @@
 //! held-out sessions, renders a player, and prints a short table and the
 //! paths of what it wrote.
 
-use crate::cmd_table::{Scoring, TableSpec, run_all, write_tables};
+use crate::cmd_table::{TableSpec, run_all, write_tables};
 use crate::sessions::{Opened, load, open_all};
 use dram_data::import::{ImportOptions, ImportSource, import_dataset};
 use dram_data::synth::{SynthConfig, generate};
@@ -117,7 +117,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         }
     ));
     let tref: Vec<&Opened> = test.iter().collect();
-    let done = run_all(&spec, &rest, Some(&split.validation), &tref, Scoring::TRAINING_RATE, out, a.quiet)?;
+    let done = run_all(&spec, &rest, Some(&split.validation), &tref, None, out, a.quiet)?;
     write_tables(&done, out, None)?;
     // 5. The player of the first test session, forecast by DRAM.
     let dram = done.iter().find(|d| d.kind == Kind::Dram).ok_or("DRAM was not trained")?;

@@ -49,6 +49,12 @@ pub(crate) fn forecast_drawn(
     f.map_err(|e| e.to_string())
 }
 
+/// Sessions at `fps` for a model at `model_fps`: 1 at its rate, the whole
+/// `r >= 2` at `r` times it, else `None`.
+pub(crate) fn rate_ratio(model_fps: f64, fps: f64) -> Option<usize> {
+    if (fps - model_fps).abs() <= 1e-6 * model_fps { Some(1) } else { dram_eval::clock_ratio(model_fps, fps) }
+}
+
 /// Checks that the model can run on `s` (audio width, joints) and returns
 /// how many session frames make one model frame: 1 at the model's rate, a
 /// whole `r >= 2` at `r` times it (the forecast is then drawn at the
@@ -71,10 +77,7 @@ pub(crate) fn fit_ratio(model: &Model, s: &impl Session, model_path: &Path) -> R
             model_path.display()
         ));
     }
-    if (s.fps() - c.fps).abs() <= 1e-6 * c.fps {
-        return Ok(1);
-    }
-    dram_eval::clock_ratio(c.fps, s.fps()).ok_or_else(|| {
+    rate_ratio(c.fps, s.fps()).ok_or_else(|| {
         format!(
             "{} (or at a whole multiple of {} fps, to draw the forecast at that rate)",
             rate_error(model, s, model_path),

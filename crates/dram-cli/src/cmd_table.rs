@@ -168,35 +168,20 @@ fn name(kind: Kind, variant: Variant) -> String {
     format!("{}_{}", kind.name(), variant.name())
 }
 
-/// Where and how the models of a table are scored.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Scoring<'a> {
-    /// The test sessions' frame rate over the models' (1: the training
-    /// rate; otherwise each model's forecast is drawn at the sessions' rate,
-    /// `dram_eval::ClockedForecaster`).
-    pub(crate) ratio: usize,
-    /// The directory under the output that keeps the evaluations.
-    pub(crate) evals: &'a str,
-}
-
-impl Scoring<'_> {
-    /// At the training rate, in `evals/`.
-    pub(crate) const TRAINING_RATE: Scoring<'static> = Scoring { ratio: 1, evals: "evals" };
-}
-
-/// Trains (or reuses) and evaluates every model of `spec`; `test` at
-/// `scoring.ratio` times the training sessions' rate.
+/// Trains (or reuses) and evaluates every model of `spec`; `test` at the
+/// training sessions' rate (`drawn` `None`, evaluations in `evals/`) or at
+/// `drawn.ratio` times it (in `evals_at{fps}fps/`).
 pub(crate) fn run_all(
     spec: &TableSpec,
     all: &[Opened],
     val: Option<&[String]>,
     test: &[&Opened],
-    scoring: Scoring<'_>,
+    drawn: Option<Drawn>,
     out: &Path,
     quiet: bool,
 ) -> Result<Vec<Done>, String> {
     let models = out.join("models");
-    let evals = out.join(scoring.evals);
+    let evals = out.join(format!("evals{}", Drawn::suffix_of(drawn)));
     for d in [&models, &evals] {
         std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
     }
@@ -259,7 +244,7 @@ pub(crate) fn run_all(
         } else {
             // Per-block errors (what the paired tests need), not per-frame:
             // memory and the evaluation files do not grow with the test split.
-            let e = eval_run(&model, &test, scoring.ratio, 1.0, true, true, true, false)?;
+            let e = eval_run(&model, &test, drawn.map_or(1, |d| d.ratio), 1.0, true, true, true, false)?;
             write_json(&eval_path, &crate::cmd_eval::to_json(&e, false))?;
             e
         };
@@ -272,18 +257,22 @@ pub(crate) fn run_all(
     Ok(done)
 }
 
-/// Writes Table 1, Figure 6 and the reaction table; returns the Markdown.
-/// The file names and the title's rate of a table drawn at `fps` from
-/// models at `model_fps` (`None`: scored at the training rate).
+/// A table scored on sessions at `fps`, `ratio` times its models'
+/// `model_fps`, each forecast drawn between the model's frames
+/// (`dram_eval::ClockedForecaster`). `None` where one is expected: scored
+/// at the training rate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Drawn {
     pub(crate) model_fps: f64,
     pub(crate) fps: f64,
+    pub(crate) ratio: usize,
 }
 
 impl Drawn {
-    fn suffix(&self) -> String {
-        format!("_at{}fps", self.fps)
+    /// The file-name suffix of the tables and evaluations: `_at90fps`, or
+    /// none at the training rate.
+    fn suffix_of(drawn: Option<Drawn>) -> String {
+        drawn.map_or(String::new(), |d| format!("_at{}fps", d.fps))
     }
 }
 
@@ -291,7 +280,7 @@ impl Drawn {
 /// LSTMs alone) from `done`, or with `drawn`, `table_at{fps}fps.md` and so
 /// on; returns the Markdown.
 pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> Result<String, String> {
-    let suffix = drawn.map_or(String::new(), |d| d.suffix());
+    let suffix = Drawn::suffix_of(drawn);
     let entries: Vec<TableEntry<'_>> = done
         .iter()
         .map(|d| TableEntry {
@@ -309,9 +298,7 @@ pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> R
     if let Some(d) = drawn {
         md += &format!(
             ", at {} fps: the models at {} fps, drawn between their frames (one in {})",
-            d.fps,
-            d.model_fps,
-            (d.fps / d.model_fps).round()
+            d.fps, d.model_fps, d.ratio
         );
     }
     md += "\n\n";
@@ -410,15 +397,13 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
     }
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let t = std::time::Instant::now();
-    let (tref, scoring, names): (Vec<&Opened>, Scoring<'_>, Option<Drawn>) = match &drawn {
-        None => (test.iter().collect(), Scoring::TRAINING_RATE, None),
-        Some((sessions, ratio, d)) => {
-            (sessions.iter().collect(), Scoring { ratio: *ratio, evals: &format!("evals{}", d.suffix()) }, Some(*d))
-        }
+    let (tref, names): (Vec<&Opened>, Option<Drawn>) = match &drawn {
+        None => (test.iter().collect(), None),
+        Some((sessions, d)) => (sessions.iter().collect(), Some(*d)),
     };
-    let done = run_all(&spec, &all, val.as_deref(), &tref, scoring, &a.out, a.quiet)?;
+    let done = run_all(&spec, &all, val.as_deref(), &tref, names, &a.out, a.quiet)?;
     let md = write_tables(&done, &a.out, names)?;
-    let suffix = names.map_or(String::new(), |d| d.suffix());
+    let suffix = Drawn::suffix_of(names);
     if a.json {
         println!("{}", std::fs::read_to_string(a.out.join(format!("table{suffix}.json"))).map_err(|e| e.to_string())?);
     } else {
@@ -437,8 +422,8 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
 
 /// `--eval-data DIR`: DIR's copies of the test sessions `test` of `data`
 /// (the same names), at a whole multiple of their rate, with their audio
-/// dimension and joints; the ratio and the rates.
-fn open_eval_data(dir: &Path, data: &Path, test: &[Opened]) -> Result<(Vec<Opened>, usize, Drawn), String> {
+/// dimension and joints; with the rates and their ratio.
+fn open_eval_data(dir: &Path, data: &Path, test: &[Opened]) -> Result<(Vec<Opened>, Drawn), String> {
     let (mut all, _) = open_all(&[dir.to_path_buf()])?;
     check_consistent(&all)?;
     let first = test.first().ok_or_else(|| format!("{}: its split has no test sessions", data.display()))?;
@@ -465,9 +450,7 @@ fn open_eval_data(dir: &Path, data: &Path, test: &[Opened]) -> Result<(Vec<Opene
         ));
     }
     let (model_fps, fps) = (first.fps(), s.fps());
-    let ratio =
-        if (fps - model_fps).abs() <= 1e-6 * model_fps { Some(1) } else { dram_eval::clock_ratio(model_fps, fps) };
-    let ratio = ratio.ok_or_else(|| {
+    let ratio = crate::cmd_forecast::rate_ratio(model_fps, fps).ok_or_else(|| {
         format!(
             "--eval-data {}: {fps} fps is not a whole multiple of the training sessions' {model_fps} fps (the models' rate); import it at {}, {} or {} fps",
             s.dir().display(),
@@ -476,7 +459,7 @@ fn open_eval_data(dir: &Path, data: &Path, test: &[Opened]) -> Result<(Vec<Opene
             4.0 * model_fps
         )
     })?;
-    Ok((out, ratio, Drawn { model_fps, fps }))
+    Ok((out, Drawn { model_fps, fps, ratio }))
 }
 
 #[cfg(test)]
