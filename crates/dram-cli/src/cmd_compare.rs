@@ -54,7 +54,8 @@ pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
         (true, Some(t)) => Frames::WindowsOf(t),
         (false, Some(_)) => return Err("--window-type picks among the reaction windows: add --windows".into()),
     };
-    let measure = SessionMeasure { frames, group: a.group.as_deref().map(parse_group).transpose()? };
+    let measure =
+        SessionMeasure { frames, group: a.group.as_deref().map(parse_group).transpose()?, offset_free: a.offset_free };
     let (ra, rb) = (read_eval(&a.a)?, read_eval(&a.b)?);
     let pick = |r: &EvalReport, path: &Path| {
         r.modes
@@ -72,7 +73,7 @@ pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
     };
     if blocks && measure != SessionMeasure::default() {
         return Err(format!(
-            "--pairing blocks pairs the average APE over all frames (the reports keep 5 s blocks of it only); drop --group and --windows (and --window-type), or pair by sessions ({})",
+            "--pairing blocks pairs the average APE over all frames (the reports keep 5 s blocks of it only); drop --group, --windows (and --window-type) and --offset-free, or pair by sessions ({})",
             measure.label()
         ));
     }
@@ -98,7 +99,7 @@ pub(crate) fn main(a: &crate::CompareArgs) -> Result<(), String> {
                 "a": a.a.display().to_string(), "b": a.b.display().to_string(),
                 "mode": mode.name(), "measure": measure.label(), "windows": a.windows,
                 "window_type": window_type.map(EventType::name),
-                "group": measure.group.map(|g| g.name()), "pairing": unit,
+                "group": measure.group.map(|g| g.name()), "offset_free": measure.offset_free, "pairing": unit,
                 "sessions": pairs, "a_lower_in": lower, "t_test": t,
             })
         );

@@ -124,6 +124,17 @@ pub(crate) fn summary(r: &FullEval) -> String {
                 windows.map_or(String::new(), |w| format!(", inside the reaction windows {w}"))
             );
         }
+        let offsets = |a: &dram_eval::ApeSummary| {
+            let g = dram_data::skeleton::Group::Head;
+            Some(format!("{:.2} cm (offset {:.2} cm)", a.group_offset_free(g)?, a.group_offset(g)?))
+        };
+        if let Some(all) = offsets(a) {
+            let windows = m.reaction_windows.as_ref().and_then(offsets);
+            out += &format!(
+                "                Head less each session's constant offset: {all}{}\n",
+                windows.map_or(String::new(), |w| format!(", inside the reaction windows {w}"))
+            );
+        }
         if let Some(n) = &m.networks {
             let head = |a: Option<&dram_eval::ApeSummary>| {
                 a.and_then(|a| a.group(dram_data::skeleton::Group::Head)).map_or("-".into(), |v| format!("{v:.2}"))

@@ -496,6 +496,10 @@ struct CompareArgs {
     /// With --windows: only the windows of one reaction type, nod or posture_shift (sessions without any are left out).
     #[arg(long)]
     window_type: Option<String>,
+    /// The APE left once each session's constant offset of each joint (the vector that, taken out of every frame,
+    /// leaves the smallest APE) is taken out: the error that moves, without a posture held off all session.
+    #[arg(long)]
+    offset_free: bool,
     /// What a pair is: sessions, or the 5 s blocks of forecast frames Table 1 pairs (the average APE over all
     /// frames only; for data with few test sessions).
     #[arg(long, default_value = "sessions")]

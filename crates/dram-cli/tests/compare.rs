@@ -52,6 +52,11 @@ fn per_session(report: &Path, windows: bool, group: &str) -> Vec<(String, f64)> 
         .collect()
 }
 
+/// The `(a, b)` of each session of a `dram compare --json` answer.
+fn pairs_of(c: &Value) -> Vec<(f64, f64)> {
+    c["sessions"].as_array().unwrap().iter().map(|s| (s["a"].as_f64().unwrap(), s["b"].as_f64().unwrap())).collect()
+}
+
 #[test]
 fn compare_pairs_the_reports_sessions_and_tests_the_difference() {
     let dir = tempfile::tempdir().unwrap();
@@ -101,13 +106,33 @@ fn compare_pairs_the_reports_sessions_and_tests_the_difference() {
         (c["measure"].as_str(), c["window_type"].as_str()),
         (Some("Head APE inside the nod windows"), Some("nod"))
     );
-    let got: Vec<(f64, f64)> = c["sessions"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| (s["a"].as_f64().unwrap(), s["b"].as_f64().unwrap()))
-        .collect();
+    let got = pairs_of(&c);
     assert_eq!(got, nods(&a).into_iter().zip(nods(&b)).collect::<Vec<_>>());
+    // Less each session's constant offset: the reports' own values, and
+    // never above the APE.
+    let c = compare(&a, &b, &["--group", "head", "--windows", "--offset-free"]);
+    assert_eq!(
+        (c["measure"].as_str(), c["offset_free"].as_bool()),
+        (Some("Head APE less each session's constant offset inside the reaction windows"), Some(true))
+    );
+    let free = |r: &Path| -> Vec<f64> {
+        let v: Value = serde_json::from_slice(&std::fs::read(r).unwrap()).unwrap();
+        let ss = v["eval"]["modes"][0]["sessions"].as_array().unwrap().clone();
+        ss.iter()
+            .map(|s| {
+                let w = &s["reaction_windows"];
+                let g = w["groups_offset_free"].as_array().unwrap().iter().find(|g| g["group"] == "Head").unwrap();
+                g["value"].as_f64().unwrap()
+            })
+            .collect()
+    };
+    let got = pairs_of(&c);
+    assert_eq!(got, free(&a).into_iter().zip(free(&b)).collect::<Vec<_>>());
+    for ((fa, fb), ((_, va), (_, vb))) in
+        got.iter().zip(per_session(&a, true, "Head").iter().zip(&per_session(&b, true, "Head")))
+    {
+        assert!(fa <= va && fb <= vb && *fa > 0.0, "{fa} {va} {fb} {vb}");
+    }
     for (flags, msg) in [
         (&["--window-type", "nod"][..], "--window-type picks among the reaction windows: add --windows"),
         (&["--windows", "--window-type", "beat"][..], "--window-type \"beat\": expected nod or posture_shift"),

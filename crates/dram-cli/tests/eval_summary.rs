@@ -1,6 +1,7 @@
 //! `dram eval`'s printed summary gives the reaction scores of each response
-//! type, the APE inside the reaction windows (all and per type) and the
-//! head's error along each axis, and they are the report's own numbers.
+//! type, the APE inside the reaction windows (all and per type), the
+//! head's error along each axis and less its constant offsets, and they are
+//! the report's own numbers.
 
 mod common;
 
@@ -96,6 +97,25 @@ fn the_summary_prints_each_response_types_scores_from_the_report() {
             "                Head error sideways / up / forward (root mean square): {} cm, inside the reaction windows {}",
             axes(&m["pooled"]["ape"]),
             axes(w)
+        );
+        assert!(text.lines().any(|l| l == line), "no line\n{line}\nin\n{text}");
+        // The head less each session's constant offset, and the offset's length.
+        let offsets = |a: &serde_json::Value| {
+            let of = |key: &str| {
+                let g = a[key].as_array().unwrap().iter().find(|g| g["group"] == "Head").unwrap();
+                g["value"].as_f64().unwrap()
+            };
+            let (free, off) = (of("groups_offset_free"), of("groups_offset"));
+            let ape = a["groups"].as_array().unwrap().iter().find(|g| g["group"] == "Head").unwrap()["value"]
+                .as_f64()
+                .unwrap();
+            assert!(free > 0.0 && free <= ape && off > 0.0, "{free} {off} {ape}");
+            format!("{free:.2} cm (offset {off:.2} cm)")
+        };
+        let line = format!(
+            "                Head less each session's constant offset: {}, inside the reaction windows {}",
+            offsets(&m["pooled"]["ape"]),
+            offsets(w)
         );
         assert!(text.lines().any(|l| l == line), "no line\n{line}\nin\n{text}");
         // The event-locked responses: the avatar's nods and both kinds of

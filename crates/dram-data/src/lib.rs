@@ -136,6 +136,7 @@ pub mod jointmap;
 pub mod manifest;
 pub mod metrics;
 pub mod npy;
+pub mod offset;
 pub mod opensmile;
 pub mod quat;
 pub mod resample;

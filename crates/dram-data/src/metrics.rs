@@ -23,6 +23,7 @@
 
 use crate::error::DataError;
 use crate::fk::Fk;
+use crate::offset::{Offset, constant_offset};
 use crate::quat::{norm3, sub3};
 use crate::skeleton::{Group, Skeleton};
 
@@ -47,6 +48,16 @@ pub struct ApeReport {
     /// The same per Table-1 group: the root of the mean square over the
     /// group's joints.
     pub per_group_rms: Vec<(Group, [f64; 3])>,
+    /// Each joint's constant offset ([`crate::offset`]), cm, and the APE
+    /// left once it is taken out of every frame; empty unless the
+    /// accumulator was made [`MetricAccumulator::with_offsets`].
+    pub per_joint_offset: Vec<crate::offset::Offset>,
+    /// Per Table-1 group: the mean over its joints of the length of their
+    /// offsets, cm; empty without offsets.
+    pub per_group_offset: Vec<(Group, f64)>,
+    /// Per Table-1 group: the mean over its joints of the APE left once
+    /// each joint's offset is taken out, cm; empty without offsets.
+    pub per_group_offset_free: Vec<(Group, f64)>,
 }
 
 /// A PCK curve.
@@ -91,6 +102,9 @@ pub struct MetricAccumulator {
     sq_sum: Vec<[f64; 3]>,
     /// `[sigma][joint]` counts of hits.
     hits: Vec<Vec<u64>>,
+    /// Per joint, every frame's error vector, kept for the constant
+    /// offsets (`None` unless asked for: it grows with the frames).
+    errors: Option<Vec<Vec<[f64; 3]>>>,
 }
 
 impl MetricAccumulator {
@@ -108,7 +122,17 @@ impl MetricAccumulator {
             dist_sum: vec![0.0; j],
             sq_sum: vec![[0.0; 3]; j],
             hits: vec![vec![0; j]; sigmas.len()],
+            errors: None,
         })
+    }
+
+    /// The same accumulator, keeping every frame's error vectors so that
+    /// [`MetricAccumulator::ape`] reports each joint's constant offset
+    /// ([`crate::offset`]) over everything added (24 bytes per joint and
+    /// frame).
+    pub fn with_offsets(mut self) -> Self {
+        self.errors = Some(vec![Vec::new(); self.skel.num_joints()]);
+        self
     }
 
     /// Adds aligned predicted and true poses `[T, 4J]`.
@@ -139,6 +163,9 @@ impl MetricAccumulator {
                 self.dist_sum[k] += d;
                 for (acc, v) in self.sq_sum[k].iter_mut().zip(e) {
                     *acc += v * v;
+                }
+                if let Some(errors) = &mut self.errors {
+                    errors[k].push(e);
                 }
                 for (s, sigma) in self.sigmas.iter().enumerate() {
                     if d <= sigma * scale {
@@ -175,7 +202,31 @@ impl MetricAccumulator {
             .into_iter()
             .map(|(g, m)| (g, [0, 1, 2].map(|a| (m.iter().map(|&k| ms[k][a]).sum::<f64>() / m.len() as f64).sqrt())))
             .collect();
-        ApeReport { frames: self.frames, per_joint, per_group, mean, per_joint_rms, per_group_rms }
+        let per_joint_offset: Vec<Offset> =
+            self.errors.as_ref().map_or(Vec::new(), |e| e.iter().map(|v| constant_offset(v)).collect());
+        let (per_group_offset, per_group_offset_free) = if per_joint_offset.is_empty() {
+            (Vec::new(), Vec::new())
+        } else {
+            let groups = self.skel.groups();
+            let over = |f: &dyn Fn(&Offset) -> f64| -> Vec<(Group, f64)> {
+                groups
+                    .iter()
+                    .map(|(g, m)| (*g, m.iter().map(|&k| f(&per_joint_offset[k])).sum::<f64>() / m.len() as f64))
+                    .collect()
+            };
+            (over(&|o| norm3(o.offset)), over(&|o| o.mean_distance))
+        };
+        ApeReport {
+            frames: self.frames,
+            per_joint,
+            per_group,
+            mean,
+            per_joint_rms,
+            per_group_rms,
+            per_joint_offset,
+            per_group_offset,
+            per_group_offset_free,
+        }
     }
 
     /// The PCK curve over everything added (zeros before any frame).
@@ -289,6 +340,53 @@ mod tests {
             assert!((rms[ax] - ms.sqrt()).abs() < 1e-12);
         }
         assert!(m.len() > 1 && rms[0] > 0.1, "{g:?} {m:?} {rms:?}");
+    }
+
+    #[test]
+    fn a_pose_held_off_is_all_offset_and_a_nod_is_not() {
+        // Truth: the head still (identity) for 20 frames. A forecast with
+        // the head pitched by theta in every frame is off by the chord in
+        // every frame, along one constant vector: APE = chord, offset =
+        // chord, APE left 0.
+        let s = Skeleton::reference();
+        let truth = identity(20);
+        let theta = 0.4f64;
+        let q = Quat::about(Axis::X, theta).to_f32();
+        let mut held = truth.clone();
+        for t in 0..20 {
+            held[48 * t + 12..48 * t + 16].copy_from_slice(&q);
+        }
+        let r = (18.0f64 * 18.0 + 25.0).sqrt();
+        let chord = 2.0 * r * (theta / 2.0).sin();
+        let mut acc = MetricAccumulator::new(&s, &[]).unwrap().with_offsets();
+        acc.add(&held, &truth).unwrap();
+        let a = acc.ape();
+        let head = |v: &[(Group, f64)]| v.iter().find(|(g, _)| *g == Group::Head).unwrap().1;
+        assert!((head(&a.per_group) - chord).abs() < 1e-5);
+        assert!((head(&a.per_group_offset) - chord).abs() < 1e-5, "{:?}", a.per_group_offset);
+        assert!(head(&a.per_group_offset_free) < 1e-9, "{:?}", a.per_group_offset_free);
+        assert!(a.per_joint_offset[0].mean_distance == 0.0 && norm3(a.per_joint_offset[0].offset) == 0.0);
+        // A nod, pitched by +theta and -theta in alternate frames: two error
+        // vectors, mirror images across the head's sagittal axis of the
+        // still tip. No constant vector takes them away: what is left is
+        // half their distance, |tip(+theta) - tip(-theta)| / 2.
+        let mut nod = truth.clone();
+        let q_neg = Quat::about(Axis::X, -theta).to_f32();
+        for t in 0..20 {
+            nod[48 * t + 12..48 * t + 16].copy_from_slice(if t % 2 == 0 { &q } else { &q_neg });
+        }
+        let mut acc = MetricAccumulator::new(&s, &[]).unwrap().with_offsets();
+        acc.add(&nod, &truth).unwrap();
+        let a = acc.ape();
+        let tip = |th: f64| [18.0 * th.cos() - 5.0 * th.sin(), 18.0 * th.sin() + 5.0 * th.cos()];
+        let (p, m) = (tip(theta), tip(-theta));
+        let half = ((p[0] - m[0]).powi(2) + (p[1] - m[1]).powi(2)).sqrt() / 2.0;
+        assert!((head(&a.per_group) - chord).abs() < 1e-5);
+        assert!((head(&a.per_group_offset_free) - half).abs() < 1e-4, "{:?} vs {half}", a.per_group_offset_free);
+        // Without with_offsets nothing is kept or reported.
+        let plain = ape(&s, &nod, &truth).unwrap();
+        assert!(plain.per_joint_offset.is_empty() && plain.per_group_offset_free.is_empty());
+        assert_eq!(plain.per_group, a.per_group);
     }
 
     #[test]

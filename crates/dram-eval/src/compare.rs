@@ -173,12 +173,19 @@ pub struct SessionMeasure {
     pub frames: Frames,
     /// One group's APE instead of the average over every joint.
     pub group: Option<Group>,
+    /// The APE left once each session's constant offset of each joint is
+    /// taken out ([`crate::ApeSummary::groups_offset_free`]) instead of the
+    /// APE.
+    pub offset_free: bool,
 }
 
 impl SessionMeasure {
     /// A short label, e.g. `Head APE inside the reaction windows`.
     pub fn label(&self) -> String {
-        let what = self.group.map_or("average APE".to_string(), |g| format!("{} APE", g.name()));
+        let mut what = self.group.map_or("average APE".to_string(), |g| format!("{} APE", g.name()));
+        if self.offset_free {
+            what += " less each session's constant offset";
+        }
         match self.frames {
             Frames::All => format!("{what} over all frames"),
             Frames::Windows => format!("{what} inside the reaction windows"),
@@ -194,7 +201,12 @@ impl SessionMeasure {
                 &s.reaction_windows_by_type.iter().find(|w| w.event_type == t && w.ape.frames > 0)?.ape
             }
         };
-        self.group.map_or(Some(ape.avg_cm), |g| ape.group(g))
+        match (self.group, self.offset_free) {
+            (None, false) => Some(ape.avg_cm),
+            (Some(g), false) => ape.group(g),
+            (None, true) => ape.avg_offset_free_cm,
+            (Some(g), true) => ape.group_offset_free(g),
+        }
     }
 }
 
@@ -235,8 +247,13 @@ pub fn paired_sessions(a: &ModeReport, b: &ModeReport, measure: SessionMeasure) 
             (None, None) if measure.frames != Frames::All => {}
             (xa, _) => {
                 let which = if xa.is_none() { "first" } else { "second" };
+                let hint = if measure.offset_free {
+                    " (a report written before `dram eval` took out the constant offsets; run it again)"
+                } else {
+                    ""
+                };
                 return Err(EvalError::Mismatch(format!(
-                    "session `{}`: the {which} evaluation has no {}",
+                    "session `{}`: the {which} evaluation has no {}{hint}",
                     sa.session,
                     measure.label()
                 )));
@@ -292,19 +309,24 @@ mod tests {
         assert_eq!(lean.modes[0].sessions[0].block_ape_cm, stripped.modes[0].sessions[0].block_ape_cm);
     }
 
+    /// Free-running evaluations of holding the last pose and of the
+    /// recording, on two sessions with nods.
+    fn hold_and_recording_of_two_nodding_sessions() -> (crate::EvalReport, crate::EvalReport) {
+        let a = nod_session(20.0, 10.0, &[3.0, 9.0, 15.0], 0.3, 0.8, 0.4, "a");
+        let b = nod_session(20.0, 10.0, &[5.0, 12.0], 0.3, 0.8, 0.4, "b");
+        let ss = [SessionRef::new("a", &a), SessionRef::new("b", &b)];
+        let opts = EvalOptions { modes: vec![EvalMode::Autoregressive], ..EvalOptions::default() };
+        (evaluate(&HoldLastPose, &ss, &opts).unwrap(), evaluate(&Recording, &ss, &opts).unwrap())
+    }
+
     #[test]
     fn sessions_pair_by_group_inside_or_outside_the_windows() {
         use dram_data::skeleton::Group;
         // Two sessions with nods: holding the last pose misses every nod
         // (head error inside the windows), the recording none.
-        let a = nod_session(20.0, 10.0, &[3.0, 9.0, 15.0], 0.3, 0.8, 0.4, "a");
-        let b = nod_session(20.0, 10.0, &[5.0, 12.0], 0.3, 0.8, 0.4, "b");
-        let ss = [SessionRef::new("a", &a), SessionRef::new("b", &b)];
-        let opts = EvalOptions { modes: vec![EvalMode::Autoregressive], ..EvalOptions::default() };
-        let hold = evaluate(&HoldLastPose, &ss, &opts).unwrap();
-        let rec = evaluate(&Recording, &ss, &opts).unwrap();
+        let (hold, rec) = hold_and_recording_of_two_nodding_sessions();
         let (h, r) = (&hold.modes[0], &rec.modes[0]);
-        let head_in = SessionMeasure { frames: Frames::Windows, group: Some(Group::Head) };
+        let head_in = SessionMeasure { frames: Frames::Windows, group: Some(Group::Head), offset_free: false };
         let pairs = paired_sessions(h, r, head_in).unwrap();
         assert_eq!(pairs.iter().map(|p| p.session.as_str()).collect::<Vec<_>>(), ["a", "b"]);
         for (p, s) in pairs.iter().zip(&h.sessions) {
@@ -313,7 +335,9 @@ mod tests {
             assert!(p.a > 0.0);
         }
         // Inside the windows the head is off by more than over all frames.
-        let head_all = paired_sessions(h, r, SessionMeasure { frames: Frames::All, group: Some(Group::Head) }).unwrap();
+        let head_all =
+            paired_sessions(h, r, SessionMeasure { frames: Frames::All, group: Some(Group::Head), offset_free: false })
+                .unwrap();
         assert!(pairs.iter().zip(&head_all).all(|(w, all)| w.a > all.a), "{pairs:?} {head_all:?}");
         let avg = paired_sessions(h, r, SessionMeasure::default()).unwrap();
         assert_eq!(
@@ -346,6 +370,38 @@ mod tests {
         }
         let e = paired_sessions(&old.modes[0], r, nods).unwrap_err().to_string();
         assert!(e.contains("the first evaluation does not split its reaction windows by type"), "{e}");
+    }
+
+    #[test]
+    fn sessions_pair_by_the_error_less_the_constant_offsets() {
+        use dram_data::skeleton::Group;
+        let (hold, rec) = hold_and_recording_of_two_nodding_sessions();
+        let (h, r) = (&hold.modes[0], &rec.modes[0]);
+        let free = SessionMeasure { frames: Frames::Windows, group: Some(Group::Head), offset_free: true };
+        assert_eq!(free.label(), "Head APE less each session's constant offset inside the reaction windows");
+        let pairs = paired_sessions(h, r, free).unwrap();
+        let plain = paired_sessions(h, r, SessionMeasure { offset_free: false, ..free }).unwrap();
+        for ((p, q), s) in pairs.iter().zip(&plain).zip(&h.sessions) {
+            let w = s.reaction_windows.as_ref().unwrap();
+            assert_eq!((p.a, p.b), (w.group_offset_free(Group::Head).unwrap(), 0.0));
+            // Less than the APE: holding the pose is off by the nods' mean
+            // displacement all through the windows.
+            assert!(p.a < q.a && p.a > 0.0, "{p:?} {q:?}");
+        }
+        // Over every joint, all frames.
+        let avg = paired_sessions(h, r, SessionMeasure { offset_free: true, ..SessionMeasure::default() }).unwrap();
+        assert_eq!(
+            avg.iter().map(|p| p.a).collect::<Vec<_>>(),
+            h.sessions.iter().map(|s| s.metrics.ape.avg_offset_free_cm.unwrap()).collect::<Vec<_>>()
+        );
+        // A report written before the offsets names the session and says why.
+        let mut old = hold.clone();
+        old.modes[0].sessions[0].reaction_windows.as_mut().unwrap().groups_offset_free.clear();
+        let e = paired_sessions(&old.modes[0], r, free).unwrap_err().to_string();
+        assert!(
+            e.contains("`a`") && e.contains("first evaluation has no Head APE less") && e.contains("run it again"),
+            "{e}"
+        );
     }
 
     #[test]

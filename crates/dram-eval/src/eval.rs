@@ -143,6 +143,21 @@ pub struct ApeSummary {
     /// skeleton's frame (absent in older reports).
     #[serde(default)]
     pub groups_rms: Vec<GroupAxes>,
+    /// Per Table-1 group, the length of each joint's constant offset over
+    /// the session (the vector that, taken out of every frame, leaves the
+    /// smallest APE; see `dram_data::offset`), averaged over the group's
+    /// joints, cm. Pooled over sessions, each session has its own offsets.
+    /// Empty in older reports.
+    #[serde(default)]
+    pub groups_offset: Vec<GroupValue>,
+    /// Per Table-1 group, the APE left once each joint's constant offset is
+    /// taken out of every frame, cm: the error that moves. Empty in older
+    /// reports.
+    #[serde(default)]
+    pub groups_offset_free: Vec<GroupValue>,
+    /// The same over every joint (`None` in older reports).
+    #[serde(default)]
+    pub avg_offset_free_cm: Option<f64>,
 }
 
 /// A group's root-mean-square error along x (sideways, the person's left),
@@ -167,6 +182,16 @@ impl ApeSummary {
         self.groups_rms.iter().find(|g| g.group == group).map(|g| g.rms_cm)
     }
 
+    /// The length of `group`'s constant offset, if the report has it.
+    pub fn group_offset(&self, group: Group) -> Option<f64> {
+        self.groups_offset.iter().find(|g| g.group == group).map(|g| g.value)
+    }
+
+    /// The APE of `group` less its constant offset, if the report has it.
+    pub fn group_offset_free(&self, group: Group) -> Option<f64> {
+        self.groups_offset_free.iter().find(|g| g.group == group).map(|g| g.value)
+    }
+
     fn from_report(r: &ApeReport, joints: &[String]) -> ApeSummary {
         ApeSummary {
             frames: r.frames,
@@ -174,6 +199,15 @@ impl ApeSummary {
             groups: r.per_group.iter().map(|&(group, value)| GroupValue { group, value }).collect(),
             joints: joints.iter().zip(&r.per_joint).map(|(j, &v)| JointValue { joint: j.clone(), value: v }).collect(),
             groups_rms: r.per_group_rms.iter().map(|&(group, rms_cm)| GroupAxes { group, rms_cm }).collect(),
+            groups_offset: r.per_group_offset.iter().map(|&(group, value)| GroupValue { group, value }).collect(),
+            groups_offset_free: r
+                .per_group_offset_free
+                .iter()
+                .map(|&(group, value)| GroupValue { group, value })
+                .collect(),
+            avg_offset_free_cm: (!r.per_joint_offset.is_empty()).then(|| {
+                r.per_joint_offset.iter().map(|o| o.mean_distance).sum::<f64>() / r.per_joint_offset.len() as f64
+            }),
         }
     }
 
@@ -183,14 +217,29 @@ impl ApeSummary {
         let frames: usize = items.iter().map(|s| s.frames).sum();
         let w = |s: &ApeSummary| s.frames as f64 / frames.max(1) as f64;
         let avg_cm = items.iter().map(|s| w(s) * s.avg_cm).sum();
-        let mut groups: Vec<GroupValue> = Vec::new();
-        for g in Group::ALL {
-            let have: Vec<(f64, f64)> = items.iter().filter_map(|s| s.group(g).map(|v| (s.frames as f64, v))).collect();
-            let tw: f64 = have.iter().map(|x| x.0).sum();
-            if !have.is_empty() && tw > 0.0 {
-                groups.push(GroupValue { group: g, value: have.iter().map(|(f, v)| f * v).sum::<f64>() / tw });
+        // Frame-weighted over the summaries that have the group.
+        let pool_groups = |of: fn(&ApeSummary, Group) -> Option<f64>| -> Vec<GroupValue> {
+            let mut out = Vec::new();
+            for g in Group::ALL {
+                let have: Vec<(f64, f64)> =
+                    items.iter().filter_map(|s| of(s, g).map(|v| (s.frames as f64, v))).collect();
+                let tw: f64 = have.iter().map(|x| x.0).sum();
+                if !have.is_empty() && tw > 0.0 {
+                    out.push(GroupValue { group: g, value: have.iter().map(|(f, v)| f * v).sum::<f64>() / tw });
+                }
             }
-        }
+            out
+        };
+        let groups = pool_groups(ApeSummary::group);
+        let groups_offset = pool_groups(ApeSummary::group_offset);
+        let groups_offset_free = pool_groups(ApeSummary::group_offset_free);
+        // Only when every summary has it: a pool of some would not be the
+        // same frames as the APE's.
+        let avg_offset_free_cm = items
+            .iter()
+            .map(|s| s.avg_offset_free_cm.map(|v| w(s) * v))
+            .sum::<Option<f64>>()
+            .filter(|_| !items.is_empty());
         let mut joints: Vec<JointValue> = Vec::new();
         for s in items {
             for j in &s.joints {
@@ -217,7 +266,7 @@ impl ApeSummary {
                 groups_rms.push(GroupAxes { group: g, rms_cm });
             }
         }
-        ApeSummary { frames, avg_cm, groups, joints, groups_rms }
+        ApeSummary { frames, avg_cm, groups, joints, groups_rms, groups_offset, groups_offset_free, avg_offset_free_cm }
     }
 }
 
@@ -487,7 +536,7 @@ fn window_ape(
     inside: &[bool],
 ) -> Result<Option<ApeSummary>, EvalError> {
     let (n, p) = (inside.len(), s.p());
-    let mut wacc = MetricAccumulator::new(skel, &[]).map_err(|e| EvalError::data(s.name, "metrics", e))?;
+    let mut wacc = MetricAccumulator::new(skel, &[]).map_err(|e| EvalError::data(s.name, "metrics", e))?.with_offsets();
     let mut k = 0;
     while k < n {
         if !inside[k] {
@@ -547,7 +596,8 @@ fn eval_session(
     let first = fc.first_forecast;
     let pred = &fc.pose[first * p..];
     let truth = s.pose_rows(first, t_all)?;
-    let mut acc = MetricAccumulator::new(skel, &opts.sigmas).map_err(|e| EvalError::data(s.name, "metrics", e))?;
+    let mut acc =
+        MetricAccumulator::new(skel, &opts.sigmas).map_err(|e| EvalError::data(s.name, "metrics", e))?.with_offsets();
     acc.add(pred, truth).map_err(|e| EvalError::data(s.name, "APE and PCK", e))?;
     let fe = frame_errors(s.name, skel, pred, truth)?;
     let n = t_all - first;
@@ -584,7 +634,9 @@ fn eval_session(
                     ));
                 }
                 let z = &zs[first * p..];
-                let mut a = MetricAccumulator::new(skel, &[]).map_err(|e| EvalError::data(s.name, "metrics", e))?;
+                let mut a = MetricAccumulator::new(skel, &[])
+                    .map_err(|e| EvalError::data(s.name, "metrics", e))?
+                    .with_offsets();
                 a.add(z, truth).map_err(|e| EvalError::data(s.name, what, e))?;
                 let w = match &inside {
                     Some(inside) => window_ape(s, skel, z, truth, inside)?,
@@ -787,6 +839,9 @@ mod tests {
             groups: vec![GroupValue { group: Group::Head, value: 1.0 }],
             joints: Vec::new(),
             groups_rms: vec![GroupAxes { group: Group::Head, rms_cm }],
+            groups_offset: Vec::new(),
+            groups_offset_free: Vec::new(),
+            avg_offset_free_cm: None,
         };
         let (a, b) = (one(1, [3.0, 0.0, 1.0]), one(3, [1.0, 2.0, 1.0]));
         let p = ApeSummary::pool(&[&a, &b]);
@@ -850,6 +905,59 @@ mod tests {
         assert_eq!(back.modes[0].sessions[0].frame_ape_cm, hold.modes[0].sessions[0].frame_ape_cm);
         assert!((back.modes[0].pooled.angle_deg - hold.modes[0].pooled.angle_deg).abs() < 1e-12);
         assert_eq!(back.options, hold.options);
+    }
+
+    #[test]
+    fn constant_offsets_match_the_metrics_crate_and_pool_by_frames() {
+        use dram_data::metrics::MetricAccumulator;
+        let a = nod_session(8.0, 30.0, &[2.0, 5.0], 0.3, 0.6, 0.3, "a");
+        let b = nod_session(6.0, 30.0, &[1.5], 0.3, 0.6, 0.3, "b");
+        let ss = [SessionRef::new("a", &a), SessionRef::new("b", &b)];
+        let opts = EvalOptions::default();
+        let skel = dram_data::skeleton::Skeleton::reference();
+        // The recording has no offset and nothing left.
+        let rec = evaluate(&Recording, &ss, &opts).unwrap();
+        let ar = rec.mode(EvalMode::Autoregressive).unwrap();
+        assert_eq!(ar.pooled.ape.group_offset_free(Group::Head), Some(0.0));
+        assert_eq!(ar.pooled.ape.group_offset(Group::Head), Some(0.0));
+        assert_eq!(ar.pooled.ape.avg_offset_free_cm, Some(0.0));
+        // Holding row 29: session a by hand, all frames and inside the windows.
+        let hold = evaluate(&HoldLastPose, &ss, &opts).unwrap();
+        let ar = hold.mode(EvalMode::Autoregressive).unwrap();
+        let held: Vec<f32> = (30..240).flat_map(|_| a.avatar_pose.data[29 * 48..30 * 48].to_vec()).collect();
+        let mut acc = MetricAccumulator::new(&skel, &[]).unwrap().with_offsets();
+        acc.add(&held, &a.avatar_pose.data[30 * 48..]).unwrap();
+        let want = acc.ape();
+        let head = |v: &[(Group, f64)]| v.iter().find(|g| g.0 == Group::Head).unwrap().1;
+        let s0 = &ar.sessions[0].metrics.ape;
+        assert!((s0.group_offset_free(Group::Head).unwrap() - head(&want.per_group_offset_free)).abs() < 1e-12);
+        assert!((s0.group_offset(Group::Head).unwrap() - head(&want.per_group_offset)).abs() < 1e-12);
+        let avg = want.per_joint_offset.iter().map(|o| o.mean_distance).sum::<f64>() / 12.0;
+        assert!((s0.avg_offset_free_cm.unwrap() - avg).abs() < 1e-12);
+        // The held head is off by a nod's tip movement in the nod frames and
+        // by nothing else: the offset is nearer the still head than the
+        // nods, and what moves is left.
+        let (ape, free) = (s0.group(Group::Head).unwrap(), s0.group_offset_free(Group::Head).unwrap());
+        assert!(free > 0.1 && free <= ape, "{free} {ape}");
+        // Pooled: the frame-weighted mean of the sessions' own values.
+        let (f0, f1) = (ar.sessions[0].metrics.frames as f64, ar.sessions[1].metrics.frames as f64);
+        let of = |k: usize| ar.sessions[k].metrics.ape.group_offset_free(Group::Head).unwrap();
+        let pooled = (f0 * of(0) + f1 * of(1)) / (f0 + f1);
+        assert!((ar.pooled.ape.group_offset_free(Group::Head).unwrap() - pooled).abs() < 1e-12);
+        // Inside the reaction windows too, and the windows are the nods: the
+        // offset there is the nod's own mean displacement, so it is larger
+        // than over all frames.
+        let w = ar.reaction_windows.as_ref().unwrap();
+        assert!(w.group_offset(Group::Head).unwrap() > ar.pooled.ape.group_offset(Group::Head).unwrap());
+        assert!(w.group_offset_free(Group::Head).unwrap() <= w.group(Group::Head).unwrap());
+        // Older reports have none.
+        let mut v = serde_json::to_value(s0).unwrap();
+        for k in ["groups_offset", "groups_offset_free", "avg_offset_free_cm"] {
+            v.as_object_mut().unwrap().remove(k);
+        }
+        let back: ApeSummary = serde_json::from_value(v).unwrap();
+        assert!(back.groups_offset_free.is_empty() && back.avg_offset_free_cm.is_none());
+        assert_eq!(ApeSummary::pool(&[&back, s0]).avg_offset_free_cm, None);
     }
 
     /// The event-locked response of a nod through the whole evaluation, by

@@ -56,7 +56,13 @@
 //! joints. **Per-axis error** (`groups_rms`): per group, the root of the
 //! mean over its joints and the frames of the squared error along x
 //! (sideways), y (up) and z (forward) of the skeleton's frame, in cm; pooled
-//! as the root of the frame-weighted mean square. **PCK(sigma)** (eq. 11): the fraction of (frame, joint) pairs
+//! as the root of the frame-weighted mean square. **Constant offsets**
+//! (`groups_offset`, `groups_offset_free`, `avg_offset_free_cm`): per
+//! session and joint, the vector that, taken out of every frame's error,
+//! leaves the smallest APE (the geometric median, `dram_data::offset`); a
+//! group's offset is the mean length of its joints', and the APE left is
+//! what moves; pooled over sessions as frame-weighted means of the
+//! sessions' own values. **PCK(sigma)** (eq. 11): the fraction of (frame, joint) pairs
 //! within `sigma * max(h, w)` of the truth, `h, w` from the true pose's
 //! bounding box; "average PCK" is over all joints. Pooled values over
 //! sessions are frame-weighted means. **Angle error**: per joint the angle

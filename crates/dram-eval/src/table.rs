@@ -414,7 +414,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
     let mut hold: Option<(f64, f64)> = None;
     let reference = entries.iter().find(|e| e.kind == Kind::Dram && e.variant == Variant::Tcn);
     let ref_mode = reference.map(|r| mode_of(r, opts.mode)).transpose()?;
-    let head_in = SessionMeasure { frames: Frames::Windows, group: Some(Group::Head) };
+    let head_in = SessionMeasure { frames: Frames::Windows, group: Some(Group::Head), offset_free: false };
     // The recording's and the forecast's displacement 3 s after a mirror.
     let mirror = |m: &crate::eval::ModeReport| {
         m.event_locked
@@ -716,7 +716,16 @@ mod tests {
             .enumerate()
             .map(|(i, &g)| GroupValue { group: g, value: base + i as f64 / 10.0 })
             .collect();
-        let ape = ApeSummary { frames: 2000, avg_cm: base, groups, joints: Vec::new(), groups_rms: Vec::new() };
+        let ape = ApeSummary {
+            frames: 2000,
+            avg_cm: base,
+            groups,
+            joints: Vec::new(),
+            groups_rms: Vec::new(),
+            groups_offset: Vec::new(),
+            groups_offset_free: Vec::new(),
+            avg_offset_free_cm: None,
+        };
         let pck = PckCurve {
             frames: 2000,
             sigmas: vec![0.0, 0.1, 0.2],
