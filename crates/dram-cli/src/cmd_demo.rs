@@ -81,9 +81,14 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         input_noise: if a.paper_recipe { 0.0 } else { 10.0 },
         input_offset: if a.paper_recipe { 0.0 } else { 3.0 },
         zm_offset: 0.0,
-        monadic_weight: 0.0,
-        delta_weight: 0.0,
-        delta_outside_reactions: false,
+        // And its weights: f_m's own loss, the delta penalty outside the
+        // reactions and the emphasis of the reaction windows (measured on
+        // seeds 0-7: DRAM's AUC of mean(delta) 0.59-0.72 where without them
+        // it was 0.27-0.62, at or below chance; every model still below
+        // holding the last pose at 60 s, the closest 4.1 against 4.7 deg).
+        monadic_weight: if a.paper_recipe { 0.0 } else { 1.0 },
+        delta_weight: if a.paper_recipe { 0.0 } else { 1.2 },
+        delta_outside_reactions: !a.paper_recipe,
         delta_free_joints: Vec::new(),
         penalty: dram_train::Penalty::L2,
         joint_weights: Vec::new(),
@@ -97,7 +102,11 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         weight_decay: 0.0,
         dropout: 0.0,
         dyadic_weight: 0.0,
-        reaction_weight: Default::default(),
+        reaction_weight: if a.paper_recipe {
+            Default::default()
+        } else {
+            crate::cmd_train::ReactionWeights::parse("nod=40,posture_shift=70")?
+        },
         threads: 0,
         kinds,
         variants: vec![Variant::Tcn],
@@ -111,7 +120,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         spec.preset,
         spec.steps,
         if spec.input_noise > 0.0 {
-            ", noise and an offset on the recorded previous pose"
+            ", noise and an offset on the recorded previous pose, the weights of --recipe react"
         } else {
             ", MODEL.md's recipe"
         }

@@ -273,7 +273,7 @@ struct DemoArgs {
     /// Seed of the conversations, the split and training.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Train with MODEL.md's recipe exactly (recorded previous poses, at the paper's 90 fps unless --fps); by default the previous poses get the noise and offset of --recipe react (--input-noise 10 --input-offset 3) and each model keeps an average of its weights over its last steps (--ema 0.95), which keep free-running forecasts stable.
+    /// Train with MODEL.md's recipe exactly (recorded previous poses, at the paper's 90 fps unless --fps); by default the models train with the options of --recipe react (--input-noise 10 --input-offset 3, which keep free-running forecasts stable, and --monadic-weight 1 --delta-weight 1.2 --delta-outside-reactions --reaction-weight nod=40,posture_shift=70, which teach DRAM's attention the reactions) and each keeps an average of its weights over its last steps (--ema 0.95).
     #[arg(long)]
     paper_recipe: bool,
     /// Frame rate of the import and the models (default 30; 90 with --paper-recipe, the paper's rate).

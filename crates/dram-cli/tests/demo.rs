@@ -5,7 +5,10 @@
 //! pose after 60 s; at 90 fps with a little noise on the previous pose,
 //! the demo's earlier default, two of the five drifted to 19 and 49
 //! degrees at this seed). At seed 2 the weight average keeps early fusion
-//! below holding (without it, 6.2 against 4.7 degrees).
+//! below holding (without it, 6.2 against 4.7 degrees). At both seeds
+//! DRAM's `mean(delta)` tells the reaction windows from the rest better than
+//! chance (AUC 0.67 and 0.59; without the weights of `--recipe react` it
+//! was 0.45 and 0.43).
 
 mod common;
 
@@ -35,6 +38,7 @@ fn the_demo_writes_its_outputs_and_no_model_drifts_past_holding_the_last_pose() 
     .unwrap();
     assert_eq!(meta["fps"].as_f64(), Some(30.0), "{meta}");
     no_model_drifts_past_holding(&out);
+    dram_attends_to_the_reactions(&out);
 }
 
 #[test]
@@ -44,6 +48,18 @@ fn at_another_seed_no_model_drifts_past_holding_the_last_pose() {
     let run = dram().args(["demo", "--quiet", "--seed", "2", "--out"]).arg(&out).output().unwrap();
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     no_model_drifts_past_holding(&out);
+    dram_attends_to_the_reactions(&out);
+}
+
+/// DRAM's `mean(delta)` on the probes of the demo in `out` separates the
+/// reaction windows from the rest: ROC AUC above 0.55.
+fn dram_attends_to_the_reactions(out: &std::path::Path) {
+    let table: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    let rows = table["reactions"]["rows"].as_array().unwrap();
+    let dram = rows.iter().find(|r| r["kind"] == "dram").expect("the DRAM row");
+    let auc = dram["auc_probes"].as_f64().expect("DRAM's AUC of mean(delta) on the probes");
+    assert!(auc > 0.55, "DRAM's AUC of mean(delta) {auc:.3}: no better than chance at telling the reactions");
 }
 
 /// Every model of the demo in `out` drifts less after 60 s than holding the
