@@ -150,8 +150,15 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         test.len(),
         test.iter().map(|s| s.f.frames()).sum::<usize>() as f64 / fps / 60.0
     );
-    println!("| model | APE avg (cm) | head APE (cm) | REACT swap | AUC mean(delta) |");
-    println!("|---|---|---|---|---|");
+    println!("| model | APE avg (cm) | head APE (cm) | REACT swap | AUC mean(delta) | drift 60 s (deg) |");
+    println!("|---|---|---|---|---|---|");
+    // The mean joint angle error over the first 60 s of the free runs, and
+    // holding the last pose's over the same frames (the same for every
+    // model: the seeds and sessions are the same).
+    let at_60 = |d: &crate::cmd_table::Done| {
+        d.eval.drift.as_ref().and_then(|r| r.horizons.iter().find(|h| h.horizon_s == 60.0)).cloned()
+    };
+    let deg = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2}"));
     for d in &done {
         let m = d.eval.eval.mode(EvalMode::Autoregressive);
         let ape = m.map_or(f64::NAN, |m| m.pooled.ape.avg_cm);
@@ -159,8 +166,13 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         let r = d.eval.reaction.as_ref();
         let swap = r.and_then(|r| r.overall.swap).map_or("-".into(), |v| format!("{v:.2}"));
         let auc = r.and_then(|r| r.overall.auc.as_ref()).and_then(|a| a.auc).map_or("-".into(), |v| format!("{v:.2}"));
-        println!("| {} | {ape:.2} | {head:.2} | {swap} | {auc} |", d.kind.label());
+        let drift = deg(at_60(d).map(|h| h.model.mean_angle_deg));
+        println!("| {} | {ape:.2} | {head:.2} | {swap} | {auc} | {drift} |", d.kind.label());
     }
+    println!(
+        "| Hold the last pose | - | - | - | - | {} |",
+        deg(done.first().and_then(at_60).map(|h| h.hold.mean_angle_deg))
+    );
     println!("\nwrote:");
     for (what, p) in [
         ("synthetic conversations", synth_dir.as_path()),

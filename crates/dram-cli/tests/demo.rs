@@ -29,6 +29,23 @@ fn the_demo_writes_its_outputs_and_no_model_drifts_past_holding_the_last_pose() 
     for label in ["| Human monadic |", "| Avatar monadic |", "| Early fusion |", "| DRAM w/o attention |", "| DRAM |"] {
         assert!(stdout.contains(label), "{label} not in the short table:\n{stdout}");
     }
+    // The short table's drift column is table.json's, and its last row is
+    // holding the last pose.
+    let table: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    let rows = table["reactions"]["rows"].as_array().unwrap();
+    let printed: Vec<Vec<&str>> = stdout
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| model"))
+        .map(|l| l.trim_matches('|').split('|').map(str::trim).collect())
+        .collect();
+    assert_eq!(printed.len(), 6, "{stdout}");
+    for (p, r) in printed.iter().zip(rows.iter().filter(|r| r["kind"].is_string())) {
+        assert_eq!(p[5], format!("{:.2}", r["drift_deg"].as_f64().unwrap()), "{p:?} against {r}");
+    }
+    let hold = rows.iter().find(|r| r["kind"].is_null() && r["drift_deg"].is_number()).unwrap();
+    assert_eq!(printed[5][0], "Hold the last pose");
+    assert_eq!(printed[5][5], format!("{:.2}", hold["drift_deg"].as_f64().unwrap()));
     let meta: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(
             out.join("data/sessions").read_dir().unwrap().next().unwrap().unwrap().path().join("meta.json"),
