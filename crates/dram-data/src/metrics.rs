@@ -103,8 +103,9 @@ pub struct MetricAccumulator {
     /// `[sigma][joint]` counts of hits.
     hits: Vec<Vec<u64>>,
     /// Per joint, every frame's error vector, kept for the constant
-    /// offsets (`None` unless asked for: it grows with the frames).
-    errors: Option<Vec<Vec<[f64; 3]>>>,
+    /// offsets (`None` unless asked for: it grows with the frames; f32, cm,
+    /// a diagnostic's precision at half the memory).
+    errors: Option<Vec<Vec<[f32; 3]>>>,
 }
 
 impl MetricAccumulator {
@@ -128,8 +129,8 @@ impl MetricAccumulator {
 
     /// The same accumulator, keeping every frame's error vectors so that
     /// [`MetricAccumulator::ape`] reports each joint's constant offset
-    /// ([`crate::offset`]) over everything added (24 bytes per joint and
-    /// frame).
+    /// ([`crate::offset`]) over everything added (12 bytes per joint and
+    /// frame: 47 MB for an hour at 90 fps).
     pub fn with_offsets(mut self) -> Self {
         self.errors = Some(vec![Vec::new(); self.skel.num_joints()]);
         self
@@ -165,7 +166,7 @@ impl MetricAccumulator {
                     *acc += v * v;
                 }
                 if let Some(errors) = &mut self.errors {
-                    errors[k].push(e);
+                    errors[k].push(e.map(|v| v as f32));
                 }
                 for (s, sigma) in self.sigmas.iter().enumerate() {
                     if d <= sigma * scale {
@@ -202,8 +203,9 @@ impl MetricAccumulator {
             .into_iter()
             .map(|(g, m)| (g, [0, 1, 2].map(|a| (m.iter().map(|&k| ms[k][a]).sum::<f64>() / m.len() as f64).sqrt())))
             .collect();
-        let per_joint_offset: Vec<Offset> =
-            self.errors.as_ref().map_or(Vec::new(), |e| e.iter().map(|v| constant_offset(v)).collect());
+        let per_joint_offset: Vec<Offset> = self.errors.as_ref().map_or(Vec::new(), |e| {
+            e.iter().map(|v| constant_offset(&v.iter().map(|x| x.map(f64::from)).collect::<Vec<_>>())).collect()
+        });
         let (per_group_offset, per_group_offset_free) = if per_joint_offset.is_empty() {
             (Vec::new(), Vec::new())
         } else {
