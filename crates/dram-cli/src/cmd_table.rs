@@ -168,6 +168,34 @@ fn name(kind: Kind, variant: Variant) -> String {
     format!("{}_{}", kind.name(), variant.name())
 }
 
+/// The settings that differ between a table's `settings.json` (`have`) and
+/// this run's (`want`), key by key, each named by its `dram table` option:
+/// `--budget (steps): 2000 there, 1200 here`.
+fn settings_differences(have: &serde_json::Value, want: &serde_json::Value) -> String {
+    let (Some(h), Some(w)) = (have.as_object(), want.as_object()) else {
+        return format!("there {have}, here {want}");
+    };
+    let mut keys: Vec<&String> = h.keys().chain(w.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    let show = |v: Option<&serde_json::Value>| v.map_or("unset".to_string(), |v| v.to_string());
+    keys.into_iter()
+        .filter(|k| h.get(*k) != w.get(*k))
+        .map(|k| {
+            let flag = match k.as_str() {
+                "steps" => "--budget (steps)".to_string(),
+                "penalty" => "--loss / --loss-scale (penalty)".to_string(),
+                "objective" => {
+                    "--objective / --sampling-prob / --rollout-steps / --ramp-epochs (objective)".to_string()
+                }
+                k => format!("--{}", k.replace('_', "-")),
+            };
+            format!("{flag}: {} there, {} here", show(h.get(k)), show(w.get(k)))
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 /// Trains (or reuses) and evaluates every model of `spec`; `test` at the
 /// training sessions' rate (`drawn` `None`, evaluations in `evals/`) or at
 /// `drawn.ratio` times it (in `evals_at{fps}fps/`).
@@ -192,8 +220,9 @@ pub(crate) fn run_all(
             .map_err(|e| format!("{}: {e}", settings.display()))?;
         if have != want {
             return Err(format!(
-                "{} holds a table made with other settings ({have}); use another --out, or delete it to start over",
-                out.display()
+                "{} holds a table made with other settings ({}); use the same settings, another --out, or delete it to start over",
+                out.display(),
+                settings_differences(&have, &want)
             ));
         }
     } else {
@@ -464,6 +493,18 @@ fn open_eval_data(dir: &Path, data: &Path, test: &[Opened]) -> Result<(Vec<Opene
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn settings_differences_name_each_key_that_differs() {
+        use serde_json::json;
+        let have = json!({"steps": 2000, "window": 256, "seed": 0, "dropout": 0.1, "steps_per_epoch": 50});
+        let want = json!({"steps": 1200, "window": 256, "seed": 0, "ema": 0.995, "steps_per_epoch": 20});
+        assert_eq!(
+            super::settings_differences(&have, &want),
+            "--dropout: 0.1 there, unset here; --ema: unset there, 0.995 here; --budget (steps): 2000 there, 1200 here; --steps-per-epoch: 50 there, 20 here"
+        );
+        assert_eq!(super::settings_differences(&json!(1), &json!(2)), "there 1, here 2");
+    }
+
     use super::*;
 
     fn spec(patience: usize) -> TableSpec {

@@ -358,6 +358,11 @@ pub struct ReactionRow {
     /// (in the table's `response_types` order), cm, in the table's mode.
     #[serde(default)]
     pub head_ape_in_reactions_by_type_cm: Vec<Option<f64>>,
+    /// Head-group APE inside reaction windows less each session's constant
+    /// offset of the head ([`crate::ApeSummary::groups_offset_free`]), cm,
+    /// in the table's mode: the error that moves.
+    #[serde(default)]
+    pub head_ape_in_reactions_offset_free_cm: Option<f64>,
     /// Head-group APE inside reaction windows, cm, in the table's mode, of
     /// what the monadic network forecast on its own along the model's run
     /// (`zm`; DRAM and DRAM w/o attention).
@@ -472,6 +477,10 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                     w.and_then(|w| w.ape.group(Group::Head))
                 })
                 .collect(),
+            head_ape_in_reactions_offset_free_cm: m
+                .reaction_windows
+                .as_ref()
+                .and_then(|a| a.group_offset_free(Group::Head)),
             head_ape_in_reactions_monadic_cm: network_head(|n| n.monadic_windows.as_ref()),
             head_ape_in_reactions_dyadic_cm: network_head(|n| n.dyadic_windows.as_ref()),
             mirror_kept_3s_cm: kept.map(|k| k.1),
@@ -501,6 +510,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
                 head_ape_in_reactions_teacher_forced_cm: None,
                 head_ape_in_reactions_t_test: None,
                 head_ape_in_reactions_by_type_cm: vec![None; types.len()],
+                head_ape_in_reactions_offset_free_cm: None,
                 head_ape_in_reactions_monadic_cm: None,
                 head_ape_in_reactions_dyadic_cm: None,
                 mirror_kept_3s_cm: None,
@@ -529,6 +539,7 @@ pub fn reaction_table(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result
         head_ape_in_reactions_teacher_forced_cm: None,
         head_ape_in_reactions_t_test: None,
         head_ape_in_reactions_by_type_cm: vec![None; types.len()],
+        head_ape_in_reactions_offset_free_cm: None,
         head_ape_in_reactions_monadic_cm: None,
         head_ape_in_reactions_dyadic_cm: None,
         mirror_kept_3s_cm: None,
@@ -554,7 +565,7 @@ impl ReactionTable {
             _ => format!("{} s", self.drift_horizon_s),
         };
         let mut s = String::from(
-            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced); p: its paired two-tailed t-test against DRAM (TCN) over the sessions (TCN rows); then inside the windows of each response type on its own; then, for DRAM and DRAM w/o attention, what the monadic network f_m and the dyadic network f_d forecast on their own along the model's run (zm, zd; DRAM mixes them by delta, DRAM w/o attention forecasts zd). Mirror kept at 3 s: how far the forecast moves the head's tip along the avatar's mirrored posture shifts 3 s after their onset, in the table's mode (cm; a shift carried out and given back scores near 0",
+            "**Table 2.** Reactions and stability. REACT: match of the forecast's motion with the planted response after the interlocutor's cause, minus the same at quiet control times (recording about 1, still pose 0). Swap: change of that match when the interlocutor is replaced by another take's (0 for a model that ignores the interlocutor). Lag-averaged response: what a forecaster scores that forecasts the recorded response averaged over the lags of the other responses of its type (the most an L2-trained model can reach when the lag cannot be told from its inputs). Mean response: the same for the mean of the other responses of its type, lags, shapes and amplitudes all averaged (an L2-trained model that knows a response comes but nothing else about it). AUC: ROC AUC of mean(delta) for reaction windows, per response type on probes, then for all types on probes and on the whole sessions. Head APE in reactions: of the head group inside the reaction windows, in the table's mode and for one-step forecasts from the recorded history (teacher-forced); p: its paired two-tailed t-test against DRAM (TCN) over the sessions (TCN rows); then inside the windows of each response type on its own; then less each session's constant offset of the head (the vector that, taken out of every frame's error, leaves the smallest APE: the error that moves); then, for DRAM and DRAM w/o attention, what the monadic network f_m and the dyadic network f_d forecast on their own along the model's run (zm, zd; DRAM mixes them by delta, DRAM w/o attention forecasts zd). Mirror kept at 3 s: how far the forecast moves the head's tip along the avatar's mirrored posture shifts 3 s after their onset, in the table's mode (cm; a shift carried out and given back scores near 0",
         );
         s.push_str(&match self.mirror_kept_3s_recording_cm {
             Some(r) => format!("; the recording: {})", fmt(Some(r), d)),
@@ -575,8 +586,8 @@ impl ReactionTable {
             s.push_str(&format!(" Head APE in {} windows (cm) |", t.name()));
             ncols += 1;
         }
-        s.push_str(" Head APE in reactions, teacher-forced (cm) | Head APE in reactions, f_m alone (cm) | Head APE in reactions, f_d alone (cm) | Mirror kept at 3 s (cm) | Drift (deg) | Drift (cm) |\n|---|");
-        ncols += 10;
+        s.push_str(" Head APE in reactions less the offsets (cm) | Head APE in reactions, teacher-forced (cm) | Head APE in reactions, f_m alone (cm) | Head APE in reactions, f_d alone (cm) | Mirror kept at 3 s (cm) | Drift (deg) | Drift (cm) |\n|---|");
+        ncols += 11;
         s.push_str(&"---:|".repeat(ncols));
         s.push('\n');
         for r in &self.rows {
@@ -595,7 +606,8 @@ impl ReactionTable {
                 s.push_str(&format!(" {} |", fmt(r.head_ape_in_reactions_by_type_cm.get(i).copied().flatten(), d)));
             }
             s.push_str(&format!(
-                " {} | {} | {} | {} | {} | {} |\n",
+                " {} | {} | {} | {} | {} | {} | {} |\n",
+                fmt(r.head_ape_in_reactions_offset_free_cm, d),
                 fmt(r.head_ape_in_reactions_teacher_forced_cm, d),
                 fmt(r.head_ape_in_reactions_monadic_cm, d),
                 fmt(r.head_ape_in_reactions_dyadic_cm, d),
@@ -921,6 +933,9 @@ mod tests {
         }
         evals[0].modes[0].reaction_windows_by_type =
             vec![crate::eval::TypedApe { event_type: EventType::Nod, ape: nods }];
+        // DRAM's head less its offsets inside the windows: the windows' APE - 0.4.
+        let w = evals[0].modes[0].reaction_windows.as_mut().unwrap();
+        w.groups_offset_free = w.groups.iter().map(|g| GroupValue { group: g.group, value: g.value - 0.4 }).collect();
         // DRAM's networks on their own inside the windows: f_m + 0.5, f_d - 0.25.
         let windows = evals[0].modes[0].reaction_windows.clone().unwrap();
         let shifted = |by: f64| {
@@ -975,6 +990,7 @@ mod tests {
         assert_eq!(d.head_ape_in_reactions_cm, Some(3.0 + head));
         assert_eq!(d.head_ape_in_reactions_teacher_forced_cm, Some(3.0 + head - 1.5));
         assert_eq!(d.head_ape_in_reactions_by_type_cm, [Some(3.0 + head + 0.25), None]);
+        assert_eq!(d.head_ape_in_reactions_offset_free_cm, Some(3.0 + head - 0.4));
         assert_eq!(d.head_ape_in_reactions_monadic_cm, Some(3.0 + head + 0.5));
         assert_eq!(d.head_ape_in_reactions_dyadic_cm, Some(3.0 + head - 0.25));
         assert_eq!(d.mirror_kept_3s_cm, Some(0.75));
@@ -987,6 +1003,7 @@ mod tests {
         );
         assert_eq!(h.head_ape_in_reactions_teacher_forced_cm, None);
         assert_eq!(h.head_ape_in_reactions_by_type_cm, [None, None]);
+        assert_eq!(h.head_ape_in_reactions_offset_free_cm, None);
         assert_eq!((h.head_ape_in_reactions_monadic_cm, h.head_ape_in_reactions_dyadic_cm), (None, None));
         assert_eq!(row("Hold last pose").swap, [Some(0.0), Some(0.0)]);
         let md = rt.to_markdown();
@@ -996,16 +1013,17 @@ mod tests {
             "{header}"
         );
         assert!(
-            header.contains("| p vs DRAM (TCN) | Head APE in nod windows (cm) | Head APE in posture_shift windows (cm) | Head APE in reactions, teacher-forced (cm) | Head APE in reactions, f_m alone (cm) | Head APE in reactions, f_d alone (cm) | Mirror kept at 3 s (cm) | Drift (deg) |"),
+            header.contains("| p vs DRAM (TCN) | Head APE in nod windows (cm) | Head APE in posture_shift windows (cm) | Head APE in reactions less the offsets (cm) | Head APE in reactions, teacher-forced (cm) | Head APE in reactions, f_m alone (cm) | Head APE in reactions, f_d alone (cm) | Mirror kept at 3 s (cm) | Drift (deg) |"),
             "{header}"
         );
         assert!(md.contains("the recording: 8.50)"), "{md}");
         let dram_line = md.lines().find(|l| l.starts_with("| DRAM (TCN) |")).unwrap();
         // One session each: no t-test of the head APE (p "—").
         let tail = format!(
-            " 0.60 | 0.70 | {:.2} | — | {:.2} | — | {:.2} | {:.2} | {:.2} | 0.75 | — | — |",
+            " 0.60 | 0.70 | {:.2} | — | {:.2} | — | {:.2} | {:.2} | {:.2} | {:.2} | 0.75 | — | — |",
             3.0 + head,
             3.25 + head,
+            2.6 + head,
             1.5 + head,
             3.5 + head,
             2.75 + head
