@@ -4,7 +4,8 @@
 //! `table.json`, with paired t-tests against DRAM-TCN), Figure 6 (`pck.svg`)
 //! and the reaction table (REACT, swap difference, AUC of `mean(delta)`).
 //! Models and evaluations already in the output directory are reused, so an
-//! interrupted run resumes where it stopped.
+//! interrupted run resumes where it stopped (an evaluation written by an
+//! older dram, without the newest figures, is done again).
 
 use crate::cmd_eval::{FullEval, run as eval_run, write_json};
 use crate::cmd_train::{RunSpec, run as train_run, split};
@@ -258,18 +259,34 @@ pub(crate) fn run_all(
             let _ = std::fs::remove_file(models.join(format!("{stem}.ckpt")));
             (m, crate::cmd_train::summary_json(&s, &rs))
         };
-        let eval = if eval_path.exists() {
+        let kept = if eval_path.exists() {
             let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&eval_path).map_err(|e| e.to_string())?)
                 .map_err(|e| format!("{}: {e}", eval_path.display()))?;
             let parse = |key: &str| v.get(key).cloned().unwrap_or(serde_json::Value::Null);
-            FullEval {
+            let e = FullEval {
                 eval: serde_json::from_value::<EvalReport>(parse("eval"))
                     .map_err(|e| format!("{}: {e}", eval_path.display()))?,
                 drift: serde_json::from_value::<Option<DriftReport>>(parse("drift"))
                     .map_err(|e| format!("{}: {e}", eval_path.display()))?,
                 reaction: serde_json::from_value::<Option<ReactionReport>>(parse("reaction"))
                     .map_err(|e| format!("{}: {e}", eval_path.display()))?,
+            };
+            // An evaluation by an older `dram eval` lacks the newest figures
+            // (the constant offsets, whose absence marks it): the table's
+            // columns would be empty, so it is done again.
+            let current = e.eval.modes.iter().all(|m| m.pooled.ape.avg_offset_free_cm.is_some());
+            if !current && !quiet {
+                eprintln!(
+                    "{label}: {} was written by an older dram (no constant offsets); evaluating again",
+                    eval_path.display()
+                );
             }
+            current.then_some(e)
+        } else {
+            None
+        };
+        let eval = if let Some(e) = kept {
+            e
         } else {
             // Per-block errors (what the paired tests need), not per-frame:
             // memory and the evaluation files do not grow with the test split.

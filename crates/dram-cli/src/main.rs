@@ -334,7 +334,7 @@ struct TableArgs {
     /// A dataset written by `dram import` (with its split.json).
     #[arg(long)]
     data: PathBuf,
-    /// Output directory (reused: models and evaluations already there are kept).
+    /// Output directory (reused: models and evaluations already there are kept; an evaluation written by an older dram is done again).
     #[arg(long)]
     out: PathBuf,
     /// Score the models on this dataset's copies of --data's test sessions instead: the same takes imported

@@ -123,7 +123,8 @@ fn a_30_fps_model_is_drawn_at_90_fps() {
 }
 
 /// `dram table --eval-data`: the table's models, trained at 30 fps, scored
-/// on the 90 fps import of the same test takes. The models are reused, the
+/// on the 90 fps import of the same test takes (and first: an evaluation
+/// by an older dram is done again when the table is run again). The models are reused, the
 /// tables at 90 fps sit beside those at 30, and each model's evaluation is
 /// `dram eval`'s on the 90 fps sessions, to the bit; a dataset without the
 /// test takes, or at a rate that is not a whole multiple, is refused.
@@ -156,6 +157,22 @@ fn a_table_is_drawn_at_90_fps() {
     };
     let o = table(&[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // An evaluation written by an older dram (without the constant
+    // offsets) is done again, to the same file; the others are kept.
+    let ev = |stem: &str| out.join(format!("evals/{stem}.json"));
+    let fresh = std::fs::read(ev("dram_tcn")).unwrap();
+    let kept = std::fs::read(ev("human_monadic_tcn")).unwrap();
+    let mut old: serde_json::Value = serde_json::from_slice(&fresh).unwrap();
+    for m in old["eval"]["modes"].as_array_mut().unwrap() {
+        m["pooled"]["ape"].as_object_mut().unwrap().remove("avg_offset_free_cm");
+    }
+    std::fs::write(ev("dram_tcn"), serde_json::to_vec(&old).unwrap()).unwrap();
+    let o = table(&[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert_eq!(err.matches("was written by an older dram (no constant offsets); evaluating again").count(), 1, "{err}");
+    assert_eq!(std::fs::read(ev("dram_tcn")).unwrap(), fresh);
+    assert_eq!(std::fs::read(ev("human_monadic_tcn")).unwrap(), kept);
     let o = table(&["--eval-data".as_ref(), d90.as_os_str()]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
