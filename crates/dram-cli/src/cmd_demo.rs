@@ -156,7 +156,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     // holding the last pose's over the same frames (the same for every
     // model: the seeds and sessions are the same).
     let at_60 = |d: &crate::cmd_table::Done| {
-        d.eval.drift.as_ref().and_then(|r| r.horizons.iter().find(|h| h.horizon_s == 60.0)).cloned()
+        d.eval.drift.as_ref().and_then(|r| r.horizon(60.0)).map(|h| (h.model.mean_angle_deg, h.hold.mean_angle_deg))
     };
     let deg = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2}"));
     for d in &done {
@@ -166,13 +166,10 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         let r = d.eval.reaction.as_ref();
         let swap = r.and_then(|r| r.overall.swap).map_or("-".into(), |v| format!("{v:.2}"));
         let auc = r.and_then(|r| r.overall.auc.as_ref()).and_then(|a| a.auc).map_or("-".into(), |v| format!("{v:.2}"));
-        let drift = deg(at_60(d).map(|h| h.model.mean_angle_deg));
+        let drift = deg(at_60(d).map(|h| h.0));
         println!("| {} | {ape:.2} | {head:.2} | {swap} | {auc} | {drift} |", d.kind.label());
     }
-    println!(
-        "| Hold the last pose | - | - | - | - | {} |",
-        deg(done.first().and_then(at_60).map(|h| h.hold.mean_angle_deg))
-    );
+    println!("| Hold the last pose | - | - | - | - | {} |", deg(done.first().and_then(at_60).map(|h| h.1)));
     println!("\nwrote:");
     for (what, p) in [
         ("synthetic conversations", synth_dir.as_path()),
