@@ -82,6 +82,36 @@ fn fixture() -> &'static Fixture {
     })
 }
 
+/// A table of the seven TCN models of the tiny preset, trained one step each
+/// on the fixture's data (built once); its directory and the arguments that
+/// made it, the budget last.
+fn small_table(f: &Fixture) -> &'static (PathBuf, Vec<String>) {
+    static T: OnceLock<(PathBuf, Vec<String>)> = OnceLock::new();
+    T.get_or_init(|| {
+        let dir = f.dir.join("small_table");
+        let mut args = s(&["table", "--data"]);
+        args.extend([p(&f.data), "--out".into(), p(&dir)]);
+        args.extend(s(&["--variants", "tcn", "--preset", "tiny", "-q", "--budget", "1"]));
+        ok(dram().args(&args));
+        (dir, args)
+    })
+}
+
+/// Takes the constant offsets out of an evaluation report, as `dram eval`
+/// wrote it before it computed them.
+fn strip_offsets(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(m) => {
+            for k in ["groups_offset", "groups_offset_free", "avg_offset_free_cm"] {
+                m.remove(k);
+            }
+            m.values_mut().for_each(strip_offsets);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(strip_offsets),
+        _ => {}
+    }
+}
+
 /// Runs `dram` with `args`; the kind is `exit N`.
 fn cli(args: Vec<String>) -> Seen {
     let out = dram().args(&args).output().unwrap();
@@ -1304,6 +1334,43 @@ fn rows() -> Vec<Row> {
                 p(&f.data30),
                 "--out".into(),
                 p(&f.dir.join("tab30")),
+            ])
+        }),
+    );
+    add(
+        "cli table",
+        "an --out directory holding a table made with other settings",
+        "exit 1",
+        "holds a table made with other settings (--budget (steps): 1 there, 2 here)",
+        Box::new(|f| {
+            let (dir, args) = small_table(f);
+            let mut again = args.clone();
+            *again.last_mut().unwrap() = "2".into();
+            assert!(dir.join("settings.json").exists());
+            cli(again)
+        }),
+    );
+    add(
+        "cli compare",
+        "--offset-free with two evaluations written before the constant offsets",
+        "exit 1",
+        "the first evaluation has no constant offsets (session",
+        Box::new(|f| {
+            let (dir, _) = small_table(f);
+            let old = |name: &str| {
+                let mut v: serde_json::Value =
+                    serde_json::from_slice(&std::fs::read(dir.join("evals").join(name)).unwrap()).unwrap();
+                strip_offsets(&mut v);
+                let path = f.dir.join(format!("old_{name}"));
+                std::fs::write(&path, serde_json::to_vec(&v).unwrap()).unwrap();
+                p(&path)
+            };
+            cli(vec![
+                "compare".into(),
+                old("dram_tcn.json"),
+                old("human_monadic_tcn.json"),
+                "--windows".into(),
+                "--offset-free".into(),
             ])
         }),
     );

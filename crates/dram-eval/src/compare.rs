@@ -240,6 +240,22 @@ pub fn paired_sessions(a: &ModeReport, b: &ModeReport, measure: SessionMeasure) 
             }
         }
     }
+    if measure.offset_free {
+        // A report written before the offsets lacks them in every session;
+        // left unchecked, the window pairings would leave every session out
+        // and report too few sessions instead of saying why.
+        for (which, r) in [("first", a), ("second", b)] {
+            if let Some(s) =
+                r.sessions.iter().find(|s| s.metrics.ape.frames > 0 && s.metrics.ape.avg_offset_free_cm.is_none())
+            {
+                return Err(EvalError::Mismatch(format!(
+                    "the {which} evaluation has no constant offsets (session `{}`; it was written before `dram eval` took them out; run it again) for the {}",
+                    s.session,
+                    measure.label()
+                )));
+            }
+        }
+    }
     let mut out = Vec::with_capacity(a.sessions.len());
     for (sa, sb) in a.sessions.iter().zip(&b.sessions) {
         match (measure.of(sa), measure.of(sb)) {
@@ -401,6 +417,36 @@ mod tests {
         assert!(
             e.contains("`a`") && e.contains("first evaluation has no Head APE less") && e.contains("run it again"),
             "{e}"
+        );
+        // Two reports from before the offsets (none in any session) are
+        // refused by name, not paired into too few sessions.
+        let strip = |rep: &crate::EvalReport| {
+            let mut rep = rep.clone();
+            for s in &mut rep.modes[0].sessions {
+                for ape in std::iter::once(&mut s.metrics.ape).chain(s.reaction_windows.as_mut()) {
+                    ape.groups_offset.clear();
+                    ape.groups_offset_free.clear();
+                    ape.avg_offset_free_cm = None;
+                }
+                for w in &mut s.reaction_windows_by_type {
+                    w.ape.groups_offset.clear();
+                    w.ape.groups_offset_free.clear();
+                    w.ape.avg_offset_free_cm = None;
+                }
+            }
+            rep
+        };
+        let (old_h, old_r) = (strip(&hold), strip(&rec));
+        for m in [free, SessionMeasure { frames: Frames::All, ..free }] {
+            let e = paired_sessions(&old_h.modes[0], &old_r.modes[0], m).unwrap_err().to_string();
+            assert!(e.contains("the first evaluation has no constant offsets") && e.contains("run it again"), "{e}");
+            let e = paired_sessions(h, &old_r.modes[0], m).unwrap_err().to_string();
+            assert!(e.contains("the second evaluation has no constant offsets") && e.contains("`a`"), "{e}");
+        }
+        // Without --offset-free the old reports still pair.
+        assert_eq!(
+            paired_sessions(&old_h.modes[0], &old_r.modes[0], SessionMeasure { offset_free: false, ..free }).unwrap(),
+            plain
         );
     }
 
