@@ -2,7 +2,7 @@
 //!
 //! Frame `k` of a feature sequence at `src_fps` has the timestamp
 //! `k / src_fps` (for the native 100 Hz LLDs: the start of the analysis
-//! window, its centre being 12.5 ms later). Pose frame `t` of a sequence at
+//! window, its centre being 10 ms later). Pose frame `t` of a sequence at
 //! `dst_fps` has timestamp `t / dst_fps`; its features are those of the
 //! position `p = t * src_fps / dst_fps` on the source clock: with
 //! `k = floor(p)`, `w = p - k`,
@@ -50,13 +50,23 @@ pub(crate) fn interp(a: &[f32], b: &[f32], w: f64, out: &mut [f32]) {
     }
 }
 
-/// Number of frames at `dst_fps` that `src_frames` frames at `src_fps` give.
+/// Number of frames at `dst_fps` that `src_frames` frames at `src_fps` give
+/// (0 for no frames or a rate that is not a finite positive number; a count
+/// past 2^53 saturates at `usize::MAX`).
 pub fn frame_count(src_frames: usize, src_fps: f64, dst_fps: f64) -> usize {
-    if src_frames == 0 || src_fps.is_nan() || src_fps <= 0.0 || dst_fps.is_nan() || dst_fps <= 0.0 {
+    let rate = |f: f64| f.is_finite() && f > 0.0;
+    if src_frames == 0 || !rate(src_fps) || !rate(dst_fps) {
         return 0;
     }
     let last = (src_frames - 1) as f64;
-    let mut t = (last * dst_fps / src_fps).floor().max(0.0) as u64;
+    let estimate = (last * dst_fps / src_fps).floor().max(0.0);
+    // Past 2^53 frames the positions no longer tell neighbouring frames
+    // apart (and the stepping below would not end): no such count fits in
+    // memory anyway, so it saturates.
+    if estimate >= 9_007_199_254_740_992.0 {
+        return usize::MAX;
+    }
+    let mut t = estimate as u64;
     while position(t + 1, src_fps, dst_fps) <= last {
         t += 1;
     }
@@ -240,5 +250,11 @@ mod tests {
         assert!(matches!(resample_frames(&[0.0; 3], 1, 100.0, 90.0), Err(AudioError::BadShape { .. })));
         assert!(resample_frames(&[], 0, 100.0, 90.0).unwrap().is_empty());
         assert_eq!(frame_count(1, 100.0, 90.0), 1);
+        // Rates that are not finite positive numbers count nothing; counts
+        // too large to step through saturate instead of spinning.
+        assert_eq!(frame_count(2, 100.0, f64::INFINITY), 0);
+        assert_eq!(frame_count(2, f64::INFINITY, 90.0), 0);
+        assert_eq!(frame_count(3, 1e-10, 1e12), usize::MAX);
+        assert_eq!(frame_count(3, 1e-3, 1e3), 2_000_001);
     }
 }

@@ -82,7 +82,8 @@ pub struct Features {
 impl Features {
     /// Row `t`, if it exists.
     pub fn row(&self, t: usize) -> Option<&[f32]> {
-        self.data.get(t * NUM_LLD..(t + 1) * NUM_LLD)
+        let at = t.checked_mul(NUM_LLD)?;
+        self.data.get(at..at.checked_add(NUM_LLD)?)
     }
 
     /// Column `d` (an index into [`LLD_NAMES`]), if it exists.
@@ -234,6 +235,10 @@ mod tests {
             let f = e.extract_samples(&vec![0.0; n], 100.0).unwrap();
             assert_eq!(f.frames, k, "{n} samples");
         }
+        // Rows past the end, however far, are None (no wrapped index).
+        let f = e.extract_samples(&vec![0.0; 480], 100.0).unwrap();
+        assert_eq!(f.row(1).map(<[f32]>::len), Some(NUM_LLD));
+        assert!(f.row(2).is_none() && f.row(usize::MAX / NUM_LLD + 1).is_none() && f.row(usize::MAX).is_none());
     }
 
     #[test]

@@ -147,7 +147,7 @@ impl FrameAnalyzer {
     }
 
     /// The 25 raw LLDs of the frame whose long window is `long` (960
-    /// samples at 16 kHz; the short window is its middle 400).
+    /// samples at 16 kHz; the short window is its middle 320).
     pub(crate) fn analyze(&mut self, long: &[f32], out: &mut [f32; NUM_LLD]) {
         out.fill(0.0);
         if long.len() != LONG_LEN {

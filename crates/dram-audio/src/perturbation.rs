@@ -21,8 +21,9 @@
 pub(crate) const MIN_MATCH: f32 = 0.5;
 /// Most periods measured in one frame.
 const MAX_PERIODS: usize = 128;
-/// Most lags searched per period (`0.24 T0 + 3` for `T0` up to 300 samples).
-const MAX_LAGS: usize = 96;
+/// Most lags searched per period (`0.24 T0 + 3` for `T0` up to 520 samples:
+/// 31 Hz at 16 kHz, below the lowest `f0_min_hz` accepted).
+const MAX_LAGS: usize = 128;
 
 /// Jitter and shimmer of one frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -61,7 +62,10 @@ pub(crate) fn perturbation(x: &[f32], t0: f32) -> Perturbation {
     let half = w / 2;
     let lo = (0.88 * t0).floor() as usize;
     let hi = (1.12 * t0).ceil() as usize;
-    if half + w + hi + w > n || hi + 3 - lo > MAX_LAGS {
+    // The least signal one period needs (the chain's own bound below, at
+    // the earliest mark): a frame of a low voice may hold one period and two
+    // amplitudes, which is a shimmer, if not a jitter.
+    if hi + 2 + w > n || hi + 3 - lo > MAX_LAGS {
         return out;
     }
     let (mx, mn) = x.iter().fold((f32::MIN, f32::MAX), |(a, b), &v| (a.max(v), b.min(v)));
@@ -189,6 +193,17 @@ mod tests {
         let p = perturbation(&x, 102.0);
         assert!((p.jitter - 4.0 / 102.0).abs() < 0.003, "{p:?}");
         assert!((p.shimmer_db - 1.938).abs() < 0.05, "{p:?}");
+    }
+
+    #[test]
+    fn a_low_voice_with_one_period_in_the_frame_has_a_shimmer() {
+        // 50 Hz at 16 kHz: 320-sample periods, of which the 960-sample frame
+        // holds one whole one after the first mark. Two amplitudes 1.0 and
+        // 0.8 give |20 log10 0.8| = 1.938 dB; one period, no jitter.
+        let x = pulses(960, &[170, 490, 810], &[1.0, 0.8, 1.0]);
+        let p = perturbation(&x, 320.0);
+        assert!((p.shimmer_db - 1.938).abs() < 0.05, "{p:?}");
+        assert_eq!(p.jitter, 0.0, "{p:?}");
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! Spectral-balance descriptors of the short (25 ms) frame: alpha ratio,
+//! Spectral-balance descriptors of the short (20 ms) frame: alpha ratio,
 //! Hammarberg index, the two spectral slopes and spectral flux.
 //!
 //! All take the one-sided power spectrum `p[k] = |X[k]|^2`, `k = 0..=n/2`,

@@ -224,6 +224,16 @@ fn parse_header(bytes: &[u8]) -> Result<Header, AudioError> {
             }
         }
         if size > available {
+            // A chunk that runs past the end hides everything after it: if
+            // the format is not known yet, that chunk is the fault.
+            if fmt.is_none() {
+                return Err(AudioError::Truncated {
+                    what: "chunk before any \"fmt \" chunk",
+                    offset: pos,
+                    needed: size,
+                    available,
+                });
+            }
             break;
         }
         pos = body + size + (size & 1);
@@ -408,8 +418,12 @@ impl Wav {
                     let p = base + i * stride;
                     let mut b = [0u8; 8];
                     b.copy_from_slice(&d[p..p + 8]);
-                    let v = f64::from_le_bytes(b) as f32;
-                    *o = if v.is_finite() { v } else { 0.0 };
+                    // Clipped in f64 (as the pipeline clips every sample),
+                    // so a finite value past f32's range is not taken for
+                    // a non-finite one.
+                    let v = f64::from_le_bytes(b);
+                    let m = f64::from(crate::pipeline::MAX_SAMPLE);
+                    *o = if v.is_finite() { v.clamp(-m, m) as f32 } else { 0.0 };
                 }
             }
         }
@@ -444,7 +458,7 @@ impl Wav {
                     let p = base + i * stride;
                     let mut b = [0u8; 8];
                     b.copy_from_slice(&d[p..p + 8]);
-                    !(f64::from_le_bytes(b) as f32).is_finite()
+                    !f64::from_le_bytes(b).is_finite()
                 })
                 .count(),
             _ => 0,
@@ -579,6 +593,13 @@ pub(crate) mod tests {
         let w = parse_wav(&b, 0).unwrap();
         assert_eq!(w.to_f32(), vec![0.0, 0.5, 0.0]);
         assert_eq!(w.count_nonfinite(), 2);
+        // Finite doubles past f32's range are loud samples, clipped as the
+        // pipeline clips, not non-finite ones.
+        let f: Vec<u8> = [1e300, -5e38, 0.25, f64::NAN].iter().flat_map(|v: &f64| v.to_le_bytes()).collect();
+        let b = wav_bytes(&fmt_body(IEEE_FLOAT, 1, 16000, 64), &f, None);
+        let w = parse_wav(&b, 0).unwrap();
+        assert_eq!(w.to_f32(), vec![1000.0, -1000.0, 0.25, 0.0]);
+        assert_eq!(w.count_nonfinite(), 1);
     }
 
     #[test]
@@ -598,6 +619,12 @@ pub(crate) mod tests {
         let w = parse_wav(&v, 0).unwrap();
         assert_eq!(w.to_f32(), vec![0.5]);
         assert_eq!(w.sample_rate(), 22050);
+        // A chunk before the format that claims more bytes than the file
+        // holds is named as truncated, not taken for a missing format.
+        v[16..20].copy_from_slice(&0xFFFF_FF00u32.to_le_bytes());
+        let e = parse_wav(&v, 0).unwrap_err();
+        assert!(matches!(e, AudioError::Truncated { offset: 12, needed: 0xFFFF_FF00, .. }), "{e}");
+        assert!(e.to_string().contains("chunk before any \"fmt \" chunk at byte 12"), "{e}");
     }
 
     #[test]

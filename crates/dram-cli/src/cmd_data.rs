@@ -27,8 +27,15 @@ impl AudioFeaturizer for Egemaps {
     }
 
     fn features(&self, wav: &Path, fps: f64, frames: usize) -> Result<Vec<f32>, DataError> {
-        let bad =
-            |e: dram_audio::AudioError| DataError::Invalid { path: Some(wav.to_path_buf()), message: e.to_string() };
+        // The error names the file once: dram-audio's own file errors are
+        // unwrapped to what went wrong inside it.
+        let bad = |e: dram_audio::AudioError| match e {
+            dram_audio::AudioError::Io { source, .. } => DataError::Io { path: wav.to_path_buf(), source },
+            dram_audio::AudioError::File { source, .. } => {
+                DataError::Invalid { path: Some(wav.to_path_buf()), message: source.to_string() }
+            }
+            e => DataError::Invalid { path: Some(wav.to_path_buf()), message: e.to_string() },
+        };
         let w = dram_audio::read_wav(wav, 0).map_err(bad)?;
         let f = dram_audio::extract(&w, fps).map_err(bad)?;
         let d = dram_audio::NUM_LLD;
@@ -187,4 +194,24 @@ pub(crate) fn features(a: &crate::FeaturesArgs) -> Result<(), String> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn egemaps_errors_name_the_wav_once() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("voice.wav");
+        let name = p.display().to_string();
+        // Missing, then not a WAV at all.
+        let e = Egemaps.features(&p, 30.0, 10).unwrap_err().to_string();
+        assert_eq!(e.matches(&name).count(), 1, "{e}");
+        assert!(matches!(Egemaps.features(&p, 30.0, 10), Err(DataError::Io { .. })));
+        std::fs::write(&p, b"not audio").unwrap();
+        let e = Egemaps.features(&p, 30.0, 10).unwrap_err().to_string();
+        assert_eq!(e.matches(&name).count(), 1, "{e}");
+        assert!(e.contains("not a RIFF/WAVE file"), "{e}");
+    }
 }

@@ -129,6 +129,33 @@ fn p(path: &Path) -> String {
     path.display().to_string()
 }
 
+/// A directory `bad/<name>` holding the fixture's first take (`synth_000`:
+/// two BVH and two WAV files), those of its files `keep` accepts.
+fn take_copy(f: &Fixture, name: &str, keep: impl Fn(&str) -> bool) -> PathBuf {
+    let d = f.dir.join("bad").join(name);
+    std::fs::create_dir_all(&d).unwrap();
+    for e in std::fs::read_dir(f.dir.join("synth")).unwrap() {
+        let e = e.unwrap();
+        let n = e.file_name().to_string_lossy().into_owned();
+        if n.starts_with("synth_000") && keep(&n) {
+            std::fs::copy(e.path(), d.join(&n)).unwrap();
+        }
+    }
+    d
+}
+
+/// `dram import <dir> --out bad/<out> --features log-energy`.
+fn import_cli(f: &Fixture, dir: &Path, out: &str) -> Seen {
+    cli(vec![
+        "import".into(),
+        p(dir),
+        "--out".into(),
+        p(&f.dir.join("bad").join(out)),
+        "--features".into(),
+        "log-energy".into(),
+    ])
+}
+
 /// A copy of the fixture's first session with one file replaced.
 fn session_with(f: &Fixture, name: &str, file: &str, bytes: &[u8]) -> PathBuf {
     let d = f.dir.join("bad").join(name);
@@ -1157,23 +1184,8 @@ fn rows() -> Vec<Row> {
         "exit 1",
         "_interloctr.wav",
         Box::new(|f| {
-            let d = f.dir.join("bad/nowav");
-            std::fs::create_dir_all(&d).unwrap();
-            for e in std::fs::read_dir(f.dir.join("synth")).unwrap() {
-                let e = e.unwrap();
-                let n = e.file_name().to_string_lossy().into_owned();
-                if n.starts_with("synth_000") && !n.ends_with("_interloctr.wav") {
-                    std::fs::copy(e.path(), d.join(&n)).unwrap();
-                }
-            }
-            cli(vec![
-                "import".into(),
-                p(&d),
-                "--out".into(),
-                p(&f.dir.join("bad/nowav-out")),
-                "--features".into(),
-                "log-energy".into(),
-            ])
+            let d = take_copy(f, "nowav", |n| !n.ends_with("_interloctr.wav"));
+            import_cli(f, &d, "nowav-out")
         }),
     );
     add(
@@ -1182,26 +1194,26 @@ fn rows() -> Vec<Row> {
         "exit 1",
         "line",
         Box::new(|f| {
-            let d = f.dir.join("bad/trunc-bvh");
-            std::fs::create_dir_all(&d).unwrap();
-            for e in std::fs::read_dir(f.dir.join("synth")).unwrap() {
-                let e = e.unwrap();
-                let n = e.file_name().to_string_lossy().into_owned();
-                if n.starts_with("synth_000") {
-                    std::fs::copy(e.path(), d.join(&n)).unwrap();
-                }
-            }
+            let d = take_copy(f, "trunc-bvh", |_| true);
             let b = d.join("synth_000_main-agent.bvh");
             let text = std::fs::read_to_string(&b).unwrap();
             std::fs::write(&b, &text[..text.find("MOTION").unwrap() - 10]).unwrap();
-            cli(vec![
-                "import".into(),
-                p(&d),
-                "--out".into(),
-                p(&f.dir.join("bad/trunc-out")),
-                "--features".into(),
-                "log-energy".into(),
-            ])
+            import_cli(f, &d, "trunc-out")
+        }),
+    );
+    add(
+        "cli import",
+        "a BVH whose frame time no recording has (1e9 s)",
+        "exit 1",
+        "frame time 1e9 s is outside 0.00001 to 10 s",
+        Box::new(|f| {
+            let d = take_copy(f, "frametime-bvh", |_| true);
+            let b = d.join("synth_000_main-agent.bvh");
+            let text = std::fs::read_to_string(&b).unwrap();
+            let i = text.find("Frame Time:").unwrap();
+            let j = i + text[i..].find('\n').unwrap();
+            std::fs::write(&b, format!("{}Frame Time: 1e9{}", &text[..i], &text[j..])).unwrap();
+            import_cli(f, &d, "frametime-out")
         }),
     );
     add(

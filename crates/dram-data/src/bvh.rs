@@ -178,7 +178,7 @@ impl Bvh {
     /// One frame's values (`None` past the motion).
     pub fn frame(&self, t: usize) -> Option<&[f32]> {
         let c = self.channel_count();
-        self.motion.get(t.checked_mul(c)?..(t + 1).checked_mul(c)?)
+        self.motion.get(t.checked_mul(c)?..t.checked_add(1)?.checked_mul(c)?)
     }
 
     /// The local rotation of every joint at frame `t` (identity for joints
@@ -260,6 +260,16 @@ impl Bvh {
             if j.name.is_empty() || j.name.chars().any(|c| c == '{' || c == '}' || c.is_control()) {
                 return bad(format!("joint name {:?} cannot be written", j.name));
             }
+            // The reader splits a name line at spaces and tabs and joins the
+            // words with one space, and stops at the word MOTION: a name
+            // must read back as itself.
+            let words: Vec<&str> = j.name.split([' ', '\t']).filter(|w| !w.is_empty()).collect();
+            if words.join(" ") != j.name || words.contains(&"MOTION") {
+                return bad(format!(
+                    "joint name {:?} would not read back as written (names are words separated by single spaces, none of them MOTION)",
+                    j.name
+                ));
+            }
             if !j.offset.iter().chain(j.end_site.iter().flatten()).all(|v| v.is_finite()) {
                 return bad(format!("joint '{}' has a non-finite offset", j.name));
             }
@@ -269,8 +279,13 @@ impl Bvh {
                 }
             }
         }
-        if !(self.frame_time.is_finite() && self.frame_time > 0.0) {
-            return bad(format!("frame time {} is not a positive number", self.frame_time));
+        if !FRAME_TIMES.contains(&self.frame_time) {
+            return bad(format!(
+                "frame time {} s is not a number from {} to {} s",
+                self.frame_time,
+                FRAME_TIMES.start(),
+                FRAME_TIMES.end()
+            ));
         }
         let c = self.channel_count();
         if c == 0 {
@@ -290,6 +305,11 @@ impl Bvh {
         Ok(())
     }
 }
+
+/// The frame times (seconds) a BVH file may declare: 0.1 to 100,000 frames
+/// per second. Anything outside is a corrupt header, not a recording, and
+/// resampling it to the model clock would ask for absurd lengths.
+pub const FRAME_TIMES: std::ops::RangeInclusive<f64> = 1e-5..=10.0;
 
 /// Reads and parses a BVH file; errors name the file and line.
 pub fn read(path: &Path) -> Result<Bvh, DataError> {
@@ -335,7 +355,9 @@ pub fn parse(bytes: &[u8]) -> Result<Bvh, DataError> {
             }
         }
     }
-    let last_line = lines.len();
+    // The last line of the text (a final newline ends a line, it does not
+    // start one).
+    let last_line = if lines.len() > 1 && lines.last() == Some(&"") { lines.len() - 1 } else { lines.len() };
     let mut pos = 0usize;
     let next = |pos: &mut usize, what: &str| -> Result<usize, DataError> {
         if *pos < toks.len() {
@@ -587,6 +609,16 @@ pub fn parse(bytes: &[u8]) -> Result<Bvh, DataError> {
     if !(frame_time.is_finite() && frame_time > 0.0) {
         return Err(err(tl, format!("frame time {ft_text} is not a positive number")));
     }
+    if !FRAME_TIMES.contains(&frame_time) {
+        return Err(err(
+            tl,
+            format!(
+                "frame time {ft_text} s is outside {} to {} s (0.1 to 100,000 frames per second)",
+                FRAME_TIMES.start(),
+                FRAME_TIMES.end()
+            ),
+        ));
+    }
 
     let c: usize = joints.iter().map(|j| j.channels.len()).sum();
     if c == 0 {
@@ -686,6 +718,16 @@ impl<W: Write> BvhWriter<W> {
         if joints.is_empty() {
             return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "BVH without joints"));
         }
+        if !FRAME_TIMES.contains(&frame_time) {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!(
+                    "BVH frame time {frame_time} s is not a number from {} to {} s",
+                    FRAME_TIMES.start(),
+                    FRAME_TIMES.end()
+                ),
+            ));
+        }
         let mut s = String::new();
         s.push_str("HIERARCHY\n");
         let mut children = vec![Vec::new(); joints.len()];
@@ -763,6 +805,12 @@ impl<W: Write> BvhWriter<W> {
 
     /// Writes one frame of `channels` values.
     pub fn frame(&mut self, values: &[f64]) -> Result<(), std::io::Error> {
+        if let Some(k) = values.iter().position(|v| !v.is_finite()) {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("BVH frame {}, channel {k}: {} is not a finite number", self.written, values[k]),
+            ));
+        }
         if values.len() != self.channels || self.written >= self.frames {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidInput,
@@ -893,6 +941,10 @@ mod tests {
         assert!(e.to_string().contains("not a finite number"), "{e}");
         let e = err_of(&SIMPLE.replace("Frames: 2", "Frames: 3"));
         assert!(e.to_string().contains("truncated"), "{e}");
+        // The file's last line is 20: its final newline starts no line 21.
+        assert_eq!(e.line(), Some(20), "{e}");
+        let e = err_of(SIMPLE.replace("Frames: 2", "Frames: 3").trim_end());
+        assert_eq!(e.line(), Some(20), "{e}");
         let e = err_of(&SIMPLE.replace("Frames: 2", "Frames: 1"));
         assert_eq!(e.line(), Some(20));
         let e = err_of(
@@ -903,6 +955,16 @@ mod tests {
         assert!(e.to_string().contains("appears twice"));
         let e = err_of(&SIMPLE.replace("Frame Time: 0.0333333", "Frame Time: 0"));
         assert_eq!(e.line(), Some(18));
+        // Frame times no recording has: resampling them would ask for
+        // absurd lengths (1e9 s a frame) or an infinite rate (1e-320).
+        for ft in ["1e9", "1e300", "1e-320", "20"] {
+            let e = err_of(&SIMPLE.replace("Frame Time: 0.0333333", &format!("Frame Time: {ft}")));
+            assert_eq!(e.line(), Some(18), "{e}");
+            assert!(e.to_string().contains("is outside 0.00001 to 10 s"), "{e}");
+        }
+        let cut = SIMPLE.find("MOTION").unwrap();
+        let e = err_of(&SIMPLE[..cut]);
+        assert_eq!(e.line(), Some(15), "{e}");
         let cut = SIMPLE.find("\tJOINT").unwrap();
         let e = err_of(&SIMPLE[..cut]);
         assert!(e.to_string().contains("unexpected end of file"), "{e}");
@@ -973,6 +1035,54 @@ mod tests {
     #[test]
     fn writer_refuses_an_empty_hierarchy() {
         assert!(BvhWriter::new(Vec::new(), &[], 0, 0.1, 3).is_err());
+    }
+
+    #[test]
+    fn writer_refuses_what_it_could_not_read_back() {
+        let b = parse(SIMPLE.as_bytes()).unwrap();
+        let mut w = BvhWriter::new(Vec::new(), &b.joints, 1, b.frame_time, 3).unwrap();
+        let mut row = vec![0.0; b.channel_count()];
+        row[4] = f64::NAN;
+        let e = w.frame(&row).unwrap_err();
+        assert!(e.to_string().contains("frame 0, channel 4: NaN is not a finite number"), "{e}");
+        row[4] = f64::INFINITY;
+        assert!(w.frame(&row).is_err());
+        row[4] = 1.0;
+        w.frame(&row).unwrap();
+        let text = String::from_utf8(w.finish().unwrap()).unwrap();
+        assert_eq!(parse(text.as_bytes()).unwrap().frames, 1);
+        let e = BvhWriter::new(Vec::new(), &b.joints, 1, 1e9, 3).err().unwrap();
+        assert!(e.to_string().contains("frame time 1000000000 s"), "{e}");
+    }
+
+    #[test]
+    fn validate_rejects_names_that_would_not_read_back() {
+        for name in [" Upper Spine", "Upper  Spine", "Upper Spine ", "MOTION", "Spine MOTION"] {
+            let mut b = parse(SIMPLE.as_bytes()).unwrap();
+            b.joints[1].name = name.into();
+            let e = b.validate().unwrap_err();
+            assert!(e.to_string().contains("would not read back"), "{name:?}: {e}");
+        }
+        let mut b = parse(SIMPLE.as_bytes()).unwrap();
+        b.joints[1].name = "Upper Spine".into();
+        b.validate().unwrap();
+        assert_eq!(parse(to_string(&b, 3).unwrap().as_bytes()).unwrap().joints[1].name, "Upper Spine");
+        b.frame_time = 1e9;
+        assert!(b.validate().unwrap_err().to_string().contains("frame time"));
+    }
+
+    #[test]
+    fn frames_far_past_the_end_are_none() {
+        let j = BvhJoint {
+            name: "R".into(),
+            parent: None,
+            offset: [0.0; 3],
+            channels: vec![Channel::Xrotation],
+            end_site: None,
+        };
+        let b = Bvh { joints: vec![j], frame_time: 0.1, frames: 1, motion: vec![0.5] };
+        assert_eq!(b.frame(0), Some(&[0.5][..]));
+        assert!(b.frame(1).is_none() && b.frame(usize::MAX).is_none());
     }
 
     #[test]

@@ -163,30 +163,30 @@ fn load_person(bvh_path: &Path, wav_path: &Path, opts: &ImportOptions) -> Result
     let b: Bvh = bvh::read(bvh_path)?;
     let map = resolve(&b, &opts.joint_map, opts.cm_per_unit).map_err(|e| e.at(bvh_path))?;
     let raw = map.model_poses(&b).map_err(|e| e.at(bvh_path))?;
-    let poses = resample_poses(&raw, 12, b.fps(), opts.fps).map_err(|e| e.at(bvh_path))?;
+    // The lengths are compared before resampling, which sizes its output
+    // from the BVH's frame time.
     let info = read_info(wav_path)?;
-    let p = Person {
+    let (bvh_seconds, wav_seconds) = (b.duration(), info.duration());
+    if (bvh_seconds - wav_seconds).abs() > opts.length_tolerance {
+        return Err(DataError::invalid_at(
+            bvh_path,
+            format!(
+                "lasts {bvh_seconds:.3} s but its WAV {} lasts {wav_seconds:.3} s (tolerance {} s)",
+                wav_path.display(),
+                opts.length_tolerance
+            ),
+        ));
+    }
+    let poses = resample_poses(&raw, 12, b.fps(), opts.fps).map_err(|e| e.at(bvh_path))?;
+    Ok(Person {
         bvh_path: bvh_path.to_path_buf(),
         wav_path: wav_path.to_path_buf(),
         map,
         poses,
         bvh_fps: b.fps(),
-        bvh_seconds: b.duration(),
-        wav_seconds: info.duration(),
-    };
-    if (p.bvh_seconds - p.wav_seconds).abs() > opts.length_tolerance {
-        return Err(DataError::invalid_at(
-            bvh_path,
-            format!(
-                "lasts {:.3} s but its WAV {} lasts {:.3} s (tolerance {} s)",
-                p.bvh_seconds,
-                wav_path.display(),
-                p.wav_seconds,
-                opts.length_tolerance
-            ),
-        ));
-    }
-    Ok(p)
+        bvh_seconds,
+        wav_seconds,
+    })
 }
 
 fn features(f: &dyn AudioFeaturizer, wav: &Path, fps: f64, frames: usize) -> Result<Array2, DataError> {
@@ -300,7 +300,13 @@ fn import_one(
     let s = import_take(take, opts, featurizer)?;
     let dir = sessions_dir.join(&take.name);
     std::fs::create_dir(&dir).map_err(|e| DataError::io(&dir, e))?;
-    write_files(&dir, &s)?;
+    if let Err(e) = write_files(&dir, &s) {
+        // Never half a session: with `skip_bad_takes` the staging directory
+        // is still committed, so a take whose files could not all be written
+        // leaves nothing behind (best effort; the error is the write's).
+        let _ = std::fs::remove_dir_all(&dir);
+        return Err(e);
+    }
     let src = s.meta.extra.get("source");
     let map_of = |who: &str| src.and_then(|v| v[who]["joint_map"].as_str()).unwrap_or("").to_string();
     let summary = SessionSummary {

@@ -42,7 +42,7 @@ impl Array2 {
 
     /// Row `r` (`None` past the data).
     pub fn row(&self, r: usize) -> Option<&[f32]> {
-        self.data.get(r.checked_mul(self.cols)?..(r + 1).checked_mul(self.cols)?)
+        self.data.get(r.checked_mul(self.cols)?..r.checked_add(1)?.checked_mul(self.cols)?)
     }
 }
 

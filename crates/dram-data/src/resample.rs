@@ -48,7 +48,13 @@ pub fn resample_poses(poses: &[f32], joints: usize, fps_in: f64, fps_out: f64) -
         return Ok(poses.to_vec());
     }
     let n_out = resampled_len(frames, fps_in, fps_out);
-    let mut out = Vec::with_capacity(n_out * p);
+    let too_long = || {
+        DataError::invalid(format!(
+            "{frames} frames at {fps_in} fps resample to {n_out} frames at {fps_out} fps, more than memory holds"
+        ))
+    };
+    let mut out = Vec::new();
+    out.try_reserve_exact(n_out.checked_mul(p).ok_or_else(too_long)?).map_err(|_| too_long())?;
     let q_at = |t: usize, j: usize| {
         let o = t * p + 4 * j;
         Quat::new(poses[o] as f64, poses[o + 1] as f64, poses[o + 2] as f64, poses[o + 3] as f64)

@@ -4,6 +4,10 @@
 //! `n_test = round(n * test_fraction)` and `n_val = round(n * val_fraction)`,
 //! each raised to 1 when its fraction is positive and `n >= 3` (so a small
 //! demo set still has a validation and a test session), the rest train.
+//! At least one session always trains: the test count is cut first to leave
+//! one for training (and, when validation asks for sessions and `n >= 3`,
+//! one for validation), then the validation count to leave one for
+//! training.
 //! Each list is written sorted. `split.json`:
 //! `{"seed": 0, "validation_fraction": 0.1, "test_fraction": 0.1, "train": [...], "validation": [...], "test": [...]}`.
 
@@ -69,7 +73,8 @@ pub fn make_split(names: &[String], cfg: &SplitConfig) -> Result<Split, DataErro
         let c = (n as f64 * f).round() as usize;
         if f > 0.0 && n >= 3 { c.max(1) } else { c }
     };
-    let n_test = count(cfg.test_fraction);
+    let keep_val = usize::from(cfg.validation_fraction > 0.0 && n >= 3);
+    let n_test = count(cfg.test_fraction).min(n.saturating_sub(1 + keep_val));
     let n_val = count(cfg.validation_fraction).min(n.saturating_sub(n_test + 1));
     let mut rng = Rng::stream(cfg.seed, 0x5911_7000);
     rng.shuffle(&mut sorted);
@@ -138,6 +143,23 @@ mod tests {
         assert_eq!(s.train.len(), 2);
         let s = make_split(&names(1), &SplitConfig { validation_fraction: 0.0, test_fraction: 0.0, seed: 3 }).unwrap();
         assert_eq!(s.train, names(1));
+    }
+
+    #[test]
+    fn large_fractions_still_leave_a_training_session() {
+        // (names, validation, test) -> (train, validation, test) counts.
+        for (n, v, t, want) in [
+            (3, 0.05, 0.9, (1, 1, 1)),
+            (3, 0.0, 0.84, (1, 0, 2)),
+            (3, 0.45, 0.5, (1, 1, 1)),
+            (2, 0.0, 0.75, (1, 0, 1)),
+            (1, 0.0, 0.6, (1, 0, 0)),
+            (10, 0.45, 0.5, (1, 4, 5)),
+            (0, 0.1, 0.1, (0, 0, 0)),
+        ] {
+            let s = make_split(&names(n), &SplitConfig { validation_fraction: v, test_fraction: t, seed: 0 }).unwrap();
+            assert_eq!((s.train.len(), s.validation.len(), s.test.len()), want, "{n} names, {v} / {t}");
+        }
     }
 
     #[test]
