@@ -1498,6 +1498,24 @@ fn rows() -> Vec<Row> {
     );
     add(
         "model file",
+        "a small file whose dram.config asks for gigabytes of streaming history",
+        "ModelError::File",
+        "convolution history",
+        Box::new(|f| {
+            model_err(dram_model::Model::from_safetensors(
+                &rewritten(&f.model_bytes, |_, m| {
+                    m[0].1 = m[0]
+                        .1
+                        .replace("\"C\":8", "\"C\":1")
+                        .replace("\"K\":2", "\"K\":64")
+                        .replace("\"L\":2", "\"L\":24")
+                }),
+                "m.st",
+            ))
+        }),
+    );
+    add(
+        "model file",
         "no dram.config",
         "ModelError::File",
         "dram.config",

@@ -136,8 +136,16 @@ impl MetricAccumulator {
         self
     }
 
-    /// Adds aligned predicted and true poses `[T, 4J]`.
+    /// Adds aligned predicted and true poses `[T, 4J]`; errors name a frame
+    /// by its place among all the frames added so far.
     pub fn add(&mut self, pred: &[f32], truth: &[f32]) -> Result<(), DataError> {
+        self.add_at(pred, truth, self.frames)
+    }
+
+    /// [`MetricAccumulator::add`] of poses whose first row is frame `first`
+    /// of their sequence (errors name frames by it: a forecast scored from
+    /// its seed on names the session's frame).
+    pub fn add_at(&mut self, pred: &[f32], truth: &[f32], first: usize) -> Result<(), DataError> {
         let p = self.skel.pose_dim();
         if pred.len() != truth.len() || !pred.len().is_multiple_of(p) {
             return Err(DataError::invalid(format!(
@@ -153,9 +161,9 @@ impl MetricAccumulator {
         let mut pp = vec![[0.0; 3]; j];
         let mut pt = vec![[0.0; 3]; j];
         for t in 0..frames {
-            fk_p.frame(&pred[t * p..(t + 1) * p], t, &mut pp)
+            fk_p.frame(&pred[t * p..(t + 1) * p], first + t, &mut pp)
                 .map_err(|e| DataError::invalid(format!("predicted poses: {e}")))?;
-            fk_t.frame(&truth[t * p..(t + 1) * p], t, &mut pt)
+            fk_t.frame(&truth[t * p..(t + 1) * p], first + t, &mut pt)
                 .map_err(|e| DataError::invalid(format!("true poses: {e}")))?;
             let scale = bbox_scale(&pt);
             for k in 0..j {
@@ -438,6 +446,14 @@ mod tests {
         let mut nan = t.clone();
         nan[0] = f32::NAN;
         assert!(acc.add(&nan, &t).unwrap_err().to_string().contains("predicted"));
+        // Frames are named by their place in the sequence: the 3 added
+        // before, or where the caller says the rows start.
+        let mut nan = t.clone();
+        nan[48 + 4] = f32::NAN;
+        let e = acc.add(&nan, &t).unwrap_err().to_string();
+        assert!(e.contains("frame 4, joint 1"), "{e}");
+        let e = acc.add_at(&nan, &t, 40).unwrap_err().to_string();
+        assert!(e.contains("frame 41, joint 1"), "{e}");
         assert!(MetricAccumulator::new(&s, &[-0.1]).is_err());
     }
 }

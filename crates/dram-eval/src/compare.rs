@@ -126,9 +126,13 @@ pub fn paired_samples(a: &ModeReport, b: &ModeReport, unit: PairingUnit) -> Resu
             continue;
         }
         // Without the frames: the per-block means of the evaluation, if they
-        // are of this block length.
+        // are of this block length (none for a session of under half a
+        // block of forecast frames, as the frames would give).
         let kept = |s: &crate::eval::SessionEval| match unit {
-            PairingUnit::Block { seconds } => s.block_s == seconds && !s.block_ape_cm.is_empty(),
+            PairingUnit::Block { seconds } => {
+                let short = 2 * s.frames.saturating_sub(s.first_forecast) < block_frames(seconds, s.fps);
+                s.block_s == seconds && (!s.block_ape_cm.is_empty() || short)
+            }
             _ => false,
         };
         if !(kept(sa) && kept(sb) && sa.block_ape_cm.len() == sb.block_ape_cm.len()) {
@@ -323,6 +327,18 @@ mod tests {
         let lean = evaluate(&HoldLastPose, &ss, &EvalOptions { keep_frames: false, ..opts.clone() }).unwrap();
         assert!(lean.modes[0].sessions[0].frame_ape_cm.is_empty());
         assert_eq!(lean.modes[0].sessions[0].block_ape_cm, stripped.modes[0].sessions[0].block_ape_cm);
+        // A session of under half a block of forecast (3 s, 2 s of it
+        // forecast, against 2.5 s) gives no block, with or without frames.
+        let b = nod_session(3.0, 10.0, &[], 0.3, 0.8, 0.4, "b");
+        let ss = [SessionRef::new("a", &a), SessionRef::new("b", &b)];
+        let (mut hold, mut rec) =
+            (evaluate(&HoldLastPose, &ss, &opts).unwrap(), evaluate(&Recording, &ss, &opts).unwrap());
+        let with_frames = paired_samples(&hold.modes[0], &rec.modes[0], PairingUnit::default()).unwrap();
+        assert_eq!(with_frames.0.len(), 4);
+        hold.strip_frames();
+        rec.strip_frames();
+        assert!(hold.modes[0].sessions[1].block_ape_cm.is_empty());
+        assert_eq!(paired_samples(&hold.modes[0], &rec.modes[0], PairingUnit::default()).unwrap(), with_frames);
     }
 
     /// Free-running evaluations of holding the last pose and of the

@@ -23,7 +23,7 @@ use crate::auc::{Auc, roc_auc};
 use crate::error::EvalError;
 use crate::forecaster::{Forecaster, ForecasterInfo};
 use crate::pose::frame_errors;
-use crate::session::{ReactionWindow, SessionRef, SessionSource, window_labels};
+use crate::session::{ReactionWindow, SessionRef, SessionSource, TypeSet, window_labels};
 use crate::stats::{Summary, mean};
 
 /// How the avatar's previous pose reaches the model.
@@ -520,7 +520,7 @@ struct SessionExtra {
     /// Sum of delta per joint over forecast frames.
     delta_joint_sums: Vec<f64>,
     /// Reaction-window label per forecast frame (when the session has events).
-    labels: Option<Vec<Option<EventType>>>,
+    labels: Option<Vec<TypeSet>>,
     /// Sums of the event-locked responses (when the session has events).
     locked: Vec<crate::locked::LockedSums>,
 }
@@ -598,7 +598,7 @@ fn eval_session(
     let truth = s.pose_rows(first, t_all)?;
     let mut acc =
         MetricAccumulator::new(skel, &opts.sigmas).map_err(|e| EvalError::data(s.name, "metrics", e))?.with_offsets();
-    acc.add(pred, truth).map_err(|e| EvalError::data(s.name, "APE and PCK", e))?;
+    acc.add_at(pred, truth, first).map_err(|e| EvalError::data(s.name, "APE and PCK", e))?;
     let fe = frame_errors(s.name, skel, pred, truth)?;
     let n = t_all - first;
     let metrics = Metrics {
@@ -612,11 +612,11 @@ fn eval_session(
     let mut reaction_windows = None;
     let mut reaction_windows_by_type = Vec::new();
     if let (Some(lab), Some(w)) = (&labels, windows) {
-        let inside: Vec<bool> = lab.iter().map(Option::is_some).collect();
+        let inside: Vec<bool> = lab.iter().map(|l| !l.is_empty()).collect();
         reaction_windows = window_ape(s, skel, pred, truth, &inside)?;
         for &ty in &opts.reaction_types {
             let of_type: Vec<ReactionWindow> = w.iter().filter(|x| x.kind == ty).cloned().collect();
-            let inside: Vec<bool> = window_labels(&of_type, t_all)[first..].iter().map(Option::is_some).collect();
+            let inside: Vec<bool> = window_labels(&of_type, t_all)[first..].iter().map(|l| !l.is_empty()).collect();
             if let Some(ape) = window_ape(s, skel, pred, truth, &inside)? {
                 reaction_windows_by_type.push(TypedApe { event_type: ty, ape });
             }
@@ -624,7 +624,7 @@ fn eval_session(
     }
     let networks = match &fc.networks {
         Some(nf) => {
-            let inside: Option<Vec<bool>> = labels.as_ref().map(|l| l.iter().map(Option::is_some).collect());
+            let inside: Option<Vec<bool>> = labels.as_ref().map(|l| l.iter().map(|l| !l.is_empty()).collect());
             let one = |zs: &[f32], what: &str| -> Result<(ApeSummary, Option<ApeSummary>), EvalError> {
                 if zs.len() != t_all * p {
                     return Err(EvalError::session(
@@ -637,7 +637,7 @@ fn eval_session(
                 let mut a = MetricAccumulator::new(skel, &[])
                     .map_err(|e| EvalError::data(s.name, "metrics", e))?
                     .with_offsets();
-                a.add(z, truth).map_err(|e| EvalError::data(s.name, what, e))?;
+                a.add_at(z, truth, first).map_err(|e| EvalError::data(s.name, what, e))?;
                 let w = match &inside {
                     Some(inside) => window_ape(s, skel, z, truth, inside)?,
                     None => None,
@@ -655,6 +655,13 @@ fn eval_session(
     let (delta_frames, delta_joint_sums) = match &fc.delta {
         Some(d) if d.len() == t_all * p => {
             let rows = &d[first * p..];
+            if let Some(k) = rows.iter().position(|v| !v.is_finite()) {
+                return Err(EvalError::session(
+                    s.name,
+                    "forecast delta",
+                    format!("frame {} holds a non-finite value (the forecast diverged)", first + k / p),
+                ));
+            }
             let frames: Vec<f64> =
                 rows.chunks_exact(p).map(|r| r.iter().map(|&v| v as f64).sum::<f64>() / p as f64).collect();
             let mut sums = vec![0.0; j];
@@ -702,24 +709,21 @@ fn eval_session(
 }
 
 /// The AUC of `mean(delta)` per reaction type (positives: frames in windows
-/// of that type; negatives: frames in no reaction window) and for all types
-/// (`event_type: None`; positives: frames in any window).
-pub(crate) fn delta_aucs(
-    types: &[EventType],
-    scores: &[f64],
-    labels: &[Option<EventType>],
-) -> Result<Vec<EventAuc>, EvalError> {
+/// of that type, whatever other windows they are in too; negatives: frames
+/// in no reaction window) and for all types (`event_type: None`; positives:
+/// frames in any window).
+pub(crate) fn delta_aucs(types: &[EventType], scores: &[f64], labels: &[TypeSet]) -> Result<Vec<EventAuc>, EvalError> {
     let mut out = Vec::new();
     for &ty in types {
         let (sc, lab): (Vec<f64>, Vec<bool>) = scores
             .iter()
             .zip(labels)
-            .filter(|(_, l)| l.is_none() || **l == Some(ty))
-            .map(|(s, l)| (*s, l.is_some()))
+            .filter(|(_, l)| l.is_empty() || l.contains(ty))
+            .map(|(s, l)| (*s, !l.is_empty()))
             .unzip();
         out.push(EventAuc { event_type: Some(ty), auc: roc_auc(&sc, &lab)? });
     }
-    let lab: Vec<bool> = labels.iter().map(|l| l.is_some()).collect();
+    let lab: Vec<bool> = labels.iter().map(|l| !l.is_empty()).collect();
     out.push(EventAuc { event_type: None, auc: roc_auc(scores, &lab)? });
     Ok(out)
 }
@@ -1136,9 +1140,13 @@ mod tests {
     #[test]
     fn delta_auc_labels() {
         let scores = [0.9, 0.8, 0.1, 0.2, 0.5, 0.3];
-        let n = Some(EventType::Nod);
-        let ps = Some(EventType::PostureShift);
-        let labels = [n, n, None, None, ps, None];
+        let of = |types: &[EventType]| {
+            let mut s = TypeSet::default();
+            types.iter().for_each(|&t| s.insert(t));
+            s
+        };
+        let (n, ps, none) = (of(&[EventType::Nod]), of(&[EventType::PostureShift]), TypeSet::default());
+        let labels = [n, n, none, none, ps, none];
         let a = delta_aucs(&[EventType::Nod, EventType::PostureShift], &scores, &labels).unwrap();
         assert_eq!(a[0].auc.auc, Some(1.0));
         assert_eq!((a[0].auc.positives, a[0].auc.negatives), (2, 3));
@@ -1146,5 +1154,19 @@ mod tests {
         assert_eq!(a[2].event_type, None);
         assert_eq!(a[2].auc.positives, 3);
         assert_eq!(a[2].auc.auc, Some(1.0));
+        // A frame in a nod and a posture shift counts for both types, once
+        // for all (it was counted only for the type listed first).
+        let scores = [0.9, 0.8, 0.1, 0.2, 0.5, 0.3, 0.7];
+        let both = of(&[EventType::Nod, EventType::PostureShift]);
+        let labels = [n, n, none, none, ps, none, both];
+        let a = delta_aucs(&[EventType::Nod, EventType::PostureShift], &scores, &labels).unwrap();
+        assert_eq!((a[0].auc.positives, a[0].auc.negatives), (3, 3));
+        assert_eq!((a[1].auc.positives, a[1].auc.negatives), (2, 3));
+        assert_eq!(a[2].auc.positives, 4);
+        // Every event type has its own bit.
+        for t in EventType::ALL {
+            let set = of(&[t]);
+            assert!(EventType::ALL.iter().all(|&u| set.contains(u) == (u == t)), "{t:?}");
+        }
     }
 }

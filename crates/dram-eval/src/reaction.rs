@@ -144,7 +144,7 @@ use crate::eval::{EventAuc, delta_aucs};
 use crate::forecaster::{Forecaster, ForecasterInfo};
 use crate::pose::{dot, joint_motion};
 use crate::rng::SplitMix64;
-use crate::session::{SessionRef, SessionSource, event_frames, window_labels};
+use crate::session::{SessionRef, SessionSource, TypeSet, event_frames, window_labels};
 
 /// Options of the probes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -787,13 +787,13 @@ impl ReactionReport {
 }
 
 /// Delta scores and labels of one probe's free-running frames.
-type DeltaFrames = (Vec<f64>, Vec<Option<EventType>>);
+type DeltaFrames = (Vec<f64>, Vec<TypeSet>);
 
-fn clip_delta(delta: &Option<Vec<f32>>, p: usize, from: usize, labels: &[Option<EventType>], out: &mut DeltaFrames) {
+fn clip_delta(delta: &Option<Vec<f32>>, p: usize, from: usize, labels: &[TypeSet], out: &mut DeltaFrames) {
     if let Some(d) = delta {
         for (r, row) in d.chunks_exact(p).enumerate().skip(from) {
             out.0.push(row.iter().map(|&v| v as f64).sum::<f64>() / p as f64);
-            out.1.push(labels.get(r).copied().flatten());
+            out.1.push(labels.get(r).copied().unwrap_or_default());
         }
     }
 }
@@ -803,7 +803,7 @@ fn clip_delta(delta: &Option<Vec<f32>>, p: usize, from: usize, labels: &[Option<
 fn score_probe<S: SessionSource + ?Sized>(
     f: &dyn Forecaster,
     sessions: &S,
-    labels: &[Vec<Option<EventType>>],
+    labels: &[Vec<TypeSet>],
     pr: &Probe,
 ) -> Result<(ProbeResult, DeltaFrames, Vec<f64>), EvalError> {
     let a_rows = sessions.rows(pr.session, pr.clip_start, pr.clip_end)?;
@@ -815,14 +815,28 @@ fn score_probe<S: SessionSource + ?Sized>(
     let clip = a.streams(pr.clip_start, pr.clip_end)?;
     let orig = f.forecast(&clip, mode).map_err(|e| EvalError::model(a.name, e))?;
     let n = pr.clip_end - pr.clip_start;
+    // A forecast must have its rows and be finite: a diverged forecaster's
+    // NaN poses would otherwise score as a still pose (no motion), and its
+    // NaN delta would reach the AUC without a session to name.
     let check = |name: &str, v: &[f32], rows: usize| -> Result<(), EvalError> {
-        if v.len() == rows * p {
-            Ok(())
-        } else {
-            Err(EvalError::session(a.name, name, format!("{} values, expected {rows} x {p}", v.len())))
+        if v.len() != rows * p {
+            return Err(EvalError::session(a.name, name, format!("{} values, expected {rows} x {p}", v.len())));
+        }
+        match v.iter().position(|x| !x.is_finite()) {
+            Some(k) => Err(EvalError::session(
+                a.name,
+                name,
+                format!("row {} of the {rows}-row clip holds a non-finite value (the forecast diverged)", k / p),
+            )),
+            None => Ok(()),
         }
     };
+    let check_delta = |name: &str, d: &Option<Vec<f32>>, rows: usize| match d {
+        Some(d) => check(name, d, rows),
+        None => Ok(()),
+    };
     check("probe forecast", &orig.pose, n)?;
+    check_delta("probe forecast delta", &orig.delta, n)?;
     let rel = |x: usize| x - pr.clip_start;
     let rec = a.pose_rows(pr.clip_start, pr.clip_end)?;
     let t_old = joint_motion(rec, p, rel(pr.cause_frame), rel(pr.cause_frame), rel(pr.window_end), &pr.joints);
@@ -842,6 +856,7 @@ fn score_probe<S: SessionSource + ?Sized>(
             cs.check_shapes()?;
             let fc = f.forecast(&cs.streams(start, cp.frame + len)?, mode).map_err(|e| EvalError::model(cs.name, e))?;
             check("control forecast", &fc.pose, cp.frame + len - start)?;
+            check_delta("control forecast delta", &fc.delta, cp.frame + len - start)?;
             let g = joint_motion(&fc.pose, p, lead + seed, lead + seed, lead + seed + len, &pr.joints);
             clip_delta(&fc.delta, p, seed, &labels[cp.session][start..cp.frame + len], &mut delta);
             Some(ratio(dot(&g, &t_old), energy))
@@ -1174,7 +1189,7 @@ pub fn reaction_score<S: SessionSource + ?Sized>(
         forecaster.check(s)?;
     }
     validate_plan(plan, &headers)?;
-    let labels: Vec<Vec<Option<EventType>>> =
+    let labels: Vec<Vec<TypeSet>> =
         headers.iter().map(|s| window_labels(&s.reaction_windows(&plan.options.response_types), s.frames())).collect();
     let mut results: Vec<(ProbeResult, DeltaFrames, Vec<f64>)> =
         plan.probes.par_iter().map(|pr| score_probe(forecaster, sessions, &labels, pr)).collect::<Result<_, _>>()?;
@@ -1183,7 +1198,7 @@ pub fn reaction_score<S: SessionSource + ?Sized>(
     let has_delta = results.iter().any(|r| !r.1.0.is_empty());
     let aucs: Vec<EventAuc> = if has_delta {
         let scores: Vec<f64> = results.iter().flat_map(|r| r.1.0.iter().copied()).collect();
-        let lab: Vec<Option<EventType>> = results.iter().flat_map(|r| r.1.1.iter().copied()).collect();
+        let lab: Vec<TypeSet> = results.iter().flat_map(|r| r.1.1.iter().copied()).collect();
         delta_aucs(&plan.options.response_types, &scores, &lab)?
     } else {
         Vec::new()
@@ -1384,6 +1399,37 @@ mod tests {
         let h = reaction_score(&Half, &ss, &plan).unwrap();
         assert!((h.overall.react.unwrap() - 0.5).abs() < 1e-3, "{:?}", h.overall);
         assert!((h.overall.swap.unwrap() - 0.5).abs() < 1e-3, "{:?}", h.overall);
+    }
+
+    #[test]
+    fn a_diverged_forecast_is_an_error_not_a_still_pose() {
+        // NaN poses from the free run on (they read as the identity, so as
+        // no motion: REACT 0 like a still pose), or a NaN delta.
+        struct Diverged(bool);
+        impl Forecaster for Diverged {
+            fn info(&self) -> ForecasterInfo {
+                Reactive.info()
+            }
+            fn forecast(&self, s: &SessionStreams<'_>, mode: ForecastMode) -> Result<Forecast, ModelError> {
+                let mut f = Reactive.forecast(s, mode)?;
+                let from = f.first_forecast * 48;
+                if self.0 {
+                    f.pose[from..].fill(f32::NAN);
+                } else {
+                    let mut d = vec![0.1f32; f.pose.len()];
+                    d[from + 5] = f32::NAN;
+                    f.delta = Some(d);
+                }
+                Ok(f)
+            }
+        }
+        let data = hand_sessions();
+        let ss = refs(&data);
+        let plan = plan_probes(&ss, &ReactionOptions::default()).unwrap();
+        let e = reaction_score(&Diverged(true), &ss, &plan).unwrap_err().to_string();
+        assert!(e.contains("probe forecast") && e.contains("non-finite") && e.contains("session"), "{e}");
+        let e = reaction_score(&Diverged(false), &ss, &plan).unwrap_err().to_string();
+        assert!(e.contains("probe forecast delta") && e.contains("non-finite"), "{e}");
     }
 
     /// Adds `e` to the events of `s`, in time order.

@@ -292,13 +292,22 @@ impl<'a> SessionSource for Vec<SessionRef<'a>> {
 
 /// The frames `[start, end)` of an event from `time` to `end_s` seconds:
 /// those whose time `t / fps` lies in `[time, end_s]`, allowing `1e-6` of a
-/// frame for times written in decimal seconds; clamped to `0..=frames`.
+/// frame for times written in decimal seconds; clamped to `0..=frames`. An
+/// event that holds no frame time (a point event, or one shorter than a
+/// frame, between two frames) covers the frame nearest its middle, so it is
+/// not lost.
 pub(crate) fn event_frames(time: f64, end_s: f64, fps: f64, frames: usize) -> (usize, usize) {
     const EPS: f64 = 1e-6;
     let start = (time * fps - EPS).ceil().max(0.0);
     let last = (end_s * fps + EPS).floor();
     let start = if start.is_finite() { (start as usize).min(frames) } else { frames };
     let end = if last.is_finite() && last >= 0.0 { ((last as usize).saturating_add(1)).min(frames) } else { 0 };
+    if end <= start && end_s >= time {
+        let mid = (0.5 * (time + end_s) * fps).round();
+        if mid.is_finite() && mid >= 0.0 && mid < frames as f64 {
+            return (mid as usize, mid as usize + 1);
+        }
+    }
     (start, end.max(start))
 }
 
@@ -306,7 +315,8 @@ pub(crate) fn event_frames(time: f64, end_s: f64, fps: f64, frames: usize) -> (u
 /// (`main-agent`) whose cause is the interlocutor. Its frames are those whose
 /// time `t / fps` lies in `[time, end]` (`end = time` for an event without
 /// one): `start = ceil(time fps)`, `end = floor(end fps) + 1` (exclusive),
-/// with `1e-6` of a frame of slack for decimal times.
+/// with `1e-6` of a frame of slack for decimal times; one that holds no
+/// frame time has the frame nearest its middle.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReactionWindow {
     /// The event type.
@@ -325,15 +335,41 @@ pub struct ReactionWindow {
     pub joints: Vec<String>,
 }
 
-/// Frame labels of `frames` frames from `windows`: `Some(kind)` inside a
-/// window (the first one listed wins where windows overlap), else `None`.
-pub(crate) fn window_labels(windows: &[ReactionWindow], frames: usize) -> Vec<Option<EventType>> {
-    let mut lab = vec![None; frames];
+/// The reaction types whose windows hold a frame: a set, as windows of two
+/// types may overlap (a nod inside a posture shift counts for both).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(crate) struct TypeSet(u32);
+
+impl TypeSet {
+    fn bit(t: EventType) -> u32 {
+        // Fieldless, with fewer than 32 variants (`EventType::ALL`; every
+        // one's bit is checked by a test in eval.rs).
+        1 << (t as u32)
+    }
+
+    /// Adds `t`.
+    pub(crate) fn insert(&mut self, t: EventType) {
+        self.0 |= Self::bit(t);
+    }
+
+    /// Whether `t` is in the set.
+    pub(crate) fn contains(self, t: EventType) -> bool {
+        self.0 & Self::bit(t) != 0
+    }
+
+    /// Whether the frame lies in no window.
+    pub(crate) fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+}
+
+/// Frame labels of `frames` frames from `windows`: the types of the windows
+/// each frame lies in (empty outside every window).
+pub(crate) fn window_labels(windows: &[ReactionWindow], frames: usize) -> Vec<TypeSet> {
+    let mut lab = vec![TypeSet::default(); frames];
     for w in windows {
         for l in lab.iter_mut().take(w.end.min(frames)).skip(w.start) {
-            if l.is_none() {
-                *l = Some(w.kind);
-            }
+            l.insert(w.kind);
         }
     }
     lab
@@ -460,13 +496,33 @@ mod tests {
         assert_eq!(w[0].cause_time, Some(2.0));
         assert!(r.reaction_windows(&[EventType::PostureShift]).is_empty());
         let lab = window_labels(&w, 100);
-        assert_eq!(lab.iter().filter(|l| l.is_some()).count(), 12);
-        assert_eq!(lab[23], Some(EventType::Nod));
-        assert_eq!(lab[29], None);
+        assert_eq!(lab.iter().filter(|l| !l.is_empty()).count(), 12);
+        assert!(lab[23].contains(EventType::Nod) && !lab[23].contains(EventType::PostureShift));
+        assert!(lab[29].is_empty());
+        // Overlapping windows of two types: the shared frames hold both.
+        let shift = ReactionWindow { kind: EventType::PostureShift, start: 26, end: 40, ..w[0].clone() };
+        let lab = window_labels(&[w[0].clone(), shift], 100);
+        assert!((26..29).all(|t| lab[t].contains(EventType::Nod) && lab[t].contains(EventType::PostureShift)));
+        assert_eq!(lab.iter().filter(|l| l.contains(EventType::PostureShift)).count(), 14);
+        assert_eq!(lab.iter().filter(|l| l.contains(EventType::Nod)).count(), 6);
         let st = r.streams(10, 20).unwrap();
         assert_eq!((st.frames, st.avatar_pose.len(), st.human_audio.len()), (10, 480, 20));
         assert_eq!(r.frame_of(2.04), 20);
         assert_eq!(r.frame_of(-1.0), 0);
+    }
+
+    #[test]
+    fn event_frames_keep_events_between_frames() {
+        // At 30 fps: [1.0, 1.1] s holds frames 30..=33.
+        assert_eq!(event_frames(1.0, 1.1, 30.0, 100), (30, 34));
+        // A point event on a frame time, and between two (12.31 s is frame
+        // 369.3: the nearest is 369), and a short event between two frames.
+        assert_eq!(event_frames(1.0, 1.0, 30.0, 100), (30, 31));
+        assert_eq!(event_frames(12.31, 12.31, 30.0, 1000), (369, 370));
+        assert_eq!(event_frames(1.01, 1.02, 30.0, 100), (30, 31));
+        // Past the end, or reversed, still nothing.
+        assert_eq!(event_frames(5.0, 5.0, 30.0, 100), (100, 100));
+        assert_eq!(event_frames(1.02, 1.01, 30.0, 100), (31, 31));
     }
 
     #[test]

@@ -224,6 +224,11 @@ const MAX_DIM: usize = 1 << 16;
 const MAX_LEVELS: usize = 24;
 const MAX_LAYERS: usize = 64;
 const MAX_KERNEL: usize = 64;
+/// Most floats of one forecasting session's convolution histories
+/// ([`ModelConfig::stream_floats`]): 2^28, 1 GiB. Each bound above allows
+/// far more (K 64 at L 24 is 2^30 frames of history per level), and a
+/// session is made whole when it starts; the paper preset needs 32,388.
+pub const MAX_STREAM_FLOATS: u128 = 1 << 28;
 
 impl ModelConfig {
     /// Frames of input an output depends on, counting the current one: the
@@ -236,6 +241,28 @@ impl ModelConfig {
             NetSize::Tcn(t) => Some(t.receptive_field()),
             NetSize::Lstm(_) => None,
         }
+    }
+
+    /// Floats of one forecasting session's convolution histories (the ring
+    /// buffers of `(K-1) d` frames per dilated convolution): per network and
+    /// level `l` (dilation `2^l`), `(K-1) 2^l` frames of the level's input
+    /// (the network's input width at level 0, `C` after) for the first
+    /// convolution and of `C` for the second. 0 for an LSTM, whose state is
+    /// `h, c` per layer.
+    pub fn stream_floats(&self) -> u128 {
+        let NetSize::Tcn(t) = self.size else { return 0 };
+        let (k, c) = (t.kernel as u128, t.channels as u128);
+        self.networks()
+            .iter()
+            .map(|&(_, width)| {
+                (0..t.levels)
+                    .map(|l| {
+                        let input = if l == 0 { width as u128 } else { c };
+                        (k.saturating_sub(1) << l) * (input + c)
+                    })
+                    .sum::<u128>()
+            })
+            .sum()
     }
 
     /// A config of `kind`, `variant` and preset sizes for `a`-dim audio and the named joints.
@@ -297,6 +324,20 @@ impl ModelConfig {
                 }
                 if t.levels == 0 || t.levels > MAX_LEVELS {
                     return bad("L", format!("{} levels; expected 1..={MAX_LEVELS}", t.levels));
+                }
+                let floats = self.stream_floats();
+                if floats > MAX_STREAM_FLOATS {
+                    return bad(
+                        "L",
+                        format!(
+                            "{} levels with K = {} and C = {} give every forecasting session {floats} floats ({:.1} \
+                             GB) of convolution history, more than {MAX_STREAM_FLOATS} (1 GiB); lower L, K or C",
+                            t.levels,
+                            t.kernel,
+                            t.channels,
+                            floats as f64 * 4e-9
+                        ),
+                    );
                 }
             }
             NetSize::Lstm(l) => {
@@ -413,6 +454,33 @@ mod tests {
         assert_eq!(c.history(), Some(253));
         let c = ModelConfig::new(Kind::Dram, Variant::Lstm, Preset::Paper, 25, joints(12), 90.0).unwrap();
         assert_eq!(c.history(), None);
+        assert_eq!(c.stream_floats(), 0);
+    }
+
+    #[test]
+    fn streaming_history_is_counted_and_bounded() {
+        // The paper's DRAM-TCN: K 3, C 64, 6 levels; networks of 73 and 121
+        // inputs. Level 0 holds 2 frames of the input and of C, level l
+        // 2^(l+1) frames of C twice.
+        let c = ModelConfig::new(Kind::Dram, Variant::Tcn, Preset::Paper, 25, joints(12), 90.0).unwrap();
+        let levels: u128 = (1..6).map(|l| (2u128 << l) * 128).sum();
+        assert_eq!(c.stream_floats(), 2 * (73 + 64) + levels + 2 * (121 + 64) + levels);
+        // A file small enough to pass the loader's size check (one channel,
+        // a few thousand weights) whose sessions would each need 8.5 GB.
+        let mut hostile =
+            ModelConfig::new(Kind::AvatarMonadic, Variant::Tcn, Preset::Tiny, 25, joints(1), 90.0).unwrap();
+        hostile.size = NetSize::Tcn(TcnSize { channels: 1, kernel: 64, levels: 24 });
+        match hostile.validate() {
+            Err(ModelError::Config { field, message }) => {
+                assert_eq!(field, "L");
+                assert!(message.contains("24 levels with K = 64 and C = 1"), "{message}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // Large but within the bound (2.1 M floats), accepted.
+        hostile.size = NetSize::Tcn(TcnSize { channels: 1, kernel: 2, levels: 20 });
+        assert!(hostile.stream_floats() <= MAX_STREAM_FLOATS);
+        hostile.validate().unwrap();
     }
 
     #[test]

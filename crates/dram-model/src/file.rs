@@ -148,16 +148,21 @@ impl Model {
 
 /// Writes `bytes` to `path` atomically: a temp file in the same directory,
 /// flushed to disk, then renamed over `path`. A crash leaves either the old
-/// file or the new one, never half of one.
+/// file or the new one, never half of one; of two writers saving to the same
+/// path at once, one file or the other wins whole.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     use std::io::Write;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static WRITES: AtomicU64 = AtomicU64::new(0);
     let io = |source| ModelError::Io { path: path.display().to_string(), source };
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name =
         path.file_name().ok_or_else(|| io(std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path")))?;
-    // A fixed temp name: a writer killed mid-write leaves at most this one
-    // file, which the next write to the same path replaces.
-    let tmp = dir.join(format!(".{}.tmp", name.to_string_lossy()));
+    // A temp name of this process and write: two writers (threads or
+    // processes) never share one, so neither truncates or renames the
+    // other's. A writer killed mid-write leaves its temp file behind.
+    let n = WRITES.fetch_add(1, Ordering::Relaxed);
+    let tmp = dir.join(format!(".{}.tmp-{}-{n}", name.to_string_lossy(), std::process::id()));
     let r = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -248,10 +253,18 @@ mod tests {
         let m = random_model(Kind::Dram, Variant::Tcn, 3);
         // Claim enormous sizes in the config of a small file.
         let bytes = rewrite(&m.to_safetensors(&[]).unwrap(), |_, meta| {
-            meta[0].1 = meta[0].1.replace("\"C\":4", "\"C\":65536").replace("\"L\":2", "\"L\":24");
+            meta[0].1 = meta[0].1.replace("\"C\":4", "\"C\":65536");
         });
         let e = Model::from_safetensors(&bytes, "big").unwrap_err().to_string();
         assert!(e.contains("parameters") && e.contains("holds only"), "{e}");
+        // Few weights but an enormous streaming history: refused by the
+        // config before any session could allocate it.
+        let bytes = rewrite(&m.to_safetensors(&[]).unwrap(), |_, meta| {
+            meta[0].1 =
+                meta[0].1.replace("\"C\":4", "\"C\":1").replace("\"K\":2", "\"K\":64").replace("\"L\":2", "\"L\":24");
+        });
+        let e = Model::from_safetensors(&bytes, "big").unwrap_err().to_string();
+        assert!(e.starts_with("big: ") && e.contains("convolution history"), "{e}");
     }
 
     #[test]
@@ -272,6 +285,48 @@ mod tests {
         assert_eq!(std::fs::read(&p).unwrap(), b"two");
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
         assert!(atomic_write(&dir.join("missing-dir/x"), b"z").is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn concurrent_writers_to_one_path_never_show_a_torn_file() {
+        // Two writers save 64 KB files of their own byte to one path while a
+        // reader reads it: every write succeeds and every read is one whole
+        // file (with a shared temp name, writes failed and reads saw
+        // truncated files).
+        let dir = std::env::temp_dir().join(format!("dram-atomic-race-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("m.safetensors");
+        atomic_write(&p, &[1u8; 65536]).unwrap();
+        let done = std::sync::atomic::AtomicBool::new(false);
+        std::thread::scope(|s| {
+            let writers: Vec<_> = [1u8, 2]
+                .into_iter()
+                .map(|b| {
+                    let p = &p;
+                    s.spawn(move || (0..100).all(|_| atomic_write(p, &[b; 65536]).is_ok()))
+                })
+                .collect();
+            let reader = s.spawn(|| {
+                let mut torn = 0;
+                while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                    let Ok(b) = std::fs::read(&p) else {
+                        torn += 1;
+                        continue;
+                    };
+                    if b.len() != 65536 || b.iter().any(|&x| x != b[0]) {
+                        torn += 1;
+                    }
+                }
+                torn
+            });
+            let written: Vec<bool> = writers.into_iter().map(|w| w.join().unwrap()).collect();
+            done.store(true, std::sync::atomic::Ordering::Relaxed);
+            let torn = reader.join().unwrap();
+            assert_eq!(written, [true, true], "a write failed");
+            assert_eq!(torn, 0, "torn reads");
+        });
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "temp files left");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -195,6 +195,9 @@ impl Parser<'_> {
             Some(b'{') => {
                 self.i += 1;
                 let mut m: Vec<(String, Json)> = Vec::new();
+                // Keys seen, once the object is past a few (a hostile header
+                // of many keys would make the plain scan quadratic).
+                let mut seen: std::collections::HashSet<String> = std::collections::HashSet::new();
                 self.ws();
                 if self.s.get(self.i) == Some(&b'}') {
                     self.i += 1;
@@ -206,7 +209,15 @@ impl Parser<'_> {
                         return self.err("expected a string key");
                     }
                     let k = self.string()?;
-                    if m.iter().any(|(e, _)| *e == k) {
+                    let duplicate = if m.len() < 16 {
+                        m.iter().any(|(e, _)| *e == k)
+                    } else {
+                        if seen.is_empty() {
+                            seen.extend(m.iter().map(|(e, _)| e.clone()));
+                        }
+                        !seen.insert(k.clone())
+                    };
+                    if duplicate {
                         return Err(format!("duplicate key {k:?} at byte {}", self.i));
                     }
                     self.ws();
@@ -374,6 +385,25 @@ mod tests {
         }
         let deep = "[".repeat(100) + &"]".repeat(100);
         assert!(Json::parse(&deep).unwrap_err().contains("deeply"));
+    }
+
+    #[test]
+    fn duplicate_keys_are_found_in_objects_of_any_size() {
+        // Past 16 keys the check goes through a set; a duplicate of an early
+        // key, of a late one, and none at all, at several sizes.
+        for n in [3usize, 16, 17, 40, 5000] {
+            let keys: Vec<String> = (0..n).map(|i| format!("\"k{i}\": {i}")).collect();
+            let text = format!("{{{}}}", keys.join(","));
+            match Json::parse(&text).unwrap() {
+                Json::Obj(m) => assert_eq!(m.len(), n),
+                other => panic!("{other:?}"),
+            }
+            for dup in [0, n / 2, n - 1] {
+                let text = format!("{{{}, \"k{dup}\": 0}}", keys.join(","));
+                let e = Json::parse(&text).unwrap_err();
+                assert!(e.contains(&format!("duplicate key \"k{dup}\"")), "{n} keys, k{dup}: {e}");
+            }
+        }
     }
 
     #[test]

@@ -168,6 +168,10 @@ pub struct TensorRef<'a> {
 /// Serialises tensors (in the given order) and string metadata.
 pub fn serialize(tensors: &[TensorRef<'_>], metadata: &[(String, String)]) -> Result<Vec<u8>, String> {
     let mut fields = Vec::new();
+    let mut keys = std::collections::HashSet::new();
+    if let Some((k, _)) = metadata.iter().find(|(k, _)| !keys.insert(k.as_str())) {
+        return Err(format!("metadata key {k:?} appears twice"));
+    }
     if !metadata.is_empty() {
         fields.push((
             "__metadata__".to_string(),
@@ -184,6 +188,9 @@ pub fn serialize(tensors: &[TensorRef<'_>], metadata: &[(String, String)]) -> Re
                 t.shape,
                 t.data.len()
             ));
+        }
+        if t.name == "__metadata__" {
+            return Err("a tensor cannot be named \"__metadata__\" (the header's metadata field)".into());
         }
         if fields.iter().any(|(k, _)| k == t.name) {
             return Err(format!("tensor {:?} appears twice", t.name));
@@ -293,5 +300,11 @@ mod tests {
         assert!(serialize(&[TensorRef { name: "a", shape: &[3], data: &[1.0] }], &[]).is_err());
         let t = TensorRef { name: "a", shape: &[1], data: &[1.0] };
         assert!(serialize(&[t, t], &[]).unwrap_err().contains("twice"));
+        // What the reader would refuse is refused when written.
+        let m = TensorRef { name: "__metadata__", ..t };
+        assert!(serialize(&[m], &[]).unwrap_err().contains("cannot be named"));
+        let meta = [("note".to_string(), "a".to_string()), ("note".to_string(), "b".to_string())];
+        assert!(serialize(&[t], &meta).unwrap_err().contains("metadata key \"note\" appears twice"));
+        parse(&serialize(&[t], &meta[..1]).unwrap()).unwrap();
     }
 }
