@@ -137,7 +137,10 @@ pub(crate) fn load(
             .map(|e| match e {
                 Json::Arr(pair) if pair.len() == 2 => {
                     let w = Json::Obj(vec![("a".into(), pair[0].clone()), ("b".into(), pair[1].clone())]);
-                    Ok((read_num(&w, "a").unwrap_or(f64::NAN), read_num(&w, "b").unwrap_or(f64::NAN)))
+                    match (read_num(&w, "a"), read_num(&w, "b")) {
+                        (Some(a), Some(b)) => Ok((a, b)),
+                        _ => Err(bad("run state field \"history\"".into())),
+                    }
                 }
                 _ => Err(bad("run state field \"history\"".into())),
             })
@@ -154,13 +157,14 @@ pub(crate) fn load(
         human_audio: stats("human_audio", a)?,
         human_pose: stats("human_pose", pd)?,
     };
-    model.set_norm(norm)?;
-    model.params_mut().copy_from_slice(&get("params", n)?);
+    // Everything is read before the model changes: a checkpoint that fails
+    // half-way leaves the caller's model as it was.
+    let params = get("params", n)?;
     let mut adam = Adam::new(n, adam_cfg);
     adam.m = get("adam.m", n)?;
     adam.v = get("adam.v", n)?;
     adam.t = big("adam_t")?;
-    Ok(RunState {
+    let state = RunState {
         next_epoch: u("next_epoch")?,
         adam,
         best_params: get("best_params", n)?,
@@ -174,5 +178,81 @@ pub(crate) fn load(
         history,
         frames_seen: big("frames_seen")?,
         done: matches!(s.get("done"), Some(Json::Bool(true))),
-    })
+    };
+    let mut next = model.clone();
+    next.set_norm(norm)?;
+    next.params_mut().copy_from_slice(&params);
+    *model = next;
+    Ok(state)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::adam::AdamConfig;
+    use dram_model::{Kind, ModelConfig, Preset, Variant};
+
+    fn state(n: usize) -> RunState {
+        let mut adam = Adam::new(n, AdamConfig::default());
+        adam.t = 7;
+        RunState {
+            next_epoch: 3,
+            adam,
+            best_params: vec![0.25; n],
+            ema: Vec::new(),
+            best_val: 0.5,
+            best_epoch: 2,
+            bad_epochs: 1,
+            stage: 0,
+            history: vec![(1.0, 0.75), (0.5, 0.5)],
+            frames_seen: 1234,
+            done: false,
+        }
+    }
+
+    #[test]
+    fn a_checkpoint_that_fails_half_way_leaves_the_model_as_it_was() {
+        let joints: Vec<String> = (0..2).map(|i| format!("j{i}")).collect();
+        let cfg = ModelConfig::new(Kind::AvatarMonadic, Variant::Tcn, Preset::Tiny, 3, joints, 30.0).unwrap();
+        let saved = Model::init(cfg.clone(), 1).unwrap();
+        let dir = std::env::temp_dir().join(format!("dram-train-ckpt-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("run.ckpt");
+        save(&path, &saved, &state(saved.params().len()), "fp").unwrap();
+        // It loads whole into another model of the same config.
+        let mut m = Model::init(cfg.clone(), 2).unwrap();
+        let back = load(&path, &mut m, "fp", AdamConfig::default(), false).unwrap();
+        assert_eq!(m.params(), saved.params());
+        assert_eq!((back.next_epoch, back.adam.t, back.frames_seen), (3, 7, 1234));
+        assert_eq!(back.history, vec![(1.0, 0.75), (0.5, 0.5)]);
+        // The run state without a field, or with a malformed history entry:
+        // an error, and the model untouched.
+        let bytes = std::fs::read(&path).unwrap();
+        let parsed = safetensors::parse(&bytes).unwrap();
+        let tensors: Vec<(String, Vec<usize>, Vec<f32>)> = parsed
+            .entries
+            .iter()
+            .map(|e| (e.name.clone(), e.shape.clone(), safetensors::f32_values(&bytes, e).unwrap()))
+            .collect();
+        for (what, from, to) in [
+            ("frames_seen", ",\"frames_seen\":\"1234\"", ""),
+            ("history", "[\"3ff0000000000000\",\"3fe8000000000000\"]", "[\"x\",\"3fe8000000000000\"]"),
+        ] {
+            let meta: Vec<(String, String)> = parsed
+                .metadata
+                .iter()
+                .map(|(k, v)| (k.clone(), if k == "dram.checkpoint" { v.replace(from, to) } else { v.clone() }))
+                .collect();
+            assert_ne!(meta, parsed.metadata, "{what}: the edit must apply");
+            let refs: Vec<TensorRef<'_>> =
+                tensors.iter().map(|(n, s, v)| TensorRef { name: n, shape: s, data: v }).collect();
+            std::fs::write(&path, safetensors::serialize(&refs, &meta).unwrap()).unwrap();
+            let mut m = Model::init(cfg.clone(), 2).unwrap();
+            let before = m.params().to_vec();
+            let e = load(&path, &mut m, "fp", AdamConfig::default(), false).unwrap_err().to_string();
+            assert!(e.contains(&format!("run state field \"{what}\"")), "{e}");
+            assert_eq!(m.params(), &before[..], "{what}: the model changed");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

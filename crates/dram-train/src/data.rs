@@ -168,6 +168,31 @@ fn scan(
     Ok(())
 }
 
+/// Checks that a session's streams have `a` (audio) and `p` (pose)
+/// columns: an in-memory session's whole buffers (and their values), a
+/// source's declared widths.
+fn check_shapes(s: &TrainSession<'_>, a: usize, p: usize, role: &str) -> Result<(), TrainError> {
+    match s.streams {
+        SessionData::Memory(m) => {
+            m.validate(a, p).map_err(|e| TrainError::Data(format!("{role} session {}: {e}", s.name)))
+        }
+        SessionData::Source(src) => {
+            for st in Stream::ALL {
+                let want = if st.is_pose() { p } else { a };
+                if src.dim(st) != want {
+                    return Err(TrainError::Data(format!(
+                        "{role} session {}: `{}` has {} columns, the model needs {want}",
+                        s.name,
+                        st.name(),
+                        src.dim(st)
+                    )));
+                }
+            }
+            Ok(())
+        }
+    }
+}
+
 /// Checks every session against the model's `a`, `p` and `fps`, and every
 /// value for finiteness (one pass over a source's rows).
 pub(crate) fn validate(model: &Model, sessions: &[TrainSession<'_>], role: &str) -> Result<(), TrainError> {
@@ -202,36 +227,22 @@ pub(crate) fn validate(model: &Model, sessions: &[TrainSession<'_>], role: &str)
                 s.name, e.frames.start, e.frames.end, e.weight
             )));
         }
-        match s.streams {
-            SessionData::Memory(m) => {
-                m.validate(c.a, c.p).map_err(|e| TrainError::Data(format!("{role} session {}: {e}", s.name)))?
-            }
-            SessionData::Source(src) => {
-                for st in Stream::ALL {
-                    let want = if st.is_pose() { c.p } else { c.a };
-                    if src.dim(st) != want {
-                        return Err(TrainError::Data(format!(
-                            "{role} session {}: `{}` has {} columns, the model needs {want}",
-                            s.name,
-                            st.name(),
-                            src.dim(st)
-                        )));
-                    }
+        check_shapes(s, c.a, c.p, role)?;
+        // An in-memory session's values were checked with its shapes.
+        if let SessionData::Source(_) = s.streams {
+            scan(s, c.a, c.p, |st, r0, rows| {
+                let d = if st.is_pose() { c.p } else { c.a };
+                match rows.iter().position(|v| !v.is_finite()) {
+                    Some(i) => Err(TrainError::Data(format!(
+                        "{role} session {}: `{}` has a non-finite value at frame {}, column {}",
+                        s.name,
+                        st.name(),
+                        r0 + i / d.max(1),
+                        i % d.max(1)
+                    ))),
+                    None => Ok(()),
                 }
-                scan(s, c.a, c.p, |st, r0, rows| {
-                    let d = if st.is_pose() { c.p } else { c.a };
-                    match rows.iter().position(|v| !v.is_finite()) {
-                        Some(i) => Err(TrainError::Data(format!(
-                            "{role} session {}: `{}` has a non-finite value at frame {}, column {}",
-                            s.name,
-                            st.name(),
-                            r0 + i / d.max(1),
-                            i % d.max(1)
-                        ))),
-                        None => Ok(()),
-                    }
-                })?;
-            }
+            })?;
         }
     }
     Ok(())
@@ -246,6 +257,7 @@ pub fn compute_normalization(sessions: &[TrainSession<'_>], a: usize, p: usize) 
         || [StatsAccumulator::new(a), StatsAccumulator::new(p), StatsAccumulator::new(a), StatsAccumulator::new(p)];
     let mut acc = new();
     for s in sessions {
+        check_shapes(s, a, p, "training")?;
         let mut one = new();
         scan(s, a, p, |st, _, rows| {
             one[Stream::ALL.iter().position(|x| *x == st).unwrap_or(0)].add(rows);

@@ -463,6 +463,24 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
                 .collect();
             fields.push(("emphasis_weights".into(), Json::Arr(per)));
         }
+        // Where the ranges are (a resume with moved ranges would continue
+        // a run under other weights): per session, an FNV-1a hash of its
+        // ranges' frames.
+        let at: Vec<Json> = train
+            .iter()
+            .map(|x| {
+                let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+                for e in x.emphasis {
+                    for v in [e.frames.start as u64, e.frames.end as u64] {
+                        for b in v.to_le_bytes() {
+                            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+                        }
+                    }
+                }
+                Json::Str(format!("{h:016x}"))
+            })
+            .collect();
+        fields.push(("emphasis_frames".into(), Json::Arr(at)));
     }
     if cfg.penalty != Penalty::L2 {
         fields.push(("penalty".into(), Json::Str(cfg.penalty.describe())));
@@ -795,6 +813,22 @@ pub fn train(
     }
     let va: Vec<Src<'_>> = val.iter().map(Src::new).collect();
     let free_run = FreeRun::of(model, cfg);
+    // Validation by free running scores clips past the seed: without one
+    // the loss would be 0 at every epoch and early stopping keep epoch 0.
+    if let Some(run) = free_run
+        && !va.iter().any(|s| s.frames > run.seed)
+    {
+        let longest = va
+            .iter()
+            .max_by_key(|s| s.frames)
+            .map_or(String::from("none"), |s| format!("the longest, {}, has {}", s.name, s.frames));
+        return Err(TrainError::Config(format!(
+            "val_free_run: validating by free running seeds each clip with the model's history of {} frames, \
+             so it needs a validation session of at least {} frames ({longest})",
+            run.seed,
+            run.seed + 1
+        )));
+    }
     let hold = mean_loss(
         &va.iter()
             .map(|s| match free_run {
@@ -1084,6 +1118,18 @@ mod tests {
             lr: 5e-3,
             seed: 7,
             ..TrainConfig::default()
+        }
+    }
+
+    #[test]
+    fn normalization_of_sessions_of_other_widths_is_refused_by_name() {
+        // The toy sessions have 3 audio and 8 pose columns.
+        let toy = Toy::new(50, 1);
+        let s = toy.session("toy");
+        compute_normalization(&[s], 3, 8).unwrap();
+        for (a, p) in [(4, 8), (2, 8), (3, 12)] {
+            let e = compute_normalization(&[s], a, p).unwrap_err().to_string();
+            assert!(e.contains("session toy") && e.contains("avatar_"), "a {a}, p {p}: {e}");
         }
     }
 
@@ -1709,7 +1755,14 @@ mod tests {
                 assert_ne!(all[i], all[j], "fingerprints {i} and {j}");
             }
         }
-        // One weight: the fingerprint of checkpoints made before ranges had weights.
+        // The same weights and counts at other frames: another run.
+        let mut moved = fours.clone();
+        let shifted: Vec<Emphasis> =
+            fours[0].emphasis.iter().map(|e| Emphasis::new(e.frames.start + 1..e.frames.end + 1, e.weight)).collect();
+        moved[0].emphasis = Vec::leak(shifted);
+        assert_ne!(fp(&moved), all[2]);
+        // One weight: its value and the ranges per session, as checkpoints
+        // made before ranges had weights (those also need the frames now).
         assert!(
             all[2].contains("\"emphasis_weight\":\"4.0\"") && all[2].contains("\"emphasis_ranges\":[2,1]"),
             "{}",
@@ -1879,5 +1932,14 @@ mod tests {
                 .to_string();
             assert!(e.contains("free-running validation"), "{e}");
         }
+        // Validation sessions no longer than the seed hold no clip: refused
+        // by name instead of a validation loss of 0 at every epoch.
+        let short = Toy::new(fr.seed, 7);
+        let e = {
+            let v = [short.session("short")];
+            let mut m = model(Kind::Dram, Variant::Tcn, 3);
+            train(&mut m, &s[..2], &v, &cfg, false, &mut Quiet).unwrap_err().to_string()
+        };
+        assert!(e.contains(&format!("at least {} frames (the longest, short, has {})", fr.seed + 1, fr.seed)), "{e}");
     }
 }
