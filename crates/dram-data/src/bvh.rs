@@ -279,13 +279,8 @@ impl Bvh {
                 }
             }
         }
-        if !FRAME_TIMES.contains(&self.frame_time) {
-            return bad(format!(
-                "frame time {} s is not a number from {} to {} s",
-                self.frame_time,
-                FRAME_TIMES.start(),
-                FRAME_TIMES.end()
-            ));
+        if let Some(m) = frame_time_fault(self.frame_time, &self.frame_time.to_string()) {
+            return bad(m);
         }
         let c = self.channel_count();
         if c == 0 {
@@ -310,6 +305,18 @@ impl Bvh {
 /// per second. Anything outside is a corrupt header, not a recording, and
 /// resampling it to the model clock would ask for absurd lengths.
 pub const FRAME_TIMES: std::ops::RangeInclusive<f64> = 1e-5..=10.0;
+
+/// Why `frame_time` (written as `shown`) is not in [`FRAME_TIMES`], if it is
+/// not.
+fn frame_time_fault(frame_time: f64, shown: &str) -> Option<String> {
+    (!FRAME_TIMES.contains(&frame_time)).then(|| {
+        format!(
+            "frame time {shown} s is outside {} to {} s (0.1 to 100,000 frames per second)",
+            FRAME_TIMES.start(),
+            FRAME_TIMES.end()
+        )
+    })
+}
 
 /// Reads and parses a BVH file; errors name the file and line.
 pub fn read(path: &Path) -> Result<Bvh, DataError> {
@@ -609,15 +616,8 @@ pub fn parse(bytes: &[u8]) -> Result<Bvh, DataError> {
     if !(frame_time.is_finite() && frame_time > 0.0) {
         return Err(err(tl, format!("frame time {ft_text} is not a positive number")));
     }
-    if !FRAME_TIMES.contains(&frame_time) {
-        return Err(err(
-            tl,
-            format!(
-                "frame time {ft_text} s is outside {} to {} s (0.1 to 100,000 frames per second)",
-                FRAME_TIMES.start(),
-                FRAME_TIMES.end()
-            ),
-        ));
+    if let Some(m) = frame_time_fault(frame_time, ft_text) {
+        return Err(err(tl, m));
     }
 
     let c: usize = joints.iter().map(|j| j.channels.len()).sum();
@@ -718,15 +718,8 @@ impl<W: Write> BvhWriter<W> {
         if joints.is_empty() {
             return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "BVH without joints"));
         }
-        if !FRAME_TIMES.contains(&frame_time) {
-            return Err(std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                format!(
-                    "BVH frame time {frame_time} s is not a number from {} to {} s",
-                    FRAME_TIMES.start(),
-                    FRAME_TIMES.end()
-                ),
-            ));
+        if let Some(m) = frame_time_fault(frame_time, &frame_time.to_string()) {
+            return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("BVH {m}")));
         }
         let mut s = String::new();
         s.push_str("HIERARCHY\n");
@@ -1073,6 +1066,9 @@ mod tests {
 
     #[test]
     fn frames_far_past_the_end_are_none() {
+        // `t + 1` overflowed at `usize::MAX`: a panic in a debug build (a
+        // release build wraps to the same None, so only `cargo test` without
+        // `--release` tells the two apart).
         let j = BvhJoint {
             name: "R".into(),
             parent: None,

@@ -611,12 +611,11 @@ fn eval_session(
     let labels = windows.map(|w| window_labels(w, t_all)[first..].to_vec());
     let mut reaction_windows = None;
     let mut reaction_windows_by_type = Vec::new();
-    if let (Some(lab), Some(w)) = (&labels, windows) {
+    if let Some(lab) = &labels {
         let inside: Vec<bool> = lab.iter().map(|l| !l.is_empty()).collect();
         reaction_windows = window_ape(s, skel, pred, truth, &inside)?;
         for &ty in &opts.reaction_types {
-            let of_type: Vec<ReactionWindow> = w.iter().filter(|x| x.kind == ty).cloned().collect();
-            let inside: Vec<bool> = window_labels(&of_type, t_all)[first..].iter().map(|l| !l.is_empty()).collect();
+            let inside: Vec<bool> = lab.iter().map(|l| l.contains(ty)).collect();
             if let Some(ape) = window_ape(s, skel, pred, truth, &inside)? {
                 reaction_windows_by_type.push(TypedApe { event_type: ty, ape });
             }

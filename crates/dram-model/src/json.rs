@@ -195,8 +195,8 @@ impl Parser<'_> {
             Some(b'{') => {
                 self.i += 1;
                 let mut m: Vec<(String, Json)> = Vec::new();
-                // Keys seen, once the object is past a few (a hostile header
-                // of many keys would make the plain scan quadratic).
+                // Keys seen (a scan of the keys so far would make a hostile
+                // header of many keys quadratic).
                 let mut seen: std::collections::HashSet<String> = std::collections::HashSet::new();
                 self.ws();
                 if self.s.get(self.i) == Some(&b'}') {
@@ -209,15 +209,7 @@ impl Parser<'_> {
                         return self.err("expected a string key");
                     }
                     let k = self.string()?;
-                    let duplicate = if m.len() < 16 {
-                        m.iter().any(|(e, _)| *e == k)
-                    } else {
-                        if seen.is_empty() {
-                            seen.extend(m.iter().map(|(e, _)| e.clone()));
-                        }
-                        !seen.insert(k.clone())
-                    };
-                    if duplicate {
+                    if !seen.insert(k.clone()) {
                         return Err(format!("duplicate key {k:?} at byte {}", self.i));
                     }
                     self.ws();
@@ -389,8 +381,8 @@ mod tests {
 
     #[test]
     fn duplicate_keys_are_found_in_objects_of_any_size() {
-        // Past 16 keys the check goes through a set; a duplicate of an early
-        // key, of a late one, and none at all, at several sizes.
+        // A duplicate of an early key, of a late one, and none at all, at
+        // several sizes.
         for n in [3usize, 16, 17, 40, 5000] {
             let keys: Vec<String> = (0..n).map(|i| format!("\"k{i}\": {i}")).collect();
             let text = format!("{{{}}}", keys.join(","));

@@ -179,10 +179,9 @@ pub(crate) fn load(
         frames_seen: big("frames_seen")?,
         done: matches!(s.get("done"), Some(Json::Bool(true))),
     };
-    let mut next = model.clone();
-    next.set_norm(norm)?;
-    next.params_mut().copy_from_slice(&params);
-    *model = next;
+    // `set_norm` checks before it assigns; the copy cannot fail.
+    model.set_norm(norm)?;
+    model.params_mut().copy_from_slice(&params);
     Ok(state)
 }
 
