@@ -163,6 +163,12 @@ pub unsafe extern "C" fn dram_session_step_batch(
                 return Err(CapiError::invalid(format!("`pose_out` overlaps `{name}`: use a separate output buffer")));
             }
         }
+        // The other two inputs are not floats, but a reference to them must
+        // not alias the output either.
+        let others = [("observed", obs.is_some_and(|o| out.overlaps(o))), ("sessions", out.overlaps(list))];
+        if let Some((name, _)) = others.iter().find(|(_, hit)| *hit) {
+            return Err(CapiError::invalid(format!("`pose_out` overlaps `{name}`: use a separate output buffer")));
+        }
         let is_observed = |i: usize| ap.is_some() && obs.is_none_or(|o| o.get(i).is_some_and(|&b| b != 0));
         let ticket = NEXT_TICKET.fetch_add(1, Ordering::Relaxed);
         for (i, &sp) in list.iter().enumerate() {
@@ -499,6 +505,37 @@ mod tests {
             )
         };
         check(st, DramStatus::InvalidArgument, "`pose_out` overlaps `human_pose`", &out);
+        // `observed` (bytes) and `sessions` (handles) inside `pose_out`.
+        let mut shared = vec![0.0f32; 24];
+        let base = shared.as_mut_ptr();
+        for (obs_ptr, sess_ptr, name) in [
+            (base.cast::<u8>().cast_const(), list.as_ptr(), "observed"),
+            (b.obs.as_ptr(), base.cast::<*mut DramSession>().cast_const(), "sessions"),
+        ] {
+            // Safety: live handles (or, for `sessions`, pointer-sized bytes
+            // the call refuses before reading as handles); every buffer
+            // valid for its length; the overlap is refused before any write.
+            let st = unsafe {
+                dram_session_step_batch(
+                    h.0,
+                    sess_ptr,
+                    3,
+                    b.aa.as_ptr(),
+                    9,
+                    b.ap.as_ptr(),
+                    24,
+                    obs_ptr,
+                    3,
+                    b.ha.as_ptr(),
+                    9,
+                    b.hp.as_ptr(),
+                    24,
+                    base,
+                    24,
+                )
+            };
+            check(st, DramStatus::InvalidArgument, &format!("`pose_out` overlaps `{name}`"), &shared);
+        }
         // Safety: `sessions` NULL with a non-zero count.
         let st = unsafe {
             dram_session_step_batch(

@@ -145,6 +145,8 @@ impl MetricAccumulator {
     /// [`MetricAccumulator::add`] of poses whose first row is frame `first`
     /// of their sequence (errors name frames by it: a forecast scored from
     /// its seed on names the session's frame).
+    /// A frame that fails (a non-finite or zero quaternion) is an error and
+    /// leaves the accumulator as it was before the call.
     pub fn add_at(&mut self, pred: &[f32], truth: &[f32], first: usize) -> Result<(), DataError> {
         let p = self.skel.pose_dim();
         if pred.len() != truth.len() || !pred.len().is_multiple_of(p) {
@@ -154,13 +156,33 @@ impl MetricAccumulator {
                 truth.len()
             )));
         }
-        let j = self.skel.num_joints();
         let frames = pred.len() / p;
+        // A frame that fails leaves the accumulator as it was before the
+        // call: the sums are small, so they are kept and put back.
+        let before = (self.dist_sum.clone(), self.sq_sum.clone(), self.hits.clone());
+        let kept: Option<Vec<usize>> = self.errors.as_ref().map(|e| e.iter().map(Vec::len).collect());
+        let r = self.add_frames(pred, truth, first);
+        if r.is_err() {
+            (self.dist_sum, self.sq_sum, self.hits) = before;
+            if let (Some(errors), Some(kept)) = (&mut self.errors, kept) {
+                for (e, n) in errors.iter_mut().zip(kept) {
+                    e.truncate(n);
+                }
+            }
+            return r;
+        }
+        self.frames += frames;
+        Ok(())
+    }
+
+    fn add_frames(&mut self, pred: &[f32], truth: &[f32], first: usize) -> Result<(), DataError> {
+        let p = self.skel.pose_dim();
+        let j = self.skel.num_joints();
         let mut fk_p = Fk::new(&self.skel)?;
         let mut fk_t = Fk::new(&self.skel)?;
         let mut pp = vec![[0.0; 3]; j];
         let mut pt = vec![[0.0; 3]; j];
-        for t in 0..frames {
+        for t in 0..pred.len() / p {
             fk_p.frame(&pred[t * p..(t + 1) * p], first + t, &mut pp)
                 .map_err(|e| DataError::invalid(format!("predicted poses: {e}")))?;
             fk_t.frame(&truth[t * p..(t + 1) * p], first + t, &mut pt)
@@ -183,7 +205,6 @@ impl MetricAccumulator {
                 }
             }
         }
-        self.frames += frames;
         Ok(())
     }
 
@@ -294,6 +315,43 @@ mod tests {
         assert_eq!(a.frames, 3);
         let c = pck(&s, &p, &p, &[0.0, 0.1]).unwrap();
         assert_eq!(c.overall, vec![1.0, 1.0]);
+    }
+
+    /// A call whose frames fail part-way adds nothing: the sums, hits and
+    /// kept errors are those before it (frames 0-1 of the bad call used to
+    /// stay in the sums while `frames` did not count them).
+    #[test]
+    fn a_failing_add_leaves_the_accumulator_as_it_was() {
+        let s = Skeleton::reference();
+        let truth = identity(3);
+        let mut pred = truth.clone();
+        pred[12..16].copy_from_slice(&Quat::about(Axis::X, 0.3).to_f32());
+        for offsets in [false, true] {
+            let mut acc = MetricAccumulator::new(&s, &[0.01, 0.1]).unwrap();
+            if offsets {
+                acc = acc.with_offsets();
+            }
+            acc.add(&pred, &truth).unwrap();
+            let (ape0, pck0) = (acc.ape(), acc.pck());
+            let mut bad = pred.clone();
+            bad[..12].iter_mut().for_each(|v| *v *= 2.0);
+            bad[2 * 48 + 5] = f32::NAN;
+            let e = acc.add(&bad, &truth).unwrap_err().to_string();
+            assert!(e.contains("predicted poses") && e.contains("frame 5"), "{e}");
+            assert_eq!(acc.frames(), 3);
+            assert_eq!(acc.ape(), ape0);
+            assert_eq!(acc.pck(), pck0);
+            // And it goes on from there as if the bad call never happened.
+            acc.add(&pred, &truth).unwrap();
+            let mut twice = MetricAccumulator::new(&s, &[0.01, 0.1]).unwrap();
+            if offsets {
+                twice = twice.with_offsets();
+            }
+            twice.add(&pred, &truth).unwrap();
+            twice.add(&pred, &truth).unwrap();
+            assert_eq!(acc.ape(), twice.ape());
+            assert_eq!(acc.pck(), twice.pck());
+        }
     }
 
     #[test]

@@ -237,10 +237,13 @@ impl Kernels {
         if n == 0 || m == 0 {
             return Ok(());
         }
-        if self.tier() == Tier::Scalar {
+        if self.tier() == Tier::Scalar || k == 0 {
+            // With k = 0, A may be empty whatever lda is (its extent is 0):
+            // C is only scaled, and no row of A is sliced or pointed at.
             for i in 0..n {
                 let ci = &mut c[i * ldc..i * ldc + m];
-                gemm_packed_ref(beta, ci, &a[i * lda..i * lda + k], b, PackedDims { n: 1, k, m });
+                let ai = if k == 0 { &[][..] } else { &a[i * lda..i * lda + k] };
+                gemm_packed_ref(beta, ci, ai, b, PackedDims { n: 1, k, m });
             }
         } else {
             self.simd(GemmPackedOp { beta, c, ldc, a, lda, b, d: dims })
@@ -255,6 +258,21 @@ mod tests {
     use crate::tier::supported_tiers;
     use dram_testing::{Rng, check_close};
     use proptest::prelude::*;
+
+    /// k = 0 with an empty `A` at a stride: only C is scaled, on every tier
+    /// (the scalar tier sliced row 1 of the empty A at 5 and panicked; the
+    /// others offset a pointer past the empty slice).
+    #[test]
+    fn strided_with_no_inner_dimension_only_scales_c() {
+        for tier in supported_tiers() {
+            let kern = Kernels::for_tier(tier).unwrap();
+            for (beta, want) in [(0.0f32, [0.0f32, 9.0, 0.0]), (2.0, [14.0, 9.0, 14.0])] {
+                let mut c = [7.0f32, 9.0, 7.0];
+                kern.gemm_packed_strided(beta, &mut c, 2, &[], 5, &[], PackedDims { n: 2, k: 0, m: 1 }).unwrap();
+                assert_eq!(c, want, "{tier} beta {beta}");
+            }
+        }
+    }
 
     #[test]
     fn integer_cases_are_exact_for_all_small_shapes() {

@@ -173,16 +173,20 @@ fn round_small(v: f32) -> f32 {
 
 impl XQuant {
     /// From the chunk's range (the caller widened it to hold 0). `None`:
-    /// every input is 0. `Err(())`: a non-finite input.
+    /// every input is 0, or so close to it (the step under f32's smallest
+    /// normal, a range under ~1.5e-36) that it is taken as 0 (its `1/step`
+    /// would overflow). `Err(())`: a non-finite input.
     fn from_range(lo: f32, hi: f32) -> Result<Option<XQuant>, ()> {
-        let width = hi - lo;
-        if !width.is_finite() {
+        if !(lo.is_finite() && hi.is_finite()) {
             return Err(());
         }
-        if width == 0.0 {
+        let width = hi - lo;
+        // Finite inputs whose range passes f32's largest value: the step
+        // from each end (one rounding more; every other range as before).
+        let step = if width.is_finite() { width / 127.0 } else { hi / 127.0 - lo / 127.0 };
+        if step < f32::MIN_POSITIVE {
             return Ok(None);
         }
-        let step = width / 127.0;
         let inv = 1.0 / step;
         let zero = (round_small(-lo * inv) as i32).clamp(0, 127);
         Ok(Some(XQuant { step, inv, zero }))
@@ -845,9 +849,13 @@ mod avx2 {
 
         #[inline(always)]
         fn run(&mut self, w: &I8Matrix, ch: &Chunk<'_>, y: &mut [f32]) {
+            // `w.chunk <= CHUNK` for every matrix the constructors make
+            // (frames of more are refused); checked here as well, since the
+            // writes below rely on it.
+            assert!(ch.len <= CHUNK, "int8 chunk of {} inputs past CHUNK", ch.len);
             let pu = self.u.as_mut_ptr() as *mut u8;
             // Safety: AVX2 is present (as above); a chunk holds `ch.len <=
-            // w.chunk <= CHUNK` inputs (pieces at offsets `off`, `off +
+            // w.chunk <= CHUNK` inputs (asserted above) (pieces at offsets `off`, `off +
             // piece.len() <= ch.len`) and is one of `w`'s; the pieces and the
             // zeros up to a multiple of 4 (`<= CHUNK`, a multiple of 4)
             // initialise the bytes `chunk` reads; `y.len() == w.m` and an
@@ -869,6 +877,7 @@ impl Kernels {
     /// `y[m] = x[k] . Bt[k, m] + beta y` with `Bt` quantised to int8 (see the
     /// module doc); `beta == 0` overwrites `y`. Bit-identical on every tier.
     pub fn gemv_t_i8(&self, beta: f32, y: &mut [f32], w: &I8Matrix, x: &[f32]) -> Result<(), ShapeError> {
+        w.check_chunked("gemv_t_i8")?;
         ShapeError::check_len("gemv_t_i8", "x", w.k, x.len())?;
         ShapeError::check_len("gemv_t_i8", "y", w.m, y.len())?;
         self.gemv_t_i8_checked(beta, y, w, &[x], Epilogue::default());
@@ -889,6 +898,7 @@ impl Kernels {
         bias: &[f32],
         relu: bool,
     ) -> Result<(), ShapeError> {
+        w.check_chunked("gemv_t_i8_fused")?;
         let k: usize = parts.iter().map(|p| p.len()).sum();
         ShapeError::check_len("gemv_t_i8_fused", "parts (inputs in all)", w.k, k)?;
         ShapeError::check_len("gemv_t_i8_fused", "y", w.m, y.len())?;
@@ -940,6 +950,37 @@ mod tests {
             b += sx * sw + 0.5 * s * sxa + xs.len() as f64 * sx * s;
         }
         b * (1.0 + 1e-5) + 1e-6
+    }
+
+    /// Inputs at f32's extremes: a range under f32's smallest normal (the
+    /// step's inverse overflowed: a debug overflow panic, and tiers that
+    /// disagreed) is taken as 0 on every tier; finite inputs whose range
+    /// passes f32's largest value (the width overflowed: NaN) are
+    /// quantised from each end, inside the error bound.
+    #[test]
+    fn ranges_at_the_extremes_of_f32() {
+        let w = I8Matrix::quantize(&[1.0, 1.0], GemvTDims { k: 2, m: 1 }).unwrap();
+        for kern in Kernels::all_supported() {
+            let mut y = [f32::NAN];
+            kern.gemv_t_i8(0.0, &mut y, &w, &[2e-39, -1e-39]).unwrap();
+            assert_eq!(y[0], 0.0, "{}", kern.tier());
+            let mut y = [3.0];
+            kern.gemv_t_i8(1.0, &mut y, &w, &[2e-39, -1e-39]).unwrap();
+            assert_eq!(y[0], 3.0, "{}", kern.tier());
+            let mut u = [9u8; 4];
+            let q = kern.quantize_frame(&[2e-39, -1e-39, 0.0], &mut u).unwrap();
+            assert_eq!(q, FrameQuant::default(), "{}: all zero", kern.tier());
+            // The bound of `bound`, its step taken in f64 (4e38 / 127).
+            let x = [2e38f32, -2e38];
+            let (sx, s) = (4e38f64 / 127.0, 1.0f64 / 127.0);
+            let b = sx * 2.0 + 0.5 * s * 4e38 + 2.0 * sx * s;
+            let mut y = [f32::NAN];
+            kern.gemv_t_i8(0.0, &mut y, &w, &x).unwrap();
+            assert!(y[0].is_finite() && (y[0] as f64).abs() <= b, "{}: {} (bound {b})", kern.tier(), y[0]);
+            let mut y = [f32::NAN];
+            gemv_t_i8_ref(0.0f32, &mut y, &w, &x);
+            assert!(y[0].is_finite());
+        }
     }
 
     #[test]

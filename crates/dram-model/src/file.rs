@@ -68,6 +68,14 @@ impl Model {
     /// Loads a model file; `origin` names it in errors.
     pub fn from_safetensors(bytes: &[u8], origin: &str) -> Result<LoadedModel, ModelError> {
         let parsed = safetensors::parse(bytes).map_err(|m| file_err(origin, m))?;
+        let model = Model::for_header(&parsed, origin)?;
+        Model::fill_from(model, parsed, bytes, origin)
+    }
+
+    /// The model a parsed header describes, zeroed, once its config is
+    /// valid and the file's tensors are exactly the model's (names, and
+    /// shapes). Past this the file's size is that of the model's tensors.
+    fn for_header(parsed: &safetensors::Parsed, origin: &str) -> Result<Model, ModelError> {
         let cfg_text = parsed
             .meta(CONFIG_KEY)
             .ok_or_else(|| file_err(origin, format!("no `{CONFIG_KEY}` in __metadata__: not a dram model file")))?;
@@ -75,7 +83,8 @@ impl Model {
             Json::parse(cfg_text).map_err(|e| file_err(origin, format!("`{CONFIG_KEY}` is not valid JSON: {e}")))?;
         let config = ModelConfig::from_json(&cfg_json).map_err(|e| file_err(origin, e.to_string()))?;
         // Check the size the config implies before allocating anything for it.
-        let need = Model::layout_of(&config)?.len().saturating_mul(4);
+        let layout = Model::layout_of(&config)?;
+        let need = layout.len().saturating_mul(4);
         let have: usize = parsed.entries.iter().map(|e| e.bytes.len()).sum();
         if need > have {
             return Err(file_err(
@@ -86,27 +95,47 @@ impl Model {
                 ),
             ));
         }
-        let mut model = Model::zeros(config)?;
         let mut expected: Vec<(String, Vec<usize>)> =
-            model.layout().tensors().iter().map(|t| (t.name.clone(), t.shape.clone())).collect();
-        let (a, p) = (model.config().a, model.config().p);
+            layout.tensors().iter().map(|t| (t.name.clone(), t.shape.clone())).collect();
+        let (a, p) = (config.a, config.p);
         for (name, d) in [("avatar_audio", a), ("avatar_pose", p), ("human_audio", a), ("human_pose", p)] {
             expected.push((format!("norm.{name}.mean"), vec![d]));
             expected.push((format!("norm.{name}.std"), vec![d]));
         }
         for e in &parsed.entries {
-            if !expected.iter().any(|(n, _)| *n == e.name) {
-                return Err(file_err(
-                    origin,
-                    format!(
-                        "unexpected tensor {:?} (not part of a {} {} model)",
-                        e.name,
-                        model.config().variant(),
-                        model.config().kind
-                    ),
-                ));
+            match expected.iter().find(|(n, _)| *n == e.name) {
+                None => {
+                    return Err(file_err(
+                        origin,
+                        format!(
+                            "unexpected tensor {:?} (not part of a {} {} model)",
+                            e.name,
+                            config.variant(),
+                            config.kind
+                        ),
+                    ));
+                }
+                Some((name, shape)) if e.shape != *shape => {
+                    return Err(file_err(
+                        origin,
+                        format!("tensor {name:?} has shape {:?}, expected {shape:?}", e.shape),
+                    ));
+                }
+                Some(_) => {}
             }
         }
+        Model::zeros(config)
+    }
+
+    /// Fills `model` (from [`Model::for_header`] of `parsed`) with the
+    /// tensors of `bytes`, the whole file.
+    fn fill_from(
+        mut model: Model,
+        parsed: safetensors::Parsed,
+        bytes: &[u8],
+        origin: &str,
+    ) -> Result<LoadedModel, ModelError> {
+        let (a, p) = (model.config().a, model.config().p);
         let get = |name: &str, shape: &[usize]| -> Result<Vec<f32>, ModelError> {
             let e = parsed.entry(name).ok_or_else(|| file_err(origin, format!("missing tensor {name:?}")))?;
             if e.shape != shape {
@@ -138,12 +167,63 @@ impl Model {
         Ok(LoadedModel { model, metadata })
     }
 
-    /// Loads a model file from disk.
+    /// Loads a model file from disk. The header is read and checked first
+    /// and the data only once it describes a dram model: a wrong file (a
+    /// video, another safetensors model, a device) is refused after reading
+    /// at most its header, never read into memory whole.
     pub fn load(path: &Path) -> Result<LoadedModel, ModelError> {
+        use std::io::Read;
         let origin = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| ModelError::Io { path: origin.clone(), source })?;
-        Model::from_safetensors(&bytes, &origin)
+        let io = |source| ModelError::Io { path: origin.clone(), source };
+        let mut f = std::fs::File::open(path).map_err(io)?;
+        let meta = f.metadata().map_err(io)?;
+        // A regular file's length is known up front; a pipe's is not, and
+        // its header then says where the data ends.
+        let len = meta.is_file().then_some(meta.len());
+        let mut bytes = vec![0u8; 8];
+        let got = read_full(&mut f, &mut bytes).map_err(io)?;
+        let n = safetensors::header_len(&bytes[..got], len.unwrap_or(if got < 8 { got as u64 } else { u64::MAX }))
+            .map_err(|m| file_err(&origin, m))?;
+        grow(&mut bytes, 8 + n, &origin)?;
+        if read_full(&mut f, &mut bytes[8..]).map_err(io)? != n {
+            return Err(file_err(&origin, format!("header length {n} runs past the end of the file")));
+        }
+        let parsed = safetensors::parse_header(&bytes, len).map_err(|m| file_err(&origin, m))?;
+        let model = Model::for_header(&parsed, &origin)?;
+        let end = parsed.file_len;
+        grow(&mut bytes, end, &origin)?;
+        let got = 8 + n + read_full(&mut f, &mut bytes[8 + n..]).map_err(io)?;
+        if got != end {
+            return Err(file_err(&origin, format!("the file ends at byte {got}, but its tensors run to byte {end}")));
+        }
+        if f.read(&mut [0u8; 1]).map_err(io)? != 0 {
+            return Err(file_err(&origin, format!("the file runs on past byte {end}, where its tensors end")));
+        }
+        Model::fill_from(model, parsed, &bytes, &origin)
     }
+}
+
+/// Reads into `buf` until it is full or the reader ends; the bytes read.
+fn read_full(r: &mut impl std::io::Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut got = 0;
+    while got < buf.len() {
+        match r.read(&mut buf[got..]) {
+            Ok(0) => break,
+            Ok(k) => got += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(got)
+}
+
+/// Grows `bytes` to `len` zeroed bytes, reporting a length it cannot hold.
+fn grow(bytes: &mut Vec<u8>, len: usize, origin: &str) -> Result<(), ModelError> {
+    bytes
+        .try_reserve_exact(len.saturating_sub(bytes.len()))
+        .map_err(|_| file_err(origin, format!("cannot hold the file's {len} bytes in memory")))?;
+    bytes.resize(len, 0);
+    Ok(())
 }
 
 /// Writes `bytes` to `path` atomically: a temp file in the same directory,
@@ -327,6 +407,85 @@ mod tests {
             assert_eq!(torn, 0, "torn reads");
         });
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "temp files left");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// `Model::load` reads the header first and the data only for a dram
+    /// model: a file far larger than its tensors (sparse, 64 GiB here) is
+    /// refused after the header, where reading it whole asked for 64 GiB.
+    #[test]
+    fn load_refuses_a_wrong_file_before_reading_its_data() {
+        let dir = std::env::temp_dir().join(format!("dram-model-bounded-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let m = random_model(Kind::Dram, Variant::Tcn, 3);
+        let bytes = m.to_safetensors(&[]).unwrap();
+        let path = dir.join("huge.safetensors");
+        std::fs::write(&path, &bytes).unwrap();
+        std::fs::OpenOptions::new().write(true).open(&path).unwrap().set_len(64 << 30).unwrap();
+        let e = Model::load(&path).unwrap_err().to_string();
+        assert!(e.contains("bytes after the last tensor are not covered"), "{e}");
+        assert!(e.contains("huge.safetensors"), "{e}");
+        // Another model's tensors: refused by name from the header alone.
+        let other = rewrite(&bytes, |ts, _| ts[0].0 = "model.embed_tokens.weight".into());
+        std::fs::write(&path, &other).unwrap();
+        let e = Model::load(&path).unwrap_err().to_string();
+        assert!(e.contains("unexpected tensor \"model.embed_tokens.weight\""), "{e}");
+        // A shape that differs is refused before the data, with the same
+        // message as from memory.
+        let wrong = rewrite(&bytes, |ts, _| {
+            let t = ts.iter_mut().find(|t| t.1.len() == 3).unwrap();
+            t.1[0] += 1;
+            let n: usize = t.1.iter().product();
+            t.2.resize(n, 0.0);
+        });
+        std::fs::write(&path, &wrong).unwrap();
+        let e = Model::load(&path).unwrap_err().to_string();
+        assert_eq!(e, Model::from_safetensors(&wrong, &path.display().to_string()).unwrap_err().to_string());
+        assert!(e.contains("has shape"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A pipe has no length: its header says where the data ends, and a
+    /// pipe that ends early or runs on is refused.
+    #[cfg(unix)]
+    #[test]
+    fn load_reads_a_pipe_by_its_header() {
+        let dir = std::env::temp_dir().join(format!("dram-model-pipe-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let m = random_model(Kind::Dram, Variant::Lstm, 4);
+        let bytes = m.to_safetensors(&[]).unwrap();
+        let fifo = dir.join("model.fifo");
+        let ok = std::process::Command::new("mkfifo").arg(&fifo).status().map(|s| s.success()).unwrap_or(false);
+        if !ok {
+            eprintln!("mkfifo unavailable; skipped");
+            return;
+        }
+        let feed = |data: Vec<u8>| {
+            let fifo = fifo.clone();
+            std::thread::spawn(move || {
+                use std::io::Write;
+                let mut w = std::fs::OpenOptions::new().write(true).open(&fifo).unwrap();
+                let _ = w.write_all(&data);
+            })
+        };
+        let t = feed(bytes.clone());
+        let l = Model::load(&fifo).unwrap();
+        t.join().unwrap();
+        assert_eq!(l.model.params(), m.params());
+        assert_eq!(l.model.norm(), m.norm());
+        let t = feed(bytes[..bytes.len() - 5].to_vec());
+        let e = Model::load(&fifo).unwrap_err().to_string();
+        t.join().unwrap();
+        assert!(
+            e.contains(&format!("ends at byte {}, but its tensors run to byte {}", bytes.len() - 5, bytes.len())),
+            "{e}"
+        );
+        let mut longer = bytes.clone();
+        longer.extend_from_slice(b"tail");
+        let t = feed(longer);
+        let e = Model::load(&fifo).unwrap_err().to_string();
+        t.join().unwrap();
+        assert!(e.contains(&format!("runs on past byte {}", bytes.len())), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

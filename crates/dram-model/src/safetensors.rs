@@ -34,6 +34,8 @@ pub struct Parsed {
     pub metadata: Vec<(String, String)>,
     /// Tensor entries sorted by offset.
     pub entries: Vec<Entry>,
+    /// The file's length in bytes: where the last tensor's data ends.
+    pub file_len: usize,
 }
 
 impl Parsed {
@@ -61,26 +63,52 @@ fn dtype_size(d: &str) -> Option<usize> {
 /// Parses and validates the header of `bytes`. Errors are one-line messages
 /// naming the field or tensor.
 pub fn parse(bytes: &[u8]) -> Result<Parsed, String> {
-    if bytes.len() < 8 {
-        return Err(format!("file has {} bytes; a safetensors file starts with an 8-byte header length", bytes.len()));
+    let n = header_len(bytes, bytes.len() as u64)?;
+    parse_header(&bytes[..8 + n], Some(bytes.len() as u64))
+}
+
+/// The header length `N` of a file of `file_len` bytes that starts with
+/// `first` (at least its first 8 bytes), checked against the file and
+/// [`MAX_HEADER`]; the header is then `first[8..8 + N]`.
+pub fn header_len(first: &[u8], file_len: u64) -> Result<usize, String> {
+    if file_len < 8 || first.len() < 8 {
+        return Err(format!("file has {file_len} bytes; a safetensors file starts with an 8-byte header length"));
     }
     let mut n8 = [0u8; 8];
-    n8.copy_from_slice(&bytes[..8]);
+    n8.copy_from_slice(&first[..8]);
     let n = u64::from_le_bytes(n8);
     if n > MAX_HEADER {
         return Err(format!("header length {n} exceeds the {MAX_HEADER}-byte limit (not a safetensors file?)"));
     }
-    if n > (bytes.len() - 8) as u64 {
-        return Err(format!("header length {n} runs past the end of the file ({} bytes)", bytes.len()));
+    if n > file_len - 8 {
+        return Err(format!("header length {n} runs past the end of the file ({file_len} bytes)"));
     }
-    let n = n as usize;
-    let text = std::str::from_utf8(&bytes[8..8 + n]).map_err(|e| format!("header is not UTF-8: {e}"))?;
+    Ok(n as usize)
+}
+
+/// Parses and validates a header read on its own, so that a caller can
+/// refuse a file before reading its data: `head` is the file's first
+/// `8 + N` bytes, `file_len` the length of the whole file. With the length,
+/// every check of [`parse`] runs (offsets inside the data buffer the length
+/// implies, the buffer covered exactly). Without it (a pipe), the buffer is
+/// taken to end where the last tensor does ([`Parsed::file_len`]); the
+/// caller checks the file holds exactly that.
+pub fn parse_header(head: &[u8], file_len: Option<u64>) -> Result<Parsed, String> {
+    let n = header_len(head, file_len.unwrap_or(u64::MAX))?;
+    if head.len() != 8 + n {
+        return Err(format!("header holds {} bytes, but its length field says {n}", head.len().saturating_sub(8)));
+    }
+    let total = match file_len {
+        Some(len) => Some(usize::try_from(len).map_err(|_| format!("file of {len} bytes is too large"))?),
+        None => None,
+    };
+    let text = std::str::from_utf8(&head[8..8 + n]).map_err(|e| format!("header is not UTF-8: {e}"))?;
     let json = Json::parse(text).map_err(|e| format!("header JSON: {e}"))?;
     let Json::Obj(fields) = json else {
         return Err("header is not a JSON object".into());
     };
     let data_start = 8 + n;
-    let data_len = bytes.len() - data_start;
+    let data_len = total.map_or(usize::MAX - data_start, |t| t - data_start);
     let mut metadata = Vec::new();
     let mut entries = Vec::new();
     for (name, v) in fields {
@@ -139,10 +167,12 @@ pub fn parse(bytes: &[u8]) -> Result<Parsed, String> {
         }
         pos = e.bytes.end;
     }
-    if pos != bytes.len() {
-        return Err(format!("{} bytes after the last tensor are not covered by any tensor", bytes.len() - pos));
+    match total {
+        Some(total) if pos != total => {
+            Err(format!("{} bytes after the last tensor are not covered by any tensor", total - pos))
+        }
+        _ => Ok(Parsed { metadata, entries, file_len: pos }),
     }
-    Ok(Parsed { metadata, entries })
 }
 
 /// The values of an F32 entry (little-endian, any alignment).

@@ -17,12 +17,14 @@
 //! bit; on AVX2 the rows run in blocks of 4 that share each weight load.
 
 use super::rows::ROWS;
-use super::{Chunk, Epilogue, I8Epilogue, I8Matrix, XQuant, range_scalar, scalar_chunk};
+use super::{CHUNK, Chunk, Epilogue, I8Epilogue, I8Matrix, XQuant, range_scalar, scalar_chunk};
 use crate::error::ShapeError;
 use crate::gemv_t::GemvTDims;
 use crate::{Kernels, Tier};
 
-/// The most frames a batched AVX2 block takes; wider products run row by row.
+/// The most frames a batched AVX2 block takes: [`Kernels::gemm_t_i8_frames`]
+/// refuses more; [`Kernels::gemv_t_i8_frames`] runs wider products frame by
+/// frame.
 const MAX_FRAMES: usize = 8;
 
 /// The bytes a quantised frame of `inputs` values occupies: `inputs`
@@ -132,6 +134,11 @@ impl I8Matrix {
         if let Some(&z) = lens.iter().find(|&&l| l == 0) {
             return Err(ShapeError::Dim { op, arg: "frame", value: z, requirement: ">= 1" });
         }
+        // A frame is one chunk: the products quantise it on the stack and
+        // sum it in i32, which holds CHUNK inputs of 127 * 127 at most.
+        if let Some(&big) = lens.iter().find(|&&l| frame_bytes(l) > CHUNK) {
+            return Err(ShapeError::Dim { op, arg: "frame", value: big, requirement: "<= 4096 (int8::CHUNK)" });
+        }
         let total =
             lens.iter().try_fold(0usize, |a, &l| a.checked_add(l)).ok_or(ShapeError::Overflow { op, arg: "bt" })?;
         ShapeError::check_len(op, "bt", ShapeError::product(op, "bt", &[total, m])?, bt.len())?;
@@ -190,6 +197,23 @@ impl I8Matrix {
     /// The bytes frame `t` of a frames matrix takes (`None` past its frames).
     pub fn frame_bytes_of(&self, t: usize) -> Option<usize> {
         Some(self.frame_at.get(t + 1)? - self.frame_at.get(t)?)
+    }
+
+    /// Checks that the chunked products (`gemv_t_i8`, `gemv_t_i8_fused`,
+    /// `gemm_t_i8`) can take `self`: they cut the inputs into chunks of one
+    /// length with one scale row, which a frames matrix of frames of
+    /// different lengths or scales of their own does not have (its frames
+    /// go through the frames products).
+    pub(crate) fn check_chunked(&self, op: &'static str) -> Result<(), ShapeError> {
+        if self.frames() > 0 && self.frame_alike == 0 {
+            return Err(ShapeError::Dim {
+                op,
+                arg: "w (frames)",
+                value: self.frames(),
+                requirement: "0, or frames alike: a quantize_parts matrix goes through the frames products (gemv_t_i8_frames)",
+            });
+        }
+        Ok(())
     }
 
     /// The number of frames of a frames matrix (0 for others).
@@ -893,6 +917,72 @@ mod tests {
     use crate::gemv_t::gemv_t_ref;
     use dram_testing::Rng;
     use proptest::prelude::*;
+
+    /// A frame is one chunk of at most CHUNK inputs: more overran the
+    /// chunked products' stack buffer (8192: 4096 bytes past it, silently;
+    /// 2^20: a segfault) and wrapped the i32 sums (140,000 ones gave
+    /// -126288.5), so the constructors refuse it by name.
+    #[test]
+    fn frames_past_a_chunk_are_refused() {
+        for f in [4097usize, 8192, 140_000] {
+            let Err(e) = I8Matrix::quantize_frames(&vec![0.5; f], f, 1, 1) else { panic!("frame {f} accepted") };
+            let e = e.to_string();
+            assert!(e.contains(&format!("`frame` = {f}")) && e.contains("<= 4096"), "{e}");
+            let Err(e) = I8Matrix::quantize_parts(&vec![0.5; f + 1], &[1, f], 1) else { panic!("part {f} accepted") };
+            assert!(e.to_string().contains(&format!("`frame` = {f}")), "{e}");
+        }
+        assert!(I8Matrix::quantize_frames(&vec![0.5; 4093], 4093, 1, 1).is_ok(), "4093 pads to 4096");
+        // The largest frame there is: exact on every tier, chunked or framed.
+        let f = CHUNK;
+        let w = I8Matrix::quantize_frames(&vec![1.0; 2 * f], f, 2, 1).unwrap();
+        let x = vec![1.0f32; 2 * f];
+        for k in Kernels::all_supported() {
+            let mut y = [f32::NAN];
+            k.gemv_t_i8(0.0, &mut y, &w, &x).unwrap();
+            assert_eq!(y[0], (2 * f) as f32, "{}", k.tier());
+            let mut store = Vec::new();
+            let q = quantised(&k, &x, f, &mut store);
+            let frames: Vec<I8Frame<'_>> = store.iter().zip(&q).map(|(u, &quant)| I8Frame { u, quant }).collect();
+            let mut y = [f32::NAN];
+            k.gemv_t_i8_frames(&mut y, &w, &frames, I8Epilogue::default()).unwrap();
+            assert_eq!(y[0], (2 * f) as f32, "{}", k.tier());
+        }
+    }
+
+    /// Frames of their own lengths or scales (`quantize_parts`) go through
+    /// the frames products; the chunked ones cut them wrongly (frame 1's
+    /// first inputs scaled as frame 0's: 105 where the product is 501) and
+    /// now refuse them.
+    #[test]
+    fn chunked_products_refuse_frames_of_their_own() {
+        let w = I8Matrix::quantize_parts(&[1.0, 100.0, 100.0, 100.0, 100.0, 100.0], &[1, 5], 1).unwrap();
+        let mut x = vec![0.0f32; 12];
+        x[0] = 1.0;
+        x[4..9].fill(1.0);
+        for k in Kernels::all_supported() {
+            let mut y = [f32::NAN];
+            let e = k.gemv_t_i8(0.0, &mut y, &w, &x).unwrap_err().to_string();
+            assert!(e.contains("gemv_t_i8:") && e.contains("frames products"), "{e}");
+            assert!(k.gemv_t_i8_fused(&mut y, &w, &[&x], &[0.0], false).is_err());
+            let mut sc = crate::int8::I8RowScratch::default();
+            let e = k.gemm_t_i8(0.0, &mut y, &w, &x, 1, I8Epilogue::default(), &mut sc).unwrap_err().to_string();
+            assert!(e.contains("gemm_t_i8_stage:"), "{e}");
+            assert!(y[0].is_nan(), "nothing written");
+            let (mut u0, mut u1) = ([0u8; 4], [0u8; 8]);
+            let q0 = k.quantize_frame(&x[..1], &mut u0).unwrap();
+            let q1 = k.quantize_frame(&x[4..9], &mut u1).unwrap();
+            let frames = [I8Frame { u: &u0, quant: q0 }, I8Frame { u: &u1, quant: q1 }];
+            k.gemv_t_i8_frames(&mut y, &w, &frames, I8Epilogue::default()).unwrap();
+            assert_eq!(y[0], 501.0, "{}", k.tier());
+        }
+        // Frames alike with one scale row (quantize_frames) are chunks.
+        let w = I8Matrix::quantize_frames(&[1.0; 8], 4, 2, 1).unwrap();
+        for k in Kernels::all_supported() {
+            let mut y = [0.0f32];
+            k.gemv_t_i8(0.0, &mut y, &w, &[1.0; 8]).unwrap();
+            assert_eq!(y[0], 8.0);
+        }
+    }
 
     /// `x [frames * frame]` with each frame padded with zeros to `frame_bytes(frame)`.
     fn padded(x: &[f32], frame: usize) -> Vec<f32> {

@@ -120,6 +120,7 @@ impl Kernels {
         sc: &mut I8RowScratch,
     ) -> Result<(), ShapeError> {
         let op = "gemm_t_i8_stage";
+        w.check_chunked(op)?;
         let k = w.k;
         let total = parts.iter().try_fold(0usize, |a, p| a.checked_add(p.len()));
         ShapeError::check_len(op, "parts", k, total.unwrap_or(usize::MAX))?;
