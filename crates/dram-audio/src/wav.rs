@@ -78,6 +78,10 @@ const EXTENSIBLE: u16 = 0xFFFE;
 /// Bytes 2..16 of the KSDATAFORMAT_SUBTYPE_* GUIDs for PCM and IEEE float.
 const GUID_TAIL: [u8; 14] = [0x00, 0x00, 0x00, 0x00, 0x10, 0x00, 0x80, 0x00, 0x00, 0xAA, 0x00, 0x38, 0x9B, 0x71];
 
+/// The largest f32 below 1 (1 - 2^-24): where 32-bit integer samples near
+/// full scale end.
+const BELOW_ONE: f32 = 1.0 - 1.0 / 16_777_216.0;
+
 /// Where the samples are in a WAVE byte buffer, and how they are encoded.
 #[derive(Debug, Clone)]
 struct Header {
@@ -403,7 +407,9 @@ impl Wav {
                 for (i, o) in out.iter_mut().enumerate() {
                     let p = base + i * stride;
                     let v = i32::from_le_bytes([d[p], d[p + 1], d[p + 2], d[p + 3]]);
-                    *o = (v as f64 * (1.0 / 2_147_483_648.0)) as f32;
+                    // Within 64 of full scale the f32 rounds up to 1.0; the
+                    // samples stay in [-1, 1) as documented.
+                    *o = ((v as f64 * (1.0 / 2_147_483_648.0)) as f32).min(BELOW_ONE);
                 }
             }
             SampleFormat::F32 => {
@@ -529,6 +535,20 @@ pub(crate) mod tests {
             assert_eq!(w.frames(), 4);
             assert!(!w.data_truncated());
         }
+    }
+
+    /// 32-bit samples within 64 of full scale rounded to exactly 1.0 in
+    /// f32; they stay below 1, and the largest of each width is below 1.
+    #[test]
+    fn integer_samples_at_full_scale_stay_below_one() {
+        let data: Vec<u8> = [i32::MAX, i32::MAX - 63, i32::MAX - 200].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let w = parse_wav(&wav_bytes(&fmt_body(PCM, 1, 16000, 32), &data, None), 0).unwrap();
+        let v = w.to_f32();
+        assert!(v.iter().all(|&x| x < 1.0), "{v:?}");
+        assert_eq!(v[0], BELOW_ONE);
+        assert_eq!(v[2], ((i32::MAX - 200) as f64 / 2_147_483_648.0) as f32, "below the clamp, as before");
+        let top16 = parse_wav(&wav_bytes(&fmt_body(PCM, 1, 16000, 16), &i16::MAX.to_le_bytes(), None), 0).unwrap();
+        assert!(top16.to_f32()[0] < 1.0);
     }
 
     #[test]

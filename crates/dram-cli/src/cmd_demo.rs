@@ -29,6 +29,7 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
                 out.display()
             ));
         }
+        refuse_to_replace(out)?;
         std::fs::remove_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     }
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
@@ -188,5 +189,27 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
         sr.takes.len(),
         sr.seconds / 60.0
     );
+    Ok(())
+}
+
+/// `--force` replaces a directory only if it is an earlier demo's (it
+/// holds `synth/` and `data/`) and not the working directory or one of its
+/// ancestors: `--out . --force` emptied the directory it was run in.
+fn refuse_to_replace(out: &std::path::Path) -> Result<(), String> {
+    let full = out.canonicalize().map_err(|e| format!("{}: {e}", out.display()))?;
+    if let Ok(cwd) = std::env::current_dir().and_then(|c| c.canonicalize())
+        && cwd.starts_with(&full)
+    {
+        return Err(format!(
+            "{}: --force will not replace the working directory or one that holds it; choose another --out",
+            out.display()
+        ));
+    }
+    if !(full.join("synth").is_dir() && full.join("data").is_dir()) {
+        return Err(format!(
+            "{}: not the output of an earlier `dram demo` (no synth/ and data/ in it); --force replaces only such a directory",
+            out.display()
+        ));
+    }
     Ok(())
 }

@@ -19,17 +19,24 @@ pub(crate) struct FullEval {
     pub(crate) reaction: Option<ReactionReport>,
 }
 
-/// The sessions to evaluate on: the datasets' test split when there is one
-/// (`--all` for every session), else all of them. Opened, not read: the
-/// evaluation reads a session, a window or a clip at a time.
+/// The sessions to evaluate on: of each path, its dataset's test split when
+/// it has one (`--all` for every session), else all of its sessions (a
+/// directory of sessions without a split, given beside a dataset, was
+/// dropped whole). Opened, not read: the evaluation reads a session, a
+/// window or a clip at a time.
 pub(crate) fn eval_sessions(paths: &[std::path::PathBuf], all: bool) -> Result<Vec<Opened>, String> {
-    let (mut s, split) = open_all(paths)?;
-    if !all
-        && let Some(sp) = split
-        && !sp.test.is_empty()
-    {
-        s.retain(|l| sp.test.contains(&l.name));
+    let mut s = Vec::new();
+    for p in paths {
+        let (mut here, split) = open_all(std::slice::from_ref(p))?;
+        if !all
+            && let Some(sp) = split
+            && !sp.test.is_empty()
+        {
+            here.retain(|l| sp.test.contains(&l.name));
+        }
+        s.extend(here);
     }
+    crate::sessions::check_unique(&s)?;
     if s.is_empty() {
         return Err("no sessions to evaluate".into());
     }
@@ -265,6 +272,7 @@ pub(crate) fn main(a: &crate::EvalArgs) -> Result<(), String> {
             sessions[0].fps()
         );
     }
+    crate::sessions::refuse_overwriting(&a.out, std::iter::once(a.model.as_path()), "--model")?;
     let refs = EvalSessions::new(&sessions.iter().collect::<Vec<_>>())?;
     let r = run(&model, &refs, ratio, a.seed_seconds, !a.raw_feedback, !a.no_drift, !a.no_reaction, a.frames)?;
     let json = to_json(&r, a.frames);

@@ -104,6 +104,7 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
             s.s.frames()
         ));
     }
+    crate::sessions::refuse_session_dir(&a.out)?;
     let f = forecast_drawn(&model, ratio, &s.streams(), mode, !a.raw_feedback)?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let (t, p) = (s.s.frames(), model.config().p);

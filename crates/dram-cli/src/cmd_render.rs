@@ -18,9 +18,37 @@ fn resolve(dir: &Path, p: &str) -> Option<PathBuf> {
     dir.ancestors().map(|a| a.join(path)).find(|c| c.exists())
 }
 
+/// The WAV a session's `meta.json` names for `who`; one named but not found
+/// is said on stderr (the player then has no sound for it).
 fn source_wav(s: &Loaded, who: &str) -> Option<PathBuf> {
     let w = s.s.meta.extra.get("source")?.get(who)?.get("wav")?.as_str()?;
-    resolve(&s.dir, w)
+    let found = resolve(&s.dir, w);
+    if found.is_none() {
+        eprintln!(
+            "dram: warning: {}: the {who}'s recording {w} (from meta.json) is not there; the player has no sound for it",
+            s.dir.display()
+        );
+    }
+    found
+}
+
+/// The seed of `--seed-seconds` in frames of `s`: a finite time >= 0 (at
+/// least one frame), shorter than the session (a seed of all of it leaves
+/// nothing to forecast).
+fn seed_frames(seconds: f64, s: &Loaded) -> Result<usize, String> {
+    if !(seconds.is_finite() && seconds >= 0.0) {
+        return Err(format!("--seed-seconds {seconds}: expected a finite number of seconds >= 0"));
+    }
+    let seed = ((seconds * s.s.meta.fps).round() as usize).max(1);
+    if seed >= s.s.frames() {
+        return Err(format!(
+            "{}: the session has {} frames ({:.1} s); --seed-seconds {seconds} ({seed} frames) leaves none to forecast",
+            s.dir.display(),
+            s.s.frames(),
+            s.s.frames() as f64 / s.s.meta.fps
+        ));
+    }
+    Ok(seed)
 }
 
 /// The scene of a forecast of `s` (`pose [T, p]`, `delta [T, p]` or none).
@@ -94,7 +122,7 @@ pub(crate) fn main(a: &crate::RenderArgs) -> Result<(), String> {
     };
     match (&model, &a.forecast) {
         (Some((m, ratio)), None) => {
-            let seed = (a.seed_seconds * s.s.meta.fps).round().max(1.0) as usize;
+            let seed = seed_frames(a.seed_seconds, &s)?;
             render(m, *ratio, &s, seed, &a.out, a.gif.as_deref(), a.svg.as_deref(), !a.no_audio)?;
         }
         (None, Some(dir)) => {

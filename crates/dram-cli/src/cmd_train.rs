@@ -234,8 +234,12 @@ pub(crate) fn summary_json(s: &TrainSummary, spec: &RunSpec) -> serde_json::Valu
 
 /// `dram train`.
 pub(crate) fn main(a: &crate::TrainArgs) -> Result<(), String> {
-    let (all, split_file) = open_all(&a.sessions)?;
-    let mut all = all;
+    let (mut all, split_file) = open_all(&a.sessions)?;
+    // A dataset's test sessions never train, whatever validates (with
+    // `--val` they trained, and `dram eval` then scored seen data).
+    if let Some(sp) = &split_file {
+        all.retain(|s| !sp.test.contains(&s.name));
+    }
     if let Some(v) = &a.val {
         let (extra, _) = open_all(v)?;
         let names: Vec<String> = extra.iter().map(|s| s.name.clone()).collect();
@@ -246,19 +250,42 @@ pub(crate) fn main(a: &crate::TrainArgs) -> Result<(), String> {
     }
     check_consistent(&all)?;
     match split_file {
-        Some(sp) if !sp.validation.is_empty() => {
-            // Use the dataset's split; its test sessions are left out of training.
-            all.retain(|s| !sp.test.contains(&s.name));
-            finish(a, &all, Some(&sp.validation))
-        }
+        Some(sp) if !sp.validation.is_empty() => finish(a, &all, Some(&sp.validation)),
         _ => finish(a, &all, None),
     }
+}
+
+/// `--time-limit`: a finite number of seconds >= 0.
+fn time_limit(secs: Option<f64>) -> Result<Option<std::time::Duration>, String> {
+    secs.map(|t| {
+        std::time::Duration::try_from_secs_f64(t)
+            .map_err(|_| format!("--time-limit {t}: expected a finite number of seconds >= 0"))
+    })
+    .transpose()
 }
 
 fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Result<(), String> {
     check_recipe_fps(a.recipe.as_deref(), all)?;
     let (tr, va) = split(all, val, a.seed)?;
-    let checkpoint = a.resume.clone().or_else(|| a.checkpoint.clone()).unwrap_or_else(|| checkpoint_path(&a.out));
+    let checkpoint = match (&a.resume, &a.checkpoint) {
+        (Some(r), Some(c)) if r != c => {
+            return Err(format!(
+                "--resume {} and --checkpoint {} name different files: a resumed run checkpoints to the file it resumes from",
+                r.display(),
+                c.display()
+            ));
+        }
+        (Some(r), _) => {
+            // A script that restarts one command after a crash passes
+            // `--resume` from the start, before any checkpoint exists; say
+            // so instead of starting afresh in silence.
+            if !r.exists() && !a.quiet {
+                eprintln!("dram: --resume {}: no checkpoint there yet; starting afresh", r.display());
+            }
+            r.clone()
+        }
+        (None, c) => c.clone().unwrap_or_else(|| checkpoint_path(&a.out)),
+    };
     let spec = RunSpec {
         kind: a.kind.0,
         variant: a.variant.0,
@@ -276,7 +303,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             seed: a.seed,
             threads: a.threads,
             checkpoint: Some(checkpoint.clone()),
-            time_limit: a.time_limit.map(std::time::Duration::from_secs_f64),
+            time_limit: time_limit(a.time_limit)?,
             objective: objective(&a.objective, a.sampling_prob, a.rollout_steps, a.ramp_epochs)?,
             input_noise: a.input_noise,
             input_offset: a.input_offset,

@@ -149,7 +149,8 @@ struct TrainArgs {
     /// Worker threads (0 = all cores); the result does not depend on it.
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// Resume from this checkpoint (written during a run with the same settings).
+    /// Resume from this checkpoint (written during a run with the same settings); the run goes on
+    /// checkpointing to it. No file there yet: the run starts afresh (and says so).
     #[arg(long)]
     resume: Option<PathBuf>,
     /// Where to write checkpoints (default: OUT with extension .ckpt).

@@ -234,12 +234,18 @@ fn gather<T: Session>(
             });
         }
     }
-    let mut names: Vec<&str> = out.iter().map(|l| l.name()).collect();
+    check_unique(&out)?;
+    Ok((out, split))
+}
+
+/// Session names must be unique (they name sessions in every report).
+pub(crate) fn check_unique<T: Session>(sessions: &[T]) -> Result<(), String> {
+    let mut names: Vec<&str> = sessions.iter().map(|l| l.name()).collect();
     names.sort();
     if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
         return Err(format!("two sessions are named {:?}; session names must be unique", w[0]));
     }
-    Ok((out, split))
+    Ok(())
 }
 
 /// Checks that every session has the same audio dimension, joints and frame rate.
@@ -267,6 +273,35 @@ pub(crate) fn check_consistent<T: Session>(sessions: &[T]) -> Result<(), String>
                 first.fps()
             ));
         }
+    }
+    Ok(())
+}
+
+/// An output path that is one of the command's inputs (`inputs`, named by
+/// their flag in the error) is refused: `dram eval --out MODEL` replaced
+/// the model with its report.
+pub(crate) fn refuse_overwriting<'a>(
+    out: &Path,
+    inputs: impl IntoIterator<Item = &'a Path>,
+    flag: &str,
+) -> Result<(), String> {
+    let Ok(o) = out.canonicalize() else { return Ok(()) };
+    for i in inputs {
+        if i.canonicalize().is_ok_and(|c| c == o) {
+            return Err(format!("--out {}: is the {flag} it reads; choose another output", out.display()));
+        }
+    }
+    Ok(())
+}
+
+/// An output directory that is a session (it holds `meta.json`) is
+/// refused: `dram forecast --out SESSION` replaced its recorded poses.
+pub(crate) fn refuse_session_dir(out: &Path) -> Result<(), String> {
+    if out.join("meta.json").is_file() {
+        return Err(format!(
+            "--out {}: is a session directory (it holds meta.json), whose recorded avatar_pose.npy a forecast would replace; choose another output",
+            out.display()
+        ));
     }
     Ok(())
 }

@@ -1307,6 +1307,171 @@ fn rows() -> Vec<Row> {
         Box::new(|f| cli(vec!["demo".into(), "--out".into(), p(&f.dir.join("demo0")), "--fps".into(), "0".into()])),
     );
     add(
+        "cli demo",
+        "--force onto a directory that is no demo's output",
+        "exit 1",
+        "not the output of an earlier `dram demo`",
+        Box::new(|f| {
+            let d = f.dir.join("bad/precious");
+            std::fs::create_dir_all(d.join("sub")).unwrap();
+            std::fs::write(d.join("notes.txt"), b"keep me").unwrap();
+            let seen = cli(vec!["demo".into(), "--out".into(), p(&d), "--quick".into(), "--force".into()]);
+            assert_eq!(std::fs::read(d.join("notes.txt")).unwrap(), b"keep me", "the directory was emptied");
+            seen
+        }),
+    );
+    add(
+        "cli demo",
+        "--force onto the working directory",
+        "exit 1",
+        "will not replace the working directory",
+        Box::new(|f| {
+            let d = f.dir.join("bad/cwd_demo");
+            std::fs::create_dir_all(d.join("synth")).unwrap();
+            std::fs::create_dir_all(d.join("data")).unwrap();
+            let out = dram().current_dir(&d).args(["demo", "--out", ".", "--quick", "--force"]).output().unwrap();
+            assert!(d.join("synth").is_dir(), "the working directory was emptied");
+            Seen {
+                kind: format!("exit {}", out.status.code().unwrap_or(-1)),
+                message: String::from_utf8_lossy(&out.stderr).into_owned(),
+            }
+        }),
+    );
+    add(
+        "cli import",
+        "--overwrite onto the directory of the takes",
+        "exit 1",
+        "holds the input",
+        Box::new(|f| {
+            let d = take_copy(f, "import_onto_itself", |_| true);
+            let seen = cli(vec![
+                "import".into(),
+                p(&d),
+                "--out".into(),
+                p(&d),
+                "--features".into(),
+                "log-energy".into(),
+                "--overwrite".into(),
+            ]);
+            assert!(d.join("synth_000_main-agent.bvh").is_file(), "the takes were deleted");
+            seen
+        }),
+    );
+    add(
+        "cli forecast",
+        "--out is a session directory",
+        "exit 1",
+        "is a session directory (it holds meta.json)",
+        Box::new(|f| {
+            let d = session_with(f, "forecast_onto_session", "note.txt", b"");
+            let before = std::fs::read(d.join("avatar_pose.npy")).unwrap();
+            let seen = cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&d),
+                "--out".into(),
+                p(&d),
+            ]);
+            assert_eq!(std::fs::read(d.join("avatar_pose.npy")).unwrap(), before, "the recording was replaced");
+            seen
+        }),
+    );
+    add(
+        "cli eval",
+        "--out is the model",
+        "exit 1",
+        "is the --model it reads",
+        Box::new(|f| {
+            let m = f.dir.join("bad/eval_onto_model.safetensors");
+            std::fs::create_dir_all(m.parent().unwrap()).unwrap();
+            std::fs::write(&m, &f.model_bytes).unwrap();
+            let seen = cli(vec![
+                "eval".into(),
+                "--model".into(),
+                p(&m),
+                "--sessions".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&m),
+                "--no-drift".into(),
+                "--no-reaction".into(),
+            ]);
+            assert_eq!(std::fs::read(&m).unwrap(), f.model_bytes, "the model was replaced");
+            seen
+        }),
+    );
+    add(
+        "cli render",
+        "--seed-seconds as long as the session",
+        "exit 1",
+        "--seed-seconds 1000 (90000 frames) leaves none to forecast",
+        Box::new(|f| {
+            cli(vec![
+                "render".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("bad/long_seed.html")),
+                "--seed-seconds".into(),
+                "1000".into(),
+            ])
+        }),
+    );
+    add(
+        "cli render",
+        "--seed-seconds not a finite time",
+        "exit 1",
+        "--seed-seconds inf: expected a finite number of seconds >= 0",
+        Box::new(|f| {
+            cli(vec![
+                "render".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("bad/inf_seed.html")),
+                "--seed-seconds".into(),
+                "inf".into(),
+            ])
+        }),
+    );
+    add(
+        "cli train",
+        "a negative --time-limit",
+        "exit 1",
+        "--time-limit -1: expected a finite number of seconds >= 0",
+        Box::new(|f| {
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--time-limit=-1".into(), "--out".into(), p(&f.dir.join("bad/tl.safetensors"))]);
+            cli(a)
+        }),
+    );
+    add(
+        "cli train",
+        "--resume and --checkpoint name different files",
+        "exit 1",
+        "--checkpoint",
+        Box::new(|f| {
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend([
+                "--resume".into(),
+                p(&f.dir.join("bad/a.ckpt")),
+                "--checkpoint".into(),
+                p(&f.dir.join("bad/b.ckpt")),
+                "--out".into(),
+                p(&f.dir.join("bad/rc.safetensors")),
+            ]);
+            cli(a)
+        }),
+    );
+    add(
         "cli table",
         "dataset without a split",
         "exit 1",

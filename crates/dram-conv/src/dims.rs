@@ -7,19 +7,42 @@ use dram_kernels::ShapeError;
 /// The weight is PyTorch's `Conv1d.weight`: `[out_ch, in_ch, kernel]`, row-major;
 /// tap `j` multiplies the frame `(kernel-1-j)*dilation` steps in the past, so
 /// `W[:, :, kernel-1]` multiplies the current frame.
+///
+/// The fields are private, so every `ConvDims` passed [`ConvDims::new`]'s
+/// checks (a literal with `kernel: 0` made the streaming constructors panic):
+///
+/// ```compile_fail
+/// let d = dram_conv::ConvDims { in_ch: 2, out_ch: 1, kernel: 0, dilation: 1 };
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ConvDims {
-    /// Input channels.
-    pub in_ch: usize,
-    /// Output channels.
-    pub out_ch: usize,
-    /// Kernel size `K >= 1`.
-    pub kernel: usize,
-    /// Dilation `d >= 1`.
-    pub dilation: usize,
+    pub(crate) in_ch: usize,
+    pub(crate) out_ch: usize,
+    pub(crate) kernel: usize,
+    pub(crate) dilation: usize,
 }
 
 impl ConvDims {
+    /// Input channels.
+    pub fn in_ch(&self) -> usize {
+        self.in_ch
+    }
+
+    /// Output channels.
+    pub fn out_ch(&self) -> usize {
+        self.out_ch
+    }
+
+    /// Kernel size `K >= 1`.
+    pub fn kernel(&self) -> usize {
+        self.kernel
+    }
+
+    /// Dilation `d >= 1`.
+    pub fn dilation(&self) -> usize {
+        self.dilation
+    }
+
     /// Validated dims: `kernel >= 1`, `dilation >= 1`, and every derived size fits `usize`.
     pub fn new(in_ch: usize, out_ch: usize, kernel: usize, dilation: usize) -> Result<ConvDims, ShapeError> {
         let op = "ConvDims::new";

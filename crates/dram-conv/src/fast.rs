@@ -266,7 +266,32 @@ mod tests {
         let frames = (seq.batch * seq.time) as f64 + 1.0;
         check_close("dweight", &dw, &dw64, 1e-6 * frames, 1e-5)?;
         check_close("dbias", &db, &db64, 1e-6 * frames, 1e-5)?;
-        check_close("dx", &dx, &dx64, 1e-6 * (dims.out_ch * dims.kernel) as f64 + 1e-6, 1e-5)
+        check_close("dx", &dx, &dx64, 1e-6 * (dims.out_ch * dims.kernel) as f64 + 1e-6, 1e-5)?;
+        // The workspace keeps nothing between calls: a backward with the one
+        // used above and one with a fresh workspace give the same bits (a
+        // scratch not cleared before its sum passed every case above, each
+        // with a fresh workspace).
+        let backward = |ws: &mut ConvWorkspace| {
+            let (mut dw, mut db, mut dx) = (vec![0.0f32; w.len()], vec![0.0f32; bias.len()], vec![0.0f32; x.len()]);
+            conv1d_backward(
+                k,
+                dims,
+                seq,
+                ConvParams { weight: &w, bias: &bias },
+                &x,
+                &dy,
+                ConvGrads { dweight: &mut dw, dbias: &mut db },
+                Some(&mut dx),
+                ws,
+            )
+            .map(|()| (dw, db, dx))
+            .map_err(|e| e.to_string())
+        };
+        let (reused, fresh) = (backward(&mut ws)?, backward(&mut ConvWorkspace::new())?);
+        if reused != fresh {
+            return Err("a backward with a used workspace differs from one with a fresh workspace".into());
+        }
+        Ok(())
     }
 
     proptest! {

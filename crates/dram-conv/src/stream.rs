@@ -57,23 +57,23 @@ impl ConvStream {
         ShapeError::check_len(op, "x_t", in_ch, x_t.len())?;
         ShapeError::check_len(op, "y_t", out_ch, y_t.len())?;
         let mut col = std::mem::take(&mut self.col);
-        self.gather(x_t, &mut col);
+        let gathered = self.gather(x_t, &mut col);
         self.col = col;
+        gathered?;
         y_t.copy_from_slice(params.bias);
         k.gemv(1.0, y_t, params.weight, &self.col, GemvDims::new(out_ch, in_ch * kernel))?;
-        self.push(x_t);
-        Ok(())
+        self.push(x_t)
     }
 
     /// Writes the `K` taps of the current frame `x_t[in]` into `col[in*K]`
     /// in the weight's row order (`col[i*K + j]`), for batched steps: a
     /// caller stacks the columns of many streams into a matrix, multiplies it
     /// with `W[out, in*K]^T` once, then calls [`ConvStream::push`] on each.
-    /// Lengths are the caller's responsibility (checked in debug builds; a
-    /// wrong length writes a truncated column).
-    pub fn gather(&self, x_t: &[f32], col: &mut [f32]) {
+    /// A wrong length (`x_t` not `in`, `col` not `in*K`) is an error and
+    /// writes nothing (it wrote a truncated column, leaving stale values).
+    pub fn gather(&self, x_t: &[f32], col: &mut [f32]) -> Result<(), ShapeError> {
         let ConvDims { in_ch, kernel, dilation, .. } = self.dims;
-        debug_assert!(x_t.len() == in_ch && col.len() == in_ch * kernel);
+        self.check_frame("ConvStream::gather", x_t, col)?;
         let hist = self.dims.history();
         for j in 0..kernel {
             let shift = (kernel - 1 - j) * dilation;
@@ -89,17 +89,21 @@ impl ConvStream {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// `x_t [in]` and a column `[in*K]`.
+    fn check_frame(&self, op: &'static str, x_t: &[f32], col: &[f32]) -> Result<(), ShapeError> {
+        ShapeError::check_len(op, "x_t", self.dims.in_ch, x_t.len())?;
+        ShapeError::check_len(op, "col", self.dims.in_ch * self.dims.kernel, col.len())
     }
 
     /// Like [`ConvStream::gather`] but tap-major: `col[j*in + i]`, so each tap
     /// is one contiguous copy; for a weight packed as `[out, K, in]`.
-    pub fn gather_taps(&self, x_t: &[f32], col: &mut [f32]) {
+    pub fn gather_taps(&self, x_t: &[f32], col: &mut [f32]) -> Result<(), ShapeError> {
         let ConvDims { in_ch, kernel, dilation, .. } = self.dims;
         let hist = self.dims.history();
-        if x_t.len() != in_ch || col.len() != in_ch * kernel {
-            debug_assert!(false, "gather_taps: wrong lengths");
-            return;
-        }
+        self.check_frame("ConvStream::gather_taps", x_t, col)?;
         for (j, dst) in col.chunks_exact_mut(in_ch.max(1)).enumerate().take(kernel) {
             let shift = (kernel - 1 - j) * dilation;
             if shift == 0 {
@@ -109,6 +113,7 @@ impl ConvStream {
                 dst.copy_from_slice(&self.ring[slot * in_ch..(slot + 1) * in_ch]);
             }
         }
+        Ok(())
     }
 
     /// The `K` taps of the current frame `x_t[in]` as slices, in the order of
@@ -168,14 +173,18 @@ impl ConvStream {
         })
     }
 
-    /// Appends the current frame `x_t[in]` to the history (after [`ConvStream::gather`]).
-    pub fn push(&mut self, x_t: &[f32]) {
+    /// Appends the current frame `x_t[in]` to the history (after
+    /// [`ConvStream::gather`]). A frame not `in` long is an error and
+    /// changes nothing (it was ignored in silence, the history not moving).
+    pub fn push(&mut self, x_t: &[f32]) -> Result<(), ShapeError> {
         let in_ch = self.dims.in_ch;
         let hist = self.dims.history();
-        if hist > 0 && x_t.len() == in_ch {
+        ShapeError::check_len("ConvStream::push", "x_t", in_ch, x_t.len())?;
+        if hist > 0 {
             self.ring[self.pos * in_ch..(self.pos + 1) * in_ch].copy_from_slice(x_t);
             self.pos = (self.pos + 1) % hist;
         }
+        Ok(())
     }
 }
 
@@ -217,6 +226,26 @@ mod tests {
         }
     }
 
+    /// Frames and columns of the wrong length are errors that change
+    /// nothing: `push` ignored a short frame (the history did not move) and
+    /// `gather` wrote a truncated column over stale values.
+    #[test]
+    fn wrong_lengths_are_errors_that_change_nothing() {
+        let dims = ConvDims::new(2, 1, 2, 1).unwrap();
+        let mut s = ConvStream::new(dims);
+        s.push(&[1.0, 2.0]).unwrap();
+        let before: Vec<Vec<f32>> = s.history_frames().map(<[f32]>::to_vec).collect();
+        assert!(s.push(&[5.0]).unwrap_err().to_string().contains("x_t"));
+        assert_eq!(s.history_frames().map(<[f32]>::to_vec).collect::<Vec<_>>(), before);
+        let mut col = [9.0f32; 4];
+        assert!(s.gather(&[1.0], &mut col).is_err());
+        assert!(s.gather(&[1.0, 2.0], &mut col[..3]).is_err());
+        assert!(s.gather_taps(&[1.0], &mut col).is_err());
+        assert_eq!(col, [9.0; 4], "nothing written");
+        s.gather(&[3.0, 4.0], &mut col).unwrap();
+        assert_eq!(col, [1.0, 3.0, 2.0, 4.0]);
+    }
+
     #[test]
     fn tap_major_gather_is_a_permutation_of_the_weight_order_gather() {
         let dims = ConvDims::new(3, 2, 3, 2).unwrap();
@@ -225,14 +254,14 @@ mod tests {
         for _ in 0..5 {
             let x = rng.vec_f32(3, -1.0, 1.0);
             let (mut a, mut b) = (vec![0.0; 9], vec![0.0; 9]);
-            s.gather(&x, &mut a);
-            s.gather_taps(&x, &mut b);
+            s.gather(&x, &mut a).unwrap();
+            s.gather_taps(&x, &mut b).unwrap();
             for i in 0..3 {
                 for j in 0..3 {
                     assert_eq!(a[i * 3 + j], b[j * 3 + i]);
                 }
             }
-            s.push(&x);
+            s.push(&x).unwrap();
         }
     }
 
@@ -244,13 +273,13 @@ mod tests {
             for _ in 0..11 {
                 let x = rng.vec_f32(in_ch, -1.0, 1.0);
                 let mut col = vec![0.0f32; in_ch * kernel];
-                s.gather_taps(&x, &mut col);
+                s.gather_taps(&x, &mut col).unwrap();
                 let mut taps = vec![&[][..]; kernel];
                 assert!(s.taps(&x, &mut taps));
                 assert_eq!(taps.concat(), col);
                 assert!(std::ptr::eq(taps[kernel - 1], &x[..]));
                 assert!(!s.taps(&x[1..], &mut taps) && !s.taps(&x, &mut taps[1..]));
-                s.push(&x);
+                s.push(&x).unwrap();
             }
         }
     }

@@ -16,6 +16,9 @@ use crate::stream::ConvStream;
 use dram_kernels::int8::{FrameQuant, I8Epilogue, I8Frame, I8Matrix, frame_bytes};
 use dram_kernels::{AVec, Kernels, LINE, ShapeError};
 
+/// The most taps a step takes (the largest kernel a model config allows).
+const MAX_TAPS: usize = 64;
+
 /// The per-stream state of one convolution with an int8 history.
 #[derive(Debug, Clone)]
 pub struct I8ConvStream {
@@ -120,20 +123,31 @@ impl I8ConvStream {
         let ConvDims { in_ch, out_ch, kernel, .. } = self.dims;
         ShapeError::check_len(op, "weight frames", kernel, w.frames())?;
         ShapeError::check_len(op, "weight frame bytes", self.fb, w.frame_len().unwrap_or(0))?;
+        // Frames of 1-3 inputs pad to the bytes of 4: a weight of fewer
+        // input channels passed the byte check and ignored the rest.
+        ShapeError::check_len(op, "weight frame inputs", in_ch, w.frame_inputs(0).unwrap_or(0))?;
         ShapeError::check_len(op, "weight outputs", out_ch, w.dims().m)?;
         ShapeError::check_len(op, "bias", out_ch, bias.len())?;
         ShapeError::check_len(op, "x_t", in_ch, x_t.len())?;
         ShapeError::check_len(op, "y_t", out_ch, y_t.len())?;
+        if kernel > MAX_TAPS {
+            return Err(ShapeError::Dim { op, arg: "kernel", value: kernel, requirement: "<= 64" });
+        }
         self.load(k, x_t)?;
-        let mut taps = [I8Frame::EMPTY; 8];
-        if kernel <= taps.len() {
+        // On the stack for every kernel a model has (K <= 64): nothing is
+        // allocated per step (a vector was, past K = 8). The common kernels
+        // take a small array: one of 64 taps costs its initialisation.
+        let ep = I8Epilogue { bias: Some(bias), relu };
+        if kernel <= 8 {
+            let mut taps = [I8Frame::EMPTY; 8];
             let t = &mut taps[..kernel];
             self.frames(t);
-            return k.gemv_t_i8_frames(y_t, w, t, I8Epilogue { bias: Some(bias), relu });
+            return k.gemv_t_i8_frames(y_t, w, t, ep);
         }
-        let mut t = vec![I8Frame::EMPTY; kernel];
-        self.frames(&mut t);
-        k.gemv_t_i8_frames(y_t, w, &t, I8Epilogue { bias: Some(bias), relu })
+        let mut taps = [I8Frame::EMPTY; MAX_TAPS];
+        let t = &mut taps[..kernel];
+        self.frames(t);
+        k.gemv_t_i8_frames(y_t, w, t, ep)
     }
 
     /// Hints the CPU to fetch what the next [`I8ConvStream::load`] and
@@ -182,7 +196,8 @@ impl I8ConvStream {
             for (v, &b) in frame.iter_mut().zip(u) {
                 *v = q.value(b);
             }
-            s.push(&frame);
+            // `frame` holds `in` values: the push cannot fail.
+            let _ = s.push(&frame);
         }
         s
     }
@@ -241,8 +256,8 @@ mod tests {
                     let mut y = vec![f32::NAN; out_ch];
                     s.step(&k, &wq, &b, relu, xt, &mut y).unwrap();
                     // The definition: the f32 taps, each padded to fb, fused product.
-                    f.gather_taps(xt, &mut taps);
-                    f.push(xt);
+                    f.gather_taps(xt, &mut taps).unwrap();
+                    f.push(xt).unwrap();
                     let padded: Vec<f32> = taps
                         .chunks(in_ch)
                         .flat_map(|c| c.iter().copied().chain(std::iter::repeat_n(0.0, fb - in_ch)))
@@ -265,6 +280,23 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A weight of 1-3 input channels pads to the bytes of 4: on a stream
+    /// of 4 inputs it passed the byte check and gave 3 where 4 was due.
+    #[test]
+    fn step_refuses_a_weight_of_fewer_inputs() {
+        let k = dram_kernels::kernels();
+        let d4 = ConvDims::new(4, 1, 1, 1).unwrap();
+        let w3 = I8Matrix::quantize_frames(&[1.0f32; 3], 3, 1, 1).unwrap();
+        let mut s = I8ConvStream::new(d4);
+        let mut y = [f32::NAN];
+        let e = s.step(k, &w3, &[0.0], false, &[1.0; 4], &mut y).unwrap_err().to_string();
+        assert!(e.contains("weight frame inputs"), "{e}");
+        assert!(y[0].is_nan(), "nothing written");
+        let w4 = I8Matrix::quantize_frames(&[1.0f32; 4], 4, 1, 1).unwrap();
+        s.step(k, &w4, &[0.0], false, &[1.0; 4], &mut y).unwrap();
+        assert_eq!(y[0], 4.0);
     }
 
     #[test]
@@ -323,7 +355,7 @@ mod tests {
         let (mut q, mut f) = (I8ConvStream::new(dims), ConvStream::new(dims));
         for x in &xs[..8] {
             q.load(k, x).unwrap();
-            f.push(x);
+            f.push(x).unwrap();
         }
         // An int8 stream made from the f32 history steps as the one that saw the frames.
         let mut c = I8ConvStream::from_f32(k, &f);

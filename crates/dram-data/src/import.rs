@@ -360,6 +360,35 @@ fn import_all(
     slots.into_iter().map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner())).collect()
 }
 
+/// An output directory that holds an input (a take's file or the
+/// manifest) is refused: replacing it (`overwrite`) deleted the recordings
+/// the import had just read, and the sessions' sources with them.
+fn refuse_output_holding_inputs(opts: &ImportOptions, takes: &[Take]) -> Result<(), DataError> {
+    let Ok(out) = opts.output.canonicalize() else {
+        return Ok(()); // not there yet: it holds nothing
+    };
+    let manifest = match &opts.source {
+        ImportSource::Manifest(m) => Some(m),
+        ImportSource::Directory(_) => None,
+    };
+    let files = takes
+        .iter()
+        .flat_map(|t| [&t.avatar_bvh, &t.avatar_wav, &t.human_bvh, &t.human_wav].into_iter().chain(t.events.as_ref()))
+        .chain(manifest);
+    for f in files {
+        if f.canonicalize().is_ok_and(|c| c.starts_with(&out)) {
+            return Err(DataError::invalid_at(
+                &opts.output,
+                format!(
+                    "holds the input {}: the import would replace the directory it reads from; choose another output",
+                    f.display()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Imports a whole dataset (see the module documentation).
 pub fn import_dataset(opts: &ImportOptions, featurizer: &dyn AudioFeaturizer) -> Result<ImportReport, DataError> {
     opts.check()?;
@@ -370,6 +399,7 @@ pub fn import_dataset(opts: &ImportOptions, featurizer: &dyn AudioFeaturizer) ->
         ImportSource::Directory(d) => discover(d)?,
         ImportSource::Manifest(m) => read_manifest(m)?,
     };
+    refuse_output_holding_inputs(opts, &takes)?;
     let staging = StagingDir::new(&opts.output, opts.overwrite)?;
     let sessions_dir = staging.path().join("sessions");
     std::fs::create_dir(&sessions_dir).map_err(|e| DataError::io(&sessions_dir, e))?;

@@ -90,6 +90,9 @@ impl Group {
     }
 }
 
+/// The largest offset or tip a skeleton may have, in cm (10 km).
+pub const MAX_OFFSET_CM: f64 = 1e6;
+
 /// A skeleton for forward kinematics: joints in pose order, each with its
 /// parent (earlier in the list), the offset of its origin from the parent's
 /// origin in the parent's frame, and its tip (the reported point) in its own
@@ -167,6 +170,13 @@ impl Skeleton {
             let finite = self.offsets[i].iter().chain(&self.tips[i]).all(|v| v.is_finite());
             if !finite {
                 return Err(DataError::invalid(format!("skeleton joint '{name}' has a non-finite offset or tip")));
+            }
+            // Far past any body (10 km): the joint positions, sums of
+            // offsets, would overflow to infinity and NaN in FK.
+            if let Some(v) = self.offsets[i].iter().chain(&self.tips[i]).find(|v| v.abs() > MAX_OFFSET_CM) {
+                return Err(DataError::invalid(format!(
+                    "skeleton joint '{name}' has an offset or tip of {v:e} cm, beyond +-{MAX_OFFSET_CM:e} cm"
+                )));
             }
         }
         Ok(())
@@ -287,6 +297,21 @@ mod tests {
             assert_eq!(s.tips[r][1], s.tips[l][1]);
         }
         assert!((s.offsets[6][0] + 28.0 * 1.1).abs() < 1e-12);
+    }
+
+    /// An offset of -1e308 is finite, but positions summed from it are not:
+    /// a session's skeleton with one drew 480 `NaN` coordinates in an SVG.
+    #[test]
+    fn validate_rejects_offsets_past_any_body() {
+        let mut s = Skeleton::reference();
+        s.offsets[5][0] = -1e308;
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains(&format!("'{}'", s.joints[5])) && e.contains("-1e308 cm"), "{e}");
+        let mut s = Skeleton::reference();
+        s.tips[2][1] = 2e6;
+        assert!(s.validate().unwrap_err().to_string().contains("beyond +-1e6 cm"));
+        s.tips[2][1] = 1e6;
+        s.validate().unwrap();
     }
 
     #[test]

@@ -35,7 +35,9 @@
 //!
 //! **Controls.** Each probe gets a control time `c'` (same session if
 //! possible, else the next sessions in order), chosen uniformly with our
-//! seeded PRNG among the frames on a 0.1 s grid where nothing happens: no
+//! seeded PRNG among the frames on a 0.1 s grid (from the first frame a
+//! control clip can start free running at, `seed + L_lead`; not from frame
+//! 0) where nothing happens: no
 //! avatar event moving a joint of `J_e` overlaps `[c' - L_lead, c' + |W_e|)`
 //! and no causing event of the interlocutor (an event of a type found as a
 //! cause anywhere in the data, or a known `cause_time`) lies in

@@ -72,6 +72,8 @@ pub struct I8Matrix {
     /// The bytes of every frame where all frames are alike (one length, one
     /// row of scales: [`I8Matrix::quantize_frames`]), else 0.
     frame_alike: usize,
+    /// The inputs of each frame before padding (empty for others).
+    frame_inputs: Vec<usize>,
     /// 64-byte aligned: with `mp` a multiple of 16, every 64-byte load of
     /// a group's outputs is one cache line.
     q: crate::AVec<i8>,
@@ -118,7 +120,19 @@ impl I8Matrix {
                 colsum[(p / chunk) * mp + j] += v as i32;
             }
         }
-        Ok(I8Matrix { k, m, kp, mp, chunk, frame_at: Vec::new(), frame_alike: 0, q, scale, colsum })
+        Ok(I8Matrix {
+            k,
+            m,
+            kp,
+            mp,
+            chunk,
+            frame_at: Vec::new(),
+            frame_alike: 0,
+            frame_inputs: Vec::new(),
+            q,
+            scale,
+            colsum,
+        })
     }
 
     /// The shape `k x m` of `Bt`.

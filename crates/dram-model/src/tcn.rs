@@ -53,12 +53,12 @@ pub(crate) struct TcnNet {
 
 fn params<'a>(flat: &'a [f32], off: usize, d: &ConvDims) -> ConvParams<'a> {
     let (w, rest) = flat[off..].split_at(d.weight_len());
-    ConvParams { weight: w, bias: &rest[..d.out_ch] }
+    ConvParams { weight: w, bias: &rest[..d.out_ch()] }
 }
 
 fn grads<'a>(flat: &'a mut [f32], off: usize, d: &ConvDims) -> ConvGrads<'a> {
     let (w, rest) = flat[off..].split_at_mut(d.weight_len());
-    ConvGrads { dweight: w, dbias: &mut rest[..d.out_ch] }
+    ConvGrads { dweight: w, dbias: &mut rest[..d.out_ch()] }
 }
 
 impl TcnNet {
@@ -285,12 +285,12 @@ impl TcnNet {
     pub(crate) fn pack(&self, flat: &[f32], precision: crate::model::WeightPrecision) -> TcnPacked {
         let lin = |off: usize, d: &ConvDims| {
             let p = params(flat, off, d);
-            PLinear::from_conv(p.weight, p.bias, d.in_ch, d.kernel, precision, false)
+            PLinear::from_conv(p.weight, p.bias, d.in_ch(), d.kernel(), precision, false)
         };
         // The dilated convolutions multiply their streams' quantised frames at int8.
         let conv = |off: usize, d: &ConvDims| {
             let p = params(flat, off, d);
-            PLinear::from_conv(p.weight, p.bias, d.in_ch, d.kernel, precision, true)
+            PLinear::from_conv(p.weight, p.bias, d.in_ch(), d.kernel(), precision, true)
         };
         TcnPacked {
             blocks: self
@@ -308,7 +308,7 @@ impl TcnNet {
     pub(crate) fn stream(&self, int8: bool) -> TcnStream {
         let c = self.channels;
         let conv = |d: ConvDims| {
-            if int8 && d.kernel <= MAX_FRAMES {
+            if int8 && d.kernel() <= MAX_FRAMES {
                 ConvState::I8(I8ConvStream::new(d))
             } else {
                 ConvState::F32(ConvStream::new(d))
@@ -320,7 +320,7 @@ impl TcnNet {
             h2: vec![0.0; c],
             cur: vec![0.0; c.max(self.d_in)],
             next: vec![0.0; c.max(self.d_in)],
-            col: vec![0.0; c.max(self.d_in) * self.blocks.first().map_or(1, |b| b.conv1.kernel)],
+            col: vec![0.0; c.max(self.d_in) * self.blocks.first().map_or(1, |b| b.conv1.kernel())],
         }
     }
 
@@ -355,13 +355,13 @@ impl TcnNet {
         sc.h2.resize(n * c, 0.0);
         sc.cur[..n * self.d_in].copy_from_slice(x);
         let mut width = self.d_in;
-        let kmax = self.blocks.first().map_or(1, |b| b.conv1.kernel);
+        let kmax = self.blocks.first().map_or(1, |b| b.conv1.kernel());
         sc.col.resize(n * wmax * kmax, 0.0);
         for (bi, (b, (w1, w2, wd))) in self.blocks.iter().zip(&w.blocks).enumerate() {
             let (cur, h1) = (&sc.cur[..n * width], &mut sc.h1[..n * c]);
-            conv_relu_batch(k, w1, states, slot, (bi, 0), cur, b.conv1.kernel, &mut sc.col, h1, &mut sc.i8)?;
+            conv_relu_batch(k, w1, states, slot, (bi, 0), cur, b.conv1.kernel(), &mut sc.col, h1, &mut sc.i8)?;
             let (h1, h2) = (&sc.h1[..n * c], &mut sc.h2[..n * c]);
-            conv_relu_batch(k, w2, states, slot, (bi, 1), h1, b.conv2.kernel, &mut sc.col, h2, &mut sc.i8)?;
+            conv_relu_batch(k, w2, states, slot, (bi, 1), h1, b.conv2.kernel(), &mut sc.col, h2, &mut sc.i8)?;
             let next = &mut sc.next[..n * c];
             let res = match wd {
                 Some(d) => {
@@ -441,12 +441,12 @@ fn conv_relu_step(
         return st.int8(k).step(k, q, &w.bias, true, input, out);
     }
     let st = st.f32();
-    let kernel = st.dims().kernel;
+    let kernel = st.dims().kernel();
     let n = input.len() * kernel;
     let got = col.len();
     let col = col.get_mut(..n).ok_or(ShapeError::Len { op: "tcn_step", arg: "column", expected: n, got })?;
-    st.gather_taps(input, col);
-    st.push(input);
+    st.gather_taps(input, col)?;
+    st.push(input)?;
     w.apply(k, col, out)?;
     k.relu(out);
     Ok(())
@@ -581,8 +581,8 @@ fn conv_relu_batch(
     for i in 0..n {
         let st = prefetched(states, i, slot, conv)?.f32();
         let x = &input[i * width..(i + 1) * width];
-        st.gather_taps(x, &mut col[i * row..(i + 1) * row]);
-        st.push(x);
+        st.gather_taps(x, &mut col[i * row..(i + 1) * row])?;
+        st.push(x)?;
     }
     w.apply_batch_act(k, col, n, out, true, i8)
 }
@@ -760,7 +760,7 @@ mod tests {
                         Some(q) => {
                             let st = st.int8(k);
                             st.load(k, x).unwrap();
-                            let mut fr = vec![I8Frame::EMPTY; d.kernel];
+                            let mut fr = vec![I8Frame::EMPTY; d.kernel()];
                             assert!(st.frames(&mut fr));
                             k.gemv_t_i8_frames(y, q, &fr, I8Epilogue::default()).unwrap();
                             for (v, b) in y.iter_mut().zip(&wl.bias) {
@@ -769,9 +769,9 @@ mod tests {
                         }
                         None => {
                             let st = st.f32();
-                            let n1 = d.in_ch * d.kernel;
-                            st.gather_taps(x, &mut col[..n1]);
-                            st.push(x);
+                            let n1 = d.in_ch() * d.kernel();
+                            st.gather_taps(x, &mut col[..n1]).unwrap();
+                            st.push(x).unwrap();
                             wl.apply(k, &col[..n1], y).unwrap();
                         }
                     }

@@ -64,6 +64,9 @@ impl Default for HtmlOptions {
 }
 
 /// Escapes text for HTML and SVG element content and attribute values.
+/// Characters XML does not allow at all (C0 controls other than tab, line
+/// feed and carriage return; U+FFFE, U+FFFF), which no escape makes valid,
+/// become U+FFFD: a take name holding one made the SVG not well-formed.
 pub(crate) fn escape(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {
@@ -73,6 +76,8 @@ pub(crate) fn escape(s: &str) -> String {
             '>' => out.push_str("&gt;"),
             '"' => out.push_str("&quot;"),
             '\'' => out.push_str("&#39;"),
+            '\t' | '\n' | '\r' => out.push(c),
+            c if (c as u32) < 0x20 || c == '\u{FFFE}' || c == '\u{FFFF}' => out.push('\u{FFFD}'),
             _ => out.push(c),
         }
     }
@@ -357,5 +362,21 @@ mod tests {
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
         assert_eq!(escape("a'b"), "a&#39;b");
         assert_eq!(short("Interlocutor (recorded)"), "Interlocutor");
+    }
+
+    /// Characters XML forbids cannot be escaped; they are replaced, and the
+    /// ones it allows stay.
+    #[test]
+    fn escape_replaces_what_xml_forbids() {
+        assert_eq!(escape("a\u{1}b\u{1b}c\u{FFFF}"), "a\u{FFFD}b\u{FFFD}c\u{FFFD}");
+        assert_eq!(escape("t\tn\nr\r é <&>"), "t\tn\nr\r é &lt;&amp;&gt;");
+        let mut sc = small_scene(10, 30.0);
+        sc.title = "take\u{1}\u{1b}".into();
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("strip.svg");
+        crate::write_svg_strip(&sc, &crate::StripOptions::default(), &out).unwrap();
+        let text = std::fs::read_to_string(&out).unwrap();
+        assert!(!text.chars().any(|c| (c as u32) < 0x20 && !"\t\n\r".contains(c)), "a control character in the SVG");
+        assert!(text.contains("take\u{FFFD}\u{FFFD}"));
     }
 }

@@ -1,9 +1,11 @@
 //! Test support shared by the dram crates (a dev-dependency only; never a
 //! dependency of a library's normal build): a seeded PRNG, `atol + rtol*|ref|`
-//! comparisons that report the first mismatch, and central finite differences
-//! in f64 for gradient checks.
+//! comparisons that report the first mismatch, central finite differences
+//! in f64 for gradient checks, and a counting allocator ([`alloc`]).
 //!
 //! Must not depend on any other crate.
+
+pub mod alloc;
 
 /// SplitMix64: small, fast, and stable across versions of everything else.
 #[derive(Debug, Clone)]

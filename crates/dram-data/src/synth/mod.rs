@@ -26,7 +26,8 @@
 //!   on own pitch accents, gesture space and size following loudness, head
 //!   emphasis on accents, hands resting in silence, breathing, sway) and
 //!   interpersonal behaviour (head nods 270-330 ms after the other's
-//!   phrase-final accents or exclamations while listening, and mirrored
+//!   phrase-final accents or exclamations heard while silent, the nod
+//!   going on if the person then takes the turn, and mirrored
 //!   posture shifts 0.9-1.1 s after the other's, each with the person's own
 //!   probability; the lags are [`ConversationParams::nod_lag_s`] and
 //!   [`ConversationParams::mirror_lag_s`], `dram synth --nod-lag
@@ -123,6 +124,9 @@ impl Default for SynthConfig {
     }
 }
 
+/// The most frames a synthetic session may have (4.2 M: 13 h at 90 fps).
+pub const MAX_SESSION_FRAMES: usize = 1 << 22;
+
 impl SynthConfig {
     /// Checks every setting.
     pub fn validate(&self) -> Result<(), DataError> {
@@ -133,14 +137,33 @@ impl SynthConfig {
         if !(self.minutes.is_finite() && self.minutes >= 0.05 && self.minutes <= 600.0) {
             return Err(c(format!("minutes = {} must be in [0.05, 600]", self.minutes)));
         }
-        if self.interlocutors == 0 {
-            return Err(c("interlocutors must be at least 1".into()));
+        // Every interlocutor's style is drawn up front: 10^12 asked for
+        // 200 TB and aborted.
+        if self.interlocutors == 0 || self.interlocutors > 100_000 {
+            return Err(c(format!("interlocutors = {} must be in 1..=100000", self.interlocutors)));
         }
         if !(self.fps.is_finite() && self.fps >= 1.0 && self.fps <= 1000.0) {
             return Err(c(format!("fps = {} must be in [1, 1000]", self.fps)));
         }
         if !(8000..=192_000).contains(&self.sample_rate) {
             return Err(c(format!("sample_rate = {} must be in 8000..=192000", self.sample_rate)));
+        }
+        // A session's motion is rendered in memory (~700 bytes a frame), and
+        // a WAV's data is at most 4 GiB (16-bit samples).
+        let seconds = self.minutes * 60.0;
+        let frames = seconds * self.fps;
+        if frames > MAX_SESSION_FRAMES as f64 {
+            return Err(c(format!(
+                "minutes = {} at fps = {} is {frames:.0} frames a session, more than {MAX_SESSION_FRAMES}",
+                self.minutes, self.fps
+            )));
+        }
+        let wav_bytes = seconds * self.sample_rate as f64 * 2.0;
+        if wav_bytes > (u32::MAX - 64) as f64 {
+            return Err(c(format!(
+                "minutes = {} at sample_rate = {} is a WAV of {wav_bytes:.0} bytes, past the format's 4 GiB",
+                self.minutes, self.sample_rate
+            )));
         }
         if self.bvh_decimals > 9 {
             return Err(c("bvh_decimals must be at most 9".into()));
@@ -361,6 +384,24 @@ mod tests {
 
     fn read(p: &Path) -> serde_json::Value {
         serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    }
+
+    /// Settings that ask for more than a machine holds are refused by
+    /// name before anything is drawn or written.
+    #[test]
+    fn validate_refuses_sizes_past_memory_and_the_wav_format() {
+        let base = SynthConfig::default();
+        let err = |cfg: SynthConfig| cfg.validate().unwrap_err().to_string();
+        let e = err(SynthConfig { interlocutors: 1_000_000_000_000, ..base.clone() });
+        assert!(e.contains("interlocutors = 1000000000000 must be in 1..=100000"), "{e}");
+        assert!(err(SynthConfig { interlocutors: 0, ..base.clone() }).contains("interlocutors = 0"));
+        let e = err(SynthConfig { minutes: 600.0, fps: 1000.0, ..base.clone() });
+        assert!(e.contains("36000000 frames a session, more than 4194304"), "{e}");
+        let e = err(SynthConfig { minutes: 600.0, sample_rate: 96_000, ..base.clone() });
+        assert!(e.contains("past the format's 4 GiB"), "{e}");
+        // The largest of each still validates.
+        SynthConfig { interlocutors: 100_000, ..base.clone() }.validate().unwrap();
+        SynthConfig { minutes: 600.0, fps: 90.0, sample_rate: 48_000, ..base }.validate().unwrap();
     }
 
     #[test]

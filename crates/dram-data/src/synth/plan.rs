@@ -614,11 +614,31 @@ pub(crate) fn plan_session(
             pending.push((s + lag, r, dur, Some(i)));
         }
     }
-    pending.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    // By onset; at one onset a spontaneous shift before any mirror (a
+    // mirror with no lag read its original's change before it was drawn,
+    // and mirrored nothing), then by person.
+    pending.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.3.is_some().cmp(&b.3.is_some())).then(a.1.cmp(&b.1)));
     let mut posture = [[0.0f64; 3]; 2];
     let mut delta_of = vec![[0.0f64; 3]; spontaneous.len()];
     let mut shifts = Vec::new();
+    // A person shifts once at a time: a shift starting before that
+    // person's previous one ends is dropped (long mirror lags made a
+    // mirror start inside the responder's own shift, whose motion then
+    // jumped), and with a spontaneous shift its mirror.
+    let mut busy_until = [f64::NEG_INFINITY; 2];
+    let mut dropped = vec![false; spontaneous.len()];
     for (onset, who, dur, mirror) in pending {
+        let original =
+            if mirror.is_none() { spontaneous.iter().position(|&(s, w)| s == onset && w == who) } else { None };
+        if onset < busy_until[who] || mirror.is_some_and(|i| dropped[i]) {
+            match (mirror, original) {
+                (Some(i), _) => mirror_triggers[i].mirrored = false,
+                (None, Some(i)) => dropped[i] = true,
+                (None, None) => {}
+            }
+            continue;
+        }
+        busy_until[who] = onset + dur;
         let amp = persons[who].posture_amplitude_deg;
         let cur = posture[who];
         let target = match mirror {
@@ -645,9 +665,7 @@ pub(crate) fn plan_session(
             }
         };
         let delta = [target[0] - cur[0], target[1] - cur[1], target[2] - cur[2]];
-        if mirror.is_none()
-            && let Some(i) = spontaneous.iter().position(|&(s, w)| s == onset && w == who)
-        {
+        if let Some(i) = original {
             delta_of[i] = delta;
         }
         posture[who] = target;
@@ -846,6 +864,35 @@ mod tests {
         // Nods of one person never overlap.
         for w in plan.nods.iter().filter(|n| n.person == 0).collect::<Vec<_>>().windows(2) {
             assert!(w[1].onset > w[0].end());
+        }
+    }
+
+    /// A person's posture shifts never overlap, whatever the mirror lag (at
+    /// 4 s a mirror started inside the responder's own shift, 12 times in
+    /// 100 min); with no lag every mirror still mirrors its original (it
+    /// was drawn first and read a change of 0).
+    #[test]
+    fn shifts_of_one_person_never_overlap_and_lagless_mirrors_move() {
+        let a = PersonStyle::avatar();
+        let b = PersonStyle::interlocutor(6, 0);
+        for lag in [[4.0, 4.0], [3.0, 3.0], [0.0, 0.0], ConversationParams::default().mirror_lag_s] {
+            let params = ConversationParams { mirror_lag_s: lag, ..ConversationParams::default() };
+            let plan = plan_session(100.0 * 60.0, [&a, &b], &params, &mut Rng::new(6));
+            for who in 0..2 {
+                let mine: Vec<&Shift> = plan.shifts.iter().filter(|s| s.person == who).collect();
+                for w in mine.windows(2) {
+                    assert!(w[1].onset >= w[0].onset + w[0].dur, "lag {lag:?}: person {who} at {}", w[1].onset);
+                }
+            }
+            let mirrors: Vec<&Shift> = plan.shifts.iter().filter(|s| s.mirror_of.is_some()).collect();
+            assert!(mirrors.len() > 20, "lag {lag:?}: {} mirrors", mirrors.len());
+            assert!(mirrors.iter().all(|s| s.magnitude > 0.0), "lag {lag:?}: a mirror that does not move");
+            // Every mirror's original is still there.
+            for m in &mirrors {
+                assert!(plan.shifts.iter().any(|o| o.person != m.person && Some(o.onset) == m.mirror_of));
+            }
+            let kept = plan.mirror_triggers.iter().filter(|t| t.mirrored).count();
+            assert_eq!(kept, mirrors.len(), "lag {lag:?}: the triggers count the mirrors kept");
         }
     }
 

@@ -182,7 +182,15 @@ impl I8Matrix {
         let alike = frame_at.windows(2).all(|a| a[1] - a[0] == frame_at[1]);
         w.frame_alike = if alike && !per_frame_scales { frame_at[1] } else { 0 };
         w.frame_at = frame_at;
+        w.frame_inputs = lens.to_vec();
         Ok(w)
+    }
+
+    /// The inputs of frame `t` of a frames matrix before padding to
+    /// [`frame_bytes`] (`None` past its frames): a frame of 3 inputs and one
+    /// of 4 take the same bytes, and only this tells them apart.
+    pub fn frame_inputs(&self, t: usize) -> Option<usize> {
+        self.frame_inputs.get(t).copied()
     }
 
     /// The bytes of each frame a frames matrix takes ([`frame_bytes`] of
