@@ -1,5 +1,5 @@
-//! Atomic writes: a file is written to a temporary file in the same directory
-//! and renamed over its target; a directory is built as a temporary sibling
+//! Atomic writes: a file is written to a temporary file in the same directory,
+//! flushed to disk and renamed over its target; a directory is built as a temporary sibling
 //! and renamed into place, so readers never see half of either. A staging
 //! directory that is dropped without being committed is removed.
 
@@ -36,9 +36,14 @@ where
         let f = File::create(&tmp)?;
         let mut w = BufWriter::with_capacity(1 << 16, f);
         body(&mut w)?;
-        w.flush()?;
-        drop(w);
-        fs::rename(&tmp, path)
+        // On disk before the rename, so that a power cut leaves the old
+        // file or the new one, not a renamed empty one.
+        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        fs::rename(&tmp, path)?;
+        if let Ok(d) = File::open(parent_of(path)) {
+            let _ = d.sync_all();
+        }
+        Ok(())
     })();
     if let Err(e) = result {
         let _ = fs::remove_file(&tmp);

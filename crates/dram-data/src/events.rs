@@ -178,12 +178,14 @@ pub struct EventsFile {
     pub duration: f64,
     /// Who is who.
     pub persons: Persons,
-    /// Events sorted by time.
+    /// Events in the file's order: `dram synth` writes them by time; a
+    /// file need not be sorted (readers that need an order sort them).
     pub events: Vec<Event>,
 }
 
 impl EventsFile {
-    /// Checks version, finite and ordered times inside the take, and joint names.
+    /// Checks version, finite times inside the take (ends not before their
+    /// times), and joint names; the events need not be in time order.
     pub fn validate(&self) -> Result<(), DataError> {
         let bad = |m: String| Err(DataError::format(FileKind::Json, None, m));
         if self.version != 1 {
