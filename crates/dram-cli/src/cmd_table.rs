@@ -152,8 +152,56 @@ impl TableSpec {
             init: None,
             reaction: self.reaction_weight.clone(),
             recipe: self.recipe.clone(),
+            table: None,
         }
     }
+}
+
+/// A fingerprint of the sessions a table trains on: per session (by name)
+/// its name, and of each of its files the length and an FNV-1a hash of the
+/// first 64 KiB (meta.json and events.json whole). Two datasets of the
+/// same shape (names, frame counts) from other recordings differ in it.
+fn data_fingerprint(sessions: &[Opened]) -> Result<serde_json::Value, String> {
+    use std::io::Read;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    };
+    let mut sorted: Vec<&Opened> = sessions.iter().collect();
+    sorted.sort_by(|a, b| a.name.cmp(&b.name));
+    for s in &sorted {
+        eat(s.name.as_bytes());
+        let mut files: Vec<std::path::PathBuf> = std::fs::read_dir(s.dir())
+            .map_err(|e| format!("{}: {e}", s.dir().display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.is_file() && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
+            .collect();
+        files.sort();
+        for f in files {
+            let mut file = std::fs::File::open(&f).map_err(|e| format!("{}: {e}", f.display()))?;
+            let len = file.metadata().map_err(|e| format!("{}: {e}", f.display()))?.len();
+            eat(f.file_name().map(|n| n.as_encoded_bytes()).unwrap_or_default());
+            eat(&len.to_le_bytes());
+            let mut head = Vec::new();
+            file.by_ref().take(1 << 16).read_to_end(&mut head).map_err(|e| format!("{}: {e}", f.display()))?;
+            eat(&head);
+        }
+    }
+    Ok(serde_json::json!({ "sessions": sessions.len(), "hash": format!("{h:016x}") }))
+}
+
+/// Whether a saved evaluation scored exactly the sessions of `test` (names
+/// and frame counts) in each of its modes.
+fn scored_sessions_are(e: &FullEval, test: &EvalSessions<'_>) -> bool {
+    let mut want = test.names_and_frames();
+    want.sort();
+    e.eval.modes.iter().all(|m| {
+        let mut have: Vec<(&str, usize)> = m.sessions.iter().map(|s| (s.session.as_str(), s.frames)).collect();
+        have.sort();
+        have == want
+    })
 }
 
 /// One trained and evaluated model of the table.
@@ -215,10 +263,16 @@ pub(crate) fn run_all(
         std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
     }
     let settings = out.join("settings.json");
-    let want = spec.json();
+    let mut want = spec.json();
+    // The data as well: a table directory made from other recordings of
+    // the same shape reused all 14 models in silence.
+    if let Some(o) = want.as_object_mut() {
+        o.insert("data".into(), data_fingerprint(all)?);
+    }
     if settings.exists() {
-        let have: serde_json::Value = serde_json::from_slice(&std::fs::read(&settings).map_err(|e| e.to_string())?)
-            .map_err(|e| format!("{}: {e}", settings.display()))?;
+        let text = std::fs::read(&settings).map_err(|e| format!("{}: {e}", settings.display()))?;
+        let have: serde_json::Value =
+            serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", settings.display()))?;
         if have != want {
             return Err(format!(
                 "{} holds a table made with other settings ({}); use the same settings, another --out, or delete it to start over",
@@ -241,8 +295,25 @@ pub(crate) fn run_all(
         let path = models.join(format!("{stem}.safetensors"));
         let eval_path = evals.join(format!("{stem}.json"));
         let label = format!("[{}/{}] {variant} {kind}", i + 1, jobs.len());
-        let (model, train_info) = if path.exists() {
+        let reused = path.exists();
+        let (model, train_info) = if reused {
             let l = Model::load(&path).map_err(|e| e.to_string())?;
+            // Only a model this table's settings and data trained (one
+            // left by a table whose settings.json was deleted, or by
+            // `dram train`, was reused as if it were).
+            let record = l.metadata.iter().find(|(k, _)| k == "dram.table").map(|(_, v)| v.as_str());
+            let record: Option<serde_json::Value> = record.and_then(|v| serde_json::from_str(v).ok());
+            if record.as_ref() != Some(&want) {
+                let why = match &record {
+                    None => "it records no table settings (trained by `dram train`, or by a dram before 2026-12-25)"
+                        .to_string(),
+                    Some(r) => settings_differences(r, &want),
+                };
+                return Err(format!(
+                    "{} was not trained by this table's settings and data ({why}); delete it to train it again, or use another --out",
+                    path.display()
+                ));
+            }
             let info = l
                 .metadata
                 .iter()
@@ -254,14 +325,20 @@ pub(crate) fn run_all(
             }
             (l.model, info)
         } else {
-            let rs = spec.run_spec(kind, variant, models.join(format!("{stem}.ckpt")));
+            let rs = RunSpec {
+                table: Some(want.to_string()),
+                ..spec.run_spec(kind, variant, models.join(format!("{stem}.ckpt")))
+            };
             let (m, s) = train_run(&rs, &tr, &va, &path, true, quiet, &label)?;
             let _ = std::fs::remove_file(models.join(format!("{stem}.ckpt")));
             (m, crate::cmd_train::summary_json(&s, &rs))
         };
-        let kept = if eval_path.exists() {
-            let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&eval_path).map_err(|e| e.to_string())?)
-                .map_err(|e| format!("{}: {e}", eval_path.display()))?;
+        // An evaluation is kept only for a model kept (a model trained
+        // again gets one of its own) and of exactly these test sessions.
+        let kept = if reused && eval_path.exists() {
+            let text = std::fs::read(&eval_path).map_err(|e| format!("{}: {e}", eval_path.display()))?;
+            let v: serde_json::Value =
+                serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", eval_path.display()))?;
             let parse = |key: &str| v.get(key).cloned().unwrap_or(serde_json::Value::Null);
             let e = FullEval {
                 eval: serde_json::from_value::<EvalReport>(parse("eval"))
@@ -281,7 +358,11 @@ pub(crate) fn run_all(
                     eval_path.display()
                 );
             }
-            current.then_some(e)
+            let same = scored_sessions_are(&e, &test);
+            if current && !same && !quiet {
+                eprintln!("{label}: {} scored other test sessions; evaluating again", eval_path.display());
+            }
+            (current && same).then_some(e)
         } else {
             None
         };
@@ -324,8 +405,8 @@ impl Drawn {
 
 /// Writes `table.md`, `table.json` and `pck.svg` (`pck_lstm.svg` for the
 /// LSTMs alone) from `done`, or with `drawn`, `table_at{fps}fps.md` and so
-/// on; returns the Markdown.
-pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> Result<String, String> {
+/// on; returns the Markdown and the files written.
+pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> Result<(String, Vec<PathBuf>), String> {
     let suffix = Drawn::suffix_of(drawn);
     let entries: Vec<TableEntry<'_>> = done
         .iter()
@@ -352,7 +433,9 @@ pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> R
     md += "\n\n# Reactions, drift and the dyadic attention\n\n";
     md += &rt.to_markdown();
     md += "\n";
-    dram_model::atomic_write(&out.join(format!("table{suffix}.md")), md.as_bytes()).map_err(|e| e.to_string())?;
+    let mut written = vec![out.join(format!("table{suffix}.md"))];
+    dram_model::atomic_write(&written[0], md.as_bytes()).map_err(|e| e.to_string())?;
+    let mut figures = Vec::new();
     let mut fig = None;
     for v in [Variant::Tcn, Variant::Lstm] {
         if done
@@ -363,6 +446,7 @@ pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> R
             let file =
                 if v == Variant::Tcn { format!("pck{suffix}.svg") } else { format!("pck_{}{suffix}.svg", v.name()) };
             dram_model::atomic_write(&out.join(&file), f.to_svg().as_bytes()).map_err(|e| e.to_string())?;
+            figures.push(out.join(&file));
             if v == Variant::Tcn || fig.is_none() {
                 fig = Some(f.to_json());
             }
@@ -378,8 +462,10 @@ pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> R
         json["fps"] = serde_json::json!(d.fps);
         json["model_fps"] = serde_json::json!(d.model_fps);
     }
-    write_json(&out.join(format!("table{suffix}.json")), &json)?;
-    Ok(md)
+    written.push(out.join(format!("table{suffix}.json")));
+    write_json(&written[1], &json)?;
+    written.extend(figures);
+    Ok((md, written))
 }
 
 pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
@@ -448,20 +534,14 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         Some((sessions, d)) => (sessions.iter().collect(), Some(*d)),
     };
     let done = run_all(&spec, &all, val.as_deref(), &tref, names, &a.out, a.quiet)?;
-    let md = write_tables(&done, &a.out, names)?;
+    let (md, written) = write_tables(&done, &a.out, names)?;
     let suffix = Drawn::suffix_of(names);
     if a.json {
         println!("{}", std::fs::read_to_string(a.out.join(format!("table{suffix}.json"))).map_err(|e| e.to_string())?);
     } else {
         println!("{md}");
-        println!(
-            "{} models in {:.0} s; wrote {}, {}, {}",
-            done.len(),
-            t.elapsed().as_secs_f64(),
-            a.out.join(format!("table{suffix}.md")).display(),
-            a.out.join(format!("table{suffix}.json")).display(),
-            a.out.join(format!("pck{suffix}.svg")).display()
-        );
+        let files: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+        println!("{} models in {:.0} s; wrote {}", done.len(), t.elapsed().as_secs_f64(), files.join(", "));
     }
     Ok(())
 }

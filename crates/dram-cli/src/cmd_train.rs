@@ -22,6 +22,10 @@ pub(crate) struct RunSpec {
     pub(crate) reaction: ReactionWeights,
     /// `--recipe`, if one was named.
     pub(crate) recipe: Option<String>,
+    /// The `dram table` settings (with a fingerprint of its data) the model
+    /// is trained for, saved as `dram.table`: a table reuses only a model
+    /// that carries its own.
+    pub(crate) table: Option<String>,
 }
 
 /// Splits sessions into training and validation: explicit `--val` sessions,
@@ -108,10 +112,13 @@ pub(crate) fn run(
     let mut bar = TrainBar::new(label, quiet);
     let summary = train(&mut model, &ts, &vs, &cfg, resume, &mut bar).map_err(|e| e.to_string())?;
     bar.finish();
-    let meta = vec![
+    let mut meta = vec![
         ("dram.train".to_string(), summary_json(&summary, spec).to_string()),
         ("dram.sessions".to_string(), serde_json::json!({"train": tr.iter().map(|s| &s.name).collect::<Vec<_>>(), "validation": va.iter().map(|s| &s.name).collect::<Vec<_>>()}).to_string()),
     ];
+    if let Some(t) = &spec.table {
+        meta.push(("dram.table".to_string(), t.clone()));
+    }
     model.save(out, &meta).map_err(|e| e.to_string())?;
     Ok((model, summary))
 }
@@ -325,6 +332,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
         model_seed: a.seed,
         residual: a.residual,
         init: a.init.clone(),
+        table: None,
         reaction: ReactionWeights::parse(&a.reaction_weight)?,
         recipe: a.recipe.clone(),
     };

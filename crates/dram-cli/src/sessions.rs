@@ -59,6 +59,11 @@ impl<'a> EvalSessions<'a> {
         Ok(EvalSessions { sessions: sessions.to_vec(), headers })
     }
 
+    /// Each session's name and frame count, in order.
+    pub(crate) fn names_and_frames(&self) -> Vec<(&str, usize)> {
+        self.sessions.iter().map(|o| (o.name.as_str(), o.f.frames())).collect()
+    }
+
     /// Whether any session has events (ground truth for the reaction score).
     pub(crate) fn has_events(&self) -> bool {
         self.headers.iter().any(|h| h.events.is_some())

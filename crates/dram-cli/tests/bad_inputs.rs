@@ -97,6 +97,20 @@ fn small_table(f: &Fixture) -> &'static (PathBuf, Vec<String>) {
     })
 }
 
+/// Copies the directory `from` to `to` (files and subdirectories).
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).unwrap();
+        }
+    }
+}
+
 /// Takes the constant offsets out of an evaluation report, as `dram eval`
 /// wrote it before it computed them.
 fn strip_offsets(v: &mut serde_json::Value) {
@@ -1524,6 +1538,53 @@ fn rows() -> Vec<Row> {
             let mut again = args.clone();
             *again.last_mut().unwrap() = "2".into();
             assert!(dir.join("settings.json").exists());
+            cli(again)
+        }),
+    );
+    add(
+        "cli table",
+        "an --out directory holding a table made from other recordings of the same shape",
+        "exit 1",
+        "holds a table made with other settings (--data: {",
+        Box::new(|f| {
+            let (dir, args) = small_table(f);
+            let copy = f.dir.join("bad/table_other_data");
+            copy_dir(dir, &copy);
+            // The fixture's recipe with another seed: the same names, splits
+            // and frame counts, other recordings.
+            let synth = f.dir.join("bad/synth_seed6");
+            ok(dram().args(["synth", "--out"]).arg(&synth).args([
+                "--sessions",
+                "3",
+                "--minutes",
+                "0.2",
+                "--seed",
+                "6",
+            ]));
+            let data = f.dir.join("bad/data_seed6");
+            ok(dram().arg("import").arg(&synth).arg("--out").arg(&data).args(["--features", "log-energy"]));
+            let mut again = args.clone();
+            let at = |flag: &str| again.iter().position(|a| a == flag).unwrap() + 1;
+            let (d, o) = (at("--data"), at("--out"));
+            again[d] = p(&data);
+            again[o] = p(&copy);
+            cli(again)
+        }),
+    );
+    add(
+        "cli table",
+        "a table directory without its settings.json, run with other settings",
+        "exit 1",
+        "was not trained by this table's settings and data (--budget (steps): 1 there, 2 here)",
+        Box::new(|f| {
+            let (dir, args) = small_table(f);
+            let copy = f.dir.join("bad/table_no_settings");
+            copy_dir(dir, &copy);
+            std::fs::remove_file(copy.join("settings.json")).unwrap();
+            let mut again = args.clone();
+            let o = again.iter().position(|a| a == "--out").unwrap() + 1;
+            again[o] = p(&copy);
+            *again.last_mut().unwrap() = "2".into();
             cli(again)
         }),
     );

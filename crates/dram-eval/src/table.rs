@@ -187,6 +187,12 @@ fn fmt_p(p: f64) -> String {
     if p < 1e-4 { format!("{p:.1e}") } else { format!("{p:.4}") }
 }
 
+/// A p-value in Table 2's three decimals; below 0.001 in exponent form (it
+/// printed `0.000`).
+fn fmt_p3(p: f64) -> String {
+    if p < 1e-3 { format!("{p:.1e}") } else { format!("{p:.3}") }
+}
+
 /// Builds Table 1 from the models' evaluations.
 pub fn table1(entries: &[TableEntry<'_>], opts: &TableOptions) -> Result<Table1, EvalError> {
     check_entries(entries)?;
@@ -294,7 +300,9 @@ impl Table1 {
                 s.push_str(&format!("| {group} | {} |", r.label));
                 for (c, v) in r.ape_cm.iter().enumerate() {
                     let text = fmt(*v, d);
-                    let is_best = v.is_some() && best.get(c).copied().flatten() == *v;
+                    // By what is printed: a value that prints as the best
+                    // is bold too (4.5449 and 4.5351 both print 4.54).
+                    let is_best = v.is_some() && fmt(best.get(c).copied().flatten(), d) == text;
                     if is_best {
                         s.push_str(&format!(" **{text}** |"));
                     } else {
@@ -595,7 +603,7 @@ impl ReactionTable {
             for ((a, b), c) in r.react.iter().zip(&r.swap).zip(&r.auc) {
                 s.push_str(&format!(" {} | {} | {} |", fmt(*a, d), fmt(*b, d), fmt(*c, d)));
             }
-            let p = r.head_ape_in_reactions_t_test.as_ref().map_or("—".to_string(), |t| format!("{:.3}", t.p_value));
+            let p = r.head_ape_in_reactions_t_test.as_ref().map_or("—".to_string(), |t| fmt_p3(t.p_value));
             s.push_str(&format!(
                 " {} | {} | {} | {p} |",
                 fmt(r.auc_probes, d),
@@ -786,6 +794,38 @@ mod tests {
             options: EvalOptions::default(),
             modes: vec![mode],
         }
+    }
+
+    /// A value that prints as the column's best is bold too (4.5449 and
+    /// 4.5351 both print 4.54; only the lower was bold); Table 2's p-values
+    /// below 0.001 print in exponent form (they printed 0.000).
+    #[test]
+    fn ties_in_print_are_all_bold_and_small_p_values_show() {
+        let row = |label: &str, v: f64| TableRow {
+            kind: "k".into(),
+            variant: "tcn".into(),
+            label: label.into(),
+            ape_cm: vec![Some(v)],
+            t_test: None,
+            p_value: None,
+            marker: String::new(),
+        };
+        let t = Table1 {
+            options: TableOptions::default(),
+            columns: vec!["Head".into()],
+            reference: None,
+            sections: vec![TableSection {
+                name: "Both".into(),
+                rows: vec![row("A", 4.5449), row("B", 4.5351), row("C", 4.56)],
+            }],
+            notes: vec![],
+            seed_s: None,
+        };
+        let md = t.to_markdown();
+        assert!(md.contains("| A | **4.54** |") && md.contains("| B | **4.54** |"), "{md}");
+        assert!(md.contains("| C | 4.56 |"), "{md}");
+        assert_eq!(fmt_p3(3.18e-5), "3.2e-5");
+        assert_eq!(fmt_p3(0.0104), "0.010");
     }
 
     #[test]

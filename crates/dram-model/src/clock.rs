@@ -86,8 +86,10 @@ pub fn slerp_pose(a: &[f32], b: &[f32], w: f32, out: &mut [f32]) -> Result<(), M
 /// Where row `u` drawn at `ratio` times the model rate falls among `n`
 /// model rows: `(k, k1, w)`, the row drawn being `w` of the way from model
 /// row `k = u / ratio` to `k1 = k + 1` (`w = (u % ratio) / ratio`); past the
-/// last row, `k = k1 = n - 1` and `w = 0`. `ratio` and `n` at least 1.
+/// last row, `k = k1 = n - 1` and `w = 0`. `ratio` and `n` are taken as at
+/// least 1 (0 divided by zero, or pointed past an empty range).
 pub fn draw_position(u: usize, ratio: usize, n: usize) -> (usize, usize, f32) {
+    let (ratio, n) = (ratio.max(1), n.max(1));
     let k = (u / ratio).min(n - 1);
     let k1 = (k + 1).min(n - 1);
     let w = if k1 == k { 0.0 } else { (u % ratio) as f32 / ratio as f32 };
@@ -114,7 +116,10 @@ pub fn upsample_poses(rows: &[f32], p: usize, ratio: usize, out_rows: usize) -> 
         .into());
     }
     let n = rows.len() / p;
-    let mut out = vec![0.0f32; out_rows * p];
+    let len = ShapeError::product("upsample_poses", "out_rows x p", &[out_rows, p])?;
+    let mut out = Vec::new();
+    out.try_reserve_exact(len).map_err(|_| ShapeError::Overflow { op: "upsample_poses", arg: "out_rows x p" })?;
+    out.resize(len, 0.0f32);
     for (u, o) in out.chunks_exact_mut(p).enumerate() {
         let (k, k1, w) = draw_position(u, ratio, n);
         slerp_pose(&rows[k * p..(k + 1) * p], &rows[k1 * p..(k1 + 1) * p], w, o)?;
@@ -226,6 +231,18 @@ impl PoseClock {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Arguments out of range: a ratio or row count of 0 is taken as 1 (it
+    /// divided by zero, or pointed past an empty range); an output too large
+    /// to count is an error (it wrapped to an empty vector).
+    #[test]
+    fn draw_position_and_upsample_at_the_edges() {
+        assert_eq!(draw_position(3, 0, 5), draw_position(3, 1, 5));
+        assert_eq!(draw_position(3, 1, 0), (0, 0, 0.0));
+        let e = upsample_poses(&[1.0, 0.0, 0.0, 0.0], 4, 1, 1 << 62).unwrap_err().to_string();
+        assert!(e.contains("out_rows x p"), "{e}");
+        assert_eq!(upsample_poses(&[1.0, 0.0, 0.0, 0.0], 4, 2, 3).unwrap().len(), 12);
+    }
 
     fn about_y(angle: f64) -> [f32; 4] {
         [(angle / 2.0).cos() as f32, 0.0, (angle / 2.0).sin() as f32, 0.0]

@@ -302,8 +302,14 @@ impl LstmNet {
     /// per layer, and the head.
     pub(crate) fn pack(&self, flat: &[f32], precision: crate::model::WeightPrecision) -> LstmPacked {
         // At int8 the steps read the frames matrices of `LstmInt8`, built
-        // from the f32 copies below (which batched f32 steps would read).
-        let int8 = precision == crate::model::WeightPrecision::Int8;
+        // from the f32 copies below (which batched f32 steps would read). A
+        // frame is at most `int8::CHUNK` inputs: a network with a wider
+        // input or hidden state takes the chunked int8 products of its
+        // `PLinear`s instead (building its frames panicked).
+        let fits = |n: usize| frame_bytes(n) <= dram_kernels::int8::CHUNK;
+        let widths_fit = fits(self.stack.hidden())
+            && (0..self.stack.layers()).all(|l| self.stack.layer(l).is_some_and(|d| fits(d.input())));
+        let int8 = precision == crate::model::WeightPrecision::Int8 && widths_fit;
         let precision = if int8 { crate::model::WeightPrecision::F32 } else { precision };
         let layers: Vec<(PLinear, PLinear)> = (0..self.stack.layers())
             .filter_map(|l| Some((self.stack.layer(l)?, self.stack.layer_offset(l)?)))
@@ -324,17 +330,21 @@ impl LstmNet {
         let hp = self.head_params(flat);
         let hs = self.stack.hidden();
         let head = PLinear::from_conv(hp.weight, hp.bias, hs, 1, precision, false);
-        let int8 = int8.then(|| {
-            let layers = layers
-                .iter()
-                .map(|(w_ih, w_hh)| {
-                    let bt: Vec<f32> = w_ih.wt.iter().chain(w_hh.wt.iter()).copied().collect();
-                    I8Matrix::quantize_parts(&bt, &[w_ih.cols, w_hh.cols], 4 * hs).expect("[in + H, 4H] values")
-                })
-                .collect();
-            let head = I8Matrix::quantize_parts(&head.wt, &[hs], self.p).expect("[H, p] values");
-            LstmInt8 { layers, head }
-        });
+        // Every width fits a frame (checked above), and the f32 copies hold
+        // `[in + H, 4H]` and `[H, p]` values: the quantisation cannot fail.
+        let int8 = int8
+            .then(|| {
+                let layers = layers
+                    .iter()
+                    .map(|(w_ih, w_hh)| {
+                        let bt: Vec<f32> = w_ih.wt.iter().chain(w_hh.wt.iter()).copied().collect();
+                        I8Matrix::quantize_parts(&bt, &[w_ih.cols, w_hh.cols], 4 * hs).ok()
+                    })
+                    .collect::<Option<Vec<_>>>()?;
+                let head = I8Matrix::quantize_parts(&head.wt, &[hs], self.p).ok()?;
+                Some(LstmInt8 { layers, head })
+            })
+            .flatten();
         LstmPacked { layers, head, int8 }
     }
 

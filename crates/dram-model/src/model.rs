@@ -1003,6 +1003,50 @@ mod tests {
         mse_forward(LossDims::new(b.seq.batch, b.seq.time, 8), &out, &b.target, None).unwrap()
     }
 
+    /// A network input wider than an int8 frame (4096; here 4100 audio
+    /// features) steps at int8 on the chunked products: building its frames
+    /// matrices panicked inside `new_state`. The int8 forecast stays near
+    /// the f32 one.
+    #[test]
+    fn int8_steps_networks_wider_than_a_frame() {
+        use crate::config::{LstmSize, NetSize, TcnSize};
+        let k = dram_kernels::kernels();
+        for (a, size) in [
+            (4100, NetSize::Tcn(TcnSize { channels: 16, kernel: 2, levels: 1 })),
+            (4100, NetSize::Lstm(LstmSize { hidden: 8, layers: 1 })),
+        ] {
+            let cfg = ModelConfig {
+                kind: Kind::AvatarAudio,
+                size,
+                a,
+                p: 4,
+                fps: 30.0,
+                joints: vec!["head".into()],
+                residual: false,
+            };
+            let mut f32m = Model::init(cfg, 5).unwrap();
+            let mut r = Rng::new(3);
+            for v in f32m.params_mut() {
+                *v = (r.normal() * 0.05) as f32;
+            }
+            let mut i8m = f32m.clone();
+            i8m.set_weight_precision(WeightPrecision::Int8);
+            let (mut s32, mut s8) = (f32m.new_state(), i8m.new_state());
+            // Really int8 (a quarter of the bytes), not f32 in its place.
+            let (b8, b32) = (i8m.stream_weight_bytes(), f32m.stream_weight_bytes());
+            assert!(3 * b8 < b32, "{size:?}: {b8} bytes at int8 against {b32} at f32");
+            let mut rng = Rng::new(9);
+            for _ in 0..4 {
+                let (x, xh, yh) = (rng.vec_f32(a, -1.0, 1.0), rng.vec_f32(a, -1.0, 1.0), rng.vec_f32(4, -1.0, 1.0));
+                let want = f32m.step(k, &mut s32, &x, &xh, &yh).unwrap().pose.to_vec();
+                let got = i8m.step(k, &mut s8, &x, &xh, &yh).unwrap().pose.to_vec();
+                for (g, w) in got.iter().zip(&want) {
+                    assert!((g - w).abs() < 0.05 * (1.0 + w.abs()), "{size:?}: int8 {g} against f32 {w}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn init_from_copies_matching_tensors_and_names_what_does_not_fit() {
         for variant in [Variant::Tcn, Variant::Lstm] {

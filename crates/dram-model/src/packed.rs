@@ -27,6 +27,13 @@ use dram_kernels::{GemvTDims, Kernels, ShapeError};
 /// histories (wider ones gather f32 taps).
 pub(crate) const MAX_FRAMES: usize = 8;
 
+/// Whether a convolution of `in_ch` inputs and `kernel` taps steps on a
+/// frames matrix at int8: at most [`MAX_FRAMES`] taps, each a frame of at
+/// most `int8::CHUNK` inputs (wider ones take the chunked products).
+pub(crate) fn int8_frames_fit(in_ch: usize, kernel: usize) -> bool {
+    kernel <= MAX_FRAMES && dram_kernels::int8::frame_bytes(in_ch) <= dram_kernels::int8::CHUNK
+}
+
 /// What the f32 products report for a frames-only weight (a convolution's
 /// int8 copy, which multiplies quantised frames, not f32 inputs).
 const FRAMES_ONLY: ShapeError = ShapeError::Mismatch {
@@ -192,11 +199,14 @@ impl PLinear {
                 }
             }
         }
-        if frames && precision == WeightPrecision::Int8 && kernel <= MAX_FRAMES {
-            let mut p = PLinear::new(w, bias.to_vec(), in_ch * kernel, WeightPrecision::F32);
-            let q = I8Matrix::quantize_frames(&p.wt, in_ch, kernel, out).expect("wt holds K x in x out values");
-            p.stream = StreamWeights::I8Frames(q);
-            return p;
+        if frames && precision == WeightPrecision::Int8 && int8_frames_fit(in_ch, kernel) {
+            let mut p = PLinear::new(w.clone(), bias.to_vec(), in_ch * kernel, WeightPrecision::F32);
+            // `wt` holds K x in x out values and a frame of `in_ch` fits:
+            // the quantisation succeeds (else the chunked products below).
+            if let Ok(q) = I8Matrix::quantize_frames(&p.wt, in_ch, kernel, out) {
+                p.stream = StreamWeights::I8Frames(q);
+                return p;
+            }
         }
         PLinear::new(w, bias.to_vec(), in_ch * kernel, precision)
     }

@@ -162,8 +162,10 @@ impl ForecastState {
             for j in 0..self.pose.len() / 4 {
                 q.copy_from_slice(&self.pose[4 * j..4 * j + 4]);
                 let n = (q.iter().map(|v| v * v).sum::<f32>()).sqrt();
-                if n > 1e-12 {
+                if n > 1e-12 && n.is_finite() {
                     q.iter_mut().for_each(|v| *v /= n);
+                } else {
+                    q = unit_or_identity(q);
                 }
                 norm.avatar_pose.normalize_dims(&q, 4 * j, &mut self.y_prev[4 * j..4 * j + 4]);
             }
@@ -174,12 +176,16 @@ impl ForecastState {
     }
 
     pub(crate) fn check_model(&self, model: &Model) -> Result<(), ModelError> {
-        if self.shape != shape_of(model.config()) {
+        let want = shape_of(model.config());
+        if self.shape != want {
+            let (kind, size, a, p) = self.shape;
             return Err(ModelError::Incompatible(format!(
-                "this forecast state belongs to a {} model of other sizes, not to this {} {} model",
-                self.shape.0,
+                "this forecast state belongs to a {kind} model of {size:?} (a = {a}, p = {p}), not to this {} {} model of {:?} (a = {}, p = {})",
                 model.config().variant(),
-                model.config().kind
+                model.config().kind,
+                want.1,
+                want.2,
+                want.3
             )));
         }
         Ok(())
@@ -307,6 +313,15 @@ impl Model {
         s.finish_step_in_place(k, norm);
         Ok(StepOutput { pose: &s.pose, delta: (kind == Kind::Dram).then_some(&s.delta[..]) })
     }
+}
+
+/// The unit quaternion of `q` where its f32 norm cannot give it: past
+/// ~1.8e19 the f32 sum of squares overflows (q / inf fed back a zero
+/// quaternion), so the norm is taken in f64; a zero, tiny or non-finite `q`
+/// is the identity (as `clock::unit` reads it).
+fn unit_or_identity(q: [f32; 4]) -> [f32; 4] {
+    let n = q.iter().map(|&v| v as f64 * v as f64).sum::<f64>().sqrt();
+    if n > 1e-12 && n.is_finite() { q.map(|v| (v as f64 / n) as f32) } else { [1.0, 0.0, 0.0, 0.0] }
 }
 
 #[cfg(test)]
@@ -444,6 +459,32 @@ mod tests {
                 m.step(k, &mut st, &x, &xh, &yh).unwrap().pose,
                 m.step(k, &mut fresh, &x, &xh, &yh).unwrap().pose
             );
+        }
+    }
+
+    #[test]
+    fn feedback_of_huge_zero_or_nan_quaternions_is_a_unit_quaternion() {
+        let m = random_model(Kind::AvatarMonadic, Variant::Tcn, 4);
+        let k = dram_kernels::kernels();
+        let norm = crate::norm::Normalization::identity(3, 8);
+        let mut st = m.new_state();
+        st.set_renormalize_feedback(true);
+        let s = std::f32::consts::FRAC_1_SQRT_2;
+        for (joint0, want) in [
+            ([2e19f32, 0.0, 0.0, 0.0], [1.0f32, 0.0, 0.0, 0.0]),
+            ([1e30, 1e30, 0.0, 0.0], [s, s, 0.0, 0.0]),
+            ([0.0; 4], [1.0, 0.0, 0.0, 0.0]),
+            ([f32::NAN, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]),
+            ([0.0, 3.0, 0.0, 4.0], [0.0, 0.6, 0.0, 0.8]),
+        ] {
+            let mut y = [0.0f32; 8];
+            y[..4].copy_from_slice(&joint0);
+            y[4] = 1.0;
+            st.finish_step(k, &norm, &y, None);
+            let fed = &st.y_prev[..4];
+            for (f, w) in fed.iter().zip(want) {
+                assert!((f - w).abs() < 1e-6, "{joint0:?}: fed back {fed:?}, not {want:?}");
+            }
         }
     }
 

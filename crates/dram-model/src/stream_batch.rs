@@ -108,8 +108,11 @@ impl Model {
         let op = "Model::step_batch";
         let n = states.len();
         let (a, p) = (self.config().a, self.config().p);
-        for s in states.iter() {
-            s.check_model(self)?;
+        for (i, s) in states.iter().enumerate() {
+            s.check_model(self).map_err(|e| match e {
+                ModelError::Incompatible(m) => ModelError::Incompatible(format!("states[{i}]: {m}")),
+                e => e,
+            })?;
         }
         ShapeError::check_len(op, "avatar_audio", n * a, inputs.avatar_audio.len())?;
         ShapeError::check_len(op, "human_audio", n * a, inputs.human_audio.len())?;
@@ -376,7 +379,12 @@ mod tests {
         nan[4] = f32::NAN;
         let bad = BatchInputs { human_audio: &nan, ..inputs };
         assert!(m.step_batch(k, &mut stepper, &mut [&mut a, &mut b], &bad, &mut out, None).is_err());
-        assert!(m.step_batch(k, &mut stepper, &mut [&mut a, &mut foreign], &inputs, &mut out, None).is_err());
+        // The foreign state is named by its place, with both models' sizes.
+        let e = m
+            .step_batch(k, &mut stepper, &mut [&mut a, &mut foreign], &inputs, &mut out, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("states[1]:") && e.contains("Lstm(") && e.contains("Tcn("), "{e}");
         // A mask without poses, a mask of the wrong length, NaN in a seeded row.
         let mask = [1u8, 0];
         let e = m

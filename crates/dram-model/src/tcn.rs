@@ -19,7 +19,7 @@
 use crate::config::TcnSize;
 use crate::dropout::{self, Dropout};
 use crate::layout::ParamLayout;
-use crate::packed::{MAX_FRAMES, PLinear};
+use crate::packed::{PLinear, int8_frames_fit};
 use dram_conv::{
     ConvDims, ConvGrads, ConvParams, ConvStream, ConvWorkspace, I8ConvStream, SeqDims, conv1d_backward, conv1d_forward,
 };
@@ -308,7 +308,7 @@ impl TcnNet {
     pub(crate) fn stream(&self, int8: bool) -> TcnStream {
         let c = self.channels;
         let conv = |d: ConvDims| {
-            if int8 && d.kernel() <= MAX_FRAMES {
+            if int8 && int8_frames_fit(d.in_ch(), d.kernel()) {
                 ConvState::I8(I8ConvStream::new(d))
             } else {
                 ConvState::F32(ConvStream::new(d))
@@ -797,7 +797,7 @@ mod tests {
     /// The fused step (quantised taps read in place, bias and ReLU in the
     /// int8 product, one-pass residual) gives the unfused step's values bit
     /// for bit, at every precision and tier, for kernels with int8 frames
-    /// and one that gathers (K = 9 > MAX_FRAMES).
+    /// and one that gathers (K = 9 > `MAX_FRAMES`).
     #[test]
     fn fused_step_equals_the_gathered_step_bit_for_bit() {
         let mut rng = Rng::new(21);
