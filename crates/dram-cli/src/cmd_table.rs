@@ -159,8 +159,9 @@ impl TableSpec {
 
 /// A fingerprint of the sessions a table trains on: per session (by name)
 /// its name, and of each of its files the length and an FNV-1a hash of the
-/// first 64 KiB (meta.json and events.json whole). Two datasets of the
-/// same shape (names, frame counts) from other recordings differ in it.
+/// first 64 KiB (of `meta.json` less its `source` paths, so that a dataset
+/// moved elsewhere keeps it). Two datasets of the same shape (names, frame
+/// counts) from other recordings differ in it.
 fn data_fingerprint(sessions: &[Opened]) -> Result<serde_json::Value, String> {
     use std::io::Read;
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -183,9 +184,22 @@ fn data_fingerprint(sessions: &[Opened]) -> Result<serde_json::Value, String> {
             let mut file = std::fs::File::open(&f).map_err(|e| format!("{}: {e}", f.display()))?;
             let len = file.metadata().map_err(|e| format!("{}: {e}", f.display()))?.len();
             eat(f.file_name().map(|n| n.as_encoded_bytes()).unwrap_or_default());
-            eat(&len.to_le_bytes());
+            let meta = f.file_name().is_some_and(|n| n == "meta.json");
+            if !meta {
+                eat(&len.to_le_bytes());
+            }
             let mut head = Vec::new();
             file.by_ref().take(1 << 16).read_to_end(&mut head).map_err(|e| format!("{}: {e}", f.display()))?;
+            if meta {
+                // Without `source`: the paths of the recordings it was
+                // imported from (a dataset moved elsewhere is the same data).
+                if let Ok(mut v) = serde_json::from_slice::<serde_json::Value>(&head) {
+                    if let Some(o) = v.as_object_mut() {
+                        o.remove("source");
+                    }
+                    head = v.to_string().into_bytes();
+                }
+            }
             eat(&head);
         }
     }
@@ -590,6 +604,45 @@ fn open_eval_data(dir: &Path, data: &Path, test: &[Opened]) -> Result<(Vec<Opene
 
 #[cfg(test)]
 mod tests {
+    /// The data fingerprint: the same for a dataset moved elsewhere or
+    /// imported again from recordings elsewhere (its sessions' `source`
+    /// paths differ), another for other recordings of the same shape and
+    /// for one changed byte of a pose file.
+    #[test]
+    fn data_fingerprint_follows_the_recordings_not_their_paths() {
+        use dram_data::import::{ImportOptions, ImportSource, import_dataset};
+        use dram_data::synth::{SynthConfig, generate};
+        let dir = tempfile::tempdir().unwrap();
+        let make = |seed: u64, name: &str| {
+            let synth = dir.path().join(format!("synth_{name}"));
+            generate(&SynthConfig { seed, sessions: 2, minutes: 0.05, ..SynthConfig::default() }, &synth).unwrap();
+            let data = dir.path().join(name);
+            let opts = ImportOptions::new(ImportSource::Directory(synth), &data);
+            import_dataset(&opts, crate::cmd_data::featurizer("log-energy").unwrap().as_ref()).unwrap();
+            data
+        };
+        let fp =
+            |d: &std::path::Path| super::data_fingerprint(&crate::sessions::open_all(&[d.to_path_buf()]).unwrap().0);
+        let a = make(1, "a");
+        let b = make(2, "b");
+        let (fa, fb) = (fp(&a).unwrap(), fp(&b).unwrap());
+        assert_ne!(fa, fb, "other recordings of the same shape");
+        // The same recordings imported from another place: only the
+        // sessions' `source` paths differ.
+        let again = make(1, "a_again");
+        assert_eq!(fp(&again).unwrap(), fa, "the same recordings from elsewhere");
+        let moved = dir.path().join("elsewhere/a");
+        std::fs::create_dir_all(moved.parent().unwrap()).unwrap();
+        std::fs::rename(&a, &moved).unwrap();
+        assert_eq!(fp(&moved).unwrap(), fa, "the same data moved");
+        let pose = moved.join("sessions/synth_001/avatar_pose.npy");
+        let mut bytes = std::fs::read(&pose).unwrap();
+        let last = bytes.len() - 1;
+        bytes[200.min(last)] ^= 1;
+        std::fs::write(&pose, bytes).unwrap();
+        assert_ne!(fp(&moved).unwrap(), fa, "one byte of a pose file changed");
+    }
+
     #[test]
     fn settings_differences_name_each_key_that_differs() {
         use serde_json::json;

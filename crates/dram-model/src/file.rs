@@ -172,58 +172,20 @@ impl Model {
     /// video, another safetensors model, a device) is refused after reading
     /// at most its header, never read into memory whole.
     pub fn load(path: &Path) -> Result<LoadedModel, ModelError> {
-        use std::io::Read;
         let origin = path.display().to_string();
-        let io = |source| ModelError::Io { path: origin.clone(), source };
-        let mut f = std::fs::File::open(path).map_err(io)?;
-        let meta = f.metadata().map_err(io)?;
-        // A regular file's length is known up front; a pipe's is not, and
-        // its header then says where the data ends.
-        let len = meta.is_file().then_some(meta.len());
-        let mut bytes = vec![0u8; 8];
-        let got = read_full(&mut f, &mut bytes).map_err(io)?;
-        let n = safetensors::header_len(&bytes[..got], len.unwrap_or(if got < 8 { got as u64 } else { u64::MAX }))
-            .map_err(|m| file_err(&origin, m))?;
-        grow(&mut bytes, 8 + n, &origin)?;
-        if read_full(&mut f, &mut bytes[8..]).map_err(io)? != n {
-            return Err(file_err(&origin, format!("header length {n} runs past the end of the file")));
-        }
-        let parsed = safetensors::parse_header(&bytes, len).map_err(|m| file_err(&origin, m))?;
-        let model = Model::for_header(&parsed, &origin)?;
-        let end = parsed.file_len;
-        grow(&mut bytes, end, &origin)?;
-        let got = 8 + n + read_full(&mut f, &mut bytes[8 + n..]).map_err(io)?;
-        if got != end {
-            return Err(file_err(&origin, format!("the file ends at byte {got}, but its tensors run to byte {end}")));
-        }
-        if f.read(&mut [0u8; 1]).map_err(io)? != 0 {
-            return Err(file_err(&origin, format!("the file runs on past byte {end}, where its tensors end")));
-        }
+        let mut model = None;
+        let (bytes, parsed) = safetensors::read_checked(path, |p| {
+            model = Some(Model::for_header(p, &origin)?);
+            Ok(())
+        })
+        .map_err(|e| match e {
+            safetensors::ReadError::Io(source) => ModelError::Io { path: origin.clone(), source },
+            safetensors::ReadError::Format(m) => file_err(&origin, m),
+            safetensors::ReadError::Check(e) => e,
+        })?;
+        let model = model.ok_or_else(|| file_err(&origin, "the header was not checked"))?;
         Model::fill_from(model, parsed, &bytes, &origin)
     }
-}
-
-/// Reads into `buf` until it is full or the reader ends; the bytes read.
-fn read_full(r: &mut impl std::io::Read, buf: &mut [u8]) -> std::io::Result<usize> {
-    let mut got = 0;
-    while got < buf.len() {
-        match r.read(&mut buf[got..]) {
-            Ok(0) => break,
-            Ok(k) => got += k,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(got)
-}
-
-/// Grows `bytes` to `len` zeroed bytes, reporting a length it cannot hold.
-fn grow(bytes: &mut Vec<u8>, len: usize, origin: &str) -> Result<(), ModelError> {
-    bytes
-        .try_reserve_exact(len.saturating_sub(bytes.len()))
-        .map_err(|_| file_err(origin, format!("cannot hold the file's {len} bytes in memory")))?;
-    bytes.resize(len, 0);
-    Ok(())
 }
 
 /// Writes `bytes` to `path` atomically: a temp file in the same directory,

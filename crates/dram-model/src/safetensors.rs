@@ -175,6 +175,81 @@ pub fn parse_header(head: &[u8], file_len: Option<u64>) -> Result<Parsed, String
     }
 }
 
+/// What [`read_checked`] met: the file could not be read, it is not a valid
+/// safetensors file (a one-line message), or the caller's check refused its
+/// header.
+#[derive(Debug)]
+pub enum ReadError<E> {
+    /// Reading the file failed.
+    Io(std::io::Error),
+    /// The file is not a valid safetensors file.
+    Format(String),
+    /// The caller's check of the header refused it.
+    Check(E),
+}
+
+/// Reads the safetensors file at `path` header first: the header is parsed
+/// and handed to `check`, and only if it passes is the data read, so a
+/// wrong file (a video, another model, a device) is refused after its
+/// header instead of being read into memory whole. A regular file's length
+/// is checked against the header (all of [`parse`]'s checks); a pipe is
+/// read to where its tensors end and refused if it ends early or runs on.
+/// Returns the whole file and its parsed header.
+pub fn read_checked<E>(
+    path: &std::path::Path,
+    check: impl FnOnce(&Parsed) -> Result<(), E>,
+) -> Result<(Vec<u8>, Parsed), ReadError<E>> {
+    use std::io::Read;
+    let mut f = std::fs::File::open(path).map_err(ReadError::Io)?;
+    let meta = f.metadata().map_err(ReadError::Io)?;
+    // A regular file's length is known up front; a pipe's is not, and its
+    // header then says where the data ends.
+    let len = meta.is_file().then_some(meta.len());
+    let mut bytes = vec![0u8; 8];
+    let got = read_full(&mut f, &mut bytes).map_err(ReadError::Io)?;
+    let n = header_len(&bytes[..got], len.unwrap_or(if got < 8 { got as u64 } else { u64::MAX }))
+        .map_err(ReadError::Format)?;
+    grow(&mut bytes, 8 + n).map_err(ReadError::Format)?;
+    if read_full(&mut f, &mut bytes[8..]).map_err(ReadError::Io)? != n {
+        return Err(ReadError::Format(format!("header length {n} runs past the end of the file")));
+    }
+    let parsed = parse_header(&bytes, len).map_err(ReadError::Format)?;
+    check(&parsed).map_err(ReadError::Check)?;
+    let end = parsed.file_len;
+    grow(&mut bytes, end).map_err(ReadError::Format)?;
+    let got = 8 + n + read_full(&mut f, &mut bytes[8 + n..]).map_err(ReadError::Io)?;
+    if got != end {
+        return Err(ReadError::Format(format!("the file ends at byte {got}, but its tensors run to byte {end}")));
+    }
+    if f.read(&mut [0u8; 1]).map_err(ReadError::Io)? != 0 {
+        return Err(ReadError::Format(format!("the file runs on past byte {end}, where its tensors end")));
+    }
+    Ok((bytes, parsed))
+}
+
+/// Reads into `buf` until it is full or the reader ends; the bytes read.
+fn read_full(r: &mut impl std::io::Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut got = 0;
+    while got < buf.len() {
+        match r.read(&mut buf[got..]) {
+            Ok(0) => break,
+            Ok(k) => got += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(got)
+}
+
+/// Grows `bytes` to `len` zeroed bytes, reporting a length it cannot hold.
+fn grow(bytes: &mut Vec<u8>, len: usize) -> Result<(), String> {
+    bytes
+        .try_reserve_exact(len.saturating_sub(bytes.len()))
+        .map_err(|_| format!("cannot hold the file's {len} bytes in memory"))?;
+    bytes.resize(len, 0);
+    Ok(())
+}
+
 /// The values of an F32 entry (little-endian, any alignment).
 pub fn f32_values(bytes: &[u8], e: &Entry) -> Result<Vec<f32>, String> {
     if e.dtype != "F32" {

@@ -79,22 +79,14 @@ pub(crate) fn save(path: &Path, model: &Model, st: &RunState, fingerprint: &str)
     Ok(())
 }
 
-pub(crate) fn load(
-    path: &Path,
-    model: &mut Model,
-    fingerprint: &str,
-    adam_cfg: crate::adam::AdamConfig,
-    with_ema: bool,
-) -> Result<RunState, TrainError> {
-    let p = path.display().to_string();
-    let bad = |m: String| TrainError::Checkpoint { path: p.clone(), message: m };
-    let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
-    let parsed = safetensors::parse(&bytes).map_err(bad)?;
-    let cfg = parsed.meta("dram.config").ok_or_else(|| bad("not a dram checkpoint (no dram.config)".into()))?;
+/// The checks of a checkpoint's header: a dram checkpoint of this model's
+/// config, of a run with this fingerprint.
+fn check_header(parsed: &safetensors::Parsed, model: &Model, fingerprint: &str) -> Result<(), String> {
+    let cfg = parsed.meta("dram.config").ok_or("not a dram checkpoint (no dram.config)")?;
     if Json::parse(cfg).ok() != Some(model.config().to_json()) {
-        return Err(bad("it was written for a model of another kind or size".into()));
+        return Err("it was written for a model of another kind or size".into());
     }
-    let fp = parsed.meta("dram.fingerprint").ok_or_else(|| bad("no fingerprint".into()))?;
+    let fp = parsed.meta("dram.fingerprint").ok_or("no fingerprint")?;
     if fp != fingerprint {
         let (a, b) = (Json::parse(fp).ok(), Json::parse(fingerprint).ok());
         let diff = match (a, b) {
@@ -107,11 +99,30 @@ pub(crate) fn load(
                 .map(|(k, _)| k.clone()),
             _ => None,
         };
-        return Err(bad(format!(
+        return Err(format!(
             "it belongs to a run with other settings or data (first difference: {}); resume with the same settings and sessions, or start a new run",
             diff.unwrap_or_else(|| "?".into())
-        )));
+        ));
     }
+    Ok(())
+}
+
+pub(crate) fn load(
+    path: &Path,
+    model: &mut Model,
+    fingerprint: &str,
+    adam_cfg: crate::adam::AdamConfig,
+    with_ema: bool,
+) -> Result<RunState, TrainError> {
+    let p = path.display().to_string();
+    let bad = |m: String| TrainError::Checkpoint { path: p.clone(), message: m };
+    // The header first: a wrong file (the model instead of its checkpoint,
+    // or anything large) is refused before its data is read.
+    let (bytes, parsed) =
+        safetensors::read_checked(path, |parsed| check_header(parsed, model, fingerprint)).map_err(|e| match e {
+            safetensors::ReadError::Io(e) => bad(e.to_string()),
+            safetensors::ReadError::Format(m) | safetensors::ReadError::Check(m) => bad(m),
+        })?;
     let n = model.params().len();
     let get = |name: &str, len: usize| -> Result<Vec<f32>, TrainError> {
         let e = parsed.entry(name).ok_or_else(|| bad(format!("missing tensor {name:?}")))?;
@@ -207,6 +218,29 @@ mod tests {
             frames_seen: 1234,
             done: false,
         }
+    }
+
+    /// The header is checked before the data is read: a checkpoint of
+    /// another run, or one followed by 64 GiB (sparse) that are not its
+    /// tensors, is refused after the header (it was read whole first).
+    #[test]
+    fn a_wrong_checkpoint_is_refused_by_its_header() {
+        let joints: Vec<String> = (0..2).map(|i| format!("j{i}")).collect();
+        let cfg = ModelConfig::new(Kind::AvatarMonadic, Variant::Tcn, Preset::Tiny, 3, joints, 30.0).unwrap();
+        let saved = Model::init(cfg.clone(), 1).unwrap();
+        let dir = std::env::temp_dir().join(format!("dram-train-ckpt-hdr-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("run.ckpt");
+        save(&path, &saved, &state(saved.params().len()), "fp").unwrap();
+        let mut m = Model::init(cfg, 2).unwrap();
+        let before = m.params().to_vec();
+        let e = load(&path, &mut m, "other", AdamConfig::default(), false).unwrap_err().to_string();
+        assert!(e.contains("other settings or data"), "{e}");
+        std::fs::OpenOptions::new().write(true).open(&path).unwrap().set_len(64 << 30).unwrap();
+        let e = load(&path, &mut m, "fp", AdamConfig::default(), false).unwrap_err().to_string();
+        assert!(e.contains("bytes after the last tensor are not covered") && e.contains("run.ckpt"), "{e}");
+        assert_eq!(m.params(), &before[..]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
