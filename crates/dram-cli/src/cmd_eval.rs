@@ -272,7 +272,7 @@ pub(crate) fn main(a: &crate::EvalArgs) -> Result<(), String> {
             sessions[0].fps()
         );
     }
-    crate::sessions::refuse_overwriting(&a.out, std::iter::once(a.model.as_path()), "--model")?;
+    crate::sessions::refuse_overwriting(&a.out, &a.model, "--model")?;
     let refs = EvalSessions::new(&sessions.iter().collect::<Vec<_>>())?;
     let r = run(&model, &refs, ratio, a.seed_seconds, !a.raw_feedback, !a.no_drift, !a.no_reaction, a.frames)?;
     let json = to_json(&r, a.frames);

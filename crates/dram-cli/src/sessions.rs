@@ -282,19 +282,13 @@ pub(crate) fn check_consistent<T: Session>(sessions: &[T]) -> Result<(), String>
     Ok(())
 }
 
-/// An output path that is one of the command's inputs (`inputs`, named by
-/// their flag in the error) is refused: `dram eval --out MODEL` replaced
-/// the model with its report.
-pub(crate) fn refuse_overwriting<'a>(
-    out: &Path,
-    inputs: impl IntoIterator<Item = &'a Path>,
-    flag: &str,
-) -> Result<(), String> {
-    let Ok(o) = out.canonicalize() else { return Ok(()) };
-    for i in inputs {
-        if i.canonicalize().is_ok_and(|c| c == o) {
-            return Err(format!("--out {}: is the {flag} it reads; choose another output", out.display()));
-        }
+/// An output path that is the command's input `input` (named by its flag
+/// in the error) is refused: `dram eval --out MODEL` replaced the model with
+/// its report.
+pub(crate) fn refuse_overwriting(out: &Path, input: &Path, flag: &str) -> Result<(), String> {
+    let (Ok(o), Ok(i)) = (out.canonicalize(), input.canonicalize()) else { return Ok(()) };
+    if o == i {
+        return Err(format!("--out {}: is the {flag} it reads; choose another output", out.display()));
     }
     Ok(())
 }

@@ -97,6 +97,14 @@ fn small_table(f: &Fixture) -> &'static (PathBuf, Vec<String>) {
     })
 }
 
+/// `dram render` of the fixture's model and session into `bad/<out>` with
+/// `--seed-seconds <seconds>`.
+fn render_seed(f: &Fixture, out: &str, seconds: &str) -> Seen {
+    let mut a = vec!["render".into(), "--model".into(), p(&f.model), "--session".into(), p(&f.session)];
+    a.extend(["--out".into(), p(&f.dir.join("bad").join(out)), "--seed-seconds".into(), seconds.into()]);
+    cli(a)
+}
+
 /// Copies the directory `from` to `to` (files and subdirectories).
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
@@ -1421,38 +1429,14 @@ fn rows() -> Vec<Row> {
         "--seed-seconds as long as the session",
         "exit 1",
         "--seed-seconds 1000 (90000 frames) leaves none to forecast",
-        Box::new(|f| {
-            cli(vec![
-                "render".into(),
-                "--model".into(),
-                p(&f.model),
-                "--session".into(),
-                p(&f.session),
-                "--out".into(),
-                p(&f.dir.join("bad/long_seed.html")),
-                "--seed-seconds".into(),
-                "1000".into(),
-            ])
-        }),
+        Box::new(|f| render_seed(f, "long_seed.html", "1000")),
     );
     add(
         "cli render",
         "--seed-seconds not a finite time",
         "exit 1",
         "--seed-seconds inf: expected a finite number of seconds >= 0",
-        Box::new(|f| {
-            cli(vec![
-                "render".into(),
-                "--model".into(),
-                p(&f.model),
-                "--session".into(),
-                p(&f.session),
-                "--out".into(),
-                p(&f.dir.join("bad/inf_seed.html")),
-                "--seed-seconds".into(),
-                "inf".into(),
-            ])
-        }),
+        Box::new(|f| render_seed(f, "inf_seed.html", "inf")),
     );
     add(
         "cli train",

@@ -239,19 +239,23 @@ mod tests {
         // Gradients accumulate onto non-zero buffers.
         let (dw0, db0, dx0) =
             (rng.vec(w.len(), -1.0, 1.0), rng.vec(bias.len(), -1.0, 1.0), rng.vec(x.len(), -1.0, 1.0));
-        let (mut dw, mut db, mut dx) = (to32(&dw0), to32(&db0), to32(&dx0));
-        conv1d_backward(
-            k,
-            dims,
-            seq,
-            ConvParams { weight: &w, bias: &bias },
-            &x,
-            &dy,
-            ConvGrads { dweight: &mut dw, dbias: &mut db },
-            Some(&mut dx),
-            &mut ws,
-        )
-        .map_err(|e| e.to_string())?;
+        // `dw, db, dx` plus one backward, with workspace `ws`.
+        let backward = |ws: &mut ConvWorkspace, (mut dw, mut db, mut dx): (Vec<f32>, Vec<f32>, Vec<f32>)| {
+            conv1d_backward(
+                k,
+                dims,
+                seq,
+                ConvParams { weight: &w, bias: &bias },
+                &x,
+                &dy,
+                ConvGrads { dweight: &mut dw, dbias: &mut db },
+                Some(&mut dx),
+                ws,
+            )
+            .map(|()| (dw, db, dx))
+            .map_err(|e| e.to_string())
+        };
+        let (dw, db, dx) = backward(&mut ws, (to32(&dw0), to32(&db0), to32(&dx0)))?;
         let (mut dw64, mut db64, mut dx64) = (to64(&to32(&dw0)), to64(&to32(&db0)), to64(&to32(&dx0)));
         conv1d_backward_ref(
             dims,
@@ -271,23 +275,8 @@ mod tests {
         // used above and one with a fresh workspace give the same bits (a
         // scratch not cleared before its sum passed every case above, each
         // with a fresh workspace).
-        let backward = |ws: &mut ConvWorkspace| {
-            let (mut dw, mut db, mut dx) = (vec![0.0f32; w.len()], vec![0.0f32; bias.len()], vec![0.0f32; x.len()]);
-            conv1d_backward(
-                k,
-                dims,
-                seq,
-                ConvParams { weight: &w, bias: &bias },
-                &x,
-                &dy,
-                ConvGrads { dweight: &mut dw, dbias: &mut db },
-                Some(&mut dx),
-                ws,
-            )
-            .map(|()| (dw, db, dx))
-            .map_err(|e| e.to_string())
-        };
-        let (reused, fresh) = (backward(&mut ws)?, backward(&mut ConvWorkspace::new())?);
+        let zeros = || (vec![0.0f32; w.len()], vec![0.0f32; bias.len()], vec![0.0f32; x.len()]);
+        let (reused, fresh) = (backward(&mut ws, zeros())?, backward(&mut ConvWorkspace::new(), zeros())?);
         if reused != fresh {
             return Err("a backward with a used workspace differs from one with a fresh workspace".into());
         }

@@ -220,18 +220,25 @@ mod tests {
         }
     }
 
+    /// A tiny model's config, the model and the directory and path of its
+    /// checkpoint (fingerprint `"fp"`, the run state of [`state`]).
+    fn saved_checkpoint(tag: &str) -> (ModelConfig, Model, std::path::PathBuf, std::path::PathBuf) {
+        let joints: Vec<String> = (0..2).map(|i| format!("j{i}")).collect();
+        let cfg = ModelConfig::new(Kind::AvatarMonadic, Variant::Tcn, Preset::Tiny, 3, joints, 30.0).unwrap();
+        let saved = Model::init(cfg.clone(), 1).unwrap();
+        let dir = std::env::temp_dir().join(format!("dram-train-ckpt-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("run.ckpt");
+        save(&path, &saved, &state(saved.params().len()), "fp").unwrap();
+        (cfg, saved, dir, path)
+    }
+
     /// The header is checked before the data is read: a checkpoint of
     /// another run, or one followed by 64 GiB (sparse) that are not its
     /// tensors, is refused after the header (it was read whole first).
     #[test]
     fn a_wrong_checkpoint_is_refused_by_its_header() {
-        let joints: Vec<String> = (0..2).map(|i| format!("j{i}")).collect();
-        let cfg = ModelConfig::new(Kind::AvatarMonadic, Variant::Tcn, Preset::Tiny, 3, joints, 30.0).unwrap();
-        let saved = Model::init(cfg.clone(), 1).unwrap();
-        let dir = std::env::temp_dir().join(format!("dram-train-ckpt-hdr-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("run.ckpt");
-        save(&path, &saved, &state(saved.params().len()), "fp").unwrap();
+        let (cfg, _, dir, path) = saved_checkpoint("hdr");
         let mut m = Model::init(cfg, 2).unwrap();
         let before = m.params().to_vec();
         let e = load(&path, &mut m, "other", AdamConfig::default(), false).unwrap_err().to_string();
@@ -245,13 +252,7 @@ mod tests {
 
     #[test]
     fn a_checkpoint_that_fails_half_way_leaves_the_model_as_it_was() {
-        let joints: Vec<String> = (0..2).map(|i| format!("j{i}")).collect();
-        let cfg = ModelConfig::new(Kind::AvatarMonadic, Variant::Tcn, Preset::Tiny, 3, joints, 30.0).unwrap();
-        let saved = Model::init(cfg.clone(), 1).unwrap();
-        let dir = std::env::temp_dir().join(format!("dram-train-ckpt-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("run.ckpt");
-        save(&path, &saved, &state(saved.params().len()), "fp").unwrap();
+        let (cfg, saved, dir, path) = saved_checkpoint("half");
         // It loads whole into another model of the same config.
         let mut m = Model::init(cfg.clone(), 2).unwrap();
         let back = load(&path, &mut m, "fp", AdamConfig::default(), false).unwrap();
