@@ -73,7 +73,7 @@ fn model(variant: Variant, seed: u64) -> Result<Model, Box<dyn std::error::Error
     let cfg = ModelConfig::new(Kind::Dram, variant, Preset::Paper, 25, joints, 90.0)?;
     let mut m = Model::init(cfg, seed)?;
     let (a, p) = (m.config().a, m.config().p);
-    let stats = |d: usize, s: u64| Stats { mean: values(d, s, -0.3, 0.3), std: values(d, s + 1, 0.5, 1.5) };
+    let stats = |d: usize, s: u64| Stats::new(values(d, s, -0.3, 0.3), values(d, s + 1, 0.5, 1.5)).unwrap();
     m.set_norm(Normalization {
         avatar_audio: stats(a, seed + 1),
         avatar_pose: stats(p, seed + 3),

@@ -33,7 +33,7 @@ pub(crate) fn tiny_model(kind: Kind, variant: Variant, seed: u64) -> Model {
     let joints = vec!["joint_0".to_string(), "joint_1".to_string()];
     let cfg = ModelConfig::new(kind, variant, Preset::Tiny, 3, joints, 90.0).unwrap();
     let mut m = Model::init(cfg, seed).unwrap();
-    let stats = |d: usize, s: u64| Stats { mean: values(d, s, -0.5, 0.5), std: values(d, s + 1, 0.5, 2.0) };
+    let stats = |d: usize, s: u64| Stats::new(values(d, s, -0.5, 0.5), values(d, s + 1, 0.5, 2.0)).unwrap();
     let norm = Normalization {
         avatar_audio: stats(3, seed + 10),
         avatar_pose: stats(8, seed + 20),

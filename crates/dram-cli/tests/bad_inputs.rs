@@ -1056,6 +1056,33 @@ fn rows() -> Vec<Row> {
         }),
     );
     add(
+        "cli train",
+        "resume onto other recordings of the same names and lengths",
+        "exit 1",
+        "other recordings",
+        Box::new(|f| {
+            let data = f.dir.join("bad").join("resume_other_data");
+            copy_dir(&f.data, &data);
+            let out = f.dir.join("bad").join("other_data.safetensors");
+            let mut args = s(&["train", "--sessions"]);
+            args.extend([p(&data), "--out".into(), p(&out)]);
+            args.extend(s(&["--kind", "dram", "--preset", "tiny", "--epochs", "1", "--steps-per-epoch", "1"]));
+            args.extend(s(&["--window", "16", "--batch", "2", "--quiet"]));
+            let first = cli(args.clone());
+            assert_eq!(first.kind, "exit 0", "{}", first.message);
+            // Every session's interlocutor pose negated (the same rotations,
+            // other numbers): same names, same lengths, other recordings.
+            for e in std::fs::read_dir(data.join("sessions")).unwrap() {
+                let file = e.unwrap().path().join("human_pose.npy");
+                let mut a = dram_data::npy::read(&file).unwrap();
+                a.data.iter_mut().for_each(|v| *v = -*v);
+                dram_data::npy::write(&file, &a).unwrap();
+            }
+            args.extend(["--resume".to_string(), p(&out.with_extension("ckpt"))]);
+            cli(args)
+        }),
+    );
+    add(
         "cli forecast",
         "model file missing",
         "exit 1",

@@ -302,10 +302,30 @@ impl PckCurve {
         }
     }
 
-    /// The frame-weighted mean of curves over the same sigmas.
-    pub fn pool(items: &[&PckCurve]) -> PckCurve {
+    /// The frame-weighted mean of curves over the same sigmas; curves over
+    /// other sigmas (or whose values are not one per sigma) are an error
+    /// naming the curve.
+    pub fn pool(items: &[&PckCurve]) -> Result<PckCurve, EvalError> {
         let frames: usize = items.iter().map(|c| c.frames).sum();
         let sigmas = items.first().map(|c| c.sigmas.clone()).unwrap_or_default();
+        for (i, c) in items.iter().enumerate() {
+            if c.sigmas != sigmas {
+                return Err(EvalError::Mismatch(format!(
+                    "PCK curve {i} is over the sigmas {:?}, curve 0 over {sigmas:?}: only curves over the same sigmas pool",
+                    c.sigmas
+                )));
+            }
+            let short = std::iter::once(("overall", &c.overall))
+                .chain(c.groups.iter().map(|g| (g.group.name(), &g.values)))
+                .find(|(_, v)| v.len() != sigmas.len());
+            if let Some((what, v)) = short {
+                return Err(EvalError::Mismatch(format!(
+                    "PCK curve {i} has {} {what} values for {} sigmas",
+                    v.len(),
+                    sigmas.len()
+                )));
+            }
+        }
         let wmean = |vals: &[(f64, &Vec<f64>)]| -> Vec<f64> {
             let tw: f64 = vals.iter().map(|v| v.0).sum();
             (0..sigmas.len())
@@ -329,7 +349,7 @@ impl PckCurve {
                 groups.push(GroupCurve { group: g, values: wmean(&have) });
             }
         }
-        PckCurve { frames, sigmas, overall, groups }
+        Ok(PckCurve { frames, sigmas, overall, groups })
     }
 }
 
@@ -774,7 +794,7 @@ pub fn evaluate<S: SessionSource + ?Sized>(
         let pooled = Metrics {
             frames,
             ape: ApeSummary::pool(&metrics.iter().map(|m| &m.ape).collect::<Vec<_>>()),
-            pck: PckCurve::pool(&metrics.iter().map(|m| &m.pck).collect::<Vec<_>>()),
+            pck: PckCurve::pool(&metrics.iter().map(|m| &m.pck).collect::<Vec<_>>())?,
             angle_deg: angle,
         };
         let rw: Vec<&ApeSummary> = results.iter().filter_map(|r| r.0.reaction_windows.as_ref()).collect();
@@ -1167,5 +1187,29 @@ mod tests {
             let set = of(&[t]);
             assert!(EventType::ALL.iter().all(|&u| set.contains(u) == (u == t)), "{t:?}");
         }
+    }
+
+    /// Curves pool frame-weighted; curves over other sigmas, or with values
+    /// missing, are refused (they were pooled as if over the first's).
+    #[test]
+    fn pck_curves_pool_only_over_the_same_sigmas() {
+        let curve = |frames: usize, sigmas: &[f64], v: &[f64]| PckCurve {
+            frames,
+            sigmas: sigmas.to_vec(),
+            overall: v.to_vec(),
+            groups: vec![GroupCurve { group: Group::Head, values: v.to_vec() }],
+        };
+        let (a, b) = (curve(1, &[1.0, 2.0], &[0.0, 0.5]), curve(3, &[1.0, 2.0], &[0.4, 0.9]));
+        let p = PckCurve::pool(&[&a, &b]).unwrap();
+        assert_eq!((p.frames, p.sigmas.clone()), (4, vec![1.0, 2.0]));
+        assert!((p.overall[0] - 0.3).abs() < 1e-12 && (p.overall[1] - 0.8).abs() < 1e-12, "{:?}", p.overall);
+        assert_eq!(p.groups[0].values, p.overall);
+        let e = PckCurve::pool(&[&a, &curve(3, &[1.0, 3.0], &[0.4, 0.9])]).unwrap_err().to_string();
+        assert!(e.contains("curve 1") && e.contains("[1.0, 3.0]") && e.contains("[1.0, 2.0]"), "{e}");
+        let mut short = b.clone();
+        short.groups[0].values.pop();
+        let e = PckCurve::pool(&[&a, &short]).unwrap_err().to_string();
+        assert!(e.contains("curve 1 has 1 Head values for 2 sigmas"), "{e}");
+        assert_eq!(PckCurve::pool(&[]).unwrap().frames, 0);
     }
 }

@@ -44,8 +44,8 @@ impl Model {
             .collect();
         let dims: Vec<[usize; 1]> = self.norm().streams().iter().map(|(_, s)| [s.dim()]).collect();
         for ((mean, std, s), d) in names.iter().zip(&dims) {
-            tensors.push(TensorRef { name: mean, shape: d, data: &s.mean });
-            tensors.push(TensorRef { name: std, shape: d, data: &s.std });
+            tensors.push(TensorRef { name: mean, shape: d, data: s.mean() });
+            tensors.push(TensorRef { name: std, shape: d, data: s.std() });
         }
         let mut meta = vec![
             (CONFIG_KEY.to_string(), self.config().to_json().to_string_compact()),
@@ -152,7 +152,7 @@ impl Model {
             params[t.range()].copy_from_slice(&get(&t.name, &t.shape)?);
         }
         let stats = |name: &str, d: usize| -> Result<Stats, ModelError> {
-            Ok(Stats { mean: get(&format!("norm.{name}.mean"), &[d])?, std: get(&format!("norm.{name}.std"), &[d])? })
+            Stats::new(get(&format!("norm.{name}.mean"), &[d])?, get(&format!("norm.{name}.std"), &[d])?)
         };
         let norm = Normalization {
             avatar_audio: stats("avatar_audio", a)?,

@@ -946,7 +946,7 @@ pub(crate) mod testutil {
         for v in m.params_mut() {
             *v = (rng.normal() * scale) as f32;
         }
-        let mut stats = |d: usize| Stats { mean: rng.vec_f32(d, -0.5, 0.5), std: rng.vec_f32(d, 0.5, 2.0) };
+        let mut stats = |d: usize| Stats::new(rng.vec_f32(d, -0.5, 0.5), rng.vec_f32(d, 0.5, 2.0)).unwrap();
         let norm = Normalization {
             avatar_audio: stats(3),
             avatar_pose: stats(8),

@@ -14,19 +14,44 @@ pub const STD_FLOOR: f64 = 1e-6;
 /// (about 1 degree of rotation); see [`StatsAccumulator::finish_with_floor`].
 pub const POSE_STD_FLOOR: f64 = 0.01;
 
-/// Mean and standard deviation per dimension of one stream.
+/// Mean and standard deviation per dimension of one stream: as many of one
+/// as of the other (the constructors see to it, so no method indexes past
+/// either). A model checks the values (finite, `std > 0`) and the
+/// dimension when it takes them ([`Normalization::validate`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stats {
-    /// Per-dimension mean.
-    pub mean: Vec<f32>,
-    /// Per-dimension standard deviation (never below [`STD_FLOOR`]).
-    pub std: Vec<f32>,
+    mean: Vec<f32>,
+    std: Vec<f32>,
 }
 
 impl Stats {
     /// Mean 0, std 1: normalisation is the identity.
     pub fn identity(dim: usize) -> Stats {
         Stats { mean: vec![0.0; dim], std: vec![1.0; dim] }
+    }
+
+    /// Per-dimension `mean` and `std` `[dim]` each; of other lengths, an
+    /// error naming both.
+    pub fn new(mean: Vec<f32>, std: Vec<f32>) -> Result<Stats, ModelError> {
+        if mean.len() != std.len() {
+            return Err(ModelError::Incompatible(format!(
+                "normalisation statistics: mean has {} values and std {}; they must have one per dimension each",
+                mean.len(),
+                std.len()
+            )));
+        }
+        Ok(Stats { mean, std })
+    }
+
+    /// Per-dimension mean `[dim]`.
+    pub fn mean(&self) -> &[f32] {
+        &self.mean
+    }
+
+    /// Per-dimension standard deviation `[dim]` (from
+    /// [`StatsAccumulator::finish`]: never below [`STD_FLOOR`]).
+    pub fn std(&self) -> &[f32] {
+        &self.std
     }
 
     /// Dimension.
@@ -60,8 +85,9 @@ impl Stats {
         }
     }
 
-    /// Normalises the dimensions `offset..offset + raw.len()` of one frame.
-    pub fn normalize_dims(&self, raw: &[f32], offset: usize, out: &mut [f32]) {
+    /// Normalises the dimensions `offset..offset + raw.len()` of one frame
+    /// (`offset + raw.len() <= dim`, `out` as long as `raw`).
+    pub(crate) fn normalize_dims(&self, raw: &[f32], offset: usize, out: &mut [f32]) {
         for (i, (o, r)) in out.iter_mut().zip(raw).enumerate() {
             *o = (r - self.mean[offset + i]) / self.std[offset + i];
         }
@@ -137,10 +163,19 @@ impl StatsAccumulator {
         }
     }
 
-    /// Merges another accumulator (order matters only in the last bits).
-    pub fn merge(&mut self, other: &StatsAccumulator) {
+    /// Merges another accumulator of the same dimension (order matters only
+    /// in the last bits); of another, an error naming both (and `self` is
+    /// unchanged).
+    pub fn merge(&mut self, other: &StatsAccumulator) -> Result<(), ModelError> {
+        if other.mean.len() != self.mean.len() {
+            return Err(ModelError::Incompatible(format!(
+                "statistics of dimension {} cannot be merged into statistics of dimension {}",
+                other.mean.len(),
+                self.mean.len()
+            )));
+        }
         if other.n == 0.0 {
-            return;
+            return Ok(());
         }
         let n = self.n + other.n;
         for i in 0..self.mean.len() {
@@ -149,6 +184,7 @@ impl StatsAccumulator {
             self.m2[i] += other.m2[i] + delta * delta * self.n * other.n / n;
         }
         self.n = n;
+        Ok(())
     }
 
     /// Frames seen.
@@ -243,7 +279,7 @@ mod tests {
         let (mut a, mut b) = (StatsAccumulator::new(2), StatsAccumulator::new(2));
         a.add(&data[..14]);
         b.add(&data[14..]);
-        a.merge(&b);
+        a.merge(&b).unwrap();
         let m = a.finish();
         for d in 0..2 {
             assert!((m.mean[d] - s.mean[d]).abs() < 1e-6 && (m.std[d] - s.std[d]).abs() < 1e-6);
@@ -272,5 +308,30 @@ mod tests {
         assert_eq!(f.std, vec![0.01, 1.0]);
         assert!(acc.finish().std[0] < 1e-4);
         assert!(Stats { mean: vec![0.0], std: vec![0.0] }.validate("x", 1).unwrap_err().contains("x.std[0]"));
+    }
+
+    /// Statistics of mismatched lengths cannot be made (a `Stats { mean:
+    /// [2 values], std: [1] }` built by hand made `normalize` index past
+    /// `std`), nor accumulators of two dimensions merged (it indexed past
+    /// the smaller one); both are errors naming the sizes.
+    #[test]
+    fn mismatched_statistics_are_refused_not_indexed() {
+        let e = Stats::new(vec![0.0, 1.0], vec![1.0]).unwrap_err().to_string();
+        assert!(e.contains("mean has 2 values and std 1"), "{e}");
+        let s = Stats::new(vec![1.0, 2.0], vec![2.0, 4.0]).unwrap();
+        assert_eq!((s.mean(), s.std(), s.dim()), (&[1.0, 2.0][..], &[2.0, 4.0][..], 2));
+        let mut out = [0.0; 2];
+        s.normalize(&[3.0, 6.0], &mut out);
+        assert_eq!(out, [1.0, 1.0]);
+        let mut a = StatsAccumulator::new(3);
+        a.add(&[1.0, 2.0, 3.0]);
+        let mut b = StatsAccumulator::new(2);
+        b.add(&[1.0, 2.0, 3.0, 4.0]);
+        let before = a.finish();
+        let e = a.merge(&b).unwrap_err().to_string();
+        assert!(e.contains("dimension 2") && e.contains("dimension 3"), "{e}");
+        assert_eq!(a.finish(), before);
+        let e = b.merge(&a).unwrap_err().to_string();
+        assert!(e.contains("dimension 3") && e.contains("dimension 2"), "{e}");
     }
 }

@@ -7,6 +7,7 @@
 
 use crate::adam::Adam;
 use crate::error::TrainError;
+use crate::trainer::RECORDINGS;
 use dram_model::json::Json;
 use dram_model::safetensors::{self, TensorRef};
 use dram_model::{Model, Normalization, Stats, atomic_write};
@@ -54,8 +55,8 @@ pub(crate) fn save(path: &Path, model: &Model, st: &RunState, fingerprint: &str)
         norm.streams().iter().map(|(k, s)| (format!("norm.{k}.mean"), format!("norm.{k}.std"), *s)).collect();
     let dims: Vec<[usize; 1]> = names.iter().map(|(_, _, s)| [s.dim()]).collect();
     for ((m, s, st), d) in names.iter().zip(&dims) {
-        tensors.push(TensorRef { name: m, shape: d, data: &st.mean });
-        tensors.push(TensorRef { name: s, shape: d, data: &st.std });
+        tensors.push(TensorRef { name: m, shape: d, data: st.mean() });
+        tensors.push(TensorRef { name: s, shape: d, data: st.std() });
     }
     let hist = Json::Arr(st.history.iter().map(|(a, b)| Json::Arr(vec![num(*a), num(*b)])).collect());
     let state = Json::Obj(vec![
@@ -79,6 +80,20 @@ pub(crate) fn save(path: &Path, model: &Model, st: &RunState, fingerprint: &str)
     Ok(())
 }
 
+/// Whether a checkpoint's fingerprint `fp` that has no recordings hash
+/// (written before there was one) equals this run's `fingerprint` with its
+/// hash left out: such checkpoints resume as they did.
+fn matches_without_recordings(fp: &str, fingerprint: &str) -> bool {
+    let (Ok(Json::Obj(theirs)), Ok(Json::Obj(mut ours))) = (Json::parse(fp), Json::parse(fingerprint)) else {
+        return false;
+    };
+    if theirs.iter().any(|(k, _)| k == RECORDINGS) {
+        return false;
+    }
+    ours.retain(|(k, _)| k != RECORDINGS);
+    Json::Obj(theirs) == Json::Obj(ours)
+}
+
 /// The checks of a checkpoint's header: a dram checkpoint of this model's
 /// config, of a run with this fingerprint.
 fn check_header(parsed: &safetensors::Parsed, model: &Model, fingerprint: &str) -> Result<(), String> {
@@ -87,7 +102,7 @@ fn check_header(parsed: &safetensors::Parsed, model: &Model, fingerprint: &str) 
         return Err("it was written for a model of another kind or size".into());
     }
     let fp = parsed.meta("dram.fingerprint").ok_or("no fingerprint")?;
-    if fp != fingerprint {
+    if fp != fingerprint && !matches_without_recordings(fp, fingerprint) {
         let (a, b) = (Json::parse(fp).ok(), Json::parse(fingerprint).ok());
         let diff = match (a, b) {
             // A setting that differs or that only the checkpoint has, else
@@ -99,6 +114,9 @@ fn check_header(parsed: &safetensors::Parsed, model: &Model, fingerprint: &str) 
                 .map(|(k, _)| k.clone()),
             _ => None,
         };
+        if diff.as_deref() == Some(RECORDINGS) {
+            return Err("it belongs to a run on other recordings (the sessions have the same names and lengths, but their data differ); resume on the run's own sessions, or start a new run".into());
+        }
         return Err(format!(
             "it belongs to a run with other settings or data (first difference: {}); resume with the same settings and sessions, or start a new run",
             diff.unwrap_or_else(|| "?".into())
@@ -160,7 +178,7 @@ pub(crate) fn load(
     };
     let (a, pd) = (model.config().a, model.config().p);
     let stats = |k: &str, d: usize| -> Result<Stats, TrainError> {
-        Ok(Stats { mean: get(&format!("norm.{k}.mean"), d)?, std: get(&format!("norm.{k}.std"), d)? })
+        Stats::new(get(&format!("norm.{k}.mean"), d)?, get(&format!("norm.{k}.std"), d)?).map_err(TrainError::Model)
     };
     let norm = Normalization {
         avatar_audio: stats("avatar_audio", a)?,
@@ -247,6 +265,32 @@ mod tests {
         let e = load(&path, &mut m, "fp", AdamConfig::default(), false).unwrap_err().to_string();
         assert!(e.contains("bytes after the last tensor are not covered") && e.contains("run.ckpt"), "{e}");
         assert_eq!(m.params(), &before[..]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A checkpoint written before the fingerprint held the recordings'
+    /// hash resumes when everything else matches; one with a hash must
+    /// match it.
+    #[test]
+    fn a_checkpoint_without_the_recordings_hash_resumes_as_before() {
+        let ours = r#"{"seed":"1","train":[["a",200]],"recordings":["00000000000000aa"]}"#;
+        assert!(matches_without_recordings(r#"{"seed":"1","train":[["a",200]]}"#, ours));
+        assert!(!matches_without_recordings(r#"{"seed":"2","train":[["a",200]]}"#, ours));
+        assert!(!matches_without_recordings(
+            r#"{"seed":"1","train":[["a",200]],"recordings":["00000000000000bb"]}"#,
+            ours
+        ));
+        assert!(!matches_without_recordings("not json", ours));
+        let (cfg, saved, dir, path) = saved_checkpoint("legacy");
+        let legacy = r#"{"seed":"1","train":[["a",200]]}"#;
+        save(&path, &saved, &state(saved.params().len()), legacy).unwrap();
+        let mut m = Model::init(cfg.clone(), 2).unwrap();
+        load(&path, &mut m, ours, AdamConfig::default(), false).unwrap();
+        assert_eq!(m.params(), saved.params());
+        save(&path, &saved, &state(saved.params().len()), &ours.replace("aa", "bb")).unwrap();
+        let e =
+            load(&path, &mut Model::init(cfg, 2).unwrap(), ours, AdamConfig::default(), false).unwrap_err().to_string();
+        assert!(e.contains("other recordings"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

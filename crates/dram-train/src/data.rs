@@ -142,6 +142,43 @@ impl Emphasis {
     }
 }
 
+/// Rows of each stream that [`content_hash`] reads.
+const HASH_ROWS: usize = 64;
+
+/// An FNV-1a hash of a session's recordings, for the resume fingerprint:
+/// its frame count, and of each stream (`a` audio, `p` pose columns) its
+/// width and [`HASH_ROWS`] rows spread evenly from the first to the last
+/// (all rows of a shorter session), bit for bit. Other recordings of the
+/// same shape differ in these rows; a change confined to rows not sampled
+/// is not seen (this is a guard against resuming on the wrong data, not a
+/// checksum). Reads a few hundred rows, whatever the session's length.
+pub(crate) fn content_hash(s: &TrainSession<'_>, a: usize, p: usize) -> Result<u64, TrainError> {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    let t = s.streams.frames();
+    eat(&(t as u64).to_le_bytes());
+    let n = HASH_ROWS.min(t);
+    let mut row = Vec::new();
+    for st in Stream::ALL {
+        let d = if st.is_pose() { p } else { a };
+        eat(&(d as u64).to_le_bytes());
+        row.resize(d, 0.0);
+        for i in 0..n {
+            // Evenly spread, first and last included.
+            let r = if n < 2 { 0 } else { i * (t - 1) / (n - 1) };
+            s.streams.read(st, r, 1, &mut row).map_err(|e| TrainError::Data(format!("session {}: {e}", s.name)))?;
+            for v in &row {
+                eat(&v.to_bits().to_le_bytes());
+            }
+        }
+    }
+    Ok(h)
+}
+
 /// Rows read at a time when scanning a session.
 const SCAN_ROWS: usize = 4096;
 
@@ -264,7 +301,7 @@ pub fn compute_normalization(sessions: &[TrainSession<'_>], a: usize, p: usize) 
             Ok(())
         })?;
         for (t, o) in acc.iter_mut().zip(&one) {
-            t.merge(o);
+            t.merge(o).map_err(TrainError::Model)?;
         }
     }
     Ok(Normalization {
@@ -496,8 +533,7 @@ mod tests {
         assert_eq!(b.mask, vec![1.0, 1.0, 1.0, 0.0, 0.0]);
         // Normalisation applies to the rows read, padding stays 0.
         let mut n = identity(1, 2);
-        n.avatar_audio.mean = vec![1.0];
-        n.avatar_audio.std = vec![2.0];
+        n.avatar_audio = dram_model::Stats::new(vec![1.0], vec![2.0]).unwrap();
         b.fill(&s, &[Window { session: 0, start: 1, len: 3 }], 5, &n).unwrap();
         assert_eq!(b.x, vec![0.0, 0.5, 1.0, 0.0, 0.0]);
     }

@@ -62,11 +62,13 @@ pub struct TrainConfig {
     /// Worker threads (0 = all cores). Does not change the result.
     pub threads: usize,
     /// Data-parallel shards per minibatch (fixed, so the result does not
-    /// depend on the thread count).
+    /// depend on the thread count), 1 to 4096.
     pub shards: usize,
     /// Where to write checkpoints (atomically), if anywhere.
     pub checkpoint: Option<PathBuf>,
-    /// Write a checkpoint every this many epochs.
+    /// Write a checkpoint every this many epochs (and, whatever this is,
+    /// after the last epoch, the early stop, and the epoch after which the
+    /// run is interrupted or reaches its time limit).
     pub checkpoint_every: usize,
     /// Stop after this much wall time (makes the run depend on the machine).
     pub time_limit: Option<Duration>,
@@ -241,6 +243,9 @@ impl TrainConfig {
         if self.shards == 0 {
             return bad("shards must be >= 1");
         }
+        if self.shards > MAX_SHARDS {
+            return bad("shards must be <= 4096 (a step has 4096 streams of random draws, one per shard)");
+        }
         if self.checkpoint_every == 0 {
             return bad("checkpoint_every must be >= 1");
         }
@@ -350,7 +355,8 @@ pub struct TrainSummary {
     pub history: Vec<(f64, f64)>,
     /// The run's settings as one line of JSON: everything a resume must
     /// match (the model configuration, every training option, the training
-    /// and validation sessions with their frame counts).
+    /// and validation sessions with their frame counts and, last, a hash of
+    /// each one's recordings).
     pub settings: String,
 }
 
@@ -367,6 +373,11 @@ pub trait Progress {
     }
 }
 
+/// The most shards a minibatch is cut into: each shard of each step draws
+/// from its own stream, `step * MAX_SHARDS + shard`, and more would share
+/// the next step's.
+const MAX_SHARDS: usize = 4096;
+
 /// A [`Progress`] that ignores everything.
 #[derive(Debug, Default)]
 pub struct Quiet;
@@ -380,8 +391,19 @@ struct Worker {
     count: f64,
 }
 
+/// The fingerprint's last field: a hash of each training and validation
+/// session's recordings ([`crate::data::content_hash`]). Checkpoints written
+/// before it was added have none, and resume as before (see
+/// [`crate::checkpoint`]).
+pub(crate) const RECORDINGS: &str = "recordings";
+
 /// A one-line JSON description of everything that must match for a resume.
-fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val: &[TrainSession<'_>]) -> String {
+fn fingerprint(
+    model: &Model,
+    cfg: &TrainConfig,
+    train: &[TrainSession<'_>],
+    val: &[TrainSession<'_>],
+) -> Result<String, TrainError> {
     let list = |s: &[TrainSession<'_>]| {
         Json::Arr(
             s.iter().map(|x| Json::Arr(vec![Json::Str(x.name.into()), Json::Num(x.streams.frames() as f64)])).collect(),
@@ -495,7 +517,14 @@ fn fingerprint(model: &Model, cfg: &TrainConfig, train: &[TrainSession<'_>], val
     if cfg.warmup > 0 {
         fields.push(("warmup".into(), Json::Num(cfg.warmup as f64)));
     }
-    Json::Obj(fields).to_string_compact()
+    // Last, so that a checkpoint without it compares with the rest.
+    let (a, p) = (model.config().a, model.config().p);
+    let mut hashes = Vec::with_capacity(train.len() + val.len());
+    for s in train.iter().chain(val) {
+        hashes.push(Json::Str(format!("{:016x}", crate::data::content_hash(s, a, p)?)));
+    }
+    fields.push((RECORDINGS.into(), Json::Arr(hashes)));
+    Ok(Json::Obj(fields).to_string_compact())
 }
 
 /// Steps per validation chunk: whole sessions are never held in memory.
@@ -774,7 +803,7 @@ pub fn train(
     }
     let k = dram_kernels::kernels();
     let (a, p) = (model.config().a, model.config().p);
-    let fp = fingerprint(model, cfg, train, val);
+    let fp = fingerprint(model, cfg, train, val)?;
     let adam_cfg = AdamConfig { weight_decay: cfg.weight_decay, ..AdamConfig::default() };
     let n_params = model.params().len();
     let mut state = match (&cfg.checkpoint, resume) {
@@ -865,9 +894,18 @@ pub fn train(
     let mut frames: u64 = 0;
     let mut stop = StopReason::MaxEpochs;
     let mut epoch = state.next_epoch;
+    // The epoch the checkpoint file holds (a resumed run's is its start):
+    // a run that stops between the every-`checkpoint_every` saves writes
+    // the epochs since, so a resume does not train them again.
+    let mut saved = state.next_epoch;
     while epoch < cfg.epochs && !state.done {
         if cfg.time_limit.is_some_and(|l| t0.elapsed() >= l) {
             stop = StopReason::TimeLimit;
+            if let Some(path) = &cfg.checkpoint
+                && saved != epoch
+            {
+                checkpoint::save(path, model, &state, &fp)?;
+            }
             break;
         }
         let te = Instant::now();
@@ -895,7 +933,7 @@ pub fn train(
                         wk.buf.emphasize(&tr, mine, w);
                     }
                     // Sampling draws depend on the seed, epoch, step and shard only.
-                    let mut srng = Rng::new(cfg.seed).fork(epoch as u64).fork((step * 4096 + i) as u64 + 1);
+                    let mut srng = Rng::new(cfg.seed).fork(epoch as u64).fork((step * MAX_SHARDS + i) as u64 + 1);
                     let (l, c) = loss_and_grad(
                         k,
                         params,
@@ -1014,12 +1052,14 @@ pub fn train(
         });
         epoch += 1;
         state.next_epoch = epoch;
+        let stopping = !state.done && progress.should_stop();
         if let Some(path) = &cfg.checkpoint
-            && (epoch % cfg.checkpoint_every == 0 || state.done || epoch == cfg.epochs)
+            && (epoch % cfg.checkpoint_every == 0 || state.done || epoch == cfg.epochs || stopping)
         {
             checkpoint::save(path, model, &state, &fp)?;
+            saved = epoch;
         }
-        if !state.done && progress.should_stop() {
+        if stopping {
             stop = StopReason::Interrupted;
             break;
         }
@@ -1313,7 +1353,67 @@ mod tests {
                 .unwrap_err()
                 .to_string();
             assert!(e.contains("ema"), "{e}");
+            // Other recordings under the same names and lengths are refused
+            // too (the fingerprint held only names and frame counts).
+            let others: Vec<Toy> = (0..3).map(|i| Toy::new(200, i + 40)).collect();
+            let o: Vec<TrainSession<'_>> = others.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+            for (tr, va) in [(&o[..2], &s[2..]), (&s[..2], &o[2..])] {
+                let e =
+                    train(&mut model(Kind::Dram, variant, 5), tr, va, &cfg, true, &mut Quiet).unwrap_err().to_string();
+                assert!(e.contains("other recordings") && e.contains("same names and lengths"), "{e}");
+            }
         }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A run that checkpoints every 3 epochs and is interrupted after 2, or
+    /// reaches its time limit after 1, writes those epochs: the resume
+    /// trains only the rest (it trained all 5 again) to the weights of the
+    /// uninterrupted run.
+    #[test]
+    fn a_run_stopped_between_checkpoints_saves_the_epochs_since() {
+        struct Slow(usize);
+        impl Progress for Slow {
+            fn epoch(&mut self, _: &EpochReport) {
+                self.0 += 1;
+                std::thread::sleep(Duration::from_millis(300));
+            }
+        }
+        let data: Vec<Toy> = (0..3).map(|i| Toy::new(200, i + 60)).collect();
+        let s: Vec<TrainSession<'_>> = data.iter().zip(["a", "b", "c"]).map(|(d, n)| d.session(n)).collect();
+        let dir = std::env::temp_dir().join(format!("dram-train-every-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let ck = dir.join("run.ckpt");
+        let cfg = TrainConfig {
+            epochs: 5,
+            window: 16,
+            patience: 10,
+            checkpoint: Some(ck.clone()),
+            checkpoint_every: 3,
+            ..quick()
+        };
+        let mut whole = model(Kind::Dram, Variant::Tcn, 5);
+        train(&mut whole, &s[..2], &s[2..], &TrainConfig { checkpoint: None, ..cfg.clone() }, false, &mut Quiet)
+            .unwrap();
+        let first = train(&mut model(Kind::Dram, Variant::Tcn, 5), &s[..2], &s[2..], &cfg, false, &mut StopAfter(2, 0))
+            .unwrap();
+        assert_eq!((first.stop, first.epochs), (StopReason::Interrupted, 2));
+        let mut resumed = model(Kind::Dram, Variant::Tcn, 99);
+        let mut count = StopAfter(usize::MAX, 0);
+        train(&mut resumed, &s[..2], &s[2..], &cfg, true, &mut count).unwrap();
+        assert_eq!(count.1, 3, "the resume trained epochs 2..5");
+        assert_eq!(resumed.params(), whole.params());
+        // The time limit: reached after the first epoch (its report sleeps).
+        std::fs::remove_file(&ck).unwrap();
+        let timed = TrainConfig { time_limit: Some(Duration::from_millis(100)), ..cfg.clone() };
+        let first =
+            train(&mut model(Kind::Dram, Variant::Tcn, 5), &s[..2], &s[2..], &timed, false, &mut Slow(0)).unwrap();
+        assert_eq!((first.stop, first.epochs), (StopReason::TimeLimit, 1));
+        let mut resumed = model(Kind::Dram, Variant::Tcn, 99);
+        let mut count = StopAfter(usize::MAX, 0);
+        train(&mut resumed, &s[..2], &s[2..], &cfg, true, &mut count).unwrap();
+        assert_eq!(count.1, 4, "the resume trained epochs 1..5");
+        assert_eq!(resumed.params(), whole.params());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -1477,7 +1577,7 @@ mod tests {
         assert_ne!(a, run(cfg(0.0, 0.0, 1)));
         assert_ne!(run(cfg(0.3, 0.4, 1)), run(cfg(0.3, 0.0, 1)));
         let m0 = model(Kind::Dram, Variant::Tcn, 3);
-        let fp = |c: &TrainConfig| fingerprint(&m0, c, &s[..2], &s[2..]);
+        let fp = |c: &TrainConfig| fingerprint(&m0, c, &s[..2], &s[2..]).unwrap();
         assert!(!fp(&cfg(0.0, 0.0, 1)).contains("input_offset"), "no offset: the fingerprint of earlier checkpoints");
         assert_ne!(fp(&cfg(0.0, 0.4, 1)), fp(&cfg(0.0, 0.0, 1)));
         for bad in [-0.1, f64::NAN, f64::INFINITY] {
@@ -1508,7 +1608,7 @@ mod tests {
         }
         assert_eq!(run(Kind::HumanMonadic, cfg(0.5, 1)), run(Kind::HumanMonadic, cfg(0.0, 1)));
         let m0 = model(Kind::Dram, Variant::Tcn, 3);
-        let fp = |c: &TrainConfig| fingerprint(&m0, c, &s[..2], &s[2..]);
+        let fp = |c: &TrainConfig| fingerprint(&m0, c, &s[..2], &s[2..]).unwrap();
         assert!(!fp(&cfg(0.0, 1)).contains("zm_offset"), "no shift: the fingerprint of earlier checkpoints");
         assert_ne!(fp(&cfg(0.5, 1)), fp(&cfg(0.0, 1)));
         for bad in [-0.1, f64::NAN, f64::INFINITY] {
@@ -1549,7 +1649,7 @@ mod tests {
         let bad = TrainConfig { penalty: Penalty::PseudoHuber { scale: 0.0 }, ..quick() };
         let e = train(&mut m, &s[..2], &s[2..], &bad, false, &mut Quiet).unwrap_err().to_string();
         assert!(e.contains("pseudo-Huber scale"), "{e}");
-        let fp = |penalty: Penalty| fingerprint(&m, &TrainConfig { penalty, ..quick() }, &s[..2], &s[2..]);
+        let fp = |penalty: Penalty| fingerprint(&m, &TrainConfig { penalty, ..quick() }, &s[..2], &s[2..]).unwrap();
         assert_ne!(fp(ph), fp(Penalty::L2));
         assert!(!fp(Penalty::L2).contains("penalty"), "an L2 run keeps the fingerprint of earlier checkpoints");
     }
@@ -1594,8 +1694,8 @@ mod tests {
         let (l, c) = session_sse(k, &weighted, &val, Loss { penalty: Penalty::L2, dim_weights: Some(&v) }).unwrap();
         assert!((sw.best_val_loss - l / c).abs() <= 1e-12 * l / c, "{} vs {}", sw.best_val_loss, l / c);
         assert_ne!(
-            fingerprint(&m0, &jw(&[("a", 3.0)]), &s[..2], &s[2..]),
-            fingerprint(&m0, &quick(), &s[..2], &s[2..])
+            fingerprint(&m0, &jw(&[("a", 3.0)]), &s[..2], &s[2..]).unwrap(),
+            fingerprint(&m0, &quick(), &s[..2], &s[2..]).unwrap()
         );
     }
 
@@ -1650,19 +1750,19 @@ mod tests {
         assert_ne!(part, run(Kind::Dram, &free(&["a"], 0.5)));
         assert_eq!(run(Kind::Dram, &free(&["a=1"], 0.5)), full);
         assert_eq!(
-            fingerprint(&m0, &free(&["a=0.30"], 0.5), &s[..2], &s[2..]),
-            fingerprint(&m0, &free(&["a=0.3"], 0.5), &s[..2], &s[2..])
+            fingerprint(&m0, &free(&["a=0.30"], 0.5), &s[..2], &s[2..]).unwrap(),
+            fingerprint(&m0, &free(&["a=0.3"], 0.5), &s[..2], &s[2..]).unwrap()
         );
         assert_eq!(
-            fingerprint(&m0, &free(&["a=0"], 0.5), &s[..2], &s[2..]),
-            fingerprint(&m0, &free(&["a"], 0.5), &s[..2], &s[2..])
+            fingerprint(&m0, &free(&["a=0"], 0.5), &s[..2], &s[2..]).unwrap(),
+            fingerprint(&m0, &free(&["a"], 0.5), &s[..2], &s[2..]).unwrap()
         );
         // A kind without `delta` trains as without the names (and needs no penalty).
         let monadic = run(Kind::AvatarMonadic, &quick());
         assert_eq!(run(Kind::AvatarMonadic, &free(&["a"], 0.0)), monadic);
         assert_ne!(
-            fingerprint(&m0, &free(&["a"], 0.5), &s[..2], &s[2..]),
-            fingerprint(&m0, &free(&[], 0.5), &s[..2], &s[2..])
+            fingerprint(&m0, &free(&["a"], 0.5), &s[..2], &s[2..]).unwrap(),
+            fingerprint(&m0, &free(&[], 0.5), &s[..2], &s[2..]).unwrap()
         );
     }
 
@@ -1735,8 +1835,8 @@ mod tests {
         assert_ne!(run(&fours, outside.clone()).0.params(), weighted.params());
         let m0 = model(Kind::Dram, Variant::Tcn, 3);
         assert_ne!(
-            fingerprint(&m0, &outside, &fours[..2], &fours[2..]),
-            fingerprint(&m0, &heavy, &fours[..2], &fours[2..])
+            fingerprint(&m0, &outside, &fours[..2], &fours[2..]).unwrap(),
+            fingerprint(&m0, &heavy, &fours[..2], &fours[2..]).unwrap()
         );
         // Validation is the plain loss of the kept weights (emphasis on
         // the validation session is ignored).
@@ -1748,7 +1848,7 @@ mod tests {
         let (l, c) = session_sse(k, &weighted, &Src::new(&plain_s[2]), Loss::new(Penalty::L2)).unwrap();
         assert!((sw.best_val_loss - l / c).abs() <= 1e-12 * l / c, "{} vs {}", sw.best_val_loss, l / c);
         let m0 = model(Kind::Dram, Variant::Tcn, 3);
-        let fp = |x: &[TrainSession<'_>]| fingerprint(&m0, &heavy, &x[..2], &x[2..]);
+        let fp = |x: &[TrainSession<'_>]| fingerprint(&m0, &heavy, &x[..2], &x[2..]).unwrap();
         let all = [fp(&plain_s), fp(&ones), fp(&fours), fp(&mixed), fp(&with(leak(ranges([2.0, 4.0]))))];
         for i in 0..all.len() {
             for j in 0..i {
@@ -1808,6 +1908,11 @@ mod tests {
         assert!(e.contains("90 fps") && e.contains("only"), "{e}");
         let e = train(&mut m, &s, &s, &TrainConfig { lr: -1.0, ..quick() }, false, &mut Quiet).unwrap_err().to_string();
         assert!(e.contains("lr"), "{e}");
+        // More shards than a step has streams of draws (shard 4096 of step 0
+        // drew shard 0 of step 1's); 4096 itself is fine.
+        assert!(TrainConfig { shards: 4096, ..quick() }.validate().is_ok());
+        let e = TrainConfig { shards: 4097, ..quick() }.validate().unwrap_err().to_string();
+        assert!(e.contains("shards must be <= 4096"), "{e}");
         let mut nan = Toy::new(50, 2);
         nan.xh[17] = f32::NAN;
         let e = train(&mut m, &[nan.session("bad")], &s, &quick(), false, &mut Quiet).unwrap_err().to_string();
@@ -1855,7 +1960,7 @@ mod tests {
                 let (hold, hc) = session_free_run(k, None, m.norm(), &src, Loss::default(), run).unwrap();
                 let (mut want, mut want_hold, mut want_count) = (0.0f64, 0.0f64, 0usize);
                 let stats = &m.norm().avatar_pose;
-                let z = |v: f32, i: usize| ((v - stats.mean[i]) / stats.std[i]) as f64;
+                let z = |v: f32, i: usize| ((v - stats.mean()[i]) / stats.std()[i]) as f64;
                 for c0 in [0, len, 2 * len] {
                     let n = len.min(toy.frames - c0);
                     if n <= run.seed {
@@ -1923,7 +2028,7 @@ mod tests {
             teacher.history.iter().map(|x| x.1).collect::<Vec<_>>()
         );
         assert_ne!(sum.hold_pose_val_loss, teacher.hold_pose_val_loss);
-        let fp = |c: &TrainConfig| fingerprint(&m, c, &s[..2], &s[2..]);
+        let fp = |c: &TrainConfig| fingerprint(&m, c, &s[..2], &s[2..]).unwrap();
         assert!(fp(&cfg).contains("val_free_run") && !fp(&quick()).contains("val_free_run"));
         for bad in [-1.0, f64::NAN, 1e9] {
             let mut m = model(Kind::Dram, Variant::Tcn, 3);
