@@ -18,8 +18,8 @@
  *
  *  - Last error. A failure's message (UTF-8, naming the function and the
  *    argument) becomes the calling thread's last error; a success clears it.
- *    dram_last_error_length, dram_last_error and dram_status_name leave it as
- *    it is.
+ *    dram_abi_version, dram_last_error_length, dram_last_error and
+ *    dram_status_name leave it as it is.
  *
  *  - Memory. Nothing allocated by the library reaches the caller except the
  *    two opaque handles, each freed by its _free function (NULL is a no-op).

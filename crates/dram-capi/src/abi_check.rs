@@ -334,6 +334,104 @@ fn differences(header: &Abi, code: &Abi) -> Vec<String> {
     d
 }
 
+
+/// A C translation unit that includes `dram.h` and states, as compile-time
+/// checks a C (or C++) compiler evaluates, what the Rust side of the ABI is:
+/// the value of every status and the size of `DramStatus`, the widths of
+/// `size_t`, pointers, `float` and `double`, `DRAM_ABI_VERSION`, every
+/// `DRAM_WEIGHTS_*`, and each exported function's type (a pointer to the
+/// header's declaration initialises a pointer of the Rust signature's C
+/// type, which a compiler refuses for any difference of a parameter's type,
+/// width, constness or position, or of the return type).
+fn c_conformance_unit(code: &Abi) -> String {
+    let mut c = String::from("#include \"dram.h\"\n#include <stddef.h>\n#include <stdint.h>\n");
+    c.push_str("#ifdef __cplusplus\n#define DRAM_CHECK(e) static_assert(e, #e)\n");
+    c.push_str("#else\n#define DRAM_CHECK(e) _Static_assert(e, #e)\n#endif\n");
+    let sizes = [
+        ("DramStatus", size_of::<crate::DramStatus>()),
+        ("size_t", size_of::<usize>()),
+        ("void *", size_of::<*const u8>()),
+        ("DramModel *", size_of::<*const crate::DramModel>()),
+        ("float", size_of::<f32>()),
+        ("double", size_of::<f64>()),
+        ("uint64_t", size_of::<u64>()),
+    ];
+    for (t, n) in sizes {
+        c.push_str(&format!("DRAM_CHECK(sizeof({t}) == {n});\n"));
+    }
+    for s in crate::DramStatus::ALL {
+        c.push_str(&format!("DRAM_CHECK({} == {});\n", s.c_name(), s as i32));
+    }
+    c.push_str(&format!("DRAM_CHECK(DRAM_ABI_VERSION == {});\n", code.version));
+    for (name, v) in &code.weights {
+        c.push_str(&format!("DRAM_CHECK(DRAM_WEIGHTS_{name} == {v});\n"));
+    }
+    for (name, sig) in &code.functions {
+        let params = if sig.params.is_empty() {
+            "void".to_string()
+        } else {
+            sig.params.iter().map(|(t, _)| t.as_str()).collect::<Vec<_>>().join(", ")
+        };
+        c.push_str(&format!("{} (*const dram_check_{name})({params}) = &{name};\n", sig.ret));
+    }
+    c
+}
+
+/// The system C compiler (`$CC`, else `cc`, else `gcc`), if there is one.
+fn c_compiler() -> Option<String> {
+    let candidates = std::env::var("CC").ok().into_iter().chain(["cc".to_string(), "gcc".to_string()]);
+    candidates.into_iter().find(|c| {
+        std::process::Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success())
+    })
+}
+
+/// Compiles `unit` (C11, or C++11 with `cplusplus`) against the header in
+/// `include`, warnings as errors; `Err` has the compiler's messages.
+fn compile_unit(cc: &str, include: &Path, unit: &str, dir: &Path, cplusplus: bool) -> Result<(), String> {
+    let src = dir.join(if cplusplus { "abi.cc" } else { "abi.c" });
+    std::fs::write(&src, unit).map_err(|e| e.to_string())?;
+    let mut cmd = std::process::Command::new(cc);
+    if cplusplus {
+        cmd.args(["-x", "c++", "-std=c++11"]);
+    } else {
+        cmd.args(["-std=c11", "-Wpedantic"]);
+    }
+    cmd.args(["-Wall", "-Wextra", "-Werror", "-fsyntax-only", "-I"]).arg(include).arg(&src);
+    let out = cmd.output().map_err(|e| format!("{cc}: {e}"))?;
+    if out.status.success() { Ok(()) } else { Err(String::from_utf8_lossy(&out.stderr).into_owned()) }
+}
+
+
+/// The exported functions whose guard leaves the last error as it is
+/// (`guard::call_quiet` and `guard::value`).
+fn quiet_functions(files: &[(String, String)]) -> std::collections::BTreeSet<String> {
+    let mut quiet = std::collections::BTreeSet::new();
+    for (_, text) in files {
+        for kind in ["guard::call_quiet(\"", "guard::value(\""] {
+            for (at, _) in text.match_indices(kind) {
+                let rest = &text[at + kind.len()..];
+                quiet.insert(rest[..rest.find('"').unwrap_or(0)].to_string());
+            }
+        }
+    }
+    quiet
+}
+
+/// The functions a document names in its sentence on the calls that
+/// "leave it as it is" (the last error).
+fn documented_quiet(doc: &str) -> Result<std::collections::BTreeSet<String>, String> {
+    // One line of words (a C comment's line breaks and ` * ` margins dropped).
+    let doc = doc.split_whitespace().filter(|w| *w != "*").collect::<Vec<_>>().join(" ");
+    let at = doc.find("leave it as it is").ok_or("no sentence on the calls that \"leave it as it is\"")?;
+    let start = doc[..at].rfind(['.', ';']).map_or(0, |i| i + 1);
+    let sentence = &doc[start..at];
+    Ok(sentence
+        .match_indices("dram_")
+        .filter(|(i, _)| *i == 0 || !sentence[..*i].ends_with(is_ident))
+        .map(|(i, _)| sentence[i..].chars().take_while(|c| is_ident(*c)).collect())
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -512,6 +610,61 @@ mod tests {
                 let e = crate::testing::last_error();
                 assert!(e.starts_with(&format!("{name}: panic inside dram")) && e.contains("forced panic"), "{e}");
             }
+        }
+    }
+
+    /// The header as a C and a C++ compiler read it agrees with the Rust
+    /// side (see `c_conformance_unit`); a header that drifts in a width, a
+    /// type or a value no longer compiles. Skipped without a C compiler.
+    #[test]
+    fn a_c_compiler_reads_the_header_as_the_rust_side_defines_the_abi() {
+        let Some(cc) = c_compiler() else {
+            eprintln!("SKIPPED: no C compiler ($CC, cc or gcc) to compile dram.h with");
+            return;
+        };
+        let code = parse_rust(&rust_sources()).unwrap();
+        let unit = c_conformance_unit(&code);
+        assert!(unit.matches("(*const dram_check_").count() == code.functions.len());
+        let dir = crate::testing::temp_dir("abi-cc");
+        let include = header_path().parent().unwrap().to_path_buf();
+        compile_unit(&cc, &include, &unit, &dir, false).unwrap_or_else(|e| panic!("{cc}, C11:\n{e}\n{unit}"));
+        // A C++ compiler where there is one (Unreal includes the header from C++).
+        let cxx = if cc.contains("gcc") { cc.replace("gcc", "g++") } else { "c++".to_string() };
+        if std::process::Command::new(&cxx).arg("--version").output().is_ok_and(|o| o.status.success()) {
+            compile_unit(&cxx, &include, &unit, &dir, true).unwrap_or_else(|e| panic!("{cxx}, C++11:\n{e}\n{unit}"));
+        }
+        // The compiler catches drift of the header the text comparison relies on.
+        let text = header_text();
+        let mutations = [
+            ("float phase, float *pose_out, size_t pose_out_len);", "float phase, float *pose_out, uint32_t pose_out_len);"),
+            ("DramStatus dram_session_frames(const DramSession *session, uint64_t *frames);", "DramStatus dram_session_frames(const DramSession *session, uint32_t *frames);"),
+            ("int32_t status, char *buf", "int64_t status, char *buf"),
+            ("DRAM_STATUS_POISONED = 11", "DRAM_STATUS_POISONED = 12"),
+            ("#define DRAM_WEIGHTS_F16 1", "#define DRAM_WEIGHTS_F16 3"),
+        ];
+        let mutated_dir = dir.join("mutated");
+        std::fs::create_dir_all(&mutated_dir).unwrap();
+        for (from, to) in mutations {
+            assert!(text.contains(from), "{from:?} is not in the header any more");
+            std::fs::write(mutated_dir.join("dram.h"), text.replacen(from, to, 1)).unwrap();
+            assert!(
+                compile_unit(&cc, &mutated_dir, &unit, &dir, false).is_err(),
+                "replacing {from:?} by {to:?} still compiles"
+            );
+        }
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    /// The header and the README name exactly the calls that leave the last
+    /// error as it is: those whose guard does not report (`dram_abi_version`
+    /// was missing from both: it returns a value, and never cleared the error).
+    #[test]
+    fn the_documents_name_every_call_that_keeps_the_last_error() {
+        let quiet = quiet_functions(&rust_sources());
+        assert!(quiet.contains("dram_last_error") && quiet.contains("dram_abi_version"), "{quiet:?}");
+        let readme = std::fs::read_to_string(crate_dir().join("README.md")).unwrap();
+        for (doc, text) in [("include/dram.h", header_text()), ("crates/dram-capi/README.md", readme)] {
+            assert_eq!(documented_quiet(&text).unwrap(), quiet, "{doc}");
         }
     }
 }

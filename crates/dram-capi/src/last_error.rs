@@ -2,8 +2,9 @@
 //! thread (empty after a success), copied out into a caller's buffer.
 //!
 //! Only the three error-reporting functions (`dram_last_error_length`,
-//! `dram_last_error`, `dram_status_name`) leave it as it is, so a caller can
-//! read the status name and the message after a failure in either order.
+//! `dram_last_error`, `dram_status_name`) and `dram_abi_version` leave it as
+//! it is, so a caller can read the status name and the message after a
+//! failure in either order.
 
 use crate::guard;
 use crate::status::{CapiError, DramStatus};

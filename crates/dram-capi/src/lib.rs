@@ -13,7 +13,7 @@
 //!   `dram_last_error_length` return a value instead: they cannot fail);
 //! - a failure's message becomes the calling thread's last error
 //!   (`dram_last_error`), a success clears it; the error-reporting calls
-//!   leave it as it is;
+//!   and `dram_abi_version` leave it as it is;
 //! - a panic is caught and reported as `DRAM_STATUS_PANIC` (a panic escaping
 //!   `extern "C"` would abort the host);
 //! - no memory allocated here crosses the boundary except the opaque
@@ -101,5 +101,18 @@ mod tests {
         let tier = read_string(|b, n, l| unsafe { dram_simd_tier(b, n, l) });
         assert_eq!(tier, dram_model::kernels().tier().name());
         assert!(["scalar", "portable", "avx2", "avx512", "avx512vnni"].contains(&tier.as_str()), "{tier}");
+    }
+
+    /// `dram_abi_version` (like the error-reporting calls) leaves the last
+    /// error as it is, as `dram.h` says; `dram_simd_tier` clears it.
+    #[test]
+    fn abi_version_keeps_the_last_error_and_other_successes_clear_it() {
+        crate::last_error::set("dram_x", "kept");
+        assert_eq!(dram_abi_version(), DRAM_ABI_VERSION);
+        assert_eq!(crate::testing::last_error(), "dram_x: kept");
+        let mut len = 0;
+        // Safety: a length query (`buf_size` 0) with a valid `length`.
+        assert_eq!(unsafe { dram_simd_tier(std::ptr::null_mut(), 0, &mut len) }, DramStatus::Ok);
+        assert_eq!(crate::testing::last_error(), "");
     }
 }
