@@ -658,4 +658,67 @@ mod tests {
         let want = m.step(kernels(), &mut m.new_state(), &x.aa, &x.ha, &x.hp).unwrap().pose.to_vec();
         assert_eq!(&out[..], want);
     }
+
+    /// What dram.h promises of threads: a model handle is shared (`Sync`),
+    /// a session moves between threads (`Send`); sessions of one model step
+    /// on several threads at once like on one, and each thread has its own
+    /// last error.
+    #[test]
+    fn a_shared_model_steps_sessions_on_many_threads() {
+        fn shared<T: Send + Sync>() {}
+        fn moved<T: Send>() {}
+        shared::<DramModel>();
+        moved::<DramSession>();
+        let m = tiny_model(Kind::Dram, Variant::Lstm, 12);
+        let h = ModelHandle::from_model(&m);
+        let want: Vec<Vec<f32>> = (0..4u64)
+            .map(|i| {
+                let mut rs = m.new_state();
+                let mut out = Vec::new();
+                for t in 0..20 {
+                    let x = Inputs::random(3, 8, 10 * i + t);
+                    out = m.step(kernels(), &mut rs, &x.aa, &x.ha, &x.hp).unwrap().pose.to_vec();
+                }
+                out
+            })
+            .collect();
+        // The raw handle crosses threads as an address (the wrapper stays here).
+        let addr = h.0 as usize;
+        std::thread::scope(|scope| {
+            for (i, want) in want.iter().enumerate() {
+                scope.spawn(move || {
+                    let model = addr as *const DramModel;
+                    let mut s = null_mut();
+                    // Safety: a live model handle (freed after the scope); valid out-pointers and buffers.
+                    unsafe {
+                        assert_eq!(dram_session_new(model, &mut s), DramStatus::Ok);
+                        let mut out = [0.0f32; 8];
+                        for t in 0..20 {
+                            let x = Inputs::random(3, 8, 10 * i as u64 + t);
+                            let st = dram_session_step(
+                                model,
+                                s,
+                                x.aa.as_ptr(),
+                                3,
+                                x.ha.as_ptr(),
+                                3,
+                                x.hp.as_ptr(),
+                                8,
+                                out.as_mut_ptr(),
+                                8,
+                            );
+                            assert_eq!(st, DramStatus::Ok);
+                        }
+                        assert_eq!(&out[..], &want[..], "thread {i}");
+                        // A failure on this thread is this thread's last error only.
+                        let st = dram_session_step(model, s, null(), 3, null(), 3, null(), 8, out.as_mut_ptr(), 8);
+                        assert_eq!(st, DramStatus::NullPointer);
+                        assert!(last_error().starts_with("dram_session_step: `avatar_audio` is NULL"));
+                        assert_eq!(dram_session_free(s), DramStatus::Ok);
+                    }
+                });
+            }
+        });
+        assert_eq!(last_error(), "", "the threads' errors are not this thread's");
+    }
 }
