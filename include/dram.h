@@ -31,16 +31,18 @@
  *    count x p for the batch), else DRAM_STATUS_BAD_LENGTH. A pointer may be
  *    NULL only where its length is 0 and that is what is needed (or where it
  *    is documented as optional: NULL with length 0 means "absent"). Arrays of
- *    floats must be 4-byte aligned; an output must not overlap an input.
- *    Inputs must be finite (else DRAM_STATUS_NON_FINITE). All values are raw
- *    (as recorded, not normalised); the model normalises internally.
+ *    floats must be 4-byte aligned; an output must not overlap an input or
+ *    another output (DRAM_STATUS_INVALID_ARGUMENT). Inputs must be finite
+ *    (else DRAM_STATUS_NON_FINITE). All values are raw (as recorded, not
+ *    normalised); the model normalises internally.
  *
  *  - Strings out are copied into (buf, buf_size), buf_size counting the
  *    terminating NUL. If length is not NULL it receives the full length in
  *    bytes (without the NUL). buf_size 0 is a length query: buf is not
  *    touched (may be NULL), length must not be NULL, and the call succeeds.
- *    Otherwise the longest prefix that fits in buf_size - 1 bytes (ending on
- *    a UTF-8 character boundary) is written with a NUL after it, and
+ *    Otherwise buf must not be NULL and length must not point into it; the
+ *    longest prefix that fits in buf_size - 1 bytes (ending on a UTF-8
+ *    character boundary) is written with a NUL after it, and
  *    DRAM_STATUS_BUFFER_TOO_SMALL is returned if that was not all of it.
  *
  *  - Handles. A DramModel is immutable: share it between threads freely. A

@@ -157,6 +157,12 @@ pub unsafe extern "C" fn dram_model_dims(
                 ptr::out("joint_count", joint_count)?,
             )
         };
+        let outs = [("audio_dim", a.buf()), ("pose_dim", p.buf()), ("joint_count", j.buf())];
+        for (i, (name, buf)) in outs.iter().enumerate() {
+            if let Some((other, _)) = outs[..i].iter().find(|(_, o)| buf.overlaps_out(o)) {
+                return Err(CapiError::invalid(format!("`{name}` overlaps `{other}`: pass a separate `size_t` for each")));
+            }
+        }
         let c = m.model.config();
         a.set(c.a);
         p.set(c.p);
@@ -506,5 +512,26 @@ mod tests {
             assert_eq!(dram_model_dims(s.0.cast(), &mut a, &mut p, &mut j), DramStatus::InvalidHandle);
         }
         assert!(last_error().contains("not a live DramModel handle"), "{}", last_error());
+    }
+
+    /// Two out-parameters of `dram_model_dims` at one address are refused
+    /// (the caller would read the last value written as both), and nothing
+    /// is written.
+    #[test]
+    fn dims_refuse_one_variable_for_two_outputs() {
+        let h = ModelHandle::from_model(&tiny_model(Kind::Dram, Variant::Tcn, 2));
+        let (mut a, mut j) = (7usize, 7usize);
+        let (pa, pj) = (&raw mut a, &raw mut j);
+        for (args, msg) in [
+            ((pa, pa, pj), "`pose_dim` overlaps `audio_dim`"),
+            ((pa, pj, pa), "`joint_count` overlaps `audio_dim`"),
+            ((pj, pa, pa), "`joint_count` overlaps `pose_dim`"),
+        ] {
+            // Safety: a live handle; every out-pointer valid for one `size_t`.
+            let st = unsafe { dram_model_dims(h.0, args.0, args.1, args.2) };
+            assert_eq!(st, DramStatus::InvalidArgument, "{msg}");
+            assert!(last_error().contains(msg), "{}", last_error());
+            assert_eq!((a, j), (7, 7), "nothing written ({msg})");
+        }
     }
 }

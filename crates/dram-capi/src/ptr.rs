@@ -148,9 +148,23 @@ impl<T: Copy> OutBuf<'_, T> {
 
     /// Whether the buffer shares a byte with `other`.
     pub(crate) fn overlaps<U>(&self, other: &[U]) -> bool {
-        let (a0, a1) = (self.ptr.as_ptr() as usize, self.ptr.as_ptr() as usize + self.len * size_of::<T>());
+        let (a0, a1) = self.byte_range();
         let (b0, b1) = (other.as_ptr() as usize, other.as_ptr() as usize + size_of_val(other));
         a0 < b1 && b0 < a1
+    }
+
+    /// Whether the buffer shares a byte with another output buffer.
+    pub(crate) fn overlaps_out<U>(&self, other: &OutBuf<'_, U>) -> bool {
+        let ((a0, a1), (b0, b1)) = (self.byte_range(), other.byte_range());
+        a0 < b1 && b0 < a1
+    }
+}
+
+impl<T> OutBuf<'_, T> {
+    /// The addresses `[start, end)` of the buffer's bytes.
+    fn byte_range(&self) -> (usize, usize) {
+        let start = self.ptr.as_ptr() as usize;
+        (start, start + self.len * size_of::<T>())
     }
 }
 
@@ -199,6 +213,11 @@ impl<T: Copy> Out<'_, T> {
     pub(crate) fn set(&mut self, v: T) {
         // A one-element write into a one-element buffer cannot fail.
         let _ = self.0.write(0, std::slice::from_ref(&v));
+    }
+
+    /// The one-element buffer (for overlap checks).
+    pub(crate) fn buf(&self) -> &OutBuf<'_, T> {
+        &self.0
     }
 }
 

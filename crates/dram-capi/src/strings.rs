@@ -7,7 +7,8 @@
 //!   (without the NUL), whether it fit or not;
 //! - `buf_size == 0` is a length query: nothing is written to `buf` (which
 //!   may be NULL), `length` must not be NULL, and the call succeeds;
-//! - otherwise `buf` must not be NULL; the longest prefix that fits in
+//! - otherwise `buf` must not be NULL (and `length` must not point into
+//!   it: `DRAM_STATUS_INVALID_ARGUMENT`); the longest prefix that fits in
 //!   `buf_size - 1` bytes and ends on a UTF-8 character boundary is copied,
 //!   followed by a NUL; if that is not the whole string the call returns
 //!   `DRAM_STATUS_BUFFER_TOO_SMALL`.
@@ -53,6 +54,9 @@ pub(crate) unsafe fn copy_out(
     }
     // Safety: forwarded contract (`buf_size > 0`, so NULL is rejected).
     let mut out = unsafe { ptr::out_buf("buf", buf.cast::<u8>(), buf_size) }?;
+    if length.as_ref().is_some_and(|l| out.overlaps_out(l.buf())) {
+        return Err(CapiError::invalid("`length` overlaps `buf`: pass a separate `size_t` for the length"));
+    }
     if let Some(mut l) = length {
         l.set(s.len());
     }
@@ -123,5 +127,27 @@ mod tests {
         // Safety: `buf` is valid for 8 bytes; `length` may be NULL.
         assert!(unsafe { copy_out("s", "neck", buf.as_mut_ptr().cast(), 8, null_mut()) }.is_ok());
         assert!(buf.starts_with(b"neck\0"));
+    }
+
+    /// `length` pointing into `buf` is refused (the string would overwrite
+    /// the length, or the length the string), and nothing is written.
+    #[test]
+    fn a_length_inside_the_buffer_is_refused() {
+        let mut words = [0u64; 4];
+        let buf = words.as_mut_ptr().cast::<c_char>();
+        for at in [0usize, 8, 24] {
+            // Safety: `buf` is valid for 32 bytes and `length` (8-aligned,
+            // inside them) for one `usize`; the call is refused before any write.
+            let r = unsafe { copy_out("s", "a string of 23 bytes..", buf, 32, buf.add(at).cast::<usize>()) };
+            let e = r.unwrap_err();
+            assert_eq!(e.status, DramStatus::InvalidArgument, "{e}");
+            assert!(e.message.contains("`length` overlaps `buf`"), "{e}");
+            assert_eq!(words, [0; 4], "nothing written (length at byte {at})");
+        }
+        // Just past the buffer is fine.
+        // Safety: `buf` valid for 24 bytes, `length` for the 8 after them.
+        let r = unsafe { copy_out("s", "short", buf, 24, buf.add(24).cast::<usize>()) };
+        assert!(r.is_ok());
+        assert_eq!(words[3], 5);
     }
 }
