@@ -126,7 +126,9 @@ DramStatus dram_last_error(char *buf, size_t buf_size, size_t *length);
 DramStatus dram_status_name(int32_t status, char *buf, size_t buf_size, size_t *length);
 
 /* The SIMD tier the kernels use on this CPU: "avx512vnni", "avx512", "avx2",
-   "portable" or "scalar" (the environment variable DRAM_SIMD forces one). */
+   "portable" or "scalar". The environment variable DRAM_SIMD forces one
+   (a tier this CPU lacks falls back to the best one below it); it is read
+   once per process, by the first model load or call of this function. */
 DramStatus dram_simd_tier(char *buf, size_t buf_size, size_t *length);
 
 /* ---- Models ----------------------------------------------------------- */

@@ -41,6 +41,10 @@ impl DramModel {
                 format!("{origin}: joint name {j} contains a NUL byte (it could not be a C string)"),
             ));
         }
+        // The process-wide kernel choice (it reads `DRAM_SIMD`, and keeps a
+        // copy when set) is made here, so that no step makes it: every
+        // step's model handle was created first.
+        dram_model::kernels();
         Ok(DramModel { magic: Self::MAGIC, id: NEXT_ID.fetch_add(1, Ordering::Relaxed), model })
     }
 

@@ -1,0 +1,72 @@
+//! The first step of a process allocates nothing and waits for nothing: the
+//! process-wide choice of SIMD kernels (which reads `DRAM_SIMD` and, when it
+//! is set, keeps a copy of it; a second thread stepping meanwhile would wait
+//! for it) is made when a model is loaded, not in a per-frame call. One test
+//! in its own binary, so that nothing has chosen the kernels before it.
+
+use dram_capi::{
+    DramStatus, dram_model_free, dram_model_load_from_memory, dram_session_free, dram_session_new, dram_session_step,
+};
+use dram_model::{Kind, Model, ModelConfig, Preset, Variant};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::ptr::null_mut;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+// Safety: delegates to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        // Safety: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // Safety: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        // Safety: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn the_first_step_of_the_process_allocates_nothing() {
+    // A host forcing a tier (a supported one: this test is about when the
+    // choice is made, not which). The only test of this binary: no other
+    // thread reads the environment.
+    // Safety: no other thread runs yet.
+    unsafe { std::env::set_var("DRAM_SIMD", "portable") };
+    let joints = (0..12).map(|j| format!("j{j}")).collect();
+    let cfg = ModelConfig::new(Kind::Dram, Variant::Tcn, Preset::Paper, 25, joints, 90.0).unwrap();
+    let bytes = Model::init(cfg, 5).unwrap().to_safetensors(&[]).unwrap();
+    let (mut h, mut s) = (null_mut(), null_mut());
+    let (aa, ha, hp, mut out) = ([0.1f32; 25], [0.2f32; 25], [0.3f32; 48], [0.0f32; 48]);
+    // Safety: `bytes` is valid for its length; live handles; every buffer
+    // is valid for the length passed.
+    unsafe {
+        assert_eq!(dram_model_load_from_memory(bytes.as_ptr(), bytes.len(), &mut h), DramStatus::Ok);
+        assert_eq!(dram_session_new(h, &mut s), DramStatus::Ok);
+        ALLOCS.store(0, Ordering::SeqCst);
+        COUNTING.store(true, Ordering::SeqCst);
+        let st = dram_session_step(h, s, aa.as_ptr(), 25, ha.as_ptr(), 25, hp.as_ptr(), 48, out.as_mut_ptr(), 48);
+        COUNTING.store(false, Ordering::SeqCst);
+        assert_eq!(st, DramStatus::Ok);
+        assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "the first step of the process allocated");
+        assert_eq!(dram_model::kernels().tier().name(), "portable");
+        assert_eq!(dram_session_free(s), DramStatus::Ok);
+        assert_eq!(dram_model_free(h), DramStatus::Ok);
+    }
+}
