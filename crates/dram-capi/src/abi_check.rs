@@ -667,4 +667,63 @@ mod tests {
             assert_eq!(documented_quiet(&text).unwrap(), quiet, "{doc}");
         }
     }
+
+    /// The README's status table and its C# enum give every status its
+    /// value, its C# `AbiVersion` is `DRAM_ABI_VERSION`, and its summary of a
+    /// failed call states the header's exception (out-handles set to NULL).
+    #[test]
+    fn the_readme_agrees_with_the_abi() {
+        let readme = std::fs::read_to_string(crate_dir().join("README.md")).unwrap();
+        let table: Vec<(String, i32)> = readme
+            .lines()
+            .filter_map(|l| {
+                let cells: Vec<&str> = l.split('|').map(str::trim).collect();
+                let name = cells.get(1)?.strip_prefix("`DRAM_STATUS_")?.strip_suffix('`')?;
+                Some((format!("DRAM_STATUS_{name}"), cells.get(2)?.parse().ok()?))
+            })
+            .collect();
+        let want: Vec<(String, i32)> = DramStatus::ALL.iter().map(|s| (s.c_name().to_string(), *s as i32)).collect();
+        assert_eq!(table, want, "the README's status table");
+        let start = readme.find("public enum DramStatus : int {").unwrap();
+        let body = &readme[start..start + readme[start..].find('}').unwrap()];
+        let body = body.trim_start_matches("public enum DramStatus : int {");
+        let csharp: Vec<(String, i32)> = body
+            .split(',')
+            .filter_map(|i| i.split_once('='))
+            .map(|(n, v)| (n.trim().to_string(), v.trim().parse().unwrap()))
+            .collect();
+        let want: Vec<(String, i32)> = DramStatus::ALL.iter().map(|s| (format!("{s:?}"), *s as i32)).collect();
+        assert_eq!(csharp, want, "the README's C# enum");
+        assert!(readme.contains(&format!("public const uint AbiVersion = {DRAM_ABI_VERSION};")));
+        let words = |t: &str| t.split_whitespace().filter(|w| *w != "*").collect::<Vec<_>>().join(" ");
+        assert!(words(&header_text()).contains("out-handles are set to NULL"));
+        assert!(words(&readme).contains("out-handles are set to NULL"), "the README omits the header's exception");
+    }
+
+    /// Every call with an out-handle sets it to NULL when it fails, as the
+    /// header says.
+    #[test]
+    fn failed_calls_set_their_out_handles_to_null() {
+        use crate::testing::{ModelHandle, SessionHandle, tiny_model};
+        let h = ModelHandle::from_model(&tiny_model(dram_model::Kind::Dram, dram_model::Variant::Tcn, 1));
+        let s = SessionHandle::new(&h);
+        let (mut m, mut t) = (std::ptr::dangling_mut::<DramModel>(), std::ptr::dangling_mut::<DramSession>());
+        // Safety: NULL or live handles; valid out-pointers; the session is
+        // passed as a model only for its tag to be read.
+        unsafe {
+            assert_eq!(dram_model_load(null(), &mut m), DramStatus::NullPointer);
+            assert!(m.is_null());
+            m = std::ptr::dangling_mut();
+            assert_eq!(dram_model_load_from_memory(null(), 4, &mut m), DramStatus::NullPointer);
+            assert!(m.is_null());
+            m = std::ptr::dangling_mut();
+            assert_eq!(dram_model_with_weight_precision(s.0.cast(), 0, &mut m), DramStatus::InvalidHandle);
+            assert!(m.is_null());
+            assert_eq!(dram_session_new(null(), &mut t), DramStatus::NullPointer);
+            assert!(t.is_null());
+            t = std::ptr::dangling_mut();
+            assert_eq!(dram_session_clone(h.0.cast(), &mut t), DramStatus::InvalidHandle);
+            assert!(t.is_null());
+        }
+    }
 }
