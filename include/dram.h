@@ -160,7 +160,8 @@ DramStatus dram_model_with_weight_precision(const DramModel *model, uint32_t pre
 /* The precision single steps of this handle read its weights at. */
 DramStatus dram_model_weight_precision(const DramModel *model, uint32_t *precision);
 
-/* Frees a model; NULL is a no-op. Its sessions may still be freed afterwards. */
+/* Frees a model; NULL is a no-op. No other call may be using it, on any
+   thread. Its sessions may still be freed afterwards. */
 DramStatus dram_model_free(DramModel *model);
 
 /* Audio features a (per person), pose values p = 4 J, joints J. */
