@@ -334,7 +334,6 @@ fn differences(header: &Abi, code: &Abi) -> Vec<String> {
     d
 }
 
-
 /// A C translation unit that includes `dram.h` and states, as compile-time
 /// checks a C (or C++) compiler evaluates, what the Rust side of the ABI is:
 /// the value of every status and the size of `DramStatus`, the widths of
@@ -380,9 +379,9 @@ fn c_conformance_unit(code: &Abi) -> String {
 /// The system C compiler (`$CC`, else `cc`, else `gcc`), if there is one.
 fn c_compiler() -> Option<String> {
     let candidates = std::env::var("CC").ok().into_iter().chain(["cc".to_string(), "gcc".to_string()]);
-    candidates.into_iter().find(|c| {
-        std::process::Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success())
-    })
+    candidates
+        .into_iter()
+        .find(|c| std::process::Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success()))
 }
 
 /// Compiles `unit` (C11, or C++11 with `cplusplus`) against the header in
@@ -400,7 +399,6 @@ fn compile_unit(cc: &str, include: &Path, unit: &str, dir: &Path, cplusplus: boo
     let out = cmd.output().map_err(|e| format!("{cc}: {e}"))?;
     if out.status.success() { Ok(()) } else { Err(String::from_utf8_lossy(&out.stderr).into_owned()) }
 }
-
 
 /// The exported functions whose guard leaves the last error as it is
 /// (`guard::call_quiet` and `guard::value`).
@@ -636,8 +634,14 @@ mod tests {
         // The compiler catches drift of the header the text comparison relies on.
         let text = header_text();
         let mutations = [
-            ("float phase, float *pose_out, size_t pose_out_len);", "float phase, float *pose_out, uint32_t pose_out_len);"),
-            ("DramStatus dram_session_frames(const DramSession *session, uint64_t *frames);", "DramStatus dram_session_frames(const DramSession *session, uint32_t *frames);"),
+            (
+                "float phase, float *pose_out, size_t pose_out_len);",
+                "float phase, float *pose_out, uint32_t pose_out_len);",
+            ),
+            (
+                "DramStatus dram_session_frames(const DramSession *session, uint64_t *frames);",
+                "DramStatus dram_session_frames(const DramSession *session, uint32_t *frames);",
+            ),
             ("int32_t status, char *buf", "int64_t status, char *buf"),
             ("DRAM_STATUS_POISONED = 11", "DRAM_STATUS_POISONED = 12"),
             ("#define DRAM_WEIGHTS_F16 1", "#define DRAM_WEIGHTS_F16 3"),

@@ -164,7 +164,9 @@ pub unsafe extern "C" fn dram_model_dims(
         let outs = [("audio_dim", a.buf()), ("pose_dim", p.buf()), ("joint_count", j.buf())];
         for (i, (name, buf)) in outs.iter().enumerate() {
             if let Some((other, _)) = outs[..i].iter().find(|(_, o)| buf.overlaps_out(o)) {
-                return Err(CapiError::invalid(format!("`{name}` overlaps `{other}`: pass a separate `size_t` for each")));
+                return Err(CapiError::invalid(format!(
+                    "`{name}` overlaps `{other}`: pass a separate `size_t` for each"
+                )));
             }
         }
         let c = m.model.config();
