@@ -8,36 +8,8 @@ use dram_capi::{
     DramStatus, dram_model_free, dram_model_load_from_memory, dram_session_free, dram_session_new, dram_session_step,
 };
 use dram_model::{Kind, Model, ModelConfig, Preset, Variant};
-use std::alloc::{GlobalAlloc, Layout, System};
+use dram_testing::alloc::{Counting, allocations_in};
 use std::ptr::null_mut;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-// Safety: delegates to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // Safety: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // Safety: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // Safety: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -59,12 +31,12 @@ fn the_first_step_of_the_process_allocates_nothing() {
     unsafe {
         assert_eq!(dram_model_load_from_memory(bytes.as_ptr(), bytes.len(), &mut h), DramStatus::Ok);
         assert_eq!(dram_session_new(h, &mut s), DramStatus::Ok);
-        ALLOCS.store(0, Ordering::SeqCst);
-        COUNTING.store(true, Ordering::SeqCst);
-        let st = dram_session_step(h, s, aa.as_ptr(), 25, ha.as_ptr(), 25, hp.as_ptr(), 48, out.as_mut_ptr(), 48);
-        COUNTING.store(false, Ordering::SeqCst);
+        let mut st = DramStatus::Ok;
+        let n = allocations_in(|| {
+            st = dram_session_step(h, s, aa.as_ptr(), 25, ha.as_ptr(), 25, hp.as_ptr(), 48, out.as_mut_ptr(), 48);
+        });
         assert_eq!(st, DramStatus::Ok);
-        assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "the first step of the process allocated");
+        assert_eq!(n, 0, "the first step of the process allocated");
         assert_eq!(dram_model::kernels().tier().name(), "portable");
         assert_eq!(dram_session_free(s), DramStatus::Ok);
         assert_eq!(dram_model_free(h), DramStatus::Ok);
