@@ -247,11 +247,11 @@ DramStatus dram_session_delta(const DramModel *model, const DramSession *session
 
 /* Drawing between model frames (a model at 30 fps, a host drawing at 60-144
    Hz): pose_out [p] = the per-joint slerp of from [p] and to [p] at phase
-   (clamped to [0, 1]), each quaternion unit length along the shorter arc. With
-   from the previous step's forecast and to the latest, phase = (now - time of
-   the latest step's inputs) * fps: the latest forecast is of a frame still to
-   come, so this adds no latency. pose_out must not overlap from or to;
-   allocates nothing. */
+   (clamped to [0, 1]), each quaternion unit length along the shorter arc (a
+   zero quaternion reads as the identity). With from the previous step's
+   forecast and to the latest, phase = (now - time of the latest step's
+   inputs) * fps: the latest forecast is of a frame still to come, so this
+   adds no latency. pose_out must not overlap from or to; allocates nothing. */
 DramStatus dram_pose_interpolate(const DramModel *model, const float *from, size_t from_len, const float *to,
                                  size_t to_len, float phase, float *pose_out, size_t pose_out_len);
 
