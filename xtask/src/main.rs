@@ -5,6 +5,10 @@
 //!   kernel and layer tests again under every SIMD tier this CPU supports
 //!   (`DRAM_SIMD=<tier>`, failing if the forced tier was not the one used),
 //!   and `cargo bench --no-run`.
+//!   The cargo-fuzz targets (`fuzz/`, a workspace of its own that neither
+//!   `--workspace` nor `fmt --all` reaches) are format-checked and built with
+//!   clippy `-D warnings` on the stable toolchain, without cargo-fuzz; the
+//!   crates' tests replay their corpora.
 //!   Then the lean-runtime check (`dram-model` and `dram-capi` build with
 //!   `--no-default-features` and depend on no third-party crate beyond
 //!   `wide`, `bytemuck`, `matrixmultiply` and theirs), and the C ABI example
@@ -13,6 +17,7 @@
 //!   The property tests run from a fixed seed ([`PROPTEST_SEED`]) so that a
 //!   CI run is reproducible; export `PROPTEST_RNG_SEED` to explore others.
 //! - `cargo xtask test`: the test suite and the forced-tier runs only.
+//! - `cargo xtask fuzz`: the fuzz targets' formatting and build only.
 //! - `cargo xtask tiers`: the tiers this CPU supports.
 //!
 //! Must not depend on any crate (it runs before anything else is built).
@@ -85,6 +90,18 @@ fn clippy() -> Result<(), String> {
     let mut c = cargo();
     c.args(["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"]);
     run("clippy", c)
+}
+
+/// The fuzz targets compile against the current APIs (no nightly, no
+/// cargo-fuzz: `cargo clippy` of the bins) and are formatted.
+fn fuzz_build() -> Result<(), String> {
+    let manifest = "fuzz/Cargo.toml";
+    let mut c = cargo();
+    c.args(["fmt", "--manifest-path", manifest, "--", "--check"]);
+    run("fuzz targets formatting", c)?;
+    let mut c = cargo();
+    c.args(["clippy", "--locked", "--manifest-path", manifest, "--bins", "--", "-D", "warnings"]);
+    run("fuzz targets build (clippy)", c)
 }
 
 fn tests() -> Result<(), String> {
@@ -168,6 +185,7 @@ fn main() -> ExitCode {
     let r = match task.as_str() {
         "ci" => fmt_check()
             .and_then(|_| clippy())
+            .and_then(|_| fuzz_build())
             .and_then(|_| tests())
             .and_then(|_| lean_runtime())
             .and_then(|_| c_example())
@@ -175,13 +193,14 @@ fn main() -> ExitCode {
             .and_then(|_| bench_build()),
         "lean" => lean_runtime(),
         "test" => tests(),
+        "fuzz" => fuzz_build(),
         "tiers" => {
             println!("{}", supported_tiers().join(" "));
             Ok(())
         }
         _ => {
             eprintln!(
-                "usage: cargo xtask <ci|test|tiers>\n  ci     everything CI runs\n  test   tests, and the kernel tests under every SIMD tier\n  tiers  the SIMD tiers this CPU supports"
+                "usage: cargo xtask <ci|test|fuzz|tiers>\n  ci     everything CI runs\n  test   tests, and the kernel tests under every SIMD tier\n  fuzz   the fuzz targets' formatting and build\n  tiers  the SIMD tiers this CPU supports"
             );
             return ExitCode::from(2);
         }
