@@ -43,6 +43,10 @@ pub fn load_and_step(data: &[u8]) -> Result<(), String> {
         if !model.is_null() {
             return Err(format!("failed load ({st:?}) left a handle"));
         }
+        // The guard turns a panic into a status: it is a bug all the same.
+        if st == DramStatus::Panic {
+            return Err("dram_model_load_from_memory panicked (DRAM_STATUS_PANIC)".into());
+        }
         return Ok(());
     }
     let (mut a, mut p, mut j) = (0usize, 0usize, 0usize);
@@ -127,9 +131,47 @@ pub fn load_and_step(data: &[u8]) -> Result<(), String> {
     }
     for s in sessions {
         // Safety: s is a live session handle, freed once.
-        let _ = unsafe { dram_session_free(s) };
+        let st = unsafe { dram_session_free(s) };
+        if st != DramStatus::Ok {
+            return Err(format!("dram_session_free: {st:?}"));
+        }
     }
     // Safety: model is a live handle, freed once.
-    let _ = unsafe { dram_model_free(model) };
+    let st = unsafe { dram_model_free(model) };
+    if st != DramStatus::Ok {
+        return Err(format!("dram_model_free: {st:?}"));
+    }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::load_and_step;
+    use crate::guard::hooks;
+    use dram_model::{Kind, Model, ModelConfig, Preset, Variant};
+
+    /// A panic inside any entry point the harness calls is an error of the
+    /// harness (so a crash of the fuzz target), though the guard returns it
+    /// as `DRAM_STATUS_PANIC`.
+    #[test]
+    fn a_caught_panic_is_an_error() {
+        let joints = (0..2).map(|i| format!("j{i}")).collect();
+        let c = ModelConfig::new(Kind::Dram, Variant::Tcn, Preset::Tiny, 2, joints, 30.0).unwrap();
+        let bytes = Model::init(c, 1).unwrap().to_safetensors(&[]).unwrap();
+        assert_eq!(load_and_step(&bytes), Ok(()));
+        for point in [
+            "dram_model_load_from_memory",
+            "dram_model_dims",
+            "dram_session_new",
+            "dram_session_step",
+            "dram_session_step_batch",
+            "dram_session_free",
+            "dram_model_free",
+        ] {
+            hooks::panic_at(point);
+            let r = load_and_step(&bytes);
+            assert!(!hooks::armed(), "{point} was not reached");
+            assert!(r.is_err(), "a panic in {point} went unreported");
+        }
+    }
 }
