@@ -1,11 +1,15 @@
 //! Kernel benchmarks at the shapes the paper preset runs, on every tier the
 //! host supports (the scalar tier is the naive reference, for the ratio).
 //!
-//! - gemv 512x201 and 512x256: the LSTM gate products of the dyadic network
-//!   (4H = 512 rows; input 73 + H 128 = 201 columns, or 2H = 256).
+//! - gemv 512x73, 512x121 and 512x128: the LSTM gate products of a
+//!   `dram_lstm::step` (4H = 512 rows; `W_ih` of the first layer of the
+//!   monadic network, input `a + p = 73`, and of the dyadic network,
+//!   `a + p + p = 121`; `W_hh` and the second layer's `W_ih`, H = 128).
 //! - gemv 64x192: one TCN conv tap set per frame (64 channels, K 3).
-//! - gemv_t 192x64, 201x512, 128x512 in f32, f16 and int8: the products the
-//!   per-frame path runs (transposed weights).
+//! - gemv_t 192x64, 73x512, 121x512, 128x512 in f32, f16 and int8: the
+//!   products the model's per-frame path runs (transposed weights), and at
+//!   int8 the LSTM layers' one product over `[input; h]` (73+128, 121+128,
+//!   128+128 inputs).
 //! - batch_product 128x192x64: one TCN conv of a batched step (f32 GEMM, int8 rows).
 //! - sgemm 8192x192x64: one TCN conv over a batch of 32 x 256 frames.
 //! - tanh / sigmoid / lstm cell over 512 elements.
@@ -27,7 +31,7 @@ fn data(n: usize, seed: u32) -> Vec<f32> {
 
 fn gemv(c: &mut Criterion) {
     let mut g = c.benchmark_group("gemv");
-    for (rows, cols) in [(512usize, 201usize), (512, 256), (64, 192)] {
+    for (rows, cols) in [(512usize, 73usize), (512, 121), (512, 128), (64, 192)] {
         let a = data(rows * cols, 1);
         let a16 = dram_kernels::half::to_f16(&a);
         let x = data(cols, 2);
@@ -54,10 +58,11 @@ fn gemv(c: &mut Criterion) {
 
 /// The per-frame products with a transposed weight (`gemv_t`), in f32, f16
 /// and int8: one TCN tap set (192 inputs, 64 outputs) and the LSTM gate
-/// products (201 and 128 inputs, 512 outputs).
+/// products (73, 121 and 128 inputs, 512 outputs); the TCN's fused and
+/// frames forms of its 3 taps; the LSTM's int8 product over `[input; h]`.
 fn gemv_t(c: &mut Criterion) {
     let mut g = c.benchmark_group("gemv_t");
-    for (k, m) in [(192usize, 64usize), (201, 512), (128, 512)] {
+    for (k, m) in [(192usize, 64usize), (73, 512), (121, 512), (128, 512)] {
         let d = dram_kernels::GemvTDims { k, m };
         let bt = data(k * m, 6);
         let bt16 = dram_kernels::half::to_f16(&bt);
@@ -76,6 +81,9 @@ fn gemv_t(c: &mut Criterion) {
             g.bench_with_input(BenchmarkId::new(format!("{k}x{m}_i8"), t), &kern, |b, kern| {
                 b.iter(|| kern.gemv_t_i8(0.0, black_box(&mut y), black_box(&bt8), black_box(&x)).unwrap())
             });
+            if k != 192 {
+                continue; // the 3-tap forms are the TCN's
+            }
             // The fused convolution step: the input in 3 taps, bias and ReLU in the product.
             let parts = [&x[..k / 3], &x[k / 3..2 * k / 3], &x[2 * k / 3..]];
             let bias = data(m, 8);
@@ -96,6 +104,28 @@ fn gemv_t(c: &mut Criterion) {
             let ep = dram_kernels::int8::I8Epilogue { bias: Some(&bias), relu: true };
             g.bench_with_input(BenchmarkId::new(format!("{k}x{m}_i8_frames_3taps"), t), &kern, |b, kern| {
                 b.iter(|| kern.gemv_t_i8_frames(black_box(&mut y), &bt8f, black_box(&frames), ep).unwrap())
+            });
+        }
+    }
+    // An LSTM layer's int8 step: one product over its input and its `h`,
+    // each quantised once (the first layers of the monadic and dyadic
+    // networks, and the second layer).
+    let (h, m) = (128usize, 512usize);
+    for din in [73usize, 121, 128] {
+        let bt = data((din + h) * m, 13);
+        let w8 = dram_kernels::int8::I8Matrix::quantize_parts(&bt, &[din, h], m).unwrap();
+        let (x, hx, bias) = (data(din, 14), data(h, 15), data(m, 16));
+        let mut y = vec![0.0f32; m];
+        g.throughput(Throughput::Elements((2 * (din + h) * m) as u64));
+        for kern in Kernels::all_supported() {
+            let (mut ux, mut uh) =
+                (vec![0u8; dram_kernels::int8::frame_bytes(din)], vec![0u8; dram_kernels::int8::frame_bytes(h)]);
+            let (qx, qh) = (kern.quantize_frame(&x, &mut ux).unwrap(), kern.quantize_frame(&hx, &mut uh).unwrap());
+            let frames =
+                [dram_kernels::int8::I8Frame { u: &ux, quant: qx }, dram_kernels::int8::I8Frame { u: &uh, quant: qh }];
+            let ep = dram_kernels::int8::I8Epilogue { bias: Some(&bias), relu: false };
+            g.bench_with_input(BenchmarkId::new(format!("{din}+{h}x{m}_i8_frames"), kern.tier()), &kern, |b, kern| {
+                b.iter(|| kern.gemv_t_i8_frames(black_box(&mut y), &w8, black_box(&frames), ep).unwrap())
             });
         }
     }
