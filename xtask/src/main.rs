@@ -9,15 +9,17 @@
 //!   `--workspace` nor `fmt --all` reaches) are format-checked and built with
 //!   clippy `-D warnings` on the stable toolchain, without cargo-fuzz; the
 //!   crates' tests replay their corpora.
-//!   Then the lean-runtime check (`dram-model` and `dram-capi` build with
-//!   `--no-default-features` and depend on no third-party crate beyond
-//!   `wide`, `bytemuck`, `matrixmultiply` and theirs), and the C ABI example
+//!   Then the lean-runtime check (`dram-model` and `dram-capi` build, and
+//!   pass clippy `-D warnings`, with `--no-default-features` and depend on
+//!   no third-party crate beyond `wide`, `bytemuck`, `matrixmultiply` and
+//!   theirs), and the C ABI example
 //!   built with the system C compiler, and the library documentation with
 //!   `RUSTDOCFLAGS=-D warnings`.
 //!   The property tests run from a fixed seed ([`PROPTEST_SEED`]) so that a
 //!   CI run is reproducible; export `PROPTEST_RNG_SEED` to explore others.
 //! - `cargo xtask test`: the test suite and the forced-tier runs only.
 //! - `cargo xtask fuzz`: the fuzz targets' formatting and build only.
+//! - `cargo xtask lean`: the lean-runtime check only.
 //! - `cargo xtask tiers`: the tiers this CPU supports.
 //!
 //! Must not depend on any crate (it runs before anything else is built).
@@ -120,13 +122,18 @@ fn tests() -> Result<(), String> {
     Ok(())
 }
 
-/// The runtime crates build with `--no-default-features` and depend on no
-/// third-party crate beyond [`LEAN_ALLOWED`].
+/// The runtime crates build and pass clippy with `--no-default-features`
+/// and depend on no third-party crate beyond [`LEAN_ALLOWED`].
 fn lean_runtime() -> Result<(), String> {
     for krate in LEAN_CRATES {
         let mut c = cargo();
         c.args(["build", "--quiet", "--release", "--no-default-features", "-p", krate]);
         run(&format!("lean build of {krate}"), c)?;
+        // The workspace's clippy sees these crates with their default
+        // features only: the lean build's own code is linted here.
+        let mut c = cargo();
+        c.args(["clippy", "--quiet", "--no-default-features", "-p", krate, "--", "-D", "warnings"]);
+        run(&format!("lean clippy of {krate}"), c)?;
         let out = cargo()
             .args(["tree", "--quiet", "-p", krate, "--no-default-features", "-e", "normal", "--prefix", "none"])
             .output()
@@ -200,7 +207,7 @@ fn main() -> ExitCode {
         }
         _ => {
             eprintln!(
-                "usage: cargo xtask <ci|test|fuzz|tiers>\n  ci     everything CI runs\n  test   tests, and the kernel tests under every SIMD tier\n  fuzz   the fuzz targets' formatting and build\n  tiers  the SIMD tiers this CPU supports"
+                "usage: cargo xtask <ci|test|fuzz|lean|tiers>\n  ci     everything CI runs\n  test   tests, and the kernel tests under every SIMD tier\n  fuzz   the fuzz targets' formatting and build\n  lean   the lean runtime's build, clippy and dependencies\n  tiers  the SIMD tiers this CPU supports"
             );
             return ExitCode::from(2);
         }
