@@ -188,6 +188,13 @@ fn bench_build() -> Result<(), String> {
 
 fn main() -> ExitCode {
     let task = std::env::args().nth(1).unwrap_or_default();
+    // The steps name paths from the workspace root (`fuzz/Cargo.toml`, the C
+    // example's script): run them there from whichever directory cargo was called.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    if let Err(e) = std::env::set_current_dir(&root) {
+        eprintln!("xtask: cannot enter the workspace root {}: {e}", root.display());
+        return ExitCode::FAILURE;
+    }
     let t = Instant::now();
     let r = match task.as_str() {
         "ci" => fmt_check()
