@@ -4,7 +4,7 @@
 //!   `-D warnings` on all targets, the whole test suite in release mode, the
 //!   kernel and layer tests again under every SIMD tier this CPU supports
 //!   (`DRAM_SIMD=<tier>`, failing if the forced tier was not the one used),
-//!   and `cargo bench --no-run`.
+//!   and the benchmarks, built and each run once (`cargo bench -- --test`).
 //!   The cargo-fuzz targets (`fuzz/`, a workspace of its own that neither
 //!   `--workspace` nor `fmt --all` reaches) are format-checked and built with
 //!   clippy `-D warnings` on the stable toolchain, without cargo-fuzz; the
@@ -180,10 +180,12 @@ fn docs() -> Result<(), String> {
     run("documentation", c)
 }
 
+/// The benchmarks build and run once each in criterion's test mode (a
+/// bench that panics at run time fails here; nothing is timed).
 fn bench_build() -> Result<(), String> {
     let mut c = cargo();
-    c.args(["bench", "--workspace", "--no-run"]);
-    run("benchmarks build", c)
+    c.args(["bench", "--workspace", "--quiet", "--", "--test"]);
+    run("benchmarks (built, each run once in test mode)", c)
 }
 
 fn main() -> ExitCode {
