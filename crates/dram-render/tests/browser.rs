@@ -185,6 +185,12 @@ fn player_plays_draws_both_figures_and_reports_no_errors() {
     assert_eq!(st["ok"], true, "{st}");
     assert!(!stderr.contains("Uncaught"), "console errors: {stderr}");
     assert!(dom.contains("<title>DRAM-TEST OK</title>"), "title not set by the test hook");
+    // Times that round up to the next second or minute.
+    assert_eq!(
+        st["time_texts"],
+        serde_json::json!(["0:10.00", "1:00.00", "2:00.00", "0:00.10", "1:01.50"]),
+        "the time display: {st}"
+    );
     let expected_frame = (SEEK * FPS).floor() as u64;
     assert_eq!(st["frame"].as_u64(), Some(expected_frame), "{st}");
     assert_eq!(st["expected_frame"].as_u64(), Some(expected_frame));

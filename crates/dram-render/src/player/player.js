@@ -187,7 +187,8 @@
   }
 
   function fmtTime(t) {
-    const m = Math.floor(t / 60), s = t - 60 * m;
+    // Rounded to hundredths first, so that 9.996 s reads 0:10.00, not 0:010.00.
+    const c = Math.round(t * 100), m = Math.floor(c / 6000), s = (c - 6000 * m) / 100;
     return m + ':' + (s < 10 ? '0' : '') + s.toFixed(2);
   }
 
@@ -692,6 +693,7 @@
       return { label: a.meta.label, duration: a.el.duration, samples: a.meta.samples, rate: a.meta.rate, rms: a.rms, expected_rms: a.meta.rms };
     });
     status.audio_ready = ready !== 'timeout';
+    status.time_texts = [9.996, 59.996, 119.9951, 0.1, 61.5].map(fmtTime);
     setRate(1);
     const ticks0 = stats.ticks, wall0 = performance.now();
     play();
