@@ -185,6 +185,7 @@ fn player_plays_draws_both_figures_and_reports_no_errors() {
     assert_eq!(st["ok"], true, "{st}");
     assert!(!stderr.contains("Uncaught"), "console errors: {stderr}");
     assert!(dom.contains("<title>DRAM-TEST OK</title>"), "title not set by the test hook");
+    assert_eq!(st["notice"], serde_json::Value::Null, "{st}");
     // Times that round up to the next second or minute.
     assert_eq!(
         st["time_texts"],
@@ -253,6 +254,8 @@ fn player_plays_draws_both_figures_and_reports_no_errors() {
         assert!((a["duration"].as_f64().unwrap() - 4.0).abs() < 1e-3, "{a}");
         assert!((a["rms"].as_f64().unwrap() - a["expected_rms"].as_f64().unwrap()).abs() < 1e-9, "{a}");
     }
+    assert_eq!(sa["quick_toggle_blocked"], serde_json::json!([false, false]), "play then pause at once: {sa}");
+    assert_eq!(sa["notice"], serde_json::Value::Null, "{sa}");
     let played = &sa["played"];
     assert_eq!(played["audio_blocked"], serde_json::json!([false, false]), "{played}");
     assert!(played["audio_ticks"].as_u64().unwrap() > 0, "the audio never drove the clock: {played}");

@@ -458,7 +458,14 @@
         if (seeking || Math.abs(el.currentTime - clock.t) > 0.12) el.currentTime = clock.t;
         if (el.paused) {
           const p = el.play();
-          if (p && p.catch) p.catch(function () { a.blocked = true; showNotice('Audio could not start (the browser blocked it); playing without sound.'); });
+          if (p && p.catch) {
+            p.catch(function (err) {
+              // A pause before playback started aborts play(): not a block.
+              if (err && err.name === 'AbortError') return;
+              a.blocked = true;
+              showNotice('Audio could not start (the browser blocked it); playing without sound.');
+            });
+          }
         }
       } else {
         if (!el.paused) el.pause();
@@ -693,6 +700,11 @@
       return { label: a.meta.label, duration: a.el.duration, samples: a.meta.samples, rate: a.meta.rate, rms: a.rms, expected_rms: a.meta.rms };
     });
     status.audio_ready = ready !== 'timeout';
+    // Play and pause at once (space pressed twice): the pending play() is
+    // aborted, which must not silence the audio for good.
+    play(); pause();
+    await sleep(50);
+    status.quick_toggle_blocked = audios.map(function (a) { return a.blocked; });
     status.time_texts = [9.996, 59.996, 119.9951, 0.1, 61.5].map(fmtTime);
     setRate(1);
     const ticks0 = stats.ticks, wall0 = performance.now();
@@ -741,6 +753,7 @@
     status.expected_frame = frameAt(target);
     status.frames = T;
     status.figures = figs.map(function (f) { return { id: f.id, points: f.np, frames: f.pts.length / (3 * f.nd) }; });
+    status.notice = $('notice').hidden ? null : $('notice').textContent;
     status.ok = errors.length === 0;
     $('status').textContent = JSON.stringify(status);
     document.title = 'DRAM-TEST ' + (status.ok ? 'OK' : 'FAIL');
