@@ -455,7 +455,9 @@
       const inside = clock.t < (isFinite(el.duration) ? el.duration : Infinity) - 0.02;
       if (clock.playing && inside && !a.blocked) {
         if (el.playbackRate !== clock.rate) el.playbackRate = clock.rate;
-        if (seeking || Math.abs(el.currentTime - clock.t) > 0.12) el.currentTime = clock.t;
+        // Not while a seek is pending: the clock runs on while it is, and
+        // seeking again each tick kept the audio from ever playing.
+        if (seeking || (!el.seeking && Math.abs(el.currentTime - clock.t) > 0.12)) el.currentTime = clock.t;
         if (el.paused) {
           const p = el.play();
           if (p && p.catch) {
@@ -717,6 +719,9 @@
       const spin = function () { let x = 0; for (let k = 0; k < 2e6; k++) x += Math.sqrt(k); return x; };
       for (let i = 0; i < 600 && !(audios.length && audios[0].el.currentTime > 0.3); i++) { spin(); await sleep(4); }
     }
+    // One tick now, so that the clock read below is of this moment (on a
+    // loaded machine the timer ticks every 80 ms or more, not every 16).
+    tick(performance.now());
     status.played = {
       wall: (performance.now() - wall0) / 1000, clock: clock.t, ticks: stats.ticks - ticks0, draws: stats.draws,
       audio_ticks: stats.audioTicks, audio_times: audios.map(function (a) { return a.el.currentTime; }),
