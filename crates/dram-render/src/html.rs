@@ -379,4 +379,65 @@ mod tests {
         assert!(!text.chars().any(|c| (c as u32) < 0x20 && !"\t\n\r".contains(c)), "a control character in the SVG");
         assert!(text.contains("take\u{FFFD}\u{FFFD}"));
     }
+
+    /// Names that would end the data script, open a comment or break a
+    /// JavaScript string if embedded raw stay inside their context and
+    /// round-trip through the payload.
+    #[test]
+    fn hostile_names_stay_in_their_context() {
+        let nasty = "</script><script>alert(1)</script><!-- --> </SCRIPT \u{2028}\u{2029} \"q\" 'a' \\ é 漢 \u{0}\u{1}\u{1b}\r\n";
+        let mut scene = small_scene(3, 30.0);
+        scene.seed_frames = 1;
+        scene.title = nasty.into();
+        scene.subtitle = nasty.into();
+        scene.labels.avatar = nasty.into();
+        scene.labels.human = nasty.into();
+        scene.labels.ghost = nasty.into();
+        scene.labels.delta = nasty.into();
+        let opts = HtmlOptions { hidden_events: vec![nasty.into()], ..HtmlOptions::default() };
+        let html = render_html(&scene, &opts).unwrap();
+        let lower = html.to_ascii_lowercase();
+        assert_eq!(lower.matches("<script").count(), 2, "only the data and the player's script");
+        assert_eq!(lower.matches("</script").count(), 2);
+        assert!(!html.contains("<!--") && !html.contains("alert(1)</"), "raw markup from a name");
+        let raw: Vec<char> = html.chars().filter(|&c| (c as u32) < 0x20 && !"\t\n\r".contains(c)).collect();
+        assert!(raw.is_empty(), "raw control characters {raw:?}");
+        assert!(html.contains("<h1>&lt;/script&gt;&lt;script&gt;alert(1)"), "the heading is escaped");
+        let d = data_of(&html);
+        for v in [&d["title"], &d["subtitle"], &d["labels"]["avatar"], &d["labels"]["human"], &d["labels"]["ghost"]] {
+            assert_eq!(v, nasty, "a name round-trips through the payload");
+        }
+        assert_eq!(d["delta"]["label"], nasty);
+        assert_eq!(d["options"]["hidden_events"][0], nasty);
+        assert_eq!(d["figures"][1]["label"], nasty);
+    }
+
+    /// NaN (the delta gaps) reaches the payload as `null`, never as a `NaN`
+    /// or `Infinity` token JSON does not have; one frame at either fps
+    /// limit is a valid player.
+    #[test]
+    fn one_frame_and_gaps_serialise_as_valid_json() {
+        for fps in [1.0, 1000.0] {
+            let mut scene = small_scene(1, fps);
+            scene.seed_frames = 1;
+            let html = render_html(&scene, &HtmlOptions::default()).unwrap();
+            let start = html.find("id=\"dram-data\">").unwrap() + "id=\"dram-data\">".len();
+            let text = &html[start..start + html[start..].find("</script>").unwrap()];
+            assert!(!text.contains("NaN") && !text.contains("Infinity"), "{fps} fps");
+            let d: Value = serde_json::from_str(text).unwrap();
+            assert_eq!(
+                (d["frames"].as_u64(), d["fps"].as_f64(), d["seed_frames"].as_u64()),
+                (Some(1), Some(fps), Some(1))
+            );
+            assert_eq!(d["delta"]["values"], json!([null]));
+            assert!(d["delta"]["ymax"].as_f64().unwrap() > 0.0, "no finite value: the axis still has a height");
+            for f in d["figures"].as_array().unwrap() {
+                assert_eq!(decode_b64(f["data"].as_str().unwrap()).len(), 15 * 3 * 2, "one frame of {}", f["id"]);
+            }
+            for k in ["x", "yaw"] {
+                assert!(d["figures"][0][k].is_number(), "{k}");
+            }
+            assert!(d["view"]["box"].as_array().unwrap().iter().all(Value::is_number));
+        }
+    }
 }

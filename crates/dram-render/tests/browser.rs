@@ -323,3 +323,77 @@ fn player_plays_draws_both_figures_and_reports_no_errors() {
         std::fs::copy(&shot, keep).unwrap();
     }
 }
+
+/// Very short sessions at the fps extremes, with names that would break out
+/// of their HTML or JavaScript context if embedded carelessly: the player
+/// loads, plays, seeks and reports no errors.
+#[test]
+fn tiny_sessions_and_hostile_names_play_without_errors() {
+    let _one = ONE_BROWSER.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(exe) = find_chromium() else {
+        if std::env::var("DRAM_SKIP_BROWSER").as_deref() == Ok("1") {
+            eprintln!("SKIPPED: Chromium not found and DRAM_SKIP_BROWSER=1: the player was not tested in a browser");
+            return;
+        }
+        panic!("Chromium not found: install it (apt-get install -y chromium) or set DRAM_SKIP_BROWSER=1");
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let nasty = "x</script><script>document.title='PWNED'</script><!-- \u{2028}\u{2029} \"q\" 'a' \\ é 漢 \u{1}";
+    for (k, (frames, fps)) in [(1usize, 1000.0f64), (3, 1.0), (2, 29.97)].into_iter().enumerate() {
+        let mut forecast = Vec::new();
+        for t in 0..frames {
+            forecast.extend(pose(&[(3, Quat::about(Axis::X, 0.1 * t as f64))]));
+        }
+        let human = forecast.clone();
+        let s = Skeleton::reference();
+        let mut scene = Scene::new(fps, s.clone(), s, forecast.clone(), human);
+        scene.title = nasty.into();
+        scene.subtitle = nasty.into();
+        scene.labels.avatar = nasty.into();
+        scene.labels.human = nasty.into();
+        scene.labels.delta = nasty.into();
+        scene.avatar_recorded = Some(forecast);
+        scene.delta = Some((0..frames).map(|t| if t == 0 { f32::NAN } else { 0.0 }).collect());
+        scene.seed_frames = 1;
+        let duration = frames as f64 / fps;
+        scene.events = Some(EventsFile {
+            version: 1,
+            take: nasty.into(),
+            duration,
+            persons: Persons { main_agent: nasty.into(), interlocutor: nasty.into() },
+            events: vec![Event {
+                time: 0.0,
+                end: Some(duration),
+                person: Role::MainAgent,
+                kind: EventType::Nod,
+                cause: Cause::Interlocutor,
+                cause_time: Some(0.0),
+                joints: vec![],
+                magnitude: None,
+            }],
+        });
+        let html = dir.path().join(format!("tiny{k}.html"));
+        write_html(&scene, &HtmlOptions::default(), &html).unwrap();
+        let (dom, stderr) = chromium(
+            &exe,
+            &dir.path().join(format!("profile-tiny{k}")),
+            &[
+                "--virtual-time-budget=8000".into(),
+                "--window-size=1000,800".into(),
+                "--dump-dom".into(),
+                format!("file://{}#test", html.display()),
+            ],
+        );
+        let st = status_of(&dom);
+        let what = format!("{frames} frames at {fps} fps");
+        assert_eq!(st["errors"], serde_json::json!([]), "{what}: {st}");
+        assert_eq!(st["ok"], true, "{what}: {st}");
+        assert!(!stderr.contains("Uncaught"), "{what}: console errors: {stderr}");
+        assert!(dom.contains("<title>DRAM-TEST OK</title>"), "{what}: the page title");
+        assert_eq!(st["frames"].as_u64(), Some(frames as u64), "{what}");
+        let expected = ((duration / 2.0) * fps).floor() as u64;
+        assert_eq!((st["frame"].as_u64(), st["expected_frame"].as_u64()), (Some(expected), Some(expected)), "{what}");
+        // Playing ran to the end and stopped there.
+        assert!(st["played"]["clock"].as_f64().unwrap() <= duration + 1e-9, "{what}: {st}");
+    }
+}
