@@ -62,11 +62,13 @@
 //! ## The player's self-test hook
 //!
 //! Opening the player with `#test` (optionally `#test&t=SECONDS`,
-//! `&audio=1`) plays half a second on the player's clock, exercises the
-//! keyboard shortcuts and a click on the plot, seeks to `t` (default: the
-//! middle), draws, and writes a JSON status into `<pre id="status">`
-//! (errors caught by `window.onerror`, unhandled rejections and
-//! `console.error`; frames decoded; audio durations; the stage's position)
+//! `&audio=1`) plays and pauses at once, plays half a second on the
+//! player's clock, exercises the keyboard shortcuts and a click on the plot,
+//! seeks to `t` (default: the middle), draws, and writes a JSON status into
+//! `<pre id="status">` (errors caught by `window.onerror`, unhandled
+//! rejections and `console.error`; frames decoded; audio durations and
+//! whether a track was blocked; the notice shown, if any; a few formatted
+//! times; the stage's position)
 //! and the title `DRAM-TEST OK` or `DRAM-TEST FAIL`. Headless browsers may not
 //! produce animation frames, so in this mode timers drive the same clock.
 //! `tests/browser.rs` runs it in headless Chromium (and fails without it
