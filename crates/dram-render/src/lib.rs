@@ -68,7 +68,8 @@
 //! `<pre id="status">` (errors caught by `window.onerror`, unhandled
 //! rejections and `console.error`; frames decoded; audio durations and
 //! whether a track was blocked; the notice shown, if any; a few formatted
-//! times; the stage's position)
+//! times and the plot time of a plot with no room for its axis; the
+//! stage's position)
 //! and the title `DRAM-TEST OK` or `DRAM-TEST FAIL`. Headless browsers may not
 //! produce animation frames, so in this mode timers drive the same clock.
 //! `tests/browser.rs` runs it in headless Chromium (and fails without it

@@ -197,6 +197,7 @@ fn player_plays_draws_both_figures_and_reports_no_errors() {
         serde_json::json!(["0:10.00", "1:00.00", "2:00.00", "0:00.10", "1:01.50"]),
         "the time display: {st}"
     );
+    assert_eq!(st["narrow_plot_time"], serde_json::json!(0), "a plot as narrow as its margins: {st}");
     let expected_frame = (SEEK * FPS).floor() as u64;
     assert_eq!(st["frame"].as_u64(), Some(expected_frame), "{st}");
     assert_eq!(st["expected_frame"].as_u64(), Some(expected_frame));

@@ -286,7 +286,8 @@
     drawPlotLayer();
   }
   function xOf(t) { return PA.x0 + (PA.x1 - PA.x0) * Math.min(1, Math.max(0, t / DUR)); }
-  function tOf(x) { return Math.min(DUR, Math.max(0, (x - PA.x0) / (PA.x1 - PA.x0) * DUR)); }
+  // A plot too narrow for its axis (x1 <= x0) reads every x as time 0.
+  function tOf(x) { const w = PA.x1 - PA.x0; return w > 0 ? Math.min(DUR, Math.max(0, (x - PA.x0) / w * DUR)) : 0; }
   function yOf(v) { return PA.y1 - (PA.y1 - PA.y0) * Math.min(1, Math.max(0, v / D.delta.ymax)); }
   function niceStep(span, target) {
     const raw = span / target;
@@ -614,7 +615,9 @@
       try { plot.setPointerCapture(e.pointerId); } catch (err) { /* a synthetic pointer */ }
       seek(tOf(e.offsetX));
     });
+    // A cancelled pointer (a touch taken over by the browser) ends the drag too.
     plot.addEventListener('pointerup', function () { plotDrag = false; });
+    plot.addEventListener('pointercancel', function () { plotDrag = false; });
     plot.addEventListener('pointermove', function (e) {
       if (plotDrag) seek(tOf(e.offsetX));
       hover = e.offsetX >= PA.x0 && e.offsetX <= PA.x1 ? e.offsetX : null;
@@ -652,6 +655,7 @@
     render(true);
   });
   stage.addEventListener('pointerup', function () { orbit = null; });
+  stage.addEventListener('pointercancel', function () { orbit = null; });
   function resetView() { cam.azim = cam0.azim; cam.elev = cam0.elev; render(true); }
   stage.addEventListener('dblclick', resetView);
   $('reset').addEventListener('click', resetView);
@@ -708,6 +712,8 @@
     await sleep(50);
     status.quick_toggle_blocked = audios.map(function (a) { return a.blocked; });
     status.time_texts = [9.996, 59.996, 119.9951, 0.1, 61.5].map(fmtTime);
+    // A plot with no room for its axis (x1 = x0): time 0, not NaN.
+    status.narrow_plot_time = PA ? (function () { const saved = PA; PA = { x0: 92, x1: 92 }; const t = tOf(100); PA = saved; return t; })() : 0;
     setRate(1);
     const ticks0 = stats.ticks, wall0 = performance.now();
     play();
