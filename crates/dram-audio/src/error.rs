@@ -46,6 +46,13 @@ pub enum AudioError {
         /// `"fmt "` or `"data"`.
         chunk: &'static str,
     },
+    /// The `data` chunk holds no whole sample frame (an empty recording).
+    EmptyData {
+        /// Bytes of the chunk present in the file.
+        bytes: usize,
+        /// Bytes of one sample frame (all channels).
+        block_align: usize,
+    },
     /// A header field holds a value outside what it may hold.
     BadField {
         /// The field (e.g. `"fmt.block_align"`).
@@ -137,6 +144,14 @@ impl fmt::Display for AudioError {
                 write!(f, "truncated {what} at byte {offset}: needs {needed} bytes, only {available} present")
             }
             AudioError::MissingChunk { chunk } => write!(f, "no \"{chunk}\" chunk"),
+            AudioError::EmptyData { bytes: 0, block_align } => {
+                write!(f, "\"data\" chunk is empty: expected at least one {block_align}-byte sample frame")
+            }
+            AudioError::EmptyData { bytes, block_align } => write!(
+                f,
+                "\"data\" chunk holds no whole sample frame: {bytes} bytes, expected at least one \
+                 {block_align}-byte sample frame"
+            ),
             AudioError::BadField { field, value, expected } => write!(f, "{field} is {value}, expected {expected}"),
             AudioError::UnsupportedEncoding { format_tag, bits_per_sample } => write!(
                 f,

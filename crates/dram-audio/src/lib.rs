@@ -33,6 +33,7 @@
 //! | item | what |
 //! |---|---|
 //! | [`read_wav`], [`parse_wav`], [`Wav`] | strict RIFF/WAVE reader ([`wav`]) |
+//! | [`read_wav_info`], [`parse_wav_info`], [`WavInfo`] | the same reader's header alone (the samples are not read) |
 //! | [`Extractor`], [`Config`], [`extract`], [`extract_native`] | offline extraction to [`Features`] |
 //! | [`resample_frames`], [`resample_to_fps`], [`frame_count`] | the native 100 Hz clock onto the pose clock |
 //! | [`StreamingExtractor`] | push samples, pop frames; bit-identical to offline |
@@ -136,7 +137,8 @@
 //! | inconsistent `block_align`, 0 channels, 0 Hz | [`AudioError::BadField`] |
 //! | missing channel | [`AudioError::ChannelOutOfRange`] |
 //! | rate outside 8-192 kHz | [`AudioError::SampleRateOutOfRange`] |
-//! | no samples, fewer than 20 ms | 0 frames |
+//! | `data` chunk without one whole sample frame (0 bytes, or fewer than `block_align`) | [`AudioError::EmptyData`] |
+//! | fewer than 20 ms of samples (or none, made in memory) | 0 frames |
 //! | silence | every LLD 0 |
 //! | NaN / ±inf samples | read as 0 (silence) |
 //! | samples beyond ±1000 | clipped to ±1000 (60 dB over full scale), so nothing overflows |
@@ -248,7 +250,7 @@ pub use extract::{
     Config, Extractor, Features, MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, extract, extract_native, resample_to_fps,
 };
 pub use stream::StreamingExtractor;
-pub use wav::{SampleFormat, Wav, parse_wav, read_wav};
+pub use wav::{SampleFormat, Wav, WavInfo, parse_wav, parse_wav_info, read_wav, read_wav_info};
 
 /// Number of LLDs per frame (the `a = 25` of the model contract).
 pub const NUM_LLD: usize = 25;

@@ -17,7 +17,10 @@
 //!   of the file; [`Wav::data_truncated`] then says so and
 //!   [`Wav::declared_data_bytes`] keeps the claim.
 //! - A trailing partial sample frame (fewer bytes than `block_align`) is
-//!   dropped.
+//!   dropped; a `data` chunk without one whole frame is
+//!   [`AudioError::EmptyData`] (no caller has use for an empty recording).
+//! - [`read_wav_info`] reads a file's header alone by the same parser, so
+//!   it accepts exactly the files [`read_wav`] accepts, with their frames.
 //! - A `fmt ` chunk that does not fit is [`AudioError::Truncated`]; fields
 //!   that contradict each other are [`AudioError::BadField`]; encodings
 //!   outside the list above are [`AudioError::UnsupportedEncoding`].
@@ -202,23 +205,46 @@ fn parse_fmt(body: &[u8], offset: usize) -> Result<(u16, u32, SampleFormat, u16)
 
 /// Finds the `fmt ` and `data` chunks of a WAVE byte buffer.
 fn parse_header(bytes: &[u8]) -> Result<Header, AudioError> {
-    if bytes.len() < 12 || &bytes[0..4] != b"RIFF" || &bytes[8..12] != b"WAVE" {
-        return Err(AudioError::NotWav { found: describe_start(bytes) });
+    scan(bytes.len(), &mut |at, buf| {
+        buf.copy_from_slice(&bytes[at..at + buf.len()]);
+        Ok(())
+    })
+}
+
+/// Fills a buffer from a byte offset of a WAVE file.
+type ReadAt<'a> = dyn FnMut(usize, &mut [u8]) -> Result<(), AudioError> + 'a;
+
+/// Finds the `fmt ` and `data` chunks of WAVE bytes `0..len`, reading them
+/// through `read_at(offset, buf)` (which fills `buf` from inside `0..len`),
+/// so that a file's header can be read without its samples. The one parser
+/// of every WAVE reader, in memory or on disk.
+fn scan(len: usize, read_at: &mut ReadAt<'_>) -> Result<Header, AudioError> {
+    let mut start = [0u8; 12];
+    let head = &mut start[..len.min(12)];
+    read_at(0, head)?;
+    if head.len() < 12 || &head[0..4] != b"RIFF" || &head[8..12] != b"WAVE" {
+        return Err(AudioError::NotWav { found: describe_start(head) });
     }
     let mut fmt: Option<(u16, u32, SampleFormat, u16)> = None;
     let mut data: Option<(usize, usize, u64, bool)> = None;
     let mut pos = 12usize;
-    while pos.saturating_add(8) <= bytes.len() && (fmt.is_none() || data.is_none()) {
-        let id = &bytes[pos..pos + 4];
-        let size = u32_at(bytes, pos + 4) as usize;
+    while pos.saturating_add(8) <= len && (fmt.is_none() || data.is_none()) {
+        let mut chunk = [0u8; 8];
+        read_at(pos, &mut chunk)?;
+        let id = &chunk[0..4];
+        let size = u32_at(&chunk, 4) as usize;
         let body = pos + 8;
-        let available = bytes.len() - body;
+        let available = len - body;
         if id == b"fmt " {
             if size > available {
                 return Err(AudioError::Truncated { what: "fmt chunk", offset: pos, needed: size, available });
             }
             if fmt.is_none() {
-                fmt = Some(parse_fmt(&bytes[body..body + size], pos)?);
+                // parse_fmt reads at most the first 40 bytes.
+                let mut buf = [0u8; 40];
+                let buf = &mut buf[..size.min(40)];
+                read_at(body, buf)?;
+                fmt = Some(parse_fmt(buf, pos)?);
             }
         } else if id == b"data" && data.is_none() {
             if size > available {
@@ -246,6 +272,9 @@ fn parse_header(bytes: &[u8]) -> Result<Header, AudioError> {
     let (data_offset, len, declared, truncated) = data.ok_or(AudioError::MissingChunk { chunk: "data" })?;
     let align = channels as usize * format.bytes();
     let data_len = len - len % align;
+    if data_len == 0 {
+        return Err(AudioError::EmptyData { bytes: len, block_align: align });
+    }
     Ok(Header {
         sample_rate,
         channels,
@@ -287,6 +316,78 @@ pub fn read_wav(path: impl AsRef<Path>, channel: u16) -> Result<Wav, AudioError>
     bytes.truncate(h.data_offset + h.data_len);
     bytes.drain(..h.data_offset);
     Ok(Wav::from_header(&h, channel, bytes))
+}
+
+/// What a WAVE file's header says: [`read_wav_info`] reads it without the
+/// samples, by the very rules of [`read_wav`] (a file one accepts the other
+/// accepts, with the same frames).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WavInfo {
+    /// Sample rate in Hz.
+    pub sample_rate: u32,
+    /// Channels in the file.
+    pub channels: u16,
+    /// Sample encoding.
+    pub format: SampleFormat,
+    /// Valid bits per sample (see [`Wav::valid_bits`]).
+    pub valid_bits: u16,
+    /// Whole sample frames present (what [`Wav::frames`] gives; at least 1).
+    pub frames: u64,
+    /// Byte offset of the first sample.
+    pub data_offset: u64,
+    /// Byte count the `data` chunk header declared.
+    pub declared_data_bytes: u64,
+    /// True when the `data` chunk claimed more bytes than the file holds.
+    pub data_truncated: bool,
+}
+
+impl WavInfo {
+    fn from_header(h: &Header) -> WavInfo {
+        WavInfo {
+            sample_rate: h.sample_rate,
+            channels: h.channels,
+            format: h.format,
+            valid_bits: h.valid_bits,
+            frames: (h.data_len / (h.channels as usize * h.format.bytes())) as u64,
+            data_offset: h.data_offset as u64,
+            declared_data_bytes: h.declared_data_bytes,
+            data_truncated: h.data_truncated,
+        }
+    }
+
+    /// Bytes per sample frame (all channels).
+    pub fn block_align(&self) -> usize {
+        self.channels as usize * self.format.bytes()
+    }
+
+    /// Duration in seconds.
+    pub fn duration_seconds(&self) -> f64 {
+        self.frames as f64 / self.sample_rate as f64
+    }
+}
+
+/// The header of a WAVE file held in memory (the checks of [`parse_wav`]).
+pub fn parse_wav_info(bytes: &[u8]) -> Result<WavInfo, AudioError> {
+    Ok(WavInfo::from_header(&parse_header(bytes)?))
+}
+
+/// Reads only the header of the WAVE file at `path` (its chunk headers and
+/// `fmt ` chunk, never the samples), with the checks of [`read_wav`];
+/// errors name the file.
+pub fn read_wav_info(path: impl AsRef<Path>) -> Result<WavInfo, AudioError> {
+    use std::io::{Read, Seek, SeekFrom};
+    let path = path.as_ref();
+    let io = |source| AudioError::Io { path: path.to_path_buf(), source };
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let len = f.metadata().map_err(io)?.len();
+    // Offsets past usize (a 32-bit target) are clipped to what it can address.
+    let len = usize::try_from(len).unwrap_or(usize::MAX);
+    let h = scan(len, &mut |at, buf| f.seek(SeekFrom::Start(at as u64)).and_then(|_| f.read_exact(buf)).map_err(io));
+    match h {
+        Ok(h) => Ok(WavInfo::from_header(&h)),
+        Err(e @ AudioError::Io { .. }) => Err(e),
+        Err(e) => Err(e.in_file(path)),
+    }
 }
 
 impl Wav {
@@ -655,5 +756,78 @@ pub(crate) mod tests {
         assert_eq!(&out[..2], &[0.3, 0.4]);
         assert_eq!(w.decode_into(4, &mut out), 0);
         assert_eq!(w.decode_into(100, &mut out), 0);
+    }
+
+    /// A data chunk without one whole sample frame is an error (it read as
+    /// an empty recording, in silence), whether it declares 0 bytes, fewer
+    /// than a frame, or more than the file holds.
+    #[test]
+    fn a_data_chunk_without_a_sample_frame_is_an_error() {
+        let f = fmt_body(PCM, 2, 16000, 16);
+        for (data, declared, bytes) in [(vec![], None, 0), (vec![1, 2, 3], None, 3), (vec![], Some(u32::MAX), 0)] {
+            let b = wav_bytes(&f, &data, declared);
+            let e = parse_wav(&b, 0).unwrap_err();
+            assert!(matches!(e, AudioError::EmptyData { bytes: n, block_align: 4 } if n == bytes), "{e:?}");
+            assert!(e.to_string().contains("\"data\" chunk"), "{e}");
+            assert!(e.to_string().contains("at least one 4-byte sample frame"), "{e}");
+            assert!(matches!(parse_wav_info(&b), Err(AudioError::EmptyData { .. })));
+        }
+        assert_eq!(
+            parse_wav(&wav_bytes(&f, &[], None), 0).unwrap_err().to_string(),
+            "\"data\" chunk is empty: expected at least one 4-byte sample frame"
+        );
+        // One frame is enough.
+        assert_eq!(parse_wav(&wav_bytes(&f, &[0; 4], None), 1).unwrap().frames(), 1);
+    }
+
+    /// The header-only readers and the sample readers are one parser: on
+    /// edge-case headers they accept the same files with the same frames,
+    /// and refuse the others with the same error, in memory and on disk.
+    #[test]
+    fn header_readers_agree_with_the_sample_readers() {
+        let f16 = fmt_body(PCM, 1, 16000, 16);
+        let mut cases: Vec<Vec<u8>> = vec![
+            wav_bytes(&f16, &[1, 2, 3, 4], None),
+            wav_bytes(&f16, &[1, 2, 3, 4, 5], None),
+            wav_bytes(&f16, &[1, 2, 3, 4], Some(1000)),
+            wav_bytes(&f16, &[], None),
+            wav_bytes(&f16, &[], Some(u32::MAX)),
+            wav_bytes(&extensible_body(PCM, 1, 16000, 16, 16), &[1, 2], None),
+            wav_bytes(&extensible_body(PCM, 1, 16000, 16, 0), &[1, 2], None),
+            wav_bytes(&extensible_body(IEEE_FLOAT, 2, 48000, 64, 64), &[0; 32], None),
+            wav_bytes(&fmt_body(PCM, 0, 16000, 16), &[1, 2], None),
+            wav_bytes(&fmt_body(PCM, 1, 0, 16), &[1, 2], None),
+            wav_bytes(&fmt_body(7, 1, 8000, 8), &[1, 2], None),
+            wav_bytes(&f16[..14], &[1, 2], None),
+            b"RIFF\0\0\0\0WAVE".to_vec(),
+            b"RIFF\0\0\0\0WAV".to_vec(),
+            vec![],
+        ];
+        let whole = wav_bytes(&f16, &[1, 2, 3, 4], None);
+        cases.extend((0..whole.len()).map(|n| whole[..n].to_vec()));
+        let dir = std::env::temp_dir().join(format!("dram-audio-info-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("case.wav");
+        for b in &cases {
+            std::fs::write(&p, b).unwrap();
+            for (samples, info) in [(parse_wav(b, 0), parse_wav_info(b)), (read_wav(&p, 0), read_wav_info(&p))] {
+                match (samples, info) {
+                    (Ok(w), Ok(i)) => {
+                        assert_eq!(
+                            (w.frames() as u64, w.sample_rate(), w.channels()),
+                            (i.frames, i.sample_rate, i.channels)
+                        );
+                        assert_eq!(
+                            (w.declared_data_bytes(), w.data_truncated()),
+                            (i.declared_data_bytes, i.data_truncated)
+                        );
+                        assert!(i.data_offset as usize + i.frames as usize * i.block_align() <= b.len());
+                    }
+                    (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                    (a, i) => panic!("{a:?} / {i:?}"),
+                }
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

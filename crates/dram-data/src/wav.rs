@@ -1,15 +1,19 @@
-//! WAV files: a strict RIFF/WAVE header reader of our own (so that duration
-//! checks need not decode, and hostile sizes are caught before allocation),
-//! a decoder to mono f32, and a 16-bit PCM writer (through `hound`).
+//! WAV files: the header read by dram-audio's one RIFF/WAVE parser
+//! ([`dram_audio::read_wav_info`], so that duration checks need not decode,
+//! and a file import accepts is a file the feature extractor accepts, with
+//! the same frames), a decoder to mono f32, and a 16-bit PCM writer
+//! (through `hound`).
 //!
 //! Accepted: format tag 1 (PCM, 8/16/24/32 bits), 3 (IEEE float, 32/64 bits)
 //! and 0xFFFE (extensible, with a PCM or float sub-format); any number of
-//! channels (decoding averages them). The `fmt ` chunk must come before
-//! `data`; `data` must fit in the file and hold whole frames. The RIFF size
-//! field is not checked (streaming writers often leave it wrong).
+//! channels (decoding averages them). The chunks may come in any order; a
+//! `data` chunk that claims more bytes than the file holds is read to the
+//! end of the file, a partial last frame is dropped, and a `data` chunk
+//! without one whole frame is an error. The RIFF size field is not checked
+//! (streaming writers often leave it wrong).
 
 use std::fs::File;
-use std::io::{BufWriter, Read, Seek, SeekFrom};
+use std::io::BufWriter;
 use std::path::Path;
 
 use crate::error::{DataError, FileKind};
@@ -34,10 +38,13 @@ pub struct WavInfo {
     pub bits_per_sample: u16,
     /// Sample encoding.
     pub format: SampleFormat,
-    /// Number of frames (samples per channel).
+    /// Number of whole frames (samples per channel) present.
     pub frames: u64,
     /// Byte offset of the sample data.
     pub data_offset: u64,
+    /// The `data` chunk claimed more bytes than the file holds (the frames
+    /// present are read).
+    pub data_truncated: bool,
 }
 
 impl WavInfo {
@@ -48,6 +55,23 @@ impl WavInfo {
 
     fn block_align(&self) -> u64 {
         self.channels as u64 * (self.bits_per_sample as u64 / 8)
+    }
+
+    fn from_audio(i: dram_audio::WavInfo) -> WavInfo {
+        use dram_audio::SampleFormat as S;
+        let format = match i.format {
+            S::F32 | S::F64 => SampleFormat::Float,
+            _ => SampleFormat::Int,
+        };
+        WavInfo {
+            sample_rate: i.sample_rate,
+            channels: i.channels,
+            bits_per_sample: 8 * i.format.bytes() as u16,
+            format,
+            frames: i.frames,
+            data_offset: i.data_offset,
+            data_truncated: i.data_truncated,
+        }
     }
 }
 
@@ -66,125 +90,20 @@ fn bad(msg: impl Into<String>) -> DataError {
     DataError::format(FileKind::Wav, None, msg)
 }
 
-fn read_exact_or<R: Read>(r: &mut R, buf: &mut [u8], what: &str) -> Result<(), DataError> {
-    r.read_exact(buf).map_err(|_| bad(format!("truncated: {what}")))
-}
-
-/// Parses the header of a WAV stream of `len` bytes.
-pub fn parse_header<R: Read + Seek>(r: &mut R, len: u64) -> Result<WavInfo, DataError> {
-    let mut riff = [0u8; 12];
-    read_exact_or(r, &mut riff, "RIFF header")?;
-    if &riff[0..4] != b"RIFF" || &riff[8..12] != b"WAVE" {
-        if &riff[0..4] == b"RF64" {
-            return Err(bad("RF64 files are not supported"));
-        }
-        return Err(bad("not a RIFF/WAVE file"));
-    }
-    let mut pos: u64 = 12;
-    let mut fmt: Option<(SampleFormat, u16, u32, u16, u16)> = None;
-    loop {
-        if pos + 8 > len {
-            return Err(bad(if fmt.is_none() { "no 'fmt ' chunk".to_string() } else { "no 'data' chunk".to_string() }));
-        }
-        let mut h = [0u8; 8];
-        read_exact_or(r, &mut h, "chunk header")?;
-        pos += 8;
-        let id = [h[0], h[1], h[2], h[3]];
-        let size = u32::from_le_bytes([h[4], h[5], h[6], h[7]]) as u64;
-        match &id {
-            b"fmt " => {
-                if fmt.is_some() {
-                    return Err(bad("a second 'fmt ' chunk"));
-                }
-                if size < 16 || pos + size > len {
-                    return Err(bad(format!("'fmt ' chunk of {size} bytes (needs 16 or more, inside the file)")));
-                }
-                let mut b = vec![0u8; size.min(40) as usize];
-                read_exact_or(r, &mut b, "'fmt ' chunk")?;
-                let tag = u16::from_le_bytes([b[0], b[1]]);
-                let channels = u16::from_le_bytes([b[2], b[3]]);
-                let rate = u32::from_le_bytes([b[4], b[5], b[6], b[7]]);
-                let block_align = u16::from_le_bytes([b[12], b[13]]);
-                let bits = u16::from_le_bytes([b[14], b[15]]);
-                let tag = if tag == 0xFFFE {
-                    if b.len() < 26 {
-                        return Err(bad("extensible 'fmt ' chunk too short for its sub-format"));
-                    }
-                    u16::from_le_bytes([b[24], b[25]])
-                } else {
-                    tag
-                };
-                let format = match (tag, bits) {
-                    (1, 8 | 16 | 24 | 32) => SampleFormat::Int,
-                    (3, 32 | 64) => SampleFormat::Float,
-                    _ => {
-                        return Err(bad(format!(
-                            "unsupported encoding: format tag {tag} with {bits} bits (expected PCM 8/16/24/32 or float 32/64)"
-                        )));
-                    }
-                };
-                if channels == 0 || rate == 0 {
-                    return Err(bad(format!("{channels} channels at {rate} Hz")));
-                }
-                if block_align as u64 != channels as u64 * (bits as u64 / 8) {
-                    return Err(bad(format!(
-                        "block align {block_align} does not match {channels} channels of {bits} bits"
-                    )));
-                }
-                fmt = Some((format, channels, rate, bits, block_align));
-                let rest = size + (size & 1) - b.len() as u64;
-                r.seek(SeekFrom::Current(rest as i64)).map_err(|_| bad("truncated 'fmt ' chunk"))?;
-                pos += size + (size & 1);
-            }
-            b"data" => {
-                let Some((format, channels, sample_rate, bits_per_sample, block_align)) = fmt else {
-                    return Err(bad("'data' chunk before the 'fmt ' chunk"));
-                };
-                if pos + size > len {
-                    return Err(bad(format!(
-                        "'data' chunk declares {size} bytes but the file has {} after it (truncated?)",
-                        len - pos
-                    )));
-                }
-                if !size.is_multiple_of(block_align as u64) {
-                    return Err(bad(format!(
-                        "'data' chunk of {size} bytes is not a whole number of {block_align}-byte frames"
-                    )));
-                }
-                return Ok(WavInfo {
-                    sample_rate,
-                    channels,
-                    bits_per_sample,
-                    format,
-                    frames: size / block_align as u64,
-                    data_offset: pos,
-                });
-            }
-            _ => {
-                let skip = size + (size & 1);
-                if pos + skip > len {
-                    return Err(bad(format!(
-                        "chunk '{}' of {size} bytes runs past the end of the file",
-                        String::from_utf8_lossy(&id)
-                    )));
-                }
-                r.seek(SeekFrom::Current(skip as i64)).map_err(|_| bad("truncated chunk"))?;
-                pos += skip;
-            }
-        }
-    }
-}
-
 /// Parses the header of WAV bytes.
 pub fn parse_header_bytes(bytes: &[u8]) -> Result<WavInfo, DataError> {
-    parse_header(&mut std::io::Cursor::new(bytes), bytes.len() as u64)
+    dram_audio::parse_wav_info(bytes).map(WavInfo::from_audio).map_err(|e| bad(e.to_string()))
 }
 
 /// Reads only the header of a WAV file.
 pub fn read_info(path: &Path) -> Result<WavInfo, DataError> {
-    let mut f = File::open(path).map_err(|e| DataError::io(path, e))?;
-    let len = f.metadata().map_err(|e| DataError::io(path, e))?.len();
-    parse_header(&mut f, len).map_err(|e| e.at(path))
+    match dram_audio::read_wav_info(path) {
+        Ok(i) => Ok(WavInfo::from_audio(i)),
+        Err(dram_audio::AudioError::Io { source, .. }) => Err(DataError::io(path, source)),
+        // The file is named once, by `at`.
+        Err(dram_audio::AudioError::File { source, .. }) => Err(bad(source.to_string()).at(path)),
+        Err(e) => Err(bad(e.to_string()).at(path)),
+    }
 }
 
 /// Decodes WAV bytes to mono f32.
@@ -343,13 +262,16 @@ mod tests {
     fn strict_errors() {
         let good = pcm16(1, 16000, &[1, 2, 3, 4]);
         let cut = &good[..good.len() - 3];
-        let e = parse_header_bytes(cut).unwrap_err().to_string();
-        assert!(e.contains("truncated"), "{e}");
+        // dram-audio's rules: a cut file or a data chunk claiming more than
+        // the file holds is read to the end, a partial last frame dropped.
+        let info = parse_header_bytes(cut).unwrap();
+        assert!(info.frames == 2 && info.data_truncated, "{info:?}");
         let mut odd = good.clone();
         let n = odd.len();
-        odd[n - 12] = 7; // data size 7: not whole frames
+        odd[n - 12] = 7; // data size 7: 3 whole frames and a byte
         odd.truncate(n - 1);
-        assert!(parse_header_bytes(&odd).unwrap_err().to_string().contains("whole number"));
+        assert_eq!(parse_header_bytes(&odd).unwrap().frames, 3);
+        assert_eq!(decode_mono(&odd).unwrap().samples.len(), 3);
         assert!(parse_header_bytes(b"RIFX....WAVE").is_err());
         let mut bits = good.clone();
         bits[34] = 12;
@@ -357,8 +279,17 @@ mod tests {
         let mut huge = good.clone();
         let data_size_at = huge.len() - 8 - 4;
         huge[data_size_at..data_size_at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
-        assert!(parse_header_bytes(&huge).unwrap_err().to_string().contains("declares"));
-        assert!(decode_mono(&huge).is_err());
+        let info = parse_header_bytes(&huge).unwrap();
+        assert!(info.frames == 4 && info.data_truncated, "{info:?}");
+        assert_eq!(decode_mono(&huge).unwrap().samples.len(), 4);
+        // No sample at all is an error, naming the file.
+        let d0 = tempfile::tempdir().unwrap();
+        let p0 = d0.path().join("silent.wav");
+        std::fs::write(&p0, pcm16(1, 16000, &[])).unwrap();
+        let e = read_info(&p0).unwrap_err().to_string();
+        assert!(e.contains("silent.wav") && e.contains("\"data\" chunk is empty"), "{e}");
+        assert_eq!(e.matches("silent.wav").count(), 1, "{e}");
+        assert!(read_mono(&p0).unwrap_err().to_string().contains("is empty"));
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("x.wav");
         std::fs::write(&p, b"RIFF").unwrap();
@@ -389,5 +320,131 @@ mod tests {
         w24.extend_from_slice(&[0x00, 0x00, 0xC0]); // -0.5
         w24.push(0); // pad byte
         assert_eq!(decode_mono(&w24).unwrap().samples, vec![-0.5]);
+    }
+    /// Edge-case files: (name, bytes). A RIFF/WAVE header with the given
+    /// chunks (id, declared size, body, pad byte for odd sizes).
+    fn riff(chunks: &[(&[u8; 4], u32, Vec<u8>)]) -> Vec<u8> {
+        let mut v = b"RIFF\0\0\0\0WAVE".to_vec();
+        for (id, size, body) in chunks {
+            v.extend_from_slice(&id[..]);
+            v.extend_from_slice(&size.to_le_bytes());
+            v.extend_from_slice(body);
+        }
+        v
+    }
+
+    fn fmt(tag: u16, channels: u16, rate: u32, bits: u16, align: u16) -> Vec<u8> {
+        let mut f = tag.to_le_bytes().to_vec();
+        f.extend_from_slice(&channels.to_le_bytes());
+        f.extend_from_slice(&rate.to_le_bytes());
+        f.extend_from_slice(&(rate * align as u32).to_le_bytes());
+        f.extend_from_slice(&align.to_le_bytes());
+        f.extend_from_slice(&bits.to_le_bytes());
+        f
+    }
+
+    fn extensible(sub: u16, bits: u16, valid: u16, cb: u16, guid_ok: bool) -> Vec<u8> {
+        let mut f = fmt(0xFFFE, 1, 16000, bits, bits / 8);
+        f.extend_from_slice(&cb.to_le_bytes());
+        f.extend_from_slice(&valid.to_le_bytes());
+        f.extend_from_slice(&4u32.to_le_bytes());
+        f.extend_from_slice(&sub.to_le_bytes());
+        let mut tail = [0x00, 0x00, 0x00, 0x00, 0x10, 0x00, 0x80, 0x00, 0x00, 0xAA, 0x00, 0x38, 0x9B, 0x71];
+        if !guid_ok {
+            tail[13] = 0;
+        }
+        f.extend_from_slice(&tail);
+        f
+    }
+
+    fn edge_cases() -> Vec<(&'static str, Vec<u8>)> {
+        let f16 = || fmt(1, 1, 16000, 16, 2);
+        let d = |n: usize| (0..n).map(|i| (i * 37) as u8).collect::<Vec<u8>>();
+        let floats = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+        let ext_short = extensible(1, 16, 16, 22, true)[..26].to_vec();
+        vec![
+            ("pcm16", riff(&[(b"fmt ", 16, f16()), (b"data", 8, d(8))])),
+            ("u8", riff(&[(b"fmt ", 16, fmt(1, 1, 8000, 8, 1)), (b"data", 3, [d(3), vec![0]].concat())])),
+            ("pcm24 stereo", riff(&[(b"fmt ", 16, fmt(1, 2, 44100, 24, 6)), (b"data", 12, d(12))])),
+            ("pcm32", riff(&[(b"fmt ", 16, fmt(1, 1, 48000, 32, 4)), (b"data", 8, d(8))])),
+            ("float32", riff(&[(b"fmt ", 16, fmt(3, 1, 16000, 32, 4)), (b"data", 8, floats(&[0.5, -0.25]))])),
+            ("float64", riff(&[(b"fmt ", 16, fmt(3, 1, 16000, 64, 8)), (b"data", 8, 0.5f64.to_le_bytes().to_vec())])),
+            ("odd LIST + pad", riff(&[(b"LIST", 3, vec![1, 2, 3, 0]), (b"fmt ", 16, f16()), (b"data", 4, d(4))])),
+            ("fmt of 18 bytes", riff(&[(b"fmt ", 18, [f16(), vec![0, 0]].concat()), (b"data", 4, d(4))])),
+            ("data before fmt", riff(&[(b"data", 4, d(4)), (b"fmt ", 16, f16())])),
+            ("two fmt", riff(&[(b"fmt ", 16, f16()), (b"fmt ", 16, fmt(1, 2, 8000, 16, 4)), (b"data", 4, d(4))])),
+            ("data past the end", riff(&[(b"fmt ", 16, f16()), (b"data", 1000, d(6))])),
+            ("data 0xFFFFFFFF", riff(&[(b"fmt ", 16, f16()), (b"data", u32::MAX, d(6))])),
+            ("partial last frame", riff(&[(b"fmt ", 16, f16()), (b"data", 5, [d(5), vec![0]].concat())])),
+            ("empty data", riff(&[(b"fmt ", 16, f16()), (b"data", 0, vec![])])),
+            ("data under one frame", riff(&[(b"fmt ", 16, fmt(1, 2, 16000, 16, 4)), (b"data", 3, d(4))])),
+            ("empty data past the end", riff(&[(b"fmt ", 16, f16()), (b"data", u32::MAX, vec![])])),
+            ("extensible", riff(&[(b"fmt ", 40, extensible(1, 16, 16, 22, true)), (b"data", 4, d(4))])),
+            ("extensible float", riff(&[(b"fmt ", 40, extensible(3, 32, 32, 22, true)), (b"data", 4, d(4))])),
+            ("extensible 24 in 32", riff(&[(b"fmt ", 40, extensible(1, 32, 24, 22, true)), (b"data", 4, d(4))])),
+            ("extensible foreign GUID", riff(&[(b"fmt ", 40, extensible(1, 16, 16, 22, false)), (b"data", 4, d(4))])),
+            ("extensible cbSize 0", riff(&[(b"fmt ", 40, extensible(1, 16, 16, 0, true)), (b"data", 4, d(4))])),
+            ("extensible valid bits 0", riff(&[(b"fmt ", 40, extensible(1, 16, 0, 22, true)), (b"data", 4, d(4))])),
+            ("extensible valid > bits", riff(&[(b"fmt ", 40, extensible(1, 16, 20, 22, true)), (b"data", 4, d(4))])),
+            ("extensible of 26 bytes", riff(&[(b"fmt ", 26, ext_short), (b"data", 4, d(4))])),
+            ("0 channels", riff(&[(b"fmt ", 16, fmt(1, 0, 16000, 16, 0)), (b"data", 4, d(4))])),
+            ("0 Hz", riff(&[(b"fmt ", 16, fmt(1, 1, 0, 16, 2)), (b"data", 4, d(4))])),
+            ("huge rate", riff(&[(b"fmt ", 16, fmt(1, 1, u32::MAX, 16, 2)), (b"data", 4, d(4))])),
+            ("block align mismatch", riff(&[(b"fmt ", 16, fmt(1, 2, 16000, 16, 2)), (b"data", 4, d(4))])),
+            ("12-bit", riff(&[(b"fmt ", 16, fmt(1, 1, 16000, 12, 2)), (b"data", 4, d(4))])),
+            ("A-law", riff(&[(b"fmt ", 16, fmt(6, 1, 8000, 8, 1)), (b"data", 4, d(4))])),
+            ("fmt of 14 bytes", riff(&[(b"fmt ", 14, f16()[..14].to_vec()), (b"data", 4, d(4))])),
+            ("fmt past the end", riff(&[(b"fmt ", 40, f16())])),
+            ("no data", riff(&[(b"fmt ", 16, f16())])),
+            ("no fmt", riff(&[(b"data", 4, d(4))])),
+            ("chunk past the end before fmt", riff(&[(b"LIST", 1 << 30, d(4)), (b"fmt ", 16, f16())])),
+            ("chunk past the end after fmt", riff(&[(b"fmt ", 16, f16()), (b"LIST", 1 << 30, d(4))])),
+            ("RF64", [b"RF64".to_vec(), riff(&[(b"fmt ", 16, f16())])[4..].to_vec()].concat()),
+            ("not RIFF", b"this is not audio at all".to_vec()),
+            ("11 bytes", b"RIFF\0\0\0\0WAV".to_vec()),
+            ("empty file", vec![]),
+        ]
+    }
+
+    /// dram-audio's reader (which the features come from) and this crate's
+    /// header reader and decoder (import's duration check, the energy
+    /// featurizer, the renderer) accept the same files, with the same
+    /// frames, and refuse the others with the same message, in memory and
+    /// on disk.
+    #[test]
+    fn agrees_with_dram_audio_on_edge_cases() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut disagree = Vec::new();
+        for (name, b) in edge_cases() {
+            let audio = dram_audio::parse_wav(&b, 0);
+            let ours = parse_header_bytes(&b);
+            match (&audio, &ours) {
+                (Ok(w), Ok(i)) => {
+                    assert_eq!(w.frames() as u64, i.frames, "{name}");
+                    assert_eq!((w.sample_rate(), w.channels()), (i.sample_rate, i.channels), "{name}");
+                    assert_eq!(decode_mono(&b).unwrap().samples.len(), w.frames(), "{name}");
+                }
+                (Err(a), Err(o)) if o.to_string().contains(&a.to_string()) => {}
+                (a, o) => disagree.push(format!(
+                    "{name}: dram-audio {:?}, dram-data {:?}",
+                    a.as_ref().err().map(|e| e.to_string()),
+                    o.as_ref().err().map(|e| e.to_string())
+                )),
+            }
+            let p = dir.path().join("edge.wav");
+            std::fs::write(&p, &b).unwrap();
+            let audio = dram_audio::read_wav(&p, 0);
+            match (&audio, read_info(&p)) {
+                (Ok(w), Ok(i)) => assert_eq!(w.frames() as u64, i.frames, "{name}"),
+                (Err(a), Err(o)) => {
+                    let (a, o) = (a.to_string(), o.to_string());
+                    if !o.ends_with(a.rsplit(": ").next().unwrap()) || o.matches("edge.wav").count() != 1 {
+                        disagree.push(format!("{name} on disk: {a} / {o}"));
+                    }
+                }
+                _ => disagree.push(format!("{name} on disk: accepted by one reader only")),
+            }
+        }
+        assert!(disagree.is_empty(), "{}", disagree.join("\n"));
     }
 }

@@ -195,9 +195,15 @@ fn bad_files_get_named_errors() {
     assert_eq!(w.frames(), x.len());
     assert_eq!(w.declared_data_bytes(), 50_000_000);
     assert!(extract(&w, 90.0).unwrap().frames > 0);
-    // No samples: no frames, no error.
-    let w = read_wav(d.file("nodata.wav", &wav(1, 1, 16000, 16, None, &[], None)), 0).unwrap();
-    let f = extract(&w, 90.0).unwrap();
+    // No samples: an error naming the file (no caller has use for an
+    // empty recording; samples made in memory may still be empty).
+    let e = read_wav(d.file("nodata.wav", &wav(1, 1, 16000, 16, None, &[], None)), 0).unwrap_err();
+    assert!(
+        matches!(&e, AudioError::File { source, .. } if matches!(**source, AudioError::EmptyData { bytes: 0, block_align: 2 })),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("nodata.wav: \"data\" chunk is empty"), "{e}");
+    let f = extract(&dram_audio::Wav::from_samples(16000, &[]), 90.0).unwrap();
     assert_eq!((f.frames, f.data.len()), (0, 0));
     // A rate the extractor does not take.
     let w = parse_wav(&wav(1, 1, 4000, 16, None, &[0; 8], None), 0).unwrap();
