@@ -89,11 +89,20 @@ pub fn frame_count(src_frames: usize, src_fps: f64, dst_fps: f64) -> usize {
 pub fn resample_frames(data: &[f32], frames: usize, src_fps: f64, dst_fps: f64) -> Result<Vec<f32>, AudioError> {
     check_fps(src_fps)?;
     check_fps(dst_fps)?;
-    if data.len() != frames * NUM_LLD {
-        return Err(AudioError::BadShape { what: "feature matrix", len: data.len(), expected: frames * NUM_LLD });
+    // Checked: `frames * 25` wrapping onto `data.len()` passed the check.
+    let expected = frames.checked_mul(NUM_LLD);
+    if expected != Some(data.len()) {
+        let expected = expected.unwrap_or(usize::MAX);
+        return Err(AudioError::BadShape { what: "feature matrix", len: data.len(), expected });
     }
     let n = frame_count(frames, src_fps, dst_fps);
-    let mut out = vec![0.0f32; n * NUM_LLD];
+    // A rate ratio of up to 1000 / f64::MIN_POSITIVE can ask for more
+    // frames than any memory holds: an error, not an allocation failure.
+    let mut out = Vec::new();
+    match n.checked_mul(NUM_LLD) {
+        Some(len) if out.try_reserve_exact(len).is_ok() => out.resize(len, 0.0f32),
+        _ => return Err(AudioError::OutputTooLarge { frames: n, src_fps, dst_fps }),
+    }
     for t in 0..n {
         let p = position(t as u64, src_fps, dst_fps);
         let k = p.floor() as usize;
@@ -256,5 +265,26 @@ mod tests {
         assert_eq!(frame_count(2, f64::INFINITY, 90.0), 0);
         assert_eq!(frame_count(3, 1e-10, 1e12), usize::MAX);
         assert_eq!(frame_count(3, 1e-3, 1e3), 2_000_001);
+    }
+
+    /// A frame count whose `* 25` wraps onto the data's length, and rates
+    /// whose ratio asks for more frames than memory holds, are errors (both
+    /// panicked with "capacity overflow"; 1e-9 to 1000 fps aborted).
+    #[test]
+    fn huge_shapes_and_ratios_are_errors_not_panics() {
+        // 25 * inv25 = 1 (mod 2^64).
+        let inv25 = (0..25u128).map(|k| (k << 64) + 1).find(|v| v % 25 == 0).unwrap() / 25;
+        assert_eq!((inv25 as usize).wrapping_mul(NUM_LLD), 1);
+        let e = resample_frames(&[0.0], inv25 as usize, 100.0, 90.0).unwrap_err();
+        assert!(matches!(e, AudioError::BadShape { len: 1, expected: usize::MAX, .. }), "{e:?}");
+        for src in [1e-300, 1e-9] {
+            let e = resample_frames(&[0.0; 2 * NUM_LLD], 2, src, 1000.0).unwrap_err();
+            assert!(matches!(e, AudioError::OutputTooLarge { .. }), "{e:?}");
+            assert!(e.to_string().contains("1000 fps") && e.to_string().contains("memory"), "{e}");
+        }
+        let f = crate::Features { data: vec![0.0; 2 * NUM_LLD], frames: 2, fps: 1e-300, names: crate::LLD_NAMES };
+        assert!(matches!(f.resample(1000.0), Err(AudioError::OutputTooLarge { .. })));
+        // A large but possible ratio still works.
+        assert_eq!(resample_frames(&[0.0; 2 * NUM_LLD], 2, 1.0, 1000.0).unwrap().len(), 1001 * NUM_LLD);
     }
 }

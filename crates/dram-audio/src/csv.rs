@@ -16,7 +16,9 @@ use crate::extract::Features;
 
 /// The CSV text of `f`.
 pub fn to_csv_string(f: &Features) -> String {
-    let mut s = String::with_capacity(64 + f.frames * 25 * 12);
+    // Sized from the data written (`frames` is a public field that may
+    // disagree with it).
+    let mut s = String::with_capacity(64 + f.data.len().saturating_mul(12));
     s.push_str("time");
     for n in f.names {
         s.push(',');
@@ -91,5 +93,15 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&p).unwrap(), s);
         assert!(write_csv(&dir.join("no/such/dir/f.csv"), &f).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// `frames` is a public field: one far larger than the data no longer
+    /// sizes the text ("capacity overflow" panic); the rows written are the
+    /// data's.
+    #[test]
+    fn frames_that_disagree_with_the_data_do_not_size_the_text() {
+        let f = Features { data: vec![0.5; NUM_LLD], frames: usize::MAX / 4, fps: 100.0, names: LLD_NAMES };
+        let s = to_csv_string(&f);
+        assert_eq!(s.lines().count(), 2);
     }
 }

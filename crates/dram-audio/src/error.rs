@@ -110,6 +110,16 @@ pub enum AudioError {
         /// The length expected.
         expected: usize,
     },
+    /// Resampling a feature matrix from `src_fps` to `dst_fps` would give
+    /// more frames than memory can hold.
+    OutputTooLarge {
+        /// Frames it would give (saturated at `usize::MAX`).
+        frames: usize,
+        /// The source frame rate.
+        src_fps: f64,
+        /// The frame rate asked for.
+        dst_fps: f64,
+    },
     /// A push to a [`StreamingExtractor`](crate::StreamingExtractor) would
     /// produce more frames than its queue holds; pop frames first (or push
     /// smaller chunks). Nothing of the chunk was consumed.
@@ -172,6 +182,11 @@ impl fmt::Display for AudioError {
                 write!(f, "frame rate {fps}, expected a finite number in (0, 1000]")
             }
             AudioError::BadShape { what, len, expected } => write!(f, "{what} has {len} values, expected {expected}"),
+            AudioError::OutputTooLarge { frames, src_fps, dst_fps } => write!(
+                f,
+                "resampling features from {src_fps} fps to {dst_fps} fps gives {frames} frames, more than \
+                 memory holds; expected rates whose ratio the input can fill"
+            ),
             AudioError::StreamOverflow { pending, incoming, capacity } => write!(
                 f,
                 "streaming queue overflow: {pending} frames pending + up to {incoming} from this \

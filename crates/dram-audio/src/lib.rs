@@ -139,6 +139,8 @@
 //! | rate outside 8-192 kHz | [`AudioError::SampleRateOutOfRange`] |
 //! | `data` chunk without one whole sample frame (0 bytes, or fewer than `block_align`) | [`AudioError::EmptyData`] |
 //! | fewer than 20 ms of samples (or none, made in memory) | 0 frames |
+//! | [`resample_frames`] / [`Features::resample`] to more frames than memory holds (e.g. 1e-9 to 1000 fps), a frame count that disagrees with the data | [`AudioError::OutputTooLarge`], [`AudioError::BadShape`] |
+//! | [`StreamingExtractor::with_max_push`] above ten minutes of input | [`AudioError::BadField`] (`max_push_samples`) |
 //! | silence | every LLD 0 |
 //! | NaN / ±inf samples | read as 0 (silence) |
 //! | samples beyond ±1000 | clipped to ±1000 (60 dB over full scale), so nothing overflows |

@@ -35,6 +35,8 @@ use crate::pipeline::Pipeline;
 
 /// Default largest push: one second of input.
 const DEFAULT_PUSH_SECONDS: f64 = 1.0;
+/// Largest push a queue is sized for: ten minutes of input.
+const MAX_PUSH_SECONDS: f64 = 600.0;
 
 /// A streaming LLD extractor (see the module doc).
 #[derive(Debug)]
@@ -57,7 +59,8 @@ impl StreamingExtractor {
     }
 
     /// As [`StreamingExtractor::new`], with the largest push given in input
-    /// samples (at least 1).
+    /// samples (at least 1, at most ten minutes of input: the queue is sized
+    /// for it; [`StreamingExtractor::process`] takes chunks of any size).
     pub fn with_max_push(
         sample_rate: u32,
         config: &Config,
@@ -67,6 +70,18 @@ impl StreamingExtractor {
         check_rate(sample_rate)?;
         config.validate()?;
         check_fps(fps)?;
+        // The queue is sized from it: a huge one ("unbounded") asked for
+        // more memory than exists.
+        let most = (sample_rate as f64 * MAX_PUSH_SECONDS) as usize;
+        if max_push_samples > most {
+            return Err(AudioError::BadField {
+                field: "max_push_samples",
+                value: max_push_samples as u64,
+                expected: format!(
+                    "at most {most} ({MAX_PUSH_SECONDS} s at {sample_rate} Hz; use process() for larger chunks)"
+                ),
+            });
+        }
         let max_push = max_push_samples.max(1);
         let cap = incoming_bound(max_push, sample_rate, fps) + finish_bound(fps);
         Ok(StreamingExtractor {
@@ -237,5 +252,19 @@ mod tests {
         assert!((s.latency_seconds() - 0.060).abs() < 1e-12);
         let s = StreamingExtractor::new(48000, &c, 90.0).unwrap();
         assert!((s.latency_seconds() - 0.0615).abs() < 1e-12);
+    }
+
+    /// The queue is sized from `max_push_samples`: usize::MAX panicked with
+    /// "capacity overflow" (1e12 aborted on allocation); now a named error.
+    #[test]
+    fn a_max_push_too_large_for_a_queue_is_an_error() {
+        let c = Config::default();
+        for n in [usize::MAX, 1_000_000_000_000, 16000 * 600 + 1] {
+            let e = StreamingExtractor::with_max_push(16000, &c, 1000.0, n).unwrap_err();
+            assert!(matches!(e, AudioError::BadField { field: "max_push_samples", .. }), "{e:?}");
+            assert!(e.to_string().contains("at most 9600000"), "{e}");
+        }
+        let s = StreamingExtractor::with_max_push(16000, &c, 90.0, 16000 * 600).unwrap();
+        assert_eq!(s.max_push_samples(), 9_600_000);
     }
 }
