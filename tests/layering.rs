@@ -33,16 +33,18 @@ fn rules() -> BTreeMap<&'static str, Rule> {
     BTreeMap::from([
         // The kernels: the design card's small crates only.
         ("dram-kernels", r(0, &["wide", "bytemuck", "matrixmultiply"][..], &[][..])),
-        // Importers and the generator: no kernels, no model.
-        ("dram-data", r(0, &["hound", "serde", "serde_json"], &[])),
+        // Audio features and the WAV parser.
         ("dram-audio", r(0, &["realfft"], &[])),
+        // Importers and the generator: no kernels, no model; the WAV parser
+        // of dram-audio.
+        ("dram-data", r(1, &["dram-audio", "hound", "serde", "serde_json"], &[])),
         // The layer crates: the kernels only.
         ("dram-conv", r(1, &["dram-kernels"], &[])),
         ("dram-lstm", r(1, &["dram-kernels"], &[])),
         ("dram-attention", r(1, &["dram-kernels"], &[])),
         ("dram-loss", r(1, &["dram-kernels"], &[])),
         // Rendering reads sessions, never the model.
-        ("dram-render", r(1, &["dram-data", "serde", "serde_json"], &[])),
+        ("dram-render", r(2, &["dram-data", "serde", "serde_json"], &[])),
         // The embeddable runtime: the layer crates, rayon only behind `parallel`.
         (
             "dram-model",

@@ -7,10 +7,12 @@
 //! question "does the avatar react?"), import of recorded datasets into
 //! feature sessions, and the paper's APE and PCK metrics.
 //!
-//! **Layering.** This crate depends on no other dram crate (not the kernels,
-//! the model or `dram-audio`); audio features plug in through
-//! [`featurize::AudioFeaturizer`]. Its only dependencies are `hound` (WAV
-//! writing), `serde` and `serde_json`. Numeric code is plain Rust; randomness
+//! **Layering.** This crate depends on no other dram crate but `dram-audio`,
+//! and on that only for its WAV parser (one parser for the files the
+//! features are made from and the ones import, the energy featurizer and
+//! the renderer read); never on the kernels or the model. Audio features
+//! plug in through [`featurize::AudioFeaturizer`]. Its other dependencies
+//! are `hound` (WAV writing), `serde` and `serde_json`. Numeric code is plain Rust; randomness
 //! comes from our own seeded PRNG ([`rng`]), so outputs are bit-identical for
 //! a seed.
 //!
