@@ -142,6 +142,12 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     let f = featurizer(&a.features)?;
     let t = std::time::Instant::now();
     let r = import_dataset(&opts, f.as_ref()).map_err(|e| e.to_string())?;
+    for w in r.sessions.iter().flat_map(|s| &s.truncated_wavs) {
+        eprintln!(
+            "dram: warning: {}: its data chunk claims more bytes than the file holds (cut off?); read to the end of the file",
+            w.display()
+        );
+    }
     if a.json {
         println!(
             "{}",

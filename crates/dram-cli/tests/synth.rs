@@ -1,5 +1,6 @@
 //! `dram synth --turn-shifts`: the share of posture shifts that start with
-//! the person's own turns reaches the plan, the events and `synth.json`.
+//! the person's own turns reaches the plan, the events and `synth.json`;
+//! and `dram import` of synthetic takes with a cut-off WAV.
 
 mod common;
 
@@ -44,4 +45,36 @@ fn turn_shifts_tie_the_avatars_own_shifts_to_its_turns() {
     assert!(cfg["config"]["conversation"].get("turn_shift_fraction").is_none());
     let (n, at) = own_shifts_at_turns(&ev);
     assert!(n >= 3 && at < n, "{at} of {n} own shifts at turns by default");
+}
+
+/// `dram import` of a take whose WAV's data chunk claims more bytes than the
+/// file holds (a recording cut off) imports it, read to the end of the
+/// file, and warns naming the file.
+#[test]
+fn import_warns_of_a_cut_off_wav() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("raw");
+    ok(dram().args(["synth", "--out"]).arg(&raw).args(["--sessions", "2", "--minutes", "0.2", "--seed", "3"]));
+    let wav = raw.join("synth_001_main-agent.wav");
+    let mut bytes = std::fs::read(&wav).unwrap();
+    let at = bytes.windows(4).position(|w| w == b"data").unwrap() + 4;
+    let size = u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap());
+    bytes[at..at + 4].copy_from_slice(&(size + 3200).to_le_bytes());
+    std::fs::write(&wav, &bytes).unwrap();
+    let out = dram()
+        .arg("import")
+        .arg(&raw)
+        .arg("--out")
+        .arg(dir.path().join("data"))
+        .args(["--features", "log-energy"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let warned: Vec<&str> = err.lines().filter(|l| l.contains("warning")).collect();
+    assert_eq!(warned.len(), 1, "{err}");
+    assert!(
+        warned[0].contains("synth_001_main-agent.wav") && warned[0].contains("more bytes than the file holds"),
+        "{err}"
+    );
 }

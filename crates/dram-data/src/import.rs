@@ -131,6 +131,10 @@ pub struct SessionSummary {
     pub human_map: String,
     /// Number of ground-truth events (0 without an events file).
     pub events: usize,
+    /// The take's WAVs whose data chunk claims more bytes than the file
+    /// holds (a recording cut off, say): each is read to the end of the file
+    /// and the take imported, and the caller should say so.
+    pub truncated_wavs: Vec<PathBuf>,
 }
 
 /// The result of an import.
@@ -157,6 +161,9 @@ struct Person {
     bvh_fps: f64,
     bvh_seconds: f64,
     wav_seconds: f64,
+    /// The WAV's data chunk claims more bytes than the file holds (it is
+    /// read to the end of the file).
+    wav_truncated: bool,
 }
 
 fn load_person(bvh_path: &Path, wav_path: &Path, opts: &ImportOptions) -> Result<Person, DataError> {
@@ -186,6 +193,7 @@ fn load_person(bvh_path: &Path, wav_path: &Path, opts: &ImportOptions) -> Result
         bvh_fps: b.fps(),
         bvh_seconds,
         wav_seconds,
+        wav_truncated: info.data_truncated,
     })
 }
 
@@ -256,7 +264,7 @@ pub fn import_take(
         names: featurizer.feature_names(),
     });
     let person_json = |p: &Person| -> Value {
-        json!({
+        let mut v = json!({
             "bvh": path_str(&p.bvh_path),
             "wav": path_str(&p.wav_path),
             "joint_map": p.map.map_name,
@@ -264,7 +272,11 @@ pub fn import_take(
             "bvh_fps": p.bvh_fps,
             "bvh_seconds": p.bvh_seconds,
             "wav_seconds": p.wav_seconds,
-        })
+        });
+        if p.wav_truncated {
+            v["wav_truncated"] = Value::Bool(true);
+        }
+        v
     };
     meta.extra.insert(
         "source".into(),
@@ -316,6 +328,11 @@ fn import_one(
         avatar_map: map_of("avatar"),
         human_map: map_of("human"),
         events: s.events.as_ref().map(|e| e.events.len()).unwrap_or(0),
+        truncated_wavs: [(&take.avatar_wav, "avatar"), (&take.human_wav, "human")]
+            .into_iter()
+            .filter(|(_, who)| src.and_then(|v| v[*who]["wav_truncated"].as_bool()) == Some(true))
+            .map(|(w, _)| w.clone())
+            .collect(),
     };
     Ok((summary, s.meta.skeleton))
 }

@@ -290,6 +290,31 @@ fn strict_errors_name_the_files_and_leave_nothing_behind() {
     assert!(import_dataset(&opts, &LogEnergy).unwrap_err().to_string().contains("already exists"));
 }
 
+/// A WAV whose data chunk claims more bytes than the file holds (a
+/// recording cut off) is read to the end of the file and imported; the
+/// report names it, and its session's source says so.
+#[test]
+fn a_cut_off_wav_imports_and_is_reported() {
+    let d = tempfile::tempdir().unwrap();
+    let data = synth(d.path(), 2, 0.2, 3);
+    let dir = d.path().join("cut");
+    copy_dir(&data, &dir);
+    let wav = dir.join("synth_000_interloctr.wav");
+    let mut bytes = std::fs::read(&wav).unwrap();
+    let at = bytes.windows(4).position(|w| w == b"data").unwrap() + 4;
+    let size = u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap());
+    bytes[at..at + 4].copy_from_slice(&(size + 3200).to_le_bytes());
+    std::fs::write(&wav, &bytes).unwrap();
+    let out = d.path().join("cut-out");
+    let r = import(ImportSource::Directory(dir), &out, &LogEnergy).unwrap();
+    let names: Vec<(&str, &[PathBuf])> = r.sessions.iter().map(|s| (s.name.as_str(), &s.truncated_wavs[..])).collect();
+    assert_eq!(names, [("synth_000", &[wav][..]), ("synth_001", &[][..])]);
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sessions/synth_000/meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["source"]["human"]["wav_truncated"], true, "{meta}");
+    assert!(meta["source"]["avatar"].get("wav_truncated").is_none(), "{meta}");
+}
+
 #[test]
 fn opensmile_csv_features_import() {
     let d = tempfile::tempdir().unwrap();
