@@ -103,7 +103,11 @@ fn fuzz_build() -> Result<(), String> {
     run("fuzz targets formatting", c)?;
     let mut c = cargo();
     c.args(["clippy", "--locked", "--manifest-path", manifest, "--bins", "--", "-D", "warnings"]);
-    run("fuzz targets build (clippy)", c)
+    // `--locked`: fuzz/Cargo.lock must be committed up to date (a dependency
+    // added to a dram crate changes it too).
+    run("fuzz targets build (clippy)", c).map_err(|e| {
+        format!("{e} (if fuzz/Cargo.lock is out of date: `cargo tree --manifest-path fuzz/Cargo.toml > /dev/null` updates it; commit it)")
+    })
 }
 
 fn tests() -> Result<(), String> {
