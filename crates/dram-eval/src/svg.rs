@@ -62,12 +62,16 @@ fn nice_step(range: f64, target: usize) -> f64 {
 
 /// The ticks in `[lo, hi]` (multiples of the nice step), about `target` of them.
 pub fn nice_ticks(lo: f64, hi: f64, target: usize) -> Vec<f64> {
-    if !(lo.is_finite() && hi.is_finite()) || hi <= lo {
+    // A range wider than f64 holds (`hi - lo` overflows) has no nice step.
+    if !(lo.is_finite() && hi.is_finite() && (hi - lo).is_finite()) || hi <= lo {
         return Vec::new();
     }
     let step = nice_step(hi - lo, target);
     let first = (lo / step - 1e-9).ceil() as i64;
     let last = (hi / step + 1e-9).floor() as i64;
+    if last.checked_sub(first).is_none_or(|n| n > 10 * target.max(1) as i64) {
+        return Vec::new();
+    }
     (first..=last).map(|k| k as f64 * step).map(|v| if v.abs() < step * 1e-9 { 0.0 } else { v }).collect()
 }
 
@@ -317,5 +321,15 @@ mod tests {
         }
         assert!(balanced(&LinePlot::new("empty", "x", "y").to_svg()));
         assert!(!balanced("<svg><g></svg>"));
+    }
+
+    #[test]
+    fn a_range_wider_than_f64_gives_no_ticks_and_the_plot_still_renders() {
+        // hi - lo overflows to infinity: the step fell back to 1 and the
+        // ticks ran from i64::MIN to i64::MAX (a capacity-overflow panic).
+        assert!(nice_ticks(-1e308, 1e308, 5).is_empty());
+        let mut p = LinePlot::new("wide", "x", "y");
+        p.series.push(Series { label: "s".into(), points: vec![(-1e308, 0.0), (1e308, 1.0)] });
+        assert!(balanced(&p.to_svg()));
     }
 }
