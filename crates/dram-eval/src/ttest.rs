@@ -7,6 +7,9 @@
 //! `p = P(|T_df| >= |t|) = I_{df / (df + t^2)}(df / 2, 1 / 2)`, where
 //! `I_x(a, b)` is the regularised incomplete beta function. With `s = 0`,
 //! `t = 0, p = 1` if every difference is 0, else `|t| = inf, p = 0`.
+//! `t` is computed from the differences divided by the largest `|d_i|` (it
+//! does not depend on their scale; their squares then neither overflow nor
+//! underflow); a difference that is not finite is an error naming the pair.
 //!
 //! `I_x(a, b)` is evaluated by its continued fraction (modified Lentz), on
 //! `x < (a + 1) / (a + b + 2)` directly and otherwise through
@@ -197,14 +200,22 @@ pub fn paired_t_test(a: &[f64], b: &[f64]) -> Result<TTest, EvalError> {
     }
     let nf = n as f64;
     let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
-    let mean_diff = d.iter().sum::<f64>() / nf;
-    let ss = d.iter().map(|v| (v - mean_diff) * (v - mean_diff)).sum::<f64>();
-    let sd_diff = (ss / (nf - 1.0)).sqrt();
+    if let Some(i) = d.iter().position(|v| !v.is_finite()) {
+        return Err(EvalError::Mismatch(format!("pair {i} of the t-test: its difference a - b is not finite")));
+    }
+    // t does not depend on the scale of the differences: they are divided
+    // by the largest so that their squares neither overflow nor underflow.
+    let scale = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let scale = if scale > 0.0 { scale } else { 1.0 };
+    let mean_s = d.iter().map(|v| v / scale).sum::<f64>() / nf;
+    let ss = d.iter().map(|v| (v / scale - mean_s) * (v / scale - mean_s)).sum::<f64>();
+    let sd_s = (ss / (nf - 1.0)).sqrt();
+    let (mean_diff, sd_diff) = (mean_s * scale, sd_s * scale);
     let df = nf - 1.0;
-    let (t, p_value) = if sd_diff == 0.0 {
-        if mean_diff == 0.0 { (Some(0.0), 1.0) } else { (None, 0.0) }
+    let (t, p_value) = if sd_s == 0.0 {
+        if mean_s == 0.0 { (Some(0.0), 1.0) } else { (None, 0.0) }
     } else {
-        let t = mean_diff / (sd_diff / nf.sqrt());
+        let t = mean_s / (sd_s / nf.sqrt());
         (Some(t), student_t_two_tailed(t, df))
     };
     Ok(TTest {
@@ -347,5 +358,26 @@ mod tests {
         assert!(paired_t_test(&[1.0], &[2.0]).unwrap_err().to_string().contains("at least 2"));
         assert!(paired_t_test(&[1.0, 2.0], &[2.0]).is_err());
         assert!(paired_t_test(&[1.0, f64::NAN], &[2.0, 1.0]).unwrap_err().to_string().contains("pair 1"));
+    }
+
+    #[test]
+    fn the_test_does_not_depend_on_the_scale_of_the_differences() {
+        // scipy.stats.ttest_rel([1, 1.1, 0.9], [0, 0, 0]): t = 17.320508075688767,
+        // p = 0.003316758722356862. The same differences times 1e200 or
+        // 1e-200 are the same test: their squares overflowed (sd = inf, t = 0,
+        // p = 1) or underflowed (sd = 0, "infinite" t, p = 0).
+        for scale in [1.0, 1e200, 1e-200] {
+            let a = [1.0 * scale, 1.1 * scale, 0.9 * scale];
+            let r = paired_t_test(&a, &[0.0; 3]).unwrap();
+            assert!(rel(r.t.unwrap(), 17.320508075688767) < 1e-12, "scale {scale}: {r:?}");
+            assert!(rel(r.p_value, 0.003316758722356862) < 1e-10, "scale {scale}: {r:?}");
+            assert!(rel(r.mean_diff, scale) < 1e-12 && rel(r.sd_diff, 0.1 * scale) < 1e-12, "scale {scale}: {r:?}");
+        }
+        // Finite samples whose difference overflows: an error naming the pair, not p = NaN.
+        let e = paired_t_test(&[1.0, 1e308, 2.0], &[0.0, -1e308, 1.0]).unwrap_err().to_string();
+        assert!(e.contains("pair 1"), "{e}");
+        // A constant difference that is not a whole number is still exactly zero variance.
+        let r = paired_t_test(&[1.1, 2.1, 3.1], &[1.0, 2.0, 3.0]).unwrap();
+        assert!(r.sd_diff < 1e-15 && r.p_value < 1e-12, "{r:?}");
     }
 }
