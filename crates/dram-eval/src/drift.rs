@@ -359,7 +359,7 @@ mod tests {
             for i in 20..30 {
                 let f = base + i;
                 let held = &a.avatar_pose.data[(base - 1) * 48..base * 48];
-                want += crate::pose::frame_angle_deg(held, &a.avatar_pose.data[f * 48..(f + 1) * 48]);
+                want += crate::pose::frame_angle_deg(held, &a.avatar_pose.data[f * 48..(f + 1) * 48]).unwrap();
             }
         }
         assert!((h.hold.bins[2].angle_deg - want / 20.0).abs() < 1e-9);

@@ -23,11 +23,19 @@ pub(crate) fn joint_quat(row: &[f32], j: usize) -> Quat {
     q.normalized().unwrap_or(Quat::IDENTITY)
 }
 
-/// The mean angle error (degrees) over the joints of one frame.
-pub fn frame_angle_deg(pred: &[f32], truth: &[f32]) -> f64 {
+/// The mean angle error (degrees) over the joints of one frame (0 for no
+/// joints); rows of other lengths, or not of whole quaternions, are an error.
+pub fn frame_angle_deg(pred: &[f32], truth: &[f32]) -> Result<f64, EvalError> {
+    if pred.len() != truth.len() || !truth.len().is_multiple_of(4) {
+        return Err(EvalError::Mismatch(format!(
+            "angle error: the forecast row has {} values and the recorded row {}; expected equal multiples of 4",
+            pred.len(),
+            truth.len()
+        )));
+    }
     let j = truth.len() / 4;
     if j == 0 {
-        return 0.0;
+        return Ok(0.0);
     }
     let s: f64 = (0..j)
         .map(|k| {
@@ -36,7 +44,7 @@ pub fn frame_angle_deg(pred: &[f32], truth: &[f32]) -> f64 {
             if a == b { 0.0 } else { a.angle_to(b) }
         })
         .sum();
-    (s / j as f64).to_degrees()
+    Ok((s / j as f64).to_degrees())
 }
 
 /// Per-frame errors of aligned predicted and true poses `[n, p]`.
@@ -76,7 +84,7 @@ pub(crate) fn frame_errors(
     for t in 0..n {
         let d: f64 = (0..j).map(|k| norm3(sub3(pp[t * j + k], pt[t * j + k]))).sum();
         ape_cm.push(d / j as f64);
-        angle_deg.push(frame_angle_deg(&pred[t * p..(t + 1) * p], &truth[t * p..(t + 1) * p]));
+        angle_deg.push(frame_angle_deg(&pred[t * p..(t + 1) * p], &truth[t * p..(t + 1) * p])?);
     }
     Ok(FrameErrors { ape_cm, angle_deg })
 }
@@ -137,14 +145,14 @@ mod tests {
         // mean (30 + 90) / 12 = 10 degrees.
         pred[4..8].copy_from_slice(&Quat::about(Axis::X, 30f64.to_radians()).to_f32());
         pred[20..24].copy_from_slice(&Quat::about(Axis::Y, 90f64.to_radians()).to_f32());
-        assert!((frame_angle_deg(&pred, &truth) - 10.0).abs() < 1e-5);
+        assert!((frame_angle_deg(&pred, &truth).unwrap() - 10.0).abs() < 1e-5);
         // q and -q are the same rotation; scale does not matter; zero reads as identity.
         let mut neg = pred.clone();
         neg[4..8].iter_mut().for_each(|v| *v = -*v * 3.0);
-        assert!((frame_angle_deg(&neg, &truth) - 10.0).abs() < 1e-5);
+        assert!((frame_angle_deg(&neg, &truth).unwrap() - 10.0).abs() < 1e-5);
         let mut zero = truth.clone();
         zero[0..4].fill(0.0);
-        assert_eq!(frame_angle_deg(&zero, &truth), 0.0);
+        assert_eq!(frame_angle_deg(&zero, &truth).unwrap(), 0.0);
         // Composition: the error of rotation b against a is the angle of a^-1 b.
         let a = Quat::about(Axis::Z, 0.4);
         let b = a * Quat::about(Axis::X, 0.25);
@@ -152,7 +160,7 @@ mod tests {
         let mut p1 = identity(1);
         t1[0..4].copy_from_slice(&a.to_f32());
         p1[0..4].copy_from_slice(&b.to_f32());
-        assert!((frame_angle_deg(&p1, &t1) - 0.25f64.to_degrees() / 12.0).abs() < 1e-4);
+        assert!((frame_angle_deg(&p1, &t1).unwrap() - 0.25f64.to_degrees() / 12.0).abs() < 1e-4);
     }
 
     #[test]
@@ -193,5 +201,15 @@ mod tests {
         assert!(joint_motion(&still, 48, 0, 0, 3, &[3]).iter().all(|v| *v == 0.0));
         assert!(joint_motion(&still, 48, 5, 0, 3, &[3]).is_empty());
         assert_eq!(dot(&[1.0, 2.0], &[3.0, 4.0, 5.0]), 11.0);
+    }
+
+    #[test]
+    fn angle_error_of_rows_of_other_lengths_is_an_error_not_a_panic() {
+        let truth = identity(1);
+        let r = std::panic::catch_unwind(|| frame_angle_deg(&truth[..44], &truth));
+        let e = r.expect("no panic").unwrap_err().to_string();
+        assert!(e.contains("forecast") && e.contains("44") && e.contains("48"), "{e}");
+        assert!(frame_angle_deg(&truth, &truth[..46]).is_err());
+        assert_eq!(frame_angle_deg(&[], &[]).unwrap(), 0.0);
     }
 }
