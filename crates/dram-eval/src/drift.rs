@@ -255,9 +255,11 @@ pub fn drift<S: SessionSource + ?Sized>(
                     format!("{t} frames; a drift window seeded with {seed} frames needs more"),
                 ));
             }
+            // Saturating: a horizon longer than any session is no window.
+            let win = seed.saturating_add(nh);
             let mut k = 0;
-            while k * (seed + nh) + seed + nh <= t {
-                plan.push((si, k * (seed + nh), k * (seed + nh) + seed + nh));
+            while (k + 1usize).checked_mul(win).is_some_and(|e| e <= t) {
+                plan.push((si, k * win, (k + 1) * win));
                 k += 1;
             }
             if k == 0 {
@@ -384,5 +386,18 @@ mod tests {
         assert_eq!(rec.horizons[0].model.mean_angle_deg, 0.0);
         assert!(rec.horizons[0].hold.mean_angle_deg > 0.0);
         assert!(drift(&Recording, &ss, &DriftOptions { bin_s: 0.0, ..opts.clone() }).is_err());
+    }
+
+    #[test]
+    fn a_horizon_too_long_for_any_session_gives_one_window_of_what_is_there() {
+        // round(1e300 fps) saturates to usize::MAX frames; seed + N wrapped
+        // to 9 frames (release), windows shorter than their seed.
+        let a = nod_session(25.0, 10.0, &[3.0, 14.0], 0.3, 0.8, 0.4, "a");
+        let ss = [SessionRef::new("a", &a)];
+        let opts = DriftOptions { horizons_s: vec![1e300, 100.0], ..DriftOptions::default() };
+        let r = std::panic::catch_unwind(|| drift(&HoldLastPose, &ss, &opts)).expect("no panic").unwrap();
+        assert_eq!(r.horizons[0].windows, r.horizons[1].windows);
+        assert_eq!(r.horizons[0].windows[0].frames, 240);
+        assert_eq!(r.horizons[0].hold, r.horizons[1].hold);
     }
 }
