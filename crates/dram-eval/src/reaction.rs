@@ -410,7 +410,7 @@ fn plan(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan
             }
             let cause_time = w.cause_time.unwrap_or(w.time);
             let c = s.frame_of(cause_time);
-            let w_end = (w.end + tail).min(t);
+            let w_end = w.end.saturating_add(tail).min(t);
             if w.end_time * fps >= t as f64 || w_end <= c + 1 {
                 skipped.push(skip(format!(
                     "its response (cause frame {c}, end {:.3} s) does not end inside the session's {t} frames",
@@ -418,10 +418,10 @@ fn plan(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan
                 )));
                 continue;
             }
-            if c < seed + lead {
+            if c < seed.saturating_add(lead) {
                 skipped.push(skip(format!(
                     "its cause at frame {c} leaves no room for {} seed and lead frames",
-                    seed + lead
+                    seed.saturating_add(lead)
                 )));
                 continue;
             }
@@ -536,7 +536,10 @@ fn plan(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan
         if opts.swap {
             let wait = (opts.swap_wait_s * fps).round() as usize;
             let step = ((0.1 * fps).round() as usize).max(1);
-            'outer: for c2 in (b.w + gap..=b.w + gap + wait).step_by(step) {
+            // No later than the session's end (saturating: huge gaps and waits).
+            let c2_lo = b.w.saturating_add(gap);
+            let c2_hi = c2_lo.saturating_add(wait).min(s.frames());
+            'outer: for c2 in (c2_lo..=c2_hi).step_by(step) {
                 for k in 1..sessions.len() {
                     let di = (b.session + k) % sessions.len();
                     let ds = &sessions[di];
@@ -1728,5 +1731,41 @@ mod tests {
         broken.probes[0].joints.push(40);
         assert!(reaction_score(&Recording, &ss, &broken).is_err());
         assert!(plan_probes(&ss, &ReactionOptions { lead_s: -1.0, ..ReactionOptions::default() }).is_err());
+    }
+
+    #[test]
+    fn durations_too_long_for_any_session_skip_or_clamp_instead_of_wrapping() {
+        // A finite but huge duration saturates to usize::MAX frames; added
+        // to another frame count it wrapped (release) or overflowed (debug):
+        // seed + lead wrapped to 14, so every probe was kept with a clip
+        // starting after its own free run.
+        let data = hand_sessions();
+        let ss = refs(&data);
+        for opts in [
+            ReactionOptions { seed_s: 1e300, ..ReactionOptions::default() },
+            ReactionOptions { lead_s: 1e300, ..ReactionOptions::default() },
+        ] {
+            let plan = plan_probes(&ss, &opts).unwrap();
+            assert!(plan.probes.is_empty(), "{:?}", plan.probes.first());
+            assert_eq!(plan.skipped.len(), 6);
+            assert!(plan.skipped.iter().all(|s| s.reason.contains("leaves no room")), "{:?}", plan.skipped);
+        }
+        // A tail past the session's end clamps the windows to it; a gap or
+        // wait past it leaves no room for a swap.
+        let plan = plan_probes(&ss, &ReactionOptions { tail_s: 1e300, ..ReactionOptions::default() }).unwrap();
+        assert!(!plan.probes.is_empty());
+        for pr in &plan.probes {
+            assert_eq!(pr.window_end, ss[pr.session].frames());
+            assert!(pr.clip_start < pr.free_start && pr.free_start <= pr.cause_frame);
+        }
+        for opts in [
+            ReactionOptions { gap_s: 1e300, ..ReactionOptions::default() },
+            ReactionOptions { swap_wait_s: 1e300, gap_s: 1e300, ..ReactionOptions::default() },
+        ] {
+            let plan = plan_probes(&ss, &opts).unwrap();
+            assert_eq!(plan.probes.len(), 6);
+            assert!(plan.probes.iter().all(|p| p.swap.is_none()));
+            reaction_score(&crate::forecaster::Recording, &ss, &plan).unwrap();
+        }
     }
 }
