@@ -7,8 +7,9 @@
 //! (`k (S + N) + S + N <= T`) is forecast autoregressively from its own
 //! first `S` recorded frames; a session too short for one full window
 //! contributes one window `0..T` (what is there). Frame `S + i` of a window
-//! is `i / fps` seconds after the seed; it falls in bin `floor(i / (bin_s
-//! fps))`. A bin's value is the mean over all windows' frames in it of the
+//! is `i / fps` seconds after the seed; it falls in bin `floor(i / B)`, `B =
+//! max(1, round(bin_s fps))` whole frames (bin `k` starts `k B / fps`
+//! seconds after the seed). A bin's value is the mean over all windows' frames in it of the
 //! per-frame errors of `crate::pose` (the mean joint-angle error in degrees,
 //! the APE in cm); the overall means are over all free-running frames. The
 //! baseline holds row `S - 1` of each window. Windows of several horizons
