@@ -1519,4 +1519,35 @@ mod tests {
         assert_eq!(m.layout().get("net.lstm.weight_ih_l0").unwrap().shape, vec![16, 11]);
         assert_eq!(m.layout().get("net.lstm.weight_ih_l1").unwrap().shape, vec![16, 4]);
     }
+
+    /// Backward replays the masks of the last forward, whatever
+    /// `set_dropout` says since: a gradient after dropout is switched off,
+    /// or to other masks, between forward and backward is the one with the
+    /// forward's masks (every kind, both variants).
+    #[test]
+    fn backward_replays_the_forwards_dropout_after_set_dropout() {
+        let k = dram_kernels::kernels();
+        let drop = Some(Dropout { rate: 0.4, seed: 21 });
+        for m in all_models(6, 0.4) {
+            let c = m.config();
+            let b = Batch::random(2, 6, 22);
+            let (want, want_dy) = grads_with(&m, &b, &[], drop);
+            let (plain, _) = grads_with(&m, &b, &[], None);
+            assert_ne!(want, plain, "{} {}: dropout changes the gradient", c.kind, c.variant());
+            for after in [None, Some(Dropout { rate: 0.4, seed: 23 }), Some(Dropout { rate: 0.1, seed: 21 })] {
+                let mut ws = Workspace::new();
+                ws.set_dropout(drop);
+                let mut out = vec![0.0f32; b.target.len()];
+                m.forward(k, b.seq, &b.inputs(), &mut ws, &mut out).unwrap();
+                ws.set_dropout(after);
+                let mut dout = vec![0.0f32; out.len()];
+                mse_backward(LossDims::new(2, 6, 8), &out, &b.target, None, 1.0, &mut dout, None).unwrap();
+                let mut g = vec![0.0f32; m.params().len()];
+                let mut dy = vec![0.0f32; b.y.len()];
+                m.backward(k, b.seq, &mut ws, &dout, &mut g, Some(&mut dy)).unwrap();
+                assert_eq!(g, want, "{} {} then {after:?}", c.kind, c.variant());
+                assert_eq!(dy, want_dy, "{} {} then {after:?}", c.kind, c.variant());
+            }
+        }
+    }
 }

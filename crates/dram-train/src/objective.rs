@@ -914,4 +914,78 @@ mod tests {
         assert_eq!(s.stage(5), Stage::Sampled(0.5));
         assert!(Objective::Rollout { max_steps: 0, ramp_epochs: 1 }.validate().is_err());
     }
+
+    /// Scheduled sampling's mix by hand: at probability 1 step `j >= 1` of
+    /// each window reads the first pass's output of step `j - 1` (its
+    /// prediction of frame `j - 1`, the pose step `j` reads); step 0 and the
+    /// padding past a window's end keep the recording; at 0 nothing changes.
+    #[test]
+    fn sampled_poses_are_the_predictions_of_the_previous_step() {
+        let (w, p) = (4, 2);
+        let windows = [Window { session: 0, start: 0, len: 4 }, Window { session: 0, start: 5, len: 2 }];
+        let recorded: Vec<f32> = (0..2 * w * p).map(|i| i as f32).collect();
+        let first: Vec<f32> = (0..2 * w * p).map(|i| 100.0 + i as f32).collect();
+        let mut pose = Vec::new();
+        mix_poses(&mut pose, &recorded, &first, &windows, w, p, 1.0, &mut Rng::new(1));
+        let mut want = recorded.clone();
+        for (bi, len) in [(0, 4), (1, 2)] {
+            for j in 1..len {
+                for i in 0..p {
+                    want[(bi * w + j) * p + i] = first[(bi * w + j - 1) * p + i];
+                }
+            }
+        }
+        assert_eq!(pose, want);
+        mix_poses(&mut pose, &recorded, &first, &windows, w, p, 0.0, &mut Rng::new(1));
+        assert_eq!(pose, recorded);
+    }
+
+    /// Each pass of a rollout draws its own dropout masks (seed `s ^ i` for
+    /// pass `i`, `s` the step's draw): the loss is that of the passes run
+    /// by hand with those masks, and not that of one mask for every pass.
+    #[test]
+    fn each_rollout_pass_draws_its_own_dropout_masks() {
+        let k = dram_kernels::kernels();
+        let (m, sess) = setup(Kind::Dram, Variant::Tcn);
+        let windows = sample_windows(&mut Rng::new(3), &sess, 2, 10);
+        let (w, p, kk, rate) = (10, m.config().p, 4, 0.3);
+        let mut buf = BatchBuf::default();
+        buf.fill(&sess, &windows, w, m.norm()).unwrap();
+        let (loss, _) =
+            run_with(&m, Stage::Rollout(kk), LossOpts { dropout: rate, ..LossOpts::default() }, &sess, &windows, w);
+        // Without noise, offsets or shifts, the masks' seed is the first draw.
+        let s = Rng::new(1).next_u64();
+        let by_hand = |seed_of: &dyn Fn(usize) -> u64| {
+            let mut pose = buf.y.clone();
+            let mut out = vec![0.0f32; 2 * w * p];
+            for i in 0..kk {
+                let mut ws = Workspace::new();
+                ws.set_dropout(Some(Dropout { rate, seed: seed_of(i) }));
+                m.forward(k, SeqDims::new(2, w), &inputs(&buf, &pose), &mut ws, &mut out).unwrap();
+                pose.copy_from_slice(&buf.y);
+                for (bi, win) in windows.iter().enumerate() {
+                    let len = win.len.min(w);
+                    for j in len.saturating_sub(kk) + 1..len {
+                        let (dst, src) = ((bi * w + j) * p, (bi * w + j - 1) * p);
+                        pose[dst..dst + p].copy_from_slice(&out[src..src + p]);
+                    }
+                }
+            }
+            let (mut sse, mut n) = (0.0f64, 0.0f64);
+            for (bi, win) in windows.iter().enumerate() {
+                let len = win.len.min(w);
+                for j in len.saturating_sub(kk)..len {
+                    for i in (bi * w + j) * p..(bi * w + j + 1) * p {
+                        sse += ((out[i] - buf.target[i]) as f64).powi(2);
+                        n += 1.0;
+                    }
+                }
+            }
+            sse / n
+        };
+        let own = by_hand(&|i| s ^ i as u64);
+        assert!((loss - own).abs() <= 1e-6 * own, "{loss} vs by hand {own}");
+        let same = by_hand(&|_| s);
+        assert!((own - same).abs() > 1e-3 * own, "the passes' masks matter: {own} vs {same}");
+    }
 }

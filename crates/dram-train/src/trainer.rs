@@ -22,7 +22,7 @@ use crate::adam::{Adam, AdamConfig, clip_global_norm};
 use crate::checkpoint::{self, RunState};
 use crate::data::{BatchBuf, Src, Stream, TrainSession, Window, compute_normalization, sample_windows, validate};
 use crate::error::TrainError;
-use crate::objective::{LossOpts, ObjBuf, Objective, loss_and_grad};
+use crate::objective::{LossOpts, ObjBuf, Objective, Stage, loss_and_grad};
 use dram_kernels::Kernels;
 use dram_loss::{Loss, Penalty};
 use dram_model::json::Json;
@@ -389,6 +389,77 @@ struct Worker {
     grads: Vec<f32>,
     loss: f64,
     count: f64,
+}
+
+/// The windows of one step and where they come from.
+#[derive(Clone, Copy)]
+struct Batch<'a, 'b> {
+    tr: &'a [Src<'b>],
+    emphasized: bool,
+    windows: &'a [Window],
+    w: usize,
+}
+
+/// One step's gradient into `grad`: the windows cut into `workers.len()`
+/// shards of `ceil(batch / shards)` windows, each shard's loss and the
+/// gradient of its own mean on its worker, summed in shard order weighted
+/// by the shards' counted frames (so that the sum is the gradient of the
+/// whole batch's mean, whatever the shards), then clipped to `cfg.clip`.
+/// Returns the batch's loss and the gradient's norm before clipping.
+#[allow(clippy::too_many_arguments)]
+fn step_gradient(
+    k: &Kernels,
+    params: &Model,
+    cfg: &TrainConfig,
+    stage: Stage,
+    opts: LossOpts<'_>,
+    batch: Batch<'_, '_>,
+    (epoch, step): (usize, usize),
+    pool: &rayon::ThreadPool,
+    workers: &mut [Worker],
+    grad: &mut [f32],
+) -> Result<(f64, f64), TrainError> {
+    let Batch { tr, emphasized, windows, w } = batch;
+    let per = windows.len().div_ceil(workers.len());
+    let result: Result<(), TrainError> = pool.install(|| {
+        workers.par_iter_mut().enumerate().try_for_each(|(i, wk)| {
+            let mine = &windows[(i * per).min(windows.len())..((i + 1) * per).min(windows.len())];
+            wk.grads.fill(0.0);
+            wk.loss = 0.0;
+            wk.count = 0.0;
+            if mine.is_empty() {
+                return Ok(());
+            }
+            wk.buf.fill(tr, mine, w, params.norm())?;
+            if emphasized {
+                wk.buf.emphasize(tr, mine, w);
+            }
+            // Sampling draws depend on the seed, epoch, step and shard only.
+            let mut srng = Rng::new(cfg.seed).fork(epoch as u64).fork((step * MAX_SHARDS + i) as u64 + 1);
+            let (l, c) = loss_and_grad(k, params, stage, opts, &wk.buf, mine, w, &mut srng, &mut wk.ob, &mut wk.grads)?;
+            wk.loss = l;
+            wk.count = c;
+            Ok(())
+        })
+    });
+    result?;
+    // Each shard's gradient is that of its own mean; weight them by
+    // their element counts, summed in shard order.
+    let total: f64 = workers.iter().map(|wk| wk.count).sum();
+    grad.fill(0.0);
+    let mut loss = 0.0;
+    for wk in workers.iter() {
+        if wk.count == 0.0 {
+            continue;
+        }
+        let share = (wk.count / total) as f32;
+        for (g, v) in grad.iter_mut().zip(&wk.grads) {
+            *g += share * v;
+        }
+        loss += wk.loss * wk.count / total;
+    }
+    let norm = if cfg.clip > 0.0 { clip_global_norm(grad, cfg.clip) } else { crate::adam::global_norm(grad) };
+    Ok((loss, norm))
 }
 
 /// The fingerprint's last field: a hash of each training and validation
@@ -916,75 +987,27 @@ pub fn train(
         let mut epoch_frames = 0u64;
         for step in 0..steps {
             let windows = sample_windows(&mut rng, &tr, cfg.batch, w);
-            let per = cfg.batch.div_ceil(shards);
             let stage = cfg.objective.stage(epoch);
-            let params: &Model = model;
-            let result: Result<(), TrainError> = pool.install(|| {
-                workers.par_iter_mut().enumerate().try_for_each(|(i, wk)| {
-                    let mine = &windows[(i * per).min(windows.len())..((i + 1) * per).min(windows.len())];
-                    wk.grads.fill(0.0);
-                    wk.loss = 0.0;
-                    wk.count = 0.0;
-                    if mine.is_empty() {
-                        return Ok(());
-                    }
-                    wk.buf.fill(&tr, mine, w, params.norm())?;
-                    if emphasized {
-                        wk.buf.emphasize(&tr, mine, w);
-                    }
-                    // Sampling draws depend on the seed, epoch, step and shard only.
-                    let mut srng = Rng::new(cfg.seed).fork(epoch as u64).fork((step * MAX_SHARDS + i) as u64 + 1);
-                    let (l, c) = loss_and_grad(
-                        k,
-                        params,
-                        stage,
-                        LossOpts {
-                            input_noise: cfg.input_noise,
-                            input_offset: cfg.input_offset,
-                            zm_offset: cfg.zm_offset,
-                            monadic_weight: cfg.monadic_weight,
-                            delta_weight: cfg.delta_weight,
-                            delta_outside: cfg.delta_outside_reactions,
-                            delta_share: &delta_share,
-                            dyadic_weight: cfg.dyadic_weight,
-                            loss,
-                            warmup: cfg.warmup,
-                            dropout: cfg.dropout as f32,
-                        },
-                        &wk.buf,
-                        mine,
-                        w,
-                        &mut srng,
-                        &mut wk.ob,
-                        &mut wk.grads,
-                    )?;
-                    wk.loss = l;
-                    wk.count = c;
-                    Ok(())
-                })
-            });
-            result?;
-            // Each shard's gradient is that of its own mean; weight them by
-            // their element counts, summed in shard order.
-            let total: f64 = workers.iter().map(|wk| wk.count).sum();
-            grad.fill(0.0);
-            let mut loss = 0.0;
-            for wk in &workers {
-                if wk.count == 0.0 {
-                    continue;
-                }
-                let share = (wk.count / total) as f32;
-                for (g, v) in grad.iter_mut().zip(&wk.grads) {
-                    *g += share * v;
-                }
-                loss += wk.loss * wk.count / total;
-            }
+            let opts = LossOpts {
+                input_noise: cfg.input_noise,
+                input_offset: cfg.input_offset,
+                zm_offset: cfg.zm_offset,
+                monadic_weight: cfg.monadic_weight,
+                delta_weight: cfg.delta_weight,
+                delta_outside: cfg.delta_outside_reactions,
+                delta_share: &delta_share,
+                dyadic_weight: cfg.dyadic_weight,
+                loss,
+                warmup: cfg.warmup,
+                dropout: cfg.dropout as f32,
+            };
+            let batch = Batch { tr: &tr, emphasized, windows: &windows, w };
+            let (loss, norm) =
+                step_gradient(k, model, cfg, stage, opts, batch, (epoch, step), &pool, &mut workers, &mut grad)?;
             let window_frames: u64 = windows.iter().map(|x| x.len.min(w) as u64).sum();
             if !loss.is_finite() {
                 return Err(TrainError::NonFinite { epoch, step, what: "loss" });
             }
-            let norm =
-                if cfg.clip > 0.0 { clip_global_norm(&mut grad, cfg.clip) } else { crate::adam::global_norm(&grad) };
             if !norm.is_finite() {
                 return Err(TrainError::NonFinite { epoch, step, what: "gradient" });
             }
@@ -2046,5 +2069,64 @@ mod tests {
             train(&mut m, &s[..2], &v, &cfg, false, &mut Quiet).unwrap_err().to_string()
         };
         assert!(e.contains(&format!("at least {} frames (the longest, short, has {})", fr.seed + 1, fr.seed)), "{e}");
+    }
+
+    /// A step's gradient is that of the whole batch's mean, whatever the
+    /// shards: 5 windows of 10, 6, 10, 3 and 8 steps in 1, 2 (3 + 2), 3
+    /// (2 + 2 + 1) and 4 shards (2 + 2 + 1 + none) give the loss and
+    /// gradient of one `loss_and_grad` over all of them (teacher-forced and
+    /// in a rollout, with emphasis and the extra terms of DRAM); with a clip
+    /// below its norm, that gradient scaled to the clip, the norm by hand.
+    #[test]
+    fn shards_sum_to_the_whole_batch_gradient_and_clip_its_norm() {
+        let k = dram_kernels::kernels();
+        let data = Toy::new(60, 5);
+        let emph = [Emphasis::new(10..20, 3.0), Emphasis::new(40..45, 2.0)];
+        let ts = [TrainSession { emphasis: &emph, ..data.session("a") }];
+        let tr: Vec<Src<'_>> = ts.iter().map(Src::new).collect();
+        let mut m = model(Kind::Dram, Variant::Tcn, 3);
+        m.set_norm(compute_normalization(&ts, 3, 8).unwrap()).unwrap();
+        let w = 10;
+        let windows: Vec<Window> = [(2, 10), (9, 6), (30, 10), (50, 3), (38, 8)]
+            .map(|(start, len)| Window { session: 0, start, len })
+            .to_vec();
+        let opts = LossOpts { monadic_weight: 0.4, dyadic_weight: 0.3, delta_weight: 0.5, ..LossOpts::default() };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let n = m.params().len();
+        for stage in [Stage::Teacher, Stage::Rollout(3)] {
+            let mut buf = BatchBuf::default();
+            buf.fill(&tr, &windows, w, m.norm()).unwrap();
+            buf.emphasize(&tr, &windows, w);
+            let mut want = vec![0.0f32; n];
+            let mut ob = ObjBuf::default();
+            let (want_loss, _) =
+                loss_and_grad(k, &m, stage, opts, &buf, &windows, w, &mut Rng::new(1), &mut ob, &mut want).unwrap();
+            let want_norm = want.iter().map(|&v| (v as f64).powi(2)).sum::<f64>().sqrt();
+            assert!(want_norm > 0.0);
+            for shards in [1usize, 2, 3, 4] {
+                for clip in [0.0, 0.25 * want_norm] {
+                    let cfg = TrainConfig { clip, ..quick() };
+                    let mut workers: Vec<Worker> = (0..shards)
+                        .map(|_| Worker {
+                            ob: ObjBuf::default(),
+                            buf: BatchBuf::default(),
+                            grads: vec![0.0; n],
+                            loss: 0.0,
+                            count: 0.0,
+                        })
+                        .collect();
+                    let mut grad = vec![0.0f32; n];
+                    let batch = Batch { tr: &tr, emphasized: true, windows: &windows, w };
+                    let (loss, norm) =
+                        step_gradient(k, &m, &cfg, stage, opts, batch, (0, 0), &pool, &mut workers, &mut grad).unwrap();
+                    let what = format!("{stage:?}, {shards} shards, clip {clip}");
+                    assert!((loss - want_loss).abs() <= 1e-6 * want_loss, "{what}: loss {loss} vs {want_loss}");
+                    assert!((norm - want_norm).abs() <= 1e-5 * want_norm, "{what}: norm {norm} vs {want_norm}");
+                    let s = if clip > 0.0 { clip / want_norm } else { 1.0 };
+                    let scaled: Vec<f64> = want.iter().map(|&v| v as f64 * s).collect();
+                    dram_testing::check_close(&what, &grad, &scaled, 1e-6 * want_norm, 1e-4).unwrap();
+                }
+            }
+        }
     }
 }
