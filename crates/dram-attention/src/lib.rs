@@ -265,6 +265,47 @@ mod tests {
         assert!(err.starts_with("dzm"), "{err}");
     }
 
+    /// Both gradients are accumulated (`+=`) onto what the buffers already
+    /// hold: from random start values the result is the start plus the
+    /// gradient computed from zero, exactly (with and without `ddelta`, f64
+    /// reference and f32 path). Every other test starts `dzd` at zero, where
+    /// `dzd = g` and `dzd += g` agree.
+    #[test]
+    fn gradients_accumulate_onto_existing_values() {
+        let mut rng = Rng::new(17);
+        let n = 37;
+        let zm = rng.vec(n, -2.0, 2.0);
+        let zd = rng.vec(n, -2.0, 2.0);
+        let (dy, dd) = (rng.vec(n, -1.0, 1.0), rng.vec(n, -1.0, 1.0));
+        let (sm, sd) = (rng.vec(n, -1.0, 1.0), rng.vec(n, -1.0, 1.0));
+        let (mut delta, mut y) = (vec![0.0; n], vec![0.0; n]);
+        reference::attention_forward(&zm, &zd, &mut delta, &mut y).unwrap();
+        for ddelta in [None, Some(&dd[..])] {
+            let (mut gm0, mut gd0) = (vec![0.0; n], vec![0.0; n]);
+            reference::attention_backward(&zm, &zd, &delta, &dy, ddelta, &mut gm0, &mut gd0).unwrap();
+            let (mut gm, mut gd) = (sm.clone(), sd.clone());
+            reference::attention_backward(&zm, &zd, &delta, &dy, ddelta, &mut gm, &mut gd).unwrap();
+            for i in 0..n {
+                assert_eq!(gm[i], sm[i] + gm0[i], "dzm[{i}] ddelta {}", ddelta.is_some());
+                assert_eq!(gd[i], sd[i] + gd0[i], "dzd[{i}] ddelta {}", ddelta.is_some());
+            }
+        }
+        let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let (zm, zd, dy, dd, sm, sd) = (f(&zm), f(&zd), f(&dy), f(&dd), f(&sm), f(&sd));
+        let (mut delta, mut y) = (vec![0.0f32; n], vec![0.0f32; n]);
+        attention_forward(dram_kernels::kernels(), &zm, &zd, &mut delta, &mut y).unwrap();
+        for ddelta in [None, Some(&dd[..])] {
+            let (mut gm0, mut gd0) = (vec![0.0f32; n], vec![0.0f32; n]);
+            attention_backward(&zm, &zd, &delta, &dy, ddelta, &mut gm0, &mut gd0).unwrap();
+            let (mut gm, mut gd) = (sm.clone(), sd.clone());
+            attention_backward(&zm, &zd, &delta, &dy, ddelta, &mut gm, &mut gd).unwrap();
+            for i in 0..n {
+                assert_eq!(gm[i], sm[i] + gm0[i], "f32 dzm[{i}] ddelta {}", ddelta.is_some());
+                assert_eq!(gd[i], sd[i] + gd0[i], "f32 dzd[{i}] ddelta {}", ddelta.is_some());
+            }
+        }
+    }
+
     #[test]
     fn lengths_are_checked() {
         let k = dram_kernels::kernels();
