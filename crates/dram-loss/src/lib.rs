@@ -249,6 +249,29 @@ mod tests {
         }
     }
 
+    /// `dpred` and `dtarget` are accumulated onto what they hold: from
+    /// random start values the result is the start plus the gradient from
+    /// zero, exactly, with and without a mask. (The other cases start
+    /// `dtarget` at zero, where `dt = -g` and `dt -= g` agree.)
+    #[test]
+    fn both_gradients_accumulate_onto_existing_values() {
+        let mut rng = Rng::new(9);
+        let dims = LossDims::new(2, 3, 5);
+        let (p, y) = (rng.vec(30, -2.0, 2.0), rng.vec(30, -2.0, 2.0));
+        let mask = [1.0, 0.0, 0.5, 2.0, 1.0, 0.25];
+        for m in [None, Some(&mask[..])] {
+            let (mut gp0, mut gt0) = (vec![0.0; 30], vec![0.0; 30]);
+            mse_backward(dims, &p, &y, m, 0.7, &mut gp0, Some(&mut gt0)).unwrap();
+            let (sp, st) = (rng.vec(30, -1.0, 1.0), rng.vec(30, -1.0, 1.0));
+            let (mut gp, mut gt) = (sp.clone(), st.clone());
+            mse_backward(dims, &p, &y, m, 0.7, &mut gp, Some(&mut gt)).unwrap();
+            for i in 0..30 {
+                assert_eq!(gp[i], sp[i] + gp0[i], "dpred[{i}] masked {}", m.is_some());
+                assert_eq!(gt[i], st[i] + gt0[i], "dtarget[{i}] masked {}", m.is_some());
+            }
+        }
+    }
+
     #[test]
     fn gradient_check_rejects_the_mutation() {
         let mut rng = Rng::new(2);

@@ -341,6 +341,34 @@ mod tests {
         assert!(crate::mutation::with(|| fd(L, dims, &p, &y, None)).is_err());
     }
 
+    /// `dpred` and `dtarget` of the general loss (pseudo-Huber, and L2 with
+    /// dimension weights: not the MSE path) are accumulated onto what they
+    /// hold: from random start values the result is the start plus the
+    /// gradient from zero, exactly, with and without a mask.
+    #[test]
+    fn both_gradients_accumulate_onto_existing_values() {
+        let mut rng = Rng::new(12);
+        let dims = LossDims::new(2, 3, 4);
+        let (p, y) = (rng.vec(24, -2.0, 2.0), rng.vec(24, -2.0, 2.0));
+        let v = [0.5, 1.0, 2.0, 0.0];
+        let mask = [1.0, 0.0, 0.5, 2.0, 1.0, 0.25];
+        for loss in
+            [L, Loss { penalty: Penalty::L2, dim_weights: Some(&v) }, Loss { penalty: PH, dim_weights: Some(&v) }]
+        {
+            for m in [None, Some(&mask[..])] {
+                let (mut gp0, mut gt0) = (vec![0.0; 24], vec![0.0; 24]);
+                loss_backward(loss, dims, &p, &y, m, 0.7, &mut gp0, Some(&mut gt0)).unwrap();
+                let (sp, st) = (rng.vec(24, -1.0, 1.0), rng.vec(24, -1.0, 1.0));
+                let (mut gp, mut gt) = (sp.clone(), st.clone());
+                loss_backward(loss, dims, &p, &y, m, 0.7, &mut gp, Some(&mut gt)).unwrap();
+                for i in 0..24 {
+                    assert_eq!(gp[i], sp[i] + gp0[i], "{loss:?} dpred[{i}] masked {}", m.is_some());
+                    assert_eq!(gt[i], st[i] + gt0[i], "{loss:?} dtarget[{i}] masked {}", m.is_some());
+                }
+            }
+        }
+    }
+
     /// The minimiser over a constant forecast: the mean for L2, near the
     /// median for a small pseudo-Huber scale (why the penalty exists).
     #[test]
