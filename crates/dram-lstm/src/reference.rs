@@ -370,6 +370,30 @@ mod tests {
         }
     }
 
+    /// Without a final-state gradient (`dh_last`, `dc_last` `None`: what
+    /// training passes) every sequence's BPTT starts from zero, so every
+    /// gradient equals the one with explicit zeros, bit for bit, for every
+    /// sequence of a batch of 3. (The property always passes both, and the
+    /// hand cases have one sequence: a carry left over from the previous
+    /// sequence passed them.)
+    #[test]
+    fn no_final_state_gradient_is_zero_for_every_sequence() {
+        let c = Case::random(5, 3, 4, 2, 3, 5, true);
+        let run = stack_forward(c.dims, &c.params, &c.x, InitState::new(&c.h0, &c.c0), c.seq).unwrap();
+        let zeros = vec![0.0f64; c.h0.len()];
+        let grads = |last: Option<&[f64]>| {
+            let mut g = vec![0.0f64; c.params.len()];
+            let (mut dx, mut dh0, mut dc0) = (vec![0.0f64; c.x.len()], zeros.clone(), zeros.clone());
+            let di = InputGrads { dx: Some(&mut dx), dh0: Some(&mut dh0), dc0: Some(&mut dc0) };
+            let dout = OutputGrads { dh_out: &c.w_out, dh_last: last, dc_last: last };
+            stack_backward(&run, &mut g, di, dout, &c.x, &c.params).unwrap();
+            (g, dx, dh0, dc0)
+        };
+        let (none, explicit) = (grads(None), grads(Some(&zeros)));
+        assert!(explicit.0.iter().any(|&v| v != 0.0));
+        assert_eq!(none, explicit);
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(256))]
         /// Every gradient of the f64 reference backward (W_ih, W_hh, b_ih,
