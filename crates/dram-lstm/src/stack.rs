@@ -436,6 +436,32 @@ mod tests {
         assert!(e.to_string().contains("the map between layers"), "{e}");
     }
 
+    /// A stack reused for a second step (forward and backward again, as a
+    /// trainer does every batch) gives the same gradients as the first step,
+    /// bit for bit, on every tier: the gradient handed down between layers
+    /// starts from zero each time (every other check ran one backward per
+    /// stack, where that buffer starts empty).
+    #[test]
+    fn a_reused_stack_gives_the_same_gradients() {
+        let c = Case::random(8, 3, 5, 3, 2, 4, true);
+        let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let (p, x, h0, c0, dh) = (f(&c.params), f(&c.x), f(&c.h0), f(&c.c0), f(&c.w_out));
+        for k in Kernels::all_supported() {
+            let mut st = LstmStack::new(c.dims);
+            let mut step = || {
+                st.forward(&k, &x, InitState::new(&h0, &c0), &p, c.seq).unwrap();
+                let (mut g, mut dx) = (vec![0.0f32; p.len()], vec![0.0f32; x.len()]);
+                let (mut dh0, mut dc0) = (vec![0.0f32; h0.len()], vec![0.0f32; c0.len()]);
+                let di = InputGrads { dx: Some(&mut dx), dh0: Some(&mut dh0), dc0: Some(&mut dc0) };
+                st.backward(&k, &mut g, di, OutputGrads::new(&dh), &x, &p).unwrap();
+                (g, dx, dh0, dc0)
+            };
+            let first = step();
+            assert!(first.0.iter().any(|&v| v != 0.0));
+            assert_eq!(step(), first, "{}", k.tier());
+        }
+    }
+
     #[test]
     fn final_state_is_the_last_frame_of_every_layer() {
         let k = dram_kernels::kernels();
