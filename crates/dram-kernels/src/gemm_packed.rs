@@ -339,6 +339,42 @@ mod tests {
     }
 
     proptest! {
+        /// The strided product on every tier against the f64 reference of
+        /// the same rows, `atol + rtol*|ref|`, over more rows than one
+        /// microkernel block (6), so that later blocks must start at row
+        /// `i * lda` of `A` (a block starting at `i * k` passed every other
+        /// test: they have `lda = k` or at most 6 rows); the gaps between
+        /// rows of `C` are left alone.
+        #[test]
+        fn strided_matches_f64_reference_on_every_tier(
+            n in 0usize..20, k in 1usize..40, m in 1usize..70, pad_a in 0usize..5, pad_c in 0usize..5,
+            accumulate in any::<bool>(), seed in any::<u64>(),
+        ) {
+            let mut rng = Rng::new(seed);
+            let (lda, ldc) = (k + pad_a, m + pad_c);
+            let a = rng.vec_f32(n * lda, -1.0, 1.0);
+            let b = rng.vec_f32(k * m, -1.0, 1.0);
+            let c0 = rng.vec_f32(n * ldc, -1.0, 1.0);
+            let beta = if accumulate { 1.0f32 } else { 0.0 };
+            let up = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+            let b64 = up(&b);
+            let mut want = vec![0.0f64; n * m];
+            for i in 0..n {
+                want[i * m..(i + 1) * m].copy_from_slice(&up(&c0[i * ldc..i * ldc + m]));
+                let d = PackedDims { n: 1, k, m };
+                gemm_packed_ref(beta as f64, &mut want[i * m..(i + 1) * m], &up(&a[i * lda..i * lda + k]), &b64, d);
+            }
+            for tier in supported_tiers() {
+                let mut c = c0.clone();
+                Kernels::for_tier(tier).unwrap().gemm_packed_strided(beta, &mut c, ldc, &a, lda, &b, PackedDims { n, k, m }).unwrap();
+                let rows: Vec<f32> = (0..n).flat_map(|i| c[i * ldc..i * ldc + m].to_vec()).collect();
+                check_close(&format!("{tier}"), &rows, &want, 2e-7 * (k as f64 + 2.0), 1e-6).map_err(TestCaseError::fail)?;
+                for i in 0..n {
+                    prop_assert_eq!(&c[i * ldc + m..(i + 1) * ldc], &c0[i * ldc + m..(i + 1) * ldc], "{} gap after row {}", tier, i);
+                }
+            }
+        }
+
         #[test]
         fn matches_f64_reference_on_every_tier(n in 0usize..12, k in 0usize..80, m in 0usize..300, seed in any::<u64>()) {
             let mut rng = Rng::new(seed);
