@@ -436,6 +436,19 @@ mod tests {
         assert!(e.to_string().contains("the map between layers"), "{e}");
     }
 
+    /// A batch of 8 sequences, more than one 6-row microkernel block of the
+    /// per-step products (`gemm_packed_strided` over the batch's rows at
+    /// stride `T*4H`), matches the reference on every tier: the property's
+    /// batches (at most 3) fit in one block, and a kernel whose later
+    /// blocks read the wrong rows passed every test of this crate.
+    #[test]
+    fn batch_beyond_one_microkernel_block_matches_the_reference() {
+        let c = Case::random(12, 5, 7, 2, 8, 4, true);
+        for k in Kernels::all_supported() {
+            opt_vs_ref(&c, &k).unwrap();
+        }
+    }
+
     /// A stack reused for a second step (forward and backward again, as a
     /// trainer does every batch) gives the same gradients as the first step,
     /// bit for bit, on every tier: the gradient handed down between layers
