@@ -309,6 +309,21 @@ mod tests {
         }
     }
 
+    /// Taps whose shift reaches past every sequence add nothing to `dW`
+    /// (their scratch still holds the bias sums or another tap's): batches
+    /// of sequences of 3, 4 and 1 frames against shifts of 8 and 4. The
+    /// random property reached this only by chance (a mutation audit found
+    /// the skip's removal caught by no fixed case).
+    #[test]
+    fn taps_past_every_sequence_add_nothing() {
+        let dims = ConvDims::new(3, 2, 3, 4).unwrap();
+        for k in Kernels::all_supported() {
+            for seq in [SeqDims::new(2, 3), SeqDims::new(1, 4), SeqDims::new(3, 1)] {
+                compare(&k, dims, seq, &mut Rng::new(5)).unwrap_or_else(|e| panic!("{} {seq:?}: {e}", k.tier()));
+            }
+        }
+    }
+
     #[test]
     fn comparison_rejects_each_fast_mutation() {
         let dims = ConvDims::new(3, 2, 3, 2).unwrap();
