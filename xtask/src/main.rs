@@ -185,10 +185,12 @@ fn docs() -> Result<(), String> {
 }
 
 /// The benchmarks build and run once each in criterion's test mode (a
-/// bench that panics at run time fails here; nothing is timed).
+/// bench that panics at run time fails here; nothing is timed). Only the
+/// bench targets (`--bench '*'`): `--test` would run the libraries' unit
+/// tests a second time, built in the bench profile.
 fn bench_build() -> Result<(), String> {
     let mut c = cargo();
-    c.args(["bench", "--workspace", "--quiet", "--", "--test"]);
+    c.args(["bench", "--workspace", "--quiet", "--bench", "*", "--", "--test"]);
     run("benchmarks (built, each run once in test mode)", c)
 }
 
