@@ -22,7 +22,9 @@
 //! (ABBA order) and prints the median of the per-pair time ratios
 //! `capi / rust`, which load drift affects on both sides alike; and the same
 //! for blocks of 4 batched steps of 16 avatars (`dram_session_step_batch`
-//! against `Model::step_batch`).
+//! against `Model::step_batch`). A filter selects them as it does criterion's
+//! benchmarks (`capi_overhead/paired/tcn`, `capi_overhead/paired_batch16/lstm`,
+//! ...): `cargo bench --bench capi -- capi_step/` runs no paired one.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group};
 use dram_capi::{
@@ -301,22 +303,64 @@ fn paired_batch_ratio(variant: Variant, pairs: usize) -> f64 {
     r
 }
 
+/// The benchmark filters on the command line: criterion's positional
+/// arguments (the values of its options that take one are skipped).
+fn filters() -> Vec<String> {
+    const WITH_VALUE: [&str; 17] = [
+        "--warm-up-time",
+        "--measurement-time",
+        "--sample-size",
+        "--save-baseline",
+        "--baseline",
+        "--baseline-lenient",
+        "--load-baseline",
+        "--color",
+        "--output-format",
+        "--noise-threshold",
+        "--confidence-level",
+        "--significance-level",
+        "--nresamples",
+        "--plotting-backend",
+        "--profile-time",
+        "-s",
+        "-b",
+    ];
+    let mut out = Vec::new();
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        if WITH_VALUE.contains(&a.as_str()) || a == "-c" {
+            args.next();
+        } else if !a.starts_with('-') {
+            out.push(a);
+        }
+    }
+    out
+}
+
 fn paired() {
     let quick = std::env::args().any(|a| a == "--test");
     let pairs = if quick { 3 } else { 401 };
+    // Like criterion's own benchmarks, a paired ratio runs only when no
+    // filter is given or one is part of its name.
+    let filters = filters();
+    let wanted = |id: &str| filters.is_empty() || filters.iter().any(|f| id.contains(f.as_str()));
     for (name, variant, preset) in [
         ("tcn", Variant::Tcn, Preset::Paper),
         ("lstm", Variant::Lstm, Preset::Paper),
         ("tiny_tcn", Variant::Tcn, Preset::Tiny),
     ] {
-        let r = paired_ratio(variant, preset, pairs);
-        println!("capi_overhead/paired/{name}: median capi/rust time ratio {r:.4} over {pairs} block pairs");
+        let id = format!("capi_overhead/paired/{name}");
+        if wanted(&id) {
+            let r = paired_ratio(variant, preset, pairs);
+            println!("{id}: median capi/rust time ratio {r:.4} over {pairs} block pairs");
+        }
     }
     for (name, variant) in [("tcn", Variant::Tcn), ("lstm", Variant::Lstm)] {
-        let r = paired_batch_ratio(variant, pairs);
-        println!(
-            "capi_overhead/paired_batch{BATCH}/{name}: median capi/rust time ratio {r:.4} over {pairs} block pairs"
-        );
+        let id = format!("capi_overhead/paired_batch{BATCH}/{name}");
+        if wanted(&id) {
+            let r = paired_batch_ratio(variant, pairs);
+            println!("{id}: median capi/rust time ratio {r:.4} over {pairs} block pairs");
+        }
     }
 }
 
