@@ -10,7 +10,7 @@
 use crate::bvh::{Bvh, BvhJoint, Channel};
 use crate::error::DataError;
 use crate::jointmap::ResolvedMap;
-use crate::quat::{Axis, Quat, is_tait_bryan, to_euler};
+use crate::quat::{Axis, Quat, from_euler, is_tait_bryan, to_euler};
 use crate::skeleton::Skeleton;
 
 /// The rotation order written for model joints.
@@ -112,9 +112,10 @@ pub fn model_bvh(skel: &Skeleton, poses: &[f32], fps: f64, opts: &ModelBvhOption
 
 /// `[T, 48]` model poses at `fps` written onto `template`'s skeleton, using
 /// the map resolved against it: each mapped joint gets its model rotation in
-/// its own channel order, the composed (skipped) joints get the identity,
-/// every other channel (root position, legs, fingers) keeps the template's
-/// first frame.
+/// its own channel order, the skipped joints between mapped ones get the
+/// identity, the joints above the mapped spine (root, world nodes) and every
+/// other channel (root position, legs, fingers) keep the template's first
+/// frame, the spine's rotation compensating for the joints above it.
 pub fn retarget_bvh(template: &Bvh, map: &ResolvedMap, poses: &[f32], fps: f64) -> Result<Bvh, DataError> {
     template.validate()?;
     map.check_fits(template)?;
@@ -144,9 +145,28 @@ pub fn retarget_bvh(template: &Bvh, map: &ResolvedMap, poses: &[f32], fps: f64) 
         }
         mapped.push((j, [slots[0], slots[1], slots[2]], [order[0], order[1], order[2]]));
     }
+    // The joints above the mapped spine (the root, world nodes) keep the
+    // template's first frame, as the legs hanging off them do; the spine's
+    // local rotation undoes theirs so that its global rotation is the model's.
+    // (Zeroing them turned every unmapped limb by the root's rotation: by 90
+    // degrees for a Z-up file.)
+    let base: Vec<f32> = if template.frames > 0 { template.motion[..c].to_vec() } else { vec![0.0; c] };
+    let above = map.paths.first().map_or(&[][..], |p| &p[..p.len().saturating_sub(1)]);
+    let mut above_rot = Quat::IDENTITY;
+    for &k in above {
+        let joint = &template.joints[k];
+        let (axes, angles): (Vec<Axis>, Vec<f64>) = joint
+            .channels
+            .iter()
+            .enumerate()
+            .filter_map(|(i, ch)| ch.rotation_axis().map(|a| (a, (base[starts[k] + i] as f64).to_radians())))
+            .unzip();
+        above_rot = above_rot * from_euler(&axes, &angles);
+    }
+    let above_inv = above_rot.normalized().unwrap_or(Quat::IDENTITY).conj();
     let mut zeroed = Vec::new();
     for path in &map.paths {
-        for &k in path {
+        for &k in path.iter().filter(|k| !above.contains(k)) {
             for (i, ch) in template.joints[k].channels.iter().enumerate() {
                 if ch.rotation_axis().is_some() {
                     zeroed.push(starts[k] + i);
@@ -154,7 +174,6 @@ pub fn retarget_bvh(template: &Bvh, map: &ResolvedMap, poses: &[f32], fps: f64) 
             }
         }
     }
-    let base: Vec<f32> = if template.frames > 0 { template.motion[..c].to_vec() } else { vec![0.0; c] };
     let mut motion = Vec::with_capacity(frames * c);
     let mut row = base.clone();
     for t in 0..frames {
@@ -163,7 +182,9 @@ pub fn retarget_bvh(template: &Bvh, map: &ResolvedMap, poses: &[f32], fps: f64) 
             row[z] = 0.0;
         }
         for (j, slots, order) in &mapped {
-            let e = to_euler(quat_at(poses, t, 48, *j), *order).unwrap_or([0.0; 3]);
+            let q = quat_at(poses, t, 48, *j);
+            let q = if *j == 0 { above_inv * q } else { q };
+            let e = to_euler(q, *order).unwrap_or([0.0; 3]);
             for k in 0..3 {
                 row[slots[k]] = e[k].to_degrees() as f32;
             }
@@ -247,8 +268,10 @@ MOTION\nFrames: 1\nFrame Time: 0.0333333\n1 95 2 10 20 30 5 5 5 4 4 4 3 3 3 2 2 
         let last = out.frame(4).unwrap();
         assert_eq!(&last[last.len() - 3..], &[7.0, 8.0, 9.0]);
         assert_eq!(&last[..3], &[1.0, 95.0, 2.0]);
-        // Skipped joints are the identity.
-        assert_eq!(&last[3..6], &[0.0, 0.0, 0.0]);
+        // The root keeps its rotation (the leg hangs off it); skipped joints
+        // between mapped ones (Spine1) are the identity.
+        assert_eq!(&last[3..6], &[10.0, 20.0, 30.0]);
+        assert_eq!(&last[9..12], &[0.0, 0.0, 0.0]);
         let back = parse(to_string(&out, 6).unwrap().as_bytes()).unwrap();
         let again = map.model_poses(&back).unwrap();
         assert!(max_point_error(&map.skeleton, &poses, &again) < 1e-3);
@@ -264,5 +287,44 @@ MOTION\nFrames: 1\nFrame Time: 0.0333333\n1 95 2 10 20 30 5 5 5 4 4 4 3 3 3 2 2 
         assert!(model_bvh(&skel, &p, 90.0, &ModelBvhOptions::default()).is_err());
         let opts = ModelBvhOptions { root_name: "chest".into(), ..ModelBvhOptions::default() };
         assert!(model_bvh(&skel, &[1.0; 48], 90.0, &opts).is_err());
+    }
+
+    #[test]
+    fn retarget_keeps_a_rotated_root_so_unmapped_limbs_stay_put() {
+        // A Z-up recording: the root carries a constant -90 degree X rotation
+        // (its offsets are Z up) and a leg hangs off it. Retargeting the
+        // file's own model poses must give back the same pose everywhere:
+        // zeroing the root rotation kept the upper body (composed into
+        // spine) but turned the unmapped leg by 90 degrees.
+        let skel = Skeleton::reference();
+        let mut b = model_bvh(&skel, &random_poses(3, 5), 30.0, &ModelBvhOptions::default()).unwrap();
+        b.joints.push(BvhJoint {
+            name: "l_leg".into(),
+            parent: Some(0),
+            offset: [9.0, 0.0, -5.0],
+            channels: Channel::rotations(MODEL_ROTATION_ORDER).to_vec(),
+            end_site: Some([0.0, 0.0, -40.0]),
+        });
+        let c = b.channel_count();
+        let old = c - 3;
+        let mut motion = Vec::new();
+        for t in 0..b.frames {
+            motion.extend_from_slice(&b.motion[t * old..(t + 1) * old]);
+            motion.extend_from_slice(&[5.0, 10.0, -15.0]);
+            // Root channels: X Y Z position, then Z X Y rotation.
+            motion[t * c + 3..t * c + 6].copy_from_slice(&[0.0, -90.0, 0.0]);
+        }
+        b.motion = motion;
+        let map = resolve(&b, &MapChoice::Named("dram".into()), 1.0).unwrap();
+        let poses = map.model_poses(&b).unwrap();
+        let out = retarget_bvh(&b, &map, &poses, 30.0).unwrap();
+        for t in 0..b.frames {
+            let (g0, o0) = b.global_pose(t).unwrap();
+            let (g1, o1) = out.global_pose(t).unwrap();
+            for k in 0..b.joints.len() {
+                assert!(g0[k].angle_to(g1[k]) < 1e-5, "frame {t}, {}: rotation differs", b.joints[k].name);
+                assert!(norm3(sub3(o0[k], o1[k])) < 1e-3, "frame {t}, {}: origin differs", b.joints[k].name);
+            }
+        }
     }
 }
