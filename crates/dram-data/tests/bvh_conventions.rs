@@ -309,3 +309,34 @@ fn euler_convention_matches_scipy_intrinsic_rotations() {
         }
     }
 }
+
+#[test]
+fn resampling_recorded_rates_takes_the_short_arc_across_sign_flips() {
+    // 120 fps and 30 fps as BVH files print them (0.0083333 s, 0.033333 s) to
+    // the model's 90 fps, with q and -q alternating between neighbouring
+    // frames and the angle passing pi (where w changes sign): every output
+    // frame is the short-arc interpolation of its two input frames.
+    use dram_data::resample::resample_poses;
+    for frame_time in [0.0083333, 0.033333] {
+        let fps = 1.0 / frame_time;
+        let n = 40;
+        let angle = |s: f64| 3.0 + 0.05 * s;
+        let mut poses = Vec::new();
+        for t in 0..n {
+            let q = Quat::about(Axis::Y, angle(t as f64));
+            poses.extend_from_slice(&if t % 2 == 1 { -q } else { q }.to_f32());
+        }
+        let out = resample_poses(&poses, 1, fps, 90.0).unwrap();
+        assert_eq!(out.len() / 4, (n as f64 * 90.0 / fps).round() as usize);
+        for k in 0..out.len() / 4 {
+            let s = (k as f64 * fps / 90.0).min((n - 1) as f64);
+            let got = Quat::from_f32(&[out[4 * k], out[4 * k + 1], out[4 * k + 2], out[4 * k + 3]]);
+            let err = got.angle_to(Quat::about(Axis::Y, angle(s)));
+            assert!(err < 1e-5, "{fps} fps, output frame {k}: {err} rad off the short arc");
+            if k > 0 {
+                let prev = Quat::from_f32(&[out[4 * k - 4], out[4 * k - 3], out[4 * k - 2], out[4 * k - 1]]);
+                assert!(prev.dot(got) > 0.0, "output frame {k} is not sign-continuous");
+            }
+        }
+    }
+}
