@@ -610,6 +610,8 @@ pub fn parse(bytes: &[u8]) -> Result<Bvh, DataError> {
     let (tl, parts) = next_line(&mut li).ok_or_else(|| err(last_line, "expected 'Frame Time: seconds'"))?;
     let ft_text = match parts.as_slice() {
         ["Frame", "Time:", v] => *v,
+        // Written without the space, as "Frames:N" is accepted.
+        ["Frame", v] if v.starts_with("Time:") && v.len() > "Time:".len() => &v["Time:".len()..],
         _ => return Err(err(tl, "expected 'Frame Time: seconds'")),
     };
     let frame_time: f64 = ft_text.parse().map_err(|_| err(tl, format!("expected a frame time, found '{ft_text}'")))?;
@@ -967,6 +969,15 @@ mod tests {
         assert_eq!(e.line(), Some(6));
         let e = err_of(&SIMPLE.replace("HIERARCHY", "HIERARCHIE"));
         assert_eq!(e.line(), Some(1));
+    }
+
+    #[test]
+    fn frame_time_without_a_space_reads_like_frames_without_one() {
+        let b = parse(SIMPLE.replace("Frames: 2\nFrame Time: 0.0333333", "Frames:2\nFrame Time:0.0333333").as_bytes())
+            .unwrap();
+        assert_eq!((b.frames, b.frame_time), (2, 0.0333333));
+        let e = err_of(&SIMPLE.replace("Frame Time: 0.0333333", "Frame Time:"));
+        assert_eq!(e.line(), Some(18), "{e}");
     }
 
     #[test]
