@@ -391,6 +391,13 @@ struct Worker {
     count: f64,
 }
 
+impl Worker {
+    /// A shard's worker for a model of `n_params` parameters.
+    fn new(n_params: usize) -> Worker {
+        Worker { ob: ObjBuf::default(), buf: BatchBuf::default(), grads: vec![0.0; n_params], loss: 0.0, count: 0.0 }
+    }
+}
+
 /// The windows of one step and where they come from.
 #[derive(Clone, Copy)]
 struct Batch<'a, 'b> {
@@ -951,15 +958,7 @@ pub fn train(
         train_steps.div_ceil(cfg.batch * cfg.window).clamp(1, 200)
     };
     let shards = cfg.shards.min(cfg.batch);
-    let mut workers: Vec<Worker> = (0..shards)
-        .map(|_| Worker {
-            ob: ObjBuf::default(),
-            buf: BatchBuf::default(),
-            grads: vec![0.0; n_params],
-            loss: 0.0,
-            count: 0.0,
-        })
-        .collect();
+    let mut workers: Vec<Worker> = (0..shards).map(|_| Worker::new(n_params)).collect();
     let mut grad = vec![0.0f32; n_params];
     let t0 = Instant::now();
     let mut frames: u64 = 0;
@@ -2106,15 +2105,7 @@ mod tests {
             for shards in [1usize, 2, 3, 4] {
                 for clip in [0.0, 0.25 * want_norm] {
                     let cfg = TrainConfig { clip, ..quick() };
-                    let mut workers: Vec<Worker> = (0..shards)
-                        .map(|_| Worker {
-                            ob: ObjBuf::default(),
-                            buf: BatchBuf::default(),
-                            grads: vec![0.0; n],
-                            loss: 0.0,
-                            count: 0.0,
-                        })
-                        .collect();
+                    let mut workers: Vec<Worker> = (0..shards).map(|_| Worker::new(n)).collect();
                     let mut grad = vec![0.0f32; n];
                     let batch = Batch { tr: &tr, emphasized: true, windows: &windows, w };
                     let (loss, norm) =
