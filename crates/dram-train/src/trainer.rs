@@ -1419,23 +1419,24 @@ mod tests {
             .unwrap();
         let first = train(&mut model(Kind::Dram, Variant::Tcn, 5), &s[..2], &s[2..], &cfg, false, &mut StopAfter(2, 0))
             .unwrap();
+        // A fresh model resumed from the file trains `epochs` epochs to the
+        // uninterrupted run's weights.
+        let resume = |epochs: usize, what: &str| {
+            let mut resumed = model(Kind::Dram, Variant::Tcn, 99);
+            let mut count = StopAfter(usize::MAX, 0);
+            train(&mut resumed, &s[..2], &s[2..], &cfg, true, &mut count).unwrap();
+            assert_eq!(count.1, epochs, "{what}");
+            assert_eq!(resumed.params(), whole.params());
+        };
         assert_eq!((first.stop, first.epochs), (StopReason::Interrupted, 2));
-        let mut resumed = model(Kind::Dram, Variant::Tcn, 99);
-        let mut count = StopAfter(usize::MAX, 0);
-        train(&mut resumed, &s[..2], &s[2..], &cfg, true, &mut count).unwrap();
-        assert_eq!(count.1, 3, "the resume trained epochs 2..5");
-        assert_eq!(resumed.params(), whole.params());
+        resume(3, "the resume trained epochs 2..5");
         // The time limit: reached after the first epoch (its report sleeps).
         std::fs::remove_file(&ck).unwrap();
         let timed = TrainConfig { time_limit: Some(Duration::from_millis(100)), ..cfg.clone() };
         let first =
             train(&mut model(Kind::Dram, Variant::Tcn, 5), &s[..2], &s[2..], &timed, false, &mut Slow(0)).unwrap();
         assert_eq!((first.stop, first.epochs), (StopReason::TimeLimit, 1));
-        let mut resumed = model(Kind::Dram, Variant::Tcn, 99);
-        let mut count = StopAfter(usize::MAX, 0);
-        train(&mut resumed, &s[..2], &s[2..], &cfg, true, &mut count).unwrap();
-        assert_eq!(count.1, 4, "the resume trained epochs 1..5");
-        assert_eq!(resumed.params(), whole.params());
+        resume(4, "the resume trained epochs 1..5");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
