@@ -214,6 +214,19 @@ fn player_plays_draws_both_figures_and_reports_no_errors() {
     assert!(wall >= 0.45 && (clock - wall).abs() < 0.08, "clock {clock} s after {wall} s of playing");
     // A 16 ms timer: at least 30 ticks on an idle machine, 6 seen on a loaded one.
     assert!(st["played"]["ticks"].as_u64().unwrap() >= 3 && st["played"]["draws"].as_u64().unwrap() >= 3, "{st}");
+    // Ticks 0.4 s apart (a slow machine) keep real time: every step counts in full.
+    let slow = &st["slow_ticks"];
+    let (wall, clock) = (slow["wall"].as_f64().unwrap(), slow["clock"].as_f64().unwrap());
+    assert!(wall >= 1.15 && (clock - wall).abs() < 0.02, "clock {clock} s after {wall} s of ticks 0.4 s apart: {slow}");
+    // A tab hidden for a second: the clock counts the time it was visible and
+    // does not jump by the time away.
+    let hid = &st["hidden_tab"];
+    let (visible, away, clock) =
+        (hid["visible"].as_f64().unwrap(), hid["away"].as_f64().unwrap(), hid["clock"].as_f64().unwrap());
+    assert!(
+        away >= 0.9 && (clock - visible).abs() < 0.02,
+        "clock {clock} s after {visible} s visible, {away} s away: {hid}"
+    );
     // Keyboard shortcuts and a click on the plot.
     let it = &st["interaction"];
     let f0 = it["f0"].as_u64().unwrap();

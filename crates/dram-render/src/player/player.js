@@ -111,7 +111,11 @@
     reactionsOnly: D.options.reactions_only,
   };
   (D.options.hidden_events || []).forEach(function (k) { ui.hidden[k] = true; });
-  const clock = { playing: false, rate: 1, t: 0, lastNow: 0 };
+  // Without audio the clock counts the time the page is visible, in full
+  // however far apart the ticks are (a slow machine keeps real time), and
+  // none of the time it is hidden (requestAnimationFrame stops in a
+  // background tab: coming back must not jump by the time away).
+  const clock = { playing: false, rate: 1, t: 0, lastNow: 0, away: document.hidden };
   function frameAt(t) { return Math.min(T - 1, Math.max(0, Math.floor(t * FPS + 1e-6))); }
   const stats = { ticks: 0, draws: 0, lastDrawn: -1, audioTicks: 0 };
 
@@ -498,7 +502,7 @@
     if (clock.playing) {
       const m = master();
       if (m) { clock.t = m.currentTime; stats.audioTicks++; }
-      else clock.t += Math.max(0, Math.min(0.25, (now - clock.lastNow) / 1000)) * clock.rate;
+      else if (!clock.away) clock.t += Math.max(0, (now - clock.lastNow) / 1000) * clock.rate;
       if (clock.t >= DUR) { clock.t = DUR; pause(); }
       syncAudio(false);
     }
@@ -681,14 +685,22 @@
     if (handled) e.preventDefault();
   });
 
+  // Hidden: the time up to now counts, the time away does not.
+  document.addEventListener('visibilitychange', function () {
+    const now = performance.now();
+    if (document.hidden) { tick(now); clock.away = true; } else { clock.away = false; clock.lastNow = now; }
+  });
+
   // ----------------------------------------------------------------- start
   function resize() { resizeStage(); resizePlot(); render(true); }
   window.addEventListener('resize', resize);
   resize();
+  // Whether the self-test's timer loop ticks (off while the test ticks by hand).
+  let testLoop = true;
   if (TEST) {
     // Headless test hook: timers drive the clock (a headless page may not
     // produce animation frames), then it seeks, draws and reports.
-    const loopT = function () { tick(performance.now()); setTimeout(loopT, 16); };
+    const loopT = function () { if (testLoop) tick(performance.now()); setTimeout(loopT, 16); };
     setTimeout(loopT, 16);
     runTest();
   } else {
@@ -734,6 +746,37 @@
       audio_blocked: audios.map(function (a) { return a.blocked; }),
     };
     pause();
+    if (!TEST_AUDIO) {
+      // Slow ticks (a slow machine: 0.4 s apart) keep real time. The timer
+      // loop stops: the ticks here are the only ones.
+      testLoop = false;
+      seek(0); play();
+      const s0 = performance.now();
+      for (let i = 0; i < 3; i++) { await sleep(400); tick(performance.now()); }
+      status.slow_ticks = { wall: (performance.now() - s0) / 1000, clock: clock.t };
+      // A hidden tab: the time before it is hidden and after it is shown
+      // again counts, the second away (and a tick while away) does not.
+      const setHidden = function (h) {
+        Object.defineProperty(document, 'hidden', { configurable: true, get: function () { return h; } });
+        Object.defineProperty(document, 'visibilityState', { configurable: true, get: function () { return h ? 'hidden' : 'visible'; } });
+        document.dispatchEvent(new Event('visibilitychange'));
+      };
+      const h0 = performance.now(), c0 = clock.t;
+      await sleep(100);
+      const hide = performance.now();
+      setHidden(true);
+      await sleep(500); tick(performance.now());
+      await sleep(500);
+      const show = performance.now();
+      setHidden(false);
+      await sleep(100);
+      const h1 = performance.now();
+      tick(h1);
+      delete document.hidden; delete document.visibilityState;
+      status.hidden_tab = { visible: (hide - h0 + h1 - show) / 1000, away: (show - hide) / 1000, clock: clock.t - c0 };
+      pause();
+      testLoop = true;
+    }
     // Keyboard shortcuts and a click on the plot, as a user would.
     const key = function (k, shift) {
       document.dispatchEvent(new KeyboardEvent('keydown', { key: k, shiftKey: !!shift, bubbles: true, cancelable: true }));
