@@ -13,10 +13,12 @@
 //!
 //! Playback uses `requestAnimationFrame` and picks the frame by time
 //! (`floor(t * fps)`), so 90 fps data plays in real time on any display;
-//! while audio plays, the first track's `currentTime` is the clock and the
-//! other track follows it; without audio, the clock counts the time the page
-//! is visible (each step in full, none of the time hidden). `#test` in the
-//! URL runs a self-test for headless browsers (see the crate documentation).
+//! while audio plays, the `currentTime` of the first track that plays is the
+//! clock and the other track follows it; without audio, the clock counts the
+//! time the page is visible (each step in full, none of the time hidden). A
+//! track the browser blocked is retried on the user's next play. `#test` in
+//! the URL runs a self-test for headless browsers (see the crate
+//! documentation).
 
 use std::path::Path;
 

@@ -13,8 +13,10 @@
 //!   events, both voices embedded and synchronised, play / pause, seek
 //!   (slider, click on the plot), speed 0.25x to 2x and keyboard shortcuts.
 //!   Frames are chosen by time (`floor(t * fps)`), so 90 fps data plays in
-//!   real time on any display; while audio plays, the first track's time is
-//!   the clock, otherwise the time the page is visible.
+//!   real time on any display; while audio plays, the time of a playing
+//!   track (the first one that plays) is the clock, otherwise the time the
+//!   page is visible; a track the browser blocked is retried when the user
+//!   starts playback again.
 //! - **an animated GIF** ([`render_gif`], [`write_gif`]) at 30 fps (GIF delays
 //!   are hundredths of a second, so the frames are resampled by time), with
 //!   our own anti-aliased rasteriser, a palette of under 128 colours, and our
@@ -64,13 +66,17 @@
 //! Opening the player with `#test` (optionally `#test&t=SECONDS`,
 //! `&audio=1`) plays and pauses at once, plays half a second on the
 //! player's clock; without audio it then ticks by hand 0.4 s apart and
-//! with the page marked hidden for a second. It exercises the keyboard
-//! shortcuts and a click on the plot, seeks to `t` (default: the middle),
-//! draws, and writes a JSON status into `<pre id="status">` (errors caught
-//! by `window.onerror`, unhandled rejections and `console.error`; frames
+//! with the page marked hidden for a second; with two tracks it plays
+//! across the end of the first (the browser test's first track is the
+//! shorter), then makes the first one's `play()` fail as an autoplay policy
+//! does and presses space to retry it. It exercises the keyboard shortcuts
+//! and a click on the plot, seeks to `t` (default: the middle), draws, and
+//! writes a JSON status into `<pre id="status">` (errors caught by
+//! `window.onerror`, unhandled rejections and `console.error`; frames
 //! decoded; audio durations and whether a track was blocked; the clock
-//! after those steps; the notice shown, if any; a few formatted times and
-//! the plot time of a plot with no room for its axis; the stage's position)
+//! after those steps, which track drove it and the tracks' times; the
+//! notice shown, if any; a few formatted times and the plot time of a plot
+//! with no room for its axis; the stage's position)
 //! and the title `DRAM-TEST OK` or `DRAM-TEST FAIL`. Headless browsers may not
 //! produce animation frames, so in this mode timers drive the same clock.
 //! `tests/browser.rs` runs it in headless Chromium (and fails without it

@@ -93,8 +93,10 @@ fn scene(dir: &Path) -> Scene {
             ev(1.5, Some(3.0), Role::MainAgent, EventType::Phrase, Cause::Own, None),
         ],
     });
-    for (name, amp, f) in [("avatar.wav", 0.3f32, 220.0f32), ("human.wav", 0.15, 330.0)] {
-        let x: Vec<f32> = (0..64_000).map(|i| amp * (i as f32 * f * std::f32::consts::TAU / 16_000.0).sin()).collect();
+    // The avatar's voice is the shorter (1.5 s of the 4 s): it ends while the
+    // interlocutor's plays on.
+    for (name, amp, f, n) in [("avatar.wav", 0.3f32, 220.0f32, 24_000), ("human.wav", 0.15, 330.0, 64_000)] {
+        let x: Vec<f32> = (0..n).map(|i| amp * (i as f32 * f * std::f32::consts::TAU / 16_000.0).sin()).collect();
         dram_data::wav::write_mono_i16(&dir.join(name), 16_000, &x).unwrap();
     }
     scene.avatar_audio = Some(dir.join("avatar.wav"));
@@ -244,8 +246,8 @@ fn player_plays_draws_both_figures_and_reports_no_errors() {
     assert_eq!(st["audio_ready"], true, "{st}");
     let audio = st["audio"].as_array().unwrap();
     assert_eq!(audio.len(), 2);
-    for a in audio {
-        assert!((a["duration"].as_f64().unwrap() - 4.0).abs() < 1e-3, "{a}");
+    for (a, seconds) in audio.iter().zip([1.5, 4.0]) {
+        assert!((a["duration"].as_f64().unwrap() - seconds).abs() < 1e-3, "{a}");
         let (rms, expected) = (a["rms"].as_f64().unwrap(), a["expected_rms"].as_f64().unwrap());
         assert!((rms - expected).abs() < 1e-9 && expected > 0.05, "{a}");
     }
@@ -253,8 +255,10 @@ fn player_plays_draws_both_figures_and_reports_no_errors() {
     // 2. Audio drives the clock: with autoplay allowed, the player's clock is
     // the first track's time and the second track follows it (under virtual
     // time the audio, which plays in real time, lags the page's clock, so
-    // this also shows that the page waits for the audio). This player embeds
-    // 16-bit PCM instead of mu-law.
+    // this also shows that the page waits for the audio); when the first
+    // track has ended or is blocked, the second drives the clock, and a
+    // blocked track is retried when the user starts playback again. This
+    // player embeds 16-bit PCM instead of mu-law.
     let pcm_html = dir.path().join("player-pcm.html");
     let pcm = HtmlOptions { audio_encoding: AudioEncoding::Pcm16, ..HtmlOptions::default() };
     write_html(&scene, &pcm, &pcm_html).unwrap();
@@ -270,12 +274,11 @@ fn player_plays_draws_both_figures_and_reports_no_errors() {
     );
     let sa = status_of(&dom);
     assert_eq!(sa["ok"], true, "{sa}");
-    for a in sa["audio"].as_array().unwrap() {
-        assert!((a["duration"].as_f64().unwrap() - 4.0).abs() < 1e-3, "{a}");
+    for (a, seconds) in sa["audio"].as_array().unwrap().iter().zip([1.5, 4.0]) {
+        assert!((a["duration"].as_f64().unwrap() - seconds).abs() < 1e-3, "{a}");
         assert!((a["rms"].as_f64().unwrap() - a["expected_rms"].as_f64().unwrap()).abs() < 1e-9, "{a}");
     }
     assert_eq!(sa["quick_toggle_blocked"], serde_json::json!([false, false]), "play then pause at once: {sa}");
-    assert_eq!(sa["notice"], serde_json::Value::Null, "{sa}");
     let played = &sa["played"];
     assert_eq!(played["audio_blocked"], serde_json::json!([false, false]), "{played}");
     assert!(played["audio_ticks"].as_u64().unwrap() > 0, "the audio never drove the clock: {played}");
@@ -283,6 +286,34 @@ fn player_plays_draws_both_figures_and_reports_no_errors() {
     let clock = played["clock"].as_f64().unwrap();
     assert!(times[0] > 0.3 && (clock - times[0]).abs() < 0.1, "clock {clock} s, audio {times:?}");
     assert!((times[0] - times[1]).abs() < 0.15, "the two tracks drift apart: {times:?}");
+    // The first (shorter) track ended while the second plays: the second is the clock.
+    let audio_state = |k: &str| {
+        let s = &sa[k];
+        let f = |v: &serde_json::Value| v.as_f64().unwrap_or_else(|| panic!("{k}: not a number: {s}"));
+        let times: Vec<f64> = s["times"].as_array().unwrap().iter().map(f).collect();
+        (s, f(&s["clock"]), times)
+    };
+    let (s, clock, times) = audio_state("first_ended");
+    let first = s["first_duration"].as_f64().unwrap();
+    assert_eq!((s["master"].as_i64(), &s["paused"]), (Some(1), &serde_json::json!([true, false])), "{s}");
+    assert!(times[1] > first + 0.3 && (clock - times[1]).abs() < 0.05, "first track ended: {s}");
+    // The browser blocked the first track: the second is the clock ...
+    let (s, clock, times) = audio_state("first_blocked");
+    assert_eq!((s["master"].as_i64(), &s["blocked"]), (Some(1), &serde_json::json!([true, false])), "{s}");
+    assert!(times[1] > 0.6 && (clock - times[1]).abs() < 0.05, "first track blocked: {s}");
+    assert!(s["notice"].as_str().is_some_and(|n| n.contains("blocked")), "no notice of the block: {s}");
+    // ... until the user starts playback again: that key press retries it, it
+    // plays, drives the clock again and the notice goes.
+    let blocked_at = clock;
+    let (s, clock, times) = audio_state("retried");
+    assert_eq!(
+        (s["master"].as_i64(), &s["blocked"], &s["paused"]),
+        (Some(0), &serde_json::json!([false, false]), &serde_json::json!([false, false])),
+        "the blocked track was not retried on the next play: {s}"
+    );
+    assert!(times[0] > blocked_at + 0.3 && (clock - times[0]).abs() < 0.05, "retried: {s}");
+    assert_eq!(s["notice"], serde_json::Value::Null, "the notice stays after the retry: {s}");
+    assert_eq!(sa["notice"], serde_json::Value::Null, "{sa}");
 
     // 3. A screenshot of the first run's state.
     let shot = dir.path().join("shot.png");

@@ -117,7 +117,8 @@
   // background tab: coming back must not jump by the time away).
   const clock = { playing: false, rate: 1, t: 0, lastNow: 0, away: document.hidden };
   function frameAt(t) { return Math.min(T - 1, Math.max(0, Math.floor(t * FPS + 1e-6))); }
-  const stats = { ticks: 0, draws: 0, lastDrawn: -1, audioTicks: 0 };
+  // master: the track that set the clock at the last tick, -1 for the wall clock.
+  const stats = { ticks: 0, draws: 0, lastDrawn: -1, audioTicks: 0, master: -1 };
 
   // ------------------------------------------------------------ the stage
   const stage = $('stage');
@@ -445,13 +446,18 @@
     el.src = URL.createObjectURL(new Blob([header, pcm.buffer], { type: 'audio/wav' }));
     return track;
   });
+  // The track whose time is the clock: the first one that plays. The two
+  // voices may differ in length, and one may be blocked or fail to decode;
+  // then the other one, if it plays, drives the clock.
   function master() {
     if (TEST && !TEST_AUDIO) return null;
-    const a = audios[0];
-    if (!a || a.failed || a.blocked) return null;
-    const el = a.el;
-    if (el.paused || el.ended || el.readyState < 2 || !(clock.t < el.duration - 0.02)) return null;
-    return el;
+    for (let i = 0; i < audios.length; i++) {
+      const a = audios[i], el = a.el;
+      if (a.failed || a.blocked) continue;
+      if (el.paused || el.ended || el.readyState < 2 || !(clock.t < el.duration - 0.02)) continue;
+      return a;
+    }
+    return null;
   }
   function syncAudio(seeking) {
     audios.forEach(function (a) {
@@ -465,12 +471,16 @@
         if (seeking || (!el.seeking && Math.abs(el.currentTime - clock.t) > 0.12)) el.currentTime = clock.t;
         if (el.paused) {
           const p = el.play();
-          if (p && p.catch) {
-            p.catch(function (err) {
+          if (p && p.then) {
+            p.then(function () {
+              if (!audios.some(function (x) { return x.blocked; })) hideNotice(AUDIO_BLOCKED);
+            }, function (err) {
               // A pause before playback started aborts play(): not a block.
               if (err && err.name === 'AbortError') return;
+              // Blocked (the autoplay policy: NotAllowedError) until the
+              // user starts playback again (play() retries it).
               a.blocked = true;
-              showNotice('Audio could not start (the browser blocked it); playing without sound.');
+              showNotice(AUDIO_BLOCKED);
             });
           }
         }
@@ -483,7 +493,9 @@
   function esc(s) {
     return String(s).replace(/[&<>"']/g, function (c) { return { '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' }[c]; });
   }
+  const AUDIO_BLOCKED = 'Audio could not start (the browser blocked it); playing without sound.';
   function showNotice(text) { const n = $('notice'); n.textContent = text; n.hidden = false; }
+  function hideNotice(text) { const n = $('notice'); if (n.textContent === text) n.hidden = true; }
 
   // -------------------------------------------------------------- control
   function render(force) {
@@ -501,16 +513,23 @@
     stats.ticks++;
     if (clock.playing) {
       const m = master();
-      if (m) { clock.t = m.currentTime; stats.audioTicks++; }
-      else if (!clock.away) clock.t += Math.max(0, (now - clock.lastNow) / 1000) * clock.rate;
+      if (m) { clock.t = m.el.currentTime; stats.audioTicks++; stats.master = m.index; }
+      else {
+        if (!clock.away) clock.t += Math.max(0, (now - clock.lastNow) / 1000) * clock.rate;
+        stats.master = -1;
+      }
       if (clock.t >= DUR) { clock.t = DUR; pause(); }
       syncAudio(false);
     }
     clock.lastNow = now;
     render(false);
   }
+  // Called by the user's click or key only (a user gesture), so it retries
+  // the tracks the browser blocked: autoplay policies let play() through
+  // in a gesture.
   function play() {
     if (clock.t >= DUR - 1e-6) clock.t = 0;
+    audios.forEach(function (a) { a.blocked = false; });
     clock.playing = true;
     clock.lastNow = performance.now();
     syncAudio(true);
@@ -730,13 +749,12 @@
     const ticks0 = stats.ticks, wall0 = performance.now();
     play();
     await sleep(500);
-    if (TEST_AUDIO) {
-      // Under virtual time the page's clock runs ahead of real time while
-      // audio plays in real time: spend real time (work) until the audio
-      // has played 0.3 s, yielding so that the clock ticks in between.
-      const spin = function () { let x = 0; for (let k = 0; k < 2e6; k++) x += Math.sqrt(k); return x; };
-      for (let i = 0; i < 600 && !(audios.length && audios[0].el.currentTime > 0.3); i++) { spin(); await sleep(4); }
-    }
+    // Under virtual time the page's clock runs ahead of real time while
+    // audio plays in real time: spend real time (work) until cond() holds,
+    // yielding so that the clock ticks in between.
+    const spin = function () { let x = 0; for (let k = 0; k < 2e6; k++) x += Math.sqrt(k); return x; };
+    const until = async function (cond) { for (let i = 0; i < 600 && !cond(); i++) { spin(); await sleep(4); } };
+    if (TEST_AUDIO) await until(function () { return audios.length && audios[0].el.currentTime > 0.3; });
     // One tick now, so that the clock read below is of this moment (on a
     // loaded machine the timer ticks every 80 ms or more, not every 16).
     tick(performance.now());
@@ -746,6 +764,16 @@
       audio_blocked: audios.map(function (a) { return a.blocked; }),
     };
     pause();
+    const key = function (k, shift) {
+      document.dispatchEvent(new KeyboardEvent('keydown', { key: k, shiftKey: !!shift, bubbles: true, cancelable: true }));
+    };
+    const audioState = function () {
+      return {
+        clock: clock.t, master: stats.master, times: audios.map(function (a) { return a.el.currentTime; }),
+        paused: audios.map(function (a) { return a.el.paused; }), blocked: audios.map(function (a) { return a.blocked; }),
+        notice: $('notice').hidden ? null : $('notice').textContent,
+      };
+    };
     if (!TEST_AUDIO) {
       // Slow ticks (a slow machine: 0.4 s apart) keep real time. The timer
       // loop stops: the ticks here are the only ones.
@@ -777,10 +805,37 @@
       pause();
       testLoop = true;
     }
+    if (TEST_AUDIO && audios.length > 1) {
+      const first = audios[0].el, second = audios[1].el;
+      // The first track is the shorter: it ends while the second plays on,
+      // and the second drives the clock.
+      seek(Math.max(0, first.duration - 0.25)); play();
+      await until(function () { return second.currentTime > first.duration + 0.3; });
+      tick(performance.now());
+      status.first_ended = Object.assign(audioState(), { first_duration: first.duration });
+      pause();
+      // The browser blocks the first track (as an autoplay policy does: play()
+      // outside a user gesture is rejected with NotAllowedError); the second
+      // drives the clock. The user's next key press that starts playback
+      // retries it.
+      let gesture = false;
+      first.play = function () {
+        return gesture ? HTMLMediaElement.prototype.play.call(first)
+          : Promise.reject(new DOMException('play() needs a user gesture', 'NotAllowedError'));
+      };
+      seek(0.2); play();
+      await until(function () { return second.currentTime > 0.6; });
+      tick(performance.now());
+      status.first_blocked = audioState();
+      pause();
+      gesture = true; key(' '); gesture = false;
+      await until(function () { return !first.paused && first.currentTime > status.first_blocked.clock + 0.3; });
+      tick(performance.now());
+      status.retried = audioState();
+      pause();
+      delete first.play;
+    }
     // Keyboard shortcuts and a click on the plot, as a user would.
-    const key = function (k, shift) {
-      document.dispatchEvent(new KeyboardEvent('keydown', { key: k, shiftKey: !!shift, bubbles: true, cancelable: true }));
-    };
     seek(1.0);
     const it = { f0: stats.lastDrawn };
     key('ArrowRight'); it.f1 = stats.lastDrawn;
