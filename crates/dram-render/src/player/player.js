@@ -829,7 +829,10 @@
       status.first_blocked = audioState();
       pause();
       gesture = true; key(' '); gesture = false;
-      await until(function () { return !first.paused && first.currentTime > status.first_blocked.clock + 0.3; });
+      // (At most until the second has played 0.8 s: a first track never
+      // retried stays paused.)
+      const c = status.first_blocked.clock;
+      await until(function () { return (!first.paused && first.currentTime > c + 0.3) || second.currentTime > c + 0.8; });
       tick(performance.now());
       status.retried = audioState();
       pause();
