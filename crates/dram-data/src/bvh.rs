@@ -3,7 +3,12 @@
 //! Reading accepts any nesting depth (parsed without recursion), `End Site`
 //! blocks, per-joint channel lists in any order (each joint's own order is
 //! honoured), CRLF or LF line ends, tabs or spaces, and a UTF-8 byte-order
-//! mark. Rotations are in degrees. Errors name the line. Strict rules: every
+//! mark. Keywords (`HIERARCHY`, `ROOT`, `JOINT`, `End Site`, `OFFSET`,
+//! `CHANNELS`, `MOTION`, `Frames:`, `Frame Time:`) are read in any letter
+//! case, as exporters write them (`Frame time:`, `End site`, `FRAMES:`); a
+//! `MOTION` not in capitals ends the hierarchy only as the first word of its
+//! line, so that a joint name may hold the word. Rotations are in degrees.
+//! Errors name the line. Strict rules: every
 //! `ROOT`/`JOINT` has one `OFFSET` and one `CHANNELS` line; channel names are
 //! the six BVH names (any letter case), none repeated within a joint; joint
 //! names are unique; `Frames:` equals the number of frame lines and each frame
@@ -327,6 +332,22 @@ pub fn read(path: &Path) -> Result<Bvh, DataError> {
 struct Tok<'a> {
     text: &'a str,
     line: usize,
+    /// The first word of its line.
+    first: bool,
+}
+
+impl Tok<'_> {
+    /// The `MOTION` keyword: in capitals anywhere (as before keywords were
+    /// read in any case), in another case only as the first word of its line
+    /// (a joint name never is: it follows `ROOT`/`JOINT` on their line).
+    fn is_motion(&self) -> bool {
+        self.text == "MOTION" || (self.first && self.text.eq_ignore_ascii_case("MOTION"))
+    }
+}
+
+/// `word` with the prefix `key` in any letter case cut off, if it has it.
+fn strip_prefix_any_case<'a>(word: &'a str, key: &str) -> Option<&'a str> {
+    word.get(..key.len()).filter(|p| p.eq_ignore_ascii_case(key)).map(|_| &word[key.len()..])
 }
 
 fn err(line: usize, msg: impl Into<String>) -> DataError {
@@ -354,9 +375,11 @@ pub fn parse(bytes: &[u8]) -> Result<Bvh, DataError> {
     let mut toks: Vec<Tok<'_>> = Vec::new();
     let mut motion_line = None;
     'outer: for (li, line) in lines.iter().enumerate() {
-        for t in line.split([' ', '\t']).filter(|s| !s.is_empty()) {
-            toks.push(Tok { text: t, line: li + 1 });
-            if t == "MOTION" {
+        for (k, t) in line.split([' ', '\t']).filter(|s| !s.is_empty()).enumerate() {
+            let tok = Tok { text: t, line: li + 1, first: k == 0 };
+            let motion = tok.is_motion();
+            toks.push(tok);
+            if motion {
                 motion_line = Some(li);
                 break 'outer;
             }
@@ -376,7 +399,7 @@ pub fn parse(bytes: &[u8]) -> Result<Bvh, DataError> {
     };
 
     let first = next(&mut pos, "HIERARCHY")?;
-    if toks[first].text != "HIERARCHY" {
+    if !toks[first].text.eq_ignore_ascii_case("HIERARCHY") {
         return Err(err(toks[first].line, format!("expected HIERARCHY, found '{}'", toks[first].text)));
     }
 
@@ -401,7 +424,7 @@ pub fn parse(bytes: &[u8]) -> Result<Bvh, DataError> {
     let read_name = |pos: &mut usize, kw_line: usize| -> Result<(String, bool), DataError> {
         let mut parts: Vec<&str> = Vec::new();
         let mut brace = false;
-        while *pos < toks.len() && toks[*pos].line == kw_line && toks[*pos].text != "MOTION" {
+        while *pos < toks.len() && toks[*pos].line == kw_line && !toks[*pos].is_motion() {
             let t = toks[*pos].text;
             *pos += 1;
             if t == "{" {
@@ -438,12 +461,21 @@ pub fn parse(bytes: &[u8]) -> Result<Bvh, DataError> {
     loop {
         let i = next(&mut pos, "a hierarchy keyword")?;
         let t = &toks[i];
-        match t.text {
+        // Keywords in any case; a `motion` that does not end the hierarchy
+        // (see `Tok::is_motion`) is no keyword.
+        let kw = if t.is_motion() {
+            "MOTION".to_string()
+        } else if t.text.eq_ignore_ascii_case("MOTION") {
+            t.text.to_string()
+        } else {
+            t.text.to_ascii_uppercase()
+        };
+        match kw.as_str() {
             "ROOT" | "JOINT" => {
-                if t.text == "ROOT" && (root_done || !stack.is_empty()) {
+                if kw == "ROOT" && (root_done || !stack.is_empty()) {
                     return Err(err(t.line, "only one ROOT hierarchy is supported"));
                 }
-                if t.text == "JOINT" {
+                if kw == "JOINT" {
                     match stack.last() {
                         Some(Block::Joint(_)) => {}
                         Some(Block::EndSite(_)) => {
@@ -465,7 +497,7 @@ pub fn parse(bytes: &[u8]) -> Result<Bvh, DataError> {
                 pending.push(Pending { offset: false, channels: false });
                 stack.push(Block::Joint(joints.len() - 1));
             }
-            "End" => {
+            "END" => {
                 let line = t.line;
                 let j = match stack.last() {
                     Some(Block::Joint(j)) => *j,
@@ -579,8 +611,8 @@ pub fn parse(bytes: &[u8]) -> Result<Bvh, DataError> {
                 }
                 break;
             }
-            other => {
-                return Err(err(t.line, format!("unexpected '{other}' in the hierarchy")));
+            _ => {
+                return Err(err(t.line, format!("unexpected '{}' in the hierarchy", t.text)));
             }
         }
     }
@@ -600,18 +632,25 @@ pub fn parse(bytes: &[u8]) -> Result<Bvh, DataError> {
         None
     };
     let (fl, parts) = next_line(&mut li).ok_or_else(|| err(last_line, "expected 'Frames: N'"))?;
+    // Keywords in any case ("FRAMES:", "Frame time:").
     let frames: usize = match parts.as_slice() {
-        ["Frames:", n] => n.parse().map_err(|_| err(fl, format!("expected a frame count, found '{n}'")))?,
-        [n] if n.starts_with("Frames:") => {
+        [k, n] if k.eq_ignore_ascii_case("Frames:") => {
+            n.parse().map_err(|_| err(fl, format!("expected a frame count, found '{n}'")))?
+        }
+        [n] if strip_prefix_any_case(n, "Frames:").is_some() => {
             n["Frames:".len()..].parse().map_err(|_| err(fl, format!("expected a frame count, found '{n}'")))?
         }
         _ => return Err(err(fl, "expected 'Frames: N'")),
     };
     let (tl, parts) = next_line(&mut li).ok_or_else(|| err(last_line, "expected 'Frame Time: seconds'"))?;
     let ft_text = match parts.as_slice() {
-        ["Frame", "Time:", v] => *v,
+        [f, k, v] if f.eq_ignore_ascii_case("Frame") && k.eq_ignore_ascii_case("Time:") => *v,
         // Written without the space, as "Frames:N" is accepted.
-        ["Frame", v] if v.starts_with("Time:") && v.len() > "Time:".len() => &v["Time:".len()..],
+        [f, v]
+            if f.eq_ignore_ascii_case("Frame") && strip_prefix_any_case(v, "Time:").is_some_and(|r| !r.is_empty()) =>
+        {
+            &v["Time:".len()..]
+        }
         _ => return Err(err(tl, "expected 'Frame Time: seconds'")),
     };
     let frame_time: f64 = ft_text.parse().map_err(|_| err(tl, format!("expected a frame time, found '{ft_text}'")))?;
@@ -978,6 +1017,67 @@ mod tests {
         assert_eq!((b.frames, b.frame_time), (2, 0.0333333));
         let e = err_of(&SIMPLE.replace("Frame Time: 0.0333333", "Frame Time:"));
         assert_eq!(e.line(), Some(18), "{e}");
+    }
+
+    #[test]
+    fn keywords_in_any_letter_case() {
+        let want = parse(SIMPLE.as_bytes()).unwrap();
+        // Each form alone (every one of them was refused, naming its line).
+        for (from, to) in [
+            ("Frame Time:", "Frame time:"),
+            ("Frame Time:", "FRAME TIME:"),
+            ("Frame Time: 0.0333333", "frame time:0.0333333"),
+            ("End Site", "End site"),
+            ("End Site", "END SITE"),
+            ("Frames:", "frames:"),
+            ("Frames: 2", "FRAMES:2"),
+            ("HIERARCHY", "hierarchy"),
+            ("ROOT", "Root"),
+            ("JOINT", "joint"),
+            ("OFFSET 0 10 0", "Offset 0 10 0"),
+            ("CHANNELS 6", "channels 6"),
+            ("Zrotation Xrotation Yrotation\n", "ZROTATION XROTATION YROTATION\n"),
+            ("MOTION", "Motion"),
+            ("MOTION", "motion"),
+        ] {
+            let text = SIMPLE.replacen(from, to, 1);
+            assert_ne!(text, SIMPLE, "{from}");
+            let b = parse(text.as_bytes()).unwrap_or_else(|e| panic!("{to:?}: {e}"));
+            assert_eq!(b, want, "{to:?}");
+        }
+        // All at once: the whole file in lower case.
+        let lower = SIMPLE.to_ascii_lowercase();
+        let b = parse(lower.as_bytes()).unwrap();
+        assert_eq!((b.frames, b.frame_time, &b.motion), (want.frames, want.frame_time, &want.motion));
+        assert_eq!(b.joints[1].name, "spine");
+        assert_eq!(b.joints[1].channels, want.joints[1].channels);
+        assert_eq!(b.joints[1].end_site, want.joints[1].end_site);
+        // A joint name may hold the word in any case but capitals (it never
+        // starts its line); a file in lower case still ends its hierarchy.
+        let b = parse(SIMPLE.replace("JOINT Spine", "JOINT motion Spine").as_bytes()).unwrap();
+        assert_eq!(b.joints[1].name, "motion Spine");
+        let b = parse(lower.replace("joint spine", "joint motion").as_bytes()).unwrap();
+        assert_eq!(b.joints[1].name, "motion");
+        let back = parse(to_string(&b, 6).unwrap().as_bytes()).unwrap();
+        assert_eq!(back.joints, b.joints);
+        // Malformed files are still refused, naming the line.
+        for (from, to, line) in [
+            ("HIERARCHY", "HIERARCHIES", 1),
+            ("End Site", "End Sight", 10),
+            ("End Site", "Ending Site", 10),
+            ("Frames: 2", "Frame: 2", 17),
+            ("Frames: 2", "Frames 2", 17),
+            ("Frame Time: 0.0333333", "Frame Tim: 0.0333333", 18),
+            ("Frame Time: 0.0333333", "FrameTime: 0.0333333", 18),
+            ("Frame Time: 0.0333333", "Frame time:", 18),
+            ("OFFSET 0 10 0", "OFFSETS 0 10 0", 8),
+        ] {
+            let e = err_of(&SIMPLE.replacen(from, to, 1));
+            assert_eq!(e.line(), Some(line), "{to:?}: {e}");
+        }
+        // A `motion` that does not start its line is no keyword.
+        let e = err_of(&SIMPLE.replace("}\nMOTION", "} motion"));
+        assert!(e.to_string().contains("unexpected 'motion'"), "{e}");
     }
 
     #[test]
