@@ -112,10 +112,11 @@ pub fn model_bvh(skel: &Skeleton, poses: &[f32], fps: f64, opts: &ModelBvhOption
 
 /// `[T, 48]` model poses at `fps` written onto `template`'s skeleton, using
 /// the map resolved against it: each mapped joint gets its model rotation in
-/// its own channel order, the skipped joints between mapped ones get the
-/// identity, the joints above the mapped spine (root, world nodes) and every
-/// other channel (root position, legs, fingers) keep the template's first
-/// frame, the spine's rotation compensating for the joints above it.
+/// its own channel order; every other channel (the skipped joints between
+/// mapped ones, the joints above the mapped spine, the root position, legs,
+/// fingers) keeps the template's first frame, and each mapped joint's local
+/// rotation undoes that of the skipped joints above it, so that its rotation
+/// relative to its mapped parent is the model's.
 pub fn retarget_bvh(template: &Bvh, map: &ResolvedMap, poses: &[f32], fps: f64) -> Result<Bvh, DataError> {
     template.validate()?;
     map.check_fits(template)?;
@@ -145,45 +146,37 @@ pub fn retarget_bvh(template: &Bvh, map: &ResolvedMap, poses: &[f32], fps: f64) 
         }
         mapped.push((j, [slots[0], slots[1], slots[2]], [order[0], order[1], order[2]]));
     }
-    // The joints above the mapped spine (the root, world nodes) keep the
-    // template's first frame, as the legs hanging off them do; the spine's
-    // local rotation undoes theirs so that its global rotation is the model's.
-    // (Zeroing them turned every unmapped limb by the root's rotation: by 90
-    // degrees for a Z-up file.)
+    // The skipped joints of each path (above the mapped spine: the root,
+    // world nodes; between mapped joints: a Spine1, a clavicle) keep the
+    // template's first frame, as the limbs hanging off them do; the mapped
+    // joint's local rotation undoes theirs so that its rotation relative to
+    // its mapped parent is the model's. (Zeroing them turned every unmapped
+    // limb hanging off them, and moved the joints below them.)
     let base: Vec<f32> = if template.frames > 0 { template.motion[..c].to_vec() } else { vec![0.0; c] };
-    let above = map.paths.first().map_or(&[][..], |p| &p[..p.len().saturating_sub(1)]);
-    let mut above_rot = Quat::IDENTITY;
-    for &k in above {
-        let joint = &template.joints[k];
-        let (axes, angles): (Vec<Axis>, Vec<f64>) = joint
+    let base_rotation = |k: usize| -> Quat {
+        let (axes, angles): (Vec<Axis>, Vec<f64>) = template.joints[k]
             .channels
             .iter()
             .enumerate()
             .filter_map(|(i, ch)| ch.rotation_axis().map(|a| (a, (base[starts[k] + i] as f64).to_radians())))
             .unzip();
-        above_rot = above_rot * from_euler(&axes, &angles);
-    }
-    let above_inv = above_rot.normalized().unwrap_or(Quat::IDENTITY).conj();
-    let mut zeroed = Vec::new();
-    for path in &map.paths {
-        for &k in path.iter().filter(|k| !above.contains(k)) {
-            for (i, ch) in template.joints[k].channels.iter().enumerate() {
-                if ch.rotation_axis().is_some() {
-                    zeroed.push(starts[k] + i);
-                }
-            }
-        }
-    }
+        from_euler(&axes, &angles)
+    };
+    let skipped_inv: Vec<Quat> = map
+        .paths
+        .iter()
+        .map(|path| {
+            let skipped = &path[..path.len().saturating_sub(1)];
+            let q = skipped.iter().fold(Quat::IDENTITY, |q, &k| q * base_rotation(k));
+            q.normalized().unwrap_or(Quat::IDENTITY).conj()
+        })
+        .collect();
     let mut motion = Vec::with_capacity(frames * c);
     let mut row = base.clone();
     for t in 0..frames {
         row.copy_from_slice(&base);
-        for &z in &zeroed {
-            row[z] = 0.0;
-        }
         for (j, slots, order) in &mapped {
-            let q = quat_at(poses, t, 48, *j);
-            let q = if *j == 0 { above_inv * q } else { q };
+            let q = skipped_inv[*j] * quat_at(poses, t, 48, *j);
             let e = to_euler(q, *order).unwrap_or([0.0; 3]);
             for k in 0..3 {
                 row[slots[k]] = e[k].to_degrees() as f32;
@@ -268,10 +261,10 @@ MOTION\nFrames: 1\nFrame Time: 0.0333333\n1 95 2 10 20 30 5 5 5 4 4 4 3 3 3 2 2 
         let last = out.frame(4).unwrap();
         assert_eq!(&last[last.len() - 3..], &[7.0, 8.0, 9.0]);
         assert_eq!(&last[..3], &[1.0, 95.0, 2.0]);
-        // The root keeps its rotation (the leg hangs off it); skipped joints
-        // between mapped ones (Spine1) are the identity.
+        // The root keeps its rotation (the leg hangs off it), and so do
+        // skipped joints between mapped ones (Spine1).
         assert_eq!(&last[3..6], &[10.0, 20.0, 30.0]);
-        assert_eq!(&last[9..12], &[0.0, 0.0, 0.0]);
+        assert_eq!(&last[9..12], &[4.0, 4.0, 4.0]);
         let back = parse(to_string(&out, 6).unwrap().as_bytes()).unwrap();
         let again = map.model_poses(&back).unwrap();
         assert!(max_point_error(&map.skeleton, &poses, &again) < 1e-3);
@@ -326,5 +319,96 @@ MOTION\nFrames: 1\nFrame Time: 0.0333333\n1 95 2 10 20 30 5 5 5 4 4 4 3 3 3 2 2 
                 assert!(norm3(sub3(o0[k], o1[k])) < 1e-3, "frame {t}, {}: origin differs", b.joints[k].name);
             }
         }
+    }
+
+    #[test]
+    fn retarget_keeps_rotated_joints_between_mapped_ones_so_their_limbs_stay_put() {
+        // Mixamo-like, with two unmapped joints between mapped ones, each
+        // with a constant rotation and an unmapped child of its own: Spine1
+        // (between spine and chest) carrying a pack, and a clavicle (between
+        // chest and the mapped RightShoulder) carrying a scapula. Retargeting
+        // the file's own model poses must give back the same pose for every
+        // joint: zeroing the in-between joints kept the mapped joints' global
+        // rotations (theirs composed in) but turned the pack and the scapula,
+        // and moved every joint below them.
+        let zxy = Channel::rotations(MODEL_ROTATION_ORDER).to_vec();
+        // (name, parent, offset, end site)
+        type Spec = (&'static str, Option<usize>, [f64; 3], Option<[f64; 3]>);
+        let spec: [Spec; 20] = [
+            ("Hips", None, [0.0, 100.0, 0.0], None),
+            ("Spine", Some(0), [0.0, 10.0, 0.0], None),
+            ("Spine1", Some(1), [0.0, 10.0, 0.0], None),
+            ("Pack", Some(2), [0.0, 5.0, -15.0], Some([0.0, 20.0, 0.0])),
+            ("Spine2", Some(2), [0.0, 10.0, 0.0], None),
+            ("Neck", Some(4), [0.0, 15.0, 0.0], None),
+            ("Head", Some(5), [0.0, 10.0, 0.0], Some([0.0, 15.0, 5.0])),
+            ("RightClavicle", Some(4), [-3.0, 10.0, 0.0], None),
+            ("RightScapula", Some(7), [-2.0, 0.0, -6.0], Some([-8.0, -3.0, 0.0])),
+            ("RightShoulder", Some(7), [-6.0, 2.0, 0.0], None),
+            ("RightArm", Some(9), [-10.0, 0.0, 0.0], None),
+            ("RightForeArm", Some(10), [-27.0, 0.0, 0.0], None),
+            ("RightHand", Some(11), [-25.0, 0.0, 0.0], Some([-9.0, 0.0, 2.0])),
+            ("LeftShoulder", Some(4), [4.0, 12.0, 0.0], None),
+            ("LeftArm", Some(13), [12.0, 0.0, 0.0], None),
+            ("LeftForeArm", Some(14), [27.0, 0.0, 0.0], None),
+            ("LeftHand", Some(15), [25.0, 0.0, 0.0], Some([9.0, 0.0, 2.0])),
+            ("RightUpLeg", Some(0), [-9.0, -5.0, 0.0], None),
+            ("RightLeg", Some(17), [0.0, -40.0, 0.0], Some([0.0, -40.0, 0.0])),
+            ("LeftUpLeg", Some(0), [9.0, -5.0, 0.0], Some([0.0, -40.0, 0.0])),
+        ];
+        let joints: Vec<BvhJoint> = spec
+            .iter()
+            .map(|&(name, parent, offset, end_site)| {
+                let mut channels = zxy.clone();
+                if parent.is_none() {
+                    channels.splice(0..0, [Channel::Xposition, Channel::Yposition, Channel::Zposition]);
+                }
+                BvhJoint { name: name.into(), parent, offset, channels, end_site }
+            })
+            .collect();
+        let unmapped =
+            ["Hips", "Spine1", "Pack", "RightClavicle", "RightScapula", "RightUpLeg", "RightLeg", "LeftUpLeg"];
+        let frames = 6;
+        let mut r = Rng::new(17);
+        let mut motion = Vec::new();
+        for _ in 0..frames {
+            motion.extend_from_slice(&[1.0, 95.0, 2.0]);
+            for (k, j) in joints.iter().enumerate() {
+                if unmapped.contains(&j.name.as_str()) {
+                    // Constant (the template's first frame is what they keep).
+                    motion.extend_from_slice(&[8.0 + k as f32, -25.0 + 3.0 * k as f32, 12.0 - 2.0 * k as f32]);
+                } else {
+                    motion.extend((0..3).map(|_| r.range(-60.0, 60.0) as f32));
+                }
+            }
+        }
+        let b = Bvh { joints, frame_time: 1.0 / 30.0, frames, motion };
+        b.validate().unwrap();
+        let map = resolve(&b, &MapChoice::Auto, 1.0).unwrap();
+        assert_eq!(map.map_name, "mixamo");
+        assert_eq!(map.paths[1].iter().map(|&k| b.joints[k].name.as_str()).collect::<Vec<_>>(), ["Spine1", "Spine2"]);
+        assert_eq!(
+            map.paths[4].iter().map(|&k| b.joints[k].name.as_str()).collect::<Vec<_>>(),
+            ["RightClavicle", "RightShoulder"]
+        );
+        let poses = map.model_poses(&b).unwrap();
+        let out = retarget_bvh(&b, &map, &poses, 30.0).unwrap();
+        let out = parse(to_string(&out, 6).unwrap().as_bytes()).unwrap();
+        for t in 0..frames {
+            let (g0, o0) = b.global_pose(t).unwrap();
+            let (g1, o1) = out.global_pose(t).unwrap();
+            for k in 0..b.joints.len() {
+                let name = &b.joints[k].name;
+                assert!(
+                    g0[k].angle_to(g1[k]) < 1e-4,
+                    "frame {t}, {name}: rotation differs by {}",
+                    g0[k].angle_to(g1[k])
+                );
+                let d = norm3(sub3(o0[k], o1[k]));
+                assert!(d < 1e-3, "frame {t}, {name}: origin differs by {d}");
+            }
+        }
+        // And the forecast read back is the model's.
+        assert!(max_point_error(&map.skeleton, &poses, &map.model_poses(&out).unwrap()) < 1e-3);
     }
 }
