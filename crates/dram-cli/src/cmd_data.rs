@@ -148,6 +148,9 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
             w.display()
         );
     }
+    for o in r.sessions.iter().flat_map(|s| &s.odd_skeletons) {
+        eprintln!("dram: warning: {}", o.describe("--cm-per-unit"));
+    }
     if a.json {
         println!(
             "{}",

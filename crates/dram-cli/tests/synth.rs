@@ -1,6 +1,7 @@
 //! `dram synth --turn-shifts`: the share of posture shifts that start with
 //! the person's own turns reaches the plan, the events and `synth.json`;
-//! and `dram import` of synthetic takes with a cut-off WAV.
+//! and `dram import` of synthetic takes with a cut-off WAV, a BVH in metres
+//! and a Z-up BVH.
 
 mod common;
 
@@ -75,6 +76,59 @@ fn import_warns_of_a_cut_off_wav() {
     assert_eq!(warned.len(), 1, "{err}");
     assert!(
         warned[0].contains("synth_001_main-agent.wav") && warned[0].contains("more bytes than the file holds"),
+        "{err}"
+    );
+}
+
+/// Rewrites every `OFFSET` line (joints and End Sites) of a BVH file.
+fn map_offsets(path: &Path, f: impl Fn([f64; 3]) -> [f64; 3]) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut out = String::new();
+    for line in text.lines() {
+        match line.trim_start().strip_prefix("OFFSET") {
+            Some(rest) => {
+                let v: Vec<f64> = rest.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                let w = f([v[0], v[1], v[2]]);
+                out.push_str(&format!("OFFSET {} {} {}\n", w[0], w[1], w[2]));
+            }
+            None => {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    std::fs::write(path, out).unwrap();
+}
+
+/// `dram import` of a BVH in metres at the default `--cm-per-unit 1` (a
+/// person 0.7 cm tall) and of a Z-up BVH without a root correction imports
+/// them and warns, naming each file, what was measured and what to set.
+#[test]
+fn import_warns_of_a_skeleton_in_metres_or_z_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("raw");
+    ok(dram().args(["synth", "--out"]).arg(&raw).args(["--sessions", "2", "--minutes", "0.2", "--seed", "3"]));
+    let metres = raw.join("synth_001_main-agent.bvh");
+    map_offsets(&metres, |v| v.map(|x| x * 0.01));
+    let z_up = raw.join("synth_000_interloctr.bvh");
+    map_offsets(&z_up, |[x, y, z]| [x, -z, y]);
+    let out = dram()
+        .arg("import")
+        .arg(&raw)
+        .arg("--out")
+        .arg(dir.path().join("data"))
+        .args(["--features", "log-energy"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let warned: Vec<&str> = err.lines().filter(|l| l.contains("warning")).collect();
+    assert_eq!(warned.len(), 2, "{err}");
+    assert!(warned[0].contains("synth_000_interloctr.bvh") && warned[0].contains("likely a Z-up file"), "{err}");
+    assert!(
+        warned[1].contains("synth_001_main-agent.bvh")
+            && warned[1].contains("measures 0.702 cm from the spine to the top of the head at --cm-per-unit 1")
+            && warned[1].contains("set --cm-per-unit (100 for a file in metres"),
         "{err}"
     );
 }

@@ -12,6 +12,13 @@
 //! - every model joint must be found (missing joints name the candidates
 //!   tried), values must be finite (the BVH reader rejects NaN with its line).
 //!
+//! One check only warns: a BVH whose mapped skeleton, in its first frame,
+//! measures from the spine to the top of the head outside [`UPPER_BODY_CM`]
+//! (a file in metres or millimetres read at the wrong `cm_per_unit`), or
+//! leans more than [`MAX_TILT_DEG`] from +Y (a Z-up file without a root
+//! correction), is imported all the same and listed in
+//! [`SessionSummary::odd_skeletons`] for the caller to say so.
+//!
 //! The session length is `T = min` over the two resampled pose sequences and
 //! the two WAV durations times `fps` (rounded down), so all four streams
 //! cover the same time. The audio features come from the given
@@ -36,6 +43,7 @@ use crate::bvh::{self, Bvh};
 use crate::error::DataError;
 use crate::events;
 use crate::featurize::AudioFeaturizer;
+use crate::fk::positions;
 use crate::jointmap::{MapChoice, ResolvedMap, resolve};
 use crate::manifest::{Take, discover, read_manifest};
 use crate::npy::Array2;
@@ -135,6 +143,85 @@ pub struct SessionSummary {
     /// holds (a recording cut off, say): each is read to the end of the file
     /// and the take imported, and the caller should say so.
     pub truncated_wavs: Vec<PathBuf>,
+    /// The take's BVH files whose skeleton is not the size of a person or
+    /// not +Y up (see [`OddSkeleton`]): each is imported as it is, and the
+    /// caller should say so.
+    pub odd_skeletons: Vec<OddSkeleton>,
+}
+
+/// Spine-to-head-top distances (cm) of a human upper body, generously: a
+/// mapped skeleton outside them was read at the wrong `cm_per_unit` (0.7 cm
+/// for a file in metres, 700 cm for one in millimetres).
+pub const UPPER_BODY_CM: std::ops::RangeInclusive<f64> = 20.0..=300.0;
+
+/// The largest angle (degrees) between +Y and the line from the spine to the
+/// top of the head of a person sitting or standing; past it the file is
+/// likely Z-up without a root correction (90 degrees).
+pub const MAX_TILT_DEG: f64 = 60.0;
+
+/// A BVH whose mapped skeleton, in its first frame, is not the size of a
+/// human upper body ([`UPPER_BODY_CM`]) or leans more than [`MAX_TILT_DEG`]
+/// from +Y.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OddSkeleton {
+    /// The BVH file.
+    pub bvh: PathBuf,
+    /// The distance from the spine to the top of the head in the first
+    /// frame, cm (file units times `cm_per_unit`).
+    pub upper_body_cm: f64,
+    /// The angle between +Y and that line, degrees.
+    pub tilt_deg: f64,
+    /// The `cm_per_unit` the file was read with.
+    pub cm_per_unit: f64,
+}
+
+impl OddSkeleton {
+    /// Measures the first frame of `poses` (`[T, 48]`) on `map`'s skeleton;
+    /// `None` if it looks like a person (or there is no frame).
+    fn check(bvh: &Path, map: &ResolvedMap, poses: &[f32], cm_per_unit: f64) -> Option<OddSkeleton> {
+        let pts = positions(&map.skeleton, poses.get(..48)?).ok()?;
+        // Joint 3 is the head, its point the top of the head; the spine's
+        // origin is the model origin.
+        let head = pts[3];
+        let upper_body_cm = crate::quat::norm3(head);
+        let tilt_deg =
+            if upper_body_cm > 0.0 { (head[1] / upper_body_cm).clamp(-1.0, 1.0).acos().to_degrees() } else { 0.0 };
+        let odd = OddSkeleton { bvh: bvh.to_path_buf(), upper_body_cm, tilt_deg, cm_per_unit };
+        (odd.wrong_size() || odd.not_y_up()).then_some(odd)
+    }
+
+    /// The size is outside [`UPPER_BODY_CM`].
+    pub fn wrong_size(&self) -> bool {
+        !UPPER_BODY_CM.contains(&self.upper_body_cm)
+    }
+
+    /// The tilt is over [`MAX_TILT_DEG`].
+    pub fn not_y_up(&self) -> bool {
+        self.tilt_deg > MAX_TILT_DEG
+    }
+
+    /// What is odd and what to do, naming the file; `option` is how the
+    /// caller spells the `cm_per_unit` setting (`--cm-per-unit` for `dram
+    /// import`).
+    pub fn describe(&self, option: &str) -> String {
+        let mut parts = Vec::new();
+        if self.wrong_size() {
+            parts.push(format!(
+                "its skeleton measures {:.3} cm from the spine to the top of the head at {option} {} (a person's is {} to {} cm); set {option} (100 for a file in metres, 0.1 for millimetres, 2.54 for inches)",
+                self.upper_body_cm,
+                self.cm_per_unit,
+                UPPER_BODY_CM.start(),
+                UPPER_BODY_CM.end()
+            ));
+        }
+        if self.not_y_up() {
+            parts.push(format!(
+                "the line from its spine to the top of its head is {:.0} degrees from +Y in the first frame (more than {MAX_TILT_DEG}): likely a Z-up file without a root correction; the model takes +Y as up",
+                self.tilt_deg
+            ));
+        }
+        format!("{}: {}; imported as it is", self.bvh.display(), parts.join("; "))
+    }
 }
 
 /// The result of an import.
@@ -164,12 +251,15 @@ struct Person {
     /// The WAV's data chunk claims more bytes than the file holds (it is
     /// read to the end of the file).
     wav_truncated: bool,
+    /// The skeleton is not the size of a person or not +Y up.
+    odd: Option<OddSkeleton>,
 }
 
 fn load_person(bvh_path: &Path, wav_path: &Path, opts: &ImportOptions) -> Result<Person, DataError> {
     let b: Bvh = bvh::read(bvh_path)?;
     let map = resolve(&b, &opts.joint_map, opts.cm_per_unit).map_err(|e| e.at(bvh_path))?;
     let raw = map.model_poses(&b).map_err(|e| e.at(bvh_path))?;
+    let odd = OddSkeleton::check(bvh_path, &map, &raw, opts.cm_per_unit);
     // The lengths are compared before resampling, which sizes its output
     // from the BVH's frame time.
     let info = read_info(wav_path)?;
@@ -194,6 +284,7 @@ fn load_person(bvh_path: &Path, wav_path: &Path, opts: &ImportOptions) -> Result
         bvh_seconds,
         wav_seconds,
         wav_truncated: info.data_truncated,
+        odd,
     })
 }
 
@@ -276,6 +367,9 @@ pub fn import_take(
         if p.wav_truncated {
             v["wav_truncated"] = Value::Bool(true);
         }
+        if let Some(o) = &p.odd {
+            v["odd_skeleton"] = json!({"upper_body_cm": o.upper_body_cm, "tilt_deg": o.tilt_deg});
+        }
         v
     };
     meta.extra.insert(
@@ -332,6 +426,18 @@ fn import_one(
             .into_iter()
             .filter(|(_, who)| src.and_then(|v| v[*who]["wav_truncated"].as_bool()) == Some(true))
             .map(|(w, _)| w.clone())
+            .collect(),
+        odd_skeletons: [(&take.avatar_bvh, "avatar"), (&take.human_bvh, "human")]
+            .into_iter()
+            .filter_map(|(b, who)| {
+                let o = src.map(|v| &v[who]["odd_skeleton"])?;
+                Some(OddSkeleton {
+                    bvh: b.clone(),
+                    upper_body_cm: o["upper_body_cm"].as_f64()?,
+                    tilt_deg: o["tilt_deg"].as_f64()?,
+                    cm_per_unit: opts.cm_per_unit,
+                })
+            })
             .collect(),
     };
     Ok((summary, s.meta.skeleton))

@@ -315,6 +315,84 @@ fn a_cut_off_wav_imports_and_is_reported() {
     assert!(meta["source"]["avatar"].get("wav_truncated").is_none(), "{meta}");
 }
 
+/// Rewrites every `OFFSET` line (joints and End Sites) of a BVH file.
+fn map_offsets(path: &Path, f: impl Fn([f64; 3]) -> [f64; 3]) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut out = String::new();
+    for line in text.lines() {
+        match line.trim_start().strip_prefix("OFFSET") {
+            Some(rest) => {
+                let v: Vec<f64> = rest.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                let w = f([v[0], v[1], v[2]]);
+                let indent = &line[..line.len() - line.trim_start().len()];
+                out.push_str(&format!("{indent}OFFSET {} {} {}\n", w[0], w[1], w[2]));
+            }
+            None => {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    std::fs::write(path, out).unwrap();
+}
+
+/// A BVH in metres read at the default 1 cm per unit (a person 0.7 cm tall)
+/// and a Z-up BVH without a root correction are imported as they are; the
+/// report names them with what was measured and what to set.
+#[test]
+fn a_skeleton_in_metres_or_z_up_imports_and_is_reported() {
+    let d = tempfile::tempdir().unwrap();
+    let data = synth(d.path(), 2, 0.2, 3);
+    let dir = d.path().join("odd");
+    copy_dir(&data, &dir);
+    let metres = dir.join("synth_000_main-agent.bvh");
+    map_offsets(&metres, |v| v.map(|x| x * 0.01));
+    let z_up = dir.join("synth_001_interloctr.bvh");
+    map_offsets(&z_up, |[x, y, z]| [x, -z, y]);
+    let out = d.path().join("odd-out");
+    let r = import(ImportSource::Directory(dir), &out, &LogEnergy).unwrap();
+    let odd: Vec<Vec<(PathBuf, bool, bool)>> = r
+        .sessions
+        .iter()
+        .map(|s| s.odd_skeletons.iter().map(|o| (o.bvh.clone(), o.wrong_size(), o.not_y_up())).collect())
+        .collect();
+    assert_eq!(odd, [vec![(metres.clone(), true, false)], vec![(z_up.clone(), false, true)]]);
+    let m = &r.sessions[0].odd_skeletons[0];
+    assert!(m.upper_body_cm > 0.3 && m.upper_body_cm < 1.0, "{m:?}");
+    let text = m.describe("--cm-per-unit");
+    assert!(text.starts_with(&format!("{}: ", metres.display())), "{text}");
+    assert!(
+        text.contains("at --cm-per-unit 1 (a person's is 20 to 300 cm); set --cm-per-unit (100 for a file in metres"),
+        "{text}"
+    );
+    let z = &r.sessions[1].odd_skeletons[0];
+    assert!(z.tilt_deg > 70.0 && (20.0..300.0).contains(&z.upper_body_cm), "{z:?}");
+    let text = z.describe("--cm-per-unit");
+    assert!(text.contains("likely a Z-up file") && !text.contains("set --cm-per-unit"), "{text}");
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sessions/synth_000/meta.json")).unwrap()).unwrap();
+    assert!(meta["source"]["avatar"]["odd_skeleton"]["upper_body_cm"].as_f64().unwrap() < 1.0, "{meta}");
+    assert!(meta["source"]["human"].get("odd_skeleton").is_none(), "{meta}");
+    // Read at 100 cm per unit, files in metres are people; the synthetic
+    // skeletons in cm then measure 70 m.
+    let dir = d.path().join("metres");
+    copy_dir(&data, &dir);
+    for t in ["synth_000", "synth_001"] {
+        for who in ["main-agent", "interloctr"] {
+            map_offsets(&dir.join(format!("{t}_{who}.bvh")), |v| v.map(|x| x * 0.01));
+        }
+    }
+    let mut opts = ImportOptions::new(ImportSource::Directory(dir), d.path().join("metres-out"));
+    opts.cm_per_unit = 100.0;
+    let r = import_dataset(&opts, &LogEnergy).unwrap();
+    assert!(r.sessions.iter().all(|s| s.odd_skeletons.is_empty()), "{:?}", r.sessions);
+    let mut opts = ImportOptions::new(ImportSource::Directory(data), d.path().join("cm-out"));
+    opts.cm_per_unit = 100.0;
+    let r = import_dataset(&opts, &LogEnergy).unwrap();
+    let sizes: Vec<f64> = r.sessions.iter().flat_map(|s| &s.odd_skeletons).map(|o| o.upper_body_cm).collect();
+    assert!(sizes.len() == 4 && sizes.iter().all(|&c| c > 5000.0), "{sizes:?}");
+}
+
 #[test]
 fn opensmile_csv_features_import() {
     let d = tempfile::tempdir().unwrap();
