@@ -71,6 +71,16 @@ pub enum AudioError {
         /// Bits per sample of the container.
         bits_per_sample: u16,
     },
+    /// A float sample that is NaN or infinite (in any channel): the
+    /// recording is corrupt.
+    NonFiniteSample {
+        /// The sample frame (0-based).
+        frame: usize,
+        /// The channel (0-based).
+        channel: u16,
+        /// The value (NaN, `inf` or `-inf`).
+        value: f64,
+    },
     /// The chosen channel does not exist.
     ChannelOutOfRange {
         /// The channel asked for (0-based).
@@ -169,6 +179,9 @@ impl fmt::Display for AudioError {
                  per sample (supported: PCM 8/16/24/32 bit, IEEE float 32/64 bit, also as \
                  WAVE_FORMAT_EXTENSIBLE)"
             ),
+            AudioError::NonFiniteSample { frame, channel, value } => {
+                write!(f, "sample frame {frame}, channel {channel}: value {value} is not finite")
+            }
             AudioError::ChannelOutOfRange { channel, channels } => {
                 write!(f, "channel {channel} asked for, the file has {channels} (channels count from 0)")
             }

@@ -32,7 +32,7 @@
 //!
 //! | item | what |
 //! |---|---|
-//! | [`read_wav`], [`parse_wav`], [`Wav`] | strict RIFF/WAVE reader ([`wav`]) |
+//! | [`read_wav`], [`parse_wav`], [`Wav`] | strict RIFF/WAVE reader ([`wav`]): one selected channel, for features |
 //! | [`read_wav_info`], [`parse_wav_info`], [`WavInfo`] | the same reader's header alone (the samples are not read) |
 //! | [`Extractor`], [`Config`], [`extract`], [`extract_native`] | offline extraction to [`Features`] |
 //! | [`resample_frames`], [`resample_to_fps`], [`frame_count`] | the native 100 Hz clock onto the pose clock |
@@ -142,7 +142,8 @@
 //! | [`resample_frames`] / [`Features::resample`] to more frames than memory holds (e.g. 1e-9 to 1000 fps), a frame count that disagrees with the data | [`AudioError::OutputTooLarge`], [`AudioError::BadShape`] |
 //! | [`StreamingExtractor::with_max_push`] above ten minutes of input | [`AudioError::BadField`] (`max_push_samples`) |
 //! | silence | every LLD 0 |
-//! | NaN / ±inf samples | read as 0 (silence) |
+//! | NaN / ±inf in a float WAV (any channel) | [`AudioError::NonFiniteSample`] naming the sample frame and channel (and the file) |
+//! | NaN / ±inf samples pushed or passed as `f32` | read as 0 (silence) |
 //! | samples beyond ±1000 | clipped to ±1000 (60 dB over full scale), so nothing overflows |
 //! | clipping, DC offset | analysed as they are; a DC offset has no effect (mean removal) |
 //!

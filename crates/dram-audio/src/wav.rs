@@ -2,7 +2,10 @@
 //!
 //! Reads PCM (8-bit unsigned, 16/24/32-bit signed), IEEE float (32/64 bit),
 //! both also wrapped as `WAVE_FORMAT_EXTENSIBLE`, with any number of
-//! channels, of which one is chosen. Samples are kept in their encoded form
+//! channels, of which one is chosen: the features are one person's voice, and
+//! in a dyadic recording each person may be on their own channel (dram-data's
+//! decoder averages the channels instead, for energy and playback). Samples
+//! are kept in their encoded form
 //! (the file's `data` bytes, nothing more) and decoded to `f32` in
 //! `[-1, 1)` on demand, so reading never allocates more than the file's size
 //! and never sizes anything from a header field.
@@ -24,8 +27,11 @@
 //! - A `fmt ` chunk that does not fit is [`AudioError::Truncated`]; fields
 //!   that contradict each other are [`AudioError::BadField`]; encodings
 //!   outside the list above are [`AudioError::UnsupportedEncoding`].
-//! - Non-finite float samples (NaN, ±inf) decode as `0.0` (silence);
-//!   [`Wav::count_nonfinite`] counts them.
+//! - A float sample that is NaN or infinite, in any channel, is
+//!   [`AudioError::NonFiniteSample`] naming its frame and channel (and the
+//!   file, from [`read_wav`]): a recording holding one is corrupt, and
+//!   dram-data's decoder refuses it too. Finite samples are read however
+//!   large (64-bit ones past `f32`'s range clipped as the pipeline clips).
 
 use std::path::Path;
 
@@ -287,6 +293,50 @@ fn scan(len: usize, read_at: &mut ReadAt<'_>) -> Result<Header, AudioError> {
     })
 }
 
+/// Float samples tested per block by [`first_sample_where`]: a block's test
+/// is folded without a branch (so it vectorises), and only a block that
+/// holds a match is searched.
+const CHECK_BLOCK: usize = 256;
+
+/// The index of the first `N`-byte sample of `data` for which `hit` holds.
+fn first_sample_where<const N: usize>(data: &[u8], hit: impl Fn([u8; N]) -> bool) -> Option<usize> {
+    for (b, block) in data.chunks(N * CHECK_BLOCK).enumerate() {
+        let mut samples = block.chunks_exact(N).map(|s| <[u8; N]>::try_from(s).unwrap_or([0; N]));
+        if samples.clone().fold(false, |any, s| any | hit(s)) {
+            return samples.position(&hit).map(|k| b * CHECK_BLOCK + k);
+        }
+    }
+    None
+}
+
+/// Refuses float `data` (whole frames, interleaved) holding a NaN or an
+/// infinity in any channel, naming the first one's frame and channel. PCM
+/// cannot hold one and is not read.
+fn check_finite(h: &Header, data: &[u8]) -> Result<(), AudioError> {
+    // All exponent bits set: an infinity or a NaN.
+    let (at, value) = match h.format {
+        SampleFormat::F32 => {
+            const EXP: u32 = 0x7F80_0000;
+            let Some(i) = first_sample_where::<4>(data, |b| u32::from_le_bytes(b) & EXP == EXP) else {
+                return Ok(());
+            };
+            (i, f64::from(f32::from_le_bytes([data[4 * i], data[4 * i + 1], data[4 * i + 2], data[4 * i + 3]])))
+        }
+        SampleFormat::F64 => {
+            const EXP: u64 = 0x7FF0_0000_0000_0000;
+            let Some(i) = first_sample_where::<8>(data, |b| u64::from_le_bytes(b) & EXP == EXP) else {
+                return Ok(());
+            };
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&data[8 * i..8 * i + 8]);
+            (i, f64::from_le_bytes(b))
+        }
+        _ => return Ok(()),
+    };
+    let channels = h.channels as usize;
+    Err(AudioError::NonFiniteSample { frame: at / channels, channel: (at % channels) as u16, value })
+}
+
 fn check_channel(h: &Header, channel: u16) -> Result<(), AudioError> {
     if channel >= h.channels {
         return Err(AudioError::ChannelOutOfRange { channel, channels: h.channels });
@@ -297,22 +347,27 @@ fn check_channel(h: &Header, channel: u16) -> Result<(), AudioError> {
 /// Parses a WAVE file held in memory and selects `channel` (0-based).
 ///
 /// Copies only the `data` chunk's whole frames (at most `bytes.len()`).
+/// A NaN or infinite float sample in any channel is
+/// [`AudioError::NonFiniteSample`].
 pub fn parse_wav(bytes: &[u8], channel: u16) -> Result<Wav, AudioError> {
     let h = parse_header(bytes)?;
     check_channel(&h, channel)?;
-    let data = bytes[h.data_offset..h.data_offset + h.data_len].to_vec();
-    Ok(Wav::from_header(&h, channel, data))
+    let data = &bytes[h.data_offset..h.data_offset + h.data_len];
+    check_finite(&h, data)?;
+    Ok(Wav::from_header(&h, channel, data.to_vec()))
 }
 
 /// Reads the WAVE file at `path` and selects `channel` (0-based).
 ///
 /// The file is read once into a buffer of its size, which is then cut down
-/// in place to the samples; errors name the file.
+/// in place to the samples; errors name the file. A NaN or infinite float
+/// sample in any channel is [`AudioError::NonFiniteSample`].
 pub fn read_wav(path: impl AsRef<Path>, channel: u16) -> Result<Wav, AudioError> {
     let path = path.as_ref();
     let mut bytes = std::fs::read(path).map_err(|source| AudioError::Io { path: path.to_path_buf(), source })?;
     let h = parse_header(&bytes).map_err(|e| e.in_file(path))?;
     check_channel(&h, channel).map_err(|e| e.in_file(path))?;
+    check_finite(&h, &bytes[h.data_offset..h.data_offset + h.data_len]).map_err(|e| e.in_file(path))?;
     bytes.truncate(h.data_offset + h.data_len);
     bytes.drain(..h.data_offset);
     Ok(Wav::from_header(&h, channel, bytes))
@@ -472,7 +527,8 @@ impl Wav {
     }
 
     /// Decodes samples `start..` of the selected channel into `out`, as `f32`
-    /// in `[-1, 1)` for PCM (floats as stored, non-finite ones as `0.0`).
+    /// in `[-1, 1)` for PCM (floats as stored; a non-finite one, which only
+    /// [`Wav::from_samples`] can hold, as `0.0`).
     /// Returns how many were written (`min(out.len(), frames - start)`).
     pub fn decode_into(&self, start: usize, out: &mut [f32]) -> usize {
         let frames = self.frames();
@@ -543,33 +599,6 @@ impl Wav {
         let mut v = vec![0.0; self.frames()];
         self.decode_into(0, &mut v);
         v
-    }
-
-    /// Number of non-finite samples (NaN, ±inf) of the selected channel;
-    /// they decode as `0.0`. Always 0 for PCM.
-    pub fn count_nonfinite(&self) -> usize {
-        let bps = self.format.bytes();
-        let stride = self.channels as usize * bps;
-        let base = self.channel as usize * bps;
-        let d = &self.data;
-        let frames = self.frames();
-        match self.format {
-            SampleFormat::F32 => (0..frames)
-                .filter(|i| {
-                    let p = base + i * stride;
-                    !f32::from_le_bytes([d[p], d[p + 1], d[p + 2], d[p + 3]]).is_finite()
-                })
-                .count(),
-            SampleFormat::F64 => (0..frames)
-                .filter(|i| {
-                    let p = base + i * stride;
-                    let mut b = [0u8; 8];
-                    b.copy_from_slice(&d[p..p + 8]);
-                    !f64::from_le_bytes(b).is_finite()
-                })
-                .count(),
-            _ => 0,
-        }
     }
 }
 
@@ -707,20 +736,80 @@ pub(crate) mod tests {
         assert!(matches!(parse_wav(&b[..36], 0), Err(AudioError::MissingChunk { chunk: "data" })));
     }
 
+    /// A float WAV (32 or 64 bit) of `channels` channels and `frames`
+    /// frames of small finite values, with `bad` at sample frame `frame` of
+    /// channel `channel`.
+    fn float_wav_with(bits: u16, channels: u16, frames: usize, frame: usize, channel: u16, bad: f64) -> Vec<u8> {
+        let mut data = Vec::new();
+        for f in 0..frames {
+            for c in 0..channels {
+                let v = if (f, c) == (frame, channel) { bad } else { 0.001 * (f as f64 + c as f64) };
+                match bits {
+                    32 => data.extend_from_slice(&(v as f32).to_le_bytes()),
+                    _ => data.extend_from_slice(&v.to_le_bytes()),
+                }
+            }
+        }
+        wav_bytes(&fmt_body(IEEE_FLOAT, channels, 16000, bits), &data, None)
+    }
+
+    /// A NaN or an infinity in a float WAV is corrupt data: it is refused
+    /// (it was read as silence), naming the sample frame and the channel, in
+    /// memory and on disk (naming the file too), whichever channel is
+    /// selected, at the first, a middle and the last frame (the middle one
+    /// in the second check block), for 32- and 64-bit floats.
     #[test]
-    fn nonfinite_floats_decode_as_zero_and_are_counted() {
-        let f: Vec<u8> = [f32::NAN, 0.5, f32::INFINITY].iter().flat_map(|v| v.to_le_bytes()).collect();
-        let b = wav_bytes(&fmt_body(IEEE_FLOAT, 1, 16000, 32), &f, None);
-        let w = parse_wav(&b, 0).unwrap();
-        assert_eq!(w.to_f32(), vec![0.0, 0.5, 0.0]);
-        assert_eq!(w.count_nonfinite(), 2);
-        // Finite doubles past f32's range are loud samples, clipped as the
-        // pipeline clips, not non-finite ones.
-        let f: Vec<u8> = [1e300, -5e38, 0.25, f64::NAN].iter().flat_map(|v: &f64| v.to_le_bytes()).collect();
-        let b = wav_bytes(&fmt_body(IEEE_FLOAT, 1, 16000, 64), &f, None);
-        let w = parse_wav(&b, 0).unwrap();
-        assert_eq!(w.to_f32(), vec![1000.0, -1000.0, 0.25, 0.0]);
-        assert_eq!(w.count_nonfinite(), 1);
+    fn nonfinite_float_samples_are_refused_naming_frame_and_channel() {
+        let dir = std::env::temp_dir().join(format!("dram-audio-nonfinite-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let frames = 700;
+        let mut checked = 0;
+        for bits in [32u16, 64] {
+            for bad in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                for frame in [0, 300, frames - 1] {
+                    for (channels, channel) in [(1u16, 0u16), (2, 0), (2, 1)] {
+                        let b = float_wav_with(bits, channels, frames, frame, channel, bad);
+                        let shown = if bad.is_nan() { "NaN".to_string() } else { bad.to_string() };
+                        let want = format!("sample frame {frame}, channel {channel}: value {shown} is not finite");
+                        for selected in 0..channels {
+                            let e = parse_wav(&b, selected).unwrap_err();
+                            assert!(
+                                matches!(e, AudioError::NonFiniteSample { frame: f, channel: c, .. } if f == frame && c == channel),
+                                "{bits} bit, {e:?}"
+                            );
+                            assert_eq!(e.to_string(), want);
+                        }
+                        let p = dir.join(format!("bad{bits}.wav"));
+                        std::fs::write(&p, &b).unwrap();
+                        let e = read_wav(&p, 0).unwrap_err().to_string();
+                        assert_eq!(e, format!("{}: {want}", p.display()));
+                        // The header alone is still read (it has nothing wrong).
+                        assert_eq!(read_wav_info(&p).unwrap().frames, frames as u64);
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(checked, 2 * 4 * 3 * 3);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Finite floats at the extremes still read: the largest and smallest
+    /// (subnormal) of each width, negative zero; doubles past `f32`'s range
+    /// clipped as the pipeline clips.
+    #[test]
+    fn finite_extreme_float_samples_still_read() {
+        let f = [f32::MAX, f32::MIN, f32::MIN_POSITIVE, -f32::from_bits(1), -0.0, 0.5];
+        let data: Vec<u8> = f.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let w = parse_wav(&wav_bytes(&fmt_body(IEEE_FLOAT, 1, 16000, 32), &data, None), 0).unwrap();
+        assert_eq!(w.to_f32().iter().map(|v| v.to_bits()).collect::<Vec<_>>(), f.map(f32::to_bits));
+        let d = [f64::MAX, f64::MIN, 1e300, -5e38, f64::MIN_POSITIVE, -f64::from_bits(1), 0.25];
+        let data: Vec<u8> = d.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let w = parse_wav(&wav_bytes(&fmt_body(IEEE_FLOAT, 1, 16000, 64), &data, None), 0).unwrap();
+        assert_eq!(w.to_f32(), vec![1000.0, -1000.0, 1000.0, -1000.0, 0.0, -0.0, 0.25]);
+        // Two channels: the selected one is read.
+        let w = parse_wav(&wav_bytes(&fmt_body(IEEE_FLOAT, 2, 16000, 64), &data[..48], None), 1).unwrap();
+        assert_eq!(w.to_f32(), vec![-1000.0, -1000.0, -0.0]);
     }
 
     #[test]

@@ -6,7 +6,11 @@
 //!
 //! Accepted: format tag 1 (PCM, 8/16/24/32 bits), 3 (IEEE float, 32/64 bits)
 //! and 0xFFFE (extensible, with a PCM or float sub-format); any number of
-//! channels (decoding averages them). The chunks may come in any order; a
+//! channels, which [`decode_mono`] averages, for the energy features and
+//! playback (dram-audio's reader selects one channel instead, for the
+//! eGeMAPS features). A NaN or infinite float sample in any channel is
+//! refused, naming its sample frame and channel as dram-audio does; finite
+//! ones past `f32`'s range are clipped to it. The chunks may come in any order; a
 //! `data` chunk that claims more bytes than the file holds is read to the
 //! end of the file, a partial last frame is dropped, and a `data` chunk
 //! without one whole frame is an error. The RIFF size field is not checked
@@ -128,16 +132,19 @@ pub fn decode_mono(bytes: &[u8]) -> Result<Wav, DataError> {
         }
     };
     let mut samples = Vec::with_capacity(info.frames as usize);
+    let max = f64::from(f32::MAX);
     for (i, frame) in data.chunks_exact(ch * width).enumerate() {
         let mut acc = 0.0;
         for c in 0..ch {
-            acc += decode(&frame[c * width..(c + 1) * width]);
+            let v = decode(&frame[c * width..(c + 1) * width]);
+            if !v.is_finite() {
+                // dram-audio's error, word for word.
+                let e = dram_audio::AudioError::NonFiniteSample { frame: i, channel: c as u16, value: v };
+                return Err(bad(e.to_string()));
+            }
+            acc += v.clamp(-max, max);
         }
-        let v = (acc / ch as f64) as f32;
-        if !v.is_finite() {
-            return Err(bad(format!("sample {i} is not finite (or out of range)")));
-        }
-        samples.push(v);
+        samples.push((acc / ch as f64) as f32);
     }
     Ok(Wav { sample_rate: info.sample_rate, channels: info.channels, samples })
 }
@@ -311,7 +318,7 @@ mod tests {
         let mut nan = v.clone();
         let m = nan.len();
         nan[m - 4..].copy_from_slice(&f32::NAN.to_le_bytes());
-        assert!(decode_mono(&nan).unwrap_err().to_string().contains("sample 1"));
+        assert!(decode_mono(&nan).unwrap_err().to_string().contains("sample frame 1, channel 0: value NaN"));
         let mut w24 = pcm16(1, 8000, &[]);
         w24[34] = 24;
         w24[32] = 3;
@@ -404,6 +411,70 @@ mod tests {
             ("11 bytes", b"RIFF\0\0\0\0WAV".to_vec()),
             ("empty file", vec![]),
         ]
+    }
+
+    /// A float WAV (32 or 64 bit) of `channels` channels and `frames` frames
+    /// of small finite values, with `bad` at sample frame `frame` of channel
+    /// `channel`.
+    fn float_wav_with(bits: u16, channels: u16, frames: usize, frame: usize, channel: u16, bad: f64) -> Vec<u8> {
+        let mut data = Vec::new();
+        for f in 0..frames {
+            for c in 0..channels {
+                let v = if (f, c) == (frame, channel) { bad } else { 0.001 * (f as f64 + c as f64) };
+                match bits {
+                    32 => data.extend_from_slice(&(v as f32).to_le_bytes()),
+                    _ => data.extend_from_slice(&v.to_le_bytes()),
+                }
+            }
+        }
+        let align = channels * bits / 8;
+        riff(&[(b"fmt ", 16, fmt(3, channels, 16000, bits, align)), (b"data", data.len() as u32, data)])
+    }
+
+    /// A NaN or an infinity in any channel of a float WAV is refused by the
+    /// decoder with dram-audio's message (frame and channel), whichever
+    /// channel dram-audio selects, in memory and on disk (naming the file
+    /// once); the decoder named a sample index only, not the channel.
+    #[test]
+    fn nonfinite_samples_are_refused_as_dram_audio_refuses_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("bad.wav");
+        let frames = 50;
+        for bits in [32u16, 64] {
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                for frame in [0, 25, frames - 1] {
+                    for (channels, channel) in [(1u16, 0u16), (2, 0), (2, 1)] {
+                        let b = float_wav_with(bits, channels, frames, frame, channel, bad);
+                        let ours = decode_mono(&b).unwrap_err().to_string();
+                        let want = format!("sample frame {frame}, channel {channel}: value ");
+                        assert!(ours.contains(&want), "{ours}");
+                        let audio = dram_audio::parse_wav(&b, 0).unwrap_err().to_string();
+                        assert!(ours.ends_with(&audio), "{ours} / {audio}");
+                        for selected in 1..channels {
+                            assert_eq!(dram_audio::parse_wav(&b, selected).unwrap_err().to_string(), audio);
+                        }
+                        std::fs::write(&p, &b).unwrap();
+                        let e = read_mono(&p).unwrap_err().to_string();
+                        assert!(e.contains("bad.wav") && e.ends_with(&audio), "{e} / {audio}");
+                        assert_eq!(e.matches("bad.wav").count(), 1, "{e}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// Finite doubles past `f32`'s range are read (clipped to it), as
+    /// dram-audio reads them; they were refused as out of range.
+    #[test]
+    fn finite_extreme_samples_read() {
+        let b = float_wav_with(64, 2, 3, 1, 1, -1e300);
+        let w = decode_mono(&b).unwrap();
+        assert_eq!(w.samples.len(), 3);
+        assert!(w.samples.iter().all(|v| v.is_finite()), "{:?}", w.samples);
+        assert_eq!(w.samples[1], ((0.001 - f64::from(f32::MAX)) / 2.0) as f32);
+        assert!(dram_audio::parse_wav(&b, 1).is_ok());
+        let f = float_wav_with(32, 1, 3, 2, 0, f64::from(f32::MAX));
+        assert_eq!(decode_mono(&f).unwrap().samples[2], f32::MAX);
     }
 
     /// dram-audio's reader (which the features come from) and this crate's
