@@ -11,7 +11,9 @@
 //!   [`StreamingExtractor`] and the pops it allows, averaged over a speech
 //!   stream (voiced and unvoiced hops alike).
 //! - `audio/wav/parse_decode_60s`: parsing a one-minute 16-bit WAV held in
-//!   memory and decoding it to `f32`.
+//!   memory and decoding it to `f32`; `parse_decode_60s_f32`: the same for
+//!   a 32-bit float WAV, whose samples the parser also checks for NaN and
+//!   infinities.
 //!
 //! Run with `cargo bench -p dram-workspace --bench audio`.
 
@@ -50,23 +52,38 @@ fn to_rate(x: &[f32], rate: u32) -> Vec<f32> {
         .collect()
 }
 
-fn pcm16_wav(x: &[f32]) -> Vec<u8> {
-    let mut v = Vec::with_capacity(44 + 2 * x.len());
-    let data_len = 2 * x.len() as u32;
+/// A 16 kHz mono WAV header for `data_len` bytes of `bits`-bit samples of
+/// format `tag` (1 PCM, 3 IEEE float).
+fn wav_header(tag: u16, bits: u16, data_len: u32) -> Vec<u8> {
+    let align = bits / 8;
+    let mut v = Vec::with_capacity(44 + data_len as usize);
     v.extend_from_slice(b"RIFF");
     v.extend_from_slice(&(36 + data_len).to_le_bytes());
     v.extend_from_slice(b"WAVEfmt ");
     v.extend_from_slice(&16u32.to_le_bytes());
-    v.extend_from_slice(&1u16.to_le_bytes());
+    v.extend_from_slice(&tag.to_le_bytes());
     v.extend_from_slice(&1u16.to_le_bytes());
     v.extend_from_slice(&16000u32.to_le_bytes());
-    v.extend_from_slice(&32000u32.to_le_bytes());
-    v.extend_from_slice(&2u16.to_le_bytes());
-    v.extend_from_slice(&16u16.to_le_bytes());
+    v.extend_from_slice(&(16000 * align as u32).to_le_bytes());
+    v.extend_from_slice(&align.to_le_bytes());
+    v.extend_from_slice(&bits.to_le_bytes());
     v.extend_from_slice(b"data");
     v.extend_from_slice(&data_len.to_le_bytes());
+    v
+}
+
+fn pcm16_wav(x: &[f32]) -> Vec<u8> {
+    let mut v = wav_header(1, 16, 2 * x.len() as u32);
     for s in x {
         v.extend_from_slice(&((s.clamp(-1.0, 1.0) * 32767.0) as i16).to_le_bytes());
+    }
+    v
+}
+
+fn float32_wav(x: &[f32]) -> Vec<u8> {
+    let mut v = wav_header(3, 32, 4 * x.len() as u32);
+    for s in x {
+        v.extend_from_slice(&s.to_le_bytes());
     }
     v
 }
@@ -113,15 +130,17 @@ fn streaming(c: &mut Criterion) {
 }
 
 fn wav(c: &mut Criterion) {
-    let bytes = pcm16_wav(&speech(60.0));
+    let x = speech(60.0);
     let mut g = c.benchmark_group("audio/wav");
-    g.throughput(Throughput::Bytes(bytes.len() as u64));
-    g.bench_function("parse_decode_60s", |b| {
-        b.iter(|| {
-            let w: Wav = parse_wav(black_box(&bytes), 0).unwrap();
-            black_box(w.to_f32())
-        })
-    });
+    for (name, bytes) in [("parse_decode_60s", pcm16_wav(&x)), ("parse_decode_60s_f32", float32_wav(&x))] {
+        g.throughput(Throughput::Bytes(bytes.len() as u64));
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let w: Wav = parse_wav(black_box(&bytes), 0).unwrap();
+                black_box(w.to_f32())
+            })
+        });
+    }
     g.finish();
 }
 
