@@ -151,6 +151,16 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     for o in r.sessions.iter().flat_map(|s| &s.odd_skeletons) {
         eprintln!("dram: warning: {}", o.describe("--cm-per-unit"));
     }
+    // Egemaps reads channel 0 (dram_audio::read_wav(wav, 0)); the energy
+    // features and the player average the channels.
+    if a.features == "egemaps" {
+        for (w, n) in r.sessions.iter().flat_map(|s| &s.multichannel_wavs) {
+            eprintln!(
+                "dram: warning: {}: {n} channels; its egemaps features are read from channel 0 only (log-energy features and the player average the channels)",
+                w.display()
+            );
+        }
+    }
     if a.json {
         println!(
             "{}",

@@ -1,7 +1,7 @@
 //! `dram synth --turn-shifts`: the share of posture shifts that start with
 //! the person's own turns reaches the plan, the events and `synth.json`;
-//! and `dram import` of synthetic takes with a cut-off WAV, a BVH in metres
-//! and a Z-up BVH.
+//! and `dram import` of synthetic takes with a cut-off WAV, a BVH in metres,
+//! a Z-up BVH or a stereo WAV.
 
 mod common;
 
@@ -131,4 +131,62 @@ fn import_warns_of_a_skeleton_in_metres_or_z_up() {
             && warned[1].contains("set --cm-per-unit (100 for a file in metres"),
         "{err}"
     );
+}
+
+/// Rewrites the mono WAV `wav` as 16-bit stereo: its samples on channel 0,
+/// silence on channel 1.
+fn make_stereo(wav: &Path) {
+    let w = dram_data::wav::read_mono(wav).unwrap();
+    let data_len = (4 * w.samples.len()) as u32;
+    let mut v = b"RIFF".to_vec();
+    v.extend_from_slice(&(36 + data_len).to_le_bytes());
+    v.extend_from_slice(b"WAVEfmt ");
+    v.extend_from_slice(&16u32.to_le_bytes());
+    v.extend_from_slice(&1u16.to_le_bytes());
+    v.extend_from_slice(&2u16.to_le_bytes());
+    v.extend_from_slice(&w.sample_rate.to_le_bytes());
+    v.extend_from_slice(&(4 * w.sample_rate).to_le_bytes());
+    v.extend_from_slice(&4u16.to_le_bytes());
+    v.extend_from_slice(&16u16.to_le_bytes());
+    v.extend_from_slice(b"data");
+    v.extend_from_slice(&data_len.to_le_bytes());
+    for s in &w.samples {
+        v.extend_from_slice(&((s * 32768.0).round().clamp(-32768.0, 32767.0) as i16).to_le_bytes());
+        v.extend_from_slice(&0i16.to_le_bytes());
+    }
+    std::fs::write(wav, v).unwrap();
+}
+
+/// `dram import` of a take with a stereo WAV: the eGeMAPS features read
+/// channel 0 only while the energy features and the player average the
+/// channels, so an egemaps import warns naming the file (it said nothing);
+/// a log-energy import does not warn.
+#[test]
+fn import_warns_that_egemaps_reads_channel_0_of_a_stereo_wav() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("raw");
+    ok(dram().args(["synth", "--out"]).arg(&raw).args(["--sessions", "2", "--minutes", "0.2", "--seed", "3"]));
+    make_stereo(&raw.join("synth_000_interloctr.wav"));
+    let run = |features: &str| {
+        let out = dram()
+            .arg("import")
+            .arg(&raw)
+            .arg("--out")
+            .arg(dir.path().join(features))
+            .args(["--features", features])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(out.status.success(), "{err}");
+        err.lines().filter(|l| l.contains("warning")).map(str::to_string).collect::<Vec<_>>()
+    };
+    let warned = run("egemaps");
+    assert_eq!(warned.len(), 1, "{warned:?}");
+    assert!(
+        warned[0].contains("synth_000_interloctr.wav: 2 channels")
+            && warned[0].contains("read from channel 0 only")
+            && warned[0].contains("average the channels"),
+        "{warned:?}"
+    );
+    assert!(run("log-energy").is_empty());
 }

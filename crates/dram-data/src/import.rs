@@ -147,6 +147,11 @@ pub struct SessionSummary {
     /// not +Y up (see [`OddSkeleton`]): each is imported as it is, and the
     /// caller should say so.
     pub odd_skeletons: Vec<OddSkeleton>,
+    /// The take's WAVs of more than one channel, with their channel count:
+    /// [`crate::wav::decode_mono`] (the log-energy features, the player)
+    /// averages the channels, while a featurizer may read one (the CLI's
+    /// eGeMAPS features read channel 0), and the caller should say so.
+    pub multichannel_wavs: Vec<(PathBuf, u16)>,
 }
 
 /// Spine-to-head-top distances (cm) of a human upper body, generously: a
@@ -253,6 +258,8 @@ struct Person {
     wav_truncated: bool,
     /// The skeleton is not the size of a person or not +Y up.
     odd: Option<OddSkeleton>,
+    /// Channels in the WAV.
+    wav_channels: u16,
 }
 
 fn load_person(bvh_path: &Path, wav_path: &Path, opts: &ImportOptions) -> Result<Person, DataError> {
@@ -285,6 +292,7 @@ fn load_person(bvh_path: &Path, wav_path: &Path, opts: &ImportOptions) -> Result
         wav_seconds,
         wav_truncated: info.data_truncated,
         odd,
+        wav_channels: info.channels,
     })
 }
 
@@ -370,6 +378,9 @@ pub fn import_take(
         if let Some(o) = &p.odd {
             v["odd_skeleton"] = json!({"upper_body_cm": o.upper_body_cm, "tilt_deg": o.tilt_deg});
         }
+        if p.wav_channels > 1 {
+            v["wav_channels"] = p.wav_channels.into();
+        }
         v
     };
     meta.extra.insert(
@@ -437,6 +448,13 @@ fn import_one(
                     tilt_deg: o["tilt_deg"].as_f64()?,
                     cm_per_unit: opts.cm_per_unit,
                 })
+            })
+            .collect(),
+        multichannel_wavs: [(&take.avatar_wav, "avatar"), (&take.human_wav, "human")]
+            .into_iter()
+            .filter_map(|(w, who)| {
+                let n = src.and_then(|v| v[who]["wav_channels"].as_u64())?;
+                Some((w.clone(), u16::try_from(n).ok()?))
             })
             .collect(),
     };

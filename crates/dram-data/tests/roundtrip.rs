@@ -393,6 +393,54 @@ fn a_skeleton_in_metres_or_z_up_imports_and_is_reported() {
     assert!(sizes.len() == 4 && sizes.iter().all(|&c| c > 5000.0), "{sizes:?}");
 }
 
+/// Rewrites the mono WAV `wav` as 16-bit stereo: its samples on channel 0,
+/// silence on channel 1.
+fn make_stereo(wav: &Path) {
+    let w = dram_data::wav::read_mono(wav).unwrap();
+    let data_len = (4 * w.samples.len()) as u32;
+    let mut v = b"RIFF".to_vec();
+    v.extend_from_slice(&(36 + data_len).to_le_bytes());
+    v.extend_from_slice(b"WAVEfmt ");
+    v.extend_from_slice(&16u32.to_le_bytes());
+    v.extend_from_slice(&1u16.to_le_bytes());
+    v.extend_from_slice(&2u16.to_le_bytes());
+    v.extend_from_slice(&w.sample_rate.to_le_bytes());
+    v.extend_from_slice(&(4 * w.sample_rate).to_le_bytes());
+    v.extend_from_slice(&4u16.to_le_bytes());
+    v.extend_from_slice(&16u16.to_le_bytes());
+    v.extend_from_slice(b"data");
+    v.extend_from_slice(&data_len.to_le_bytes());
+    for s in &w.samples {
+        v.extend_from_slice(&((s * 32768.0).round().clamp(-32768.0, 32767.0) as i16).to_le_bytes());
+        v.extend_from_slice(&0i16.to_le_bytes());
+    }
+    std::fs::write(wav, v).unwrap();
+}
+
+/// A stereo WAV imports; the report names it with its channel count (a
+/// featurizer may read one channel where the energy features and the
+/// player average them: the caller warns), and its session's source says
+/// so. Mono WAVs are not named.
+#[test]
+fn a_stereo_wav_imports_and_is_reported() {
+    let d = tempfile::tempdir().unwrap();
+    let data = synth(d.path(), 2, 0.2, 3);
+    let dir = d.path().join("stereo");
+    copy_dir(&data, &dir);
+    let wav = dir.join("synth_001_main-agent.wav");
+    make_stereo(&wav);
+    assert_eq!(dram_data::wav::read_info(&wav).unwrap().channels, 2);
+    let out = d.path().join("stereo-out");
+    let r = import(ImportSource::Directory(dir), &out, &LogEnergy).unwrap();
+    let names: Vec<(&str, &[(PathBuf, u16)])> =
+        r.sessions.iter().map(|s| (s.name.as_str(), &s.multichannel_wavs[..])).collect();
+    assert_eq!(names, [("synth_000", &[][..]), ("synth_001", &[(wav, 2)][..])]);
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sessions/synth_001/meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["source"]["avatar"]["wav_channels"], 2, "{meta}");
+    assert!(meta["source"]["human"].get("wav_channels").is_none(), "{meta}");
+}
+
 #[test]
 fn opensmile_csv_features_import() {
     let d = tempfile::tempdir().unwrap();
