@@ -1305,6 +1305,24 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli features",
+        "NaN sample in a float WAV",
+        "exit 1",
+        "nan.wav: sample frame 800, channel 0",
+        Box::new(|f| {
+            // 0.1 s of 32-bit float mono at 16 kHz, a NaN at frame 800.
+            let samples: Vec<f32> = (0..1600).map(|i| if i == 800 { f32::NAN } else { 0.01 }).collect();
+            let mut w = b"RIFF".to_vec();
+            w.extend_from_slice(&(36 + 4 * samples.len() as u32).to_le_bytes());
+            w.extend_from_slice(b"WAVEfmt \x10\x00\x00\x00\x03\x00\x01\x00\x80\x3e\x00\x00\x00\xfa\x00\x00\x04\x00\x20\x00data");
+            w.extend_from_slice(&(4 * samples.len() as u32).to_le_bytes());
+            w.extend(samples.iter().flat_map(|v| v.to_le_bytes()));
+            let path = f.dir.join("nan.wav");
+            std::fs::write(&path, w).unwrap();
+            cli(vec!["features".into(), "--wav".into(), p(&path), "--out".into(), p(&f.dir.join("n.npy"))])
+        }),
+    );
+    add(
+        "cli features",
         "channel out of range",
         "exit 1",
         "channel",
