@@ -14,13 +14,31 @@
 //! `I_x(a, b)` is evaluated by its continued fraction (modified Lentz), on
 //! `x < (a + 1) / (a + b + 2)` directly and otherwise through
 //! `I_x(a, b) = 1 - I_{1-x}(b, a)`, with `1 - x` passed exactly where the
-//! caller knows it; `ln Gamma` by the Lanczos approximation (g = 7, 9 terms),
-//! and `ln B(a, b)` for one large argument by Stirling's series (see `ln_beta`).
-//! Accuracy against scipy is better than `1e-12` relative on the tested range.
+//! caller knows it and `ln x` taken as `log1p(-(1 - x))` near 1. For
+//! `a >= 15`, `b <= 1` and `1 - x < 0.29` (the t distribution with
+//! `df >= 30` and `t^2 < 0.41 df`) the lower tail is instead DiDonato and
+//! Morris' asymptotic expansion in `Gamma(b, z) / Gamma(b)`,
+//! `z = -(a + (b - 1) / 2) ln x` (see `inc_beta_large_a`): there `x` is
+//! within `~t^2 / df` of 1 and the continued fraction, fed the rounded `x`,
+//! loses a relative `~df eps / t^2` (3.5e-10 at `df = 1e6`, `t = 1.7`).
+//! `ln Gamma` is the Lanczos approximation (g = 7, 9 terms), and
+//! `ln B(a, b)` for one large argument Stirling's series (see `ln_beta`).
+//!
+//! Accuracy, measured against mpmath (40 digits) on 5,663 points with `df`
+//! in `[1, 1e6]` (whole and fractional), `|t|` in `[1e-3, 50]` and
+//! `p >= 1e-300`: the relative error of the two-tailed p-value is below
+//! `2e-13`, and below `6e-14` for `p >= 1e-100` (scipy 1.17's
+//! `2 stdtr(df, -|t|)`: `2.7e-13` and `5.5e-14` on the same points). It
+//! grows with `-ln p` as the problem's own conditioning does: a relative
+//! change of `t` by `eps` moves `p` by about `t^2 eps`, 3e-13 at `t = 37`.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::EvalError;
+
+/// From this `a` on (with `b <= 1`), the lower tail of `I_x(a, b)` for
+/// `x > 0.71` is the asymptotic expansion (`inc_beta_large_a`).
+const LARGE_A: f64 = 15.0;
 
 const LANCZOS_G: f64 = 7.0;
 const LANCZOS: [f64; 9] = [
@@ -73,6 +91,91 @@ fn ln_beta(a: f64, b: f64) -> f64 {
     ln_gamma(s) - d
 }
 
+/// `Gamma(b, z) / (e^-z z^b)` by Legendre's continued fraction (modified
+/// Lentz), for `0 < b <= 1` and `z >= 1`, where it converges quickly.
+fn upper_gamma_cf(b: f64, z: f64) -> f64 {
+    const TINY: f64 = 1e-300;
+    const MAX_ITER: usize = 10_000;
+    let mut bn = z + 1.0 - b;
+    let mut c = 1.0 / TINY;
+    let mut d = 1.0 / bn;
+    let mut h = d;
+    for i in 1..=MAX_ITER {
+        let i = i as f64;
+        let an = -i * (i - b);
+        bn += 2.0;
+        d = an * d + bn;
+        if d.abs() < TINY {
+            d = TINY;
+        }
+        c = bn + an / c;
+        if c.abs() < TINY {
+            c = TINY;
+        }
+        d = 1.0 / d;
+        let del = d * c;
+        h *= del;
+        if (del - 1.0).abs() < f64::EPSILON {
+            break;
+        }
+    }
+    h
+}
+
+/// `I_x(a, b)` for `a >= 15`, `b <= 1`, given `ln x`, by the asymptotic
+/// expansion of DiDonato and Morris (1992, TOMS 708 `BGRAT`; DLMF 8.17.22):
+/// with `nu = a + (b - 1) / 2`, `z = -nu ln x`,
+/// `I_x(a, b) = Gamma(a + b) / (Gamma(a) nu^b) e^-z z^b / Gamma(b) sum_n d_n J_n`,
+/// `J_0 = Gamma(b, z) / (e^-z z^b)` (the continued fraction), `J_n` and
+/// `d_n` by their recurrences in `1 / (4 nu^2)` and `(ln x)^2 / 4`.
+/// `None` where it does not apply (`z < 1`) or does not converge in 30 terms;
+/// the caller then uses the continued fraction.
+fn inc_beta_large_a(a: f64, b: f64, ln_x: f64) -> Option<f64> {
+    const TERMS: usize = 30;
+    let bm1 = b - 1.0;
+    let nu = a + 0.5 * bm1;
+    let z = -nu * ln_x;
+    if !(z >= 1.0 && z.is_finite()) {
+        return None;
+    }
+    let v = 0.25 / (nu * nu);
+    let t2 = 0.25 * ln_x * ln_x;
+    let mut j = upper_gamma_cf(b, z);
+    let mut sum = j;
+    // `pw` = t2^(n-1); `c[n-1]` = 1 / (2n + 1)!; `d[n-1]` = d_n.
+    let mut pw = 1.0;
+    let mut c = [0.0f64; TERMS];
+    let mut d = [0.0f64; TERMS];
+    let mut cn = 1.0;
+    for n in 1..=TERMS {
+        let n2 = 2.0 * (n - 1) as f64;
+        let bp2n = b + n2;
+        j = (bp2n * (bp2n + 1.0) * j + (z + bp2n + 1.0) * pw) * v;
+        pw *= t2;
+        cn /= (n2 + 2.0) * (n2 + 3.0);
+        c[n - 1] = cn;
+        let mut s = 0.0;
+        let mut coef = b - n as f64;
+        for i in 1..n {
+            s += coef * c[i - 1] * d[n - i - 1];
+            coef += b;
+        }
+        d[n - 1] = bm1 * cn + s / n as f64;
+        let dj = d[n - 1] * j;
+        sum += dj;
+        if sum <= 0.0 {
+            return None;
+        }
+        if dj.abs() <= 1e-17 * sum {
+            // ln[e^-z z^b / Gamma(b) * Gamma(a + b) / (Gamma(a) nu^b)], with
+            // ln(Gamma(a) / Gamma(a + b)) = ln B(a, b) - ln Gamma(b).
+            let ln_u = -z + b * z.ln() - ln_beta(a, b) - b * nu.ln();
+            return Some(ln_u.exp() * sum);
+        }
+    }
+    None
+}
+
 /// The continued fraction of `I_x(a, b)` (Numerical Recipes' `betacf`, modified Lentz).
 fn beta_cf(a: f64, b: f64, x: f64) -> f64 {
     const TINY: f64 = 1e-300;
@@ -122,12 +225,22 @@ fn inc_beta_xy(x: f64, y: f64, a: f64, b: f64) -> f64 {
     if y <= 0.0 {
         return 1.0;
     }
-    let ln_front = a * x.ln() + b * y.ln() - ln_beta(a, b);
-    let front = ln_front.exp();
+    // ln x and ln y from the smaller of the two (near 1, `x.ln()` of a
+    // rounded `x` costs an absolute `eps`, times `a` in the exponent).
+    let ln_x = if x > 0.5 { (-y).ln_1p() } else { x.ln() };
+    let ln_y = if y > 0.5 { (-x).ln_1p() } else { y.ln() };
+    let ln_front = a * ln_x + b * ln_y - ln_beta(a, b);
     if x < (a + 1.0) / (a + b + 2.0) {
-        (front * beta_cf(a, b, x) / a).clamp(0.0, 1.0)
+        if a >= LARGE_A
+            && b <= 1.0
+            && y < 0.29
+            && let Some(v) = inc_beta_large_a(a, b, ln_x)
+        {
+            return v.clamp(0.0, 1.0);
+        }
+        (ln_front.exp() * beta_cf(a, b, x) / a).clamp(0.0, 1.0)
     } else {
-        (1.0 - front * beta_cf(b, a, y) / b).clamp(0.0, 1.0)
+        (1.0 - ln_front.exp() * beta_cf(b, a, y) / b).clamp(0.0, 1.0)
     }
 }
 
@@ -327,6 +440,167 @@ mod tests {
         for (t, df, p, cdf) in cases {
             assert!(rel(student_t_two_tailed(t, df), p) < 1e-12, "t {t} df {df}: {}", student_t_two_tailed(t, df));
             assert!(rel(student_t_cdf(t, df), cdf) < 1e-12, "cdf t {t} df {df}");
+        }
+    }
+
+    /// `I_x(df / 2, 1 / 2)` by mpmath (40 digits) at `x = df / (df + t^2)`
+    /// of the exact f64 `t` and `df`, rounded to f64 (scipy 1.17's
+    /// `2 stdtr(df, -t)` agrees to `1.1e-13`): `(t, df, p)`, the grid
+    /// `df x |t|` without the points where `p < 1e-300`.
+    const P_REFERENCE: [(f64, f64, f64); 138] = [
+        (0.001, 1.0, 0.9993633804398389),
+        (0.3, 1.0, 0.8144528418445153),
+        (1.2, 1.0, 0.4422841232473911),
+        (1.7, 1.0, 0.33850605466066536),
+        (2.2, 1.0, 0.2715994975601837),
+        (3.0, 1.0, 0.20483276469913345),
+        (6.0, 1.0, 0.10513691342250686),
+        (12.0, 1.0, 0.05292935211917975),
+        (25.0, 1.0, 0.025451222695983662),
+        (37.0, 1.0, 0.017201752210866308),
+        (50.0, 1.0, 0.012730698201945593),
+        (0.001, 2.5, 0.9992763827207849),
+        (0.3, 2.5, 0.7873423714951973),
+        (1.2, 2.5, 0.33143883766587756),
+        (1.7, 2.5, 0.20561221715988384),
+        (2.2, 2.5, 0.13291398541966903),
+        (3.0, 2.5, 0.07257609554903184),
+        (6.0, 2.5, 0.0152817298855229),
+        (12.0, 2.5, 0.002836215030078324),
+        (25.0, 2.5, 0.00045859385474060753),
+        (37.0, 2.5, 0.00017246037445289408),
+        (50.0, 2.5, 8.130495084958721e-05),
+        (0.001, 10.0, 0.999221783374741),
+        (0.3, 10.0, 0.7703206075657986),
+        (1.2, 10.0, 0.2577963007243057),
+        (1.7, 10.0, 0.1199693459090204),
+        (2.2, 10.0, 0.05244106844935315),
+        (3.0, 10.0, 0.013343655022569578),
+        (6.0, 10.0, 0.0001321088603547856),
+        (12.0, 10.0, 2.921408824769987e-07),
+        (25.0, 10.0, 2.399392760063341e-10),
+        (37.0, 10.0, 4.949890965397113e-12),
+        (50.0, 10.0, 2.47431032930268e-13),
+        (0.001, 29.0, 0.9992089629783623),
+        (0.3, 29.0, 0.7663170933289678),
+        (1.2, 29.0, 0.23985112726462537),
+        (1.7, 29.0, 0.09983379148846938),
+        (2.2, 29.0, 0.035926759150682636),
+        (3.0, 29.0, 0.0054991921339034066),
+        (6.0, 29.0, 1.5927908426174665e-06),
+        (12.0, 29.0, 9.06070833313718e-13),
+        (25.0, 29.0, 3.589984472170515e-21),
+        (37.0, 29.0, 5.836741128543556e-26),
+        (50.0, 29.0, 1.0748623985572457e-29),
+        (0.001, 30.0, 0.9992087357664851),
+        (0.3, 30.0, 0.7662461052843528),
+        (1.2, 30.0, 0.2395303508896624),
+        (1.7, 30.0, 0.09947787558851688),
+        (2.2, 30.0, 0.03564843999683578),
+        (3.0, 30.0, 0.005389964065651946),
+        (6.0, 30.0, 1.3942768767204743e-06),
+        (12.0, 30.0, 5.580185415199256e-13),
+        (25.0, 30.0, 1.2091822381287026e-21),
+        (37.0, 30.0, 1.3605806291419865e-26),
+        (50.0, 30.0, 1.8715417659222714e-30),
+        (0.001, 31.0, 0.9992085231464964),
+        (0.3, 31.0, 0.7661796750110287),
+        (1.2, 31.0, 0.2392300850483051),
+        (1.7, 31.0, 0.09914485827904662),
+        (2.2, 31.0, 0.035388510901398905),
+        (3.0, 31.0, 0.005288746688991352),
+        (6.0, 31.0, 1.2270961952866998e-06),
+        (12.0, 31.0, 3.47792680041974e-13),
+        (25.0, 31.0, 4.1372866662881924e-22),
+        (37.0, 31.0, 3.2243628435323987e-27),
+        (50.0, 31.0, 3.3139692338600494e-31),
+        (0.001, 150.0, 0.9992034442630517),
+        (0.3, 150.0, 0.764592494388359),
+        (1.2, 150.0, 0.23203119430245006),
+        (1.7, 150.0, 0.09120351313699825),
+        (2.2, 150.0, 0.029336717806518465),
+        (3.0, 150.0, 0.0031622766083229162),
+        (6.0, 150.0, 1.4189209013246685e-08),
+        (12.0, 150.0, 1.1118086554433662e-23),
+        (25.0, 150.0, 2.3356895275959503e-55),
+        (37.0, 150.0, 2.6634629400142638e-77),
+        (50.0, 150.0, 1.9456116761595474e-95),
+        (0.001, 1000.0, 0.9992023150184527),
+        (0.3, 1000.0, 0.7642395041672441),
+        (1.2, 1000.0, 0.23042355232446707),
+        (1.7, 1000.0, 0.08944188695924005),
+        (2.2, 1000.0, 0.028035025326697886),
+        (3.0, 1000.0, 0.0027667090442381925),
+        (6.0, 1000.0, 2.755369173377469e-09),
+        (12.0, 1000.0, 4.324057386774527e-31),
+        (25.0, 1000.0, 1.5203541383321278e-107),
+        (37.0, 1000.0, 1.7300788809913061e-189),
+        (50.0, 1000.0, 2.758672412325165e-274),
+        (0.001, 10000.0, 0.9992021355190525),
+        (0.3, 10000.0, 0.7641833912293323),
+        (1.2, 10000.0, 0.23016776851689913),
+        (1.7, 10000.0, 0.08916202272770504),
+        (2.2, 10000.0, 0.02782968632673508),
+        (3.0, 10000.0, 0.0027064481899976662),
+        (6.0, 10000.0, 2.0416184729226155e-09),
+        (12.0, 10000.0, 5.979779607811325e-33),
+        (25.0, 10000.0, 7.443343762919751e-134),
+        (37.0, 10000.0, 5.622631235279516e-281),
+        (0.001, 50000.0, 0.9992021195615927),
+        (0.3, 50000.0, 0.7641784027569097),
+        (1.2, 50000.0, 0.23014502618050803),
+        (1.7, 50000.0, 0.08913714497790576),
+        (2.2, 50000.0, 0.027811452899559705),
+        (3.0, 50000.0, 0.002701125791954043),
+        (6.0, 50000.0, 1.986703524693797e-09),
+        (12.0, 50000.0, 3.94597789171026e-33),
+        (25.0, 50000.0, 4.2678204854892755e-137),
+        (37.0, 50000.0, 1.1524139532427809e-295),
+        (0.001, 100000.0, 0.9992021175668878),
+        (0.3, 100000.0, 0.7641777791903377),
+        (1.2, 100000.0, 0.2301421833196119),
+        (1.7, 100000.0, 0.08913403524866291),
+        (2.2, 100000.0, 0.02780917393906074),
+        (3.0, 100000.0, 0.002700460884064719),
+        (6.0, 100000.0, 1.9799294556017627e-09),
+        (12.0, 100000.0, 3.744505811956351e-33),
+        (25.0, 100000.0, 1.621776555207064e-137),
+        (37.0, 100000.0, 1.197462824342466e-297),
+        (0.001, 300000.0, 0.9992021162370818),
+        (0.3, 300000.0, 0.7641773634783613),
+        (1.2, 300000.0, 0.23014028807051493),
+        (1.7, 300000.0, 0.08913196209453762),
+        (2.2, 300000.0, 0.027807654658969748),
+        (3.0, 300000.0, 0.0027000176605188808),
+        (6.0, 300000.0, 1.975424470081029e-09),
+        (12.0, 300000.0, 3.6157375986681046e-33),
+        (25.0, 300000.0, 8.470514006277989e-138),
+        (37.0, 300000.0, 5.445805870242962e-299),
+        (0.001, 1000000.0, 0.9992021157716491),
+        (0.3, 1000000.0, 0.7641772179789942),
+        (1.2, 1000000.0, 0.23013962473172456),
+        (1.7, 1000000.0, 0.08913123649034876),
+        (2.2, 1000000.0, 0.02780712291602385),
+        (3.0, 1000000.0, 0.002699862541421797),
+        (6.0, 1000000.0, 1.9738498123544347e-09),
+        (12.0, 1000000.0, 3.57168512476509e-33),
+        (25.0, 1000000.0, 6.742358167543674e-138),
+        (37.0, 1000000.0, 1.8299730861802262e-299),
+    ];
+
+    #[test]
+    fn p_values_hold_the_documented_bound_over_df_and_t() {
+        // The module's bound: 2e-13 relative, 6e-14 for p >= 1e-100. The
+        // continued fraction alone, fed the rounded x = df / (df + t^2),
+        // was off by 3.5e-10 at df = 1e6 and t = 1.7.
+        for (t, df, p) in P_REFERENCE {
+            let e = rel(student_t_two_tailed(t, df), p);
+            assert!(
+                e < if p >= 1e-100 { 6e-14 } else { 2e-13 },
+                "t {t} df {df}: {} vs {p} ({e:.1e})",
+                student_t_two_tailed(t, df)
+            );
+            assert_eq!(student_t_two_tailed(-t, df), student_t_two_tailed(t, df));
         }
     }
 
