@@ -372,9 +372,54 @@ struct Base {
     joints: Vec<usize>,
 }
 
+/// Checks that every session lists the joints of the first, in its order: a
+/// plan names joints by their position in the pose (a probe's, its control's
+/// in another session and its swap donor's), so the positions must mean the
+/// same joints in every session. The error names the session and the joints
+/// that differ.
+fn check_same_joints(sessions: &[SessionRef<'_>]) -> Result<(), EvalError> {
+    let Some(first) = sessions.first() else { return Ok(()) };
+    let want = &first.data.meta.joints;
+    for s in &sessions[1..] {
+        let got = &s.data.meta.joints;
+        if got == want {
+            continue;
+        }
+        let quoted = |v: Vec<&String>| v.iter().map(|j| format!("`{j}`")).collect::<Vec<_>>().join(", ");
+        let extra: Vec<&String> = got.iter().filter(|j| !want.contains(j)).collect();
+        let missing: Vec<&String> = want.iter().filter(|j| !got.contains(j)).collect();
+        let what = if extra.is_empty() && missing.is_empty() && got.len() == want.len() {
+            let i = got.iter().zip(want).position(|(g, w)| g != w).unwrap_or(0);
+            format!("the same joints in another order (joint {i} is `{}`, in `{}` `{}`)", got[i], first.name, want[i])
+        } else {
+            let mut parts = Vec::new();
+            if !extra.is_empty() {
+                parts.push(format!("{} not in `{}`", quoted(extra), first.name));
+            }
+            if !missing.is_empty() {
+                parts.push(format!("{} of `{}` missing", quoted(missing), first.name));
+            }
+            if parts.is_empty() {
+                parts.push(format!("{} joints with repeats, `{}` has {}", got.len(), first.name, want.len()));
+            }
+            parts.join("; ")
+        };
+        return Err(EvalError::session(
+            s.name,
+            "meta.json: joints",
+            format!(
+                "{what}; every session of a reaction plan must list the joints of `{}` in its order (probes, controls and swaps name joints by position)",
+                first.name
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Plans the probes, controls and swaps of `sessions` (see the module
 /// documentation). Deterministic in the sessions and `opts`. Reads only the
-/// sessions' headers (metadata and events).
+/// sessions' headers (metadata and events). An error if the sessions do not
+/// all list the same joints in the same order.
 pub fn plan_probes<S: SessionSource + ?Sized>(sessions: &S, opts: &ReactionOptions) -> Result<ProbePlan, EvalError> {
     let headers: Vec<SessionRef<'_>> = (0..sessions.count()).map(|i| sessions.header(i)).collect();
     plan(&headers, opts)
@@ -385,6 +430,7 @@ fn plan(sessions: &[SessionRef<'_>], opts: &ReactionOptions) -> Result<ProbePlan
     for s in sessions {
         s.check_shapes()?;
     }
+    check_same_joints(sessions)?;
     let mut skipped = Vec::new();
     let mut bases: Vec<Base> = Vec::new();
     for (si, s) in sessions.iter().enumerate() {
@@ -1193,6 +1239,7 @@ pub fn reaction_score<S: SessionSource + ?Sized>(
         s.check_shapes()?;
         forecaster.check(s)?;
     }
+    check_same_joints(&headers)?;
     validate_plan(plan, &headers)?;
     let labels: Vec<Vec<TypeSet>> =
         headers.iter().map(|s| window_labels(&s.reaction_windows(&plan.options.response_types), s.frames())).collect();
@@ -1767,5 +1814,32 @@ mod tests {
             assert!(plan.probes.iter().all(|p| p.swap.is_none()));
             reaction_score(&crate::forecaster::Recording, &ss, &plan).unwrap();
         }
+    }
+
+    #[test]
+    fn sessions_with_other_joints_are_refused_by_name() {
+        // Probes, controls and swap donors name joints by position; a session
+        // listing other joints (or the same in another order) was planned
+        // and scored silently with its positions meaning other joints.
+        let data = hand_sessions();
+        let plan = plan_probes(&refs(&data), &ReactionOptions::default()).unwrap();
+        let j = data[0].meta.joints.clone();
+        let mut reordered = hand_sessions();
+        reordered[1].meta.joints.swap(0, 1);
+        let e = plan_probes(&refs(&reordered), &ReactionOptions::default()).unwrap_err();
+        assert!(
+            matches!(&e, EvalError::Session { session, field, .. } if session == "b" && field == "meta.json: joints"),
+            "{e:?}"
+        );
+        let e = e.to_string();
+        assert!(e.contains(&format!("another order (joint 0 is `{}`, in `a` `{}`)", j[1], j[0])), "{e}");
+        // The same sessions against a plan made for the consistent ones.
+        let e = reaction_score(&Recording, &refs(&reordered), &plan).unwrap_err().to_string();
+        assert!(e.starts_with("session `b`: meta.json: joints:"), "{e}");
+        let mut renamed = hand_sessions();
+        renamed[1].meta.joints[11] = "tail".into();
+        let e = plan_probes(&refs(&renamed), &ReactionOptions::default()).unwrap_err().to_string();
+        assert!(e.starts_with("session `b`: meta.json: joints:"), "{e}");
+        assert!(e.contains(&format!("`tail` not in `a`; `{}` of `a` missing", j[11])), "{e}");
     }
 }
