@@ -1134,9 +1134,30 @@ mod tests {
     /// every forward, as a training step's forward and backward share them).
     fn check_model_with(m: &Model, b: &Batch, shift: &[f32], drop: Option<Dropout>, seed: u64) -> Result<(), String> {
         let (g, dy) = grads_with(m, b, shift, drop);
-        let mut rng = Rng::new(seed);
         let mut ws = Workspace::new();
         ws.set_dropout(drop);
+        let loss = |m: &Model, b: &Batch, ws: &mut Workspace| (loss_shifted(m, b, shift, ws), ws.relu_pattern());
+        check_gradient(m, b, &g, &dy, &mut ws, &loss, seed)
+    }
+
+    /// The objective of a gradient check: its value at a model and batch
+    /// (f64), and the pattern of its kinks (relu on/off, ...) there.
+    type Objective<'a> = dyn Fn(&Model, &Batch, &mut Workspace) -> (f64, Vec<bool>) + 'a;
+
+    /// Directional central differences of `loss` against the analytic
+    /// parameter gradient `g` and avatar-pose input gradient `dy` (see
+    /// [`check_model`] for the directions and tolerance); a direction whose
+    /// segment changes the kink pattern is replaced by another.
+    fn check_gradient(
+        m: &Model,
+        b: &Batch,
+        g: &[f32],
+        dy: &[f32],
+        ws: &mut Workspace,
+        loss: &Objective<'_>,
+        seed: u64,
+    ) -> Result<(), String> {
+        let mut rng = Rng::new(seed);
         // f32 losses: a step of 3e-3 keeps the rounding noise of (lp - lm) / 2 eps
         // well inside the tolerance (at 1e-3 it reached it); the ReLU pattern
         // check below keeps the segment on one linear piece.
@@ -1156,11 +1177,9 @@ mod tests {
                     }
                 };
                 set(&mut probe, 1.0);
-                let lp = loss_shifted(&probe, b, shift, &mut ws);
-                let pattern_plus = ws.relu_pattern();
+                let (lp, pattern_plus) = loss(&probe, b, ws);
                 set(&mut probe, -1.0);
-                let lm = loss_shifted(&probe, b, shift, &mut ws);
-                let pattern_minus = ws.relu_pattern();
+                let (lm, pattern_minus) = loss(&probe, b, ws);
                 probe.params_mut()[t.range()].copy_from_slice(&base);
                 if pattern_plus != pattern_minus {
                     continue; // the segment crosses a relu kink: pick another direction
@@ -1182,7 +1201,7 @@ mod tests {
         let mut v: Vec<f64> = (0..b.y.len()).map(|_| rng.normal()).collect();
         let nv = v.iter().map(|x| x * x).sum::<f64>().sqrt();
         v.iter_mut().for_each(|x| *x /= nv);
-        let an: f64 = v.iter().zip(&dy).map(|(a, b)| a * *b as f64).sum();
+        let an: f64 = v.iter().zip(dy).map(|(a, b)| a * *b as f64).sum();
         let shifted = |sign: f64| {
             let mut bb = Batch {
                 seq: b.seq,
@@ -1197,8 +1216,7 @@ mod tests {
             }
             bb
         };
-        let fd = (loss_shifted(m, &shifted(1.0), shift, &mut ws) - loss_shifted(m, &shifted(-1.0), shift, &mut ws))
-            / (2.0 * eps);
+        let fd = (loss(m, &shifted(1.0), ws).0 - loss(m, &shifted(-1.0), ws).0) / (2.0 * eps);
         if (fd - an).abs() > 1e-2 * fd.abs().max(an.abs()) + 3e-4 {
             return Err(format!("avatar_pose input: analytic {an:e} vs finite difference {fd:e}"));
         }
@@ -1339,8 +1357,9 @@ mod tests {
 
     /// A gradient at `zm`: only the kinds with a monadic forecast take it,
     /// of the right length; it reaches the monadic network's parameters
-    /// only (the loss on `zm` does not depend on `f_d`); the finite-difference
-    /// check of the loss it comes from is `dram-train`'s objective test.
+    /// only (the loss on `zm` does not depend on `f_d`); its scale is
+    /// checked by finite differences in
+    /// `extra_gradients_match_finite_differences_of_functionals_of_zm_delta_zd`.
     #[test]
     fn a_gradient_at_zm_reaches_the_monadic_network_only() {
         let k = dram_kernels::kernels();
@@ -1378,8 +1397,9 @@ mod tests {
     }
 
     /// A gradient at `delta`: DRAM only, of the right length; it reaches
-    /// both networks (delta depends on zd - zm); the finite-difference
-    /// check of the penalty it comes from is `dram-train`'s objective test.
+    /// both networks (delta depends on zd - zm); its scale is checked by
+    /// finite differences in
+    /// `extra_gradients_match_finite_differences_of_functionals_of_zm_delta_zd`.
     #[test]
     fn a_gradient_at_delta_reaches_both_networks_of_dram_only() {
         let k = dram_kernels::kernels();
@@ -1418,8 +1438,9 @@ mod tests {
     /// A gradient at `zd`: only the kinds with a monadic network feeding a
     /// dyadic one take it, of the right length. For `dram_no_attention`,
     /// whose output is `zd`, it is exactly a gradient at the output; for
-    /// DRAM it reaches both networks (`zd` reads `zm`). The finite-difference
-    /// check of the loss it comes from is `dram-train`'s objective test.
+    /// DRAM it reaches both networks (`zd` reads `zm`). Its scale is checked
+    /// by finite differences in
+    /// `extra_gradients_match_finite_differences_of_functionals_of_zm_delta_zd`.
     #[test]
     fn a_gradient_at_zd_is_the_dyadic_forecasts_own() {
         let k = dram_kernels::kernels();
@@ -1451,6 +1472,120 @@ mod tests {
             let short = ExtraGrads { dzd: Some(&dzd[1..]), ..ExtraGrads::default() };
             let e = m.backward_with(k, b.seq, &mut ws, &zero, short, &mut g, None).unwrap_err();
             assert!(e.to_string().contains("dzd"), "{e}");
+        }
+    }
+
+    /// Weights `w` of the linear functionals `sum(w * zm)`, `sum(w * delta)`
+    /// and `sum(w * zd)` of the intermediate outputs (`None`: not in the
+    /// objective), each `[B, T, p]`.
+    #[derive(Clone, Default)]
+    struct Functionals {
+        zm: Option<Vec<f32>>,
+        delta: Option<Vec<f32>>,
+        zd: Option<Vec<f32>>,
+    }
+
+    impl Functionals {
+        fn extra(&self) -> ExtraGrads<'_> {
+            ExtraGrads { dzm: self.zm.as_deref(), ddelta: self.delta.as_deref(), dzd: self.zd.as_deref() }
+        }
+    }
+
+    /// The MSE of the forecast plus the functionals `f` of the intermediate
+    /// outputs (in f64), and the kinks there: the relu pattern and, for
+    /// DRAM, the signs of `zd - zm` (`delta = tanh|zd - zm|`).
+    fn loss_with_functionals(m: &Model, b: &Batch, f: &Functionals, ws: &mut Workspace) -> (f64, Vec<bool>) {
+        let mut l = loss_shifted(m, b, &[], ws);
+        let dot = |w: &Option<Vec<f32>>, x: &[f32]| {
+            w.as_ref().map_or(0.0, |w| w.iter().zip(x).map(|(&a, &b)| a as f64 * b as f64).sum::<f64>())
+        };
+        l += dot(&f.zm, ws.zm()) + dot(&f.delta, ws.delta()) + dot(&f.zd, ws.zd());
+        let mut pattern = ws.relu_pattern();
+        if m.config().kind == Kind::Dram {
+            pattern.extend(ws.zd().iter().zip(ws.zm()).map(|(d, m)| d > m));
+        }
+        (l, pattern)
+    }
+
+    /// The analytic gradient of [`loss_with_functionals`] of `f`, its
+    /// extra gradients passed to [`Model::backward_with`] as `given` says.
+    fn grads_with_functionals(m: &Model, b: &Batch, given: &Functionals) -> (Vec<f32>, Vec<f32>) {
+        let k = dram_kernels::kernels();
+        let mut ws = Workspace::new();
+        let mut out = vec![0.0f32; b.target.len()];
+        m.forward(k, b.seq, &b.inputs(), &mut ws, &mut out).unwrap();
+        let mut dout = vec![0.0f32; out.len()];
+        mse_backward(LossDims::new(b.seq.batch, b.seq.time, 8), &out, &b.target, None, 1.0, &mut dout, None).unwrap();
+        let mut g = vec![0.0f32; m.params().len()];
+        let mut dy = vec![0.0f32; b.y.len()];
+        m.backward_with(k, b.seq, &mut ws, &dout, given.extra(), &mut g, Some(&mut dy)).unwrap();
+        (g, dy)
+    }
+
+    /// The finite-difference check of the objective `f` against the
+    /// gradient computed with the extra gradients `given`.
+    fn check_functionals(m: &Model, b: &Batch, f: &Functionals, given: &Functionals, seed: u64) -> Result<(), String> {
+        let (g, dy) = grads_with_functionals(m, b, given);
+        let loss = |m: &Model, b: &Batch, ws: &mut Workspace| loss_with_functionals(m, b, f, ws);
+        check_gradient(m, b, &g, &dy, &mut Workspace::new(), &loss, seed)
+    }
+
+    /// The scale of the extra gradients: `dzm`, `ddelta` and `dzd` are the
+    /// gradients of `sum(w * zm)`, `sum(w * delta)` and `sum(w * zd)` (random
+    /// `w`), each with the MSE of the output and all three together, by
+    /// central differences of the f32 model (loss in f64, [`check_model`]'s
+    /// tolerance) through every parameter tensor and the avatar-pose input:
+    /// DRAM and DRAM w/o attention, TCN and LSTM, plain and residual. An
+    /// extra gradient passed at twice its scale, or not at all, fails it.
+    #[test]
+    fn extra_gradients_match_finite_differences_of_functionals_of_zm_delta_zd() {
+        let mut rng = Rng::new(31);
+        let n = 2 * 5 * 8;
+        let mut w = || Some(rng.vec_f32(n, -0.3, 0.3));
+        let (wm, wd, wz) = (w(), w(), w());
+        for variant in [Variant::Tcn, Variant::Lstm] {
+            for kind in [Kind::Dram, Kind::DramNoAttention] {
+                for residual in [false, true] {
+                    let mut c = tiny(kind, variant);
+                    c.residual = residual;
+                    let m = model_of(c, 31, 0.4);
+                    let b = Batch::random(2, 5, 31);
+                    let dram = kind == Kind::Dram;
+                    if dram {
+                        // Seeds with every |zd - zm| away from the kink of
+                        // delta = tanh|zd - zm|: an element within a step's
+                        // reach of 0 makes nearly every direction cross it.
+                        let (mut ws, mut out) = (Workspace::new(), vec![0.0f32; n]);
+                        m.forward(dram_kernels::kernels(), b.seq, &b.inputs(), &mut ws, &mut out).unwrap();
+                        assert!(ws.zd().iter().zip(ws.zm()).all(|(d, m)| (d - m).abs() > 0.03), "{variant} {residual}");
+                    }
+                    let mut cases = vec![
+                        ("zm", Functionals { zm: wm.clone(), ..Functionals::default() }),
+                        ("zd", Functionals { zd: wz.clone(), ..Functionals::default() }),
+                    ];
+                    if dram {
+                        cases.push(("delta", Functionals { delta: wd.clone(), ..Functionals::default() }));
+                    }
+                    let all =
+                        Functionals { zm: wm.clone(), delta: if dram { wd.clone() } else { None }, zd: wz.clone() };
+                    cases.push(("all three", all));
+                    for (name, f) in &cases {
+                        check_functionals(&m, &b, f, f, 34)
+                            .unwrap_or_else(|e| panic!("{kind} {variant} residual {residual}, {name}: {e}"));
+                    }
+                    // The check sees each extra gradient's scale: twice it, or none, fails.
+                    for (name, f) in cases.iter().filter(|(n, _)| *n != "all three") {
+                        let twice = |v: &Option<Vec<f32>>| v.as_ref().map(|v| v.iter().map(|x| 2.0 * x).collect());
+                        let doubled = Functionals { zm: twice(&f.zm), delta: twice(&f.delta), zd: twice(&f.zd) };
+                        for (what, given) in [("doubled", doubled), ("dropped", Functionals::default())] {
+                            assert!(
+                                check_functionals(&m, &b, f, &given, 34).is_err(),
+                                "{kind} {variant} residual {residual}: the {what} gradient at {name} passed"
+                            );
+                        }
+                    }
+                }
+            }
         }
     }
 
