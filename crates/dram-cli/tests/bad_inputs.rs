@@ -1313,7 +1313,9 @@ fn rows() -> Vec<Row> {
             let samples: Vec<f32> = (0..1600).map(|i| if i == 800 { f32::NAN } else { 0.01 }).collect();
             let mut w = b"RIFF".to_vec();
             w.extend_from_slice(&(36 + 4 * samples.len() as u32).to_le_bytes());
-            w.extend_from_slice(b"WAVEfmt \x10\x00\x00\x00\x03\x00\x01\x00\x80\x3e\x00\x00\x00\xfa\x00\x00\x04\x00\x20\x00data");
+            w.extend_from_slice(
+                b"WAVEfmt \x10\x00\x00\x00\x03\x00\x01\x00\x80\x3e\x00\x00\x00\xfa\x00\x00\x04\x00\x20\x00data",
+            );
             w.extend_from_slice(&(4 * samples.len() as u32).to_le_bytes());
             w.extend(samples.iter().flat_map(|v| v.to_le_bytes()));
             let path = f.dir.join("nan.wav");
