@@ -1137,7 +1137,7 @@ mod tests {
         let mut ws = Workspace::new();
         ws.set_dropout(drop);
         let loss = |m: &Model, b: &Batch, ws: &mut Workspace| (loss_shifted(m, b, shift, ws), ws.relu_pattern());
-        check_gradient(m, b, &g, &dy, &mut ws, &loss, seed)
+        check_gradient(m, b, &g, &dy, &mut ws, &loss, seed, 3e-4)
     }
 
     /// The objective of a gradient check: its value at a model and batch
@@ -1146,8 +1146,11 @@ mod tests {
 
     /// Directional central differences of `loss` against the analytic
     /// parameter gradient `g` and avatar-pose input gradient `dy` (see
-    /// [`check_model`] for the directions and tolerance); a direction whose
-    /// segment changes the kink pattern is replaced by another.
+    /// [`check_model`] for the directions), to `1e-2` relative plus `atol`
+    /// (the f32 forward's rounding noise in the difference quotient, which
+    /// grows with the objective's size); a direction whose segment changes
+    /// the kink pattern is replaced by another.
+    #[allow(clippy::too_many_arguments)]
     fn check_gradient(
         m: &Model,
         b: &Batch,
@@ -1156,6 +1159,7 @@ mod tests {
         ws: &mut Workspace,
         loss: &Objective<'_>,
         seed: u64,
+        atol: f64,
     ) -> Result<(), String> {
         let mut rng = Rng::new(seed);
         // f32 losses: a step of 3e-3 keeps the rounding noise of (lp - lm) / 2 eps
@@ -1185,7 +1189,7 @@ mod tests {
                     continue; // the segment crosses a relu kink: pick another direction
                 }
                 let fd = (lp - lm) / (2.0 * eps);
-                if (fd - an).abs() > 1e-2 * fd.abs().max(an.abs()) + 3e-4 {
+                if (fd - an).abs() > 1e-2 * fd.abs().max(an.abs()) + atol {
                     return Err(format!("{}: analytic {an:e} vs finite difference {fd:e}", t.name));
                 }
                 checked += 1;
@@ -1217,7 +1221,7 @@ mod tests {
             bb
         };
         let fd = (loss(m, &shifted(1.0), ws).0 - loss(m, &shifted(-1.0), ws).0) / (2.0 * eps);
-        if (fd - an).abs() > 1e-2 * fd.abs().max(an.abs()) + 3e-4 {
+        if (fd - an).abs() > 1e-2 * fd.abs().max(an.abs()) + atol {
             return Err(format!("avatar_pose input: analytic {an:e} vs finite difference {fd:e}"));
         }
         Ok(())
@@ -1527,7 +1531,11 @@ mod tests {
     fn check_functionals(m: &Model, b: &Batch, f: &Functionals, given: &Functionals, seed: u64) -> Result<(), String> {
         let (g, dy) = grads_with_functionals(m, b, given);
         let loss = |m: &Model, b: &Batch, ws: &mut Workspace| loss_with_functionals(m, b, f, ws);
-        check_gradient(m, b, &g, &dy, &mut Workspace::new(), &loss, seed)
+        // The objective (about -3.6 here, against an MSE below 1) carries
+        // more f32 rounding into (lp - lm) / 2 eps: 3.7e-4 of it on the
+        // scalar tier along a direction whose derivative is 9e-4. A doubled
+        // or dropped extra gradient is off by 1e-2 or more.
+        check_gradient(m, b, &g, &dy, &mut Workspace::new(), &loss, seed, 1e-3)
     }
 
     /// The scale of the extra gradients: `dzm`, `ddelta` and `dzd` are the
