@@ -117,6 +117,16 @@ pub(crate) fn synth(a: &crate::SynthArgs) -> Result<(), String> {
     Ok(())
 }
 
+/// A `--joint-map` argument: a JSON map file if one exists at that path,
+/// else the name of a built-in map.
+pub(crate) fn map_choice(m: &str) -> Result<MapChoice, String> {
+    Ok(if Path::new(m).is_file() {
+        MapChoice::Custom(JointMap::read(Path::new(m)).map_err(|e| e.to_string())?)
+    } else {
+        MapChoice::Named(m.to_string())
+    })
+}
+
 pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     let source = if a.input.is_file() {
         ImportSource::Manifest(a.input.clone())
@@ -133,11 +143,7 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     opts.split.test_fraction = a.test_fraction;
     opts.split.validation_fraction = a.val_fraction;
     if let Some(m) = &a.joint_map {
-        opts.joint_map = if Path::new(m).is_file() {
-            MapChoice::Custom(JointMap::read(Path::new(m)).map_err(|e| e.to_string())?)
-        } else {
-            MapChoice::Named(m.clone())
-        };
+        opts.joint_map = map_choice(m)?;
     }
     let f = featurizer(&a.features)?;
     let t = std::time::Instant::now();

@@ -105,6 +105,8 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
         ));
     }
     crate::sessions::refuse_session_dir(&a.out)?;
+    // The rig and its map are checked before anything runs or is written.
+    let rig = a.bvh_onto.as_deref().map(|r| rig_map(&s, r, a.joint_map.as_deref())).transpose()?;
     let f = forecast_drawn(&model, ratio, &s.streams(), mode, !a.raw_feedback)?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let (t, p) = (s.s.frames(), model.config().p);
@@ -118,14 +120,17 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
         npy::write(&a.out.join("dyadic_pose.npy"), &arr(n.dyadic.clone())?).map_err(|e| e.to_string())?;
     }
     if let Some(bvh) = &a.bvh {
-        write_bvh(&s, &f.pose, bvh)?;
+        match &rig {
+            Some((template, map)) => write_bvh_onto(&s, &f.pose, template, map, bvh)?,
+            None => write_bvh(&s, &f.pose, bvh)?,
+        }
     }
     let summary = serde_json::json!({
         "frames": t, "first_forecast": f.first_forecast, "mode": if a.teacher_forced { "teacher_forced" } else { "autoregressive" },
         "avatar_pose": a.out.join("avatar_pose.npy"), "delta": f.delta.as_ref().map(|_| a.out.join("delta.npy")),
         "monadic_pose": f.networks.as_ref().map(|_| a.out.join("monadic_pose.npy")),
         "dyadic_pose": f.networks.as_ref().map(|_| a.out.join("dyadic_pose.npy")),
-        "bvh": a.bvh, "fps": s.fps(), "model_fps": model.config().fps,
+        "bvh": a.bvh, "bvh_onto": a.bvh_onto, "fps": s.fps(), "model_fps": model.config().fps,
     });
     if a.json {
         println!("{summary}");
@@ -190,5 +195,57 @@ pub(crate) fn write_bvh(s: &crate::sessions::Loaded, poses: &[f32], path: &Path)
     dram_data::fk::normalize_poses(&mut q);
     let bvh = dram_data::retarget::model_bvh(skel, &q, s.fps(), &dram_data::retarget::ModelBvhOptions::default())
         .map_err(|e| e.to_string())?;
+    dram_data::bvh::write(path, &bvh, 4).map_err(|e| e.to_string())
+}
+
+/// Reads the BVH `rig` and maps the model joints onto it: with `joint_map`
+/// (a built-in name or a JSON map file) if given; else onto the joints the
+/// session was imported from (its `meta.json` source), if the rig has them
+/// all; else with the first built-in map that fits. Errors name the rig.
+pub(crate) fn rig_map(
+    s: &crate::sessions::Loaded,
+    rig: &Path,
+    joint_map: Option<&str>,
+) -> Result<(dram_data::bvh::Bvh, dram_data::jointmap::ResolvedMap), String> {
+    use dram_data::jointmap::{JointMap, MapChoice, resolve};
+    let template = dram_data::bvh::read(rig).map_err(|e| e.to_string())?;
+    let source = s.s.meta.extra.get("source");
+    let cm_per_unit = source.and_then(|v| v["cm_per_unit"].as_f64()).filter(|c| *c > 0.0).unwrap_or(1.0);
+    let choice = match joint_map {
+        Some(m) => crate::cmd_data::map_choice(m)?,
+        None => {
+            let recorded: Option<Vec<Vec<String>>> = source
+                .and_then(|v| v["avatar"]["source_joints"].as_array())
+                .filter(|a| a.len() == dram_data::MODEL_JOINTS.len())
+                .and_then(|a| a.iter().map(|n| n.as_str().map(|n| vec![n.to_string()])).collect());
+            let has_all = |names: &[Vec<String>]| names.iter().all(|n| template.joints.iter().any(|j| j.name == n[0]));
+            match recorded.filter(|r| has_all(r)) {
+                Some(joints) => MapChoice::Custom(JointMap {
+                    name: "the session's source joints".into(),
+                    joints,
+                    tips: Default::default(),
+                }),
+                None => MapChoice::Auto,
+            }
+        }
+    };
+    let map = resolve(&template, &choice, cm_per_unit).map_err(|e| e.at(rig).to_string())?;
+    Ok((template, map))
+}
+
+/// Writes poses `[T, p]` as a BVH on `template`'s skeleton through `map`
+/// (from [`rig_map`]): each model joint's rotation goes to the joint the map
+/// names, every other channel keeps the template's first frame (see
+/// `dram_data::retarget::retarget_bvh`).
+pub(crate) fn write_bvh_onto(
+    s: &crate::sessions::Loaded,
+    poses: &[f32],
+    template: &dram_data::bvh::Bvh,
+    map: &dram_data::jointmap::ResolvedMap,
+    path: &Path,
+) -> Result<(), String> {
+    let mut q = poses.to_vec();
+    dram_data::fk::normalize_poses(&mut q);
+    let bvh = dram_data::retarget::retarget_bvh(template, map, &q, s.fps()).map_err(|e| e.to_string())?;
     dram_data::bvh::write(path, &bvh, 4).map_err(|e| e.to_string())
 }

@@ -532,6 +532,17 @@ struct ForecastArgs {
     /// Also write the forecast as a BVH on the session's skeleton.
     #[arg(long)]
     bvh: Option<PathBuf>,
+    /// With --bvh: write the forecast onto this BVH's skeleton instead (say
+    /// the take's own avatar BVH): all its joints, offsets and channel orders;
+    /// the joints and root position the model does not forecast keep its
+    /// first frame.
+    #[arg(long, requires = "bvh")]
+    bvh_onto: Option<PathBuf>,
+    /// With --bvh-onto: the joint map onto it (a built-in name or a JSON map
+    /// file); by default the joints the session was imported from, else the
+    /// first built-in map that fits.
+    #[arg(long, requires = "bvh_onto")]
+    joint_map: Option<String>,
     /// Feed back the raw outputs, as MODEL.md does (default: renormalised unit quaternions).
     #[arg(long)]
     raw_feedback: bool,

@@ -1190,6 +1190,36 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli forecast",
+        "`--bvh-onto` a rig without the model's joints",
+        "exit 1",
+        "rig.bvh: joint map",
+        Box::new(|f| {
+            let take = std::fs::read_dir(f.dir.join("synth"))
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .find(|p| p.to_string_lossy().ends_with("_main-agent.bvh"))
+                .unwrap();
+            let text =
+                std::fs::read_to_string(take).unwrap().replace("l_wrist", "l_hand_x").replace("l_elbow", "l_forearm_x");
+            let rig = f.dir.join("rig.bvh");
+            std::fs::write(&rig, text).unwrap();
+            cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("fc_rig")),
+                "--bvh".into(),
+                p(&f.dir.join("x.bvh")),
+                "--bvh-onto".into(),
+                p(&rig),
+            ])
+        }),
+    );
+    add(
+        "cli forecast",
         "BVH for a session without a skeleton",
         "exit 1",
         "no skeleton",

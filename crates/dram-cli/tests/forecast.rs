@@ -64,3 +64,94 @@ fn forecast_writes_the_pose_delta_and_each_networks_forecast() {
         }
     }
 }
+
+/// `--bvh-onto RIG`: the forecast written onto the take's own avatar BVH
+/// keeps every joint of the rig (its names, offsets and channels) and reads
+/// back, through the joint map the session was imported with, as the
+/// forecast's poses; the root keeps the rig's first frame. A rig without
+/// the model's joints is refused naming the rig, and `--bvh-onto` needs
+/// `--bvh`.
+#[test]
+fn forecast_onto_the_takes_own_bvh_reads_back_as_the_forecast() {
+    use dram_data::jointmap::{MapChoice, resolve};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let data = small_dataset(d, 5, "data", 30.0);
+    let session = data.join("sessions/synth_000");
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(session.join("meta.json")).unwrap()).unwrap();
+    let rig = std::path::PathBuf::from(meta["source"]["avatar"]["bvh"].as_str().unwrap());
+    let model = d.join("m.st");
+    ok(dram()
+        .args(["train", "--sessions"])
+        .arg(&data)
+        .args(["--kind", "avatar_monadic"])
+        .args(TINY_TRAINING)
+        .arg("--out")
+        .arg(&model));
+    let out = d.join("fc");
+    let written = d.join("onto.bvh");
+    let j = forecast(
+        &model,
+        &session,
+        &out,
+        &["--seed-frames", "20", "--bvh", written.to_str().unwrap(), "--bvh-onto", rig.to_str().unwrap()],
+    );
+    assert_eq!(j["bvh_onto"].as_str(), rig.to_str(), "{j}");
+    let pose = npy::read(&out.join("avatar_pose.npy")).unwrap();
+    let template = dram_data::bvh::read(&rig).unwrap();
+    let back = dram_data::bvh::read(&written).unwrap();
+    let names = |b: &dram_data::bvh::Bvh| b.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&back), names(&template));
+    assert_eq!(back.frames, pose.rows);
+    assert!((back.frame_time - 1.0 / 30.0).abs() < 1e-9, "{}", back.frame_time);
+    // The root's channels (position and rotation) are the rig's first frame.
+    let c = template.channel_count();
+    let root = template.joints[0].channels.len();
+    for t in [0, back.frames / 2, back.frames - 1] {
+        for k in 0..root {
+            assert!((back.motion[t * c + k] - template.motion[k]).abs() < 1e-3, "frame {t}, root channel {k}");
+        }
+    }
+    let map = resolve(&back, &MapChoice::Auto, 1.0).unwrap();
+    let got = map.model_poses(&back).unwrap();
+    assert_eq!(got.len(), pose.data.len());
+    let mut q = pose.data.clone();
+    dram_data::fk::normalize_poses(&mut q);
+    for (i, (a, b)) in got.chunks(4).zip(q.chunks(4)).enumerate() {
+        let dot: f32 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+        assert!(dot.abs() > 1.0 - 1e-4, "frame {}, joint {}: {a:?} against the forecast's {b:?}", i / 12, i % 12);
+    }
+    // A rig without the model's joints, and --bvh-onto without --bvh.
+    let bad = d.join("bad.bvh");
+    let text = std::fs::read_to_string(&rig).unwrap().replace("r_wrist", "r_hand_x").replace("r_elbow", "r_forearm_x");
+    std::fs::write(&bad, text).unwrap();
+    let o = dram()
+        .args(["forecast", "--model"])
+        .arg(&model)
+        .arg("--session")
+        .arg(&session)
+        .arg("--out")
+        .arg(d.join("fc_bad"))
+        .arg("--bvh")
+        .arg(d.join("x.bvh"))
+        .arg("--bvh-onto")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("bad.bvh") && err.contains("joint map"), "{err}");
+    assert!(!d.join("x.bvh").exists() && !d.join("fc_bad").exists(), "checked before anything is written");
+    let o = dram()
+        .args(["forecast", "--model"])
+        .arg(&model)
+        .arg("--session")
+        .arg(&session)
+        .arg("--out")
+        .arg(d.join("fc_nobvh"))
+        .arg("--bvh-onto")
+        .arg(&rig)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+}
