@@ -123,35 +123,19 @@ fn forecast_onto_the_takes_own_bvh_reads_back_as_the_forecast() {
         assert!(dot.abs() > 1.0 - 1e-4, "frame {}, joint {}: {a:?} against the forecast's {b:?}", i / 12, i % 12);
     }
     // A rig without the model's joints, and --bvh-onto without --bvh.
+    let run = |out: &str, extra: &[&std::ffi::OsStr]| {
+        let mut cmd = dram();
+        cmd.args(["forecast", "--model"]).arg(&model).arg("--session").arg(&session).arg("--out").arg(d.join(out));
+        cmd.args(extra).output().unwrap()
+    };
     let bad = d.join("bad.bvh");
     let text = std::fs::read_to_string(&rig).unwrap().replace("r_wrist", "r_hand_x").replace("r_elbow", "r_forearm_x");
     std::fs::write(&bad, text).unwrap();
-    let o = dram()
-        .args(["forecast", "--model"])
-        .arg(&model)
-        .arg("--session")
-        .arg(&session)
-        .arg("--out")
-        .arg(d.join("fc_bad"))
-        .arg("--bvh")
-        .arg(d.join("x.bvh"))
-        .arg("--bvh-onto")
-        .arg(&bad)
-        .output()
-        .unwrap();
+    let x = d.join("x.bvh");
+    let o = run("fc_bad", &["--bvh".as_ref(), x.as_os_str(), "--bvh-onto".as_ref(), bad.as_os_str()]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("bad.bvh") && err.contains("joint map"), "{err}");
-    assert!(!d.join("x.bvh").exists() && !d.join("fc_bad").exists(), "checked before anything is written");
-    let o = dram()
-        .args(["forecast", "--model"])
-        .arg(&model)
-        .arg("--session")
-        .arg(&session)
-        .arg("--out")
-        .arg(d.join("fc_nobvh"))
-        .arg("--bvh-onto")
-        .arg(&rig)
-        .output()
-        .unwrap();
+    assert!(!x.exists() && !d.join("fc_bad").exists(), "checked before anything is written");
+    let o = run("fc_nobvh", &["--bvh-onto".as_ref(), rig.as_os_str()]);
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
 }
