@@ -198,13 +198,18 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
 }
 
 pub(crate) fn features(a: &crate::FeaturesArgs) -> Result<(), String> {
+    crate::outputs::check_file("--out", &a.out)?;
+    a.csv.as_deref().map(|c| crate::outputs::check_file("--csv", c)).transpose()?;
     let w = dram_audio::read_wav(&a.wav, a.channel).map_err(|e| e.to_string())?;
     let f = dram_audio::extract(&w, a.fps).map_err(|e| e.to_string())?;
     let arr = npy::Array2::new(f.frames, dram_audio::NUM_LLD, f.data.clone()).map_err(|e| e.to_string())?;
-    npy::write(&a.out, &arr).map_err(|e| e.to_string())?;
+    // If the CSV cannot be written, the .npy does not stay either.
+    let mut out = crate::outputs::Outputs::default();
+    out.write(&a.out, |p| npy::write(p, &arr).map_err(|e| e.to_string()))?;
     if let Some(csv) = &a.csv {
-        f.write_csv(csv).map_err(|e| e.to_string())?;
+        out.write(csv, |p| f.write_csv(p).map_err(|e| e.to_string()))?;
     }
+    out.keep();
     let json = serde_json::json!({"wav": a.wav, "out": a.out, "csv": a.csv, "frames": f.frames, "fps": f.fps, "dims": dram_audio::NUM_LLD, "seconds": w.duration_seconds()});
     if a.json {
         println!("{json}");

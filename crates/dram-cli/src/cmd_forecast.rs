@@ -105,26 +105,53 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
         ));
     }
     crate::sessions::refuse_session_dir(&a.out)?;
-    // The rig and its map are checked before anything runs or is written.
+    // The output paths, the rig and its map are checked before anything
+    // runs or is written; if a write fails, the files written are removed.
+    crate::outputs::check_dir("--out", &a.out)?;
+    if let Some(bvh) = &a.bvh {
+        crate::outputs::check_file("--bvh", bvh)?;
+    }
     let rig = a.bvh_onto.as_deref().map(|r| rig_map(&s, r, a.joint_map.as_deref())).transpose()?;
     let f = forecast_drawn(&model, ratio, &s.streams(), mode, !a.raw_feedback)?;
-    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let mut out = crate::outputs::Outputs::default();
+    out.create_dir("--out", &a.out)?;
     let (t, p) = (s.s.frames(), model.config().p);
-    let arr = |v: Vec<f32>| Array2::new(t, p, v).map_err(|e| e.to_string());
-    npy::write(&a.out.join("avatar_pose.npy"), &arr(f.pose.clone())?).map_err(|e| e.to_string())?;
-    if let Some(d) = f.delta.clone() {
-        npy::write(&a.out.join("delta.npy"), &arr(d)?).map_err(|e| e.to_string())?;
+    let npy = |name: &str, v: &[f32]| -> (std::path::PathBuf, Result<Array2, String>) {
+        (a.out.join(name), Array2::new(t, p, v.to_vec()).map_err(|e| e.to_string()))
+    };
+    let mut arrays = vec![npy("avatar_pose.npy", &f.pose)];
+    if let Some(d) = &f.delta {
+        arrays.push(npy("delta.npy", d));
     }
     if let Some(n) = &f.networks {
-        npy::write(&a.out.join("monadic_pose.npy"), &arr(n.monadic.clone())?).map_err(|e| e.to_string())?;
-        npy::write(&a.out.join("dyadic_pose.npy"), &arr(n.dyadic.clone())?).map_err(|e| e.to_string())?;
+        arrays.push(npy("monadic_pose.npy", &n.monadic));
+        arrays.push(npy("dyadic_pose.npy", &n.dyadic));
+    }
+    for (path, arr) in arrays {
+        let arr = arr?;
+        out.write(&path, |p| npy::write(p, &arr).map_err(|e| e.to_string()))?;
     }
     if let Some(bvh) = &a.bvh {
-        match &rig {
-            Some((template, map)) => write_bvh_onto(&s, &f.pose, template, map, bvh)?,
-            None => write_bvh(&s, &f.pose, bvh)?,
+        out.write(bvh, |p| match &rig {
+            Some((template, map)) => write_bvh_onto(&s, &f.pose, template, map, p),
+            None => write_bvh(&s, &f.pose, p),
+        })?;
+    }
+    // What an earlier forecast into this directory left and this model does
+    // not write (delta.npy of DRAM before a baseline's forecast) would be
+    // read as this forecast's (`dram render --forecast`).
+    for stale in ["delta.npy", "monadic_pose.npy", "dyadic_pose.npy"] {
+        let path = a.out.join(stale);
+        let wrote = match stale {
+            "delta.npy" => f.delta.is_some(),
+            _ => f.networks.is_some(),
+        };
+        if !wrote && path.is_file() {
+            std::fs::remove_file(&path)
+                .map_err(|e| format!("{}: an earlier forecast's, not removed: {e}", path.display()))?;
         }
     }
+    out.keep();
     let summary = serde_json::json!({
         "frames": t, "first_forecast": f.first_forecast, "mode": if a.teacher_forced { "teacher_forced" } else { "autoregressive" },
         "avatar_pose": a.out.join("avatar_pose.npy"), "delta": f.delta.as_ref().map(|_| a.out.join("delta.npy")),
@@ -171,6 +198,7 @@ pub(crate) fn grad(a: &crate::GradArgs) -> Result<(), String> {
     let model = load_model(&a.model)?;
     let s = load(&a.session)?;
     check_fit(&model, &s, &a.model)?;
+    crate::outputs::check_file("--out", &a.out)?;
     let (loss, grads) = model.session_loss_and_grad(dram_model::kernels(), &s.streams()).map_err(|e| e.to_string())?;
     let tensors: Vec<dram_model::safetensors::TensorRef<'_>> = model
         .layout()

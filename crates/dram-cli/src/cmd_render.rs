@@ -90,6 +90,7 @@ pub(crate) fn render(
     svg: Option<&Path>,
     audio: bool,
 ) -> Result<(), String> {
+    check_outputs(out, gif, svg)?;
     let f = forecast_drawn(model, ratio, &s.streams(), ForecastMode::Autoregressive { seed_frames }, true)?;
     let mut sc = scene(s, f.pose, f.delta.as_deref(), f.first_forecast, audio)?;
     let fps = s.s.meta.fps;
@@ -100,18 +101,38 @@ pub(crate) fn render(
         seed_frames as f64 / fps,
         if ratio > 1 { format!(", drawn at {fps} fps from the model's {}", model.config().fps) } else { String::new() }
     );
-    write_html(&sc, &HtmlOptions::default(), out).map_err(|e| e.to_string())?;
+    write_all(&sc, out, gif, svg)
+}
+
+/// Checks the output paths before anything runs.
+fn check_outputs(out: &Path, gif: Option<&Path>, svg: Option<&Path>) -> Result<(), String> {
+    crate::outputs::check_file("--out", out)?;
+    gif.map(|g| crate::outputs::check_file("--gif", g)).transpose()?;
+    svg.map(|v| crate::outputs::check_file("--svg", v)).transpose()?;
+    Ok(())
+}
+
+/// Writes the player and the extras; if one fails, none of them stays.
+fn write_all(sc: &Scene, out: &Path, gif: Option<&Path>, svg: Option<&Path>) -> Result<(), String> {
+    let mut o = crate::outputs::Outputs::default();
+    o.write(out, |p| write_html(sc, &HtmlOptions::default(), p).map(|_| ()).map_err(|e| e.to_string()))?;
     if let Some(g) = gif {
-        write_gif(&sc, &GifOptions { duration: Some(20.0), ..GifOptions::default() }, g).map_err(|e| e.to_string())?;
+        o.write(g, |p| {
+            write_gif(sc, &GifOptions { duration: Some(20.0), ..GifOptions::default() }, p)
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        })?;
     }
     if let Some(v) = svg {
-        write_svg_strip(&sc, &StripOptions::default(), v).map_err(|e| e.to_string())?;
+        o.write(v, |p| write_svg_strip(sc, &StripOptions::default(), p).map(|_| ()).map_err(|e| e.to_string()))?;
     }
+    o.keep();
     Ok(())
 }
 
 pub(crate) fn main(a: &crate::RenderArgs) -> Result<(), String> {
     let s = load(&a.session)?;
+    check_outputs(&a.out, a.gif.as_deref(), a.svg.as_deref())?;
     let model = match &a.model {
         Some(m) => {
             let model = load_model(m)?;
@@ -136,14 +157,7 @@ pub(crate) fn main(a: &crate::RenderArgs) -> Result<(), String> {
                 .and_then(|d| d.chunks_exact(pose.cols.max(1)).position(|r| r.iter().any(|v| *v != 0.0)))
                 .unwrap_or(0);
             let sc = scene(&s, pose.data, delta.as_deref(), first, !a.no_audio)?;
-            write_html(&sc, &HtmlOptions::default(), &a.out).map_err(|e| e.to_string())?;
-            if let Some(g) = &a.gif {
-                write_gif(&sc, &GifOptions { duration: Some(20.0), ..GifOptions::default() }, g)
-                    .map_err(|e| e.to_string())?;
-            }
-            if let Some(v) = &a.svg {
-                write_svg_strip(&sc, &StripOptions::default(), v).map_err(|e| e.to_string())?;
-            }
+            write_all(&sc, &a.out, a.gif.as_deref(), a.svg.as_deref())?;
         }
         _ => return Err("give either --model (forecast now) or --forecast DIR (a `dram forecast` output)".into()),
     }

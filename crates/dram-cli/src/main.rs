@@ -13,6 +13,7 @@ mod cmd_forecast;
 mod cmd_render;
 mod cmd_table;
 mod cmd_train;
+mod outputs;
 mod progress;
 mod recipe;
 mod sessions;

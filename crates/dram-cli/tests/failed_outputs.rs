@@ -1,0 +1,158 @@
+//! A command that fails midway leaves none of its outputs (`dram forecast`,
+//! `dram render`, `dram features`, `dram grad`): an output path that cannot
+//! be written is refused before anything runs, naming its option, and if a
+//! write fails after others succeeded, those are removed again. A forecast
+//! into the directory of an earlier one leaves none of the earlier files
+//! this model does not write.
+
+mod common;
+
+use common::{TINY_TRAINING, dram, forecast, ok, small_dataset};
+use std::path::{Path, PathBuf};
+
+/// Runs `dram args`, expects it to fail, and returns its stderr.
+fn fails(args: &[&dyn AsRef<std::ffi::OsStr>]) -> String {
+    let mut cmd = dram();
+    for a in args {
+        cmd.arg(a);
+    }
+    let out = cmd.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "{cmd:?}: {err}");
+    err
+}
+
+/// The names in `dir` (none if it does not exist).
+fn names(dir: &Path) -> Vec<String> {
+    let Ok(rd) = std::fs::read_dir(dir) else { return vec![] };
+    let mut v: Vec<String> = rd.map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    v.sort();
+    v
+}
+
+fn train(data: &Path, kind: &str, out: &Path) {
+    ok(dram().args(["train", "--sessions"]).arg(data).args(["--kind", kind]).args(TINY_TRAINING).arg("--out").arg(out));
+}
+
+struct Fixture {
+    dir: tempfile::TempDir,
+    data: PathBuf,
+    session: PathBuf,
+    model: PathBuf,
+}
+
+fn fixture() -> Fixture {
+    let dir = tempfile::tempdir().unwrap();
+    let data = small_dataset(dir.path(), 6, "data", 30.0);
+    let session = std::fs::read_dir(data.join("sessions")).unwrap().map(|e| e.unwrap().path()).min().unwrap();
+    let model = dir.path().join("dram.st");
+    train(&data, "dram", &model);
+    Fixture { dir, data, session, model }
+}
+
+#[test]
+fn a_forecast_that_fails_midway_leaves_no_output_directory() {
+    let f = fixture();
+    let d = f.dir.path();
+    let base: Vec<&dyn AsRef<std::ffi::OsStr>> =
+        vec![&"forecast", &"--model", &f.model, &"--session", &f.session, &"--out"];
+    // --bvh in a directory that does not exist: refused before the forecast
+    // runs (it wrote the four .npy files, then failed).
+    let out = d.join("fc_missing");
+    let bvh = d.join("no/such/dir/fc.bvh");
+    let mut a = base.clone();
+    a.extend([&out as &dyn AsRef<std::ffi::OsStr>, &"--bvh", &bvh]);
+    let err = fails(&a);
+    assert!(err.contains("--bvh") && err.contains("no/such/dir") && err.contains("does not exist"), "{err}");
+    assert_eq!(names(&out), Vec::<String>::new(), "{}", out.display());
+    // --bvh a directory.
+    let mut a = base.clone();
+    a.extend([&out as &dyn AsRef<std::ffi::OsStr>, &"--bvh", &d]);
+    let err = fails(&a);
+    assert!(err.contains("--bvh") && err.contains("is a directory"), "{err}");
+    assert!(!out.exists());
+    // A write that fails after the checks (nothing can be created in /proc):
+    // the .npy files already written go again, and so does the directory
+    // the command created; a directory that existed stays, with what else
+    // it held.
+    if Path::new("/proc/self").is_dir() {
+        let bvh = Path::new("/proc/dram-fc.bvh");
+        let mut a = base.clone();
+        a.extend([&out as &dyn AsRef<std::ffi::OsStr>, &"--bvh", &bvh]);
+        let err = fails(&a);
+        assert!(err.contains("/proc/dram-fc.bvh"), "{err}");
+        assert!(!out.exists(), "{:?}", names(&out));
+        std::fs::create_dir(&out).unwrap();
+        std::fs::write(out.join("notes.txt"), "mine").unwrap();
+        fails(&a);
+        assert_eq!(names(&out), ["notes.txt"]);
+    }
+    // A forecast by a model without delta or networks into the directory of
+    // a DRAM forecast: none of DRAM's files stay to be read as its own.
+    let fc = d.join("fc");
+    forecast(&f.model, &f.session, &fc, &[]);
+    assert_eq!(names(&fc), ["avatar_pose.npy", "delta.npy", "dyadic_pose.npy", "monadic_pose.npy"]);
+    let baseline = d.join("monadic.st");
+    train(&f.data, "avatar_monadic", &baseline);
+    let j = forecast(&baseline, &f.session, &fc, &[]);
+    assert!(j["delta"].is_null());
+    assert_eq!(names(&fc), ["avatar_pose.npy"]);
+}
+
+#[test]
+fn render_features_and_grad_that_fail_midway_leave_no_outputs() {
+    let f = fixture();
+    let d = f.dir.path();
+    // render: an --svg that cannot be written, after the player and the GIF
+    // would be (they were left behind).
+    let (html, gif) = (d.join("player.html"), d.join("clip.gif"));
+    let svg = d.join("no/strip.svg");
+    let err = fails(&[
+        &"render",
+        &"--model",
+        &f.model,
+        &"--session",
+        &f.session,
+        &"--out",
+        &html,
+        &"--gif",
+        &gif,
+        &"--svg",
+        &svg,
+    ]);
+    assert!(err.contains("--svg") && err.contains("does not exist"), "{err}");
+    if Path::new("/proc/self").is_dir() {
+        let svg = Path::new("/proc/dram-strip.svg");
+        let err = fails(&[
+            &"render",
+            &"--model",
+            &f.model,
+            &"--session",
+            &f.session,
+            &"--out",
+            &html,
+            &"--gif",
+            &gif,
+            &"--svg",
+            &svg,
+        ]);
+        assert!(err.contains("dram-strip.svg"), "{err}");
+    }
+    assert!(!html.exists() && !gif.exists());
+    // features: a --csv that cannot be written, after the .npy.
+    let wav = std::fs::read_dir(d.join("synth"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "wav"))
+        .unwrap();
+    let npy = d.join("talk.npy");
+    let err = fails(&[&"features", &"--wav", &wav, &"--out", &npy, &"--csv", &d.join("no/talk.csv")]);
+    assert!(err.contains("--csv") && err.contains("does not exist"), "{err}");
+    if Path::new("/proc/self").is_dir() {
+        fails(&[&"features", &"--wav", &wav, &"--out", &npy, &"--csv", &"/proc/dram-talk.csv"]);
+    }
+    assert!(!npy.exists());
+    // grad: refused before the gradient is computed.
+    let err = fails(&[&"grad", &"--model", &f.model, &"--session", &f.session, &"--out", &d]);
+    assert!(err.contains("--out") && err.contains("is a directory"), "{err}");
+}
