@@ -120,11 +120,16 @@ pub(crate) fn synth(a: &crate::SynthArgs) -> Result<(), String> {
 /// A `--joint-map` argument: a JSON map file if one exists at that path,
 /// else the name of a built-in map.
 pub(crate) fn map_choice(m: &str) -> Result<MapChoice, String> {
-    Ok(if Path::new(m).is_file() {
-        MapChoice::Custom(JointMap::read(Path::new(m)).map_err(|e| e.to_string())?)
+    if Path::new(m).is_file() {
+        Ok(MapChoice::Custom(JointMap::read(Path::new(m)).map_err(|e| e.to_string())?))
+    } else if JointMap::builtin(m).is_some() {
+        Ok(MapChoice::Named(m.to_string()))
     } else {
-        MapChoice::Named(m.to_string())
-    })
+        Err(format!(
+            "--joint-map {m}: no such file, and not a built-in map ({}); give a JSON map file or one of those names",
+            JointMap::BUILTIN.join(", ")
+        ))
+    }
 }
 
 pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {

@@ -257,7 +257,13 @@ pub(crate) fn rig_map(
             }
         }
     };
-    let map = resolve(&template, &choice, cm_per_unit).map_err(|e| e.at(rig).to_string())?;
+    let map = resolve(&template, &choice, cm_per_unit).map_err(|e| match joint_map {
+        Some(m) => format!(
+            "{}; --joint-map {m} does not fit this rig: give one that does (a built-in name or a JSON map file), or leave it out",
+            e.at(rig)
+        ),
+        None => e.at(rig).to_string(),
+    })?;
     Ok((template, map))
 }
 

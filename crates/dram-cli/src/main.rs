@@ -625,7 +625,7 @@ struct ImportArgs {
     /// Audio features: egemaps (ours, from the WAVs), opensmile-csv (CSV files beside the WAVs) or log-energy.
     #[arg(long, default_value = "egemaps")]
     features: String,
-    /// Joint map: a built-in name (synthetic, genea, mixamo, cmu) or a JSON map file (default: the first that fits).
+    /// Joint map: a built-in name (dram for our synthetic skeleton, genea, cmu, mixamo) or a JSON map file (default: the first that fits).
     #[arg(long)]
     joint_map: Option<String>,
     /// Centimetres per BVH unit (1 for cm, 100 for m, 2.54 for inches).

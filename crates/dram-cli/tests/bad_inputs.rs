@@ -1220,6 +1220,73 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli forecast",
+        "`--joint-map` neither a file nor a built-in map",
+        "exit 1",
+        "--joint-map nope: no such file, and not a built-in map",
+        Box::new(|f| {
+            let take = f.dir.join("synth").join("synth_000_main-agent.bvh");
+            cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("fc_map")),
+                "--bvh".into(),
+                p(&f.dir.join("x.bvh")),
+                "--bvh-onto".into(),
+                p(&take),
+                "--joint-map".into(),
+                "nope".into(),
+            ])
+        }),
+    );
+    add(
+        "cli forecast",
+        "`--joint-map` a built-in map that does not fit the rig",
+        "exit 1",
+        "--joint-map genea does not fit this rig",
+        Box::new(|f| {
+            let take = f.dir.join("synth").join("synth_000_main-agent.bvh");
+            cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("fc_map")),
+                "--bvh".into(),
+                p(&f.dir.join("x.bvh")),
+                "--bvh-onto".into(),
+                p(&take),
+                "--joint-map".into(),
+                "genea".into(),
+            ])
+        }),
+    );
+    add(
+        "cli forecast",
+        "`--bvh` in a directory that does not exist",
+        "exit 1",
+        "x.bvh: the directory",
+        Box::new(|f| {
+            cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("fc_nodir")),
+                "--bvh".into(),
+                p(&f.dir.join("no").join("x.bvh")),
+            ])
+        }),
+    );
+    add(
+        "cli forecast",
         "BVH for a session without a skeleton",
         "exit 1",
         "no skeleton",
