@@ -167,7 +167,7 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     if a.features == "egemaps" {
         for (w, n) in r.sessions.iter().flat_map(|s| &s.multichannel_wavs) {
             eprintln!(
-                "dram: warning: {}: {n} channels; its egemaps features are read from channel 0 only (log-energy features and the player average the channels)",
+                "dram: warning: {}: {n} channels; its egemaps features are read from channel 0 only (log-energy features and the player average the channels); to import another channel, write it to a mono WAV first",
                 w.display()
             );
         }

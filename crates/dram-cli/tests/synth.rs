@@ -159,8 +159,8 @@ fn make_stereo(wav: &Path) {
 
 /// `dram import` of a take with a stereo WAV: the eGeMAPS features read
 /// channel 0 only while the energy features and the player average the
-/// channels, so an egemaps import warns naming the file (it said nothing);
-/// a log-energy import does not warn.
+/// channels, so an egemaps import warns naming the file and what to do (it
+/// said nothing); a log-energy import does not warn.
 #[test]
 fn import_warns_that_egemaps_reads_channel_0_of_a_stereo_wav() {
     let dir = tempfile::tempdir().unwrap();
@@ -185,7 +185,8 @@ fn import_warns_that_egemaps_reads_channel_0_of_a_stereo_wav() {
     assert!(
         warned[0].contains("synth_000_interloctr.wav: 2 channels")
             && warned[0].contains("read from channel 0 only")
-            && warned[0].contains("average the channels"),
+            && warned[0].contains("average the channels")
+            && warned[0].contains("to import another channel, write it to a mono WAV first"),
         "{warned:?}"
     );
     assert!(run("log-energy").is_empty());
