@@ -352,7 +352,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
         println!("{}", summary_json(&s, &spec));
     } else {
         println!(
-            "trained {} {}: {} epochs (best {} ), best validation loss {:.5} (holding the last pose: {:.5}), {:.1} s, {:.0} frames/s, stopped: {:?}\nmodel: {}",
+            "trained {} {}: {} epochs (best: epoch {}), best validation loss {:.5} (holding the last pose: {:.5}), {:.1} s, {:.0} frames/s, stopped: {:?}\nmodel: {}",
             spec.variant,
             spec.kind,
             s.epochs,
