@@ -110,6 +110,13 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
     crate::outputs::check_dir("--out", &a.out)?;
     if let Some(bvh) = &a.bvh {
         crate::outputs::check_file("--bvh", bvh)?;
+        let same = |r: &Path| matches!((bvh.canonicalize(), r.canonicalize()), (Ok(x), Ok(y)) if x == y);
+        if a.bvh_onto.as_deref().is_some_and(same) {
+            return Err(format!(
+                "--bvh {}: is the --bvh-onto rig itself, which the forecast would replace; choose another output",
+                bvh.display()
+            ));
+        }
     }
     let rig = a.bvh_onto.as_deref().map(|r| rig_map(&s, r, a.joint_map.as_deref())).transpose()?;
     let f = forecast_drawn(&model, ratio, &s.streams(), mode, !a.raw_feedback)?;

@@ -1287,6 +1287,34 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli forecast",
+        "`--bvh` the `--bvh-onto` rig itself",
+        "exit 1",
+        "rig_itself.bvh: is the --bvh-onto rig itself",
+        Box::new(|f| {
+            let rig = f.dir.join("rig_itself.bvh");
+            std::fs::copy(f.dir.join("synth").join("synth_000_main-agent.bvh"), &rig).unwrap();
+            let seen = cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("fc_itself")),
+                "--bvh".into(),
+                p(&rig),
+                "--bvh-onto".into(),
+                p(&rig),
+            ]);
+            let before = std::fs::read(f.dir.join("synth").join("synth_000_main-agent.bvh")).unwrap();
+            if std::fs::read(&rig).unwrap() != before {
+                return Seen { kind: "the rig was replaced".into(), message: seen.message };
+            }
+            seen
+        }),
+    );
+    add(
+        "cli forecast",
         "BVH for a session without a skeleton",
         "exit 1",
         "no skeleton",
