@@ -32,7 +32,7 @@
 //!
 //! | item | what |
 //! |---|---|
-//! | [`read_wav`], [`parse_wav`], [`Wav`] | strict RIFF/WAVE reader ([`wav`]): one selected channel, for features |
+//! | [`read_wav`], [`parse_wav`], [`Wav`] | strict RIFF/WAVE reader ([`wav`]): one selected channel, or all averaged ([`Wav::mix_to_mono`]) |
 //! | [`read_wav_info`], [`parse_wav_info`], [`WavInfo`] | the same reader's header alone (the samples are not read) |
 //! | [`Extractor`], [`Config`], [`extract`], [`extract_native`] | offline extraction to [`Features`] |
 //! | [`resample_frames`], [`resample_to_fps`], [`frame_count`] | the native 100 Hz clock onto the pose clock |

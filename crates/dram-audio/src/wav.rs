@@ -2,9 +2,10 @@
 //!
 //! Reads PCM (8-bit unsigned, 16/24/32-bit signed), IEEE float (32/64 bit),
 //! both also wrapped as `WAVE_FORMAT_EXTENSIBLE`, with any number of
-//! channels, of which one is chosen: the features are one person's voice, and
-//! in a dyadic recording each person may be on their own channel (dram-data's
-//! decoder averages the channels instead, for energy and playback). Samples
+//! channels, of which one is chosen (in a recording of two people each may be
+//! on their own channel), or all averaged with [`Wav::mix_to_mono`], as
+//! `dram import` reads a person's voice and as dram-data's decoder reads it
+//! for energy and playback. Samples
 //! are kept in their encoded form
 //! (the file's `data` bytes, nothing more) and decoded to `f32` in
 //! `[-1, 1)` on demand, so reading never allocates more than the file's size
@@ -478,6 +479,45 @@ impl Wav {
         }
     }
 
+    /// The mean of all channels, as mono 32-bit float samples (the selected
+    /// channel no longer matters): a person's voice recorded on several
+    /// channels is read whole, as dram-data's decoder and the player read it.
+    /// A mono file is returned as it is (its samples decode bit for bit as
+    /// before); otherwise the mix takes 4 bytes per sample frame.
+    pub fn mix_to_mono(self) -> Wav {
+        if self.channels == 1 {
+            return self;
+        }
+        const BLOCK: usize = 4096;
+        let frames = self.frames();
+        let scale = 1.0 / f64::from(self.channels);
+        let mut data = Vec::with_capacity(frames * 4);
+        let (mut sum, mut one) = (vec![0.0f64; BLOCK], vec![0.0f32; BLOCK]);
+        for start in (0..frames).step_by(BLOCK) {
+            let n = BLOCK.min(frames - start);
+            sum[..n].fill(0.0);
+            for c in 0..self.channels {
+                self.decode_channel_into(c, start, &mut one[..n]);
+                for (s, &v) in sum[..n].iter_mut().zip(&one[..n]) {
+                    *s += f64::from(v);
+                }
+            }
+            for &s in &sum[..n] {
+                data.extend_from_slice(&((s * scale) as f32).to_le_bytes());
+            }
+        }
+        Wav {
+            sample_rate: self.sample_rate,
+            channels: 1,
+            channel: 0,
+            format: SampleFormat::F32,
+            valid_bits: 32,
+            data,
+            declared_data_bytes: self.declared_data_bytes,
+            data_truncated: self.data_truncated,
+        }
+    }
+
     /// Sample rate in Hz.
     pub fn sample_rate(&self) -> u32 {
         self.sample_rate
@@ -531,6 +571,11 @@ impl Wav {
     /// [`Wav::from_samples`] can hold, as `0.0`).
     /// Returns how many were written (`min(out.len(), frames - start)`).
     pub fn decode_into(&self, start: usize, out: &mut [f32]) -> usize {
+        self.decode_channel_into(self.channel, start, out)
+    }
+
+    /// [`Wav::decode_into`] of channel `channel` (below [`Wav::channels`]).
+    fn decode_channel_into(&self, channel: u16, start: usize, out: &mut [f32]) -> usize {
         let frames = self.frames();
         if start >= frames {
             return 0;
@@ -538,7 +583,7 @@ impl Wav {
         let n = out.len().min(frames - start);
         let bps = self.format.bytes();
         let stride = self.channels as usize * bps;
-        let base = start * stride + self.channel as usize * bps;
+        let base = start * stride + channel as usize * bps;
         let d = &self.data;
         let out = &mut out[..n];
         match self.format {
@@ -918,5 +963,39 @@ pub(crate) mod tests {
             }
         }
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// `mix_to_mono` averages the channels frame by frame, whatever channel
+    /// was selected: 16-bit stereo (across a block boundary), 24-bit with
+    /// three channels; a mono file comes back as it was.
+    #[test]
+    fn mix_to_mono_averages_every_channel() {
+        let frames = 5000;
+        let left: Vec<i16> = (0..frames).map(|i| ((i * 37) % 20000) as i16 - 10000).collect();
+        let right: Vec<i16> = (0..frames).map(|i| 3000 - ((i * 11) % 7000) as i16).collect();
+        let data: Vec<u8> =
+            left.iter().zip(&right).flat_map(|(l, r)| [l.to_le_bytes(), r.to_le_bytes()]).flatten().collect();
+        for channel in [0, 1] {
+            let w = parse_wav(&wav_bytes(&fmt_body(PCM, 2, 16000, 16), &data, None), channel).unwrap().mix_to_mono();
+            assert_eq!((w.channels(), w.channel(), w.frames(), w.sample_rate()), (1, 0, frames, 16000));
+            let got = w.to_f32();
+            for i in 0..frames {
+                let want = ((f64::from(left[i]) + f64::from(right[i])) / 2.0 / 32768.0) as f32;
+                assert_eq!(got[i], want, "frame {i}, channel {channel} selected");
+            }
+        }
+        let three: Vec<u8> = (0..10i32)
+            .flat_map(|i| [i * 1000, -i * 3000, 4_000_000].into_iter().flat_map(|v| v.to_le_bytes()[..3].to_vec()))
+            .collect();
+        let w = parse_wav(&wav_bytes(&fmt_body(PCM, 3, 8000, 24), &three, None), 2).unwrap().mix_to_mono();
+        for (i, v) in w.to_f32().iter().enumerate() {
+            let want = ((i as f64 * 1000.0 - i as f64 * 3000.0 + 4_000_000.0) / 3.0 / 8_388_608.0) as f32;
+            assert!((v - want).abs() <= 1e-7, "frame {i}: {v} against {want}");
+        }
+        let mono: Vec<u8> = left.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let w = parse_wav(&wav_bytes(&fmt_body(PCM, 1, 16000, 16), &mono, None), 0).unwrap();
+        let before = w.to_f32();
+        let m = w.mix_to_mono();
+        assert_eq!((m.format(), m.to_f32()), (SampleFormat::I16, before));
     }
 }

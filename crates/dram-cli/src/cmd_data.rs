@@ -36,7 +36,10 @@ impl AudioFeaturizer for Egemaps {
             }
             e => DataError::Invalid { path: Some(wav.to_path_buf()), message: e.to_string() },
         };
-        let w = dram_audio::read_wav(wav, 0).map_err(bad)?;
+        // All channels, averaged: a person's voice recorded on several
+        // channels is read whole, as the log-energy features and the player
+        // read it.
+        let w = dram_audio::read_wav(wav, 0).map_err(bad)?.mix_to_mono();
         let f = dram_audio::extract(&w, fps).map_err(bad)?;
         let d = dram_audio::NUM_LLD;
         if f.frames == 0 {
@@ -162,16 +165,6 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     for o in r.sessions.iter().flat_map(|s| &s.odd_skeletons) {
         eprintln!("dram: warning: {}", o.describe("--cm-per-unit"));
     }
-    // Egemaps reads channel 0 (dram_audio::read_wav(wav, 0)); the energy
-    // features and the player average the channels.
-    if a.features == "egemaps" {
-        for (w, n) in r.sessions.iter().flat_map(|s| &s.multichannel_wavs) {
-            eprintln!(
-                "dram: warning: {}: {n} channels; its egemaps features are read from channel 0 only (log-energy features and the player average the channels); to import another channel, write it to a mono WAV first",
-                w.display()
-            );
-        }
-    }
     if a.json {
         println!(
             "{}",
@@ -205,7 +198,11 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
 pub(crate) fn features(a: &crate::FeaturesArgs) -> Result<(), String> {
     crate::outputs::check_file("--out", &a.out)?;
     a.csv.as_deref().map(|c| crate::outputs::check_file("--csv", c)).transpose()?;
-    let w = dram_audio::read_wav(&a.wav, a.channel).map_err(|e| e.to_string())?;
+    // One channel if asked for, else all of them averaged (as `dram import` reads them).
+    let w = match a.channel {
+        Some(c) => dram_audio::read_wav(&a.wav, c).map_err(|e| e.to_string())?,
+        None => dram_audio::read_wav(&a.wav, 0).map_err(|e| e.to_string())?.mix_to_mono(),
+    };
     let f = dram_audio::extract(&w, a.fps).map_err(|e| e.to_string())?;
     let arr = npy::Array2::new(f.frames, dram_audio::NUM_LLD, f.data.clone()).map_err(|e| e.to_string())?;
     // If the CSV cannot be written, the .npy does not stay either.

@@ -668,9 +668,10 @@ struct FeaturesArgs {
     /// Also write a CSV with the LLD names as header.
     #[arg(long)]
     csv: Option<PathBuf>,
-    /// The channel of a multi-channel file.
-    #[arg(long, default_value_t = 0)]
-    channel: u16,
+    /// One channel of a multi-channel file (0-based; default: all channels
+    /// averaged, as `dram import` reads them).
+    #[arg(long)]
+    channel: Option<u16>,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,

@@ -133,9 +133,9 @@ fn import_warns_of_a_skeleton_in_metres_or_z_up() {
     );
 }
 
-/// Rewrites the mono WAV `wav` as 16-bit stereo: its samples on channel 0,
-/// silence on channel 1.
-fn make_stereo(wav: &Path) {
+/// Rewrites the 16-bit mono WAV `wav` as 16-bit stereo: its samples on
+/// channel 0, and on channel 1 the same (`copy`) or silence.
+fn make_stereo(wav: &Path, copy: bool) {
     let w = dram_data::wav::read_mono(wav).unwrap();
     let data_len = (4 * w.samples.len()) as u32;
     let mut v = b"RIFF".to_vec();
@@ -151,43 +151,55 @@ fn make_stereo(wav: &Path) {
     v.extend_from_slice(b"data");
     v.extend_from_slice(&data_len.to_le_bytes());
     for s in &w.samples {
-        v.extend_from_slice(&((s * 32768.0).round().clamp(-32768.0, 32767.0) as i16).to_le_bytes());
-        v.extend_from_slice(&0i16.to_le_bytes());
+        let s = (s * 32768.0).round().clamp(-32768.0, 32767.0) as i16;
+        v.extend_from_slice(&s.to_le_bytes());
+        v.extend_from_slice(&(if copy { s } else { 0 }).to_le_bytes());
     }
     std::fs::write(wav, v).unwrap();
 }
 
-/// `dram import` of a take with a stereo WAV: the eGeMAPS features read
-/// channel 0 only while the energy features and the player average the
-/// channels, so an egemaps import warns naming the file and what to do (it
-/// said nothing); a log-energy import does not warn.
+/// `dram import` of a take with a stereo WAV: its eGeMAPS features are
+/// those of the mean of the two channels, as the energy features and the
+/// player read it. With the voice on both channels they equal the mono
+/// file's to the bit; with silence on channel 1 they differ (channel 0
+/// alone, as import read it before, would equal the mono file's). `dram
+/// features` reads the same mix unless `--channel` picks one.
 #[test]
-fn import_warns_that_egemaps_reads_channel_0_of_a_stereo_wav() {
+fn import_reads_a_stereo_wav_as_the_mean_of_its_channels() {
     let dir = tempfile::tempdir().unwrap();
     let raw = dir.path().join("raw");
     ok(dram().args(["synth", "--out"]).arg(&raw).args(["--sessions", "2", "--minutes", "0.2", "--seed", "3"]));
-    make_stereo(&raw.join("synth_000_interloctr.wav"));
-    let run = |features: &str| {
-        let out = dram()
-            .arg("import")
-            .arg(&raw)
-            .arg("--out")
-            .arg(dir.path().join(features))
-            .args(["--features", features])
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr).into_owned();
-        assert!(out.status.success(), "{err}");
-        err.lines().filter(|l| l.contains("warning")).map(str::to_string).collect::<Vec<_>>()
+    let wav = "synth_000_interloctr.wav";
+    let import = |src: &Path, name: &str| {
+        let out = dir.path().join(name);
+        let o = dram().arg("import").arg(src).arg("--out").arg(&out).args(["--features", "egemaps"]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "{err}");
+        assert!(!err.contains("warning"), "{err}");
+        dram_data::npy::read(&out.join("sessions/synth_000/human_audio.npy")).unwrap().data
     };
-    let warned = run("egemaps");
-    assert_eq!(warned.len(), 1, "{warned:?}");
-    assert!(
-        warned[0].contains("synth_000_interloctr.wav: 2 channels")
-            && warned[0].contains("read from channel 0 only")
-            && warned[0].contains("average the channels")
-            && warned[0].contains("to import another channel, write it to a mono WAV first"),
-        "{warned:?}"
-    );
-    assert!(run("log-energy").is_empty());
+    // Copies of the takes with the synthetic (16-bit mono) WAV made stereo.
+    let variant = |name: &str, copy: bool| {
+        let d = dir.path().join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        for e in std::fs::read_dir(&raw).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), d.join(e.file_name())).unwrap();
+        }
+        make_stereo(&d.join(wav), copy);
+        d
+    };
+    let (both, silent) = (variant("both", true), variant("silent", false));
+    let mono = import(&raw, "mono-out");
+    // (Compared whole, not printed: a session's features are long.)
+    assert!(import(&both, "both-out") == mono, "the same voice on both channels");
+    assert!(import(&silent, "silent-out") != mono, "channel 1 silent: the mean is half the voice");
+    let features = |src: &Path, args: &[&str], out: &str| {
+        let o = dir.path().join(out);
+        ok(dram().arg("features").arg("--wav").arg(src.join(wav)).arg("--out").arg(&o).args(args));
+        dram_data::npy::read(&o).unwrap().data
+    };
+    let (mix, ch0) = (features(&silent, &[], "mix.npy"), features(&silent, &["--channel", "0"], "ch0.npy"));
+    assert!(mix != ch0, "dram features reads the mix unless --channel picks one");
+    assert!(ch0 == features(&raw, &[], "mono.npy"), "channel 0 alone is the mono voice");
 }

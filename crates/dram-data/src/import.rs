@@ -147,10 +147,10 @@ pub struct SessionSummary {
     /// not +Y up (see [`OddSkeleton`]): each is imported as it is, and the
     /// caller should say so.
     pub odd_skeletons: Vec<OddSkeleton>,
-    /// The take's WAVs of more than one channel, with their channel count:
-    /// [`crate::wav::decode_mono`] (the log-energy features, the player)
-    /// averages the channels, while a featurizer may read one (the CLI's
-    /// eGeMAPS features read channel 0), and the caller should say so.
+    /// The take's WAVs of more than one channel, with their channel count
+    /// (for the caller's information: [`crate::wav::decode_mono`], used by
+    /// the log-energy features and the player, averages the channels, and a
+    /// featurizer should too, as the CLI's eGeMAPS features do).
     pub multichannel_wavs: Vec<(PathBuf, u16)>,
 }
 

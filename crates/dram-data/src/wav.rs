@@ -7,8 +7,8 @@
 //! Accepted: format tag 1 (PCM, 8/16/24/32 bits), 3 (IEEE float, 32/64 bits)
 //! and 0xFFFE (extensible, with a PCM or float sub-format); any number of
 //! channels, which [`decode_mono`] averages, for the energy features and
-//! playback (dram-audio's reader selects one channel instead, for the
-//! eGeMAPS features). A NaN or infinite float sample in any channel is
+//! playback (dram-audio's reader selects one channel, or averages them as
+//! `dram import` does for the eGeMAPS features). A NaN or infinite float sample in any channel is
 //! refused, naming its sample frame and channel as dram-audio does; finite
 //! ones past `f32`'s range are clipped to it. The chunks may come in any order; a
 //! `data` chunk that claims more bytes than the file holds is read to the
