@@ -106,24 +106,8 @@ fn render_features_and_grad_that_fail_midway_leave_no_outputs() {
     // render: an --svg that cannot be written, after the player and the GIF
     // would be (they were left behind).
     let (html, gif) = (d.join("player.html"), d.join("clip.gif"));
-    let svg = d.join("no/strip.svg");
-    let err = fails(&[
-        &"render",
-        &"--model",
-        &f.model,
-        &"--session",
-        &f.session,
-        &"--out",
-        &html,
-        &"--gif",
-        &gif,
-        &"--svg",
-        &svg,
-    ]);
-    assert!(err.contains("--svg") && err.contains("does not exist"), "{err}");
-    if Path::new("/proc/self").is_dir() {
-        let svg = Path::new("/proc/dram-strip.svg");
-        let err = fails(&[
+    let render = |svg: &Path| {
+        fails(&[
             &"render",
             &"--model",
             &f.model,
@@ -135,7 +119,12 @@ fn render_features_and_grad_that_fail_midway_leave_no_outputs() {
             &gif,
             &"--svg",
             &svg,
-        ]);
+        ])
+    };
+    let err = render(&d.join("no/strip.svg"));
+    assert!(err.contains("--svg") && err.contains("does not exist"), "{err}");
+    if Path::new("/proc/self").is_dir() {
+        let err = render(Path::new("/proc/dram-strip.svg"));
         assert!(err.contains("dram-strip.svg"), "{err}");
     }
     assert!(!html.exists() && !gif.exists());
