@@ -124,7 +124,12 @@ fn import_warns_of_a_skeleton_in_metres_or_z_up() {
     assert!(out.status.success(), "{err}");
     let warned: Vec<&str> = err.lines().filter(|l| l.contains("warning")).collect();
     assert_eq!(warned.len(), 2, "{err}");
-    assert!(warned[0].contains("synth_000_interloctr.bvh") && warned[0].contains("likely a Z-up file"), "{err}");
+    assert!(
+        warned[0].contains("synth_000_interloctr.bvh")
+            && warned[0].contains("likely a Z-up file")
+            && warned[0].contains("export it Y-up, or with the root rotated by -90 degrees about X"),
+        "{err}"
+    );
     assert!(
         warned[1].contains("synth_001_main-agent.bvh")
             && warned[1].contains("measures 0.702 cm from the spine to the top of the head at --cm-per-unit 1")

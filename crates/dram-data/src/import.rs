@@ -221,7 +221,7 @@ impl OddSkeleton {
         }
         if self.not_y_up() {
             parts.push(format!(
-                "the line from its spine to the top of its head is {:.0} degrees from +Y in the first frame (more than {MAX_TILT_DEG}): likely a Z-up file without a root correction; the model takes +Y as up",
+                "the line from its spine to the top of its head is {:.0} degrees from +Y in the first frame (more than {MAX_TILT_DEG}): likely a Z-up file without a root correction; the model takes +Y as up: export it Y-up, or with the root rotated by -90 degrees about X",
                 self.tilt_deg
             ));
         }
