@@ -117,6 +117,16 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
                 bvh.display()
             ));
         }
+        // Nor a recording the session was imported from.
+        let source = s.s.meta.extra.get("source");
+        for who in ["avatar", "human"] {
+            if source.and_then(|v| v[who]["bvh"].as_str()).is_some_and(|r| same(Path::new(r))) {
+                return Err(format!(
+                    "--bvh {}: is the session's recorded {who} BVH (its meta.json source), which the forecast would replace; choose another output",
+                    bvh.display()
+                ));
+            }
+        }
     }
     let rig = a.bvh_onto.as_deref().map(|r| rig_map(&s, r, a.joint_map.as_deref())).transpose()?;
     let f = forecast_drawn(&model, ratio, &s.streams(), mode, !a.raw_feedback)?;

@@ -1315,6 +1315,35 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli forecast",
+        "`--bvh` the session's recorded BVH",
+        "exit 1",
+        "is the session's recorded avatar BVH",
+        Box::new(|f| {
+            let meta: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(f.session.join("meta.json")).unwrap()).unwrap();
+            let recorded = PathBuf::from(meta["source"]["avatar"]["bvh"].as_str().unwrap());
+            let before = std::fs::read(&recorded).unwrap();
+            let seen = cli(vec![
+                "forecast".into(),
+                "--model".into(),
+                p(&f.model),
+                "--session".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("fc_recorded")),
+                "--bvh".into(),
+                p(&recorded),
+            ]);
+            if std::fs::read(&recorded).unwrap() != before {
+                // Put the recording back for the other rows.
+                std::fs::write(&recorded, &before).unwrap();
+                return Seen { kind: "the recording was replaced".into(), message: seen.message };
+            }
+            seen
+        }),
+    );
+    add(
+        "cli forecast",
         "BVH for a session without a skeleton",
         "exit 1",
         "no skeleton",
