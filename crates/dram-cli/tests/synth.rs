@@ -48,6 +48,16 @@ fn turn_shifts_tie_the_avatars_own_shifts_to_its_turns() {
     assert!(n >= 3 && at < n, "{at} of {n} own shifts at turns by default");
 }
 
+/// Runs `dram import` (log-energy features) of `raw` into `out`, which must
+/// succeed; returns its stderr and the warning lines.
+fn import_warnings(raw: &Path, out: &Path) -> (String, Vec<String>) {
+    let o = dram().arg("import").arg(raw).arg("--out").arg(out).args(["--features", "log-energy"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{err}");
+    let warned = err.lines().filter(|l| l.contains("warning")).map(str::to_string).collect();
+    (err, warned)
+}
+
 /// `dram import` of a take whose WAV's data chunk claims more bytes than the
 /// file holds (a recording cut off) imports it, read to the end of the
 /// file, and warns naming the file.
@@ -62,17 +72,7 @@ fn import_warns_of_a_cut_off_wav() {
     let size = u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap());
     bytes[at..at + 4].copy_from_slice(&(size + 3200).to_le_bytes());
     std::fs::write(&wav, &bytes).unwrap();
-    let out = dram()
-        .arg("import")
-        .arg(&raw)
-        .arg("--out")
-        .arg(dir.path().join("data"))
-        .args(["--features", "log-energy"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
-    let warned: Vec<&str> = err.lines().filter(|l| l.contains("warning")).collect();
+    let (err, warned) = import_warnings(&raw, &dir.path().join("data"));
     assert_eq!(warned.len(), 1, "{err}");
     assert!(
         warned[0].contains("synth_001_main-agent.wav") && warned[0].contains("more bytes than the file holds"),
@@ -112,17 +112,7 @@ fn import_warns_of_a_skeleton_in_metres_or_z_up() {
     map_offsets(&metres, |v| v.map(|x| x * 0.01));
     let z_up = raw.join("synth_000_interloctr.bvh");
     map_offsets(&z_up, |[x, y, z]| [x, -z, y]);
-    let out = dram()
-        .arg("import")
-        .arg(&raw)
-        .arg("--out")
-        .arg(dir.path().join("data"))
-        .args(["--features", "log-energy"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
-    let warned: Vec<&str> = err.lines().filter(|l| l.contains("warning")).collect();
+    let (err, warned) = import_warnings(&raw, &dir.path().join("data"));
     assert_eq!(warned.len(), 2, "{err}");
     assert!(
         warned[0].contains("synth_000_interloctr.bvh")
