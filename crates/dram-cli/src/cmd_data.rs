@@ -26,7 +26,7 @@ impl AudioFeaturizer for Egemaps {
         Some(dram_audio::LLD_NAMES.iter().map(|s| s.to_string()).collect())
     }
 
-    fn features(&self, wav: &Path, fps: f64, frames: usize) -> Result<Vec<f32>, DataError> {
+    fn features(&self, wav: &Path, channel: Option<u16>, fps: f64, frames: usize) -> Result<Vec<f32>, DataError> {
         // The error names the file once: dram-audio's own file errors are
         // unwrapped to what went wrong inside it.
         let bad = |e: dram_audio::AudioError| match e {
@@ -36,10 +36,13 @@ impl AudioFeaturizer for Egemaps {
             }
             e => DataError::Invalid { path: Some(wav.to_path_buf()), message: e.to_string() },
         };
-        // All channels, averaged: a person's voice recorded on several
-        // channels is read whole, as the log-energy features and the player
-        // read it.
-        let w = dram_audio::read_wav(wav, 0).map_err(bad)?.mix_to_mono();
+        // The channel asked for, else all channels averaged: a person's
+        // voice recorded on several channels is read whole, as the
+        // log-energy features and the player read it.
+        let w = match channel {
+            Some(c) => dram_audio::read_wav(wav, c).map_err(bad)?,
+            None => dram_audio::read_wav(wav, 0).map_err(bad)?.mix_to_mono(),
+        };
         let f = dram_audio::extract(&w, fps).map_err(bad)?;
         let d = dram_audio::NUM_LLD;
         if f.frames == 0 {
@@ -146,6 +149,8 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     opts.overwrite = a.overwrite;
     opts.skip_bad_takes = a.skip_bad_takes;
     opts.threads = a.threads;
+    opts.avatar_channel = a.avatar_channel;
+    opts.human_channel = a.human_channel;
     opts.cm_per_unit = a.cm_per_unit;
     opts.split.seed = a.seed;
     opts.split.test_fraction = a.test_fraction;
@@ -238,12 +243,19 @@ mod tests {
         let p = d.path().join("voice.wav");
         let name = p.display().to_string();
         // Missing, then not a WAV at all.
-        let e = Egemaps.features(&p, 30.0, 10).unwrap_err().to_string();
+        let e = Egemaps.features(&p, None, 30.0, 10).unwrap_err().to_string();
         assert_eq!(e.matches(&name).count(), 1, "{e}");
-        assert!(matches!(Egemaps.features(&p, 30.0, 10), Err(DataError::Io { .. })));
+        assert!(matches!(Egemaps.features(&p, None, 30.0, 10), Err(DataError::Io { .. })));
         std::fs::write(&p, b"not audio").unwrap();
-        let e = Egemaps.features(&p, 30.0, 10).unwrap_err().to_string();
+        let e = Egemaps.features(&p, None, 30.0, 10).unwrap_err().to_string();
         assert_eq!(e.matches(&name).count(), 1, "{e}");
         assert!(e.contains("not a RIFF/WAVE file"), "{e}");
+        // A channel the file does not have.
+        let x: Vec<f32> = (0..16_000).map(|i| (i as f32 * 0.05).sin() * 0.3).collect();
+        dram_data::wav::write_mono_i16(&p, 16_000, &x).unwrap();
+        let e = Egemaps.features(&p, Some(1), 30.0, 10).unwrap_err().to_string();
+        assert_eq!(e.matches(&name).count(), 1, "{e}");
+        assert!(e.contains("channel 1 asked for, the file has 1"), "{e}");
+        assert_eq!(Egemaps.features(&p, Some(0), 30.0, 10).unwrap(), Egemaps.features(&p, None, 30.0, 10).unwrap());
     }
 }

@@ -18,11 +18,15 @@ fn resolve(dir: &Path, p: &str) -> Option<PathBuf> {
     dir.ancestors().map(|a| a.join(path)).find(|c| c.exists())
 }
 
-/// The WAV a session's `meta.json` names for `who`; one named but not found
-/// is said on stderr (the player then has no sound for it).
-fn source_wav(s: &Loaded, who: &str) -> Option<PathBuf> {
-    let w = s.s.meta.extra.get("source")?.get(who)?.get("wav")?.as_str()?;
-    let found = resolve(&s.dir, w);
+/// The WAV a session's `meta.json` names for `who`, and the channel of it
+/// that is their voice when one was named at import (`None`: all of them,
+/// averaged); one named but not found is said on stderr (the player then
+/// has no sound for it).
+fn source_wav(s: &Loaded, who: &str) -> Option<(PathBuf, Option<u16>)> {
+    let person = s.s.meta.extra.get("source")?.get(who)?;
+    let w = person.get("wav")?.as_str()?;
+    let channel = person.get("wav_channel").and_then(|c| c.as_u64()).and_then(|c| u16::try_from(c).ok());
+    let found = resolve(&s.dir, w).map(|p| (p, channel));
     if found.is_none() {
         eprintln!(
             "dram: warning: {}: the {who}'s recording {w} (from meta.json) is not there; the player has no sound for it",
@@ -71,8 +75,12 @@ pub(crate) fn scene(
     }
     sc.seed_frames = first_forecast;
     if audio {
-        sc.avatar_audio = source_wav(s, "avatar");
-        sc.human_audio = source_wav(s, "human");
+        if let Some((p, c)) = source_wav(s, "avatar") {
+            (sc.avatar_audio, sc.avatar_audio_channel) = (Some(p), c);
+        }
+        if let Some((p, c)) = source_wav(s, "human") {
+            (sc.human_audio, sc.human_audio_channel) = (Some(p), c);
+        }
     }
     Ok(sc)
 }

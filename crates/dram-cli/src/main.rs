@@ -649,6 +649,14 @@ struct ImportArgs {
     /// Takes imported at once (0 = one per core); the output does not depend on it.
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// The channel of each avatar WAV that is the avatar's voice (0-based), for takes
+    /// whose manifest entry names none (default: all channels averaged).
+    #[arg(long, value_name = "N")]
+    avatar_channel: Option<u16>,
+    /// The channel of each interlocutor WAV that is the interlocutor's voice (0-based);
+    /// with --avatar-channel, one stereo WAV can hold both people's voices.
+    #[arg(long, value_name = "N")]
+    human_channel: Option<u16>,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,

@@ -166,16 +166,21 @@ fn take_copy(f: &Fixture, name: &str, keep: impl Fn(&str) -> bool) -> PathBuf {
     d
 }
 
-/// `dram import <dir> --out bad/<out> --features log-energy`.
-fn import_cli(f: &Fixture, dir: &Path, out: &str) -> Seen {
-    cli(vec![
+/// The arguments of `dram import <dir> --out bad/<out> --features log-energy`.
+fn import_args(f: &Fixture, dir: &Path, out: &str) -> Vec<String> {
+    vec![
         "import".into(),
         p(dir),
         "--out".into(),
         p(&f.dir.join("bad").join(out)),
         "--features".into(),
         "log-energy".into(),
-    ])
+    ]
+}
+
+/// `dram import <dir> --out bad/<out> --features log-energy`.
+fn import_cli(f: &Fixture, dir: &Path, out: &str) -> Seen {
+    cli(import_args(f, dir, out))
 }
 
 /// A copy of the fixture's first session with one file replaced.
@@ -1389,6 +1394,32 @@ fn rows() -> Vec<Row> {
         Box::new(|f| {
             let d = take_copy(f, "nowav", |n| !n.ends_with("_interloctr.wav"));
             import_cli(f, &d, "nowav-out")
+        }),
+    );
+    add(
+        "cli import",
+        "a manifest naming one WAV for both people, without channels",
+        "exit 1",
+        "name each person's channel",
+        Box::new(|f| {
+            let d = take_copy(f, "onewav", |_| true);
+            let take = serde_json::json!({"name": "synth_000",
+                "avatar_bvh": "synth_000_main-agent.bvh", "avatar_wav": "synth_000_main-agent.wav",
+                "human_bvh": "synth_000_interloctr.bvh", "human_wav": "synth_000_main-agent.wav"});
+            std::fs::write(d.join("manifest.json"), serde_json::json!({"takes": [take]}).to_string()).unwrap();
+            import_cli(f, &d.join("manifest.json"), "onewav-out")
+        }),
+    );
+    add(
+        "cli import",
+        "--human-channel 2 for mono WAVs",
+        "exit 1",
+        "channel 2 asked for, the file has 1",
+        Box::new(|f| {
+            let d = take_copy(f, "channel2", |_| true);
+            let mut a = import_args(f, &d, "channel2-out");
+            a.extend(["--human-channel".into(), "2".into()]);
+            cli(a)
         }),
     );
     add(

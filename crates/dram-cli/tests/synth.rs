@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{dram, ok};
+use common::{TINY_TRAINING, dram, ok};
 use serde_json::Value;
 use std::path::Path;
 
@@ -132,25 +132,33 @@ fn import_warns_of_a_skeleton_in_metres_or_z_up() {
 /// channel 0, and on channel 1 the same (`copy`) or silence.
 fn make_stereo(wav: &Path, copy: bool) {
     let w = dram_data::wav::read_mono(wav).unwrap();
-    let data_len = (4 * w.samples.len()) as u32;
+    let frames = w.samples.iter().map(|s| {
+        let s = (s * 32768.0).round().clamp(-32768.0, 32767.0) as i16;
+        (s, if copy { s } else { 0 })
+    });
+    std::fs::write(wav, stereo16(w.sample_rate, w.samples.len(), frames)).unwrap();
+}
+
+/// A 16-bit stereo WAV of `len` sample frames (left, right).
+fn stereo16(rate: u32, len: usize, frames: impl Iterator<Item = (i16, i16)>) -> Vec<u8> {
+    let data_len = (4 * len) as u32;
     let mut v = b"RIFF".to_vec();
     v.extend_from_slice(&(36 + data_len).to_le_bytes());
     v.extend_from_slice(b"WAVEfmt ");
     v.extend_from_slice(&16u32.to_le_bytes());
     v.extend_from_slice(&1u16.to_le_bytes());
     v.extend_from_slice(&2u16.to_le_bytes());
-    v.extend_from_slice(&w.sample_rate.to_le_bytes());
-    v.extend_from_slice(&(4 * w.sample_rate).to_le_bytes());
+    v.extend_from_slice(&rate.to_le_bytes());
+    v.extend_from_slice(&(4 * rate).to_le_bytes());
     v.extend_from_slice(&4u16.to_le_bytes());
     v.extend_from_slice(&16u16.to_le_bytes());
     v.extend_from_slice(b"data");
     v.extend_from_slice(&data_len.to_le_bytes());
-    for s in &w.samples {
-        let s = (s * 32768.0).round().clamp(-32768.0, 32767.0) as i16;
-        v.extend_from_slice(&s.to_le_bytes());
-        v.extend_from_slice(&(if copy { s } else { 0 }).to_le_bytes());
+    for (l, r) in frames {
+        v.extend_from_slice(&l.to_le_bytes());
+        v.extend_from_slice(&r.to_le_bytes());
     }
-    std::fs::write(wav, v).unwrap();
+    v
 }
 
 /// `dram import` of a take with a stereo WAV: its eGeMAPS features are
@@ -197,4 +205,107 @@ fn import_reads_a_stereo_wav_as_the_mean_of_its_channels() {
     let (mix, ch0) = (features(&silent, &[], "mix.npy"), features(&silent, &["--channel", "0"], "ch0.npy"));
     assert!(mix != ch0, "dram features reads the mix unless --channel picks one");
     assert!(ch0 == features(&raw, &[], "mono.npy"), "channel 0 alone is the mono voice");
+}
+
+/// Writes the mono 16-bit WAVs `left` and `right` (of one length) as the two
+/// channels of `out`, sample for sample.
+fn write_stereo(out: &Path, left: &Path, right: &Path) {
+    let (l, r) = (dram_data::wav::read_mono(left).unwrap(), dram_data::wav::read_mono(right).unwrap());
+    assert_eq!(l.samples.len(), r.samples.len());
+    let i16s = |x: &f32| (x * 32768.0).round() as i16;
+    let frames = l.samples.iter().zip(&r.samples).map(|(a, b)| (i16s(a), i16s(b)));
+    std::fs::write(out, stereo16(l.sample_rate, l.samples.len(), frames)).unwrap();
+}
+
+/// The `rms` of each audio track of a player page, in order (avatar, then
+/// interlocutor).
+fn track_rms(page: &Path) -> Vec<f64> {
+    let text = std::fs::read_to_string(page).unwrap();
+    text.match_indices("\"rms\":")
+        .map(|(i, m)| {
+            let rest = &text[i + m.len()..];
+            rest[..rest.find([',', '}']).unwrap()].parse().unwrap()
+        })
+        .collect()
+}
+
+/// Both people's voices on the two channels of one WAV (a lapel microphone
+/// each). Named by `--avatar-channel 0 --human-channel 1` (or by the
+/// manifest), the take imports to the eGeMAPS features of the two mono
+/// recordings, bit for bit, and the player plays each person's channel (the
+/// same track levels as from the mono recordings); without channels the
+/// import is refused.
+#[test]
+fn import_reads_each_persons_channel_of_one_stereo_wav() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("raw");
+    ok(dram().args(["synth", "--out"]).arg(&raw).args(["--sessions", "2", "--minutes", "0.2", "--seed", "3"]));
+    let both = dir.path().join("synth_000_both.wav");
+    write_stereo(&both, &raw.join("synth_000_main-agent.wav"), &raw.join("synth_000_interloctr.wav"));
+    let manifest = |name: &str, channels: bool| {
+        let mut take = serde_json::json!({
+            "name": "synth_000",
+            "avatar_bvh": raw.join("synth_000_main-agent.bvh"), "avatar_wav": &both,
+            "human_bvh": raw.join("synth_000_interloctr.bvh"), "human_wav": &both,
+            "events": raw.join("synth_000_events.json"),
+        });
+        if channels {
+            take["avatar_wav_channel"] = 0.into();
+            take["human_wav_channel"] = 1.into();
+        }
+        let p = dir.path().join(name);
+        std::fs::write(&p, serde_json::json!({"takes": [take]}).to_string()).unwrap();
+        p
+    };
+    let import = |src: &Path, name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        ok(dram().arg("import").arg(src).arg("--out").arg(&out).args(["--features", "egemaps"]).args(extra));
+        out
+    };
+    let mono = import(&raw, "mono-out", &[]);
+    let audio = |d: &Path, who: &str| {
+        dram_data::npy::read(&d.join(format!("sessions/synth_000/{who}_audio.npy"))).unwrap().data
+    };
+    for shared in [
+        import(&manifest("plain.json", false), "flags-out", &["--avatar-channel", "0", "--human-channel", "1"]),
+        import(&manifest("channels.json", true), "manifest-out", &[]),
+    ] {
+        // (Compared whole, not printed: a session's features are long.)
+        assert!(audio(&shared, "avatar") == audio(&mono, "avatar"), "the avatar's channel");
+        assert!(audio(&shared, "human") == audio(&mono, "human"), "the interlocutor's channel");
+    }
+    let o = dram()
+        .arg("import")
+        .arg(manifest("plain.json", false))
+        .arg("--out")
+        .arg(dir.path().join("refused"))
+        .args(["--features", "egemaps"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("same audio features") && err.contains("--human-channel"), "{err}");
+    // The player plays each person's own channel.
+    let model = dir.path().join("m.st");
+    ok(dram()
+        .args(["train", "--sessions"])
+        .arg(&mono)
+        .args(["--kind", "avatar_monadic"])
+        .args(TINY_TRAINING)
+        .arg("--out")
+        .arg(&model));
+    let render = |data: &Path, name: &str| {
+        let page = dir.path().join(name);
+        ok(dram()
+            .args(["render", "--model"])
+            .arg(&model)
+            .arg("--session")
+            .arg(data.join("sessions/synth_000"))
+            .arg("--out")
+            .arg(&page));
+        track_rms(&page)
+    };
+    let want = render(&mono, "mono.html");
+    assert_eq!(want.len(), 2, "{want:?}");
+    assert_ne!(want[0], want[1]);
+    assert_eq!(render(&dir.path().join("flags-out"), "shared.html"), want);
 }

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::DataError;
 use crate::opensmile::read_csv;
-use crate::wav::read_mono;
+use crate::wav::read_channel;
 
 /// The 25 eGeMAPS v02 low-level descriptors, in openSMILE's column order.
 pub const EGEMAPS_LLD_COLUMNS: [&str; 25] = [
@@ -52,12 +52,15 @@ pub trait AudioFeaturizer: Sync {
     fn feature_names(&self) -> Option<Vec<String>> {
         None
     }
-    /// `[frames, dim]` features of `wav` for pose frames at `fps`.
-    fn features(&self, wav: &Path, fps: f64, frames: usize) -> Result<Vec<f32>, DataError>;
+    /// `[frames, dim]` features of `wav` for pose frames at `fps`: of its
+    /// channel `channel` (0-based), or with `None` of the mean of all its
+    /// channels. A channel the file does not have is an error.
+    fn features(&self, wav: &Path, channel: Option<u16>, fps: f64, frames: usize) -> Result<Vec<f32>, DataError>;
 }
 
 /// Reads openSMILE LLD CSV files beside the WAVs: for `x/take_main-agent.wav`
-/// the file `x/take_main-agent.csv` (or the same name in [`OpenSmileCsv::dir`]).
+/// the file `x/take_main-agent.csv` (or the same name in [`OpenSmileCsv::dir`]);
+/// for channel `c` of a WAV that holds both people, `x/take.ch<c>.csv`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OpenSmileCsv {
     columns: Vec<String>,
@@ -98,7 +101,16 @@ impl OpenSmileCsv {
 
     /// The CSV file that goes with `wav`.
     pub fn csv_path(&self, wav: &Path) -> PathBuf {
-        let p = wav.with_extension("csv");
+        self.channel_csv_path(wav, None)
+    }
+
+    /// The CSV file of channel `channel` of `wav` (`x/take.ch1.csv` for
+    /// channel 1 of `x/take.wav`), or of the whole file with `None`.
+    pub fn channel_csv_path(&self, wav: &Path, channel: Option<u16>) -> PathBuf {
+        let p = match channel {
+            None => wav.with_extension("csv"),
+            Some(c) => wav.with_extension(format!("ch{c}.csv")),
+        };
         match (&self.dir, p.file_name()) {
             (Some(d), Some(n)) => d.join(n),
             _ => p,
@@ -119,8 +131,8 @@ impl AudioFeaturizer for OpenSmileCsv {
         Some(self.columns.clone())
     }
 
-    fn features(&self, wav: &Path, fps: f64, frames: usize) -> Result<Vec<f32>, DataError> {
-        let path = self.csv_path(wav);
+    fn features(&self, wav: &Path, channel: Option<u16>, fps: f64, frames: usize) -> Result<Vec<f32>, DataError> {
+        let path = self.channel_csv_path(wav, channel);
         let table = read_csv(&path)?;
         let mut idx = Vec::with_capacity(self.columns.len());
         for c in &self.columns {
@@ -151,11 +163,11 @@ impl AudioFeaturizer for LogEnergy {
         Some(vec!["log_energy_db".into(), "zero_crossing_rate".into()])
     }
 
-    fn features(&self, wav: &Path, fps: f64, frames: usize) -> Result<Vec<f32>, DataError> {
+    fn features(&self, wav: &Path, channel: Option<u16>, fps: f64, frames: usize) -> Result<Vec<f32>, DataError> {
         if !(fps.is_finite() && fps > 0.0) {
             return Err(DataError::config(format!("fps {fps} must be a positive number")));
         }
-        let w = read_mono(wav)?;
+        let w = read_channel(wav, channel)?;
         let sr = w.sample_rate as f64;
         let n = w.samples.len();
         let mut out = Vec::with_capacity(frames * 2);
@@ -194,15 +206,22 @@ mod tests {
         std::fs::write(d.path().join("t_main-agent.csv"), text).unwrap();
         let f = OpenSmileCsv::with_columns(vec!["other".into(), "Loudness_sma3".into()]).unwrap();
         assert_eq!(f.dim(), 2);
-        let v = f.features(&wav, 50.0, 10).unwrap();
+        let v = f.features(&wav, None, 50.0, 10).unwrap();
         assert_eq!(v.len(), 20);
         assert_eq!(&v[..4], &[99.5, 0.5, 97.5, 2.5]);
         let all = OpenSmileCsv::from_csv_header(&d.path().join("t_main-agent.csv")).unwrap();
         assert_eq!(all.feature_names().unwrap(), vec!["Loudness_sma3", "other"]);
-        let e = OpenSmileCsv::egemaps_lld().features(&wav, 50.0, 10).unwrap_err().to_string();
+        let e = OpenSmileCsv::egemaps_lld().features(&wav, None, 50.0, 10).unwrap_err().to_string();
         assert!(e.contains("t_main-agent.csv") && e.contains("alphaRatio_sma3"), "{e}");
-        let e = f.features(&d.path().join("missing.wav"), 50.0, 10).unwrap_err().to_string();
+        let e = f.features(&d.path().join("missing.wav"), None, 50.0, 10).unwrap_err().to_string();
         assert!(e.contains("missing.csv"), "{e}");
+        // A channel of a WAV shared by both people has its own CSV.
+        let e = f.features(&wav, Some(1), 50.0, 10).unwrap_err().to_string();
+        assert!(e.contains("t_main-agent.ch1.csv"), "{e}");
+        std::fs::copy(d.path().join("t_main-agent.csv"), d.path().join("t_main-agent.ch1.csv")).unwrap();
+        assert_eq!(f.features(&wav, Some(1), 50.0, 10).unwrap(), v);
+        let in_dir = OpenSmileCsv { dir: Some("/csv".into()), ..OpenSmileCsv::egemaps_lld() };
+        assert_eq!(in_dir.channel_csv_path(&wav, Some(0)), Path::new("/csv/t_main-agent.ch0.csv"));
         assert!(OpenSmileCsv::with_columns(vec![]).is_err());
         assert_eq!(EGEMAPS_LLD_COLUMNS.len(), 25);
     }
@@ -216,12 +235,42 @@ mod tests {
             *v = 0.5 * (i as f32 * 0.3).sin();
         }
         write_mono_i16(&wav, 16000, &s).unwrap();
-        let f = LogEnergy.features(&wav, 100.0, 12).unwrap();
+        let f = LogEnergy.features(&wav, None, 100.0, 12).unwrap();
         assert_eq!(f.len(), 24);
         assert!(f[0] < -90.0, "{}", f[0]);
         assert!((f[2 * 9] - (10.0 * (0.125f32).log10())).abs() < 0.5, "{}", f[18]);
         assert!(f[2 * 9 + 1] > 0.05);
         // Frames past the end of the audio are silent.
         assert_eq!(&f[20..], &[-100.0, 0.0, -100.0, 0.0]);
+        assert_eq!(LogEnergy.features(&wav, Some(0), 100.0, 12).unwrap(), f);
+    }
+
+    #[test]
+    fn log_energy_of_one_channel() {
+        // The voice on channel 1 only: channel 0 is silent, the mix is the
+        // voice at half its amplitude (6 dB down).
+        let d = tempfile::tempdir().unwrap();
+        let wav = d.path().join("both.wav");
+        let spec = hound::WavSpec {
+            channels: 2,
+            sample_rate: 16000,
+            bits_per_sample: 16,
+            sample_format: hound::SampleFormat::Int,
+        };
+        let mut w = hound::WavWriter::create(&wav, spec).unwrap();
+        for i in 0..1600 {
+            w.write_sample(0i16).unwrap();
+            w.write_sample((16000.0 * (i as f64 * 0.3).sin()) as i16).unwrap();
+        }
+        w.finalize().unwrap();
+        let silent = LogEnergy.features(&wav, Some(0), 100.0, 10).unwrap();
+        let voice = LogEnergy.features(&wav, Some(1), 100.0, 10).unwrap();
+        let mix = LogEnergy.features(&wav, None, 100.0, 10).unwrap();
+        for t in 0..10 {
+            assert_eq!(silent[2 * t], -100.0);
+            assert!((voice[2 * t] - mix[2 * t] - 6.02).abs() < 0.01, "{} {}", voice[2 * t], mix[2 * t]);
+        }
+        let e = LogEnergy.features(&wav, Some(2), 100.0, 10).unwrap_err().to_string();
+        assert!(e.contains("both.wav") && e.contains("channel 2 asked for, the file has 2"), "{e}");
     }
 }

@@ -87,6 +87,12 @@ pub struct ImportOptions {
     /// for any number; without `skip_bad_takes` the error reported is the
     /// first failing take's in take order.
     pub threads: usize,
+    /// The channel of each avatar WAV that is the avatar's voice (0-based),
+    /// for takes whose manifest entry names none ([`Take::avatar_wav_channel`]);
+    /// `None`: the mean of all channels.
+    pub avatar_channel: Option<u16>,
+    /// The same for the interlocutor's WAVs.
+    pub human_channel: Option<u16>,
 }
 
 impl ImportOptions {
@@ -104,6 +110,8 @@ impl ImportOptions {
             overwrite: false,
             skip_bad_takes: false,
             threads: 0,
+            avatar_channel: None,
+            human_channel: None,
         }
     }
 
@@ -147,10 +155,12 @@ pub struct SessionSummary {
     /// not +Y up (see [`OddSkeleton`]): each is imported as it is, and the
     /// caller should say so.
     pub odd_skeletons: Vec<OddSkeleton>,
-    /// The take's WAVs of more than one channel, with their channel count
-    /// (for the caller's information: [`crate::wav::decode_mono`], used by
-    /// the log-energy features and the player, averages the channels, and a
-    /// featurizer should too, as the CLI's eGeMAPS features do).
+    /// The take's WAVs of more than one channel that were read whole (no
+    /// channel named for them), with their channel count, for the caller's
+    /// information: the features are those of the mean of the channels
+    /// ([`crate::wav::decode_mono`], used by the log-energy features and
+    /// the player, averages them, and a featurizer should too, as the
+    /// CLI's eGeMAPS features do).
     pub multichannel_wavs: Vec<(PathBuf, u16)>,
 }
 
@@ -260,9 +270,16 @@ struct Person {
     odd: Option<OddSkeleton>,
     /// Channels in the WAV.
     wav_channels: u16,
+    /// The channel that is this person's voice (`None`: all, averaged).
+    wav_channel: Option<u16>,
 }
 
-fn load_person(bvh_path: &Path, wav_path: &Path, opts: &ImportOptions) -> Result<Person, DataError> {
+fn load_person(
+    bvh_path: &Path,
+    wav_path: &Path,
+    wav_channel: Option<u16>,
+    opts: &ImportOptions,
+) -> Result<Person, DataError> {
     let b: Bvh = bvh::read(bvh_path)?;
     let map = resolve(&b, &opts.joint_map, opts.cm_per_unit).map_err(|e| e.at(bvh_path))?;
     let raw = map.model_poses(&b).map_err(|e| e.at(bvh_path))?;
@@ -270,6 +287,13 @@ fn load_person(bvh_path: &Path, wav_path: &Path, opts: &ImportOptions) -> Result
     // The lengths are compared before resampling, which sizes its output
     // from the BVH's frame time.
     let info = read_info(wav_path)?;
+    if let Some(c) = wav_channel
+        && c >= info.channels
+    {
+        // dram-audio's error, word for word.
+        let e = dram_audio::AudioError::ChannelOutOfRange { channel: c, channels: info.channels };
+        return Err(DataError::invalid_at(wav_path, e.to_string()));
+    }
     let (bvh_seconds, wav_seconds) = (b.duration(), info.duration());
     if (bvh_seconds - wav_seconds).abs() > opts.length_tolerance {
         return Err(DataError::invalid_at(
@@ -293,12 +317,13 @@ fn load_person(bvh_path: &Path, wav_path: &Path, opts: &ImportOptions) -> Result
         wav_truncated: info.data_truncated,
         odd,
         wav_channels: info.channels,
+        wav_channel,
     })
 }
 
-fn features(f: &dyn AudioFeaturizer, wav: &Path, fps: f64, frames: usize) -> Result<Array2, DataError> {
-    let dim = f.dim();
-    let v = f.features(wav, fps, frames)?;
+fn features(p: &Person, f: &dyn AudioFeaturizer, fps: f64, frames: usize) -> Result<Array2, DataError> {
+    let (wav, dim) = (p.wav_path.as_path(), f.dim());
+    let v = f.features(wav, p.wav_channel, fps, frames)?;
     if v.len() != frames * dim {
         return Err(DataError::invalid_at(
             wav,
@@ -318,6 +343,32 @@ fn path_str(p: &Path) -> String {
     p.display().to_string()
 }
 
+/// Refuses a take whose two people would hear the same audio: one WAV named
+/// for both with the same channel, or with none (the mean of its channels is
+/// then both people's voice, and the model could not tell who speaks).
+fn refuse_one_voice_for_both(take: &Take, avatar: Option<u16>, human: Option<u16>) -> Result<(), DataError> {
+    let same_file = take.avatar_wav == take.human_wav
+        || matches!(
+            (std::fs::canonicalize(&take.avatar_wav), std::fs::canonicalize(&take.human_wav)),
+            (Ok(a), Ok(h)) if a == h
+        );
+    if !same_file || avatar != human {
+        return Ok(());
+    }
+    let which = match avatar {
+        Some(c) => format!("channel {c} of this one WAV"),
+        None => "the mean of all channels of this one WAV".into(),
+    };
+    Err(DataError::invalid_at(
+        &take.avatar_wav,
+        format!(
+            "take '{}': the avatar's and the interlocutor's voice would both be {which}, so both people would get the same audio features; \
+             name each person's channel (avatar_wav_channel and human_wav_channel in a manifest, or --avatar-channel and --human-channel)",
+            take.name
+        ),
+    ))
+}
+
 /// Imports one take into a feature session in memory.
 pub fn import_take(
     take: &Take,
@@ -325,8 +376,10 @@ pub fn import_take(
     featurizer: &dyn AudioFeaturizer,
 ) -> Result<FeatureSession, DataError> {
     opts.check()?;
-    let a = load_person(&take.avatar_bvh, &take.avatar_wav, opts)?;
-    let h = load_person(&take.human_bvh, &take.human_wav, opts)?;
+    let (ac, hc) = (take.avatar_wav_channel.or(opts.avatar_channel), take.human_wav_channel.or(opts.human_channel));
+    refuse_one_voice_for_both(take, ac, hc)?;
+    let a = load_person(&take.avatar_bvh, &take.avatar_wav, ac, opts)?;
+    let h = load_person(&take.human_bvh, &take.human_wav, hc, opts)?;
     if (a.bvh_seconds - h.bvh_seconds).abs() > opts.length_tolerance {
         return Err(DataError::invalid_at(
             &take.avatar_bvh,
@@ -347,8 +400,8 @@ pub fn import_take(
             format!("take '{}' is {t} frames long at {} fps; a session needs at least 2", take.name, opts.fps),
         ));
     }
-    let avatar_audio = features(featurizer, &take.avatar_wav, opts.fps, t)?;
-    let human_audio = features(featurizer, &take.human_wav, opts.fps, t)?;
+    let avatar_audio = features(&a, featurizer, opts.fps, t)?;
+    let human_audio = features(&h, featurizer, opts.fps, t)?;
     let events = match &take.events {
         Some(p) => Some(events::read(p)?),
         None => None,
@@ -380,6 +433,9 @@ pub fn import_take(
         }
         if p.wav_channels > 1 {
             v["wav_channels"] = p.wav_channels.into();
+        }
+        if let Some(c) = p.wav_channel {
+            v["wav_channel"] = c.into();
         }
         v
     };
@@ -454,6 +510,9 @@ fn import_one(
             .into_iter()
             .filter_map(|(w, who)| {
                 let n = src.and_then(|v| v[who]["wav_channels"].as_u64())?;
+                if src.is_some_and(|v| v[who].get("wav_channel").is_some()) {
+                    return None;
+                }
                 Some((w.clone(), u16::try_from(n).ok()?))
             })
             .collect(),

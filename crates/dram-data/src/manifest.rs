@@ -11,6 +11,10 @@
 //! manifest's directory:
 //! `{"takes": [{"name": "t1", "avatar_bvh": "a/t1.bvh", "avatar_wav": "a/t1.wav", "human_bvh": "h/t1.bvh", "human_wav": "h/t1.wav", "events": "t1_events.json"}]}`
 //! (`events` optional). Unknown fields are errors, to catch typos.
+//! Two people recorded on the channels of one WAV (a lapel microphone each,
+//! on the left and right channel) are one file named twice, with
+//! `"avatar_wav_channel": 0, "human_wav_channel": 1` (0-based); without a
+//! channel a person's WAV is read as the mean of its channels.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -28,10 +32,16 @@ pub struct Take {
     pub avatar_bvh: PathBuf,
     /// The avatar's audio.
     pub avatar_wav: PathBuf,
+    /// The channel of `avatar_wav` that is the avatar's voice (0-based);
+    /// `None`: the mean of all its channels.
+    pub avatar_wav_channel: Option<u16>,
     /// The interlocutor's motion.
     pub human_bvh: PathBuf,
     /// The interlocutor's audio.
     pub human_wav: PathBuf,
+    /// The channel of `human_wav` that is the interlocutor's voice
+    /// (0-based); `None`: the mean of all its channels.
+    pub human_wav_channel: Option<u16>,
     /// Ground-truth events, when present.
     pub events: Option<PathBuf>,
 }
@@ -91,8 +101,10 @@ pub fn discover(dir: &Path) -> Result<Vec<Take>, DataError> {
             name: take.to_string(),
             avatar_bvh: need("_main-agent.bvh")?,
             avatar_wav: need("_main-agent.wav")?,
+            avatar_wav_channel: None,
             human_bvh: need("_interloctr.bvh")?,
             human_wav: need("_interloctr.wav")?,
+            human_wav_channel: None,
             events: files.get(&format!("{take}_events.json")).cloned(),
         });
     }
@@ -124,8 +136,12 @@ struct ManifestTake {
     name: String,
     avatar_bvh: PathBuf,
     avatar_wav: PathBuf,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    avatar_wav_channel: Option<u16>,
     human_bvh: PathBuf,
     human_wav: PathBuf,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    human_wav_channel: Option<u16>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     events: Option<PathBuf>,
 }
@@ -167,8 +183,10 @@ pub fn parse_manifest(bytes: &[u8], base: &Path) -> Result<Vec<Take>, DataError>
             name: t.name,
             avatar_bvh: abs(t.avatar_bvh),
             avatar_wav: abs(t.avatar_wav),
+            avatar_wav_channel: t.avatar_wav_channel,
             human_bvh: abs(t.human_bvh),
             human_wav: abs(t.human_wav),
+            human_wav_channel: t.human_wav_channel,
             events: t.events.map(abs),
         });
     }
@@ -196,8 +214,10 @@ pub fn manifest_json(takes: &[Take], base: &Path) -> Result<Vec<u8>, DataError> 
                 name: t.name.clone(),
                 avatar_bvh: rel(&t.avatar_bvh),
                 avatar_wav: rel(&t.avatar_wav),
+                avatar_wav_channel: t.avatar_wav_channel,
                 human_bvh: rel(&t.human_bvh),
                 human_wav: rel(&t.human_wav),
+                human_wav_channel: t.human_wav_channel,
                 events: t.events.as_deref().map(rel),
             })
             .collect(),
@@ -257,8 +277,20 @@ mod tests {
         let takes = parse_manifest(text, base).unwrap();
         assert_eq!(takes[0].avatar_bvh, Path::new("/data/a/t1.bvh"));
         assert_eq!(takes[0].human_bvh, Path::new("/abs/h.bvh"));
+        assert_eq!((takes[0].avatar_wav_channel, takes[0].human_wav_channel), (None, None));
         let json = manifest_json(&takes, base).unwrap();
         assert_eq!(parse_manifest(&json, base).unwrap(), takes);
+        // One stereo WAV, a voice per channel.
+        let shared = br#"{"takes": [{"name": "t1", "avatar_bvh": "a.bvh", "avatar_wav": "both.wav",
+            "avatar_wav_channel": 0, "human_bvh": "h.bvh", "human_wav": "both.wav", "human_wav_channel": 1}]}"#;
+        let takes = parse_manifest(shared, base).unwrap();
+        assert_eq!((takes[0].avatar_wav_channel, takes[0].human_wav_channel), (Some(0), Some(1)));
+        let json = manifest_json(&takes, base).unwrap();
+        assert_eq!(parse_manifest(&json, base).unwrap(), takes);
+        let negative = br#"{"takes": [{"name": "t1", "avatar_bvh": "a", "avatar_wav": "b", "avatar_wav_channel": -1,
+            "human_bvh": "c", "human_wav": "d"}]}"#;
+        let e = parse_manifest(negative, base).unwrap_err().to_string();
+        assert!(e.contains("-1"), "{e}");
         let typo = br#"{"takes": [{"name": "t1", "avatar_bvh": "a", "avatar_wav": "b", "human_bvh": "c", "human_wave": "d"}]}"#;
         let e = parse_manifest(typo, base).unwrap_err().to_string();
         assert!(e.contains("human_wave"), "{e}");

@@ -7,8 +7,9 @@
 //! Accepted: format tag 1 (PCM, 8/16/24/32 bits), 3 (IEEE float, 32/64 bits)
 //! and 0xFFFE (extensible, with a PCM or float sub-format); any number of
 //! channels, which [`decode_mono`] averages, for the energy features and
-//! playback (dram-audio's reader selects one channel, or averages them as
-//! `dram import` does for the eGeMAPS features). A NaN or infinite float sample in any channel is
+//! playback, and of which [`decode_channel`] picks one (as dram-audio's
+//! reader does, or averages them as `dram import` does for the eGeMAPS
+//! features). A NaN or infinite float sample in any channel is
 //! refused, naming its sample frame and channel as dram-audio does; finite
 //! ones past `f32`'s range are clipped to it. The chunks may come in any order; a
 //! `data` chunk that claims more bytes than the file holds is read to the
@@ -79,12 +80,12 @@ impl WavInfo {
     }
 }
 
-/// A decoded WAV file, mixed down to one channel.
+/// A decoded WAV file: one channel, or all of them mixed down to one.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Wav {
     /// Samples per second.
     pub sample_rate: u32,
-    /// Channels in the file (averaged into `samples`).
+    /// Channels in the file (averaged into `samples` unless one was picked).
     pub channels: u16,
     /// Mono samples in `[-1, 1]` (for integer formats).
     pub samples: Vec<f32>,
@@ -110,9 +111,21 @@ pub fn read_info(path: &Path) -> Result<WavInfo, DataError> {
     }
 }
 
-/// Decodes WAV bytes to mono f32.
+/// Decodes WAV bytes to mono f32: the mean of all channels.
 pub fn decode_mono(bytes: &[u8]) -> Result<Wav, DataError> {
+    decode_channel(bytes, None)
+}
+
+/// Decodes one channel of WAV bytes (0-based), or with `None` the mean of
+/// all of them, to f32. A channel the file does not have is an error.
+pub fn decode_channel(bytes: &[u8], channel: Option<u16>) -> Result<Wav, DataError> {
     let info = parse_header_bytes(bytes)?;
+    if let Some(c) = channel
+        && c >= info.channels
+    {
+        // dram-audio's error, word for word.
+        return Err(bad(dram_audio::AudioError::ChannelOutOfRange { channel: c, channels: info.channels }.to_string()));
+    }
     let start = info.data_offset as usize;
     let n = (info.frames * info.block_align()) as usize;
     let data = &bytes[start..start + n];
@@ -135,7 +148,12 @@ pub fn decode_mono(bytes: &[u8]) -> Result<Wav, DataError> {
     let max = f64::from(f32::MAX);
     for (i, frame) in data.chunks_exact(ch * width).enumerate() {
         let mut acc = 0.0;
-        for c in 0..ch {
+        let picked = match channel {
+            Some(c) => c as usize..c as usize + 1,
+            None => 0..ch,
+        };
+        let n = picked.len();
+        for c in picked {
             let v = decode(&frame[c * width..(c + 1) * width]);
             if !v.is_finite() {
                 // dram-audio's error, word for word.
@@ -144,15 +162,21 @@ pub fn decode_mono(bytes: &[u8]) -> Result<Wav, DataError> {
             }
             acc += v.clamp(-max, max);
         }
-        samples.push((acc / ch as f64) as f32);
+        samples.push((acc / n as f64) as f32);
     }
     Ok(Wav { sample_rate: info.sample_rate, channels: info.channels, samples })
 }
 
-/// Reads and decodes a WAV file to mono f32.
+/// Reads and decodes a WAV file to mono f32: the mean of all channels.
 pub fn read_mono(path: &Path) -> Result<Wav, DataError> {
+    read_channel(path, None)
+}
+
+/// Reads and decodes one channel of a WAV file (0-based), or with `None`
+/// the mean of all of them ([`decode_channel`]).
+pub fn read_channel(path: &Path, channel: Option<u16>) -> Result<Wav, DataError> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    decode_mono(&bytes).map_err(|e| e.at(path))
+    decode_channel(&bytes, channel).map_err(|e| e.at(path))
 }
 
 fn to_i16(v: f32) -> i16 {
@@ -241,6 +265,22 @@ mod tests {
         assert!((info.duration() - 3.0 / 16000.0).abs() < 1e-12);
         let w = decode_mono(&b).unwrap();
         assert_eq!(w.samples, vec![0.25, -1.0, 100.0 / 32768.0]);
+        assert_eq!(decode_channel(&b, None).unwrap(), w);
+        let left = decode_channel(&b, Some(0)).unwrap();
+        assert_eq!(left.samples, vec![0.5, -1.0, 100.0 / 32768.0]);
+        assert_eq!(left.channels, 2);
+        let right = decode_channel(&b, Some(1)).unwrap();
+        assert_eq!(right.samples, vec![0.0, -1.0, 100.0 / 32768.0]);
+        let e = decode_channel(&b, Some(2)).unwrap_err().to_string();
+        assert!(e.contains("channel 2 asked for, the file has 2"), "{e}");
+        let mono = pcm16(1, 16000, &[7, 8]);
+        assert_eq!(decode_channel(&mono, Some(0)).unwrap(), decode_mono(&mono).unwrap());
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("stereo.wav");
+        std::fs::write(&p, &b).unwrap();
+        assert_eq!(read_channel(&p, Some(1)).unwrap(), right);
+        let e = read_channel(&p, Some(5)).unwrap_err().to_string();
+        assert!(e.contains("stereo.wav") && e.contains("channel 5 asked for"), "{e}");
     }
 
     #[test]

@@ -128,8 +128,10 @@ fn generated_data_imports_and_keeps_its_ground_truth() {
         name: "again".into(),
         avatar_bvh: again.join("a.bvh"),
         avatar_wav: data.join("synth_000_main-agent.wav"),
+        avatar_wav_channel: None,
         human_bvh: again.join("h.bvh"),
         human_wav: data.join("synth_000_interloctr.wav"),
+        human_wav_channel: None,
         events: None,
     };
     std::fs::write(again.join("manifest.json"), manifest_json(&[take], &again).unwrap()).unwrap();
@@ -439,6 +441,97 @@ fn a_stereo_wav_imports_and_is_reported() {
         serde_json::from_str(&std::fs::read_to_string(out.join("sessions/synth_001/meta.json")).unwrap()).unwrap();
     assert_eq!(meta["source"]["avatar"]["wav_channels"], 2, "{meta}");
     assert!(meta["source"]["human"].get("wav_channels").is_none(), "{meta}");
+}
+
+/// Writes the mono 16-bit WAVs `left` and `right` (of one length and rate)
+/// as the two channels of the stereo WAV `out`, sample for sample.
+fn write_stereo(out: &Path, left: &Path, right: &Path) {
+    let (l, r) = (dram_data::wav::read_mono(left).unwrap(), dram_data::wav::read_mono(right).unwrap());
+    assert_eq!((l.sample_rate, l.samples.len()), (r.sample_rate, r.samples.len()));
+    let spec = hound::WavSpec {
+        channels: 2,
+        sample_rate: l.sample_rate,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut w = hound::WavWriter::create(out, spec).unwrap();
+    for (a, b) in l.samples.iter().zip(&r.samples) {
+        w.write_sample((a * 32768.0).round() as i16).unwrap();
+        w.write_sample((b * 32768.0).round() as i16).unwrap();
+    }
+    w.finalize().unwrap();
+}
+
+/// Both people's voices on the two channels of one WAV (a lapel microphone
+/// each): named with their channels in the manifest, or by the import
+/// options, the take imports to the same features as from two mono WAVs.
+/// The same WAV for both without channels, or with one channel for both, is
+/// refused; a channel the file does not have is an error naming it.
+#[test]
+fn one_stereo_wav_holds_both_voices() {
+    let d = tempfile::tempdir().unwrap();
+    let data = synth(d.path(), 1, 0.2, 5);
+    let mono = import(ImportSource::Directory(data.clone()), &d.path().join("mono"), &LogEnergy).unwrap();
+    assert!(mono.sessions[0].multichannel_wavs.is_empty());
+    let both = d.path().join("both.wav");
+    write_stereo(&both, &data.join("synth_000_main-agent.wav"), &data.join("synth_000_interloctr.wav"));
+    let take = |a: Option<u16>, h: Option<u16>| Take {
+        name: "synth_000".into(),
+        avatar_bvh: data.join("synth_000_main-agent.bvh"),
+        avatar_wav: both.clone(),
+        avatar_wav_channel: a,
+        human_bvh: data.join("synth_000_interloctr.bvh"),
+        human_wav: both.clone(),
+        human_wav_channel: h,
+        events: Some(data.join("synth_000_events.json")),
+    };
+    let manifest = |name: &str, t: Take| {
+        let p = d.path().join(name);
+        std::fs::write(&p, manifest_json(&[t], d.path()).unwrap()).unwrap();
+        ImportSource::Manifest(p)
+    };
+    let want = read_session(&d.path().join("mono/sessions/synth_000")).unwrap();
+    let check = |out: &Path| {
+        let got = read_session(&out.join("sessions/synth_000")).unwrap();
+        assert_eq!(got.avatar_audio, want.avatar_audio);
+        assert_eq!(got.human_audio, want.human_audio);
+        assert_eq!(got.avatar_pose, want.avatar_pose);
+        assert_ne!(got.avatar_audio, got.human_audio);
+        let src = &got.meta.extra["source"];
+        assert_eq!((src["avatar"]["wav_channel"].as_u64(), src["human"]["wav_channel"].as_u64()), (Some(0), Some(1)));
+    };
+    let out = d.path().join("from-manifest");
+    let r = import(manifest("m.json", take(Some(0), Some(1))), &out, &LogEnergy).unwrap();
+    assert!(r.sessions[0].multichannel_wavs.is_empty(), "{:?}", r.sessions[0]);
+    check(&out);
+    // The options give the channels of takes that name none.
+    let out = d.path().join("from-options");
+    let mut opts = ImportOptions::new(manifest("plain.json", take(None, None)), &out);
+    (opts.avatar_channel, opts.human_channel) = (Some(0), Some(1));
+    import_dataset(&opts, &LogEnergy).unwrap();
+    check(&out);
+    // A manifest's own channel wins over the options'.
+    let out = d.path().join("manifest-wins");
+    let mut opts = ImportOptions::new(manifest("own.json", take(Some(0), Some(1))), &out);
+    (opts.avatar_channel, opts.human_channel) = (Some(1), Some(0));
+    import_dataset(&opts, &LogEnergy).unwrap();
+    check(&out);
+    let refused =
+        |t: Take, out: &str| import(manifest("bad.json", t), &d.path().join(out), &LogEnergy).unwrap_err().to_string();
+    let e = refused(take(None, None), "e1");
+    assert!(
+        e.contains("both.wav")
+            && e.contains("the mean of all channels of this one WAV")
+            && e.contains("human_wav_channel"),
+        "{e}"
+    );
+    let e = refused(take(Some(1), Some(1)), "e2");
+    assert!(e.contains("channel 1 of this one WAV") && e.contains("same audio features"), "{e}");
+    let e = refused(take(Some(0), Some(2)), "e3");
+    assert!(e.contains("both.wav") && e.contains("channel 2 asked for, the file has 2"), "{e}");
+    for out in ["e1", "e2", "e3"] {
+        assert!(!d.path().join(out).exists(), "{out}");
+    }
 }
 
 #[test]

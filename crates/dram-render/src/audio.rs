@@ -105,9 +105,15 @@ pub(crate) fn downsample(x: &[f32], from: u32, to: u32) -> Vec<f32> {
     out
 }
 
-/// Reads, resamples and encodes one WAV file.
-pub(crate) fn encode_file(path: &Path, max_rate: u32, encoding: AudioEncoding) -> Result<EncodedAudio, RenderError> {
-    let wav = dram_data::wav::read_mono(path).map_err(|e| RenderError::audio(path, e.to_string()))?;
+/// Reads, resamples and encodes one WAV file: its channel `channel`
+/// (0-based), or with `None` the mean of its channels.
+pub(crate) fn encode_file(
+    path: &Path,
+    channel: Option<u16>,
+    max_rate: u32,
+    encoding: AudioEncoding,
+) -> Result<EncodedAudio, RenderError> {
+    let wav = dram_data::wav::read_channel(path, channel).map_err(|e| RenderError::audio(path, e.to_string()))?;
     if wav.samples.is_empty() {
         return Err(RenderError::audio(path, "holds no samples"));
     }
@@ -191,16 +197,43 @@ mod tests {
         let p = dir.path().join("voice.wav");
         let x: Vec<f32> = (0..44_100).map(|i| ((i as f32) * 0.05).sin() * 0.3).collect();
         dram_data::wav::write_mono_i16(&p, 44_100, &x).unwrap();
-        let a = encode_file(&p, 16_000, AudioEncoding::MuLaw).unwrap();
+        let a = encode_file(&p, None, 16_000, AudioEncoding::MuLaw).unwrap();
         assert_eq!((a.rate, a.samples, a.bytes.len()), (16_000, 16_000, 16_000));
         assert!((a.rms - 0.3 / 2f64.sqrt()).abs() < 0.01, "{}", a.rms);
-        let b = encode_file(&p, 48_000, AudioEncoding::Pcm16).unwrap();
+        let b = encode_file(&p, None, 48_000, AudioEncoding::Pcm16).unwrap();
         assert_eq!((b.rate, b.samples, b.bytes.len()), (44_100, 44_100, 88_200));
         let bad = dir.path().join("bad.wav");
         std::fs::write(&bad, b"RIFF....WAVEjunk").unwrap();
-        let e = encode_file(&bad, 16_000, AudioEncoding::MuLaw).unwrap_err().to_string();
+        let e = encode_file(&bad, None, 16_000, AudioEncoding::MuLaw).unwrap_err().to_string();
         assert!(e.starts_with("audio file '") && e.contains("bad.wav"), "{e}");
-        let e = encode_file(&dir.path().join("none.wav"), 16_000, AudioEncoding::MuLaw).unwrap_err();
+        let e = encode_file(&dir.path().join("none.wav"), None, 16_000, AudioEncoding::MuLaw).unwrap_err();
         assert!(e.to_string().contains("none.wav"));
+    }
+
+    #[test]
+    fn one_channel_of_a_stereo_file() {
+        // A voice on the right channel only: the left is silent, the mix is
+        // at half the voice's level.
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("both.wav");
+        let spec = hound::WavSpec {
+            channels: 2,
+            sample_rate: 16_000,
+            bits_per_sample: 16,
+            sample_format: hound::SampleFormat::Int,
+        };
+        let mut w = hound::WavWriter::create(&p, spec).unwrap();
+        for i in 0..16_000 {
+            w.write_sample(0i16).unwrap();
+            w.write_sample((9830.0 * (i as f64 * 0.05).sin()) as i16).unwrap();
+        }
+        w.finalize().unwrap();
+        let rms = |c| encode_file(&p, c, 16_000, AudioEncoding::Pcm16).unwrap().rms;
+        assert_eq!(rms(Some(0)), 0.0);
+        let (right, mix) = (rms(Some(1)), rms(None));
+        assert!((right - 0.3 / 2f64.sqrt()).abs() < 0.01, "{right}");
+        assert!((mix - right / 2.0).abs() < 0.01, "{mix} {right}");
+        let e = encode_file(&p, Some(2), 16_000, AudioEncoding::Pcm16).unwrap_err().to_string();
+        assert!(e.contains("both.wav") && e.contains("channel 2 asked for"), "{e}");
     }
 }

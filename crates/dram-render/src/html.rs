@@ -140,11 +140,12 @@ fn payload(p: &Prepared<'_>, opts: &HtmlOptions) -> Result<Value, RenderError> {
         json!({"label": scene.labels.delta, "values": values, "ymax": nice_ceiling(p.delta_max())})
     });
     let mut audio_tracks = Vec::new();
-    for (path, label) in
-        [(&scene.avatar_audio, &scene.labels.avatar_audio), (&scene.human_audio, &scene.labels.human_audio)]
-    {
+    for (path, channel, label) in [
+        (&scene.avatar_audio, scene.avatar_audio_channel, &scene.labels.avatar_audio),
+        (&scene.human_audio, scene.human_audio_channel, &scene.labels.human_audio),
+    ] {
         if let Some(path) = path {
-            let a = audio::encode_file(path, opts.max_audio_rate, opts.audio_encoding)?;
+            let a = audio::encode_file(path, channel, opts.max_audio_rate, opts.audio_encoding)?;
             audio_tracks.push(json!({
                 "label": label,
                 "rate": a.rate,

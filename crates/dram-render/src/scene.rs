@@ -78,8 +78,13 @@ pub struct Scene {
     pub seed_frames: usize,
     /// The avatar's voice (WAV).
     pub avatar_audio: Option<PathBuf>,
+    /// The channel of `avatar_audio` that is the avatar's voice (0-based;
+    /// `None`: all channels, averaged).
+    pub avatar_audio_channel: Option<u16>,
     /// The interlocutor's voice (WAV).
     pub human_audio: Option<PathBuf>,
+    /// The channel of `human_audio` that is the interlocutor's voice.
+    pub human_audio_channel: Option<u16>,
     /// Ground-truth events (the synthetic generator's), drawn on the plot.
     pub events: Option<EventsFile>,
     /// Figure and track labels.
@@ -108,7 +113,9 @@ impl Scene {
             delta: None,
             seed_frames: 0,
             avatar_audio: None,
+            avatar_audio_channel: None,
             human_audio: None,
+            human_audio_channel: None,
             events: None,
             labels: Labels::default(),
         }

@@ -348,8 +348,10 @@ pub fn generate(cfg: &SynthConfig, out_dir: &Path) -> Result<SynthReport, DataEr
             name: s.take.clone(),
             avatar_bvh: base.join(format!("{}_main-agent.bvh", s.take)),
             avatar_wav: base.join(format!("{}_main-agent.wav", s.take)),
+            avatar_wav_channel: None,
             human_bvh: base.join(format!("{}_interloctr.bvh", s.take)),
             human_wav: base.join(format!("{}_interloctr.wav", s.take)),
+            human_wav_channel: None,
             events: Some(base.join(format!("{}_events.json", s.take))),
         });
         takes.push(s.take);
