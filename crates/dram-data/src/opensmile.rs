@@ -8,7 +8,7 @@
 //!   pandas time deltas (`0 days 00:00:00.010000`).
 //!
 //! Each row's time is its frame start (`frameTime` or `start`). Rows must be
-//! strictly increasing in time and every value finite.
+//! strictly increasing in time and every value a finite 32-bit float.
 //!
 //! Alignment onto the pose clock (see [`LldTable::align`]): pose frame `t`
 //! covers `[t / fps, (t + 1) / fps)`; its value is the mean of the rows whose
@@ -179,12 +179,15 @@ pub fn parse_csv(bytes: &[u8]) -> Result<LldTable, DataError> {
         }
         times.push(t);
         for (k, v) in f[skip..].iter().enumerate() {
-            let x: f64 =
+            // Parsed as `f32` directly: correctly rounded (no double rounding
+            // through `f64`), and a value beyond the `f32` range is infinite
+            // here, so the finiteness check sees it.
+            let x: f32 =
                 v.parse().map_err(|_| err(lno, format!("column '{}': expected a number, found '{v}'", columns[k])))?;
             if !x.is_finite() {
-                return Err(err(lno, format!("column '{}': value '{v}' is not finite", columns[k])));
+                return Err(err(lno, format!("column '{}': value '{v}' is not finite as a 32-bit float", columns[k])));
             }
-            values.push(x as f32);
+            values.push(x);
         }
     }
     if times.is_empty() {
@@ -348,6 +351,11 @@ mod tests {
         assert!(parse_csv(b"name;frameTime;x\n").unwrap_err().to_string().contains("no data rows"));
         let two = PYTHON.replacen("\"a, b.wav\",0 days 00:00:00.030000", "other.wav,0 days 00:00:00.030000", 1);
         assert_eq!(parse_csv(two.as_bytes()).unwrap_err().line(), Some(5));
+        // Finite as f64 but not as f32: an error, not an infinite feature.
+        let bad = SMILE.replace("0.2;30.5", "0.2;1e39");
+        let e = parse_csv(bad.as_bytes()).unwrap_err();
+        assert_eq!(e.line(), Some(3));
+        assert!(e.to_string().contains("F0semitone") && e.to_string().contains("not finite"), "{e}");
         let q = "file,start,end,x\n\"open,0,1,2\n";
         assert!(parse_csv(q.as_bytes()).unwrap_err().to_string().contains("unterminated"));
     }
