@@ -1,7 +1,8 @@
 //! `dram synth --turn-shifts`: the share of posture shifts that start with
 //! the person's own turns reaches the plan, the events and `synth.json`;
-//! and `dram import` of synthetic takes with a cut-off WAV, a BVH in metres,
-//! a Z-up BVH or a stereo WAV.
+//! `dram import` of synthetic takes with a cut-off WAV, a BVH in metres,
+//! a Z-up BVH or a stereo WAV; and of `dram features --csv` files beside
+//! the WAVs.
 
 mod common;
 
@@ -308,4 +309,49 @@ fn import_reads_each_persons_channel_of_one_stereo_wav() {
     assert_eq!(want.len(), 2, "{want:?}");
     assert_ne!(want[0], want[1]);
     assert_eq!(render(&dir.path().join("flags-out"), "shared.html"), want);
+}
+
+/// `dram features --csv` of every WAV of a synthetic set, written beside the
+/// WAVs, is read by `dram import --features opensmile-csv`: its audio
+/// features equal those `--features egemaps` computes, to the bit.
+#[test]
+fn import_reads_dram_features_csv_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("raw");
+    ok(dram().args(["synth", "--out"]).arg(&raw).args(["--sessions", "2", "--minutes", "0.2", "--seed", "3"]));
+    let mut wavs: Vec<_> = std::fs::read_dir(&raw)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "wav"))
+        .collect();
+    wavs.sort();
+    assert_eq!(wavs.len(), 4, "{wavs:?}");
+    for (i, w) in wavs.iter().enumerate() {
+        let npy = dir.path().join(format!("{i}.npy"));
+        ok(dram()
+            .arg("features")
+            .arg("--wav")
+            .arg(w)
+            .arg("--out")
+            .arg(npy)
+            .arg("--csv")
+            .arg(w.with_extension("csv"))
+            .args(["--fps", "30"]));
+    }
+    let import = |features: &str| {
+        let out = dir.path().join(features);
+        ok(dram().arg("import").arg(&raw).arg("--out").arg(&out).args(["--features", features, "--fps", "30"]));
+        let mut audio = Vec::new();
+        for s in ["synth_000", "synth_001"] {
+            for a in ["avatar_audio.npy", "human_audio.npy"] {
+                let m = dram_data::npy::read(&out.join("sessions").join(s).join(a)).unwrap();
+                assert_eq!(m.cols, 25, "{s}/{a}");
+                audio.push(m.data.iter().map(|v| v.to_bits()).collect::<Vec<u32>>());
+            }
+        }
+        audio
+    };
+    let csv = import("opensmile-csv");
+    // (Compared whole, not printed: a session's features are long.)
+    assert!(csv == import("egemaps"), "the CSV's features are the extractor's");
 }

@@ -2,9 +2,10 @@
 //!
 //! [`AudioFeaturizer`] turns one person's WAV file into `[frames, dim]`
 //! features on the pose clock (frame `t` covers `[t / fps, (t + 1) / fps)`).
-//! Built in: [`OpenSmileCsv`], which reads openSMILE LLD CSV files kept beside
-//! the WAVs, and [`LogEnergy`], a two-feature baseline computed from the
-//! samples (for demos and tests when no eGeMAPS extractor is plugged in).
+//! Built in: [`OpenSmileCsv`], which reads openSMILE LLD CSV files (or those
+//! of `dram features --csv`) kept beside the WAVs, and [`LogEnergy`], a
+//! two-feature baseline computed from the samples (for demos and tests when
+//! no eGeMAPS extractor is plugged in).
 
 use std::path::{Path, PathBuf};
 
@@ -136,10 +137,7 @@ impl AudioFeaturizer for OpenSmileCsv {
         let table = read_csv(&path)?;
         let mut idx = Vec::with_capacity(self.columns.len());
         for c in &self.columns {
-            let i = table.column(c).ok_or_else(|| {
-                DataError::invalid_at(&path, format!("no column '{c}' (has {})", table.columns.join(", ")))
-            })?;
-            idx.push(i);
+            idx.push(table.require_column(c).map_err(|e| e.at(&path))?);
         }
         table.align(&idx, fps, frames, self.tolerance).map_err(|e| e.at(&path))
     }

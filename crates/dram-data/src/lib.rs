@@ -97,9 +97,10 @@
 //! Import takes any [`featurize::AudioFeaturizer`] (`name`, `dim`,
 //! `features(wav, fps, frames) -> [frames, dim]`); pose frame `t` covers the
 //! audio `[t / fps, (t + 1) / fps)`. Built in: [`featurize::OpenSmileCsv`]
-//! (openSMILE LLD CSV files beside the WAVs, both the SMILExtract `;` and the
-//! Python `opensmile` `,` forms, rows averaged per pose frame, see
-//! [`opensmile`]) and [`featurize::LogEnergy`] (a two-feature baseline).
+//! (openSMILE LLD CSV files beside the WAVs, the SMILExtract `;` and the
+//! Python `opensmile` `,` forms, or those of `dram features --csv`, rows
+//! averaged per pose frame, see [`opensmile`]) and [`featurize::LogEnergy`]
+//! (a two-feature baseline).
 //!
 //! ## Metrics
 //!

@@ -1,33 +1,76 @@
-//! openSMILE low-level-descriptor CSV files, in both forms:
+//! Low-level-descriptor CSV files, in three forms:
 //!
 //! - SMILExtract (`-lldcsvoutput`): `;`-separated, header
 //!   `name;frameTime;<feature>;...`, rows `'unknown';0.010000;...`, where
 //!   `frameTime` is the start of the frame in seconds;
 //! - Python `opensmile` (`DataFrame.to_csv`): `,`-separated, header
 //!   `file,start,end,<feature>,...`, where `start` and `end` are seconds or
-//!   pandas time deltas (`0 days 00:00:00.010000`).
+//!   pandas time deltas (`0 days 00:00:00.010000`);
+//! - dram's own (`dram features --csv`, written by [`dram_audio::csv`]):
+//!   `,`-separated, header `time,Loudness,alphaRatio,...` (the
+//!   [`dram_audio::LLD_NAMES`]), where `time` is row `t`'s timestamp
+//!   `t / fps` in seconds.
 //!
-//! Each row's time is its frame start (`frameTime` or `start`). Rows must be
-//! strictly increasing in time and every value a finite 32-bit float.
+//! Each row's time is its frame start (`frameTime`, `start` or `time`). For
+//! dram's form that is what `time` is: dram-audio stamps its analysis frame
+//! `k` (10 ms hop) with the start of its window, `k / 100` s (the window's
+//! centre is 10 ms later), and its row `t` at `fps` is read at `t / fps` on
+//! that clock, as openSMILE stamps `frameTime`; so the three forms are read
+//! alike, none is shifted. Rows must be strictly increasing in time and
+//! every value a finite 32-bit float.
+//!
+//! Column names are the file's. A table of dram's form also answers to the
+//! eGeMAPS name of each of dram-audio's LLDs ([`EGEMAPS_LLD_COLUMNS`]:
+//! `Loudness_sma3` finds `Loudness`, `F0semitoneFrom27.5Hz_sma3nz` finds
+//! `F0semitoneFrom27.5Hz`), so [`OpenSmileCsv::egemaps_lld`] reads it: the
+//! two lists name the same 25 descriptors in the same order, dram's without
+//! openSMILE's `_sma3` / `_sma3nz` suffixes.
 //!
 //! Alignment onto the pose clock (see [`LldTable::align`]): pose frame `t`
 //! covers `[t / fps, (t + 1) / fps)`; its value is the mean of the rows whose
 //! time falls in that interval, or, when none does, the last row before it
 //! (zero-order hold; the first row for frames before the first row). The
 //! table must reach the end of the session: its last row time plus one hop
-//! must be no earlier than `T / fps - tolerance`.
+//! must be no earlier than `T / fps - tolerance`. A dram CSV written at the
+//! pose clock's own fps therefore reads back bit for bit: its times are
+//! printed so that they parse back to the very `t / fps` of pose frame `t`,
+//! whose interval holds that one row, and its values parse back to the very
+//! `f32`s written.
+//!
+//! [`OpenSmileCsv::egemaps_lld`]: crate::featurize::OpenSmileCsv::egemaps_lld
 
 use std::path::Path;
 
 use crate::error::{DataError, FileKind};
+use crate::featurize::EGEMAPS_LLD_COLUMNS;
 
-/// The two CSV forms.
+/// The three CSV forms.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CsvForm {
     /// `name;frameTime;...`
     SmilExtract,
     /// `file,start,end,...`
     Python,
+    /// `time,Loudness,...` (`dram features --csv`)
+    Dram,
+}
+
+impl CsvForm {
+    /// The name of the column holding each row's time.
+    pub fn time_column(self) -> &'static str {
+        match self {
+            CsvForm::SmilExtract => "frameTime",
+            CsvForm::Python => "start",
+            CsvForm::Dram => "time",
+        }
+    }
+}
+
+/// dram-audio's name of the LLD that openSMILE calls `egemaps` (an entry of
+/// [`EGEMAPS_LLD_COLUMNS`]), if it is one.
+fn dram_lld_name(egemaps: &str) -> Option<&'static str> {
+    let i = EGEMAPS_LLD_COLUMNS.iter().position(|c| *c == egemaps)?;
+    dram_audio::LLD_NAMES.get(i).copied()
 }
 
 /// A parsed LLD table.
@@ -120,16 +163,20 @@ pub fn parse_csv(bytes: &[u8]) -> Result<LldTable, DataError> {
         text.split('\n').map(|l| l.strip_suffix('\r').unwrap_or(l)).enumerate().filter(|(_, l)| !l.trim().is_empty());
     let (hl, header) = lines.next().ok_or_else(|| err(1, "empty file"))?;
     let hl = hl + 1;
-    let (form, sep, skip) = if header.starts_with("name;frameTime") {
-        (CsvForm::SmilExtract, ';', 2)
+    // `skip` leading columns, the time in column `tcol`.
+    let (form, sep, skip, tcol) = if header.starts_with("name;frameTime") {
+        (CsvForm::SmilExtract, ';', 2, 1)
     } else if header.starts_with("file,start,end") {
-        (CsvForm::Python, ',', 3)
+        (CsvForm::Python, ',', 3, 1)
+    } else if header.starts_with("time,") {
+        (CsvForm::Dram, ',', 1, 0)
     } else {
         return Err(err(
             hl,
-            "unrecognised header: expected 'name;frameTime;...' (SMILExtract) or 'file,start,end,...' (Python opensmile)",
+            "unrecognised header: expected 'name;frameTime;...' (SMILExtract), 'file,start,end,...' (Python opensmile) or 'time,...' (dram features --csv)",
         ));
     };
+    let tname = form.time_column();
     let head = split_fields(header, sep, hl)?;
     if head.len() <= skip {
         return Err(err(hl, "the header names no feature columns"));
@@ -162,14 +209,15 @@ pub fn parse_csv(bytes: &[u8]) -> Result<LldTable, DataError> {
                 _ => {}
             }
         }
-        let t = parse_time(&f[1]).ok_or_else(|| err(lno, format!("bad time '{}'", f[1])))?;
+        let t = parse_time(&f[tcol])
+            .ok_or_else(|| err(lno, format!("column '{tname}': bad time '{}' (expected seconds)", f[tcol])))?;
         if t < 0.0 {
-            return Err(err(lno, format!("negative time {t}")));
+            return Err(err(lno, format!("column '{tname}': negative time {t}")));
         }
         if let Some(&prev) = times.last()
             && t <= prev
         {
-            return Err(err(lno, format!("time {t} does not increase (previous row {prev})")));
+            return Err(err(lno, format!("column '{tname}': time {t} does not increase (previous row {prev})")));
         }
         if form == CsvForm::Python {
             let e = parse_time(&f[2]).ok_or_else(|| err(lno, format!("bad end time '{}'", f[2])))?;
@@ -208,9 +256,27 @@ impl LldTable {
         self.times.len()
     }
 
-    /// The index of a column by name.
+    /// The index of a column by name; in a table of dram's form also by the
+    /// eGeMAPS name of one of dram-audio's LLDs (`Loudness_sma3` for
+    /// `Loudness`, see the module documentation).
     pub fn column(&self, name: &str) -> Option<usize> {
-        self.columns.iter().position(|c| c == name)
+        let own = |n: &str| self.columns.iter().position(|c| c == n);
+        own(name).or_else(|| match self.form {
+            CsvForm::Dram => own(dram_lld_name(name)?),
+            CsvForm::SmilExtract | CsvForm::Python => None,
+        })
+    }
+
+    /// [`LldTable::column`], or an error naming the column and the columns
+    /// the table has.
+    pub fn require_column(&self, name: &str) -> Result<usize, DataError> {
+        self.column(name).ok_or_else(|| {
+            let alias = match (self.form, dram_lld_name(name)) {
+                (CsvForm::Dram, Some(d)) => format!(" or '{d}' (its name in dram features' CSV)"),
+                _ => String::new(),
+            };
+            DataError::invalid(format!("no column '{name}'{alias} (has {})", self.columns.join(", ")))
+        })
     }
 
     /// The median time step between rows (0.01 s when there is one row).
@@ -358,5 +424,135 @@ mod tests {
         assert!(e.to_string().contains("F0semitone") && e.to_string().contains("not finite"), "{e}");
         let q = "file,start,end,x\n\"open,0,1,2\n";
         assert!(parse_csv(q.as_bytes()).unwrap_err().to_string().contains("unterminated"));
+    }
+
+    const DRAM: &str = "time,Loudness,F0semitoneFrom27.5Hz\n0,0.1,0\n0.01,0.2,30.5\n0.02,0.3,31\n0.03,0.4,0\n";
+
+    /// dram's form reads to the same table as the openSMILE forms, and its
+    /// LLDs answer to their eGeMAPS names (only in dram's form).
+    #[test]
+    fn dram_form_answers_to_egemaps_names() {
+        let a = parse_csv(SMILE.as_bytes()).unwrap();
+        let d = parse_csv(DRAM.as_bytes()).unwrap();
+        assert_eq!(d.form, CsvForm::Dram);
+        assert_eq!(d.columns, ["Loudness", "F0semitoneFrom27.5Hz"]);
+        assert_eq!((d.times.clone(), d.values.clone()), (a.times.clone(), a.values.clone()));
+        assert_eq!(d.column("F0semitoneFrom27.5Hz_sma3nz"), Some(1));
+        assert_eq!(d.column("Loudness_sma3"), Some(0));
+        assert_eq!(d.column("Loudness"), Some(0));
+        assert_eq!(d.column("alphaRatio_sma3"), None);
+        assert_eq!(a.column("Loudness"), None);
+        // The two name lists pair up: dram's name plus openSMILE's suffix.
+        for (i, e) in EGEMAPS_LLD_COLUMNS.iter().enumerate() {
+            let n = dram_audio::LLD_NAMES[i];
+            assert!(*e == format!("{n}_sma3") || *e == format!("{n}_sma3nz"), "{i}: {e} vs {n}");
+            assert_eq!(dram_lld_name(e), Some(n));
+        }
+    }
+
+    /// 1.5 s at 16 kHz: a voiced tone (160-220 Hz glide, five harmonics,
+    /// loudness swelling), a pause, then noise.
+    fn voice() -> dram_audio::Wav {
+        let sr = 16_000usize;
+        let mut seed = 12345u32;
+        let s: Vec<f32> = (0..sr * 3 / 2)
+            .map(|i| {
+                let t = i as f64 / sr as f64;
+                if t < 0.8 {
+                    // Phase of f0 = 160 + 75 t Hz.
+                    let ph = 2.0 * std::f64::consts::PI * (160.0 * t + 37.5 * t * t);
+                    let amp = 0.1 + 0.3 * (std::f64::consts::PI * t / 0.8).sin();
+                    let v: f64 = (1..=5).map(|h| (h as f64 * ph).sin() / h as f64).sum();
+                    (0.5 * amp * v) as f32
+                } else if t < 1.0 {
+                    0.0
+                } else {
+                    seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    ((seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5) * 0.2
+                }
+            })
+            .collect();
+        dram_audio::Wav::from_samples(sr as u32, &s)
+    }
+
+    /// `dram features --csv` output (dram-audio's extractor and CSV writer)
+    /// read back through the importer's eGeMAPS reader at the same fps is
+    /// the features themselves, bit for bit; frames past its end hold the
+    /// last row (as `--features egemaps` pads), and at half the fps each
+    /// pose frame is the mean of the two rows that start in it.
+    #[test]
+    fn dram_features_csv_reads_back_bit_for_bit() {
+        use crate::featurize::{AudioFeaturizer, OpenSmileCsv};
+        let d = tempfile::tempdir().unwrap();
+        let wav = d.path().join("take_main-agent.wav");
+        let reader = OpenSmileCsv::egemaps_lld();
+        let w = voice();
+        for fps in [30.0, 90.0, 100.0] {
+            let f = dram_audio::extract(&w, fps).unwrap();
+            assert!(f.frames as f64 >= 1.3 * fps, "{} frames at {fps}", f.frames);
+            // Voiced frames and unvoiced ones: every column is exercised.
+            let f0 = f.column(10).unwrap();
+            assert!(f0.iter().any(|v| *v > 0.0) && f0.contains(&0.0), "{fps}: {f0:?}");
+            f.write_csv(d.path().join("take_main-agent.csv")).unwrap();
+            let v = reader.features(&wav, None, fps, f.frames).unwrap();
+            assert_eq!(v.len(), f.data.len());
+            let differ = v.iter().zip(&f.data).position(|(a, b)| a.to_bits() != b.to_bits());
+            assert_eq!(differ, None, "{fps} fps: first difference at value {differ:?}");
+            let v = reader.features(&wav, None, fps, f.frames + 3).unwrap();
+            let last = &f.data[(f.frames - 1) * 25..];
+            for t in f.frames..f.frames + 3 {
+                assert_eq!(&v[t * 25..(t + 1) * 25], last, "frame {t}");
+            }
+        }
+        let f = dram_audio::extract(&w, 100.0).unwrap();
+        f.write_csv(d.path().join("take_main-agent.csv")).unwrap();
+        let v = reader.features(&wav, None, 50.0, f.frames / 2).unwrap();
+        for t in 0..f.frames / 2 {
+            for c in 0..25 {
+                let (x, y) = (f.data[2 * t * 25 + c] as f64, f.data[(2 * t + 1) * 25 + c] as f64);
+                assert_eq!(v[t * 25 + c], ((x + y) / 2.0) as f32, "frame {t} column {c}");
+            }
+        }
+    }
+
+    /// A dram CSV without a column the importer needs, or whose times do
+    /// not increase, is an error naming the file, the line and the column.
+    #[test]
+    fn bad_dram_csvs_name_the_file_and_column() {
+        use crate::featurize::{AudioFeaturizer, OpenSmileCsv};
+        let d = tempfile::tempdir().unwrap();
+        let wav = d.path().join("take_interloctr.wav");
+        let csv = d.path().join("take_interloctr.csv");
+        let f = dram_audio::extract(&voice(), 30.0).unwrap();
+        let text = dram_audio::csv::to_csv_string(&f);
+        // Without alphaRatio (the third field of every line).
+        let cut: String = text
+            .lines()
+            .map(|l| {
+                let mut v: Vec<&str> = l.split(',').collect();
+                v.remove(2);
+                v.join(",") + "\n"
+            })
+            .collect();
+        std::fs::write(&csv, cut).unwrap();
+        let e = OpenSmileCsv::egemaps_lld().features(&wav, None, 30.0, f.frames).unwrap_err().to_string();
+        assert!(
+            e.contains(&csv.display().to_string())
+                && e.contains("no column 'alphaRatio_sma3' or 'alphaRatio'")
+                && e.contains("has Loudness, hammarbergIndex,"),
+            "{e}"
+        );
+        // Rows 2 and 3 (lines 4 and 5, at 2/30 and 3/30 s) swapped.
+        let mut lines: Vec<&str> = text.lines().collect();
+        lines.swap(3, 4);
+        std::fs::write(&csv, lines.join("\n")).unwrap();
+        let e = OpenSmileCsv::egemaps_lld().features(&wav, None, 30.0, f.frames).unwrap_err();
+        assert_eq!(e.line(), Some(5));
+        let e = e.to_string();
+        assert!(
+            e.contains(&csv.display().to_string())
+                && e.contains("column 'time': time 0.06666666666666667 does not increase (previous row 0.1)"),
+            "{e}"
+        );
     }
 }
