@@ -272,6 +272,8 @@ pub(crate) fn main(a: &crate::EvalArgs) -> Result<(), String> {
             sessions[0].fps()
         );
     }
+    // Before the evaluation runs (a bad --out was found when the report was written).
+    crate::outputs::check_file("--out", &a.out)?;
     crate::sessions::refuse_overwriting(&a.out, &a.model, "--model")?;
     let refs = EvalSessions::new(&sessions.iter().collect::<Vec<_>>())?;
     let r = run(&model, &refs, ratio, a.seed_seconds, !a.raw_feedback, !a.no_drift, !a.no_reaction, a.frames)?;

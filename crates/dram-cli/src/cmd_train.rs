@@ -293,6 +293,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
         }
         (None, c) => c.clone().unwrap_or_else(|| checkpoint_path(&a.out)),
     };
+    check_outputs(a, &checkpoint)?;
     let spec = RunSpec {
         kind: a.kind.0,
         variant: a.variant.0,
@@ -364,6 +365,25 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             s.stop,
             a.out.display()
         );
+    }
+    Ok(())
+}
+
+/// Checks the model's and the checkpoint's paths before anything runs (a bad
+/// `--out` was found when the trained model was saved, a bad checkpoint
+/// path after the first epoch), and that they are two files: a model saved
+/// over the checkpoint of a run stopped by `--time-limit` left nothing to
+/// resume from.
+fn check_outputs(a: &crate::TrainArgs, checkpoint: &Path) -> Result<(), String> {
+    crate::outputs::check_file("--out", &a.out)?;
+    let flag = if a.resume.is_some() { "--resume" } else { "--checkpoint" };
+    crate::outputs::check_file(flag, checkpoint)?;
+    if crate::outputs::same_file(&a.out, checkpoint) {
+        return Err(format!(
+            "--out {}: is also the run's checkpoint ({flag} {}), which the model would replace (a stopped run could not resume); give the model another file name, or {flag} another file",
+            a.out.display(),
+            checkpoint.display()
+        ));
     }
     Ok(())
 }

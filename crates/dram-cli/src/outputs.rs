@@ -34,6 +34,22 @@ pub(crate) fn check_dir(flag: &str, dir: &Path) -> Result<(), String> {
     Ok(())
 }
 
+/// Whether `a` and `b` name the same file, whether or not it exists yet
+/// (their directories are compared as resolved, with the file names).
+pub(crate) fn same_file(a: &Path, b: &Path) -> bool {
+    let full = |p: &Path| -> Option<PathBuf> {
+        if let Ok(c) = p.canonicalize() {
+            return Some(c);
+        }
+        let parent = match p.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        Some(parent.canonicalize().ok()?.join(p.file_name()?))
+    };
+    matches!((full(a), full(b)), (Some(x), Some(y)) if x == y)
+}
+
 /// The outputs written so far. Dropped before [`Outputs::keep`] (the command
 /// failed), it removes them, and the output directory if it created it and
 /// it is empty.
@@ -120,5 +136,17 @@ mod tests {
         let e = check_dir("--out", &f).unwrap_err();
         assert!(e.contains("--out") && e.contains("is a file"), "{e}");
         check_dir("--out", &d.path().join("new")).unwrap();
+    }
+
+    #[test]
+    fn the_same_file_is_found_before_it_exists() {
+        let d = tempfile::tempdir().unwrap();
+        let a = d.path().join("m.ckpt");
+        std::fs::create_dir(d.path().join("sub")).unwrap();
+        assert!(same_file(&a, &d.path().join("sub/../m.ckpt")), "not there yet");
+        assert!(!same_file(&a, &d.path().join("m.safetensors")));
+        assert!(!same_file(&a, &d.path().join("no/m.ckpt")), "a directory that does not exist");
+        std::fs::write(&a, b"x").unwrap();
+        assert!(same_file(&a, &d.path().join("./m.ckpt")), "there");
     }
 }

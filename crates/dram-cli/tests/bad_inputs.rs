@@ -1657,6 +1657,23 @@ fn rows() -> Vec<Row> {
         }),
     );
     add(
+        "cli eval",
+        "--out in a directory that does not exist",
+        "exit 1",
+        "ev.json: the directory",
+        Box::new(|f| {
+            cli(vec![
+                "eval".into(),
+                "--model".into(),
+                p(&f.model),
+                "--sessions".into(),
+                p(&f.session),
+                "--out".into(),
+                p(&f.dir.join("no").join("ev.json")),
+            ])
+        }),
+    );
+    add(
         "cli render",
         "--seed-seconds as long as the session",
         "exit 1",
@@ -1699,6 +1716,34 @@ fn rows() -> Vec<Row> {
                 p(&f.dir.join("bad/rc.safetensors")),
             ]);
             cli(a)
+        }),
+    );
+    add(
+        "cli train",
+        "--out in a directory that does not exist",
+        "exit 1",
+        "m.safetensors: the directory",
+        Box::new(|f| {
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--out".into(), p(&f.dir.join("no").join("m.safetensors"))]);
+            cli(a)
+        }),
+    );
+    add(
+        "cli train",
+        "--out the run's own checkpoint (`--out m.ckpt`)",
+        "exit 1",
+        "m.ckpt: is also the run's checkpoint",
+        Box::new(|f| {
+            let out = f.dir.join("bad/m.ckpt");
+            std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--out".into(), p(&out)]);
+            let seen = cli(a);
+            assert!(!out.exists(), "the model was saved over its checkpoint");
+            seen
         }),
     );
     add(

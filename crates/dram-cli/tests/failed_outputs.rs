@@ -3,7 +3,8 @@
 //! be written is refused before anything runs, naming its option, and if a
 //! write fails after others succeeded, those are removed again. A forecast
 //! into the directory of an earlier one leaves none of the earlier files
-//! this model does not write.
+//! this model does not write. `dram train` and `dram eval` check their
+//! output paths first too.
 
 mod common;
 
@@ -143,5 +144,50 @@ fn render_features_and_grad_that_fail_midway_leave_no_outputs() {
     assert!(!npy.exists());
     // grad: refused before the gradient is computed.
     let err = fails(&[&"grad", &"--model", &f.model, &"--session", &f.session, &"--out", &d]);
+    assert!(err.contains("--out") && err.contains("is a directory"), "{err}");
+}
+
+#[test]
+fn train_and_eval_refuse_a_bad_output_before_they_run() {
+    let f = fixture();
+    let d = f.dir.path();
+    let train = |out: &Path, extra: &[&dyn AsRef<std::ffi::OsStr>]| {
+        let mut a: Vec<&dyn AsRef<std::ffi::OsStr>> = vec![&"train", &"--sessions", &f.data, &"--kind", &"dram"];
+        a.extend(TINY_TRAINING.iter().map(|x| x as &dyn AsRef<std::ffi::OsStr>));
+        a.extend([&"--out" as &dyn AsRef<std::ffi::OsStr>, &out]);
+        a.extend(extra);
+        fails(&a)
+    };
+    // --out in a directory that does not exist: found when the trained
+    // model was saved, after the epoch (and its checkpoint) had run.
+    let ckpt = d.join("run.ckpt");
+    let err = train(&d.join("no/such/dir/m.st"), &[&"--checkpoint", &ckpt]);
+    assert!(err.contains("--out") && err.contains("no/such/dir") && err.contains("does not exist"), "{err}");
+    assert!(!ckpt.exists(), "training ran before --out was checked");
+    let err = train(d, &[&"--checkpoint", &ckpt]);
+    assert!(err.contains("--out") && err.contains("is a directory"), "{err}");
+    assert!(!ckpt.exists(), "training ran before --out was checked");
+    // A checkpoint in a directory that does not exist: found after the first epoch.
+    let err = train(&d.join("m.st"), &[&"--checkpoint", &d.join("no/run.ckpt")]);
+    assert!(err.contains("--checkpoint") && err.contains("does not exist"), "{err}");
+    assert!(!d.join("m.st").exists());
+    // The model saved over the run's own checkpoint (`--out m.ckpt`, whose
+    // checkpoint is m.ckpt; or --checkpoint naming --out): a run stopped by
+    // --time-limit left a model where its checkpoint was, and could not
+    // resume.
+    let same = d.join("m.ckpt");
+    let err = train(&same, &[]);
+    assert!(err.contains("--out") && err.contains("is also the run's checkpoint"), "{err}");
+    let err = train(&d.join("m.st"), &[&"--checkpoint", &d.join("./m.st")]);
+    assert!(err.contains("is also the run's checkpoint (--checkpoint"), "{err}");
+    let err = train(&d.join("m.st"), &[&"--resume", &d.join("m.st")]);
+    assert!(err.contains("is also the run's checkpoint (--resume"), "{err}");
+    assert!(!same.exists() && !d.join("m.st").exists());
+    // eval: --out checked before the evaluation runs, not when the report
+    // is written after it.
+    let eval = |out: &Path| fails(&[&"eval", &"--model", &f.model, &"--sessions", &f.data, &"--out", &out]);
+    let err = eval(&d.join("no/ev.json"));
+    assert!(err.contains("--out") && err.contains("ev.json") && err.contains("does not exist"), "{err}");
+    let err = eval(d);
     assert!(err.contains("--out") && err.contains("is a directory"), "{err}");
 }
