@@ -271,6 +271,9 @@ pub(crate) fn run_all(
     out: &Path,
     quiet: bool,
 ) -> Result<Vec<Done>, String> {
+    let (tr, va) = split(all, val, spec.seed)?;
+    // The test sessions' headers and events, read once for every model.
+    let test = EvalSessions::new(test)?;
     let models = out.join("models");
     let evals = out.join(format!("evals{}", Drawn::suffix_of(drawn)));
     for d in [&models, &evals] {
@@ -283,7 +286,12 @@ pub(crate) fn run_all(
     if let Some(o) = want.as_object_mut() {
         o.insert("data".into(), data_fingerprint(all)?);
     }
-    if settings.exists() {
+    // Recorded once the first model is trained or reused: recorded before,
+    // a run that failed first (on a setting training refuses, say) left its
+    // settings, and the run with the setting mended was refused as a table
+    // "made with other settings".
+    let mut record_settings = !settings.exists();
+    if !record_settings {
         let text = std::fs::read(&settings).map_err(|e| format!("{}: {e}", settings.display()))?;
         let have: serde_json::Value =
             serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", settings.display()))?;
@@ -294,12 +302,7 @@ pub(crate) fn run_all(
                 settings_differences(&have, &want)
             ));
         }
-    } else {
-        write_json(&settings, &want)?;
     }
-    let (tr, va) = split(all, val, spec.seed)?;
-    // The test sessions' headers and events, read once for every model.
-    let test = EvalSessions::new(test)?;
     let jobs: Vec<(Kind, Variant)> =
         spec.variants.iter().flat_map(|&v| spec.kinds.iter().map(move |&k| (k, v))).collect();
     let t0 = std::time::Instant::now();
@@ -347,6 +350,10 @@ pub(crate) fn run_all(
             let _ = std::fs::remove_file(models.join(format!("{stem}.ckpt")));
             (m, crate::cmd_train::summary_json(&s, &rs))
         };
+        if record_settings {
+            write_json(&settings, &want)?;
+            record_settings = false;
+        }
         // An evaluation is kept only for a model kept (a model trained
         // again gets one of its own) and of exactly these test sessions.
         let kept = if reused && eval_path.exists() {

@@ -4,7 +4,8 @@
 //! write fails after others succeeded, those are removed again. A forecast
 //! into the directory of an earlier one leaves none of the earlier files
 //! this model does not write. `dram train` and `dram eval` check their
-//! output paths first too.
+//! output paths first too; a `dram table` that fails records no settings
+//! a mended run would be refused by.
 
 mod common;
 
@@ -190,4 +191,26 @@ fn train_and_eval_refuse_a_bad_output_before_they_run() {
     assert!(err.contains("--out") && err.contains("ev.json") && err.contains("does not exist"), "{err}");
     let err = eval(d);
     assert!(err.contains("--out") && err.contains("is a directory"), "{err}");
+}
+
+#[test]
+fn a_table_that_fails_records_no_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = small_dataset(dir.path(), 6, "data", 30.0);
+    let tab = dir.path().join("tab");
+    let table = |extra: &[&str]| {
+        let mut cmd = dram();
+        cmd.args(["table", "--data"]).arg(&data).arg("--out").arg(&tab);
+        cmd.args(["--variants", "tcn", "--preset", "tiny", "-q", "--budget", "1"]).args(extra);
+        cmd
+    };
+    // A setting training refuses: the run fails at the first model. Its
+    // settings were recorded all the same, and the run with the setting
+    // mended was refused as "a table made with other settings".
+    let out = table(&["--delta-free-joints", "hips"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("\"hips\""), "{err}");
+    assert!(!tab.join("settings.json").exists());
+    ok(&mut table(&[]));
+    assert!(tab.join("settings.json").is_file());
 }
