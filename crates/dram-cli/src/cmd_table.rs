@@ -426,7 +426,10 @@ impl Drawn {
 
 /// Writes `table.md`, `table.json` and `pck.svg` (`pck_lstm.svg` for the
 /// LSTMs alone) from `done`, or with `drawn`, `table_at{fps}fps.md` and so
-/// on; returns the Markdown and the files written.
+/// on; returns the Markdown and the files written. Everything is computed
+/// before the first file is written, and if a write fails, the files
+/// written are removed again (a figure that failed after `table.md` was
+/// written left it beside an earlier run's `table.json` and `pck.svg`).
 pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> Result<(String, Vec<PathBuf>), String> {
     let suffix = Drawn::suffix_of(drawn);
     let entries: Vec<TableEntry<'_>> = done
@@ -454,9 +457,8 @@ pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> R
     md += "\n\n# Reactions, drift and the dyadic attention\n\n";
     md += &rt.to_markdown();
     md += "\n";
-    let mut written = vec![out.join(format!("table{suffix}.md"))];
-    dram_model::atomic_write(&written[0], md.as_bytes()).map_err(|e| e.to_string())?;
-    let mut figures = Vec::new();
+    // The files and their contents, in the order they are written.
+    let mut files = vec![(out.join(format!("table{suffix}.md")), md.clone())];
     let mut fig = None;
     for v in [Variant::Tcn, Variant::Lstm] {
         if done
@@ -466,8 +468,7 @@ pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> R
             let f = figure6(&entries, v, EvalMode::Autoregressive).map_err(|e| e.to_string())?;
             let file =
                 if v == Variant::Tcn { format!("pck{suffix}.svg") } else { format!("pck_{}{suffix}.svg", v.name()) };
-            dram_model::atomic_write(&out.join(&file), f.to_svg().as_bytes()).map_err(|e| e.to_string())?;
-            figures.push(out.join(&file));
+            files.push((out.join(&file), f.to_svg()));
             if v == Variant::Tcn || fig.is_none() {
                 fig = Some(f.to_json());
             }
@@ -483,10 +484,16 @@ pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> R
         json["fps"] = serde_json::json!(d.fps);
         json["model_fps"] = serde_json::json!(d.model_fps);
     }
-    written.push(out.join(format!("table{suffix}.json")));
-    write_json(&written[1], &json)?;
-    written.extend(figures);
-    Ok((md, written))
+    let json = serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?;
+    // table.json second: the files written are listed as before (the
+    // Markdown, the JSON, then the figures).
+    files.insert(1, (out.join(format!("table{suffix}.json")), json));
+    let mut o = crate::outputs::Outputs::default();
+    for (path, text) in &files {
+        o.write(path, |p| dram_model::atomic_write(p, text.as_bytes()).map_err(|e| e.to_string()))?;
+    }
+    o.keep();
+    Ok((md, files.into_iter().map(|(p, _)| p).collect()))
 }
 
 pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {

@@ -4,8 +4,8 @@
 //! write fails after others succeeded, those are removed again. A forecast
 //! into the directory of an earlier one leaves none of the earlier files
 //! this model does not write. `dram train` and `dram eval` check their
-//! output paths first too; a `dram table` that fails records no settings
-//! a mended run would be refused by.
+//! output paths first too; a `dram table` that fails records no settings a
+//! mended run would be refused by, and writes none of its tables.
 
 mod common;
 
@@ -194,7 +194,7 @@ fn train_and_eval_refuse_a_bad_output_before_they_run() {
 }
 
 #[test]
-fn a_table_that_fails_records_no_settings() {
+fn a_table_that_fails_records_no_settings_and_writes_none_of_its_tables() {
     let dir = tempfile::tempdir().unwrap();
     let data = small_dataset(dir.path(), 6, "data", 30.0);
     let tab = dir.path().join("tab");
@@ -213,4 +213,20 @@ fn a_table_that_fails_records_no_settings() {
     assert!(!tab.join("settings.json").exists());
     ok(&mut table(&[]));
     assert!(tab.join("settings.json").is_file());
+    // A figure that fails after table.md was written: an evaluation reused
+    // at other PCK thresholds (Figure 6 needs one set). table.md was new,
+    // beside an earlier run's table.json and pck.svg; now none is written.
+    let ev = tab.join("evals/dram_tcn.json");
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&ev).unwrap()).unwrap();
+    for m in v["eval"]["modes"].as_array_mut().unwrap() {
+        m["pooled"]["pck"]["sigmas"][0] = serde_json::json!(0.011);
+    }
+    std::fs::write(&ev, serde_json::to_vec(&v).unwrap()).unwrap();
+    for t in ["table.md", "table.json", "pck.svg"] {
+        std::fs::remove_file(tab.join(t)).unwrap();
+    }
+    let out = table(&[]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("other PCK thresholds"), "{err}");
+    assert_eq!(names(&tab), ["evals", "models", "settings.json"]);
 }
