@@ -139,6 +139,9 @@ pub(crate) fn map_choice(m: &str) -> Result<MapChoice, String> {
 }
 
 pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
+    // A file at --out is no dataset: it was "not empty (pass overwrite to
+    // replace it)", and --overwrite deleted it for the dataset.
+    crate::outputs::check_dir("--out", &a.out)?;
     let source = if a.input.is_file() {
         ImportSource::Manifest(a.input.clone())
     } else {

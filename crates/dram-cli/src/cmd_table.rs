@@ -555,7 +555,8 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
             spec.preset
         ));
     }
-    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    crate::outputs::check_dir("--out", &a.out)?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("--out {}: {e}", a.out.display()))?;
     let t = std::time::Instant::now();
     let (tref, names): (Vec<&Opened>, Option<Drawn>) = match &drawn {
         None => (test.iter().collect(), None),

@@ -1612,6 +1612,29 @@ fn rows() -> Vec<Row> {
         }),
     );
     add(
+        "cli import",
+        "--out is a file, with --overwrite",
+        "exit 1",
+        "notes.txt: is a file; give a directory",
+        Box::new(|f| {
+            let out = f.dir.join("bad/notes.txt");
+            std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+            std::fs::write(&out, b"keep me").unwrap();
+            let seen = cli(vec![
+                "import".into(),
+                p(&f.dir.join("synth")),
+                "--out".into(),
+                p(&out),
+                "--features".into(),
+                "log-energy".into(),
+                "--overwrite".into(),
+            ]);
+            assert!(out.is_file(), "the file was replaced by the dataset");
+            assert_eq!(std::fs::read(&out).unwrap(), b"keep me");
+            seen
+        }),
+    );
+    add(
         "cli forecast",
         "--out is a session directory",
         "exit 1",
@@ -1752,6 +1775,18 @@ fn rows() -> Vec<Row> {
         "exit 1",
         "split.json",
         Box::new(|f| cli(vec!["table".into(), "--data".into(), p(&f.session), "--out".into(), p(&f.dir.join("tab"))])),
+    );
+    add(
+        "cli table",
+        "--out is a file",
+        "exit 1",
+        "tab_file: is a file; give a directory",
+        Box::new(|f| {
+            let out = f.dir.join("bad/tab_file");
+            std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+            std::fs::write(&out, b"notes").unwrap();
+            cli(vec!["table".into(), "--data".into(), p(&f.data), "--out".into(), p(&out)])
+        }),
     );
     add(
         "cli table",
