@@ -12,6 +12,7 @@ use dram_data::import::{ImportOptions, ImportSource, import_dataset};
 use dram_data::synth::{SynthConfig, generate};
 use dram_eval::EvalMode;
 use dram_model::{Kind, Preset, Variant};
+use std::path::{Path, PathBuf};
 
 pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     let out = &a.out;
@@ -22,17 +23,16 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     if !(fps.is_finite() && fps > 0.0) {
         return Err(format!("--fps {fps}: expected a positive frame rate"));
     }
-    if out.exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true) {
-        if !a.force {
-            return Err(format!(
-                "{} exists and is not empty; choose another directory with --out, or pass --force to replace it",
-                out.display()
-            ));
-        }
-        refuse_to_replace(out)?;
-        std::fs::remove_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    }
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    crate::outputs::check_dir("--out", out)?;
+    let made = DemoDir::new(out, a.force)?;
+    run(a, fps)?;
+    made.keep();
+    Ok(())
+}
+
+/// The demo itself, into `a.out` (made by [`DemoDir::new`]).
+fn run(a: &crate::DemoArgs, fps: f64) -> Result<(), String> {
+    let out = &a.out;
     let t0 = std::time::Instant::now();
     let say = |m: &str| {
         if !a.quiet {
@@ -192,10 +192,96 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     Ok(())
 }
 
+/// The demo's output directory while the demo runs. Dropped before
+/// [`DemoDir::keep`] (the demo failed), it removes what the demo wrote and
+/// puts back the earlier demo that `--force` replaces, which is only moved
+/// aside (to `<out>.replaced-<pid>`) until the new one is complete: a demo
+/// that failed midway lost the earlier one and left half of its own, which
+/// a second `--force` refused to replace when `data/` was not written yet.
+#[derive(Debug)]
+struct DemoDir {
+    out: PathBuf,
+    /// The earlier demo, moved aside.
+    old: Option<PathBuf>,
+    /// `out` was an empty directory before.
+    was_empty: bool,
+    kept: bool,
+}
+
+impl DemoDir {
+    /// Makes `out` an empty directory: creates it, or with `force` moves an
+    /// earlier demo's output aside (a directory holding anything else is
+    /// refused).
+    fn new(out: &Path, force: bool) -> Result<DemoDir, String> {
+        // The guard is made only once the directory is the demo's: one
+        // dropped on an error here would remove what it refused to touch.
+        let made =
+            |old: Option<PathBuf>, was_empty: bool| DemoDir { out: out.to_path_buf(), old, was_empty, kept: false };
+        if !out.exists() {
+            std::fs::create_dir_all(out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+            return Ok(made(None, false));
+        }
+        if std::fs::read_dir(out).map_err(|e| format!("{}: {e}", out.display()))?.next().is_none() {
+            return Ok(made(None, true));
+        }
+        if !force {
+            return Err(format!(
+                "{} exists and is not empty; choose another directory with --out, or pass --force to replace it",
+                out.display()
+            ));
+        }
+        refuse_to_replace(out)?;
+        let full = out.canonicalize().map_err(|e| format!("{}: {e}", out.display()))?;
+        let name = full.file_name().map_or_else(|| "dram-demo".into(), |n| n.to_string_lossy().into_owned());
+        let aside = full.with_file_name(format!("{name}.replaced-{}", std::process::id()));
+        std::fs::rename(&full, &aside).map_err(|e| format!("{}: not moved aside to replace it: {e}", out.display()))?;
+        if let Err(e) = std::fs::create_dir(out) {
+            let _ = std::fs::rename(&aside, &full);
+            return Err(format!("--out {}: {e}", out.display()));
+        }
+        Ok(made(Some(aside), false))
+    }
+
+    /// The demo succeeded: its outputs stay and the earlier demo goes.
+    fn keep(mut self) {
+        self.kept = true;
+        if let Some(old) = &self.old
+            && let Err(e) = std::fs::remove_dir_all(old)
+        {
+            eprintln!("dram: warning: {}: the earlier demo, moved aside, not removed: {e}", old.display());
+        }
+    }
+}
+
+impl Drop for DemoDir {
+    fn drop(&mut self) {
+        if self.kept {
+            return;
+        }
+        // Everything in it is the demo's: it was empty, or made here.
+        if self.was_empty {
+            if let Ok(entries) = std::fs::read_dir(&self.out) {
+                for e in entries.flatten() {
+                    let p = e.path();
+                    let dir = e.file_type().is_ok_and(|t| t.is_dir());
+                    let _ = if dir { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+                }
+            }
+            return;
+        }
+        let _ = std::fs::remove_dir_all(&self.out);
+        if let Some(old) = &self.old
+            && let Err(e) = std::fs::rename(old, &self.out)
+        {
+            eprintln!("dram: warning: the earlier demo is at {}, not put back: {e}", old.display());
+        }
+    }
+}
+
 /// `--force` replaces a directory only if it is an earlier demo's (it
 /// holds `synth/` and `data/`) and not the working directory or one of its
 /// ancestors: `--out . --force` emptied the directory it was run in.
-fn refuse_to_replace(out: &std::path::Path) -> Result<(), String> {
+fn refuse_to_replace(out: &Path) -> Result<(), String> {
     let full = out.canonicalize().map_err(|e| format!("{}: {e}", out.display()))?;
     if let Ok(cwd) = std::env::current_dir().and_then(|c| c.canonicalize())
         && cwd.starts_with(&full)

@@ -1592,6 +1592,18 @@ fn rows() -> Vec<Row> {
         }),
     );
     add(
+        "cli demo",
+        "--out is a file",
+        "exit 1",
+        "demo_file: is a file; give a directory",
+        Box::new(|f| {
+            let out = f.dir.join("bad/demo_file");
+            std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+            std::fs::write(&out, b"notes").unwrap();
+            cli(vec!["demo".into(), "--out".into(), p(&out), "--quick".into(), "--force".into()])
+        }),
+    );
+    add(
         "cli import",
         "--overwrite onto the directory of the takes",
         "exit 1",

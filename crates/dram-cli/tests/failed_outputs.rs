@@ -5,7 +5,9 @@
 //! into the directory of an earlier one leaves none of the earlier files
 //! this model does not write. `dram train` and `dram eval` check their
 //! output paths first too; a `dram table` that fails records no settings a
-//! mended run would be refused by, and writes none of its tables.
+//! mended run would be refused by, and writes none of its tables; a `dram
+//! demo` that fails leaves nothing, and gives back the demo `--force` was
+//! replacing.
 
 mod common;
 
@@ -229,4 +231,45 @@ fn a_table_that_fails_records_no_settings_and_writes_none_of_its_tables() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("other PCK thresholds"), "{err}");
     assert_eq!(names(&tab), ["evals", "models", "settings.json"]);
+}
+
+#[test]
+fn a_demo_that_fails_midway_leaves_nothing_and_gives_back_the_demo_it_replaced() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    // At 0.001 fps the import fails (no take is two frames long), after the
+    // conversations were generated into synth/.
+    let demo = |extra: &[&str]| {
+        let mut cmd = dram();
+        cmd.args(["demo", "--quick", "-q", "--out"]).arg(&out).args(extra);
+        cmd
+    };
+    let failed = |extra: &[&str]| {
+        let o = demo(extra).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        assert!(err.contains("0 frames long at 0.001 fps"), "{err}");
+    };
+    // Half a demo (synth/ without data/) stayed, which --force then refused
+    // to replace as no demo's output.
+    failed(&["--fps", "0.001"]);
+    assert!(!out.exists(), "{:?}", names(&out));
+    // An empty directory given stays, empty.
+    std::fs::create_dir(&out).unwrap();
+    failed(&["--fps", "0.001"]);
+    assert_eq!(names(&out), Vec::<String>::new());
+    // An earlier demo that --force replaces comes back as it was when the
+    // new one fails (it was deleted first), and goes when the new one is done.
+    std::fs::create_dir_all(out.join("synth")).unwrap();
+    std::fs::create_dir_all(out.join("data")).unwrap();
+    std::fs::write(out.join("table.md"), "the earlier demo's").unwrap();
+    failed(&["--fps", "0.001", "--force"]);
+    assert_eq!(names(&out), ["data", "synth", "table.md"]);
+    assert_eq!(names(&out.join("synth")), Vec::<String>::new());
+    assert_eq!(std::fs::read_to_string(out.join("table.md")).unwrap(), "the earlier demo's");
+    assert_eq!(names(dir.path()), ["demo"], "the earlier demo is put back where it was");
+    ok(&mut demo(&["--force"]));
+    assert!(std::fs::read_to_string(out.join("table.md")).unwrap().starts_with("# Table 1"));
+    assert!(out.join("player.html").is_file());
+    assert_eq!(names(dir.path()), ["demo"], "the earlier demo is removed");
 }
