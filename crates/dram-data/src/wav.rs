@@ -10,8 +10,11 @@
 //! playback, and of which [`decode_channel`] picks one (as dram-audio's
 //! reader does, or averages them as `dram import` does for the eGeMAPS
 //! features). A NaN or infinite float sample in any channel is
-//! refused, naming its sample frame and channel as dram-audio does; finite
-//! ones past `f32`'s range are clipped to it. The chunks may come in any order; a
+//! refused, naming its sample frame and channel as dram-audio does. The
+//! samples are dram-audio's, decoded by its one decoder (integer PCM in
+//! `[-1, 1)`, 32-bit floats as stored, 64-bit floats clipped to +-1000), so
+//! the energy features and the player hear what the eGeMAPS features are
+//! computed from. The chunks may come in any order; a
 //! `data` chunk that claims more bytes than the file holds is read to the
 //! end of the file, a partial last frame is dropped, and a `data` chunk
 //! without one whole frame is an error. The RIFF size field is not checked
@@ -117,54 +120,20 @@ pub fn decode_mono(bytes: &[u8]) -> Result<Wav, DataError> {
 }
 
 /// Decodes one channel of WAV bytes (0-based), or with `None` the mean of
-/// all of them, to f32. A channel the file does not have is an error.
+/// all of them, to f32, by dram-audio's decoder ([`dram_audio::parse_wav`],
+/// [`dram_audio::Wav::mix_to_mono`]): the samples are those the eGeMAPS
+/// features are computed from. A channel the file does not have is an error.
 pub fn decode_channel(bytes: &[u8], channel: Option<u16>) -> Result<Wav, DataError> {
-    let info = parse_header_bytes(bytes)?;
-    if let Some(c) = channel
-        && c >= info.channels
-    {
-        // dram-audio's error, word for word.
-        return Err(bad(dram_audio::AudioError::ChannelOutOfRange { channel: c, channels: info.channels }.to_string()));
-    }
-    let start = info.data_offset as usize;
-    let n = (info.frames * info.block_align()) as usize;
-    let data = &bytes[start..start + n];
-    let ch = info.channels as usize;
-    let width = info.bits_per_sample as usize / 8;
-    let decode = |s: &[u8]| -> f64 {
-        match (info.format, width) {
-            (SampleFormat::Int, 1) => (s[0] as f64 - 128.0) / 128.0,
-            (SampleFormat::Int, 2) => i16::from_le_bytes([s[0], s[1]]) as f64 / 32768.0,
-            (SampleFormat::Int, 3) => {
-                let v = i32::from_le_bytes([0, s[0], s[1], s[2]]) >> 8;
-                v as f64 / 8_388_608.0
-            }
-            (SampleFormat::Int, _) => i32::from_le_bytes([s[0], s[1], s[2], s[3]]) as f64 / 2_147_483_648.0,
-            (SampleFormat::Float, 4) => f32::from_le_bytes([s[0], s[1], s[2], s[3]]) as f64,
-            (SampleFormat::Float, _) => f64::from_le_bytes([s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]]),
-        }
-    };
-    let mut samples = Vec::with_capacity(info.frames as usize);
-    let max = f64::from(f32::MAX);
-    for (i, frame) in data.chunks_exact(ch * width).enumerate() {
-        let mut acc = 0.0;
-        let picked = match channel {
-            Some(c) => c as usize..c as usize + 1,
-            None => 0..ch,
-        };
-        let n = picked.len();
-        for c in picked {
-            let v = decode(&frame[c * width..(c + 1) * width]);
-            if !v.is_finite() {
-                // dram-audio's error, word for word.
-                let e = dram_audio::AudioError::NonFiniteSample { frame: i, channel: c as u16, value: v };
-                return Err(bad(e.to_string()));
-            }
-            acc += v.clamp(-max, max);
-        }
-        samples.push((acc / n as f64) as f32);
-    }
-    Ok(Wav { sample_rate: info.sample_rate, channels: info.channels, samples })
+    let w = dram_audio::parse_wav(bytes, channel.unwrap_or(0)).map_err(|e| bad(e.to_string()))?;
+    Ok(samples_of(w, channel))
+}
+
+/// The samples of `w`'s channel `channel`, or with `None` the mean of its
+/// channels.
+fn samples_of(w: dram_audio::Wav, channel: Option<u16>) -> Wav {
+    let (sample_rate, channels) = (w.sample_rate(), w.channels());
+    let w = if channel.is_none() { w.mix_to_mono() } else { w };
+    Wav { sample_rate, channels, samples: w.to_f32() }
 }
 
 /// Reads and decodes a WAV file to mono f32: the mean of all channels.
@@ -175,8 +144,13 @@ pub fn read_mono(path: &Path) -> Result<Wav, DataError> {
 /// Reads and decodes one channel of a WAV file (0-based), or with `None`
 /// the mean of all of them ([`decode_channel`]).
 pub fn read_channel(path: &Path, channel: Option<u16>) -> Result<Wav, DataError> {
-    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    decode_channel(&bytes, channel).map_err(|e| e.at(path))
+    match dram_audio::read_wav(path, channel.unwrap_or(0)) {
+        Ok(w) => Ok(samples_of(w, channel)),
+        Err(dram_audio::AudioError::Io { source, .. }) => Err(DataError::io(path, source)),
+        // The file is named once, by `at`.
+        Err(dram_audio::AudioError::File { source, .. }) => Err(bad(source.to_string()).at(path)),
+        Err(e) => Err(bad(e.to_string()).at(path)),
+    }
 }
 
 fn to_i16(v: f32) -> i16 {
@@ -503,15 +477,16 @@ mod tests {
         }
     }
 
-    /// Finite doubles past `f32`'s range are read (clipped to it), as
-    /// dram-audio reads them; they were refused as out of range.
+    /// Finite doubles past `f32`'s range are read, clipped as dram-audio
+    /// clips them (to +-1000); they were refused as out of range.
     #[test]
     fn finite_extreme_samples_read() {
         let b = float_wav_with(64, 2, 3, 1, 1, -1e300);
         let w = decode_mono(&b).unwrap();
         assert_eq!(w.samples.len(), 3);
         assert!(w.samples.iter().all(|v| v.is_finite()), "{:?}", w.samples);
-        assert_eq!(w.samples[1], ((0.001 - f64::from(f32::MAX)) / 2.0) as f32);
+        assert_eq!(w.samples[1], ((f64::from(0.001f32) - 1000.0) * 0.5) as f32);
+        assert_eq!(decode_channel(&b, Some(1)).unwrap().samples[1], -1000.0);
         assert!(dram_audio::parse_wav(&b, 1).is_ok());
         let f = float_wav_with(32, 1, 3, 2, 0, f64::from(f32::MAX));
         assert_eq!(decode_mono(&f).unwrap().samples[2], f32::MAX);
