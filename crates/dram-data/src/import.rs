@@ -159,15 +159,17 @@ pub struct SessionSummary {
     /// channel named for them), with their channel count, for the caller's
     /// information: the features are those of the mean of the channels
     /// ([`crate::wav::decode_mono`], used by the log-energy features and
-    /// the player, averages them, and a featurizer should too, as the
-    /// CLI's eGeMAPS features do).
+    /// the player, averages them as dram-audio's
+    /// [`dram_audio::Wav::mix_to_mono`] does, and a featurizer should too,
+    /// as the CLI's eGeMAPS features do).
     pub multichannel_wavs: Vec<(PathBuf, u16)>,
 }
 
-/// Spine-to-head-top distances (cm) of a human upper body, generously: a
-/// mapped skeleton outside them was read at the wrong `cm_per_unit` (0.7 cm
-/// for a file in metres, 700 cm for one in millimetres).
-pub const UPPER_BODY_CM: std::ops::RangeInclusive<f64> = 20.0..=300.0;
+/// Spine-to-head-top distances (cm) of a human upper body, generously (an
+/// adult's is about 70, a small child's over 40): a mapped skeleton outside
+/// them was read at the wrong `cm_per_unit` (0.7 cm for a file in metres,
+/// 28 for one in inches, 700 for one in millimetres).
+pub const UPPER_BODY_CM: std::ops::RangeInclusive<f64> = 35.0..=300.0;
 
 /// The largest angle (degrees) between +Y and the line from the spine to the
 /// top of the head of a person sitting or standing; past it the file is

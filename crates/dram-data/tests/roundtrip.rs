@@ -338,7 +338,8 @@ fn map_offsets(path: &Path, f: impl Fn([f64; 3]) -> [f64; 3]) {
     std::fs::write(path, out).unwrap();
 }
 
-/// A BVH in metres read at the default 1 cm per unit (a person 0.7 cm tall)
+/// A BVH in metres or inches read at the default 1 cm per unit (a person
+/// 0.7 or 28 cm tall)
 /// and a Z-up BVH without a root correction are imported as they are; the
 /// report names them with what was measured and what to set.
 #[test]
@@ -351,6 +352,8 @@ fn a_skeleton_in_metres_or_z_up_imports_and_is_reported() {
     map_offsets(&metres, |v| v.map(|x| x * 0.01));
     let z_up = dir.join("synth_001_interloctr.bvh");
     map_offsets(&z_up, |[x, y, z]| [x, -z, y]);
+    let inches = dir.join("synth_001_main-agent.bvh");
+    map_offsets(&inches, |v| v.map(|x| x / 2.54));
     let out = d.path().join("odd-out");
     let r = import(ImportSource::Directory(dir), &out, &LogEnergy).unwrap();
     let odd: Vec<Vec<(PathBuf, bool, bool)>> = r
@@ -358,16 +361,22 @@ fn a_skeleton_in_metres_or_z_up_imports_and_is_reported() {
         .iter()
         .map(|s| s.odd_skeletons.iter().map(|o| (o.bvh.clone(), o.wrong_size(), o.not_y_up())).collect())
         .collect();
-    assert_eq!(odd, [vec![(metres.clone(), true, false)], vec![(z_up.clone(), false, true)]]);
+    assert_eq!(
+        odd,
+        [vec![(metres.clone(), true, false)], vec![(inches.clone(), true, false), (z_up.clone(), false, true)]]
+    );
+    let i = &r.sessions[1].odd_skeletons[0];
+    assert!(i.upper_body_cm > 25.0 && i.upper_body_cm < 30.0, "{i:?}");
+    assert!(i.describe("--cm-per-unit").contains("2.54 for inches"));
     let m = &r.sessions[0].odd_skeletons[0];
     assert!(m.upper_body_cm > 0.3 && m.upper_body_cm < 1.0, "{m:?}");
     let text = m.describe("--cm-per-unit");
     assert!(text.starts_with(&format!("{}: ", metres.display())), "{text}");
     assert!(
-        text.contains("at --cm-per-unit 1 (a person's is 20 to 300 cm); set --cm-per-unit (100 for a file in metres"),
+        text.contains("at --cm-per-unit 1 (a person's is 35 to 300 cm); set --cm-per-unit (100 for a file in metres"),
         "{text}"
     );
-    let z = &r.sessions[1].odd_skeletons[0];
+    let z = &r.sessions[1].odd_skeletons[1];
     assert!(z.tilt_deg > 70.0 && (20.0..300.0).contains(&z.upper_body_cm), "{z:?}");
     let text = z.describe("--cm-per-unit");
     assert!(text.contains("likely a Z-up file") && !text.contains("set --cm-per-unit"), "{text}");
