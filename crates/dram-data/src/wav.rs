@@ -61,10 +61,6 @@ impl WavInfo {
         self.frames as f64 / self.sample_rate as f64
     }
 
-    fn block_align(&self) -> u64 {
-        self.channels as u64 * (self.bits_per_sample as u64 / 8)
-    }
-
     fn from_audio(i: dram_audio::WavInfo) -> WavInfo {
         use dram_audio::SampleFormat as S;
         let format = match i.format {
