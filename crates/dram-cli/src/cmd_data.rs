@@ -142,6 +142,12 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     // A file at --out is no dataset: it was "not empty (pass overwrite to
     // replace it)", and --overwrite deleted it for the dataset.
     crate::outputs::check_dir("--out", &a.out)?;
+    // Nor one that holds the joint map file, which --overwrite deleted
+    // (the takes and the manifest are checked by the import).
+    if let Some(m) = a.joint_map.as_deref().map(Path::new).filter(|m| m.is_file()) {
+        let map = [crate::outputs::Input::file("joint map --joint-map", m)];
+        crate::outputs::dir_not_an_input("--out", &a.out, &map, true)?;
+    }
     let source = if a.input.is_file() {
         ImportSource::Manifest(a.input.clone())
     } else {
@@ -206,6 +212,9 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
 pub(crate) fn features(a: &crate::FeaturesArgs) -> Result<(), String> {
     crate::outputs::check_file("--out", &a.out)?;
     a.csv.as_deref().map(|c| crate::outputs::check_file("--csv", c)).transpose()?;
+    let wav = [crate::outputs::Input::file("WAV --wav", &a.wav)];
+    crate::outputs::not_an_input("--out", &a.out, &wav)?;
+    a.csv.as_deref().map(|c| crate::outputs::not_an_input("--csv", c, &wav)).transpose()?;
     // One channel if asked for, else all of them averaged (as `dram import` reads them).
     let w = match a.channel {
         Some(c) => dram_audio::read_wav(&a.wav, c).map_err(|e| e.to_string())?,

@@ -274,7 +274,9 @@ pub(crate) fn main(a: &crate::EvalArgs) -> Result<(), String> {
     }
     // Before the evaluation runs (a bad --out was found when the report was written).
     crate::outputs::check_file("--out", &a.out)?;
-    crate::sessions::refuse_overwriting(&a.out, &a.model, "--model")?;
+    let mut inputs = vec![crate::outputs::Input::file("model --model", &a.model)];
+    inputs.extend(a.sessions.iter().map(|d| crate::outputs::Input::sessions("--sessions", d)));
+    crate::outputs::not_an_input("--out", &a.out, &inputs)?;
     let refs = EvalSessions::new(&sessions.iter().collect::<Vec<_>>())?;
     let r = run(&model, &refs, ratio, a.seed_seconds, !a.raw_feedback, !a.no_drift, !a.no_reaction, a.frames)?;
     let json = to_json(&r, a.frames);

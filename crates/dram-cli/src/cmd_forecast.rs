@@ -108,25 +108,22 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
     // The output paths, the rig and its map are checked before anything
     // runs or is written; if a write fails, the files written are removed.
     crate::outputs::check_dir("--out", &a.out)?;
+    // Nor one of its inputs: the model, the session and the recordings it
+    // came from, the rig and its map.
+    use crate::outputs::{Input, not_an_input};
+    let mut inputs = vec![Input::file("model --model", &a.model)];
+    inputs.extend(crate::sessions::session_inputs("--session", &s));
+    inputs.extend(a.bvh_onto.as_deref().map(|r| Input::file("rig --bvh-onto", r)));
+    inputs.extend(
+        a.joint_map.as_deref().map(Path::new).filter(|m| m.is_file()).map(|m| Input::file("joint map --joint-map", m)),
+    );
+    crate::outputs::dir_not_an_input("--out", &a.out, &inputs, false)?;
+    for name in ["avatar_pose.npy", "delta.npy", "monadic_pose.npy", "dyadic_pose.npy"] {
+        not_an_input("--out", &a.out.join(name), &inputs)?;
+    }
     if let Some(bvh) = &a.bvh {
         crate::outputs::check_file("--bvh", bvh)?;
-        let same = |r: &Path| matches!((bvh.canonicalize(), r.canonicalize()), (Ok(x), Ok(y)) if x == y);
-        if a.bvh_onto.as_deref().is_some_and(same) {
-            return Err(format!(
-                "--bvh {}: is the --bvh-onto rig itself, which the forecast would replace; choose another output",
-                bvh.display()
-            ));
-        }
-        // Nor a recording the session was imported from.
-        let source = s.s.meta.extra.get("source");
-        for who in ["avatar", "human"] {
-            if source.and_then(|v| v[who]["bvh"].as_str()).is_some_and(|r| same(Path::new(r))) {
-                return Err(format!(
-                    "--bvh {}: is the session's recorded {who} BVH (its meta.json source), which the forecast would replace; choose another output",
-                    bvh.display()
-                ));
-            }
-        }
+        not_an_input("--bvh", bvh, &inputs)?;
     }
     let rig = a.bvh_onto.as_deref().map(|r| rig_map(&s, r, a.joint_map.as_deref())).transpose()?;
     let f = forecast_drawn(&model, ratio, &s.streams(), mode, !a.raw_feedback)?;
@@ -216,6 +213,11 @@ pub(crate) fn grad(a: &crate::GradArgs) -> Result<(), String> {
     let s = load(&a.session)?;
     check_fit(&model, &s, &a.model)?;
     crate::outputs::check_file("--out", &a.out)?;
+    let inputs = [
+        crate::outputs::Input::file("model --model", &a.model),
+        crate::outputs::Input::dir("session --session", &s.dir),
+    ];
+    crate::outputs::not_an_input("--out", &a.out, &inputs)?;
     let (loss, grads) = model.session_loss_and_grad(dram_model::kernels(), &s.streams()).map_err(|e| e.to_string())?;
     let tensors: Vec<dram_model::safetensors::TensorRef<'_>> = model
         .layout()

@@ -2,21 +2,10 @@
 //! SVG strip) of a forecast next to the interlocutor.
 
 use crate::cmd_forecast::{fit_ratio, forecast_drawn, load_model};
-use crate::sessions::{Loaded, load};
+use crate::sessions::{Loaded, load, resolve};
 use dram_model::{ForecastMode, Model};
 use dram_render::{GifOptions, HtmlOptions, Scene, StripOptions, write_gif, write_html, write_svg_strip};
 use std::path::{Path, PathBuf};
-
-/// Finds a WAV named in a session's `meta.json` source: as written, or
-/// relative to the session directory and its ancestors (import records
-/// paths as given on its command line).
-fn resolve(dir: &Path, p: &str) -> Option<PathBuf> {
-    let path = Path::new(p);
-    if path.is_absolute() || path.exists() {
-        return path.exists().then(|| path.to_path_buf());
-    }
-    dir.ancestors().map(|a| a.join(path)).find(|c| c.exists())
-}
 
 /// The WAV a session's `meta.json` names for `who`, and the channel of it
 /// that is their voice when one was named at import (`None`: all of them,
@@ -141,6 +130,13 @@ fn write_all(sc: &Scene, out: &Path, gif: Option<&Path>, svg: Option<&Path>) -> 
 pub(crate) fn main(a: &crate::RenderArgs) -> Result<(), String> {
     let s = load(&a.session)?;
     check_outputs(&a.out, a.gif.as_deref(), a.svg.as_deref())?;
+    // Nor one of its inputs: the player written over the recorded WAV it embeds.
+    let mut inputs = crate::sessions::session_inputs("--session", &s);
+    inputs.extend(a.model.as_deref().map(|m| crate::outputs::Input::file("model --model", m)));
+    inputs.extend(a.forecast.as_deref().map(|f| crate::outputs::Input::dir("forecast --forecast", f)));
+    for (flag, out) in [("--out", Some(&a.out)), ("--gif", a.gif.as_ref()), ("--svg", a.svg.as_ref())] {
+        out.map(|o| crate::outputs::not_an_input(flag, o, &inputs)).transpose()?;
+    }
     let model = match &a.model {
         Some(m) => {
             let model = load_model(m)?;

@@ -556,6 +556,9 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         ));
     }
     crate::outputs::check_dir("--out", &a.out)?;
+    let mut inputs = vec![crate::outputs::Input::sessions("--data", &a.data)];
+    inputs.extend(a.eval_data.as_deref().map(|d| crate::outputs::Input::sessions("--eval-data", d)));
+    crate::outputs::dir_not_an_input("--out", &a.out, &inputs, false)?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("--out {}: {e}", a.out.display()))?;
     let t = std::time::Instant::now();
     let (tref, names): (Vec<&Opened>, Option<Drawn>) = match &drawn {

@@ -373,7 +373,8 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
 /// `--out` was found when the trained model was saved, a bad checkpoint
 /// path after the first epoch), and that they are two files: a model saved
 /// over the checkpoint of a run stopped by `--time-limit` left nothing to
-/// resume from.
+/// resume from; nor is either one of the run's inputs (`--init M --out M`
+/// replaced the model it started from).
 fn check_outputs(a: &crate::TrainArgs, checkpoint: &Path) -> Result<(), String> {
     crate::outputs::check_file("--out", &a.out)?;
     let flag = if a.resume.is_some() { "--resume" } else { "--checkpoint" };
@@ -385,7 +386,14 @@ fn check_outputs(a: &crate::TrainArgs, checkpoint: &Path) -> Result<(), String> 
             checkpoint.display()
         ));
     }
-    Ok(())
+    // Nor one of the run's inputs (the checkpoint it resumes from is its own).
+    use crate::outputs::Input;
+    let mut inputs: Vec<Input> = a.sessions.iter().map(|d| Input::sessions("--sessions", d)).collect();
+    inputs.extend(a.val.iter().flatten().map(|d| Input::sessions("--val", d)));
+    inputs.extend(a.init.as_deref().map(|m| Input::file("model --init", m)));
+    crate::outputs::not_an_input("--out", &a.out, &inputs)?;
+    let given = if a.resume.is_none() && a.checkpoint.is_none() { "--checkpoint (by default OUT.ckpt)" } else { flag };
+    crate::outputs::not_an_input(given, checkpoint, &inputs)
 }
 
 /// With `--recipe NAME`, an error unless the sessions (of one frame rate,

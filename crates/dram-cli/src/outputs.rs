@@ -50,6 +50,97 @@ pub(crate) fn same_file(a: &Path, b: &Path) -> bool {
     matches!((full(a), full(b)), (Some(x), Some(y)) if x == y)
 }
 
+/// One of a command's inputs, which none of its outputs may be: a file it
+/// reads, or a directory (a dataset, a session, a forecast) whose files it
+/// reads.
+#[derive(Debug)]
+pub(crate) struct Input {
+    /// What it is and the flag that gave it: "model --init".
+    name: String,
+    path: PathBuf,
+    dir: bool,
+}
+
+impl Input {
+    /// The file `path`, named `name` ("model --init").
+    pub(crate) fn file(name: impl Into<String>, path: &Path) -> Input {
+        Input { name: name.into(), path: path.to_path_buf(), dir: false }
+    }
+
+    /// The directory `path`, named `name` ("forecast --forecast").
+    pub(crate) fn dir(name: impl Into<String>, path: &Path) -> Input {
+        Input { name: name.into(), path: path.to_path_buf(), dir: true }
+    }
+
+    /// A session or dataset directory given as `flag`, named by what it
+    /// holds (a session has a meta.json, a dataset a sessions/ directory).
+    pub(crate) fn sessions(flag: &str, path: &Path) -> Input {
+        let what = if path.join("meta.json").is_file() {
+            "session"
+        } else if path.join("sessions").is_dir() {
+            "dataset"
+        } else {
+            "directory"
+        };
+        Input::dir(format!("{what} {flag}"), path)
+    }
+}
+
+/// `p` made absolute with its symbolic links resolved, whether or not it
+/// exists: its nearest existing ancestor resolved, then the rest of it.
+fn resolved(p: &Path) -> Option<PathBuf> {
+    for a in p.ancestors() {
+        let base = if a.as_os_str().is_empty() { Path::new(".") } else { a };
+        let Ok(mut full) = base.canonicalize() else { continue };
+        for c in p.strip_prefix(a).ok()?.components() {
+            match c {
+                std::path::Component::ParentDir => {
+                    full.pop();
+                }
+                std::path::Component::Normal(n) => full.push(n),
+                _ => {}
+            }
+        }
+        return Some(full);
+    }
+    None
+}
+
+/// Refuses the output file `out` (given as `flag`) if it is one of the
+/// command's `inputs`, or inside one of their directories: its atomic
+/// write replaced the model a run started from (`dram train --init M --out
+/// M`), a dataset's split.json, the WAV its features came from.
+pub(crate) fn not_an_input(flag: &str, out: &Path, inputs: &[Input]) -> Result<(), String> {
+    refuse_inputs(flag, out, inputs, false)
+}
+
+/// Refuses the output directory `out` (given as `flag`) if it is one of the
+/// directories in `inputs` or inside one; with `holding` (the command
+/// replaces the directory whole), also if it holds one of `inputs`.
+pub(crate) fn dir_not_an_input(flag: &str, out: &Path, inputs: &[Input], holding: bool) -> Result<(), String> {
+    refuse_inputs(flag, out, inputs, holding)
+}
+
+fn refuse_inputs(flag: &str, out: &Path, inputs: &[Input], holding: bool) -> Result<(), String> {
+    let Some(o) = resolved(out) else { return Ok(()) };
+    let full: Vec<(&Input, PathBuf)> = inputs.iter().filter_map(|i| Some((i, resolved(&i.path)?))).collect();
+    let refuse = |what: String| {
+        Err(format!("{flag} {}: {what}, an input of this command; give the output another path", out.display()))
+    };
+    // The input itself first: a file of a dataset may also be given alone.
+    if let Some((i, _)) = full.iter().find(|(_, r)| *r == o) {
+        return refuse(format!("is the {}", i.name));
+    }
+    if let Some((i, _)) = full.iter().find(|(i, r)| i.dir && o.starts_with(r)) {
+        let how = if out.is_file() { "is a file of" } else { "is inside" };
+        return refuse(format!("{how} the {} {}", i.name, i.path.display()));
+    }
+    if holding && let Some((i, _)) = full.iter().find(|(_, r)| r.starts_with(&o)) {
+        return refuse(format!("holds the {} {}", i.name, i.path.display()));
+    }
+    Ok(())
+}
+
 /// The outputs written so far. Dropped before [`Outputs::keep`] (the command
 /// failed), it removes them, and the output directory if it created it and
 /// it is empty.
@@ -136,6 +227,32 @@ mod tests {
         let e = check_dir("--out", &f).unwrap_err();
         assert!(e.contains("--out") && e.contains("is a file"), "{e}");
         check_dir("--out", &d.path().join("new")).unwrap();
+    }
+
+    #[test]
+    fn no_output_is_an_input() {
+        let d = tempfile::tempdir().unwrap();
+        let data = d.path().join("data");
+        std::fs::create_dir_all(data.join("sessions/s0")).unwrap();
+        std::fs::write(data.join("split.json"), b"{}").unwrap();
+        let model = d.path().join("m.safetensors");
+        std::fs::write(&model, b"m").unwrap();
+        let inputs = [Input::file("model --init", &model), Input::sessions("--sessions", &data)];
+        let e = not_an_input("--out", &d.path().join("sub/../m.safetensors"), &inputs).unwrap_err();
+        assert!(e.contains("m.safetensors: is the model --init"), "{e}");
+        let e = not_an_input("--out", &data.join("split.json"), &inputs).unwrap_err();
+        assert!(e.contains("split.json: is a file of the dataset --sessions"), "{e}");
+        let e = not_an_input("--out", &data.join("sessions/new/x.npy"), &inputs).unwrap_err();
+        assert!(e.contains("x.npy: is inside the dataset --sessions"), "{e}");
+        not_an_input("--out", &d.path().join("m.ckpt"), &inputs).unwrap();
+        not_an_input("--out", &d.path().join("no/such/dir/data"), &inputs).unwrap();
+        // Directories: the input itself or inside one; holding one only when asked.
+        let e = dir_not_an_input("--out", &data, &inputs, false).unwrap_err();
+        assert!(e.contains("data: is the dataset --sessions"), "{e}");
+        dir_not_an_input("--out", d.path(), &inputs, false).unwrap();
+        let e = dir_not_an_input("--out", d.path(), &inputs, true).unwrap_err();
+        assert!(e.contains("holds the model --init"), "{e}");
+        dir_not_an_input("--out", &d.path().join("table"), &inputs, true).unwrap();
     }
 
     #[test]

@@ -282,15 +282,32 @@ pub(crate) fn check_consistent<T: Session>(sessions: &[T]) -> Result<(), String>
     Ok(())
 }
 
-/// An output path that is the command's input `input` (named by its flag
-/// in the error) is refused: `dram eval --out MODEL` replaced the model with
-/// its report.
-pub(crate) fn refuse_overwriting(out: &Path, input: &Path, flag: &str) -> Result<(), String> {
-    let (Ok(o), Ok(i)) = (out.canonicalize(), input.canonicalize()) else { return Ok(()) };
-    if o == i {
-        return Err(format!("--out {}: is the {flag} it reads; choose another output", out.display()));
+/// Finds a file named in a session's `meta.json` source: as written, or
+/// relative to the session directory and its ancestors (import records
+/// paths as given on its command line).
+pub(crate) fn resolve(dir: &Path, p: &str) -> Option<PathBuf> {
+    let path = Path::new(p);
+    if path.is_absolute() || path.exists() {
+        return path.exists().then(|| path.to_path_buf());
     }
-    Ok(())
+    dir.ancestors().map(|a| a.join(path)).find(|c| c.exists())
+}
+
+/// The inputs a session brings (see [`crate::outputs::not_an_input`]): its
+/// directory, given as `flag`, and the recordings its `meta.json` source
+/// names (the take itself; the player embeds its WAVs).
+pub(crate) fn session_inputs(flag: &str, s: &Loaded) -> Vec<crate::outputs::Input> {
+    use crate::outputs::Input;
+    let mut v = vec![Input::dir(format!("session {flag}"), &s.dir)];
+    let source = s.s.meta.extra.get("source");
+    for who in ["avatar", "human"] {
+        for (key, what) in [("bvh", "BVH"), ("wav", "WAV")] {
+            if let Some(f) = source.and_then(|src| src[who][key].as_str()).and_then(|r| resolve(&s.dir, r)) {
+                v.push(Input::file(format!("session's recorded {who} {what} (its meta.json source)"), &f));
+            }
+        }
+    }
+    v
 }
 
 /// An output directory that is a session (it holds `meta.json`) is

@@ -195,6 +195,51 @@ fn session_with(f: &Fixture, name: &str, file: &str, bytes: &[u8]) -> PathBuf {
     d
 }
 
+/// Runs `dram args`; unless each of `files` keeps its bytes (one that was
+/// not there stays away), the kind names the first one the command replaced.
+fn refused_keeping(args: Vec<String>, files: &[&Path]) -> Seen {
+    let before: Vec<Option<Vec<u8>>> = files.iter().map(|f| std::fs::read(f).ok()).collect();
+    let seen = cli(args);
+    for (f, b) in files.iter().zip(before) {
+        if std::fs::read(f).ok() != b {
+            return Seen { kind: format!("{} was replaced", f.display()), message: seen.message };
+        }
+    }
+    seen
+}
+
+/// A copy of the fixture's 90 fps dataset at `bad/<name>`.
+fn data_copy(f: &Fixture, name: &str) -> PathBuf {
+    let d = f.dir.join("bad").join(name);
+    copy_dir(&f.data, &d);
+    d
+}
+
+/// A copy of the fixture's model at `bad/<name>`.
+fn model_copy(f: &Fixture, name: &str) -> PathBuf {
+    let m = f.dir.join("bad").join(name);
+    std::fs::create_dir_all(m.parent().unwrap()).unwrap();
+    std::fs::write(&m, &f.model_bytes).unwrap();
+    m
+}
+
+/// The names in `dir`, sorted.
+fn listing(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> =
+        std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    v.sort();
+    v
+}
+
+/// A JSON joint map at `path` that maps each model joint to the joint of
+/// that name (what the built-in map `dram` does for the synthetic rig).
+fn joint_map_file(path: &Path) {
+    let joints: serde_json::Map<String, serde_json::Value> =
+        dram_data::MODEL_JOINTS.iter().map(|j| (j.to_string(), serde_json::json!(j))).collect();
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    std::fs::write(path, serde_json::json!({"name": "mine", "joints": joints}).to_string()).unwrap();
+}
+
 fn npy_f32(rows: usize, cols: usize, data: &[f32]) -> Vec<u8> {
     dram_data::npy::to_bytes(&dram_data::npy::Array2::new(rows, cols, data.to_vec()).unwrap())
 }
@@ -1294,7 +1339,7 @@ fn rows() -> Vec<Row> {
         "cli forecast",
         "`--bvh` the `--bvh-onto` rig itself",
         "exit 1",
-        "rig_itself.bvh: is the --bvh-onto rig itself",
+        "rig_itself.bvh: is the rig --bvh-onto",
         Box::new(|f| {
             let rig = f.dir.join("rig_itself.bvh");
             std::fs::copy(f.dir.join("synth").join("synth_000_main-agent.bvh"), &rig).unwrap();
@@ -1671,7 +1716,7 @@ fn rows() -> Vec<Row> {
         "cli eval",
         "--out is the model",
         "exit 1",
-        "is the --model it reads",
+        "eval_onto_model.safetensors: is the model --model",
         Box::new(|f| {
             let m = f.dir.join("bad/eval_onto_model.safetensors");
             std::fs::create_dir_all(m.parent().unwrap()).unwrap();
@@ -1688,6 +1733,347 @@ fn rows() -> Vec<Row> {
                 "--no-reaction".into(),
             ]);
             assert_eq!(std::fs::read(&m).unwrap(), f.model_bytes, "the model was replaced");
+            seen
+        }),
+    );
+    // ---- no output over one of the command's own inputs ----
+    add(
+        "cli eval",
+        "--out a file of the dataset it reads (`split.json`)",
+        "exit 1",
+        "split.json: is a file of the dataset --sessions",
+        Box::new(|f| {
+            let d = data_copy(f, "eval_onto_split");
+            let out = d.join("split.json");
+            let mut a = vec!["eval".into(), "--model".into(), p(&f.model), "--sessions".into(), p(&d)];
+            a.extend(["--out".into(), p(&out), "--no-drift".into(), "--no-reaction".into()]);
+            refused_keeping(a, &[&out])
+        }),
+    );
+    add(
+        "cli eval",
+        "--out an array of the session it reads",
+        "exit 1",
+        "avatar_pose.npy: is a file of the session --sessions",
+        Box::new(|f| {
+            let d = session_with(f, "eval_onto_session", "note.txt", b"");
+            let out = d.join("avatar_pose.npy");
+            let mut a = vec!["eval".into(), "--model".into(), p(&f.model), "--sessions".into(), p(&d)];
+            a.extend(["--out".into(), p(&out), "--no-drift".into(), "--no-reaction".into()]);
+            refused_keeping(a, &[&out])
+        }),
+    );
+    add(
+        "cli train",
+        "--out the --init model it starts from",
+        "exit 1",
+        "init_self.safetensors: is the model --init",
+        Box::new(|f| {
+            let m = model_copy(f, "init_self.safetensors");
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--init".into(), p(&m), "--out".into(), p(&m)]);
+            refused_keeping(a, &[&m])
+        }),
+    );
+    add(
+        "cli train",
+        "--checkpoint the --init model it starts from",
+        "exit 1",
+        "--checkpoint",
+        Box::new(|f| {
+            let m = model_copy(f, "init_ckpt.safetensors");
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--init".into(), p(&m), "--checkpoint".into(), p(&m)]);
+            a.extend(["--out".into(), p(&f.dir.join("bad/init_ckpt_out.safetensors"))]);
+            let seen = refused_keeping(a, &[&m]);
+            if !seen.message.contains("init_ckpt.safetensors: is the model --init") {
+                return Seen { kind: "not refused as the --init model".into(), message: seen.message };
+            }
+            seen
+        }),
+    );
+    add(
+        "cli train",
+        "--out a session's meta.json in the dataset it trains on",
+        "exit 1",
+        "meta.json: is a file of the dataset --sessions",
+        Box::new(|f| {
+            let d = data_copy(f, "train_onto_data");
+            let first = listing(&d.join("sessions")).remove(0);
+            let out = d.join("sessions").join(first).join("meta.json");
+            let mut a = vec!["train".into(), "--sessions".into(), p(&d), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--out".into(), p(&out)]);
+            refused_keeping(a, &[&out])
+        }),
+    );
+    add(
+        "cli train",
+        "--out an array of a --val session",
+        "exit 1",
+        "human_pose.npy: is a file of the session --val",
+        Box::new(|f| {
+            let v = session_with(f, "train_onto_val", "note.txt", b"");
+            let out = v.join("human_pose.npy");
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--val".into(), p(&v), "--out".into(), p(&out)]);
+            refused_keeping(a, &[&out])
+        }),
+    );
+    add(
+        "cli grad",
+        "--out the --model",
+        "exit 1",
+        "grad_self.safetensors: is the model --model",
+        Box::new(|f| {
+            let m = model_copy(f, "grad_self.safetensors");
+            refused_keeping(
+                vec!["grad".into(), "--model".into(), p(&m), "--session".into(), p(&f.session), "--out".into(), p(&m)],
+                &[&m],
+            )
+        }),
+    );
+    add(
+        "cli grad",
+        "--out an array of the --session",
+        "exit 1",
+        "avatar_audio.npy: is a file of the session --session",
+        Box::new(|f| {
+            let d = session_with(f, "grad_onto_session", "note.txt", b"");
+            let out = d.join("avatar_audio.npy");
+            refused_keeping(
+                vec!["grad".into(), "--model".into(), p(&f.model), "--session".into(), p(&d), "--out".into(), p(&out)],
+                &[&out],
+            )
+        }),
+    );
+    add(
+        "cli forecast",
+        "`--bvh` the meta.json of the --session",
+        "exit 1",
+        "meta.json: is a file of the session --session",
+        Box::new(|f| {
+            let d = session_with(f, "forecast_bvh_session", "note.txt", b"");
+            let out = d.join("meta.json");
+            let mut a = vec!["forecast".into(), "--model".into(), p(&f.model), "--session".into(), p(&d)];
+            a.extend(["--out".into(), p(&f.dir.join("bad/fc_bvh_session")), "--bvh".into(), p(&out)]);
+            refused_keeping(a, &[&out])
+        }),
+    );
+    add(
+        "cli forecast",
+        "`--bvh` the --model",
+        "exit 1",
+        "fc_bvh_model.safetensors: is the model --model",
+        Box::new(|f| {
+            let m = model_copy(f, "fc_bvh_model.safetensors");
+            let mut a = vec!["forecast".into(), "--model".into(), p(&m), "--session".into(), p(&f.session)];
+            a.extend(["--out".into(), p(&f.dir.join("bad/fc_bvh_model")), "--bvh".into(), p(&m)]);
+            refused_keeping(a, &[&m])
+        }),
+    );
+    add(
+        "cli forecast",
+        "`--bvh` the --joint-map file",
+        "exit 1",
+        "mine.json: is the joint map --joint-map",
+        Box::new(|f| {
+            let map = f.dir.join("bad/fc_map_file/mine.json");
+            joint_map_file(&map);
+            let mut a = vec!["forecast".into(), "--model".into(), p(&f.model), "--session".into(), p(&f.session)];
+            a.extend(["--out".into(), p(&f.dir.join("bad/fc_bvh_map")), "--bvh".into(), p(&map)]);
+            a.extend(["--bvh-onto".into(), p(&f.dir.join("synth/synth_000_main-agent.bvh"))]);
+            a.extend(["--joint-map".into(), p(&map)]);
+            refused_keeping(a, &[&map])
+        }),
+    );
+    add(
+        "cli render",
+        "--out the --model",
+        "exit 1",
+        "render_self.safetensors: is the model --model",
+        Box::new(|f| {
+            let m = model_copy(f, "render_self.safetensors");
+            refused_keeping(
+                vec![
+                    "render".into(),
+                    "--model".into(),
+                    p(&m),
+                    "--session".into(),
+                    p(&f.session),
+                    "--out".into(),
+                    p(&m),
+                ],
+                &[&m],
+            )
+        }),
+    );
+    add(
+        "cli render",
+        "--svg the meta.json of the --session",
+        "exit 1",
+        "meta.json: is a file of the session --session",
+        Box::new(|f| {
+            let d = session_with(f, "render_onto_session", "note.txt", b"");
+            let svg = d.join("meta.json");
+            let mut a = vec!["render".into(), "--model".into(), p(&f.model), "--session".into(), p(&d)];
+            a.extend(["--out".into(), p(&f.dir.join("bad/render_session.html")), "--svg".into(), p(&svg)]);
+            refused_keeping(a, &[&svg])
+        }),
+    );
+    add(
+        "cli render",
+        "--gif a file of the --forecast directory",
+        "exit 1",
+        "avatar_pose.npy: is a file of the forecast --forecast",
+        Box::new(|f| {
+            let fc = f.dir.join("bad/render_fc");
+            ok(dram()
+                .args(["forecast", "--model"])
+                .arg(&f.model)
+                .arg("--session")
+                .arg(&f.session)
+                .arg("--out")
+                .arg(&fc));
+            let gif = fc.join("avatar_pose.npy");
+            let mut a = vec!["render".into(), "--forecast".into(), p(&fc), "--session".into(), p(&f.session)];
+            a.extend(["--out".into(), p(&f.dir.join("bad/render_fc.html")), "--gif".into(), p(&gif)]);
+            refused_keeping(a, &[&gif])
+        }),
+    );
+    add(
+        "cli render",
+        "--out the session's recorded WAV, which the player embeds",
+        "exit 1",
+        "synth_000_main-agent.wav: is the session's recorded avatar WAV",
+        Box::new(|f| {
+            let takes = take_copy(f, "render_wav_takes", |_| true);
+            ok(dram().args(import_args(f, &takes, "render_wav_data")));
+            let wav = takes.join("synth_000_main-agent.wav");
+            let session = f.dir.join("bad/render_wav_data/sessions/synth_000");
+            refused_keeping(
+                vec![
+                    "render".into(),
+                    "--model".into(),
+                    p(&f.model),
+                    "--session".into(),
+                    p(&session),
+                    "--out".into(),
+                    p(&wav),
+                ],
+                &[&wav],
+            )
+        }),
+    );
+    add(
+        "cli features",
+        "--out the --wav",
+        "exit 1",
+        "feat_self.wav: is the WAV --wav",
+        Box::new(|f| {
+            let w = f.dir.join("bad/feat_self.wav");
+            std::fs::create_dir_all(w.parent().unwrap()).unwrap();
+            std::fs::copy(f.dir.join("synth/synth_000_main-agent.wav"), &w).unwrap();
+            refused_keeping(vec!["features".into(), "--wav".into(), p(&w), "--out".into(), p(&w)], &[&w])
+        }),
+    );
+    add(
+        "cli features",
+        "--csv the --wav",
+        "exit 1",
+        "--csv",
+        Box::new(|f| {
+            let w = f.dir.join("bad/feat_csv.wav");
+            std::fs::create_dir_all(w.parent().unwrap()).unwrap();
+            std::fs::copy(f.dir.join("synth/synth_000_main-agent.wav"), &w).unwrap();
+            let mut a = vec!["features".into(), "--wav".into(), p(&w)];
+            a.extend(["--out".into(), p(&f.dir.join("bad/feat_csv.npy")), "--csv".into(), p(&w)]);
+            let seen = refused_keeping(a, &[&w]);
+            if !seen.message.contains("feat_csv.wav: is the WAV --wav") {
+                return Seen { kind: "not refused as the --wav".into(), message: seen.message };
+            }
+            seen
+        }),
+    );
+    add(
+        "cli table",
+        "--out the --data directory",
+        "exit 1",
+        "table_onto_data: is the dataset --data",
+        Box::new(|f| {
+            let d = data_copy(f, "table_onto_data");
+            let before = listing(&d);
+            let mut a = vec!["table".into(), "--data".into(), p(&d), "--out".into(), p(&d)];
+            a.extend(s(&["--variants", "tcn", "--preset", "tiny", "-q", "--budget", "1"]));
+            let seen = cli(a);
+            if listing(&d) != before {
+                return Seen { kind: "the table was written into the dataset".into(), message: seen.message };
+            }
+            seen
+        }),
+    );
+    add(
+        "cli table",
+        "--out the --eval-data directory",
+        "exit 1",
+        "table_onto_eval: is the dataset --eval-data",
+        Box::new(|f| {
+            let d = data_copy(f, "table_onto_eval");
+            let before = listing(&d);
+            let mut a = vec!["table".into(), "--data".into(), p(&f.data30), "--eval-data".into(), p(&d)];
+            a.extend(["--out".into(), p(&d)]);
+            a.extend(s(&["--variants", "tcn", "--preset", "tiny", "-q", "--budget", "1"]));
+            let seen = cli(a);
+            if listing(&d) != before {
+                return Seen { kind: "the table was written into the dataset".into(), message: seen.message };
+            }
+            seen
+        }),
+    );
+    add(
+        "cli import",
+        "--overwrite onto the directory of the --joint-map file",
+        "exit 1",
+        "holds the joint map --joint-map",
+        Box::new(|f| {
+            let dir = f.dir.join("bad/import_maps");
+            let map = dir.join("mine.json");
+            joint_map_file(&map);
+            let mut a = import_args(f, &f.dir.join("synth"), "import_maps");
+            a.extend(["--joint-map".into(), p(&map), "--overwrite".into()]);
+            refused_keeping(a, &[&map])
+        }),
+    );
+    add(
+        "cli train",
+        "--init `m.ckpt` with `--out m.safetensors`: the default checkpoint is the --init",
+        "exit 1",
+        "ft.ckpt: is the model --init",
+        Box::new(|f| {
+            let m = model_copy(f, "ft.ckpt");
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--init".into(), p(&m), "--out".into(), p(&f.dir.join("bad/ft.safetensors"))]);
+            refused_keeping(a, &[&m])
+        }),
+    );
+    add(
+        "cli forecast",
+        "--out a directory inside the --session",
+        "exit 1",
+        "fc: is inside the session --session",
+        Box::new(|f| {
+            let d = session_with(f, "forecast_inside_session", "note.txt", b"");
+            let out = d.join("fc");
+            let mut a = vec!["forecast".into(), "--model".into(), p(&f.model), "--session".into(), p(&d)];
+            a.extend(["--out".into(), p(&out)]);
+            let seen = cli(a);
+            if out.exists() {
+                return Seen { kind: "the forecast was written into the session".into(), message: seen.message };
+            }
             seen
         }),
     );
