@@ -10,7 +10,7 @@ use crate::error::TrainError;
 use crate::trainer::RECORDINGS;
 use dram_model::json::Json;
 use dram_model::safetensors::{self, TensorRef};
-use dram_model::{Model, Normalization, Stats, atomic_write};
+use dram_model::{CONFIG_KEY, Model, ModelError, Normalization, Stats, atomic_write};
 use std::path::Path;
 
 /// The resumable state of a run after a completed epoch.
@@ -76,8 +76,13 @@ pub(crate) fn save(path: &Path, model: &Model, st: &RunState, fingerprint: &str)
         ("dram.fingerprint".to_string(), fingerprint.to_string()),
     ];
     let bytes = safetensors::serialize(&tensors, &meta).map_err(TrainError::Config)?;
-    atomic_write(path, &bytes)?;
-    Ok(())
+    atomic_write(path, &bytes).map_err(|e| match e {
+        ModelError::Io { source, .. } => TrainError::Checkpoint {
+            path: path.display().to_string(),
+            message: format!("could not be written: {source}"),
+        },
+        e => TrainError::Model(e),
+    })
 }
 
 /// Whether a checkpoint's fingerprint `fp` that has no recordings hash
@@ -94,35 +99,182 @@ fn matches_without_recordings(fp: &str, fingerprint: &str) -> bool {
     Json::Obj(theirs) == Json::Obj(ours)
 }
 
-/// The checks of a checkpoint's header: a dram checkpoint of this model's
-/// config, of a run with this fingerprint.
-fn check_header(parsed: &safetensors::Parsed, model: &Model, fingerprint: &str) -> Result<(), String> {
-    let cfg = parsed.meta("dram.config").ok_or("not a dram checkpoint (no dram.config)")?;
-    if Json::parse(cfg).ok() != Some(model.config().to_json()) {
-        return Err("it was written for a model of another kind or size".into());
+/// What to do about a checkpoint that is damaged or not one.
+const START_AGAIN: &str = "resume from an intact copy of the run's checkpoint, or start a new run";
+
+/// The metadata keys and tensors that only a checkpoint has: a file with any
+/// of them is a checkpoint (a damaged one, if the others are missing), never
+/// taken for a model file.
+const CHECKPOINT_META: [&str; 2] = ["dram.checkpoint", "dram.fingerprint"];
+const CHECKPOINT_TENSORS: [&str; 4] = ["params", "adam.m", "adam.v", "best_params"];
+
+/// Whether the file whose header is `parsed` is a training checkpoint: one
+/// with a `dram.config` and none of a checkpoint's keys and tensors is a
+/// model file ([`TrainError::ModelNotCheckpoint`]), any other without them
+/// not a checkpoint.
+fn check_is_checkpoint(parsed: &safetensors::Parsed, path: &str) -> Result<(), TrainError> {
+    if has_checkpoint_keys(parsed) {
+        return Ok(());
     }
-    let fp = parsed.meta("dram.fingerprint").ok_or("no fingerprint")?;
+    if parsed.meta(CONFIG_KEY).is_some() {
+        return Err(TrainError::ModelNotCheckpoint { path: path.to_string() });
+    }
+    Err(TrainError::Checkpoint {
+        path: path.to_string(),
+        message:
+            "is not a training checkpoint (a safetensors file without dram.config); give the checkpoint a run wrote"
+                .into(),
+    })
+}
+
+/// Whether a header has any of a checkpoint's own keys or tensors.
+fn has_checkpoint_keys(parsed: &safetensors::Parsed) -> bool {
+    CHECKPOINT_META.iter().any(|k| parsed.meta(k).is_some())
+        || CHECKPOINT_TENSORS.iter().any(|t| parsed.entry(t).is_some())
+}
+
+/// Whether the regular file at `path` is a training checkpoint, by its
+/// header alone (its data is not read): for telling a checkpoint given
+/// where a trained model was expected (`dram train --init`) from another
+/// file that is not a model. False for a file that cannot be read or
+/// parsed, and for a pipe (it was read once already).
+pub fn is_checkpoint(path: &Path) -> bool {
+    std::fs::metadata(path).is_ok_and(|m| m.is_file())
+        && matches!(
+            safetensors::read_checked(path, |parsed| Err::<(), bool>(has_checkpoint_keys(parsed))),
+            Err(safetensors::ReadError::Check(true))
+        )
+}
+
+/// A JSON value as a message shows it: a string without its quotes.
+fn shown(v: Option<&Json>) -> String {
+    match v {
+        None => "unset".into(),
+        Some(Json::Str(s)) => s.clone(),
+        Some(v) => v.to_string_compact(),
+    }
+}
+
+/// The first key of `theirs` whose value differs in (or is missing from)
+/// `ours`, else the first key only `ours` has, with its value there and
+/// here when both are short.
+fn first_difference(theirs: &[(String, Json)], ours: &[(String, Json)]) -> Option<(String, Option<(String, String)>)> {
+    let get = |o: &[(String, Json)], k: &str| o.iter().find(|(k2, _)| k2 == k).map(|(_, v)| v.clone());
+    let key = theirs
+        .iter()
+        .find(|(k, v)| get(ours, k).as_ref() != Some(v))
+        .or_else(|| ours.iter().find(|(k, _)| get(theirs, k).is_none()))
+        .map(|(k, _)| k.clone())?;
+    let (a, b) = (shown(get(theirs, &key).as_ref()), shown(get(ours, &key).as_ref()));
+    let values = (a.len() <= 40 && b.len() <= 40).then_some((a, b));
+    Some((key, values))
+}
+
+/// The names of `dram.config`'s keys in messages.
+fn config_key_name(key: &str) -> &str {
+    match key {
+        "a" => "audio features per frame",
+        "p" => "pose values per frame",
+        "C" => "channels (C)",
+        "K" => "kernel size (K)",
+        "L" => "levels (L)",
+        "H" => "hidden units (H)",
+        "fps" => "frame rate",
+        "residual" => "residual output",
+        k => k,
+    }
+}
+
+/// The checks of a checkpoint's header: a dram checkpoint (not a model
+/// file, nor another file) of this model's config, of a run with this
+/// fingerprint.
+fn check_header(parsed: &safetensors::Parsed, model: &Model, fingerprint: &str, path: &str) -> Result<(), TrainError> {
+    check_is_checkpoint(parsed, path)?;
+    let bad = |m: String| TrainError::Checkpoint { path: path.to_string(), message: m };
+    let cfg = parsed
+        .meta(CONFIG_KEY)
+        .ok_or_else(|| bad(format!("it has no dram.config: the checkpoint is damaged; {START_AGAIN}")))?;
+    let ours = model.config().to_json();
+    match Json::parse(cfg) {
+        Ok(theirs) if theirs == ours => {}
+        Ok(Json::Obj(mut theirs)) => {
+            let Json::Obj(mut ours) = ours else { return Err(bad("this model's config is not an object".into())) };
+            // A config without `residual` is of a model without it.
+            for c in [&mut theirs, &mut ours] {
+                if !c.iter().any(|(k, _)| k == "residual") {
+                    c.push(("residual".into(), Json::Bool(false)));
+                }
+            }
+            let diff = match first_difference(&theirs, &ours) {
+                Some((k, Some((a, b)))) => format!(" ({}: {a} there, {b} here)", config_key_name(&k)),
+                Some((k, None)) => format!(" (its {} differ)", config_key_name(&k)),
+                None => String::new(),
+            };
+            return Err(bad(format!(
+                "it is the checkpoint of a run that trains another model{diff}; resume with the model settings (kind, variant, preset, residual) and sessions of the run that wrote it, or start a new run"
+            )));
+        }
+        _ => {
+            return Err(bad(format!("its dram.config is not a JSON object: the checkpoint is damaged; {START_AGAIN}")));
+        }
+    }
+    let fp = parsed.meta("dram.fingerprint").ok_or_else(|| {
+        bad(format!("it has no fingerprint (dram.fingerprint) of the run that wrote it: the checkpoint is damaged; {START_AGAIN}"))
+    })?;
     if fp != fingerprint && !matches_without_recordings(fp, fingerprint) {
-        let (a, b) = (Json::parse(fp).ok(), Json::parse(fingerprint).ok());
-        let diff = match (a, b) {
-            // A setting that differs or that only the checkpoint has, else
-            // one that only this run has.
-            (Some(Json::Obj(x)), Some(Json::Obj(y))) => x
-                .iter()
-                .find(|(k, v)| y.iter().find(|(k2, _)| k2 == k).map(|(_, v2)| v2) != Some(v))
-                .or_else(|| y.iter().find(|(k, _)| !x.iter().any(|(k2, _)| k2 == k)))
-                .map(|(k, _)| k.clone()),
+        let diff = match (Json::parse(fp), Json::parse(fingerprint)) {
+            (Ok(Json::Obj(x)), Ok(Json::Obj(y))) => first_difference(&x, &y),
             _ => None,
         };
-        if diff.as_deref() == Some(RECORDINGS) {
-            return Err("it belongs to a run on other recordings (the sessions have the same names and lengths, but their data differ); resume on the run's own sessions, or start a new run".into());
+        if diff.as_ref().map(|(k, _)| k.as_str()) == Some(RECORDINGS) {
+            return Err(bad("it belongs to a run on other recordings (the sessions have the same names and lengths, but their data differ); resume on the run's own sessions, or start a new run".into()));
         }
-        return Err(format!(
-            "it belongs to a run with other settings or data (first difference: {}); resume with the same settings and sessions, or start a new run",
-            diff.unwrap_or_else(|| "?".into())
-        ));
+        let diff = match diff {
+            Some((k, Some((a, b)))) => format!("{k}: {a} there, {b} here"),
+            Some((k, None)) => k,
+            None => "?".into(),
+        };
+        return Err(bad(format!(
+            "it belongs to a run with other settings or data (first difference: {diff}); resume with the same settings and sessions, or start a new run"
+        )));
     }
     Ok(())
+}
+
+/// Why a file that is not a whole safetensors file (`m` says how) cannot
+/// be resumed from: it is cut short (its header, read on its own,
+/// describes more data than the file holds), or it is damaged or not a
+/// checkpoint at all.
+fn unreadable(path: &Path, m: String) -> String {
+    match cut_short(path) {
+        Some((have, need, whole)) => format!(
+            "the file is cut short: it holds {have} bytes, but its header says it has {}{need} bytes (a copy that did not finish?); {START_AGAIN}",
+            if whole { "" } else { "at least " }
+        ),
+        None => format!("cannot be read as a checkpoint ({m}): it is damaged, or not a checkpoint; {START_AGAIN}"),
+    }
+}
+
+/// The length of the regular file at `path` and the length its header
+/// describes, when that is more: a whole header whose tensors run past the
+/// end (the length, and `true`), or a header (a JSON object, of a length
+/// within the limit) that does (the length of the header, and `false`).
+fn cut_short(path: &Path) -> Option<(u64, u64, bool)> {
+    use std::io::Read;
+    // Not a pipe: it was read once, and opening it again could block.
+    let len = std::fs::metadata(path).ok().filter(|m| m.is_file())?.len();
+    let mut f = std::fs::File::open(path).ok()?;
+    let mut head = vec![0u8; 8];
+    f.read_exact(&mut head).ok()?;
+    let n = safetensors::header_len(&head, u64::MAX).ok()?;
+    if 8 + n as u64 > len {
+        let mut first = [0u8; 1];
+        return (f.read_exact(&mut first).is_ok() && first[0] == b'{').then_some((len, 8 + n as u64, false));
+    }
+    head.resize(8 + n, 0);
+    f.read_exact(&mut head[8..]).ok()?;
+    let parsed = safetensors::parse_header(&head, None).ok()?;
+    (parsed.file_len as u64 > len).then_some((len, parsed.file_len as u64, true))
 }
 
 pub(crate) fn load(
@@ -133,14 +285,22 @@ pub(crate) fn load(
     with_ema: bool,
 ) -> Result<RunState, TrainError> {
     let p = path.display().to_string();
-    let bad = |m: String| TrainError::Checkpoint { path: p.clone(), message: m };
     // The header first: a wrong file (the model instead of its checkpoint,
     // or anything large) is refused before its data is read.
-    let (bytes, parsed) =
-        safetensors::read_checked(path, |parsed| check_header(parsed, model, fingerprint)).map_err(|e| match e {
-            safetensors::ReadError::Io(e) => bad(e.to_string()),
-            safetensors::ReadError::Format(m) | safetensors::ReadError::Check(m) => bad(m),
+    let (bytes, parsed) = safetensors::read_checked(path, |parsed| check_header(parsed, model, fingerprint, &p))
+        .map_err(|e| {
+            let message = match e {
+                safetensors::ReadError::Io(e) => e.to_string(),
+                safetensors::ReadError::Format(m) => unreadable(path, m),
+                safetensors::ReadError::Check(e) => return e,
+            };
+            TrainError::Checkpoint { path: p.clone(), message }
         })?;
+    // Past the header, what is missing or malformed was damaged.
+    let bad = |m: String| TrainError::Checkpoint {
+        path: p.clone(),
+        message: format!("{m}: the checkpoint is damaged; {START_AGAIN}"),
+    };
     let n = model.params().len();
     let get = |name: &str, len: usize| -> Result<Vec<f32>, TrainError> {
         let e = parsed.entry(name).ok_or_else(|| bad(format!("missing tensor {name:?}")))?;
@@ -150,15 +310,17 @@ pub(crate) fn load(
         }
         Ok(v)
     };
-    let state = parsed.meta("dram.checkpoint").ok_or_else(|| bad("no run state".into()))?;
+    let state = parsed.meta("dram.checkpoint").ok_or_else(|| bad("it has no run state (dram.checkpoint)".into()))?;
     let s = Json::parse(state).map_err(|e| bad(format!("run state: {e}")))?;
-    let u = |k: &str| s.get(k).and_then(Json::as_usize).ok_or_else(|| bad(format!("run state field {k:?}")));
-    let f = |k: &str| read_num(&s, k).ok_or_else(|| bad(format!("run state field {k:?}")));
+    let u = |k: &str| {
+        s.get(k).and_then(Json::as_usize).ok_or_else(|| bad(format!("run state field {k:?} is missing or malformed")))
+    };
+    let f = |k: &str| read_num(&s, k).ok_or_else(|| bad(format!("run state field {k:?} is missing or malformed")));
     let big = |k: &str| {
         s.get(k)
             .and_then(Json::as_str)
             .and_then(|v| v.parse::<u64>().ok())
-            .ok_or_else(|| bad(format!("run state field {k:?}")))
+            .ok_or_else(|| bad(format!("run state field {k:?} is missing or malformed")))
     };
     let history = match s.get("history") {
         Some(Json::Arr(h)) => h
@@ -168,13 +330,13 @@ pub(crate) fn load(
                     let w = Json::Obj(vec![("a".into(), pair[0].clone()), ("b".into(), pair[1].clone())]);
                     match (read_num(&w, "a"), read_num(&w, "b")) {
                         (Some(a), Some(b)) => Ok((a, b)),
-                        _ => Err(bad("run state field \"history\"".into())),
+                        _ => Err(bad("run state field \"history\" is malformed".into())),
                     }
                 }
-                _ => Err(bad("run state field \"history\"".into())),
+                _ => Err(bad("run state field \"history\" is malformed".into())),
             })
             .collect::<Result<Vec<_>, _>>()?,
-        _ => return Err(bad("run state field \"history\"".into())),
+        _ => return Err(bad("run state field \"history\" is malformed".into())),
     };
     let (a, pd) = (model.config().a, model.config().p);
     let stats = |k: &str, d: usize| -> Result<Stats, TrainError> {
@@ -291,6 +453,114 @@ mod tests {
         let e =
             load(&path, &mut Model::init(cfg, 2).unwrap(), ours, AdamConfig::default(), false).unwrap_err().to_string();
         assert!(e.contains("other recordings"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Rewrites the safetensors file at `path` with its metadata edited by `f`.
+    fn edit_meta(path: &Path, f: impl Fn(&mut Vec<(String, String)>)) {
+        let bytes = std::fs::read(path).unwrap();
+        let parsed = safetensors::parse(&bytes).unwrap();
+        let tensors: Vec<(String, Vec<usize>, Vec<f32>)> = parsed
+            .entries
+            .iter()
+            .map(|e| (e.name.clone(), e.shape.clone(), safetensors::f32_values(&bytes, e).unwrap()))
+            .collect();
+        let mut meta = parsed.metadata.clone();
+        f(&mut meta);
+        let refs: Vec<TensorRef<'_>> =
+            tensors.iter().map(|(n, s, v)| TensorRef { name: n, shape: s, data: v }).collect();
+        std::fs::write(path, safetensors::serialize(&refs, &meta).unwrap()).unwrap();
+    }
+
+    /// A trained model given to resume from is told from a checkpoint by
+    /// its header (a `dram.config` and none of a checkpoint's keys and
+    /// tensors), whatever its config; a checkpoint that lost some of those
+    /// keys is still a checkpoint (a damaged one), one cut short says so,
+    /// and another file is not a checkpoint ([`is_checkpoint`] agrees).
+    #[test]
+    fn a_model_file_is_not_a_checkpoint_and_a_damaged_checkpoint_is_not_a_model() {
+        let (cfg, saved, dir, path) = saved_checkpoint("kinds");
+        let load_err = |p: &Path| {
+            let mut m = Model::init(cfg.clone(), 2).unwrap();
+            let e = load(p, &mut m, "fp", AdamConfig::default(), false).unwrap_err();
+            assert_eq!(m.params(), Model::init(cfg.clone(), 2).unwrap().params(), "the model changed");
+            e
+        };
+        let message = |e: TrainError| match e {
+            TrainError::Checkpoint { path, message } => {
+                assert!(path.ends_with(".ckpt") || path.ends_with(".st"), "{path}");
+                message
+            }
+            e => panic!("not a checkpoint error: {e}"),
+        };
+        // Model files, of this config and of another, with a trained
+        // model's metadata.
+        let model = dir.join("m.safetensors");
+        let other = ModelConfig::new(Kind::Dram, Variant::Lstm, Preset::Tiny, 3, cfg.joints.clone(), 30.0).unwrap();
+        for m in [saved.clone(), Model::init(other, 1).unwrap()] {
+            m.save(&model, &[("dram.train".into(), "{}".into())]).unwrap();
+            let e = load_err(&model);
+            assert!(matches!(&e, TrainError::ModelNotCheckpoint { path } if path.ends_with("m.safetensors")), "{e}");
+            assert!(e.to_string().contains("is a trained model, not a training checkpoint"), "{e}");
+            assert!(!is_checkpoint(&model));
+        }
+        assert!(is_checkpoint(&path) && !is_checkpoint(&dir.join("none.ckpt")));
+        // The checkpoint without its run state and fingerprint: still a
+        // checkpoint (its tensors say so), damaged.
+        let stripped = dir.join("stripped.ckpt");
+        std::fs::copy(&path, &stripped).unwrap();
+        edit_meta(&stripped, |m| m.retain(|(k, _)| k == CONFIG_KEY));
+        assert!(is_checkpoint(&stripped));
+        let e = message(load_err(&stripped));
+        assert!(e.contains("no fingerprint") && e.contains("damaged") && e.contains("intact copy"), "{e}");
+        // Cut short, in its tensors or in its header.
+        let bytes = std::fs::read(&path).unwrap();
+        for (cut, says) in [(bytes.len() / 2, format!("says it has {}", bytes.len())), (40, "at least".to_string())] {
+            let short = dir.join("short.ckpt");
+            std::fs::write(&short, &bytes[..cut]).unwrap();
+            let e = message(load_err(&short));
+            assert!(e.contains(&format!("cut short: it holds {cut} bytes")) && e.contains(&says), "{e}");
+        }
+        // Neither a checkpoint nor a model: a safetensors file of another
+        // program, and a text file.
+        let foreign = dir.join("foreign.st");
+        let t = [1.0f32; 4];
+        std::fs::write(
+            &foreign,
+            safetensors::serialize(&[TensorRef { name: "w", shape: &[4], data: &t }], &[]).unwrap(),
+        )
+        .unwrap();
+        let e = message(load_err(&foreign));
+        assert!(e.contains("is not a training checkpoint (a safetensors file without dram.config)"), "{e}");
+        assert!(!is_checkpoint(&foreign));
+        std::fs::write(&foreign, "notes\n").unwrap();
+        let e = message(load_err(&foreign));
+        assert!(!is_checkpoint(&foreign));
+        assert!(e.contains("cannot be read as a checkpoint") && e.contains("not a checkpoint"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A checkpoint of another model names the first setting of the model
+    /// that differs; one of a run with other settings, the setting and both
+    /// values; one that cannot be written, the file.
+    #[test]
+    fn a_checkpoint_of_another_run_names_what_differs() {
+        let (cfg, saved, dir, path) = saved_checkpoint("differs");
+        let other = ModelConfig::new(Kind::AvatarMonadic, Variant::Lstm, Preset::Tiny, 3, cfg.joints.clone(), 30.0);
+        let mut m = Model::init(other.unwrap(), 2).unwrap();
+        let e = load(&path, &mut m, "fp", AdamConfig::default(), false).unwrap_err().to_string();
+        assert!(e.contains("another model (variant: tcn there, lstm here)"), "{e}");
+        save(&path, &saved, &state(saved.params().len()), r#"{"seed":"1","lr":"0.001"}"#).unwrap();
+        let mut m = Model::init(cfg, 2).unwrap();
+        let e = load(&path, &mut m, r#"{"seed":"2","lr":"0.001"}"#, AdamConfig::default(), false).unwrap_err();
+        assert!(e.to_string().contains("(first difference: seed: 1 there, 2 here)"), "{e}");
+        let missing = dir.join("no/run.ckpt");
+        match save(&missing, &saved, &state(saved.params().len()), "fp") {
+            Err(TrainError::Checkpoint { path, message }) => {
+                assert!(path.ends_with("no/run.ckpt") && message.starts_with("could not be written"), "{message}")
+            }
+            r => panic!("{r:?}"),
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -19,6 +19,12 @@ pub enum TrainError {
         /// What is wrong.
         message: String,
     },
+    /// The file to resume from is a trained model (a model file, as
+    /// `Model::save` writes it), not a training checkpoint.
+    ModelNotCheckpoint {
+        /// The file.
+        path: String,
+    },
     /// The loss or the gradient became NaN or infinite; the last good
     /// checkpoint (if any) is kept.
     NonFinite {
@@ -38,6 +44,10 @@ impl fmt::Display for TrainError {
             TrainError::Data(m) => write!(f, "training data: {m}"),
             TrainError::Config(m) => write!(f, "training settings: {m}"),
             TrainError::Checkpoint { path, message } => write!(f, "checkpoint {path}: {message}"),
+            TrainError::ModelNotCheckpoint { path } => write!(
+                f,
+                "checkpoint {path}: is a trained model, not a training checkpoint: a run resumes from the checkpoint it wrote; to start from a model's weights, initialise the model from it and train without resuming"
+            ),
             TrainError::NonFinite { epoch, step, what } => write!(
                 f,
                 "the {what} became non-finite at epoch {epoch}, step {step}; training stopped (the last checkpoint is intact). Try a lower --lr or a smaller --clip."

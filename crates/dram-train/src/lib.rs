@@ -18,6 +18,7 @@ mod error;
 mod objective;
 mod trainer;
 
+pub use checkpoint::is_checkpoint;
 pub use data::{Emphasis, FrameSource, SessionData, Stream, TrainSession, compute_normalization};
 pub use dram_loss::Penalty;
 pub use error::TrainError;
