@@ -8,7 +8,7 @@
 //! older dram, without the newest figures, is done again).
 
 use crate::cmd_eval::{FullEval, run as eval_run, write_json};
-use crate::cmd_train::{RunSpec, run as train_run, split};
+use crate::cmd_train::{CheckpointFrom, RunSpec, run as train_run, split};
 use crate::sessions::{EvalSessions, Opened, Session, check_consistent, open_all};
 use dram_eval::{
     DriftReport, EvalMode, EvalReport, ReactionReport, TableEntry, TableOptions, figure6, reaction_table, table1,
@@ -153,6 +153,7 @@ impl TableSpec {
             reaction: self.reaction_weight.clone(),
             recipe: self.recipe.clone(),
             table: None,
+            checkpoint_from: CheckpointFrom::Command,
         }
     }
 }

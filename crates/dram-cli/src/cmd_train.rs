@@ -26,6 +26,61 @@ pub(crate) struct RunSpec {
     /// is trained for, saved as `dram.table`: a table reuses only a model
     /// that carries its own.
     pub(crate) table: Option<String>,
+    /// Where `cfg.checkpoint` came from, to name it in errors.
+    pub(crate) checkpoint_from: CheckpointFrom,
+}
+
+/// Where a run's checkpoint path came from: errors about the checkpoint
+/// name it as the user gave it (or did not).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum CheckpointFrom {
+    /// `--resume FILE`.
+    Resume,
+    /// `--checkpoint FILE`.
+    Checkpoint,
+    /// The default: this `--out` with extension `.ckpt` ([`checkpoint_path`]).
+    Out(PathBuf),
+    /// Chosen by the command (`dram table`'s models directory, which it
+    /// resumes from).
+    Command,
+}
+
+impl CheckpointFrom {
+    /// The checkpoint `path` as errors name it: `--resume FILE`,
+    /// `--checkpoint FILE`, or the file and the `--out` it is the default of.
+    pub(crate) fn name(&self, path: &Path) -> String {
+        match self {
+            CheckpointFrom::Resume => format!("--resume {}", path.display()),
+            CheckpointFrom::Checkpoint => format!("--checkpoint {}", path.display()),
+            CheckpointFrom::Out(out) => {
+                format!("checkpoint {} (the default for --out {})", path.display(), out.display())
+            }
+            CheckpointFrom::Command => format!("checkpoint {}", path.display()),
+        }
+    }
+
+    /// A training error as the user meets it: a checkpoint named by where
+    /// its path came from, a trained model given to `--resume` told from a
+    /// checkpoint with what to give instead, and a checkpoint `dram table`
+    /// cannot resume from with how to train its model again.
+    pub(crate) fn describe(&self, e: dram_train::TrainError) -> String {
+        use dram_train::TrainError;
+        match e {
+            TrainError::Checkpoint { .. } | TrainError::ModelNotCheckpoint { .. }
+                if *self == CheckpointFrom::Command =>
+            {
+                format!(
+                    "{e} (dram table resumes the model's training from it: delete it to train the model from the start, or use another --out)"
+                )
+            }
+            TrainError::Checkpoint { path, message } => format!("{}: {message}", self.name(Path::new(&path))),
+            TrainError::ModelNotCheckpoint { path } if *self == CheckpointFrom::Resume => format!(
+                "--resume {path}: is a trained model, not a training checkpoint; to continue the run that trained it, resume from that run's checkpoint ({}, unless the run named one with --checkpoint); to start a new run from the model's weights, give it as --init {path} (without --resume)",
+                checkpoint_path(Path::new(&path)).display()
+            ),
+            e => e.to_string(),
+        }
+    }
 }
 
 /// Splits sessions into training and validation: explicit `--val` sessions,
@@ -90,7 +145,7 @@ pub(crate) fn run(
     cfg.validate().map_err(|e| e.to_string())?;
     let mut model = Model::init(cfg, spec.model_seed).map_err(|e| e.to_string())?;
     if let Some(path) = &spec.init {
-        let src = crate::cmd_forecast::load_model(path)?;
+        let src = crate::cmd_forecast::load_model(path).map_err(|e| init_error(path, e))?;
         let unused = model.init_from(&src).map_err(|e| format!("--init {}: {e}", path.display()))?;
         if !quiet && !unused.is_empty() {
             eprintln!("--init {}: {} tensors not used ({})", path.display(), unused.len(), unused.join(", "));
@@ -110,7 +165,7 @@ pub(crate) fn run(
     // A model started from another keeps the statistics its weights were learnt on.
     let cfg = TrainConfig { keep_normalization: spec.init.is_some(), ..spec.cfg.clone() };
     let mut bar = TrainBar::new(label, quiet);
-    let summary = train(&mut model, &ts, &vs, &cfg, resume, &mut bar).map_err(|e| e.to_string())?;
+    let summary = train(&mut model, &ts, &vs, &cfg, resume, &mut bar).map_err(|e| spec.checkpoint_from.describe(e))?;
     bar.finish();
     let mut meta = vec![
         ("dram.train".to_string(), summary_json(&summary, spec).to_string()),
@@ -121,6 +176,22 @@ pub(crate) fn run(
     }
     model.save(out, &meta).map_err(|e| e.to_string())?;
     Ok((model, summary))
+}
+
+/// Why `--init`'s file could not be loaded as a model (`e`, which may name
+/// the file): a training checkpoint is told from a model, with what to
+/// give instead.
+fn init_error(path: &Path, e: String) -> String {
+    let p = path.display();
+    if dram_train::is_checkpoint(path) {
+        return format!(
+            "--init {p}: is a training checkpoint, not a trained model; to continue the run that wrote it, give it as --resume {p} (with that run's settings, without --init); to start a new run from its weights, give --init the model that run wrote (its --out)"
+        );
+    }
+    match e.strip_prefix(&format!("{p}: ")) {
+        Some(rest) => format!("--init {p}: {rest}"),
+        None => format!("--init {p}: {e}"),
+    }
 }
 
 /// `--reaction-weight`: the training loss's weight of the frames of the
@@ -274,7 +345,7 @@ fn time_limit(secs: Option<f64>) -> Result<Option<std::time::Duration>, String> 
 fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Result<(), String> {
     check_recipe_fps(a.recipe.as_deref(), all)?;
     let (tr, va) = split(all, val, a.seed)?;
-    let checkpoint = match (&a.resume, &a.checkpoint) {
+    let (checkpoint, checkpoint_from) = match (&a.resume, &a.checkpoint) {
         (Some(r), Some(c)) if r != c => {
             return Err(format!(
                 "--resume {} and --checkpoint {} name different files: a resumed run checkpoints to the file it resumes from",
@@ -289,11 +360,12 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
             if !r.exists() && !a.quiet {
                 eprintln!("dram: --resume {}: no checkpoint there yet; starting afresh", r.display());
             }
-            r.clone()
+            (r.clone(), CheckpointFrom::Resume)
         }
-        (None, c) => c.clone().unwrap_or_else(|| checkpoint_path(&a.out)),
+        (None, Some(c)) => (c.clone(), CheckpointFrom::Checkpoint),
+        (None, None) => (checkpoint_path(&a.out), CheckpointFrom::Out(a.out.clone())),
     };
-    check_outputs(a, &checkpoint)?;
+    check_outputs(a, &checkpoint, &checkpoint_from)?;
     let spec = RunSpec {
         kind: a.kind.0,
         variant: a.variant.0,
@@ -336,6 +408,7 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
         table: None,
         reaction: ReactionWeights::parse(&a.reaction_weight)?,
         recipe: a.recipe.clone(),
+        checkpoint_from,
     };
     if !a.quiet {
         eprintln!(
@@ -374,16 +447,37 @@ fn finish(a: &crate::TrainArgs, all: &[Opened], val: Option<&[String]>) -> Resul
 /// path after the first epoch), and that they are two files: a model saved
 /// over the checkpoint of a run stopped by `--time-limit` left nothing to
 /// resume from; nor is either one of the run's inputs (`--init M --out M`
-/// replaced the model it started from).
-fn check_outputs(a: &crate::TrainArgs, checkpoint: &Path) -> Result<(), String> {
+/// replaced the model it started from). The checkpoint is named by where
+/// its path came from.
+fn check_outputs(a: &crate::TrainArgs, checkpoint: &Path, from: &CheckpointFrom) -> Result<(), String> {
     crate::outputs::check_file("--out", &a.out)?;
-    let flag = if a.resume.is_some() { "--resume" } else { "--checkpoint" };
-    crate::outputs::check_file(flag, checkpoint)?;
+    match from {
+        // Beside `--out`, whose directory is there: a directory in its way
+        // is all that can be wrong with it.
+        CheckpointFrom::Out(_) if checkpoint.is_dir() => {
+            return Err(format!(
+                "{}: is a directory; move it away, or name another checkpoint file with --checkpoint FILE",
+                from.name(checkpoint)
+            ));
+        }
+        CheckpointFrom::Out(_) => {}
+        CheckpointFrom::Resume => crate::outputs::check_file("--resume", checkpoint)?,
+        CheckpointFrom::Checkpoint | CheckpointFrom::Command => crate::outputs::check_file("--checkpoint", checkpoint)?,
+    }
     if crate::outputs::same_file(&a.out, checkpoint) {
+        let (source, fix) = match from {
+            CheckpointFrom::Out(_) => (
+                "by default --out with extension .ckpt, here --out itself".to_string(),
+                "name another checkpoint with --checkpoint FILE",
+            ),
+            CheckpointFrom::Resume => (from.name(checkpoint), "--resume another file"),
+            CheckpointFrom::Checkpoint | CheckpointFrom::Command => {
+                (from.name(checkpoint), "--checkpoint another file")
+            }
+        };
         return Err(format!(
-            "--out {}: is also the run's checkpoint ({flag} {}), which the model would replace (a stopped run could not resume); give the model another file name, or {flag} another file",
+            "--out {}: is also the run's checkpoint ({source}), which the model would replace (a stopped run could not resume); give the model another file name, or {fix}",
             a.out.display(),
-            checkpoint.display()
         ));
     }
     // Nor one of the run's inputs (the checkpoint it resumes from is its own).
@@ -392,7 +486,11 @@ fn check_outputs(a: &crate::TrainArgs, checkpoint: &Path) -> Result<(), String> 
     inputs.extend(a.val.iter().flatten().map(|d| Input::sessions("--val", d)));
     inputs.extend(a.init.as_deref().map(|m| Input::file("model --init", m)));
     crate::outputs::not_an_input("--out", &a.out, &inputs)?;
-    let given = if a.resume.is_none() && a.checkpoint.is_none() { "--checkpoint (by default OUT.ckpt)" } else { flag };
+    let given = match from {
+        CheckpointFrom::Resume => "--resume",
+        CheckpointFrom::Checkpoint | CheckpointFrom::Command => "--checkpoint",
+        CheckpointFrom::Out(_) => "--checkpoint (by default OUT.ckpt)",
+    };
     crate::outputs::not_an_input(given, checkpoint, &inputs)
 }
 

@@ -1071,7 +1071,7 @@ fn rows() -> Vec<Row> {
         "cli train",
         "resume with other settings",
         "exit 1",
-        "seed",
+        "(first difference: seed: 1 there, 2 here)",
         Box::new(|f| {
             let out = f.dir.join("res.safetensors");
             let base = |seed: &str| {
@@ -1130,6 +1130,99 @@ fn rows() -> Vec<Row> {
             }
             args.extend(["--resume".to_string(), p(&out.with_extension("ckpt"))]);
             cli(args)
+        }),
+    );
+    add(
+        "cli train",
+        "--resume a trained model (`--resume m.safetensors`)",
+        "exit 1",
+        "m.safetensors: is a trained model, not a training checkpoint; to continue the run that trained it, resume from that run's checkpoint",
+        Box::new(|f| {
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--resume".into(), p(&f.model), "--out".into(), p(&f.dir.join("bad/rm.safetensors"))]);
+            let seen = cli(a);
+            let (ckpt, init) =
+                (p(&f.model.with_extension("ckpt")), format!("--init {} (without --resume)", p(&f.model)));
+            assert!(seen.message.contains(&ckpt) && seen.message.contains(&init), "{}", seen.message);
+            seen
+        }),
+    );
+    add(
+        "cli train",
+        "--init a training checkpoint (`--init m.ckpt`)",
+        "exit 1",
+        "m.ckpt: is a training checkpoint, not a trained model; to continue the run that wrote it, give it as --resume",
+        Box::new(|f| {
+            let ckpt = f.model.with_extension("ckpt");
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--init".into(), p(&ckpt), "--out".into(), p(&f.dir.join("bad/ic.safetensors"))]);
+            let seen = cli(a);
+            assert!(seen.message.contains(&format!("--init {}:", p(&ckpt))), "{}", seen.message);
+            seen
+        }),
+    );
+    add(
+        "cli train",
+        "--resume a checkpoint of another model kind",
+        "exit 1",
+        "kind.ckpt: it is the checkpoint of a run that trains another model (kind: dram there, avatar_monadic here)",
+        Box::new(|f| {
+            let ckpt = f.dir.join("bad/kind.ckpt");
+            std::fs::create_dir_all(ckpt.parent().unwrap()).unwrap();
+            std::fs::copy(f.model.with_extension("ckpt"), &ckpt).unwrap();
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "avatar_monadic".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--resume".into(), p(&ckpt), "--out".into(), p(&f.dir.join("bad/kind.safetensors"))]);
+            cli(a)
+        }),
+    );
+    add(
+        "cli train",
+        "--resume a checkpoint of another model size (`--preset small`)",
+        "exit 1",
+        "size.ckpt: it is the checkpoint of a run that trains another model (channels (C): 8 there, 32 here)",
+        Box::new(|f| {
+            let ckpt = f.dir.join("bad/size.ckpt");
+            std::fs::create_dir_all(ckpt.parent().unwrap()).unwrap();
+            std::fs::copy(f.model.with_extension("ckpt"), &ckpt).unwrap();
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            // The tiny training flags, at the small preset.
+            a.extend(TINY_TRAINING.iter().map(|x| if *x == "tiny" { "small".to_string() } else { x.to_string() }));
+            a.extend(["--resume".into(), p(&ckpt), "--out".into(), p(&f.dir.join("bad/size.safetensors"))]);
+            cli(a)
+        }),
+    );
+    add(
+        "cli train",
+        "--resume a checkpoint cut short (an unfinished copy)",
+        "exit 1",
+        "cut.ckpt: the file is cut short",
+        Box::new(|f| {
+            let ckpt = f.dir.join("bad/cut.ckpt");
+            std::fs::create_dir_all(ckpt.parent().unwrap()).unwrap();
+            let bytes = std::fs::read(f.model.with_extension("ckpt")).unwrap();
+            std::fs::write(&ckpt, &bytes[..bytes.len() / 2]).unwrap();
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--resume".into(), p(&ckpt), "--out".into(), p(&f.dir.join("bad/cut.safetensors"))]);
+            cli(a)
+        }),
+    );
+    add(
+        "cli train",
+        "--resume a file that is not a checkpoint (a text file)",
+        "exit 1",
+        "notes.txt: cannot be read as a checkpoint",
+        Box::new(|f| {
+            let notes = f.dir.join("bad/notes.txt");
+            std::fs::create_dir_all(notes.parent().unwrap()).unwrap();
+            std::fs::write(&notes, "epoch 3 looked best\n").unwrap();
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--resume".into(), p(&notes), "--out".into(), p(&f.dir.join("bad/notes.safetensors"))]);
+            cli(a)
         }),
     );
     add(
@@ -2155,7 +2248,7 @@ fn rows() -> Vec<Row> {
         "cli train",
         "--out the run's own checkpoint (`--out m.ckpt`)",
         "exit 1",
-        "m.ckpt: is also the run's checkpoint",
+        "m.ckpt: is also the run's checkpoint (by default --out with extension .ckpt, here --out itself)",
         Box::new(|f| {
             let out = f.dir.join("bad/m.ckpt");
             std::fs::create_dir_all(out.parent().unwrap()).unwrap();
@@ -2164,6 +2257,23 @@ fn rows() -> Vec<Row> {
             a.extend(["--out".into(), p(&out)]);
             let seen = cli(a);
             assert!(!out.exists(), "the model was saved over its checkpoint");
+            seen
+        }),
+    );
+    add(
+        "cli train",
+        "the default checkpoint (`--out` with extension .ckpt) is a directory",
+        "exit 1",
+        "dir.ckpt (the default for --out",
+        Box::new(|f| {
+            let (ckpt, out) = (f.dir.join("bad/dir.ckpt"), f.dir.join("bad/dir.safetensors"));
+            std::fs::create_dir_all(&ckpt).unwrap();
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--out".into(), p(&out)]);
+            let seen = cli(a);
+            let says = format!("checkpoint {} (the default for --out {}): is a directory", p(&ckpt), p(&out));
+            assert!(seen.message.contains(&says), "{}", seen.message);
             seen
         }),
     );
@@ -2263,6 +2373,34 @@ fn rows() -> Vec<Row> {
             again[d] = p(&data);
             again[o] = p(&copy);
             cli(again)
+        }),
+    );
+    add(
+        "cli table",
+        "a damaged checkpoint of a model it has yet to train (`models/NAME.ckpt`)",
+        "exit 1",
+        "(dram table resumes the model's training from",
+        Box::new(|f| {
+            let (dir, args) = small_table(f);
+            let copy = f.dir.join("bad/table_bad_ckpt");
+            copy_dir(dir, &copy);
+            // The first model not trained yet, and a checkpoint of it that is not one.
+            let model = std::fs::read_dir(copy.join("models"))
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .filter(|m| m.extension().is_some_and(|x| x == "safetensors"))
+                .min()
+                .unwrap();
+            std::fs::remove_file(&model).unwrap();
+            let ckpt = model.with_extension("ckpt");
+            std::fs::write(&ckpt, "not a checkpoint\n").unwrap();
+            let mut again = args.clone();
+            let o = again.iter().position(|a| a == "--out").unwrap() + 1;
+            again[o] = p(&copy);
+            let seen = cli(again);
+            let says = format!("checkpoint {}: cannot be read as a checkpoint", p(&ckpt));
+            assert!(seen.message.contains(&says) && seen.message.contains("delete it"), "{}", seen.message);
+            seen
         }),
     );
     add(
