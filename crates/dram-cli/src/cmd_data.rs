@@ -83,6 +83,19 @@ pub(crate) fn featurizer(name: &str) -> Result<Box<dyn AudioFeaturizer>, String>
     }
 }
 
+/// A dram-data error of `dram synth` or `dram import` as the tool says it:
+/// `out` already holding something names the flags that settle it
+/// (`--overwrite`, `--out`), where the library names its `overwrite` option.
+fn output_error(e: DataError, out: &Path) -> String {
+    match e {
+        DataError::Exists { path } if path == out => format!(
+            "--out {}: already exists and is not empty; pass --overwrite to replace it, or choose another --out",
+            path.display()
+        ),
+        e => e.to_string(),
+    }
+}
+
 pub(crate) fn synth(a: &crate::SynthArgs) -> Result<(), String> {
     let mut cfg = SynthConfig {
         seed: a.seed,
@@ -104,7 +117,7 @@ pub(crate) fn synth(a: &crate::SynthArgs) -> Result<(), String> {
         cfg.conversation.turn_shift_fraction = f;
     }
     let t = std::time::Instant::now();
-    let r = generate(&cfg, &a.out).map_err(|e| e.to_string())?;
+    let r = generate(&cfg, &a.out).map_err(|e| output_error(e, &a.out))?;
     if a.json {
         println!(
             "{}",
@@ -169,7 +182,7 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     }
     let f = featurizer(&a.features)?;
     let t = std::time::Instant::now();
-    let r = import_dataset(&opts, f.as_ref()).map_err(|e| e.to_string())?;
+    let r = import_dataset(&opts, f.as_ref()).map_err(|e| output_error(e, &a.out))?;
     for w in r.sessions.iter().flat_map(|s| &s.truncated_wavs) {
         eprintln!(
             "dram: warning: {}: its data chunk claims more bytes than the file holds (cut off?); read to the end of the file",

@@ -1512,7 +1512,7 @@ fn rows() -> Vec<Row> {
         "cli import",
         "output directory exists",
         "exit 1",
-        "data",
+        "pass --overwrite to replace it",
         Box::new(|f| {
             cli(vec![
                 "import".into(),
@@ -1683,6 +1683,13 @@ fn rows() -> Vec<Row> {
         Box::new(|f| {
             cli(vec!["synth".into(), "--out".into(), p(&f.dir.join("s3")), "--turn-shifts".into(), "1.5".into()])
         }),
+    );
+    add(
+        "cli synth",
+        "output directory exists",
+        "exit 1",
+        "pass --overwrite to replace it",
+        Box::new(|f| cli(vec!["synth".into(), "--out".into(), p(&f.dir.join("synth"))])),
     );
     add(
         "cli demo",
@@ -2685,6 +2692,18 @@ fn rows() -> Vec<Row> {
         }),
     );
     add(
+        "data synth",
+        "output directory exists (the library names its `overwrite` option)",
+        "DataError::Exists",
+        "(pass overwrite to replace it)",
+        Box::new(|f| {
+            match dram_data::synth::generate(&dram_data::synth::SynthConfig::default(), &f.dir.join("synth")) {
+                Err(e) => Seen { kind: data_kind(&e).into(), message: e.to_string() },
+                Ok(_) => Seen { kind: "ok".into(), message: String::new() },
+            }
+        }),
+    );
+    add(
         "data events",
         "malformed events file",
         "DataError::Format",
@@ -2764,6 +2783,7 @@ fn data_kind(e: &dram_data::DataError) -> &'static str {
         dram_data::DataError::Io { .. } => "DataError::Io",
         dram_data::DataError::Format { .. } => "DataError::Format",
         dram_data::DataError::Invalid { .. } => "DataError::Invalid",
+        dram_data::DataError::Exists { .. } => "DataError::Exists",
         dram_data::DataError::Config { .. } => "DataError::Config",
         _ => "DataError::(other)",
     }

@@ -85,10 +85,7 @@ impl StagingDir {
     /// `overwrite` is false.
     pub(crate) fn new(target: &Path, overwrite: bool) -> Result<Self, DataError> {
         if !overwrite && !is_free(target)? {
-            return Err(DataError::invalid_at(
-                target,
-                "already exists and is not empty (pass overwrite to replace it)",
-            ));
+            return Err(DataError::exists(target));
         }
         let parent = parent_of(target);
         fs::create_dir_all(&parent).map_err(|e| DataError::io(&parent, e))?;
@@ -118,10 +115,7 @@ impl StagingDir {
                     fs::rename(&target, &o).map_err(|e| DataError::io(&target, e))?;
                     old = Some(o);
                 } else {
-                    return Err(DataError::invalid_at(
-                        &target,
-                        "already exists and is not empty (pass overwrite to replace it)",
-                    ));
+                    return Err(DataError::exists(&target));
                 }
             }
         }
@@ -188,7 +182,8 @@ mod tests {
         fs::write(s.path().join("x"), b"1").unwrap();
         s.commit(false).unwrap();
         assert_eq!(names(&target), vec!["x"]);
-        assert!(StagingDir::new(&target, false).is_err());
+        // Named by its own variant, for a tool to name its own flag.
+        assert!(matches!(StagingDir::new(&target, false), Err(DataError::Exists { path }) if path == target));
         let s = StagingDir::new(&target, true).unwrap();
         fs::write(s.path().join("y"), b"2").unwrap();
         s.commit(true).unwrap();

@@ -60,6 +60,13 @@ pub enum DataError {
         /// What is wrong and what was expected.
         message: String,
     },
+    /// An output directory that already holds something, replaced only
+    /// when asked to (`overwrite`); its message names that option, which
+    /// a command-line tool names by its own flag instead.
+    Exists {
+        /// The output path.
+        path: PathBuf,
+    },
     /// A bad argument or configuration value.
     Config {
         /// What is wrong and what was expected.
@@ -89,6 +96,11 @@ impl DataError {
         DataError::Config { message: message.into() }
     }
 
+    /// An output `path` that already holds something.
+    pub(crate) fn exists(path: &Path) -> Self {
+        DataError::Exists { path: path.to_path_buf() }
+    }
+
     /// An I/O error on `path`.
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
         DataError::Io { path: path.to_path_buf(), source }
@@ -102,7 +114,7 @@ impl DataError {
                     *path = Some(file.to_path_buf());
                 }
             }
-            DataError::Io { .. } | DataError::Config { .. } => {}
+            DataError::Io { .. } | DataError::Exists { .. } | DataError::Config { .. } => {}
         }
         self
     }
@@ -110,7 +122,7 @@ impl DataError {
     /// The file this error is about, if any.
     pub fn path(&self) -> Option<&Path> {
         match self {
-            DataError::Io { path, .. } => Some(path),
+            DataError::Io { path, .. } | DataError::Exists { path } => Some(path),
             DataError::Format { path, .. } | DataError::Invalid { path, .. } => path.as_deref(),
             DataError::Config { .. } => None,
         }
@@ -143,6 +155,9 @@ impl fmt::Display for DataError {
                 Some(p) => write!(f, "{}: {}", p.display(), message),
                 None => write!(f, "{message}"),
             },
+            DataError::Exists { path } => {
+                write!(f, "{}: already exists and is not empty (pass overwrite to replace it)", path.display())
+            }
             DataError::Config { message } => write!(f, "invalid configuration: {message}"),
         }
     }
