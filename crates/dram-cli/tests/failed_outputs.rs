@@ -1,7 +1,8 @@
 //! A command that fails midway leaves none of its outputs (`dram forecast`,
 //! `dram render`, `dram features`, `dram grad`): an output path that cannot
 //! be written is refused before anything runs, naming its option, and if a
-//! write fails after others succeeded, those are removed again. A forecast
+//! write fails after others succeeded, those are removed again; a failed
+//! `dram import` removes the parent directories of `--out` it created. A forecast
 //! into the directory of an earlier one leaves none of the earlier files
 //! this model does not write. `dram train` and `dram eval` check their
 //! output paths first too; a `dram table` that fails records no settings a
@@ -231,6 +232,39 @@ fn a_table_that_fails_records_no_settings_and_writes_none_of_its_tables() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("other PCK thresholds"), "{err}");
     assert_eq!(names(&tab), ["evals", "models", "settings.json"]);
+}
+
+#[test]
+fn an_import_that_fails_removes_the_directories_it_created() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let synth = d.join("synth");
+    ok(dram().args(["synth", "--out"]).arg(&synth).args(["--sessions", "1", "--minutes", "0.05"]));
+    // One take whose avatar BVH is no BVH.
+    let takes = d.join("takes");
+    std::fs::create_dir(&takes).unwrap();
+    for e in std::fs::read_dir(&synth).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), takes.join(e.file_name())).unwrap();
+    }
+    let bvh = std::fs::read_dir(&takes)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.to_string_lossy().ends_with("_main-agent.bvh"))
+        .unwrap();
+    std::fs::write(&bvh, "HIERARCHY\nnot a skeleton\n").unwrap();
+    let import = |out: &Path| {
+        let err = fails(&[&"import", &takes, &"--out", &out, &"--features", &"log-energy"]);
+        assert!(err.contains("BVH file") && err.contains("_main-agent.bvh"), "{err}");
+    };
+    // a/ and a/b/ were left behind, empty.
+    import(&d.join("a/b/c"));
+    assert_eq!(names(d), ["synth", "takes"]);
+    // A directory that was there before stays.
+    std::fs::create_dir(d.join("a")).unwrap();
+    import(&d.join("a/b/c"));
+    assert_eq!(names(d), ["a", "synth", "takes"]);
+    assert_eq!(names(&d.join("a")), Vec::<String>::new());
 }
 
 #[test]

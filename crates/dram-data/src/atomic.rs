@@ -71,11 +71,14 @@ pub(crate) fn is_free(path: &Path) -> Result<bool, DataError> {
 }
 
 /// A directory under construction, renamed onto its target by
-/// [`StagingDir::commit`] and removed if dropped first.
+/// [`StagingDir::commit`] and removed if dropped first, with the parent
+/// directories of the target it created (those that were there stay).
 #[derive(Debug)]
 pub(crate) struct StagingDir {
     path: PathBuf,
     target: PathBuf,
+    /// The target's ancestors [`StagingDir::new`] created, deepest first.
+    created: Vec<PathBuf>,
     committed: bool,
 }
 
@@ -88,10 +91,22 @@ impl StagingDir {
             return Err(DataError::exists(target));
         }
         let parent = parent_of(target);
+        // The ancestors not there yet, deepest first: removed again if the
+        // staging directory is dropped (a failed import into a/b/c left a/
+        // and a/b/ behind, empty).
+        let created: Vec<PathBuf> = parent
+            .ancestors()
+            .take_while(|a| !a.as_os_str().is_empty() && !a.exists())
+            .map(Path::to_path_buf)
+            .collect();
+        // No staging directory yet (an empty path): dropped on an error
+        // below, it removes only the parents it created.
+        let mut s = StagingDir { path: PathBuf::new(), target: target.to_path_buf(), created, committed: false };
         fs::create_dir_all(&parent).map_err(|e| DataError::io(&parent, e))?;
         let path = sibling(target, "staging");
         fs::create_dir(&path).map_err(|e| DataError::io(&path, e))?;
-        Ok(StagingDir { path, target: target.to_path_buf(), committed: false })
+        s.path = path;
+        Ok(s)
     }
 
     /// The staging directory to fill.
@@ -137,7 +152,16 @@ impl StagingDir {
 impl Drop for StagingDir {
     fn drop(&mut self) {
         if !self.committed {
-            let _ = fs::remove_dir_all(&self.path);
+            if !self.path.as_os_str().is_empty() {
+                let _ = fs::remove_dir_all(&self.path);
+            }
+            // Only if empty, deepest first: anything else put there since
+            // is not ours.
+            for d in &self.created {
+                if fs::remove_dir(d).is_err() {
+                    break;
+                }
+            }
         }
     }
 }
@@ -189,6 +213,35 @@ mod tests {
         s.commit(true).unwrap();
         assert_eq!(names(&target), vec!["y"]);
         assert_eq!(names(d.path()), vec!["out"]);
+    }
+
+    #[test]
+    fn a_dropped_staging_dir_removes_the_parents_it_created_and_only_those() {
+        let d = tempfile::tempdir().unwrap();
+        let target = d.path().join("a/b/c");
+        {
+            let s = StagingDir::new(&target, false).unwrap();
+            fs::write(s.path().join("x"), b"1").unwrap();
+        }
+        assert!(names(d.path()).is_empty(), "a/ and a/b/ stayed: {:?}", names(d.path()));
+        // a/ there before: it stays (empty), a/b/ goes.
+        fs::create_dir(d.path().join("a")).unwrap();
+        drop(StagingDir::new(&target, false).unwrap());
+        assert_eq!(names(d.path()), vec!["a"]);
+        assert!(names(&d.path().join("a")).is_empty());
+        // Something else put in a created parent meanwhile: that parent
+        // and those above it stay.
+        let s = StagingDir::new(&target, false).unwrap();
+        fs::write(d.path().join("a/b/other"), b"2").unwrap();
+        drop(s);
+        assert_eq!(names(&d.path().join("a/b")), vec!["other"]);
+        // Committed: the parents stay, holding the target.
+        fs::remove_file(d.path().join("a/b/other")).unwrap();
+        fs::remove_dir(d.path().join("a/b")).unwrap();
+        let s = StagingDir::new(&target, false).unwrap();
+        fs::write(s.path().join("y"), b"3").unwrap();
+        s.commit(false).unwrap();
+        assert_eq!(names(&target), vec!["y"]);
     }
 
     #[test]
