@@ -425,14 +425,69 @@ impl Drawn {
     }
 }
 
+/// The kinds whose curves Figure 6 draws: a table with one of them of a
+/// variant draws that variant's figure.
+fn in_figure(kind: Kind) -> bool {
+    matches!(kind, Kind::EarlyFusion | Kind::DramNoAttention | Kind::Dram)
+}
+
+/// The file of Figure 6 for `v`'s models: `pck{suffix}.svg` for the TCNs,
+/// `pck_lstm{suffix}.svg` for the LSTMs.
+fn figure_file(v: Variant, suffix: &str) -> String {
+    if v == Variant::Tcn { format!("pck{suffix}.svg") } else { format!("pck_{}{suffix}.svg", v.name()) }
+}
+
+/// The files of the table already in `out` (with `suffix`), by name, as its
+/// `table{suffix}.json` names them: its `files`, or, a table written by a
+/// dram before it listed them, the figures of the variants of its `models`.
+/// Only names a table writes count (no other file of the directory is
+/// ever one of them); none if there is no table there or its JSON cannot
+/// be read.
+fn earlier_outputs(out: &Path, suffix: &str) -> Vec<String> {
+    let Ok(text) = std::fs::read(out.join(format!("table{suffix}.json"))) else { return Vec::new() };
+    let Ok(v) = serde_json::from_slice::<serde_json::Value>(&text) else { return Vec::new() };
+    let mut ours = vec![format!("table{suffix}.md"), format!("table{suffix}.json")];
+    ours.extend([Variant::Tcn, Variant::Lstm].map(|v| figure_file(v, suffix)));
+    let named: Vec<String> = match v.get("files").and_then(|f| f.as_array()) {
+        Some(files) => files.iter().filter_map(|f| f.as_str().map(String::from)).collect(),
+        None => {
+            let models = v.get("models").and_then(|m| m.as_array()).map(Vec::as_slice).unwrap_or_default();
+            [Variant::Tcn, Variant::Lstm]
+                .into_iter()
+                .filter(|&var| {
+                    models.iter().any(|m| {
+                        m.get("variant").and_then(|x| x.as_str()) == Some(var.name())
+                            && m.get("kind").and_then(|x| x.as_str()).and_then(Kind::from_name).is_some_and(in_figure)
+                    })
+                })
+                .map(|var| figure_file(var, suffix))
+                .collect()
+        }
+    };
+    named.into_iter().filter(|n| ours.contains(n)).collect()
+}
+
+/// What [`write_tables`] did: the Markdown, the files written, and the
+/// files of the table it replaced that it does not write (removed).
+pub(crate) struct Written {
+    pub(crate) md: String,
+    pub(crate) files: Vec<PathBuf>,
+    pub(crate) removed: Vec<PathBuf>,
+}
+
 /// Writes `table.md`, `table.json` and `pck.svg` (`pck_lstm.svg` for the
 /// LSTMs alone) from `done`, or with `drawn`, `table_at{fps}fps.md` and so
-/// on; returns the Markdown and the files written. Everything is computed
-/// before the first file is written, and if a write fails, the files
-/// written are removed again (a figure that failed after `table.md` was
-/// written left it beside an earlier run's `table.json` and `pck.svg`).
-pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> Result<(String, Vec<PathBuf>), String> {
+/// on; `table.json` names them (`files`). Everything is computed before the
+/// first file is written, and if a write fails, the files written are
+/// removed again (a figure that failed after `table.md` was written left it
+/// beside an earlier run's `table.json` and `pck.svg`). Once all are
+/// written, the files the table it replaces named that this one does not
+/// write are removed (a table of the TCNs alone, after one of both
+/// variants, left `pck_lstm.svg` beside it); the models and evaluations
+/// stay, for a later run to resume from.
+pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> Result<Written, String> {
     let suffix = Drawn::suffix_of(drawn);
+    let earlier = earlier_outputs(out, &suffix);
     let entries: Vec<TableEntry<'_>> = done
         .iter()
         .map(|d| TableEntry {
@@ -462,20 +517,21 @@ pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> R
     let mut files = vec![(out.join(format!("table{suffix}.md")), md.clone())];
     let mut fig = None;
     for v in [Variant::Tcn, Variant::Lstm] {
-        if done
-            .iter()
-            .any(|d| d.variant == v && matches!(d.kind, Kind::EarlyFusion | Kind::DramNoAttention | Kind::Dram))
-        {
+        if done.iter().any(|d| d.variant == v && in_figure(d.kind)) {
             let f = figure6(&entries, v, EvalMode::Autoregressive).map_err(|e| e.to_string())?;
-            let file =
-                if v == Variant::Tcn { format!("pck{suffix}.svg") } else { format!("pck_{}{suffix}.svg", v.name()) };
-            files.push((out.join(&file), f.to_svg()));
+            files.push((out.join(figure_file(v, &suffix)), f.to_svg()));
             if v == Variant::Tcn || fig.is_none() {
                 fig = Some(f.to_json());
             }
         }
     }
+    // The files by name, table.json among them (inserted below).
+    let json_name = format!("table{suffix}.json");
+    let mut names: Vec<String> =
+        files.iter().filter_map(|(p, _)| p.file_name().map(|n| n.to_string_lossy().into_owned())).collect();
+    names.insert(1, json_name.clone());
     let mut json = serde_json::json!({
+        "files": names,
         "table1": t1.to_json(),
         "reactions": rt.to_json(),
         "figure6": fig,
@@ -488,13 +544,27 @@ pub(crate) fn write_tables(done: &[Done], out: &Path, drawn: Option<Drawn>) -> R
     let json = serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?;
     // table.json second: the files written are listed as before (the
     // Markdown, the JSON, then the figures).
-    files.insert(1, (out.join(format!("table{suffix}.json")), json));
+    files.insert(1, (out.join(json_name), json));
     let mut o = crate::outputs::Outputs::default();
     for (path, text) in &files {
         o.write(path, |p| dram_model::atomic_write(p, text.as_bytes()).map_err(|e| e.to_string()))?;
     }
     o.keep();
-    Ok((md, files.into_iter().map(|(p, _)| p).collect()))
+    let mut removed = Vec::new();
+    for n in earlier.iter().filter(|n| !names.contains(n)) {
+        let p = out.join(n);
+        match std::fs::remove_file(&p) {
+            Ok(()) => removed.push(p),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => {
+                return Err(format!(
+                    "{}: a file of the table this run replaced, which the new table does not have, could not be removed ({e}); the new table is written, delete it by hand",
+                    p.display()
+                ));
+            }
+        }
+    }
+    Ok(Written { md, files: files.into_iter().map(|(p, _)| p).collect(), removed })
 }
 
 pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
@@ -567,14 +637,24 @@ pub(crate) fn main(a: &crate::TableArgs) -> Result<(), String> {
         Some((sessions, d)) => (sessions.iter().collect(), Some(*d)),
     };
     let done = run_all(&spec, &all, val.as_deref(), &tref, names, &a.out, a.quiet)?;
-    let (md, written) = write_tables(&done, &a.out, names)?;
+    let written = write_tables(&done, &a.out, names)?;
     let suffix = Drawn::suffix_of(names);
     if a.json {
         println!("{}", std::fs::read_to_string(a.out.join(format!("table{suffix}.json"))).map_err(|e| e.to_string())?);
     } else {
-        println!("{md}");
-        let files: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
-        println!("{} models in {:.0} s; wrote {}", done.len(), t.elapsed().as_secs_f64(), files.join(", "));
+        println!("{}", written.md);
+        let show = |v: &[PathBuf]| v.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ");
+        let removed = if written.removed.is_empty() {
+            String::new()
+        } else {
+            format!("; removed {} (the earlier table's, not this one's)", show(&written.removed))
+        };
+        println!(
+            "{} models in {:.0} s; wrote {}{removed}",
+            done.len(),
+            t.elapsed().as_secs_f64(),
+            show(&written.files)
+        );
     }
     Ok(())
 }

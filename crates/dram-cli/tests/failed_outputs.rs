@@ -6,9 +6,10 @@
 //! into the directory of an earlier one leaves none of the earlier files
 //! this model does not write. `dram train` and `dram eval` check their
 //! output paths first too; a `dram table` that fails records no settings a
-//! mended run would be refused by, and writes none of its tables; a `dram
-//! demo` that fails leaves nothing, and gives back the demo `--force` was
-//! replacing.
+//! mended run would be refused by, and writes none of its tables; a table
+//! run again with fewer variants leaves no figure of the table it replaced
+//! (its models and evaluations stay); a `dram demo` that fails leaves
+//! nothing, and gives back the demo `--force` was replacing.
 
 mod common;
 
@@ -265,6 +266,66 @@ fn an_import_that_fails_removes_the_directories_it_created() {
     import(&d.join("a/b/c"));
     assert_eq!(names(d), ["a", "synth", "takes"]);
     assert_eq!(names(&d.join("a")), Vec::<String>::new());
+}
+
+#[test]
+fn a_table_run_again_with_fewer_variants_leaves_no_figure_of_the_table_it_replaced() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = small_dataset(dir.path(), 6, "data", 30.0);
+    let tab = dir.path().join("tab");
+    let table = |variants: &[&str]| {
+        let mut cmd = dram();
+        cmd.args(["table", "--data"]).arg(&data).arg("--out").arg(&tab).arg("--variants").args(variants);
+        let o = cmd.args(["--preset", "tiny", "-q", "--budget", "1"]).output().unwrap();
+        assert!(o.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let models = |dir: &str| names(&tab.join(dir));
+    table(&["tcn", "lstm"]);
+    let (all_models, all_evals) = (models("models"), models("evals"));
+    assert_eq!((all_models.len(), all_evals.len()), (14, 14), "{all_models:?} {all_evals:?}");
+    let trained: Vec<Vec<u8>> = all_models.iter().map(|m| std::fs::read(tab.join("models").join(m)).unwrap()).collect();
+    // Files of the user's beside the table (one named like a figure) stay.
+    std::fs::write(tab.join("notes.txt"), "mine").unwrap();
+    std::fs::write(tab.join("pck_mine.svg"), "mine").unwrap();
+    let table_files = |figures: &[&str]| {
+        let mut v: Vec<String> =
+            ["evals", "models", "notes.txt", "pck_mine.svg", "settings.json", "table.json", "table.md"]
+                .into_iter()
+                .chain(figures.iter().copied())
+                .map(String::from)
+                .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(&tab), table_files(&["pck.svg", "pck_lstm.svg"]));
+    // The TCNs alone: pck_lstm.svg stayed, a figure of no model of table.md.
+    let said = table(&["tcn"]);
+    assert_eq!(names(&tab), table_files(&["pck.svg"]));
+    assert!(said.contains("removed") && said.contains("pck_lstm.svg"), "{said}");
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(tab.join("table.json")).unwrap()).unwrap();
+    assert_eq!(json["files"], serde_json::json!(["table.md", "table.json", "pck.svg"]));
+    assert_eq!(json["models"].as_array().unwrap().len(), 7);
+    // The LSTMs' models and evaluations stay, for a run to resume from, and
+    // the TCNs' were reused, not trained again.
+    assert_eq!((models("models"), models("evals")), (all_models.clone(), all_evals.clone()));
+    for (m, bytes) in all_models.iter().zip(&trained) {
+        assert_eq!(&std::fs::read(tab.join("models").join(m)).unwrap(), bytes, "{m} trained again");
+    }
+    // The LSTMs alone: pck.svg goes.
+    table(&["lstm"]);
+    assert_eq!(names(&tab), table_files(&["pck_lstm.svg"]));
+    // A table by a dram before table.json listed its files: its figures
+    // are those of the variants of its models.
+    table(&["tcn", "lstm"]);
+    assert_eq!(names(&tab), table_files(&["pck.svg", "pck_lstm.svg"]));
+    let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(tab.join("table.json")).unwrap()).unwrap();
+    json.as_object_mut().unwrap().remove("files");
+    std::fs::write(tab.join("table.json"), serde_json::to_vec(&json).unwrap()).unwrap();
+    table(&["tcn"]);
+    assert_eq!(names(&tab), table_files(&["pck.svg"]));
+    assert_eq!((models("models"), models("evals")), (all_models, all_evals));
+    assert_eq!(std::fs::read_to_string(tab.join("pck_mine.svg")).unwrap(), "mine");
 }
 
 #[test]
