@@ -13,7 +13,11 @@
 //! - `audio/wav/parse_decode_60s`: parsing a one-minute 16-bit WAV held in
 //!   memory and decoding it to `f32`; `parse_decode_60s_f32`: the same for
 //!   a 32-bit float WAV, whose samples the parser also checks for NaN and
-//!   infinities.
+//!   infinities; `parse_decode_60s_f64`: the same as 64-bit floats;
+//!   `parse_decode_60s_48k_stereo` (16-bit) and `..._f32`: one minute of
+//!   48 kHz stereo, its second channel decoded; `parse_mix_60s_48k_stereo`:
+//!   the 16-bit one mixed to mono (as dram-data reads a voice) and decoded.
+//!   Throughput in bytes of WAV file.
 //!
 //! Run with `cargo bench -p dram-workspace --bench audio`.
 
@@ -52,40 +56,46 @@ fn to_rate(x: &[f32], rate: u32) -> Vec<f32> {
         .collect()
 }
 
-/// A 16 kHz mono WAV header for `data_len` bytes of `bits`-bit samples of
-/// format `tag` (1 PCM, 3 IEEE float).
-fn wav_header(tag: u16, bits: u16, data_len: u32) -> Vec<u8> {
-    let align = bits / 8;
+/// A WAV at `rate` Hz of `channels` channels of `bits`-bit samples of
+/// format `tag` (1 PCM, 3 IEEE float), encoded by `put`: channel 0 is `x`,
+/// the others `x` scaled by -0.5 (so that each channel differs).
+fn wav_bytes(x: &[f32], rate: u32, channels: u16, tag: u16, bits: u16, put: impl Fn(f32, &mut Vec<u8>)) -> Vec<u8> {
+    let align = channels * bits / 8;
+    let data_len = (x.len() * align as usize) as u32;
     let mut v = Vec::with_capacity(44 + data_len as usize);
     v.extend_from_slice(b"RIFF");
     v.extend_from_slice(&(36 + data_len).to_le_bytes());
     v.extend_from_slice(b"WAVEfmt ");
     v.extend_from_slice(&16u32.to_le_bytes());
     v.extend_from_slice(&tag.to_le_bytes());
-    v.extend_from_slice(&1u16.to_le_bytes());
-    v.extend_from_slice(&16000u32.to_le_bytes());
-    v.extend_from_slice(&(16000 * align as u32).to_le_bytes());
+    v.extend_from_slice(&channels.to_le_bytes());
+    v.extend_from_slice(&rate.to_le_bytes());
+    v.extend_from_slice(&(rate * align as u32).to_le_bytes());
     v.extend_from_slice(&align.to_le_bytes());
     v.extend_from_slice(&bits.to_le_bytes());
     v.extend_from_slice(b"data");
     v.extend_from_slice(&data_len.to_le_bytes());
-    v
-}
-
-fn pcm16_wav(x: &[f32]) -> Vec<u8> {
-    let mut v = wav_header(1, 16, 2 * x.len() as u32);
-    for s in x {
-        v.extend_from_slice(&((s.clamp(-1.0, 1.0) * 32767.0) as i16).to_le_bytes());
+    for &s in x {
+        put(s, &mut v);
+        for _ in 1..channels {
+            put(-0.5 * s, &mut v);
+        }
     }
     v
 }
 
-fn float32_wav(x: &[f32]) -> Vec<u8> {
-    let mut v = wav_header(3, 32, 4 * x.len() as u32);
-    for s in x {
-        v.extend_from_slice(&s.to_le_bytes());
-    }
-    v
+fn pcm16_wav(x: &[f32], rate: u32, channels: u16) -> Vec<u8> {
+    wav_bytes(x, rate, channels, 1, 16, |s, v| {
+        v.extend_from_slice(&((s.clamp(-1.0, 1.0) * 32767.0) as i16).to_le_bytes())
+    })
+}
+
+fn float32_wav(x: &[f32], rate: u32, channels: u16) -> Vec<u8> {
+    wav_bytes(x, rate, channels, 3, 32, |s, v| v.extend_from_slice(&s.to_le_bytes()))
+}
+
+fn float64_wav(x: &[f32], rate: u32, channels: u16) -> Vec<u8> {
+    wav_bytes(x, rate, channels, 3, 64, |s, v| v.extend_from_slice(&f64::from(s).to_le_bytes()))
 }
 
 fn offline(c: &mut Criterion) {
@@ -131,16 +141,28 @@ fn streaming(c: &mut Criterion) {
 
 fn wav(c: &mut Criterion) {
     let x = speech(60.0);
+    let x48 = to_rate(&x, 48000);
     let mut g = c.benchmark_group("audio/wav");
-    for (name, bytes) in [("parse_decode_60s", pcm16_wav(&x)), ("parse_decode_60s_f32", float32_wav(&x))] {
+    for (name, bytes, channel) in [
+        ("parse_decode_60s", pcm16_wav(&x, 16000, 1), 0),
+        ("parse_decode_60s_f32", float32_wav(&x, 16000, 1), 0),
+        ("parse_decode_60s_f64", float64_wav(&x, 16000, 1), 0),
+        ("parse_decode_60s_48k_stereo", pcm16_wav(&x48, 48000, 2), 1),
+        ("parse_decode_60s_48k_stereo_f32", float32_wav(&x48, 48000, 2), 1),
+    ] {
         g.throughput(Throughput::Bytes(bytes.len() as u64));
         g.bench_function(name, |b| {
             b.iter(|| {
-                let w: Wav = parse_wav(black_box(&bytes), 0).unwrap();
+                let w: Wav = parse_wav(black_box(&bytes), channel).unwrap();
                 black_box(w.to_f32())
             })
         });
     }
+    let bytes = pcm16_wav(&x48, 48000, 2);
+    g.throughput(Throughput::Bytes(bytes.len() as u64));
+    g.bench_function("parse_mix_60s_48k_stereo", |b| {
+        b.iter(|| black_box(parse_wav(black_box(&bytes), 0).unwrap().mix_to_mono().to_f32()))
+    });
     g.finish();
 }
 

@@ -294,48 +294,62 @@ fn scan(len: usize, read_at: &mut ReadAt<'_>) -> Result<Header, AudioError> {
     })
 }
 
-/// Float samples tested per block by [`first_sample_where`]: a block's test
-/// is folded without a branch (so it vectorises), and only a block that
-/// holds a match is searched.
-const CHECK_BLOCK: usize = 256;
+/// Bytes of float samples tested at a time by [`check_finite`] (a multiple
+/// of 8, so a block holds whole samples of either width): a block's test is
+/// folded without a branch (so it vectorises), only a block that holds a
+/// non-finite sample is searched, and [`parse_wav`] copies each block once
+/// tested, while it is in cache.
+const CHECK_BLOCK: usize = 16 * 1024;
 
-/// The index of the first `N`-byte sample of `data` for which `hit` holds.
-fn first_sample_where<const N: usize>(data: &[u8], hit: impl Fn([u8; N]) -> bool) -> Option<usize> {
-    for (b, block) in data.chunks(N * CHECK_BLOCK).enumerate() {
-        let mut samples = block.chunks_exact(N).map(|s| <[u8; N]>::try_from(s).unwrap_or([0; N]));
-        if samples.clone().fold(false, |any, s| any | hit(s)) {
-            return samples.position(&hit).map(|k| b * CHECK_BLOCK + k);
-        }
-    }
-    None
+/// All exponent bits of a 32-bit float set: an infinity or a NaN.
+fn f32_nonfinite(b: [u8; 4]) -> bool {
+    const EXP: u32 = 0x7F80_0000;
+    u32::from_le_bytes(b) & EXP == EXP
+}
+
+/// All exponent bits of a 64-bit float set: an infinity or a NaN. The
+/// exponent lies in the high 32 bits, which are tested alone (32-bit lanes
+/// vectorise on every x86-64, 64-bit compares need SSE4.1).
+fn f64_nonfinite(b: [u8; 8]) -> bool {
+    const EXP: u32 = 0x7FF0_0000;
+    u32::from_le_bytes([b[4], b[5], b[6], b[7]]) & EXP == EXP
+}
+
+/// The index of the first `N`-byte sample of `block` for which `hit` holds.
+fn first_sample_where<const N: usize>(block: &[u8], hit: impl Fn([u8; N]) -> bool) -> Option<usize> {
+    let (samples, _) = block.as_chunks::<N>();
+    if samples.iter().fold(false, |any, &s| any | hit(s)) { samples.iter().position(|&s| hit(s)) } else { None }
 }
 
 /// Refuses float `data` (whole frames, interleaved) holding a NaN or an
-/// infinity in any channel, naming the first one's frame and channel. PCM
-/// cannot hold one and is not read.
-fn check_finite(h: &Header, data: &[u8]) -> Result<(), AudioError> {
-    // All exponent bits set: an infinity or a NaN.
-    let (at, value) = match h.format {
-        SampleFormat::F32 => {
-            const EXP: u32 = 0x7F80_0000;
-            let Some(i) = first_sample_where::<4>(data, |b| u32::from_le_bytes(b) & EXP == EXP) else {
-                return Ok(());
-            };
-            (i, f64::from(f32::from_le_bytes([data[4 * i], data[4 * i + 1], data[4 * i + 2], data[4 * i + 3]])))
-        }
-        SampleFormat::F64 => {
-            const EXP: u64 = 0x7FF0_0000_0000_0000;
-            let Some(i) = first_sample_where::<8>(data, |b| u64::from_le_bytes(b) & EXP == EXP) else {
-                return Ok(());
-            };
-            let mut b = [0u8; 8];
-            b.copy_from_slice(&data[8 * i..8 * i + 8]);
-            (i, f64::from_le_bytes(b))
-        }
-        _ => return Ok(()),
-    };
-    let channels = h.channels as usize;
-    Err(AudioError::NonFiniteSample { frame: at / channels, channel: (at % channels) as u16, value })
+/// infinity in any channel, naming the first one in file order (its frame
+/// and channel); `keep` is given the data, in order and in blocks, up to the
+/// error or the end. PCM cannot hold a non-finite sample and is given whole.
+fn check_finite(h: &Header, data: &[u8], mut keep: impl FnMut(&[u8])) -> Result<(), AudioError> {
+    let bytes = h.format.bytes();
+    if !matches!(h.format, SampleFormat::F32 | SampleFormat::F64) {
+        keep(data);
+        return Ok(());
+    }
+    for (b, block) in data.chunks(CHECK_BLOCK).enumerate() {
+        let found = match h.format {
+            SampleFormat::F64 => first_sample_where::<8>(block, f64_nonfinite),
+            _ => first_sample_where::<4>(block, f32_nonfinite),
+        };
+        let Some(k) = found else {
+            keep(block);
+            continue;
+        };
+        let s = &block[k * bytes..(k + 1) * bytes];
+        let value = match h.format {
+            SampleFormat::F64 => f64::from_le_bytes([s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]]),
+            _ => f64::from(f32::from_le_bytes([s[0], s[1], s[2], s[3]])),
+        };
+        let at = b * (CHECK_BLOCK / bytes) + k;
+        let channels = h.channels as usize;
+        return Err(AudioError::NonFiniteSample { frame: at / channels, channel: (at % channels) as u16, value });
+    }
+    Ok(())
 }
 
 fn check_channel(h: &Header, channel: u16) -> Result<(), AudioError> {
@@ -353,9 +367,9 @@ fn check_channel(h: &Header, channel: u16) -> Result<(), AudioError> {
 pub fn parse_wav(bytes: &[u8], channel: u16) -> Result<Wav, AudioError> {
     let h = parse_header(bytes)?;
     check_channel(&h, channel)?;
-    let data = &bytes[h.data_offset..h.data_offset + h.data_len];
-    check_finite(&h, data)?;
-    Ok(Wav::from_header(&h, channel, data.to_vec()))
+    let mut data = Vec::with_capacity(h.data_len);
+    check_finite(&h, &bytes[h.data_offset..h.data_offset + h.data_len], |block| data.extend_from_slice(block))?;
+    Ok(Wav::from_header(&h, channel, data))
 }
 
 /// Reads the WAVE file at `path` and selects `channel` (0-based).
@@ -368,7 +382,7 @@ pub fn read_wav(path: impl AsRef<Path>, channel: u16) -> Result<Wav, AudioError>
     let mut bytes = std::fs::read(path).map_err(|source| AudioError::Io { path: path.to_path_buf(), source })?;
     let h = parse_header(&bytes).map_err(|e| e.in_file(path))?;
     check_channel(&h, channel).map_err(|e| e.in_file(path))?;
-    check_finite(&h, &bytes[h.data_offset..h.data_offset + h.data_len]).map_err(|e| e.in_file(path))?;
+    check_finite(&h, &bytes[h.data_offset..h.data_offset + h.data_len], |_| ()).map_err(|e| e.in_file(path))?;
     bytes.truncate(h.data_offset + h.data_len);
     bytes.drain(..h.data_offset);
     Ok(Wav::from_header(&h, channel, bytes))
@@ -581,59 +595,43 @@ impl Wav {
             return 0;
         }
         let n = out.len().min(frames - start);
-        let bps = self.format.bytes();
-        let stride = self.channels as usize * bps;
-        let base = start * stride + channel as usize * bps;
-        let d = &self.data;
+        let stride = self.channels as usize * self.format.bytes();
+        let d = &self.data[start * stride..(start + n) * stride];
+        let (channels, channel) = (self.channels as usize, channel as usize);
         let out = &mut out[..n];
         match self.format {
             SampleFormat::U8 => {
-                for (i, o) in out.iter_mut().enumerate() {
-                    *o = (d[base + i * stride] as f32 - 128.0) * (1.0 / 128.0);
-                }
+                decode_samples(d, channels, channel, out, |[b]: [u8; 1]| (b as f32 - 128.0) * (1.0 / 128.0))
             }
             SampleFormat::I16 => {
-                for (i, o) in out.iter_mut().enumerate() {
-                    let p = base + i * stride;
-                    *o = i16::from_le_bytes([d[p], d[p + 1]]) as f32 * (1.0 / 32768.0);
-                }
+                decode_samples(d, channels, channel, out, |b| i16::from_le_bytes(b) as f32 * (1.0 / 32768.0))
             }
-            SampleFormat::I24 => {
-                for (i, o) in out.iter_mut().enumerate() {
-                    let p = base + i * stride;
-                    let v = i32::from_le_bytes([0, d[p], d[p + 1], d[p + 2]]) >> 8;
-                    *o = v as f32 * (1.0 / 8_388_608.0);
-                }
-            }
-            SampleFormat::I32 => {
-                for (i, o) in out.iter_mut().enumerate() {
-                    let p = base + i * stride;
-                    let v = i32::from_le_bytes([d[p], d[p + 1], d[p + 2], d[p + 3]]);
-                    // Within 64 of full scale the f32 rounds up to 1.0; the
-                    // samples stay in [-1, 1) as documented.
-                    *o = ((v as f64 * (1.0 / 2_147_483_648.0)) as f32).min(BELOW_ONE);
-                }
-            }
-            SampleFormat::F32 => {
-                for (i, o) in out.iter_mut().enumerate() {
-                    let p = base + i * stride;
-                    let v = f32::from_le_bytes([d[p], d[p + 1], d[p + 2], d[p + 3]]);
-                    *o = if v.is_finite() { v } else { 0.0 };
-                }
-            }
-            SampleFormat::F64 => {
-                for (i, o) in out.iter_mut().enumerate() {
-                    let p = base + i * stride;
-                    let mut b = [0u8; 8];
-                    b.copy_from_slice(&d[p..p + 8]);
-                    // Clipped in f64 (as the pipeline clips every sample),
-                    // so a finite value past f32's range is not taken for
-                    // a non-finite one.
-                    let v = f64::from_le_bytes(b);
-                    let m = f64::from(crate::pipeline::MAX_SAMPLE);
-                    *o = if v.is_finite() { v.clamp(-m, m) as f32 } else { 0.0 };
-                }
-            }
+            SampleFormat::I24 => decode_samples(d, channels, channel, out, |[b0, b1, b2]: [u8; 3]| {
+                (i32::from_le_bytes([0, b0, b1, b2]) >> 8) as f32 * (1.0 / 8_388_608.0)
+            }),
+            SampleFormat::I32 => decode_samples(d, channels, channel, out, |b| {
+                // Within 64 of full scale the f32 rounds up to 1.0; the
+                // samples stay in [-1, 1) as documented.
+                ((i32::from_le_bytes(b) as f64 * (1.0 / 2_147_483_648.0)) as f32).min(BELOW_ONE)
+            }),
+            SampleFormat::F32 => decode_samples(d, channels, channel, out, |b| {
+                let v = f32::from_le_bytes(b);
+                if v.is_finite() { v } else { 0.0 }
+            }),
+            SampleFormat::F64 => decode_samples(d, channels, channel, out, |b| {
+                // Clipped in f64 (as the pipeline clips every sample), so a
+                // finite value past f32's range is not taken for a
+                // non-finite one.
+                let v = f64::from_le_bytes(b);
+                let m = f64::from(crate::pipeline::MAX_SAMPLE);
+                let clipped = v.clamp(-m, m) as f32;
+                // `v * 0.0` is zero exactly when `v` is finite (an infinity
+                // or a NaN gives NaN): `is_finite` compiles to a 64-bit
+                // integer compare, which keeps the loop scalar on SSE2; this
+                // is a vector multiply and compare of doubles.
+                let finite = v * 0.0 == 0.0;
+                if finite { clipped } else { 0.0 }
+            }),
         }
         n
     }
@@ -644,6 +642,45 @@ impl Wav {
         let mut v = vec![0.0; self.frames()];
         self.decode_into(0, &mut v);
         v
+    }
+}
+
+/// Decodes channel `channel` of the interleaved `N`-byte samples `d` (whole
+/// frames of `channels` samples) into `out` with `f`, one value a frame, up
+/// to the shorter of the two. Mono and stereo data are read as arrays of
+/// frames, a loop without bounds checks that vectorises; other data frame by
+/// frame.
+fn decode_samples<const N: usize>(
+    d: &[u8],
+    channels: usize,
+    channel: usize,
+    out: &mut [f32],
+    f: impl Fn([u8; N]) -> f32,
+) {
+    let (samples, _) = d.as_chunks::<N>();
+    match channels {
+        1 => decode_frames::<N, 1>(samples, channel, out, f),
+        2 => decode_frames::<N, 2>(samples, channel, out, f),
+        _ => {
+            let frames = samples.get(channel..).unwrap_or_default().iter().step_by(channels);
+            for (o, &s) in out.iter_mut().zip(frames) {
+                *o = f(s);
+            }
+        }
+    }
+}
+
+/// [`decode_samples`] of `C`-channel frames (`channel` is below `C`).
+fn decode_frames<const N: usize, const C: usize>(
+    samples: &[[u8; N]],
+    channel: usize,
+    out: &mut [f32],
+    f: impl Fn([u8; N]) -> f32,
+) {
+    let (frames, _) = samples.as_chunks::<C>();
+    let c = channel.min(C - 1);
+    for (o, frame) in out.iter_mut().zip(frames) {
+        *o = f(frame[c]);
     }
 }
 
@@ -997,5 +1034,347 @@ pub(crate) mod tests {
         let before = w.to_f32();
         let m = w.mix_to_mono();
         assert_eq!((m.format(), m.to_f32()), (SampleFormat::I16, before));
+    }
+
+    // The block-wise non-finite check and the array-chunk decoder against a
+    // scalar reference: sample by sample, in file order, as plainly as the
+    // formats are defined.
+
+    /// Every format with its WAVE tag and bits per sample.
+    const FORMATS: [(SampleFormat, u16, u16); 6] = [
+        (SampleFormat::U8, PCM, 8),
+        (SampleFormat::I16, PCM, 16),
+        (SampleFormat::I24, PCM, 24),
+        (SampleFormat::I32, PCM, 32),
+        (SampleFormat::F32, IEEE_FLOAT, 32),
+        (SampleFormat::F64, IEEE_FLOAT, 64),
+    ];
+
+    /// The reference value of one encoded sample.
+    fn ref_sample(format: SampleFormat, b: &[u8]) -> f32 {
+        match format {
+            SampleFormat::U8 => (f32::from(b[0]) - 128.0) / 128.0,
+            SampleFormat::I16 => f32::from(i16::from_le_bytes([b[0], b[1]])) / 32768.0,
+            SampleFormat::I24 => {
+                let mut v = i32::from(b[0]) | i32::from(b[1]) << 8 | i32::from(b[2]) << 16;
+                if v >= 1 << 23 {
+                    v -= 1 << 24;
+                }
+                v as f32 / 8_388_608.0
+            }
+            SampleFormat::I32 => {
+                let v = f64::from(i32::from_le_bytes([b[0], b[1], b[2], b[3]])) / 2_147_483_648.0;
+                (v as f32).min(BELOW_ONE)
+            }
+            SampleFormat::F32 => {
+                let v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                if v.is_finite() { v } else { 0.0 }
+            }
+            SampleFormat::F64 => {
+                let v = f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
+                let m = f64::from(crate::pipeline::MAX_SAMPLE);
+                if v.is_finite() { v.clamp(-m, m) as f32 } else { 0.0 }
+            }
+        }
+    }
+
+    /// The reference decode of frames `start..` of `channel` into `out`.
+    fn ref_decode(w: &Wav, channel: u16, start: usize, out: &mut [f32]) -> usize {
+        let (bytes, channels) = (w.format.bytes(), w.channels as usize);
+        let frames = w.data.len() / (bytes * channels);
+        let mut n = 0;
+        for (o, frame) in out.iter_mut().zip(start..frames) {
+            let at = (frame * channels + channel as usize) * bytes;
+            *o = ref_sample(w.format, &w.data[at..at + bytes]);
+            n += 1;
+        }
+        n
+    }
+
+    /// The reference check: the first non-finite float sample in file order,
+    /// as (frame, channel, value bits).
+    fn ref_first_nonfinite(format: SampleFormat, channels: u16, data: &[u8]) -> Option<(usize, u16, u64)> {
+        let bytes = format.bytes();
+        (0..data.len() / bytes).find_map(|i| {
+            let b = &data[i * bytes..(i + 1) * bytes];
+            let v = match format {
+                SampleFormat::F32 => f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+                SampleFormat::F64 => f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]),
+                _ => return None,
+            };
+            (!v.is_finite()).then(|| (i / channels as usize, (i % channels as usize) as u16, v.to_bits()))
+        })
+    }
+
+    /// A `Wav` holding `data` as it is (non-finite floats too, which only
+    /// [`Wav::from_samples`] can hold otherwise).
+    fn raw_wav(format: SampleFormat, channels: u16, channel: u16, data: Vec<u8>) -> Wav {
+        let bits = 8 * format.bytes() as u16;
+        Wav {
+            sample_rate: 16000,
+            channels,
+            channel,
+            format,
+            valid_bits: bits,
+            declared_data_bytes: data.len() as u64,
+            data,
+            data_truncated: false,
+        }
+    }
+
+    /// splitmix64: random bytes from a seed.
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }
+    }
+
+    /// `samples` random samples of `format`: any bytes for PCM, any finite
+    /// float (huge, subnormal, negative zero) for floats.
+    fn random_data(format: SampleFormat, samples: usize, rng: &mut Rng) -> Vec<u8> {
+        let mut d = Vec::with_capacity(samples * format.bytes());
+        for _ in 0..samples {
+            let r = rng.next();
+            match format {
+                SampleFormat::F32 => {
+                    let mut v = r as u32;
+                    if v & 0x7F80_0000 == 0x7F80_0000 {
+                        v &= !0x0080_0000;
+                    }
+                    d.extend_from_slice(&v.to_le_bytes());
+                }
+                SampleFormat::F64 => {
+                    let mut v = r;
+                    if v & 0x7FF0_0000_0000_0000 == 0x7FF0_0000_0000_0000 {
+                        v &= !0x0010_0000_0000_0000;
+                    }
+                    d.extend_from_slice(&v.to_le_bytes());
+                }
+                _ => d.extend_from_slice(&r.to_le_bytes()[..format.bytes()]),
+            }
+        }
+        d
+    }
+
+    /// Writes a non-finite value (`kind`: +inf, -inf, a quiet NaN, a
+    /// signalling NaN, with a random sign and payload from `r`) over float
+    /// sample `i` of `data`.
+    fn put_nonfinite(format: SampleFormat, data: &mut [u8], i: usize, kind: u8, r: u64) {
+        match format {
+            SampleFormat::F32 => {
+                let sign = (r as u32) & 0x8000_0000;
+                let v = match kind % 4 {
+                    0 => 0x7F80_0000,
+                    1 => 0xFF80_0000,
+                    2 => sign | 0x7FC0_0000 | (r as u32 >> 10),
+                    _ => sign | 0x7F80_0000 | ((r as u32 >> 10) & 0x003F_FFFF).max(1),
+                };
+                data[4 * i..4 * i + 4].copy_from_slice(&v.to_le_bytes());
+            }
+            _ => {
+                let sign = r & (1 << 63);
+                let v = match kind % 4 {
+                    0 => 0x7FF0_0000_0000_0000,
+                    1 => 0xFFF0_0000_0000_0000,
+                    2 => sign | 0x7FF8_0000_0000_0000 | (r >> 13),
+                    _ => sign | 0x7FF0_0000_0000_0000 | ((r >> 13) & 0x0007_FFFF_FFFF_FFFF).max(1),
+                };
+                data[8 * i..8 * i + 8].copy_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+
+    /// `parse_wav` of a file of `data` against the reference: the same
+    /// first non-finite sample (frame, channel, value bits), or the data as
+    /// it is, decoded bit for bit as the reference decodes it, for every
+    /// channel and from `start` into `out_len` values, and mixed to mono as
+    /// the reference mixes it; with a plain and a `WAVE_FORMAT_EXTENSIBLE`
+    /// header alike.
+    fn assert_parses_as_the_reference(
+        format: SampleFormat,
+        channels: u16,
+        channel: u16,
+        data: &[u8],
+        start: usize,
+        out_len: usize,
+    ) {
+        let (_, tag, bits) = FORMATS.iter().copied().find(|f| f.0 == format).unwrap();
+        let plain = wav_bytes(&fmt_body(tag, channels, 16000, bits), data, None);
+        let extensible = wav_bytes(&extensible_body(tag, channels, 16000, bits, bits), data, None);
+        for (file, how) in [(plain, "plain"), (extensible, "WAVE_FORMAT_EXTENSIBLE")] {
+            let what = format!("{format:?} ({how}), {channels} channels, channel {channel}, {} bytes", data.len());
+            match (parse_wav(&file, channel), ref_first_nonfinite(format, channels, data)) {
+                (Err(AudioError::NonFiniteSample { frame, channel: c, value }), Some(want)) => {
+                    assert_eq!((frame, c, value.to_bits()), want, "{what}");
+                }
+                (Ok(w), None) => {
+                    assert_eq!(w.data, data, "{what}: the samples kept");
+                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    let mut want = vec![0.0; w.frames()];
+                    ref_decode(&w, channel, 0, &mut want);
+                    assert_eq!(bits(&w.to_f32()), bits(&want), "{what}: to_f32");
+                    assert_decodes_as_the_reference(&w, start, out_len, &what);
+                    assert_eq!(bits(&w.clone().mix_to_mono().to_f32()), bits(&ref_mix(&w)), "{what}: mix_to_mono");
+                }
+                (got, want) => panic!("{what}: {got:?}, the reference {want:?}"),
+            }
+        }
+    }
+
+    /// The reference mix to mono: each frame's channels summed in `f64`
+    /// and divided by their count (a mono file as it decodes).
+    fn ref_mix(w: &Wav) -> Vec<f32> {
+        let mut sum = vec![0.0f64; w.frames()];
+        let mut one = vec![0.0f32; w.frames()];
+        for c in 0..w.channels {
+            ref_decode(w, c, 0, &mut one);
+            for (s, &v) in sum.iter_mut().zip(&one) {
+                *s += f64::from(v);
+            }
+        }
+        if w.channels == 1 {
+            return one;
+        }
+        sum.iter().map(|&s| (s * (1.0 / f64::from(w.channels))) as f32).collect()
+    }
+
+    /// `decode_into` and the decode of every channel of `w` from `start`
+    /// into `out_len` values, bit for bit as the reference (the values past
+    /// those written are left as they were).
+    fn assert_decodes_as_the_reference(w: &Wav, start: usize, out_len: usize, what: &str) {
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for c in 0..w.channels {
+            let (mut got, mut want) = (vec![7.5f32; out_len], vec![7.5f32; out_len]);
+            let n = w.decode_channel_into(c, start, &mut got);
+            assert_eq!(n, ref_decode(w, c, start, &mut want), "{what}: channel {c} from {start}");
+            assert_eq!(bits(&got), bits(&want), "{what}: channel {c} from {start}, {out_len} values");
+        }
+        let (mut got, mut want) = (vec![7.5f32; out_len], vec![7.5f32; out_len]);
+        assert_eq!(w.decode_into(start, &mut got), ref_decode(w, w.channel, start, &mut want));
+        assert_eq!(bits(&got), bits(&want), "{what}: decode_into from {start}");
+    }
+
+    /// Float samples in one check block.
+    fn block_samples(format: SampleFormat) -> usize {
+        CHECK_BLOCK / format.bytes()
+    }
+
+    /// A non-finite sample at and beside every check-block boundary (and at
+    /// the first and last sample) is named by its frame and channel, for
+    /// 32- and 64-bit floats and 1, 2, 3 and 5 channels, data that ends on a
+    /// boundary and data that does not; of two non-finite samples the first
+    /// in the file is named, on either side of a boundary; on disk too.
+    #[test]
+    fn nonfinite_samples_at_check_block_boundaries_are_named() {
+        let dir = std::env::temp_dir().join(format!("dram-audio-blocks-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("b.wav");
+        let mut rng = Rng(7);
+        let mut checked = 0;
+        for format in [SampleFormat::F32, SampleFormat::F64] {
+            let b = block_samples(format);
+            for channels in [1u16, 2, 3, 5] {
+                let ch = channels as usize;
+                let file = |data: &[u8]| {
+                    wav_bytes(&fmt_body(IEEE_FLOAT, channels, 16000, 8 * format.bytes() as u16), data, None)
+                };
+                // Three whole blocks (whole frames only for 1 and 2
+                // channels), and a little less and more.
+                for samples in [3 * b / ch * ch, 3 * b / ch * ch - ch, 3 * b / ch * ch + ch] {
+                    let clean = random_data(format, samples, &mut rng);
+                    let mut at: Vec<usize> = vec![0, samples - 1];
+                    for k in 1..=samples / b {
+                        at.extend([k * b - 2, k * b - 1, k * b, k * b + 1].into_iter().filter(|&i| i < samples));
+                    }
+                    for &i in &at {
+                        let mut data = clean.clone();
+                        put_nonfinite(format, &mut data, i, (i % 4) as u8, rng.next());
+                        let want = (i / ch, (i % ch) as u16);
+                        for channel in [0, channels - 1] {
+                            assert_parses_as_the_reference(format, channels, channel, &data, 0, 1);
+                            let e = parse_wav(&file(&data), channel).unwrap_err();
+                            assert!(
+                                matches!(e, AudioError::NonFiniteSample { frame, channel: c, .. } if (frame, c) == want),
+                                "{format:?} {channels} channels, sample {i}: {e:?}"
+                            );
+                        }
+                        // A second one after it, in the same block or the next.
+                        for later in [i + 1, i + b] {
+                            if later < samples {
+                                let mut two = data.clone();
+                                put_nonfinite(format, &mut two, later, 0, 0);
+                                assert_parses_as_the_reference(format, channels, 0, &two, 0, 1);
+                            }
+                        }
+                        std::fs::write(&p, file(&data)).unwrap();
+                        let e = read_wav(&p, 0).unwrap_err();
+                        assert!(
+                            matches!(e, AudioError::File { ref source, .. } if matches!(**source, AudioError::NonFiniteSample { frame, channel: c, .. } if (frame, c) == want)),
+                            "{format:?} {channels} channels, sample {i}, on disk: {e:?}"
+                        );
+                        checked += 1;
+                    }
+                    // Clean, it is kept whole and decodes as the reference.
+                    assert_parses_as_the_reference(format, channels, channels - 1, &clean, b / ch - 1, b + 3);
+                    std::fs::write(&p, file(&clean)).unwrap();
+                    assert_eq!(read_wav(&p, 0).unwrap().data, clean);
+                }
+            }
+        }
+        assert!(checked > 200, "{checked}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 192, ..Default::default() })]
+
+        /// Random files of every format and 1 to 5 channels, up to about
+        /// three check blocks long, with up to three non-finite floats
+        /// anywhere or beside a block boundary: `parse_wav` names the first
+        /// as the reference does, or keeps the data and decodes it bit for
+        /// bit as the reference, for every channel, from any `start`, into
+        /// an `out` shorter or longer than what is left, and mixes it to
+        /// mono as the reference does (plain and extensible headers alike).
+        #[test]
+        fn parse_and_decode_match_the_scalar_reference(
+            f in 0usize..6,
+            channels in 1u16..=5,
+            bytes in 1usize..50_000,
+            selected in 0u16..5,
+            bad in proptest::collection::vec((proptest::prelude::any::<bool>(), 0usize..1 << 20, -2isize..=2, 0u8..4), 0..4),
+            start in 0usize..1 << 20,
+            out in 0usize..1 << 20,
+            seed in proptest::prelude::any::<u64>(),
+        ) {
+            let format = FORMATS[f].0;
+            let ch = channels as usize;
+            let frames = (bytes / (format.bytes() * ch)).max(1);
+            let samples = frames * ch;
+            let mut rng = Rng(seed);
+            let mut data = random_data(format, samples, &mut rng);
+            if matches!(format, SampleFormat::F32 | SampleFormat::F64) {
+                let b = block_samples(format);
+                for (near_boundary, pos, d, kind) in bad {
+                    let i = if near_boundary {
+                        ((pos % (samples / b + 1) + 1) * b).saturating_add_signed(d).min(samples - 1)
+                    } else {
+                        pos % samples
+                    };
+                    put_nonfinite(format, &mut data, i, kind, rng.next());
+                }
+            }
+            let start = start % (frames + 2);
+            let out = out % (frames + 3);
+            assert_parses_as_the_reference(format, channels, selected % channels, &data, start, out);
+            // The decoder alone, on data holding non-finite floats too.
+            let w = raw_wav(format, channels, selected % channels, data);
+            assert_decodes_as_the_reference(&w, start, out, &format!("raw {format:?}, {channels} channels"));
+        }
     }
 }
