@@ -20,7 +20,8 @@
 //! lowers the mean distance and stops there when none does. Towards a
 //! median that is a data point the steps crawl, so the data point nearest
 //! the last step, the mean and zero are tried at the end too and the best
-//! is kept. Deterministic: the
+//! is kept; they crawl beside one too, so Newton steps (each kept only if
+//! it lowers the mean distance) finish the iteration. Deterministic: the
 //! same vectors in the same order give the same bits.
 
 /// A set of error vectors split into a constant offset and what is left.
@@ -42,6 +43,36 @@ fn norm(a: [f64; 3]) -> f64 {
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     norm([a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+}
+
+/// Newton steps at most, after Weiszfeld's.
+const NEWTON_STEPS: usize = 30;
+
+/// The solution `x` of `(a + eps I) x = b` for the symmetric positive
+/// semi-definite 3x3 `a` (`eps` a 1e-12 of its trace, so that the points of
+/// a line still give a step along it), by Cramer's rule; `None` when that is
+/// not finite.
+fn solve3(mut a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let eps = 1e-12 * (a[0][0] + a[1][1] + a[2][2]);
+    for (i, row) in a.iter_mut().enumerate() {
+        row[i] += eps;
+    }
+    let det = |m: [[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(a);
+    if d == 0.0 || !d.is_finite() {
+        return None;
+    }
+    let x = [0, 1, 2].map(|k| {
+        let mut m = a;
+        for (row, bi) in m.iter_mut().zip(b) {
+            row[k] = bi;
+        }
+        det(m) / d
+    });
+    x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
 /// `(1/T) sum_t |e_t - c|` (0 for no vectors).
@@ -109,6 +140,44 @@ pub fn constant_offset(errors: &[[f64; 3]]) -> Offset {
         let step = dist(next, c);
         c = next;
         if step.is_nan() || step <= 1e-10 * (1.0 + spread) {
+            break;
+        }
+    }
+    // Towards a median just beside a data point the steps crawl as well
+    // (its pull nearly holds them): Newton's method on the mean distance
+    // (convex, and smooth away from the data points) takes them the rest
+    // of the way, each step halved until it lowers the mean distance and
+    // the polish over when none does.
+    let mut m = mean_distance(errors, c);
+    for _ in 0..NEWTON_STEPS {
+        let (mut grad, mut hess) = ([0.0; 3], [[0.0; 3]; 3]);
+        for &e in errors {
+            let v = [c[0] - e[0], c[1] - e[1], c[2] - e[2]];
+            let d = norm(v);
+            if d <= tiny {
+                continue;
+            }
+            let u = v.map(|x| x / d);
+            for i in 0..3 {
+                grad[i] += u[i];
+                for j in 0..3 {
+                    hess[i][j] += (f64::from(u8::from(i == j)) - u[i] * u[j]) / d;
+                }
+            }
+        }
+        let Some(s) = solve3(hess, grad.map(|g| -g)) else { break };
+        let mut t = 1.0;
+        let mut lowered = false;
+        for _ in 0..40 {
+            let next = [0, 1, 2].map(|k| c[k] + t * s[k]);
+            let mn = mean_distance(errors, next);
+            if mn < m {
+                (c, m, lowered) = (next, mn, true);
+                break;
+            }
+            t *= 0.5;
+        }
+        if !lowered {
             break;
         }
     }
@@ -221,6 +290,47 @@ mod tests {
         assert_eq!(a.mean_distance.to_bits(), b.mean_distance.to_bits());
     }
 
+    /// No step along an axis or a diagonal, of any of several sizes, lowers
+    /// the mean distance below `o`'s by more than rounding.
+    fn is_a_minimum(e: &[[f64; 3]], o: Offset) -> Result<(), String> {
+        let slack = 1e-9 * (1.0 + o.mean_distance);
+        for h in [1e-6, 1e-3, 1e-2, 0.1, 1.0] {
+            for dir in [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.6, -0.48, 0.64]] {
+                for sign in [-1.0, 1.0] {
+                    let c = [0, 1, 2].map(|k| o.offset[k] + sign * h * dir[k]);
+                    let m = mean_distance(e, c);
+                    if m + slack < o.mean_distance {
+                        return Err(format!("step {h} along {dir:?}: {m} below {}", o.mean_distance));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_median_beside_a_repeated_point_is_reached() {
+        // Four of the nine vectors are one point, whose pull nearly holds
+        // the median on it: it lies just beside, where the steps crawl (500
+        // of them stopped 1.4e-8 of the mean distance short, which a step
+        // of 1e-3 along the diagonal found; proptest's case).
+        let p = [-1.2084117084384927, 2.296690302478295, -3.774817267117607];
+        let e = [
+            p,
+            [4.832454143362677, -0.25404664732676124, -2.725300328736573],
+            [2.6304621136487003, -3.66854259327534, -4.809086427857834],
+            [-2.274915069508525, -0.749252983878169, 4.289924246757768],
+            [-1.2487246651801607, -1.0168927365662608, 2.814293131023224],
+            [2.959534725492644, -2.642122844612615, 0.0],
+            p,
+            p,
+            p,
+        ];
+        let o = constant_offset(&e);
+        is_a_minimum(&e, o).unwrap();
+        assert!(close(o.mean_distance, mean_distance(&e, o.offset), 0.0), "{o:?}");
+    }
+
     fn vectors() -> impl Strategy<Value = Vec<[f64; 3]>> {
         // Clusters around a random centre, plus some repeated points (the
         // median may sit on one).
@@ -252,15 +362,7 @@ mod tests {
             let n = e.len() as f64;
             let mean = [0, 1, 2].map(|k| e.iter().map(|x| x[k]).sum::<f64>() / n);
             prop_assert!(o.mean_distance <= mean_distance(&e, mean) + slack);
-            for h in [1e-3, 1e-2, 0.1, 1.0] {
-                for dir in [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.6, -0.48, 0.64]] {
-                    for sign in [-1.0, 1.0] {
-                        let c = [0, 1, 2].map(|k| o.offset[k] + sign * h * dir[k]);
-                        let m = mean_distance(&e, c);
-                        prop_assert!(o.mean_distance <= m + slack, "step {h} along {dir:?}: {m} below {}", o.mean_distance);
-                    }
-                }
-            }
+            prop_assert!(is_a_minimum(&e, o).is_ok(), "{}", is_a_minimum(&e, o).unwrap_err());
         }
     }
 }
