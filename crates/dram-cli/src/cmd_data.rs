@@ -228,6 +228,8 @@ pub(crate) fn features(a: &crate::FeaturesArgs) -> Result<(), String> {
     let wav = [crate::outputs::Input::file("WAV --wav", &a.wav)];
     crate::outputs::not_an_input("--out", &a.out, &wav)?;
     a.csv.as_deref().map(|c| crate::outputs::not_an_input("--csv", c, &wav)).transpose()?;
+    // Nor the CSV written over the .npy.
+    a.csv.as_deref().map(|c| crate::outputs::distinct(&[("--out", &a.out), ("--csv", c)])).transpose()?;
     // One channel if asked for, else all of them averaged (as `dram import` reads them).
     let w = match a.channel {
         Some(c) => dram_audio::read_wav(&a.wav, c).map_err(|e| e.to_string())?,

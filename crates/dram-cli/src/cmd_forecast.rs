@@ -118,12 +118,21 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
         a.joint_map.as_deref().map(Path::new).filter(|m| m.is_file()).map(|m| Input::file("joint map --joint-map", m)),
     );
     crate::outputs::dir_not_an_input("--out", &a.out, &inputs, false)?;
-    for name in ["avatar_pose.npy", "delta.npy", "monadic_pose.npy", "dyadic_pose.npy"] {
+    const WRITTEN: [&str; 4] = ["avatar_pose.npy", "delta.npy", "monadic_pose.npy", "dyadic_pose.npy"];
+    for name in WRITTEN {
         not_an_input("--out", &a.out.join(name), &inputs)?;
     }
     if let Some(bvh) = &a.bvh {
         crate::outputs::check_file("--bvh", bvh)?;
         not_an_input("--bvh", bvh, &inputs)?;
+        // Nor one of the arrays it writes in --out (or removes there as an
+        // earlier forecast's), nor the --out directory itself.
+        crate::outputs::not_the_dir("--bvh", bvh, "--out", &a.out)?;
+        let names: Vec<(String, std::path::PathBuf)> =
+            WRITTEN.iter().map(|n| (format!("{n} of the --out"), a.out.join(n))).collect();
+        let mut all: Vec<(&str, &Path)> = names.iter().map(|(n, p)| (n.as_str(), p.as_path())).collect();
+        all.push(("--bvh", bvh));
+        crate::outputs::distinct(&all)?;
     }
     let rig = a.bvh_onto.as_deref().map(|r| rig_map(&s, r, a.joint_map.as_deref())).transpose()?;
     let f = forecast_drawn(&model, ratio, &s.streams(), mode, !a.raw_feedback)?;

@@ -101,12 +101,16 @@ pub(crate) fn render(
     write_all(&sc, out, gif, svg)
 }
 
-/// Checks the output paths before anything runs.
+/// Checks the output paths before anything runs, and that they are distinct files.
 fn check_outputs(out: &Path, gif: Option<&Path>, svg: Option<&Path>) -> Result<(), String> {
     crate::outputs::check_file("--out", out)?;
     gif.map(|g| crate::outputs::check_file("--gif", g)).transpose()?;
     svg.map(|v| crate::outputs::check_file("--svg", v)).transpose()?;
-    Ok(())
+    // Nor two of them one file: the GIF written over the player.
+    let extras = [("--gif", gif), ("--svg", svg)];
+    let mut all = vec![("--out", out)];
+    all.extend(extras.iter().filter_map(|(f, p)| Some((*f, (*p)?))));
+    crate::outputs::distinct(&all)
 }
 
 /// Writes the player and the extras; if one fails, none of them stays.

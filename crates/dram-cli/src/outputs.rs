@@ -141,6 +141,47 @@ fn refuse_inputs(flag: &str, out: &Path, inputs: &[Input], holding: bool) -> Res
     Ok(())
 }
 
+/// Refuses two of a command's outputs that name one file, however spelt
+/// (`./x` and `x`, a symbolic link to its directory; one not there yet by
+/// its nearest existing ancestor): the second write replaced the first
+/// (`dram render --out x --gif x` left a GIF named x and no player).
+/// `outputs` are in the order they are written, each named by its flag
+/// ("--gif") or what it is ("avatar_pose.npy of the --out"); the later of
+/// two is the one refused.
+pub(crate) fn distinct(outputs: &[(&str, &Path)]) -> Result<(), String> {
+    let full: Vec<Option<PathBuf>> = outputs.iter().map(|(_, p)| resolved(p)).collect();
+    for (j, (flag, path)) in outputs.iter().enumerate() {
+        let Some(r) = &full[j] else { continue };
+        if let Some(i) = (0..j).find(|&i| full[i].as_ref() == Some(r)) {
+            let (name, other) = outputs[i];
+            let spelt =
+                if other.as_os_str() == path.as_os_str() { String::new() } else { format!(" {}", other.display()) };
+            return Err(format!(
+                "{flag} {}: is also the {name}{spelt} (one write would replace the other); give each output its own path",
+                path.display()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Refuses the output file `file` (given as `flag`) if it is the output
+/// directory `dir` (given as `dir_flag`) or holds it: written last, the
+/// file could not replace the directory the command had just filled, and
+/// the command failed after all its work.
+pub(crate) fn not_the_dir(flag: &str, file: &Path, dir_flag: &str, dir: &Path) -> Result<(), String> {
+    let (Some(f), Some(d)) = (resolved(file), resolved(dir)) else { return Ok(()) };
+    if !d.starts_with(&f) {
+        return Ok(());
+    }
+    let what = if d == f { "is also" } else { "holds" };
+    Err(format!(
+        "{flag} {}: {what} the {dir_flag} directory {} (no file can be written there); give each output its own path",
+        file.display(),
+        dir.display()
+    ))
+}
+
 /// The outputs written so far. Dropped before [`Outputs::keep`] (the command
 /// failed), it removes them, and the output directory if it created it and
 /// it is empty.
@@ -253,6 +294,33 @@ mod tests {
         let e = dir_not_an_input("--out", d.path(), &inputs, true).unwrap_err();
         assert!(e.contains("holds the model --init"), "{e}");
         dir_not_an_input("--out", &d.path().join("table"), &inputs, true).unwrap();
+    }
+
+    #[test]
+    fn no_two_outputs_are_one_file() {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::create_dir(d.path().join("sub")).unwrap();
+        let (out, gif) = (d.path().join("x.html"), d.path().join("sub/../x.html"));
+        let e = distinct(&[("--out", &out), ("--gif", &gif), ("--svg", &d.path().join("s.svg"))]).unwrap_err();
+        assert!(e.starts_with(&format!("--gif {}: is also the --out {}", gif.display(), out.display())), "{e}");
+        let e = distinct(&[("--out", &out), ("--gif", &d.path().join("g.gif")), ("--svg", &out)]).unwrap_err();
+        assert!(e.contains("--svg") && e.contains("is also the --out ("), "the same spelling is not repeated: {e}");
+        distinct(&[("--out", &out), ("--gif", &d.path().join("g.gif")), ("--svg", &d.path().join("sub/x.html"))])
+            .unwrap();
+        #[cfg(unix)]
+        {
+            std::os::unix::fs::symlink(d.path().join("sub"), d.path().join("link")).unwrap();
+            let e = distinct(&[("--out", &d.path().join("sub/a.npy")), ("--csv", &d.path().join("link/a.npy"))])
+                .unwrap_err();
+            assert!(e.contains("is also the --out"), "through a link: {e}");
+        }
+        let fc = d.path().join("fc");
+        let e = not_the_dir("--bvh", &fc, "--out", &fc).unwrap_err();
+        assert!(e.contains("is also the --out directory"), "{e}");
+        let e = not_the_dir("--bvh", &fc, "--out", &fc.join("deeper")).unwrap_err();
+        assert!(e.contains("holds the --out directory"), "{e}");
+        not_the_dir("--bvh", &fc.join("a.bvh"), "--out", &fc).unwrap();
+        not_the_dir("--bvh", &d.path().join("fc.bvh"), "--out", &fc).unwrap();
     }
 
     #[test]

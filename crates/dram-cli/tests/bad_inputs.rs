@@ -2177,6 +2177,113 @@ fn rows() -> Vec<Row> {
             seen
         }),
     );
+    // ---- nor two outputs of one command on one path ----
+    add(
+        "cli render",
+        "--gif the --out",
+        "exit 1",
+        "render_gif_out.html: is also the --out (one write would replace the other)",
+        Box::new(|f| {
+            let out = f.dir.join("bad/render_gif_out.html");
+            std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+            let mut a = vec!["render".into(), "--model".into(), p(&f.model), "--session".into(), p(&f.session)];
+            a.extend(["--out".into(), p(&out), "--gif".into(), p(&out)]);
+            refused_keeping(a, &[&out])
+        }),
+    );
+    add(
+        "cli render",
+        "--svg the --out, through a symbolic link to its directory",
+        "exit 1",
+        "is also the --out",
+        Box::new(|f| {
+            let dir = f.dir.join("bad/render_svg_dir");
+            std::fs::create_dir_all(&dir).unwrap();
+            let link = f.dir.join("bad/render_svg_link");
+            #[cfg(unix)]
+            if !link.exists() {
+                std::os::unix::fs::symlink(&dir, &link).unwrap();
+            }
+            // Elsewhere the same directory by another spelling.
+            #[cfg(not(unix))]
+            let link = link.join("..").join("render_svg_dir");
+            let (out, svg) = (dir.join("player.html"), link.join("player.html"));
+            let mut a = vec!["render".into(), "--model".into(), p(&f.model), "--session".into(), p(&f.session)];
+            a.extend(["--out".into(), p(&out), "--svg".into(), p(&svg)]);
+            let seen = refused_keeping(a, &[&out]);
+            if !seen.message.contains(&format!("--svg {}: is also the --out {}", svg.display(), out.display())) {
+                return Seen { kind: "not refused as the --out".into(), message: seen.message };
+            }
+            seen
+        }),
+    );
+    add(
+        "cli render",
+        "--svg the --gif (`dir/./clip` and `dir/clip`)",
+        "exit 1",
+        "is also the --gif",
+        Box::new(|f| {
+            let dir = f.dir.join("bad/render_svg_gif");
+            std::fs::create_dir_all(&dir).unwrap();
+            let (out, gif, svg) = (dir.join("player.html"), dir.join("clip"), dir.join(".").join("clip"));
+            let mut a = vec!["render".into(), "--model".into(), p(&f.model), "--session".into(), p(&f.session)];
+            a.extend(["--out".into(), p(&out), "--gif".into(), p(&gif), "--svg".into(), p(&svg)]);
+            let seen = refused_keeping(a, &[&out, &gif]);
+            if !seen.message.contains(&format!("--svg {}: is also the --gif {}", svg.display(), gif.display())) {
+                return Seen { kind: "not refused as the --gif".into(), message: seen.message };
+            }
+            seen
+        }),
+    );
+    add(
+        "cli features",
+        "--csv the --out",
+        "exit 1",
+        "feat_twice.npy: is also the --out (one write would replace the other)",
+        Box::new(|f| {
+            let out = f.dir.join("bad/feat_twice.npy");
+            std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+            let mut a = vec!["features".into(), "--wav".into(), p(&f.dir.join("synth/synth_000_main-agent.wav"))];
+            a.extend(["--out".into(), p(&out), "--csv".into(), p(&out)]);
+            refused_keeping(a, &[&out])
+        }),
+    );
+    add(
+        "cli forecast",
+        "`--bvh` one of the arrays it writes in --out (`avatar_pose.npy`)",
+        "exit 1",
+        "avatar_pose.npy: is also the avatar_pose.npy of the --out",
+        Box::new(|f| {
+            // The --out of an earlier forecast (the BVH's directory must exist).
+            let out = f.dir.join("bad/fc_bvh_array");
+            std::fs::create_dir_all(&out).unwrap();
+            let bvh = out.join("avatar_pose.npy");
+            std::fs::write(&bvh, b"an earlier forecast").unwrap();
+            let mut a = vec!["forecast".into(), "--model".into(), p(&f.model), "--session".into(), p(&f.session)];
+            a.extend(["--out".into(), p(&out), "--bvh".into(), p(&bvh)]);
+            let seen = refused_keeping(a, &[&bvh]);
+            if listing(&out) != ["avatar_pose.npy"] {
+                return Seen { kind: "the forecast was written".into(), message: seen.message };
+            }
+            seen
+        }),
+    );
+    add(
+        "cli forecast",
+        "`--bvh` the --out directory",
+        "exit 1",
+        "fc_bvh_dir: is also the --out directory",
+        Box::new(|f| {
+            let out = f.dir.join("bad/fc_bvh_dir");
+            let mut a = vec!["forecast".into(), "--model".into(), p(&f.model), "--session".into(), p(&f.session)];
+            a.extend(["--out".into(), p(&out), "--bvh".into(), p(&out)]);
+            let seen = cli(a);
+            if out.exists() {
+                return Seen { kind: "the forecast was written".into(), message: seen.message };
+            }
+            seen
+        }),
+    );
     add(
         "cli eval",
         "--out in a directory that does not exist",
