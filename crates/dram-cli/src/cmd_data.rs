@@ -71,6 +71,32 @@ impl AudioFeaturizer for Egemaps {
     }
 }
 
+/// A featurizer that stops an import at Ctrl-C or SIGTERM: each take's
+/// features are its check point, so the takes not yet read fail
+/// ("interrupted") and the import's staging directory is dropped.
+pub(crate) struct Interruptible<'a>(pub(crate) &'a dyn AudioFeaturizer);
+
+impl AudioFeaturizer for Interruptible<'_> {
+    fn name(&self) -> &str {
+        self.0.name()
+    }
+
+    fn dim(&self) -> usize {
+        self.0.dim()
+    }
+
+    fn feature_names(&self) -> Option<Vec<String>> {
+        self.0.feature_names()
+    }
+
+    fn features(&self, wav: &Path, channel: Option<u16>, fps: f64, frames: usize) -> Result<Vec<f32>, DataError> {
+        if crate::interrupt::interrupted() {
+            return Err(DataError::Invalid { path: None, message: crate::interrupt::ERROR.into() });
+        }
+        self.0.features(wav, channel, fps, frames)
+    }
+}
+
 /// The featurizer named on the command line.
 pub(crate) fn featurizer(name: &str) -> Result<Box<dyn AudioFeaturizer>, String> {
     match name {
@@ -182,7 +208,7 @@ pub(crate) fn import(a: &crate::ImportArgs) -> Result<(), String> {
     }
     let f = featurizer(&a.features)?;
     let t = std::time::Instant::now();
-    let r = import_dataset(&opts, f.as_ref()).map_err(|e| output_error(e, &a.out))?;
+    let r = import_dataset(&opts, &Interruptible(f.as_ref())).map_err(|e| output_error(e, &a.out))?;
     for w in r.sessions.iter().flat_map(|s| &s.truncated_wavs) {
         eprintln!(
             "dram: warning: {}: its data chunk claims more bytes than the file holds (cut off?); read to the end of the file",

@@ -25,7 +25,14 @@ pub(crate) fn main(a: &crate::DemoArgs) -> Result<(), String> {
     }
     crate::outputs::check_dir("--out", out)?;
     let made = DemoDir::new(out, a.force)?;
-    run(a, fps)?;
+    run(a, fps).map_err(|e| {
+        if crate::interrupt::interrupted() {
+            let back = if made.old.is_some() { ", and the earlier demo put back" } else { "" };
+            format!("{}; the demo's partial output removed{back}", crate::interrupt::describe(e))
+        } else {
+            e
+        }
+    })?;
     made.keep();
     Ok(())
 }
@@ -48,6 +55,7 @@ fn run(a: &crate::DemoArgs, fps: f64) -> Result<(), String> {
         cfg.interlocutors
     ));
     let sr = generate(&cfg, &synth_dir).map_err(|e| e.to_string())?;
+    crate::interrupt::check()?;
     // 2. Import.
     let data = out.join("data");
     say(&format!("importing: WAV -> 25 eGeMAPS descriptors, BVH -> 12 joint quaternions at {fps} fps"));
@@ -56,7 +64,9 @@ fn run(a: &crate::DemoArgs, fps: f64) -> Result<(), String> {
     io.split.seed = a.seed;
     // Two held-out sessions, so the swap test has another take's interlocutor.
     io.split.test_fraction = 0.25;
-    let ir = import_dataset(&io, &crate::cmd_data::Egemaps).map_err(|e| e.to_string())?;
+    let ir =
+        import_dataset(&io, &crate::cmd_data::Interruptible(&crate::cmd_data::Egemaps)).map_err(|e| e.to_string())?;
+    crate::interrupt::check()?;
     let (all, split) = open_all(std::slice::from_ref(&data))?;
     let split = split.ok_or("import wrote no split")?;
     let (test, rest): (Vec<_>, Vec<_>) = all.into_iter().partition(|s| split.test.contains(&s.name));
@@ -131,6 +141,7 @@ fn run(a: &crate::DemoArgs, fps: f64) -> Result<(), String> {
     write_tables(&done, out, None)?;
     // 5. The player of the first test session, forecast by DRAM.
     let dram = done.iter().find(|d| d.kind == Kind::Dram).ok_or("DRAM was not trained")?;
+    crate::interrupt::check()?;
     let model = dram_model::Model::load(&dram.path).map_err(|e| e.to_string())?.model;
     let player = out.join("player.html");
     let seed = model.config().fps.round() as usize;

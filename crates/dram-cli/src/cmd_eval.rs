@@ -279,6 +279,7 @@ pub(crate) fn main(a: &crate::EvalArgs) -> Result<(), String> {
     crate::outputs::not_an_input("--out", &a.out, &inputs)?;
     let refs = EvalSessions::new(&sessions.iter().collect::<Vec<_>>())?;
     let r = run(&model, &refs, ratio, a.seed_seconds, !a.raw_feedback, !a.no_drift, !a.no_reaction, a.frames)?;
+    crate::interrupt::check()?;
     let json = to_json(&r, a.frames);
     write_json(&a.out, &json)?;
     if a.json {

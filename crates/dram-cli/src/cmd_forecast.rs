@@ -136,6 +136,7 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
     }
     let rig = a.bvh_onto.as_deref().map(|r| rig_map(&s, r, a.joint_map.as_deref())).transpose()?;
     let f = forecast_drawn(&model, ratio, &s.streams(), mode, !a.raw_feedback)?;
+    crate::interrupt::check()?;
     let mut out = crate::outputs::Outputs::default();
     out.create_dir("--out", &a.out)?;
     let (t, p) = (s.s.frames(), model.config().p);
@@ -151,6 +152,8 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
         arrays.push(npy("dyadic_pose.npy", &n.dyadic));
     }
     for (path, arr) in arrays {
+        // Ctrl-C between the files: those written are removed (`Outputs`).
+        crate::interrupt::check()?;
         let arr = arr?;
         out.write(&path, |p| npy::write(p, &arr).map_err(|e| e.to_string()))?;
     }

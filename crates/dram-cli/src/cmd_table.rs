@@ -309,6 +309,9 @@ pub(crate) fn run_all(
     let t0 = std::time::Instant::now();
     let mut done = Vec::new();
     for (i, &(kind, variant)) in jobs.iter().enumerate() {
+        // Ctrl-C: the models trained so far (and a checkpoint of the one
+        // cut short) stay, for a run again to resume from.
+        crate::interrupt::check().map_err(|e| table_interrupted(e, i, jobs.len()))?;
         let stem = name(kind, variant);
         let path = models.join(format!("{stem}.safetensors"));
         let eval_path = evals.join(format!("{stem}.json"));
@@ -391,6 +394,7 @@ pub(crate) fn run_all(
         let eval = if let Some(e) = kept {
             e
         } else {
+            crate::interrupt::check().map_err(|e| table_interrupted(e, i + 1, jobs.len()))?;
             // Per-block errors (what the paired tests need), not per-frame:
             // memory and the evaluation files do not grow with the test split.
             let e = eval_run(&model, &test, drawn.map_or(1, |d| d.ratio), 1.0, true, true, true, false)?;
@@ -404,6 +408,14 @@ pub(crate) fn run_all(
         done.push(Done { kind, variant, path, eval, train: train_info });
     }
     Ok(done)
+}
+
+/// The error of a table run stopped by Ctrl-C or SIGTERM with `trained`
+/// of its `all` models trained.
+fn table_interrupted(e: String, trained: usize, all: usize) -> String {
+    format!(
+        "{e} after {trained} of {all} models; they stay in models/ (as does the checkpoint of one cut short): the same command again resumes"
+    )
 }
 
 /// A table scored on sessions at `fps`, `ratio` times its models'

@@ -167,6 +167,9 @@ pub(crate) fn run(
     let mut bar = TrainBar::new(label, quiet);
     let summary = train(&mut model, &ts, &vs, &cfg, resume, &mut bar).map_err(|e| spec.checkpoint_from.describe(e))?;
     bar.finish();
+    if summary.stop == dram_train::StopReason::Interrupted {
+        return Err(interrupted(spec, summary.epochs, label));
+    }
     let mut meta = vec![
         ("dram.train".to_string(), summary_json(&summary, spec).to_string()),
         ("dram.sessions".to_string(), serde_json::json!({"train": tr.iter().map(|s| &s.name).collect::<Vec<_>>(), "validation": va.iter().map(|s| &s.name).collect::<Vec<_>>()}).to_string()),
@@ -176,6 +179,26 @@ pub(crate) fn run(
     }
     model.save(out, &meta).map_err(|e| e.to_string())?;
     Ok((model, summary))
+}
+
+/// The error of a run stopped by Ctrl-C or SIGTERM after `epochs` epochs
+/// (its checkpoint written, its model not): where the checkpoint is and how
+/// to go on from it.
+fn interrupted(spec: &RunSpec, epochs: usize, label: &str) -> String {
+    let err = crate::interrupt::ERROR;
+    let Some(path) = &spec.cfg.checkpoint else {
+        return format!("{err} after epoch {epochs} ({label}; no checkpoint written)");
+    };
+    let p = path.display();
+    match spec.checkpoint_from {
+        CheckpointFrom::Resume => format!(
+            "{err} after epoch {epochs}; the checkpoint {p} holds the run: run the same command again (with --resume {p}) to continue it"
+        ),
+        CheckpointFrom::Checkpoint | CheckpointFrom::Out(_) => format!(
+            "{err} after epoch {epochs}; the checkpoint {p} holds the run: continue it with the same command and --resume {p}"
+        ),
+        CheckpointFrom::Command => format!("{err} after epoch {epochs} of {label}; its checkpoint is {p}"),
+    }
 }
 
 /// Why `--init`'s file could not be loaded as a model (`e`, which may name

@@ -13,6 +13,7 @@ mod cmd_forecast;
 mod cmd_render;
 mod cmd_table;
 mod cmd_train;
+mod interrupt;
 mod outputs;
 mod progress;
 mod recipe;
@@ -703,6 +704,7 @@ fn main() -> ExitCode {
         }
     };
     let cli = cli.unwrap_or_else(|e| e.exit());
+    interrupt::install();
     let r = match &cli.cmd {
         Cmd::Demo(a) => cmd_demo::main(a),
         Cmd::Eval(a) => cmd_eval::main(a),
@@ -718,6 +720,10 @@ fn main() -> ExitCode {
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if interrupt::interrupted() => {
+            eprintln!("dram: error: {}", interrupt::describe(e));
+            ExitCode::from(interrupt::EXIT_CODE)
+        }
         Err(e) => {
             eprintln!("dram: error: {e}");
             ExitCode::FAILURE

@@ -54,4 +54,10 @@ impl Progress for TrainBar {
             }
         }
     }
+
+    /// Ctrl-C or SIGTERM: the run stops after this epoch, as `--time-limit`
+    /// stops it, with its checkpoint written.
+    fn should_stop(&mut self) -> bool {
+        crate::interrupt::interrupted()
+    }
 }
