@@ -91,7 +91,7 @@ impl AudioFeaturizer for Interruptible<'_> {
 
     fn features(&self, wav: &Path, channel: Option<u16>, fps: f64, frames: usize) -> Result<Vec<f32>, DataError> {
         if crate::interrupt::interrupted() {
-            return Err(DataError::Invalid { path: None, message: crate::interrupt::ERROR.into() });
+            return Err(DataError::Cancelled { message: crate::interrupt::ERROR.into() });
         }
         self.0.features(wav, channel, fps, frames)
     }

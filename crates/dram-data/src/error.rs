@@ -67,6 +67,12 @@ pub enum DataError {
         /// The output path.
         path: PathBuf,
     },
+    /// The caller asked the work to stop (a featurizer, say, at Ctrl-C):
+    /// never a bad take, so never skipped, and the import stops there.
+    Cancelled {
+        /// Why, as the caller put it.
+        message: String,
+    },
     /// A bad argument or configuration value.
     Config {
         /// What is wrong and what was expected.
@@ -114,7 +120,10 @@ impl DataError {
                     *path = Some(file.to_path_buf());
                 }
             }
-            DataError::Io { .. } | DataError::Exists { .. } | DataError::Config { .. } => {}
+            DataError::Io { .. }
+            | DataError::Exists { .. }
+            | DataError::Cancelled { .. }
+            | DataError::Config { .. } => {}
         }
         self
     }
@@ -124,7 +133,7 @@ impl DataError {
         match self {
             DataError::Io { path, .. } | DataError::Exists { path } => Some(path),
             DataError::Format { path, .. } | DataError::Invalid { path, .. } => path.as_deref(),
-            DataError::Config { .. } => None,
+            DataError::Cancelled { .. } | DataError::Config { .. } => None,
         }
     }
 
@@ -158,6 +167,7 @@ impl fmt::Display for DataError {
             DataError::Exists { path } => {
                 write!(f, "{}: already exists and is not empty (pass overwrite to replace it)", path.display())
             }
+            DataError::Cancelled { message } => write!(f, "{message}"),
             DataError::Config { message } => write!(f, "invalid configuration: {message}"),
         }
     }

@@ -29,7 +29,8 @@
 //! `<out>/sessions/<take>/...` (see [`crate::session`]), `<out>/split.json`,
 //! `<out>/skeleton.json` (the first session's avatar skeleton) and
 //! `<out>/import.json` (the report). With `skip_bad_takes`, a take that fails
-//! is left out and listed in the report instead of failing the import.
+//! is left out and listed in the report instead of failing the import
+//! (but a [`DataError::Cancelled`], the caller's stop, stops it all the same).
 //!
 //! Takes are imported in parallel on `threads` workers (each take on one);
 //! the output does not depend on the number of threads.
@@ -81,7 +82,8 @@ pub struct ImportOptions {
     pub split: SplitConfig,
     /// Replace an existing output directory.
     pub overwrite: bool,
-    /// Leave out takes that fail (listed in the report) instead of failing.
+    /// Leave out takes that fail (listed in the report) instead of failing;
+    /// a [`DataError::Cancelled`] (the caller's stop) still fails the import.
     pub skip_bad_takes: bool,
     /// Takes imported at once (0 = one per core). The output is the same
     /// for any number; without `skip_bad_takes` the error reported is the
@@ -544,7 +546,7 @@ fn import_all(
             let i = next.fetch_add(1, Ordering::SeqCst);
             let Some(take) = takes.get(i) else { break };
             let r = import_one(take, sessions_dir, opts, featurizer);
-            if r.is_err() && !opts.skip_bad_takes {
+            if matches!(r, Err(DataError::Cancelled { .. })) || (r.is_err() && !opts.skip_bad_takes) {
                 stop.store(true, Ordering::SeqCst);
             }
             // A poisoned slot can only come from a panic, which the scope re-raises.
@@ -616,7 +618,9 @@ pub fn import_dataset(opts: &ImportOptions, featurizer: &dyn AudioFeaturizer) ->
                 }
                 summaries.push(summary);
             }
-            Some(Err(e)) if opts.skip_bad_takes => skipped.push((take.name.clone(), e.to_string())),
+            Some(Err(e)) if opts.skip_bad_takes && !matches!(e, DataError::Cancelled { .. }) => {
+                skipped.push((take.name.clone(), e.to_string()))
+            }
             Some(Err(e)) => return Err(e),
             // Not started because an earlier take failed (whose error came first).
             None => return Err(DataError::invalid(format!("take {}: import stopped by an earlier error", take.name))),

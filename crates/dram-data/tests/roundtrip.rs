@@ -317,6 +317,56 @@ fn a_cut_off_wav_imports_and_is_reported() {
     assert!(meta["source"]["avatar"].get("wav_truncated").is_none(), "{meta}");
 }
 
+/// A featurizer that stops the import (as at Ctrl-C) from its `after`-th
+/// call on.
+struct StopsAfter {
+    after: usize,
+    calls: std::sync::atomic::AtomicUsize,
+}
+
+impl AudioFeaturizer for StopsAfter {
+    fn name(&self) -> &str {
+        LogEnergy.name()
+    }
+
+    fn dim(&self) -> usize {
+        LogEnergy.dim()
+    }
+
+    fn features(
+        &self,
+        wav: &Path,
+        channel: Option<u16>,
+        fps: f64,
+        frames: usize,
+    ) -> Result<Vec<f32>, dram_data::DataError> {
+        if self.calls.fetch_add(1, std::sync::atomic::Ordering::SeqCst) >= self.after {
+            return Err(dram_data::DataError::Cancelled { message: "interrupted".into() });
+        }
+        LogEnergy.features(wav, channel, fps, frames)
+    }
+}
+
+/// A cancelled take is not a bad take: with `skip_bad_takes` the import
+/// still stops, with the cancellation, and leaves nothing (it kept the
+/// takes read before and listed the rest as skipped).
+#[test]
+fn a_cancelled_import_stops_even_when_it_skips_bad_takes() {
+    let d = tempfile::tempdir().unwrap();
+    let data = synth(d.path(), 3, 0.2, 5);
+    for threads in [1, 3] {
+        let out = d.path().join(format!("cancelled-{threads}"));
+        let mut opts = ImportOptions::new(ImportSource::Directory(data.clone()), out.clone());
+        (opts.skip_bad_takes, opts.threads) = (true, threads);
+        // Two WAVs a take: the second take is cut short.
+        let f = StopsAfter { after: 3, calls: Default::default() };
+        let e = import_dataset(&opts, &f).unwrap_err();
+        assert!(matches!(e, dram_data::DataError::Cancelled { .. }), "{threads} threads: {e}");
+        assert_eq!(e.to_string(), "interrupted");
+        assert!(!out.exists(), "{threads} threads: the import left {}", out.display());
+    }
+}
+
 /// Rewrites every `OFFSET` line (joints and End Sites) of a BVH file.
 fn map_offsets(path: &Path, f: impl Fn([f64; 3]) -> [f64; 3]) {
     let text = std::fs::read_to_string(path).unwrap();
