@@ -123,7 +123,7 @@ pub(crate) fn main(a: &crate::ForecastArgs) -> Result<(), String> {
         not_an_input("--out", &a.out.join(name), &inputs)?;
     }
     if let Some(bvh) = &a.bvh {
-        crate::outputs::check_file("--bvh", bvh)?;
+        crate::outputs::check_file_in("--bvh", bvh, &a.out)?;
         not_an_input("--bvh", bvh, &inputs)?;
         // Nor one of the arrays it writes in --out (or removes there as an
         // earlier forecast's), nor the --out directory itself.

@@ -25,6 +25,20 @@ pub(crate) fn check_file(flag: &str, path: &Path) -> Result<(), String> {
     Ok(())
 }
 
+/// [`check_file`] for a file the command writes in its output directory
+/// `dir` or beside it: a `dir` that does not exist yet is no error when it
+/// is the file's directory (the command creates it first).
+pub(crate) fn check_file_in(flag: &str, path: &Path, dir: &Path) -> Result<(), String> {
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !parent.exists() && !path.is_dir() && resolved(parent).is_some_and(|p| resolved(dir) == Some(p)) {
+        return Ok(());
+    }
+    check_file(flag, path)
+}
+
 /// Checks that `dir` (given as `flag`) can be an output directory: it is
 /// one or does not exist yet.
 pub(crate) fn check_dir(flag: &str, dir: &Path) -> Result<(), String> {
@@ -294,6 +308,19 @@ mod tests {
         let e = dir_not_an_input("--out", d.path(), &inputs, true).unwrap_err();
         assert!(e.contains("holds the model --init"), "{e}");
         dir_not_an_input("--out", &d.path().join("table"), &inputs, true).unwrap();
+    }
+
+    #[test]
+    fn a_file_may_go_in_the_output_directory_the_command_creates() {
+        let d = tempfile::tempdir().unwrap();
+        let out = d.path().join("fc");
+        check_file_in("--bvh", &out.join("a.bvh"), &out).unwrap();
+        // Anywhere else, the directory must be there.
+        let e = check_file_in("--bvh", &out.join("sub/a.bvh"), &out).unwrap_err();
+        assert!(e.contains("does not exist"), "{e}");
+        let e = check_file_in("--bvh", &d.path().join("other/a.bvh"), &out).unwrap_err();
+        assert!(e.contains("does not exist"), "{e}");
+        check_file_in("--bvh", &d.path().join("a.bvh"), &out).unwrap();
     }
 
     #[test]

@@ -98,6 +98,18 @@ fn forecast_onto_the_takes_own_bvh_reads_back_as_the_forecast() {
         &["--seed-frames", "20", "--bvh", written.to_str().unwrap(), "--bvh-onto", rig.to_str().unwrap()],
     );
     assert_eq!(j["bvh_onto"].as_str(), rig.to_str(), "{j}");
+    // The BVH inside the --out directory, which does not exist yet: the
+    // forecast creates it first (this was refused as 'the directory ... does
+    // not exist'), and writes the same motion there.
+    let out2 = d.join("fc2");
+    let inside = out2.join("onto.bvh");
+    forecast(
+        &model,
+        &session,
+        &out2,
+        &["--seed-frames", "20", "--bvh", inside.to_str().unwrap(), "--bvh-onto", rig.to_str().unwrap()],
+    );
+    assert_eq!(std::fs::read(&inside).unwrap(), std::fs::read(&written).unwrap());
     let pose = npy::read(&out.join("avatar_pose.npy")).unwrap();
     let template = dram_data::bvh::read(&rig).unwrap();
     let back = dram_data::bvh::read(&written).unwrap();
