@@ -514,7 +514,16 @@ fn check_outputs(a: &crate::TrainArgs, checkpoint: &Path, from: &CheckpointFrom)
         CheckpointFrom::Checkpoint | CheckpointFrom::Command => "--checkpoint",
         CheckpointFrom::Out(_) => "--checkpoint (by default OUT.ckpt)",
     };
-    crate::outputs::not_an_input(given, checkpoint, &inputs)
+    crate::outputs::not_an_input(given, checkpoint, &inputs)?;
+    // Nor another file (a trained model, notes) that the first checkpoint
+    // would replace; a checkpoint of an earlier run is there to be replaced.
+    if !matches!(from, CheckpointFrom::Resume) && checkpoint.is_file() && !dram_train::is_checkpoint(checkpoint) {
+        return Err(format!(
+            "{}: exists and is not a training checkpoint (a trained model?), which the run's first checkpoint would replace; move it away, or name another checkpoint file with --checkpoint FILE",
+            from.name(checkpoint)
+        ));
+    }
+    Ok(())
 }
 
 /// With `--recipe NAME`, an error unless the sessions (of one frame rate,

@@ -1896,6 +1896,38 @@ fn rows() -> Vec<Row> {
     );
     add(
         "cli train",
+        "--checkpoint an existing trained model (not an input)",
+        "exit 1",
+        "ckpt_model.safetensors: exists and is not a training checkpoint",
+        Box::new(|f| {
+            let m = model_copy(f, "ckpt_model.safetensors");
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--checkpoint".into(), p(&m), "--out".into(), p(&f.dir.join("bad/ckpt_model_out.safetensors"))]);
+            refused_keeping(a, &[&m])
+        }),
+    );
+    add(
+        "cli train",
+        "the default checkpoint of --out (OUT.ckpt) a file that is not a checkpoint",
+        "exit 1",
+        "notes.ckpt (the default for --out",
+        Box::new(|f| {
+            let c = f.dir.join("bad/ckpt_default/notes.ckpt");
+            std::fs::create_dir_all(c.parent().unwrap()).unwrap();
+            std::fs::write(&c, b"my notes").unwrap();
+            let mut a = vec!["train".into(), "--sessions".into(), p(&f.data), "--kind".into(), "dram".into()];
+            a.extend(s(&TINY_TRAINING));
+            a.extend(["--out".into(), p(&c.with_extension("safetensors"))]);
+            let seen = refused_keeping(a, &[&c]);
+            if !seen.message.contains("exists and is not a training checkpoint") {
+                return Seen { kind: "not refused as a file that is not a checkpoint".into(), message: seen.message };
+            }
+            seen
+        }),
+    );
+    add(
+        "cli train",
         "--out a session's meta.json in the dataset it trains on",
         "exit 1",
         "meta.json: is a file of the dataset --sessions",
