@@ -456,15 +456,21 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// Every tensor of the safetensors `bytes`: name, shape, values.
+    fn tensors_of(bytes: &[u8]) -> Vec<(String, Vec<usize>, Vec<f32>)> {
+        let parsed = safetensors::parse(bytes).unwrap();
+        parsed
+            .entries
+            .iter()
+            .map(|e| (e.name.clone(), e.shape.clone(), safetensors::f32_values(bytes, e).unwrap()))
+            .collect()
+    }
+
     /// Rewrites the safetensors file at `path` with its metadata edited by `f`.
     fn edit_meta(path: &Path, f: impl Fn(&mut Vec<(String, String)>)) {
         let bytes = std::fs::read(path).unwrap();
         let parsed = safetensors::parse(&bytes).unwrap();
-        let tensors: Vec<(String, Vec<usize>, Vec<f32>)> = parsed
-            .entries
-            .iter()
-            .map(|e| (e.name.clone(), e.shape.clone(), safetensors::f32_values(&bytes, e).unwrap()))
-            .collect();
+        let tensors = tensors_of(&bytes);
         let mut meta = parsed.metadata.clone();
         f(&mut meta);
         let refs: Vec<TensorRef<'_>> =
@@ -577,11 +583,7 @@ mod tests {
         // an error, and the model untouched.
         let bytes = std::fs::read(&path).unwrap();
         let parsed = safetensors::parse(&bytes).unwrap();
-        let tensors: Vec<(String, Vec<usize>, Vec<f32>)> = parsed
-            .entries
-            .iter()
-            .map(|e| (e.name.clone(), e.shape.clone(), safetensors::f32_values(&bytes, e).unwrap()))
-            .collect();
+        let tensors = tensors_of(&bytes);
         for (what, from, to) in [
             ("frames_seen", ",\"frames_seen\":\"1234\"", ""),
             ("history", "[\"3ff0000000000000\",\"3fe8000000000000\"]", "[\"x\",\"3fe8000000000000\"]"),
