@@ -72,6 +72,7 @@ fn rules() -> BTreeMap<&'static str, Rule> {
                     "clap",
                     "indicatif",
                     "serde_json",
+                    "ctrlc",
                 ],
                 &[],
             ),

@@ -4,6 +4,9 @@
 //! Each sub-command is a thin layer over the library crates; see
 //! `dram <command> --help` for an example of each. The top of the layering:
 //! it depends on every library crate but the C ABI, and nothing depends on it.
+//! Outside the workspace: clap (arguments), indicatif (progress), serde_json
+//! (reports) and ctrlc (Ctrl-C and SIGTERM, see `interrupt`), none of which
+//! reaches the library crates.
 
 mod cmd_compare;
 mod cmd_data;
