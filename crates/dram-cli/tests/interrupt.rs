@@ -216,3 +216,50 @@ fn a_second_interrupt_quits_at_once() {
     assert_eq!(code, Some(130));
     assert!(!out.exists());
 }
+
+#[test]
+fn an_interrupted_table_keeps_its_models_and_the_same_command_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let data = small_dataset(d, 6, "data", 30.0);
+    let tab = d.join("tab");
+    let table = || {
+        let mut cmd = dram();
+        cmd.args(["table", "--data"]).arg(&data).arg("--out").arg(&tab);
+        cmd.args(["--variants", "tcn", "--preset", "tiny", "-q", "--budget", "1"]);
+        cmd
+    };
+    let (child, rx) = spawn(&mut table());
+    // Once its first model is trained.
+    let models = tab.join("models");
+    let first = |dir: &Path| -> Option<std::path::PathBuf> {
+        let mut v: Vec<_> = std::fs::read_dir(dir)
+            .ok()?
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
+            .collect();
+        v.sort();
+        v.into_iter().next()
+    };
+    let t = Instant::now();
+    let model = loop {
+        if let Some(m) = first(&models) {
+            break m;
+        }
+        assert!(t.elapsed() < Duration::from_secs(180), "no model within 180 s");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    signal(&child, "INT");
+    let (code, err) = finish(child, &rx, 60);
+    assert_eq!(code, Some(130), "exit code; stderr:\n{err}");
+    assert_eq!(err.matches(STOPPING).count(), 1, "{err}");
+    assert!(err.contains("dram: error: interrupted after"), "{err}");
+    assert!(!tab.join("table.md").exists() && !tab.join("table.json").exists(), "an interrupted table wrote its table");
+    let bytes = std::fs::read(&model).unwrap();
+    // The same command again finishes the table and reuses the model.
+    let o = table().output().unwrap();
+    assert!(o.status.success(), "the table run again: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(tab.join("table.md").is_file());
+    assert_eq!(std::fs::read(&model).unwrap(), bytes, "{}: trained again", model.display());
+}
