@@ -5,16 +5,21 @@
 
 use std::path::{Path, PathBuf};
 
+/// The directory `path` goes in (`.` for a bare file name).
+fn dir_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
 /// Checks that `path` (given as `flag`) can be written as a file: it is not
 /// a directory, and the directory it goes in exists.
 pub(crate) fn check_file(flag: &str, path: &Path) -> Result<(), String> {
     if path.is_dir() {
         return Err(format!("{flag} {}: is a directory; give a file path", path.display()));
     }
-    let parent = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
+    let parent = dir_of(path);
     if !parent.is_dir() {
         return Err(format!(
             "{flag} {}: the directory {} does not exist; create it or give another path",
@@ -29,10 +34,7 @@ pub(crate) fn check_file(flag: &str, path: &Path) -> Result<(), String> {
 /// `dir` or beside it: a `dir` that does not exist yet is no error when it
 /// is the file's directory (the command creates it first).
 pub(crate) fn check_file_in(flag: &str, path: &Path, dir: &Path) -> Result<(), String> {
-    let parent = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
+    let parent = dir_of(path);
     if !parent.exists() && !path.is_dir() && resolved(parent).is_some_and(|p| resolved(dir) == Some(p)) {
         return Ok(());
     }
@@ -49,19 +51,9 @@ pub(crate) fn check_dir(flag: &str, dir: &Path) -> Result<(), String> {
 }
 
 /// Whether `a` and `b` name the same file, whether or not it exists yet
-/// (their directories are compared as resolved, with the file names).
+/// (both compared as [`resolved`]).
 pub(crate) fn same_file(a: &Path, b: &Path) -> bool {
-    let full = |p: &Path| -> Option<PathBuf> {
-        if let Ok(c) = p.canonicalize() {
-            return Some(c);
-        }
-        let parent = match p.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
-        Some(parent.canonicalize().ok()?.join(p.file_name()?))
-    };
-    matches!((full(a), full(b)), (Some(x), Some(y)) if x == y)
+    matches!((resolved(a), resolved(b)), (Some(x), Some(y)) if x == y)
 }
 
 /// One of a command's inputs, which none of its outputs may be: a file it

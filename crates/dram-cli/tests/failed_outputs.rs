@@ -13,7 +13,7 @@
 
 mod common;
 
-use common::{TINY_TRAINING, dram, forecast, ok, small_dataset};
+use common::{TINY_TRAINING, dram, forecast, ok, small_dataset, tiny_table};
 use std::path::{Path, PathBuf};
 
 /// Runs `dram args`, expects it to fail, and returns its stderr.
@@ -203,9 +203,8 @@ fn a_table_that_fails_records_no_settings_and_writes_none_of_its_tables() {
     let data = small_dataset(dir.path(), 6, "data", 30.0);
     let tab = dir.path().join("tab");
     let table = |extra: &[&str]| {
-        let mut cmd = dram();
-        cmd.args(["table", "--data"]).arg(&data).arg("--out").arg(&tab);
-        cmd.args(["--variants", "tcn", "--preset", "tiny", "-q", "--budget", "1"]).args(extra);
+        let mut cmd = tiny_table(&data, &tab, &["tcn"]);
+        cmd.args(extra);
         cmd
     };
     // A setting training refuses: the run fails at the first model. Its
@@ -274,9 +273,8 @@ fn a_table_run_again_with_fewer_variants_leaves_no_figure_of_the_table_it_replac
     let data = small_dataset(dir.path(), 6, "data", 30.0);
     let tab = dir.path().join("tab");
     let table = |variants: &[&str]| {
-        let mut cmd = dram();
-        cmd.args(["table", "--data"]).arg(&data).arg("--out").arg(&tab).arg("--variants").args(variants);
-        let o = cmd.args(["--preset", "tiny", "-q", "--budget", "1"]).output().unwrap();
+        let mut cmd = tiny_table(&data, &tab, variants);
+        let o = cmd.output().unwrap();
         assert!(o.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&o.stderr));
         String::from_utf8_lossy(&o.stdout).into_owned()
     };

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{dram, small_dataset};
+use common::{dram, small_dataset, tiny_table};
 use std::io::BufRead;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -54,6 +54,33 @@ fn finish(mut child: Child, rx: &Receiver<String>, secs: u64) -> (Option<i32>, S
     (status.code(), rx.try_iter().collect::<Vec<_>>().join("\n"))
 }
 
+/// Polls `f` every 10 ms until it gives a value; fails the test, naming
+/// `what`, after `secs`.
+fn wait_for<T>(what: &str, secs: u64, mut f: impl FnMut() -> Option<T>) -> T {
+    let t = Instant::now();
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(t.elapsed() < Duration::from_secs(secs), "no {what} within {secs} s");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Reads the child's stderr lines until one is `wanted`; fails the test,
+/// naming `what` and with the lines read, if none comes within 120 s.
+fn wait_for_line(rx: &Receiver<String>, what: &str, wanted: impl Fn(&str) -> bool) {
+    let t = Instant::now();
+    let mut seen = Vec::new();
+    loop {
+        match rx.recv_timeout(Duration::from_secs(120)) {
+            Ok(l) if wanted(&l) => return,
+            Ok(l) => seen.push(l),
+            Err(e) => panic!("no {what} within {:?} ({e}); stderr:\n{}", t.elapsed(), seen.join("\n")),
+        }
+    }
+}
+
 fn train_args(cmd: &mut Command, data: &Path, out: &Path, steps: &str) {
     cmd.args(["train", "--sessions"]).arg(data).args([
         "--kind",
@@ -97,11 +124,7 @@ fn an_interrupted_training_run_stops_with_its_checkpoint_and_resumes_from_it() {
     train_args(&mut cmd, &data, &out, "8");
     let (child, rx) = spawn(&mut cmd);
     // After the first epoch's checkpoint.
-    let t = Instant::now();
-    while !ckpt.exists() {
-        assert!(t.elapsed() < Duration::from_secs(120), "no checkpoint within 120 s");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_for("checkpoint", 120, || ckpt.exists().then_some(()));
     signal(&child, "INT");
     let (code, err) = finish(child, &rx, 60);
     assert_eq!(code, Some(130), "exit code; stderr:\n{err}");
@@ -162,15 +185,7 @@ fn an_interrupted_demo_force_puts_the_earlier_demo_back() {
         cmd.args(["demo", "--quick", "--force", "--seed", "3", "--out"]).arg(&out);
         let (child, rx) = spawn(&mut cmd);
         // Once it trains: the conversations and the import are written.
-        let t = Instant::now();
-        let mut seen = Vec::new();
-        loop {
-            match rx.recv_timeout(Duration::from_secs(120)) {
-                Ok(l) if l.contains("training") => break,
-                Ok(l) => seen.push(l),
-                Err(e) => panic!("no training within {:?} ({e}); stderr:\n{}", t.elapsed(), seen.join("\n")),
-            }
-        }
+        wait_for_line(&rx, "training", |l| l.contains("training"));
         signal(&child, sig);
         let (code, err) = finish(child, &rx, 60);
         assert_eq!(code, Some(130), "SIG{sig}: exit code; stderr:\n{err}");
@@ -196,21 +211,10 @@ fn a_second_interrupt_quits_at_once() {
     // Epochs of many steps: the first signal's stop waits for the epoch's end.
     train_args(&mut cmd, &data, &out, "100000");
     let (child, rx) = spawn(&mut cmd);
-    let t = Instant::now();
-    loop {
-        match rx.recv_timeout(Duration::from_secs(120)) {
-            Ok(l) if l.starts_with("training") => break,
-            Ok(_) => {}
-            Err(e) => panic!("training did not start within {:?} ({e})", t.elapsed()),
-        }
-    }
+    wait_for_line(&rx, "training", |l| l.starts_with("training"));
     std::thread::sleep(Duration::from_millis(300));
     signal(&child, "INT");
-    let t = Instant::now();
-    while !rx.try_iter().any(|l| l == STOPPING) {
-        assert!(t.elapsed() < Duration::from_secs(10), "no stopping message");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_for("stopping message", 10, || rx.try_iter().any(|l| l == STOPPING).then_some(()));
     signal(&child, "INT");
     let (code, _) = finish(child, &rx, 5);
     assert_eq!(code, Some(130));
@@ -223,12 +227,7 @@ fn an_interrupted_table_keeps_its_models_and_the_same_command_resumes() {
     let d = tmp.path();
     let data = small_dataset(d, 6, "data", 30.0);
     let tab = d.join("tab");
-    let table = || {
-        let mut cmd = dram();
-        cmd.args(["table", "--data"]).arg(&data).arg("--out").arg(&tab);
-        cmd.args(["--variants", "tcn", "--preset", "tiny", "-q", "--budget", "1"]);
-        cmd
-    };
+    let table = || tiny_table(&data, &tab, &["tcn"]);
     let (child, rx) = spawn(&mut table());
     // Once its first model is trained.
     let models = tab.join("models");
@@ -242,14 +241,7 @@ fn an_interrupted_table_keeps_its_models_and_the_same_command_resumes() {
         v.sort();
         v.into_iter().next()
     };
-    let t = Instant::now();
-    let model = loop {
-        if let Some(m) = first(&models) {
-            break m;
-        }
-        assert!(t.elapsed() < Duration::from_secs(180), "no model within 180 s");
-        std::thread::sleep(Duration::from_millis(10));
-    };
+    let model = wait_for("model", 180, || first(&models));
     signal(&child, "INT");
     let (code, err) = finish(child, &rx, 60);
     assert_eq!(code, Some(130), "exit code; stderr:\n{err}");

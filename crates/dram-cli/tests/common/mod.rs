@@ -7,6 +7,16 @@ pub(crate) fn dram() -> Command {
     Command::new(env!("CARGO_BIN_EXE_dram"))
 }
 
+/// `dram table` of the `variants` on `data` into `out`: the tiny preset, a
+/// one-second budget a model, quiet (add arguments to it).
+#[allow(dead_code)] // not every test crate makes a table
+pub(crate) fn tiny_table(data: &std::path::Path, out: &std::path::Path, variants: &[&str]) -> Command {
+    let mut cmd = dram();
+    cmd.args(["table", "--data"]).arg(data).arg("--out").arg(out).arg("--variants").args(variants);
+    cmd.args(["--preset", "tiny", "-q", "--budget", "1"]);
+    cmd
+}
+
 /// Runs `cmd` and fails the test, with its stderr, unless it succeeds.
 pub(crate) fn ok(cmd: &mut Command) {
     let out = cmd.output().unwrap();
